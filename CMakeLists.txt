@@ -1,0 +1,88 @@
+cmake_minimum_required(VERSION 3.20)
+project(cvgnn VERSION 0.1.0 LANGUAGES CXX)
+
+# cvgnn: complex-valued, basis-invariant graph neural networks.
+# One library target (cvgnn, alias cvgnn::cvgnn) built from core/, graph/, nn/ and sim/;
+# dependencies point one way: core <- graph <- nn <- sim.
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(CVGNN_BUILD_TESTS "Build the Catch2 tests" ON)
+option(CVGNN_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+option(CVGNN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(CVGNN_NATIVE "Compile for the build machine's CPU (-march=native)" OFF)
+
+if(CVGNN_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+
+# In-tree code includes headers as <cvgnn/core/tensor.h>, exactly as installed code does:
+# the build tree gets an include/cvgnn link to the source root.
+set(CVGNN_BUILD_INCLUDE ${CMAKE_CURRENT_BINARY_DIR}/include)
+file(MAKE_DIRECTORY ${CVGNN_BUILD_INCLUDE})
+if(NOT EXISTS ${CVGNN_BUILD_INCLUDE}/cvgnn)
+  file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR} ${CVGNN_BUILD_INCLUDE}/cvgnn SYMBOLIC)
+endif()
+
+add_library(cvgnn)
+add_library(cvgnn::cvgnn ALIAS cvgnn)
+target_compile_features(cvgnn PUBLIC cxx_std_20)
+target_include_directories(cvgnn PUBLIC
+  $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(cvgnn PRIVATE Eigen3::Eigen PUBLIC Threads::Threads)
+target_compile_options(cvgnn PRIVATE -Wall -Wextra)
+if(CVGNN_NATIVE)
+  target_compile_options(cvgnn PRIVATE -march=native)
+endif()
+set_target_properties(cvgnn PROPERTIES POSITION_INDEPENDENT_CODE ON)
+
+# Each layer lists its own sources and public headers (CVGNN_PUBLIC_HEADERS).
+set(CVGNN_PUBLIC_HEADERS "")
+foreach(part core graph nn sim)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()
+
+# ---- install and package config -------------------------------------------------------------
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+foreach(header ${CVGNN_PUBLIC_HEADERS})
+  get_filename_component(dir ${header} DIRECTORY)
+  install(FILES ${header} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cvgnn/${dir})
+endforeach()
+install(TARGETS cvgnn EXPORT cvgnnTargets
+  ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+  RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+  INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT cvgnnTargets NAMESPACE cvgnn:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cvgnn)
+configure_package_config_file(cmake/cvgnnConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/cvgnnConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cvgnn)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/cvgnnConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/cvgnnConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/cvgnnConfigVersion.cmake
+  DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/cvgnn)
+
+# ---- tests and benchmarks -------------------------------------------------------------------
+if(CVGNN_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+add_subdirectory(docs/examples)
+if(CVGNN_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()

@@ -1,0 +1,54 @@
+# cvgnn: the two commands for a fresh Debian machine are `make demo` and `make test`.
+# Everything else here is a thin wrapper around CMake and CTest.
+
+JOBS      ?= 2
+BUILD     ?= build
+ASAN_DIR  ?= build-asan
+CMAKE_ARGS ?=
+
+# Debian packages the build, tests, plots and comparison benchmarks use.
+DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
+               nlohmann-json3-dev libcli11-dev python3-matplotlib python3-numpy
+
+.PHONY: all deps configure build test test-asan demo bench clean format
+
+all: build
+
+# Installs only what is missing, so a second `make deps` does nothing.
+deps:
+	@missing=""; for p in $(DEB_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'install ok installed' || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing:$$missing"; \
+	  SUDO=""; [ "$$(id -u)" -ne 0 ] && SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	else echo "all Debian packages present"; fi
+
+configure: deps
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release $(CMAKE_ARGS)
+
+build: configure
+	cmake --build $(BUILD) -j$(JOBS)
+
+test: build
+	cd $(BUILD) && ctest --output-on-failure -j$(JOBS)
+
+# The same tests under AddressSanitizer + UndefinedBehaviorSanitizer.
+test-asan: deps
+	cmake -S . -B $(ASAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCVGNN_SANITIZE=ON \
+	  -DCVGNN_BUILD_BENCHMARKS=OFF $(CMAKE_ARGS)
+	cmake --build $(ASAN_DIR) -j$(JOBS)
+	cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j$(JOBS) -LE slow
+
+demo: build
+	$(BUILD)/examples/engine_demo
+
+bench: build
+	@for b in $(BUILD)/benchmarks/bench_*; do echo "== $$b"; $$b; done
+
+format:
+	clang-format -i $$(git ls-files '*.h' '*.cpp')
+
+clean:
+	rm -rf $(BUILD) $(ASAN_DIR)

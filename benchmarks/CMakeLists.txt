@@ -1,0 +1,10 @@
+find_package(benchmark REQUIRED)
+
+# cvgnn_add_benchmark(name source...): a Google Benchmark program, run by `make bench`.
+function(cvgnn_add_benchmark name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE cvgnn::cvgnn benchmark::benchmark Eigen3::Eigen)
+  target_compile_options(${name} PRIVATE -Wall -Wextra)
+endfunction()
+
+cvgnn_add_benchmark(bench_core bench_core.cpp)

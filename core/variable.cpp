@@ -1,0 +1,174 @@
+#include "cvgnn/core/variable.h"
+
+#include <atomic>
+#include <utility>
+
+namespace cvgnn::core {
+
+NodeBase::~NodeBase() {
+  // Release the chain of parents without recursion: a parent whose last owner is this node is
+  // emptied onto a local stack before it is destroyed.
+  std::vector<std::shared_ptr<NodeBase>> stack = std::move(parents);
+  while (!stack.empty()) {
+    std::shared_ptr<NodeBase> p = std::move(stack.back());
+    stack.pop_back();
+    if (p.use_count() == 1) {
+      for (auto& q : p->parents) stack.push_back(std::move(q));
+      p->parents.clear();
+      p->release_graph();  // its closure may hold nothing heavy, but free it now
+    }
+  }
+}
+
+template <class T>
+void Node<T>::accumulate_grad(Tensor<T>&& g) {
+  if (g.shape() != value.shape())
+    throw Error("backward: gradient of shape " + g.shape().to_string() +
+                " does not match value of shape " + value.shape().to_string());
+  if (!grad_defined) {
+    grad = std::move(g);
+    grad_defined = true;
+    return;
+  }
+  T* dst = grad.data();
+  const T* src = g.data();
+  for (int64_t i = 0, n = grad.numel(); i < n; ++i) dst[i] += src[i];
+}
+
+template <class T>
+void Node<T>::accumulate_grad(const Tensor<T>& g) {
+  accumulate_grad(Tensor<T>(g));
+}
+
+// ---- Variable ------------------------------------------------------------------------------
+
+template <class T>
+Variable<T>::Variable(Tensor<T> value, bool requires_grad)
+    : node_(std::make_shared<Node<T>>(std::move(value))) {
+  node_->requires_grad = requires_grad;
+}
+
+template <class T>
+Node<T>* Variable<T>::checked() const {
+  if (!node_) throw Error("Variable: use of an undefined variable");
+  return node_.get();
+}
+
+template <class T>
+Variable<T>& Variable<T>::set_requires_grad(bool flag) {
+  if (!checked()->is_leaf())
+    throw Error("set_requires_grad: only leaf variables (not results of ops) can change it");
+  node_->requires_grad = flag;
+  return *this;
+}
+
+template <class T>
+Variable<T>& Variable<T>::retain_grad() {
+  checked()->retains_grad = true;
+  return *this;
+}
+
+template <class T>
+const Tensor<T>& Variable<T>::grad() const {
+  if (!checked()->grad_defined)
+    throw Error("grad: no gradient has been computed for this variable of shape " +
+                node_->value.shape().to_string() +
+                (node_->requires_grad ? "" : " (it does not require grad)"));
+  return node_->grad;
+}
+
+template <class T>
+void Variable<T>::zero_grad() {
+  checked()->release_grad();
+}
+
+template <class T>
+void Variable<T>::backward(bool retain_graph) {
+  const Tensor<T>& v = value();
+  if constexpr (is_complex_v<T>) {
+    throw Error("backward: output of dtype " + std::string(dtype_name<T>()) +
+                " is complex; backward without a seed needs a real scalar (pass a seed)");
+  } else {
+    if (v.numel() != 1)
+      throw Error("backward: output of shape " + v.shape().to_string() +
+                  " is not a scalar; pass a seed of the same shape");
+    backward(Tensor<T>(v.shape(), T(1)), retain_graph);
+  }
+}
+
+template <class T>
+void Variable<T>::backward(const Tensor<T>& seed, bool retain_graph) {
+  Node<T>* root = checked();
+  if (seed.shape() != root->value.shape())
+    throw Error("backward: seed of shape " + seed.shape().to_string() +
+                " does not match output of shape " + root->value.shape().to_string());
+  if (!root->requires_grad)
+    throw Error("backward: output does not require grad (no input requires grad, or it was "
+                "computed under NoGradGuard)");
+  root->accumulate_grad(seed);
+  run_backward(root, retain_graph);
+}
+
+template <class T>
+Variable<T> Variable<T>::detach() const {
+  return Variable<T>(value(), false);
+}
+
+// ---- grad mode and the backward pass -------------------------------------------------------
+
+namespace {
+thread_local bool g_grad_enabled = true;
+std::atomic<uint64_t> g_visit_epoch{0};
+}  // namespace
+
+bool grad_enabled() { return g_grad_enabled; }
+NoGradGuard::NoGradGuard() : previous_(g_grad_enabled) { g_grad_enabled = false; }
+NoGradGuard::~NoGradGuard() { g_grad_enabled = previous_; }
+
+void run_backward(NodeBase* root, bool retain_graph) {
+  // Iterative post-order DFS over nodes that require grad: `order` ends with the root, and
+  // every node comes after all of its parents.
+  const uint64_t mark = ++g_visit_epoch;
+  std::vector<NodeBase*> order;
+  // Owns every visited node until the pass ends, so releasing a node's parents mid-pass
+  // cannot destroy a node still waiting in `order`.
+  std::vector<std::shared_ptr<NodeBase>> keep_alive;
+  std::vector<std::pair<NodeBase*, std::size_t>> stack;
+  root->visit_mark = mark;
+  stack.emplace_back(root, 0);
+  while (!stack.empty()) {
+    auto& [node, next] = stack.back();
+    if (next < node->parents.size()) {
+      const std::shared_ptr<NodeBase>& parent = node->parents[next++];
+      NodeBase* p = parent.get();
+      if (p->requires_grad && p->visit_mark != mark) {
+        p->visit_mark = mark;
+        keep_alive.push_back(parent);
+        stack.emplace_back(p, 0);
+      }
+    } else {
+      order.push_back(node);
+      stack.pop_back();
+    }
+  }
+  // Walk from the root towards the leaves. A non-leaf's gradient is complete once every
+  // consumer (all later in `order`) has run.
+  for (auto it = order.rbegin(); it != order.rend(); ++it) {
+    NodeBase* node = *it;
+    if (node->is_leaf()) continue;
+    if (node->has_grad()) node->apply_backward();
+    if (!node->retains_grad) node->release_grad();
+    if (!retain_graph) node->release_graph();
+  }
+}
+
+template class Node<float>;
+template class Node<double>;
+template class Node<cfloat>;
+template class Node<cdouble>;
+template class Variable<float>;
+template class Variable<double>;
+template class Variable<cfloat>;
+template class Variable<cdouble>;
+
+}  // namespace cvgnn::core

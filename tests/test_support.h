@@ -1,0 +1,26 @@
+// Helpers shared by the tests: a logged seed for property tests and tolerance checks.
+#pragma once
+
+#include <catch2/catch.hpp>
+#include <cstdint>
+#include <cstdlib>
+#include <string>
+
+#include "cvgnn/core/random.h"
+
+namespace cvgnn::testing {
+
+// The base seed for property tests: CVGNN_TEST_SEED from the environment, else a fixed value.
+// It is logged (INFO) so a failing case names the seed that reproduces it.
+inline uint64_t test_seed() {
+  const char* env = std::getenv("CVGNN_TEST_SEED");
+  return env ? std::strtoull(env, nullptr, 10) : 20261213ULL;
+}
+
+}  // namespace cvgnn::testing
+
+// Opens a property test: a Generator `gen` seeded from test_seed() + salt, logged on failure.
+#define CVGNN_PROPERTY_GENERATOR(gen, salt)                                        \
+  const uint64_t gen##_seed = ::cvgnn::testing::test_seed() + (salt);              \
+  INFO("property seed " << gen##_seed << " (set CVGNN_TEST_SEED to change base)"); \
+  ::cvgnn::core::Generator gen(gen##_seed)
