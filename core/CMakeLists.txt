@@ -1,9 +1,9 @@
 # core/: tensors and the reverse-mode autodiff engine. Knows nothing of graphs.
 target_sources(cvgnn PRIVATE
-  shape.cpp random.cpp tensor.cpp variable.cpp
+  shape.cpp random.cpp storage.cpp tensor.cpp variable.cpp
   ops_elementwise.cpp ops_complex.cpp ops_reduce.cpp ops_shape.cpp ops_matmul.cpp
   gradcheck.cpp)
 set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
-  core/dtype.h core/error.h core/shape.h core/random.h core/tensor.h core/index.h
+  core/dtype.h core/error.h core/shape.h core/random.h core/storage.h core/tensor.h core/index.h
   core/variable.h core/ops.h core/gradcheck.h core/core.h
   PARENT_SCOPE)

@@ -9,7 +9,8 @@
 namespace cvgnn::core {
 
 template <class T>
-Tensor<T>::Tensor(const Shape& shape, std::vector<T> values) : shape_(shape), data_(std::move(values)) {
+Tensor<T>::Tensor(const Shape& shape, const std::vector<T>& values)
+    : shape_(shape), data_(values.begin(), values.end()) {
   if (static_cast<int64_t>(data_.size()) != shape_.numel())
     throw Error("Tensor: " + std::to_string(data_.size()) + " values given for shape " +
                 shape_.to_string() + " (" + std::to_string(shape_.numel()) + " elements)");

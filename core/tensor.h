@@ -13,6 +13,7 @@
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/random.h"
 #include "cvgnn/core/shape.h"
+#include "cvgnn/core/storage.h"
 
 namespace cvgnn::core {
 
@@ -23,11 +24,11 @@ class Tensor {
  public:
   using value_type = T;
 
-  Tensor() = default;  // rank-0 tensor holding one zero
+  Tensor() = default;  // empty: shape [0], no storage
   explicit Tensor(const Shape& shape) : shape_(shape), data_(shape.numel()) {}
   Tensor(const Shape& shape, T fill) : shape_(shape), data_(shape.numel(), fill) {}
   // Takes `values` (row-major); their count must equal shape.numel().
-  Tensor(const Shape& shape, std::vector<T> values);
+  Tensor(const Shape& shape, const std::vector<T>& values);
 
   static Tensor zeros(const Shape& shape) { return Tensor(shape); }
   static Tensor ones(const Shape& shape) { return Tensor(shape, T(1)); }
@@ -49,8 +50,9 @@ class Tensor {
 
   T* data() { return data_.data(); }
   const T* data() const { return data_.data(); }
-  std::vector<T>& storage() { return data_; }
-  const std::vector<T>& storage() const { return data_; }
+  Storage<T>& storage() { return data_; }
+  const Storage<T>& storage() const { return data_; }
+  std::vector<T> to_vector() const { return {data_.begin(), data_.end()}; }
   T& operator[](int64_t flat) { return data_[flat]; }
   const T& operator[](int64_t flat) const { return data_[flat]; }
 
@@ -75,8 +77,8 @@ class Tensor {
  private:
   int64_t flat_index(std::initializer_list<int64_t> index, const char* op) const;
 
-  Shape shape_;
-  std::vector<T> data_ = std::vector<T>(1);
+  Shape shape_ = Shape{0};
+  Storage<T> data_;
 };
 
 template <class T>

@@ -105,6 +105,9 @@ void Variable<T>::backward(const Tensor<T>& seed, bool retain_graph) {
   if (!root->requires_grad)
     throw Error("backward: output does not require grad (no input requires grad, or it was "
                 "computed under NoGradGuard)");
+  if (root->graph_released)
+    throw Error("backward: the graph was already freed by an earlier backward; pass "
+                "retain_graph = true to the first backward to run it twice");
   root->accumulate_grad(seed);
   run_backward(root, retain_graph);
 }
@@ -138,6 +141,9 @@ void run_backward(NodeBase* root, bool retain_graph) {
   stack.emplace_back(root, 0);
   while (!stack.empty()) {
     auto& [node, next] = stack.back();
+    if (node->graph_released)
+      throw Error("backward: the graph was already freed by an earlier backward; pass "
+                  "retain_graph = true to the first backward to run it twice");
     if (next < node->parents.size()) {
       const std::shared_ptr<NodeBase>& parent = node->parents[next++];
       NodeBase* p = parent.get();

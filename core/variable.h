@@ -25,6 +25,7 @@ class NodeBase {
   std::vector<std::shared_ptr<NodeBase>> parents;
   bool requires_grad = false;
   bool retains_grad = false;  // keep this non-leaf's gradient after backward
+  bool graph_released = false;  // its closure was freed by a backward pass
   uint64_t visit_mark = 0;    // scratch for the topological sort
 
   bool is_leaf() const { return !has_backward(); }
@@ -55,6 +56,7 @@ class Node final : public NodeBase {
   bool has_grad() const override { return grad_defined; }
   void apply_backward() override { backward_fn(*this); }
   void release_graph() override {
+    if (backward_fn) graph_released = true;
     backward_fn = nullptr;
     parents.clear();
   }

@@ -1,0 +1,77 @@
+#include "cvgnn/core/storage.h"
+
+#include <new>
+#include <unordered_map>
+
+namespace cvgnn::core {
+
+namespace {
+
+// Small blocks go straight to operator new (malloc is fast for them); larger ones, rounded up
+// to whole pages, are cached by exact size. The cache is per thread and bounded.
+constexpr std::size_t kCacheMinBytes = 16 * 1024;
+constexpr std::size_t kPage = 4096;
+constexpr std::size_t kCacheMaxBytes = std::size_t(1) << 30;
+
+std::size_t rounded(std::size_t bytes) { return (bytes + kPage - 1) / kPage * kPage; }
+
+struct BlockCache {
+  std::unordered_map<std::size_t, std::vector<void*>> free_blocks;
+  std::size_t bytes = 0;
+  void clear() {
+    for (auto& [size, blocks] : free_blocks)
+      for (void* p : blocks) ::operator delete(p, size);
+    free_blocks.clear();
+    bytes = 0;
+  }
+  ~BlockCache() { clear(); }
+};
+
+BlockCache& cache() {
+  thread_local BlockCache instance;
+  return instance;
+}
+
+}  // namespace
+
+namespace detail {
+
+void* storage_allocate(std::size_t bytes) {
+  if (bytes < kCacheMinBytes) return ::operator new(bytes);
+  const std::size_t size = rounded(bytes);
+  BlockCache& c = cache();
+  auto it = c.free_blocks.find(size);
+  if (it != c.free_blocks.end() && !it->second.empty()) {
+    void* p = it->second.back();
+    it->second.pop_back();
+    c.bytes -= size;
+    return p;
+  }
+  return ::operator new(size);
+}
+
+void storage_deallocate(void* p, std::size_t bytes) noexcept {
+  if (bytes < kCacheMinBytes) {
+    ::operator delete(p);
+    return;
+  }
+  const std::size_t size = rounded(bytes);
+  BlockCache& c = cache();
+  if (c.bytes + size > kCacheMaxBytes) {
+    ::operator delete(p, size);
+    return;
+  }
+  try {
+    c.free_blocks[size].push_back(p);
+    c.bytes += size;
+  } catch (...) {
+    ::operator delete(p, size);
+  }
+}
+
+}  // namespace detail
+
+std::size_t storage_cache_bytes() { return cache().bytes; }
+void storage_cache_clear() { cache().clear(); }
+
+}  // namespace cvgnn::core

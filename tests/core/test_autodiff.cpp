@@ -1,0 +1,143 @@
+// The reverse-mode machinery: accumulation, graph freeing, no-grad mode, detach, deep chains.
+#include <memory>
+
+#include "cvgnn/core/ops.h"
+#include "test_support.h"
+
+using namespace cvgnn::core;
+
+namespace {
+Variable<double> leaf(std::initializer_list<double> v, bool grad = true) {
+  return Variable<double>(Tensor<double>(Shape{static_cast<int64_t>(v.size())}, std::vector<double>(v)), grad);
+}
+}  // namespace
+
+TEST_CASE("gradients are summed where a value is used more than once", "[autodiff]") {
+  auto x = leaf({1.0, 2.0, -3.0});
+  // L = sum(x*x + 3x) -> dL/dx = 2x + 3
+  auto y = sum(x * x + x * 3.0);
+  y.backward();
+  CHECK(x.grad()[0] == Approx(5.0));
+  CHECK(x.grad()[1] == Approx(7.0));
+  CHECK(x.grad()[2] == Approx(-3.0));
+  CHECK(y.value().item() == Approx(1 + 4 + 9 + 3 * 0.0));
+}
+
+TEST_CASE("leaf gradients accumulate across backward calls until zeroed", "[autodiff]") {
+  auto x = leaf({2.0});
+  sum(x * x).backward();
+  sum(x * x).backward();
+  CHECK(x.grad()[0] == Approx(8.0));
+  x.zero_grad();
+  CHECK_FALSE(x.has_grad());
+  sum(x * x).backward();
+  CHECK(x.grad()[0] == Approx(4.0));
+}
+
+TEST_CASE("backward frees the graph unless retained", "[autodiff]") {
+  auto x = leaf({1.0, 2.0});
+  auto h = exp(x);
+  std::weak_ptr<NodeBase> h_node = h.node_ptr();
+  auto y = sum(h * h);
+  h = Variable<double>();  // only the graph keeps h alive now
+  CHECK_FALSE(h_node.expired());
+  y.backward();
+  CHECK(h_node.expired());  // intermediate values are gone
+  CHECK_THROWS_WITH(y.backward(), Catch::Contains("already freed"));
+
+  auto a = leaf({3.0});
+  auto z = sum(a * a);
+  z.backward(/*retain_graph=*/true);
+  z.backward();
+  CHECK(a.grad()[0] == Approx(12.0));
+}
+
+TEST_CASE("non-leaf gradients are dropped unless retain_grad is asked", "[autodiff]") {
+  auto x = leaf({1.0, -1.0});
+  auto h = x * 2.0;
+  auto k = x * 3.0;
+  k.retain_grad();
+  sum(h * k).backward();
+  CHECK_FALSE(h.has_grad());
+  REQUIRE(k.has_grad());
+  CHECK(k.grad()[0] == Approx(2.0));
+  CHECK(x.grad()[0] == Approx(12.0));  // d(6x^2)/dx
+}
+
+TEST_CASE("no-grad guard records no graph; detach cuts history", "[autodiff]") {
+  auto x = leaf({1.0});
+  {
+    NoGradGuard guard;
+    CHECK_FALSE(grad_enabled());
+    auto y = x * x;
+    CHECK_FALSE(y.requires_grad());
+    CHECK(y.node()->parents.empty());
+    {
+      NoGradGuard nested;
+    }
+    CHECK_FALSE(grad_enabled());
+  }
+  CHECK(grad_enabled());
+  auto d = (x * 5.0).detach();
+  CHECK_FALSE(d.requires_grad());
+  CHECK(d.value()[0] == 5.0);
+  auto y = sum(d * x);
+  y.backward();
+  CHECK(x.grad()[0] == Approx(5.0));  // d is a constant
+}
+
+TEST_CASE("requires_grad is set on leaves only; missing gradients are reported", "[autodiff]") {
+  auto x = leaf({1.0}, false);
+  auto c = leaf({2.0}, false);
+  CHECK_FALSE((x * c).requires_grad());
+  x.set_requires_grad(true);
+  auto y = x * c;
+  CHECK(y.requires_grad());
+  CHECK_THROWS_WITH(y.set_requires_grad(false), Catch::Contains("leaf"));
+  sum(y).backward();
+  CHECK_THROWS_WITH(c.grad(), Catch::Contains("does not require grad"));
+  CHECK_THROWS_WITH(sum(c * c).backward(), Catch::Contains("does not require grad"));
+  CHECK_THROWS_WITH(Variable<double>().value(), Catch::Contains("undefined"));
+}
+
+TEST_CASE("backward needs a real scalar or an explicit seed of the output's shape", "[autodiff]") {
+  auto z = Variable<cdouble>(Tensor<cdouble>::full({1}, cdouble(1, 1)), true);
+  CHECK_THROWS_WITH((z * z).backward(), Catch::Contains("complex"));
+  auto x = leaf({1.0, 2.0});
+  CHECK_THROWS_WITH((x * x).backward(), Catch::Contains("not a scalar"));
+  CHECK_THROWS_WITH((x * x).backward(Tensor<double>::ones({3})), Catch::Contains("seed of shape [3]"));
+  auto y = x * x;
+  y.backward(Tensor<double>::from_values({2}, {1.0, 10.0}));
+  CHECK(x.grad()[1] == Approx(40.0));
+}
+
+TEST_CASE("a 10^6-node chain runs backward and is destroyed without recursion", "[autodiff][slow]") {
+  constexpr int kDepth = 1000000;
+  auto x = leaf({0.5});
+  {
+    auto y = x;
+    for (int i = 0; i < kDepth; ++i) y = add_scalar(y, 1e-6);
+    y = sum(y);
+    y.backward();
+    CHECK(x.grad()[0] == Approx(1.0));
+    CHECK(y.value().item() == Approx(1.5));
+  }
+  {
+    // Dropped without backward: the destructor must not recurse a million frames deep.
+    auto y = x;
+    for (int i = 0; i < kDepth; ++i) y = mul_scalar(y, 1.0);
+  }
+  SUCCEED("no stack overflow");
+}
+
+TEST_CASE("a diamond-shaped graph gives the exact gradient", "[autodiff]") {
+  // L = sum(exp(x) * tanh(x) + exp(x)) through shared subexpressions.
+  auto x = leaf({0.3, -0.7});
+  auto e = exp(x);
+  auto t = tanh(x);
+  sum(e * t + e).backward();
+  for (int i = 0; i < 2; ++i) {
+    double v = x.value()[i], ev = std::exp(v), tv = std::tanh(v);
+    CHECK(x.grad()[i] == Approx(ev * tv + ev * (1 - tv * tv) + ev));
+  }
+}
