@@ -40,8 +40,16 @@ target_compile_features(cvgnn PUBLIC cxx_std_20)
 target_include_directories(cvgnn PUBLIC
   $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}>
   $<INSTALL_INTERFACE:include>)
-target_link_libraries(cvgnn PRIVATE Eigen3::Eigen PUBLIC Threads::Threads)
+# Eigen is header-only and used privately: consumers of the installed package need not find it.
+target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:Eigen3::Eigen> PUBLIC Threads::Threads)
 target_compile_options(cvgnn PRIVATE -Wall -Wextra)
+# Complex multiply and divide without the C99 Annex G inf/NaN recovery path (a libcall per
+# operation otherwise); non-finite values are rejected at the inputs instead.
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-fcx-fortran-rules CVGNN_HAVE_CX_FORTRAN_RULES)
+if(CVGNN_HAVE_CX_FORTRAN_RULES)
+  target_compile_options(cvgnn PRIVATE -fcx-fortran-rules)
+endif()
 if(CVGNN_NATIVE)
   target_compile_options(cvgnn PRIVATE -march=native)
 endif()

@@ -269,3 +269,36 @@ TEST_CASE("gradcheck fails on a wrong backward rule", "[gradcheck]") {
   CHECK_FALSE(result.ok);
   CHECK(result.report.find("analytic") != std::string::npos);
 }
+
+namespace {
+// The "adding an op" example of docs/engine.md, verbatim.
+template <class R>
+Variable<std::complex<R>> rotate(const Variable<std::complex<R>>& x, R phi) {
+  using C = std::complex<R>;
+  const C rot = std::polar(R(1), phi);
+  Tensor<C> out = x.value();
+  for (auto& v : out.storage()) v *= rot;
+  Node<C>* px = x.node();
+  return make_result<C>(std::move(out),
+      [px, rot](Node<C>& self) {
+        Tensor<C> g = self.grad;
+        for (auto& v : g.storage()) v *= std::conj(rot);  // g * conj(d y / d x)
+        send_grad(px, std::move(g));
+      },
+      x);
+}
+}  // namespace
+
+TEST_CASE("the custom-op example of docs/engine.md passes gradcheck", "[gradcheck][docs]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 10);
+  auto f = [](const std::vector<AnyVariable>& in) -> AnyVariable {
+    return square(rotate(as_complex(in[0]), 0.7));
+  };
+  expect_gradcheck(f, {rand_complex({3, 2}, gen)}, "rotate");
+  // and the gradcheck example of the same page
+  auto g = [](const std::vector<AnyVariable>& in) -> AnyVariable {
+    return mul(sgn(as_complex(in[0])), to_complex(tanh(as_real(in[1]))));
+  };
+  GradcheckResult r = gradcheck(g, {Tensor<cdouble>::randn({4, 3}, gen), Tensor<double>::randn({4, 3}, gen)});
+  CHECK(r.ok);
+}
