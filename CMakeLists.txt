@@ -23,6 +23,7 @@ if(CVGNN_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+include(GNUInstallDirs)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
 
@@ -51,7 +52,9 @@ if(CVGNN_HAVE_CX_FORTRAN_RULES)
   target_compile_options(cvgnn PRIVATE -fcx-fortran-rules)
 endif()
 if(CVGNN_NATIVE)
-  target_compile_options(cvgnn PRIVATE -march=native)
+  # No fused multiply-add contraction: results stay bit-identical to a portable build (Eigen's
+  # GEMM kernels still use FMA through their own intrinsics).
+  target_compile_options(cvgnn PRIVATE -march=native -ffp-contract=off)
 endif()
 set_target_properties(cvgnn PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -64,7 +67,6 @@ foreach(part core graph nn sim)
 endforeach()
 
 # ---- install and package config -------------------------------------------------------------
-include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
 foreach(header ${CVGNN_PUBLIC_HEADERS})
   get_filename_component(dir ${header} DIRECTORY)

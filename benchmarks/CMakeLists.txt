@@ -8,3 +8,6 @@ function(cvgnn_add_benchmark name)
 endfunction()
 
 cvgnn_add_benchmark(bench_core bench_core.cpp)
+cvgnn_add_benchmark(bench_graph bench_graph.cpp)
+cvgnn_add_benchmark(bench_sim bench_sim.cpp)
+cvgnn_add_benchmark(bench_nn bench_nn.cpp)

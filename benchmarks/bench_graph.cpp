@@ -1,0 +1,153 @@
+// Message-passing benchmarks: the fused rotated_mean (CSR forward, transposed-CSR backward)
+// against the unfused path from core ops (index_select -> mul -> index_add -> div), complex<float>.
+// Run: build/benchmarks/bench_graph (figures in docs/benchmarks.md, section "graph").
+#include <benchmark/benchmark.h>
+
+#include "cvgnn/core/core.h"
+#include "cvgnn/graph/frames.h"
+#include "cvgnn/graph/graph.h"
+#include "cvgnn/graph/graph_batch.h"
+#include "cvgnn/graph/message_passing.h"
+
+using namespace cvgnn::core;
+using cvgnn::graph::EdgeList;
+using cvgnn::graph::Graph;
+
+namespace {
+
+// A graph of n nodes with ~n * degree edges. "local": node i receives from degree random nodes
+// within +-2*degree of i (like a radius graph of sorted points: neighbours' rows are close in
+// memory); otherwise from uniformly random nodes (the cache-unfriendly worst case).
+Graph make_graph(int64_t n, int64_t degree, bool local, uint64_t seed = 1) {
+  Generator gen(seed);
+  EdgeList edges;
+  edges.src.reserve(n * degree);
+  edges.dst.reserve(n * degree);
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t d = 0; d < degree; ++d) {
+      int64_t j = local ? i - 2 * degree + int64_t(gen.below(4 * degree + 1))
+                        : int64_t(gen.below(uint64_t(n)));
+      j = std::clamp<int64_t>(j, 0, n - 1);
+      edges.src.push_back(j);
+      edges.dst.push_back(i);
+    }
+  std::vector<double> theta(n);
+  for (double& t : theta) t = gen.uniform(0.0, 6.283185307179586);
+  return Graph::from_orientations(n, edges, theta);
+}
+
+template <class T>
+Variable<T> unfused_rotated_mean(const Variable<T>& x, const Graph& g, const Variable<T>& rot,
+                                 const Variable<T>& divisor, const Variable<T>& zeros) {
+  Variable<T> messages = mul(index_select(x, g.src()), rot);
+  return div(index_add(zeros, g.dst(), messages), divisor);
+}
+
+template <class T>
+Tensor<T> cast(const Tensor<cdouble>& t) {
+  Tensor<T> out(t.shape());
+  for (int64_t i = 0; i < t.numel(); ++i) out[i] = T(t[i]);
+  return out;
+}
+template <class T>
+Tensor<T> cast(const Tensor<double>& t) {
+  Tensor<T> out(t.shape());
+  for (int64_t i = 0; i < t.numel(); ++i) out[i] = T(real_t<T>(t[i]));
+  return out;
+}
+
+// Args: nodes, edges per node, channels, backward (0/1), fused (0/1), local (0/1).
+void BM_RotatedMean(benchmark::State& state) {
+  using T = cfloat;
+  const int64_t n = state.range(0), degree = state.range(1), c = state.range(2);
+  const bool backward = state.range(3) != 0, fused = state.range(4) != 0,
+             local = state.range(5) != 0;
+  const Graph g = make_graph(n, degree, local);
+  Generator gen(2);
+  Variable<T> x(Tensor<T>::randn({n, c}, gen), true);
+  const Tensor<T> seed = Tensor<T>::randn({n, c}, gen);
+  // The unfused path's constants are built once, as a layer would cache them.
+  const Variable<T> rot(cast<T>(g.rotation_tensor()));
+  const Variable<T> divisor(cast<T>(g.mean_divisor_tensor()));
+  const Variable<T> zeros(Tensor<T>::zeros({n, c}));
+  for (auto _ : state) {
+    Variable<T> y =
+        fused ? cvgnn::graph::rotated_mean(x, g) : unfused_rotated_mean(x, g, rot, divisor, zeros);
+    if (backward) {
+      y.backward(seed);
+      benchmark::DoNotOptimize(x.grad().data());
+      x.zero_grad();
+    }
+    benchmark::DoNotOptimize(y.value().data());
+  }
+  state.counters["edges"] = double(g.num_edges());
+  // One complex multiply-add per edge and channel (8 real flops), twice with backward.
+  state.counters["GFLOP/s"] =
+      benchmark::Counter(8.0 * double(g.num_edges()) * double(c) * (backward ? 2 : 1) *
+                             double(state.iterations()) * 1e-9,
+                         benchmark::Counter::kIsRate);
+}
+
+void RotatedMeanArgs(benchmark::internal::Benchmark* b) {
+  for (int backward : {0, 1})
+    for (int fused : {1, 0}) {
+      for (int c : {8, 16, 32}) b->Args({100, 10, c, backward, fused, 0});
+      b->Args({100000, 10, 32, backward, fused, 1});
+      b->Args({100000, 10, 32, backward, fused, 0});
+    }
+  b->ArgNames({"nodes", "deg", "ch", "bwd", "fused", "local"});
+}
+BENCHMARK(BM_RotatedMean)->Apply(RotatedMeanArgs)->Unit(benchmark::kMicrosecond);
+
+// mean_aggregate and edge_mean (the real baseline's aggregation), forward + backward, float.
+void BM_RealBaselineAggregation(benchmark::State& state) {
+  const int64_t n = state.range(0), degree = 10, c = state.range(1);
+  const Graph g = make_graph(n, degree, true);
+  Generator gen(3);
+  Variable<float> x(Tensor<float>::randn({n, c}, gen), true);
+  Variable<float> phi(cast<float>(g.angle_tensor()), true);
+  const Tensor<float> seed_x = Tensor<float>::randn({n, c}, gen);
+  const Tensor<float> seed_e = Tensor<float>::randn({n, 1}, gen);
+  for (auto _ : state) {
+    auto a = cvgnn::graph::mean_aggregate(x, g);
+    auto e = cvgnn::graph::edge_mean(phi, g);
+    a.backward(seed_x);
+    e.backward(seed_e);
+    benchmark::DoNotOptimize(x.grad().data());
+    x.zero_grad();
+    phi.zero_grad();
+  }
+}
+BENCHMARK(BM_RealBaselineAggregation)
+    ->Args({100, 16})
+    ->Args({100000, 32})
+    ->ArgNames({"nodes", "ch"})
+    ->Unit(benchmark::kMicrosecond);
+
+// Graph construction (both CSRs, rotations from orientations) and batching 20 such graphs: the
+// per-step cost of a training minibatch.
+void BM_BuildGraph(benchmark::State& state) {
+  const int64_t n = state.range(0), degree = 10;
+  const Graph g = make_graph(n, degree, true);
+  const EdgeList edges{g.src().values(), g.dst().values()};
+  std::vector<double> theta(n, 0.5);
+  for (auto _ : state) {
+    Graph h = Graph::from_orientations(n, edges, theta);
+    benchmark::DoNotOptimize(h.topology().in_ptr.data());
+  }
+}
+BENCHMARK(BM_BuildGraph)->Arg(100)->Arg(100000)->Unit(benchmark::kMicrosecond);
+
+void BM_Batch20(benchmark::State& state) {
+  std::vector<Graph> graphs;
+  for (int b = 0; b < 20; ++b) graphs.push_back(make_graph(100, 10, true, b + 1));
+  for (auto _ : state) {
+    cvgnn::graph::GraphBatch batch(graphs);
+    benchmark::DoNotOptimize(batch.graph().topology().in_ptr.data());
+  }
+}
+BENCHMARK(BM_Batch20)->Unit(benchmark::kMicrosecond);
+
+}  // namespace
+
+BENCHMARK_MAIN();

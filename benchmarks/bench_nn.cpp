@@ -1,0 +1,108 @@
+// The paper's two models at its sizes (2x8, 3x16, 4x32), in float: forward, and one training
+// step (forward + backward + Adam), on one 100-node graph and on a batch of 32 such graphs.
+//
+// Graphs (seeded, so runs and the PyTorch comparison see the same ones): 100 positions uniform
+// in a disk of radius sqrt(10), edges for |p_i - p_j| < 1 (about 1000 directed edges), frame
+// angles U(0, 2 pi) giving rot_ij and phi_ij; features and targets standard normal.
+#include <benchmark/benchmark.h>
+
+#include <cmath>
+#include <numbers>
+
+#include "cvgnn/core/ops.h"
+#include "cvgnn/graph/graph_batch.h"
+#include "cvgnn/graph/radius_graph.h"
+#include "cvgnn/nn/loss.h"
+#include "cvgnn/nn/models.h"
+#include "cvgnn/nn/optimizer.h"
+
+using namespace cvgnn;
+using namespace cvgnn::core;
+
+namespace {
+
+graph::Graph benchmark_graph(uint64_t seed, int64_t n = 100) {
+  Generator gen(seed);
+  Tensor<double> pos(Shape{n, 2});
+  std::vector<double> theta(n);
+  const double disk = std::sqrt(10.0);
+  for (int64_t i = 0; i < n; ++i) {
+    const double rho = disk * std::sqrt(gen.uniform()), phi = 2 * std::numbers::pi * gen.uniform();
+    pos[2 * i] = rho * std::cos(phi);
+    pos[2 * i + 1] = rho * std::sin(phi);
+    theta[i] = 2 * std::numbers::pi * gen.uniform();
+  }
+  return graph::Graph::from_orientations(n, graph::radius_graph(pos, 1.0), theta);
+}
+
+graph::Graph benchmark_input(int64_t graphs) {
+  if (graphs == 1) return benchmark_graph(0);
+  std::vector<graph::Graph> parts;
+  for (int64_t b = 0; b < graphs; ++b) parts.push_back(benchmark_graph(b));
+  return graph::GraphBatch(parts).graph();
+}
+
+// range(0) = layers, range(1) = width, range(2) = graphs in the batch, range(3) = train step?
+void BM_Invariant(benchmark::State& state) {
+  const graph::Graph g = benchmark_input(state.range(2));
+  const bool train = state.range(3) != 0;
+  Generator gen(1);
+  nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
+  nn::Adam<float> adam(model.parameters(), {1e-3});
+  const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
+  const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
+  for (auto _ : state) {
+    if (train) {
+      adam.zero_grad();
+      auto loss = nn::mean_squared_modulus(model.forward(x, g), target);
+      loss.backward();
+      adam.step();
+      benchmark::DoNotOptimize(loss.value().data());
+    } else {
+      NoGradGuard inference;
+      auto y = model.forward(x, g);
+      benchmark::DoNotOptimize(y.value().data());
+    }
+  }
+  state.counters["nodes"] = double(g.num_nodes());
+  state.counters["edges"] = double(g.num_edges());
+}
+
+void BM_Baseline(benchmark::State& state) {
+  const graph::Graph g = benchmark_input(state.range(2));
+  const bool train = state.range(3) != 0;
+  Generator gen(1);
+  nn::BaselineGNN<float> model(state.range(1), state.range(0), gen);
+  nn::Adam<float> adam(model.parameters(), {1e-3});
+  const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
+  const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
+  for (auto _ : state) {
+    if (train) {
+      adam.zero_grad();
+      auto loss = nn::mean_squared_norm(model.forward(x, g), target);
+      loss.backward();
+      adam.step();
+      benchmark::DoNotOptimize(loss.value().data());
+    } else {
+      NoGradGuard inference;
+      auto y = model.forward(x, g);
+      benchmark::DoNotOptimize(y.value().data());
+    }
+  }
+  state.counters["nodes"] = double(g.num_nodes());
+  state.counters["edges"] = double(g.num_edges());
+}
+
+void paper_sizes(benchmark::internal::Benchmark* b) {
+  b->ArgNames({"L", "W", "graphs", "train"});
+  for (int graphs : {1, 32})
+    for (auto [layers, width] : {std::pair{2, 8}, {3, 16}, {4, 32}})
+      for (int train : {0, 1}) b->Args({layers, width, graphs, train});
+  b->Unit(benchmark::kMicrosecond);
+}
+
+}  // namespace
+
+BENCHMARK(BM_Invariant)->Apply(paper_sizes);
+BENCHMARK(BM_Baseline)->Apply(paper_sizes);
+BENCHMARK_MAIN();

@@ -1,0 +1,201 @@
+#include "cvgnn/graph/graph.h"
+
+#include <cmath>
+#include <numbers>
+#include <sstream>
+#include <string>
+
+#include "cvgnn/core/error.h"
+#include "cvgnn/graph/frames.h"
+
+namespace cvgnn::graph {
+
+namespace {
+
+using core::cdouble;
+using core::Error;
+
+[[noreturn]] void fail(const std::string& message) {
+  throw Error("Graph: " + message);
+}
+
+// Stable counting sort of edges by `key` (src or dst): ptr[N+1], slot -> edge id, slot -> other
+// endpoint.
+void build_csr(int64_t n, const core::Index& key, const core::Index& other,
+               std::vector<int64_t>& ptr, std::vector<int64_t>& edge,
+               std::vector<int64_t>& other_of_slot) {
+  const int64_t e = key.size();
+  const int64_t* k = key.data();
+  const int64_t* o = other.data();
+  ptr.assign(n + 1, 0);
+  for (int64_t i = 0; i < e; ++i) ++ptr[k[i] + 1];
+  for (int64_t i = 0; i < n; ++i) ptr[i + 1] += ptr[i];
+  edge.resize(e);
+  other_of_slot.resize(e);
+  std::vector<int64_t> next(ptr.begin(), ptr.end() - 1);
+  for (int64_t i = 0; i < e; ++i) {
+    const int64_t slot = next[k[i]]++;
+    edge[slot] = i;
+    other_of_slot[slot] = o[i];
+  }
+}
+
+void check_endpoints(const core::Index& index, int64_t n, const char* name) {
+  const int64_t* p = index.data();
+  for (int64_t k = 0, e = index.size(); k < e; ++k)
+    if (p[k] < 0 || p[k] >= n) {
+      std::ostringstream msg;
+      msg << name << "[" << k << "] = " << p[k] << (p[k] < 0 ? " is negative" : " is out of range")
+          << " for a graph of " << n << " nodes";
+      fail(msg.str());
+    }
+}
+
+std::shared_ptr<const Topology> make_topology(int64_t num_nodes, core::Index src, core::Index dst) {
+  if (num_nodes < 0) fail("num_nodes = " + std::to_string(num_nodes) + " is negative");
+  if (src.size() != dst.size())
+    fail("src has " + std::to_string(src.size()) + " entries but dst has " +
+         std::to_string(dst.size()));
+  check_endpoints(src, num_nodes, "src");
+  check_endpoints(dst, num_nodes, "dst");
+
+  auto t = std::make_shared<Topology>();
+  t->num_nodes = num_nodes;
+  t->src = std::move(src);
+  t->dst = std::move(dst);
+  build_csr(num_nodes, t->dst, t->src, t->in_ptr, t->in_edge, t->in_src);
+  build_csr(num_nodes, t->src, t->dst, t->out_ptr, t->out_edge, t->out_dst);
+  t->in_count.resize(num_nodes);
+  t->inv_in_count.resize(num_nodes);
+  for (int64_t i = 0; i < num_nodes; ++i) {
+    const double c = double(t->in_ptr[i + 1] - t->in_ptr[i]);
+    t->in_count[i] = c;
+    t->inv_in_count[i] = 1.0 / std::max(c, 1.0);
+  }
+  return t;
+}
+
+void check_frames(const std::vector<cdouble>& rotations, const std::vector<double>& angles) {
+  for (size_t k = 0; k < rotations.size(); ++k) {
+    const cdouble r = rotations[k];
+    if (!std::isfinite(r.real()) || !std::isfinite(r.imag())) {
+      std::ostringstream msg;
+      msg << "rotation of edge " << k << " is not finite: " << r;
+      fail(msg.str());
+    }
+    // |r|^2 - 1 ~ 2 (|r| - 1): no square root needed.
+    if (!(std::abs(std::norm(r) - 1.0) <= 2.0 * Graph::kUnitTolerance)) {
+      std::ostringstream msg;
+      msg.precision(17);
+      msg << "rotation of edge " << k << " is not a unit complex number: " << r << " has modulus "
+          << std::abs(r);
+      fail(msg.str());
+    }
+  }
+  for (size_t k = 0; k < angles.size(); ++k) {
+    const double a = angles[k];
+    if (!(a > -std::numbers::pi && a <= std::numbers::pi)) {
+      std::ostringstream msg;
+      msg.precision(17);
+      msg << "angle of edge " << k << " = " << a
+          << (std::isfinite(a) ? " is outside (-pi, pi] (use wrap_angle)" : " is not finite");
+      fail(msg.str());
+    }
+  }
+  if (!rotations.empty() && !angles.empty())
+    for (size_t k = 0; k < angles.size(); ++k)
+      if (!(std::abs(rotations[k] - std::polar(1.0, angles[k])) <= Graph::kUnitTolerance)) {
+        std::ostringstream msg;
+        msg.precision(17);
+        msg << "rotation " << rotations[k] << " of edge " << k << " disagrees with exp(i*angle) "
+            << "for its angle " << angles[k];
+        fail(msg.str());
+      }
+}
+
+std::shared_ptr<const EdgeFrames> make_frames(const Topology& t, std::vector<cdouble> rotations,
+                                              std::vector<double> angles, bool validate) {
+  const int64_t e = t.num_edges();
+  if (!rotations.empty() && int64_t(rotations.size()) != e)
+    fail(std::to_string(rotations.size()) + " rotations for " + std::to_string(e) + " edges");
+  if (!angles.empty() && int64_t(angles.size()) != e)
+    fail(std::to_string(angles.size()) + " angles for " + std::to_string(e) + " edges");
+  if (validate) check_frames(rotations, angles);
+
+  auto f = std::make_shared<EdgeFrames>();
+  if (!rotations.empty()) {
+    f->in_rotation.resize(e);
+    for (int64_t k = 0; k < e; ++k) f->in_rotation[k] = rotations[t.in_edge[k]];
+    f->out_weight.resize(e);
+    for (int64_t k = 0; k < e; ++k)
+      f->out_weight[k] = std::conj(rotations[t.out_edge[k]]) * t.inv_in_count[t.out_dst[k]];
+  }
+  f->rotations = std::move(rotations);
+  f->angles = std::move(angles);
+  return f;
+}
+
+}  // namespace
+
+Graph::Graph() : Graph(0, core::Index(), core::Index()) {}
+
+Graph::Graph(int64_t num_nodes, core::Index src, core::Index dst, std::vector<cdouble> rotations,
+             std::vector<double> angles)
+    : Graph(make_topology(num_nodes, std::move(src), std::move(dst)), std::move(rotations),
+            std::move(angles), true) {}
+
+Graph::Graph(int64_t num_nodes, const EdgeList& edges, std::vector<cdouble> rotations,
+             std::vector<double> angles)
+    : Graph(num_nodes, core::Index(edges.src), core::Index(edges.dst), std::move(rotations),
+            std::move(angles)) {}
+
+Graph::Graph(std::shared_ptr<const Topology> topo, std::vector<cdouble> rotations,
+             std::vector<double> angles, bool validate_frames)
+    : topo_(std::move(topo)),
+      frames_(make_frames(*topo_, std::move(rotations), std::move(angles), validate_frames)) {}
+
+Graph Graph::from_orientations(int64_t num_nodes, const EdgeList& edges,
+                               std::span<const double> theta) {
+  if (int64_t(theta.size()) != num_nodes)
+    fail(std::to_string(theta.size()) + " orientations for " + std::to_string(num_nodes) +
+         " nodes");
+  for (size_t i = 0; i < theta.size(); ++i)
+    if (!std::isfinite(theta[i]))
+      fail("orientation of node " + std::to_string(i) + " is not finite");
+  auto topo = make_topology(num_nodes, core::Index(edges.src), core::Index(edges.dst));
+  const int64_t e = topo->num_edges();
+  std::vector<cdouble> rotations(e);
+  std::vector<double> angles(e);
+  // rot_ij = u_j * conj(u_i) with u_i = exp(i theta_i): one sincos per node, not per edge.
+  std::vector<cdouble> u(num_nodes);
+  for (int64_t i = 0; i < num_nodes; ++i) u[i] = std::polar(1.0, theta[i]);
+  const int64_t *src = topo->src.data(), *dst = topo->dst.data();
+  for (int64_t k = 0; k < e; ++k) {
+    angles[k] = wrap_angle(theta[src[k]] - theta[dst[k]]);
+    rotations[k] = u[src[k]] * std::conj(u[dst[k]]);
+  }
+  // Consistent by construction: skip the per-edge rotation/angle checks.
+  return Graph(std::move(topo), std::move(rotations), std::move(angles), false);
+}
+
+Graph Graph::with_edge_frames(std::vector<cdouble> rotations, std::vector<double> angles) const {
+  return Graph(topo_, std::move(rotations), std::move(angles), true);
+}
+
+core::Tensor<cdouble> Graph::rotation_tensor() const {
+  if (!has_rotations()) fail("rotation_tensor: this graph has no edge rotations");
+  return core::Tensor<cdouble>(core::Shape{num_edges(), 1}, frames_->rotations);
+}
+
+core::Tensor<double> Graph::angle_tensor() const {
+  if (!has_angles()) fail("angle_tensor: this graph has no edge angles");
+  return core::Tensor<double>(core::Shape{num_edges(), 1}, frames_->angles);
+}
+
+core::Tensor<double> Graph::mean_divisor_tensor() const {
+  core::Tensor<double> t(core::Shape{num_nodes(), 1});
+  for (int64_t i = 0; i < num_nodes(); ++i) t[i] = std::max(topo_->in_count[i], 1.0);
+  return t;
+}
+
+}  // namespace cvgnn::graph

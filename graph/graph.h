@@ -1,0 +1,117 @@
+// Graph: a directed multigraph on num_nodes nodes whose edge k carries a message from src[k] to
+// dst[k] (PyG's "source_to_target" flow). Edge j -> i may carry the unit complex rotation
+// rot_ij = exp(i(theta_j - theta_i)) that maps frame-j coordinates into frame i, and the real
+// baseline's edge angle phi_ij = wrap(theta_j - theta_i) in (-pi, pi] (SPEC.md section 1).
+//
+// Everything is validated once, at construction, and then immutable: copies of a Graph share
+// their data, and the aggregation kernels (message_passing.h) keep it alive from their backward
+// closures through the same shared pointers, so a graph costs nothing per op.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "cvgnn/core/dtype.h"
+#include "cvgnn/core/index.h"
+#include "cvgnn/core/tensor.h"
+#include "cvgnn/graph/radius_graph.h"
+
+namespace cvgnn::graph {
+
+// The edge structure and its two CSR views. A CSR "by destination" lists, for node i, its
+// incoming edges in slots in_ptr[i] .. in_ptr[i+1]-1, in ascending edge order (a stable counting
+// sort, so sums run in the same order as a scatter over edges 0..E-1). The CSR by source does the
+// same for outgoing edges: it is the transpose the backward passes use, so that every gradient
+// row is written exactly once (no scatter, deterministic).
+struct Topology {
+  int64_t num_nodes = 0;
+  core::Index src, dst;
+
+  std::vector<int64_t> in_ptr;    // [N + 1]
+  std::vector<int64_t> in_edge;   // [E]: edge id of each incoming slot
+  std::vector<int64_t> in_src;    // [E]: src[in_edge[k]]
+  std::vector<int64_t> out_ptr;   // [N + 1]
+  std::vector<int64_t> out_edge;  // [E]: edge id of each outgoing slot
+  std::vector<int64_t> out_dst;   // [E]: dst[out_edge[k]]
+
+  std::vector<double> in_count;      // [N]: incoming edges per node, as a real number
+  std::vector<double> inv_in_count;  // [N]: 1 / max(in_count, 1) (0 edges -> mean 0)
+
+  int64_t num_edges() const { return src.size(); }
+};
+
+// Per-edge frame data in edge order, plus the rotations pre-permuted into the CSR orders the
+// kernels stream through. `rotations` and `angles` are each one per edge or empty (absent); the
+// permuted arrays are empty when the rotations are.
+struct EdgeFrames {
+  std::vector<core::cdouble> rotations;    // [E] or empty
+  std::vector<double> angles;              // [E] or empty
+  std::vector<core::cdouble> in_rotation;  // [E]: rotations[in_edge[k]]
+  // [E]: conj(rot_ij) / max(count_i, 1) for outgoing slot k of edge j -> i: the whole backward
+  // weight of rotated_mean for that slot.
+  std::vector<core::cdouble> out_weight;
+};
+
+class Graph {
+ public:
+  // Rotations must have modulus 1 to within this (absolute) tolerance.
+  static constexpr double kUnitTolerance = 1e-6;
+
+  Graph();  // no nodes, no edges
+
+  // Edge k is src[k] -> dst[k]. `rotations` and `angles` are either empty (absent) or one per
+  // edge. Throws core::Error naming the problem for: mismatched lengths, a negative or
+  // out-of-range node index, num_nodes < 0, a non-finite or non-unit rotation, a non-finite
+  // angle or one outside (-pi, pi], and a rotation that disagrees with exp(i*angle).
+  Graph(int64_t num_nodes, core::Index src, core::Index dst,
+        std::vector<core::cdouble> rotations = {}, std::vector<double> angles = {});
+  Graph(int64_t num_nodes, const EdgeList& edges, std::vector<core::cdouble> rotations = {},
+        std::vector<double> angles = {});
+
+  // Rotations and angles from per-node orientations theta (one per node):
+  // rot_ij = exp(i(theta_j - theta_i)), phi_ij = wrap(theta_j - theta_i).
+  static Graph from_orientations(int64_t num_nodes, const EdgeList& edges,
+                                 std::span<const double> theta);
+
+  // The same topology (shared, not copied) with other per-edge rotations and angles.
+  Graph with_edge_frames(std::vector<core::cdouble> rotations,
+                         std::vector<double> angles = {}) const;
+
+  int64_t num_nodes() const { return topo_->num_nodes; }
+  int64_t num_edges() const { return topo_->num_edges(); }
+  const core::Index& src() const { return topo_->src; }
+  const core::Index& dst() const { return topo_->dst; }
+
+  // True when every edge has one (vacuously true for a graph without edges).
+  bool has_rotations() const { return frames_->rotations.size() == size_t(num_edges()); }
+  bool has_angles() const { return frames_->angles.size() == size_t(num_edges()); }
+  const std::vector<core::cdouble>& rotations() const { return frames_->rotations; }
+  const std::vector<double>& angles() const { return frames_->angles; }
+  // As [E, 1] tensors (for building messages from core ops); throw if absent.
+  core::Tensor<core::cdouble> rotation_tensor() const;
+  core::Tensor<double> angle_tensor() const;
+
+  // Incoming edges per node as reals, and max(count, 1): what mean aggregation divides by.
+  const std::vector<double>& in_degree() const { return topo_->in_count; }
+  core::Tensor<double> mean_divisor_tensor() const;  // [N, 1]
+
+  const Topology& topology() const { return *topo_; }
+  const EdgeFrames& edge_frames() const { return *frames_; }
+  const std::shared_ptr<const Topology>& topology_ptr() const { return topo_; }
+  const std::shared_ptr<const EdgeFrames>& edge_frames_ptr() const { return frames_; }
+
+ private:
+  friend class GraphBatch;
+  Graph(std::shared_ptr<const Topology> topo, std::vector<core::cdouble> rotations,
+        std::vector<double> angles, bool validate_frames);
+  // Parts assembled elsewhere (GraphBatch concatenates its members' CSRs).
+  Graph(std::shared_ptr<const Topology> topo, std::shared_ptr<const EdgeFrames> frames)
+      : topo_(std::move(topo)), frames_(std::move(frames)) {}
+
+  std::shared_ptr<const Topology> topo_;
+  std::shared_ptr<const EdgeFrames> frames_;
+};
+
+}  // namespace cvgnn::graph

@@ -1,0 +1,43 @@
+// radius_graph: the communication graph of points in the plane, edges j -> i for every pair
+// with |p_i - p_j| < r (strict), no self loops, symmetric, no neighbour cap (SPEC.md section 4).
+// A cell list makes it expected O(n + E); edges come sorted by (dst, src).
+#pragma once
+
+#include <complex>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "cvgnn/core/tensor.h"
+
+namespace cvgnn::graph {
+
+// Messages flow src -> dst (PyG's "source_to_target"); edge k is src[k] -> dst[k].
+struct EdgeList {
+  std::vector<int64_t> src, dst;
+
+  int64_t size() const { return static_cast<int64_t>(dst.size()); }
+  bool operator==(const EdgeList&) const = default;
+};
+
+// The predicate is dx*dx + dy*dy < r*r evaluated in double (float input is widened exactly);
+// for r outside [1e-150, 1e150], where squares would underflow or overflow, hypot(dx, dy) < r.
+// positions: [N, 2]. Throws core::Error for a wrong shape, r <= 0 or NaN (r = +inf connects
+// every pair), or a non-finite position (the message names its row).
+EdgeList radius_graph(const core::Tensor<double>& positions, double r);
+EdgeList radius_graph(const core::Tensor<float>& positions, double r);
+// The same for points given as complex numbers x + i*y (the simulator's layout).
+EdgeList radius_graph(std::span<const std::complex<double>> points, double r);
+// The same, written into `out` and reusing its capacity: a loop that rebuilds a graph every step
+// then allocates nothing once warm (scratch space is kept per thread as well).
+void radius_graph(std::span<const std::complex<double>> points, double r, EdgeList& out);
+
+// Batched: rows ptr[b] .. ptr[b+1]-1 form graph b (ptr = prefix sums of node counts, as in PyG:
+// ptr[0] = 0, non-decreasing, ptr.back() = N). Edges never join different graphs and use global
+// row indices; the result is still sorted by (dst, src).
+EdgeList radius_graph(const core::Tensor<double>& positions, const std::vector<int64_t>& ptr,
+                      double r);
+EdgeList radius_graph(const core::Tensor<float>& positions, const std::vector<int64_t>& ptr,
+                      double r);
+
+}  // namespace cvgnn::graph

@@ -1,0 +1,51 @@
+#include "cvgnn/nn/complex_sage_conv.h"
+
+#include "cvgnn/core/ops.h"
+#include "cvgnn/graph/message_passing.h"
+
+namespace cvgnn::nn {
+
+namespace {
+template <class C>
+void check_input(const core::Variable<C>& x, int64_t in, const char* layer) {
+  if (x.value().rank() != 2 || x.dim(1) != in)
+    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in) +
+                      "], got " + x.shape().to_string());
+}
+}  // namespace
+
+template <class R>
+ComplexLinear<R>::ComplexLinear(int64_t in, int64_t out, core::Generator& gen, ComplexInit init) {
+  weight = this->register_parameter("weight", complex_weight<R>(in, out, init, gen));
+}
+
+template <class R>
+core::Variable<std::complex<R>> ComplexLinear<R>::forward(const core::Variable<C>& x) const {
+  check_input(x, in_channels(), "ComplexLinear");
+  return core::matmul(x, weight);
+}
+
+template <class R>
+ComplexSAGEConv<R>::ComplexSAGEConv(int64_t in, int64_t out, core::Generator& gen,
+                                    ComplexInit init) {
+  // fan_in of W is 2 in: it sees [x_i ; a_i].
+  weight = this->register_parameter("weight", complex_weight<R>(2 * in, out, init, gen));
+}
+
+template <class R>
+core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable<C>& x,
+                                                            const graph::Graph& graph) const {
+  check_input(x, in_channels(), "ComplexSAGEConv");
+  if (x.dim(0) != graph.num_nodes())
+    throw core::Error("ComplexSAGEConv: input has " + std::to_string(x.dim(0)) +
+                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+  core::Variable<C> a = graph::rotated_mean(x, graph);
+  return core::matmul(core::concat<C>({x, a}, 1), weight);
+}
+
+template class ComplexLinear<float>;
+template class ComplexLinear<double>;
+template class ComplexSAGEConv<float>;
+template class ComplexSAGEConv<double>;
+
+}  // namespace cvgnn::nn

@@ -1,0 +1,49 @@
+// ComplexSAGEConv: the paper's frame-equivariant GraphSAGE layer (Methods, SPEC.md section 2).
+//   m_ij = rot_ij * x_j              message from j, rotated into i's frame
+//   a_i  = mean_{j -> i} m_ij        0 for a node with no incoming edge
+//   y_i  = W [x_i ; a_i]             complex W, no bias (a bias would break equivariance)
+// Stored as weight [2 in, out] with rows [self ; neighbour], so y = [x, a] @ weight.
+// ComplexLinear is the same without aggregation.
+#pragma once
+
+#include <complex>
+
+#include "cvgnn/core/variable.h"
+#include "cvgnn/graph/graph.h"
+#include "cvgnn/nn/init.h"
+#include "cvgnn/nn/module.h"
+
+namespace cvgnn::nn {
+
+template <class R>
+class ComplexLinear : public Module<R> {
+ public:
+  using C = std::complex<R>;
+  ComplexLinear(int64_t in, int64_t out, core::Generator& gen, ComplexInit init = ComplexInit::He);
+  core::Variable<C> forward(const core::Variable<C>& x) const;  // [N, in] -> [N, out]
+  int64_t in_channels() const { return weight.dim(0); }
+  int64_t out_channels() const { return weight.dim(1); }
+
+  core::Variable<C> weight;  // [in, out]
+};
+
+template <class R>
+class ComplexSAGEConv : public Module<R> {
+ public:
+  using C = std::complex<R>;
+  ComplexSAGEConv(int64_t in, int64_t out, core::Generator& gen,
+                  ComplexInit init = ComplexInit::He);
+  // x: [N, in] complex features, each in its node's frame; the graph must carry rotations.
+  core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
+  int64_t in_channels() const { return weight.dim(0) / 2; }
+  int64_t out_channels() const { return weight.dim(1); }
+
+  core::Variable<C> weight;  // [2 in, out]: rows 0..in-1 act on x_i, rows in..2in-1 on a_i
+};
+
+extern template class ComplexLinear<float>;
+extern template class ComplexLinear<double>;
+extern template class ComplexSAGEConv<float>;
+extern template class ComplexSAGEConv<double>;
+
+}  // namespace cvgnn::nn

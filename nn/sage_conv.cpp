@@ -1,0 +1,45 @@
+#include "cvgnn/nn/sage_conv.h"
+
+#include "cvgnn/core/ops.h"
+#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/nn/init.h"
+
+namespace cvgnn::nn {
+
+template <class R>
+SAGEConv<R>::SAGEConv(int64_t in, int64_t out, core::Generator& gen) {
+  if (in <= 0 || out <= 0) throw core::Error("SAGEConv: channel counts must be positive");
+  core::Tensor<R> root = linear_uniform<R>({in, out}, in, gen);
+  core::Tensor<R> neighbour = linear_uniform<R>({in + 1, out}, in + 1, gen);
+  weight = this->register_parameter("weight", core::Tensor<R>::concat({root, neighbour}, 0));
+  bias = this->register_parameter("bias", linear_uniform<R>({out}, in + 1, gen));
+}
+
+template <class R>
+core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::Graph& graph,
+                                       const core::Variable<R>& angle_mean) const {
+  const int64_t in = in_channels();
+  if (x.value().rank() != 2 || x.dim(1) != in || x.dim(0) != graph.num_nodes())
+    throw core::Error("SAGEConv: expects input [" + std::to_string(graph.num_nodes()) + ", " +
+                      std::to_string(in) + "] for this graph, got " + x.shape().to_string());
+  if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
+    throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
+  core::Variable<R> a = graph::mean_aggregate(x, graph);
+  return core::matmul(core::concat<R>({x, a, angle_mean}, 1), weight) + bias;
+}
+
+template <class R>
+core::Variable<R> edge_angle_mean(const graph::Graph& graph) {
+  const core::Tensor<double> angles = graph.angle_tensor();  // [E, 1]
+  core::Tensor<R> cast(angles.shape());
+  for (int64_t k = 0; k < angles.numel(); ++k) cast[k] = static_cast<R>(angles[k]);
+  core::NoGradGuard constant;
+  return graph::edge_mean(core::Variable<R>(std::move(cast)), graph);
+}
+
+template class SAGEConv<float>;
+template class SAGEConv<double>;
+template core::Variable<float> edge_angle_mean<float>(const graph::Graph&);
+template core::Variable<double> edge_angle_mean<double>(const graph::Graph&);
+
+}  // namespace cvgnn::nn

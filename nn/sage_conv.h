@@ -1,0 +1,37 @@
+// SAGEConv: the real GraphSAGE baseline of the paper, with the edge angle appended to each
+// message so that it is not deprived of frame information (SPEC.md section 2):
+//   m_ij = [x_j ; phi_ij],  a_i = mean_{j -> i} m_ij,  y_i = W [x_i ; a_i] + b.
+// Stored as weight [2 in + 1, out] with rows [self ; neighbour mean ; angle mean] and bias [out].
+// Initialised like PyG's SAGEConv (two nn.Linear: the root part with fan_in = in, the
+// aggregated part and the bias with fan_in = in + 1). It is not frame-invariant.
+#pragma once
+
+#include "cvgnn/core/variable.h"
+#include "cvgnn/graph/graph.h"
+#include "cvgnn/nn/module.h"
+
+namespace cvgnn::nn {
+
+template <class R>
+class SAGEConv : public Module<R> {
+ public:
+  SAGEConv(int64_t in, int64_t out, core::Generator& gen);
+  // x: [N, in] real. angle_mean: [N, 1], the mean incoming edge angle of each node
+  // (edge_angle_mean(graph)); it is the same for every layer, so a model computes it once.
+  core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph,
+                            const core::Variable<R>& angle_mean) const;
+  int64_t in_channels() const { return (weight.dim(0) - 1) / 2; }
+  int64_t out_channels() const { return weight.dim(1); }
+
+  core::Variable<R> weight;  // [2 in + 1, out]
+  core::Variable<R> bias;    // [out]
+};
+
+// mean_{j -> i} phi_ij as an [N, 1] constant (0 for nodes without incoming edges).
+template <class R>
+core::Variable<R> edge_angle_mean(const graph::Graph& graph);
+
+extern template class SAGEConv<float>;
+extern template class SAGEConv<double>;
+
+}  // namespace cvgnn::nn

@@ -1,0 +1,83 @@
+// DAgger imitation learning of the centralized nominal controller (SPEC.md section 5).
+//
+// Episode e (from 0): reset the swarm from the episode's seed; at every step observe, label the
+// observation with the centralized expert's action in each agent's own frame, store the
+// transition in a FIFO replay buffer, and act with the expert with probability beta (else with
+// the learner). After the episode beta <- max(beta_decay * beta, beta_min) and the learner takes
+// updates_per_episode Adam steps on minibatches of batch_size transitions, collated into one
+// disjoint graph. The learner fits u / action_scale. Frames are random at reset and rotate every
+// step (the environment's sigma_frame).
+//
+// Every random draw of episode e comes from generators seeded by (seed, e), so a run is
+// determined by its configuration, and a checkpointed run resumed after a kill ends with the same
+// weights as one that ran straight through.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "cvgnn/nn/model_file.h"
+#include "cvgnn/sim/swarm_config.h"
+
+namespace cvgnn::sim {
+
+struct DaggerConfig {
+  SwarmConfig env;                 // the training environment (N = 100, dt = 0.01, R = 1, ...)
+  std::string arch = "invariant";  // or "baseline"
+  int64_t layers = 2, width = 8;
+  int64_t episodes = 400;
+  int64_t steps = 200;  // 2 s episodes
+  double beta_start = 1.0, beta_decay = 0.993, beta_min = 0.5;
+  int64_t buffer_capacity = 10000;  // transitions (one = the whole swarm at one step)
+  int64_t updates_per_episode = 200;
+  int64_t batch_size = 20;
+  double learning_rate = 1e-3;
+  double action_scale = 10.0;  // the learner predicts u / action_scale
+  // "adam" (default), or "nlopt:<ALGORITHM>" (e.g. "nlopt:LD_LBFGS"): then each episode runs one
+  // full-batch minimisation over updates_per_episode * batch_size / 10 sampled transitions with
+  // at most updates_per_episode evaluations.
+  std::string optimizer = "adam";
+  uint64_t seed = 1;
+  int64_t checkpoint_every = 10;  // episodes between checkpoints (when a directory is given)
+
+  void validate() const;  // throws core::Error naming the first bad field
+};
+
+struct EpisodeReport {
+  int64_t episode = 0;  // 1-based count of finished episodes
+  int64_t episodes = 0;
+  double beta = 0;          // the beta used in this episode
+  double loss = 0;          // mean training loss over this episode's updates
+  double episode_cost = 0;  // velocity-variance cost of the episode as flown (mixed actors)
+  int64_t buffer_size = 0;
+  double seconds = 0;  // wall time since start (or resume)
+};
+
+class DaggerTrainer {
+ public:
+  explicit DaggerTrainer(DaggerConfig config);
+  ~DaggerTrainer();
+
+  // Trains until config.episodes are done. With a checkpoint directory, state is saved there
+  // atomically every checkpoint_every episodes and at the end; if `resume` and the directory has
+  // a checkpoint of the same configuration, training continues from it.
+  void train(const std::string& checkpoint_dir = "", bool resume = false,
+             const std::function<void(const EpisodeReport&)>& on_episode = {});
+
+  // Runs at most `episodes` more episodes (for tests that interrupt training).
+  void train_episodes(int64_t episodes, const std::string& checkpoint_dir = "");
+
+  int64_t episodes_done() const;
+  // Saves the learner with metadata (action_scale, episodes) to a model file.
+  void save_model(const std::string& path) const;
+  // The learner's flat real parameters (for comparing runs).
+  std::vector<double> flat_parameters() const;
+  const DaggerConfig& config() const;
+
+ private:
+  struct State;
+  std::unique_ptr<State> state_;
+};
+
+}  // namespace cvgnn::sim

@@ -1,0 +1,143 @@
+#include "cvgnn/sim/evaluation.h"
+
+#include <filesystem>
+#include <iomanip>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "cvgnn/nn/model_file.h"
+
+namespace cvgnn::sim {
+
+std::vector<uint64_t> test_seeds(uint64_t first_seed, int64_t episodes) {
+  if (episodes < 0) throw core::Error("test_seeds: negative episode count");
+  std::vector<uint64_t> seeds(episodes);
+  for (int64_t k = 0; k < episodes; ++k) seeds[k] = first_seed + static_cast<uint64_t>(k);
+  return seeds;
+}
+
+namespace {
+
+// Runs run(k) for k in [0, count) on `threads` workers; worker w takes k = w, w + T, ...
+// Exceptions are rethrown (the first by index) after all workers stop.
+void parallel_for(int64_t count, int threads, const std::function<void(int64_t, int)>& run) {
+  if (threads <= 0) threads = std::max(1u, std::thread::hardware_concurrency());
+  threads = static_cast<int>(std::min<int64_t>(threads, std::max<int64_t>(count, 1)));
+  std::vector<std::exception_ptr> errors(count);
+  auto work = [&](int w) {
+    for (int64_t k = w; k < count; k += threads) {
+      try {
+        run(k, w);
+      } catch (...) {
+        errors[k] = std::current_exception();
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& t : pool) t.join();
+  for (auto& e : errors)
+    if (e) std::rethrow_exception(e);
+}
+
+EvaluationRun make_run(const std::string& name, const SwarmConfig& env,
+                       const std::vector<uint64_t>& seeds, const RolloutOptions& options) {
+  EvaluationRun run;
+  run.name = name;
+  run.env = env;
+  run.seeds = seeds;
+  run.options = options;
+  run.results.resize(seeds.size());
+  return run;
+}
+
+}  // namespace
+
+EvaluationRun evaluate_controller(const std::string& name, const SwarmConfig& env,
+                                  ControllerMode mode, const std::vector<uint64_t>& seeds,
+                                  const RolloutOptions& options, int threads) {
+  EvaluationRun run = make_run(name, env, seeds, options);
+  const NominalController controller(env, mode);
+  parallel_for(static_cast<int64_t>(seeds.size()), threads, [&](int64_t k, int) {
+    run.results[k] = rollout(env, seeds[k], controller, options);
+  });
+  run.summary = summarize(run.results);
+  return run;
+}
+
+EvaluationRun evaluate_policy(const std::string& name, const SwarmConfig& env,
+                              const PolicyFactory& make_policy, const std::vector<uint64_t>& seeds,
+                              const RolloutOptions& options, int threads) {
+  if (!make_policy) throw core::Error("evaluate_policy: no policy factory");
+  EvaluationRun run = make_run(name, env, seeds, options);
+  if (threads <= 0) threads = std::max(1u, std::thread::hardware_concurrency());
+  std::vector<Policy> policies;
+  for (int w = 0; w < threads; ++w) policies.push_back(make_policy());
+  parallel_for(static_cast<int64_t>(seeds.size()), threads, [&](int64_t k, int w) {
+    run.results[k] = rollout(env, seeds[k], policies[w], options);
+  });
+  run.summary = summarize(run.results);
+  return run;
+}
+
+void write_evaluation(const EvaluationRun& run, const std::string& dir,
+                      const std::vector<std::pair<std::string, std::string>>& extra) {
+  std::filesystem::create_directories(dir);
+  const auto& s = run.summary;
+  const int64_t steps = run.options.steps;
+  std::ostringstream csv;
+  csv << std::setprecision(10) << "step,time,variance_mean,variance_std";
+  for (uint64_t seed : run.seeds) csv << ",seed_" << seed;
+  csv << '\n';
+  for (int64_t t = 0; t < steps; ++t) {
+    csv << t + 1 << ',' << (t + 1) * run.env.dt << ',' << s.variance.mean[t] << ','
+        << s.variance.std[t];
+    for (const auto& r : run.results) csv << ',' << r.velocity_variance[t];
+    csv << '\n';
+  }
+  nn::write_file_atomically(dir + "/variance.csv", csv.str());
+
+  nlohmann::json config{{"controller", run.name},
+                        {"agents", run.env.num_agents},
+                        {"dt", run.env.dt},
+                        {"radius", run.env.comm_radius},
+                        {"interaction_distance", run.env.interaction_distance},
+                        {"vmax", run.env.vmax},
+                        {"umax", run.env.u_max},
+                        {"sigma_frame", run.env.sigma_frame},
+                        {"distance_floor", run.env.distance_floor},
+                        {"steps", steps},
+                        {"seeds", run.seeds}};
+  for (const auto& [key, value] : extra) config[key] = value;
+  std::vector<double> costs;
+  for (const auto& r : run.results) costs.push_back(r.cost);
+  nlohmann::json summary{{"episodes", s.episodes},
+                         {"steps", steps},
+                         {"variance_mean", s.variance.mean},
+                         {"variance_std", s.variance.std},
+                         {"final_variance_mean", s.final_variance.mean},
+                         {"final_variance_std", s.final_variance.std},
+                         {"cost_mean", s.cost.mean},
+                         {"cost_std", s.cost.std},
+                         {"costs", costs},
+                         {"near_collisions", s.near_collisions},
+                         {"config", config}};
+  nn::write_file_atomically(dir + "/summary.json", summary.dump(1));
+}
+
+void write_trajectory(const Trajectory& trajectory, double dt, const std::string& path) {
+  std::ostringstream csv;
+  csv << std::setprecision(10) << "step,time,agent,x,y,vx,vy,theta\n";
+  for (std::size_t t = 0; t < trajectory.states.size(); ++t) {
+    const SwarmState& s = trajectory.states[t];
+    for (int64_t i = 0; i < s.size(); ++i)
+      csv << t << ',' << double(t) * dt << ',' << i << ',' << s.positions[i].real() << ','
+          << s.positions[i].imag() << ',' << s.velocities[i].real() << ',' << s.velocities[i].imag()
+          << ',' << s.thetas[i] << '\n';
+  }
+  nn::write_file_atomically(path, csv.str());
+}
+
+}  // namespace cvgnn::sim

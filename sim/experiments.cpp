@@ -1,0 +1,325 @@
+#include "cvgnn/sim/experiments.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <iomanip>
+#include <iostream>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "cvgnn/nn/model_file.h"
+#include "cvgnn/sim/gnn_policy.h"
+
+#ifndef CVGNN_PLOT_SCRIPT
+#define CVGNN_PLOT_SCRIPT "sim/plots.py"
+#endif
+
+namespace cvgnn::sim {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+double now_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+std::string format_duration(double s) {
+  std::ostringstream os;
+  const int64_t total = static_cast<int64_t>(s + 0.5);
+  if (total >= 3600) os << total / 3600 << "h";
+  if (total >= 60)
+    os << std::setw(total >= 3600 ? 2 : 1) << std::setfill('0') << (total / 60) % 60 << "m";
+  os << std::setw(total >= 60 ? 2 : 1) << std::setfill('0') << total % 60 << "s";
+  return os.str();
+}
+std::mutex g_stderr_mutex;
+}  // namespace
+
+Progress::Progress(std::string label, double plain_every)
+    : label_(std::move(label)),
+      plain_every_(plain_every),
+      tty_(isatty(STDERR_FILENO) == 1),
+      start_(now_seconds()),
+      last_(-1e300) {}
+
+void Progress::update(int64_t done, int64_t total, const std::string& detail) {
+  const double t = now_seconds();
+  const double elapsed = t - start_;
+  const double eta = done > 0 ? elapsed * double(total - done) / double(done) : 0.0;
+  std::lock_guard<std::mutex> lock(g_stderr_mutex);
+  if (tty_) {
+    const int width = 24;
+    const int filled = total > 0 ? static_cast<int>(width * done / total) : width;
+    std::fprintf(stderr, "\r%s [%s%s] %lld/%lld %s ETA %s   ", label_.c_str(),
+                 std::string(filled, '#').c_str(), std::string(width - filled, '.').c_str(),
+                 static_cast<long long>(done), static_cast<long long>(total), detail.c_str(),
+                 format_duration(eta).c_str());
+    std::fflush(stderr);
+  } else if (t - last_ >= plain_every_ || done == total) {
+    std::fprintf(stderr, "%s %lld/%lld %s elapsed %s ETA %s\n", label_.c_str(),
+                 static_cast<long long>(done), static_cast<long long>(total), detail.c_str(),
+                 format_duration(elapsed).c_str(), format_duration(eta).c_str());
+    last_ = t;
+  }
+}
+
+void Progress::finish() {
+  std::lock_guard<std::mutex> lock(g_stderr_mutex);
+  if (tty_) std::fprintf(stderr, "\n");
+}
+
+void train_model(const TrainJob& job) {
+  DaggerTrainer trainer(job.dagger);
+  const nn::ModelSpec spec{job.dagger.arch, 0, job.dagger.width, job.dagger.layers, 0};
+  Progress progress("train " + job.dagger.arch + " " + std::to_string(job.dagger.layers) + "x" +
+                    std::to_string(job.dagger.width));
+  trainer.train(job.checkpoint_dir, job.resume, [&](const EpisodeReport& r) {
+    if (job.quiet) return;
+    std::ostringstream detail;
+    detail << std::setprecision(3) << "beta " << r.beta << " loss " << r.loss << " cost "
+           << r.episode_cost;
+    progress.update(r.episode, r.episodes, detail.str());
+  });
+  if (!job.quiet) progress.finish();
+  const fs::path out(job.out);
+  if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  trainer.save_model(job.out);
+}
+
+EvaluationRun evaluate_named(const std::string& what, bool is_model, const SwarmConfig& env,
+                             const std::vector<uint64_t>& seeds, const RolloutOptions& options,
+                             int threads) {
+  if (!is_model) {
+    if (what != "nominal" && what != "decentralized")
+      throw core::Error("controller must be \"nominal\" or \"decentralized\", got \"" + what +
+                        "\"");
+    return evaluate_controller(
+        what, env,
+        what == "nominal" ? ControllerMode::kCentralized : ControllerMode::kDecentralized, seeds,
+        options, threads);
+  }
+  auto policy = std::make_shared<GnnPolicy>(GnnPolicy::load(what));
+  return evaluate_policy(
+      fs::path(what).stem().string(), env, [policy] { return policy->as_policy(); }, seeds, options,
+      threads);
+}
+
+namespace {
+
+std::string model_name(const std::string& arch, int64_t layers, int64_t width) {
+  return arch + "_L" + std::to_string(layers) + "_W" + std::to_string(width);
+}
+
+json summary_json(const EvaluationRun& run) {
+  return {{"final_variance_mean", run.summary.final_variance.mean},
+          {"final_variance_std", run.summary.final_variance.std},
+          {"cost_mean", run.summary.cost.mean},
+          {"cost_std", run.summary.cost.std},
+          {"near_collisions", run.summary.near_collisions}};
+}
+
+}  // namespace
+
+void run_sweep(const SweepOptions& o) {
+  const fs::path root(o.out);
+  fs::create_directories(root / "models");
+  const auto start = now_seconds();
+  // 1. Train every model not already there (an interrupted sweep resumes here; a killed model
+  //    resumes from its checkpoint).
+  struct Job {
+    std::string name, arch;
+    int64_t layers, width;
+  };
+  std::vector<Job> jobs;
+  for (const auto& arch : o.archs)
+    for (int64_t L : o.layers)
+      for (int64_t W : o.widths) jobs.push_back({model_name(arch, L, W), arch, L, W});
+  std::atomic<size_t> next{0};
+  std::atomic<int64_t> finished{0};
+  std::mutex error_mutex;
+  std::exception_ptr error;
+  Progress progress("sweep: training", 30.0);
+  auto worker = [&] {
+    for (size_t k; (k = next++) < jobs.size();) {
+      const Job& j = jobs[k];
+      const std::string model_path = (root / "models" / (j.name + ".json")).string();
+      try {
+        if (!fs::exists(model_path)) {
+          TrainJob t;
+          t.dagger = o.base;
+          t.dagger.arch = j.arch;
+          t.dagger.layers = j.layers;
+          t.dagger.width = j.width;
+          t.dagger.episodes = o.episodes;
+          t.out = model_path;
+          t.checkpoint_dir = (root / "checkpoints" / j.name).string();
+          t.resume = true;
+          t.quiet = true;
+          train_model(t);
+          fs::remove_all(t.checkpoint_dir);
+        }
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+      }
+      progress.update(++finished, static_cast<int64_t>(jobs.size()), j.name);
+    }
+  };
+  {
+    std::vector<std::thread> pool;
+    for (int w = 1; w < std::max(1, o.jobs); ++w) pool.emplace_back(worker);
+    worker();
+    for (auto& t : pool) t.join();
+  }
+  progress.finish();
+  if (error) std::rethrow_exception(error);
+  const double train_seconds = now_seconds() - start;
+
+  // 2. The standard test: every model and the nominal controller on the same episodes.
+  SwarmConfig env = o.base.env;
+  const auto seeds = test_seeds(kFirstTestSeed, o.test_episodes);
+  RolloutOptions standard;
+  standard.steps = o.base.steps;
+  standard.record_min_distance = false;
+  json results{{"episodes_per_model", o.episodes},
+               {"test_episodes", o.test_episodes},
+               {"steps", standard.steps}};
+  auto nominal = evaluate_named("nominal", false, env, seeds, standard, o.threads);
+  write_evaluation(nominal, (root / "eval" / "nominal").string());
+  results["nominal"] = summary_json(nominal);
+  std::map<std::string, std::pair<std::string, double>> best;  // arch -> (name, cost)
+  Progress eval_progress("sweep: evaluating", 30.0);
+  int64_t evaluated = 0;
+  for (const Job& j : jobs) {
+    const std::string path = (root / "models" / (j.name + ".json")).string();
+    auto run = evaluate_named(path, true, env, seeds, standard, o.threads);
+    write_evaluation(run, (root / "eval" / j.name).string(), {{"model", path}});
+    json entry = summary_json(run);
+    entry.update({{"name", j.name},
+                  {"arch", j.arch},
+                  {"layers", j.layers},
+                  {"width", j.width},
+                  {"final_variance_ratio",
+                   run.summary.final_variance.mean / nominal.summary.final_variance.mean},
+                  {"cost_ratio", run.summary.cost.mean / nominal.summary.cost.mean}});
+    results["models"].push_back(entry);
+    if (!best.count(j.arch) || run.summary.cost.mean < best[j.arch].second)
+      best[j.arch] = {j.name, run.summary.cost.mean};
+    eval_progress.update(++evaluated, static_cast<int64_t>(jobs.size()), j.name);
+  }
+  eval_progress.finish();
+
+  // 3. Generalisation: the best model of each architecture (lowest mean cost) for 5 s, and at
+  //    communication radius 0.8; plus 5 s rollouts of the first test episode for snapshots.
+  RolloutOptions extended = standard;
+  extended.steps = 500;
+  SwarmConfig reduced = env;
+  reduced.comm_radius = 0.8;
+  const std::vector<std::pair<std::string, SwarmConfig>> tests = {{"extended", env},
+                                                                  {"radius08", reduced}};
+  for (const auto& [test, test_env] : tests) {
+    const RolloutOptions& opts = test == "extended" ? extended : standard;
+    auto nom = evaluate_named("nominal", false, test_env, seeds, opts, o.threads);
+    write_evaluation(nom, (root / test / "nominal").string());
+    results[test]["nominal"] = summary_json(nom);
+    for (const auto& [arch, name_cost] : best) {
+      const std::string path = (root / "models" / (name_cost.first + ".json")).string();
+      auto run = evaluate_named(path, true, test_env, seeds, opts, o.threads);
+      write_evaluation(run, (root / test / arch).string(), {{"model", path}});
+      json entry = summary_json(run);
+      entry["name"] = name_cost.first;
+      entry["final_variance_ratio"] =
+          run.summary.final_variance.mean / nom.summary.final_variance.mean;
+      results[test][arch] = entry;
+    }
+  }
+  fs::create_directories(root / "rollouts");
+  for (const auto& test : {std::string("extended"), std::string("radius08")}) {
+    const SwarmConfig& test_env = test == "extended" ? env : reduced;
+    RolloutOptions snap = test == "extended" ? extended : standard;
+    snap.record_trajectory = true;
+    const NominalController nominal_controller(test_env);
+    write_trajectory(rollout(test_env, seeds.front(), nominal_controller, snap).trajectory, env.dt,
+                     (root / "rollouts" / (test + "_nominal.csv")).string());
+    for (const auto& [arch, name_cost] : best) {
+      const GnnPolicy policy =
+          GnnPolicy::load((root / "models" / (name_cost.first + ".json")).string());
+      write_trajectory(rollout(test_env, seeds.front(), policy.as_policy(), snap).trajectory,
+                       env.dt, (root / "rollouts" / (test + "_" + arch + ".csv")).string());
+    }
+  }
+  for (const auto& [arch, name_cost] : best) results["best"][arch] = name_cost.first;
+  results["train_seconds"] = train_seconds;
+  results["total_seconds"] = now_seconds() - start;
+  nn::write_file_atomically((root / "results.json").string(), results.dump(1));
+
+  // 4. The table.
+  std::ostringstream md;
+  md << std::setprecision(3);
+  md << "# Sweep results\n\n"
+     << o.episodes << " DAgger episodes per model; " << o.test_episodes << " test episodes of "
+     << standard.steps << " steps (seeds from " << kFirstTestSeed << ").\n\n";
+  md << "| model | final variance (mean +- std) | ratio to nominal | cost (mean +- std) "
+        "|\n|---|---|---|---|\n";
+  md << "| nominal | " << nominal.summary.final_variance.mean << " +- "
+     << nominal.summary.final_variance.std << " | 1 | " << nominal.summary.cost.mean << " +- "
+     << nominal.summary.cost.std << " |\n";
+  for (const auto& m : results["models"])
+    md << "| " << m["name"].get<std::string>() << " | " << m["final_variance_mean"].get<double>()
+       << " +- " << m["final_variance_std"].get<double>() << " | "
+       << m["final_variance_ratio"].get<double>() << " | " << m["cost_mean"].get<double>() << " +- "
+       << m["cost_std"].get<double>() << " |\n";
+  for (const auto& test : {std::string("extended"), std::string("radius08")}) {
+    md << "\n## " << (test == "extended" ? "Extended run (5 s)" : "Reduced radius (0.8)") << "\n\n";
+    md << "| controller | final variance (mean +- std) | ratio to nominal | cost (mean +- std) "
+          "|\n|---|---|---|---|\n";
+    for (const auto& [key, value] : results[test].items())
+      md << "| " << (key == "nominal" ? key : key + " (" + value["name"].get<std::string>() + ")")
+         << " | " << value["final_variance_mean"].get<double>() << " +- "
+         << value["final_variance_std"].get<double>() << " | "
+         << (key == "nominal" ? 1.0 : value["final_variance_ratio"].get<double>()) << " | "
+         << value["cost_mean"].get<double>() << " +- " << value["cost_std"].get<double>() << " |\n";
+  }
+  md << "\nTraining took " << format_duration(train_seconds) << ", everything "
+     << format_duration(now_seconds() - start) << ".\n";
+  nn::write_file_atomically((root / "results.md").string(), md.str());
+}
+
+void run_demo(const DemoOptions& o) {
+  SweepOptions s;
+  s.out = o.out;
+  s.episodes = o.episodes;
+  s.test_episodes = o.test_episodes;
+  s.layers = {2};
+  s.widths = {8};
+  s.jobs = 2;
+  s.threads = o.threads;
+  run_sweep(s);
+  std::cout << nn::read_file((fs::path(o.out) / "results.md").string());
+  if (make_figures(o.out))
+    std::cout << "\nFigures: " << (fs::path(o.out) / "figures").string() << "/*.png\n";
+  std::cout << "Results: " << (fs::path(o.out) / "results.md").string() << "\n";
+}
+
+bool make_figures(const std::string& dir) {
+  const std::string python = fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+  if (std::system((python + " -c 'import matplotlib' >/dev/null 2>&1").c_str()) != 0) {
+    std::cerr << "figures skipped: " << python << " with matplotlib is not available "
+              << "(Debian: apt-get install python3-matplotlib)\n";
+    return false;
+  }
+  const std::string command = python + " '" CVGNN_PLOT_SCRIPT "' '" + dir + "'";
+  if (std::system(command.c_str()) != 0) {
+    std::cerr << "figures: " << command << " failed\n";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace cvgnn::sim

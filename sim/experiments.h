@@ -1,0 +1,74 @@
+// The paper's experiments as library functions (the `cvgnn` command is a thin layer over them):
+// training one model, evaluating models and controllers on the shared test set, the full sweep
+// of section "Experiments" (L x W x architecture, extended run, reduced radius), and the demo.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "cvgnn/sim/dagger.h"
+#include "cvgnn/sim/evaluation.h"
+
+namespace cvgnn::sim {
+
+inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
+
+// Progress of long work on stderr: a redrawn bar when stderr is a terminal, otherwise a plain
+// line at most every `plain_every` seconds.
+class Progress {
+ public:
+  explicit Progress(std::string label, double plain_every = 10.0);
+  void update(int64_t done, int64_t total, const std::string& detail);
+  void finish();
+
+ private:
+  std::string label_;
+  double plain_every_;
+  bool tty_;
+  double start_, last_;
+};
+
+struct TrainJob {
+  DaggerConfig dagger;
+  std::string out;             // model file
+  std::string checkpoint_dir;  // optional
+  bool resume = false;
+  bool quiet = false;  // no progress output
+};
+void train_model(const TrainJob& job);
+
+// "nominal" / "decentralized" controller or a model file, on `seeds`.
+EvaluationRun evaluate_named(const std::string& model_or_controller, bool is_model,
+                             const SwarmConfig& env, const std::vector<uint64_t>& seeds,
+                             const RolloutOptions& options, int threads);
+
+struct SweepOptions {
+  std::string out = "results/sweep";
+  int64_t episodes = 400;  // training episodes per model
+  int jobs = 2;            // models trained in parallel
+  int64_t test_episodes = 50;
+  std::vector<int64_t> layers = {2, 3, 4};
+  std::vector<int64_t> widths = {8, 16, 32};
+  std::vector<std::string> archs = {"invariant", "baseline"};
+  DaggerConfig base;  // everything else of the training configuration
+  int threads = 2;    // evaluation threads
+};
+// Trains (or reuses) every model, evaluates all of them and the nominal controller on the same
+// test episodes (2 s), runs the extended (5 s) and reduced-radius (0.8) tests on the best model of
+// each architecture, writes results.md, results.json and the figures.
+void run_sweep(const SweepOptions& options);
+
+struct DemoOptions {
+  std::string out = "results/demo";
+  int64_t episodes = 40;
+  int64_t test_episodes = 20;
+  int threads = 2;
+};
+void run_demo(const DemoOptions& options);
+
+// Runs sim/plots.py (matplotlib) on an experiment directory; returns false, with a message on
+// stderr, when Python or matplotlib is not available.
+bool make_figures(const std::string& experiment_dir);
+
+}  // namespace cvgnn::sim

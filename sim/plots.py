@@ -1,0 +1,149 @@
+#!/usr/bin/env python3
+"""Figures for a cvgnn experiment directory (written by `cvgnn sweep` or `cvgnn demo`).
+
+Usage: plots.py DIR. Reads DIR/results.json and the per-controller variance.csv files under
+DIR/eval, DIR/extended and DIR/radius08, and the trajectories in DIR/rollouts; writes PNGs to
+DIR/figures:
+  variance.png            velocity variance over time (log scale, mean +- std over the test
+                          episodes): nominal vs every invariant model, and vs every baseline model
+  extended.png            the 5 s run of the best model of each architecture
+  radius08.png            the same at communication radius 0.8
+  snapshots_extended.png  swarm at the end of a 5 s rollout: positions, velocity arrows and each
+                          agent's body-frame axes, for nominal, invariant and baseline
+  snapshots_radius08.png  the same at radius 0.8
+"""
+import csv
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+COLORS = {"nominal": "black", "invariant": "tab:blue", "baseline": "tab:red"}
+
+
+def read_variance(path):
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    t = np.array([float(r["time"]) for r in rows])
+    mean = np.array([float(r["variance_mean"]) for r in rows])
+    std = np.array([float(r["variance_std"]) for r in rows])
+    return t, mean, std
+
+
+def band(ax, t, mean, std, color, label, alpha=0.2, lw=2.0):
+    ax.plot(t, mean, color=color, lw=lw, label=label)
+    lo = np.maximum(mean - std, mean * 1e-3)  # keep the band on a log axis
+    ax.fill_between(t, lo, mean + std, color=color, alpha=alpha, lw=0)
+
+
+def variance_figure(root, results, out):
+    archs = [a for a in ("invariant", "baseline") if any(m["arch"] == a for m in results["models"])]
+    fig, axes = plt.subplots(1, len(archs), figsize=(6.5 * len(archs), 4.5), sharey=True, squeeze=False)
+    t, m, s = read_variance(os.path.join(root, "eval", "nominal", "variance.csv"))
+    cmap = plt.get_cmap("viridis")
+    for ax, arch in zip(axes[0], archs):
+        band(ax, t, m, s, COLORS["nominal"], "nominal")
+        models = [x for x in results["models"] if x["arch"] == arch]
+        for k, model in enumerate(models):
+            tm, mm, sm = read_variance(os.path.join(root, "eval", model["name"], "variance.csv"))
+            color = cmap(k / max(1, len(models) - 1)) if len(models) > 1 else COLORS[arch]
+            best = results.get("best", {}).get(arch) == model["name"]
+            label = f"{model['layers']}x{model['width']}" + (" (best)" if best else "")
+            if best or len(models) == 1:
+                band(ax, tm, mm, sm, color, label, alpha=0.15, lw=1.8)
+            else:
+                ax.plot(tm, mm, color=color, lw=1.0, label=label)
+        ax.set_yscale("log")
+        ax.set_xlabel("time [s]")
+        ax.set_title(f"{arch} GNN vs nominal controller")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8, ncol=2)
+    axes[0][0].set_ylabel("velocity variance (mean ± std)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def test_figure(root, results, test, title, out):
+    if test not in results:
+        return
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for key in ("nominal", "invariant", "baseline"):
+        path = os.path.join(root, test, key, "variance.csv")
+        if not os.path.exists(path):
+            continue
+        t, m, s = read_variance(path)
+        label = key if key == "nominal" else f"{key} ({results[test][key]['name']})"
+        band(ax, t, m, s, COLORS[key], label)
+    ax.set_yscale("log")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("velocity variance (mean ± std)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def read_final_state(path):
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    last = max(int(r["step"]) for r in rows)
+    rows = [r for r in rows if int(r["step"]) == last]
+    cols = {k: np.array([float(r[k]) for r in rows]) for k in ("x", "y", "vx", "vy", "theta")}
+    return cols, float(rows[0]["time"])
+
+
+def snapshot_figure(root, test, title, out):
+    panels = [k for k in ("nominal", "invariant", "baseline")
+              if os.path.exists(os.path.join(root, "rollouts", f"{test}_{k}.csv"))]
+    if not panels:
+        return
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 5.5), squeeze=False)
+    for ax, key in zip(axes[0], panels):
+        s, time = read_final_state(os.path.join(root, "rollouts", f"{test}_{key}.csv"))
+        x, y = s["x"] - s["x"].mean(), s["y"] - s["y"].mean()  # centred on the swarm
+        axis = 0.25
+        c, sn = np.cos(s["theta"]), np.sin(s["theta"])
+        ax.quiver(x, y, axis * c, axis * sn, color="red", alpha=0.35, angles="xy", scale_units="xy", scale=1,
+                  width=0.003)
+        ax.quiver(x, y, -axis * sn, axis * c, color="green", alpha=0.35, angles="xy", scale_units="xy", scale=1,
+                  width=0.003)
+        ax.quiver(x, y, s["vx"], s["vy"], color="magenta", angles="xy", scale_units="xy", scale=4, width=0.004)
+        ax.scatter(x, y, s=10, color="black", zorder=3)
+        ax.set_aspect("equal")
+        ax.set_title(f"{key}, t = {time:.2f} s")
+        ax.grid(True, alpha=0.3)
+        ax.set_xlabel("x - mean(x)")
+    axes[0][0].set_ylabel("y - mean(y)")
+    fig.suptitle(title + " (magenta: velocity / 4; red, green: body x, y axes)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
+def main():
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    root = sys.argv[1]
+    with open(os.path.join(root, "results.json")) as f:
+        results = json.load(f)
+    figures = os.path.join(root, "figures")
+    os.makedirs(figures, exist_ok=True)
+    variance_figure(root, results, os.path.join(figures, "variance.png"))
+    test_figure(root, results, "extended", "Extended run (5 s), best models", os.path.join(figures, "extended.png"))
+    test_figure(root, results, "radius08", "Communication radius 0.8, best models",
+                os.path.join(figures, "radius08.png"))
+    snapshot_figure(root, "extended", "End of a 5 s rollout", os.path.join(figures, "snapshots_extended.png"))
+    snapshot_figure(root, "radius08", "End of a 2 s rollout at radius 0.8", os.path.join(figures, "snapshots_radius08.png"))
+    print("figures written to", figures)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,46 @@
+// SwarmConfig: every parameter of the planar flocking environment (SPEC.md section 5), with the
+// reference defaults. docs/sim.md explains each choice the paper leaves open.
+#pragma once
+
+#include <cstdint>
+
+namespace cvgnn::sim {
+
+// How reset() enforces the minimum pairwise distance.
+enum class ResetRejection {
+  // The reference: redraw the whole configuration until every condition holds. Its acceptance
+  // rate falls like exp(-c * N^1.5), so it is practical up to N of a few hundred.
+  kWholeConfiguration,
+  // Redraw only the agent that lands too close to an earlier one (random sequential placement),
+  // then redraw only the agents with too few neighbours until none is left; a different
+  // distribution (not the reference), usable at any N.
+  kPerAgent,
+};
+
+struct SwarmConfig {
+  int64_t num_agents = 100;           // N
+  double dt = 0.01;                   // zero-order-hold step [s]
+  double comm_radius = 1.0;           // R: edge j -> i iff |p_i - p_j| < R
+  double interaction_distance = 1.0;  // D: the potential acts iff |p_i - p_j| < D
+  double vmax = 3.0;                  // reset velocities U(-vmax, vmax) per axis, plus a bias
+  double u_max = 100.0;               // actuator limit: accelerations are clipped to |u| <= u_max
+  double sigma_frame = 0.1;           // body frames rotate by Normal(0, sigma_frame) rad per step
+  // Relative distances below this are raised to it (direction kept) before 1/|r|^k terms, so
+  // near-collisions give large but finite features and forces; such events are counted.
+  double distance_floor = 0.01;
+
+  // Reset distribution: positions uniform in a disk; reset_disk_radius <= 0 means N^(1/4).
+  double reset_disk_radius = 0.0;
+  double reset_degree_radius = 1.0;  // every agent needs reset_min_degree neighbours within this
+  int64_t reset_min_degree = 2;
+  double reset_min_distance = 0.1;  // and no pair closer than this
+  ResetRejection reset_rejection = ResetRejection::kWholeConfiguration;
+  int64_t max_reset_attempts = 1'000'000;  // whole configurations tried before reset() gives up
+
+  // Throws core::Error naming the first invalid field.
+  void validate() const;
+  // The disk radius actually used by reset().
+  double disk_radius() const;
+};
+
+}  // namespace cvgnn::sim

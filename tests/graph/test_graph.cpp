@@ -1,0 +1,213 @@
+// Graph: construction, the two CSR views and their invariants on random multigraphs, counts,
+// orientations, shared storage, and every validation error.
+#include "cvgnn/graph/graph.h"
+
+#include <cmath>
+#include <limits>
+#include <numbers>
+
+#include "graph_test_support.h"
+
+using namespace cvgnn::graph_testing;
+using Catch::Contains;
+using cvgnn::core::Error;
+using cvgnn::core::Index;
+using cvgnn::graph::EdgeList;
+using cvgnn::graph::random_graph;
+
+namespace {
+
+constexpr double kPi = std::numbers::pi;
+
+// Checks one CSR (ptr, slot -> edge, slot -> other endpoint) against the edge lists: every edge
+// in exactly one slot, in its key node's range, ascending edge order within a node.
+void check_csr(const std::vector<int64_t>& ptr, const std::vector<int64_t>& edge,
+               const std::vector<int64_t>& other, const Index& key, const Index& other_end,
+               int64_t n) {
+  const int64_t e = key.size();
+  REQUIRE(int64_t(ptr.size()) == n + 1);
+  REQUIRE(ptr.front() == 0);
+  REQUIRE(ptr.back() == e);
+  REQUIRE(int64_t(edge.size()) == e);
+  REQUIRE(int64_t(other.size()) == e);
+  std::vector<int> seen(e, 0);
+  for (int64_t i = 0; i < n; ++i) {
+    REQUIRE(ptr[i] <= ptr[i + 1]);
+    for (int64_t s = ptr[i]; s < ptr[i + 1]; ++s) {
+      const int64_t k = edge[s];
+      REQUIRE(k >= 0);
+      REQUIRE(k < e);
+      ++seen[k];
+      CHECK(key[k] == i);
+      CHECK(other[s] == other_end[k]);
+      if (s > ptr[i]) CHECK(edge[s - 1] < k);
+    }
+  }
+  for (int64_t k = 0; k < e; ++k) CHECK(seen[k] == 1);
+}
+
+}  // namespace
+
+TEST_CASE("a hand-built graph has the expected CSR views and counts", "[graph]") {
+  // Edges: 0: 1->0, 1: 2->0, 2: 0->1, 3: 1->0 (a multi-edge), 4: 3->3 (self loop); node 4 isolated.
+  Graph g(5, EdgeList{{1, 2, 0, 1, 3}, {0, 0, 1, 0, 3}});
+  const auto& t = g.topology();
+  CHECK(g.num_nodes() == 5);
+  CHECK(g.num_edges() == 5);
+  CHECK(t.in_ptr == std::vector<int64_t>{0, 3, 4, 4, 5, 5});
+  CHECK(t.in_edge == std::vector<int64_t>{0, 1, 3, 2, 4});
+  CHECK(t.in_src == std::vector<int64_t>{1, 2, 1, 0, 3});
+  CHECK(t.out_ptr == std::vector<int64_t>{0, 1, 3, 4, 5, 5});
+  CHECK(t.out_edge == std::vector<int64_t>{2, 0, 3, 1, 4});
+  CHECK(t.out_dst == std::vector<int64_t>{1, 0, 0, 0, 3});
+  CHECK(g.in_degree() == std::vector<double>{3, 1, 0, 1, 0});
+  CHECK(t.inv_in_count == std::vector<double>{1.0 / 3, 1, 1, 1, 1});
+  const auto div = g.mean_divisor_tensor();
+  CHECK(div.shape() == Shape{5, 1});
+  CHECK(div.to_vector() == std::vector<double>{3, 1, 1, 1, 1});
+  // No rotations or angles were given.
+  CHECK_FALSE(g.has_rotations());
+  CHECK_FALSE(g.has_angles());
+  CHECK_THROWS_WITH(g.rotation_tensor(), Contains("no edge rotations"));
+  CHECK_THROWS_WITH(g.angle_tensor(), Contains("no edge angles"));
+}
+
+TEST_CASE("CSR views are consistent on random multigraphs", "[graph][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 101);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t n = trial < 3 ? trial : random_size(gen);
+    const Graph g = random_graph(n, gen);
+    INFO("trial " << trial << " nodes " << n << " edges " << g.num_edges());
+    const auto& t = g.topology();
+    check_csr(t.in_ptr, t.in_edge, t.in_src, g.dst(), g.src(), n);
+    check_csr(t.out_ptr, t.out_edge, t.out_dst, g.src(), g.dst(), n);
+    const auto cnt = naive_counts(g.dst(), n);
+    CHECK(g.in_degree() == cnt);
+    for (int64_t i = 0; i < n; ++i) CHECK(t.inv_in_count[i] == 1.0 / std::max(cnt[i], 1.0));
+    REQUIRE(g.has_rotations());
+    const auto& f = g.edge_frames();
+    for (int64_t s = 0; s < g.num_edges(); ++s) {
+      CHECK(f.in_rotation[s] == g.rotations()[t.in_edge[s]]);
+      const int64_t k = t.out_edge[s];
+      CHECK(std::abs(f.out_weight[s] -
+                     std::conj(g.rotations()[k]) / std::max(cnt[g.dst()[k]], 1.0)) < 1e-15);
+    }
+  }
+}
+
+TEST_CASE("an empty graph and a graph without edges", "[graph]") {
+  Graph empty;
+  CHECK(empty.num_nodes() == 0);
+  CHECK(empty.num_edges() == 0);
+  CHECK(empty.topology().in_ptr == std::vector<int64_t>{0});
+  CHECK(empty.has_rotations());  // vacuously: every one of its zero edges has one
+  CHECK(empty.rotation_tensor().shape() == Shape{0, 1});
+
+  Graph lonely(3, Index{}, Index{});
+  CHECK(lonely.topology().in_ptr == std::vector<int64_t>{0, 0, 0, 0});
+  CHECK(lonely.in_degree() == std::vector<double>{0, 0, 0});
+}
+
+TEST_CASE("from_orientations computes rot_ij = exp(i(theta_j - theta_i)) and the wrapped angle",
+          "[graph][frames]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 102);
+  for (int trial = 0; trial < 30; ++trial) {
+    const int64_t n = 1 + int64_t(gen.below(30));
+    EdgeList edges;
+    for (int k = 0; k < 3 * n; ++k) {
+      edges.src.push_back(int64_t(gen.below(n)));
+      edges.dst.push_back(int64_t(gen.below(n)));
+    }
+    std::vector<double> theta(n);
+    for (double& t : theta) t = gen.uniform(-50.0, 50.0);  // far outside one turn
+    const Graph g = Graph::from_orientations(n, edges, theta);
+    REQUIRE(g.has_rotations());
+    REQUIRE(g.has_angles());
+    for (int64_t k = 0; k < g.num_edges(); ++k) {
+      const double diff = theta[edges.src[k]] - theta[edges.dst[k]];
+      const cdouble expected = std::exp(cdouble(0, diff));
+      CHECK(std::abs(g.rotations()[k] - expected) < 1e-12);
+      CHECK(g.angles()[k] > -kPi);
+      CHECK(g.angles()[k] <= kPi);
+      CHECK(std::abs(std::exp(cdouble(0, g.angles()[k])) - expected) < 1e-12);
+    }
+  }
+}
+
+TEST_CASE("copies and with_edge_frames share the topology", "[graph]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 103);
+  const Graph g = random_graph(40, gen);
+  REQUIRE(g.num_edges() > 0);
+  const Graph copy = g;
+  CHECK(copy.topology_ptr() == g.topology_ptr());
+  CHECK(copy.edge_frames_ptr() == g.edge_frames_ptr());
+  std::vector<cdouble> ones(g.num_edges(), cdouble(1, 0));
+  const Graph h = g.with_edge_frames(ones);
+  CHECK(h.topology_ptr() == g.topology_ptr());
+  CHECK(h.rotations() == ones);
+  CHECK_FALSE((h.has_angles() && h.num_edges() > 0));
+  CHECK(g.rotations() != ones);  // the original is untouched
+}
+
+TEST_CASE("Graph construction validates every index", "[graph][errors]") {
+  CHECK_THROWS_WITH(Graph(-1, Index{}, Index{}), Contains("num_nodes = -1 is negative"));
+  CHECK_THROWS_WITH(Graph(3, Index{0, 1}, Index{1}), Contains("src has 2 entries but dst has 1"));
+  CHECK_THROWS_WITH(Graph(3, Index{0, -2}, Index{1, 1}), Contains("src[1] = -2 is negative"));
+  CHECK_THROWS_WITH(Graph(3, Index{0, 1}, Index{1, 3}),
+                    Contains("dst[1] = 3 is out of range for a graph of 3 nodes"));
+  CHECK_THROWS_WITH(Graph(0, Index{0}, Index{0}), Contains("src[0] = 0 is out of range"));
+  CHECK_THROWS_WITH(Graph(2, EdgeList{{0, 5}, {1, 0}}), Contains("src[1] = 5 is out of range"));
+  CHECK_THROWS_WITH(Graph(2, EdgeList{{0, 1}, {1, -1}}), Contains("dst[1] = -1 is negative"));
+  CHECK_THROWS_AS(Graph(2, EdgeList{{0}, {1, 0}}), Error);
+  // Large indices do not wrap around.
+  CHECK_THROWS_WITH(Graph(2, Index{0}, Index{std::numeric_limits<int64_t>::max()}),
+                    Contains("out of range"));
+  CHECK_THROWS_WITH(Graph(2, Index{std::numeric_limits<int64_t>::min()}, Index{0}),
+                    Contains("is negative"));
+}
+
+TEST_CASE("Graph construction validates rotations and angles", "[graph][errors]") {
+  const EdgeList e{{0, 1}, {1, 0}};
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const double inf = std::numeric_limits<double>::infinity();
+  const cdouble one(1, 0), i(0, 1);
+  CHECK_THROWS_WITH(Graph(2, e, {one}), Contains("1 rotations for 2 edges"));
+  CHECK_THROWS_WITH(Graph(2, e, {one, one, one}), Contains("3 rotations for 2 edges"));
+  CHECK_THROWS_WITH(Graph(2, e, {}, {0.0}), Contains("1 angles for 2 edges"));
+  CHECK_THROWS_WITH(Graph(2, e, {one, cdouble(2, 0)}),
+                    Contains("rotation of edge 1 is not a unit complex number"));
+  CHECK_THROWS_WITH(Graph(2, e, {cdouble(0, 0), one}),
+                    Contains("rotation of edge 0 is not a unit"));
+  CHECK_THROWS_WITH(Graph(2, e, {one, cdouble(1 + 1e-4, 0)}), Contains("not a unit"));
+  CHECK_THROWS_WITH(Graph(2, e, {one, cdouble(nan, 0)}),
+                    Contains("rotation of edge 1 is not finite"));
+  CHECK_THROWS_WITH(Graph(2, e, {cdouble(0, inf), one}),
+                    Contains("rotation of edge 0 is not finite"));
+  CHECK_THROWS_WITH(Graph(2, e, {}, {0.0, nan}), Contains("angle of edge 1 = nan is not finite"));
+  CHECK_THROWS_WITH(Graph(2, e, {}, {inf, 0.0}), Contains("angle of edge 0 = inf is not finite"));
+  CHECK_THROWS_WITH(Graph(2, e, {}, {0.0, 4.0}), Contains("outside (-pi, pi]"));
+  CHECK_THROWS_WITH(Graph(2, e, {}, {-kPi, 0.0}), Contains("angle of edge 0"));
+  CHECK_THROWS_WITH(Graph(2, e, {one, i}, {0.0, -kPi / 2}),
+                    Contains("of edge 1 disagrees with exp(i*angle)"));
+  // The boundary values that are allowed, and a rotation within the tolerance.
+  CHECK_NOTHROW(Graph(2, e, {}, {kPi, std::nextafter(-kPi, 0.0)}));
+  CHECK_NOTHROW(Graph(2, e, {one, cdouble(0, 1 + 1e-9)}));
+  CHECK_NOTHROW(Graph(2, e, {one, i}, {0.0, kPi / 2}));
+  // The same checks guard with_edge_frames.
+  const Graph g(2, e);
+  CHECK_THROWS_WITH(g.with_edge_frames({one, cdouble(0.5, 0)}), Contains("not a unit"));
+  CHECK_THROWS_WITH(g.with_edge_frames({one}), Contains("1 rotations for 2 edges"));
+  CHECK_THROWS_WITH(g.with_edge_frames({}, {0.0, 7.0}), Contains("outside (-pi, pi]"));
+}
+
+TEST_CASE("from_orientations validates its orientations", "[graph][errors]") {
+  const EdgeList e{{0, 1}, {1, 0}};
+  CHECK_THROWS_WITH(Graph::from_orientations(2, e, std::vector<double>{0.0}),
+                    Contains("1 orientations for 2 nodes"));
+  CHECK_THROWS_WITH(Graph::from_orientations(
+                        2, e, std::vector<double>{0.0, std::numeric_limits<double>::infinity()}),
+                    Contains("orientation of node 1 is not finite"));
+  CHECK_THROWS_WITH(
+      Graph::from_orientations(2, EdgeList{{0, 2}, {1, 0}}, std::vector<double>{0, 0}),
+      Contains("src[1] = 2 is out of range"));
+}

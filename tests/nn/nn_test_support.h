@@ -1,0 +1,57 @@
+// Shared pieces of the nn tests: random inputs, frame perturbations and error measures.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+
+#include "cvgnn/core/tensor.h"
+#include "cvgnn/graph/frames.h"
+#include "cvgnn/graph/graph.h"
+
+namespace cvgnn::testing {
+
+// max_i |a_i - b_i| / max(max_i |b_i|, floor): the relative error of the invariance checks.
+template <class T>
+double relative_error(const core::Tensor<T>& a, const core::Tensor<T>& b, double floor = 1e-30) {
+  double diff = 0, scale = 0;
+  for (int64_t i = 0; i < a.numel(); ++i) {
+    diff = std::max(diff, double(std::abs(a[i] - b[i])));
+    scale = std::max(scale, double(std::abs(b[i])));
+  }
+  return diff / std::max(scale, floor);
+}
+
+// Complex features [N, C] cast to precision R.
+template <class R>
+core::Tensor<std::complex<R>> random_features(int64_t n, int64_t c, core::Generator& gen) {
+  return core::Tensor<std::complex<R>>::randn({n, c}, gen);
+}
+
+// [N, 2C] reals [Re g_1, Im g_1, ...] from complex [N, C] (the baseline's input layout).
+template <class R>
+core::Tensor<R> as_real_pairs(const core::Tensor<std::complex<R>>& g) {
+  core::Tensor<R> out(core::Shape{g.dim(0), 2 * g.dim(1)});
+  for (int64_t i = 0; i < g.numel(); ++i) {
+    out[2 * i] = g[i].real();
+    out[2 * i + 1] = g[i].imag();
+  }
+  return out;
+}
+
+template <class R>
+core::Tensor<std::complex<R>> as_complex_pairs(const core::Tensor<R>& x) {
+  core::Tensor<std::complex<R>> out(core::Shape{x.dim(0), x.dim(1) / 2});
+  for (int64_t i = 0; i < out.numel(); ++i) out[i] = {x[2 * i], x[2 * i + 1]};
+  return out;
+}
+
+// A random graph size for property tests: 0 and 1 appear often, then up to max_nodes.
+inline int64_t random_graph_size(core::Generator& gen, int64_t max_nodes) {
+  const uint64_t pick = gen.below(10);
+  if (pick == 0) return 0;
+  if (pick == 1) return 1;
+  return 2 + static_cast<int64_t>(gen.below(static_cast<uint64_t>(max_nodes - 1)));
+}
+
+}  // namespace cvgnn::testing

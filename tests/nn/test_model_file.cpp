@@ -1,0 +1,143 @@
+// Model files: exact round trips, a clear error for every kind of bad file, and a fuzz-style
+// test that feeds random corruptions of a valid file (each must load or throw core::Error).
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cvgnn/core/ops.h"
+#include "cvgnn/nn/model_file.h"
+#include "nn_test_support.h"
+#include "test_support.h"
+
+using namespace cvgnn;
+using namespace cvgnn::core;
+using Catch::Contains;
+
+namespace {
+
+std::string temp_path(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("cvgnn_test_" + name)).string();
+}
+
+template <class R>
+std::string invariant_json(Generator& gen) {
+  nn::InvariantGNN<R> model(8, 2, gen);
+  return nn::model_to_json<R>(model, model.spec());
+}
+
+std::string edit(const std::string& text, const std::function<void(nlohmann::json&)>& f) {
+  auto doc = nlohmann::json::parse(text);
+  f(doc);
+  return doc.dump();
+}
+
+}  // namespace
+
+TEST_CASE("saved models load back with identical outputs", "[model-file]") {
+  Generator gen(21);
+  auto g = graph::random_graph(12, gen);
+  nn::InvariantGNN<double> inv(16, 3, gen);
+  for (auto& act : inv.activations) act->bias.mutable_value() = Tensor<double>::uniform({16}, gen, -1, 1);
+  nn::BaselineGNN<double> base(8, 2, gen);
+  const std::string p_inv = temp_path("inv.json"), p_base = temp_path("base.json");
+  nn::save_model(inv, p_inv);
+  nn::save_model(base, p_base);
+  CHECK_FALSE(std::filesystem::exists(p_inv + ".tmp"));
+
+  NoGradGuard inference;
+  auto x = Tensor<cdouble>::randn({12, 3}, gen);
+  auto loaded_inv = std::get<std::unique_ptr<nn::InvariantGNN<double>>>(nn::load_model<double>(p_inv));
+  CHECK(loaded_inv->spec().to_string() == inv.spec().to_string());
+  CHECK(loaded_inv->forward(Variable<cdouble>(x), g).value().to_vector() ==
+        inv.forward(Variable<cdouble>(x), g).value().to_vector());
+
+  auto xr = cvgnn::testing::as_real_pairs(x);
+  auto loaded_base = std::get<std::unique_ptr<nn::BaselineGNN<double>>>(nn::load_model<double>(p_base));
+  CHECK(loaded_base->forward(Variable<double>(xr), g).value().to_vector() ==
+        base.forward(Variable<double>(xr), g).value().to_vector());
+
+  // A double file loads into a float model (and the other way round) with rounding only.
+  auto as_float = std::get<std::unique_ptr<nn::InvariantGNN<float>>>(nn::load_model<float>(p_inv));
+  auto yf = as_float->forward(Variable<cfloat>(Tensor<cfloat>(Shape{12, 3}, std::vector<cfloat>(x.storage().begin(), x.storage().end()))), g).value();
+  auto yd = inv.forward(Variable<cdouble>(x), g).value();
+  for (int64_t i = 0; i < yd.numel(); ++i) CHECK(std::abs(cdouble(yf[i]) - yd[i]) < 1e-4 * (1 + std::abs(yd[i])));
+  std::remove(p_inv.c_str());
+  std::remove(p_base.c_str());
+}
+
+TEST_CASE("every kind of bad model file gets an error naming the problem", "[model-file][errors]") {
+  Generator gen(22);
+  const std::string good = invariant_json<double>(gen);
+  REQUIRE_NOTHROW(nn::model_from_json<double>(good));
+  auto bad = [](const std::string& text) { return nn::model_from_json<double>(text); };
+
+  CHECK_THROWS_WITH(bad(good.substr(0, good.size() / 2)), Contains("not valid JSON"));
+  CHECK_THROWS_WITH(bad(""), Contains("not valid JSON"));
+  CHECK_THROWS_WITH(bad("[1, 2]"), Contains("not a JSON object"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["format"] = "onnx"; })), Contains("format"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["version"] = 7; })), Contains("version 7"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d.erase("spec"); })), Contains("no \"spec\""));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["arch"] = "gcn"; })), Contains("unknown architecture \"gcn\""));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["width"] = -3; })), Contains("spec.width = -3"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["layers"] = 1000000; })), Contains("spec.layers"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["in"] = "three"; })), Contains("not an integer"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["width"] = 16; })), Contains("expected [6, 16]"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].erase(1); })), Contains("has 3 parameters"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].push_back(d["parameters"][0]); })), Contains("has 5 parameters"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["name"] = "w"; })), Contains("is \"w\", expected \"convs.0.weight\""));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "float64"; })), Contains("expects a complex"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "int8"; })), Contains("unknown dtype"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["shape"] = {6, 7}; })), Contains("expected [6, 8]"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["data"].erase(0); })), Contains("95 values, expected 96"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][1]["data"][3] = nullptr; })), Contains("value 3 is null"));
+  std::string overflow = edit(good, [](auto& d) { d["parameters"][1]["data"][0] = 12345.5; });
+  overflow.replace(overflow.find("12345.5"), 7, "1e400");  // parses as infinity or overflows
+  CHECK_THROWS_WITH(bad(overflow), Contains("model file"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][1]["data"][2] = "x"; })), Contains("not a number"));
+  CHECK_THROWS_WITH(nn::load_model<double>(temp_path("does_not_exist.json")), Contains("cannot open"));
+}
+
+TEST_CASE("NaN weights are refused on save's way back in", "[model-file][errors]") {
+  Generator gen(23);
+  nn::InvariantGNN<double> model(8, 2, gen);
+  model.convs[0]->weight.mutable_value()[5] = cdouble(std::nan(""), 0);
+  const std::string path = temp_path("nan.json");
+  nn::save_model(model, path);  // JSON has no NaN: it is written as null
+  CHECK_THROWS_WITH(nn::load_model<double>(path), Contains(path) && Contains("convs.0.weight") && Contains("value 10"));
+  std::remove(path.c_str());
+}
+
+TEST_CASE("random corruptions of a model file load or throw core::Error, never worse", "[model-file][fuzz]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 24);
+  const std::string good = invariant_json<float>(gen);
+  const std::string alphabet = "{}[]\":,.-+eE0123456789nulltruefalse \n";
+  int rejected = 0, accepted = 0;
+  for (int trial = 0; trial < 600; ++trial) {
+    std::string text = good;
+    const int kind = static_cast<int>(gen.below(4));
+    const std::size_t at = gen.below(text.size());
+    if (kind == 0) {
+      text.resize(at);  // truncated
+    } else if (kind == 1) {
+      for (int k = 0; k < 1 + int(gen.below(4)); ++k) text[gen.below(text.size())] = alphabet[gen.below(alphabet.size())];
+    } else if (kind == 2) {
+      text.erase(at, 1 + gen.below(20));
+    } else {
+      text = text.substr(0, at) + alphabet[gen.below(alphabet.size())] + text.substr(at);
+    }
+    try {
+      auto model = nn::model_from_json<float>(text);
+      ++accepted;  // e.g. a changed digit: still a valid model, and it must evaluate
+      auto& inv = std::get<std::unique_ptr<nn::InvariantGNN<float>>>(model);
+      auto g = graph::random_graph(4, gen);
+      NoGradGuard inference;
+      auto y = inv->forward(Variable<cfloat>(Tensor<cfloat>::randn({4, 3}, gen)), g);
+      CHECK(y.value().all_finite());
+    } catch (const Error& e) {
+      ++rejected;
+      CHECK(std::string(e.what()).rfind("model file: ", 0) == 0);
+    }
+  }
+  INFO("accepted " << accepted << ", rejected " << rejected);
+  CHECK(rejected > 300);
+}

@@ -1,0 +1,173 @@
+// Rollouts under the expert, the decentralized controller and policy callbacks.
+#include "cvgnn/sim/rollout.h"
+
+#include <cmath>
+
+#include "cvgnn/sim/frames.h"
+#include "sim_test_helpers.h"
+#include "test_support.h"
+
+using namespace cvgnn::sim;
+using Catch::Contains;
+using cvgnn::core::Error;
+
+namespace {
+
+// The decentralized controller written as a policy over the observation alone: with D = R,
+// sum_j grad V(T_ij) = -2 F2 + 2 F3, so u^(i) = -F1 + 2 F2 - 2 F3 in the agent's frame.
+std::vector<cdouble> feature_policy(const Observation& obs) {
+  std::vector<cdouble> u(obs.num_agents);
+  for (int64_t i = 0; i < obs.num_agents; ++i)
+    u[i] = -obs.features.at({i, 0}) + 2.0 * obs.features.at({i, 1}) - 2.0 * obs.features.at({i, 2});
+  return u;
+}
+
+}  // namespace
+
+TEST_CASE("the expert flocks: velocity variance collapses", "[sim][rollout]") {
+  SwarmConfig config;
+  RolloutOptions options;
+  options.record_trajectory = true;
+  const NominalController expert(config);
+  const RolloutResult r = rollout(config, 21, expert, options);
+  REQUIRE(r.velocity_variance.size() == 200);
+  REQUIRE(r.min_distance.size() == 200);
+  REQUIRE(r.components.size() == 200);
+  REQUIRE(r.trajectory.states.size() == 201);
+  REQUIRE(r.trajectory.actions.size() == 200);
+  const double initial = velocity_variance(r.trajectory.states[0].velocities);
+  CHECK(initial > 1.0);  // U(-3, 3) per axis: about 6
+  CHECK(r.velocity_variance.back() < 1e-3 * initial);
+  CHECK(r.cost == Approx(episode_cost(r.velocity_variance)));
+  CHECK(r.reset_attempts >= 1);
+  for (size_t t = 0; t < 200; ++t) {
+    REQUIRE(r.min_distance[t] == min_pairwise_distance(r.trajectory.states[t + 1].positions));
+    REQUIRE(r.min_distance[t] > config.distance_floor);
+  }
+  // The recorded trajectory is the ZOH integration of the recorded actions.
+  for (size_t t = 0; t < 200; ++t)
+    for (int64_t i = 0; i < 100; ++i) {
+      const cdouble p = r.trajectory.states[t].positions[i],
+                    v = r.trajectory.states[t].velocities[i];
+      const cdouble u = r.trajectory.actions[t][i];
+      REQUIRE(std::abs(u) <= config.u_max * (1 + 1e-15));
+      REQUIRE(r.trajectory.states[t + 1].positions[i] == p + v * 0.01 + 0.5 * 0.01 * 0.01 * u);
+    }
+}
+
+TEST_CASE("rollouts reproduce bit for bit from the seed", "[sim][rollout]") {
+  SwarmConfig config;
+  const NominalController decentralized(config, ControllerMode::kDecentralized);
+  RolloutOptions options;
+  options.steps = 80;
+  const RolloutResult a = rollout(config, 5, decentralized, options);
+  const RolloutResult b = rollout(config, 5, decentralized, options);
+  CHECK(a.velocity_variance == b.velocity_variance);
+  CHECK(a.min_distance == b.min_distance);
+  CHECK(a.components == b.components);
+  const RolloutResult c = rollout(config, 6, decentralized, options);
+  CHECK(a.cost != c.cost);
+}
+
+TEST_CASE("a policy on features alone reproduces the decentralized controller", "[sim][rollout]") {
+  SwarmConfig config;
+  RolloutOptions options;
+  options.steps = 60;
+  const RolloutResult by_policy = rollout(config, 9, Policy(feature_policy), options);
+  const RolloutResult by_controller =
+      rollout(config, 9, NominalController(config, ControllerMode::kDecentralized), options);
+  CHECK(by_policy.saturated == by_controller.saturated);
+  CHECK(by_policy.components == by_controller.components);
+  for (size_t t = 0; t < by_policy.velocity_variance.size(); ++t)
+    REQUIRE(by_policy.velocity_variance[t] ==
+            Approx(by_controller.velocity_variance[t]).epsilon(1e-8));
+  // The decentralized controller splays out compared to the expert (the paper's point).
+  const RolloutResult expert = rollout(config, 9, NominalController(config), options);
+  CHECK(expert.cost < by_controller.cost);
+}
+
+TEST_CASE("zero policy rollout moves agents in straight lines", "[sim][rollout]") {
+  SwarmConfig config;
+  RolloutOptions options;
+  options.steps = 50;
+  options.record_trajectory = true;
+  const RolloutResult r = rollout(
+      config, 13, [](const Observation& o) { return std::vector<cdouble>(o.num_agents); }, options);
+  const SwarmState& s0 = r.trajectory.states[0];
+  for (size_t t = 0; t <= 50; ++t)
+    for (int64_t i = 0; i < 100; ++i) {
+      REQUIRE(r.trajectory.states[t].velocities[i] == s0.velocities[i]);
+      REQUIRE(std::abs(r.trajectory.states[t].positions[i] -
+                       (s0.positions[i] + (0.01 * t) * s0.velocities[i])) < 1e-12);
+    }
+  // Constant velocities: the variance never changes.
+  for (double v : r.velocity_variance) REQUIRE(v == Approx(velocity_variance(s0.velocities)));
+}
+
+TEST_CASE("policy actions are in agent frames and clipped at u_max", "[sim][rollout]") {
+  SwarmConfig config;
+  RolloutOptions options;
+  options.steps = 3;
+  options.record_trajectory = true;
+  // Every agent pushes along its own x axis with |u| = 1000: globally exp(i*theta_i) * 100.
+  const RolloutResult r = rollout(
+      config, 17, [](const Observation& o) { return std::vector<cdouble>(o.num_agents, 1000.0); },
+      options);
+  for (size_t t = 0; t < 3; ++t) {
+    CHECK(r.saturated[t] == 100);
+    for (int64_t i = 0; i < 100; ++i)
+      REQUIRE(testing::close(r.trajectory.actions[t][i],
+                             std::polar(config.u_max, r.trajectory.states[t].thetas[i]), 1e-12));
+  }
+  options.clip_policy_actions = false;
+  const RolloutResult unclipped = rollout(
+      config, 17, [](const Observation& o) { return std::vector<cdouble>(o.num_agents, 1000.0); },
+      options);
+  CHECK(std::abs(unclipped.trajectory.actions[0][0]) == Approx(1000.0));
+}
+
+TEST_CASE("non-finite or misshapen policy output is an error naming step and agent",
+          "[sim][rollout][errors]") {
+  SwarmConfig config;
+  RolloutOptions options;
+  options.steps = 10;
+  auto nan_at_step_5 = [](const Observation& o) {
+    std::vector<cdouble> u(o.num_agents);
+    if (o.step == 5) u[42] = {NAN, 0.0};
+    return u;
+  };
+  CHECK_THROWS_WITH(rollout(config, 1, nan_at_step_5, options),
+                    Contains("agent 42") && Contains("step 5") && Contains("not finite"));
+  auto inf_policy = [](const Observation& o) {
+    return std::vector<cdouble>(o.num_agents, {0.0, INFINITY});
+  };
+  CHECK_THROWS_WITH(rollout(config, 1, inf_policy, options),
+                    Contains("agent 0") && Contains("step 0"));
+  auto short_policy = [](const Observation& o) { return std::vector<cdouble>(o.num_agents - 1); };
+  CHECK_THROWS_WITH(rollout(config, 1, short_policy, options),
+                    Contains("99 actions") && Contains("100 agents"));
+  CHECK_THROWS_WITH(rollout(config, 1, Policy{}, options), Contains("empty policy"));
+  options.steps = -1;
+  CHECK_THROWS_AS(rollout(config, 1, NominalController(config), options), Error);
+}
+
+TEST_CASE("summaries over a test set", "[sim][rollout]") {
+  SwarmConfig config;
+  RolloutOptions options;
+  options.steps = 40;
+  options.record_min_distance = false;
+  const NominalController expert(config);
+  std::vector<RolloutResult> results;
+  for (uint64_t seed : {1, 2, 3}) results.push_back(rollout(config, seed, expert, options));
+  CHECK(results[0].min_distance.empty());
+  const EvaluationSummary s = summarize(results);
+  CHECK(s.episodes == 3);
+  REQUIRE(s.variance.mean.size() == 40);
+  CHECK(s.variance.mean[7] ==
+        Approx((results[0].velocity_variance[7] + results[1].velocity_variance[7] +
+                results[2].velocity_variance[7]) /
+               3));
+  CHECK(s.cost.mean == Approx((results[0].cost + results[1].cost + results[2].cost) / 3));
+  CHECK(s.cost.std > 0.0);
+  CHECK(s.final_variance.mean == Approx(s.variance.mean.back()));
+}
