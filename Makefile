@@ -41,8 +41,10 @@ test-asan: deps
 	cmake --build $(ASAN_DIR) -j$(JOBS)
 	cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j$(JOBS) -LE slow
 
+# The main job: trains 2x8 invariant and baseline models briefly, compares them with the nominal
+# controller on the test episodes, writes results/demo/results.md and figures.
 demo: build
-	$(BUILD)/examples/engine_demo
+	$(BUILD)/cvgnn demo --out results/demo
 
 bench: build
 	@for b in $(BUILD)/benchmarks/bench_*; do echo "== $$b"; $$b; done

@@ -25,6 +25,18 @@ double episode_cost(std::span<const double> variance_per_step) {
   return std::accumulate(variance_per_step.begin(), variance_per_step.end(), 0.0);
 }
 
+double min_edge_length(std::span<const cdouble> positions, const graph::EdgeList& edges) {
+  double best2 = std::numeric_limits<double>::infinity();
+  for (int64_t k = 0; k < edges.size(); ++k)
+    best2 = std::min(best2, std::norm(positions[edges.dst[k]] - positions[edges.src[k]]));
+  if (std::isfinite(best2) || edges.size() == 0) return std::sqrt(best2);
+  // Squares overflowed (coordinates beyond 1e154): hypot per edge instead.
+  double best = std::numeric_limits<double>::infinity();
+  for (int64_t k = 0; k < edges.size(); ++k)
+    best = std::min(best, std::abs(positions[edges.dst[k]] - positions[edges.src[k]]));
+  return best;
+}
+
 double min_pairwise_distance(std::span<const cdouble> positions) {
   const int64_t n = static_cast<int64_t>(positions.size());
   if (n < 2) return std::numeric_limits<double>::infinity();
@@ -50,12 +62,7 @@ double min_pairwise_distance(std::span<const cdouble> positions) {
   thread_local graph::EdgeList edges;
   for (;;) {
     graph::radius_graph(positions, r, edges);
-    if (edges.size() > 0) {
-      double best = std::numeric_limits<double>::infinity();
-      for (int64_t k = 0; k < edges.size(); ++k)
-        best = std::min(best, std::abs(positions[edges.dst[k]] - positions[edges.src[k]]));
-      return best;
-    }
+    if (edges.size() > 0) return min_edge_length(positions, edges);
     r *= 2.0;
   }
 }

@@ -23,6 +23,9 @@ double episode_cost(std::span<const double> variance_per_step);
 // pair); +inf for fewer than two points.
 double min_pairwise_distance(std::span<const cdouble> positions);
 
+// min |p_src - p_dst| over the edges; +inf for an edge list without edges.
+double min_edge_length(std::span<const cdouble> positions, const graph::EdgeList& edges);
+
 // Connected components of the undirected graph on num_nodes nodes (isolated nodes count).
 int64_t connected_components(int64_t num_nodes, const graph::EdgeList& edges);
 

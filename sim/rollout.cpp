@@ -20,11 +20,7 @@ using Actor = std::function<void(const Swarm&, const Observation&, std::vector<c
 // The closest pair is within the communication graph whenever that has an edge (it holds every
 // pair closer than R); only an edgeless swarm needs the general search.
 double closest_pair(const SwarmState& s, const graph::EdgeList& comm) {
-  if (comm.size() == 0) return min_pairwise_distance(s.positions);
-  double best = std::numeric_limits<double>::infinity();
-  for (int64_t k = 0; k < comm.size(); ++k)
-    best = std::min(best, std::abs(s.positions[comm.dst[k]] - s.positions[comm.src[k]]));
-  return best;
+  return comm.size() > 0 ? min_edge_length(s.positions, comm) : min_pairwise_distance(s.positions);
 }
 
 RolloutResult run(const SwarmConfig& config, uint64_t seed, const Actor& act,

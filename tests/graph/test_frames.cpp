@@ -184,7 +184,7 @@ TEST_CASE("perturb_graph is the graph of the perturbed orientations", "[frames][
 
 TEST_CASE("frame perturbations compose and invert", "[frames][property]") {
   CVGNN_PROPERTY_GENERATOR(gen, 404);
-  for (int trial = 0; trial < 60; ++trial) {
+  for (int trial = 0; trial < 150; ++trial) {
     const int64_t n = random_size(gen);
     const Graph g = random_graph(n, gen);
     const auto d1 = random_perturbation(n, gen), d2 = random_perturbation(n, gen);

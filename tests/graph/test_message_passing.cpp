@@ -133,7 +133,7 @@ GradcheckFn either_dtype(Op op) {
 TEST_CASE("every op equals a naive loop over the edges, values and gradients",
           "[message_passing][property]") {
   CVGNN_PROPERTY_GENERATOR(gen, 201);
-  for (int trial = 0; trial < 120; ++trial) {
+  for (int trial = 0; trial < 300; ++trial) {
     const int64_t n = trial < 3 ? trial : (trial == 3 ? 200 : random_size(gen));
     const Graph g = random_graph(n, gen);
     const int64_t channels = 1 + int64_t(gen.below(5));
@@ -165,7 +165,7 @@ TEST_CASE("fused rotated_mean equals gather -> multiply -> scatter_mean from cor
     CHECK(max_abs_diff(plain.value(), plain_unfused.value()) <= tol * scale);
     CHECK(max_abs_diff(grad_of(plain, w, x1), grad_of(plain_unfused, w, x2)) <= tol * scale);
   };
-  for (int trial = 0; trial < 80; ++trial) {
+  for (int trial = 0; trial < 200; ++trial) {
     const int64_t n = trial == 0 ? 0 : (trial == 1 ? 200 : random_size(gen));
     const Graph g = random_graph(n, gen);
     for (int64_t channels : {1, 3, 8}) {
@@ -181,7 +181,7 @@ TEST_CASE("gradcheck of every message-passing op", "[message_passing][gradcheck]
   CVGNN_PROPERTY_GENERATOR(gen, 203);
   RandomGraphOptions small;
   small.mean_in_degree = 2.5;
-  for (int trial = 0; trial < 25; ++trial) {
+  for (int trial = 0; trial < 60; ++trial) {
     const int64_t n = int64_t(gen.below(10));
     const Graph g = random_graph(n, gen, small);
     const int64_t e = g.num_edges(), c = 2;

@@ -1,3 +1,8 @@
 cvgnn_add_test(test_sim
   test_swarm.cpp test_potential.cpp test_controller.cpp test_observation.cpp test_metrics.cpp
   test_rollout.cpp)
+cvgnn_add_test(test_training test_training.cpp)
+target_compile_definitions(test_training PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:cvgnn_cli>")
+add_dependencies(test_training cvgnn_cli)
+find_package(nlohmann_json 3 REQUIRED)
+target_link_libraries(test_training PRIVATE nlohmann_json::nlohmann_json)

@@ -38,6 +38,12 @@ TEST_CASE("min pairwise distance equals brute force", "[sim][metrics][property]"
   CHECK(min_pairwise_distance(std::vector<cdouble>{{0, 0}, {3, 4}}) == 5.0);
   CHECK(min_pairwise_distance(std::vector<cdouble>{{0, 0}, {1e5, 0}, {1e5 + 1e-7, 0}}) ==
         Approx(1e-7));
+  CHECK(min_pairwise_distance(std::vector<cdouble>{{-1e300, 0}, {1e300, 0}, {1e300, 3e299}}) ==
+        Approx(3e299));
+  CHECK(min_edge_length(std::vector<cdouble>{{0, 0}, {3, 4}}, cvgnn::graph::EdgeList{}) ==
+        INFINITY);
+  CHECK(min_edge_length(std::vector<cdouble>{{0, 0}, {3, 4}, {3, 5}},
+                        cvgnn::graph::EdgeList{{0, 1}, {1, 2}}) == 1.0);
   CVGNN_PROPERTY_GENERATOR(gen, 502);
   for (int trial = 0; trial < 200; ++trial) {
     const int n = 2 + static_cast<int>(gen.below(300));
@@ -52,7 +58,7 @@ TEST_CASE("min pairwise distance equals brute force", "[sim][metrics][property]"
     for (int i = 0; i < n; ++i)
       for (int j = i + 1; j < n; ++j) best = std::min(best, std::abs(p[i] - p[j]));
     INFO("trial " << trial << " n " << n);
-    REQUIRE(min_pairwise_distance(p) == best);
+    REQUIRE(min_pairwise_distance(p) == Approx(best).epsilon(1e-15).margin(0));
   }
 }
 
