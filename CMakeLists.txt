@@ -51,6 +51,8 @@ check_cxx_compiler_flag(-fcx-fortran-rules CVGNN_HAVE_CX_FORTRAN_RULES)
 if(CVGNN_HAVE_CX_FORTRAN_RULES)
   target_compile_options(cvgnn PRIVATE -fcx-fortran-rules)
 endif()
+# cvgnn never reads errno: without it sqrt compiles to one instruction and loops vectorise.
+target_compile_options(cvgnn PRIVATE -fno-math-errno)
 if(CVGNN_NATIVE)
   # No fused multiply-add contraction: results stay bit-identical to a portable build (Eigen's
   # GEMM kernels still use FMA through their own intrinsics).

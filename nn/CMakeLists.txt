@@ -6,7 +6,8 @@ target_sources(cvgnn PRIVATE
   loss.cpp optimizer.cpp full_batch_optimizer.cpp model_file.cpp agent_runtime.cpp)
 # Both are used only inside nn/*.cpp; the static library's users still link NLopt
 # (cvgnnConfig.cmake finds it for them).
-target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> NLopt::nlopt)
+target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> NLopt::nlopt
+                            $<BUILD_INTERFACE:Eigen3::Eigen>)
 set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   nn/module.h nn/init.h nn/phase_amplitude_tanh.h nn/complex_sage_conv.h nn/sage_conv.h
   nn/models.h nn/loss.h nn/optimizer.h nn/full_batch_optimizer.h nn/model_file.h

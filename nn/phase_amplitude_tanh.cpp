@@ -1,6 +1,8 @@
 #include "cvgnn/nn/phase_amplitude_tanh.h"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 
 namespace cvgnn::nn {
 
@@ -9,14 +11,42 @@ using core::Tensor;
 using core::Variable;
 
 namespace {
-// |z| without hypot's overflow guard: activations are far from the range where x^2 overflows,
-// and hypot costs more than the rest of the op.
-template <class R>
-R modulus(std::complex<R> z) {
-  return std::sqrt(z.real() * z.real() + z.imag() * z.imag());
+
+// tanh over a whole buffer. For float, the rational approximation Eigen uses for its vectorised
+// tanh (accurate to a few ulp; written out here so the loop vectorises); std::tanh for double.
+// Without it, libm's tanhf was most of the cost of a training step.
+inline float fast_tanh(float a) {
+  const float x = std::clamp(a, -7.90531110763549805f, 7.90531110763549805f);
+  const float x2 = x * x;
+  float p = x2 * -2.76076847742355e-16f + 2.00018790482477e-13f;
+  p = x2 * p + -8.60467152213735e-11f;
+  p = x2 * p + 5.12229709037114e-08f;
+  p = x2 * p + 1.48572235717979e-05f;
+  p = x2 * p + 6.37261928875436e-04f;
+  p = x2 * p + 4.89352455891786e-03f;
+  p = x * p;
+  float q = x2 * 1.19825839466702e-06f + 1.18534705686654e-04f;
+  q = x2 * q + 2.26843463243900e-03f;
+  q = x2 * q + 4.89352518554385e-03f;
+  return std::abs(a) < 0.0004f ? a : p / q;
 }
+
+template <class R>
+void tanh_in_place(std::vector<R>& v) {
+  R* p = v.data();
+  const std::size_t n = v.size();
+  if constexpr (std::is_same_v<R, float>) {
+    for (std::size_t i = 0; i < n; ++i) p[i] = fast_tanh(p[i]);
+  } else {
+    for (std::size_t i = 0; i < n; ++i) p[i] = std::tanh(p[i]);
+  }
+}
+
 }  // namespace
 
+// The kernels below work on the interleaved (re, im) storage of the complex tensors with real
+// arithmetic and without branches, so that the compiler vectorises them. |c| is computed as
+// sqrt(re^2 + im^2) (no hypot overflow guard: activations are nowhere near 1e19).
 template <class R>
 Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& c,
                                                const Variable<R>& bias, const Variable<R>& phase) {
@@ -27,52 +57,81 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
                       " needs bias and phase of shape [" +
                       (x.rank() == 2 ? std::to_string(x.dim(1)) : std::string("C")) + "], got " +
                       bias.shape().to_string() + " and " + phase.shape().to_string());
-  const int64_t n = x.dim(0), channels = x.dim(1);
-  const Tensor<R>&b = bias.value(), &th = phase.value();
-  std::vector<C> rotation(channels);
-  for (int64_t k = 0; k < channels; ++k) rotation[k] = std::polar(R(1), th[k]);
+  const int64_t n = x.dim(0), channels = x.dim(1), m = n * channels;
+  const R* b = bias.value().data();
+  const R* th = phase.value().data();
+  // u_k = exp(i theta_k), as separate real and imaginary parts.
+  auto rotation = std::make_shared<std::vector<R>>(2 * channels);
+  for (int64_t k = 0; k < channels; ++k) {
+    (*rotation)[2 * k] = std::cos(th[k]);
+    (*rotation)[2 * k + 1] = std::sin(th[k]);
+  }
+  const R* xs = reinterpret_cast<const R*>(x.data());
+  // t = tanh(|c| + b) is kept for backward.
+  auto amplitude = std::make_shared<std::vector<R>>(m);
+  std::vector<R> modulus(m);
+  for (int64_t at = 0; at < m; ++at)
+    modulus[at] = std::sqrt(xs[2 * at] * xs[2 * at] + xs[2 * at + 1] * xs[2 * at + 1]);
+  R* t = amplitude->data();
+  for (int64_t i = 0; i < n; ++i)
+    for (int64_t k = 0; k < channels; ++k) t[i * channels + k] = modulus[i * channels + k] + b[k];
+  tanh_in_place(*amplitude);
   Tensor<C> out(x.shape());
-  // t = tanh(|c| + b) is kept for backward: tanh dominates the cost of this op.
-  auto amplitude = std::make_shared<std::vector<R>>(x.numel());
+  R* ys = reinterpret_cast<R*>(out.data());
+  const R* u = rotation->data();
   for (int64_t i = 0; i < n; ++i)
     for (int64_t k = 0; k < channels; ++k) {
       const int64_t at = i * channels + k;
-      const C z = x[at];
-      const R r = modulus(z);
-      const R t = std::tanh(r + b[k]);
-      (*amplitude)[at] = t;
-      out[at] = r == 0 ? C(0) : rotation[k] * (t / r) * z;
+      const R r = modulus[at];
+      const R scale = r > 0 ? t[at] / r : R(0);  // sigma(0) = 0
+      const R zr = xs[2 * at] * scale, zi = xs[2 * at + 1] * scale;
+      ys[2 * at] = u[2 * k] * zr - u[2 * k + 1] * zi;
+      ys[2 * at + 1] = u[2 * k] * zi + u[2 * k + 1] * zr;
     }
   Node<C>* pc = c.node();
   Node<R>*pb = bias.node(), *pt = phase.node();
   return core::make_result<C>(
       std::move(out),
-      [pc, pb, pt, rotation = std::move(rotation), amplitude](Node<C>& self) {
-        const Tensor<C>&g = self.grad, &x = pc->value, &y = self.value;
-        const int64_t n = x.dim(0), channels = x.dim(1);
-        Tensor<C> gc(pc->requires_grad ? x.shape() : core::Shape{0});
+      [pc, pb, pt, rotation, amplitude](Node<C>& self) {
+        const int64_t n = pc->value.dim(0), channels = pc->value.dim(1);
+        const R* xs = reinterpret_cast<const R*>(pc->value.data());
+        const R* ys = reinterpret_cast<const R*>(self.value.data());
+        const R* gs = reinterpret_cast<const R*>(self.grad.data());
+        const R* u = rotation->data();
+        const R* t = amplitude->data();
+        const bool want_c = pc->requires_grad;
+        Tensor<C> gc(want_c ? pc->value.shape() : core::Shape{0});
+        R* gcs = reinterpret_cast<R*>(gc.data());
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
+        R *gbs = gb.data(), *gts = gt.data();
         for (int64_t i = 0; i < n; ++i)
           for (int64_t k = 0; k < channels; ++k) {
             const int64_t at = i * channels + k;
-            const C z = x[at];
-            const R r = modulus(z);
-            if (r == 0) continue;  // sigma is flat (defined 0) at c = 0
-            const R t = (*amplitude)[at], dt = R(1) - t * t;
-            const C s = z / r;
-            // y = u t(r + b) s with u = exp(i theta): dy/db = u t' s, dy/dtheta = i y.
-            gb[k] += std::real(std::conj(g[at]) * rotation[k] * dt * s);
-            gt[k] += std::real(std::conj(g[at]) * C(0, 1) * y[at]);
-            if (pc->requires_grad) {
-              // y = u h(r) z with h = t / r. With G = g conj(u) (the gradient reaching h(r) z):
-              //   d(hz)/dz = h + h' r / 2,  d(hz)/dconj(z) = h' z^2 / (2r),
-              //   grad_z = conj(G) h' z^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
-              const C G = g[at] * std::conj(rotation[k]);
-              const R h = t / r, dh = (dt * r - t) / (r * r);
-              gc[at] = std::conj(G) * dh * z * z / (R(2) * r) + G * (h + dh * r / R(2));
+            const R zr = xs[2 * at], zi = xs[2 * at + 1];
+            const R gr = gs[2 * at], gi = gs[2 * at + 1];
+            const R ur = u[2 * k], ui = u[2 * k + 1];
+            const R r = std::sqrt(zr * zr + zi * zi);
+            // At c = 0 every term below is 0 through inv_r = 0 (sigma is flat there).
+            const R inv_r = r > 0 ? R(1) / r : R(0);
+            const R tk = t[at], dt = R(1) - tk * tk;
+            // y = u t(r + b) s, s = c / r: dy/db = u t' s, dy/dtheta = i y.
+            const R sr = zr * inv_r, si = zi * inv_r;
+            const R wr = ur * sr - ui * si, wi = ur * si + ui * sr;  // u s
+            gbs[k] += dt * (gr * wr + gi * wi);                        // Re(conj(g) u t' s)
+            gts[k] += gi * ys[2 * at] - gr * ys[2 * at + 1];           // Re(conj(g) i y)
+            if (want_c) {
+              // y = u h(r) c with h = t / r. With G = g conj(u) (the gradient reaching h(r) c):
+              //   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
+              //   grad_c = conj(G) h' c^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
+              const R Gr = gr * ur + gi * ui, Gi = gi * ur - gr * ui;
+              const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
+              const R a = dh * inv_r / R(2), d = h + dh * r / R(2);
+              const R qr = zr * zr - zi * zi, qi = R(2) * zr * zi;  // c^2
+              gcs[2 * at] = a * (Gr * qr + Gi * qi) + d * Gr;
+              gcs[2 * at + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
             }
           }
-        if (pc->requires_grad) pc->accumulate_grad(std::move(gc));
+        if (want_c) pc->accumulate_grad(std::move(gc));
         core::send_grad(pb, std::move(gb));
         core::send_grad(pt, std::move(gt));
       },

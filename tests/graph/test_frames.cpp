@@ -96,7 +96,7 @@ Tensor<cdouble> as_z(const Tensor<double>& t) {
 
 }  // namespace
 
-TEST_CASE("wrap_angle maps into (-pi, pi] and keeps the angle modulo 2 pi", "[frames]") {
+TEST_CASE("wrap_angle returns -pi < w <= pi and keeps the angle modulo 2 pi", "[frames]") {
   CHECK(wrap_angle(0.0) == 0.0);
   CHECK(wrap_angle(kPi) == kPi);
   CHECK(wrap_angle(-kPi) == kPi);
@@ -137,7 +137,7 @@ TEST_CASE("wrap_angle maps into (-pi, pi] and keeps the angle modulo 2 pi", "[fr
   }
 }
 
-TEST_CASE("random_perturbation draws one angle in [0, 2 pi) per node", "[frames]") {
+TEST_CASE("random_perturbation draws one angle 0 <= delta < 2 pi per node", "[frames]") {
   CVGNN_PROPERTY_GENERATOR(gen, 402);
   const auto d = random_perturbation(5000, gen);
   REQUIRE(d.size() == 5000);
