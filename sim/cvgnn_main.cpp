@@ -1,5 +1,7 @@
 // The `cvgnn` command: train, evaluate, roll out, sweep and demo (see docs/results.md).
 // Bad flags or values print a message naming them and exit with code 2.
+#include <malloc.h>
+
 #include <CLI/CLI.hpp>
 #include <filesystem>
 #include <iostream>
@@ -27,6 +29,11 @@ void add_env_options(CLI::App* app, SwarmConfig& env) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Training allocates and frees the same few hundred KiB-sized buffers thousands of times a
+  // second; keeping freed memory in the heap instead of returning it to the OS avoids a page
+  // fault storm (page faults are expensive on virtual machines).
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{"cvgnn: complex-valued, basis-invariant GNNs for planar swarm control"};
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "help for every subcommand");
