@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "cvgnn/core/broadcast.h"
+#include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
 
 namespace cvgnn::core {
@@ -155,7 +156,13 @@ Variable<T> sqrt(const Variable<T>& a) {
 template <class T>
 Variable<T> tanh(const Variable<T>& a) {
   return unary(
-      a, [](T x) { return std::tanh(x); },
+      a,
+      [](T x) {
+        if constexpr (is_complex_v<T>)
+          return std::tanh(x);
+        else
+          return detail::real_tanh(x);
+      },
       [](T g, T, T y) { return g * conj_of(T(1) - y * y); });
 }
 

@@ -144,25 +144,25 @@ Graph::Graph(int64_t num_nodes, core::Index src, core::Index dst, std::vector<cd
     : Graph(make_topology(num_nodes, std::move(src), std::move(dst)), std::move(rotations),
             std::move(angles), true) {}
 
-Graph::Graph(int64_t num_nodes, const EdgeList& edges, std::vector<cdouble> rotations,
+Graph::Graph(int64_t num_nodes, EdgeList edges, std::vector<cdouble> rotations,
              std::vector<double> angles)
-    : Graph(num_nodes, core::Index(edges.src), core::Index(edges.dst), std::move(rotations),
-            std::move(angles)) {}
+    : Graph(num_nodes, core::Index(std::move(edges.src)), core::Index(std::move(edges.dst)),
+            std::move(rotations), std::move(angles)) {}
 
 Graph::Graph(std::shared_ptr<const Topology> topo, std::vector<cdouble> rotations,
              std::vector<double> angles, bool validate_frames)
     : topo_(std::move(topo)),
       frames_(make_frames(*topo_, std::move(rotations), std::move(angles), validate_frames)) {}
 
-Graph Graph::from_orientations(int64_t num_nodes, const EdgeList& edges,
-                               std::span<const double> theta) {
+Graph Graph::from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta) {
   if (int64_t(theta.size()) != num_nodes)
     fail(std::to_string(theta.size()) + " orientations for " + std::to_string(num_nodes) +
          " nodes");
   for (size_t i = 0; i < theta.size(); ++i)
     if (!std::isfinite(theta[i]))
       fail("orientation of node " + std::to_string(i) + " is not finite");
-  auto topo = make_topology(num_nodes, core::Index(edges.src), core::Index(edges.dst));
+  auto topo = make_topology(num_nodes, core::Index(std::move(edges.src)),
+                            core::Index(std::move(edges.dst)));
   const int64_t e = topo->num_edges();
   std::vector<cdouble> rotations(e);
   std::vector<double> angles(e);

@@ -67,13 +67,13 @@ class Graph {
   // angle or one outside (-pi, pi], and a rotation that disagrees with exp(i*angle).
   Graph(int64_t num_nodes, core::Index src, core::Index dst,
         std::vector<core::cdouble> rotations = {}, std::vector<double> angles = {});
-  Graph(int64_t num_nodes, const EdgeList& edges, std::vector<core::cdouble> rotations = {},
+  // EdgeList is taken by value: pass a temporary (e.g. radius_graph's result) to move it in.
+  Graph(int64_t num_nodes, EdgeList edges, std::vector<core::cdouble> rotations = {},
         std::vector<double> angles = {});
 
   // Rotations and angles from per-node orientations theta (one per node):
   // rot_ij = exp(i(theta_j - theta_i)), phi_ij = wrap(theta_j - theta_i).
-  static Graph from_orientations(int64_t num_nodes, const EdgeList& edges,
-                                 std::span<const double> theta);
+  static Graph from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta);
 
   // The same topology (shared, not copied) with other per-edge rotations and angles.
   Graph with_edge_frames(std::vector<core::cdouble> rotations,

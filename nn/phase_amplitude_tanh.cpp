@@ -1,5 +1,7 @@
 #include "cvgnn/nn/phase_amplitude_tanh.h"
 
+#include "cvgnn/core/fast_math.h"
+
 #include <algorithm>
 #include <cmath>
 #include <memory>
@@ -12,34 +14,11 @@ using core::Variable;
 
 namespace {
 
-// tanh over a whole buffer. For float, the rational approximation Eigen uses for its vectorised
-// tanh (accurate to a few ulp; written out here so the loop vectorises); std::tanh for double.
-// Without it, libm's tanhf was most of the cost of a training step.
-inline float fast_tanh(float a) {
-  const float x = std::clamp(a, -7.90531110763549805f, 7.90531110763549805f);
-  const float x2 = x * x;
-  float p = x2 * -2.76076847742355e-16f + 2.00018790482477e-13f;
-  p = x2 * p + -8.60467152213735e-11f;
-  p = x2 * p + 5.12229709037114e-08f;
-  p = x2 * p + 1.48572235717979e-05f;
-  p = x2 * p + 6.37261928875436e-04f;
-  p = x2 * p + 4.89352455891786e-03f;
-  p = x * p;
-  float q = x2 * 1.19825839466702e-06f + 1.18534705686654e-04f;
-  q = x2 * q + 2.26843463243900e-03f;
-  q = x2 * q + 4.89352518554385e-03f;
-  return std::abs(a) < 0.0004f ? a : p / q;
-}
-
 template <class R>
 void tanh_in_place(std::vector<R>& v) {
   R* p = v.data();
   const std::size_t n = v.size();
-  if constexpr (std::is_same_v<R, float>) {
-    for (std::size_t i = 0; i < n; ++i) p[i] = fast_tanh(p[i]);
-  } else {
-    for (std::size_t i = 0; i < n; ++i) p[i] = std::tanh(p[i]);
-  }
+  for (std::size_t i = 0; i < n; ++i) p[i] = core::detail::real_tanh(p[i]);
 }
 
 }  // namespace
