@@ -1,7 +1,6 @@
 #include "cvgnn/sim/frames.h"
 
 #include <cmath>
-#include <numbers>
 #include <string>
 
 #include "cvgnn/core/error.h"
@@ -20,13 +19,6 @@ std::vector<cdouble> rotate_each(std::span<const cdouble> w, std::span<const dou
 }
 
 }  // namespace
-
-double detail::wrap_angle_far(double angle) {
-  constexpr double pi = std::numbers::pi, two_pi = 2.0 * pi;
-  // remainder(x, 2*pi) lies in [-pi, pi] (2*pi is exactly twice the double pi); move -pi to pi.
-  double w = std::remainder(angle, two_pi);
-  return w <= -pi ? w + two_pi : w;
-}
 
 std::vector<cdouble> to_agent_frames(std::span<const cdouble> global,
                                      std::span<const double> thetas) {

@@ -16,3 +16,7 @@ cvgnn_add_example(nn_example nn_example.cpp)
 if(CVGNN_BUILD_TESTS)
   add_test(NAME example:nn_example COMMAND nn_example)
 endif()
+if(CVGNN_BUILD_TESTS)
+  # A short version of the reference check of docs/sim.md (2 episodes of 50 steps).
+  add_test(NAME example:sim_reference COMMAND sim_reference 2 50)
+endif()
