@@ -64,11 +64,6 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   train_cmd->add_option("--batch", train.dagger.batch_size, "transitions per minibatch")
       ->check(CLI::PositiveNumber);
-  int train_threads = 1;
-  train_cmd
-      ->add_option("--threads", train_threads,
-                   "worker threads (training itself is single-threaded)")
-      ->check(CLI::Range(1, 256));
   train_cmd->add_option("--out", train.out, "model file to write")->required();
   train_cmd->add_option("--checkpoint", train.checkpoint_dir, "checkpoint directory");
   train_cmd
