@@ -61,8 +61,8 @@ void run_sweep(const SweepOptions& options);
 
 struct DemoOptions {
   std::string out = "results/demo";
-  int64_t episodes = 40;
-  int64_t test_episodes = 20;
+  int64_t episodes = 150;
+  int64_t test_episodes = 50;
   int threads = 2;
 };
 void run_demo(const DemoOptions& options);

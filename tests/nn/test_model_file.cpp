@@ -141,3 +141,16 @@ TEST_CASE("random corruptions of a model file load or throw core::Error, never w
   INFO("accepted " << accepted << ", rejected " << rejected);
   CHECK(rejected > 300);
 }
+
+TEST_CASE("model metadata round-trips and is validated", "[model-file]") {
+  Generator gen(25);
+  nn::BaselineGNN<float> model(8, 2, gen);
+  const std::string text = nn::model_to_json<float>(model, model.spec(), {{"action_scale", 10.0}, {"episodes", 400}});
+  auto file = nn::model_file_from_json<float>(text);
+  CHECK(file.metadata.at("action_scale") == 10.0);
+  CHECK(file.metadata.at("episodes") == 400.0);
+  CHECK(nn::model_spec(file.model).arch == "baseline");
+  CHECK_THROWS_WITH(nn::model_from_json<float>(edit(text, [](auto& d) { d["metadata"]["x"] = "text"; })),
+                    Contains("metadata \"x\" is not a finite number"));
+  CHECK_THROWS_WITH(nn::model_to_json<float>(model, model.spec(), {{"bad", std::nan("")}}), Contains("not finite"));
+}
