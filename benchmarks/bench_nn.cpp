@@ -42,19 +42,16 @@ graph::Graph benchmark_input(int64_t graphs) {
   return graph::GraphBatch(parts).graph();
 }
 
-// range(0) = layers, range(1) = width, range(2) = graphs in the batch, range(3) = train step?
-void BM_Invariant(benchmark::State& state) {
-  const graph::Graph g = benchmark_input(state.range(2));
+// Times forward (train = false) or a whole training step of `model` on (x, target).
+template <class Model, class In, class Out, class Loss>
+void run_model(benchmark::State& state, const graph::Graph& g, Model& model, const Variable<In>& x,
+               const Variable<Out>& target, Loss loss_fn) {
   const bool train = state.range(3) != 0;
-  Generator gen(1);
-  nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
   nn::Adam<float> adam(model.parameters(), {1e-3});
-  const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
-  const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
   for (auto _ : state) {
     if (train) {
       adam.zero_grad();
-      auto loss = nn::mean_squared_modulus(model.forward(x, g), target);
+      auto loss = loss_fn(model.forward(x, g), target);
       loss.backward();
       adam.step();
       benchmark::DoNotOptimize(loss.value().data());
@@ -68,29 +65,23 @@ void BM_Invariant(benchmark::State& state) {
   state.counters["edges"] = double(g.num_edges());
 }
 
+// range(0) = layers, range(1) = width, range(2) = graphs in the batch, range(3) = train step?
+void BM_Invariant(benchmark::State& state) {
+  const graph::Graph g = benchmark_input(state.range(2));
+  Generator gen(1);
+  nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
+  const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
+  const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
+  run_model(state, g, model, x, target, [](const auto& y, const auto& t) { return nn::mean_squared_modulus(y, t); });
+}
+
 void BM_Baseline(benchmark::State& state) {
   const graph::Graph g = benchmark_input(state.range(2));
-  const bool train = state.range(3) != 0;
   Generator gen(1);
   nn::BaselineGNN<float> model(state.range(1), state.range(0), gen);
-  nn::Adam<float> adam(model.parameters(), {1e-3});
   const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
   const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
-  for (auto _ : state) {
-    if (train) {
-      adam.zero_grad();
-      auto loss = nn::mean_squared_norm(model.forward(x, g), target);
-      loss.backward();
-      adam.step();
-      benchmark::DoNotOptimize(loss.value().data());
-    } else {
-      NoGradGuard inference;
-      auto y = model.forward(x, g);
-      benchmark::DoNotOptimize(y.value().data());
-    }
-  }
-  state.counters["nodes"] = double(g.num_nodes());
-  state.counters["edges"] = double(g.num_edges());
+  run_model(state, g, model, x, target, [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
 }
 
 void paper_sizes(benchmark::internal::Benchmark* b) {
