@@ -37,7 +37,8 @@ def read_variance(path):
 
 def band(ax, t, mean, std, color, label, alpha=0.2, lw=2.0):
     ax.plot(t, mean, color=color, lw=lw, label=label)
-    lo = np.maximum(mean - std, mean * 1e-3)  # keep the band on a log axis
+    # On a log axis mean - std can reach 0: the band stops at mean / 10 (said in the docs).
+    lo = np.maximum(mean - std, mean * 0.1)
     ax.fill_between(t, lo, mean + std, color=color, alpha=alpha, lw=0)
 
 
