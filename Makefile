@@ -10,7 +10,7 @@ CMAKE_ARGS ?=
 DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
                nlohmann-json3-dev libcli11-dev python3-matplotlib python3-numpy
 
-.PHONY: all deps configure build test test-asan demo bench clean format
+.PHONY: all deps configure build test test-asan demo bench bench-compare clean format
 
 all: build
 
@@ -47,7 +47,17 @@ demo: build
 	$(BUILD)/cvgnn demo --out results/demo
 
 bench: build
-	@for b in $(BUILD)/benchmarks/bench_*; do echo "== $$b"; $$b; done
+	@for b in bench_core bench_graph bench_nn bench_sim; do echo "== $$b"; $(BUILD)/benchmarks/$$b; done
+
+# cvgnn against PyTorch on the same graphs, weights and inputs (Debian's python3-torch, CPU),
+# after checking that both compute the same outputs and gradients.
+COMPARE_DIR ?= $(BUILD)/compare
+bench-compare: build
+	@dpkg-query -W -f='$${Status}' python3-torch 2>/dev/null | grep -q 'install ok installed' || { \
+	  SUDO=""; [ "$$(id -u)" -ne 0 ] && SUDO=sudo; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-torch; }
+	$(BUILD)/benchmarks/bench_compare $(COMPARE_DIR)
+	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2
 
 format:
 	clang-format -i $$(git ls-files '*.h' '*.cpp')
