@@ -58,6 +58,7 @@ bench-compare: build
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-torch; }
 	$(BUILD)/benchmarks/bench_compare $(COMPARE_DIR)
 	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2
+	/usr/bin/python3 benchmarks/numpy_sim.py $(BUILD)
 
 format:
 	clang-format -i $$(git ls-files '*.h' '*.cpp')
