@@ -134,6 +134,35 @@ def load_params(model_json):
     return params, names
 
 
+# The machine's measured rates (docs/benchmarks.md): complex<float> GEMM in bench_core and
+# a NumPy copy of 512 MB. Override with --gflops / --bandwidth.
+PEAK_FLOPS = 84e9
+PEAK_BYTES = 30e9
+
+
+def floor_us(spec, nodes, edges):
+    """Lower bound of one forward pass: max(flops / GEMM rate, bytes / copy bandwidth).
+
+    Counts, per layer with c_in -> c_out channels: the aggregation (a multiply-add per edge and
+    channel, reading one neighbour row per edge), the concatenation, the GEMM and the activation.
+    A training step does about three times the forward's work (backward = two products per GEMM).
+    """
+    complex_model = spec["arch"] == "invariant"
+    scalar = 8 if complex_model else 4          # bytes per element (complex64 or float32)
+    mac = 8 if complex_model else 2              # flops per multiply-add
+    widths = [spec["in"]] + [spec["width"]] * (spec["layers"] - 1) + [spec["out"]]
+    flops = bytes_ = 0.0
+    for l in range(spec["layers"]):
+        c_in, c_out = widths[l], widths[l + 1]
+        k = 2 * c_in + (0 if complex_model else 1)
+        flops += edges * c_in * mac + nodes * k * c_out * mac
+        bytes_ += edges * (c_in * scalar + 16) + nodes * (c_in + 2 * k + c_out) * scalar
+        if l + 1 < spec["layers"]:
+            flops += nodes * c_out * 30
+            bytes_ += 2 * nodes * c_out * scalar
+    return max(flops / PEAK_FLOPS, bytes_ / PEAK_BYTES) * 1e6
+
+
 def rel_err(a, b):
     a, b = torch.as_tensor(a).flatten(), torch.as_tensor(b).flatten()
     return float((a - b).abs().max() / max(float(b.abs().max()), 1e-30))
@@ -204,14 +233,18 @@ def main():
     ap.add_argument("dir")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--budget", type=float, default=0.5, help="seconds of timing per measurement")
+    ap.add_argument("--gflops", type=float, default=PEAK_FLOPS / 1e9, help="measured GEMM rate")
+    ap.add_argument("--bandwidth", type=float, default=PEAK_BYTES / 1e9, help="measured GB/s")
     args = ap.parse_args()
+    globals()["PEAK_FLOPS"], globals()["PEAK_BYTES"] = args.gflops * 1e9, args.bandwidth * 1e9
     files = sorted(glob.glob(os.path.join(args.dir, "*.json")))
     if not files:
         sys.exit(f"no cases in {args.dir}: run build/benchmarks/bench_compare {args.dir} first")
     print(f"PyTorch {torch.__version__}, CPU; cvgnn single-threaded; times are medians in microseconds")
     header = "| case | nodes | edges | check (output / grads rel. err) | cvgnn fwd | "
     header += " | ".join(f"torch fwd T={t} | ratio" for t in args.threads)
-    header += " | cvgnn step | " + " | ".join(f"torch step T={t} | ratio" for t in args.threads) + " |"
+    header += " | cvgnn step | " + " | ".join(f"torch step T={t} | ratio" for t in args.threads)
+    header += " | floor fwd / step | cvgnn / floor |"
     print(header)
     print("|" + "---|" * (header.count("|") - 1))
     failed = False
@@ -227,6 +260,9 @@ def main():
         row += " | ".join(f"{timings[t][0]:.1f} | {timings[t][0] / case['cvgnn_forward_us']:.1f}x" for t in args.threads)
         row += f" | {case['cvgnn_train_step_us']:.1f} | "
         row += " | ".join(f"{timings[t][1]:.1f} | {timings[t][1] / case['cvgnn_train_step_us']:.1f}x" for t in args.threads)
+        floor = floor_us(case["spec"], case["nodes"], case["edges"])
+        row += f" | {floor:.1f} / {3 * floor:.1f} | {case['cvgnn_forward_us'] / floor:.1f}x / "
+        row += f"{case['cvgnn_train_step_us'] / (3 * floor):.1f}x"
         print(row + " |", flush=True)
         results.append({"case": case["name"], "errors": errors, "torch": timings,
                         "cvgnn": [case["cvgnn_forward_us"], case["cvgnn_train_step_us"]]})
