@@ -15,12 +15,10 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
-#include <numbers>
 #include <string>
 
+#include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/graph_batch.h"
-#include "cvgnn/graph/radius_graph.h"
 #include "cvgnn/nn/nn.h"
 
 using namespace cvgnn;
@@ -29,26 +27,10 @@ using json = nlohmann::json;
 
 namespace {
 
-graph::Graph disk_graph(uint64_t seed, int64_t n, double disk) {
-  Generator gen(seed);
-  Tensor<double> pos(Shape{n, 2});
-  std::vector<double> theta(n);
-  for (int64_t i = 0; i < n; ++i) {
-    const double rho = disk * std::sqrt(gen.uniform()), phi = 2 * std::numbers::pi * gen.uniform();
-    pos[2 * i] = rho * std::cos(phi);
-    pos[2 * i + 1] = rho * std::sin(phi);
-    theta[i] = 2 * std::numbers::pi * gen.uniform();
-  }
-  return graph::Graph::from_orientations(n, graph::radius_graph(pos, 1.0), theta);
-}
-
 graph::Graph case_graph(int64_t graphs, int64_t nodes) {
   // The density of the 100-node case: 100 nodes per disk of radius sqrt(10).
-  if (nodes > 100) return disk_graph(7, nodes, std::sqrt(10.0 * double(nodes) / 100.0));
-  if (graphs == 1) return disk_graph(0, 100, std::sqrt(10.0));
-  std::vector<graph::Graph> parts;
-  for (int64_t b = 0; b < graphs; ++b) parts.push_back(disk_graph(b, 100, std::sqrt(10.0)));
-  return graph::GraphBatch(parts).graph();
+  if (nodes > 100) return benchmarks::disk_graph(7, nodes, std::sqrt(10.0 * double(nodes) / 100.0));
+  return benchmarks::paper_graph_batch(graphs);
 }
 
 // Median wall time in microseconds of f() over repetitions filling about `budget` seconds.
@@ -58,7 +40,9 @@ double time_us(F f, double budget) {
   f();  // warm-up (caches, allocator)
   std::vector<double> samples;
   const auto start = clock::now();
-  while (samples.size() < 5 || (std::chrono::duration<double>(clock::now() - start).count() < budget && samples.size() < 10000)) {
+  while (samples.size() < 5 ||
+         (std::chrono::duration<double>(clock::now() - start).count() < budget &&
+          samples.size() < 10000)) {
     const auto t0 = clock::now();
     f();
     samples.push_back(std::chrono::duration<double, std::micro>(clock::now() - t0).count());
@@ -82,12 +66,15 @@ json flat(const Tensor<T>& t) {
 }
 
 template <class Model, class In, class Out, class Loss>
-json run_case(const std::string& name, const graph::Graph& g, Model& model, const Tensor<In>& x, const Tensor<Out>& target,
-              Loss loss_fn, double budget) {
+json run_case(const std::string& name, const graph::Graph& g, Model& model, const Tensor<In>& x,
+              const Tensor<Out>& target, Loss loss_fn, double budget) {
   json c;
   c["name"] = name;
-  c["spec"] = {{"arch", model.spec().arch}, {"layers", model.spec().layers}, {"width", model.spec().width},
-               {"in", model.spec().in}, {"out", model.spec().out}};
+  c["spec"] = {{"arch", model.spec().arch},
+               {"layers", model.spec().layers},
+               {"width", model.spec().width},
+               {"in", model.spec().in},
+               {"out", model.spec().out}};
   c["nodes"] = g.num_nodes();
   c["edges"] = g.num_edges();
   c["graph"] = {{"src", g.src().values()}, {"dst", g.dst().values()}};
@@ -111,7 +98,8 @@ json run_case(const std::string& name, const graph::Graph& g, Model& model, cons
     c["reference"]["output"] = flat(y.value());
     c["reference"]["loss"] = double(loss.value().item());
     for (const auto& np : model.named_parameters())
-      std::visit([&](const auto& v) { c["reference"]["grads"][np.name] = flat(v.grad()); }, np.parameter);
+      std::visit([&](const auto& v) { c["reference"]["grads"][np.name] = flat(v.grad()); },
+                 np.parameter);
     model.zero_grad();
   }
   const Variable<In> xv(x);
@@ -131,8 +119,8 @@ json run_case(const std::string& name, const graph::Graph& g, Model& model, cons
         adam.step();
       },
       budget);
-  std::fprintf(stderr, "%-28s forward %10.1f us   train step %10.1f us\n", name.c_str(), c["cvgnn_forward_us"].get<double>(),
-               c["cvgnn_train_step_us"].get<double>());
+  std::fprintf(stderr, "%-28s forward %10.1f us   train step %10.1f us\n", name.c_str(),
+               c["cvgnn_forward_us"].get<double>(), c["cvgnn_train_step_us"].get<double>());
   return c;
 }
 
@@ -150,7 +138,8 @@ int main(int argc, char** argv) {
   struct Case {
     int64_t layers, width, graphs, nodes;
   };
-  std::vector<Case> cases = {{2, 8, 1, 100}, {3, 16, 1, 100}, {4, 32, 1, 100}, {2, 8, 32, 100}, {3, 16, 32, 100}, {4, 32, 32, 100}};
+  std::vector<Case> cases = {{2, 8, 1, 100},  {3, 16, 1, 100},  {4, 32, 1, 100},
+                             {2, 8, 32, 100}, {3, 16, 32, 100}, {4, 32, 32, 100}};
   if (!quick) cases.push_back({2, 32, 1, 100000});
   for (const Case& k : cases) {
     const graph::Graph g = case_graph(k.graphs, k.nodes);
@@ -159,22 +148,25 @@ int main(int argc, char** argv) {
     Generator gen(11);
     {
       nn::InvariantGNN<float> model(k.width, k.layers, gen);
-      for (auto& act : model.activations) {  // nonzero biases and phases exercise the whole activation
+      for (auto& act :
+           model.activations) {  // nonzero biases and phases exercise the whole activation
         act->bias.mutable_value() = Tensor<float>::uniform({k.width}, gen, -0.5, 0.5);
         act->phase.mutable_value() = Tensor<float>::uniform({k.width}, gen, -1, 1);
       }
       auto x = Tensor<cfloat>::randn({g.num_nodes(), 3}, gen);
       auto t = Tensor<cfloat>::randn({g.num_nodes(), 1}, gen);
-      json c = run_case("invariant_" + size, g, model, x, t,
-                        [](const auto& y, const auto& tt) { return nn::mean_squared_modulus(y, tt); }, budget);
+      json c = run_case(
+          "invariant_" + size, g, model, x, t,
+          [](const auto& y, const auto& tt) { return nn::mean_squared_modulus(y, tt); }, budget);
       nn::write_file_atomically(out + "/invariant_" + size + ".json", c.dump());
     }
     {
       nn::BaselineGNN<float> model(k.width, k.layers, gen);
       auto x = Tensor<float>::randn({g.num_nodes(), 6}, gen);
       auto t = Tensor<float>::randn({g.num_nodes(), 2}, gen);
-      json c = run_case("baseline_" + size, g, model, x, t,
-                        [](const auto& y, const auto& tt) { return nn::mean_squared_norm(y, tt); }, budget);
+      json c = run_case(
+          "baseline_" + size, g, model, x, t,
+          [](const auto& y, const auto& tt) { return nn::mean_squared_norm(y, tt); }, budget);
       nn::write_file_atomically(out + "/baseline_" + size + ".json", c.dump());
     }
   }

@@ -58,7 +58,8 @@ static void BM_Matmul(benchmark::State& state) {
   }
   // A complex multiply-add is 8 real flops; forward+backward does three products.
   const double flops = (is_complex_v<T> ? 8.0 : 2.0) * m * k * n * (backward ? 3 : 1);
-  state.counters["GFLOP/s"] = benchmark::Counter(flops, benchmark::Counter::kIsIterationInvariantRate, benchmark::Counter::kIs1000);
+  state.counters["GFLOP/s"] = benchmark::Counter(
+      flops, benchmark::Counter::kIsIterationInvariantRate, benchmark::Counter::kIs1000);
 }
 BENCHMARK_TEMPLATE(BM_Matmul, cfloat)->ArgsProduct({{100, 3200}, {0, 1}})->ArgNames({"m", "bwd"});
 BENCHMARK_TEMPLATE(BM_Matmul, cdouble)->ArgsProduct({{100, 3200}, {0, 1}})->ArgNames({"m", "bwd"});
@@ -87,7 +88,8 @@ static void BM_GatherScatter(benchmark::State& state) {
     }
     benchmark::DoNotOptimize(out.value().data());
   }
-  state.counters["rows/s"] = benchmark::Counter(double(rows), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["rows/s"] =
+      benchmark::Counter(double(rows), benchmark::Counter::kIsIterationInvariantRate);
 }
 BENCHMARK(BM_GatherScatter)->Arg(0)->Arg(1)->ArgName("bwd");
 

@@ -7,11 +7,9 @@
 #include <benchmark/benchmark.h>
 
 #include <cmath>
-#include <numbers>
 
+#include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/graph_batch.h"
-#include "cvgnn/graph/radius_graph.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/models.h"
 #include "cvgnn/nn/optimizer.h"
@@ -20,27 +18,6 @@ using namespace cvgnn;
 using namespace cvgnn::core;
 
 namespace {
-
-graph::Graph benchmark_graph(uint64_t seed, int64_t n = 100) {
-  Generator gen(seed);
-  Tensor<double> pos(Shape{n, 2});
-  std::vector<double> theta(n);
-  const double disk = std::sqrt(10.0);
-  for (int64_t i = 0; i < n; ++i) {
-    const double rho = disk * std::sqrt(gen.uniform()), phi = 2 * std::numbers::pi * gen.uniform();
-    pos[2 * i] = rho * std::cos(phi);
-    pos[2 * i + 1] = rho * std::sin(phi);
-    theta[i] = 2 * std::numbers::pi * gen.uniform();
-  }
-  return graph::Graph::from_orientations(n, graph::radius_graph(pos, 1.0), theta);
-}
-
-graph::Graph benchmark_input(int64_t graphs) {
-  if (graphs == 1) return benchmark_graph(0);
-  std::vector<graph::Graph> parts;
-  for (int64_t b = 0; b < graphs; ++b) parts.push_back(benchmark_graph(b));
-  return graph::GraphBatch(parts).graph();
-}
 
 // Times forward (train = false) or a whole training step of `model` on (x, target).
 template <class Model, class In, class Out, class Loss>
@@ -67,21 +44,23 @@ void run_model(benchmark::State& state, const graph::Graph& g, Model& model, con
 
 // range(0) = layers, range(1) = width, range(2) = graphs in the batch, range(3) = train step?
 void BM_Invariant(benchmark::State& state) {
-  const graph::Graph g = benchmark_input(state.range(2));
+  const graph::Graph g = benchmarks::paper_graph_batch(state.range(2));
   Generator gen(1);
   nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
   const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
   const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
-  run_model(state, g, model, x, target, [](const auto& y, const auto& t) { return nn::mean_squared_modulus(y, t); });
+  run_model(state, g, model, x, target,
+            [](const auto& y, const auto& t) { return nn::mean_squared_modulus(y, t); });
 }
 
 void BM_Baseline(benchmark::State& state) {
-  const graph::Graph g = benchmark_input(state.range(2));
+  const graph::Graph g = benchmarks::paper_graph_batch(state.range(2));
   Generator gen(1);
   nn::BaselineGNN<float> model(state.range(1), state.range(0), gen);
   const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
   const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
-  run_model(state, g, model, x, target, [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
+  run_model(state, g, model, x, target,
+            [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
 }
 
 void paper_sizes(benchmark::internal::Benchmark* b) {

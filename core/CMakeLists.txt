@@ -7,6 +7,7 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   core/dtype.h core/error.h core/shape.h core/random.h core/storage.h core/tensor.h core/index.h
   core/variable.h core/ops.h core/gradcheck.h core/core.h
   PARENT_SCOPE)
-# GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's AVX-512 GEMM kernels
+# GCC 12 reports false -W(maybe-)uninitialized warnings inside Eigen's AVX-512 GEMM kernels
 # (_mm512_shuffle_f64x2) when built with -march=native; it is not in cvgnn's code.
-set_source_files_properties(ops_matmul.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+set_source_files_properties(ops_matmul.cpp TARGET_DIRECTORY cvgnn
+                            PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized;-Wno-uninitialized")

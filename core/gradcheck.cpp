@@ -105,8 +105,7 @@ GradcheckResult gradcheck(const GradcheckFn& f, const std::vector<AnyTensor>& in
                   NoGradGuard no_grad;
                   return contract(f(make_inputs(shifted, false)), w);
                 };
-                const double numeric =
-                    (eval(options.eps) - eval(-options.eps)) / (2 * options.eps);
+                const double numeric = (eval(options.eps) - eval(-options.eps)) / (2 * options.eps);
                 double analytic = 0;
                 if (var.has_grad()) {
                   const T g = var.grad()[i];
@@ -121,8 +120,8 @@ GradcheckResult gradcheck(const GradcheckFn& f, const std::vector<AnyTensor>& in
                   result.ok = false;
                   std::ostringstream where;
                   where << "input " << k << " element " << i << (part ? " (imag)" : " (real)")
-                        << (complex_out ? (s ? " seed i*w" : " seed w") : "")
-                        << ": analytic " << analytic << " numeric " << numeric;
+                        << (complex_out ? (s ? " seed i*w" : " seed w") : "") << ": analytic "
+                        << analytic << " numeric " << numeric;
                   mismatches.push_back({err, where.str()});
                 }
               }

@@ -26,7 +26,7 @@ struct GradcheckOptions {
   double eps = 1e-6;   // finite-difference step
   double atol = 1e-6;  // pass if |analytic - numeric| <= atol + rtol * |numeric|
   double rtol = 1e-5;
-  uint64_t seed = 0;   // for the random output seed w
+  uint64_t seed = 0;  // for the random output seed w
 };
 
 struct GradcheckResult {
@@ -39,7 +39,9 @@ GradcheckResult gradcheck(const GradcheckFn& f, const std::vector<AnyTensor>& in
                           const GradcheckOptions& options = {});
 
 // Typed access to gradcheck's inputs inside the checked function.
-inline const Variable<double>& as_real(const AnyVariable& v) { return std::get<Variable<double>>(v); }
+inline const Variable<double>& as_real(const AnyVariable& v) {
+  return std::get<Variable<double>>(v);
+}
 inline const Variable<cdouble>& as_complex(const AnyVariable& v) {
   return std::get<Variable<cdouble>>(v);
 }

@@ -16,67 +16,130 @@
 namespace cvgnn::core {
 
 // ---- elementwise arithmetic (all four dtypes) ----------------------------------------------
-template <class T> Variable<T> add(const Variable<T>& a, const Variable<T>& b);
-template <class T> Variable<T> sub(const Variable<T>& a, const Variable<T>& b);
-template <class T> Variable<T> mul(const Variable<T>& a, const Variable<T>& b);
-template <class T> Variable<T> div(const Variable<T>& a, const Variable<T>& b);
-template <class T> Variable<T> neg(const Variable<T>& a);
-template <class T> Variable<T> add_scalar(const Variable<T>& a, T s);
-template <class T> Variable<T> mul_scalar(const Variable<T>& a, T s);
+template <class T>
+Variable<T> add(const Variable<T>& a, const Variable<T>& b);
+template <class T>
+Variable<T> sub(const Variable<T>& a, const Variable<T>& b);
+template <class T>
+Variable<T> mul(const Variable<T>& a, const Variable<T>& b);
+template <class T>
+Variable<T> div(const Variable<T>& a, const Variable<T>& b);
+template <class T>
+Variable<T> neg(const Variable<T>& a);
+template <class T>
+Variable<T> add_scalar(const Variable<T>& a, T s);
+template <class T>
+Variable<T> mul_scalar(const Variable<T>& a, T s);
 
-template <class T> Variable<T> exp(const Variable<T>& a);
-template <class T> Variable<T> log(const Variable<T>& a);
-template <class T> Variable<T> sqrt(const Variable<T>& a);
-template <class T> Variable<T> tanh(const Variable<T>& a);
-template <class T> Variable<T> square(const Variable<T>& a);
-template <class T> Variable<T> pow(const Variable<T>& a, real_t<T> exponent);
+template <class T>
+Variable<T> exp(const Variable<T>& a);
+template <class T>
+Variable<T> log(const Variable<T>& a);
+template <class T>
+Variable<T> sqrt(const Variable<T>& a);
+template <class T>
+Variable<T> tanh(const Variable<T>& a);
+template <class T>
+Variable<T> square(const Variable<T>& a);
+template <class T>
+Variable<T> pow(const Variable<T>& a, real_t<T> exponent);
 
 // ---- complex parts and polar form ----------------------------------------------------------
 // Defined for every dtype: on real tensors conj is the identity, imag is zero, angle is 0 or pi.
-template <class T> Variable<T> conj(const Variable<T>& a);
-template <class T> Variable<real_t<T>> real(const Variable<T>& a);
-template <class T> Variable<real_t<T>> imag(const Variable<T>& a);
-template <class T> Variable<real_t<T>> abs(const Variable<T>& a);
-template <class T> Variable<real_t<T>> abs2(const Variable<T>& a);  // |z|^2
-template <class T> Variable<T> sgn(const Variable<T>& a);           // z/|z|, 0 at 0
-template <class T> Variable<real_t<T>> angle(const Variable<T>& a);
+template <class T>
+Variable<T> conj(const Variable<T>& a);
+template <class T>
+Variable<real_t<T>> real(const Variable<T>& a);
+template <class T>
+Variable<real_t<T>> imag(const Variable<T>& a);
+template <class T>
+Variable<real_t<T>> abs(const Variable<T>& a);
+template <class T>
+Variable<real_t<T>> abs2(const Variable<T>& a);  // |z|^2
+template <class T>
+Variable<T> sgn(const Variable<T>& a);  // z/|z|, 0 at 0
+template <class T>
+Variable<real_t<T>> angle(const Variable<T>& a);
 // Real inputs (float or double) only:
-template <class R> Variable<std::complex<R>> polar(const Variable<R>& r, const Variable<R>& theta);
-template <class R> Variable<std::complex<R>> make_complex(const Variable<R>& re, const Variable<R>& im);
-template <class R> Variable<std::complex<R>> to_complex(const Variable<R>& x);
+template <class R>
+Variable<std::complex<R>> polar(const Variable<R>& r, const Variable<R>& theta);
+template <class R>
+Variable<std::complex<R>> make_complex(const Variable<R>& re, const Variable<R>& im);
+template <class R>
+Variable<std::complex<R>> to_complex(const Variable<R>& x);
 
 // ---- reductions ----------------------------------------------------------------------------
-template <class T> Variable<T> sum(const Variable<T>& a);  // rank-0 result
-template <class T> Variable<T> mean(const Variable<T>& a);
+template <class T>
+Variable<T> sum(const Variable<T>& a);  // rank-0 result
+template <class T>
+Variable<T> mean(const Variable<T>& a);
 // Along one axis (negative counts from the end); keepdim keeps it with extent 1.
-template <class T> Variable<T> sum(const Variable<T>& a, int axis, bool keepdim = false);
-template <class T> Variable<T> mean(const Variable<T>& a, int axis, bool keepdim = false);
+template <class T>
+Variable<T> sum(const Variable<T>& a, int axis, bool keepdim = false);
+template <class T>
+Variable<T> mean(const Variable<T>& a, int axis, bool keepdim = false);
 
 // ---- shape and indexing --------------------------------------------------------------------
-template <class T> Variable<T> reshape(const Variable<T>& a, const Shape& shape);
-template <class T> Variable<T> transpose(const Variable<T>& a);  // 2-D, no conjugation
-template <class T> Variable<T> slice(const Variable<T>& a, int64_t begin, int64_t end);  // rows
-template <class T> Variable<T> concat(const std::vector<Variable<T>>& parts, int axis);
+template <class T>
+Variable<T> reshape(const Variable<T>& a, const Shape& shape);
+template <class T>
+Variable<T> transpose(const Variable<T>& a);  // 2-D, no conjugation
+template <class T>
+Variable<T> slice(const Variable<T>& a, int64_t begin, int64_t end);  // rows
+template <class T>
+Variable<T> concat(const std::vector<Variable<T>>& parts, int axis);
 // out[k] = a[index[k]] along the first axis (gather rows).
-template <class T> Variable<T> index_select(const Variable<T>& a, const Index& index);
+template <class T>
+Variable<T> index_select(const Variable<T>& a, const Index& index);
 // out = dst; out[index[k]] += src[k] along the first axis (scatter-add rows).
 template <class T>
 Variable<T> index_add(const Variable<T>& dst, const Index& index, const Variable<T>& src);
 
 // ---- linear algebra ------------------------------------------------------------------------
 // [m, k] @ [k, n] -> [m, n] through Eigen's GEMM.
-template <class T> Variable<T> matmul(const Variable<T>& a, const Variable<T>& b);
+template <class T>
+Variable<T> matmul(const Variable<T>& a, const Variable<T>& b);
 
 // ---- operators -----------------------------------------------------------------------------
-template <class T> Variable<T> operator+(const Variable<T>& a, const Variable<T>& b) { return add(a, b); }
-template <class T> Variable<T> operator-(const Variable<T>& a, const Variable<T>& b) { return sub(a, b); }
-template <class T> Variable<T> operator*(const Variable<T>& a, const Variable<T>& b) { return mul(a, b); }
-template <class T> Variable<T> operator/(const Variable<T>& a, const Variable<T>& b) { return div(a, b); }
-template <class T> Variable<T> operator-(const Variable<T>& a) { return neg(a); }
-template <class T> Variable<T> operator+(const Variable<T>& a, std::type_identity_t<T> s) { return add_scalar(a, s); }
-template <class T> Variable<T> operator-(const Variable<T>& a, std::type_identity_t<T> s) { return add_scalar(a, T(-s)); }
-template <class T> Variable<T> operator*(const Variable<T>& a, std::type_identity_t<T> s) { return mul_scalar(a, s); }
-template <class T> Variable<T> operator*(std::type_identity_t<T> s, const Variable<T>& a) { return mul_scalar(a, s); }
-template <class T> Variable<T> operator/(const Variable<T>& a, std::type_identity_t<T> s) { return mul_scalar(a, T(T(1) / s)); }
+template <class T>
+Variable<T> operator+(const Variable<T>& a, const Variable<T>& b) {
+  return add(a, b);
+}
+template <class T>
+Variable<T> operator-(const Variable<T>& a, const Variable<T>& b) {
+  return sub(a, b);
+}
+template <class T>
+Variable<T> operator*(const Variable<T>& a, const Variable<T>& b) {
+  return mul(a, b);
+}
+template <class T>
+Variable<T> operator/(const Variable<T>& a, const Variable<T>& b) {
+  return div(a, b);
+}
+template <class T>
+Variable<T> operator-(const Variable<T>& a) {
+  return neg(a);
+}
+template <class T>
+Variable<T> operator+(const Variable<T>& a, std::type_identity_t<T> s) {
+  return add_scalar(a, s);
+}
+template <class T>
+Variable<T> operator-(const Variable<T>& a, std::type_identity_t<T> s) {
+  return add_scalar(a, T(-s));
+}
+template <class T>
+Variable<T> operator*(const Variable<T>& a, std::type_identity_t<T> s) {
+  return mul_scalar(a, s);
+}
+template <class T>
+Variable<T> operator*(std::type_identity_t<T> s, const Variable<T>& a) {
+  return mul_scalar(a, s);
+}
+template <class T>
+Variable<T> operator/(const Variable<T>& a, std::type_identity_t<T> s) {
+  return mul_scalar(a, T(T(1) / s));
+}
 
 }  // namespace cvgnn::core

@@ -42,29 +42,34 @@ T sgn_of(T z) {
 
 template <class T>
 Variable<T> conj(const Variable<T>& a) {
-  return map<T>(a, [](T z) { return conj_of(z); }, [](T g, T, T) { return conj_of(g); });
+  return map<T>(
+      a, [](T z) { return conj_of(z); }, [](T g, T, T) { return conj_of(g); });
 }
 
 template <class T>
 Variable<real_t<T>> real(const Variable<T>& a) {
   using R = real_t<T>;
-  return map<R>(a, [](T z) { return real_of_value(z); }, [](R g, T, R) { return T(g); });
+  return map<R>(
+      a, [](T z) { return real_of_value(z); }, [](R g, T, R) { return T(g); });
 }
 
 template <class T>
 Variable<real_t<T>> imag(const Variable<T>& a) {
   using R = real_t<T>;
   if constexpr (is_complex_v<T>)
-    return map<R>(a, [](T z) { return z.imag(); }, [](R g, T, R) { return T(0, g); });  // i*g
+    return map<R>(
+        a, [](T z) { return z.imag(); }, [](R g, T, R) { return T(0, g); });  // i*g
   else
-    return map<R>(a, [](T) { return T(0); }, [](R, T, R) { return T(0); });
+    return map<R>(
+        a, [](T) { return T(0); }, [](R, T, R) { return T(0); });
 }
 
 template <class T>
 Variable<real_t<T>> abs(const Variable<T>& a) {
   using R = real_t<T>;
   // d|z|: grad_z = g * sgn(z), with sgn(0) = 0 (so the subgradient at 0 is 0, as in PyTorch)
-  return map<R>(a, [](T z) { return R(std::abs(z)); }, [](R g, T z, R) { return T(g) * sgn_of(z); });
+  return map<R>(
+      a, [](T z) { return R(std::abs(z)); }, [](R g, T z, R) { return T(g) * sgn_of(z); });
 }
 
 template <class T>
@@ -80,14 +85,16 @@ Variable<T> sgn(const Variable<T>& a) {
   using R = real_t<T>;
   if constexpr (is_complex_v<T>) {
     // s = z/|z|: grad_z = (g - s^2 conj(g)) / (2|z|), 0 at z = 0
-    return map<T>(a, [](T z) { return sgn_of(z); },
-                  [](T g, T z, T s) {
-                    R r = std::abs(z);
-                    if (r == 0) return T(0);
-                    return (g - s * s * std::conj(g)) / (R(2) * r);
-                  });
+    return map<T>(
+        a, [](T z) { return sgn_of(z); },
+        [](T g, T z, T s) {
+          R r = std::abs(z);
+          if (r == 0) return T(0);
+          return (g - s * s * std::conj(g)) / (R(2) * r);
+        });
   } else {
-    return map<T>(a, [](T x) { return sgn_of(x); }, [](T, T, T) { return T(0); });
+    return map<T>(
+        a, [](T x) { return sgn_of(x); }, [](T, T, T) { return T(0); });
   }
 }
 
@@ -96,12 +103,13 @@ Variable<real_t<T>> angle(const Variable<T>& a) {
   using R = real_t<T>;
   if constexpr (is_complex_v<T>) {
     // atan2(y, x): d/dx = -y/|z|^2, d/dy = x/|z|^2, so grad_z = g * i z / |z|^2 (0 at z = 0)
-    return map<R>(a, [](T z) { return std::arg(z); },
-                  [](R g, T z, R) {
-                    R n = std::norm(z);
-                    if (n == 0) return T(0);
-                    return T(0, g) * z / n;
-                  });
+    return map<R>(
+        a, [](T z) { return std::arg(z); },
+        [](R g, T z, R) {
+          R n = std::norm(z);
+          if (n == 0) return T(0);
+          return T(0, g) * z / n;
+        });
   } else {
     return map<R>(
         a, [](T x) { return x < 0 ? T(M_PI) : T(0); }, [](R, T, R) { return T(0); });
@@ -113,8 +121,8 @@ Variable<std::complex<R>> polar(const Variable<R>& r, const Variable<R>& theta) 
   using C = std::complex<R>;
   const Tensor<R>&vr = r.value(), &vt = theta.value();
   if (vr.shape() != vt.shape())
-    throw Error("polar: magnitude of shape " + vr.shape().to_string() +
-                " and angle of shape " + vt.shape().to_string() + " differ");
+    throw Error("polar: magnitude of shape " + vr.shape().to_string() + " and angle of shape " +
+                vt.shape().to_string() + " differ");
   Tensor<C> out(vr.shape());
   for (int64_t i = 0, n = out.numel(); i < n; ++i) out[i] = std::polar(vr[i], vt[i]);
   Node<R>*pr = r.node(), *pt = theta.node();
@@ -127,7 +135,8 @@ Variable<std::complex<R>> polar(const Variable<R>& r, const Variable<R>& theta) 
         // (e^{i t} rather than PyTorch's sgn(out): equal for r > 0, and also right at r = 0.)
         if (pr->requires_grad) {
           Tensor<R> gr(g.shape());
-          for (int64_t i = 0; i < n; ++i) gr[i] = std::real(std::conj(g[i]) * std::polar(R(1), pt->value[i]));
+          for (int64_t i = 0; i < n; ++i)
+            gr[i] = std::real(std::conj(g[i]) * std::polar(R(1), pt->value[i]));
           pr->accumulate_grad(std::move(gr));
         }
         if (pt->requires_grad) {
@@ -173,16 +182,17 @@ template <class R>
 Variable<std::complex<R>> to_complex(const Variable<R>& x) {
   using C = std::complex<R>;
   // A real input used in a complex op takes the real part of the complex gradient.
-  return map<C>(x, [](R v) { return C(v, 0); }, [](C g, R, C) { return g.real(); });
+  return map<C>(
+      x, [](R v) { return C(v, 0); }, [](C g, R, C) { return g.real(); });
 }
 
-#define CVGNN_INSTANTIATE(T)                                     \
-  template Variable<T> conj(const Variable<T>&);                \
-  template Variable<real_t<T>> real(const Variable<T>&);        \
-  template Variable<real_t<T>> imag(const Variable<T>&);        \
-  template Variable<real_t<T>> abs(const Variable<T>&);         \
-  template Variable<real_t<T>> abs2(const Variable<T>&);        \
-  template Variable<T> sgn(const Variable<T>&);                 \
+#define CVGNN_INSTANTIATE(T)                             \
+  template Variable<T> conj(const Variable<T>&);         \
+  template Variable<real_t<T>> real(const Variable<T>&); \
+  template Variable<real_t<T>> imag(const Variable<T>&); \
+  template Variable<real_t<T>> abs(const Variable<T>&);  \
+  template Variable<real_t<T>> abs2(const Variable<T>&); \
+  template Variable<T> sgn(const Variable<T>&);          \
   template Variable<real_t<T>> angle(const Variable<T>&);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)
@@ -190,7 +200,7 @@ CVGNN_INSTANTIATE(cfloat)
 CVGNN_INSTANTIATE(cdouble)
 #undef CVGNN_INSTANTIATE
 
-#define CVGNN_INSTANTIATE_REAL(R)                                                           \
+#define CVGNN_INSTANTIATE_REAL(R)                                                          \
   template Variable<std::complex<R>> polar(const Variable<R>&, const Variable<R>&);        \
   template Variable<std::complex<R>> make_complex(const Variable<R>&, const Variable<R>&); \
   template Variable<std::complex<R>> to_complex(const Variable<R>&);

@@ -94,11 +94,11 @@ Variable<T> mul(const Variable<T>& a, const Variable<T>& b) {
         const Tensor<T>&g = self.grad, &x = pa->value, &y = pb->value;
         // d(ab): grad_a = g * conj(b), grad_b = g * conj(a)
         if (pa->requires_grad)
-          pa->accumulate_grad(broadcast_grad(g, x, y, x.shape(),
-                                             [](T gi, T, T yi) { return gi * conj_of(yi); }));
+          pa->accumulate_grad(
+              broadcast_grad(g, x, y, x.shape(), [](T gi, T, T yi) { return gi * conj_of(yi); }));
         if (pb->requires_grad)
-          pb->accumulate_grad(broadcast_grad(g, x, y, y.shape(),
-                                             [](T gi, T xi, T) { return gi * conj_of(xi); }));
+          pb->accumulate_grad(
+              broadcast_grad(g, x, y, y.shape(), [](T gi, T xi, T) { return gi * conj_of(xi); }));
       },
       a, b);
 }
@@ -112,8 +112,8 @@ Variable<T> div(const Variable<T>& a, const Variable<T>& b) {
         const Tensor<T>&g = self.grad, &x = pa->value, &y = pb->value;
         // d(a/b): grad_a = g / conj(b), grad_b = -g * conj(a / b^2)
         if (pa->requires_grad)
-          pa->accumulate_grad(broadcast_grad(g, x, y, x.shape(),
-                                             [](T gi, T, T yi) { return gi / conj_of(yi); }));
+          pa->accumulate_grad(
+              broadcast_grad(g, x, y, x.shape(), [](T gi, T, T yi) { return gi / conj_of(yi); }));
         if (pb->requires_grad)
           pb->accumulate_grad(broadcast_grad(
               g, x, y, y.shape(), [](T gi, T xi, T yi) { return -gi * conj_of(xi / (yi * yi)); }));
@@ -123,34 +123,38 @@ Variable<T> div(const Variable<T>& a, const Variable<T>& b) {
 
 template <class T>
 Variable<T> neg(const Variable<T>& a) {
-  return unary(a, [](T x) { return -x; }, [](T g, T, T) { return -g; });
+  return unary(
+      a, [](T x) { return -x; }, [](T g, T, T) { return -g; });
 }
 
 template <class T>
 Variable<T> add_scalar(const Variable<T>& a, T s) {
-  return unary(a, [s](T x) { return x + s; }, [](T g, T, T) { return g; });
+  return unary(
+      a, [s](T x) { return x + s; }, [](T g, T, T) { return g; });
 }
 
 template <class T>
 Variable<T> mul_scalar(const Variable<T>& a, T s) {
-  return unary(a, [s](T x) { return x * s; }, [s](T g, T, T) { return g * conj_of(s); });
+  return unary(
+      a, [s](T x) { return x * s; }, [s](T g, T, T) { return g * conj_of(s); });
 }
 
 template <class T>
 Variable<T> exp(const Variable<T>& a) {
-  return unary(a, [](T x) { return std::exp(x); }, [](T g, T, T y) { return g * conj_of(y); });
+  return unary(
+      a, [](T x) { return std::exp(x); }, [](T g, T, T y) { return g * conj_of(y); });
 }
 
 template <class T>
 Variable<T> log(const Variable<T>& a) {
-  return unary(a, [](T x) { return std::log(x); }, [](T g, T x, T) { return g / conj_of(x); });
+  return unary(
+      a, [](T x) { return std::log(x); }, [](T g, T x, T) { return g / conj_of(x); });
 }
 
 template <class T>
 Variable<T> sqrt(const Variable<T>& a) {
   return unary(
-      a, [](T x) { return std::sqrt(x); },
-      [](T g, T, T y) { return g / (T(2) * conj_of(y)); });
+      a, [](T x) { return std::sqrt(x); }, [](T g, T, T y) { return g / (T(2) * conj_of(y)); });
 }
 
 template <class T>
@@ -168,7 +172,8 @@ Variable<T> tanh(const Variable<T>& a) {
 
 template <class T>
 Variable<T> square(const Variable<T>& a) {
-  return unary(a, [](T x) { return x * x; }, [](T g, T x, T) { return g * conj_of(T(2) * x); });
+  return unary(
+      a, [](T x) { return x * x; }, [](T g, T x, T) { return g * conj_of(T(2) * x); });
 }
 
 template <class T>
@@ -182,19 +187,19 @@ Variable<T> pow(const Variable<T>& a, real_t<T> p) {
       });
 }
 
-#define CVGNN_INSTANTIATE(T)                                              \
-  template Variable<T> add(const Variable<T>&, const Variable<T>&);      \
-  template Variable<T> sub(const Variable<T>&, const Variable<T>&);      \
-  template Variable<T> mul(const Variable<T>&, const Variable<T>&);      \
-  template Variable<T> div(const Variable<T>&, const Variable<T>&);      \
-  template Variable<T> neg(const Variable<T>&);                          \
-  template Variable<T> add_scalar(const Variable<T>&, T);                \
-  template Variable<T> mul_scalar(const Variable<T>&, T);                \
-  template Variable<T> exp(const Variable<T>&);                          \
-  template Variable<T> log(const Variable<T>&);                          \
-  template Variable<T> sqrt(const Variable<T>&);                         \
-  template Variable<T> tanh(const Variable<T>&);                         \
-  template Variable<T> square(const Variable<T>&);                       \
+#define CVGNN_INSTANTIATE(T)                                        \
+  template Variable<T> add(const Variable<T>&, const Variable<T>&); \
+  template Variable<T> sub(const Variable<T>&, const Variable<T>&); \
+  template Variable<T> mul(const Variable<T>&, const Variable<T>&); \
+  template Variable<T> div(const Variable<T>&, const Variable<T>&); \
+  template Variable<T> neg(const Variable<T>&);                     \
+  template Variable<T> add_scalar(const Variable<T>&, T);           \
+  template Variable<T> mul_scalar(const Variable<T>&, T);           \
+  template Variable<T> exp(const Variable<T>&);                     \
+  template Variable<T> log(const Variable<T>&);                     \
+  template Variable<T> sqrt(const Variable<T>&);                    \
+  template Variable<T> tanh(const Variable<T>&);                    \
+  template Variable<T> square(const Variable<T>&);                  \
   template Variable<T> pow(const Variable<T>&, real_t<T>);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)

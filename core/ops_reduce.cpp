@@ -83,7 +83,7 @@ Variable<T> mean(const Variable<T>& a, int axis, bool keepdim) {
   return reduce_axis(a, axis, keepdim, true);
 }
 
-#define CVGNN_INSTANTIATE(T)                                \
+#define CVGNN_INSTANTIATE(T)                               \
   template Variable<T> sum(const Variable<T>&);            \
   template Variable<T> mean(const Variable<T>&);           \
   template Variable<T> sum(const Variable<T>&, int, bool); \

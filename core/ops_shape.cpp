@@ -163,12 +163,12 @@ Variable<T> index_add(const Variable<T>& dst, const Index& index, const Variable
       dst, src);
 }
 
-#define CVGNN_INSTANTIATE(T)                                                         \
-  template Variable<T> reshape(const Variable<T>&, const Shape&);                   \
-  template Variable<T> transpose(const Variable<T>&);                               \
-  template Variable<T> slice(const Variable<T>&, int64_t, int64_t);                 \
-  template Variable<T> concat(const std::vector<Variable<T>>&, int);                \
-  template Variable<T> index_select(const Variable<T>&, const Index&);              \
+#define CVGNN_INSTANTIATE(T)                                           \
+  template Variable<T> reshape(const Variable<T>&, const Shape&);      \
+  template Variable<T> transpose(const Variable<T>&);                  \
+  template Variable<T> slice(const Variable<T>&, int64_t, int64_t);    \
+  template Variable<T> concat(const std::vector<Variable<T>>&, int);   \
+  template Variable<T> index_select(const Variable<T>&, const Index&); \
   template Variable<T> index_add(const Variable<T>&, const Index&, const Variable<T>&);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)

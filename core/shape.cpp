@@ -6,8 +6,12 @@
 
 namespace cvgnn::core {
 
-Shape::Shape(std::initializer_list<int64_t> dims) { assign(dims.begin(), dims.size()); }
-Shape::Shape(const std::vector<int64_t>& dims) { assign(dims.data(), dims.size()); }
+Shape::Shape(std::initializer_list<int64_t> dims) {
+  assign(dims.begin(), dims.size());
+}
+Shape::Shape(const std::vector<int64_t>& dims) {
+  assign(dims.data(), dims.size());
+}
 
 void Shape::assign(const int64_t* dims, std::size_t rank) {
   if (rank > static_cast<std::size_t>(kMaxRank))
@@ -28,7 +32,9 @@ int Shape::normalize_axis(int axis, const char* op) const {
   return a;
 }
 
-int64_t Shape::dim(int axis) const { return dims_[normalize_axis(axis, "Shape::dim")]; }
+int64_t Shape::dim(int axis) const {
+  return dims_[normalize_axis(axis, "Shape::dim")];
+}
 
 int64_t Shape::numel() const {
   int64_t n = 1;

@@ -13,7 +13,9 @@ constexpr std::size_t kCacheMinBytes = 16 * 1024;
 constexpr std::size_t kPage = 4096;
 constexpr std::size_t kCacheMaxBytes = std::size_t(1) << 30;
 
-std::size_t rounded(std::size_t bytes) { return (bytes + kPage - 1) / kPage * kPage; }
+std::size_t rounded(std::size_t bytes) {
+  return (bytes + kPage - 1) / kPage * kPage;
+}
 
 struct BlockCache {
   std::unordered_map<std::size_t, std::vector<void*>> free_blocks;
@@ -71,7 +73,11 @@ void storage_deallocate(void* p, std::size_t bytes) noexcept {
 
 }  // namespace detail
 
-std::size_t storage_cache_bytes() { return cache().bytes; }
-void storage_cache_clear() { cache().clear(); }
+std::size_t storage_cache_bytes() {
+  return cache().bytes;
+}
+void storage_cache_clear() {
+  cache().clear();
+}
 
 }  // namespace cvgnn::core

@@ -28,7 +28,9 @@ struct CachingAllocator {
   T* allocate(std::size_t n) { return static_cast<T*>(detail::storage_allocate(n * sizeof(T))); }
   void deallocate(T* p, std::size_t n) noexcept { detail::storage_deallocate(p, n * sizeof(T)); }
   template <class U>
-  bool operator==(const CachingAllocator<U>&) const { return true; }
+  bool operator==(const CachingAllocator<U>&) const {
+    return true;
+  }
 };
 
 template <class T>

@@ -103,11 +103,13 @@ void Variable<T>::backward(const Tensor<T>& seed, bool retain_graph) {
     throw Error("backward: seed of shape " + seed.shape().to_string() +
                 " does not match output of shape " + root->value.shape().to_string());
   if (!root->requires_grad)
-    throw Error("backward: output does not require grad (no input requires grad, or it was "
-                "computed under NoGradGuard)");
+    throw Error(
+        "backward: output does not require grad (no input requires grad, or it was "
+        "computed under NoGradGuard)");
   if (root->graph_released)
-    throw Error("backward: the graph was already freed by an earlier backward; pass "
-                "retain_graph = true to the first backward to run it twice");
+    throw Error(
+        "backward: the graph was already freed by an earlier backward; pass "
+        "retain_graph = true to the first backward to run it twice");
   root->accumulate_grad(seed);
   run_backward(root, retain_graph);
 }
@@ -124,9 +126,15 @@ thread_local bool g_grad_enabled = true;
 std::atomic<uint64_t> g_visit_epoch{0};
 }  // namespace
 
-bool grad_enabled() { return g_grad_enabled; }
-NoGradGuard::NoGradGuard() : previous_(g_grad_enabled) { g_grad_enabled = false; }
-NoGradGuard::~NoGradGuard() { g_grad_enabled = previous_; }
+bool grad_enabled() {
+  return g_grad_enabled;
+}
+NoGradGuard::NoGradGuard() : previous_(g_grad_enabled) {
+  g_grad_enabled = false;
+}
+NoGradGuard::~NoGradGuard() {
+  g_grad_enabled = previous_;
+}
 
 void run_backward(NodeBase* root, bool retain_graph) {
   // Iterative post-order DFS over nodes that require grad: `order` ends with the root, and
@@ -142,8 +150,9 @@ void run_backward(NodeBase* root, bool retain_graph) {
   while (!stack.empty()) {
     auto& [node, next] = stack.back();
     if (node->graph_released)
-      throw Error("backward: the graph was already freed by an earlier backward; pass "
-                  "retain_graph = true to the first backward to run it twice");
+      throw Error(
+          "backward: the graph was already freed by an earlier backward; pass "
+          "retain_graph = true to the first backward to run it twice");
     if (next < node->parents.size()) {
       const std::shared_ptr<NodeBase>& parent = node->parents[next++];
       NodeBase* p = parent.get();

@@ -24,9 +24,9 @@ class NodeBase {
 
   std::vector<std::shared_ptr<NodeBase>> parents;
   bool requires_grad = false;
-  bool retains_grad = false;  // keep this non-leaf's gradient after backward
+  bool retains_grad = false;    // keep this non-leaf's gradient after backward
   bool graph_released = false;  // its closure was freed by a backward pass
-  uint64_t visit_mark = 0;    // scratch for the topological sort
+  uint64_t visit_mark = 0;      // scratch for the topological sort
 
   bool is_leaf() const { return !has_backward(); }
   virtual bool has_backward() const = 0;
@@ -134,7 +134,9 @@ class NoGradGuard {
 void run_backward(NodeBase* root, bool retain_graph);
 
 namespace detail {
-inline bool any_requires_grad() { return false; }
+inline bool any_requires_grad() {
+  return false;
+}
 template <class V, class... Vs>
 bool any_requires_grad(const V& v, const Vs&... vs) {
   return v.requires_grad() || any_requires_grad(vs...);

@@ -10,8 +10,9 @@ InvariantAgent<R>::InvariantAgent(const InvariantGNN<R>& model, int64_t id, std:
                                   std::vector<IncomingEdge> incoming)
     : model_(&model), id_(id), incoming_(std::move(incoming)), state_(std::move(features)) {
   if (static_cast<int64_t>(state_.size()) != model.spec().in)
-    throw core::Error("InvariantAgent " + std::to_string(id) + ": " + std::to_string(state_.size()) +
-                      " features given, the model takes " + std::to_string(model.spec().in));
+    throw core::Error("InvariantAgent " + std::to_string(id) + ": " +
+                      std::to_string(state_.size()) + " features given, the model takes " +
+                      std::to_string(model.spec().in));
 }
 
 template <class R>
@@ -35,7 +36,8 @@ void InvariantAgent<R>::advance() {
   // a_i = mean over incoming edges of rot_ij * x_j (a multi-edge counts once per edge).
   std::vector<C> aggregate(k, C(0));
   for (const IncomingEdge& e : incoming_) {
-    auto it = std::find_if(inbox_.begin(), inbox_.end(), [&](const auto& m) { return m.first == e.sender; });
+    auto it = std::find_if(inbox_.begin(), inbox_.end(),
+                           [&](const auto& m) { return m.first == e.sender; });
     if (it == inbox_.end())
       throw core::Error("InvariantAgent " + std::to_string(id_) + ": no message from " +
                         std::to_string(e.sender) + " at layer " + std::to_string(layer_));
@@ -51,7 +53,8 @@ void InvariantAgent<R>::advance() {
   std::vector<C> next(out, C(0));
   for (int64_t o = 0; o < out; ++o) {
     C acc(0);
-    for (int64_t c = 0; c < k; ++c) acc += state_[c] * w[c * out + o] + aggregate[c] * w[(k + c) * out + o];
+    for (int64_t c = 0; c < k; ++c)
+      acc += state_[c] * w[c * out + o] + aggregate[c] * w[(k + c) * out + o];
     next[o] = acc;
   }
   if (layer_ < static_cast<int64_t>(model_->activations.size())) {
@@ -59,7 +62,8 @@ void InvariantAgent<R>::advance() {
     for (int64_t o = 0; o < out; ++o) {
       const R r = std::abs(next[o]);
       next[o] = r == 0 ? C(0)
-                       : std::polar(R(1), act.phase.value()[o]) * (std::tanh(r + act.bias.value()[o]) / r) * next[o];
+                       : std::polar(R(1), act.phase.value()[o]) *
+                             (std::tanh(r + act.bias.value()[o]) / r) * next[o];
     }
   }
   state_ = std::move(next);
@@ -76,7 +80,8 @@ template <class R>
 const std::vector<std::complex<R>>& InvariantAgent<R>::output() const {
   if (!finished())
     throw core::Error("InvariantAgent " + std::to_string(id_) + ": output asked after " +
-                      std::to_string(layer_) + " of " + std::to_string(model_->convs.size()) + " layers");
+                      std::to_string(layer_) + " of " + std::to_string(model_->convs.size()) +
+                      " layers");
   return state_;
 }
 
@@ -87,8 +92,8 @@ core::Tensor<std::complex<R>> run_agents(const InvariantGNN<R>& model,
   using C = std::complex<R>;
   const int64_t n = graph.num_nodes(), in = model.spec().in;
   if (x.rank() != 2 || x.dim(0) != n || x.dim(1) != in)
-    throw core::Error("run_agents: features must be [" + std::to_string(n) + ", " + std::to_string(in) +
-                      "], got " + x.shape().to_string());
+    throw core::Error("run_agents: features must be [" + std::to_string(n) + ", " +
+                      std::to_string(in) + "], got " + x.shape().to_string());
   if (!graph.has_rotations()) throw core::Error("run_agents: the graph has no edge rotations");
   // Each agent learns its incoming edges (sender, rotation) and, to know whom to send to,
   // its out-neighbours.
@@ -97,12 +102,14 @@ core::Tensor<std::complex<R>> run_agents(const InvariantGNN<R>& model,
   for (int64_t e = 0; e < graph.num_edges(); ++e) {
     const int64_t j = graph.src()[e], i = graph.dst()[e];
     incoming[i].push_back({j, graph.rotations()[e]});
-    if (std::find(outgoing[j].begin(), outgoing[j].end(), i) == outgoing[j].end()) outgoing[j].push_back(i);
+    if (std::find(outgoing[j].begin(), outgoing[j].end(), i) == outgoing[j].end())
+      outgoing[j].push_back(i);
   }
   std::vector<InvariantAgent<R>> agents;
   agents.reserve(n);
   for (int64_t i = 0; i < n; ++i)
-    agents.emplace_back(model, i, std::vector<C>(x.data() + i * in, x.data() + (i + 1) * in), std::move(incoming[i]));
+    agents.emplace_back(model, i, std::vector<C>(x.data() + i * in, x.data() + (i + 1) * in),
+                        std::move(incoming[i]));
   for (std::size_t layer = 0; layer < model.convs.size(); ++layer) {
     for (int64_t j = 0; j < n; ++j)  // every agent broadcasts to its out-neighbours
       for (int64_t i : outgoing[j]) agents[i].receive(j, agents[j].message());
@@ -110,13 +117,18 @@ core::Tensor<std::complex<R>> run_agents(const InvariantGNN<R>& model,
   }
   const int64_t out = model.spec().out;
   core::Tensor<C> result(core::Shape{n, out});
-  for (int64_t i = 0; i < n; ++i) std::copy(agents[i].output().begin(), agents[i].output().end(), result.data() + i * out);
+  for (int64_t i = 0; i < n; ++i)
+    std::copy(agents[i].output().begin(), agents[i].output().end(), result.data() + i * out);
   return result;
 }
 
 template class InvariantAgent<float>;
 template class InvariantAgent<double>;
-template core::Tensor<std::complex<float>> run_agents(const InvariantGNN<float>&, const core::Tensor<std::complex<float>>&, const graph::Graph&);
-template core::Tensor<std::complex<double>> run_agents(const InvariantGNN<double>&, const core::Tensor<std::complex<double>>&, const graph::Graph&);
+template core::Tensor<std::complex<float>> run_agents(const InvariantGNN<float>&,
+                                                      const core::Tensor<std::complex<float>>&,
+                                                      const graph::Graph&);
+template core::Tensor<std::complex<double>> run_agents(const InvariantGNN<double>&,
+                                                       const core::Tensor<std::complex<double>>&,
+                                                       const graph::Graph&);
 
 }  // namespace cvgnn::nn

@@ -9,8 +9,8 @@ namespace {
 template <class C>
 void check_input(const core::Variable<C>& x, int64_t in, const char* layer) {
   if (x.value().rank() != 2 || x.dim(1) != in)
-    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in) +
-                      "], got " + x.shape().to_string());
+    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in) + "], got " +
+                      x.shape().to_string());
 }
 }  // namespace
 

@@ -23,8 +23,10 @@ core::Tensor<R> linear_uniform(const core::Shape& shape, int64_t fan_in, core::G
   return core::Tensor<R>::uniform(shape, gen, -bound, bound);
 }
 
-template core::Tensor<std::complex<float>> complex_weight<float>(int64_t, int64_t, ComplexInit, core::Generator&);
-template core::Tensor<std::complex<double>> complex_weight<double>(int64_t, int64_t, ComplexInit, core::Generator&);
+template core::Tensor<std::complex<float>> complex_weight<float>(int64_t, int64_t, ComplexInit,
+                                                                 core::Generator&);
+template core::Tensor<std::complex<double>> complex_weight<double>(int64_t, int64_t, ComplexInit,
+                                                                   core::Generator&);
 template core::Tensor<float> linear_uniform<float>(const core::Shape&, int64_t, core::Generator&);
 template core::Tensor<double> linear_uniform<double>(const core::Shape&, int64_t, core::Generator&);
 

@@ -20,7 +20,8 @@ core::Variable<R> mse(const core::Variable<R>& pred, const core::Variable<R>& ta
 }
 
 template <class R>
-core::Variable<R> mean_squared_norm(const core::Variable<R>& pred, const core::Variable<R>& target) {
+core::Variable<R> mean_squared_norm(const core::Variable<R>& pred,
+                                    const core::Variable<R>& target) {
   check_same_shape(pred, target, "mean_squared_norm");
   if (pred.value().rank() != 2)
     throw core::Error("mean_squared_norm: expects [N, D] tensors, got " + pred.shape().to_string());
@@ -37,8 +38,10 @@ core::Variable<R> mean_squared_modulus(const core::Variable<std::complex<R>>& pr
 
 template core::Variable<float> mse(const core::Variable<float>&, const core::Variable<float>&);
 template core::Variable<double> mse(const core::Variable<double>&, const core::Variable<double>&);
-template core::Variable<float> mean_squared_norm(const core::Variable<float>&, const core::Variable<float>&);
-template core::Variable<double> mean_squared_norm(const core::Variable<double>&, const core::Variable<double>&);
+template core::Variable<float> mean_squared_norm(const core::Variable<float>&,
+                                                 const core::Variable<float>&);
+template core::Variable<double> mean_squared_norm(const core::Variable<double>&,
+                                                  const core::Variable<double>&);
 template core::Variable<float> mean_squared_modulus(const core::Variable<std::complex<float>>&,
                                                     const core::Variable<std::complex<float>>&);
 template core::Variable<double> mean_squared_modulus(const core::Variable<std::complex<double>>&,

@@ -15,7 +15,9 @@ namespace {
 constexpr int64_t kMaxChannels = 1 << 16;
 constexpr int64_t kMaxLayers = 1 << 10;
 
-[[noreturn]] void fail(const std::string& what) { throw core::Error("model file: " + what); }
+[[noreturn]] void fail(const std::string& what) {
+  throw core::Error("model file: " + what);
+}
 
 template <class R>
 json parameter_json(const std::string& name, const Parameter<R>& p) {
@@ -46,7 +48,8 @@ const json& field(const json& obj, const char* key, const std::string& where) {
   return *it;
 }
 
-int64_t integer_field(const json& obj, const char* key, int64_t lo, int64_t hi, const std::string& where) {
+int64_t integer_field(const json& obj, const char* key, int64_t lo, int64_t hi,
+                      const std::string& where) {
   const json& v = field(obj, key, where);
   if (!v.is_number_integer()) fail(where + "." + key + " is not an integer");
   const int64_t x = v.get<int64_t>();
@@ -91,7 +94,8 @@ void load_parameter(const json& entry, const NamedParameter<R>& target) {
         auto& out = v.mutable_value();
         for (std::size_t i = 0; i < expected; ++i) {
           if (!data[i].is_number())
-            fail(where + " value " + std::to_string(i) + " is " + data[i].dump() + ", not a number");
+            fail(where + " value " + std::to_string(i) + " is " + data[i].dump() +
+                 ", not a number");
           const double x = data[i].template get<double>();
           if (!std::isfinite(x)) fail(where + " value " + std::to_string(i) + " is not finite");
           if constexpr (complex) {
@@ -112,12 +116,17 @@ template <class R>
 std::string model_to_json(const Module<R>& model, const ModelSpec& spec,
                           const ModelMetadata& metadata) {
   json params = json::array();
-  for (const auto& np : model.named_parameters()) params.push_back(parameter_json(np.name, np.parameter));
+  for (const auto& np : model.named_parameters())
+    params.push_back(parameter_json(np.name, np.parameter));
   json doc{{"format", "cvgnn-model"},
            {"version", kModelFormatVersion},
            {"precision", std::string(core::dtype_name<R>())},
            {"spec",
-            {{"arch", spec.arch}, {"in", spec.in}, {"width", spec.width}, {"layers", spec.layers}, {"out", spec.out}}},
+            {{"arch", spec.arch},
+             {"in", spec.in},
+             {"width", spec.width},
+             {"layers", spec.layers},
+             {"out", spec.out}}},
            {"parameters", std::move(params)}};
   if (!metadata.empty()) {
     json meta = json::object();
@@ -139,7 +148,8 @@ ModelFile<R> model_file_from_json(const std::string& text) {
     fail(std::string("not valid JSON (") + e.what() + ")");
   }
   if (!doc.is_object()) fail("top level is not a JSON object");
-  if (string_field(doc, "format", "file") != "cvgnn-model") fail("\"format\" is not \"cvgnn-model\"");
+  if (string_field(doc, "format", "file") != "cvgnn-model")
+    fail("\"format\" is not \"cvgnn-model\"");
   const int64_t version = integer_field(doc, "version", 0, 1 << 20, "file");
   if (version != kModelFormatVersion)
     fail("format version " + std::to_string(version) + " is not supported (this build reads " +
@@ -172,17 +182,20 @@ ModelFile<R> model_file_from_json(const std::string& text) {
     for (std::size_t k = 0; k < expected.size(); ++k) {
       const std::string name = string_field(entries[k], "name", "parameter " + std::to_string(k));
       if (name != expected[k].name)
-        fail("parameter " + std::to_string(k) + " is \"" + name + "\", expected \"" + expected[k].name + "\"");
+        fail("parameter " + std::to_string(k) + " is \"" + name + "\", expected \"" +
+             expected[k].name + "\"");
       load_parameter(entries[k], expected[k]);
     }
   };
   if (spec.arch == "invariant") {
-    auto model = std::make_unique<InvariantGNN<R>>(spec.width, spec.layers, unused, spec.in, spec.out);
+    auto model =
+        std::make_unique<InvariantGNN<R>>(spec.width, spec.layers, unused, spec.in, spec.out);
     fill(*model);
     return {std::move(model), std::move(metadata)};
   }
   if (spec.arch == "baseline") {
-    auto model = std::make_unique<BaselineGNN<R>>(spec.width, spec.layers, unused, spec.in, spec.out);
+    auto model =
+        std::make_unique<BaselineGNN<R>>(spec.width, spec.layers, unused, spec.in, spec.out);
     fill(*model);
     return {std::move(model), std::move(metadata)};
   }
@@ -213,11 +226,13 @@ std::string read_file(const std::string& path) {
 }
 
 template <class R>
-void save_model(const InvariantGNN<R>& model, const std::string& path, const ModelMetadata& metadata) {
+void save_model(const InvariantGNN<R>& model, const std::string& path,
+                const ModelMetadata& metadata) {
   write_file_atomically(path, model_to_json<R>(model, model.spec(), metadata));
 }
 template <class R>
-void save_model(const BaselineGNN<R>& model, const std::string& path, const ModelMetadata& metadata) {
+void save_model(const BaselineGNN<R>& model, const std::string& path,
+                const ModelMetadata& metadata) {
   write_file_atomically(path, model_to_json<R>(model, model.spec(), metadata));
 }
 
@@ -235,12 +250,12 @@ ModelSpec model_spec(const AnyModel<R>& model) {
   return std::visit([](const auto& m) { return m->spec(); }, model);
 }
 
-#define CVGNN_INSTANTIATE(R)                                                                   \
+#define CVGNN_INSTANTIATE(R)                                                                    \
   template std::string model_to_json(const Module<R>&, const ModelSpec&, const ModelMetadata&); \
-  template ModelFile<R> model_file_from_json<R>(const std::string&);                          \
-  template void save_model(const InvariantGNN<R>&, const std::string&, const ModelMetadata&);  \
-  template void save_model(const BaselineGNN<R>&, const std::string&, const ModelMetadata&);   \
-  template ModelFile<R> load_model_file<R>(const std::string&);                               \
+  template ModelFile<R> model_file_from_json<R>(const std::string&);                            \
+  template void save_model(const InvariantGNN<R>&, const std::string&, const ModelMetadata&);   \
+  template void save_model(const BaselineGNN<R>&, const std::string&, const ModelMetadata&);    \
+  template ModelFile<R> load_model_file<R>(const std::string&);                                 \
   template ModelSpec model_spec(const AnyModel<R>&);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)

@@ -12,7 +12,9 @@ void check_sizes(const char* model, int64_t in, int64_t width, int64_t layers, i
                       std::to_string(layers) + ", out " + std::to_string(out));
 }
 // Channel count entering layer l of an L-layer in -> W ... W -> out stack.
-int64_t layer_in(int64_t l, int64_t in, int64_t width) { return l == 0 ? in : width; }
+int64_t layer_in(int64_t l, int64_t in, int64_t width) {
+  return l == 0 ? in : width;
+}
 int64_t layer_out(int64_t l, int64_t layers, int64_t width, int64_t out) {
   return l == layers - 1 ? out : width;
 }

@@ -28,8 +28,8 @@ template <class R>
 class InvariantGNN : public Module<R> {
  public:
   using C = std::complex<R>;
-  InvariantGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in = 3,
-               int64_t out = 1, ComplexInit init = ComplexInit::He);
+  InvariantGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in = 3, int64_t out = 1,
+               ComplexInit init = ComplexInit::He);
   core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
   ModelSpec spec() const { return spec_; }
 
@@ -43,8 +43,7 @@ class InvariantGNN : public Module<R> {
 template <class R>
 class BaselineGNN : public Module<R> {
  public:
-  BaselineGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in = 6,
-              int64_t out = 2);
+  BaselineGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in = 6, int64_t out = 2);
   core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const;
   ModelSpec spec() const { return spec_; }
 

@@ -136,9 +136,8 @@ SGD<R>::SGD(std::vector<Parameter<R>> parameters, double learning_rate, double m
       momentum_(momentum),
       weight_decay_(weight_decay) {
   if (momentum < 0) throw core::Error("SGD: momentum must be >= 0");
-  for_each_real_view(this->parameters(), [&](std::size_t, R*, const R*, int64_t n) {
-    buffers_.emplace_back(n, R(0));
-  });
+  for_each_real_view(this->parameters(),
+                     [&](std::size_t, R*, const R*, int64_t n) { buffers_.emplace_back(n, R(0)); });
 }
 
 template <class R>
@@ -166,12 +165,12 @@ void SGD<R>::load_state(const std::vector<std::vector<R>>& state, int64_t steps)
   this->steps_ = steps;
 }
 
-#define CVGNN_INSTANTIATE(R)                                                    \
-  template class Optimizer<R>;                                                 \
-  template class Adam<R>;                                                      \
-  template class SGD<R>;                                                       \
-  template int64_t real_size(const std::vector<Parameter<R>>&);                \
-  template void gather_values(const std::vector<Parameter<R>>&, double*);      \
+#define CVGNN_INSTANTIATE(R)                                                     \
+  template class Optimizer<R>;                                                   \
+  template class Adam<R>;                                                        \
+  template class SGD<R>;                                                         \
+  template int64_t real_size(const std::vector<Parameter<R>>&);                  \
+  template void gather_values(const std::vector<Parameter<R>>&, double*);        \
   template void scatter_values(const std::vector<Parameter<R>>&, const double*); \
   template void gather_grads(const std::vector<Parameter<R>>&, double*);
 CVGNN_INSTANTIATE(float)

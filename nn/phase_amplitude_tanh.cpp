@@ -96,8 +96,8 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
             // y = u t(r + b) s, s = c / r: dy/db = u t' s, dy/dtheta = i y.
             const R sr = zr * inv_r, si = zi * inv_r;
             const R wr = ur * sr - ui * si, wi = ur * si + ui * sr;  // u s
-            gbs[k] += dt * (gr * wr + gi * wi);                        // Re(conj(g) u t' s)
-            gts[k] += gi * ys[2 * at] - gr * ys[2 * at + 1];           // Re(conj(g) i y)
+            gbs[k] += dt * (gr * wr + gi * wi);                      // Re(conj(g) u t' s)
+            gts[k] += gi * ys[2 * at] - gr * ys[2 * at + 1];         // Re(conj(g) i y)
             if (want_c) {
               // y = u h(r) c with h = t / r. With G = g conj(u) (the gradient reaching h(r) c):
               //   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
@@ -125,9 +125,11 @@ PhaseAmplitudeTanh<R>::PhaseAmplitudeTanh(int64_t channels) {
 }
 
 template Variable<std::complex<float>> phase_amplitude_tanh(const Variable<std::complex<float>>&,
-                                                            const Variable<float>&, const Variable<float>&);
+                                                            const Variable<float>&,
+                                                            const Variable<float>&);
 template Variable<std::complex<double>> phase_amplitude_tanh(const Variable<std::complex<double>>&,
-                                                             const Variable<double>&, const Variable<double>&);
+                                                             const Variable<double>&,
+                                                             const Variable<double>&);
 template class PhaseAmplitudeTanh<float>;
 template class PhaseAmplitudeTanh<double>;
 

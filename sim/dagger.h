@@ -33,7 +33,7 @@ struct DaggerConfig {
   int64_t updates_per_episode = 200;
   int64_t batch_size = 20;
   double learning_rate = 3e-3;  // chosen by a small search (docs/results.md)
-  double action_scale = 10.0;  // the learner predicts u / action_scale
+  double action_scale = 10.0;   // the learner predicts u / action_scale
   // "adam" (default), or "nlopt:<ALGORITHM>" (e.g. "nlopt:LD_LBFGS"): then each episode runs one
   // full-batch minimisation over updates_per_episode * batch_size / 10 sampled transitions with
   // at most updates_per_episode evaluations.

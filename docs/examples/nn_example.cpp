@@ -60,8 +60,9 @@ int main() {
   NoGradGuard inference;
   const auto y = model.forward(x, g).value();
   const auto y_rotated =
-      model.forward(Variable<cdouble>(graph::perturb_node_features(x.value(), delta)),
-                    graph::perturb_graph(g, delta))
+      model
+          .forward(Variable<cdouble>(graph::perturb_node_features(x.value(), delta)),
+                   graph::perturb_graph(g, delta))
           .value();
   const auto expected = graph::perturb_node_features(y, delta);
   double err = 0;

@@ -8,7 +8,8 @@ using namespace cvgnn::core;
 
 namespace {
 Variable<double> leaf(std::initializer_list<double> v, bool grad = true) {
-  return Variable<double>(Tensor<double>(Shape{static_cast<int64_t>(v.size())}, std::vector<double>(v)), grad);
+  return Variable<double>(
+      Tensor<double>(Shape{static_cast<int64_t>(v.size())}, std::vector<double>(v)), grad);
 }
 }  // namespace
 
@@ -72,9 +73,7 @@ TEST_CASE("no-grad guard records no graph; detach cuts history", "[autodiff]") {
     auto y = x * x;
     CHECK_FALSE(y.requires_grad());
     CHECK(y.node()->parents.empty());
-    {
-      NoGradGuard nested;
-    }
+    { NoGradGuard nested; }
     CHECK_FALSE(grad_enabled());
   }
   CHECK(grad_enabled());
@@ -105,13 +104,15 @@ TEST_CASE("backward needs a real scalar or an explicit seed of the output's shap
   CHECK_THROWS_WITH((z * z).backward(), Catch::Contains("complex"));
   auto x = leaf({1.0, 2.0});
   CHECK_THROWS_WITH((x * x).backward(), Catch::Contains("not a scalar"));
-  CHECK_THROWS_WITH((x * x).backward(Tensor<double>::ones({3})), Catch::Contains("seed of shape [3]"));
+  CHECK_THROWS_WITH((x * x).backward(Tensor<double>::ones({3})),
+                    Catch::Contains("seed of shape [3]"));
   auto y = x * x;
   y.backward(Tensor<double>::from_values({2}, {1.0, 10.0}));
   CHECK(x.grad()[1] == Approx(40.0));
 }
 
-TEST_CASE("a 10^6-node chain runs backward and is destroyed without recursion", "[autodiff][slow]") {
+TEST_CASE("a 10^6-node chain runs backward and is destroyed without recursion",
+          "[autodiff][slow]") {
   constexpr int kDepth = 1000000;
   auto x = leaf({0.5});
   {

@@ -5,7 +5,9 @@
 using namespace cvgnn::core;
 
 namespace {
-bool close(cdouble a, cdouble b, double tol = 1e-12) { return std::abs(a - b) <= tol * (1 + std::abs(b)); }
+bool close(cdouble a, cdouble b, double tol = 1e-12) {
+  return std::abs(a - b) <= tol * (1 + std::abs(b));
+}
 }  // namespace
 
 TEST_CASE("grad of |z|^2 is 2z, of |z| is z/|z|, of angle is iz/|z|^2", "[complex]") {
@@ -24,7 +26,8 @@ TEST_CASE("grad of |z|^2 is 2z, of |z| is z/|z|, of angle is iz/|z|^2", "[comple
   {
     Variable<cdouble> z(zt, true);
     sum(angle(z)).backward();
-    for (int64_t i = 0; i < 16; ++i) CHECK(close(z.grad()[i], cdouble(0, 1) * zt[i] / std::norm(zt[i])));
+    for (int64_t i = 0; i < 16; ++i)
+      CHECK(close(z.grad()[i], cdouble(0, 1) * zt[i] / std::norm(zt[i])));
   }
 }
 
@@ -74,7 +77,8 @@ TEST_CASE("abs and sgn have zero gradient at zero; sgn(0) = 0", "[complex]") {
   CHECK(x.grad()[0] == 0.0);
 }
 
-TEST_CASE("a real leaf used in complex ops gets the real part of the complex gradient", "[complex]") {
+TEST_CASE("a real leaf used in complex ops gets the real part of the complex gradient",
+          "[complex]") {
   Variable<double> r(Tensor<double>::from_values({1}, {2.0}), true);
   Variable<cdouble> w(Tensor<cdouble>::from_values({1}, {cdouble(0.5, 3.0)}), false);
   // L = |r w|^2 = r^2 |w|^2 -> dL/dr = 2 r |w|^2
@@ -88,5 +92,6 @@ TEST_CASE("float and complex<float> follow the same rules", "[complex]") {
   CHECK(std::abs(z.grad()[0] - cfloat(2, 4)) < 1e-6f);
   Variable<float> x(Tensor<float>::from_values({2}, {1, -2}), true);
   sum(tanh(x) * x).backward();
-  CHECK(x.grad()[1] == Approx(std::tanh(-2.0) + (-2.0) * (1 - std::pow(std::tanh(-2.0), 2))).epsilon(1e-5));
+  CHECK(x.grad()[1] ==
+        Approx(std::tanh(-2.0) + (-2.0) * (1 - std::pow(std::tanh(-2.0), 2))).epsilon(1e-5));
 }

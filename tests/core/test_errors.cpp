@@ -6,7 +6,9 @@ using namespace cvgnn::core;
 using Catch::Contains;
 
 namespace {
-Variable<double> zeros(const Shape& s) { return Variable<double>(Tensor<double>::zeros(s), true); }
+Variable<double> zeros(const Shape& s) {
+  return Variable<double>(Tensor<double>::zeros(s), true);
+}
 }  // namespace
 
 TEST_CASE("broadcast mismatches name the op and both shapes", "[errors]") {
@@ -38,12 +40,15 @@ TEST_CASE("reductions and shape ops check axes and extents", "[errors]") {
 
 TEST_CASE("index ops name the offending index and position", "[errors]") {
   auto a = zeros({4, 2});
-  CHECK_THROWS_WITH(index_select(a, Index{0, 4}), Contains("index_select") && Contains("index 4") && Contains("position 1"));
+  CHECK_THROWS_WITH(index_select(a, Index{0, 4}),
+                    Contains("index_select") && Contains("index 4") && Contains("position 1"));
   CHECK_THROWS_WITH(index_select(a, Index{-1}), Contains("index -1"));
-  CHECK_THROWS_WITH(index_add(a, Index{0, 1}, zeros({3, 2})), Contains("index_add") && Contains("[3, 2]"));
+  CHECK_THROWS_WITH(index_add(a, Index{0, 1}, zeros({3, 2})),
+                    Contains("index_add") && Contains("[3, 2]"));
   CHECK_THROWS_WITH(index_add(a, Index{0}, zeros({1, 3})), Contains("index_add"));
   CHECK_THROWS_WITH(index_add(a, Index{7}, zeros({1, 2})), Contains("index 7"));
-  CHECK_THROWS_WITH(index_select(Variable<double>(Tensor<double>::scalar(1)), Index{0}), Contains("rank-0"));
+  CHECK_THROWS_WITH(index_select(Variable<double>(Tensor<double>::scalar(1)), Index{0}),
+                    Contains("rank-0"));
 }
 
 TEST_CASE("errors leave no partial graph behind", "[errors]") {

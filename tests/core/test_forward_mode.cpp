@@ -17,7 +17,9 @@ using AD = Eigen::AutoDiffScalar<Eigen::VectorXd>;
 struct ADComplex {
   AD re, im;
 };
-ADComplex operator+(const ADComplex& a, const ADComplex& b) { return {a.re + b.re, a.im + b.im}; }
+ADComplex operator+(const ADComplex& a, const ADComplex& b) {
+  return {a.re + b.re, a.im + b.im};
+}
 ADComplex operator*(const ADComplex& a, const ADComplex& b) {
   return {a.re * b.re - a.im * b.im, a.re * b.im + a.im * b.re};
 }
@@ -30,7 +32,9 @@ ADComplex ad_tanh(const ADComplex& z) {
   AD d = cosh(2 * z.re) + cos(2 * z.im);
   return {sinh(2 * z.re) / d, sin(2 * z.im) / d};
 }
-AD ad_abs2(const ADComplex& z) { return z.re * z.re + z.im * z.im; }
+AD ad_abs2(const ADComplex& z) {
+  return z.re * z.re + z.im * z.im;
+}
 
 // Seeds 2n real variables from n complex values: variable 2k is Re z_k, 2k+1 is Im z_k.
 std::vector<ADComplex> seed_variables(const std::vector<cdouble>& values, int total, int offset) {

@@ -45,8 +45,8 @@ GradcheckFn binary_fn(Op op) {
 
 const std::vector<Shape> kShapes = {Shape{}, Shape{5}, Shape{3, 4}, Shape{2, 3, 4}};
 const std::vector<std::pair<Shape, Shape>> kBroadcastPairs = {
-    {Shape{3, 4}, Shape{3, 4}}, {Shape{3, 4}, Shape{4}},    {Shape{3, 1}, Shape{1, 4}},
-    {Shape{2, 3, 4}, Shape{3, 1}}, {Shape{3, 4}, Shape{}}, {Shape{1}, Shape{3, 4}}};
+    {Shape{3, 4}, Shape{3, 4}},    {Shape{3, 4}, Shape{4}}, {Shape{3, 1}, Shape{1, 4}},
+    {Shape{2, 3, 4}, Shape{3, 1}}, {Shape{3, 4}, Shape{}},  {Shape{1}, Shape{3, 4}}};
 
 }  // namespace
 
@@ -101,7 +101,8 @@ TEST_CASE("gradcheck of unary analytic ops", "[gradcheck][ops]") {
       {"add_scalar", unary_fn([](const auto& v) {
          using T = typename std::decay_t<decltype(v.value())>::value_type;
          return add_scalar(v, T(0.25));
-       }), -1, 1},
+       }),
+       -1, 1},
       {"conj", unary_fn([](const auto& v) { return conj(v); }), -1, 1},
       {"sgn", unary_fn([](const auto& v) { return sgn(v); }), 0.5, 2},
   };
@@ -128,7 +129,8 @@ TEST_CASE("gradcheck of complex-to-real ops and the polar form", "[gradcheck][op
       {"angle", [](const auto& in) -> AnyVariable { return angle(as_complex(in[0])); }},
   };
   for (const auto& [name, fn] : to_real)
-    for (const auto& s : kShapes) expect_gradcheck(fn, {rand_complex(s, gen, 0.3, 2)}, std::string(name) + " " + s.to_string());
+    for (const auto& s : kShapes)
+      expect_gradcheck(fn, {rand_complex(s, gen, 0.3, 2)}, std::string(name) + " " + s.to_string());
 
   // The same ops on real inputs (abs away from 0).
   std::vector<std::pair<const char*, GradcheckFn>> real_in = {
@@ -152,12 +154,16 @@ TEST_CASE("gradcheck of complex-to-real ops and the polar form", "[gradcheck][op
     return mul(to_complex(as_real(in[0])), as_complex(in[1]));
   };
   for (const auto& s : kShapes) {
-    expect_gradcheck(polar_fn, {rand_real(s, gen, -1, 2), rand_real(s, gen, -4, 4)}, "polar " + s.to_string());
-    expect_gradcheck(make_complex_fn, {rand_real(s, gen), rand_real(s, gen)}, "make_complex " + s.to_string());
-    expect_gradcheck(to_complex_fn, {rand_real(s, gen), rand_complex(s, gen)}, "to_complex " + s.to_string());
+    expect_gradcheck(polar_fn, {rand_real(s, gen, -1, 2), rand_real(s, gen, -4, 4)},
+                     "polar " + s.to_string());
+    expect_gradcheck(make_complex_fn, {rand_real(s, gen), rand_real(s, gen)},
+                     "make_complex " + s.to_string());
+    expect_gradcheck(to_complex_fn, {rand_real(s, gen), rand_complex(s, gen)},
+                     "to_complex " + s.to_string());
   }
   // polar at r = 0 is differentiable in r (the gradient is e^{i theta}).
-  expect_gradcheck(polar_fn, {Tensor<double>::zeros({3}), rand_real({3}, gen, -3, 3)}, "polar at r = 0");
+  expect_gradcheck(polar_fn, {Tensor<double>::zeros({3}), rand_real({3}, gen, -3, 3)},
+                   "polar at r = 0");
 }
 
 TEST_CASE("gradcheck of reductions", "[gradcheck][ops]") {
@@ -228,7 +234,8 @@ TEST_CASE("gradcheck of matmul", "[gradcheck][ops]") {
            {1, 1, 1}, {3, 4, 2}, {5, 2, 6}, {2, 7, 1}}) {
     std::string what = std::to_string(m) + "x" + std::to_string(k) + "x" + std::to_string(n);
     expect_gradcheck(f, {rand_real({m, k}, gen), rand_real({k, n}, gen)}, "matmul real " + what);
-    expect_gradcheck(f, {rand_complex({m, k}, gen), rand_complex({k, n}, gen)}, "matmul complex " + what);
+    expect_gradcheck(f, {rand_complex({m, k}, gen), rand_complex({k, n}, gen)},
+                     "matmul complex " + what);
   }
 }
 
@@ -279,7 +286,8 @@ Variable<std::complex<R>> rotate(const Variable<std::complex<R>>& x, R phi) {
   Tensor<C> out = x.value();
   for (auto& v : out.storage()) v *= rot;
   Node<C>* px = x.node();
-  return make_result<C>(std::move(out),
+  return make_result<C>(
+      std::move(out),
       [px, rot](Node<C>& self) {
         Tensor<C> g = self.grad;
         for (auto& v : g.storage()) v *= std::conj(rot);  // g * conj(d y / d x)
@@ -299,6 +307,7 @@ TEST_CASE("the custom-op example of docs/engine.md passes gradcheck", "[gradchec
   auto g = [](const std::vector<AnyVariable>& in) -> AnyVariable {
     return mul(sgn(as_complex(in[0])), to_complex(tanh(as_real(in[1]))));
   };
-  GradcheckResult r = gradcheck(g, {Tensor<cdouble>::randn({4, 3}, gen), Tensor<double>::randn({4, 3}, gen)});
+  GradcheckResult r =
+      gradcheck(g, {Tensor<cdouble>::randn({4, 3}, gen), Tensor<double>::randn({4, 3}, gen)});
   CHECK(r.ok);
 }

@@ -95,14 +95,16 @@ TEST_CASE("printing shows dtype, shape and values", "[tensor]") {
 
 TEST_CASE("tensor misuse throws errors naming the problem", "[tensor][errors]") {
   auto t = Tensor<double>::zeros({2, 3});
-  CHECK_THROWS_WITH(t.at({2, 0}), Catch::Contains("index 2 out of range") && Catch::Contains("[2, 3]"));
+  CHECK_THROWS_WITH(t.at({2, 0}),
+                    Catch::Contains("index 2 out of range") && Catch::Contains("[2, 3]"));
   CHECK_THROWS_WITH(t.at({0}), Catch::Contains("1 indices"));
   CHECK_THROWS_WITH(t.reshape({4, 2}), Catch::Contains("[2, 3]") && Catch::Contains("[4, 2]"));
   CHECK_THROWS_WITH(t.slice(1, 3), Catch::Contains("out of range"));
   CHECK_THROWS_WITH(t.item(), Catch::Contains("6 elements"));
   CHECK_THROWS_WITH(Tensor<double>::concat({t, Tensor<double>::zeros({3, 3})}, 1),
                     Catch::Contains("does not match"));
-  CHECK_THROWS_WITH(Tensor<double>(Shape{2}, std::vector<double>{1, 2, 3}), Catch::Contains("3 values"));
+  CHECK_THROWS_WITH(Tensor<double>(Shape{2}, std::vector<double>{1, 2, 3}),
+                    Catch::Contains("3 values"));
   CHECK_THROWS_WITH((Shape{1, 2, 3, 4, 5, 6, 7}), Catch::Contains("rank 7"));
   CHECK_THROWS_WITH(Shape({-1}), Catch::Contains("negative"));
   CHECK_THROWS_WITH(t.transpose().reshape({6}).transpose(), Catch::Contains("2-D"));

@@ -33,7 +33,8 @@ TEST_CASE("an agent refuses messages it cannot use", "[agents][errors]") {
   nn::InvariantGNN<double> model(8, 2, gen);
   using Agent = nn::InvariantAgent<double>;
   Agent agent(model, 0, std::vector<cdouble>(3), {{1, cdouble(1, 0)}});
-  CHECK_THROWS_WITH(agent.receive(2, std::vector<cdouble>(3)), Catch::Contains("not an incoming neighbour"));
+  CHECK_THROWS_WITH(agent.receive(2, std::vector<cdouble>(3)),
+                    Catch::Contains("not an incoming neighbour"));
   CHECK_THROWS_WITH(agent.receive(1, std::vector<cdouble>(4)), Catch::Contains("length 4"));
   CHECK_THROWS_WITH(agent.advance(), Catch::Contains("no message from 1"));
   CHECK_THROWS_WITH(agent.output(), Catch::Contains("0 of 2 layers"));

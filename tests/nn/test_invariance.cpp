@@ -4,8 +4,8 @@
 // activation, and whole InvariantGNNs of every paper size, in double (1e-10 relative) and float
 // (1e-4). The same check must fail for the real baseline and for a complex layer with a bias.
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/models.h"
 #include "cvgnn/nn/loss.h"
+#include "cvgnn/nn/models.h"
 #include "nn_test_support.h"
 #include "test_support.h"
 
@@ -55,10 +55,12 @@ void check_model_invariance(int64_t layers, int64_t width, int cases, uint64_t s
     }
     FrameCase<R> c(gen, 3);
     auto y = model.forward(Variable<std::complex<R>>(c.x), c.g).value();
-    auto y_perturbed = model.forward(Variable<std::complex<R>>(c.x_perturbed), c.g_perturbed).value();
+    auto y_perturbed =
+        model.forward(Variable<std::complex<R>>(c.x_perturbed), c.g_perturbed).value();
     const double err = relative_error(y_perturbed, c.rotate(y));
     worst = std::max(worst, err);
-    INFO("L=" << layers << " W=" << width << " nodes=" << c.g.num_nodes() << " edges=" << c.g.num_edges());
+    INFO("L=" << layers << " W=" << width << " nodes=" << c.g.num_nodes()
+              << " edges=" << c.g.num_edges());
     REQUIRE(err <= tolerance<R>());
   }
   INFO("worst relative error " << worst);
@@ -100,15 +102,18 @@ TEST_CASE("PhaseAmplitudeTanh commutes with rotations", "[invariance]") {
 
 TEST_CASE("InvariantGNN of every paper size is frame-invariant (double)", "[invariance]") {
   for (int64_t layers : {2, 3, 4})
-    for (int64_t width : {8, 16, 32}) check_model_invariance<double>(layers, width, 40, 200 + 10 * layers + width);
+    for (int64_t width : {8, 16, 32})
+      check_model_invariance<double>(layers, width, 40, 200 + 10 * layers + width);
 }
 
 TEST_CASE("InvariantGNN of every paper size is frame-invariant (float)", "[invariance]") {
   for (int64_t layers : {2, 3, 4})
-    for (int64_t width : {8, 16, 32}) check_model_invariance<float>(layers, width, 25, 300 + 10 * layers + width);
+    for (int64_t width : {8, 16, 32})
+      check_model_invariance<float>(layers, width, 25, 300 + 10 * layers + width);
 }
 
-TEST_CASE("weight gradients of a frame-invariant loss do not depend on the frames", "[invariance]") {
+TEST_CASE("weight gradients of a frame-invariant loss do not depend on the frames",
+          "[invariance]") {
   CVGNN_PROPERTY_GENERATOR(gen, 103);
   for (int trial = 0; trial < 60; ++trial) {
     nn::InvariantGNN<double> model(8, 2 + gen.below(3), gen);
@@ -116,23 +121,28 @@ TEST_CASE("weight gradients of a frame-invariant loss do not depend on the frame
     if (c.g.num_nodes() == 0) continue;  // the mean over no nodes has no gradient
     // Targets are geometric too: they rotate with the frames, so the loss is frame-invariant.
     auto target = Tensor<cdouble>::randn({c.g.num_nodes(), 1}, gen);
-    auto loss_and_grads = [&](const Tensor<cdouble>& x, const graph::Graph& g, const Tensor<cdouble>& t) {
+    auto loss_and_grads = [&](const Tensor<cdouble>& x, const graph::Graph& g,
+                              const Tensor<cdouble>& t) {
       model.zero_grad();
-      auto loss = nn::mean_squared_modulus(model.forward(Variable<cdouble>(x), g), Variable<cdouble>(t));
+      auto loss =
+          nn::mean_squared_modulus(model.forward(Variable<cdouble>(x), g), Variable<cdouble>(t));
       loss.backward();
       std::vector<Tensor<cdouble>> grads;
       for (auto& p : model.parameters())
-        std::visit([&](auto& v) {
-          Tensor<cdouble> as_complex(v.shape());
-          for (int64_t k = 0; k < v.numel(); ++k) as_complex[k] = cdouble(v.grad()[k]);
-          grads.push_back(as_complex);
-        }, p);
+        std::visit(
+            [&](auto& v) {
+              Tensor<cdouble> as_complex(v.shape());
+              for (int64_t k = 0; k < v.numel(); ++k) as_complex[k] = cdouble(v.grad()[k]);
+              grads.push_back(as_complex);
+            },
+            p);
       return std::pair{loss.value().item(), grads};
     };
     auto [l0, g0] = loss_and_grads(c.x, c.g, target);
     auto [l1, g1] = loss_and_grads(c.x_perturbed, c.g_perturbed, c.rotate(target));
     REQUIRE(l1 == Approx(l0).epsilon(1e-10));
-    for (std::size_t k = 0; k < g0.size(); ++k) REQUIRE(relative_error(g1[k], g0[k], 1e-12) <= 1e-9);
+    for (std::size_t k = 0; k < g0.size(); ++k)
+      REQUIRE(relative_error(g1[k], g0[k], 1e-12) <= 1e-9);
   }
 }
 

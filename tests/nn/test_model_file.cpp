@@ -37,7 +37,8 @@ TEST_CASE("saved models load back with identical outputs", "[model-file]") {
   Generator gen(21);
   auto g = graph::random_graph(12, gen);
   nn::InvariantGNN<double> inv(16, 3, gen);
-  for (auto& act : inv.activations) act->bias.mutable_value() = Tensor<double>::uniform({16}, gen, -1, 1);
+  for (auto& act : inv.activations)
+    act->bias.mutable_value() = Tensor<double>::uniform({16}, gen, -1, 1);
   nn::BaselineGNN<double> base(8, 2, gen);
   const std::string p_inv = temp_path("inv.json"), p_base = temp_path("base.json");
   nn::save_model(inv, p_inv);
@@ -46,21 +47,29 @@ TEST_CASE("saved models load back with identical outputs", "[model-file]") {
 
   NoGradGuard inference;
   auto x = Tensor<cdouble>::randn({12, 3}, gen);
-  auto loaded_inv = std::get<std::unique_ptr<nn::InvariantGNN<double>>>(nn::load_model<double>(p_inv));
+  auto loaded_inv =
+      std::get<std::unique_ptr<nn::InvariantGNN<double>>>(nn::load_model<double>(p_inv));
   CHECK(loaded_inv->spec().to_string() == inv.spec().to_string());
   CHECK(loaded_inv->forward(Variable<cdouble>(x), g).value().to_vector() ==
         inv.forward(Variable<cdouble>(x), g).value().to_vector());
 
   auto xr = cvgnn::testing::as_real_pairs(x);
-  auto loaded_base = std::get<std::unique_ptr<nn::BaselineGNN<double>>>(nn::load_model<double>(p_base));
+  auto loaded_base =
+      std::get<std::unique_ptr<nn::BaselineGNN<double>>>(nn::load_model<double>(p_base));
   CHECK(loaded_base->forward(Variable<double>(xr), g).value().to_vector() ==
         base.forward(Variable<double>(xr), g).value().to_vector());
 
   // A double file loads into a float model (and the other way round) with rounding only.
   auto as_float = std::get<std::unique_ptr<nn::InvariantGNN<float>>>(nn::load_model<float>(p_inv));
-  auto yf = as_float->forward(Variable<cfloat>(Tensor<cfloat>(Shape{12, 3}, std::vector<cfloat>(x.storage().begin(), x.storage().end()))), g).value();
+  auto yf =
+      as_float
+          ->forward(Variable<cfloat>(Tensor<cfloat>(
+                        Shape{12, 3}, std::vector<cfloat>(x.storage().begin(), x.storage().end()))),
+                    g)
+          .value();
   auto yd = inv.forward(Variable<cdouble>(x), g).value();
-  for (int64_t i = 0; i < yd.numel(); ++i) CHECK(std::abs(cdouble(yf[i]) - yd[i]) < 1e-4 * (1 + std::abs(yd[i])));
+  for (int64_t i = 0; i < yd.numel(); ++i)
+    CHECK(std::abs(cdouble(yf[i]) - yd[i]) < 1e-4 * (1 + std::abs(yd[i])));
   std::remove(p_inv.c_str());
   std::remove(p_base.c_str());
 }
@@ -77,24 +86,42 @@ TEST_CASE("every kind of bad model file gets an error naming the problem", "[mod
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["format"] = "onnx"; })), Contains("format"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["version"] = 7; })), Contains("version 7"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d.erase("spec"); })), Contains("no \"spec\""));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["arch"] = "gcn"; })), Contains("unknown architecture \"gcn\""));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["width"] = -3; })), Contains("spec.width = -3"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["layers"] = 1000000; })), Contains("spec.layers"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["in"] = "three"; })), Contains("not an integer"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["width"] = 16; })), Contains("expected [6, 16]"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].erase(1); })), Contains("has 3 parameters"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].push_back(d["parameters"][0]); })), Contains("has 5 parameters"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["name"] = "w"; })), Contains("is \"w\", expected \"convs.0.weight\""));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "float64"; })), Contains("expects a complex"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "int8"; })), Contains("unknown dtype"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["shape"] = {6, 7}; })), Contains("expected [6, 8]"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["data"].erase(0); })), Contains("95 values, expected 96"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][1]["data"][3] = nullptr; })), Contains("value 3 is null"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["arch"] = "gcn"; })),
+                    Contains("unknown architecture \"gcn\""));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["width"] = -3; })),
+                    Contains("spec.width = -3"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["layers"] = 1000000; })),
+                    Contains("spec.layers"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["in"] = "three"; })),
+                    Contains("not an integer"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["width"] = 16; })),
+                    Contains("expected [6, 16]"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].erase(1); })),
+                    Contains("has 3 parameters"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].push_back(d["parameters"][0]); })),
+                    Contains("has 5 parameters"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["name"] = "w"; })),
+                    Contains("is \"w\", expected \"convs.0.weight\""));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "float64"; })),
+                    Contains("expects a complex"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "int8"; })),
+                    Contains("unknown dtype"));
+  CHECK_THROWS_WITH(bad(edit(good,
+                             [](auto& d) {
+                               d["parameters"][0]["shape"] = {6, 7};
+                             })),
+                    Contains("expected [6, 8]"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["data"].erase(0); })),
+                    Contains("95 values, expected 96"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][1]["data"][3] = nullptr; })),
+                    Contains("value 3 is null"));
   std::string overflow = edit(good, [](auto& d) { d["parameters"][1]["data"][0] = 12345.5; });
   overflow.replace(overflow.find("12345.5"), 7, "1e400");  // parses as infinity or overflows
   CHECK_THROWS_WITH(bad(overflow), Contains("model file"));
-  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][1]["data"][2] = "x"; })), Contains("not a number"));
-  CHECK_THROWS_WITH(nn::load_model<double>(temp_path("does_not_exist.json")), Contains("cannot open"));
+  CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][1]["data"][2] = "x"; })),
+                    Contains("not a number"));
+  CHECK_THROWS_WITH(nn::load_model<double>(temp_path("does_not_exist.json")),
+                    Contains("cannot open"));
 }
 
 TEST_CASE("NaN weights are refused on save's way back in", "[model-file][errors]") {
@@ -103,11 +130,13 @@ TEST_CASE("NaN weights are refused on save's way back in", "[model-file][errors]
   model.convs[0]->weight.mutable_value()[5] = cdouble(std::nan(""), 0);
   const std::string path = temp_path("nan.json");
   nn::save_model(model, path);  // JSON has no NaN: it is written as null
-  CHECK_THROWS_WITH(nn::load_model<double>(path), Contains(path) && Contains("convs.0.weight") && Contains("value 10"));
+  CHECK_THROWS_WITH(nn::load_model<double>(path),
+                    Contains(path) && Contains("convs.0.weight") && Contains("value 10"));
   std::remove(path.c_str());
 }
 
-TEST_CASE("random corruptions of a model file load or throw core::Error, never worse", "[model-file][fuzz]") {
+TEST_CASE("random corruptions of a model file load or throw core::Error, never worse",
+          "[model-file][fuzz]") {
   CVGNN_PROPERTY_GENERATOR(gen, 24);
   const std::string good = invariant_json<float>(gen);
   const std::string alphabet = "{}[]\":,.-+eE0123456789nulltruefalse \n";
@@ -119,7 +148,8 @@ TEST_CASE("random corruptions of a model file load or throw core::Error, never w
     if (kind == 0) {
       text.resize(at);  // truncated
     } else if (kind == 1) {
-      for (int k = 0; k < 1 + int(gen.below(4)); ++k) text[gen.below(text.size())] = alphabet[gen.below(alphabet.size())];
+      for (int k = 0; k < 1 + int(gen.below(4)); ++k)
+        text[gen.below(text.size())] = alphabet[gen.below(alphabet.size())];
     } else if (kind == 2) {
       text.erase(at, 1 + gen.below(20));
     } else {
@@ -145,12 +175,15 @@ TEST_CASE("random corruptions of a model file load or throw core::Error, never w
 TEST_CASE("model metadata round-trips and is validated", "[model-file]") {
   Generator gen(25);
   nn::BaselineGNN<float> model(8, 2, gen);
-  const std::string text = nn::model_to_json<float>(model, model.spec(), {{"action_scale", 10.0}, {"episodes", 400}});
+  const std::string text =
+      nn::model_to_json<float>(model, model.spec(), {{"action_scale", 10.0}, {"episodes", 400}});
   auto file = nn::model_file_from_json<float>(text);
   CHECK(file.metadata.at("action_scale") == 10.0);
   CHECK(file.metadata.at("episodes") == 400.0);
   CHECK(nn::model_spec(file.model).arch == "baseline");
-  CHECK_THROWS_WITH(nn::model_from_json<float>(edit(text, [](auto& d) { d["metadata"]["x"] = "text"; })),
-                    Contains("metadata \"x\" is not a finite number"));
-  CHECK_THROWS_WITH(nn::model_to_json<float>(model, model.spec(), {{"bad", std::nan("")}}), Contains("not finite"));
+  CHECK_THROWS_WITH(
+      nn::model_from_json<float>(edit(text, [](auto& d) { d["metadata"]["x"] = "text"; })),
+      Contains("metadata \"x\" is not a finite number"));
+  CHECK_THROWS_WITH(nn::model_to_json<float>(model, model.spec(), {{"bad", std::nan("")}}),
+                    Contains("not finite"));
 }

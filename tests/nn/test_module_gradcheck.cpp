@@ -24,7 +24,8 @@ TEST_CASE("gradcheck of PhaseAmplitudeTanh in input, bias and phase", "[gradchec
   for (int trial = 0; trial < 20; ++trial) {
     const int64_t n = 1 + gen.below(5), c = 1 + gen.below(4);
     // Biases in [-2, 2] cover negative saturation (|c| + b < 0).
-    expect_ok(gradcheck(f, {Tensor<cdouble>::randn({n, c}, gen, 2.0), Tensor<double>::uniform({c}, gen, -2, 2),
+    expect_ok(gradcheck(f, {Tensor<cdouble>::randn({n, c}, gen, 2.0),
+                            Tensor<double>::uniform({c}, gen, -2, 2),
                             Tensor<double>::uniform({c}, gen, -3, 3)}),
               "trial " + std::to_string(trial));
   }
@@ -32,14 +33,17 @@ TEST_CASE("gradcheck of PhaseAmplitudeTanh in input, bias and phase", "[gradchec
 
 TEST_CASE("PhaseAmplitudeTanh has finite (zero) gradients at c = 0", "[gradcheck][modules]") {
   Variable<cdouble> c(Tensor<cdouble>::zeros({1, 2}), true);
-  Variable<double> b(Tensor<double>::from_values({2}, {0.5, -0.5}), true), t(Tensor<double>::zeros({2}), true);
-  sum(abs2(nn::phase_amplitude_tanh(c, b, t) + Variable<cdouble>(Tensor<cdouble>::ones({1, 2})))).backward();
+  Variable<double> b(Tensor<double>::from_values({2}, {0.5, -0.5}), true),
+      t(Tensor<double>::zeros({2}), true);
+  sum(abs2(nn::phase_amplitude_tanh(c, b, t) + Variable<cdouble>(Tensor<cdouble>::ones({1, 2}))))
+      .backward();
   CHECK(c.grad().all_finite());
   CHECK(b.grad().all_finite());
   CHECK(c.grad()[0] == cdouble(0, 0));
 }
 
-TEST_CASE("gradcheck of ComplexSAGEConv and SAGEConv in input and weights", "[gradcheck][modules]") {
+TEST_CASE("gradcheck of ComplexSAGEConv and SAGEConv in input and weights",
+          "[gradcheck][modules]") {
   CVGNN_PROPERTY_GENERATOR(gen, 402);
   for (int trial = 0; trial < 10; ++trial) {
     auto g = graph::random_graph(1 + gen.below(8), gen);
@@ -49,7 +53,8 @@ TEST_CASE("gradcheck of ComplexSAGEConv and SAGEConv in input and weights", "[gr
       conv.weight = as_complex(v[1]);
       return conv.forward(as_complex(v[0]), g);
     };
-    expect_ok(gradcheck(complex_conv, {Tensor<cdouble>::randn({n, in}, gen), Tensor<cdouble>::randn({2 * in, out}, gen)}),
+    expect_ok(gradcheck(complex_conv, {Tensor<cdouble>::randn({n, in}, gen),
+                                       Tensor<cdouble>::randn({2 * in, out}, gen)}),
               "ComplexSAGEConv");
     const auto angle = nn::edge_angle_mean<double>(g);
     auto real_conv = [&](const std::vector<AnyVariable>& v) -> AnyVariable {
@@ -58,7 +63,8 @@ TEST_CASE("gradcheck of ComplexSAGEConv and SAGEConv in input and weights", "[gr
       conv.bias = as_real(v[2]);
       return conv.forward(as_real(v[0]), g, angle);
     };
-    expect_ok(gradcheck(real_conv, {Tensor<double>::randn({n, in}, gen), Tensor<double>::randn({2 * in + 1, out}, gen),
+    expect_ok(gradcheck(real_conv, {Tensor<double>::randn({n, in}, gen),
+                                    Tensor<double>::randn({2 * in + 1, out}, gen),
                                     Tensor<double>::randn({out}, gen)}),
               "SAGEConv");
   }
@@ -69,10 +75,15 @@ TEST_CASE("gradcheck of whole models with respect to their inputs", "[gradcheck]
   for (int trial = 0; trial < 4; ++trial) {
     auto g = graph::random_graph(2 + gen.below(8), gen);
     nn::InvariantGNN<double> inv(4, 2 + trial % 2, gen);
-    for (auto& act : inv.activations) act->bias.mutable_value() = Tensor<double>::uniform({4}, gen, -1, 1);
+    for (auto& act : inv.activations)
+      act->bias.mutable_value() = Tensor<double>::uniform({4}, gen, -1, 1);
     nn::BaselineGNN<double> base(4, 2 + trial % 2, gen);
-    auto f_inv = [&](const std::vector<AnyVariable>& v) -> AnyVariable { return inv.forward(as_complex(v[0]), g); };
-    auto f_base = [&](const std::vector<AnyVariable>& v) -> AnyVariable { return base.forward(as_real(v[0]), g); };
+    auto f_inv = [&](const std::vector<AnyVariable>& v) -> AnyVariable {
+      return inv.forward(as_complex(v[0]), g);
+    };
+    auto f_base = [&](const std::vector<AnyVariable>& v) -> AnyVariable {
+      return base.forward(as_real(v[0]), g);
+    };
     expect_ok(gradcheck(f_inv, {Tensor<cdouble>::randn({g.num_nodes(), 3}, gen)}), "InvariantGNN");
     expect_ok(gradcheck(f_base, {Tensor<double>::randn({g.num_nodes(), 6}, gen)}), "BaselineGNN");
   }
@@ -86,8 +97,12 @@ TEST_CASE("gradcheck of the losses", "[gradcheck][modules]") {
   auto msn = [](const std::vector<AnyVariable>& v) -> AnyVariable {
     return nn::mean_squared_norm(as_real(v[0]), as_real(v[1]));
   };
-  expect_ok(gradcheck(msm, {Tensor<cdouble>::randn({5, 1}, gen), Tensor<cdouble>::randn({5, 1}, gen)}), "msm");
-  expect_ok(gradcheck(msn, {Tensor<double>::randn({5, 2}, gen), Tensor<double>::randn({5, 2}, gen)}), "msn");
+  expect_ok(
+      gradcheck(msm, {Tensor<cdouble>::randn({5, 1}, gen), Tensor<cdouble>::randn({5, 1}, gen)}),
+      "msm");
+  expect_ok(
+      gradcheck(msn, {Tensor<double>::randn({5, 2}, gen), Tensor<double>::randn({5, 2}, gen)}),
+      "msn");
   // The real and complex losses agree on the same planar actions.
   auto u = Tensor<cdouble>::randn({7, 1}, gen), t = Tensor<cdouble>::randn({7, 1}, gen);
   Tensor<double> ur({7, 2}), tr({7, 2});
@@ -97,7 +112,9 @@ TEST_CASE("gradcheck of the losses", "[gradcheck][modules]") {
   }
   CHECK(nn::mean_squared_modulus(Variable<cdouble>(u), Variable<cdouble>(t)).value().item() ==
         Approx(nn::mean_squared_norm(Variable<double>(ur), Variable<double>(tr)).value().item()));
-  CHECK(nn::mse(Variable<double>(ur), Variable<double>(tr)).value().item() ==
-        Approx(nn::mean_squared_norm(Variable<double>(ur), Variable<double>(tr)).value().item() / 2));
-  CHECK_THROWS_WITH(nn::mse(Variable<double>(ur), Variable<double>(Tensor<double>::zeros({7, 3}))), Catch::Contains("[7, 3]"));
+  CHECK(
+      nn::mse(Variable<double>(ur), Variable<double>(tr)).value().item() ==
+      Approx(nn::mean_squared_norm(Variable<double>(ur), Variable<double>(tr)).value().item() / 2));
+  CHECK_THROWS_WITH(nn::mse(Variable<double>(ur), Variable<double>(Tensor<double>::zeros({7, 3}))),
+                    Catch::Contains("[7, 3]"));
 }

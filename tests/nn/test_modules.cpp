@@ -12,8 +12,9 @@ TEST_CASE("models list their parameters by name in a fixed order", "[modules]") 
   nn::InvariantGNN<double> inv(8, 3, gen);
   std::vector<std::string> names;
   for (const auto& np : inv.named_parameters()) names.push_back(np.name);
-  CHECK(names == std::vector<std::string>{"convs.0.weight", "activations.0.bias", "activations.0.phase",
-                                          "convs.1.weight", "activations.1.bias", "activations.1.phase",
+  CHECK(names == std::vector<std::string>{"convs.0.weight", "activations.0.bias",
+                                          "activations.0.phase", "convs.1.weight",
+                                          "activations.1.bias", "activations.1.phase",
                                           "convs.2.weight"});
   // 2*(3*2*8) + 2*(8*2*8) + 2*(8*2*1) complex weights as reals, plus 2*(8+8) activation reals
   CHECK(inv.parameter_count() == 2 * (6 * 8 + 16 * 8 + 16 * 1) + 32);
@@ -27,10 +28,12 @@ TEST_CASE("the same seed builds the same model; zero_grad clears every gradient"
   nn::InvariantGNN<float> a(16, 2, g1), b(16, 2, g2);
   auto pa = a.parameters(), pb = b.parameters();
   for (std::size_t k = 0; k < pa.size(); ++k)
-    std::visit([&](const auto& va) {
-      using V = std::decay_t<decltype(va)>;
-      CHECK(va.value().to_vector() == std::get<V>(pb[k]).value().to_vector());
-    }, pa[k]);
+    std::visit(
+        [&](const auto& va) {
+          using V = std::decay_t<decltype(va)>;
+          CHECK(va.value().to_vector() == std::get<V>(pb[k]).value().to_vector());
+        },
+        pa[k]);
   auto g = graph::random_graph(10, g1);
   auto y = a.forward(Variable<cfloat>(Tensor<cfloat>::randn({10, 3}, g1)), g);
   sum(abs2(y)).backward();
@@ -62,16 +65,20 @@ TEST_CASE("layers reject inputs of the wrong shape and bad sizes", "[modules][er
   Generator gen(3);
   auto g = graph::random_graph(5, gen);
   nn::ComplexSAGEConv<double> conv(3, 4, gen);
-  CHECK_THROWS_WITH(conv.forward(Variable<cdouble>(Tensor<cdouble>::zeros({5, 2})), g), Catch::Contains("[N, 3]"));
-  CHECK_THROWS_WITH(conv.forward(Variable<cdouble>(Tensor<cdouble>::zeros({6, 3})), g), Catch::Contains("6 rows"));
+  CHECK_THROWS_WITH(conv.forward(Variable<cdouble>(Tensor<cdouble>::zeros({5, 2})), g),
+                    Catch::Contains("[N, 3]"));
+  CHECK_THROWS_WITH(conv.forward(Variable<cdouble>(Tensor<cdouble>::zeros({6, 3})), g),
+                    Catch::Contains("6 rows"));
   nn::SAGEConv<double> sage(6, 4, gen);
   auto angle = nn::edge_angle_mean<double>(g);
-  CHECK_THROWS_WITH(sage.forward(Variable<double>(Tensor<double>::zeros({5, 5})), g, angle), Catch::Contains("[5, 6]"));
+  CHECK_THROWS_WITH(sage.forward(Variable<double>(Tensor<double>::zeros({5, 5})), g, angle),
+                    Catch::Contains("[5, 6]"));
   CHECK_THROWS_WITH(nn::InvariantGNN<double>(0, 2, gen), Catch::Contains("positive"));
   CHECK_THROWS_WITH(nn::BaselineGNN<double>(8, 0, gen), Catch::Contains("layers >= 1"));
   CHECK_THROWS_WITH(nn::PhaseAmplitudeTanh<double>(0), Catch::Contains("positive"));
   nn::PhaseAmplitudeTanh<double> act(4);
-  CHECK_THROWS_WITH(act.forward(Variable<cdouble>(Tensor<cdouble>::zeros({2, 3}))), Catch::Contains("[2, 3]"));
+  CHECK_THROWS_WITH(act.forward(Variable<cdouble>(Tensor<cdouble>::zeros({2, 3}))),
+                    Catch::Contains("[2, 3]"));
   // A graph without rotations cannot feed the invariant layer.
   graph::Graph bare(2, Index{0}, Index{1});
   CHECK_THROWS(conv.forward(Variable<cdouble>(Tensor<cdouble>::zeros({2, 3})), bare));
@@ -81,7 +88,8 @@ TEST_CASE("PhaseAmplitudeTanh computes the paper's formula", "[modules]") {
   nn::PhaseAmplitudeTanh<double> act(2);
   act.bias.mutable_value() = Tensor<double>::from_values({2}, {0.5, -2.0});
   act.phase.mutable_value() = Tensor<double>::from_values({2}, {0.3, 0.0});
-  auto x = Tensor<cdouble>::from_values({2, 2}, {cdouble(3, 4), cdouble(0.6, 0.8), cdouble(0, 0), cdouble(-1, 0)});
+  auto x = Tensor<cdouble>::from_values(
+      {2, 2}, {cdouble(3, 4), cdouble(0.6, 0.8), cdouble(0, 0), cdouble(-1, 0)});
   auto y = act.forward(Variable<cdouble>(x)).value();
   CHECK(std::abs(y[0] - std::polar(1.0, 0.3) * std::tanh(5.5) * cdouble(0.6, 0.8)) < 1e-14);
   // |c| + b = 1 - 2 < 0: negative saturation flips the direction

@@ -109,7 +109,8 @@ TEST_CASE("SGD with momentum, the schedule hook and optimizer state", "[optim]")
   CHECK_THROWS_WITH(nn::Adam<double>({p}, {std::nan("")}), Catch::Contains("learning rate"));
 }
 
-TEST_CASE("the NLopt optimizer reaches the closed-form complex least-squares solution", "[optim][nlopt]") {
+TEST_CASE("the NLopt optimizer reaches the closed-form complex least-squares solution",
+          "[optim][nlopt]") {
   Generator gen(11);
   const int64_t rows = 40, in = 4, out = 3;
   auto xt = Tensor<cdouble>::randn({rows, in}, gen), yt = Tensor<cdouble>::randn({rows, out}, gen);
@@ -129,17 +130,21 @@ TEST_CASE("the NLopt optimizer reaches the closed-form complex least-squares sol
     INFO(algorithm << " " << result.status << " after " << result.evaluations << " evaluations");
     double err = 0;
     for (int64_t i = 0; i < in; ++i)
-      for (int64_t k = 0; k < out; ++k) err = std::max(err, std::abs(w.value().at({i, k}) - w_star(i, k)));
+      for (int64_t k = 0; k < out; ++k)
+        err = std::max(err, std::abs(w.value().at({i, k}) - w_star(i, k)));
     CHECK(err < 1e-5);
     const double best = ((X * w_star - Y).cwiseAbs2().sum()) / double(rows * out);
     CHECK(result.loss == Approx(best).epsilon(1e-8));
   }
 }
 
-TEST_CASE("the NLopt optimizer reports bad algorithms and non-finite losses", "[optim][nlopt][errors]") {
+TEST_CASE("the NLopt optimizer reports bad algorithms and non-finite losses",
+          "[optim][nlopt][errors]") {
   Variable<double> w(Tensor<double>::ones({2}), true);
-  CHECK_THROWS_WITH(nn::FullBatchOptimizer<double>({w}, {"LD_NOPE"}), Catch::Contains("unknown NLopt algorithm"));
-  CHECK_THROWS_WITH(nn::FullBatchOptimizer<double>({w}, {"LN_COBYLA"}), Catch::Contains("derivative-free"));
+  CHECK_THROWS_WITH(nn::FullBatchOptimizer<double>({w}, {"LD_NOPE"}),
+                    Catch::Contains("unknown NLopt algorithm"));
+  CHECK_THROWS_WITH(nn::FullBatchOptimizer<double>({w}, {"LN_COBYLA"}),
+                    Catch::Contains("derivative-free"));
   nn::FullBatchOptimizer<double> opt({w});
   CHECK_THROWS_WITH(opt.minimize([&] { return sum(log(w - 5.0)); }), Catch::Contains("not finite"));
   CHECK_THROWS_WITH(opt.minimize([&]() -> Variable<double> { throw Error("custom failure"); }),

@@ -55,7 +55,8 @@ TEST_CASE("training is deterministic for a seed and differs across seeds", "[tra
   }
 }
 
-TEST_CASE("an interrupted and resumed run ends with the same weights as an uninterrupted one", "[training]") {
+TEST_CASE("an interrupted and resumed run ends with the same weights as an uninterrupted one",
+          "[training]") {
   for (const std::string arch : {"invariant", "baseline"}) {
     const fs::path dir = scratch("resume_" + arch);
     DaggerTrainer straight(small_config(arch));
@@ -78,7 +79,8 @@ TEST_CASE("an interrupted and resumed run ends with the same weights as an unint
     auto other = small_config(arch);
     other.learning_rate = 0.5;
     DaggerTrainer mismatched(other);
-    CHECK_THROWS_WITH(mismatched.train(dir.string(), true), Catch::Contains("different training configuration"));
+    CHECK_THROWS_WITH(mismatched.train(dir.string(), true),
+                      Catch::Contains("different training configuration"));
     fs::remove_all(dir);
   }
 }
@@ -109,11 +111,13 @@ TEST_CASE("saved models carry their action scale and drive rollouts", "[training
   CHECK(policy.spec().arch == "baseline");
   RolloutOptions options;
   options.steps = 10;
-  auto run = evaluate_policy("m", c.env, [&] { return policy.as_policy(); }, test_seeds(5, 3), options, 2);
+  auto run = evaluate_policy(
+      "m", c.env, [&] { return policy.as_policy(); }, test_seeds(5, 3), options, 2);
   CHECK(run.summary.episodes == 3);
   CHECK(run.results[0].velocity_variance.size() == 10);
   // The same test set in one thread gives the same numbers.
-  auto single = evaluate_policy("m", c.env, [&] { return policy.as_policy(); }, test_seeds(5, 3), options, 1);
+  auto single = evaluate_policy(
+      "m", c.env, [&] { return policy.as_policy(); }, test_seeds(5, 3), options, 1);
   CHECK(single.summary.cost.mean == run.summary.cost.mean);
   fs::remove_all(dir);
 }
@@ -146,7 +150,8 @@ TEST_CASE("the NLopt optimizer option trains too", "[training][nlopt]") {
 #ifdef CVGNN_CLI_PATH
 namespace {
 int run(const std::string& args) {
-  const int status = std::system((std::string(CVGNN_CLI_PATH) + " " + args + " >/dev/null 2>&1").c_str());
+  const int status =
+      std::system((std::string(CVGNN_CLI_PATH) + " " + args + " >/dev/null 2>&1").c_str());
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 }  // namespace
@@ -168,10 +173,12 @@ TEST_CASE("the cvgnn command rejects bad flags with exit code 2", "[cli]") {
 
 TEST_CASE("cvgnn eval writes the summary the docs promise", "[cli]") {
   const fs::path dir = scratch("eval");
-  REQUIRE(run("eval --controller nominal --episodes 3 --steps 15 --agents 20 --out " + dir.string()) == 0);
+  REQUIRE(run("eval --controller nominal --episodes 3 --steps 15 --agents 20 --out " +
+              dir.string()) == 0);
   auto summary = nlohmann::json::parse(nn::read_file((dir / "summary.json").string()));
-  for (const char* key : {"variance_mean", "variance_std", "final_variance_mean", "final_variance_std", "cost_mean",
-                          "cost_std", "episodes", "steps", "config"})
+  for (const char* key :
+       {"variance_mean", "variance_std", "final_variance_mean", "final_variance_std", "cost_mean",
+        "cost_std", "episodes", "steps", "config"})
     CHECK(summary.contains(key));
   CHECK(summary["variance_mean"].size() == 15);
   CHECK(summary["episodes"] == 3);

@@ -1,0 +1,38 @@
+// The seeded graphs the model benchmarks share (bench_nn, bench_compare and through it the
+// PyTorch comparison): n positions uniform in a disk, edges for distance < 1, frame angles
+// U(0, 2 pi) giving rot_ij and phi_ij. 100 nodes in a disk of radius sqrt(10) have about 1000
+// directed edges; `paper_graph_batch` collates graphs of seeds 0 .. count-1.
+#pragma once
+
+#include <cmath>
+#include <numbers>
+#include <vector>
+
+#include "cvgnn/graph/graph_batch.h"
+#include "cvgnn/graph/radius_graph.h"
+
+namespace cvgnn::benchmarks {
+
+inline graph::Graph disk_graph(uint64_t seed, int64_t n, double disk_radius) {
+  core::Generator gen(seed);
+  core::Tensor<double> pos(core::Shape{n, 2});
+  std::vector<double> theta(n);
+  for (int64_t i = 0; i < n; ++i) {
+    const double rho = disk_radius * std::sqrt(gen.uniform()),
+                 phi = 2 * std::numbers::pi * gen.uniform();
+    pos[2 * i] = rho * std::cos(phi);
+    pos[2 * i + 1] = rho * std::sin(phi);
+    theta[i] = 2 * std::numbers::pi * gen.uniform();
+  }
+  return graph::Graph::from_orientations(n, graph::radius_graph(pos, 1.0), theta);
+}
+
+// One 100-node graph (count = 1, seed 0) or `count` of them collated into one disjoint graph.
+inline graph::Graph paper_graph_batch(int64_t count) {
+  if (count == 1) return disk_graph(0, 100, std::sqrt(10.0));
+  std::vector<graph::Graph> parts;
+  for (int64_t b = 0; b < count; ++b) parts.push_back(disk_graph(b, 100, std::sqrt(10.0)));
+  return graph::GraphBatch(parts).graph();
+}
+
+}  // namespace cvgnn::benchmarks
