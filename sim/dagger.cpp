@@ -137,7 +137,8 @@ struct DaggerTrainer::State {
   NominalController expert;
   std::deque<Transition> buffer;
   int64_t episodes_done = 0;
-  int64_t records_logged = 0;  // states appended to buffer.bin
+  int64_t records_logged = 0;       // states appended to buffer.bin
+  std::vector<SwarmState> pending;  // states of episodes since the last checkpoint
 
   explicit State(DaggerConfig c)
       : config(std::move(c)), expert(config.env, ControllerMode::kCentralized) {}
@@ -333,6 +334,7 @@ struct DaggerTrainer::State {
                        state.at("adam_steps").get<int64_t>());
     episodes_done = state.at("episodes_done").get<int64_t>();
     records_logged = state.at("records_logged").get<int64_t>();
+    pending.clear();
     // Rebuild the replay buffer from the last buffer_capacity logged states (the log may hold
     // states of episodes after the checkpoint: they are cut off and redone).
     const std::string log = dir + "/buffer.bin";
@@ -358,6 +360,26 @@ struct DaggerTrainer::State {
       push(make_transition(s, obs, expert.compute(s, &obs.edges).local, config.action_scale));
     }
     return true;
+  }
+
+  // Runs up to `count` more episodes (never past config.episodes), checkpointing to `dir` (if
+  // given) every checkpoint_every episodes and, if asked, after the last one. States logged
+  // since the last checkpoint wait in `pending`.
+  void run_episodes(int64_t count, const std::string& dir, bool checkpoint_at_end,
+                    const std::function<void(const EpisodeReport&)>& on_episode) {
+    const auto start = std::chrono::steady_clock::now();
+    for (int64_t k = 0; k < count && episodes_done < config.episodes; ++k) {
+      EpisodeReport report = run_episode(dir.empty() ? nullptr : &pending);
+      report.seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      const bool last = episodes_done == config.episodes;
+      if (!dir.empty() &&
+          (episodes_done % config.checkpoint_every == 0 || (last && checkpoint_at_end))) {
+        save_checkpoint(dir, pending);
+        pending.clear();
+      }
+      if (on_episode) on_episode(report);
+    }
   }
 
   void make_optimizer() {
@@ -394,32 +416,13 @@ void DaggerTrainer::train(const std::string& checkpoint_dir, bool resume,
   if (!checkpoint_dir.empty() && !resume) {
     std::filesystem::remove(checkpoint_dir + "/checkpoint.json");
     s.records_logged = 0;
+    s.pending.clear();
   }
-  const auto start = std::chrono::steady_clock::now();
-  std::vector<SwarmState> pending;
-  while (s.episodes_done < s.config.episodes) {
-    EpisodeReport report = s.run_episode(checkpoint_dir.empty() ? nullptr : &pending);
-    report.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    if (!checkpoint_dir.empty() && (s.episodes_done % s.config.checkpoint_every == 0 ||
-                                    s.episodes_done == s.config.episodes)) {
-      s.save_checkpoint(checkpoint_dir, pending);
-      pending.clear();
-    }
-    if (on_episode) on_episode(report);
-  }
+  s.run_episodes(s.config.episodes, checkpoint_dir, /*checkpoint_at_end=*/true, on_episode);
 }
 
 void DaggerTrainer::train_episodes(int64_t episodes, const std::string& checkpoint_dir) {
-  State& s = *state_;
-  std::vector<SwarmState> pending;
-  for (int64_t k = 0; k < episodes && s.episodes_done < s.config.episodes; ++k) {
-    s.run_episode(checkpoint_dir.empty() ? nullptr : &pending);
-    if (!checkpoint_dir.empty() && s.episodes_done % s.config.checkpoint_every == 0) {
-      s.save_checkpoint(checkpoint_dir, pending);
-      pending.clear();
-    }
-  }
+  state_->run_episodes(episodes, checkpoint_dir, /*checkpoint_at_end=*/false, {});
 }
 
 int64_t DaggerTrainer::episodes_done() const {
