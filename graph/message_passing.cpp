@@ -1,14 +1,15 @@
 // Kernels of the message-passing primitives. The fused aggregations stream a CSR: for each
 // output row, a short list of (input row, weight) pairs. Complex rows are handled as interleaved
-// real arrays; the complex multiply-add runs on 16-byte vectors (GCC/Clang vector extensions, so
-// SSE2 or NEON without -march flags), which is ~2x faster than the loop GCC vectorises itself
-// and gives bit-identical results.
+// real arrays; the complex multiply-add runs on GCC/Clang vector extensions as wide as the target
+// allows (16 bytes, so SSE2 or NEON, without -march flags; 64 with AVX-512), which is ~2x faster
+// than the loop GCC vectorises itself at the same width and gives bit-identical results.
 #include "cvgnn/graph/message_passing.h"
 
 #include <algorithm>
 #include <cstring>
 #include <string>
 #include <type_traits>
+#include <utility>
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/ops.h"
@@ -60,31 +61,39 @@ const core::real_t<T>* reals(const T* p) {
 
 #if defined(__GNUC__) || defined(__clang__)
 #define CVGNN_GRAPH_VECTORS 1
-// The attribute cannot be applied to a template parameter, hence one typedef per precision.
+// Vectors as wide as the target's registers (-march=native: 64 bytes with AVX-512), and 16-byte
+// vectors (SSE2/NEON) for the columns left over. The attribute cannot take a template parameter,
+// hence one typedef per precision and width.
+#if defined(__AVX512F__)
+#define CVGNN_WIDE_BYTES 64
+#elif defined(__AVX__)
+#define CVGNN_WIDE_BYTES 32
+#else
+#define CVGNN_WIDE_BYTES 16
+#endif
+typedef float FloatWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
+typedef double DoubleWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
 typedef float Float4 __attribute__((vector_size(16)));
 typedef double Double2 __attribute__((vector_size(16)));
-// (re, im) pairs -> (im, re) pairs.
-inline Float4 swap_pairs(Float4 v) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, 1, 0, 3, 2);
-#else
-  typedef int Int4 __attribute__((vector_size(16)));
-  return __builtin_shuffle(v, Int4{1, 0, 3, 2});
-#endif
-}
-inline Double2 swap_pairs(Double2 v) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, 1, 0);
-#else
-  typedef long long Long2 __attribute__((vector_size(16)));
-  return __builtin_shuffle(v, Long2{1, 0});
-#endif
-}
 
-template <class R>
-using Vec = std::conditional_t<std::is_same_v<R, float>, Float4, Double2>;
-template <class R>
-constexpr int64_t kVecLanes = 16 / int64_t(sizeof(R));
+template <class V>
+constexpr int kVecLanes = int(sizeof(V) / sizeof(decltype(V{}[0])));
+
+// (re, im) pairs -> (im, re) pairs.
+template <class V, std::size_t... I>
+inline V swap_pairs(V v, std::index_sequence<I...>) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(v, v, (I ^ 1)...);
+#else
+  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
+  typedef Int IntV __attribute__((vector_size(sizeof(V))));
+  return __builtin_shuffle(v, IntV{Int(I ^ 1)...});
+#endif
+}
+template <class V>
+inline V swap_pairs(V v) {
+  return swap_pairs(v, std::make_index_sequence<kVecLanes<V>>{});
+}
 
 template <class V, class R>
 inline V load(const R* p) {
@@ -96,115 +105,155 @@ template <class V, class R>
 inline void store(R* p, V v) {
   std::memcpy(p, &v, sizeof(V));
 }
+
+// Columns [c, c + K lanes) of one output row: the sum over the row's edges k of term(k, x_k)
+// (x_k: the same columns of input row other[k]), built in K registers and stored once, scaled.
+// Accumulating in memory instead makes every edge wait for the previous edge's store.
+template <int K, class V, class R, class Term>
+inline void row_tile(int64_t begin, int64_t end, const int64_t* other, const R* __restrict in,
+                     int64_t len, int64_t c, R s, R* __restrict o, const Term& term) {
+  constexpr int L = kVecLanes<V>;
+  V acc[K] = {};
+  for (int64_t k = begin; k < end; ++k) {
+    const R* x = in + other[k] * len + c;
+    const auto coeff = term.coefficients(k);
+#pragma GCC unroll 4
+    for (int j = 0; j < K; ++j) acc[j] += term.apply(coeff, load<V>(x + j * L));
+  }
+#pragma GCC unroll 4
+  for (int j = 0; j < K; ++j) store(o + c + j * L, acc[j] * s);
+}
+
+// One output row over all its columns: tiles of four, two and one wide vectors, then 16-byte
+// vectors, then scalars (the term's scalar form) for what is left.
+template <class R, class Wide, class Narrow, class WideTerm, class NarrowTerm>
+inline void csr_row(int64_t begin, int64_t end, const int64_t* other, const R* __restrict in,
+                    int64_t len, R s, R* __restrict o, const WideTerm& wide,
+                    const NarrowTerm& narrow) {
+  constexpr int64_t L = kVecLanes<Wide>, N = kVecLanes<Narrow>;
+  int64_t c = 0;
+  for (; c + 4 * L <= len; c += 4 * L) row_tile<4, Wide>(begin, end, other, in, len, c, s, o, wide);
+  if (c + 2 * L <= len) {
+    row_tile<2, Wide>(begin, end, other, in, len, c, s, o, wide);
+    c += 2 * L;
+  }
+  if (c + L <= len) {
+    row_tile<1, Wide>(begin, end, other, in, len, c, s, o, wide);
+    c += L;
+  }
+  if constexpr (N < L) {
+    if (c + 2 * N <= len) {
+      row_tile<2, Narrow>(begin, end, other, in, len, c, s, o, narrow);
+      c += 2 * N;
+    }
+    if (c + N <= len) {
+      row_tile<1, Narrow>(begin, end, other, in, len, c, s, o, narrow);
+      c += N;
+    }
+  }
+  for (; c < len; c += WideTerm::scalar_step) wide.scalar(begin, end, other, in, len, c, s, o);
+}
 #else
 #define CVGNN_GRAPH_VECTORS 0
 #endif
 
 // The CSR kernels below compute, for every row r and rows of `len` reals,
 //   out_row(r) = scale(r) * sum_{k in [ptr[r], ptr[r+1])} weight(k) * in_row(other[k]).
-// Each output row is built in registers, a tile of four vectors at a time, and stored once:
-// accumulating in memory instead makes every edge wait for the previous edge's store.
+// Results are bit-identical across vector widths: every lane adds the same terms in edge order.
 
 // Real weights (per slot) and real scales (per row).
+template <class R, class Weight>
+struct RealTerm {
+  Weight weight;
+  static constexpr int64_t scalar_step = 1;
+  R coefficients(int64_t k) const { return weight(k); }
+  template <class V>
+  V apply(R w, V x) const {
+    return w * x;
+  }
+  void scalar(int64_t begin, int64_t end, const int64_t* other, const R* in, int64_t len, int64_t c,
+              R s, R* o) const {
+    R a = 0;
+    for (int64_t k = begin; k < end; ++k) a += weight(k) * in[other[k] * len + c];
+    o[c] = a * s;
+  }
+};
+
 template <class R, class Weight, class Scale>
 void csr_real_weighted(int64_t rows, const int64_t* ptr, const int64_t* other, Weight weight,
                        Scale scale, const R* __restrict in, R* __restrict out, int64_t len) {
+  const RealTerm<R, Weight> term{weight};
   for (int64_t r = 0; r < rows; ++r) {
-    const int64_t begin = ptr[r], end = ptr[r + 1];
-    const R s = scale(r);
-    R* __restrict o = out + r * len;
-    int64_t c = 0;
 #if CVGNN_GRAPH_VECTORS
-    using V = Vec<R>;
-    constexpr int64_t L = kVecLanes<R>;
-    for (; c + 4 * L <= len; c += 4 * L) {
-      V a0{}, a1{}, a2{}, a3{};
-      for (int64_t k = begin; k < end; ++k) {
-        const R* x = in + other[k] * len + c;
-        const R w = weight(k);
-        a0 += w * load<V>(x);
-        a1 += w * load<V>(x + L);
-        a2 += w * load<V>(x + 2 * L);
-        a3 += w * load<V>(x + 3 * L);
-      }
-      store(o + c, a0 * s);
-      store(o + c + L, a1 * s);
-      store(o + c + 2 * L, a2 * s);
-      store(o + c + 3 * L, a3 * s);
-    }
-    for (; c + L <= len; c += L) {
-      V a{};
-      for (int64_t k = begin; k < end; ++k) a += weight(k) * load<V>(in + other[k] * len + c);
-      store(o + c, a * s);
-    }
+    using Wide = std::conditional_t<std::is_same_v<R, float>, FloatWide, DoubleWide>;
+    using Narrow = std::conditional_t<std::is_same_v<R, float>, Float4, Double2>;
+    csr_row<R, Wide, Narrow>(ptr[r], ptr[r + 1], other, in, len, scale(r), out + r * len, term,
+                             term);
+#else
+    for (int64_t c = 0; c < len; ++c)
+      term.scalar(ptr[r], ptr[r + 1], other, in, len, c, scale(r), out + r * len);
 #endif
-    for (; c < len; ++c) {
-      R a = 0;
-      for (int64_t k = begin; k < end; ++k) a += weight(k) * in[other[k] * len + c];
-      o[c] = a * s;
-    }
   }
 }
 
 // Complex weights w[k] (held in double, cast to R) on rows of `channels` complex numbers stored
-// as interleaved reals; scale (real, per row) may be null. Per pair:
-//   Re o += a Re x - b Im x,  Im o += a Im x + b Re x   for w = a + i b.
+// as interleaved reals. Per pair, for w = a + i b:
+//   Re o += a Re x - b Im x,  Im o += a Im x + b Re x,
+// i.e. o += a x + b (-Im x, Re x): a broadcast, and b times the pair-swapped x with a sign.
+template <class R>
+void complex_pair(const core::cdouble* w, int64_t begin, int64_t end, const int64_t* other,
+                  const R* in, int64_t len, int64_t c, R s, R* o) {
+  R re = 0, im = 0;
+  for (int64_t k = begin; k < end; ++k) {
+    const R a = R(w[k].real()), b = R(w[k].imag());
+    const R* x = in + other[k] * len + c;
+    re += a * x[0] - b * x[1];
+    im += a * x[1] + b * x[0];
+  }
+  o[c] = re * s;
+  o[c + 1] = im * s;
+}
+
+#if CVGNN_GRAPH_VECTORS
+template <class R, class V>
+struct ComplexTerm {
+  const core::cdouble* w;
+  V sign;  // -1 on real lanes, +1 on imaginary lanes
+  static constexpr int64_t scalar_step = 2;
+  explicit ComplexTerm(const core::cdouble* weights) : w(weights) {
+    for (int i = 0; i < kVecLanes<V>; ++i) sign[i] = i % 2 ? R(1) : R(-1);
+  }
+  std::pair<V, V> coefficients(int64_t k) const {
+    return {V{} + R(w[k].real()), R(w[k].imag()) * sign};
+  }
+  V apply(const std::pair<V, V>& ab, V x) const { return ab.first * x + ab.second * swap_pairs(x); }
+  void scalar(int64_t begin, int64_t end, const int64_t* other, const R* in, int64_t len, int64_t c,
+              R s, R* o) const {
+    complex_pair(w, begin, end, other, in, len, c, s, o);
+  }
+};
+#endif
+
+// scale (real, per row) may be null.
 template <class R>
 void csr_complex_weighted(int64_t rows, const int64_t* ptr, const int64_t* other,
                           const core::cdouble* w, const double* scale, const R* __restrict in,
                           R* __restrict out, int64_t channels) {
   const int64_t len = 2 * channels;
-  for (int64_t r = 0; r < rows; ++r) {
-    const int64_t begin = ptr[r], end = ptr[r + 1];
-    const R s = scale ? R(scale[r]) : R(1);
-    R* __restrict o = out + r * len;
-    int64_t c = 0;
 #if CVGNN_GRAPH_VECTORS
-    using V = Vec<R>;
-    constexpr int64_t L = kVecLanes<R>;
-    V sign;  // multiplies b: -b on real lanes, +b on imaginary lanes
-    if constexpr (L == 4)
-      sign = V{-1, 1, -1, 1};
-    else
-      sign = V{-1, 1};
-    for (; c + 4 * L <= len; c += 4 * L) {
-      V a0{}, a1{}, a2{}, a3{};
-      for (int64_t k = begin; k < end; ++k) {
-        const R* x = in + other[k] * len + c;
-        const V A = V{} + R(w[k].real()), B = R(w[k].imag()) * sign;
-        const V x0 = load<V>(x), x1 = load<V>(x + L), x2 = load<V>(x + 2 * L),
-                x3 = load<V>(x + 3 * L);
-        a0 += A * x0 + B * swap_pairs(x0);
-        a1 += A * x1 + B * swap_pairs(x1);
-        a2 += A * x2 + B * swap_pairs(x2);
-        a3 += A * x3 + B * swap_pairs(x3);
-      }
-      store(o + c, a0 * s);
-      store(o + c + L, a1 * s);
-      store(o + c + 2 * L, a2 * s);
-      store(o + c + 3 * L, a3 * s);
-    }
-    for (; c + L <= len; c += L) {
-      V a{};
-      for (int64_t k = begin; k < end; ++k) {
-        const V A = V{} + R(w[k].real()), B = R(w[k].imag()) * sign;
-        const V x = load<V>(in + other[k] * len + c);
-        a += A * x + B * swap_pairs(x);
-      }
-      store(o + c, a * s);
-    }
+  using Wide = std::conditional_t<std::is_same_v<R, float>, FloatWide, DoubleWide>;
+  using Narrow = std::conditional_t<std::is_same_v<R, float>, Float4, Double2>;
+  const ComplexTerm<R, Wide> wide(w);
+  const ComplexTerm<R, Narrow> narrow(w);
 #endif
-    for (; c < len; c += 2) {
-      R re = 0, im = 0;
-      for (int64_t k = begin; k < end; ++k) {
-        const R a = R(w[k].real()), b = R(w[k].imag());
-        const R* x = in + other[k] * len + c;
-        re += a * x[0] - b * x[1];
-        im += a * x[1] + b * x[0];
-      }
-      o[c] = re * s;
-      o[c + 1] = im * s;
-    }
+  for (int64_t r = 0; r < rows; ++r) {
+    const R s = scale ? R(scale[r]) : R(1);
+#if CVGNN_GRAPH_VECTORS
+    csr_row<R, Wide, Narrow>(ptr[r], ptr[r + 1], other, in, len, s, out + r * len, wide, narrow);
+#else
+    for (int64_t c = 0; c < len; c += 2)
+      complex_pair(w, ptr[r], ptr[r + 1], other, in, len, c, s, out + r * len);
+#endif
   }
 }
 

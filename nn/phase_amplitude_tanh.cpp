@@ -21,6 +21,57 @@ void tanh_in_place(std::vector<R>& v) {
   for (std::size_t i = 0; i < n; ++i) p[i] = core::detail::real_tanh(p[i]);
 }
 
+// Backward of y = u t(|c| + b) c / |c| for one [n, channels] block, written for the vectoriser:
+// restrict pointers, no branches (the r = 0 case selects 0 instead of branching), and the bias
+// and phase sums accumulated in per-channel arrays that the inner loop walks contiguously.
+//   dy/db = u t' s (s = c / r),  dy/dtheta = i y,
+//   y = u h(r) c with h = t / r: with G = g conj(u) (the gradient reaching h(r) c),
+//   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
+//   grad_c = conj(G) h' c^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
+// At c = 0 every term is 0 through inv_r = 0 (sigma is flat there). gc may be null.
+template <class R>
+void backward_kernel(int64_t n, int64_t channels, const R* __restrict xs, const R* __restrict ys,
+                     const R* __restrict gs, const R* __restrict u, const R* __restrict t,
+                     R* __restrict gc, R* __restrict gb, R* __restrict gt) {
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t row = i * channels;
+    for (int64_t k = 0; k < channels; ++k) {
+      const int64_t at = row + k;
+      const R zr = xs[2 * at], zi = xs[2 * at + 1];
+      const R gr = gs[2 * at], gi = gs[2 * at + 1];
+      const R ur = u[2 * k], ui = u[2 * k + 1];
+      const R r2 = zr * zr + zi * zi;
+      const R r = std::sqrt(r2);
+      const R inv_r = r2 > R(0) ? R(1) / r : R(0);
+      const R tk = t[at], dt = R(1) - tk * tk;
+      const R sr = zr * inv_r, si = zi * inv_r;
+      const R wr = ur * sr - ui * si, wi = ur * si + ui * sr;  // u s
+      gb[k] += dt * (gr * wr + gi * wi);                       // Re(conj(g) u t' s)
+      gt[k] += gi * ys[2 * at] - gr * ys[2 * at + 1];          // Re(conj(g) i y)
+    }
+  }
+  if (!gc) return;
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t row = i * channels;
+    for (int64_t k = 0; k < channels; ++k) {
+      const int64_t at = row + k;
+      const R zr = xs[2 * at], zi = xs[2 * at + 1];
+      const R gr = gs[2 * at], gi = gs[2 * at + 1];
+      const R ur = u[2 * k], ui = u[2 * k + 1];
+      const R r2 = zr * zr + zi * zi;
+      const R r = std::sqrt(r2);
+      const R inv_r = r2 > R(0) ? R(1) / r : R(0);
+      const R tk = t[at], dt = R(1) - tk * tk;
+      const R Gr = gr * ur + gi * ui, Gi = gi * ur - gr * ui;
+      const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
+      const R a = dh * inv_r * R(0.5), d = h + dh * r * R(0.5);
+      const R qr = zr * zr - zi * zi, qi = R(2) * zr * zi;  // c^2
+      gc[2 * at] = a * (Gr * qr + Gi * qi) + d * Gr;
+      gc[2 * at + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
+    }
+  }
+}
+
 }  // namespace
 
 // The kernels below work on the interleaved (re, im) storage of the complex tensors with real
@@ -80,36 +131,9 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
         const R* t = amplitude->data();
         const bool want_c = pc->requires_grad;
         Tensor<C> gc(want_c ? pc->value.shape() : core::Shape{0});
-        R* gcs = reinterpret_cast<R*>(gc.data());
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
-        R *gbs = gb.data(), *gts = gt.data();
-        for (int64_t i = 0; i < n; ++i)
-          for (int64_t k = 0; k < channels; ++k) {
-            const int64_t at = i * channels + k;
-            const R zr = xs[2 * at], zi = xs[2 * at + 1];
-            const R gr = gs[2 * at], gi = gs[2 * at + 1];
-            const R ur = u[2 * k], ui = u[2 * k + 1];
-            const R r = std::sqrt(zr * zr + zi * zi);
-            // At c = 0 every term below is 0 through inv_r = 0 (sigma is flat there).
-            const R inv_r = r > 0 ? R(1) / r : R(0);
-            const R tk = t[at], dt = R(1) - tk * tk;
-            // y = u t(r + b) s, s = c / r: dy/db = u t' s, dy/dtheta = i y.
-            const R sr = zr * inv_r, si = zi * inv_r;
-            const R wr = ur * sr - ui * si, wi = ur * si + ui * sr;  // u s
-            gbs[k] += dt * (gr * wr + gi * wi);                      // Re(conj(g) u t' s)
-            gts[k] += gi * ys[2 * at] - gr * ys[2 * at + 1];         // Re(conj(g) i y)
-            if (want_c) {
-              // y = u h(r) c with h = t / r. With G = g conj(u) (the gradient reaching h(r) c):
-              //   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
-              //   grad_c = conj(G) h' c^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
-              const R Gr = gr * ur + gi * ui, Gi = gi * ur - gr * ui;
-              const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
-              const R a = dh * inv_r / R(2), d = h + dh * r / R(2);
-              const R qr = zr * zr - zi * zi, qi = R(2) * zr * zi;  // c^2
-              gcs[2 * at] = a * (Gr * qr + Gi * qi) + d * Gr;
-              gcs[2 * at + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
-            }
-          }
+        backward_kernel(n, channels, xs, ys, gs, u, t,
+                        want_c ? reinterpret_cast<R*>(gc.data()) : nullptr, gb.data(), gt.data());
         if (want_c) pc->accumulate_grad(std::move(gc));
         core::send_grad(pb, std::move(gb));
         core::send_grad(pt, std::move(gt));
