@@ -13,7 +13,7 @@ namespace {
 template <class U, class T, class F, class DF>
 Variable<U> map(const Variable<T>& a, F f, DF df) {
   const Tensor<T>& x = a.value();
-  Tensor<U> out(x.shape());
+  auto out = Tensor<U>::uninitialized(x.shape());
   for (int64_t i = 0, n = x.numel(); i < n; ++i) out[i] = f(x[i]);
   Node<T>* pa = a.node();
   return make_result<U>(
@@ -21,7 +21,7 @@ Variable<U> map(const Variable<T>& a, F f, DF df) {
       [pa, df](Node<U>& self) {
         const Tensor<U>&g = self.grad, &y = self.value;
         const Tensor<T>& x = pa->value;
-        Tensor<T> gx(x.shape());
+        auto gx = Tensor<T>::uninitialized(x.shape());
         for (int64_t i = 0, n = x.numel(); i < n; ++i) gx[i] = df(g[i], x[i], y[i]);
         send_grad(pa, std::move(gx));
       },
@@ -123,7 +123,7 @@ Variable<std::complex<R>> polar(const Variable<R>& r, const Variable<R>& theta) 
   if (vr.shape() != vt.shape())
     throw Error("polar: magnitude of shape " + vr.shape().to_string() + " and angle of shape " +
                 vt.shape().to_string() + " differ");
-  Tensor<C> out(vr.shape());
+  auto out = Tensor<C>::uninitialized(vr.shape());
   for (int64_t i = 0, n = out.numel(); i < n; ++i) out[i] = std::polar(vr[i], vt[i]);
   Node<R>*pr = r.node(), *pt = theta.node();
   return make_result<C>(
@@ -134,13 +134,13 @@ Variable<std::complex<R>> polar(const Variable<R>& r, const Variable<R>& theta) 
         // out = r e^{i t}: grad_r = Re(conj(g) e^{i t}), grad_t = Re(conj(g) * i * out).
         // (e^{i t} rather than PyTorch's sgn(out): equal for r > 0, and also right at r = 0.)
         if (pr->requires_grad) {
-          Tensor<R> gr(g.shape());
+          auto gr = Tensor<R>::uninitialized(g.shape());
           for (int64_t i = 0; i < n; ++i)
             gr[i] = std::real(std::conj(g[i]) * std::polar(R(1), pt->value[i]));
           pr->accumulate_grad(std::move(gr));
         }
         if (pt->requires_grad) {
-          Tensor<R> gt(g.shape());
+          auto gt = Tensor<R>::uninitialized(g.shape());
           for (int64_t i = 0; i < n; ++i) gt[i] = std::real(std::conj(g[i]) * C(0, 1) * y[i]);
           pt->accumulate_grad(std::move(gt));
         }
@@ -155,7 +155,7 @@ Variable<std::complex<R>> make_complex(const Variable<R>& re, const Variable<R>&
   if (a.shape() != b.shape())
     throw Error("make_complex: real part of shape " + a.shape().to_string() +
                 " and imaginary part of shape " + b.shape().to_string() + " differ");
-  Tensor<C> out(a.shape());
+  auto out = Tensor<C>::uninitialized(a.shape());
   for (int64_t i = 0, n = out.numel(); i < n; ++i) out[i] = C(a[i], b[i]);
   Node<R>*pa = re.node(), *pb = im.node();
   return make_result<C>(
@@ -165,12 +165,12 @@ Variable<std::complex<R>> make_complex(const Variable<R>& re, const Variable<R>&
         const int64_t n = g.numel();
         // grad_re = Re g, grad_im = Im g
         if (pa->requires_grad) {
-          Tensor<R> ga(g.shape());
+          auto ga = Tensor<R>::uninitialized(g.shape());
           for (int64_t i = 0; i < n; ++i) ga[i] = g[i].real();
           pa->accumulate_grad(std::move(ga));
         }
         if (pb->requires_grad) {
-          Tensor<R> gb(g.shape());
+          auto gb = Tensor<R>::uninitialized(g.shape());
           for (int64_t i = 0; i < n; ++i) gb[i] = g[i].imag();
           pb->accumulate_grad(std::move(gb));
         }

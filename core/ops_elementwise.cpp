@@ -17,7 +17,7 @@ namespace {
 // out = f(a, b) with broadcasting.
 template <class T, class F>
 Tensor<T> broadcast_apply(const Tensor<T>& a, const Tensor<T>& b, const char* op, F f) {
-  Tensor<T> out(broadcast_shapes(a.shape(), b.shape(), op));
+  auto out = Tensor<T>::uninitialized(broadcast_shapes(a.shape(), b.shape(), op));
   T* o = out.data();
   const T *pa = a.data(), *pb = b.data();
   for_each_broadcast(out.shape(), a.shape(), b.shape(),
@@ -29,7 +29,7 @@ Tensor<T> broadcast_apply(const Tensor<T>& a, const Tensor<T>& b, const char* op
 template <class T, class H>
 Tensor<T> broadcast_grad(const Tensor<T>& g, const Tensor<T>& a, const Tensor<T>& b,
                          const Shape& target, H h) {
-  Tensor<T> full(g.shape());
+  auto full = Tensor<T>::uninitialized(g.shape());
   T* o = full.data();
   const T *pg = g.data(), *pa = a.data(), *pb = b.data();
   for_each_broadcast(g.shape(), a.shape(), b.shape(),
@@ -41,14 +41,14 @@ Tensor<T> broadcast_grad(const Tensor<T>& g, const Tensor<T>& a, const Tensor<T>
 template <class T, class F, class DF>
 Variable<T> unary(const Variable<T>& a, F f, DF df) {
   const Tensor<T>& x = a.value();
-  Tensor<T> out(x.shape());
+  auto out = Tensor<T>::uninitialized(x.shape());
   for (int64_t i = 0, n = x.numel(); i < n; ++i) out[i] = f(x[i]);
   Node<T>* pa = a.node();
   return make_result<T>(
       std::move(out),
       [pa, df](Node<T>& self) {
         const Tensor<T>&g = self.grad, &x = pa->value, &y = self.value;
-        Tensor<T> gx(x.shape());
+        auto gx = Tensor<T>::uninitialized(x.shape());
         for (int64_t i = 0, n = x.numel(); i < n; ++i) gx[i] = df(g[i], x[i], y[i]);
         send_grad(pa, std::move(gx));
       },

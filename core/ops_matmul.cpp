@@ -25,8 +25,9 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
   if (x.rank() != 2 || y.rank() != 2 || x.shape()[1] != y.shape()[0])
     throw Error("matmul: shapes " + x.shape().to_string() + " and " + y.shape().to_string() +
                 " are not [m, k] and [k, n]");
+  // Zeros, then +=: Eigen's `=` for a GEMM would zero the destination a second time.
   Tensor<T> out(Shape{x.shape()[0], y.shape()[1]});
-  if (x.shape()[1] > 0) as_matrix(out).noalias() = as_matrix(x) * as_matrix(y);
+  if (x.shape()[1] > 0) as_matrix(out).noalias() += as_matrix(x) * as_matrix(y);
   Node<T>*pa = a.node(), *pb = b.node();
   return make_result<T>(
       std::move(out),
@@ -34,12 +35,12 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
         auto G = as_matrix(self.grad);
         if (pa->requires_grad) {
           Tensor<T> ga(pa->value.shape());
-          as_matrix(ga).noalias() = G * as_matrix(pb->value).adjoint();
+          as_matrix(ga).noalias() += G * as_matrix(pb->value).adjoint();
           pa->accumulate_grad(std::move(ga));
         }
         if (pb->requires_grad) {
           Tensor<T> gb(pb->value.shape());
-          as_matrix(gb).noalias() = as_matrix(pa->value).adjoint() * G;
+          as_matrix(gb).noalias() += as_matrix(pa->value).adjoint() * G;
           pb->accumulate_grad(std::move(gb));
         }
       },

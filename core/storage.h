@@ -5,6 +5,8 @@
 #pragma once
 
 #include <cstddef>
+#include <new>
+#include <utility>
 #include <vector>
 
 namespace cvgnn::core {
@@ -19,6 +21,10 @@ std::size_t storage_cache_bytes();
 // Returns every cached block of the calling thread to the system allocator.
 void storage_cache_clear();
 
+// Value-initialisation (vector(n), resize(n)) leaves elements uninitialised: Tensor zero-fills
+// explicitly, and Tensor::uninitialized skips the fill for outputs a kernel writes in full (a
+// memset of every op output was 5-10% of a training step). The element types are
+// implicit-lifetime types, so the allocation itself creates them.
 template <class T>
 struct CachingAllocator {
   using value_type = T;
@@ -27,6 +33,12 @@ struct CachingAllocator {
   CachingAllocator(const CachingAllocator<U>&) {}  // NOLINT: allocator rebinding
   T* allocate(std::size_t n) { return static_cast<T*>(detail::storage_allocate(n * sizeof(T))); }
   void deallocate(T* p, std::size_t n) noexcept { detail::storage_deallocate(p, n * sizeof(T)); }
+  template <class U>
+  void construct(U*) noexcept {}
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
+  }
   template <class U>
   bool operator==(const CachingAllocator<U>&) const {
     return true;

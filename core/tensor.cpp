@@ -125,7 +125,7 @@ Tensor<T> Tensor<T>::concat(const std::vector<Tensor>& parts, int axis) {
                   first.to_string() + " outside axis " + std::to_string(a));
     total += p.shape()[a];
   }
-  Tensor out(first.with_dim(a, total));
+  Tensor out = uninitialized(first.with_dim(a, total));  // the parts cover it
   int64_t outer = 1, inner = 1;
   for (int i = 0; i < a; ++i) outer *= first[i];
   for (int i = a + 1; i < first.rank(); ++i) inner *= first[i];

@@ -3,6 +3,7 @@
 // shares tensors through its nodes, so tensors themselves stay simple.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <initializer_list>
 #include <iosfwd>
@@ -25,12 +26,17 @@ class Tensor {
   using value_type = T;
 
   Tensor() = default;  // empty: shape [0], no storage
-  explicit Tensor(const Shape& shape) : shape_(shape), data_(shape.numel()) {}
+  // Zeros.
+  explicit Tensor(const Shape& shape) : shape_(shape), data_(shape.numel()) {
+    std::fill(data_.begin(), data_.end(), T(0));
+  }
   Tensor(const Shape& shape, T fill) : shape_(shape), data_(shape.numel(), fill) {}
   // Takes `values` (row-major); their count must equal shape.numel().
   Tensor(const Shape& shape, const std::vector<T>& values);
 
   static Tensor zeros(const Shape& shape) { return Tensor(shape); }
+  // Elements left unspecified: for an output that the caller overwrites in full before reading.
+  static Tensor uninitialized(const Shape& shape) { return Tensor(shape, Uninitialized{}); }
   static Tensor ones(const Shape& shape) { return Tensor(shape, T(1)); }
   static Tensor full(const Shape& shape, T value) { return Tensor(shape, value); }
   static Tensor scalar(T value) { return Tensor(Shape{}, value); }
@@ -76,6 +82,8 @@ class Tensor {
 
  private:
   int64_t flat_index(std::initializer_list<int64_t> index, const char* op) const;
+  struct Uninitialized {};
+  Tensor(const Shape& shape, Uninitialized) : shape_(shape), data_(shape.numel()) {}
 
   Shape shape_ = Shape{0};
   Storage<T> data_;

@@ -281,7 +281,7 @@ Variable<T> scatter_sum(const Variable<T>& src, const core::Index& index, int64_
   return core::make_result<T>(
       std::move(out),
       [ps, index, row](Node<T>& self) {
-        Tensor<T> g(ps->value.shape());
+        auto g = Tensor<T>::uninitialized(ps->value.shape());
         const int64_t* idx = index.data();
         for (int64_t k = 0, e = index.size(); k < e; ++k)
           std::copy_n(self.grad.data() + idx[k] * row, row, g.data() + k * row);
@@ -313,7 +313,7 @@ Variable<T> scatter_mean(const Variable<T>& src, const core::Index& index, int64
   return core::make_result<T>(
       std::move(out),
       [ps, index, row, count = std::move(count)](Node<T>& self) {
-        Tensor<T> g(ps->value.shape());
+        auto g = Tensor<T>::uninitialized(ps->value.shape());
         const int64_t* idx = index.data();
         for (int64_t k = 0, e = index.size(); k < e; ++k) {
           const T* gi = self.grad.data() + idx[k] * row;
@@ -338,7 +338,7 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
   const int64_t channels = row_size(xv.shape());
   const Topology& t = graph.topology();
   const EdgeFrames& f = graph.edge_frames();
-  Tensor<T> out(xv.shape());
+  auto out = Tensor<T>::uninitialized(xv.shape());
   csr_complex_weighted<R>(t.num_nodes, t.in_ptr.data(), t.in_src.data(), f.in_rotation.data(),
                           t.inv_in_count.data(), reals(xv.data()), reals(out.data()), channels);
   Node<T>* px = x.node();
@@ -346,7 +346,7 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
       std::move(out),
       [px, topo = graph.topology_ptr(), frames = graph.edge_frames_ptr(), channels](Node<T>& self) {
         // grad_x_j = sum over edges j -> i of conj(rot_ij) / max(count_i, 1) * g_i
-        Tensor<T> g(px->value.shape());
+        auto g = Tensor<T>::uninitialized(px->value.shape());
         csr_complex_weighted<R>(topo->num_nodes, topo->out_ptr.data(), topo->out_dst.data(),
                                 frames->out_weight.data(), nullptr, reals(self.grad.data()),
                                 reals(g.data()), channels);
@@ -362,7 +362,7 @@ Variable<T> mean_aggregate(const Variable<T>& x, const Graph& graph) {
   check_rows(xv.shape(), graph.num_nodes(), "mean_aggregate", "x");
   const int64_t len = kLanes<T> * row_size(xv.shape());
   const Topology& t = graph.topology();
-  Tensor<T> out(xv.shape());
+  auto out = Tensor<T>::uninitialized(xv.shape());
   const double* inv = t.inv_in_count.data();
   csr_real_weighted<R>(
       t.num_nodes, t.in_ptr.data(), t.in_src.data(), [](int64_t) { return R(1); },
@@ -371,7 +371,7 @@ Variable<T> mean_aggregate(const Variable<T>& x, const Graph& graph) {
   return core::make_result<T>(
       std::move(out),
       [px, topo = graph.topology_ptr(), len](Node<T>& self) {
-        Tensor<T> g(px->value.shape());
+        auto g = Tensor<T>::uninitialized(px->value.shape());
         const double* inv = topo->inv_in_count.data();
         const int64_t* out_dst = topo->out_dst.data();
         csr_real_weighted<R>(
@@ -390,7 +390,7 @@ Variable<T> edge_mean(const Variable<T>& edge_values, const Graph& graph) {
   check_rows(ev.shape(), graph.num_edges(), "edge_mean", "edge_values");
   const int64_t len = kLanes<T> * row_size(ev.shape());
   const Topology& t = graph.topology();
-  Tensor<T> out(ev.shape().with_dim(0, t.num_nodes));
+  auto out = Tensor<T>::uninitialized(ev.shape().with_dim(0, t.num_nodes));
   const double* inv = t.inv_in_count.data();
   csr_real_weighted<R>(
       t.num_nodes, t.in_ptr.data(), t.in_edge.data(), [](int64_t) { return R(1); },
@@ -400,7 +400,7 @@ Variable<T> edge_mean(const Variable<T>& edge_values, const Graph& graph) {
       std::move(out),
       [pe, topo = graph.topology_ptr(), len](Node<T>& self) {
         // Each edge row is the gradient of its destination's row, scaled: one write per edge.
-        Tensor<T> g(pe->value.shape());
+        auto g = Tensor<T>::uninitialized(pe->value.shape());
         const R* gi = reals(self.grad.data());
         R* ge = reals(g.data());
         const int64_t* dst = topo->dst.data();

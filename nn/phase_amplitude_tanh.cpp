@@ -15,10 +15,9 @@ using core::Variable;
 namespace {
 
 template <class R>
-void tanh_in_place(std::vector<R>& v) {
+void tanh_in_place(Tensor<R>& v) {
   R* p = v.data();
-  const std::size_t n = v.size();
-  for (std::size_t i = 0; i < n; ++i) p[i] = core::detail::real_tanh(p[i]);
+  for (int64_t i = 0, n = v.numel(); i < n; ++i) p[i] = core::detail::real_tanh(p[i]);
 }
 
 // Backward of y = u t(|c| + b) c / |c| for one [n, channels] block, written for the vectoriser:
@@ -97,16 +96,17 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
     (*rotation)[2 * k + 1] = std::sin(th[k]);
   }
   const R* xs = reinterpret_cast<const R*>(x.data());
-  // t = tanh(|c| + b) is kept for backward.
-  auto amplitude = std::make_shared<std::vector<R>>(m);
-  std::vector<R> modulus(m);
+  // t = tanh(|c| + b) is kept for backward. (Tensors, so that they come from the caching
+  // allocator: a fresh std::vector per step page-faults at large sizes.)
+  auto amplitude = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(x.shape()));
+  auto modulus = Tensor<R>::uninitialized(x.shape());
   for (int64_t at = 0; at < m; ++at)
     modulus[at] = std::sqrt(xs[2 * at] * xs[2 * at] + xs[2 * at + 1] * xs[2 * at + 1]);
   R* t = amplitude->data();
   for (int64_t i = 0; i < n; ++i)
     for (int64_t k = 0; k < channels; ++k) t[i * channels + k] = modulus[i * channels + k] + b[k];
   tanh_in_place(*amplitude);
-  Tensor<C> out(x.shape());
+  auto out = Tensor<C>::uninitialized(x.shape());
   R* ys = reinterpret_cast<R*>(out.data());
   const R* u = rotation->data();
   for (int64_t i = 0; i < n; ++i)
@@ -130,7 +130,7 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
         const R* u = rotation->data();
         const R* t = amplitude->data();
         const bool want_c = pc->requires_grad;
-        Tensor<C> gc(want_c ? pc->value.shape() : core::Shape{0});
+        auto gc = Tensor<C>::uninitialized(want_c ? pc->value.shape() : core::Shape{0});
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
         backward_kernel(n, channels, xs, ys, gs, u, t,
                         want_c ? reinterpret_cast<R*>(gc.data()) : nullptr, gb.data(), gt.data());
