@@ -109,3 +109,24 @@ TEST_CASE("tensor misuse throws errors naming the problem", "[tensor][errors]") 
   CHECK_THROWS_WITH(Shape({-1}), Catch::Contains("negative"));
   CHECK_THROWS_WITH(t.transpose().reshape({6}).transpose(), Catch::Contains("2-D"));
 }
+
+TEST_CASE("zeros stay zeros when the storage cache hands back a used block", "[tensor]") {
+  // Blocks of at least 16 KiB are cached per thread; fill one with garbage, free it, and ask for
+  // the same size again (the cache returns the same block).
+  const Shape shape{64, 64};
+  const void* reused = nullptr;
+  {
+    auto used = Tensor<cfloat>::uninitialized(shape);
+    for (int64_t i = 0; i < used.numel(); ++i) used[i] = cfloat(7, -3);
+    reused = used.data();
+  }
+  const Tensor<cfloat> fresh(shape);
+  CHECK(fresh.data() == reused);  // the test is only meaningful if the block was reused
+  for (int64_t i = 0; i < fresh.numel(); ++i) REQUIRE(fresh[i] == cfloat(0, 0));
+  {
+    auto used = Tensor<double>::full({4096}, 5.0);
+    (void)used;
+  }
+  const auto zeros = Tensor<double>::zeros({4096});
+  for (int64_t i = 0; i < zeros.numel(); ++i) REQUIRE(zeros[i] == 0.0);
+}
