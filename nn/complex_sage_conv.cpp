@@ -39,6 +39,16 @@ core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable
   if (x.dim(0) != graph.num_nodes())
     throw core::Error("ComplexSAGEConv: input has " + std::to_string(x.dim(0)) +
                       " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+  const int64_t in = in_channels(), out = out_channels();
+  if (out < in) {
+    // A narrowing layer aggregates after the linear map: mean_j(rot_ij x_j) W_n equals
+    // mean_j(rot_ij (x_j W_n)) (rot_ij is a scalar), and the mean then runs over out channels
+    // instead of in (the paper's last layer: width -> 1).
+    const core::Variable<C> self_weight = core::slice(weight, 0, in);
+    const core::Variable<C> neighbour_weight = core::slice(weight, in, 2 * in);
+    return core::matmul(x, self_weight) +
+           graph::rotated_mean(core::matmul(x, neighbour_weight), graph);
+  }
   core::Variable<C> a = graph::rotated_mean(x, graph);
   return core::matmul(core::concat<C>({x, a}, 1), weight);
 }

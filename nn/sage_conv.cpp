@@ -24,6 +24,16 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
                       std::to_string(in) + "] for this graph, got " + x.shape().to_string());
   if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
     throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
+  const int64_t out = out_channels();
+  if (out < in) {
+    // A narrowing layer aggregates after the linear map, over out channels instead of in:
+    // mean_j(x_j) W_n = mean_j(x_j W_n).
+    const core::Variable<R> root = core::slice(weight, 0, in);
+    const core::Variable<R> neighbour = core::slice(weight, in, 2 * in);
+    const core::Variable<R> angle = core::slice(weight, 2 * in, 2 * in + 1);  // [1, out]
+    return core::matmul(x, root) + graph::mean_aggregate(core::matmul(x, neighbour), graph) +
+           angle_mean * angle + bias;
+  }
   core::Variable<R> a = graph::mean_aggregate(x, graph);
   return core::matmul(core::concat<R>({x, a, angle_mean}, 1), weight) + bias;
 }

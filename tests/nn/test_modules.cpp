@@ -97,3 +97,63 @@ TEST_CASE("PhaseAmplitudeTanh computes the paper's formula", "[modules]") {
   CHECK(y[2] == cdouble(0, 0));
   CHECK(std::abs(y[3] - std::tanh(-1.0) * cdouble(-1, 0)) < 1e-14);
 }
+
+// y_i = [x_i ; a_i] W with a_i = mean_{j -> i} w_ij x_j, evaluated directly from the edge list
+// (w_ij = rot_ij for the complex layer; 1 for the real one, whose a_i also has the angle mean).
+TEST_CASE("widening and narrowing layers both compute y = [x, a] W", "[modules]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 88);
+  for (int trial = 0; trial < 60; ++trial) {
+    auto g = graph::random_graph(testing::random_graph_size(gen, 30), gen);
+    const int64_t n = g.num_nodes(), in = 1 + gen.below(6), out = 1 + gen.below(6);
+    INFO("trial " << trial << ": " << n << " nodes, " << in << " -> " << out);
+    std::vector<double> count(n, 0.0);
+    for (int64_t k = 0; k < g.num_edges(); ++k) count[g.dst()[k]] += 1;
+    {
+      nn::ComplexSAGEConv<double> conv(in, out, gen);
+      const auto x = Tensor<cdouble>::randn({n, in}, gen);
+      const auto y = conv.forward(Variable<cdouble>(x), g).value();
+      Tensor<cdouble> features(Shape{n, 2 * in});
+      for (int64_t i = 0; i < n; ++i)
+        for (int64_t c = 0; c < in; ++c) features[i * 2 * in + c] = x[i * in + c];
+      for (int64_t k = 0; k < g.num_edges(); ++k) {
+        const int64_t i = g.dst()[k], j = g.src()[k];
+        for (int64_t c = 0; c < in; ++c)
+          features[i * 2 * in + in + c] += g.rotations()[k] * x[j * in + c] / count[i];
+      }
+      const Tensor<cdouble>& w = conv.weight.value();
+      double worst = 0;
+      for (int64_t i = 0; i < n; ++i)
+        for (int64_t o = 0; o < out; ++o) {
+          cdouble ref = 0;
+          for (int64_t c = 0; c < 2 * in; ++c) ref += features[i * 2 * in + c] * w[c * out + o];
+          worst = std::max(worst, std::abs(y[i * out + o] - ref));
+        }
+      CHECK(worst < 1e-12);
+    }
+    {
+      nn::SAGEConv<double> conv(in, out, gen);
+      const auto x = Tensor<double>::randn({n, in}, gen);
+      const auto angle = nn::edge_angle_mean<double>(g);
+      const auto y = conv.forward(Variable<double>(x), g, angle).value();
+      const int64_t k_in = 2 * in + 1;
+      Tensor<double> features(Shape{n, k_in});
+      for (int64_t i = 0; i < n; ++i) {
+        for (int64_t c = 0; c < in; ++c) features[i * k_in + c] = x[i * in + c];
+        features[i * k_in + 2 * in] = angle.value()[i];
+      }
+      for (int64_t k = 0; k < g.num_edges(); ++k) {
+        const int64_t i = g.dst()[k], j = g.src()[k];
+        for (int64_t c = 0; c < in; ++c) features[i * k_in + in + c] += x[j * in + c] / count[i];
+      }
+      const Tensor<double>&w = conv.weight.value(), &b = conv.bias.value();
+      double worst = 0;
+      for (int64_t i = 0; i < n; ++i)
+        for (int64_t o = 0; o < out; ++o) {
+          double ref = b[o];
+          for (int64_t c = 0; c < k_in; ++c) ref += features[i * k_in + c] * w[c * out + o];
+          worst = std::max(worst, std::abs(y[i * out + o] - ref));
+        }
+      CHECK(worst < 1e-12);
+    }
+  }
+}
