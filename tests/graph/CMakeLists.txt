@@ -1,2 +1,2 @@
-cvgnn_add_test(test_radius_graph test_radius_graph.cpp)
+cvgnn_add_test(test_radius_graph test_radius_graph.cpp test_spatial_order.cpp)
 cvgnn_add_test(test_graph test_graph.cpp test_message_passing.cpp test_graph_batch.cpp test_frames.cpp)
