@@ -5,13 +5,23 @@
 // then it times forward and a training step (forward + loss + backward + Adam) and writes the
 // times to the same file.
 //
-// Usage: bench_compare OUT_DIR [--quick]
+// Usage: bench_compare OUT_DIR [--quick]     write every case and time it
+//        bench_compare --time CASE [--budget SECONDS]
+//                                           rebuild one case, time it, print {"forward_us",
+//                                           "step_us", "peak_rss_kib"} as JSON: torch_compare.py
+//                                           runs each case in its own process this way, in
+//                                           rounds alternating with PyTorch's, so that both see
+//                                           the same machine and the peak RSS is that case's.
 // Graphs: as bench_nn (100 nodes uniform in a disk of radius sqrt(10), edges closer than 1,
 // random frames); batches collate 32 of them; the scaled case has 100 000 nodes in a disk of
-// radius sqrt(10^4) = 100 (the same density, about 0.8M edges).
+// radius sqrt(10^4) = 100 (the same density, about 1M edges), numbered by graph::spatial_order
+// (the "_random" variant, timed by cvgnn only, keeps the random numbering).
+#include <sys/resource.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -27,10 +37,29 @@ using json = nlohmann::json;
 
 namespace {
 
-graph::Graph case_graph(int64_t graphs, int64_t nodes) {
+struct CaseSize {
+  int64_t layers, width, graphs, nodes;
+  bool spatially_ordered = true;
+  std::string name() const {
+    return std::to_string(layers) + "x" + std::to_string(width) + "_" +
+           (nodes > 100 ? std::string("100k") + (spatially_ordered ? "" : "_random")
+                        : (graphs == 1 ? "g1" : "g32"));
+  }
+};
+
+const std::vector<CaseSize>& all_sizes() {
+  static const std::vector<CaseSize> sizes = {
+      {2, 8, 1, 100},   {3, 16, 1, 100},  {4, 32, 1, 100},    {2, 8, 32, 100},
+      {3, 16, 32, 100}, {4, 32, 32, 100}, {2, 32, 1, 100000}, {2, 32, 1, 100000, false}};
+  return sizes;
+}
+
+graph::Graph case_graph(const CaseSize& k) {
   // The density of the 100-node case: 100 nodes per disk of radius sqrt(10).
-  if (nodes > 100) return benchmarks::disk_graph(7, nodes, std::sqrt(10.0 * double(nodes) / 100.0));
-  return benchmarks::paper_graph_batch(graphs);
+  if (k.nodes > 100)
+    return benchmarks::disk_graph(7, k.nodes, std::sqrt(10.0 * double(k.nodes) / 100.0),
+                                  k.spatially_ordered);
+  return benchmarks::paper_graph_batch(k.graphs);
 }
 
 // Median wall time in microseconds of f() over repetitions filling about `budget` seconds.
@@ -65,9 +94,35 @@ json flat(const Tensor<T>& t) {
   return out;
 }
 
+// Times forward (inference) and a training step (forward + loss + backward + Adam).
 template <class Model, class In, class Out, class Loss>
-json run_case(const std::string& name, const graph::Graph& g, Model& model, const Tensor<In>& x,
-              const Tensor<Out>& target, Loss loss_fn, double budget) {
+std::pair<double, double> time_case(const graph::Graph& g, Model& model, const Tensor<In>& x,
+                                    const Tensor<Out>& target, Loss loss_fn, double budget) {
+  const Variable<In> xv(x);
+  const Variable<Out> tv(target);
+  const double forward = time_us(
+      [&] {
+        NoGradGuard inference;
+        auto y = model.forward(xv, g);
+      },
+      budget);
+  nn::Adam<float> adam(model.parameters(), {1e-3});
+  const double step = time_us(
+      [&] {
+        adam.zero_grad();
+        auto loss = loss_fn(model.forward(xv, g), tv);
+        loss.backward();
+        adam.step();
+      },
+      budget);
+  return {forward, step};
+}
+
+// The shared input of one case (graph, features, targets, weights) and cvgnn's reference output,
+// loss and weight gradients from the initial weights.
+template <class Model, class In, class Out, class Loss>
+json describe_case(const std::string& name, const graph::Graph& g, Model& model,
+                   const Tensor<In>& x, const Tensor<Out>& target, Loss loss_fn) {
   json c;
   c["name"] = name;
   c["spec"] = {{"arch", model.spec().arch},
@@ -89,85 +144,122 @@ json run_case(const std::string& name, const graph::Graph& g, Model& model, cons
   c["x"] = flat(x);
   c["target"] = flat(target);
   c["model"] = json::parse(nn::model_to_json<float>(model, model.spec()));
-  // Reference values from the initial weights (before any Adam step).
-  {
-    model.zero_grad();
-    auto y = model.forward(Variable<In>(x), g);
-    auto loss = loss_fn(y, Variable<Out>(target));
-    loss.backward();
-    c["reference"]["output"] = flat(y.value());
-    c["reference"]["loss"] = double(loss.value().item());
-    for (const auto& np : model.named_parameters())
-      std::visit([&](const auto& v) { c["reference"]["grads"][np.name] = flat(v.grad()); },
-                 np.parameter);
-    model.zero_grad();
-  }
-  const Variable<In> xv(x);
-  const Variable<Out> tv(target);
-  c["cvgnn_forward_us"] = time_us(
-      [&] {
-        NoGradGuard inference;
-        auto y = model.forward(xv, g);
-      },
-      budget);
-  nn::Adam<float> adam(model.parameters(), {1e-3});
-  c["cvgnn_train_step_us"] = time_us(
-      [&] {
-        adam.zero_grad();
-        auto loss = loss_fn(model.forward(xv, g), tv);
-        loss.backward();
-        adam.step();
-      },
-      budget);
-  std::fprintf(stderr, "%-28s forward %10.1f us   train step %10.1f us\n", name.c_str(),
-               c["cvgnn_forward_us"].get<double>(), c["cvgnn_train_step_us"].get<double>());
+  model.zero_grad();
+  auto y = model.forward(Variable<In>(x), g);
+  auto loss = loss_fn(y, Variable<Out>(target));
+  loss.backward();
+  c["reference"]["output"] = flat(y.value());
+  c["reference"]["loss"] = double(loss.value().item());
+  for (const auto& np : model.named_parameters())
+    std::visit([&](const auto& v) { c["reference"]["grads"][np.name] = flat(v.grad()); },
+               np.parameter);
+  model.zero_grad();
   return c;
+}
+
+const auto invariant_loss = [](const auto& y, const auto& t) {
+  return nn::mean_squared_modulus(y, t);
+};
+const auto baseline_loss = [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); };
+
+// Builds case `arch`_`size` (the same seeded graph, weights and data every time) and hands its
+// parts to f(name, graph, model, x, target, loss).
+template <class F>
+void with_case(const std::string& arch, const CaseSize& k, const graph::Graph& g, F f) {
+  const std::string name = arch + "_" + k.name();
+  // One generator per size, drawn in a fixed order: invariant model and data, then baseline.
+  Generator gen(11);
+  nn::InvariantGNN<float> invariant(k.width, k.layers, gen);
+  for (auto& act : invariant.activations) {  // nonzero biases and phases: the whole activation
+    act->bias.mutable_value() = Tensor<float>::uniform({k.width}, gen, -0.5, 0.5);
+    act->phase.mutable_value() = Tensor<float>::uniform({k.width}, gen, -1, 1);
+  }
+  const auto cx = Tensor<cfloat>::randn({g.num_nodes(), 3}, gen);
+  const auto ct = Tensor<cfloat>::randn({g.num_nodes(), 1}, gen);
+  if (arch == "invariant") return f(name, g, invariant, cx, ct, invariant_loss);
+  nn::BaselineGNN<float> baseline(k.width, k.layers, gen);
+  const auto rx = Tensor<float>::randn({g.num_nodes(), 6}, gen);
+  const auto rt = Tensor<float>::randn({g.num_nodes(), 2}, gen);
+  f(name, g, baseline, rx, rt, baseline_loss);
+}
+
+long peak_rss_kib() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss;  // KiB on Linux
+}
+
+int time_one(const std::string& wanted, double budget) {
+  for (const CaseSize& k : all_sizes())
+    for (const std::string arch : {"invariant", "baseline"}) {
+      if (arch + "_" + k.name() != wanted) continue;
+      const graph::Graph g = case_graph(k);
+      with_case(arch, k, g,
+                [&](const std::string&, const auto& gg, auto& model, const auto& x, const auto& t,
+                    auto loss) {
+                  const auto [forward, step] = time_case(gg, model, x, t, loss, budget);
+                  std::printf("{\"forward_us\": %.3f, \"step_us\": %.3f, \"peak_rss_kib\": %ld}\n",
+                              forward, step, peak_rss_kib());
+                });
+      return 0;
+    }
+  std::fprintf(stderr, "bench_compare: no case named '%s'\n", wanted.c_str());
+  return 2;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
+  const std::string usage =
+      "usage: bench_compare OUT_DIR [--quick]\n"
+      "       bench_compare --time CASE [--budget SECONDS]\n";
   if (argc < 2) {
-    std::fprintf(stderr, "usage: bench_compare OUT_DIR [--quick]\n");
+    std::fprintf(stderr, "%s", usage.c_str());
     return 2;
+  }
+  if (std::string(argv[1]) == "--time") {
+    double budget = 0.5;
+    if (argc == 5 && std::string(argv[3]) == "--budget") {
+      char* end = nullptr;
+      budget = std::strtod(argv[4], &end);
+      if (*end != '\0' || !(budget > 0)) {
+        std::fprintf(stderr, "bench_compare: --budget needs a positive number of seconds\n");
+        return 2;
+      }
+    } else if (argc != 3) {
+      std::fprintf(stderr, "%s", usage.c_str());
+      return 2;
+    }
+    return time_one(argv[2], budget);
   }
   const std::string out = argv[1];
   const bool quick = argc > 2 && std::string(argv[2]) == "--quick";
   const double budget = quick ? 0.05 : 0.5;
   std::filesystem::create_directories(out);
-  struct Case {
-    int64_t layers, width, graphs, nodes;
-  };
-  std::vector<Case> cases = {{2, 8, 1, 100},  {3, 16, 1, 100},  {4, 32, 1, 100},
-                             {2, 8, 32, 100}, {3, 16, 32, 100}, {4, 32, 32, 100}};
-  if (!quick) cases.push_back({2, 32, 1, 100000});
-  for (const Case& k : cases) {
-    const graph::Graph g = case_graph(k.graphs, k.nodes);
-    const std::string size = std::to_string(k.layers) + "x" + std::to_string(k.width) + "_" +
-                             (k.nodes > 100 ? "100k" : (k.graphs == 1 ? "g1" : "g32"));
-    Generator gen(11);
-    {
-      nn::InvariantGNN<float> model(k.width, k.layers, gen);
-      for (auto& act :
-           model.activations) {  // nonzero biases and phases exercise the whole activation
-        act->bias.mutable_value() = Tensor<float>::uniform({k.width}, gen, -0.5, 0.5);
-        act->phase.mutable_value() = Tensor<float>::uniform({k.width}, gen, -1, 1);
-      }
-      auto x = Tensor<cfloat>::randn({g.num_nodes(), 3}, gen);
-      auto t = Tensor<cfloat>::randn({g.num_nodes(), 1}, gen);
-      json c = run_case(
-          "invariant_" + size, g, model, x, t,
-          [](const auto& y, const auto& tt) { return nn::mean_squared_modulus(y, tt); }, budget);
-      nn::write_file_atomically(out + "/invariant_" + size + ".json", c.dump());
-    }
-    {
-      nn::BaselineGNN<float> model(k.width, k.layers, gen);
-      auto x = Tensor<float>::randn({g.num_nodes(), 6}, gen);
-      auto t = Tensor<float>::randn({g.num_nodes(), 2}, gen);
-      json c = run_case(
-          "baseline_" + size, g, model, x, t,
-          [](const auto& y, const auto& tt) { return nn::mean_squared_norm(y, tt); }, budget);
-      nn::write_file_atomically(out + "/baseline_" + size + ".json", c.dump());
+  for (const CaseSize& k : all_sizes()) {
+    if (quick && k.nodes > 100) continue;
+    const graph::Graph g = case_graph(k);
+    for (const std::string arch : {"invariant", "baseline"}) {
+      if (!k.spatially_ordered && arch == "baseline") continue;  // one random-order row is enough
+      with_case(arch, k, g,
+                [&](const std::string& name, const auto& gg, auto& model, const auto& x,
+                    const auto& t, auto loss) {
+                  json c;
+                  if (k.spatially_ordered) {
+                    c = describe_case(name, gg, model, x, t, loss);
+                  } else {  // cvgnn only: no shared input for PyTorch
+                    c["name"] = name;
+                    c["cvgnn_only"] = true;
+                    c["nodes"] = gg.num_nodes();
+                    c["edges"] = gg.num_edges();
+                  }
+                  const auto [forward, step] = time_case(gg, model, x, t, loss, budget);
+                  c["cvgnn_forward_us"] = forward;
+                  c["cvgnn_train_step_us"] = step;
+                  std::fprintf(stderr, "%-30s forward %10.1f us   train step %10.1f us\n",
+                               name.c_str(), forward, step);
+                  nn::write_file_atomically(out + "/" + name + ".json", c.dump());
+                });
     }
   }
   return 0;

@@ -6,14 +6,19 @@
 
 #include <cmath>
 #include <numbers>
+#include <utility>
 #include <vector>
 
 #include "cvgnn/graph/graph_batch.h"
 #include "cvgnn/graph/radius_graph.h"
+#include "cvgnn/graph/spatial_order.h"
 
 namespace cvgnn::benchmarks {
 
-inline graph::Graph disk_graph(uint64_t seed, int64_t n, double disk_radius) {
+// With `spatially_ordered`, nodes are renumbered by graph::spatial_order before the graph is
+// built (what a user does for a large graph: neighbours then sit close in memory).
+inline graph::Graph disk_graph(uint64_t seed, int64_t n, double disk_radius,
+                               bool spatially_ordered = false) {
   core::Generator gen(seed);
   core::Tensor<double> pos(core::Shape{n, 2});
   std::vector<double> theta(n);
@@ -23,6 +28,13 @@ inline graph::Graph disk_graph(uint64_t seed, int64_t n, double disk_radius) {
     pos[2 * i] = rho * std::cos(phi);
     pos[2 * i + 1] = rho * std::sin(phi);
     theta[i] = 2 * std::numbers::pi * gen.uniform();
+  }
+  if (spatially_ordered) {
+    const std::vector<int64_t> order = graph::spatial_order(pos, 1.0);
+    pos = graph::permute_rows(pos, order);
+    std::vector<double> moved(n);
+    for (int64_t k = 0; k < n; ++k) moved[k] = theta[order[k]];
+    theta = std::move(moved);
   }
   return graph::Graph::from_orientations(n, graph::radius_graph(pos, 1.0), theta);
 }

@@ -11,5 +11,5 @@ target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_js
 set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   nn/module.h nn/init.h nn/phase_amplitude_tanh.h nn/complex_sage_conv.h nn/sage_conv.h
   nn/models.h nn/loss.h nn/optimizer.h nn/full_batch_optimizer.h nn/model_file.h
-  nn/agent_runtime.h nn/nn.h
+  nn/agent_runtime.h nn/aggregation_order.h nn/nn.h
   PARENT_SCOPE)

@@ -2,6 +2,7 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/message_passing.h"
+#include "cvgnn/nn/aggregation_order.h"
 
 namespace cvgnn::nn {
 
@@ -40,10 +41,8 @@ core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable
     throw core::Error("ComplexSAGEConv: input has " + std::to_string(x.dim(0)) +
                       " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
   const int64_t in = in_channels(), out = out_channels();
-  if (out < in) {
-    // A narrowing layer aggregates after the linear map: mean_j(rot_ij x_j) W_n equals
-    // mean_j(rot_ij (x_j W_n)) (rot_ij is a scalar), and the mean then runs over out channels
-    // instead of in (the paper's last layer: width -> 1).
+  if (transform_before_aggregation(graph.num_edges(), in, out)) {
+    // mean_j(rot_ij x_j) W_n = mean_j(rot_ij (x_j W_n)): the mean runs over out channels.
     const core::Variable<C> self_weight = core::slice(weight, 0, in);
     const core::Variable<C> neighbour_weight = core::slice(weight, in, 2 * in);
     return core::matmul(x, self_weight) +

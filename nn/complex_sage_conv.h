@@ -2,9 +2,9 @@
 //   m_ij = rot_ij * x_j              message from j, rotated into i's frame
 //   a_i  = mean_{j -> i} m_ij        0 for a node with no incoming edge
 //   y_i  = W [x_i ; a_i]             complex W, no bias (a bias would break equivariance)
-// Stored as weight [2 in, out] with rows [self ; neighbour], so y = [x, a] @ weight. A layer with
-// out < in computes the same y as x W_self + mean_j(rot_ij (x_j W_neighbour)), which aggregates
-// out channels instead of in.
+// Stored as weight [2 in, out] with rows [self ; neighbour], so y = [x, a] @ weight. A narrowing
+// layer on a large enough graph computes the same y as x W_self + mean_j(rot_ij (x_j W_neighbour)),
+// which aggregates out channels instead of in (aggregation_order.h).
 // ComplexLinear is the same without aggregation.
 #pragma once
 

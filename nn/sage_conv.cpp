@@ -2,6 +2,7 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/message_passing.h"
+#include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/init.h"
 
 namespace cvgnn::nn {
@@ -25,9 +26,8 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
   if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
     throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
   const int64_t out = out_channels();
-  if (out < in) {
-    // A narrowing layer aggregates after the linear map, over out channels instead of in:
-    // mean_j(x_j) W_n = mean_j(x_j W_n).
+  if (transform_before_aggregation(graph.num_edges(), in, out)) {
+    // mean_j(x_j) W_n = mean_j(x_j W_n): the mean runs over out channels.
     const core::Variable<R> root = core::slice(weight, 0, in);
     const core::Variable<R> neighbour = core::slice(weight, in, 2 * in);
     const core::Variable<R> angle = core::slice(weight, 2 * in, 2 * in + 1);  // [1, out]

@@ -2,7 +2,8 @@
 // message so that it is not deprived of frame information (SPEC.md section 2):
 //   m_ij = [x_j ; phi_ij],  a_i = mean_{j -> i} m_ij,  y_i = W [x_i ; a_i] + b.
 // Stored as weight [2 in + 1, out] with rows [self ; neighbour mean ; angle mean] and bias [out].
-// A layer with out < in computes the same y with the neighbour mean taken after its linear map.
+// A narrowing layer on a large enough graph computes the same y with the neighbour mean taken
+// after its linear map (aggregation_order.h).
 // Initialised like PyG's SAGEConv (two nn.Linear: the root part with fan_in = in, the
 // aggregated part and the bias with fan_in = in + 1). It is not frame-invariant.
 #pragma once

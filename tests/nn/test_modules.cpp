@@ -1,5 +1,6 @@
 // Module bookkeeping, initialisation statistics, shapes and input errors of the layers.
 #include "cvgnn/core/ops.h"
+#include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/models.h"
 #include "nn_test_support.h"
 #include "test_support.h"
@@ -100,12 +101,21 @@ TEST_CASE("PhaseAmplitudeTanh computes the paper's formula", "[modules]") {
 
 // y_i = [x_i ; a_i] W with a_i = mean_{j -> i} w_ij x_j, evaluated directly from the edge list
 // (w_ij = rot_ij for the complex layer; 1 for the real one, whose a_i also has the angle mean).
-TEST_CASE("widening and narrowing layers both compute y = [x, a] W", "[modules]") {
+TEST_CASE("both aggregation orders compute y = [x, a] W", "[modules]") {
   CVGNN_PROPERTY_GENERATOR(gen, 88);
+  int transform_first = 0, aggregate_first = 0;
   for (int trial = 0; trial < 60; ++trial) {
-    auto g = graph::random_graph(testing::random_graph_size(gen, 30), gen);
+    // Small graphs aggregate first; every third trial is large enough for a narrowing layer to
+    // transform first (nn::transform_before_aggregation).
+    graph::RandomGraphOptions options;
+    options.mean_in_degree = trial % 3 == 0 ? 12.0 : 4.0;
+    auto g = graph::random_graph(
+        trial % 3 == 0 ? 800 + gen.below(400) : testing::random_graph_size(gen, 30), gen, options);
     const int64_t n = g.num_nodes(), in = 1 + gen.below(6), out = 1 + gen.below(6);
-    INFO("trial " << trial << ": " << n << " nodes, " << in << " -> " << out);
+    INFO("trial " << trial << ": " << n << " nodes, " << g.num_edges() << " edges, " << in << " -> "
+                  << out);
+    (nn::transform_before_aggregation(g.num_edges(), in, out) ? transform_first
+                                                              : aggregate_first)++;
     std::vector<double> count(n, 0.0);
     for (int64_t k = 0; k < g.num_edges(); ++k) count[g.dst()[k]] += 1;
     {
@@ -156,4 +166,6 @@ TEST_CASE("widening and narrowing layers both compute y = [x, a] W", "[modules]"
       CHECK(worst < 1e-12);
     }
   }
+  CHECK(transform_first >= 5);
+  CHECK(aggregate_first >= 5);
 }
