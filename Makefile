@@ -57,7 +57,8 @@ bench-compare: build
 	  SUDO=""; [ "$$(id -u)" -ne 0 ] && SUDO=sudo; \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-torch; }
 	$(BUILD)/benchmarks/bench_compare $(COMPARE_DIR)
-	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2
+	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2 \
+	  --cvgnn $(BUILD)/benchmarks/bench_compare
 	/usr/bin/python3 benchmarks/numpy_sim.py $(BUILD)
 
 format:

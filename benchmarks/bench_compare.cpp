@@ -16,8 +16,6 @@
 // random frames); batches collate 32 of them; the scaled case has 100 000 nodes in a disk of
 // radius sqrt(10^4) = 100 (the same density, about 1M edges), numbered by graph::spatial_order
 // (the "_random" variant, timed by cvgnn only, keeps the random numbering).
-#include <sys/resource.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -183,10 +181,14 @@ void with_case(const std::string& arch, const CaseSize& k, const graph::Graph& g
   f(name, g, baseline, rx, rt, baseline_loss);
 }
 
+// VmHWM: the peak RSS of this process's own address space (getrusage's ru_maxrss would also
+// count pages a parent held when it forked this process).
 long peak_rss_kib() {
-  rusage usage{};
-  getrusage(RUSAGE_SELF, &usage);
-  return usage.ru_maxrss;  // KiB on Linux
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stol(line.substr(6));
+  return 0;
 }
 
 int time_one(const std::string& wanted, double budget) {

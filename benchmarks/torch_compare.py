@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """PyTorch's half of the side-by-side comparison (run by `make bench-compare`).
 
-Usage: torch_compare.py DIR [--threads 1 2] [--budget SECONDS]
+Usage: torch_compare.py DIR [--threads 1 2] [--budget SECONDS] [--cvgnn BENCH_COMPARE] [--rounds R]
 
 DIR holds the cases written by build/benchmarks/bench_compare: for each, the graph, features,
 targets and cvgnn model weights, cvgnn's output, loss and weight gradients, and cvgnn's times.
@@ -9,12 +9,20 @@ This script builds the same two models in PyTorch (CPU, float32 / complex64), lo
 weights, checks that output, loss and every weight gradient agree with cvgnn's (the two really do
 the same work), then times forward and one training step (forward + loss + backward + Adam) with
 torch.set_num_threads(T), and prints one table row per case with both times and the ratio.
+
+With --cvgnn, every measurement runs in a fresh process (`bench_compare --time CASE` for cvgnn,
+this script with --worker for PyTorch), in R rounds that alternate between the two, and each
+time is the best round's median: on a shared machine whose speed drifts by tens of percent
+between minutes, both sides then see the same conditions. Each row also gets the peak RSS of
+its own training process.
 """
 import argparse
 import glob
 import json
+import math
 import os
 import statistics
+import subprocess
 import sys
 import time
 
@@ -26,14 +34,22 @@ def complex_tensor(flat, shape):
     return torch.view_as_complex(t.contiguous())
 
 
+# nn/aggregation_order.h: a narrowing layer on a large enough graph applies its neighbour weight
+# before the mean (mean_j(w_ij x_j) W_n = mean_j(w_ij (x_j W_n))). Both sides follow the same rule,
+# so they do the same arithmetic.
+MIN_TRANSFORM_FIRST_SAVING = 16384
+
+
+def transform_before_aggregation(edges, c_in, c_out):
+    return c_out < c_in and edges * (c_in - c_out) >= MIN_TRANSFORM_FIRST_SAVING
+
+
 class Graph:
-    def __init__(self, g, n):
+    def __init__(self, tensors, n):
         self.n = n
-        self.src = torch.tensor(g["src"], dtype=torch.int64)
-        self.dst = torch.tensor(g["dst"], dtype=torch.int64)
-        self.rot = torch.complex(torch.tensor(g["rot_re"], dtype=torch.float32),
-                                 torch.tensor(g["rot_im"], dtype=torch.float32))
-        self.phi = torch.tensor(g["phi"], dtype=torch.float32)
+        self.src, self.dst = tensors["src"], tensors["dst"]
+        self.rot, self.phi = tensors["rot"], tensors["phi"]
+        self.edges = self.src.numel()
         count = torch.bincount(self.dst, minlength=n).clamp(min=1).to(torch.float32)
         self.inv_count = (1.0 / count)[:, None]
 
@@ -50,7 +66,11 @@ class ComplexSAGEConv(torch.nn.Module):
         self.weight = torch.nn.Parameter(weight)
 
     def forward(self, x, g):
-        a = g.mean(g.rot[:, None] * x[g.src], x.shape[1], x.dtype)
+        c_in, c_out = x.shape[1], self.weight.shape[1]
+        if transform_before_aggregation(g.edges, c_in, c_out):
+            z = x @ self.weight[c_in:]
+            return x @ self.weight[:c_in] + g.mean(g.rot[:, None] * z[g.src], c_out, x.dtype)
+        a = g.mean(g.rot[:, None] * x[g.src], c_in, x.dtype)
         return torch.cat([x, a], dim=1) @ self.weight
 
 
@@ -104,7 +124,12 @@ class SAGEConv(torch.nn.Module):
         self.bias = torch.nn.Parameter(bias)
 
     def forward(self, x, g, angle_mean):
-        a = g.mean(x[g.src], x.shape[1], x.dtype)
+        c_in, c_out = x.shape[1], self.weight.shape[1]
+        if transform_before_aggregation(g.edges, c_in, c_out):
+            z = x @ self.weight[c_in:2 * c_in]
+            return (x @ self.weight[:c_in] + g.mean(z[g.src], c_out, x.dtype)
+                    + angle_mean * self.weight[2 * c_in:] + self.bias)
+        a = g.mean(x[g.src], c_in, x.dtype)
         return torch.cat([x, a, angle_mean], dim=1) @ self.weight + self.bias
 
 
@@ -143,8 +168,11 @@ PEAK_BYTES = 30e9
 def floor_us(spec, nodes, edges):
     """Lower bound of one forward pass: max(flops / GEMM rate, bytes / copy bandwidth).
 
-    Counts, per layer with c_in -> c_out channels: the aggregation (a multiply-add per edge and
-    channel, reading one neighbour row per edge), the concatenation, the GEMM and the activation.
+    Counts, per layer with c_in -> c_out channels, the work the layer cannot avoid: the
+    aggregation over w = c_out channels if the layer transforms first, else c_in (a multiply-add
+    per edge and channel), the GEMM, and the activation; bytes are every tensor read or written
+    once plus the edge arrays (index and weight, 16 bytes per edge). Neighbour rows read again
+    by later edges are taken as cache hits, which is what a spatially ordered graph achieves.
     A training step does about three times the forward's work (backward = two products per GEMM).
     """
     complex_model = spec["arch"] == "invariant"
@@ -155,11 +183,12 @@ def floor_us(spec, nodes, edges):
     for l in range(spec["layers"]):
         c_in, c_out = widths[l], widths[l + 1]
         k = 2 * c_in + (0 if complex_model else 1)
-        flops += edges * c_in * mac + nodes * k * c_out * mac
-        bytes_ += edges * (c_in * scalar + 16) + nodes * (c_in + 2 * k + c_out) * scalar
+        w = c_out if transform_before_aggregation(edges, c_in, c_out) else c_in
+        flops += edges * w * mac + nodes * k * c_out * mac
+        bytes_ += edges * 16 + nodes * (c_in + w + c_out) * scalar
         if l + 1 < spec["layers"]:
             flops += nodes * c_out * 30
-            bytes_ += 2 * nodes * c_out * scalar
+            bytes_ += nodes * c_out * scalar   # written once more: the activation's output
     return max(flops / PEAK_FLOPS, bytes_ / PEAK_BYTES) * 1e6
 
 
@@ -178,28 +207,44 @@ def median_us(f, budget):
     return statistics.median(samples)
 
 
-def run_case(case, threads, budget):
+def case_tensors(case):
+    """The tensors of a case written by bench_compare, as saved for the worker processes."""
+    n, g = case["nodes"], case["graph"]
     arch = case["spec"]["arch"]
-    n = case["nodes"]
-    g = Graph(case["graph"], n)
     params, names = load_params(case["model"])
     if arch == "invariant":
-        model = InvariantGNN(params)
-        x = complex_tensor(case["x"], (n, 3))
-        target = complex_tensor(case["target"], (n, 1))
-
-        def loss_fn(y):
-            return (y - target).abs().square().mean()
+        x, target = complex_tensor(case["x"], (n, 3)), complex_tensor(case["target"], (n, 1))
     else:
-        model = BaselineGNN(params)
         x = torch.tensor(case["x"], dtype=torch.float32).reshape(n, 6)
         target = torch.tensor(case["target"], dtype=torch.float32).reshape(n, 2)
+    return {"arch": arch, "n": n, "names": names, "params": params, "x": x, "target": target,
+            "graph": {"src": torch.tensor(g["src"], dtype=torch.int64),
+                      "dst": torch.tensor(g["dst"], dtype=torch.int64),
+                      "rot": torch.complex(torch.tensor(g["rot_re"], dtype=torch.float32),
+                                           torch.tensor(g["rot_im"], dtype=torch.float32)),
+                      "phi": torch.tensor(g["phi"], dtype=torch.float32)}}
+
+
+def build(t):
+    g = Graph(t["graph"], t["n"])
+    params = [p.clone() for p in t["params"]]
+    if t["arch"] == "invariant":
+        model = InvariantGNN(params)
 
         def loss_fn(y):
-            return (y - target).square().sum(dim=1).mean()
+            return (y - t["target"]).abs().square().mean()
+    else:
+        model = BaselineGNN(params)
 
-    # The same computation? Output, loss and every weight gradient against cvgnn's.
-    y = model(x, g)
+        def loss_fn(y):
+            return (y - t["target"]).square().sum(dim=1).mean()
+    return model, g, loss_fn
+
+
+def check_case(case, t):
+    """Output, loss and every weight gradient against cvgnn's: the same computation?"""
+    model, g, loss_fn = build(t)
+    y = model(t["x"], g)
     loss = loss_fn(y)
     loss.backward()
     ref = case["reference"]
@@ -207,25 +252,75 @@ def run_case(case, threads, budget):
     errors = {"output": rel_err(out, torch.tensor(ref["output"])),
               "loss": abs(float(loss) - ref["loss"]) / max(abs(ref["loss"]), 1e-30)}
     worst_grad = 0.0
-    for name, p in zip(names, model.ordered):
+    for name, p in zip(t["names"], model.ordered):
         grad = torch.view_as_real(p.grad).flatten() if p.grad.is_complex() else p.grad.flatten()
         worst_grad = max(worst_grad, rel_err(grad, torch.tensor(ref["grads"][name])))
     errors["grads"] = worst_grad
+    return errors
 
-    timings = {}
-    for t in threads:
-        torch.set_num_threads(t)
-        with torch.no_grad():
-            fwd = median_us(lambda: model(x, g), budget)
-        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
 
-        def step():
-            opt.zero_grad()
-            loss_fn(model(x, g)).backward()
-            opt.step()
+def time_case(t, threads, budget):
+    torch.set_num_threads(threads)
+    model, g, loss_fn = build(t)
+    x = t["x"]
+    with torch.no_grad():
+        fwd = median_us(lambda: model(x, g), budget)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
 
-        timings[t] = (fwd, median_us(step, budget))
-    return errors, timings
+    def step():
+        opt.zero_grad()
+        loss_fn(model(x, g)).backward()
+        opt.step()
+
+    return fwd, median_us(step, budget)
+
+
+def peak_rss_kib():
+    """VmHWM of this process: the peak RSS of its own address space. (getrusage's ru_maxrss
+    would also count the parent's pages that a forked child holds before exec.)"""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    return 0
+
+
+def run_measured(cmd):
+    """Runs cmd; returns its last stdout line parsed as JSON, with "peak_rss_kib" in MiB."""
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
+    if proc.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed with exit code {proc.returncode}")
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    return result, result["peak_rss_kib"] / 1024.0
+
+
+def worker(path, threads, budget):
+    if path == "idle":  # the interpreter with torch imported: the floor of every PyTorch RSS
+        print(json.dumps({"peak_rss_kib": peak_rss_kib()}))
+        return
+    fwd, step = time_case(torch.load(path), threads, budget)
+    print(json.dumps({"forward_us": fwd, "step_us": step, "peak_rss_kib": peak_rss_kib()}))
+
+
+def measure_rounds(args, case, pt_path):
+    """Best-of-rounds medians for cvgnn and each PyTorch thread count, alternating processes."""
+    best = {"cvgnn": [math.inf, math.inf, 0.0]}
+    for t in args.threads:
+        best[t] = [math.inf, math.inf, 0.0]
+    for _ in range(args.rounds):
+        cmd = [args.cvgnn, "--time", case["name"], "--budget", str(args.budget)]
+        r, rss = run_measured(cmd)
+        b = best["cvgnn"]
+        b[0], b[1], b[2] = min(b[0], r["forward_us"]), min(b[1], r["step_us"]), max(b[2], rss)
+        if pt_path is None:
+            continue
+        for t in args.threads:
+            cmd = [sys.executable, os.path.abspath(__file__), args.dir, "--worker", pt_path,
+                   "--threads", str(t), "--budget", str(args.budget)]
+            r, rss = run_measured(cmd)
+            b = best[t]
+            b[0], b[1], b[2] = min(b[0], r["forward_us"]), min(b[1], r["step_us"]), max(b[2], rss)
+    return best
 
 
 def main():
@@ -233,17 +328,34 @@ def main():
     ap.add_argument("dir")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--budget", type=float, default=0.5, help="seconds of timing per measurement")
+    ap.add_argument("--cvgnn", help="bench_compare binary: time both sides in alternating processes")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating rounds with --cvgnn")
     ap.add_argument("--gflops", type=float, default=PEAK_FLOPS / 1e9, help="measured GEMM rate")
     ap.add_argument("--bandwidth", type=float, default=PEAK_BYTES / 1e9, help="measured GB/s")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.budget <= 0 or args.rounds < 1 or any(t < 1 for t in args.threads):
+        ap.error("--budget must be positive, --rounds and --threads at least 1")
+    if args.worker:
+        return worker(args.worker, args.threads[0], args.budget)
+    if args.cvgnn and not os.access(args.cvgnn, os.X_OK):
+        ap.error(f"--cvgnn {args.cvgnn}: not an executable")
     globals()["PEAK_FLOPS"], globals()["PEAK_BYTES"] = args.gflops * 1e9, args.bandwidth * 1e9
     files = sorted(glob.glob(os.path.join(args.dir, "*.json")))
     if not files:
         sys.exit(f"no cases in {args.dir}: run build/benchmarks/bench_compare {args.dir} first")
-    print(f"PyTorch {torch.__version__}, CPU; cvgnn single-threaded; times are medians in microseconds")
+    print(f"PyTorch {torch.__version__}, CPU; cvgnn single-threaded; times are medians in microseconds",
+          flush=True)
+    if args.cvgnn:
+        _, idle = run_measured([sys.executable, os.path.abspath(__file__), args.dir,
+                                "--worker", "idle"])
+        print(f"best of {args.rounds} alternating rounds, one process per measurement; "
+              f"peak RSS of the training process in MiB (Python with torch imported: {idle:.0f} MiB)")
     header = "| case | nodes | edges | check (output / grads rel. err) | cvgnn fwd | "
     header += " | ".join(f"torch fwd T={t} | ratio" for t in args.threads)
     header += " | cvgnn step | " + " | ".join(f"torch step T={t} | ratio" for t in args.threads)
+    if args.cvgnn:
+        header += " | peak RSS cvgnn / torch T=1"
     header += " | floor fwd / step | cvgnn / floor |"
     print(header)
     print("|" + "---|" * (header.count("|") - 1))
@@ -252,20 +364,43 @@ def main():
     for path in files:
         with open(path) as f:
             case = json.load(f)
-        errors, timings = run_case(case, args.threads, args.budget)
+        if case.get("cvgnn_only"):
+            if args.cvgnn:
+                best = measure_rounds(args, case, None)
+                case["cvgnn_forward_us"], case["cvgnn_train_step_us"] = best["cvgnn"][:2]
+            print(f"| {case['name']} (cvgnn only) | {case['nodes']} | {case['edges']} | | "
+                  f"{case['cvgnn_forward_us']:.1f} | {'| ' * (2 * len(args.threads))}"
+                  f"{case['cvgnn_train_step_us']:.1f} |", flush=True)
+            results.append({"case": case["name"],
+                            "cvgnn": [case["cvgnn_forward_us"], case["cvgnn_train_step_us"]]})
+            continue
+        t = case_tensors(case)
+        errors = check_case(case, t)
         ok = errors["output"] < 1e-4 and errors["grads"] < 1e-3 and errors["loss"] < 1e-4
         failed |= not ok
+        if args.cvgnn:
+            pt_path = os.path.join(args.dir, case["name"] + ".pt")
+            torch.save(t, pt_path)
+            best = measure_rounds(args, case, pt_path)
+            os.remove(pt_path)
+            cv_fwd, cv_step, cv_rss = best["cvgnn"]
+            timings = {th: best[th] for th in args.threads}
+        else:
+            cv_fwd, cv_step, cv_rss = case["cvgnn_forward_us"], case["cvgnn_train_step_us"], None
+            timings = {th: time_case(t, th, args.budget) + (None,) for th in args.threads}
         row = f"| {case['name']} | {case['nodes']} | {case['edges']} | "
-        row += f"{errors['output']:.1e} / {errors['grads']:.1e}{'' if ok else ' MISMATCH'} | {case['cvgnn_forward_us']:.1f} | "
-        row += " | ".join(f"{timings[t][0]:.1f} | {timings[t][0] / case['cvgnn_forward_us']:.1f}x" for t in args.threads)
-        row += f" | {case['cvgnn_train_step_us']:.1f} | "
-        row += " | ".join(f"{timings[t][1]:.1f} | {timings[t][1] / case['cvgnn_train_step_us']:.1f}x" for t in args.threads)
+        row += f"{errors['output']:.1e} / {errors['grads']:.1e}{'' if ok else ' MISMATCH'} | {cv_fwd:.1f} | "
+        row += " | ".join(f"{timings[th][0]:.1f} | {timings[th][0] / cv_fwd:.1f}x" for th in args.threads)
+        row += f" | {cv_step:.1f} | "
+        row += " | ".join(f"{timings[th][1]:.1f} | {timings[th][1] / cv_step:.1f}x" for th in args.threads)
+        if args.cvgnn:
+            row += f" | {cv_rss:.0f} / {timings[args.threads[0]][2]:.0f}"
         floor = floor_us(case["spec"], case["nodes"], case["edges"])
-        row += f" | {floor:.1f} / {3 * floor:.1f} | {case['cvgnn_forward_us'] / floor:.1f}x / "
-        row += f"{case['cvgnn_train_step_us'] / (3 * floor):.1f}x"
+        row += f" | {floor:.1f} / {3 * floor:.1f} | {cv_fwd / floor:.1f}x / {cv_step / (3 * floor):.1f}x"
         print(row + " |", flush=True)
-        results.append({"case": case["name"], "errors": errors, "torch": timings,
-                        "cvgnn": [case["cvgnn_forward_us"], case["cvgnn_train_step_us"]]})
+        results.append({"case": case["name"], "errors": errors, "floor_forward_us": floor,
+                        "torch": {th: list(timings[th]) for th in args.threads},
+                        "cvgnn": [cv_fwd, cv_step, cv_rss]})
     with open(os.path.join(args.dir, "comparison.json.out"), "w") as f:
         json.dump(results, f, indent=1)
     if failed:
