@@ -75,6 +75,7 @@ typedef float FloatWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
 typedef double DoubleWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
 typedef float Float4 __attribute__((vector_size(16)));
 typedef double Double2 __attribute__((vector_size(16)));
+typedef float Float2 __attribute__((vector_size(8)));  // one complex<float>
 
 template <class V>
 constexpr int kVecLanes = int(sizeof(V) / sizeof(decltype(V{}[0])));
@@ -125,12 +126,14 @@ inline void row_tile(int64_t begin, int64_t end, const int64_t* other, const R* 
 }
 
 // One output row over all its columns: tiles of four, two and one wide vectors, then 16-byte
-// vectors, then scalars (the term's scalar form) for what is left.
-template <class R, class Wide, class Narrow, class WideTerm, class NarrowTerm>
+// vectors, then (float) one 8-byte pair, then scalars for what is left. The narrower tiers matter
+// for the paper's odd widths: 3 input features and 1 output are complex rows of 6 and 2 floats.
+template <class R, class Wide, class Narrow, class Pair, class WideTerm, class NarrowTerm,
+          class PairTerm>
 inline void csr_row(int64_t begin, int64_t end, const int64_t* other, const R* __restrict in,
                     int64_t len, R s, R* __restrict o, const WideTerm& wide,
-                    const NarrowTerm& narrow) {
-  constexpr int64_t L = kVecLanes<Wide>, N = kVecLanes<Narrow>;
+                    const NarrowTerm& narrow, const PairTerm& pair) {
+  constexpr int64_t L = kVecLanes<Wide>, N = kVecLanes<Narrow>, P = kVecLanes<Pair>;
   int64_t c = 0;
   for (; c + 4 * L <= len; c += 4 * L) row_tile<4, Wide>(begin, end, other, in, len, c, s, o, wide);
   if (c + 2 * L <= len) {
@@ -149,6 +152,12 @@ inline void csr_row(int64_t begin, int64_t end, const int64_t* other, const R* _
     if (c + N <= len) {
       row_tile<1, Narrow>(begin, end, other, in, len, c, s, o, narrow);
       c += N;
+    }
+  }
+  if constexpr (P < N) {
+    if (c + P <= len) {
+      row_tile<1, Pair>(begin, end, other, in, len, c, s, o, pair);
+      c += P;
     }
   }
   for (; c < len; c += WideTerm::scalar_step) wide.scalar(begin, end, other, in, len, c, s, o);
@@ -187,8 +196,9 @@ void csr_real_weighted(int64_t rows, const int64_t* ptr, const int64_t* other, W
 #if CVGNN_GRAPH_VECTORS
     using Wide = std::conditional_t<std::is_same_v<R, float>, FloatWide, DoubleWide>;
     using Narrow = std::conditional_t<std::is_same_v<R, float>, Float4, Double2>;
-    csr_row<R, Wide, Narrow>(ptr[r], ptr[r + 1], other, in, len, scale(r), out + r * len, term,
-                             term);
+    using Pair = std::conditional_t<std::is_same_v<R, float>, Float2, Double2>;
+    csr_row<R, Wide, Narrow, Pair>(ptr[r], ptr[r + 1], other, in, len, scale(r), out + r * len,
+                                   term, term, term);
 #else
     for (int64_t c = 0; c < len; ++c)
       term.scalar(ptr[r], ptr[r + 1], other, in, len, c, scale(r), out + r * len);
@@ -243,13 +253,16 @@ void csr_complex_weighted(int64_t rows, const int64_t* ptr, const int64_t* other
 #if CVGNN_GRAPH_VECTORS
   using Wide = std::conditional_t<std::is_same_v<R, float>, FloatWide, DoubleWide>;
   using Narrow = std::conditional_t<std::is_same_v<R, float>, Float4, Double2>;
+  using Pair = std::conditional_t<std::is_same_v<R, float>, Float2, Double2>;
   const ComplexTerm<R, Wide> wide(w);
   const ComplexTerm<R, Narrow> narrow(w);
+  const ComplexTerm<R, Pair> pair(w);
 #endif
   for (int64_t r = 0; r < rows; ++r) {
     const R s = scale ? R(scale[r]) : R(1);
 #if CVGNN_GRAPH_VECTORS
-    csr_row<R, Wide, Narrow>(ptr[r], ptr[r + 1], other, in, len, s, out + r * len, wide, narrow);
+    csr_row<R, Wide, Narrow, Pair>(ptr[r], ptr[r + 1], other, in, len, s, out + r * len, wide,
+                                   narrow, pair);
 #else
     for (int64_t c = 0; c < len; c += 2)
       complex_pair(w, ptr[r], ptr[r + 1], other, in, len, c, s, out + r * len);

@@ -14,10 +14,26 @@ using core::Variable;
 
 namespace {
 
-template <class R>
-void tanh_in_place(Tensor<R>& v) {
-  R* p = v.data();
-  for (int64_t i = 0, n = v.numel(); i < n; ++i) p[i] = core::detail::real_tanh(p[i]);
+// y = u t s with t = tanh(r + b), r = |c|, s = c / r (sigma(0) = 0), in one pass over the
+// interleaved storage; with keep_amplitude, t is stored for backward.
+template <bool keep_amplitude, class R>
+void forward_kernel(int64_t n, int64_t channels, const R* __restrict xs, const R* __restrict b,
+                    const R* __restrict u, R* __restrict amplitude, R* __restrict ys) {
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t row = i * channels;
+    for (int64_t k = 0; k < channels; ++k) {
+      const int64_t at = row + k;
+      const R zr = xs[2 * at], zi = xs[2 * at + 1];
+      const R r2 = zr * zr + zi * zi;
+      const R r = std::sqrt(r2);
+      const R t = core::detail::real_tanh(r + b[k]);
+      if constexpr (keep_amplitude) amplitude[at] = t;
+      const R scale = r2 > R(0) ? t / r : R(0);
+      const R sr = zr * scale, si = zi * scale;
+      ys[2 * at] = u[2 * k] * sr - u[2 * k + 1] * si;
+      ys[2 * at + 1] = u[2 * k] * si + u[2 * k + 1] * sr;
+    }
+  }
 }
 
 // Backward of y = u t(|c| + b) c / |c| for one [n, channels] block, written for the vectoriser:
@@ -86,7 +102,7 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
                       " needs bias and phase of shape [" +
                       (x.rank() == 2 ? std::to_string(x.dim(1)) : std::string("C")) + "], got " +
                       bias.shape().to_string() + " and " + phase.shape().to_string());
-  const int64_t n = x.dim(0), channels = x.dim(1), m = n * channels;
+  const int64_t n = x.dim(0), channels = x.dim(1);
   const R* b = bias.value().data();
   const R* th = phase.value().data();
   // u_k = exp(i theta_k), as separate real and imaginary parts.
@@ -96,28 +112,16 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
     (*rotation)[2 * k + 1] = std::sin(th[k]);
   }
   const R* xs = reinterpret_cast<const R*>(x.data());
-  // t = tanh(|c| + b) is kept for backward. (Tensors, so that they come from the caching
-  // allocator: a fresh std::vector per step page-faults at large sizes.)
-  auto amplitude = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(x.shape()));
-  auto modulus = Tensor<R>::uninitialized(x.shape());
-  for (int64_t at = 0; at < m; ++at)
-    modulus[at] = std::sqrt(xs[2 * at] * xs[2 * at] + xs[2 * at + 1] * xs[2 * at + 1]);
-  R* t = amplitude->data();
-  for (int64_t i = 0; i < n; ++i)
-    for (int64_t k = 0; k < channels; ++k) t[i * channels + k] = modulus[i * channels + k] + b[k];
-  tanh_in_place(*amplitude);
   auto out = Tensor<C>::uninitialized(x.shape());
   R* ys = reinterpret_cast<R*>(out.data());
-  const R* u = rotation->data();
-  for (int64_t i = 0; i < n; ++i)
-    for (int64_t k = 0; k < channels; ++k) {
-      const int64_t at = i * channels + k;
-      const R r = modulus[at];
-      const R scale = r > 0 ? t[at] / r : R(0);  // sigma(0) = 0
-      const R zr = xs[2 * at] * scale, zi = xs[2 * at + 1] * scale;
-      ys[2 * at] = u[2 * k] * zr - u[2 * k + 1] * zi;
-      ys[2 * at + 1] = u[2 * k] * zi + u[2 * k + 1] * zr;
-    }
+  // t = tanh(|c| + b) is kept for backward (a Tensor, so it comes from the caching allocator).
+  std::shared_ptr<Tensor<R>> amplitude;
+  if (core::grad_enabled()) {
+    amplitude = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(x.shape()));
+    forward_kernel<true, R>(n, channels, xs, b, rotation->data(), amplitude->data(), ys);
+  } else {
+    forward_kernel<false, R>(n, channels, xs, b, rotation->data(), nullptr, ys);
+  }
   Node<C>* pc = c.node();
   Node<R>*pb = bias.node(), *pt = phase.node();
   return core::make_result<C>(
