@@ -21,9 +21,8 @@ namespace {
 
 // Times forward (train = false) or a whole training step of `model` on (x, target).
 template <class Model, class In, class Out, class Loss>
-void run_model(benchmark::State& state, const graph::Graph& g, Model& model, const Variable<In>& x,
-               const Variable<Out>& target, Loss loss_fn) {
-  const bool train = state.range(3) != 0;
+void run_model(benchmark::State& state, bool train, const graph::Graph& g, Model& model,
+               const Variable<In>& x, const Variable<Out>& target, Loss loss_fn) {
   nn::Adam<float> adam(model.parameters(), {1e-3});
   for (auto _ : state) {
     if (train) {
@@ -49,7 +48,7 @@ void BM_Invariant(benchmark::State& state) {
   nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
   const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
   const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
-  run_model(state, g, model, x, target,
+  run_model(state, state.range(3) != 0, g, model, x, target,
             [](const auto& y, const auto& t) { return nn::mean_squared_modulus(y, t); });
 }
 
@@ -59,7 +58,29 @@ void BM_Baseline(benchmark::State& state) {
   nn::BaselineGNN<float> model(state.range(1), state.range(0), gen);
   const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
   const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
-  run_model(state, g, model, x, target,
+  run_model(state, state.range(3) != 0, g, model, x, target,
+            [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
+}
+
+// The scaled case of the PyTorch comparison: 100 000 nodes at the same density (about 1M edges),
+// width 32, 2 layers, numbered by graph::spatial_order. range(0) = train step?
+void BM_ScaledInvariant(benchmark::State& state) {
+  const graph::Graph g = benchmarks::disk_graph(7, 100000, 100.0, true);
+  Generator gen(1);
+  nn::InvariantGNN<float> model(32, 2, gen);
+  const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
+  const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
+  run_model(state, state.range(0) != 0, g, model, x, target,
+            [](const auto& y, const auto& t) { return nn::mean_squared_modulus(y, t); });
+}
+
+void BM_ScaledBaseline(benchmark::State& state) {
+  const graph::Graph g = benchmarks::disk_graph(7, 100000, 100.0, true);
+  Generator gen(1);
+  nn::BaselineGNN<float> model(32, 2, gen);
+  const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
+  const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
+  run_model(state, state.range(0) != 0, g, model, x, target,
             [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
 }
 
@@ -75,4 +96,6 @@ void paper_sizes(benchmark::internal::Benchmark* b) {
 
 BENCHMARK(BM_Invariant)->Apply(paper_sizes);
 BENCHMARK(BM_Baseline)->Apply(paper_sizes);
+BENCHMARK(BM_ScaledInvariant)->Arg(0)->Arg(1)->ArgName("train")->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_ScaledBaseline)->Arg(0)->Arg(1)->ArgName("train")->Unit(benchmark::kMillisecond);
 BENCHMARK_MAIN();

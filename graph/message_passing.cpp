@@ -125,6 +125,33 @@ inline void row_tile(int64_t begin, int64_t end, const int64_t* other, const R* 
   for (int j = 0; j < K; ++j) store(o + c + j * L, acc[j] * s);
 }
 
+// A row narrower than one wide vector in a single pass over its edges: K1 vectors V1 and K2
+// vectors V2 side by side (walking the edge list once per tier instead costs a pass each).
+template <int K1, int K2, class V1, class V2, class R, class Term1, class Term2>
+inline void row_tile_mixed(int64_t begin, int64_t end, const int64_t* other, const R* __restrict in,
+                           int64_t len, R s, R* __restrict o, const Term1& t1, const Term2& t2) {
+  constexpr int L1 = kVecLanes<V1>, L2 = kVecLanes<V2>;
+  V1 a[K1 > 0 ? K1 : 1] = {};
+  V2 b[K2 > 0 ? K2 : 1] = {};
+  for (int64_t k = begin; k < end; ++k) {
+    const R* x = in + other[k] * len;
+    if constexpr (K1 > 0) {
+      const auto c1 = t1.coefficients(k);
+#pragma GCC unroll 4
+      for (int j = 0; j < K1; ++j) a[j] += t1.apply(c1, load<V1>(x + j * L1));
+    }
+    if constexpr (K2 > 0) {
+      const auto c2 = t2.coefficients(k);
+#pragma GCC unroll 4
+      for (int j = 0; j < K2; ++j) b[j] += t2.apply(c2, load<V2>(x + K1 * L1 + j * L2));
+    }
+  }
+#pragma GCC unroll 4
+  for (int j = 0; j < K1; ++j) store(o + j * L1, a[j] * s);
+#pragma GCC unroll 4
+  for (int j = 0; j < K2; ++j) store(o + K1 * L1 + j * L2, b[j] * s);
+}
+
 // One output row over all its columns: tiles of four, two and one wide vectors, then 16-byte
 // vectors, then (float) one 8-byte pair, then scalars for what is left. The narrower tiers matter
 // for the paper's odd widths: 3 input features and 1 output are complex rows of 6 and 2 floats.
@@ -134,6 +161,41 @@ inline void csr_row(int64_t begin, int64_t end, const int64_t* other, const R* _
                     int64_t len, R s, R* __restrict o, const WideTerm& wide,
                     const NarrowTerm& narrow, const PairTerm& pair) {
   constexpr int64_t L = kVecLanes<Wide>, N = kVecLanes<Narrow>, P = kVecLanes<Pair>;
+  if constexpr (N < L && P < N && 4 * N >= L) {
+    if (len < L) {  // up to three narrow vectors and a pair, in one pass
+      const int64_t narrow_count = len / N;
+      const bool with_pair = len % N >= P;
+      const int64_t done = narrow_count * N + (with_pair ? P : 0);
+      switch (narrow_count * 2 + (with_pair ? 1 : 0)) {
+        case 1:
+          row_tile_mixed<0, 1, Narrow, Pair>(begin, end, other, in, len, s, o, narrow, pair);
+          break;
+        case 2:
+          row_tile_mixed<1, 0, Narrow, Pair>(begin, end, other, in, len, s, o, narrow, pair);
+          break;
+        case 3:
+          row_tile_mixed<1, 1, Narrow, Pair>(begin, end, other, in, len, s, o, narrow, pair);
+          break;
+        case 4:
+          row_tile_mixed<2, 0, Narrow, Pair>(begin, end, other, in, len, s, o, narrow, pair);
+          break;
+        case 5:
+          row_tile_mixed<2, 1, Narrow, Pair>(begin, end, other, in, len, s, o, narrow, pair);
+          break;
+        case 6:
+          row_tile_mixed<3, 0, Narrow, Pair>(begin, end, other, in, len, s, o, narrow, pair);
+          break;
+        case 7:
+          row_tile_mixed<3, 1, Narrow, Pair>(begin, end, other, in, len, s, o, narrow, pair);
+          break;
+        default:
+          break;
+      }
+      for (int64_t c = done; c < len; c += WideTerm::scalar_step)
+        wide.scalar(begin, end, other, in, len, c, s, o);
+      return;
+    }
+  }
   int64_t c = 0;
   for (; c + 4 * L <= len; c += 4 * L) row_tile<4, Wide>(begin, end, other, in, len, c, s, o, wide);
   if (c + 2 * L <= len) {
