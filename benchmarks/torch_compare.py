@@ -68,8 +68,9 @@ class ComplexSAGEConv(torch.nn.Module):
     def forward(self, x, g):
         c_in, c_out = x.shape[1], self.weight.shape[1]
         if transform_before_aggregation(g.edges, c_in, c_out):
-            z = x @ self.weight[c_in:]
-            return x @ self.weight[:c_in] + g.mean(g.rot[:, None] * z[g.src], c_out, x.dtype)
+            z = x @ torch.cat([self.weight[:c_in], self.weight[c_in:]], dim=1)
+            z_self, z_neighbour = z[:, :c_out], z[:, c_out:]
+            return z_self + g.mean(g.rot[:, None] * z_neighbour[g.src], c_out, x.dtype)
         a = g.mean(g.rot[:, None] * x[g.src], c_in, x.dtype)
         return torch.cat([x, a], dim=1) @ self.weight
 
@@ -126,8 +127,9 @@ class SAGEConv(torch.nn.Module):
     def forward(self, x, g, angle_mean):
         c_in, c_out = x.shape[1], self.weight.shape[1]
         if transform_before_aggregation(g.edges, c_in, c_out):
-            z = x @ self.weight[c_in:2 * c_in]
-            return (x @ self.weight[:c_in] + g.mean(z[g.src], c_out, x.dtype)
+            z = x @ torch.cat([self.weight[:c_in], self.weight[c_in:2 * c_in]], dim=1)
+            z_root, z_neighbour = z[:, :c_out], z[:, c_out:]
+            return (z_root + g.mean(z_neighbour[g.src], c_out, x.dtype)
                     + angle_mean * self.weight[2 * c_in:] + self.bias)
         a = g.mean(x[g.src], c_in, x.dtype)
         return torch.cat([x, a, angle_mean], dim=1) @ self.weight + self.bias
@@ -285,9 +287,19 @@ def peak_rss_kib():
     return 0
 
 
+# glibc's malloc returns freed memory above 128 KiB to the OS, and on a virtual machine the page
+# faults of getting it back dominate a training step (PyTorch's 3x16 batch step: 45 ms instead of
+# 15 ms here). The cvgnn command sets the same with mallopt; both workers run with it.
+MALLOC_TUNING = ("glibc.malloc.trim_threshold=1073741824:glibc.malloc.mmap_threshold=33554432:"
+                 "glibc.malloc.top_pad=67108864")
+
+
 def run_measured(cmd):
     """Runs cmd; returns its last stdout line parsed as JSON, with "peak_rss_kib" in MiB."""
-    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
+    env = dict(os.environ)
+    if MALLOC_TUNING:
+        env["GLIBC_TUNABLES"] = MALLOC_TUNING
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=env)
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed with exit code {proc.returncode}")
     result = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -332,6 +344,8 @@ def main():
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds with --cvgnn")
     ap.add_argument("--gflops", type=float, default=PEAK_FLOPS / 1e9, help="measured GEMM rate")
     ap.add_argument("--bandwidth", type=float, default=PEAK_BYTES / 1e9, help="measured GB/s")
+    ap.add_argument("--default-malloc", action="store_true",
+                    help="run the workers without the malloc tuning (see MALLOC_TUNING)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.budget <= 0 or args.rounds < 1 or any(t < 1 for t in args.threads):
@@ -341,6 +355,8 @@ def main():
     if args.cvgnn and not os.access(args.cvgnn, os.X_OK):
         ap.error(f"--cvgnn {args.cvgnn}: not an executable")
     globals()["PEAK_FLOPS"], globals()["PEAK_BYTES"] = args.gflops * 1e9, args.bandwidth * 1e9
+    if args.default_malloc:
+        globals()["MALLOC_TUNING"] = ""
     files = sorted(glob.glob(os.path.join(args.dir, "*.json")))
     if not files:
         sys.exit(f"no cases in {args.dir}: run build/benchmarks/bench_compare {args.dir} first")
@@ -350,7 +366,8 @@ def main():
         _, idle = run_measured([sys.executable, os.path.abspath(__file__), args.dir,
                                 "--worker", "idle"])
         print(f"best of {args.rounds} alternating rounds, one process per measurement; "
-              f"peak RSS of the training process in MiB (Python with torch imported: {idle:.0f} MiB)")
+              f"peak RSS of the training process in MiB (Python with torch imported: {idle:.0f} MiB); "
+              f"GLIBC_TUNABLES={MALLOC_TUNING or '(default)'}")
     header = "| case | nodes | edges | check (output / grads rel. err) | cvgnn fwd | "
     header += " | ".join(f"torch fwd T={t} | ratio" for t in args.threads)
     header += " | cvgnn step | " + " | ".join(f"torch step T={t} | ratio" for t in args.threads)

@@ -3,8 +3,8 @@
 //   ops_elementwise.cpp  add sub mul div neg, scalar forms, exp log sqrt tanh square pow
 //   ops_complex.cpp      conj real imag abs abs2 sgn angle polar make_complex to_complex
 //   ops_reduce.cpp       sum mean (all elements, or along one axis)
-//   ops_shape.cpp        reshape transpose slice concat index_select index_add
-//   ops_matmul.cpp       matmul (Eigen GEMM)
+//   ops_shape.cpp        reshape transpose slice slice_columns concat index_select index_add
+//   ops_matmul.cpp       matmul matmul_concat (Eigen GEMM)
 // Binary elementwise ops broadcast NumPy-style (size-1 axes and missing leading axes stretch).
 // Complex backward rules follow PyTorch's derivative table (SPEC.md section 3); each is written
 // with its conj even where T is real and conj is the identity.
@@ -87,6 +87,8 @@ Variable<T> transpose(const Variable<T>& a);  // 2-D, no conjugation
 template <class T>
 Variable<T> slice(const Variable<T>& a, int64_t begin, int64_t end);  // rows
 template <class T>
+Variable<T> slice_columns(const Variable<T>& a, int64_t begin, int64_t end);  // 2-D: columns
+template <class T>
 Variable<T> concat(const std::vector<Variable<T>>& parts, int axis);
 // out[k] = a[index[k]] along the first axis (gather rows).
 template <class T>
@@ -99,6 +101,10 @@ Variable<T> index_add(const Variable<T>& dst, const Index& index, const Variable
 // [m, k] @ [k, n] -> [m, n] through Eigen's GEMM.
 template <class T>
 Variable<T> matmul(const Variable<T>& a, const Variable<T>& b);
+// [a, b] @ w for a [m, k1], b [m, k2], w [k1 + k2, n], without building [a, b] (one copy of each
+// operand less, forward and backward): a SAGE layer's [x_i ; a_i] W.
+template <class T>
+Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Variable<T>& w);
 
 // ---- operators -----------------------------------------------------------------------------
 template <class T>

@@ -1,6 +1,11 @@
-// Matrix product through Eigen's GEMM on row-major maps of the tensors' storage.
+// Matrix products through Eigen's GEMM on row-major maps of the tensors' storage.
 // Backward (PyTorch's rule): grad_A = G B^H, grad_B = A^H G (^H = conjugate transpose).
+//   matmul(a, b)            = a b
+//   matmul_concat(a, b, w)  = [a, b] w = a w_top + b w_bottom (w_top: the first cols(a) rows
+//                             of w), without materialising [a, b]: a SAGE layer's [x_i ; a_i] W.
+//   grad_a = G w_top^H,  grad_b = G w_bottom^H,  grad_w = [a^H G ; b^H G].
 #include <Eigen/Core>
+#include <utility>
 
 #include "cvgnn/core/ops.h"
 
@@ -10,12 +15,42 @@ namespace {
 template <class T>
 using RowMajor = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 template <class T>
-Eigen::Map<const RowMajor<T>> as_matrix(const Tensor<T>& t) {
+using ConstMap = Eigen::Map<const RowMajor<T>>;
+template <class T>
+using MutableMap = Eigen::Map<RowMajor<T>>;
+
+template <class T>
+ConstMap<T> as_matrix(const Tensor<T>& t) {
   return {t.data(), t.shape()[0], t.shape()[1]};
 }
 template <class T>
-Eigen::Map<RowMajor<T>> as_matrix(Tensor<T>& t) {
+MutableMap<T> as_matrix(Tensor<T>& t) {
   return {t.data(), t.shape()[0], t.shape()[1]};
+}
+// Rows [begin, begin + count) of a row-major matrix: a contiguous block.
+template <class T>
+ConstMap<T> rows_of(const Tensor<T>& t, int64_t begin, int64_t count) {
+  return {t.data() + begin * t.shape()[1], count, t.shape()[1]};
+}
+template <class T>
+MutableMap<T> rows_of(Tensor<T>& t, int64_t begin, int64_t count) {
+  return {t.data() + begin * t.shape()[1], count, t.shape()[1]};
+}
+
+// dst += a^H g, dst [k, n]. For a wider than g (k > n: a weight gradient with more inputs than
+// outputs) it is computed as (g^T conj(a))^T, which Eigen runs up to 2x faster and which avoids
+// a shape-and-alignment case (complex [3200, 64]^H [3200, 32]) where a^H g ran at a sixth of
+// the GEMM rate.
+template <class T>
+void add_adjoint_product(MutableMap<T> dst, const ConstMap<T>& a, const ConstMap<T>& g) {
+  const int64_t k = a.cols(), n = g.cols();
+  if (k > n) {
+    Tensor<T> transposed(Shape{n, k});
+    as_matrix(transposed).noalias() += g.transpose() * a.conjugate();
+    dst += as_matrix(transposed).transpose();
+  } else {
+    dst.noalias() += a.adjoint() * g;
+  }
 }
 }  // namespace
 
@@ -32,35 +67,67 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
   return make_result<T>(
       std::move(out),
       [pa, pb](Node<T>& self) {
-        auto G = as_matrix(self.grad);
+        const auto G = as_matrix(std::as_const(self.grad));
         if (pa->requires_grad) {
           Tensor<T> ga(pa->value.shape());
           as_matrix(ga).noalias() += G * as_matrix(pb->value).adjoint();
           pa->accumulate_grad(std::move(ga));
         }
         if (pb->requires_grad) {
-          const int64_t k = pa->value.dim(1), n = self.grad.dim(1);
           Tensor<T> gb(pb->value.shape());
-          if (k > n) {
-            // grad_b = a^H g as (g^T conj(a))^T: for a wider than g (a weight gradient with
-            // more inputs than outputs) Eigen runs this form up to 2x faster, and avoids a
-            // shape-and-alignment case (complex [3200, 64]^H [3200, 32]) where a^H g ran at
-            // a sixth of the GEMM rate.
-            Tensor<T> transposed(Shape{n, k});
-            as_matrix(transposed).noalias() += G.transpose() * as_matrix(pa->value).conjugate();
-            as_matrix(gb) = as_matrix(transposed).transpose();
-          } else {
-            as_matrix(gb).noalias() += as_matrix(pa->value).adjoint() * G;
-          }
+          add_adjoint_product<T>(as_matrix(gb), as_matrix(std::as_const(pa->value)), G);
           pb->accumulate_grad(std::move(gb));
         }
       },
       a, b);
 }
 
-template Variable<float> matmul(const Variable<float>&, const Variable<float>&);
-template Variable<double> matmul(const Variable<double>&, const Variable<double>&);
-template Variable<cfloat> matmul(const Variable<cfloat>&, const Variable<cfloat>&);
-template Variable<cdouble> matmul(const Variable<cdouble>&, const Variable<cdouble>&);
+template <class T>
+Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Variable<T>& w) {
+  const Tensor<T>&x = a.value(), &y = b.value(), &m = w.value();
+  if (x.rank() != 2 || y.rank() != 2 || m.rank() != 2 || x.dim(0) != y.dim(0) ||
+      x.dim(1) + y.dim(1) != m.dim(0))
+    throw Error("matmul_concat: shapes " + x.shape().to_string() + ", " + y.shape().to_string() +
+                " and " + m.shape().to_string() + " are not [m, k1], [m, k2] and [k1 + k2, n]");
+  const int64_t ka = x.dim(1), kb = y.dim(1);
+  Tensor<T> out(Shape{x.dim(0), m.dim(1)});
+  if (ka > 0) as_matrix(out).noalias() += as_matrix(x) * rows_of(m, 0, ka);
+  if (kb > 0) as_matrix(out).noalias() += as_matrix(y) * rows_of(m, ka, kb);
+  Node<T>*pa = a.node(), *pb = b.node(), *pw = w.node();
+  return make_result<T>(
+      std::move(out),
+      [pa, pb, pw, ka, kb](Node<T>& self) {
+        const auto G = as_matrix(std::as_const(self.grad));
+        const Tensor<T>& m = pw->value;
+        if (pa->requires_grad) {
+          Tensor<T> ga(pa->value.shape());
+          if (ka > 0) as_matrix(ga).noalias() += G * rows_of(m, 0, ka).adjoint();
+          pa->accumulate_grad(std::move(ga));
+        }
+        if (pb->requires_grad) {
+          Tensor<T> gb(pb->value.shape());
+          if (kb > 0) as_matrix(gb).noalias() += G * rows_of(m, ka, kb).adjoint();
+          pb->accumulate_grad(std::move(gb));
+        }
+        if (pw->requires_grad) {
+          Tensor<T> gw(m.shape());
+          if (ka > 0)
+            add_adjoint_product<T>(rows_of(gw, 0, ka), as_matrix(std::as_const(pa->value)), G);
+          if (kb > 0)
+            add_adjoint_product<T>(rows_of(gw, ka, kb), as_matrix(std::as_const(pb->value)), G);
+          pw->accumulate_grad(std::move(gw));
+        }
+      },
+      a, b, w);
+}
+
+#define CVGNN_INSTANTIATE(T)                                           \
+  template Variable<T> matmul(const Variable<T>&, const Variable<T>&); \
+  template Variable<T> matmul_concat(const Variable<T>&, const Variable<T>&, const Variable<T>&);
+CVGNN_INSTANTIATE(float)
+CVGNN_INSTANTIATE(double)
+CVGNN_INSTANTIATE(cfloat)
+CVGNN_INSTANTIATE(cdouble)
+#undef CVGNN_INSTANTIATE
 
 }  // namespace cvgnn::core

@@ -76,6 +76,30 @@ Variable<T> slice(const Variable<T>& a, int64_t begin, int64_t end) {
 }
 
 template <class T>
+Variable<T> slice_columns(const Variable<T>& a, int64_t begin, int64_t end) {
+  const Tensor<T>& x = a.value();
+  if (x.rank() != 2) throw Error("slice_columns: needs a 2-D tensor, got " + x.shape().to_string());
+  const int64_t rows = x.dim(0), cols = x.dim(1), width = end - begin;
+  if (begin < 0 || end < begin || end > cols)
+    throw Error("slice_columns: columns [" + std::to_string(begin) + ", " + std::to_string(end) +
+                ") out of range for shape " + x.shape().to_string());
+  auto out = Tensor<T>::uninitialized(Shape{rows, width});
+  for (int64_t i = 0; i < rows; ++i)
+    std::copy_n(x.data() + i * cols + begin, width, out.data() + i * width);
+  Node<T>* pa = a.node();
+  return make_result<T>(
+      std::move(out),
+      [pa, begin, width](Node<T>& self) {
+        Tensor<T> g(pa->value.shape());  // zeros outside the columns
+        const int64_t rows = g.dim(0), cols = g.dim(1);
+        for (int64_t i = 0; i < rows; ++i)
+          std::copy_n(self.grad.data() + i * width, width, g.data() + i * cols + begin);
+        send_grad(pa, std::move(g));
+      },
+      a);
+}
+
+template <class T>
 Variable<T> concat(const std::vector<Variable<T>>& parts, int axis) {
   std::vector<Tensor<T>> values;
   values.reserve(parts.size());
@@ -163,12 +187,13 @@ Variable<T> index_add(const Variable<T>& dst, const Index& index, const Variable
       dst, src);
 }
 
-#define CVGNN_INSTANTIATE(T)                                           \
-  template Variable<T> reshape(const Variable<T>&, const Shape&);      \
-  template Variable<T> transpose(const Variable<T>&);                  \
-  template Variable<T> slice(const Variable<T>&, int64_t, int64_t);    \
-  template Variable<T> concat(const std::vector<Variable<T>>&, int);   \
-  template Variable<T> index_select(const Variable<T>&, const Index&); \
+#define CVGNN_INSTANTIATE(T)                                                \
+  template Variable<T> reshape(const Variable<T>&, const Shape&);           \
+  template Variable<T> transpose(const Variable<T>&);                       \
+  template Variable<T> slice(const Variable<T>&, int64_t, int64_t);         \
+  template Variable<T> slice_columns(const Variable<T>&, int64_t, int64_t); \
+  template Variable<T> concat(const std::vector<Variable<T>>&, int);        \
+  template Variable<T> index_select(const Variable<T>&, const Index&);      \
   template Variable<T> index_add(const Variable<T>&, const Index&, const Variable<T>&);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)

@@ -42,14 +42,15 @@ core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable
                       " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
   const int64_t in = in_channels(), out = out_channels();
   if (transform_before_aggregation(graph.num_edges(), in, out)) {
-    // mean_j(rot_ij x_j) W_n = mean_j(rot_ij (x_j W_n)): the mean runs over out channels.
-    const core::Variable<C> self_weight = core::slice(weight, 0, in);
-    const core::Variable<C> neighbour_weight = core::slice(weight, in, 2 * in);
-    return core::matmul(x, self_weight) +
-           graph::rotated_mean(core::matmul(x, neighbour_weight), graph);
+    // mean_j(rot_ij x_j) W_n = mean_j(rot_ij (x_j W_n)): the mean runs over out channels. One
+    // GEMM with [W_self | W_neighbour] reads x once.
+    const core::Variable<C> both =
+        core::concat<C>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
+    const core::Variable<C> z = core::matmul(x, both);  // [N, 2 out]
+    return core::slice_columns(z, 0, out) +
+           graph::rotated_mean(core::slice_columns(z, out, 2 * out), graph);
   }
-  core::Variable<C> a = graph::rotated_mean(x, graph);
-  return core::matmul(core::concat<C>({x, a}, 1), weight);
+  return core::matmul_concat(x, graph::rotated_mean(x, graph), weight);
 }
 
 template class ComplexLinear<float>;

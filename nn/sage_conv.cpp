@@ -27,12 +27,15 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
     throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
   const int64_t out = out_channels();
   if (transform_before_aggregation(graph.num_edges(), in, out)) {
-    // mean_j(x_j) W_n = mean_j(x_j W_n): the mean runs over out channels.
-    const core::Variable<R> root = core::slice(weight, 0, in);
-    const core::Variable<R> neighbour = core::slice(weight, in, 2 * in);
+    // mean_j(x_j) W_n = mean_j(x_j W_n): the mean runs over out channels. One GEMM with
+    // [W_root | W_neighbour] reads x once.
+    const core::Variable<R> both =
+        core::concat<R>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
+    const core::Variable<R> z = core::matmul(x, both);                        // [N, 2 out]
     const core::Variable<R> angle = core::slice(weight, 2 * in, 2 * in + 1);  // [1, out]
-    return core::matmul(x, root) + graph::mean_aggregate(core::matmul(x, neighbour), graph) +
-           angle_mean * angle + bias;
+    return core::slice_columns(z, 0, out) +
+           graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph) + angle_mean * angle +
+           bias;
   }
   core::Variable<R> a = graph::mean_aggregate(x, graph);
   return core::matmul(core::concat<R>({x, a, angle_mean}, 1), weight) + bias;

@@ -22,6 +22,10 @@ TEST_CASE("broadcast mismatches name the op and both shapes", "[errors]") {
 TEST_CASE("matmul, polar and make_complex check their shapes", "[errors]") {
   CHECK_THROWS_WITH(matmul(zeros({2, 3}), zeros({2, 3})), Contains("matmul") && Contains("[2, 3]"));
   CHECK_THROWS_WITH(matmul(zeros({6}), zeros({6, 1})), Contains("matmul"));
+  CHECK_THROWS_WITH(matmul_concat(zeros({2, 3}), zeros({2, 1}), zeros({3, 2})),
+                    Contains("matmul_concat") && Contains("[3, 2]"));
+  CHECK_THROWS_WITH(matmul_concat(zeros({2, 3}), zeros({3, 1}), zeros({4, 2})),
+                    Contains("matmul_concat"));
   CHECK_THROWS_WITH(polar(zeros({2}), zeros({3})), Contains("polar") && Contains("[3]"));
   CHECK_THROWS_WITH(make_complex(zeros({2}), zeros({2, 1})), Contains("make_complex"));
 }
@@ -34,6 +38,8 @@ TEST_CASE("reductions and shape ops check axes and extents", "[errors]") {
   CHECK_THROWS_WITH(transpose(zeros({2, 3, 4})), Contains("transpose"));
   CHECK_THROWS_WITH(slice(a, 1, 5), Contains("slice") && Contains("[1, 5)"));
   CHECK_THROWS_WITH(slice(a, 2, 1), Contains("slice"));
+  CHECK_THROWS_WITH(slice_columns(a, 1, 9), Contains("slice_columns") && Contains("[1, 9)"));
+  CHECK_THROWS_WITH(slice_columns(reshape(a, Shape{a.value().numel()}), 0, 1), Contains("2-D"));
   CHECK_THROWS_WITH(concat<double>({a, zeros({2, 4})}, 0), Contains("concat"));
   CHECK_THROWS_WITH(concat<double>({}, 0), Contains("concat"));
 }

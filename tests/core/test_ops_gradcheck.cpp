@@ -194,6 +194,9 @@ TEST_CASE("gradcheck of shape and indexing ops", "[gradcheck][ops]") {
   expect_gradcheck(f_transpose, {rand_complex({3, 4}, gen)}, "transpose");
   expect_gradcheck(f_slice, {rand_real({4, 3}, gen)}, "slice");
   expect_gradcheck(f_slice, {rand_complex({4, 3}, gen)}, "slice complex");
+  auto f_columns = unary_fn([](const auto& v) { return square(slice_columns(v, 1, 3)); });
+  expect_gradcheck(f_columns, {rand_real({3, 4}, gen)}, "slice_columns");
+  expect_gradcheck(f_columns, {rand_complex({3, 4}, gen)}, "slice_columns complex");
 
   for (int axis : {0, 1}) {
     auto f_concat = [axis](const std::vector<AnyVariable>& in) -> AnyVariable {
@@ -236,6 +239,33 @@ TEST_CASE("gradcheck of matmul", "[gradcheck][ops]") {
     expect_gradcheck(f, {rand_real({m, k}, gen), rand_real({k, n}, gen)}, "matmul real " + what);
     expect_gradcheck(f, {rand_complex({m, k}, gen), rand_complex({k, n}, gen)},
                      "matmul complex " + what);
+  }
+}
+
+TEST_CASE("gradcheck of matmul_concat, and it equals matmul of the concatenation",
+          "[gradcheck][ops]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 17);
+  auto f = [](const std::vector<AnyVariable>& in) -> AnyVariable {
+    if (auto* a = std::get_if<Variable<double>>(&in[0]))
+      return matmul_concat(*a, as_real(in[1]), as_real(in[2]));
+    return matmul_concat(as_complex(in[0]), as_complex(in[1]), as_complex(in[2]));
+  };
+  for (auto [m, k1, k2, n] : std::vector<std::tuple<int64_t, int64_t, int64_t, int64_t>>{
+           {1, 1, 1, 1}, {4, 3, 2, 2}, {3, 1, 5, 4}, {5, 6, 6, 1}, {3, 2, 0, 3}}) {
+    const std::string what = std::to_string(m) + ": " + std::to_string(k1) + "+" +
+                             std::to_string(k2) + " -> " + std::to_string(n);
+    expect_gradcheck(
+        f, {rand_real({m, k1}, gen), rand_real({m, k2}, gen), rand_real({k1 + k2, n}, gen)},
+        "matmul_concat real " + what);
+    const auto a = rand_complex({m, k1}, gen), b = rand_complex({m, k2}, gen),
+               w = rand_complex({k1 + k2, n}, gen);
+    expect_gradcheck(f, {a, b, w}, "matmul_concat complex " + what);
+    const auto fused =
+        matmul_concat(Variable<cdouble>(a), Variable<cdouble>(b), Variable<cdouble>(w)).value();
+    const auto plain = matmul(concat<cdouble>({Variable<cdouble>(a), Variable<cdouble>(b)}, 1),
+                              Variable<cdouble>(w))
+                           .value();
+    for (int64_t i = 0; i < fused.numel(); ++i) CHECK(std::abs(fused[i] - plain[i]) < 1e-12);
   }
 }
 
