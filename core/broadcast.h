@@ -65,6 +65,17 @@ Tensor<T> sum_to(Tensor<T>&& g, const Shape& target) {
   Tensor<T> out(target);
   T* dst = out.data();
   const T* src = g.data();
+  // The common case, a bias: target = g's trailing axes, so g is a stack of target-sized blocks
+  // to add up.
+  const int64_t block = target.numel();
+  bool trailing = block > 0 && g.rank() >= target.rank();
+  for (int i = 0; trailing && i < target.rank(); ++i)
+    trailing = target[target.rank() - 1 - i] == g.shape()[g.rank() - 1 - i];
+  if (trailing) {
+    for (int64_t start = 0, n = g.numel(); start < n; start += block)
+      for (int64_t j = 0; j < block; ++j) dst[j] += src[start + j];
+    return out;
+  }
   for_each_broadcast(g.shape(), target, g.shape(),
                      [&](int64_t i, int64_t t, int64_t) { dst[t] += src[i]; });
   return out;

@@ -14,75 +14,104 @@ using core::Variable;
 
 namespace {
 
+// The per-channel parameters repeated over a block of whole rows at least 64 elements long, so
+// that the kernels below run one long contiguous inner loop (which vectorises with full-width
+// vectors) instead of a loop of `channels` iterations per row (8 for the paper's 2 x 8 model).
+template <class R>
+struct ChannelPattern {
+  int64_t period;            // elements per block: a multiple of channels, >= 64
+  std::vector<R> b, ur, ui;  // bias and u = exp(i theta) at each position of a block
+  ChannelPattern(int64_t channels, const R* bias, const R* theta)
+      : period(channels * ((64 + channels - 1) / channels)), b(period), ur(period), ui(period) {
+    for (int64_t j = 0; j < period; ++j) {
+      const int64_t k = j % channels;
+      b[j] = bias[k];
+      ur[j] = std::cos(theta[k]);
+      ui[j] = std::sin(theta[k]);
+    }
+  }
+};
+
 // y = u t s with t = tanh(r + b), r = |c|, s = c / r (sigma(0) = 0), in one pass over the
-// interleaved storage; with keep_amplitude, t is stored for backward.
+// interleaved storage of m elements; with keep_amplitude, t is stored for backward.
 template <bool keep_amplitude, class R>
-void forward_kernel(int64_t n, int64_t channels, const R* __restrict xs, const R* __restrict b,
-                    const R* __restrict u, R* __restrict amplitude, R* __restrict ys) {
-  for (int64_t i = 0; i < n; ++i) {
-    const int64_t row = i * channels;
-    for (int64_t k = 0; k < channels; ++k) {
-      const int64_t at = row + k;
-      const R zr = xs[2 * at], zi = xs[2 * at + 1];
+void forward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict xs,
+                    R* __restrict amplitude, R* __restrict ys) {
+  const R* __restrict b = p.b.data();
+  const R* __restrict ur = p.ur.data();
+  const R* __restrict ui = p.ui.data();
+  for (int64_t start = 0; start < m; start += p.period) {
+    const int64_t len = std::min(p.period, m - start);
+    const R* __restrict x = xs + 2 * start;
+    R* __restrict y = ys + 2 * start;
+    for (int64_t j = 0; j < len; ++j) {
+      const R zr = x[2 * j], zi = x[2 * j + 1];
       const R r2 = zr * zr + zi * zi;
       const R r = std::sqrt(r2);
-      const R t = core::detail::real_tanh(r + b[k]);
-      if constexpr (keep_amplitude) amplitude[at] = t;
+      const R t = core::detail::real_tanh(r + b[j]);
+      if constexpr (keep_amplitude) amplitude[start + j] = t;
       const R scale = r2 > R(0) ? t / r : R(0);
       const R sr = zr * scale, si = zi * scale;
-      ys[2 * at] = u[2 * k] * sr - u[2 * k + 1] * si;
-      ys[2 * at + 1] = u[2 * k] * si + u[2 * k + 1] * sr;
+      y[2 * j] = ur[j] * sr - ui[j] * si;
+      y[2 * j + 1] = ur[j] * si + ui[j] * sr;
     }
   }
 }
 
-// Backward of y = u t(|c| + b) c / |c| for one [n, channels] block, written for the vectoriser:
-// restrict pointers, no branches (the r = 0 case selects 0 instead of branching), and the bias
-// and phase sums accumulated in per-channel arrays that the inner loop walks contiguously.
+// Backward of y = u t(|c| + b) c / |c| over m elements, written for the vectoriser: restrict
+// pointers, no branches (the r = 0 case selects 0 instead of branching), and the bias and phase
+// sums accumulated per block position (gb, gt: `period` entries, folded to channels by the
+// caller).
 //   dy/db = u t' s (s = c / r),  dy/dtheta = i y,
 //   y = u h(r) c with h = t / r: with G = g conj(u) (the gradient reaching h(r) c),
 //   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
 //   grad_c = conj(G) h' c^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
 // At c = 0 every term is 0 through inv_r = 0 (sigma is flat there). gc may be null.
 template <class R>
-void backward_kernel(int64_t n, int64_t channels, const R* __restrict xs, const R* __restrict ys,
-                     const R* __restrict gs, const R* __restrict u, const R* __restrict t,
+void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict xs,
+                     const R* __restrict ys, const R* __restrict gs, const R* __restrict t,
                      R* __restrict gc, R* __restrict gb, R* __restrict gt) {
-  for (int64_t i = 0; i < n; ++i) {
-    const int64_t row = i * channels;
-    for (int64_t k = 0; k < channels; ++k) {
-      const int64_t at = row + k;
-      const R zr = xs[2 * at], zi = xs[2 * at + 1];
-      const R gr = gs[2 * at], gi = gs[2 * at + 1];
-      const R ur = u[2 * k], ui = u[2 * k + 1];
+  const R* __restrict ur = p.ur.data();
+  const R* __restrict ui = p.ui.data();
+  for (int64_t start = 0; start < m; start += p.period) {
+    const int64_t len = std::min(p.period, m - start);
+    const R* __restrict x = xs + 2 * start;
+    const R* __restrict y = ys + 2 * start;
+    const R* __restrict g = gs + 2 * start;
+    const R* __restrict tb = t + start;
+    for (int64_t j = 0; j < len; ++j) {
+      const R zr = x[2 * j], zi = x[2 * j + 1];
+      const R gr = g[2 * j], gi = g[2 * j + 1];
       const R r2 = zr * zr + zi * zi;
       const R r = std::sqrt(r2);
       const R inv_r = r2 > R(0) ? R(1) / r : R(0);
-      const R tk = t[at], dt = R(1) - tk * tk;
+      const R tk = tb[j], dt = R(1) - tk * tk;
       const R sr = zr * inv_r, si = zi * inv_r;
-      const R wr = ur * sr - ui * si, wi = ur * si + ui * sr;  // u s
-      gb[k] += dt * (gr * wr + gi * wi);                       // Re(conj(g) u t' s)
-      gt[k] += gi * ys[2 * at] - gr * ys[2 * at + 1];          // Re(conj(g) i y)
+      const R wr = ur[j] * sr - ui[j] * si, wi = ur[j] * si + ui[j] * sr;  // u s
+      gb[j] += dt * (gr * wr + gi * wi);                                   // Re(conj(g) u t' s)
+      gt[j] += gi * y[2 * j] - gr * y[2 * j + 1];                          // Re(conj(g) i y)
     }
   }
   if (!gc) return;
-  for (int64_t i = 0; i < n; ++i) {
-    const int64_t row = i * channels;
-    for (int64_t k = 0; k < channels; ++k) {
-      const int64_t at = row + k;
-      const R zr = xs[2 * at], zi = xs[2 * at + 1];
-      const R gr = gs[2 * at], gi = gs[2 * at + 1];
-      const R ur = u[2 * k], ui = u[2 * k + 1];
+  for (int64_t start = 0; start < m; start += p.period) {
+    const int64_t len = std::min(p.period, m - start);
+    const R* __restrict x = xs + 2 * start;
+    const R* __restrict g = gs + 2 * start;
+    const R* __restrict tb = t + start;
+    R* __restrict out = gc + 2 * start;
+    for (int64_t j = 0; j < len; ++j) {
+      const R zr = x[2 * j], zi = x[2 * j + 1];
+      const R gr = g[2 * j], gi = g[2 * j + 1];
       const R r2 = zr * zr + zi * zi;
       const R r = std::sqrt(r2);
       const R inv_r = r2 > R(0) ? R(1) / r : R(0);
-      const R tk = t[at], dt = R(1) - tk * tk;
-      const R Gr = gr * ur + gi * ui, Gi = gi * ur - gr * ui;
+      const R tk = tb[j], dt = R(1) - tk * tk;
+      const R Gr = gr * ur[j] + gi * ui[j], Gi = gi * ur[j] - gr * ui[j];
       const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
       const R a = dh * inv_r * R(0.5), d = h + dh * r * R(0.5);
       const R qr = zr * zr - zi * zi, qi = R(2) * zr * zi;  // c^2
-      gc[2 * at] = a * (Gr * qr + Gi * qi) + d * Gr;
-      gc[2 * at + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
+      out[2 * j] = a * (Gr * qr + Gi * qi) + d * Gr;
+      out[2 * j + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
     }
   }
 }
@@ -105,12 +134,7 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
   const int64_t n = x.dim(0), channels = x.dim(1);
   const R* b = bias.value().data();
   const R* th = phase.value().data();
-  // u_k = exp(i theta_k), as separate real and imaginary parts.
-  auto rotation = std::make_shared<std::vector<R>>(2 * channels);
-  for (int64_t k = 0; k < channels; ++k) {
-    (*rotation)[2 * k] = std::cos(th[k]);
-    (*rotation)[2 * k + 1] = std::sin(th[k]);
-  }
+  auto pattern = std::make_shared<const ChannelPattern<R>>(channels, b, th);
   const R* xs = reinterpret_cast<const R*>(x.data());
   auto out = Tensor<C>::uninitialized(x.shape());
   R* ys = reinterpret_cast<R*>(out.data());
@@ -118,26 +142,30 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
   std::shared_ptr<Tensor<R>> amplitude;
   if (core::grad_enabled()) {
     amplitude = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(x.shape()));
-    forward_kernel<true, R>(n, channels, xs, b, rotation->data(), amplitude->data(), ys);
+    forward_kernel<true, R>(n * channels, *pattern, xs, amplitude->data(), ys);
   } else {
-    forward_kernel<false, R>(n, channels, xs, b, rotation->data(), nullptr, ys);
+    forward_kernel<false, R>(n * channels, *pattern, xs, nullptr, ys);
   }
   Node<C>* pc = c.node();
   Node<R>*pb = bias.node(), *pt = phase.node();
   return core::make_result<C>(
       std::move(out),
-      [pc, pb, pt, rotation, amplitude](Node<C>& self) {
-        const int64_t n = pc->value.dim(0), channels = pc->value.dim(1);
+      [pc, pb, pt, pattern, amplitude](Node<C>& self) {
+        const int64_t m = pc->value.numel(), channels = pc->value.dim(1);
         const R* xs = reinterpret_cast<const R*>(pc->value.data());
         const R* ys = reinterpret_cast<const R*>(self.value.data());
         const R* gs = reinterpret_cast<const R*>(self.grad.data());
-        const R* u = rotation->data();
-        const R* t = amplitude->data();
         const bool want_c = pc->requires_grad;
         auto gc = Tensor<C>::uninitialized(want_c ? pc->value.shape() : core::Shape{0});
+        std::vector<R> gb_at(pattern->period), gt_at(pattern->period);
+        backward_kernel(m, *pattern, xs, ys, gs, amplitude->data(),
+                        want_c ? reinterpret_cast<R*>(gc.data()) : nullptr, gb_at.data(),
+                        gt_at.data());
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
-        backward_kernel(n, channels, xs, ys, gs, u, t,
-                        want_c ? reinterpret_cast<R*>(gc.data()) : nullptr, gb.data(), gt.data());
+        for (int64_t j = 0; j < pattern->period; ++j) {
+          gb[j % channels] += gb_at[j];
+          gt[j % channels] += gt_at[j];
+        }
         if (want_c) pc->accumulate_grad(std::move(gc));
         core::send_grad(pb, std::move(gb));
         core::send_grad(pt, std::move(gt));
