@@ -58,7 +58,7 @@ bench-compare: build
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-torch; }
 	$(BUILD)/benchmarks/bench_compare $(COMPARE_DIR)
 	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2 \
-	  --cvgnn $(BUILD)/benchmarks/bench_compare
+	  --cvgnn $(BUILD)/benchmarks/bench_compare --budget 0.3
 	/usr/bin/python3 benchmarks/numpy_sim.py $(BUILD)
 
 format:

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """PyTorch's half of the side-by-side comparison (run by `make bench-compare`).
 
-Usage: torch_compare.py DIR [--threads 1 2] [--budget SECONDS] [--cvgnn BENCH_COMPARE] [--rounds R]
+Usage: torch_compare.py DIR [--threads 1 2] [--budget SECONDS] [--cvgnn BENCH_COMPARE]
+                          [--rounds R] [--large-rounds R] [--default-malloc]
 
 DIR holds the cases written by build/benchmarks/bench_compare: for each, the graph, features,
 targets and cvgnn model weights, cvgnn's output, loss and weight gradients, and cvgnn's times.
@@ -319,7 +320,8 @@ def measure_rounds(args, case, pt_path):
     best = {"cvgnn": [math.inf, math.inf, 0.0]}
     for t in args.threads:
         best[t] = [math.inf, math.inf, 0.0]
-    for _ in range(args.rounds):
+    rounds = args.rounds if case["nodes"] <= 10000 else args.large_rounds
+    for _ in range(rounds):
         cmd = [args.cvgnn, "--time", case["name"], "--budget", str(args.budget)]
         r, rss = run_measured(cmd)
         b = best["cvgnn"]
@@ -341,15 +343,17 @@ def main():
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--budget", type=float, default=0.5, help="seconds of timing per measurement")
     ap.add_argument("--cvgnn", help="bench_compare binary: time both sides in alternating processes")
-    ap.add_argument("--rounds", type=int, default=3, help="alternating rounds with --cvgnn")
+    ap.add_argument("--rounds", type=int, default=5, help="alternating rounds with --cvgnn")
+    ap.add_argument("--large-rounds", type=int, default=2,
+                    help="rounds for cases of more than 10 000 nodes (each takes minutes)")
     ap.add_argument("--gflops", type=float, default=PEAK_FLOPS / 1e9, help="measured GEMM rate")
     ap.add_argument("--bandwidth", type=float, default=PEAK_BYTES / 1e9, help="measured GB/s")
     ap.add_argument("--default-malloc", action="store_true",
                     help="run the workers without the malloc tuning (see MALLOC_TUNING)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.budget <= 0 or args.rounds < 1 or any(t < 1 for t in args.threads):
-        ap.error("--budget must be positive, --rounds and --threads at least 1")
+    if args.budget <= 0 or min(args.rounds, args.large_rounds) < 1 or min(args.threads) < 1:
+        ap.error("--budget must be positive, --rounds, --large-rounds and --threads at least 1")
     if args.worker:
         return worker(args.worker, args.threads[0], args.budget)
     if args.cvgnn and not os.access(args.cvgnn, os.X_OK):
@@ -365,7 +369,8 @@ def main():
     if args.cvgnn:
         _, idle = run_measured([sys.executable, os.path.abspath(__file__), args.dir,
                                 "--worker", "idle"])
-        print(f"best of {args.rounds} alternating rounds, one process per measurement; "
+        print(f"best of {args.rounds} alternating rounds ({args.large_rounds} above 10 000 nodes), "
+              f"one process per measurement; "
               f"peak RSS of the training process in MiB (Python with torch imported: {idle:.0f} MiB); "
               f"GLIBC_TUNABLES={MALLOC_TUNING or '(default)'}")
     header = "| case | nodes | edges | check (output / grads rel. err) | cvgnn fwd | "
