@@ -52,6 +52,9 @@ struct EdgeFrames {
   // [E]: conj(rot_ij) / max(count_i, 1) for outgoing slot k of edge j -> i: the whole backward
   // weight of rotated_mean for that slot.
   std::vector<core::cdouble> out_weight;
+  // [N]: mean_{j -> i} phi_ij (0 for a node without incoming edges), when angles are present: a
+  // constant of the graph that the real baseline feeds every layer.
+  std::vector<double> in_angle_mean;
 };
 
 class Graph {
@@ -89,6 +92,8 @@ class Graph {
   bool has_angles() const { return frames_->angles.size() == size_t(num_edges()); }
   const std::vector<core::cdouble>& rotations() const { return frames_->rotations; }
   const std::vector<double>& angles() const { return frames_->angles; }
+  // mean_{j -> i} phi_ij per node, computed once with the frames (throws without angles).
+  const std::vector<double>& in_angle_mean() const;
   // As [E, 1] tensors (for building messages from core ops); throw if absent.
   core::Tensor<core::cdouble> rotation_tensor() const;
   core::Tensor<double> angle_tensor() const;

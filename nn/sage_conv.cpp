@@ -43,11 +43,11 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
 
 template <class R>
 core::Variable<R> edge_angle_mean(const graph::Graph& graph) {
-  const core::Tensor<double> angles = graph.angle_tensor();  // [E, 1]
-  core::Tensor<R> cast(angles.shape());
-  for (int64_t k = 0; k < angles.numel(); ++k) cast[k] = static_cast<R>(angles[k]);
-  core::NoGradGuard constant;
-  return graph::edge_mean(core::Variable<R>(std::move(cast)), graph);
+  // The graph computes the mean once with its frames; this only casts it.
+  const std::vector<double>& mean = graph.in_angle_mean();
+  auto cast = core::Tensor<R>::uninitialized(core::Shape{graph.num_nodes(), 1});
+  for (int64_t i = 0; i < graph.num_nodes(); ++i) cast[i] = static_cast<R>(mean[i]);
+  return core::Variable<R>(std::move(cast));
 }
 
 template class SAGEConv<float>;

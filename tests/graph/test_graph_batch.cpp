@@ -193,3 +193,25 @@ TEST_CASE("GraphBatch validates the tensors it collates and splits", "[batch][er
                     Contains("split_edges: tensor of shape [1] must have 0 rows"));
   CHECK_THROWS_AS(batch.graph_num_nodes(2), std::out_of_range);
 }
+
+TEST_CASE("in_angle_mean is the edge mean of the angles, for graphs and their batches",
+          "[batch][frames]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 612);
+  auto check = [](const Graph& g) {
+    const auto mean =
+        edge_mean(cvgnn::core::Variable<double>(g.angle_tensor()), g).value();  // [N, 1]
+    REQUIRE(int64_t(g.in_angle_mean().size()) == g.num_nodes());
+    for (int64_t i = 0; i < g.num_nodes(); ++i)
+      CHECK(std::abs(g.in_angle_mean()[i] - mean[i]) < 1e-12);
+  };
+  for (int trial = 0; trial < 30; ++trial) {
+    const std::vector<Graph> graphs = random_graphs(gen, 1 + int(gen.below(6)));
+    for (const Graph& g : graphs) check(g);
+    check(GraphBatch(graphs).graph());
+    check(cvgnn::graph::perturb_graph(
+        graphs[0], cvgnn::graph::random_perturbation(graphs[0].num_nodes(), gen)));
+  }
+  cvgnn::graph::RandomGraphOptions no_angles;
+  no_angles.angles = false;
+  CHECK_THROWS_WITH(random_graph(4, gen, no_angles).in_angle_mean(), Contains("no edge angles"));
+}
