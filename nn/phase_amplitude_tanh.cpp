@@ -66,8 +66,8 @@ void forward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict x
 //   y = u h(r) c with h = t / r: with G = g conj(u) (the gradient reaching h(r) c),
 //   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
 //   grad_c = conj(G) h' c^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
-// At c = 0 every term is 0 through inv_r = 0 (sigma is flat there). gc may be null.
-template <class R>
+// At c = 0 every term is 0 through inv_r = 0 (sigma is flat there). Without want_c, gc is unused.
+template <bool want_c, class R>
 void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict xs,
                      const R* __restrict ys, const R* __restrict gs, const R* __restrict t,
                      R* __restrict gc, R* __restrict gb, R* __restrict gt) {
@@ -90,28 +90,14 @@ void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict 
       const R wr = ur[j] * sr - ui[j] * si, wi = ur[j] * si + ui[j] * sr;  // u s
       gb[j] += dt * (gr * wr + gi * wi);                                   // Re(conj(g) u t' s)
       gt[j] += gi * y[2 * j] - gr * y[2 * j + 1];                          // Re(conj(g) i y)
-    }
-  }
-  if (!gc) return;
-  for (int64_t start = 0; start < m; start += p.period) {
-    const int64_t len = std::min(p.period, m - start);
-    const R* __restrict x = xs + 2 * start;
-    const R* __restrict g = gs + 2 * start;
-    const R* __restrict tb = t + start;
-    R* __restrict out = gc + 2 * start;
-    for (int64_t j = 0; j < len; ++j) {
-      const R zr = x[2 * j], zi = x[2 * j + 1];
-      const R gr = g[2 * j], gi = g[2 * j + 1];
-      const R r2 = zr * zr + zi * zi;
-      const R r = std::sqrt(r2);
-      const R inv_r = r2 > R(0) ? R(1) / r : R(0);
-      const R tk = tb[j], dt = R(1) - tk * tk;
-      const R Gr = gr * ur[j] + gi * ui[j], Gi = gi * ur[j] - gr * ui[j];
-      const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
-      const R a = dh * inv_r * R(0.5), d = h + dh * r * R(0.5);
-      const R qr = zr * zr - zi * zi, qi = R(2) * zr * zi;  // c^2
-      out[2 * j] = a * (Gr * qr + Gi * qi) + d * Gr;
-      out[2 * j + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
+      if constexpr (want_c) {
+        const R Gr = gr * ur[j] + gi * ui[j], Gi = gi * ur[j] - gr * ui[j];
+        const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
+        const R a = dh * inv_r * R(0.5), d = h + dh * r * R(0.5);
+        const R qr = zr * zr - zi * zi, qi = R(2) * zr * zi;  // c^2
+        gc[2 * (start + j)] = a * (Gr * qr + Gi * qi) + d * Gr;
+        gc[2 * (start + j) + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
+      }
     }
   }
 }
@@ -158,9 +144,12 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
         const bool want_c = pc->requires_grad;
         auto gc = Tensor<C>::uninitialized(want_c ? pc->value.shape() : core::Shape{0});
         std::vector<R> gb_at(pattern->period), gt_at(pattern->period);
-        backward_kernel(m, *pattern, xs, ys, gs, amplitude->data(),
-                        want_c ? reinterpret_cast<R*>(gc.data()) : nullptr, gb_at.data(),
-                        gt_at.data());
+        if (want_c)
+          backward_kernel<true, R>(m, *pattern, xs, ys, gs, amplitude->data(),
+                                   reinterpret_cast<R*>(gc.data()), gb_at.data(), gt_at.data());
+        else
+          backward_kernel<false, R>(m, *pattern, xs, ys, gs, amplitude->data(), nullptr,
+                                    gb_at.data(), gt_at.data());
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
         for (int64_t j = 0; j < pattern->period; ++j) {
           gb[j % channels] += gb_at[j];
