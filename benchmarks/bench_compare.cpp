@@ -53,10 +53,7 @@ const std::vector<CaseSize>& all_sizes() {
 }
 
 graph::Graph case_graph(const CaseSize& k) {
-  // The density of the 100-node case: 100 nodes per disk of radius sqrt(10).
-  if (k.nodes > 100)
-    return benchmarks::disk_graph(7, k.nodes, std::sqrt(10.0 * double(k.nodes) / 100.0),
-                                  k.spatially_ordered);
+  if (k.nodes > 100) return benchmarks::scaled_graph(k.spatially_ordered);  // 100 000 nodes
   return benchmarks::paper_graph_batch(k.graphs);
 }
 

@@ -41,47 +41,45 @@ void run_model(benchmark::State& state, bool train, const graph::Graph& g, Model
   state.counters["edges"] = double(g.num_edges());
 }
 
-// range(0) = layers, range(1) = width, range(2) = graphs in the batch, range(3) = train step?
-void BM_Invariant(benchmark::State& state) {
-  const graph::Graph g = benchmarks::paper_graph_batch(state.range(2));
+void run_invariant(benchmark::State& state, const graph::Graph& g, int64_t layers, int64_t width,
+                   bool train) {
   Generator gen(1);
-  nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
+  nn::InvariantGNN<float> model(width, layers, gen);
   const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
   const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
-  run_model(state, state.range(3) != 0, g, model, x, target,
+  run_model(state, train, g, model, x, target,
             [](const auto& y, const auto& t) { return nn::mean_squared_modulus(y, t); });
+}
+
+void run_baseline(benchmark::State& state, const graph::Graph& g, int64_t layers, int64_t width,
+                  bool train) {
+  Generator gen(1);
+  nn::BaselineGNN<float> model(width, layers, gen);
+  const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
+  const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
+  run_model(state, train, g, model, x, target,
+            [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
+}
+
+// range(0) = layers, range(1) = width, range(2) = graphs in the batch, range(3) = train step?
+void BM_Invariant(benchmark::State& state) {
+  run_invariant(state, benchmarks::paper_graph_batch(state.range(2)), state.range(0),
+                state.range(1), state.range(3) != 0);
 }
 
 void BM_Baseline(benchmark::State& state) {
-  const graph::Graph g = benchmarks::paper_graph_batch(state.range(2));
-  Generator gen(1);
-  nn::BaselineGNN<float> model(state.range(1), state.range(0), gen);
-  const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
-  const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
-  run_model(state, state.range(3) != 0, g, model, x, target,
-            [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
+  run_baseline(state, benchmarks::paper_graph_batch(state.range(2)), state.range(0), state.range(1),
+               state.range(3) != 0);
 }
 
-// The scaled case of the PyTorch comparison: 100 000 nodes at the same density (about 1M edges),
-// width 32, 2 layers, numbered by graph::spatial_order. range(0) = train step?
+// The scaled case of the PyTorch comparison (benchmarks::scaled_graph): width 32, 2 layers.
+// range(0) = train step?
 void BM_ScaledInvariant(benchmark::State& state) {
-  const graph::Graph g = benchmarks::disk_graph(7, 100000, 100.0, true);
-  Generator gen(1);
-  nn::InvariantGNN<float> model(32, 2, gen);
-  const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
-  const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
-  run_model(state, state.range(0) != 0, g, model, x, target,
-            [](const auto& y, const auto& t) { return nn::mean_squared_modulus(y, t); });
+  run_invariant(state, benchmarks::scaled_graph(), 2, 32, state.range(0) != 0);
 }
 
 void BM_ScaledBaseline(benchmark::State& state) {
-  const graph::Graph g = benchmarks::disk_graph(7, 100000, 100.0, true);
-  Generator gen(1);
-  nn::BaselineGNN<float> model(32, 2, gen);
-  const Variable<float> x(Tensor<float>::randn({g.num_nodes(), 6}, gen));
-  const Variable<float> target(Tensor<float>::randn({g.num_nodes(), 2}, gen));
-  run_model(state, state.range(0) != 0, g, model, x, target,
-            [](const auto& y, const auto& t) { return nn::mean_squared_norm(y, t); });
+  run_baseline(state, benchmarks::scaled_graph(), 2, 32, state.range(0) != 0);
 }
 
 void paper_sizes(benchmark::internal::Benchmark* b) {

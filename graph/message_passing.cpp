@@ -80,6 +80,15 @@ typedef float Float2 __attribute__((vector_size(8)));  // one complex<float>
 template <class V>
 constexpr int kVecLanes = int(sizeof(V) / sizeof(decltype(V{}[0])));
 
+// The vector types the kernels use for rows of R: full width, 16 bytes, and one complex pair.
+template <class R>
+struct VectorTypes {
+  static constexpr bool single = std::is_same_v<R, float>;
+  using Wide = std::conditional_t<single, FloatWide, DoubleWide>;
+  using Narrow = std::conditional_t<single, Float4, Double2>;
+  using Pair = std::conditional_t<single, Float2, Double2>;
+};
+
 // (re, im) pairs -> (im, re) pairs.
 template <class V, std::size_t... I>
 inline V swap_pairs(V v, std::index_sequence<I...>) {
@@ -155,11 +164,13 @@ inline void row_tile_mixed(int64_t begin, int64_t end, const int64_t* other, con
 // One output row over all its columns: tiles of four, two and one wide vectors, then 16-byte
 // vectors, then (float) one 8-byte pair, then scalars for what is left. The narrower tiers matter
 // for the paper's odd widths: 3 input features and 1 output are complex rows of 6 and 2 floats.
-template <class R, class Wide, class Narrow, class Pair, class WideTerm, class NarrowTerm,
-          class PairTerm>
+template <class R, class WideTerm, class NarrowTerm, class PairTerm>
 inline void csr_row(int64_t begin, int64_t end, const int64_t* other, const R* __restrict in,
                     int64_t len, R s, R* __restrict o, const WideTerm& wide,
                     const NarrowTerm& narrow, const PairTerm& pair) {
+  using Wide = typename VectorTypes<R>::Wide;
+  using Narrow = typename VectorTypes<R>::Narrow;
+  using Pair = typename VectorTypes<R>::Pair;
   constexpr int64_t L = kVecLanes<Wide>, N = kVecLanes<Narrow>, P = kVecLanes<Pair>;
   if constexpr (N < L && P < N && 4 * N >= L) {
     if (len < L) {  // up to three narrow vectors and a pair, in one pass
@@ -256,11 +267,7 @@ void csr_real_weighted(int64_t rows, const int64_t* ptr, const int64_t* other, W
   const RealTerm<R, Weight> term{weight};
   for (int64_t r = 0; r < rows; ++r) {
 #if CVGNN_GRAPH_VECTORS
-    using Wide = std::conditional_t<std::is_same_v<R, float>, FloatWide, DoubleWide>;
-    using Narrow = std::conditional_t<std::is_same_v<R, float>, Float4, Double2>;
-    using Pair = std::conditional_t<std::is_same_v<R, float>, Float2, Double2>;
-    csr_row<R, Wide, Narrow, Pair>(ptr[r], ptr[r + 1], other, in, len, scale(r), out + r * len,
-                                   term, term, term);
+    csr_row<R>(ptr[r], ptr[r + 1], other, in, len, scale(r), out + r * len, term, term, term);
 #else
     for (int64_t c = 0; c < len; ++c)
       term.scalar(ptr[r], ptr[r + 1], other, in, len, c, scale(r), out + r * len);
@@ -313,18 +320,14 @@ void csr_complex_weighted(int64_t rows, const int64_t* ptr, const int64_t* other
                           R* __restrict out, int64_t channels) {
   const int64_t len = 2 * channels;
 #if CVGNN_GRAPH_VECTORS
-  using Wide = std::conditional_t<std::is_same_v<R, float>, FloatWide, DoubleWide>;
-  using Narrow = std::conditional_t<std::is_same_v<R, float>, Float4, Double2>;
-  using Pair = std::conditional_t<std::is_same_v<R, float>, Float2, Double2>;
-  const ComplexTerm<R, Wide> wide(w);
-  const ComplexTerm<R, Narrow> narrow(w);
-  const ComplexTerm<R, Pair> pair(w);
+  const ComplexTerm<R, typename VectorTypes<R>::Wide> wide(w);
+  const ComplexTerm<R, typename VectorTypes<R>::Narrow> narrow(w);
+  const ComplexTerm<R, typename VectorTypes<R>::Pair> pair(w);
 #endif
   for (int64_t r = 0; r < rows; ++r) {
     const R s = scale ? R(scale[r]) : R(1);
 #if CVGNN_GRAPH_VECTORS
-    csr_row<R, Wide, Narrow, Pair>(ptr[r], ptr[r + 1], other, in, len, s, out + r * len, wide,
-                                   narrow, pair);
+    csr_row<R>(ptr[r], ptr[r + 1], other, in, len, s, out + r * len, wide, narrow, pair);
 #else
     for (int64_t c = 0; c < len; c += 2)
       complex_pair(w, ptr[r], ptr[r + 1], other, in, len, c, s, out + r * len);

@@ -14,6 +14,10 @@ using core::Variable;
 
 namespace {
 
+// The kernels below work on the interleaved (re, im) storage of the complex tensors with real
+// arithmetic and without branches, so that the compiler vectorises them. |c| is computed as
+// sqrt(re^2 + im^2) (no hypot overflow guard: activations are nowhere near 1e19).
+
 // The per-channel parameters repeated over a block of whole rows at least 64 elements long, so
 // that the kernels below run one long contiguous inner loop (which vectorises with full-width
 // vectors) instead of a loop of `channels` iterations per row (8 for the paper's 2 x 8 model).
@@ -104,9 +108,6 @@ void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict 
 
 }  // namespace
 
-// The kernels below work on the interleaved (re, im) storage of the complex tensors with real
-// arithmetic and without branches, so that the compiler vectorises them. |c| is computed as
-// sqrt(re^2 + im^2) (no hypot overflow guard: activations are nowhere near 1e19).
 template <class R>
 Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& c,
                                                const Variable<R>& bias, const Variable<R>& phase) {
