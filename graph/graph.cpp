@@ -130,15 +130,6 @@ std::shared_ptr<const EdgeFrames> make_frames(const Topology& t, std::vector<cdo
     for (int64_t k = 0; k < e; ++k)
       f->out_weight[k] = std::conj(rotations[t.out_edge[k]]) * t.inv_in_count[t.out_dst[k]];
   }
-  if (int64_t(angles.size()) == e) {  // (also for an edgeless graph: every mean is 0)
-    // Summed in in-CSR slot order, as edge_mean does.
-    f->in_angle_mean.resize(t.num_nodes);
-    for (int64_t i = 0; i < t.num_nodes; ++i) {
-      double sum = 0;
-      for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) sum += angles[t.in_edge[k]];
-      f->in_angle_mean[i] = sum * t.inv_in_count[i];
-    }
-  }
   f->rotations = std::move(rotations);
   f->angles = std::move(angles);
   return f;
@@ -198,7 +189,18 @@ core::Tensor<cdouble> Graph::rotation_tensor() const {
 
 const std::vector<double>& Graph::in_angle_mean() const {
   if (!has_angles()) fail("in_angle_mean: this graph has no edge angles");
-  return frames_->in_angle_mean;
+  const EdgeFrames& f = *frames_;
+  std::call_once(f.in_angle_mean_once, [&] {
+    // Summed in in-CSR slot order, as edge_mean does.
+    const Topology& t = *topo_;
+    f.in_angle_mean.resize(t.num_nodes);
+    for (int64_t i = 0; i < t.num_nodes; ++i) {
+      double sum = 0;
+      for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) sum += f.angles[t.in_edge[k]];
+      f.in_angle_mean[i] = sum * t.inv_in_count[i];
+    }
+  });
+  return f.in_angle_mean;
 }
 
 core::Tensor<double> Graph::angle_tensor() const {

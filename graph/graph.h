@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <span>
 #include <vector>
 
@@ -52,9 +53,11 @@ struct EdgeFrames {
   // [E]: conj(rot_ij) / max(count_i, 1) for outgoing slot k of edge j -> i: the whole backward
   // weight of rotated_mean for that slot.
   std::vector<core::cdouble> out_weight;
-  // [N]: mean_{j -> i} phi_ij (0 for a node without incoming edges), when angles are present: a
-  // constant of the graph that the real baseline feeds every layer.
-  std::vector<double> in_angle_mean;
+  // [N]: mean_{j -> i} phi_ij (0 for a node without incoming edges): a constant of the graph
+  // that the real baseline feeds every layer, computed on first use (Graph::in_angle_mean) so
+  // that graphs only an invariant model sees never pay for it.
+  mutable std::once_flag in_angle_mean_once;
+  mutable std::vector<double> in_angle_mean;
 };
 
 class Graph {
@@ -92,7 +95,7 @@ class Graph {
   bool has_angles() const { return frames_->angles.size() == size_t(num_edges()); }
   const std::vector<core::cdouble>& rotations() const { return frames_->rotations; }
   const std::vector<double>& angles() const { return frames_->angles; }
-  // mean_{j -> i} phi_ij per node, computed once with the frames (throws without angles).
+  // mean_{j -> i} phi_ij per node, computed once on first use (throws without angles).
   const std::vector<double>& in_angle_mean() const;
   // As [E, 1] tensors (for building messages from core ops); throw if absent.
   core::Tensor<core::cdouble> rotation_tensor() const;

@@ -71,10 +71,7 @@ GraphBatch::GraphBatch(const std::vector<Graph>& graphs) {
     f->in_rotation.resize(e);
     f->out_weight.resize(e);
   }
-  if (angles) {
-    f->angles.resize(e);
-    f->in_angle_mean.resize(n);
-  }
+  if (angles) f->angles.resize(e);
 
   for (size_t b = 0; b < count; ++b) {
     const Topology& m = graphs[b].topology();
@@ -98,7 +95,6 @@ GraphBatch::GraphBatch(const std::vector<Graph>& graphs) {
       append(f->out_weight, eo, mf.out_weight);
     }
     if (angles && eb > 0) append(f->angles, eo, mf.angles);
-    if (angles) append(f->in_angle_mean, off, mf.in_angle_mean);
     std::fill(batch.begin() + off, batch.begin() + off + int64_t(nb), int64_t(b));
   }
   t->in_ptr[n] = e;
