@@ -5,6 +5,9 @@ JOBS      ?= 2
 BUILD     ?= build
 ASAN_DIR  ?= build-asan
 CMAKE_ARGS ?=
+# ccache, where installed, makes rebuilds in fresh build trees (CI, worktrees) cheap.
+CCACHE := $(shell command -v ccache 2>/dev/null)
+LAUNCHER := $(if $(CCACHE),-DCMAKE_CXX_COMPILER_LAUNCHER=$(CCACHE))
 
 # Debian packages the build, tests, plots and comparison benchmarks use.
 DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
@@ -26,7 +29,7 @@ deps:
 	else echo "all Debian packages present"; fi
 
 configure: deps
-	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release -DCVGNN_NATIVE=ON $(CMAKE_ARGS)
+	cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=Release -DCVGNN_NATIVE=ON $(LAUNCHER) $(CMAKE_ARGS)
 
 build: configure
 	cmake --build $(BUILD) -j$(JOBS)
@@ -37,7 +40,7 @@ test: build
 # The same tests under AddressSanitizer + UndefinedBehaviorSanitizer.
 test-asan: deps
 	cmake -S . -B $(ASAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCVGNN_SANITIZE=ON \
-	  -DCVGNN_BUILD_BENCHMARKS=OFF $(CMAKE_ARGS)
+	  -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
 	cmake --build $(ASAN_DIR) -j$(JOBS)
 	cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j$(JOBS) -LE slow
 
