@@ -36,10 +36,7 @@ ComplexSAGEConv<R>::ComplexSAGEConv(int64_t in, int64_t out, core::Generator& ge
 template <class R>
 core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable<C>& x,
                                                             const graph::Graph& graph) const {
-  check_input(x, in_channels(), "ComplexSAGEConv");
-  if (x.dim(0) != graph.num_nodes())
-    throw core::Error("ComplexSAGEConv: input has " + std::to_string(x.dim(0)) +
-                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+  this->check_input(x, graph, "ComplexSAGEConv");
   const int64_t in = in_channels(), out = out_channels();
   if (transform_before_aggregation(graph.num_edges(), in, out)) {
     // mean_j(rot_ij x_j) W_n = mean_j(rot_ij (x_j W_n)): the mean runs over out channels. One

@@ -12,8 +12,8 @@
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
+#include "cvgnn/nn/graph_model.h"
 #include "cvgnn/nn/init.h"
-#include "cvgnn/nn/module.h"
 
 namespace cvgnn::nn {
 
@@ -30,15 +30,15 @@ class ComplexLinear : public Module<R> {
 };
 
 template <class R>
-class ComplexSAGEConv : public Module<R> {
+class ComplexSAGEConv : public GraphLayer<R, std::complex<R>> {
  public:
   using C = std::complex<R>;
   ComplexSAGEConv(int64_t in, int64_t out, core::Generator& gen,
                   ComplexInit init = ComplexInit::He);
   // x: [N, in] complex features, each in its node's frame; the graph must carry rotations.
-  core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
-  int64_t in_channels() const { return weight.dim(0) / 2; }
-  int64_t out_channels() const { return weight.dim(1); }
+  core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
+  int64_t in_channels() const override { return weight.dim(0) / 2; }
+  int64_t out_channels() const override { return weight.dim(1); }
 
   core::Variable<C> weight;  // [2 in, out]: rows 0..in-1 act on x_i, rows in..2in-1 on a_i
 };

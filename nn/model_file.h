@@ -1,34 +1,62 @@
 // Model files: a model's architecture and weights as JSON.
 //
-//   { "format": "cvgnn-model", "version": 1, "precision": "float32" | "float64",
-//     "spec": { "arch": "invariant" | "baseline", "in": 3, "width": 8, "layers": 2, "out": 1 },
-//     "metadata": { "action_scale": 10, ... },                       (optional, numbers only)
+//   { "format": "cvgnn-model", "version": 2, "precision": "float32" | "float64",
+//     "spec": { "arch": "invariant", "in": 3, "width": 8, "layers": 2, "out": 1,
+//               "options": { "heads": 4, "norm": "gcn" } },          (options: numbers, strings)
+//     "metadata": { "action_scale": 10, "trained_by": "dagger" },     (numbers and strings)
 //     "parameters": [ { "name": "convs.0.weight", "dtype": "complex64", "shape": [6, 8],
 //                       "data": [re, im, re, im, ...] }, ... ] }
 //
-// Values are written with enough digits to round-trip exactly. Files are written atomically
-// (a temporary file renamed into place). Loading checks everything and throws core::Error naming
-// what is wrong: unreadable or truncated JSON, another format or version, an unknown
-// architecture, sizes out of range, a missing, extra, misshapen or mistyped parameter, and
-// non-finite values.
+// Any registered architecture (model_registry.h) can be saved and loaded. Version 1 files
+// (numeric metadata, no options) are still read.
+//
+// Loading validates the whole file before it allocates the model: the JSON, format, version,
+// every spec field and its range, the caller's requirements (ModelRequirements: in and out
+// sizes, complex or real features), every parameter entry (name, dtype, shape, data length,
+// every value a finite number representable in the target precision: 1e39 is an error for a
+// float32 model), the total parameter count against ModelFileLimits and, where the
+// architecture can say it, against the count its spec implies. Every error is a core::Error
+// that names the file and what is wrong. Files larger than the limit, and files that are not
+// regular files (a FIFO, a device), are refused before reading.
+//
+// Saving refuses a model with a non-finite parameter (it names the parameter), so a diverged
+// training run cannot leave an unloadable file. Values are written with enough digits to
+// round-trip exactly; files are written atomically (a temporary file renamed into place).
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
-#include <variant>
 
-#include "cvgnn/nn/models.h"
+#include "cvgnn/nn/file_io.h"
+#include "cvgnn/nn/graph_model.h"
+#include "cvgnn/nn/model_registry.h"
 
 namespace cvgnn::nn {
 
-inline constexpr int kModelFormatVersion = 1;
+inline constexpr int kModelFormatVersion = 2;
 
 template <class R>
-using AnyModel = std::variant<std::unique_ptr<InvariantGNN<R>>, std::unique_ptr<BaselineGNN<R>>>;
+using AnyModel = std::unique_ptr<GraphModel<R>>;
 
-// Free-form numeric annotations stored beside the weights (e.g. the trainer's action scale).
-using ModelMetadata = std::map<std::string, double>;
+// Free-form annotations stored beside the weights (e.g. the trainer's action scale).
+using MetadataValue = SpecValue;
+using ModelMetadata = std::map<std::string, MetadataValue>;
+// The number stored under `key`, or `fallback` when absent; throws if it holds a string.
+double metadata_number(const ModelMetadata& metadata, const std::string& key, double fallback);
+
+// What the caller will feed the model and read from it; checked before the model is built.
+struct ModelRequirements {
+  std::optional<bool> complex_features;
+  std::optional<int64_t> in, out;
+};
+
+struct ModelFileLimits {
+  int64_t max_file_bytes = int64_t(1) << 30;   // 1 GiB of JSON
+  int64_t max_parameters = int64_t(1) << 26;   // real scalars (a complex weight counts twice)
+};
 
 template <class R>
 struct ModelFile {
@@ -40,31 +68,39 @@ template <class R>
 std::string model_to_json(const Module<R>& model, const ModelSpec& spec,
                           const ModelMetadata& metadata = {});
 template <class R>
-ModelFile<R> model_file_from_json(const std::string& text);  // weights converted to precision R
+std::string model_to_json(const GraphModel<R>& model, const ModelMetadata& metadata = {}) {
+  return model_to_json<R>(model, model.spec(), metadata);
+}
+// Weights are converted to precision R.
 template <class R>
-AnyModel<R> model_from_json(const std::string& text) {
-  return model_file_from_json<R>(text).model;
+ModelFile<R> model_file_from_json(const std::string& text, const ModelRequirements& needs = {},
+                                  const ModelFileLimits& limits = {});
+template <class R>
+AnyModel<R> model_from_json(const std::string& text, const ModelRequirements& needs = {}) {
+  return model_file_from_json<R>(text, needs).model;
 }
 
 template <class R>
-void save_model(const InvariantGNN<R>& model, const std::string& path,
+void save_model(const GraphModel<R>& model, const std::string& path,
                 const ModelMetadata& metadata = {});
 template <class R>
-void save_model(const BaselineGNN<R>& model, const std::string& path,
-                const ModelMetadata& metadata = {});
+ModelFile<R> load_model_file(const std::string& path, const ModelRequirements& needs = {},
+                             const ModelFileLimits& limits = {});
 template <class R>
-ModelFile<R> load_model_file(const std::string& path);
-template <class R>
-AnyModel<R> load_model(const std::string& path) {
-  return load_model_file<R>(path).model;
+AnyModel<R> load_model(const std::string& path, const ModelRequirements& needs = {}) {
+  return load_model_file<R>(path, needs).model;
 }
-// The architecture of either model.
-template <class R>
-ModelSpec model_spec(const AnyModel<R>& model);
 
-// Writes `contents` to `path` through a temporary file in the same directory and a rename, so
-// a reader never sees a half-written file.
-void write_file_atomically(const std::string& path, const std::string& contents);
-std::string read_file(const std::string& path);
+// Copies the parameters of a model file (or its JSON text) into an existing module, checking
+// that the names, dtypes and shapes are exactly the module's (any architecture, no registry).
+template <class R>
+void load_parameters(Module<R>& module, const std::string& path);
+template <class R>
+void load_parameters_from_json(Module<R>& module, const std::string& text);
+
+template <class R>
+ModelSpec model_spec(const AnyModel<R>& model) {
+  return model->spec();
+}
 
 }  // namespace cvgnn::nn

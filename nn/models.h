@@ -11,27 +11,30 @@
 #include <string>
 #include <vector>
 
+#include "cvgnn/nn/activations.h"
 #include "cvgnn/nn/complex_sage_conv.h"
+#include "cvgnn/nn/graph_model.h"
 #include "cvgnn/nn/phase_amplitude_tanh.h"
 #include "cvgnn/nn/sage_conv.h"
 
 namespace cvgnn::nn {
 
-// What a model file records about the architecture.
-struct ModelSpec {
-  std::string arch;  // "invariant" or "baseline"
-  int64_t in = 0, width = 0, layers = 0, out = 0;
-  std::string to_string() const;  // "invariant 3x16x1, 3 layers"
-};
-
 template <class R>
-class InvariantGNN : public Module<R> {
+class InvariantGNN : public GraphModel<R> {
  public:
   using C = std::complex<R>;
   InvariantGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in = 3, int64_t out = 1,
                ComplexInit init = ComplexInit::He);
-  core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
-  ModelSpec spec() const { return spec_; }
+  // Built from a model file's spec (arch "invariant"); weights random until loaded.
+  explicit InvariantGNN(const ModelSpec& spec);
+  using GraphModel<R>::forward;
+  core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
+  ModelSpec spec() const override { return spec_; }
+  bool complex_features() const override { return true; }
+  std::vector<const GraphLayer<R, C>*> complex_stages() const override;
+  // Real scalars of the model a spec describes, without building it (model files check this
+  // before allocating).
+  static int64_t parameter_count(const ModelSpec& spec);
 
   std::vector<std::unique_ptr<ComplexSAGEConv<R>>> convs;
   std::vector<std::unique_ptr<PhaseAmplitudeTanh<R>>> activations;  // layers - 1 of them
@@ -41,13 +44,19 @@ class InvariantGNN : public Module<R> {
 };
 
 template <class R>
-class BaselineGNN : public Module<R> {
+class BaselineGNN : public GraphModel<R> {
  public:
   BaselineGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in = 6, int64_t out = 2);
-  core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const;
-  ModelSpec spec() const { return spec_; }
+  explicit BaselineGNN(const ModelSpec& spec);
+  using GraphModel<R>::forward;
+  core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const override;
+  ModelSpec spec() const override { return spec_; }
+  bool complex_features() const override { return false; }
+  std::vector<const GraphLayer<R, R>*> real_stages() const override;
+  static int64_t parameter_count(const ModelSpec& spec);
 
   std::vector<std::unique_ptr<SAGEConv<R>>> convs;
+  std::vector<std::unique_ptr<Activation<R>>> activations;  // tanh, layers - 1 of them
 
  private:
   ModelSpec spec_;

@@ -1,9 +1,20 @@
 // Umbrella header for cvgnn's neural-network layer.
 #pragma once
 
+#include "cvgnn/nn/activations.h"
 #include "cvgnn/nn/agent_runtime.h"
+#include "cvgnn/nn/complex_gat_conv.h"
+#include "cvgnn/nn/complex_gcn_conv.h"
+#include "cvgnn/nn/equivariance.h"
+#include "cvgnn/nn/equivariant_linear.h"
 #include "cvgnn/nn/full_batch_optimizer.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/nn/models.h"
+#include "cvgnn/nn/message_passing.h"
+#include "cvgnn/nn/model_registry.h"
+#include "cvgnn/nn/norm_gate.h"
 #include "cvgnn/nn/optimizer.h"
+#include "cvgnn/nn/order_product.h"
+#include "cvgnn/nn/parameter_gradcheck.h"
+#include "cvgnn/nn/sequential.h"

@@ -7,7 +7,7 @@
 #pragma once
 
 #include "cvgnn/core/variable.h"
-#include "cvgnn/nn/module.h"
+#include "cvgnn/nn/graph_model.h"
 
 namespace cvgnn::nn {
 
@@ -18,14 +18,23 @@ core::Variable<std::complex<R>> phase_amplitude_tanh(const core::Variable<std::c
                                                      const core::Variable<R>& phase);
 
 template <class R>
-class PhaseAmplitudeTanh : public Module<R> {
+class PhaseAmplitudeTanh : public GraphLayer<R, std::complex<R>> {
  public:
   // Bias and phase start at 0 (plain split phase-amplitude tanh).
   explicit PhaseAmplitudeTanh(int64_t channels);
   core::Variable<std::complex<R>> forward(const core::Variable<std::complex<R>>& c) const {
     return phase_amplitude_tanh(c, bias, phase);
   }
+  // As a graph stage: acts on each node's own row only.
+  core::Variable<std::complex<R>> forward(const core::Variable<std::complex<R>>& c,
+                                          const graph::Graph& graph) const override {
+    this->check_input(c, graph, "PhaseAmplitudeTanh");
+    return forward(c);
+  }
   int64_t channels() const { return bias.numel(); }
+  int64_t in_channels() const override { return channels(); }
+  int64_t out_channels() const override { return channels(); }
+  bool uses_neighbours() const override { return false; }
 
   core::Variable<R> bias;   // b, [C]
   core::Variable<R> phase;  // theta, [C]

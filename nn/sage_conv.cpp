@@ -42,6 +42,12 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
 }
 
 template <class R>
+core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x,
+                                       const graph::Graph& graph) const {
+  return forward(x, graph, edge_angle_mean<R>(graph));
+}
+
+template <class R>
 core::Variable<R> edge_angle_mean(const graph::Graph& graph) {
   // The graph computes the mean once with its frames; this only casts it.
   const std::vector<double>& mean = graph.in_angle_mean();

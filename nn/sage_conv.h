@@ -10,20 +10,22 @@
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/nn/module.h"
+#include "cvgnn/nn/graph_model.h"
 
 namespace cvgnn::nn {
 
 template <class R>
-class SAGEConv : public Module<R> {
+class SAGEConv : public GraphLayer<R, R> {
  public:
   SAGEConv(int64_t in, int64_t out, core::Generator& gen);
+  // As a graph stage: the angle mean comes from the graph (computed once per graph).
+  core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const override;
   // x: [N, in] real. angle_mean: [N, 1], the mean incoming edge angle of each node
   // (edge_angle_mean(graph)); it is the same for every layer, so a model computes it once.
   core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph,
                             const core::Variable<R>& angle_mean) const;
-  int64_t in_channels() const { return (weight.dim(0) - 1) / 2; }
-  int64_t out_channels() const { return weight.dim(1); }
+  int64_t in_channels() const override { return (weight.dim(0) - 1) / 2; }
+  int64_t out_channels() const override { return weight.dim(1); }
 
   core::Variable<R> weight;  // [2 in + 1, out]
   core::Variable<R> bias;    // [out]

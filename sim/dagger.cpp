@@ -144,7 +144,7 @@ struct DaggerTrainer::State {
       : config(std::move(c)), expert(config.env, ControllerMode::kCentralized) {}
 
   std::vector<nn::Parameter<float>> parameters() const {
-    return std::visit([](const auto& m) { return m->parameters(); }, learner->model());
+    return learner->model()->parameters();
   }
 
   void push(Transition t) {
@@ -175,7 +175,8 @@ struct DaggerTrainer::State {
     }
     const graph::Graph g = graph::Graph::from_orientations(
         nodes, graph::EdgeList{std::move(src), std::move(dst)}, thetas);
-    if (auto* inv = std::get_if<std::unique_ptr<nn::InvariantGNN<float>>>(&learner->model())) {
+    const nn::GraphModel<float>& model = *learner->model();
+    if (model.complex_features()) {
       core::Tensor<cfloat> x(core::Shape{nodes, 3}), y(core::Shape{nodes, 1});
       int64_t at = 0, row = 0;
       for (const Transition* t : batch) {
@@ -184,10 +185,9 @@ struct DaggerTrainer::State {
         at += static_cast<int64_t>(t->features.size());
         row += static_cast<int64_t>(t->label.size());
       }
-      return nn::mean_squared_modulus((*inv)->forward(core::Variable<cfloat>(std::move(x)), g),
+      return nn::mean_squared_modulus(model.forward(core::Variable<cfloat>(std::move(x)), g),
                                       core::Variable<cfloat>(std::move(y)));
     }
-    const auto& base = std::get<std::unique_ptr<nn::BaselineGNN<float>>>(learner->model());
     core::Tensor<float> x(core::Shape{nodes, 6}), y(core::Shape{nodes, 2});
     int64_t at = 0, row = 0;
     for (const Transition* t : batch) {
@@ -198,7 +198,7 @@ struct DaggerTrainer::State {
       }
       at += static_cast<int64_t>(t->features_real.size());
     }
-    return nn::mean_squared_norm(base->forward(core::Variable<float>(std::move(x)), g),
+    return nn::mean_squared_norm(model.forward(core::Variable<float>(std::move(x)), g),
                                  core::Variable<float>(std::move(y)));
   }
 
@@ -290,8 +290,7 @@ struct DaggerTrainer::State {
   // ---- checkpoints ---------------------------------------------------------------------------
 
   std::string model_json() const {
-    return std::visit([&](const auto& m) { return nn::model_to_json<float>(*m, m->spec()); },
-                      learner->model());
+    return nn::model_to_json<float>(*learner->model());
   }
 
   void save_checkpoint(const std::string& dir, const std::vector<SwarmState>& new_states) {
@@ -435,8 +434,8 @@ const DaggerConfig& DaggerTrainer::config() const {
 void DaggerTrainer::save_model(const std::string& path) const {
   const nn::ModelMetadata meta{{"action_scale", state_->config.action_scale},
                                {"episodes", double(state_->episodes_done)},
-                               {"seed", double(state_->config.seed)}};
-  std::visit([&](const auto& m) { nn::save_model(*m, path, meta); }, state_->learner->model());
+                               {"seed", std::to_string(state_->config.seed)}};
+  nn::save_model(*state_->learner->model(), path, meta);
 }
 
 std::vector<double> DaggerTrainer::flat_parameters() const {

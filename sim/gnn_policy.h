@@ -18,6 +18,8 @@ graph::Graph observation_graph(const Observation& observation);
 
 class GnnPolicy {
  public:
+  // Throws core::Error unless the model takes the 3 complex (or 6 real) features per agent and
+  // returns 1 complex (or 2 real) action channels.
   GnnPolicy(nn::AnyModel<float> model, double action_scale);
   // Loads a model file; its metadata "action_scale" (default 1) sets the scale.
   static GnnPolicy load(const std::string& path);
@@ -29,7 +31,7 @@ class GnnPolicy {
   const nn::AnyModel<float>& model() const { return model_; }
   nn::AnyModel<float>& model() { return model_; }
   double action_scale() const { return action_scale_; }
-  nn::ModelSpec spec() const { return nn::model_spec(model_); }
+  nn::ModelSpec spec() const { return model_->spec(); }
 
  private:
   nn::AnyModel<float> model_;

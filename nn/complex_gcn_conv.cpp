@@ -1,0 +1,56 @@
+#include "cvgnn/nn/complex_gcn_conv.h"
+
+#include <cmath>
+
+#include "cvgnn/core/ops.h"
+
+namespace cvgnn::nn {
+
+template <class R>
+ComplexGCNConv<R>::ComplexGCNConv(graph::RotationOrders in, graph::RotationOrders out,
+                                  core::Generator& gen, bool bias)
+    : MessagePassing<R, C>(Aggregation::kSum, in, out), linear(in, out, gen) {
+  this->register_module("linear", linear);
+  if (bias) {
+    const std::vector<int> ko = this->out_orders().channel_orders();
+    core::Tensor<C> mask(core::Shape{int64_t(ko.size())});
+    for (std::size_t o = 0; o < ko.size(); ++o) mask[int64_t(o)] = ko[o] == 0 ? C(1) : C(0);
+    bias_ = this->register_parameter("bias", core::Tensor<C>(core::Shape{int64_t(ko.size())}));
+    bias_mask_ = core::Variable<C>(std::move(mask));
+  }
+}
+
+template <class R>
+core::Variable<std::complex<R>> ComplexGCNConv<R>::forward(const core::Variable<C>& x,
+                                                           const graph::Graph& graph) const {
+  this->check_input(x, graph, "ComplexGCNConv");
+  return this->propagate(graph, linear.forward(x), this->out_orders());
+}
+
+template <class R>
+Message<std::complex<R>> ComplexGCNConv<R>::message(const EdgeInputs<C>& edges) const {
+  // w_e = 1 / sqrt(d_i d_j) with d = in-degree + 1, a constant of the graph.
+  const graph::Graph& g = edges.graph();
+  const auto& degree = g.in_degree();
+  auto w = core::Tensor<R>::uninitialized(core::Shape{g.num_edges(), 1});
+  for (int64_t e = 0; e < g.num_edges(); ++e)
+    w[e] = R(1.0 / std::sqrt((degree[g.src()[e]] + 1.0) * (degree[g.dst()[e]] + 1.0)));
+  return edges.rotated_x_j().weighted(core::Variable<R>(std::move(w)));
+}
+
+template <class R>
+core::Variable<std::complex<R>> ComplexGCNConv<R>::update(const core::Variable<C>& aggregated,
+                                                          const core::Variable<C>& h,
+                                                          const graph::Graph& graph) const {
+  const auto& degree = graph.in_degree();
+  auto self = core::Tensor<C>::uninitialized(core::Shape{graph.num_nodes(), 1});
+  for (int64_t i = 0; i < graph.num_nodes(); ++i) self[i] = C(R(1.0 / (degree[i] + 1.0)));
+  core::Variable<C> y = aggregated + h * core::Variable<C>(std::move(self));
+  if (bias_.defined()) y = y + bias_ * bias_mask_;
+  return y;
+}
+
+template class ComplexGCNConv<float>;
+template class ComplexGCNConv<double>;
+
+}  // namespace cvgnn::nn
