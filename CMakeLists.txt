@@ -41,8 +41,9 @@ target_compile_features(cvgnn PUBLIC cxx_std_20)
 target_include_directories(cvgnn PUBLIC
   $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}>
   $<INSTALL_INTERFACE:include>)
-# Eigen is header-only and used privately: consumers of the installed package need not find it.
-target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:Eigen3::Eigen> PUBLIC Threads::Threads)
+# Eigen is header-only; one installed header (sim/potential_autodiff.h, forward-mode
+# AutoDiffScalar) uses it, so the package config finds it for consumers too.
+target_link_libraries(cvgnn PUBLIC Eigen3::Eigen Threads::Threads)
 target_compile_options(cvgnn PRIVATE -Wall -Wextra)
 # Complex multiply and divide without the C99 Annex G inf/NaN recovery path (a libcall per
 # operation otherwise); non-finite values are rejected at the inputs instead.
@@ -51,6 +52,14 @@ check_cxx_compiler_flag(-fcx-fortran-rules CVGNN_HAVE_CX_FORTRAN_RULES)
 if(CVGNN_HAVE_CX_FORTRAN_RULES)
   target_compile_options(cvgnn PRIVATE -fcx-fortran-rules)
 endif()
+# The same flag for user code with its own complex kernels (docs/extending.md): opt in by
+# linking cvgnn::fast_complex. It is not forced on every consumer because it changes the
+# inf/NaN semantics of complex multiply and divide in the consumer's own code.
+add_library(cvgnn_fast_complex INTERFACE)
+add_library(cvgnn::fast_complex ALIAS cvgnn_fast_complex)
+set_target_properties(cvgnn_fast_complex PROPERTIES EXPORT_NAME fast_complex)
+target_compile_options(cvgnn_fast_complex INTERFACE
+  $<$<AND:$<COMPILE_LANG_AND_ID:CXX,GNU>,$<BOOL:${CVGNN_HAVE_CX_FORTRAN_RULES}>>:-fcx-fortran-rules>)
 # cvgnn never reads errno: without it sqrt compiles to one instruction and loops vectorise.
 target_compile_options(cvgnn PRIVATE -fno-math-errno)
 if(CVGNN_NATIVE)
@@ -74,7 +83,7 @@ foreach(header ${CVGNN_PUBLIC_HEADERS})
   get_filename_component(dir ${header} DIRECTORY)
   install(FILES ${header} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cvgnn/${dir})
 endforeach()
-install(TARGETS cvgnn EXPORT cvgnnTargets
+install(TARGETS cvgnn cvgnn_fast_complex EXPORT cvgnnTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}

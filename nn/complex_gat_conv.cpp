@@ -2,6 +2,7 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/graph_transforms.h"
+#include "cvgnn/graph/aggregations.h"
 #include "cvgnn/graph/message_passing.h"
 
 namespace cvgnn::nn {

@@ -28,7 +28,9 @@ core::Variable<std::complex<R>> ComplexLinear<R>::forward(const core::Variable<C
 
 template <class R>
 ComplexSAGEConv<R>::ComplexSAGEConv(int64_t in, int64_t out, core::Generator& gen,
-                                    ComplexInit init) {
+                                    ComplexInit init)
+    : MessagePassing<R, C>(Aggregation::kMean, graph::RotationOrders::uniform(in, 1),
+                           graph::RotationOrders::uniform(out, 1)) {
   // fan_in of W is 2 in: it sees [x_i ; a_i].
   weight = this->register_parameter("weight", complex_weight<R>(2 * in, out, init, gen));
 }
@@ -37,17 +39,25 @@ template <class R>
 core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable<C>& x,
                                                             const graph::Graph& graph) const {
   this->check_input(x, graph, "ComplexSAGEConv");
-  const int64_t in = in_channels(), out = out_channels();
+  const int64_t in = this->in_channels(), out = this->out_channels();
   if (transform_before_aggregation(graph.num_edges(), in, out)) {
     // mean_j(rot_ij x_j) W_n = mean_j(rot_ij (x_j W_n)): the mean runs over out channels. One
-    // GEMM with [W_self | W_neighbour] reads x once.
+    // GEMM with [W_self | W_neighbour] reads x once; the propagated tensor is x W_n.
     const core::Variable<C> both =
         core::concat<C>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
     const core::Variable<C> z = core::matmul(x, both);  // [N, 2 out]
-    return core::slice_columns(z, 0, out) +
-           graph::rotated_mean(core::slice_columns(z, out, 2 * out), graph);
+    const auto neighbour = Message<C>::rotated_source(core::slice_columns(z, out, 2 * out),
+                                                      this->out_orders());
+    return core::slice_columns(z, 0, out) + aggregate(neighbour, graph, this->aggregation());
   }
-  return core::matmul_concat(x, graph::rotated_mean(x, graph), weight);
+  return this->propagate(graph, x);
+}
+
+template <class R>
+core::Variable<std::complex<R>> ComplexSAGEConv<R>::update(const core::Variable<C>& aggregated,
+                                                           const core::Variable<C>& x,
+                                                           const graph::Graph&) const {
+  return core::matmul_concat(x, aggregated, weight);
 }
 
 template class ComplexLinear<float>;

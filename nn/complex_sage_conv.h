@@ -5,6 +5,8 @@
 // Stored as weight [2 in, out] with rows [self ; neighbour], so y = [x, a] @ weight. A narrowing
 // layer on a large enough graph computes the same y as x W_self + mean_j(rot_ij (x_j W_neighbour)),
 // which aggregates out channels instead of in (aggregation_order.h).
+// Written on MessagePassing (mean aggregation of the lazy message rot_ij x_j, update
+// W [x_i ; a_i]), so it runs the same fused kernel a user layer written that way runs.
 // ComplexLinear is the same without aggregation.
 #pragma once
 
@@ -14,6 +16,7 @@
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/nn/graph_model.h"
 #include "cvgnn/nn/init.h"
+#include "cvgnn/nn/message_passing.h"
 
 namespace cvgnn::nn {
 
@@ -30,17 +33,21 @@ class ComplexLinear : public Module<R> {
 };
 
 template <class R>
-class ComplexSAGEConv : public GraphLayer<R, std::complex<R>> {
+class ComplexSAGEConv : public MessagePassing<R, std::complex<R>> {
  public:
   using C = std::complex<R>;
   ComplexSAGEConv(int64_t in, int64_t out, core::Generator& gen,
                   ComplexInit init = ComplexInit::He);
-  // x: [N, in] complex features, each in its node's frame; the graph must carry rotations.
+  // x: [N, in] complex features (order 1), each in its node's frame; the graph must carry
+  // rotations.
   core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
-  int64_t in_channels() const override { return weight.dim(0) / 2; }
-  int64_t out_channels() const override { return weight.dim(1); }
 
   core::Variable<C> weight;  // [2 in, out]: rows 0..in-1 act on x_i, rows in..2in-1 on a_i
+
+ protected:
+  Message<C> message(const EdgeInputs<C>& edges) const override { return edges.rotated_x_j(); }
+  core::Variable<C> update(const core::Variable<C>& aggregated, const core::Variable<C>& x,
+                           const graph::Graph& graph) const override;
 };
 
 extern template class ComplexLinear<float>;

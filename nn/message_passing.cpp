@@ -1,6 +1,7 @@
 #include "cvgnn/nn/message_passing.h"
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/graph/aggregations.h"
 #include "cvgnn/graph/message_passing.h"
 
 namespace cvgnn::nn {

@@ -286,9 +286,11 @@ std::string model_to_json(const Module<R>& model, const ModelSpec& spec,
   return doc.dump(1);
 }
 
+namespace {
+
 template <class R>
-ModelFile<R> model_file_from_json(const std::string& text, const ModelRequirements& needs,
-                                  const ModelFileLimits& limits) {
+ModelFile<R> read_model_document(const std::string& text, const ModelRequirements& needs,
+                                 const ModelFileLimits& limits) {
   if (int64_t(text.size()) > limits.max_file_bytes)
     fail("has " + std::to_string(text.size()) + " bytes, more than the limit of " +
          std::to_string(limits.max_file_bytes));
@@ -325,6 +327,21 @@ ModelFile<R> model_file_from_json(const std::string& text, const ModelRequiremen
          " features, the caller needs " + (*needs.complex_features ? "complex" : "real") + " ones");
   fill_module<R>(*model, entries, spec.to_string() + " model");
   return {std::move(model), std::move(metadata)};
+}
+
+}  // namespace
+
+template <class R>
+ModelFile<R> model_file_from_json(const std::string& text, const ModelRequirements& needs,
+                                  const ModelFileLimits& limits) {
+  try {
+    return read_model_document<R>(text, needs, limits);
+  } catch (const core::Error& e) {
+    // Errors of the registry or of a user factory get the same prefix as the reader's own.
+    const std::string what = e.what();
+    if (what.rfind("model file: ", 0) == 0) throw;
+    fail(what);
+  }
 }
 
 template <class R>

@@ -1,22 +1,43 @@
 # ctest driver: install the built cvgnn into a scratch prefix, then configure, build and run
-# tests/consumer against it with find_package(cvgnn CONFIG).
+# outside projects against it with find_package(cvgnn CONFIG):
+#   tests/consumer                 every installed header compiles on its own, plus a small program
+#   docs/examples/extending        docs/extending.md's user layer and model, trained and checked
 file(REMOVE_RECURSE ${WORK_DIR})
 execute_process(COMMAND ${CMAKE_COMMAND} --install ${BINARY_DIR} --prefix ${WORK_DIR}/prefix
                 RESULT_VARIABLE rc OUTPUT_QUIET)
 if(rc)
   message(FATAL_ERROR "cmake --install failed (${rc})")
 endif()
-execute_process(COMMAND ${CMAKE_COMMAND} -S ${SOURCE_DIR}/tests/consumer -B ${WORK_DIR}/build
-                        -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCMAKE_BUILD_TYPE=Release
-                RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "configuring the consumer project failed (${rc})")
+
+# One translation unit per installed header: each must compile with only find_package(cvgnn).
+file(GLOB_RECURSE headers RELATIVE ${WORK_DIR}/prefix/include ${WORK_DIR}/prefix/include/cvgnn/*.h)
+list(LENGTH headers count)
+if(count LESS 30)
+  message(FATAL_ERROR "only ${count} headers were installed")
 endif()
-execute_process(COMMAND ${CMAKE_COMMAND} --build ${WORK_DIR}/build RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "building the consumer project failed (${rc})")
-endif()
-execute_process(COMMAND ${WORK_DIR}/build/consumer RESULT_VARIABLE rc)
-if(rc)
-  message(FATAL_ERROR "the consumer program failed (${rc})")
-endif()
+set(list_file ${WORK_DIR}/headers.cmake)
+file(WRITE ${list_file} "set(CVGNN_INSTALLED_HEADERS \"${headers}\")\n")
+
+function(build_and_run name source_dir)
+  execute_process(COMMAND ${CMAKE_COMMAND} -S ${source_dir} -B ${WORK_DIR}/${name}
+                          -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCMAKE_BUILD_TYPE=Release
+                          -DHEADER_LIST=${list_file}
+                  RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "configuring ${name} failed (${rc})")
+  endif()
+  execute_process(COMMAND ${CMAKE_COMMAND} --build ${WORK_DIR}/${name} -j2 RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "building ${name} failed (${rc})")
+  endif()
+  foreach(program ${ARGN})
+    execute_process(COMMAND ${WORK_DIR}/${name}/${program} WORKING_DIRECTORY ${WORK_DIR}
+                    RESULT_VARIABLE rc)
+    if(rc)
+      message(FATAL_ERROR "${name}: ${program} failed (${rc})")
+    endif()
+  endforeach()
+endfunction()
+
+build_and_run(consumer ${SOURCE_DIR}/tests/consumer consumer)
+build_and_run(extending ${SOURCE_DIR}/docs/examples/extending attention_example)

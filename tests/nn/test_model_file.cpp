@@ -43,24 +43,25 @@ TEST_CASE("saved models load back with identical outputs", "[model-file]") {
   const std::string p_inv = temp_path("inv.json"), p_base = temp_path("base.json");
   nn::save_model(inv, p_inv);
   nn::save_model(base, p_base);
-  CHECK_FALSE(std::filesystem::exists(p_inv + ".tmp"));
+  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(p_inv).parent_path()))
+    CHECK(entry.path().string().find("cvgnn_test_inv.json.") == std::string::npos);  // no temp left
 
   NoGradGuard inference;
   auto x = Tensor<cdouble>::randn({12, 3}, gen);
-  auto loaded_inv =
-      std::get<std::unique_ptr<nn::InvariantGNN<double>>>(nn::load_model<double>(p_inv));
+  auto loaded_inv = nn::load_model<double>(p_inv);
+  REQUIRE(dynamic_cast<nn::InvariantGNN<double>*>(loaded_inv.get()) != nullptr);
   CHECK(loaded_inv->spec().to_string() == inv.spec().to_string());
   CHECK(loaded_inv->forward(Variable<cdouble>(x), g).value().to_vector() ==
         inv.forward(Variable<cdouble>(x), g).value().to_vector());
 
   auto xr = cvgnn::testing::as_real_pairs(x);
-  auto loaded_base =
-      std::get<std::unique_ptr<nn::BaselineGNN<double>>>(nn::load_model<double>(p_base));
+  auto loaded_base = nn::load_model<double>(p_base);
+  REQUIRE(dynamic_cast<nn::BaselineGNN<double>*>(loaded_base.get()) != nullptr);
   CHECK(loaded_base->forward(Variable<double>(xr), g).value().to_vector() ==
         base.forward(Variable<double>(xr), g).value().to_vector());
 
   // A double file loads into a float model (and the other way round) with rounding only.
-  auto as_float = std::get<std::unique_ptr<nn::InvariantGNN<float>>>(nn::load_model<float>(p_inv));
+  auto as_float = nn::load_model<float>(p_inv);
   auto yf =
       as_float
           ->forward(Variable<cfloat>(Tensor<cfloat>(
@@ -95,26 +96,37 @@ TEST_CASE("every kind of bad model file gets an error naming the problem", "[mod
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["in"] = "three"; })),
                     Contains("not an integer"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["spec"]["width"] = 16; })),
-                    Contains("expected [6, 16]"));
+                    Contains("holds 144 parameter values") && Contains("has 288"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].erase(1); })),
-                    Contains("has 3 parameters"));
+                    Contains("holds 136 parameter values"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"].push_back(d["parameters"][0]); })),
-                    Contains("has 5 parameters"));
+                    Contains("holds 240 parameter values"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["name"] = "w"; })),
-                    Contains("is \"w\", expected \"convs.0.weight\""));
+                    Contains("parameter \"w\" found where the model has \"convs.0.weight\""));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "float64"; })),
-                    Contains("expects a complex"));
+                    Contains("has 96 values, its shape [6,8] needs 48"));
+  CHECK_THROWS_WITH(bad(edit(good,
+                             [](auto& d) {
+                               d["parameters"][0]["dtype"] = "float64";
+                               d["parameters"][0]["shape"] = {12, 8};
+                             })),
+                    Contains("is real but the model expects a complex"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["dtype"] = "int8"; })),
                     Contains("unknown dtype"));
   CHECK_THROWS_WITH(bad(edit(good,
                              [](auto& d) {
                                d["parameters"][0]["shape"] = {6, 7};
                              })),
-                    Contains("expected [6, 8]"));
+                    Contains("its shape [6,7] needs 84"));
+  CHECK_THROWS_WITH(bad(edit(good,
+                             [](auto& d) {
+                               d["parameters"][0]["shape"] = {8, 6};
+                             })),
+                    Contains("has shape [8, 6], expected [6, 8]"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][0]["data"].erase(0); })),
-                    Contains("95 values, expected 96"));
+                    Contains("95 values, its shape [6,8] needs 96"));
   CHECK_THROWS_WITH(bad(edit(good, [](auto& d) { d["parameters"][1]["data"][3] = nullptr; })),
-                    Contains("value 3 is null"));
+                    Contains("value 3 is null, not a number"));
   std::string overflow = edit(good, [](auto& d) { d["parameters"][1]["data"][0] = 12345.5; });
   overflow.replace(overflow.find("12345.5"), 7, "1e400");  // parses as infinity or overflows
   CHECK_THROWS_WITH(bad(overflow), Contains("model file"));
@@ -124,15 +136,18 @@ TEST_CASE("every kind of bad model file gets an error naming the problem", "[mod
                     Contains("cannot open"));
 }
 
-TEST_CASE("NaN weights are refused on save's way back in", "[model-file][errors]") {
+TEST_CASE("a model with a non-finite weight is never written", "[model-file][errors]") {
   Generator gen(23);
   nn::InvariantGNN<double> model(8, 2, gen);
   model.convs[0]->weight.mutable_value()[5] = cdouble(std::nan(""), 0);
   const std::string path = temp_path("nan.json");
-  nn::save_model(model, path);  // JSON has no NaN: it is written as null
-  CHECK_THROWS_WITH(nn::load_model<double>(path),
-                    Contains(path) && Contains("convs.0.weight") && Contains("value 10"));
   std::remove(path.c_str());
+  CHECK_THROWS_WITH(nn::save_model(model, path),
+                    Contains("convs.0.weight") && Contains("non-finite"));
+  CHECK_FALSE(std::filesystem::exists(path));
+  model.convs[0]->weight.mutable_value()[5] = cdouble(0, INFINITY);
+  CHECK_THROWS_WITH(nn::save_model(model, path), Contains("non-finite"));
+  CHECK_FALSE(std::filesystem::exists(path));
 }
 
 TEST_CASE("random corruptions of a model file load or throw core::Error, never worse",
@@ -158,10 +173,9 @@ TEST_CASE("random corruptions of a model file load or throw core::Error, never w
     try {
       auto model = nn::model_from_json<float>(text);
       ++accepted;  // e.g. a changed digit: still a valid model, and it must evaluate
-      auto& inv = std::get<std::unique_ptr<nn::InvariantGNN<float>>>(model);
       auto g = graph::random_graph(4, gen);
       NoGradGuard inference;
-      auto y = inv->forward(Variable<cfloat>(Tensor<cfloat>::randn({4, 3}, gen)), g);
+      auto y = model->forward(Variable<cfloat>(Tensor<cfloat>::randn({4, 3}, gen)), g);
       CHECK(y.value().all_finite());
     } catch (const Error& e) {
       ++rejected;
@@ -178,11 +192,24 @@ TEST_CASE("model metadata round-trips and is validated", "[model-file]") {
   const std::string text =
       nn::model_to_json<float>(model, model.spec(), {{"action_scale", 10.0}, {"episodes", 400}});
   auto file = nn::model_file_from_json<float>(text);
-  CHECK(file.metadata.at("action_scale") == 10.0);
-  CHECK(file.metadata.at("episodes") == 400.0);
+  CHECK(nn::metadata_number(file.metadata, "action_scale", 0) == 10.0);
+  CHECK(nn::metadata_number(file.metadata, "episodes", 0) == 400.0);
+  CHECK(nn::metadata_number(file.metadata, "absent", -1) == -1.0);
   CHECK(nn::model_spec(file.model).arch == "baseline");
+  // Version 2 metadata holds strings too (a 64-bit seed stays exact as a string).
+  const std::string with_text = nn::model_to_json<float>(
+      model, model.spec(), {{"seed", std::string("18446744073709551615")}, {"lr", 0.003}});
+  auto f2 = nn::model_file_from_json<float>(with_text);
+  CHECK(std::get<std::string>(f2.metadata.at("seed")) == "18446744073709551615");
+  CHECK_THROWS_WITH(nn::metadata_number(f2.metadata, "seed", 0), Contains("is a string"));
   CHECK_THROWS_WITH(
-      nn::model_from_json<float>(edit(text, [](auto& d) { d["metadata"]["x"] = "text"; })),
+      nn::model_from_json<float>(edit(text, [](auto& d) { d["metadata"]["x"] = nullptr; })),
+      Contains("metadata \"x\" is not a finite number or a string"));
+  // Version 1 files (numbers only) still load, and strings there are an error.
+  const std::string v1 = edit(text, [](auto& d) { d["version"] = 1; });
+  CHECK(nn::metadata_number(nn::model_file_from_json<float>(v1).metadata, "episodes", 0) == 400.0);
+  CHECK_THROWS_WITH(
+      nn::model_from_json<float>(edit(v1, [](auto& d) { d["metadata"]["x"] = "text"; })),
       Contains("metadata \"x\" is not a finite number"));
   CHECK_THROWS_WITH(nn::model_to_json<float>(model, model.spec(), {{"bad", std::nan("")}}),
                     Contains("not finite"));

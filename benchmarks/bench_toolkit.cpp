@@ -1,0 +1,140 @@
+// The equivariant toolkit at the paper's sizes (float, 100-node graphs, 1 or 32 per batch):
+//   BM_SageHandFused vs BM_SageMessagePassing  the paper's InvariantGNN with its layers as the
+//                      library writes them (ComplexSAGEConv on the MessagePassing base) and
+//                      with the same arithmetic as direct kernel calls (rotated_mean +
+//                      matmul_concat), side by side in one run: the price of the generic API;
+//   BM_GCN, BM_GAT     training steps of L-layer ComplexGCNConv and 4-head ComplexGATConv
+//                      models (3 -> W -> ... -> 1 order-1 channels, NormGate between layers).
+// Every case is a training step: forward, backward and Adam.
+#include <benchmark/benchmark.h>
+
+#include <memory>
+
+#include "benchmark_graphs.h"
+#include "cvgnn/core/ops.h"
+#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/nn/aggregation_order.h"
+#include "cvgnn/nn/complex_gat_conv.h"
+#include "cvgnn/nn/complex_gcn_conv.h"
+#include "cvgnn/nn/loss.h"
+#include "cvgnn/nn/models.h"
+#include "cvgnn/nn/norm_gate.h"
+#include "cvgnn/nn/optimizer.h"
+#include "cvgnn/nn/sequential.h"
+
+using namespace cvgnn;
+using namespace cvgnn::core;
+using graph::RotationOrders;
+
+namespace {
+
+// InvariantGNN's forward with each layer as direct kernel calls (what ComplexSAGEConv computes).
+Variable<cfloat> hand_fused_forward(const nn::InvariantGNN<float>& model, const Variable<cfloat>& x,
+                                    const graph::Graph& g) {
+  Variable<cfloat> h = x;
+  for (std::size_t l = 0; l < model.convs.size(); ++l) {
+    const auto& w = model.convs[l]->weight;
+    const int64_t in = w.dim(0) / 2, out = w.dim(1);
+    if (nn::transform_before_aggregation(g.num_edges(), in, out)) {
+      const auto both = concat<cfloat>({slice(w, 0, in), slice(w, in, 2 * in)}, 1);
+      const auto z = matmul(h, both);
+      h = slice_columns(z, 0, out) + graph::rotated_mean(slice_columns(z, out, 2 * out), g);
+    } else {
+      h = matmul_concat(h, graph::rotated_mean(h, g), w);
+    }
+    if (l < model.activations.size()) h = model.activations[l]->forward(h);
+  }
+  return h;
+}
+
+template <class Forward>
+void training_steps(benchmark::State& state, const graph::Graph& g, const nn::Module<float>& model,
+                    Forward forward) {
+  Generator gen(1);
+  const Variable<cfloat> x(Tensor<cfloat>::randn({g.num_nodes(), 3}, gen));
+  const Variable<cfloat> target(Tensor<cfloat>::randn({g.num_nodes(), 1}, gen));
+  nn::Adam<float> adam(model.parameters(), {1e-3});
+  for (auto _ : state) {
+    adam.zero_grad();
+    auto loss = nn::mean_squared_modulus(forward(x, g), target);
+    loss.backward();
+    adam.step();
+    benchmark::DoNotOptimize(loss.value().data());
+  }
+  state.counters["nodes"] = double(g.num_nodes());
+  state.counters["edges"] = double(g.num_edges());
+}
+
+// range(0) = layers, range(1) = width, range(2) = graphs in the batch.
+void BM_SageHandFused(benchmark::State& state) {
+  Generator gen(1);
+  nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
+  training_steps(state, benchmarks::paper_graph_batch(state.range(2)), model,
+                 [&](const auto& x, const auto& g) { return hand_fused_forward(model, x, g); });
+}
+
+void BM_SageMessagePassing(benchmark::State& state) {
+  Generator gen(1);
+  nn::InvariantGNN<float> model(state.range(1), state.range(0), gen);
+  training_steps(state, benchmarks::paper_graph_batch(state.range(2)), model,
+                 [&](const auto& x, const auto& g) { return model.forward(x, g); });
+}
+
+// 3 -> W -> ... -> 1 order-1 channels, NormGate between layers.
+std::unique_ptr<nn::Sequential<float, cfloat>> gcn_model(int64_t layers, int64_t width,
+                                                         Generator& gen) {
+  auto model = std::make_unique<nn::Sequential<float, cfloat>>();
+  for (int64_t l = 0; l < layers; ++l) {
+    const int64_t in = l == 0 ? 3 : width, out = l + 1 == layers ? 1 : width;
+    model->emplace_back<nn::ComplexGCNConv<float>>(RotationOrders::uniform(in, 1),
+                                                  RotationOrders::uniform(out, 1), gen);
+    if (l + 1 < layers) model->emplace_back<nn::NormGate<float>>(RotationOrders::uniform(out, 1));
+  }
+  return model;
+}
+
+// Hidden layers: 4 heads of W/4 channels, concatenated; the last layer one head of 1 channel.
+std::unique_ptr<nn::Sequential<float, cfloat>> gat_model(int64_t layers, int64_t width,
+                                                         Generator& gen) {
+  auto model = std::make_unique<nn::Sequential<float, cfloat>>();
+  for (int64_t l = 0; l < layers; ++l) {
+    const int64_t in = l == 0 ? 3 : width;
+    const bool last = l + 1 == layers;
+    nn::GATOptions options;
+    options.heads = last ? 1 : 4;
+    model->emplace_back<nn::ComplexGATConv<float>>(RotationOrders::uniform(in, 1),
+                                                  RotationOrders::uniform(last ? 1 : width / 4, 1),
+                                                  gen, options);
+    if (!last) model->emplace_back<nn::NormGate<float>>(RotationOrders::uniform(width, 1));
+  }
+  return model;
+}
+
+void BM_GCN(benchmark::State& state) {
+  Generator gen(1);
+  const auto model = gcn_model(state.range(0), state.range(1), gen);
+  training_steps(state, benchmarks::paper_graph_batch(state.range(2)), *model,
+                 [&](const auto& x, const auto& g) { return model->forward(x, g); });
+}
+
+void BM_GAT(benchmark::State& state) {
+  Generator gen(1);
+  const auto model = gat_model(state.range(0), state.range(1), gen);
+  training_steps(state, benchmarks::paper_graph_batch(state.range(2)), *model,
+                 [&](const auto& x, const auto& g) { return model->forward(x, g); });
+}
+
+void paper_sizes(benchmark::internal::Benchmark* b) {
+  b->ArgNames({"L", "W", "graphs"});
+  for (int graphs : {1, 32})
+    for (auto [layers, width] : {std::pair{2, 8}, {3, 16}, {4, 32}}) b->Args({layers, width, graphs});
+  b->Unit(benchmark::kMicrosecond);
+}
+
+}  // namespace
+
+BENCHMARK(BM_SageHandFused)->Apply(paper_sizes);
+BENCHMARK(BM_SageMessagePassing)->Apply(paper_sizes);
+BENCHMARK(BM_GCN)->Apply(paper_sizes);
+BENCHMARK(BM_GAT)->Apply(paper_sizes);
+BENCHMARK_MAIN();

@@ -1,0 +1,8 @@
+# docs/extending.md's example: a user's own equivariant layer and model, built against an
+# installed cvgnn exactly as an outside project would (find_package + cvgnn::cvgnn).
+cmake_minimum_required(VERSION 3.20)
+project(cvgnn_extending_example LANGUAGES CXX)
+find_package(cvgnn CONFIG REQUIRED)
+add_executable(attention_example attention_example.cpp)
+# cvgnn::fast_complex: the complex-arithmetic flag cvgnn's own kernels are built with.
+target_link_libraries(attention_example PRIVATE cvgnn::cvgnn cvgnn::fast_complex)
