@@ -1,6 +1,6 @@
 cvgnn_add_test(test_sim
   test_swarm.cpp test_potential.cpp test_controller.cpp test_observation.cpp test_metrics.cpp
-  test_rollout.cpp)
+  test_rollout.cpp test_gnn_policy.cpp)
 cvgnn_add_test(test_training test_training.cpp)
 target_compile_definitions(test_training PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:cvgnn_cli>")
 add_dependencies(test_training cvgnn_cli)

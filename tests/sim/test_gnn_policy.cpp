@@ -1,0 +1,39 @@
+// GnnPolicy checks the model's input and output sizes at construction, so a model file whose
+// shapes are consistent but do not fit the swarm (a baseline with one output, an invariant
+// model with two or eight) is refused with a message instead of reading past the output or
+// giving silently wrong actions.
+#include <filesystem>
+
+#include "cvgnn/sim/gnn_policy.h"
+#include "test_support.h"
+
+using namespace cvgnn;
+using Catch::Contains;
+
+TEST_CASE("a policy refuses models whose sizes do not fit the swarm", "[policy][errors]") {
+  core::Generator gen(61);
+  const std::string dir = (std::filesystem::temp_directory_path() / "cvgnn_policy").string();
+  std::filesystem::create_directories(dir);
+  struct Case {
+    std::unique_ptr<nn::GraphModel<float>> model;
+    const char* message;
+  };
+  std::vector<Case> cases;
+  cases.push_back({std::make_unique<nn::BaselineGNN<float>>(8, 2, gen, 6, 1), "6 input and returns 2"});
+  cases.push_back({std::make_unique<nn::BaselineGNN<float>>(8, 2, gen, 6, 4), "returns 2"});
+  cases.push_back({std::make_unique<nn::BaselineGNN<float>>(8, 2, gen, 5, 2), "takes 6 input"});
+  cases.push_back({std::make_unique<nn::InvariantGNN<float>>(8, 2, gen, 3, 2), "3 input and returns 1"});
+  cases.push_back({std::make_unique<nn::InvariantGNN<float>>(8, 2, gen, 3, 8), "returns 1"});
+  cases.push_back({std::make_unique<nn::InvariantGNN<float>>(8, 2, gen, 4, 1), "takes 3 input"});
+  for (auto& c : cases) {
+    const std::string path = dir + "/model.json";
+    nn::save_model(*c.model, path, {{"action_scale", 10.0}});
+    CHECK_THROWS_WITH(sim::GnnPolicy::load(path), Contains(path) && Contains(c.message));
+    CHECK_THROWS_WITH(sim::GnnPolicy(std::move(c.model), 1.0), Contains(c.message));
+  }
+  // The sizes the swarm needs load and act.
+  nn::save_model(nn::InvariantGNN<float>(8, 2, gen), dir + "/ok.json");
+  CHECK_NOTHROW(sim::GnnPolicy::load(dir + "/ok.json"));
+  CHECK_THROWS_WITH(sim::GnnPolicy(nullptr, 1.0), Contains("no model"));
+  std::filesystem::remove_all(dir);
+}
