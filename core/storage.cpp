@@ -12,6 +12,8 @@ namespace {
 constexpr std::size_t kCacheMinBytes = 16 * 1024;
 constexpr std::size_t kPage = 4096;
 constexpr std::size_t kCacheMaxBytes = std::size_t(1) << 30;
+// Blocks are freed with the unsized ::operator delete: the sized one is declared only with
+// sized deallocation (-fsized-deallocation), which clang 14 leaves off by default.
 
 std::size_t rounded(std::size_t bytes) {
   return (bytes + kPage - 1) / kPage * kPage;
@@ -21,8 +23,8 @@ struct BlockCache {
   std::unordered_map<std::size_t, std::vector<void*>> free_blocks;
   std::size_t bytes = 0;
   void clear() {
-    for (auto& [size, blocks] : free_blocks)
-      for (void* p : blocks) ::operator delete(p, size);
+    for (auto& entry : free_blocks)
+      for (void* p : entry.second) ::operator delete(p);
     free_blocks.clear();
     bytes = 0;
   }
@@ -60,14 +62,14 @@ void storage_deallocate(void* p, std::size_t bytes) noexcept {
   const std::size_t size = rounded(bytes);
   BlockCache& c = cache();
   if (c.bytes + size > kCacheMaxBytes) {
-    ::operator delete(p, size);
+    ::operator delete(p);
     return;
   }
   try {
     c.free_blocks[size].push_back(p);
     c.bytes += size;
   } catch (...) {
-    ::operator delete(p, size);
+    ::operator delete(p);
   }
 }
 

@@ -202,29 +202,6 @@ ModelFile<R> model_file_from_json(const std::string& text) {
   fail("unknown architecture \"" + spec.arch + "\" (expected \"invariant\" or \"baseline\")");
 }
 
-void write_file_atomically(const std::string& path, const std::string& contents) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw core::Error("cannot open " + tmp + " for writing");
-    out << contents;
-    out.flush();
-    if (!out) throw core::Error("writing " + tmp + " failed");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw core::Error("cannot rename " + tmp + " to " + path);
-  }
-}
-
-std::string read_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw core::Error("cannot open " + path);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 template <class R>
 void save_model(const InvariantGNN<R>& model, const std::string& path,
                 const ModelMetadata& metadata) {

@@ -18,6 +18,7 @@
 #include <string>
 #include <variant>
 
+#include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/models.h"
 
 namespace cvgnn::nn {
@@ -61,10 +62,5 @@ AnyModel<R> load_model(const std::string& path) {
 // The architecture of either model.
 template <class R>
 ModelSpec model_spec(const AnyModel<R>& model);
-
-// Writes `contents` to `path` through a temporary file in the same directory and a rename, so
-// a reader never sees a half-written file.
-void write_file_atomically(const std::string& path, const std::string& contents);
-std::string read_file(const std::string& path);
 
 }  // namespace cvgnn::nn

@@ -1,3 +1,3 @@
 cvgnn_add_test(test_nn
   test_modules.cpp test_module_gradcheck.cpp test_invariance.cpp test_optimizers.cpp
-  test_model_file.cpp test_agent_runtime.cpp)
+  test_model_file.cpp test_agent_runtime.cpp test_file_io.cpp)
