@@ -1,13 +1,13 @@
 # sim/: the planar swarm environment, nominal controller, observations, metrics and rollouts.
 target_sources(cvgnn PRIVATE
   swarm_config.cpp frames.cpp swarm.cpp potential.cpp nominal_controller.cpp observation.cpp
-  metrics.cpp rollout.cpp gnn_policy.cpp dagger.cpp evaluation.cpp experiments.cpp)
+  metrics.cpp rollout.cpp gnn_policy.cpp dagger.cpp checkpoint.cpp evaluation.cpp experiments.cpp)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>)
 set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   sim/swarm_config.h sim/frames.h sim/swarm.h sim/potential.h sim/potential_autodiff.h
   sim/nominal_controller.h sim/observation.h sim/metrics.h sim/rollout.h sim/sim.h
-  sim/gnn_policy.h sim/dagger.h sim/evaluation.h sim/experiments.h
+  sim/gnn_policy.h sim/dagger.h sim/checkpoint.h sim/evaluation.h sim/experiments.h
   PARENT_SCOPE)
 target_compile_definitions(cvgnn PRIVATE CVGNN_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plots.py")
 

@@ -1,18 +1,27 @@
 #include "cvgnn/sim/dagger.h"
 
+#include <fcntl.h>
+#include <unistd.h>
 #include <chrono>
 #include <cmath>
 #include <cstring>
+
+#include <algorithm>
+#include <cerrno>
 #include <deque>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/graph.h"
+#include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/full_batch_optimizer.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/optimizer.h"
+#include "cvgnn/sim/checkpoint.h"
 #include "cvgnn/sim/frames.h"
 #include "cvgnn/sim/gnn_policy.h"
 #include "cvgnn/sim/metrics.h"
@@ -65,44 +74,23 @@ Transition make_transition(const SwarmState& state, const Observation& obs,
   return t;
 }
 
-// Record layout of buffer.bin: positions, velocities (re, im pairs) and thetas of n agents.
-std::size_t record_bytes(int64_t n) {
-  return static_cast<std::size_t>(5 * n) * sizeof(double);
-}
-
-void append_states(const std::string& path, const std::vector<SwarmState>& states) {
-  std::ofstream out(path, std::ios::binary | std::ios::app);
-  if (!out) throw core::Error("cannot open " + path + " for appending");
-  for (const SwarmState& s : states) {
-    out.write(reinterpret_cast<const char*>(s.positions.data()),
-              s.positions.size() * sizeof(cdouble));
-    out.write(reinterpret_cast<const char*>(s.velocities.data()),
-              s.velocities.size() * sizeof(cdouble));
-    out.write(reinterpret_cast<const char*>(s.thetas.data()), s.thetas.size() * sizeof(double));
+// Appends the states of `transitions` to `bytes` in the replay log's record layout
+// (checkpoint.h): positions, velocities (re, im pairs) and frame angles of n agents.
+template <class It>
+void append_records(It first, It last, std::string& bytes) {
+  for (It it = first; it != last; ++it) {
+    const SwarmState& s = it->state;
+    bytes.append(reinterpret_cast<const char*>(s.positions.data()),
+                 s.positions.size() * sizeof(cdouble));
+    bytes.append(reinterpret_cast<const char*>(s.velocities.data()),
+                 s.velocities.size() * sizeof(cdouble));
+    bytes.append(reinterpret_cast<const char*>(s.thetas.data()), s.thetas.size() * sizeof(double));
   }
-  out.flush();
-  if (!out) throw core::Error("writing " + path + " failed");
 }
 
-std::string fingerprint(const DaggerConfig& c) {
-  json j{{"arch", c.arch},
-         {"layers", c.layers},
-         {"width", c.width},
-         {"episodes", c.episodes},
-         {"steps", c.steps},
-         {"beta", {c.beta_start, c.beta_decay, c.beta_min}},
-         {"buffer", c.buffer_capacity},
-         {"updates", c.updates_per_episode},
-         {"batch", c.batch_size},
-         {"lr", c.learning_rate},
-         {"scale", c.action_scale},
-         {"optimizer", c.optimizer},
-         {"seed", c.seed},
-         {"env",
-          {c.env.num_agents, c.env.dt, c.env.comm_radius, c.env.interaction_distance, c.env.vmax,
-           c.env.u_max, c.env.sigma_frame, c.env.distance_floor}}};
-  return j.dump();
-}
+// Replay logs are compacted (rewritten with just the buffer) when they reach this many times
+// the buffer's capacity.
+constexpr int64_t kLogCompactionFactor = 2;
 
 }  // namespace
 
@@ -117,6 +105,8 @@ void DaggerConfig::validate() const {
   need(width >= 1 && width <= 4096, "width must be in [1, 4096]");
   need(episodes >= 0, "episodes must be >= 0");
   need(steps >= 1, "steps must be >= 1");
+  need(episodes <= std::numeric_limits<int64_t>::max() / steps,
+       "episodes * steps must fit a 64-bit count");
   need(beta_start >= 0 && beta_start <= 1 && beta_min >= 0 && beta_min <= 1 && beta_decay > 0 &&
            beta_decay <= 1,
        "beta_start, beta_min in [0, 1] and beta_decay in (0, 1] required");
@@ -137,8 +127,11 @@ struct DaggerTrainer::State {
   NominalController expert;
   std::deque<Transition> buffer;
   int64_t episodes_done = 0;
-  int64_t records_logged = 0;       // states appended to buffer.bin
-  std::vector<SwarmState> pending;  // states of episodes since the last checkpoint
+  // The replay log this trainer last wrote (checkpoint.h): in `log_dir`, buffer-<generation>.bin
+  // holds the states of records [log_first, log_end) of the run, with CRC-32 log_crc.
+  std::string log_dir;
+  int64_t log_generation = 0, log_first = 0, log_end = 0;
+  uint32_t log_crc = 0;
 
   explicit State(DaggerConfig c)
       : config(std::move(c)), expert(config.env, ControllerMode::kCentralized) {}
@@ -223,7 +216,7 @@ struct DaggerTrainer::State {
   }
 
   // One DAgger episode and its updates. Returns the report (loss, cost).
-  EpisodeReport run_episode(std::vector<SwarmState>* new_states) {
+  EpisodeReport run_episode() {
     const int64_t e = episodes_done;
     const double b = beta(e);
     Swarm swarm(config.env);
@@ -235,7 +228,6 @@ struct DaggerTrainer::State {
       const Observation obs = observe(s, config.env, t);
       const NominalActions label = expert.compute(s, &obs.edges);
       push(make_transition(s, obs, label.local, config.action_scale));
-      if (new_states) new_states->push_back(s);
       std::vector<cdouble> u;
       if (coin.uniform() < b) {
         u = label.global;
@@ -256,6 +248,14 @@ struct DaggerTrainer::State {
     report.beta = b;
     report.episode_cost = episode_cost(variance);
     report.loss = update(e);
+    // A diverged learner is never saved: no model or checkpoint of it is written.
+    if (!std::isfinite(report.loss) || !parameters_finite(parameters()))
+      throw core::Error("DAgger episode " + std::to_string(e + 1) + ": training diverged (" +
+                        (std::isfinite(report.loss) ? std::string("a weight is not finite")
+                                                    : "the loss is not finite") +
+                        "); no model or checkpoint of it is written; try a smaller learning "
+                        "rate than " +
+                        std::to_string(config.learning_rate));
     ++episodes_done;
     report.episode = episodes_done;
     report.episodes = config.episodes;
@@ -271,8 +271,15 @@ struct DaggerTrainer::State {
         adam->zero_grad();
         core::Variable<float> loss = batch_loss(sample(config.batch_size, gen));
         loss.backward();
+        const double value = loss.value().item();
+        if (!std::isfinite(value))
+          throw core::Error("DAgger episode " + std::to_string(e + 1) +
+                            ": training diverged (the loss of update " + std::to_string(k + 1) +
+                            " is not finite); no model or checkpoint of it is written; try a "
+                            "smaller learning rate than " +
+                            std::to_string(config.learning_rate));
         adam->step();
-        total += loss.value().item();
+        total += value;
       }
       return config.updates_per_episode ? total / double(config.updates_per_episode) : 0.0;
     }
@@ -294,60 +301,144 @@ struct DaggerTrainer::State {
                       learner->model());
   }
 
-  void save_checkpoint(const std::string& dir, const std::vector<SwarmState>& new_states) {
-    std::filesystem::create_directories(dir);
-    const std::string log = dir + "/buffer.bin";
-    if (records_logged == 0) std::filesystem::remove(log);
-    append_states(log, new_states);
-    records_logged += static_cast<int64_t>(new_states.size());
-    json state;
-    state["fingerprint"] = fingerprint(config);
-    state["episodes_done"] = episodes_done;
-    state["records_logged"] = records_logged;
-    state["model"] = model_json();
-    if (adam) {
-      state["adam_steps"] = adam->steps_taken();
-      state["adam_state"] = adam->state();
+  int64_t records_done() const { return episodes_done * config.steps; }
+
+  // Brings the replay log in `dir` up to the buffer: appends the records since the last save, or
+  // writes a new generation holding just the buffer when there is no log yet (or it cannot be
+  // continued) or the log would grow past kLogCompactionFactor * capacity records. The old
+  // generation stays until checkpoint.json no longer names it.
+  void save_log(const std::string& dir) {
+    const int64_t end = records_done();
+    const int64_t kept = static_cast<int64_t>(buffer.size());  // = min(capacity, end)
+    const int64_t fresh_records = end - log_end;
+    const bool continuable = log_dir == dir && fresh_records >= 0 && fresh_records <= kept &&
+                             end - log_first <= kLogCompactionFactor * config.buffer_capacity;
+    std::string bytes;
+    if (!continuable) {
+      bytes.reserve(static_cast<std::size_t>(kept) *
+                    checkpoint_record_bytes(config.env.num_agents));
+      append_records(buffer.begin(), buffer.end(), bytes);
+      const int64_t generation =
+          std::max(log_dir == dir ? log_generation : 0, newest_generation(dir)) + 1;
+      nn::write_file_atomically(dir + "/" + checkpoint_buffer_file(generation), bytes);
+      log_dir = dir;
+      log_generation = generation;
+      log_first = end - kept;
+      log_end = end;
+      log_crc = nn::crc32(bytes);
+      return;
     }
-    nn::write_file_atomically(dir + "/checkpoint.json", state.dump());
+    append_records(buffer.end() - fresh_records, buffer.end(), bytes);
+    const std::string path = dir + "/" + checkpoint_buffer_file(log_generation);
+    const auto committed = static_cast<std::uint64_t>(log_end - log_first) *
+                           checkpoint_record_bytes(config.env.num_agents);
+    // Bytes past the committed records (an append cut short) are dropped first.
+    std::error_code ec;
+    std::filesystem::resize_file(path, committed, ec);
+    if (ec) throw core::Error("cannot truncate the replay log " + path + ": " + ec.message());
+    {
+      std::ofstream out(path, std::ios::binary | std::ios::app);
+      out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+      out.flush();
+      if (!out) throw core::Error("writing the replay log " + path + " failed");
+    }
+    sync_file(path);
+    log_end = end;
+    log_crc = nn::crc32(bytes, log_crc);
+  }
+
+  // fsync of a file written through a stream.
+  static void sync_file(const std::string& path) {
+    const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+    const bool ok = fd >= 0 && ::fsync(fd) == 0;
+    if (fd >= 0) ::close(fd);
+    if (!ok) throw core::Error("fsync of " + path + " failed: " + std::strerror(errno));
+  }
+
+  // The largest generation of a replay log in `dir` (0 if none).
+  static int64_t newest_generation(const std::string& dir) {
+    int64_t newest = 0;
+    for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+      const std::string name = entry.path().filename().string();
+      if (name.rfind("buffer-", 0) != 0 || name.size() < 12 || name.size() > 30) continue;
+      const std::string digits = name.substr(7, name.size() - 11);
+      if (name.substr(name.size() - 4) != ".bin" ||
+          digits.find_first_not_of("0123456789") != std::string::npos)
+        continue;
+      newest = std::max<int64_t>(newest, std::stoll(digits));
+    }
+    return newest;
+  }
+
+  // Removes replay logs other than `keep` (-1: all) and temporary files a killed run left.
+  static void remove_stale_files(const std::string& dir, int64_t keep) {
+    const std::string kept = keep >= 0 ? checkpoint_buffer_file(keep) : "";
+    for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+      const std::string name = entry.path().filename().string();
+      const bool log = (name.rfind("buffer-", 0) == 0 && name != kept) || name == "buffer.bin";
+      const bool temporary =
+          name.rfind(".checkpoint.json.tmp.", 0) == 0 || name.rfind(".buffer-", 0) == 0;
+      std::error_code ignored;
+      if ((log || temporary) && entry.is_regular_file(ignored))
+        std::filesystem::remove(entry.path(), ignored);
+    }
+  }
+
+  void save_checkpoint(const std::string& dir) {
+    save_log(dir);
+    Checkpoint cp;
+    cp.episodes_done = episodes_done;
+    cp.records_logged = records_done();
+    cp.buffer_generation = log_generation;
+    cp.buffer_first_record = log_first;
+    cp.buffer_crc32 = log_crc;
+    cp.model = model_json();
+    if (adam) {
+      cp.adam_steps = adam->steps_taken();
+      cp.adam_state = adam->state();
+    }
+    nn::write_file_atomically(dir + "/checkpoint.json", checkpoint_to_json(cp, config));
+    remove_stale_files(dir, log_generation);
   }
 
   bool load_checkpoint(const std::string& dir) {
     const std::string path = dir + "/checkpoint.json";
     if (!std::filesystem::exists(path)) return false;
-    json state;
-    try {
-      state = json::parse(nn::read_file(path));
-    } catch (const json::exception& e) {
-      throw core::Error(path + ": unreadable checkpoint (" + e.what() + ")");
-    }
-    if (state.value("fingerprint", std::string()) != fingerprint(config))
-      throw core::Error(path +
-                        ": the checkpoint belongs to a different training configuration; "
-                        "use another --checkpoint directory or drop --resume");
-    nn::ModelFile<float> file =
-        nn::model_file_from_json<float>(state.at("model").get<std::string>());
-    learner = std::make_unique<GnnPolicy>(std::move(file.model), config.action_scale);
-    make_optimizer();
-    if (adam)
-      adam->load_state(state.at("adam_state").get<std::vector<std::vector<float>>>(),
-                       state.at("adam_steps").get<int64_t>());
-    episodes_done = state.at("episodes_done").get<int64_t>();
-    records_logged = state.at("records_logged").get<int64_t>();
-    pending.clear();
-    // Rebuild the replay buffer from the last buffer_capacity logged states (the log may hold
-    // states of episodes after the checkpoint: they are cut off and redone).
-    const std::string log = dir + "/buffer.bin";
+    ValidatedCheckpoint valid = validate_checkpoint_json(nn::read_file(path), config, path);
+    const Checkpoint& cp = valid.checkpoint;
+
+    // The replay log: the records the checkpoint names, with their checksum, every value finite.
+    const std::string log = dir + "/" + checkpoint_buffer_file(cp.buffer_generation);
     const int64_t n = config.env.num_agents;
-    const std::size_t bytes = record_bytes(n);
-    if (!std::filesystem::exists(log) || std::filesystem::file_size(log) < bytes * records_logged)
-      throw core::Error(log + ": replay log is shorter than the checkpoint says");
-    std::filesystem::resize_file(log, bytes * records_logged);
+    const std::size_t record = checkpoint_record_bytes(n);
+    const int64_t records = cp.records_logged - cp.buffer_first_record;
+    const auto bytes = static_cast<std::uint64_t>(records) * record;
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(std::filesystem::symlink_status(log, ec)))
+      throw core::Error(log + ": the replay log checkpoint.json names is missing");
+    const std::uint64_t size = std::filesystem::file_size(log, ec);
+    if (ec || size < bytes)
+      throw core::Error(log + ": the replay log is shorter (" + std::to_string(size) +
+                        " bytes) than checkpoint.json says (" + std::to_string(records) +
+                        " records of " + std::to_string(record) + " bytes)");
+    const uint32_t crc = nn::crc32_of_file(log, bytes);
+    if (crc != cp.buffer_crc32)
+      throw core::Error(log + ": checksum mismatch (checkpoint.json records " +
+                        nn::crc32_hex(cp.buffer_crc32) + ", the file has " + nn::crc32_hex(crc) +
+                        "): the replay log was changed or damaged");
+
+    learner = std::make_unique<GnnPolicy>(std::move(valid.model), config.action_scale);
+    make_optimizer();
+    if (adam) adam->load_state(cp.adam_state, cp.adam_steps);
+    episodes_done = cp.episodes_done;
+    // Records past the checkpoint (of episodes after it, cut short by a kill) are dropped and
+    // redone. The replay buffer is rebuilt from the last min(capacity, records) of them.
+    std::filesystem::resize_file(log, bytes);
     std::ifstream in(log, std::ios::binary);
-    const int64_t first = std::max<int64_t>(0, records_logged - config.buffer_capacity);
-    in.seekg(static_cast<std::streamoff>(first * bytes));
+    const int64_t first = std::max<int64_t>(0, records - config.buffer_capacity);
+    in.seekg(static_cast<std::streamoff>(first * static_cast<int64_t>(record)));
     buffer.clear();
-    for (int64_t r = first; r < records_logged; ++r) {
+    for (int64_t r = first; r < records; ++r) {
       SwarmState s;
       s.positions.resize(n);
       s.velocities.resize(n);
@@ -355,28 +446,38 @@ struct DaggerTrainer::State {
       in.read(reinterpret_cast<char*>(s.positions.data()), n * sizeof(cdouble));
       in.read(reinterpret_cast<char*>(s.velocities.data()), n * sizeof(cdouble));
       in.read(reinterpret_cast<char*>(s.thetas.data()), n * sizeof(double));
-      if (!in) throw core::Error(log + ": truncated record " + std::to_string(r));
+      if (!in) throw core::Error(log + ": cannot read record " + std::to_string(r));
+      auto finite = [](double x) { return std::isfinite(x); };
+      auto finite_c = [](cdouble z) { return std::isfinite(z.real()) && std::isfinite(z.imag()); };
+      if (!std::all_of(s.positions.begin(), s.positions.end(), finite_c) ||
+          !std::all_of(s.velocities.begin(), s.velocities.end(), finite_c) ||
+          !std::all_of(s.thetas.begin(), s.thetas.end(), finite))
+        throw core::Error(log + ": record " + std::to_string(r) + " holds a non-finite value");
       const Observation obs = observe(s, config.env, 0);
       push(make_transition(s, obs, expert.compute(s, &obs.edges).local, config.action_scale));
     }
+    log_dir = dir;
+    log_generation = cp.buffer_generation;
+    log_first = cp.buffer_first_record;
+    log_end = cp.records_logged;
+    log_crc = cp.buffer_crc32;
+    remove_stale_files(dir, log_generation);
     return true;
   }
 
   // Runs up to `count` more episodes (never past config.episodes), checkpointing to `dir` (if
-  // given) every checkpoint_every episodes and, if asked, after the last one. States logged
-  // since the last checkpoint wait in `pending`.
+  // given) every checkpoint_every episodes and, if asked, after the last one.
   void run_episodes(int64_t count, const std::string& dir, bool checkpoint_at_end,
                     const std::function<void(const EpisodeReport&)>& on_episode) {
     const auto start = std::chrono::steady_clock::now();
     for (int64_t k = 0; k < count && episodes_done < config.episodes; ++k) {
-      EpisodeReport report = run_episode(dir.empty() ? nullptr : &pending);
+      EpisodeReport report = run_episode();
       report.seconds =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       const bool last = episodes_done == config.episodes;
       if (!dir.empty() &&
           (episodes_done % config.checkpoint_every == 0 || (last && checkpoint_at_end))) {
-        save_checkpoint(dir, pending);
-        pending.clear();
+        save_checkpoint(dir);
       }
       if (on_episode) on_episode(report);
     }
@@ -412,16 +513,21 @@ DaggerTrainer::~DaggerTrainer() = default;
 void DaggerTrainer::train(const std::string& checkpoint_dir, bool resume,
                           const std::function<void(const EpisodeReport&)>& on_episode) {
   State& s = *state_;
-  if (!checkpoint_dir.empty() && resume) s.load_checkpoint(checkpoint_dir);
-  if (!checkpoint_dir.empty() && !resume) {
-    std::filesystem::remove(checkpoint_dir + "/checkpoint.json");
-    s.records_logged = 0;
-    s.pending.clear();
+  std::optional<nn::FileLock> lock;  // held for the whole run: one trainer per directory
+  if (!checkpoint_dir.empty()) {
+    lock.emplace(nn::FileLock::directory(checkpoint_dir));
+    if (!resume || !s.load_checkpoint(checkpoint_dir)) {
+      std::filesystem::remove(checkpoint_dir + "/checkpoint.json");
+      State::remove_stale_files(checkpoint_dir, -1);
+      s.log_dir.clear();
+    }
   }
   s.run_episodes(s.config.episodes, checkpoint_dir, /*checkpoint_at_end=*/true, on_episode);
 }
 
 void DaggerTrainer::train_episodes(int64_t episodes, const std::string& checkpoint_dir) {
+  std::optional<nn::FileLock> lock;
+  if (!checkpoint_dir.empty()) lock.emplace(nn::FileLock::directory(checkpoint_dir));
   state_->run_episodes(episodes, checkpoint_dir, /*checkpoint_at_end=*/false, {});
 }
 
@@ -436,6 +542,8 @@ void DaggerTrainer::save_model(const std::string& path) const {
   const nn::ModelMetadata meta{{"action_scale", state_->config.action_scale},
                                {"episodes", double(state_->episodes_done)},
                                {"seed", double(state_->config.seed)}};
+  if (!parameters_finite(state_->parameters()))
+    throw core::Error("refusing to save a model with a non-finite weight to " + path);
   std::visit([&](const auto& m) { nn::save_model(*m, path, meta); }, state_->learner->model());
 }
 

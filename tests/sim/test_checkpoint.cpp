@@ -1,0 +1,398 @@
+// Training checkpoints (sim/checkpoint.h): every damaged or inconsistent checkpoint is refused
+// with an error naming the file, one trainer per directory, the replay log stays bounded, a run
+// killed at any moment resumes to the same weights, and diverging training fails loudly.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <nlohmann/json.hpp>
+
+#include "cvgnn/core/error.h"
+#include "cvgnn/nn/file_io.h"
+#include "cvgnn/sim/checkpoint.h"
+#include "cvgnn/sim/dagger.h"
+#include "test_support.h"
+
+using namespace cvgnn;
+using namespace cvgnn::sim;
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+DaggerConfig small_config(const std::string& arch = "invariant") {
+  DaggerConfig c;
+  c.env.num_agents = 12;
+  c.arch = arch;
+  c.layers = 2;
+  c.width = 4;
+  c.episodes = 4;
+  c.steps = 15;
+  c.updates_per_episode = 4;
+  c.batch_size = 4;
+  c.buffer_capacity = 40;
+  c.checkpoint_every = 2;
+  c.seed = 5;
+  c.learning_rate = 0.02;
+  return c;
+}
+
+fs::path scratch(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("cvgnn_checkpoint_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+// A checkpoint after 2 of 4 episodes in `dir`.
+void make_checkpoint(const fs::path& dir, const DaggerConfig& c = small_config()) {
+  fs::remove_all(dir);
+  DaggerTrainer trainer(c);
+  trainer.train_episodes(2, dir.string());
+  REQUIRE(fs::exists(dir / "checkpoint.json"));
+}
+
+std::string checkpoint_text(const fs::path& dir) {
+  return nn::read_file((dir / "checkpoint.json").string());
+}
+void write_checkpoint_text(const fs::path& dir, const std::string& text) {
+  nn::write_file_atomically((dir / "checkpoint.json").string(), text);
+}
+
+// Edits checkpoint.json's fields and recomputes its checksum, so that the range checks (not
+// the checksum) must catch the edit.
+void edit_fields(const fs::path& dir, const std::function<void(json&)>& edit) {
+  json state = json::parse(checkpoint_text(dir));
+  edit(state);
+  state.erase("crc32");
+  state["crc32"] = nn::crc32_hex(nn::crc32(state.dump()));
+  write_checkpoint_text(dir, state.dump());
+}
+
+fs::path buffer_file(const fs::path& dir) {
+  const json state = json::parse(checkpoint_text(dir));
+  return dir / state["buffer"]["file"].get<std::string>();
+}
+
+// Changes the first digit after `marker` in checkpoint.json's text (d -> d + 1 mod 10).
+void change_digit_after(const fs::path& dir, const std::string& marker) {
+  std::string text = checkpoint_text(dir);
+  std::size_t at = text.find(marker);
+  REQUIRE(at != std::string::npos);
+  at = text.find_first_of("0123456789", at + marker.size());
+  REQUIRE(at != std::string::npos);
+  text[at] = static_cast<char>('0' + (text[at] - '0' + 1) % 10);
+  write_checkpoint_text(dir, text);
+}
+
+// Resuming from `dir` must fail with a core::Error whose message names `file` and contains
+// `what`, without a raw JSON library message.
+void require_resume_fails(const fs::path& dir, const std::string& file, const std::string& what) {
+  DaggerTrainer trainer(small_config());
+  try {
+    trainer.train(dir.string(), /*resume=*/true);
+    FAIL("resume succeeded, expected an error containing \"" << what << "\"");
+  } catch (const core::Error& e) {
+    const std::string message = e.what();
+    INFO(message);
+    CHECK(message.find((dir / file).string()) != std::string::npos);
+    CHECK(message.find(what) != std::string::npos);
+    CHECK(message.find("json.exception") == std::string::npos);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("a valid checkpoint passes validation and resumes", "[checkpoint]") {
+  const fs::path dir = scratch("valid");
+  make_checkpoint(dir);
+  const auto valid = validate_checkpoint_json(checkpoint_text(dir), small_config());
+  CHECK(valid.checkpoint.episodes_done == 2);
+  CHECK(valid.checkpoint.records_logged == 2 * small_config().steps);
+  CHECK(valid.checkpoint.adam_steps == 2 * small_config().updates_per_episode);
+  CHECK(nn::model_spec<float>(valid.model).width == small_config().width);
+  // A checkpoint of another configuration is refused by the validator too.
+  auto other = small_config();
+  other.seed = 6;
+  CHECK_THROWS_WITH(validate_checkpoint_json(checkpoint_text(dir), other),
+                    Catch::Contains("different training configuration"));
+  DaggerTrainer resumed(small_config());
+  resumed.train(dir.string(), true);
+  CHECK(resumed.episodes_done() == 4);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a changed digit of a weight or an Adam moment is found by the checksum",
+          "[checkpoint][integrity]") {
+  const fs::path dir = scratch("digit");
+  make_checkpoint(dir);
+  change_digit_after(dir, "\\\"data\\\": [");  // inside the model's (escaped) JSON
+  require_resume_fails(dir, "checkpoint.json", "checksum mismatch");
+  make_checkpoint(dir);
+  change_digit_after(dir, "\"adam_state\":[[");
+  require_resume_fails(dir, "checkpoint.json", "checksum mismatch");
+  make_checkpoint(dir);
+  change_digit_after(dir, "\"adam_state\":[[");
+  change_digit_after(dir, "\"adam_state\":[[");
+  change_digit_after(dir, "\"crc32\":\"");  // the checksum itself
+  require_resume_fails(dir, "checkpoint.json", "checksum mismatch");
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a flipped byte or a short replay log is found", "[checkpoint][integrity]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 61);
+  const fs::path dir = scratch("flip");
+  for (int trial = 0; trial < 3; ++trial) {
+    make_checkpoint(dir);
+    const fs::path log = buffer_file(dir);
+    std::string bytes = nn::read_file(log.string());
+    REQUIRE(bytes.size() == 2 * 15 * checkpoint_record_bytes(12));
+    bytes[gen.below(bytes.size())] ^= static_cast<char>(1 << gen.below(8));
+    nn::write_file_atomically(log.string(), bytes);
+    require_resume_fails(dir, log.filename().string(), "checksum mismatch");
+  }
+  make_checkpoint(dir);
+  const fs::path log = buffer_file(dir);
+  fs::resize_file(log, fs::file_size(log) - 1);
+  require_resume_fails(dir, log.filename().string(), "shorter");
+  fs::remove(log);
+  require_resume_fails(dir, log.filename().string(), "missing");
+  fs::remove_all(dir);
+}
+
+TEST_CASE("out-of-range and inconsistent fields are refused by name", "[checkpoint][ranges]") {
+  const fs::path dir = scratch("ranges");
+  struct Case {
+    std::function<void(json&)> edit;
+    std::string message;
+  };
+  const std::vector<Case> cases = {
+      {[](json& s) { s["episodes_done"] = -3; }, "\"episodes_done\" = -3 is outside [0, 4]"},
+      {[](json& s) { s["episodes_done"] = 1000000; }, "\"episodes_done\" = 1000000 is outside"},
+      {[](json& s) { s["episodes_done"] = 18446744073709551615ULL; }, "\"episodes_done\""},
+      {[](json& s) { s["episodes_done"] = 1.5; }, "\"episodes_done\" must be an integer"},
+      {[](json& s) { s["episodes_done"] = 3; }, "records_logged = 30 does not match 3 episodes"},
+      {[](json& s) { s["records_logged"] = 0; }, "records_logged = 0 does not match"},
+      {[](json& s) { s.erase("records_logged"); }, "missing field \"records_logged\""},
+      {[](json& s) { s["adam_steps"] = 7; }, "adam_steps = 7 does not match"},
+      {[](json& s) { s["adam_steps"] = -1; }, "\"adam_steps\" = -1 is outside"},
+      {[](json& s) { s["adam_state"].erase(0); }, "\"adam_state\" must be an array of"},
+      {[](json& s) { s["adam_state"][0].push_back(0.5); }, "\"adam_state[0]\" must be an array"},
+      {[](json& s) { s["adam_state"][0][0] = "x"; }, "\"adam_state[0]\" holds a string"},
+      {[](json& s) { s["adam_state"][0][0] = 1e39; }, "not finite in single precision"},
+      {[](json& s) { s["adam_state"].back()[0] = -1.0; }, "negative second moment"},
+      {[](json& s) { s["buffer"]["first_record"] = 1; }, "\"buffer.first_record\" = 1 is outside"},
+      {[](json& s) { s["buffer"]["first_record"] = -1; }, "\"buffer.first_record\" = -1"},
+      {[](json& s) { s["buffer"]["file"] = "../../etc/passwd"; }, "must be a name buffer-"},
+      {[](json& s) { s["buffer"]["file"] = "buffer-01.bin"; }, "must be a name buffer-"},
+      {[](json& s) { s["buffer"]["crc32"] = "xyz"; }, "8 hex digits"},
+      {[](json& s) { s["buffer"] = 3; }, "\"buffer\" must be an object"},
+      {[](json& s) { s["model"] = 3; }, "\"model\" must be a string, not an integer"},
+      {[](json& s) { s["model"] = "{}"; }, "the learner's model: model file"},
+      {[](json& s) { s["version"] = 1; }, "version 1 is not supported"},
+      {[](json& s) { s.erase("format"); }, "not a cvgnn checkpoint"},
+      {[](json& s) { s["fingerprint"] = "{}"; }, "different training configuration"},
+  };
+  for (const Case& c : cases) {
+    make_checkpoint(dir);
+    edit_fields(dir, c.edit);
+    require_resume_fails(dir, "checkpoint.json", c.message);
+  }
+  // A weight that is finite but of another architecture's model: refused by its spec.
+  make_checkpoint(dir);
+  auto baseline = small_config("baseline");
+  const fs::path other = scratch("ranges_baseline");
+  make_checkpoint(other, baseline);
+  const std::string baseline_model = json::parse(checkpoint_text(other))["model"];
+  edit_fields(dir, [&](json& s) { s["model"] = baseline_model; });
+  require_resume_fails(dir, "checkpoint.json", "the learner's model is baseline");
+  fs::remove_all(other);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a checkpoint.json that is no checkpoint is named, not a raw JSON error",
+          "[checkpoint][parse]") {
+  const fs::path dir = scratch("parse");
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"1", "expected a JSON object, got an integer"},
+      {"[]", "expected a JSON object, got an array"},
+      {"null", "got null"},
+      {"\"x\"", "got a string"},
+      {"", "not valid JSON"},
+      {"{\"format\": \"cvgnn-checkpoint\", ", "not valid JSON"},
+      {"{\"format\": \"cvgnn-checkpoint\", \"version\": \"2\"}", "\"version\" must be an integer"},
+      {"{\"format\": \"cvgnn-checkpoint\", \"version\": 2}", "missing field \"fingerprint\""},
+  };
+  for (const auto& [text, message] : cases) {
+    make_checkpoint(dir);
+    write_checkpoint_text(dir, text);
+    require_resume_fails(dir, "checkpoint.json", message);
+  }
+  // checkpoint.json as a FIFO or a directory: refused at once.
+  make_checkpoint(dir);
+  fs::remove(dir / "checkpoint.json");
+  fs::create_directory(dir / "checkpoint.json");
+  require_resume_fails(dir, "checkpoint.json", "a directory");
+  fs::remove_all(dir);
+}
+
+TEST_CASE("two trainers on one checkpoint directory: the second fails clearly",
+          "[checkpoint][lock]") {
+  const fs::path dir = scratch("lock");
+  DaggerTrainer first(small_config()), second(small_config());
+  bool second_refused = false;
+  first.train(dir.string(), false, [&](const EpisodeReport& report) {
+    if (report.episode != 1) return;
+    try {
+      second.train(dir.string(), true);
+    } catch (const core::Error& e) {
+      const std::string message = e.what();
+      INFO(message);
+      second_refused =
+          message.find("directory " + dir.string() + " is in use by another cvgnn process (pid " +
+                       std::to_string(::getpid()) + ")") != std::string::npos;
+    }
+    CHECK_THROWS_WITH(second.train_episodes(1, dir.string()), Catch::Contains("in use"));
+  });
+  CHECK(second_refused);
+  CHECK(second.episodes_done() == 0);
+  CHECK(first.episodes_done() == 4);
+  CHECK_FALSE(fs::exists(dir / ".lock"));  // released at the end of the run
+  // The first run's checkpoint is whole: it resumes (nothing left to do) to the same weights.
+  DaggerTrainer third(small_config());
+  third.train(dir.string(), true);
+  CHECK(third.flat_parameters() == first.flat_parameters());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the replay log stays bounded by the buffer's capacity and resumes exactly",
+          "[checkpoint][bounded]") {
+  const fs::path dir = scratch("bounded");
+  auto c = small_config();
+  c.episodes = 24;
+  c.steps = 10;
+  c.buffer_capacity = 25;  // 2.5 episodes
+  c.checkpoint_every = 1;
+  c.updates_per_episode = 2;
+  const std::uintmax_t record = checkpoint_record_bytes(c.env.num_agents);
+  // Compaction keeps at most 2 capacity records, plus one checkpoint interval of new ones.
+  const std::uintmax_t bound = (2 * c.buffer_capacity + c.steps * c.checkpoint_every) * record;
+  std::uintmax_t largest = 0;
+  DaggerTrainer straight(c);
+  straight.train(dir.string(), false, [&](const EpisodeReport&) {
+    int logs = 0;
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string name = e.path().filename().string();
+      if (name.rfind("buffer-", 0) != 0) continue;
+      ++logs;
+      largest = std::max(largest, fs::file_size(e.path()));
+    }
+    CHECK(logs == 1);  // old generations are removed
+  });
+  CHECK(largest <= bound);
+  CHECK(largest >= std::uintmax_t(c.buffer_capacity) * record);
+  CHECK(fs::file_size(buffer_file(dir)) <= bound);
+
+  // Interrupted at every episode count, resumed from compacted logs: the same weights.
+  for (int64_t stop : {3, 7, 12}) {
+    const fs::path run = scratch("bounded_run");
+    {
+      DaggerTrainer interrupted(c);
+      interrupted.train_episodes(stop, run.string());
+    }
+    DaggerTrainer resumed(c);
+    resumed.train(run.string(), true);
+    CHECK(resumed.flat_parameters() == straight.flat_parameters());
+    fs::remove_all(run);
+  }
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a run killed (SIGKILL) at random moments resumes to the same weights",
+          "[checkpoint][kill]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 62);
+  auto c = small_config("baseline");
+  c.episodes = 40;
+  c.steps = 10;
+  c.buffer_capacity = 25;
+  c.checkpoint_every = 1;
+  c.updates_per_episode = 3;
+  DaggerTrainer straight(c);
+  straight.train();
+  const fs::path dir = scratch("kill");
+  int killed_mid_run = 0;
+  for (int round = 0; round < 12; ++round) {
+    const pid_t child = ::fork();
+    REQUIRE(child >= 0);
+    if (child == 0) {
+      int code = 0;
+      try {
+        DaggerTrainer trainer(c);
+        trainer.train(dir.string(), /*resume=*/true);
+      } catch (...) {
+        code = 3;
+      }
+      ::_exit(code);
+    }
+    ::usleep(static_cast<useconds_t>(2000 + gen.below(60000)));
+    ::kill(child, SIGKILL);
+    int status = 0;
+    REQUIRE(::waitpid(child, &status, 0) == child);
+    // Either killed, or it had already finished cleanly: never a failed resume.
+    if (WIFSIGNALED(status))
+      ++killed_mid_run;
+    else
+      CHECK(WEXITSTATUS(status) == 0);
+  }
+  INFO("runs killed mid-way: " << killed_mid_run);
+  CHECK(killed_mid_run > 0);
+  // The killed runs made progress that the final run resumes from.
+  REQUIRE(fs::exists(dir / "checkpoint.json"));
+  const int64_t done = json::parse(checkpoint_text(dir))["episodes_done"].get<int64_t>();
+  INFO("episodes checkpointed before the last resume: " << done);
+  CHECK(done > 0);
+  DaggerTrainer resumed(c);
+  resumed.train(dir.string(), true);
+  CHECK(resumed.episodes_done() == c.episodes);
+  CHECK(resumed.flat_parameters() == straight.flat_parameters());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("diverging training fails loudly with the episode and writes nothing non-finite",
+          "[checkpoint][divergence]") {
+  const fs::path dir = scratch("diverge");
+  auto c = small_config();
+  c.learning_rate = 1e30;
+  c.checkpoint_every = 1;
+  DaggerTrainer trainer(c);
+  CHECK_THROWS_WITH(trainer.train(dir.string()),
+                    Catch::Contains("DAgger episode") && Catch::Contains("diverged"));
+  CHECK_THROWS_WITH(trainer.save_model((dir / "m.json").string()), Catch::Contains("non-finite"));
+  CHECK_FALSE(fs::exists(dir / "m.json"));
+  // Whatever checkpoint exists is of a finite learner and still validates.
+  if (fs::exists(dir / "checkpoint.json"))
+    CHECK_NOTHROW(validate_checkpoint_json(checkpoint_text(dir), c));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("stale logs and temporary files of a killed run are cleaned up on resume",
+          "[checkpoint]") {
+  const fs::path dir = scratch("stale");
+  make_checkpoint(dir);
+  const fs::path log = buffer_file(dir);
+  nn::write_file_atomically((dir / "buffer-99.bin").string(), "stale");
+  nn::write_file_atomically((dir / ".checkpoint.json.tmp.AbCdEf").string(), "partial");
+  nn::write_file_atomically((dir / "buffer.bin").string(), "legacy");
+  DaggerTrainer resumed(small_config());
+  resumed.train(dir.string(), true);
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  REQUIRE(names.size() == 2);
+  CHECK(names[0].rfind("buffer-", 0) == 0);
+  CHECK(names[0] != "buffer-99.bin");
+  CHECK(names[1] == "checkpoint.json");
+  fs::remove_all(dir);
+}
