@@ -19,3 +19,6 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   nn/equivariant_linear.h nn/complex_gcn_conv.h nn/complex_gat_conv.h nn/norm_gate.h
   nn/order_product.h nn/sequential.h nn/equivariance.h nn/parameter_gradcheck.h
   PARENT_SCOPE)
+# zlib's crc32 for file checksums (file_io.cpp).
+find_package(ZLIB REQUIRED)
+target_link_libraries(cvgnn PRIVATE ZLIB::ZLIB)
