@@ -61,6 +61,40 @@ core::Tensor<T> perturb_node_features(const core::Tensor<T>& g, std::span<const 
   return out;
 }
 
+template <class T>
+core::Tensor<T> perturb_node_features(const core::Tensor<T>& g, std::span<const double> delta,
+                                      const RotationOrders& orders) {
+  if (g.rank() < 1)
+    throw Error("perturb_node_features: features of shape " + g.shape().to_string() +
+                " have no node axis");
+  const int64_t n = g.dim(0);
+  check_delta(delta, n, "perturb_node_features");
+  const int64_t row = n == 0 ? orders.dim() : g.numel() / n;
+  if (row != orders.dim())
+    throw Error("perturb_node_features: features of shape " + g.shape().to_string() + " have " +
+                std::to_string(row) + " channels per row but the rotation orders " +
+                orders.to_string() + " describe " + std::to_string(orders.dim()));
+  if constexpr (!core::is_complex_v<T>) {
+    if (!orders.is_invariant())
+      throw Error("perturb_node_features: real features can only have rotation order 0, not " +
+                  orders.to_string());
+    return g;
+  } else {
+    core::Tensor<T> out = g;
+    for (int64_t i = 0; i < n; ++i) {
+      T* p = out.data() + i * row;
+      for (const OrderBlock& b : orders.blocks()) {
+        if (b.order != 0) {
+          const T s(std::polar(1.0, -double(b.order) * delta[i]));
+          for (int64_t c = 0; c < b.multiplicity; ++c) p[c] *= s;
+        }
+        p += b.multiplicity;
+      }
+    }
+    return out;
+  }
+}
+
 Graph perturb_graph(const Graph& graph, std::span<const double> delta) {
   check_delta(delta, graph.num_nodes(), "perturb_graph");
   const int64_t e = graph.num_edges();
@@ -131,5 +165,13 @@ template core::Tensor<core::cfloat> perturb_node_features(const core::Tensor<cor
                                                           std::span<const double>);
 template core::Tensor<core::cdouble> perturb_node_features(const core::Tensor<core::cdouble>&,
                                                            std::span<const double>);
+#define CVGNN_INSTANTIATE(T)                                                                      \
+  template core::Tensor<T> perturb_node_features(const core::Tensor<T>&, std::span<const double>, \
+                                                 const RotationOrders&);
+CVGNN_INSTANTIATE(float)
+CVGNN_INSTANTIATE(double)
+CVGNN_INSTANTIATE(core::cfloat)
+CVGNN_INSTANTIATE(core::cdouble)
+#undef CVGNN_INSTANTIATE
 
 }  // namespace cvgnn::graph

@@ -14,6 +14,7 @@
 #include "cvgnn/core/random.h"
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/graph/graph.h"
+#include "cvgnn/graph/rotation_orders.h"
 
 namespace cvgnn::graph {
 
@@ -25,7 +26,16 @@ double wrap_angle(double a);
 template <class T>
 core::Tensor<T> perturb_node_features(const core::Tensor<T>& g, std::span<const double> delta);
 
-// delta |> G: the same topology with rotations and angles (whichever the graph has) perturbed.
+// Features of mixed rotation orders: channel c of row i (rows of orders.dim() channels) becomes
+// exp(-i k_c delta_i) * g_i[c] (SPEC.md section 6). A real tensor must have invariant orders (it
+// is returned unchanged).
+template <class T>
+core::Tensor<T> perturb_node_features(const core::Tensor<T>& g, std::span<const double> delta,
+                                      const RotationOrders& orders);
+
+// delta |> G: the same topology with rotations and angles (whichever the graph has) perturbed,
+// and edge attributes (which live in the receiver's frame) transformed by their orders: a
+// channel of order k on edge j -> i is multiplied by exp(-i k delta_i).
 Graph perturb_graph(const Graph& graph, std::span<const double> delta);
 
 // delta_i ~ U[0, 2*pi), one per node.

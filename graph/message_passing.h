@@ -20,6 +20,7 @@
 
 #include "cvgnn/core/index.h"
 #include "cvgnn/core/variable.h"
+#include "cvgnn/graph/aggregations.h"  // the order-aware aggregations, edge softmax, max / min
 #include "cvgnn/graph/graph.h"
 
 namespace cvgnn::graph {

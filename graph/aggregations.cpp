@@ -1,0 +1,580 @@
+// Kernels of the equivariant aggregations (aggregations.h). The weighted rotated sum splits a
+// row into segments, runs of channels that share one rotation order and one head, so that every
+// slot of the CSR contributes one coefficient w[e, h] * rot_e^k per segment, and streams each
+// segment through the CSR row kernels of csr_kernels.h.
+#include "cvgnn/graph/aggregations.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "cvgnn/core/error.h"
+#include "cvgnn/graph/csr_kernels.h"
+#include "cvgnn/graph/message_passing.h"
+
+namespace cvgnn::graph {
+
+namespace {
+
+using core::cdouble;
+using core::Error;
+using core::Node;
+using core::Shape;
+using core::Tensor;
+using core::Variable;
+using detail::check_index;
+using detail::check_rows;
+using detail::kLanes;
+using detail::reals;
+using detail::row_size;
+
+// ---- rotated_aggregate ---------------------------------------------------------------------
+
+// Channels [begin, begin + channels) of one rotation order and one head.
+struct Segment {
+  int64_t begin, channels;
+  int order;
+  int64_t head;
+  const cdouble* power;  // rot_e^|order| by edge id; null for order 0
+};
+
+// The segments of a row and the rotation powers they read. Shared by the forward pass and the
+// backward closure; tables hold rot^|k| for |k| >= 2 (|k| = 1 reads the graph's rotations).
+struct Plan {
+  std::vector<Segment> segments;
+  std::vector<std::vector<cdouble>> tables;
+  int64_t heads = 1;
+};
+
+std::shared_ptr<Plan> make_plan(const RotationOrders& orders, int64_t heads, const Graph& graph) {
+  auto plan = std::make_shared<Plan>();
+  plan->heads = heads;
+  const int64_t per_head = orders.dim() / heads;
+  int64_t c = 0;
+  std::vector<int> table_order;
+  for (const OrderBlock& b : orders.blocks()) {
+    const int magnitude = b.order < 0 ? -b.order : b.order;
+    const cdouble* power = nullptr;
+    if (magnitude == 1) {
+      power = graph.rotations().data();
+    } else if (magnitude > 1) {
+      auto it = std::find(table_order.begin(), table_order.end(), magnitude);
+      if (it == table_order.end()) {
+        std::vector<cdouble> table(graph.rotations());
+        for (cdouble& r : table) r = detail::unit_power(r, magnitude);
+        table_order.push_back(magnitude);
+        plan->tables.push_back(std::move(table));
+        it = table_order.end() - 1;
+      }
+      power = plan->tables[size_t(it - table_order.begin())].data();
+    }
+    for (int64_t left = b.multiplicity; left > 0;) {
+      const int64_t head = c / per_head, take = std::min(left, (head + 1) * per_head - c);
+      plan->segments.push_back({c, take, b.order, head, power});
+      c += take;
+      left -= take;
+    }
+  }
+  return plan;
+}
+
+struct UnitScale {
+  double operator()(int64_t) const { return 1.0; }
+};
+
+// The real coefficient of slot k in an order-0 segment: w[e, h] times a per-slot scale.
+template <bool kWeighted, class R, class SlotScale>
+struct SlotWeight {
+  const int64_t* edge;
+  const R* weight;
+  int64_t heads, head;
+  SlotScale slot_scale;
+  R operator()(int64_t k) const {
+    R s = R(slot_scale(k));
+    if constexpr (kWeighted) s *= weight[edge[k] * heads + head];
+    return s;
+  }
+};
+
+// The complex coefficient of slot k: w[e, h] * rot_e^|k| (conjugated when kConj), times a
+// per-slot scale.
+template <bool kWeighted, bool kConj, class R, class SlotScale>
+struct SlotCoefficient {
+  const int64_t* edge;
+  const cdouble* power;
+  const R* weight;
+  int64_t heads, head;
+  SlotScale slot_scale;
+  cdouble operator()(int64_t k) const {
+    const int64_t e = edge[k];
+    const cdouble a = kConj ? std::conj(power[e]) : power[e];
+    double s = slot_scale(k);
+    if constexpr (kWeighted) s *= double(weight[e * heads + head]);
+    return a * s;
+  }
+};
+
+// out_row(r)[segment] = row_scale(r) * sum_{slots k of r} coefficient_segment(k) * in_row(other[k])
+// for every segment: the forward pass (in-CSR, conjugate = false) and the input gradient
+// (out-CSR, conjugate = true) of rotated_aggregate.
+template <class T, bool kWeighted, class SlotScale, class RowScale>
+void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int64_t* other,
+                   const int64_t* edge, bool conjugate, const core::real_t<T>* weight,
+                   SlotScale slot_scale, RowScale row_scale, const T* in, T* out,
+                   int64_t channels) {
+  using R = core::real_t<T>;
+  constexpr int64_t lanes = kLanes<T>;
+  const int64_t stride = lanes * channels, heads = plan.heads;
+  const R* in_r = reals(in);
+  R* out_r = reals(out);
+  for (int64_t r = 0; r < rows; ++r) {
+    const int64_t begin = ptr[r], end = ptr[r + 1];
+    const R s = R(row_scale(r));
+    R* o = out_r + r * stride;
+    for (const Segment& seg : plan.segments) {
+      const R* x = in_r + lanes * seg.begin;
+      R* y = o + lanes * seg.begin;
+      if (!core::is_complex_v<T> || seg.order == 0) {
+        const SlotWeight<kWeighted, R, SlotScale> w{edge, weight, heads, seg.head, slot_scale};
+        detail::csr_row_real<R>(begin, end, other, x, stride, lanes * seg.channels, s, y, w);
+      } else if constexpr (!core::is_complex_v<T>) {
+        // unreachable: real rows have only order 0
+      } else if (conjugate != (seg.order < 0)) {
+        const SlotCoefficient<kWeighted, true, R, SlotScale> w{edge,  seg.power, weight,
+                                                               heads, seg.head,  slot_scale};
+        detail::csr_row_complex<R>(begin, end, other, x, stride, seg.channels, s, y, w);
+      } else {
+        const SlotCoefficient<kWeighted, false, R, SlotScale> w{edge,  seg.power, weight,
+                                                                heads, seg.head,  slot_scale};
+        detail::csr_row_complex<R>(begin, end, other, x, stride, seg.channels, s, y, w);
+      }
+    }
+  }
+}
+
+// (P, Q) over `len` interleaved reals: P = sum g * x, Q = sum sign * g * swap(x) (sign -1 on real
+// lanes, +1 on imaginary lanes), so that sum_c g_c conj(x_c) = P + i Q for complex rows.
+template <class R, bool kComplex>
+inline std::pair<R, R> dot_pq(const R* __restrict g, const R* __restrict x, int64_t len) {
+  R p = 0, q = 0;
+  int64_t c = 0;
+#if CVGNN_GRAPH_VECTORS
+  using Wide = typename detail::VectorTypes<R>::Wide;
+  using Narrow = typename detail::VectorTypes<R>::Narrow;
+  constexpr int64_t L = detail::kVecLanes<Wide>, N = detail::kVecLanes<Narrow>;
+  auto accumulate = [&]<class V>(V acc_p, V acc_q, int64_t step) {
+    const V sign = detail::imaginary_sign<V>();
+    for (; c + step <= len; c += step) {
+      const V gv = detail::load<V>(g + c), xv = detail::load<V>(x + c);
+      acc_p += gv * xv;
+      if constexpr (kComplex) acc_q += sign * gv * detail::swap_pairs(xv);
+    }
+    for (int i = 0; i < detail::kVecLanes<V>; ++i) {
+      p += acc_p[i];
+      q += acc_q[i];
+    }
+  };
+  if (len >= L) accumulate(Wide{}, Wide{}, L);
+  if constexpr (N < L)
+    if (len - c >= N) accumulate(Narrow{}, Narrow{}, N);
+#endif
+  if constexpr (kComplex) {
+    for (; c + 1 < len; c += 2) {
+      p += g[c] * x[c] + g[c + 1] * x[c + 1];
+      q += g[c + 1] * x[c] - g[c] * x[c + 1];
+    }
+  } else {
+    for (; c < len; ++c) p += g[c] * x[c];
+  }
+  return {p, q};
+}
+
+// grad_w[e, h] = s_i Re(sum_{c in h} g_i[c] conj(rot_e^{k_c} x_j[c])) for every edge e = j -> i,
+// streamed by destination: each edge's row of grad_w is written once.
+template <class T>
+void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
+                     const T* x, core::real_t<T>* grad_w, int64_t channels) {
+  using R = core::real_t<T>;
+  constexpr int64_t lanes = kLanes<T>;
+  constexpr bool complex = core::is_complex_v<T>;
+  const int64_t stride = lanes * channels, heads = plan.heads;
+  std::fill(grad_w, grad_w + t.num_edges() * heads, R(0));
+  const R* g_r = reals(g);
+  const R* x_r = reals(x);
+  for (int64_t i = 0; i < t.num_nodes; ++i) {
+    const R s = row_scale ? R(row_scale[i]) : R(1);
+    const R* gi = g_r + i * stride;
+    for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+      const int64_t e = t.in_edge[k];
+      const R* xj = x_r + t.in_src[k] * stride;
+      R* w = grad_w + e * heads;
+      for (const Segment& seg : plan.segments) {
+        const int64_t at = lanes * seg.begin;
+        const auto [p, q] = dot_pq<R, complex>(gi + at, xj + at, lanes * seg.channels);
+        R v = p;
+        if (complex && seg.order != 0) {
+          const cdouble a = seg.order < 0 ? std::conj(seg.power[e]) : seg.power[e];
+          v = R(a.real()) * p + R(a.imag()) * q;
+        }
+        w[seg.head] += s * v;
+      }
+    }
+  }
+}
+
+template <class T, bool kWeighted>
+Variable<T> rotated_aggregate_general(const Variable<T>& x, const Graph& graph,
+                                      std::shared_ptr<Plan> plan, Reduction reduction,
+                                      const Variable<core::real_t<T>>& weights) {
+  using R = core::real_t<T>;
+  const Tensor<T>& xv = x.value();
+  const int64_t channels = row_size(xv.shape());
+  const Topology& t = graph.topology();
+  const bool mean = reduction == Reduction::kMean;
+  const R* w = kWeighted ? weights.value().data() : nullptr;
+  auto out = Tensor<T>::uninitialized(xv.shape());
+  const double* inv = t.inv_in_count.data();
+  const auto row_scale = [inv, mean](int64_t r) { return mean ? inv[r] : 1.0; };
+  segmented_csr<T, kWeighted>(*plan, t.num_nodes, t.in_ptr.data(), t.in_src.data(),
+                              t.in_edge.data(), false, w, UnitScale{}, row_scale, xv.data(),
+                              out.data(), channels);
+  Node<T>* px = x.node();
+  Node<R>* pw = kWeighted ? weights.node() : nullptr;
+  auto backward = [px, pw, plan = std::move(plan), topo = graph.topology_ptr(),
+                   frames = graph.edge_frames_ptr(), mean, channels](Node<T>& self) {
+    const Topology& t = *topo;
+    const R* w = kWeighted ? pw->value.data() : nullptr;
+    if (px->requires_grad) {
+      // grad_x_j = sum_{e = j -> i} conj(w[e, h] rot_e^k) s_i g_i, by source.
+      auto g = Tensor<T>::uninitialized(px->value.shape());
+      const double* inv = t.inv_in_count.data();
+      const int64_t* out_dst = t.out_dst.data();
+      const auto run = [&](auto slot_scale) {
+        segmented_csr<T, kWeighted>(*plan, t.num_nodes, t.out_ptr.data(), out_dst,
+                                    t.out_edge.data(), true, w, slot_scale, UnitScale{},
+                                    self.grad.data(), g.data(), channels);
+      };
+      if (mean)
+        run([inv, out_dst](int64_t k) { return inv[out_dst[k]]; });
+      else
+        run(UnitScale{});
+      core::send_grad(px, std::move(g));
+    }
+    if constexpr (kWeighted) {
+      if (pw->requires_grad) {
+        auto gw = Tensor<R>::uninitialized(pw->value.shape());
+        weight_gradient<T>(*plan, t, mean ? t.inv_in_count.data() : nullptr, self.grad.data(),
+                           px->value.data(), gw.data(), channels);
+        core::send_grad(pw, std::move(gw));
+      }
+    }
+  };
+  if constexpr (kWeighted)
+    return core::make_result<T>(std::move(out), std::move(backward), x, weights);
+  else
+    return core::make_result<T>(std::move(out), std::move(backward), x);
+}
+
+// ---- per-node extremes ---------------------------------------------------------------------
+
+// For rows r of a CSR (slots [ptr[r], ptr[r+1]) naming input rows row_of_slot[k] in ascending
+// order): out[r][c] = the extreme of in[row][c] over the slots, 0 for none; arg[r][c] = the
+// winning input row (the first one on ties), -1 for none. A NaN wins (the first one).
+template <class R, bool kMax>
+Tensor<R> extreme_rows(const Tensor<R>& in, int64_t rows, const int64_t* ptr,
+                       const int64_t* row_of_slot, std::vector<int64_t>& arg) {
+  const int64_t len = row_size(in.shape());
+  auto out = Tensor<R>::uninitialized(in.shape().with_dim(0, rows));
+  arg.resize(size_t(rows * len));
+  for (int64_t r = 0; r < rows; ++r) {
+    R* o = out.data() + r * len;
+    int64_t* a = arg.data() + r * len;
+    const int64_t begin = ptr[r], end = ptr[r + 1];
+    if (begin == end) {
+      std::fill(o, o + len, R(0));
+      std::fill(a, a + len, int64_t(-1));
+      continue;
+    }
+    const int64_t first = row_of_slot[begin];
+    std::copy_n(in.data() + first * len, len, o);
+    std::fill(a, a + len, first);
+    for (int64_t k = begin + 1; k < end; ++k) {
+      const int64_t row = row_of_slot[k];
+      const R* x = in.data() + row * len;
+      for (int64_t c = 0; c < len; ++c) {
+        const R best = o[c], v = x[c];
+        const bool take = best == best && (kMax ? !(v <= best) : !(v >= best));
+        o[c] = take ? v : best;
+        a[c] = take ? row : a[c];
+      }
+    }
+  }
+  return out;
+}
+
+template <class R, bool kMax>
+Variable<R> extreme(const Variable<R>& values, int64_t rows, const int64_t* ptr,
+                    const int64_t* row_of_slot, const core::Index& index) {
+  auto arg = std::make_shared<std::vector<int64_t>>();
+  Tensor<R> out = extreme_rows<R, kMax>(values.value(), rows, ptr, row_of_slot, *arg);
+  Node<R>* pv = values.node();
+  return core::make_result<R>(
+      std::move(out),
+      [pv, arg, index](Node<R>& self) {
+        // Row k of the gradient: g of its node's row where k won, else 0. One write per row.
+        const int64_t len = row_size(pv->value.shape());
+        auto g = Tensor<R>::uninitialized(pv->value.shape());
+        const int64_t* idx = index.data();
+        for (int64_t k = 0, n = index.size(); k < n; ++k) {
+          const R* gi = self.grad.data() + idx[k] * len;
+          const int64_t* a = arg->data() + idx[k] * len;
+          R* o = g.data() + k * len;
+          for (int64_t c = 0; c < len; ++c) o[c] = a[c] == k ? gi[c] : R(0);
+        }
+        core::send_grad(pv, std::move(g));
+      },
+      values);
+}
+
+template <class R, bool kMax>
+Variable<R> scatter_extreme(const Variable<R>& src, const core::Index& index, int64_t num_nodes,
+                            const char* op) {
+  check_rows(src.shape(), index.size(), op, "src");
+  check_index(index, num_nodes, op);
+  // A stable counting sort of the rows by index: the CSR the extremes walk.
+  std::vector<int64_t> ptr(size_t(num_nodes) + 1, 0), rows(size_t(index.size()));
+  for (int64_t k = 0; k < index.size(); ++k) ++ptr[size_t(index[k]) + 1];
+  for (int64_t i = 0; i < num_nodes; ++i) ptr[i + 1] += ptr[i];
+  std::vector<int64_t> next(ptr.begin(), ptr.end() - 1);
+  for (int64_t k = 0; k < index.size(); ++k) rows[size_t(next[size_t(index[k])]++)] = k;
+  return extreme<R, kMax>(src, num_nodes, ptr.data(), rows.data(), index);
+}
+
+template <class R, bool kMax>
+Variable<R> edge_extreme(const Variable<R>& values, const Graph& graph, const char* op) {
+  check_rows(values.shape(), graph.num_edges(), op, "edge_values");
+  const Topology& t = graph.topology();
+  return extreme<R, kMax>(values, t.num_nodes, t.in_ptr.data(), t.in_edge.data(), t.dst);
+}
+
+void check_orders_fit(const RotationOrders& orders, int64_t channels, const char* op,
+                      const char* what) {
+  if (orders.dim() != channels)
+    throw Error(std::string(op) + ": the rotation orders " + orders.to_string() + " describe " +
+                std::to_string(orders.dim()) + " channels but " + what + " has " +
+                std::to_string(channels) + " per row");
+}
+
+template <class T>
+void check_orders_dtype(const RotationOrders& orders, const Graph& graph, const char* op) {
+  if (!core::is_complex_v<T> && !orders.is_invariant())
+    throw Error(std::string(op) + ": real features can only have rotation order 0, not " +
+                orders.to_string() + " (use a complex dtype)");
+  if (!orders.is_invariant() && !graph.has_rotations())
+    throw Error(std::string(op) + ": channels of order != 0 (" + orders.to_string() +
+                ") need the graph's edge rotations, and it has none");
+}
+
+}  // namespace
+
+template <class T>
+Variable<T> rotated_aggregate(const Variable<T>& x, const Graph& graph,
+                              const RotationOrders& orders, Reduction reduction,
+                              const Variable<core::real_t<T>>& edge_weights) {
+  const char* op = "rotated_aggregate";
+  const Tensor<T>& xv = x.value();
+  check_rows(xv.shape(), graph.num_nodes(), op, "x");
+  const int64_t channels = row_size(xv.shape());
+  check_orders_fit(orders, channels, op, "x");
+  check_orders_dtype<T>(orders, graph, op);
+  const bool mean = reduction == Reduction::kMean;
+  if (!edge_weights.defined()) {
+    if constexpr (core::is_complex_v<T>)
+      if (mean && orders.is_uniform(1)) return rotated_mean(x, graph);
+    if (mean && orders.is_invariant()) return mean_aggregate(x, graph);
+    return rotated_aggregate_general<T, false>(x, graph, make_plan(orders, 1, graph), reduction,
+                                               edge_weights);
+  }
+  const Shape& ws = edge_weights.shape();
+  if ((ws.rank() != 1 && ws.rank() != 2) || ws[0] != graph.num_edges())
+    throw Error(std::string(op) + ": edge_weights of shape " + ws.to_string() + " must be [" +
+                std::to_string(graph.num_edges()) + ", H] (one row per edge)");
+  const int64_t heads = ws.rank() == 2 ? ws[1] : 1;
+  if (heads < 1 || channels % heads != 0)
+    throw Error(std::string(op) + ": edge_weights has " + std::to_string(heads) +
+                " heads, which must divide the " + std::to_string(channels) + " channels of x");
+  return rotated_aggregate_general<T, true>(x, graph, make_plan(orders, heads, graph), reduction,
+                                            edge_weights);
+}
+
+template <class R>
+Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
+  const char* op = "edge_softmax";
+  const Tensor<R>& s = scores.value();
+  check_rows(s.shape(), graph.num_edges(), op, "scores");
+  if (s.rank() > 2)
+    throw Error(std::string(op) + ": scores of shape " + s.shape().to_string() +
+                " must be [E] or [E, H]");
+  const int64_t heads = row_size(s.shape());
+  for (int64_t k = 0; k < s.numel(); ++k)
+    if (std::isnan(s[k]) || s[k] == std::numeric_limits<R>::infinity())
+      throw Error(std::string(op) + ": score " + std::to_string(double(s[k])) + " of edge " +
+                  std::to_string(k / std::max<int64_t>(heads, 1)) + " is not finite");
+  const Topology& t = graph.topology();
+  auto out = Tensor<R>::uninitialized(s.shape());
+  std::vector<R> top(static_cast<size_t>(heads)), total(static_cast<size_t>(heads));
+  for (int64_t i = 0; i < t.num_nodes; ++i) {
+    const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
+    if (begin == end) continue;
+    std::fill(top.begin(), top.end(), -std::numeric_limits<R>::infinity());
+    std::fill(total.begin(), total.end(), R(0));
+    for (int64_t k = begin; k < end; ++k) {
+      const R* row = s.data() + t.in_edge[k] * heads;
+      for (int64_t h = 0; h < heads; ++h) top[h] = std::max(top[h], row[h]);
+    }
+    for (int64_t k = begin; k < end; ++k) {
+      const int64_t e = t.in_edge[k];
+      const R* row = s.data() + e * heads;
+      R* a = out.data() + e * heads;
+      for (int64_t h = 0; h < heads; ++h) {
+        // All -inf: every weight 0 (exp(-inf) = 0 below would give 0 / 0).
+        a[h] = top[h] == -std::numeric_limits<R>::infinity() ? R(0) : std::exp(row[h] - top[h]);
+        total[h] += a[h];
+      }
+    }
+    for (int64_t h = 0; h < heads; ++h) total[h] = total[h] > 0 ? R(1) / total[h] : R(0);
+    for (int64_t k = begin; k < end; ++k) {
+      R* a = out.data() + t.in_edge[k] * heads;
+      for (int64_t h = 0; h < heads; ++h) a[h] *= total[h];
+    }
+  }
+  Node<R>* ps = scores.node();
+  return core::make_result<R>(
+      std::move(out),
+      [ps, topo = graph.topology_ptr(), heads](Node<R>& self) {
+        // grad_s_e = alpha_e (g_e - sum_{e' -> i} alpha_e' g_e'), per head.
+        const Topology& t = *topo;
+        const R *alpha = self.value.data(), *g = self.grad.data();
+        auto gs = Tensor<R>::uninitialized(ps->value.shape());
+        std::vector<R> dot(static_cast<size_t>(heads));
+        for (int64_t i = 0; i < t.num_nodes; ++i) {
+          std::fill(dot.begin(), dot.end(), R(0));
+          for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+            const int64_t at = t.in_edge[k] * heads;
+            for (int64_t h = 0; h < heads; ++h) dot[h] += alpha[at + h] * g[at + h];
+          }
+          for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+            const int64_t at = t.in_edge[k] * heads;
+            for (int64_t h = 0; h < heads; ++h) gs[at + h] = alpha[at + h] * (g[at + h] - dot[h]);
+          }
+        }
+        core::send_grad(ps, std::move(gs));
+      },
+      scores);
+}
+
+template <class T>
+Variable<T> edge_sum(const Variable<T>& edge_values, const Graph& graph) {
+  using R = core::real_t<T>;
+  const Tensor<T>& ev = edge_values.value();
+  check_rows(ev.shape(), graph.num_edges(), "edge_sum", "edge_values");
+  const int64_t len = kLanes<T> * row_size(ev.shape());
+  const Topology& t = graph.topology();
+  auto out = Tensor<T>::uninitialized(ev.shape().with_dim(0, t.num_nodes));
+  detail::csr_real_weighted<R>(
+      t.num_nodes, t.in_ptr.data(), t.in_edge.data(), [](int64_t) { return R(1); },
+      [](int64_t) { return R(1); }, reals(ev.data()), reals(out.data()), len);
+  Node<T>* pe = edge_values.node();
+  return core::make_result<T>(
+      std::move(out),
+      [pe, topo = graph.topology_ptr(), len](Node<T>& self) {
+        // Each edge row is its destination's gradient row: one copy per edge.
+        auto g = Tensor<T>::uninitialized(pe->value.shape());
+        const R* gi = reals(self.grad.data());
+        R* ge = reals(g.data());
+        const int64_t* dst = topo->dst.data();
+        for (int64_t k = 0, e = topo->num_edges(); k < e; ++k)
+          std::copy_n(gi + dst[k] * len, len, ge + k * len);
+        core::send_grad(pe, std::move(g));
+      },
+      edge_values);
+}
+
+template <class R>
+Variable<R> edge_max(const Variable<R>& edge_values, const Graph& graph) {
+  return edge_extreme<R, true>(edge_values, graph, "edge_max");
+}
+template <class R>
+Variable<R> edge_min(const Variable<R>& edge_values, const Graph& graph) {
+  return edge_extreme<R, false>(edge_values, graph, "edge_min");
+}
+template <class R>
+Variable<R> scatter_max(const Variable<R>& src, const core::Index& index, int64_t num_nodes) {
+  return scatter_extreme<R, true>(src, index, num_nodes, "scatter_max");
+}
+template <class R>
+Variable<R> scatter_min(const Variable<R>& src, const core::Index& index, int64_t num_nodes) {
+  return scatter_extreme<R, false>(src, index, num_nodes, "scatter_min");
+}
+
+template <class T>
+Variable<T> rotate_edges(const Variable<T>& edge_values, const Graph& graph,
+                         const RotationOrders& orders) {
+  const char* op = "rotate_edges";
+  const Tensor<T>& ev = edge_values.value();
+  check_rows(ev.shape(), graph.num_edges(), op, "edge_values");
+  const int64_t channels = row_size(ev.shape());
+  check_orders_fit(orders, channels, op, "edge_values");
+  check_orders_dtype<T>(orders, graph, op);
+  // y[e, c] = a_e * v[e, c] per block, a_e = rot_e^k (conj'd for the gradient).
+  auto rotate = [orders, channels](const Tensor<T>& v, const std::vector<cdouble>& rot,
+                                   bool conjugate) {
+    Tensor<T> out = v;
+    if constexpr (core::is_complex_v<T>) {
+      for (int64_t e = 0, n = out.dim(0); e < n; ++e) {
+        T* row = out.data() + e * channels;
+        for (const OrderBlock& b : orders.blocks()) {
+          if (b.order != 0) {
+            const cdouble a = detail::unit_power(rot[e], conjugate ? -b.order : b.order);
+            const T ac(a);
+            for (int64_t c = 0; c < b.multiplicity; ++c) row[c] *= ac;
+          }
+          row += b.multiplicity;
+        }
+      }
+    }
+    return out;
+  };
+  Node<T>* pe = edge_values.node();
+  return core::make_result<T>(
+      rotate(ev, graph.rotations(), false),
+      [pe, rotate, frames = graph.edge_frames_ptr()](Node<T>& self) {
+        core::send_grad(pe, rotate(self.grad, frames->rotations, true));
+      },
+      edge_values);
+}
+
+#define CVGNN_INSTANTIATE(T)                                                                      \
+  template Variable<T> rotated_aggregate(const Variable<T>&, const Graph&, const RotationOrders&, \
+                                         Reduction, const Variable<core::real_t<T>>&);            \
+  template Variable<T> edge_sum(const Variable<T>&, const Graph&);                                \
+  template Variable<T> rotate_edges(const Variable<T>&, const Graph&, const RotationOrders&);
+CVGNN_INSTANTIATE(float)
+CVGNN_INSTANTIATE(double)
+CVGNN_INSTANTIATE(core::cfloat)
+CVGNN_INSTANTIATE(core::cdouble)
+#undef CVGNN_INSTANTIATE
+#define CVGNN_INSTANTIATE(R)                                                         \
+  template Variable<R> edge_softmax(const Variable<R>&, const Graph&);               \
+  template Variable<R> edge_max(const Variable<R>&, const Graph&);                   \
+  template Variable<R> edge_min(const Variable<R>&, const Graph&);                   \
+  template Variable<R> scatter_max(const Variable<R>&, const core::Index&, int64_t); \
+  template Variable<R> scatter_min(const Variable<R>&, const core::Index&, int64_t);
+CVGNN_INSTANTIATE(float)
+CVGNN_INSTANTIATE(double)
+#undef CVGNN_INSTANTIATE
+
+}  // namespace cvgnn::graph

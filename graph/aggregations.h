@@ -1,0 +1,80 @@
+// Fused, differentiable aggregations for equivariant message passing, for building layers such
+// as graph attention and GCN (PyG's sum / mean / max / softmax aggregations), on node tensors
+// [N, C] and edge tensors [E, C] (rows along the first axis, in the graph's edge order).
+//
+//   rotated_aggregate(x, G, orders, reduction, w)
+//       out_i[c] = reduce_{e = j -> i} w[e, head(c)] * rot_ij^{k_c} * x_j[c]
+//       with k_c the rotation order of channel c and head(c) = c / (C / H): each channel block of
+//       order k is brought into i's frame by rot_ij^k (SPEC.md section 6), and weighted per edge
+//       and head (attention coefficients, GCN normalisation). kSum or kMean (divides by
+//       max(count_i, 1), not by the sum of the weights).
+//   edge_softmax(s, G)        alpha_e = exp(s_e - max_i) / sum_{e' -> i} exp(s_e' - max_i), per
+//   head edge_sum / edge_max / edge_min (e, G)   per-node reductions of edge rows over incoming
+//   edges scatter_max / scatter_min (src, index, N)   the same over any index, like scatter_sum
+//   rotate_edges(e, G, orders)   out[e, c] = rot_e^{k_c} * e[e, c]
+//
+// Like the aggregations of message_passing.h, the fused kernels stream the CSR by destination
+// forward and the transposed CSR backward; every gradient row is written once (deterministic, no
+// atomics) and no E x C message tensor is built. Every output has exactly N rows, and a node
+// without incoming edges gets 0. Gradients follow SPEC.md section 3.
+#pragma once
+
+#include <cstdint>
+
+#include "cvgnn/core/index.h"
+#include "cvgnn/core/variable.h"
+#include "cvgnn/graph/graph.h"
+#include "cvgnn/graph/rotation_orders.h"
+
+namespace cvgnn::graph {
+
+enum class Reduction { kSum, kMean };
+
+// x: [N, C] (any row shape with C elements); orders: dim C; a real T requires
+// orders.is_invariant(), and a channel of order k != 0 needs the graph's rotations.
+// edge_weights: [E, H] (or [E] for H = 1) real, H dividing C, or undefined (all weights 1).
+// Gradients go to x and, if it requires grad, to the weights:
+//   grad_w[e, h] = s_i * Re(sum_{c in head h} g_i[c] * conj(rot_ij^{k_c} x_j[c])),
+// with s_i = 1 (kSum) or 1 / max(count_i, 1) (kMean).
+// Uniform order 1 (or 0) without weights runs the rotated_mean (mean_aggregate) kernels.
+template <class T>
+core::Variable<T> rotated_aggregate(const core::Variable<T>& x, const Graph& graph,
+                                    const RotationOrders& orders,
+                                    Reduction reduction = Reduction::kSum,
+                                    const core::Variable<core::real_t<T>>& edge_weights = {});
+
+// Softmax over each node's incoming edges, per head: scores [E, H] (or [E]) real, result of the
+// same shape. Stable for every finite input (the node's maximum is subtracted first); a score of
+// -inf gets weight 0 (a node whose scores are all -inf gets all 0). NaN or +inf -> core::Error.
+// Backward: grad_s_e = alpha_e (g_e - sum_{e' -> i} alpha_e' g_e').
+template <class R>
+core::Variable<R> edge_softmax(const core::Variable<R>& scores, const Graph& graph);
+
+// out_i = sum over incoming edges of edge_values[e] (in CSR order); [E, ...] -> [N, ...].
+template <class T>
+core::Variable<T> edge_sum(const core::Variable<T>& edge_values, const Graph& graph);
+
+// Per column, the largest (smallest) value over incoming edges; 0 for a node without one. The
+// gradient goes to the first arg-max in edge order, as torch_scatter does. A NaN wins (the first
+// NaN of a column), as torch.max propagates NaN. Real R only.
+template <class R>
+core::Variable<R> edge_max(const core::Variable<R>& edge_values, const Graph& graph);
+template <class R>
+core::Variable<R> edge_min(const core::Variable<R>& edge_values, const Graph& graph);
+
+// The same over any index: out[i] = max over k with index[k] = i of src[k] (0 if none).
+template <class R>
+core::Variable<R> scatter_max(const core::Variable<R>& src, const core::Index& index,
+                              int64_t num_nodes);
+template <class R>
+core::Variable<R> scatter_min(const core::Variable<R>& src, const core::Index& index,
+                              int64_t num_nodes);
+
+// out[e, c] = rot_e^{k_c} * edge_values[e, c]: edge rows of channels in the source's frame,
+// brought into the receiver's frame. Real T requires invariant orders (then it is the identity).
+// Backward: conj(rot_e^{k_c}) * g.
+template <class T>
+core::Variable<T> rotate_edges(const core::Variable<T>& edge_values, const Graph& graph,
+                               const RotationOrders& orders);
+
+}  // namespace cvgnn::graph
