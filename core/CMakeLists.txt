@@ -1,7 +1,7 @@
 # core/: tensors and the reverse-mode autodiff engine. Knows nothing of graphs.
 target_sources(cvgnn PRIVATE
   shape.cpp random.cpp storage.cpp tensor.cpp variable.cpp
-  ops_elementwise.cpp ops_complex.cpp ops_reduce.cpp ops_shape.cpp ops_matmul.cpp
+  ops_elementwise.cpp ops_activation.cpp ops_complex.cpp ops_reduce.cpp ops_shape.cpp ops_matmul.cpp
   gradcheck.cpp)
 set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   core/dtype.h core/error.h core/shape.h core/random.h core/storage.h core/tensor.h core/index.h

@@ -2,6 +2,7 @@
 // and registers its backward rule; the rules live beside the forward code, one file per family:
 //   ops_elementwise.cpp  add sub mul div neg, scalar forms, exp log sqrt tanh square pow
 //   ops_complex.cpp      conj real imag abs abs2 sgn angle polar make_complex to_complex
+//   ops_activation.cpp   relu leaky_relu sigmoid clamp maximum minimum where
 //   ops_reduce.cpp       sum mean (all elements, or along one axis)
 //   ops_shape.cpp        reshape transpose slice slice_columns concat index_select index_add
 //   ops_matmul.cpp       matmul matmul_concat (Eigen GEMM)
@@ -67,6 +68,30 @@ template <class R>
 Variable<std::complex<R>> make_complex(const Variable<R>& re, const Variable<R>& im);
 template <class R>
 Variable<std::complex<R>> to_complex(const Variable<R>& x);
+
+// ---- activations and selections -------------------------------------------------------------
+// Real inputs (float or double) only. At kinks the gradient is PyTorch's: relu'(0) = 0,
+// leaky_relu'(0) = slope, clamp passes it for lo <= x <= hi (bounds included).
+template <class R>
+Variable<R> relu(const Variable<R>& a);
+template <class R>
+Variable<R> leaky_relu(const Variable<R>& a, std::type_identity_t<R> negative_slope = R(0.01));
+template <class R>
+Variable<R> sigmoid(const Variable<R>& a);  // 1 / (1 + e^-x), without overflow for any x
+template <class R>
+Variable<R> clamp(const Variable<R>& a, std::type_identity_t<R> lo, std::type_identity_t<R> hi);
+// Elementwise max / min, broadcasting like add; on ties each operand gets half the gradient (as
+// torch.maximum); NaN propagates.
+template <class R>
+Variable<R> maximum(const Variable<R>& a, const Variable<R>& b);
+template <class R>
+Variable<R> minimum(const Variable<R>& a, const Variable<R>& b);
+// Every dtype: out = a where condition != 0, else b. The condition is a real tensor of the same
+// precision (a mask of 0s and 1s, NumPy's truthiness: any nonzero, NaN included, selects a);
+// condition, a and b broadcast together. The gradient goes to the selected operand, 0 to the
+// other; the condition is a constant.
+template <class T>
+Variable<T> where(const Tensor<real_t<T>>& condition, const Variable<T>& a, const Variable<T>& b);
 
 // ---- reductions ----------------------------------------------------------------------------
 template <class T>
