@@ -111,7 +111,15 @@ Graph perturb_graph(const Graph& graph, std::span<const double> delta) {
     for (int64_t k = 0; k < e; ++k)
       angles[k] = wrap_angle(graph.angles()[k] + delta[src[k]] - delta[dst[k]]);
   }
-  return graph.with_edge_frames(std::move(rotations), std::move(angles));
+  Graph out = graph.with_edge_frames(std::move(rotations), std::move(angles));
+  if (!graph.has_edge_attributes()) return out;
+  // Attributes live in the receiver's frame: channel c of order k on edge j -> i picks up
+  // exp(-i k delta_i), the node-feature rule with the destination's angle.
+  const RotationOrders& orders = graph.edge_attribute_orders();
+  std::vector<double> delta_dst(static_cast<size_t>(e));
+  for (int64_t k = 0; k < e; ++k) delta_dst[size_t(k)] = delta[dst[k]];
+  return out.with_edge_attributes(perturb_node_features(graph.edge_attributes(), delta_dst, orders),
+                                  orders);
 }
 
 std::vector<double> random_perturbation(int64_t num_nodes, core::Generator& gen) {

@@ -1,11 +1,13 @@
 #include "cvgnn/graph/graph.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <sstream>
 #include <string>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/graph/csr_kernels.h"
 #include "cvgnn/graph/frames.h"
 
 namespace cvgnn::graph {
@@ -179,7 +181,49 @@ Graph Graph::from_orientations(int64_t num_nodes, EdgeList edges, std::span<cons
 }
 
 Graph Graph::with_edge_frames(std::vector<cdouble> rotations, std::vector<double> angles) const {
-  return Graph(topo_, std::move(rotations), std::move(angles), true);
+  Graph g(topo_, std::move(rotations), std::move(angles), true);
+  g.attributes_ = attributes_;
+  return g;
+}
+
+Graph Graph::with_edge_attributes(core::Tensor<cdouble> attributes, RotationOrders orders) const {
+  const core::Shape& s = attributes.shape();
+  if (s.rank() != 2 || s[0] != num_edges() || s[1] != orders.dim())
+    fail("with_edge_attributes: attributes of shape " + s.to_string() + " must be [" +
+         std::to_string(num_edges()) + ", " + std::to_string(orders.dim()) +
+         "] (one row per edge, one column per channel of the orders " + orders.to_string() + ")");
+  for (int64_t k = 0; k < attributes.numel(); ++k)
+    if (!std::isfinite(attributes[k].real()) || !std::isfinite(attributes[k].imag())) {
+      std::ostringstream msg;
+      msg << "with_edge_attributes: attribute " << k % std::max<int64_t>(s[1], 1) << " of edge "
+          << k / std::max<int64_t>(s[1], 1) << " is not finite: " << attributes[k];
+      fail(msg.str());
+    }
+  return Graph(topo_, frames_,
+               std::make_shared<const EdgeAttributes>(
+                   EdgeAttributes{std::move(attributes), std::move(orders)}));
+}
+
+Graph Graph::without_edge_attributes() const {
+  return Graph(topo_, frames_);
+}
+
+const core::Tensor<cdouble>& Graph::edge_attributes() const {
+  if (!attributes_) fail("edge_attributes: this graph has no edge attributes");
+  return attributes_->values;
+}
+
+const RotationOrders& Graph::edge_attribute_orders() const {
+  static const RotationOrders none;
+  return attributes_ ? attributes_->orders : none;
+}
+
+core::Tensor<cdouble> Graph::rotation_power_tensor(int k) const {
+  if (!has_rotations()) fail("rotation_power_tensor: this graph has no edge rotations");
+  core::Tensor<cdouble> t(core::Shape{num_edges(), 1});
+  // The same products as the aggregation kernels use.
+  for (int64_t e = 0; e < num_edges(); ++e) t[e] = detail::unit_power(frames_->rotations[e], k);
+  return t;
 }
 
 core::Tensor<cdouble> Graph::rotation_tensor() const {

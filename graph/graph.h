@@ -3,6 +3,11 @@
 // rot_ij = exp(i(theta_j - theta_i)) that maps frame-j coordinates into frame i, and the real
 // baseline's edge angle phi_ij = wrap(theta_j - theta_i) in (-pi, pi] (SPEC.md section 1).
 //
+// Edges may also carry attributes: a complex tensor [E, D] with RotationOrders of dim D. By
+// convention the attributes of edge j -> i are expressed in the receiving node i's frame, so a
+// channel of order k transforms as e^{-i k delta_i} under a frame change (perturb_graph does
+// this); a geometric attribute measured in j's frame is brought into i's by rot_ij^k first.
+//
 // Everything is validated once, at construction, and then immutable: copies of a Graph share
 // their data, and the aggregation kernels (message_passing.h) keep it alive from their backward
 // closures through the same shared pointers, so a graph costs nothing per op.
@@ -18,6 +23,7 @@
 #include "cvgnn/core/index.h"
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/graph/radius_graph.h"
+#include "cvgnn/graph/rotation_orders.h"
 
 namespace cvgnn::graph {
 
@@ -60,6 +66,12 @@ struct EdgeFrames {
   mutable std::vector<double> in_angle_mean;
 };
 
+// Per-edge attributes in edge order and how their channels transform.
+struct EdgeAttributes {
+  core::Tensor<core::cdouble> values;  // [E, D]
+  RotationOrders orders;               // dim D
+};
+
 class Graph {
  public:
   // Rotations must have modulus 1 to within this (absolute) tolerance.
@@ -81,9 +93,16 @@ class Graph {
   // rot_ij = exp(i(theta_j - theta_i)), phi_ij = wrap(theta_j - theta_i).
   static Graph from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta);
 
-  // The same topology (shared, not copied) with other per-edge rotations and angles.
+  // The same topology (shared, not copied) with other per-edge rotations and angles; edge
+  // attributes are kept.
   Graph with_edge_frames(std::vector<core::cdouble> rotations,
                          std::vector<double> angles = {}) const;
+  // The same topology and frames with edge attributes [E, D] whose channels have `orders`
+  // (dim D), expressed in each edge's receiving frame (see above). Throws core::Error for a
+  // shape other than [E, orders.dim()] or a non-finite entry.
+  Graph with_edge_attributes(core::Tensor<core::cdouble> attributes, RotationOrders orders) const;
+  // The same graph without edge attributes.
+  Graph without_edge_attributes() const;
 
   int64_t num_nodes() const { return topo_->num_nodes; }
   int64_t num_edges() const { return topo_->num_edges(); }
@@ -97,8 +116,17 @@ class Graph {
   const std::vector<double>& angles() const { return frames_->angles; }
   // mean_{j -> i} phi_ij per node, computed once on first use (throws without angles).
   const std::vector<double>& in_angle_mean() const;
+  bool has_edge_attributes() const { return static_cast<bool>(attributes_); }
+  // [E, D]; throws if the graph has none.
+  const core::Tensor<core::cdouble>& edge_attributes() const;
+  // Their orders; no channels if the graph has none.
+  const RotationOrders& edge_attribute_orders() const;
+  const std::shared_ptr<const EdgeAttributes>& edge_attributes_ptr() const { return attributes_; }
+
   // As [E, 1] tensors (for building messages from core ops); throw if absent.
   core::Tensor<core::cdouble> rotation_tensor() const;
+  // rot_ij^k per edge as [E, 1] (k < 0: conj(rot_ij)^|k|; k = 0: ones); throws without rotations.
+  core::Tensor<core::cdouble> rotation_power_tensor(int k) const;
   core::Tensor<double> angle_tensor() const;
 
   // Incoming edges per node as reals, and max(count, 1): what mean aggregation divides by.
@@ -115,11 +143,13 @@ class Graph {
   Graph(std::shared_ptr<const Topology> topo, std::vector<core::cdouble> rotations,
         std::vector<double> angles, bool validate_frames);
   // Parts assembled elsewhere (GraphBatch concatenates its members' CSRs).
-  Graph(std::shared_ptr<const Topology> topo, std::shared_ptr<const EdgeFrames> frames)
-      : topo_(std::move(topo)), frames_(std::move(frames)) {}
+  Graph(std::shared_ptr<const Topology> topo, std::shared_ptr<const EdgeFrames> frames,
+        std::shared_ptr<const EdgeAttributes> attributes = nullptr)
+      : topo_(std::move(topo)), frames_(std::move(frames)), attributes_(std::move(attributes)) {}
 
   std::shared_ptr<const Topology> topo_;
   std::shared_ptr<const EdgeFrames> frames_;
+  std::shared_ptr<const EdgeAttributes> attributes_;  // null: none
 };
 
 }  // namespace cvgnn::graph

@@ -52,6 +52,18 @@ GraphBatch::GraphBatch(const std::vector<Graph>& graphs) {
     edge_ptr_[b + 1] = edge_ptr_[b] + graphs[b].num_edges();
     rotations = rotations && graphs[b].has_rotations();
     angles = angles && graphs[b].has_angles();
+    if (graphs[b].has_edge_attributes() != graphs[0].has_edge_attributes() ||
+        graphs[b].edge_attribute_orders() != graphs[0].edge_attribute_orders()) {
+      const auto describe = [&](size_t m) {
+        return graphs[m].has_edge_attributes()
+                   ? "edge attributes of orders '" + graphs[m].edge_attribute_orders().to_string() +
+                         "'"
+                   : std::string("no edge attributes");
+      };
+      throw Error("GraphBatch: graph " + std::to_string(b) + " has " + describe(b) +
+                  " but graph 0 has " + describe(0) +
+                  " (every member needs the same edge attribute orders, or none)");
+    }
   }
   const int64_t n = ptr_.back(), e = edge_ptr_.back();
 
@@ -101,7 +113,18 @@ GraphBatch::GraphBatch(const std::vector<Graph>& graphs) {
   t->out_ptr[n] = e;
   t->src = core::Index(std::move(src));
   t->dst = core::Index(std::move(dst));
-  graph_ = Graph(std::move(t), std::move(f));
+  std::shared_ptr<const EdgeAttributes> attributes;
+  if (count > 0 && graphs[0].has_edge_attributes()) {
+    const RotationOrders& orders = graphs[0].edge_attribute_orders();
+    const int64_t d = orders.dim();
+    auto values = Tensor<core::cdouble>::uninitialized(core::Shape{e, d});
+    for (size_t b = 0; b < count; ++b) {
+      const Tensor<core::cdouble>& member = graphs[b].edge_attributes();
+      std::copy_n(member.data(), member.numel(), values.data() + edge_ptr_[b] * d);
+    }
+    attributes = std::make_shared<const EdgeAttributes>(EdgeAttributes{std::move(values), orders});
+  }
+  graph_ = Graph(std::move(t), std::move(f), std::move(attributes));
   batch_ = core::Index(std::move(batch));
 }
 

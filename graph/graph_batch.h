@@ -4,7 +4,9 @@
 // Empty graphs and isolated nodes are fine. Aggregations on the batched graph equal the
 // per-graph ones, since no edge crosses graphs.
 //
-// The batch has edge rotations (angles) when every member has them; otherwise it has none.
+// The batch has edge rotations (angles) when every member has them; otherwise it has none. Edge
+// attributes are collated in edge order (rows edge_ptr[b] .. edge_ptr[b+1]-1 are graph b's):
+// every member must have them with the same orders, or none may (otherwise core::Error).
 #pragma once
 
 #include <cstdint>
