@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <map>
 #include <string>
+#include <type_traits>
 #include <variant>
 #include <vector>
 
@@ -27,8 +28,19 @@
 
 namespace cvgnn::nn {
 
-// A free-form value in a model's spec options or metadata: a number or a string.
-using SpecValue = std::variant<double, std::string>;
+// A free-form value in a model's spec options or metadata: a number or a string. Integers are
+// stored as doubles (exact up to 2^53; store larger ones, such as 64-bit seeds, as strings).
+class SpecValue : public std::variant<double, std::string> {
+ public:
+  using Base = std::variant<double, std::string>;
+  SpecValue() : Base(0.0) {}
+  SpecValue(double x) : Base(x) {}  // NOLINT: implicit on purpose, like the variant's
+  template <class I>
+    requires(std::is_integral_v<I> && !std::is_same_v<I, bool>)
+  SpecValue(I x) : Base(static_cast<double>(x)) {}  // NOLINT
+  SpecValue(std::string s) : Base(std::move(s)) {}  // NOLINT
+  SpecValue(const char* s) : Base(std::string(s)) {}  // NOLINT
+};
 using SpecOptions = std::map<std::string, SpecValue>;
 
 // What a model file records about an architecture: the registered architecture name, the node

@@ -33,6 +33,7 @@
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/graph_model.h"
 #include "cvgnn/nn/model_registry.h"
+#include "cvgnn/nn/models.h"  // the built-in architectures
 
 namespace cvgnn::nn {
 

@@ -26,7 +26,7 @@ Registry& registry() {
     inv.make_double = [](const ModelSpec& s) -> std::unique_ptr<GraphModel<double>> {
       return std::make_unique<InvariantGNN<double>>(s);
     };
-    inv.parameter_count = &InvariantGNN<float>::parameter_count;
+    inv.parameter_count = &InvariantGNN<float>::spec_parameter_count;
     builtin("invariant", std::move(inv));
     Architecture base;
     base.make_float = [](const ModelSpec& s) -> std::unique_ptr<GraphModel<float>> {
@@ -35,7 +35,7 @@ Registry& registry() {
     base.make_double = [](const ModelSpec& s) -> std::unique_ptr<GraphModel<double>> {
       return std::make_unique<BaselineGNN<double>>(s);
     };
-    base.parameter_count = &BaselineGNN<float>::parameter_count;
+    base.parameter_count = &BaselineGNN<float>::spec_parameter_count;
     builtin("baseline", std::move(base));
     return reg;
   }();

@@ -12,7 +12,7 @@
 //
 // "invariant" (InvariantGNN) and "baseline" (BaselineGNN) are registered from the start. An
 // architecture may also say how many real parameters a spec implies (a static
-// `int64_t parameter_count(const ModelSpec&)` on the class, found automatically): model files
+// `int64_t spec_parameter_count(const ModelSpec&)` on the class, found automatically): model files
 // then check a file's parameter list against it before allocating the model, so a small file
 // cannot make the loader build a huge model. Without it the loader checks the file's own
 // parameter count against its size limit before building and compares afterwards.
@@ -44,7 +44,7 @@ void register_architecture(const std::string& name, Architecture architecture);
 namespace detail {
 template <class M>
 concept HasParameterCount = requires(const ModelSpec& s) {
-  { M::parameter_count(s) } -> std::convertible_to<int64_t>;
+  { M::spec_parameter_count(s) } -> std::convertible_to<int64_t>;
 };
 }  // namespace detail
 
@@ -60,7 +60,7 @@ void register_architecture(const std::string& name) {
     return std::make_unique<M<double>>(s);
   };
   if constexpr (detail::HasParameterCount<M<float>>)
-    a.parameter_count = [](const ModelSpec& s) { return int64_t(M<float>::parameter_count(s)); };
+    a.parameter_count = [](const ModelSpec& s) { return int64_t(M<float>::spec_parameter_count(s)); };
   register_architecture(name, std::move(a));
 }
 

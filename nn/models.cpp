@@ -44,7 +44,7 @@ static core::Generator& unused_generator() {
 template <class R>
 InvariantGNN<R>::InvariantGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in,
                               int64_t out, ComplexInit init)
-    : spec_{"invariant", in, width, layers, out} {
+    : spec_{"invariant", in, width, layers, out, {}} {
   check_sizes("InvariantGNN", in, width, layers, out);
   for (int64_t l = 0; l < layers; ++l) {
     convs.push_back(std::make_unique<ComplexSAGEConv<R>>(
@@ -64,7 +64,7 @@ InvariantGNN<R>::InvariantGNN(const ModelSpec& spec)
 }
 
 template <class R>
-int64_t InvariantGNN<R>::parameter_count(const ModelSpec& s) {
+int64_t InvariantGNN<R>::spec_parameter_count(const ModelSpec& s) {
   check_sizes("InvariantGNN", s.in, s.width, s.layers, s.out);
   // Complex W [2 in_l, out_l] per layer; bias and phase [W] per activation.
   return stack_weight_count(s, 2, 0, 2) + (s.layers - 1) * 2 * s.width;
@@ -94,7 +94,7 @@ core::Variable<std::complex<R>> InvariantGNN<R>::forward(const core::Variable<C>
 template <class R>
 BaselineGNN<R>::BaselineGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in,
                             int64_t out)
-    : spec_{"baseline", in, width, layers, out} {
+    : spec_{"baseline", in, width, layers, out, {}} {
   check_sizes("BaselineGNN", in, width, layers, out);
   for (int64_t l = 0; l < layers; ++l) {
     convs.push_back(std::make_unique<SAGEConv<R>>(layer_in(l, in, width),
@@ -111,7 +111,7 @@ BaselineGNN<R>::BaselineGNN(const ModelSpec& spec)
 }
 
 template <class R>
-int64_t BaselineGNN<R>::parameter_count(const ModelSpec& s) {
+int64_t BaselineGNN<R>::spec_parameter_count(const ModelSpec& s) {
   check_sizes("BaselineGNN", s.in, s.width, s.layers, s.out);
   // Real W [2 in_l + 1, out_l] and bias [out_l] per layer.
   return stack_weight_count(s, 2, 1, 1) + (s.layers - 1) * s.width + s.out;

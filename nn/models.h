@@ -34,7 +34,7 @@ class InvariantGNN : public GraphModel<R> {
   std::vector<const GraphLayer<R, C>*> complex_stages() const override;
   // Real scalars of the model a spec describes, without building it (model files check this
   // before allocating).
-  static int64_t parameter_count(const ModelSpec& spec);
+  static int64_t spec_parameter_count(const ModelSpec& spec);
 
   std::vector<std::unique_ptr<ComplexSAGEConv<R>>> convs;
   std::vector<std::unique_ptr<PhaseAmplitudeTanh<R>>> activations;  // layers - 1 of them
@@ -53,7 +53,7 @@ class BaselineGNN : public GraphModel<R> {
   ModelSpec spec() const override { return spec_; }
   bool complex_features() const override { return false; }
   std::vector<const GraphLayer<R, R>*> real_stages() const override;
-  static int64_t parameter_count(const ModelSpec& spec);
+  static int64_t spec_parameter_count(const ModelSpec& spec);
 
   std::vector<std::unique_ptr<SAGEConv<R>>> convs;
   std::vector<std::unique_ptr<Activation<R>>> activations;  // tanh, layers - 1 of them

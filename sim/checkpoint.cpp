@@ -233,8 +233,7 @@ ValidatedCheckpoint validate_checkpoint_json(const std::string& text, const Dagg
     r.fail("the learner's model is " + spec.to_string() + ", not the configuration's " +
            config.arch + " of " + std::to_string(config.layers) + " layers of width " +
            std::to_string(config.width));
-  const std::vector<nn::Parameter<float>> parameters =
-      std::visit([](const auto& m) { return m->parameters(); }, out.model);
+  const std::vector<nn::Parameter<float>> parameters = out.model->parameters();
   if (!parameters_finite(parameters)) r.fail("the learner's model has a non-finite weight");
 
   if (config.optimizer == "adam") {

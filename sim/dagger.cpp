@@ -20,6 +20,7 @@
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/full_batch_optimizer.h"
 #include "cvgnn/nn/loss.h"
+#include "cvgnn/nn/models.h"
 #include "cvgnn/nn/optimizer.h"
 #include "cvgnn/sim/checkpoint.h"
 #include "cvgnn/sim/frames.h"
