@@ -1,8 +1,11 @@
 // Message-passing benchmarks: the fused rotated_mean (CSR forward, transposed-CSR backward)
-// against the unfused path from core ops (index_select -> mul -> index_add -> div), complex<float>.
+// against the unfused path from core ops (index_select -> mul -> index_add -> div), complex<float>;
+// the attention / GCN aggregations (rotated_aggregate with per-edge, per-head weights, and
+// edge_softmax) at the paper's batch size against their compositions from core ops.
 // Run: build/benchmarks/bench_graph (figures in docs/benchmarks.md, section "graph").
 #include <benchmark/benchmark.h>
 
+#include "benchmark_graphs.h"
 #include "cvgnn/core/core.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/graph.h"
@@ -122,6 +125,87 @@ BENCHMARK(BM_RealBaselineAggregation)
     ->Args({100, 16})
     ->Args({100000, 32})
     ->ArgNames({"nodes", "ch"})
+    ->Unit(benchmark::kMicrosecond);
+
+// rotated_aggregate with per-head edge weights (the attention layer's aggregation): 32 paper
+// graphs collated (3200 nodes, 27 602 edges), complex<float> x [N, C] of order 1 and real weights
+// [E, H] that require grad. Args: channels, heads (0: no weights, the rotated_mean kernel, for
+// reference), backward, fused. The unfused path is what a user composes from core ops: gather,
+// rotate, weight per head, index_add.
+void BM_WeightedRotatedAggregate(benchmark::State& state) {
+  using T = cfloat;
+  const int64_t c = state.range(0), heads = state.range(1);
+  const bool backward = state.range(2) != 0, fused = state.range(3) != 0;
+  const Graph g = cvgnn::benchmarks::paper_graph_batch(32);
+  const int64_t n = g.num_nodes(), e = g.num_edges();
+  Generator gen(4);
+  Variable<T> x(Tensor<T>::randn({n, c}, gen), true);
+  Variable<float> w(Tensor<float>::uniform({e, std::max<int64_t>(heads, 1)}, gen), true);
+  const Tensor<T> seed = Tensor<T>::randn({n, c}, gen);
+  const auto orders = cvgnn::graph::RotationOrders::uniform(c, 1);
+  const Variable<T> rot(cast<T>(g.rotation_tensor()));
+  const Variable<T> zeros(Tensor<T>::zeros({n, c}));
+  for (auto _ : state) {
+    Variable<T> y;
+    if (fused && heads == 0) {  // for reference: no weights, the paper's rotated_mean kernel
+      y = cvgnn::graph::rotated_aggregate(x, g, orders, cvgnn::graph::Reduction::kMean);
+    } else if (fused) {
+      y = cvgnn::graph::rotated_aggregate(x, g, orders, cvgnn::graph::Reduction::kSum, w);
+    } else {
+      Variable<T> m = mul(index_select(x, g.src()), rot);
+      Variable<T> wc = reshape(to_complex(w), {e, heads, 1});
+      m = reshape(mul(reshape(m, {e, heads, c / heads}), wc), {e, c});
+      y = index_add(zeros, g.dst(), m);
+    }
+    if (backward) {
+      y.backward(seed);
+      benchmark::DoNotOptimize(x.grad().data());
+      if (w.has_grad()) benchmark::DoNotOptimize(w.grad().data());
+      x.zero_grad();
+      w.zero_grad();
+    }
+    benchmark::DoNotOptimize(y.value().data());
+  }
+  state.counters["edges"] = double(e);
+}
+BENCHMARK(BM_WeightedRotatedAggregate)
+    ->ArgsProduct({{8, 32}, {0, 1, 4}, {0, 1}, {1, 0}})
+    ->ArgNames({"ch", "heads", "bwd", "fused"})
+    ->Unit(benchmark::kMicrosecond);
+
+// edge_softmax of float scores [E, H] over the same 32-graph batch. Args: heads, backward, fused.
+// The unfused path: per-node max (scatter_max), subtract, exp, scatter_sum, gather, divide.
+void BM_EdgeSoftmax(benchmark::State& state) {
+  const int64_t heads = state.range(0);
+  const bool backward = state.range(1) != 0, fused = state.range(2) != 0;
+  const Graph g = cvgnn::benchmarks::paper_graph_batch(32);
+  const int64_t n = g.num_nodes(), e = g.num_edges();
+  Generator gen(5);
+  Variable<float> s(Tensor<float>::randn({e, heads}, gen), true);
+  const Tensor<float> seed = Tensor<float>::randn({e, heads}, gen);
+  for (auto _ : state) {
+    Variable<float> a;
+    if (fused) {
+      a = cvgnn::graph::edge_softmax(s, g);
+    } else {
+      // The maximum is a constant shift (no gradient), as in PyG's softmax.
+      Variable<float> top = cvgnn::graph::scatter_max(s.detach(), g.dst(), n);
+      Variable<float> ex = exp(sub(s, index_select(top, g.dst())));
+      Variable<float> total = cvgnn::graph::scatter_sum(ex, g.dst(), n);
+      a = div(ex, index_select(total, g.dst()));
+    }
+    if (backward) {
+      a.backward(seed);
+      benchmark::DoNotOptimize(s.grad().data());
+      s.zero_grad();
+    }
+    benchmark::DoNotOptimize(a.value().data());
+  }
+  state.counters["edges"] = double(e);
+}
+BENCHMARK(BM_EdgeSoftmax)
+    ->ArgsProduct({{1, 4}, {0, 1}, {1, 0}})
+    ->ArgNames({"heads", "bwd", "fused"})
     ->Unit(benchmark::kMicrosecond);
 
 // Graph construction (both CSRs, rotations from orientations) and batching 20 such graphs: the

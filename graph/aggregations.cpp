@@ -117,6 +117,90 @@ struct SlotCoefficient {
   }
 };
 
+#if CVGNN_GRAPH_VECTORS
+// The multi-head case of one rotation order (an attention layer's aggregation): S heads of K
+// vectors V each, in one pass over every row's slots with the whole row in S * K registers. Per
+// slot the rotation is loaded and scaled once and multiplied by each head's weight in R, where
+// the per-segment path would walk the slots once per head and rebuild the coefficient each time.
+template <class R, class V, int K, int S, bool kConj, class SlotScale, class RowScale>
+void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, const int64_t* edge,
+                    const cdouble* power, const R* weight, SlotScale slot_scale, RowScale row_scale,
+                    const R* __restrict in, R* __restrict out, int64_t stride) {
+  using C = std::complex<R>;
+  constexpr int L = detail::kVecLanes<V>;
+  const V sign = detail::imaginary_sign<V>();
+  for (int64_t r = 0; r < rows; ++r) {
+    V acc[S][K] = {};
+    for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
+      const int64_t e = edge[k];
+      const cdouble p = kConj ? std::conj(power[e]) : power[e];
+      const C a = C(p * slot_scale(k));
+      const R* x = in + other[k] * stride;
+      const R* w = weight + e * S;
+#pragma GCC unroll 8
+      for (int h = 0; h < S; ++h) {
+        const V re = V{} + a.real() * w[h], im = (a.imag() * w[h]) * sign;
+#pragma GCC unroll 4
+        for (int j = 0; j < K; ++j) {
+          const V xv = detail::load<V>(x + (h * K + j) * L);
+          acc[h][j] += re * xv + im * detail::swap_pairs(xv);
+        }
+      }
+    }
+    const R s = R(row_scale(r));
+    R* o = out + r * stride;
+    for (int h = 0; h < S; ++h)
+      for (int j = 0; j < K; ++j) detail::store(o + (h * K + j) * L, acc[h][j] * s);
+  }
+}
+
+// Runs multi_head_csr if the plan is one order != 0 split into 2, 4 or 8 heads whose width is a
+// whole number of vectors, at most 8 in all; false otherwise.
+template <class T, bool kConj, class SlotScale, class RowScale>
+bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const int64_t* other,
+                    const int64_t* edge, const core::real_t<T>* weight, SlotScale slot_scale,
+                    RowScale row_scale, const T* in, T* out, int64_t channels) {
+  using R = core::real_t<T>;
+  if constexpr (!core::is_complex_v<T>) {
+    return false;
+  } else {
+    const int64_t heads = plan.heads;
+    if (heads < 2 || int64_t(plan.segments.size()) != heads || plan.segments[0].order == 0)
+      return false;
+    for (const Segment& seg : plan.segments)
+      if (seg.order != plan.segments[0].order) return false;
+    const cdouble* power = plan.segments[0].power;
+    const int64_t len = 2 * channels / heads;  // reals per head
+    const R* in_r = reals(in);
+    R* out_r = reals(out);
+    const int64_t stride = 2 * channels;
+    bool done = false;
+    auto run = [&]<class V, int K, int S>() {
+      if (done || heads != S || len != K * detail::kVecLanes<V>) return;
+      multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, power, weight, slot_scale,
+                                        row_scale, in_r, out_r, stride);
+      done = true;
+    };
+    using Wide = typename detail::VectorTypes<R>::Wide;
+    using Narrow = typename detail::VectorTypes<R>::Narrow;
+    run.template operator()<Wide, 1, 2>();
+    run.template operator()<Wide, 2, 2>();
+    run.template operator()<Wide, 4, 2>();
+    run.template operator()<Wide, 1, 4>();
+    run.template operator()<Wide, 2, 4>();
+    run.template operator()<Wide, 1, 8>();
+    if constexpr (detail::kVecLanes<Narrow> < detail::kVecLanes<Wide>) {
+      run.template operator()<Narrow, 1, 2>();
+      run.template operator()<Narrow, 2, 2>();
+      run.template operator()<Narrow, 1, 4>();
+      run.template operator()<Narrow, 2, 4>();
+      run.template operator()<Narrow, 1, 8>();
+    }
+    return done;
+  }
+}
+#endif
+
 // out_row(r)[segment] = row_scale(r) * sum_{slots k of r} coefficient_segment(k) * in_row(other[k])
 // for every segment: the forward pass (in-CSR, conjugate = false) and the input gradient
 // (out-CSR, conjugate = true) of rotated_aggregate.
@@ -126,6 +210,16 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
                    SlotScale slot_scale, RowScale row_scale, const T* in, T* out,
                    int64_t channels) {
   using R = core::real_t<T>;
+#if CVGNN_GRAPH_VECTORS
+  if constexpr (kWeighted) {
+    const bool conj = conjugate != (!plan.segments.empty() && plan.segments[0].order < 0);
+    if (conj ? try_multi_head<T, true>(plan, rows, ptr, other, edge, weight, slot_scale, row_scale,
+                                       in, out, channels)
+             : try_multi_head<T, false>(plan, rows, ptr, other, edge, weight, slot_scale, row_scale,
+                                        in, out, channels))
+      return;
+  }
+#endif
   constexpr int64_t lanes = kLanes<T>;
   const int64_t stride = lanes * channels, heads = plan.heads;
   const R* in_r = reals(in);
@@ -155,45 +249,101 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
   }
 }
 
-// (P, Q) over `len` interleaved reals: P = sum g * x, Q = sum sign * g * swap(x) (sign -1 on real
-// lanes, +1 on imaginary lanes), so that sum_c g_c conj(x_c) = P + i Q for complex rows.
+// Re(sum_c g_c conj(a x_c)) over `len` interleaved reals of complex rows (a = a_re + i a_im), or
+// sum_c g_c x_c for real rows (a = 1). With P = sum g * x over the lanes and
+// Q = sum sign * g * swap(x) (sign -1 on real lanes, +1 on imaginary lanes),
+// sum_c g_c conj(x_c) = P + i Q and the result is a_re P + a_im Q: combined in the vector
+// registers, then summed across lanes once.
 template <class R, bool kComplex>
-inline std::pair<R, R> dot_pq(const R* __restrict g, const R* __restrict x, int64_t len) {
-  R p = 0, q = 0;
+inline R weighted_dot(const R* __restrict g, const R* __restrict x, int64_t len, R a_re, R a_im) {
+  R total = 0;
   int64_t c = 0;
 #if CVGNN_GRAPH_VECTORS
   using Wide = typename detail::VectorTypes<R>::Wide;
   using Narrow = typename detail::VectorTypes<R>::Narrow;
   constexpr int64_t L = detail::kVecLanes<Wide>, N = detail::kVecLanes<Narrow>;
-  auto accumulate = [&]<class V>(V acc_p, V acc_q, int64_t step) {
+  auto accumulate = [&]<class V>(V p, int64_t step) {
+    V q{};
     const V sign = detail::imaginary_sign<V>();
     for (; c + step <= len; c += step) {
       const V gv = detail::load<V>(g + c), xv = detail::load<V>(x + c);
-      acc_p += gv * xv;
-      if constexpr (kComplex) acc_q += sign * gv * detail::swap_pairs(xv);
+      p += gv * xv;
+      if constexpr (kComplex) q += sign * gv * detail::swap_pairs(xv);
     }
-    for (int i = 0; i < detail::kVecLanes<V>; ++i) {
-      p += acc_p[i];
-      q += acc_q[i];
-    }
+    if constexpr (kComplex) p = a_re * p + a_im * q;
+    total += detail::horizontal_sum(p);
   };
-  if (len >= L) accumulate(Wide{}, Wide{}, L);
+  if (len >= L) accumulate(Wide{}, L);
   if constexpr (N < L)
-    if (len - c >= N) accumulate(Narrow{}, Narrow{}, N);
+    if (len - c >= N) accumulate(Narrow{}, N);
 #endif
   if constexpr (kComplex) {
+    R p = 0, q = 0;
     for (; c + 1 < len; c += 2) {
       p += g[c] * x[c] + g[c + 1] * x[c + 1];
       q += g[c + 1] * x[c] - g[c] * x[c + 1];
     }
+    total += a_re * p + a_im * q;
   } else {
-    for (; c < len; ++c) p += g[c] * x[c];
+    for (; c < len; ++c) total += g[c] * x[c];
   }
-  return {p, q};
+  return total;
 }
 
 // grad_w[e, h] = s_i Re(sum_{c in h} g_i[c] conj(rot_e^{k_c} x_j[c])) for every edge e = j -> i,
 // streamed by destination: each edge's row of grad_w is written once.
+#if CVGNN_GRAPH_VECTORS
+// The case of one order != 0 with K vectors V per head: the rotation is loaded once per slot, and
+// the lane sums, whose latency bounds this loop, are taken two at a time (two heads of a slot, or
+// for a single head two consecutive slots of a node).
+template <class R, class V, int K>
+void weight_gradient_one_order(const Topology& t, const double* row_scale, const cdouble* power,
+                               bool conjugate, int64_t heads, const R* g, const R* x, R* grad_w) {
+  constexpr int64_t L = detail::kVecLanes<V>;
+  const int64_t stride = heads * K * L;
+  const V sign = detail::imaginary_sign<V>();
+  // a_re P + a_im Q of head h for slot k (see weighted_dot), still across lanes.
+  const auto head = [&](const R* gi, int64_t k, int64_t h) {
+    const cdouble p = conjugate ? std::conj(power[t.in_edge[k]]) : power[t.in_edge[k]];
+    const R* xj = x + t.in_src[k] * stride + h * K * L;
+    const R* gh = gi + h * K * L;
+    V pv{}, qv{};
+#pragma GCC unroll 4
+    for (int j = 0; j < K; ++j) {
+      const V gv = detail::load<V>(gh + j * L), xv = detail::load<V>(xj + j * L);
+      pv += gv * xv;
+      qv += sign * gv * detail::swap_pairs(xv);
+    }
+    return R(p.real()) * pv + R(p.imag()) * qv;
+  };
+  for (int64_t i = 0; i < t.num_nodes; ++i) {
+    const R s = row_scale ? R(row_scale[i]) : R(1);
+    const R* gi = g + i * stride;
+    const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
+    if (heads == 1) {
+      int64_t k = begin;
+      for (; k + 1 < end; k += 2) {
+        const auto [u, v] = detail::horizontal_sum_two(head(gi, k, 0), head(gi, k + 1, 0));
+        grad_w[t.in_edge[k]] = s * u;
+        grad_w[t.in_edge[k + 1]] = s * v;
+      }
+      if (k < end) grad_w[t.in_edge[k]] = s * detail::horizontal_sum(head(gi, k, 0));
+      continue;
+    }
+    for (int64_t k = begin; k < end; ++k) {
+      R* w = grad_w + t.in_edge[k] * heads;
+      int64_t h = 0;
+      for (; h + 1 < heads; h += 2) {
+        const auto [u, v] = detail::horizontal_sum_two(head(gi, k, h), head(gi, k, h + 1));
+        w[h] = s * u;
+        w[h + 1] = s * v;
+      }
+      if (h < heads) w[h] = s * detail::horizontal_sum(head(gi, k, h));
+    }
+  }
+}
+#endif
+
 template <class T>
 void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
                      const T* x, core::real_t<T>* grad_w, int64_t channels) {
@@ -201,9 +351,36 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
   constexpr int64_t lanes = kLanes<T>;
   constexpr bool complex = core::is_complex_v<T>;
   const int64_t stride = lanes * channels, heads = plan.heads;
-  std::fill(grad_w, grad_w + t.num_edges() * heads, R(0));
   const R* g_r = reals(g);
   const R* x_r = reals(x);
+#if CVGNN_GRAPH_VECTORS
+  if constexpr (complex) {
+    using Wide = typename detail::VectorTypes<R>::Wide;
+    using Narrow = typename detail::VectorTypes<R>::Narrow;
+    bool single = int64_t(plan.segments.size()) == heads && plan.segments[0].order != 0;
+    for (const Segment& seg : plan.segments) single = single && seg.order == plan.segments[0].order;
+    const int64_t len = heads > 0 ? stride / heads : 0;  // reals per head
+    if (single) {
+      const Segment& first = plan.segments[0];
+      bool done = false;
+      auto run = [&]<class V, int K>() {
+        if (done || len != K * detail::kVecLanes<V>) return;
+        weight_gradient_one_order<R, V, K>(t, row_scale, first.power, first.order < 0, heads, g_r,
+                                           x_r, grad_w);
+        done = true;
+      };
+      run.template operator()<Wide, 1>();
+      run.template operator()<Wide, 2>();
+      run.template operator()<Wide, 4>();
+      if constexpr (detail::kVecLanes<Narrow> < detail::kVecLanes<Wide>) {
+        run.template operator()<Narrow, 1>();
+        run.template operator()<Narrow, 2>();
+      }
+      if (done) return;
+    }
+  }
+#endif
+  std::fill(grad_w, grad_w + t.num_edges() * heads, R(0));
   for (int64_t i = 0; i < t.num_nodes; ++i) {
     const R s = row_scale ? R(row_scale[i]) : R(1);
     const R* gi = g_r + i * stride;
@@ -213,13 +390,10 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       R* w = grad_w + e * heads;
       for (const Segment& seg : plan.segments) {
         const int64_t at = lanes * seg.begin;
-        const auto [p, q] = dot_pq<R, complex>(gi + at, xj + at, lanes * seg.channels);
-        R v = p;
-        if (complex && seg.order != 0) {
-          const cdouble a = seg.order < 0 ? std::conj(seg.power[e]) : seg.power[e];
-          v = R(a.real()) * p + R(a.imag()) * q;
-        }
-        w[seg.head] += s * v;
+        cdouble a(1.0, 0.0);
+        if (complex && seg.order != 0) a = seg.order < 0 ? std::conj(seg.power[e]) : seg.power[e];
+        w[seg.head] += s * weighted_dot<R, complex>(gi + at, xj + at, lanes * seg.channels,
+                                                    R(a.real()), R(a.imag()));
       }
     }
   }

@@ -109,6 +109,67 @@ inline V swap_pairs(V v) {
   return swap_pairs(v, std::make_index_sequence<kVecLanes<V>>{});
 }
 
+// The sum of a vector's lanes, by halving (log2(lanes) shuffles and adds, not lanes - 1 adds).
+template <int Step, class V, std::size_t... I>
+inline V rotate_lanes(V v, std::index_sequence<I...>) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(v, v, ((I + Step) % sizeof...(I))...);
+#else
+  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
+  typedef Int IntV __attribute__((vector_size(sizeof(V))));
+  return __builtin_shuffle(v, IntV{Int((I + Step) % sizeof...(I))...});
+#endif
+}
+template <class V>
+inline auto horizontal_sum(V v) {
+  constexpr int L = kVecLanes<V>;
+  constexpr auto lanes = std::make_index_sequence<L>{};
+  static_assert(L <= 16, "vectors of up to 16 lanes");
+  if constexpr (L >= 16) v += rotate_lanes<8>(v, lanes);
+  if constexpr (L >= 8) v += rotate_lanes<4>(v, lanes);
+  if constexpr (L >= 4) v += rotate_lanes<2>(v, lanes);
+  if constexpr (L >= 2) v += rotate_lanes<1>(v, lanes);
+  return v[0];
+}
+
+// The lane sums of two vectors at once: their halves interleaved into one vector (a's partial
+// sums in the low half, b's in the high half), then halved within each half.
+template <class V, std::size_t... I>
+inline V fold_two(V a, V b, std::index_sequence<I...>) {
+  constexpr std::size_t L = sizeof...(I), H = L / 2;
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(a, b, (I < H ? I : I - H + L)...) +
+         __builtin_shufflevector(a, b, (I < H ? I + H : I + L)...);
+#else
+  using Int = std::conditional_t<sizeof(a[0]) == 4, int, long long>;
+  typedef Int IntV __attribute__((vector_size(sizeof(V))));
+  return __builtin_shuffle(a, b, IntV{Int(I < H ? I : I - H + L)...}) +
+         __builtin_shuffle(a, b, IntV{Int(I < H ? I + H : I + L)...});
+#endif
+}
+template <int Step, class V, std::size_t... I>
+inline V rotate_within_halves(V v, std::index_sequence<I...>) {
+  constexpr std::size_t H = sizeof...(I) / 2;
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(v, v, ((I / H) * H + (I % H + Step) % H)...);
+#else
+  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
+  typedef Int IntV __attribute__((vector_size(sizeof(V))));
+  return __builtin_shuffle(v, IntV{Int((I / H) * H + (I % H + Step) % H)...});
+#endif
+}
+template <class V>
+inline auto horizontal_sum_two(V a, V b) {
+  constexpr int L = kVecLanes<V>;
+  constexpr auto lanes = std::make_index_sequence<L>{};
+  static_assert(L >= 2 && L <= 16, "vectors of 2 to 16 lanes");
+  V v = fold_two(a, b, lanes);
+  if constexpr (L >= 16) v += rotate_within_halves<4>(v, lanes);
+  if constexpr (L >= 8) v += rotate_within_halves<2>(v, lanes);
+  if constexpr (L >= 4) v += rotate_within_halves<1>(v, lanes);
+  return std::pair{v[0], v[L / 2]};
+}
+
 template <class V, class R>
 inline V load(const R* p) {
   V v;

@@ -169,23 +169,28 @@ TEST_CASE("rotated_aggregate equals a naive loop over the edges, values and grad
 TEST_CASE("rotated_aggregate at the widths the vector tiers cover", "[aggregations][property]") {
   // Head widths 1..20 complex channels exercise every tile width of the CSR kernels.
   CVGNN_PROPERTY_GENERATOR(gen, 302);
+  // One order split into 2, 4 or 8 heads runs the multi-head kernel; two orders the per-segment
+  // path.
   for (int64_t per_head = 1; per_head <= 20; ++per_head)
-    for (int64_t heads : {1, 2, 4}) {
-      const Graph g = random_graph(40, gen);
-      const int64_t c = per_head * heads;
-      const RotationOrders orders({{c / 2, 1}, {c - c / 2, -1}});
-      Variable<cfloat> x(random_tensor<cfloat>(Shape{40, c}, gen), true);
-      Variable<float> w(random_tensor<float>(Shape{g.num_edges(), heads}, gen), true);
-      const Tensor<cfloat> gy = random_tensor<cfloat>(Shape{40, c}, gen);
-      auto y = rotated_aggregate(x, g, orders, Reduction::kSum, w);
-      const auto expected = naive_aggregate(g, x.value(), orders, false, &w.value(), heads, gy);
-      y.backward(gy);
-      INFO("per head " << per_head << " heads " << heads);
-      const double scale = 1.0 + max_abs(expected.y) + max_abs(expected.grad_w);
-      CHECK(max_abs_diff(y.value(), expected.y) <= 2e-5 * scale);
-      CHECK(max_abs_diff(x.grad(), expected.grad_x) <= 2e-5 * scale);
-      CHECK(max_abs_diff(w.grad(), expected.grad_w) <= 2e-5 * scale * double(c));
-    }
+    for (int64_t heads : {1, 2, 4, 8})
+      for (const int mixed : {0, 1, 2}) {
+        const Graph g = random_graph(40, gen);
+        const int64_t c = per_head * heads;
+        const RotationOrders orders = mixed == 0   ? RotationOrders({{c / 2, 1}, {c - c / 2, -1}})
+                                      : mixed == 1 ? RotationOrders::uniform(c, 1)
+                                                   : RotationOrders::uniform(c, -2);
+        Variable<cfloat> x(random_tensor<cfloat>(Shape{40, c}, gen), true);
+        Variable<float> w(random_tensor<float>(Shape{g.num_edges(), heads}, gen), true);
+        const Tensor<cfloat> gy = random_tensor<cfloat>(Shape{40, c}, gen);
+        auto y = rotated_aggregate(x, g, orders, Reduction::kSum, w);
+        const auto expected = naive_aggregate(g, x.value(), orders, false, &w.value(), heads, gy);
+        y.backward(gy);
+        INFO("per head " << per_head << " heads " << heads << " orders " << orders.to_string());
+        const double scale = 1.0 + max_abs(expected.y) + max_abs(expected.grad_w);
+        CHECK(max_abs_diff(y.value(), expected.y) <= 2e-5 * scale);
+        CHECK(max_abs_diff(x.grad(), expected.grad_x) <= 2e-5 * scale);
+        CHECK(max_abs_diff(w.grad(), expected.grad_w) <= 2e-5 * scale * double(c));
+      }
 }
 
 TEST_CASE("rotated_aggregate's fast paths are the paper's kernels", "[aggregations]") {
