@@ -145,12 +145,15 @@ void BM_WeightedRotatedAggregate(benchmark::State& state) {
   const auto orders = cvgnn::graph::RotationOrders::uniform(c, 1);
   const Variable<T> rot(cast<T>(g.rotation_tensor()));
   const Variable<T> zeros(Tensor<T>::zeros({n, c}));
+  const Variable<T> divisor(cast<T>(g.mean_divisor_tensor()));
   for (auto _ : state) {
     Variable<T> y;
     if (fused && heads == 0) {  // for reference: no weights, the paper's rotated_mean kernel
       y = cvgnn::graph::rotated_aggregate(x, g, orders, cvgnn::graph::Reduction::kMean);
     } else if (fused) {
       y = cvgnn::graph::rotated_aggregate(x, g, orders, cvgnn::graph::Reduction::kSum, w);
+    } else if (heads == 0) {
+      y = unfused_rotated_mean(x, g, rot, divisor, zeros);
     } else {
       Variable<T> m = mul(index_select(x, g.src()), rot);
       Variable<T> wc = reshape(to_complex(w), {e, heads, 1});

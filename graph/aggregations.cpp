@@ -552,6 +552,45 @@ void check_orders_dtype(const RotationOrders& orders, const Graph& graph, const 
                 ") need the graph's edge rotations, and it has none");
 }
 
+// alpha = softmax over each node's incoming edges, per head, for H heads (H = 0: `heads` known
+// only at run time).
+template <class R, int H>
+void softmax_rows(const Topology& t, const R* s, R* out, int64_t heads) {
+  constexpr R minus_inf = -std::numeric_limits<R>::infinity();
+  std::vector<R> buffer(H > 0 ? 0 : 2 * size_t(heads));
+  R fixed[H > 0 ? 2 * H : 1];
+  R* top = H > 0 ? fixed : buffer.data();
+  R* total = top + heads;
+  for (int64_t i = 0; i < t.num_nodes; ++i) {
+    const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
+    if (begin == end) continue;
+    const int64_t n = H > 0 ? H : heads;
+    for (int64_t h = 0; h < n; ++h) {
+      top[h] = minus_inf;
+      total[h] = 0;
+    }
+    for (int64_t k = begin; k < end; ++k) {
+      const R* row = s + t.in_edge[k] * n;
+      for (int64_t h = 0; h < n; ++h) top[h] = std::max(top[h], row[h]);
+    }
+    for (int64_t k = begin; k < end; ++k) {
+      const int64_t e = t.in_edge[k];
+      const R* row = s + e * n;
+      R* a = out + e * n;
+      for (int64_t h = 0; h < n; ++h) {
+        // All -inf: every weight 0 (exp(-inf - -inf) would be NaN).
+        a[h] = top[h] == minus_inf ? R(0) : std::exp(row[h] - top[h]);
+        total[h] += a[h];
+      }
+    }
+    for (int64_t h = 0; h < n; ++h) total[h] = total[h] > 0 ? R(1) / total[h] : R(0);
+    for (int64_t k = begin; k < end; ++k) {
+      R* a = out + t.in_edge[k] * n;
+      for (int64_t h = 0; h < n; ++h) a[h] *= total[h];
+    }
+  }
+}
+
 }  // namespace
 
 template <class T>
@@ -599,31 +638,21 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
                   std::to_string(k / std::max<int64_t>(heads, 1)) + " is not finite");
   const Topology& t = graph.topology();
   auto out = Tensor<R>::uninitialized(s.shape());
-  std::vector<R> top(static_cast<size_t>(heads)), total(static_cast<size_t>(heads));
-  for (int64_t i = 0; i < t.num_nodes; ++i) {
-    const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
-    if (begin == end) continue;
-    std::fill(top.begin(), top.end(), -std::numeric_limits<R>::infinity());
-    std::fill(total.begin(), total.end(), R(0));
-    for (int64_t k = begin; k < end; ++k) {
-      const R* row = s.data() + t.in_edge[k] * heads;
-      for (int64_t h = 0; h < heads; ++h) top[h] = std::max(top[h], row[h]);
-    }
-    for (int64_t k = begin; k < end; ++k) {
-      const int64_t e = t.in_edge[k];
-      const R* row = s.data() + e * heads;
-      R* a = out.data() + e * heads;
-      for (int64_t h = 0; h < heads; ++h) {
-        // All -inf: every weight 0 (exp(-inf) = 0 below would give 0 / 0).
-        a[h] = top[h] == -std::numeric_limits<R>::infinity() ? R(0) : std::exp(row[h] - top[h]);
-        total[h] += a[h];
-      }
-    }
-    for (int64_t h = 0; h < heads; ++h) total[h] = total[h] > 0 ? R(1) / total[h] : R(0);
-    for (int64_t k = begin; k < end; ++k) {
-      R* a = out.data() + t.in_edge[k] * heads;
-      for (int64_t h = 0; h < heads; ++h) a[h] *= total[h];
-    }
+  switch (heads) {  // a compile-time head count keeps the per-node maxima and sums in registers
+    case 1:
+      softmax_rows<R, 1>(t, s.data(), out.data(), 1);
+      break;
+    case 2:
+      softmax_rows<R, 2>(t, s.data(), out.data(), 2);
+      break;
+    case 4:
+      softmax_rows<R, 4>(t, s.data(), out.data(), 4);
+      break;
+    case 8:
+      softmax_rows<R, 8>(t, s.data(), out.data(), 8);
+      break;
+    default:
+      softmax_rows<R, 0>(t, s.data(), out.data(), heads);
   }
   Node<R>* ps = scores.node();
   return core::make_result<R>(

@@ -9,6 +9,7 @@
 #include <numbers>
 
 #include "cvgnn/core/gradcheck.h"
+#include "cvgnn/graph/graph_transforms.h"
 #include "graph_test_support.h"
 
 namespace core = cvgnn::core;
@@ -491,4 +492,50 @@ TEST_CASE("aggregations validate their inputs", "[aggregations][errors]") {
   CHECK_THROWS_WITH(rotate_edges(ev, bare, o4), Contains("need the graph's edge rotations"));
   CHECK_THROWS_WITH(rotate_edges(ev, g, RotationOrders::uniform(2, 1)),
                     Contains("describe 2 channels but edge_values has 4"));
+}
+
+namespace {
+
+// The docs/graph.md examples, verbatim but for namespaces.
+Variable<cdouble> attend(const Variable<cdouble>& x, const Variable<double>& scores,
+                         const Graph& g) {
+  Variable<double> alpha = edge_softmax(core::leaky_relu(scores, 0.2), g);
+  return rotated_aggregate(x, g, RotationOrders::uniform(x.dim(1), 1), Reduction::kSum, alpha);
+}
+Variable<cdouble> gcn(const Variable<cdouble>& x, const Variable<cdouble>& w, const Graph& g,
+                      const RotationOrders& orders) {
+  Graph loops = cvgnn::graph::add_self_loops(g);
+  Variable<double> norm(cvgnn::graph::gcn_normalization(loops));
+  return rotated_aggregate(core::matmul(x, w), loops, orders, Reduction::kSum, norm);
+}
+
+}  // namespace
+
+TEST_CASE("the docs/graph.md attention and GCN aggregations are equivariant and pass gradcheck",
+          "[aggregations][docs]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 310);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Graph g = small_graph(gen);
+    const int64_t n = g.num_nodes(), e = g.num_edges();
+    const auto delta = cvgnn::graph::random_perturbation(n, gen);
+    const Graph gp = cvgnn::graph::perturb_graph(g, delta);
+    const Tensor<cdouble> x = random_tensor<cdouble>(Shape{n, 4}, gen);
+    const Tensor<double> s = random_tensor<double>(Shape{e, 2}, gen);  // invariant scores
+    const Tensor<cdouble> w = random_tensor<cdouble>(Shape{4, 4}, gen);
+    const auto orders = RotationOrders::uniform(4, 1);
+    const Tensor<cdouble> xp = cvgnn::graph::perturb_node_features(x, delta);
+    CHECK(max_abs_diff(attend(Variable<cdouble>(xp), Variable<double>(s), gp).value(),
+                       cvgnn::graph::perturb_node_features(
+                           attend(Variable<cdouble>(x), Variable<double>(s), g).value(), delta)) <=
+          1e-12);
+    CHECK(max_abs_diff(gcn(Variable<cdouble>(xp), Variable<cdouble>(w), gp, orders).value(),
+                       cvgnn::graph::perturb_node_features(
+                           gcn(Variable<cdouble>(x), Variable<cdouble>(w), g, orders).value(),
+                           delta)) <= 1e-12);
+    GradcheckFn f = [&](const std::vector<AnyVariable>& in) -> AnyVariable {
+      return core::add(attend(as_complex(in[0]), as_real(in[1]), g),
+                       gcn(as_complex(in[0]), as_complex(in[2]), g, orders));
+    };
+    expect_gradcheck(f, {x, s, w}, "docs example, trial " + std::to_string(trial));
+  }
 }
