@@ -62,8 +62,8 @@ Message<std::complex<R>> ComplexGATConv<R>::message(const EdgeInputs<C>& edges) 
   auto per_head = [&](const core::Variable<R>& a) {
     return core::sum(core::reshape(modulus * a, {n, heads, ch}), 2);
   };
-  const core::Variable<R> s = graph::gather(per_head(attention_source), edges.graph().src()) +
-                              graph::gather(per_head(attention_target), edges.graph().dst());
+  const core::Variable<R> s = edges.gather_source(per_head(attention_source)) +
+                              edges.gather_target(per_head(attention_target));
   return edges.rotated_x_j().scored(core::leaky_relu(s, R(options_.negative_slope)));
 }
 

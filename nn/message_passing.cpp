@@ -104,16 +104,6 @@ Message<T> Message<T>::scored(core::Variable<R> scores) const {
 // ---- EdgeInputs ------------------------------------------------------------------------------
 
 template <class T>
-core::Variable<T> EdgeInputs<T>::gather_target(const core::Variable<T>& node_values) const {
-  return graph::gather(node_values, graph_.dst());
-}
-
-template <class T>
-core::Variable<T> EdgeInputs<T>::gather_source(const core::Variable<T>& node_values) const {
-  return graph::gather(node_values, graph_.src());
-}
-
-template <class T>
 core::Variable<T> EdgeInputs<T>::gather_source_rotated(const core::Variable<T>& node_values,
                                                        const graph::RotationOrders& orders) const {
   core::Variable<T> xj = graph::gather(node_values, graph_.src());

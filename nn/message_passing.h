@@ -27,6 +27,7 @@
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
+#include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/rotation_orders.h"
 #include "cvgnn/nn/graph_model.h"
 
@@ -85,11 +86,18 @@ class EdgeInputs {
   // receiver's frame, and the same for other node tensors.
   core::Variable<T> x_i() const { return gather_target(x_); }
   core::Variable<T> x_j_rotated() const { return gather_source_rotated(x_, orders_); }
-  core::Variable<T> gather_target(const core::Variable<T>& node_values) const;
   core::Variable<T> gather_source_rotated(const core::Variable<T>& node_values,
                                           const graph::RotationOrders& orders) const;
-  // The sender's row in its own frame: only order-0 channels of it may be combined freely.
-  core::Variable<T> gather_source(const core::Variable<T>& node_values) const;
+  // Rows of any node tensor (real or complex) per edge: the receiver's, and the sender's in
+  // its own frame (only order-0 channels of the sender may be combined freely).
+  template <class U>
+  core::Variable<U> gather_target(const core::Variable<U>& node_values) const {
+    return graph::gather(node_values, graph_.dst());
+  }
+  template <class U>
+  core::Variable<U> gather_source(const core::Variable<U>& node_values) const {
+    return graph::gather(node_values, graph_.src());
+  }
   // The graph's edge attributes [E, D] in the receiver's frame (complex T), or their real
   // parts (real T; the attributes must then be order 0). Throws if the graph has none.
   core::Variable<T> edge_attributes() const;

@@ -5,6 +5,7 @@
 #include "cvgnn/nn/complex_gat_conv.h"
 #include "cvgnn/nn/complex_gcn_conv.h"
 #include "cvgnn/nn/message_passing.h"
+#include "cvgnn/nn/models.h"
 #include "cvgnn/nn/norm_gate.h"
 #include "cvgnn/nn/sequential.h"
 #include "nn_test_support.h"
@@ -37,7 +38,7 @@ TEST_CASE("an agent refuses messages it cannot use", "[agents][errors]") {
   Generator gen(502);
   nn::InvariantGNN<double> model(8, 2, gen);
   using Agent = nn::InvariantAgent<double>;
-  Agent agent(model, 0, std::vector<cdouble>(3), {{1, cdouble(1, 0)}});
+  Agent agent(model, 0, std::vector<cdouble>(3), {{1, cdouble(1, 0), std::nullopt, {}}});
   CHECK_THROWS_WITH(agent.receive(2, std::vector<cdouble>(3)),
                     Catch::Contains("not an incoming neighbour"));
   CHECK_THROWS_WITH(agent.receive(1, std::vector<cdouble>(4)), Catch::Contains("length 4"));
@@ -133,7 +134,7 @@ TEST_CASE("agents run the real baseline like the batched model", "[agents]") {
 TEST_CASE("a second message from one sender in a round is an error", "[agents][errors]") {
   Generator gen(505);
   nn::InvariantGNN<double> model(8, 2, gen);
-  nn::InvariantAgent<double> agent(model, 0, std::vector<cdouble>(3), {{1, cdouble(1, 0)}});
+  nn::InvariantAgent<double> agent(model, 0, std::vector<cdouble>(3), {{1, cdouble(1, 0), std::nullopt, {}}});
   agent.receive_degree(1, 1);
   CHECK_THROWS_WITH(agent.receive_degree(1, 1), Catch::Contains("a second degree from 1"));
   agent.receive(1, std::vector<cdouble>(3));

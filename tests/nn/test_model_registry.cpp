@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/graph/frames.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/nn/model_registry.h"
 #include "test_support.h"

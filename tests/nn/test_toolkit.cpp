@@ -127,7 +127,7 @@ TEST_CASE("EquivariantLinear mixes equal orders only and checks them", "[toolkit
     auto g = graph::random_graph(graph_size(pgen), pgen);
     auto x = Tensor<cdouble>::randn({g.num_nodes(), in.dim()}, pgen);
     nn::EquivarianceOptions opt;
-    opt.seed = pgen.next();
+    opt.seed = pgen.next_u64();
     const auto r = nn::assert_equivariant(lin, x, g, in, out, opt);
     CHECK(r.max_error() <= 1e-10);
   }
@@ -223,7 +223,7 @@ TEST_CASE("ComplexGCNConv matches its definition and is equivariant", "[toolkit]
     }
     CHECK(nn::relative_error(y, ref) <= 1e-12);
     nn::EquivarianceOptions opt;
-    opt.seed = gen.next();
+    opt.seed = gen.next_u64();
     CHECK(nn::assert_equivariant(conv, x, g, in, out, opt).max_error() <= 1e-10);
   }
 }
@@ -282,7 +282,7 @@ TEST_CASE("ComplexGATConv matches its definition and is equivariant", "[toolkit]
     INFO("heads " << heads << " concat " << concat_heads << " nodes " << n);
     CHECK(nn::relative_error(y, ref) <= 1e-12);
     nn::EquivarianceOptions opt;
-    opt.seed = gen.next();
+    opt.seed = gen.next_u64();
     CHECK(nn::assert_equivariant(gat, x, g, in_orders, out_orders, opt).max_error() <= 1e-10);
   }
 }
@@ -306,7 +306,7 @@ TEST_CASE("NormGate and OrderProduct keep and add orders", "[toolkit]") {
   for (int trial = 0; trial < 40; ++trial) {
     auto g = graph::random_graph(graph_size(gen), gen);
     nn::EquivarianceOptions opt;
-    opt.seed = gen.next();
+    opt.seed = gen.next_u64();
     auto x = Tensor<cdouble>::randn({g.num_nodes(), orders.dim()}, gen);
     CHECK(nn::assert_equivariant(gate, x, g, orders, orders, opt).max_error() <= 1e-10);
     auto xo = Tensor<cdouble>::randn({g.num_nodes(), 4}, gen);
@@ -349,7 +349,7 @@ TEST_CASE("max aggregation over real features and its errors", "[toolkit]") {
         CHECK(y[i * 3 + c] == best);  // 0 for a node without incoming edges
       }
     nn::EquivarianceOptions opt;
-    opt.seed = gen.next();
+    opt.seed = gen.next_u64();
     CHECK(nn::assert_equivariant(layer, x, g, RotationOrders::uniform(3, 0),
                                  RotationOrders::uniform(3, 0), opt)
               .max_error() <= 1e-10);

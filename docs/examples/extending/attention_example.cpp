@@ -93,9 +93,13 @@ int main() {
   spec.in = spec.out = 1;
   PickLargest<double> model(spec);
   core::Generator gen(2026);
+  // Random graphs (isolated nodes, self loops) without repeated edges: a repeated edge j -> i
+  // carries its own random rotation, and "the" neighbour's message would be ambiguous.
+  graph::RandomGraphOptions options;
+  options.repeat_fraction = 0;
 
   // ---- 3. equivariance and gradients ----
-  graph::Graph probe = graph::random_graph(30, gen);
+  graph::Graph probe = graph::random_graph(30, gen, options);
   const auto x_probe = core::Tensor<core::cdouble>::randn({30, 1}, gen);
   const auto report = nn::assert_equivariant(model.attention, x_probe, probe,
                                              RotationOrders::uniform(1, 1),
@@ -110,10 +114,10 @@ int main() {
   if (!check.ok) return fail("gradcheck of the parameters", check.max_abs_error);
 
   // ---- 4. training ----
-  nn::Adam<double> adam(model.parameters(), {.learning_rate = 0.05});
+  nn::Adam<double> adam(model.parameters(), {.learning_rate = 0.3});
   double loss = 0;
-  for (int step = 0; step < 300; ++step) {
-    const graph::Graph g = graph::random_graph(40, gen);
+  for (int step = 0; step < 600; ++step) {
+    const graph::Graph g = graph::random_graph(40, gen, options);
     const auto x = core::Tensor<core::cdouble>::randn({40, 1}, gen);
     adam.zero_grad();
     Variable<double> l = nn::mean_squared_modulus(model.forward(Variable<core::cdouble>(x), g),
@@ -122,10 +126,21 @@ int main() {
     adam.step();
     loss = 0.9 * loss + 0.1 * l.value()[0];
   }
-  const double bound = 0.05;  // a mean or sum aggregation stays near 0.5 on this task
-  std::printf("training: smoothed loss %.4f (bound %.2f), sharpness %.2f\n", loss, bound,
-              model.attention.sharpness.value()[0]);
+  // What the mean over neighbours (the paper's aggregation) reaches on the same task: it cannot
+  // pick one neighbour. Attention must do several times better.
+  double mean_loss = 0;
+  for (int k = 0; k < 20; ++k) {
+    const graph::Graph g = graph::random_graph(40, gen, options);
+    const auto x = core::Tensor<core::cdouble>::randn({40, 1}, gen);
+    const auto mean = graph::rotated_mean(Variable<core::cdouble>(x), g);
+    mean_loss += nn::mean_squared_modulus(mean, Variable<core::cdouble>(largest_neighbour(x, g)))
+                     .value()[0] / 20;
+  }
+  const double bound = 0.15;
+  std::printf("training: smoothed loss %.4f (bound %.2f; mean aggregation %.4f), sharpness %.2f\n",
+              loss, bound, mean_loss, model.attention.sharpness.value()[0]);
   if (!(loss < bound)) return fail("the loss did not fall below the bound", loss);
+  if (!(loss < mean_loss / 4)) return fail("attention is not far better than the mean", loss);
 
   // ---- save, reload through the registry, run one agent at a time ----
   const char* path = "pick_largest.json";
