@@ -323,7 +323,13 @@ TEST_CASE("a run killed (SIGKILL) at random moments resumes to the same weights"
   straight.train();
   const fs::path dir = scratch("kill");
   int killed_mid_run = 0;
-  for (int round = 0; round < 12; ++round) {
+  auto checkpointed = [&]() -> int64_t {
+    if (!fs::exists(dir / "checkpoint.json")) return 0;
+    return json::parse(checkpoint_text(dir))["episodes_done"].get<int64_t>();
+  };
+  // 12 kills at random moments; on a disk so slow that none of them came after a checkpoint,
+  // more with growing delays, so that the last resume continues a killed run's progress.
+  for (int round = 0; round < 12 || (checkpointed() == 0 && round < 30); ++round) {
     const pid_t child = ::fork();
     REQUIRE(child >= 0);
     if (child == 0) {
@@ -336,7 +342,8 @@ TEST_CASE("a run killed (SIGKILL) at random moments resumes to the same weights"
       }
       ::_exit(code);
     }
-    ::usleep(static_cast<useconds_t>(2000 + gen.below(60000)));
+    const uint64_t extra = round >= 12 ? uint64_t(round - 11) * 100000 : 0;
+    ::usleep(static_cast<useconds_t>(2000 + gen.below(60000) + extra));
     ::kill(child, SIGKILL);
     int status = 0;
     REQUIRE(::waitpid(child, &status, 0) == child);
@@ -348,9 +355,7 @@ TEST_CASE("a run killed (SIGKILL) at random moments resumes to the same weights"
   }
   INFO("runs killed mid-way: " << killed_mid_run);
   CHECK(killed_mid_run > 0);
-  // The killed runs made progress that the final run resumes from.
-  REQUIRE(fs::exists(dir / "checkpoint.json"));
-  const int64_t done = json::parse(checkpoint_text(dir))["episodes_done"].get<int64_t>();
+  const int64_t done = checkpointed();
   INFO("episodes checkpointed before the last resume: " << done);
   CHECK(done > 0);
   DaggerTrainer resumed(c);
