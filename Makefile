@@ -11,15 +11,22 @@ LAUNCHER := $(if $(CCACHE),-DCMAKE_CXX_COMPILER_LAUNCHER=$(CCACHE))
 
 # Debian packages the build, tests, plots and comparison benchmarks use.
 DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
-               nlohmann-json3-dev libcli11-dev python3-matplotlib python3-numpy
+               nlohmann-json3-dev libcli11-dev zlib1g-dev python3-matplotlib python3-numpy
+# The clang build and the fuzzers (libFuzzer and the sanitizers' runtimes) need these too.
+CLANG_DEB_PACKAGES = clang libclang-rt-14-dev
 
-.PHONY: all deps configure build test test-asan demo bench bench-compare clean format
+.PHONY: all deps deps-clang install-debs configure build test test-asan test-clang fuzz demo bench bench-compare \
+        clean format
 
 all: build
 
 # Installs only what is missing, so a second `make deps` does nothing.
 deps:
-	@missing=""; for p in $(DEB_PACKAGES); do \
+	@$(MAKE) --no-print-directory install-debs PACKAGES="$(DEB_PACKAGES)"
+deps-clang: deps
+	@$(MAKE) --no-print-directory install-debs PACKAGES="$(CLANG_DEB_PACKAGES)"
+install-debs:
+	@missing=""; for p in $(PACKAGES); do \
 	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q 'install ok installed' || missing="$$missing $$p"; \
 	done; \
 	if [ -n "$$missing" ]; then \
@@ -43,6 +50,35 @@ test-asan: deps
 	  -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
 	cmake --build $(ASAN_DIR) -j$(JOBS)
 	cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j$(JOBS) -LE slow
+
+# The library and tests built with clang (warnings as for GCC), then the tests.
+CLANG_DIR ?= build-clang
+test-clang: deps-clang
+	cmake -S . -B $(CLANG_DIR) -DCMAKE_BUILD_TYPE=Release \
+	  -DCMAKE_CXX_COMPILER=clang++ -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
+	cmake --build $(CLANG_DIR) -j$(JOBS)
+	cd $(CLANG_DIR) && ctest --output-on-failure -j$(JOBS) -LE slow
+
+# The libFuzzer targets (clang, ASan + UBSan), each run for FUZZ_SECONDS on a working copy of
+# its seed corpus (fuzz/corpus/<target> is not changed). A crash fails the target; its input is
+# written to $(FUZZ_DIR)/crashes/<target>/: keep it in fuzz/crashes/<target>/ once fixed.
+FUZZ_DIR ?= build-fuzz
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS = model_file checkpoint
+fuzz: deps-clang
+	cmake -S . -B $(FUZZ_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DCMAKE_CXX_COMPILER=clang++ -DCVGNN_FUZZ=ON -DCVGNN_BUILD_TESTS=OFF \
+	  -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
+	cmake --build $(FUZZ_DIR) -j$(JOBS) --target $(addprefix fuzz_,$(FUZZ_TARGETS))
+	@for t in $(FUZZ_TARGETS); do \
+	  mkdir -p $(FUZZ_DIR)/work/$$t $(FUZZ_DIR)/crashes/$$t; \
+	  echo "== fuzz_$$t for $(FUZZ_SECONDS) s"; \
+	  $(FUZZ_DIR)/fuzz/fuzz_$$t $(FUZZ_DIR)/work/$$t fuzz/corpus/$$t \
+	    -max_total_time=$(FUZZ_SECONDS) -timeout=20 -rss_limit_mb=4096 -print_final_stats=1 \
+	    -artifact_prefix=$(FUZZ_DIR)/crashes/$$t/ 2>$(FUZZ_DIR)/fuzz_$$t.log \
+	    || { tail -n 60 $(FUZZ_DIR)/fuzz_$$t.log; echo "fuzz_$$t failed: see $(FUZZ_DIR)/crashes/$$t/"; exit 1; }; \
+	  grep -E '^(#[0-9]+.*DONE|stat::number_of_executed_units)' $(FUZZ_DIR)/fuzz_$$t.log || true; \
+	done
 
 # The main job: trains 2x8 invariant and baseline models briefly, compares them with the nominal
 # controller on the test episodes, writes results/demo/results.md and figures.
@@ -68,4 +104,4 @@ format:
 	clang-format -i $$(git ls-files '*.h' '*.cpp')
 
 clean:
-	rm -rf $(BUILD) $(ASAN_DIR)
+	rm -rf $(BUILD) $(ASAN_DIR) $(CLANG_DIR) $(FUZZ_DIR)

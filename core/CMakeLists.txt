@@ -10,4 +10,5 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
 # GCC 12 reports false -W(maybe-)uninitialized warnings inside Eigen's AVX-512 GEMM kernels
 # (_mm512_shuffle_f64x2) when built with -march=native; it is not in cvgnn's code.
 set_source_files_properties(ops_matmul.cpp TARGET_DIRECTORY cvgnn
-                            PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized;-Wno-uninitialized")
+                            PROPERTIES COMPILE_OPTIONS
+                            "$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized;-Wno-uninitialized>")

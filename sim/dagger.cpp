@@ -355,12 +355,13 @@ struct DaggerTrainer::State {
     if (!ok) throw core::Error("fsync of " + path + " failed: " + std::strerror(errno));
   }
 
-  // The largest generation of a replay log in `dir` (0 if none).
+  // The largest generation of a replay log in `dir` (0 if none; names of more than 9 digits,
+  // which this trainer never writes, are ignored and removed as stale).
   static int64_t newest_generation(const std::string& dir) {
     int64_t newest = 0;
     for (const auto& entry : std::filesystem::directory_iterator(dir)) {
       const std::string name = entry.path().filename().string();
-      if (name.rfind("buffer-", 0) != 0 || name.size() < 12 || name.size() > 30) continue;
+      if (name.rfind("buffer-", 0) != 0 || name.size() < 12 || name.size() > 20) continue;
       const std::string digits = name.substr(7, name.size() - 11);
       if (name.substr(name.size() - 4) != ".bin" ||
           digits.find_first_not_of("0123456789") != std::string::npos)
