@@ -159,18 +159,22 @@ std::string checkpoint_to_json(const Checkpoint& cp, const DaggerConfig& config)
   return state.dump();
 }
 
-ValidatedCheckpoint validate_checkpoint_json(const std::string& text, const DaggerConfig& config,
-                                             const std::string& source) {
-  const Reader r(source);
+namespace {
+
+// The message of a json::exception without its "[json.exception.parse_error.101] " tag.
+std::string json_message(const json::exception& e) {
+  std::string what = e.what();
+  const std::size_t bracket = what.find("] ");
+  return bracket == std::string::npos ? what : what.substr(bracket + 2);
+}
+
+ValidatedCheckpoint validate_checkpoint(const std::string& text, const DaggerConfig& config,
+                                        const Reader& r, const std::string& source) {
   json state;
   try {
     state = json::parse(text);
   } catch (const json::exception& e) {
-    // e.what() is "[json.exception.parse_error.101] parse error at line 1, column 2: ...".
-    std::string what = e.what();
-    const std::size_t bracket = what.find("] ");
-    if (bracket != std::string::npos) what = what.substr(bracket + 2);
-    r.fail("not valid JSON (" + what + "); the checkpoint is damaged");
+    r.fail("not valid JSON (" + json_message(e) + "); the checkpoint is damaged");
   }
   if (!state.is_object())
     r.fail("not a cvgnn checkpoint (expected a JSON object, got " + std::string(type_name(state)) +
@@ -284,6 +288,18 @@ ValidatedCheckpoint validate_checkpoint_json(const std::string& text, const Dagg
            nn::crc32_hex(actual) + "): the checkpoint was changed or damaged");
   out.checkpoint = std::move(cp);
   return out;
+}
+
+}  // namespace
+
+ValidatedCheckpoint validate_checkpoint_json(const std::string& text, const DaggerConfig& config,
+                                             const std::string& source) {
+  const Reader r(source);
+  try {
+    return validate_checkpoint(text, config, r, source);
+  } catch (const json::exception& e) {  // not expected: every access above is checked first
+    r.fail("malformed checkpoint (" + json_message(e) + ")");
+  }
 }
 
 }  // namespace cvgnn::sim
