@@ -48,6 +48,16 @@ using SpecOptions = std::map<std::string, SpecValue>;
 // and, where they apply, width and layers (0 where they do not). `options` holds whatever else
 // a user architecture needs to be rebuilt (e.g. {"heads": 4}).
 struct ModelSpec {
+  ModelSpec() = default;
+  ModelSpec(std::string arch_name, int64_t in_channels, int64_t width_, int64_t layers_,
+            int64_t out_channels, SpecOptions options_ = {})
+      : arch(std::move(arch_name)),
+        in(in_channels),
+        width(width_),
+        layers(layers_),
+        out(out_channels),
+        options(std::move(options_)) {}
+
   std::string arch;
   int64_t in = 0, width = 0, layers = 0, out = 0;
   SpecOptions options;

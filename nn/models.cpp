@@ -44,7 +44,7 @@ static core::Generator& unused_generator() {
 template <class R>
 InvariantGNN<R>::InvariantGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in,
                               int64_t out, ComplexInit init)
-    : spec_{"invariant", in, width, layers, out, {}} {
+    : spec_("invariant", in, width, layers, out) {
   check_sizes("InvariantGNN", in, width, layers, out);
   for (int64_t l = 0; l < layers; ++l) {
     convs.push_back(std::make_unique<ComplexSAGEConv<R>>(
@@ -94,7 +94,7 @@ core::Variable<std::complex<R>> InvariantGNN<R>::forward(const core::Variable<C>
 template <class R>
 BaselineGNN<R>::BaselineGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in,
                             int64_t out)
-    : spec_{"baseline", in, width, layers, out, {}} {
+    : spec_("baseline", in, width, layers, out) {
   check_sizes("BaselineGNN", in, width, layers, out);
   for (int64_t l = 0; l < layers; ++l) {
     convs.push_back(std::make_unique<SAGEConv<R>>(layer_in(l, in, width),

@@ -76,7 +76,7 @@ void Progress::finish() {
 
 void train_model(const TrainJob& job) {
   DaggerTrainer trainer(job.dagger);
-  const nn::ModelSpec spec{job.dagger.arch, 0, job.dagger.width, job.dagger.layers, 0, {}};
+  const nn::ModelSpec spec{job.dagger.arch, 0, job.dagger.width, job.dagger.layers, 0};
   Progress progress("train " + job.dagger.arch + " " + std::to_string(job.dagger.layers) + "x" +
                     std::to_string(job.dagger.width));
   trainer.train(job.checkpoint_dir, job.resume, [&](const EpisodeReport& r) {
