@@ -19,10 +19,12 @@ constexpr double kCellMargin = 1.0 + 0x1.0p-20;
 // adjacent cells and only far outliers share a cell.
 constexpr double kMaxCell = 0x1.0p26;
 
+// r = +inf is allowed: it connects every pair (what torch_cluster gives for a radius beyond every
+// distance).
 void check_radius(double r, const char* op) {
-  if (!(r > 0.0) || !std::isfinite(r)) {
+  if (!(r > 0.0)) {
     std::ostringstream msg;
-    msg << op << ": radius must be positive and finite, got " << r;
+    msg << op << ": radius must be positive (or +inf for every pair), got " << r;
     throw Error(msg.str());
   }
 }
@@ -40,21 +42,31 @@ void check_finite_rows(const double* xy, int64_t n, int64_t row_offset, const ch
 }
 
 // |a - b| < r. Squared distances are exact enough and fast for moderate r; for r outside
-// [1e-150, 1e150] they would underflow or overflow, so hypot decides there.
+// [1e-150, 1e150] they would underflow or overflow, so hypot decides there. r = +inf holds for
+// every pair of finite points, even those whose distance overflows to +inf.
 struct WithinRadius {
   explicit WithinRadius(double radius)
-      : r(radius), r2(radius * radius), moderate(radius >= 1e-150 && radius <= 1e150) {}
+      : r(radius),
+        r2(radius * radius),
+        moderate(radius >= 1e-150 && radius <= 1e150),
+        every_pair(std::isinf(radius)) {}
   bool operator()(const double* a, const double* b) const {
+    if (every_pair) return true;
     double dx = a[0] - b[0], dy = a[1] - b[1];
     return moderate ? dx * dx + dy * dy < r2 : std::hypot(dx, dy) < r;
   }
   double r, r2;
-  bool moderate;
+  bool moderate, every_pair;
 };
 
-// O(n^2) fallback for coordinates so extreme (|x| near 1e308) that cell arithmetic overflows.
+// O(n^2) fallback for coordinates so extreme (|x| near 1e308) that cell arithmetic overflows,
+// and for r = +inf (every pair; the cell size is then infinite).
 void append_all_pairs(const double* xy, int64_t n, int64_t offset, const WithinRadius& within,
                       EdgeList& out) {
+  if (within.every_pair) {
+    out.src.reserve(out.src.size() + static_cast<size_t>(n * (n - 1)));
+    out.dst.reserve(out.dst.size() + static_cast<size_t>(n * (n - 1)));
+  }
   for (int64_t i = 0; i < n; ++i)
     for (int64_t j = 0; j < n; ++j)
       if (j != i && within(xy + 2 * i, xy + 2 * j)) {

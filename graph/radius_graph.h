@@ -22,8 +22,10 @@ struct EdgeList {
 
 // The predicate is dx*dx + dy*dy < r*r evaluated in double (float input is widened exactly);
 // for r outside [1e-150, 1e150], where squares would underflow or overflow, hypot(dx, dy) < r.
-// positions: [N, 2]. Throws core::Error for a wrong shape, r <= 0 or NaN (r = +inf connects
-// every pair), or a non-finite position (the message names its row).
+// positions: [N, 2]. r = +inf connects every pair (N * (N - 1) edges, built in O(N^2); as
+// torch_cluster's radius_graph with a radius beyond every distance and no neighbour cap). Throws
+// core::Error for a wrong shape, r <= 0 or NaN, or a non-finite position (the message names its
+// row).
 EdgeList radius_graph(const core::Tensor<double>& positions, double r);
 EdgeList radius_graph(const core::Tensor<float>& positions, double r);
 // The same for points given as complex numbers x + i*y (the simulator's layout).

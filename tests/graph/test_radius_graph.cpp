@@ -227,6 +227,31 @@ TEST_CASE("batched radius_graph keeps graphs apart", "[radius_graph][property]")
   }
 }
 
+TEST_CASE("radius_graph with r = +inf connects every pair", "[radius_graph]") {
+  const double inf = std::numeric_limits<double>::infinity();
+  // Distances that overflow to +inf (coordinates near the double range) are still pairs.
+  const Tensor<double> p = from_points({{0, 0}, {1.5e308, 0}, {-1.5e308, 1}, {2, -3}});
+  const EdgeList got = radius_graph(p, inf);
+  EdgeList expected;
+  for (int64_t i = 0; i < 4; ++i)
+    for (int64_t j = 0; j < 4; ++j)
+      if (j != i) {
+        expected.src.push_back(j);
+        expected.dst.push_back(i);
+      }
+  check_structure(got, 4);
+  CHECK(got == expected);
+  CHECK(radius_graph(p, {0, 2, 4}, inf) == EdgeList{{1, 0, 3, 2}, {0, 1, 2, 3}});
+  Tensor<float> pf({3, 2});
+  pf[2] = 3e38f;
+  pf[4] = -3e38f;
+  CHECK(radius_graph(pf, inf).size() == 6);
+  const std::vector<std::complex<double>> z = {{0, 0}, {1e300, -1e300}};
+  CHECK(radius_graph(z, inf) == EdgeList{{1, 0}, {0, 1}});
+  CHECK(radius_graph(Tensor<double>({0, 2}), inf).size() == 0);
+  CHECK(radius_graph(from_points({{5, 5}}), inf).size() == 0);
+}
+
 TEST_CASE("radius_graph rejects bad radii, positions and ptr", "[radius_graph][errors]") {
   Tensor<double> p = from_points({{0, 0}, {1, 0}, {2, 0}});
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -234,7 +259,6 @@ TEST_CASE("radius_graph rejects bad radii, positions and ptr", "[radius_graph][e
   CHECK_THROWS_WITH(radius_graph(p, 0.0), Contains("radius") && Contains("positive"));
   CHECK_THROWS_AS(radius_graph(p, -1.0), Error);
   CHECK_THROWS_AS(radius_graph(p, nan), Error);
-  CHECK_THROWS_AS(radius_graph(p, inf), Error);
   CHECK_THROWS_AS(radius_graph(Tensor<double>({0, 2}), nan), Error);
   Tensor<double> bad = p;
   bad.at({2, 1}) = nan;
