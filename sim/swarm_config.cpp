@@ -48,6 +48,20 @@ void SwarmConfig::validate() const {
           "need >= 1");
 }
 
+const char* reset_rejection_name(ResetRejection rejection) {
+  return rejection == ResetRejection::kPerAgent ? "per-agent" : "whole-configuration";
+}
+
+void SwarmConfig::choose_reset_for_size() {
+  if (num_agents <= kPaperResetMaxAgents) {
+    reset_rejection = ResetRejection::kWholeConfiguration;
+    reset_disk_radius = 0.0;  // N^(1/4)
+  } else {
+    reset_rejection = ResetRejection::kPerAgent;
+    reset_disk_radius = std::sqrt(static_cast<double>(num_agents) / 10.0);
+  }
+}
+
 double SwarmConfig::disk_radius() const {
   return reset_disk_radius > 0.0 ? reset_disk_radius
                                  : std::pow(static_cast<double>(num_agents), 0.25);

@@ -17,6 +17,13 @@ enum class ResetRejection {
   kPerAgent,
 };
 
+// Names used in summaries: "whole-configuration" or "per-agent".
+const char* reset_rejection_name(ResetRejection rejection);
+
+// Largest N for which the paper's reset (whole-configuration rejection in a disk of radius
+// N^(1/4)) is the definition (SPEC.md section 7).
+inline constexpr int64_t kPaperResetMaxAgents = 100;
+
 struct SwarmConfig {
   int64_t num_agents = 100;           // N
   double dt = 0.01;                   // zero-order-hold step [s]
@@ -36,6 +43,11 @@ struct SwarmConfig {
   double reset_min_distance = 0.1;  // and no pair closer than this
   ResetRejection reset_rejection = ResetRejection::kWholeConfiguration;
   int64_t max_reset_attempts = 1'000'000;  // whole configurations tried before reset() gives up
+
+  // The reset SPEC.md section 7 prescribes for num_agents (what the cvgnn command uses): the
+  // paper's (whole-configuration rejection, disk radius N^(1/4)) up to kPaperResetMaxAgents;
+  // above, per-agent placement in a disk of radius sqrt(N / 10), the density of N = 100.
+  void choose_reset_for_size();
 
   // Throws core::Error naming the first invalid field.
   void validate() const;
