@@ -1,5 +1,6 @@
 #include "cvgnn/sim/evaluation.h"
 
+#include <cmath>
 #include <filesystem>
 #include <iomanip>
 #include <nlohmann/json.hpp>
@@ -82,8 +83,41 @@ EvaluationRun evaluate_policy(const std::string& name, const SwarmConfig& env,
   return run;
 }
 
+namespace {
+
+// Summaries are numbers a reader can use: a non-finite value (a cost that overflowed in the
+// mean) is an error naming it, never a null in the JSON or an inf in the CSV.
+void require_finite(double value, const std::string& what) {
+  if (!std::isfinite(value)) {
+    std::ostringstream msg;
+    msg << "evaluation summary: " << what << " is not finite (" << value << ")";
+    throw core::Error(msg.str());
+  }
+}
+
+void require_finite_summary(const EvaluationRun& run) {
+  const auto& s = run.summary;
+  require_finite(s.final_variance.mean, "final_variance_mean");
+  require_finite(s.final_variance.std, "final_variance_std");
+  require_finite(s.cost.mean, "cost_mean");
+  require_finite(s.cost.std, "cost_std");
+  for (std::size_t t = 0; t < s.variance.mean.size(); ++t) {
+    require_finite(s.variance.mean[t], "variance_mean at step " + std::to_string(t + 1));
+    require_finite(s.variance.std[t], "variance_std at step " + std::to_string(t + 1));
+  }
+  for (const auto& r : run.results) {
+    require_finite(r.cost, "the cost of seed " + std::to_string(r.seed));
+    for (std::size_t t = 0; t < r.velocity_variance.size(); ++t)
+      require_finite(r.velocity_variance[t], "the variance of seed " + std::to_string(r.seed) +
+                                                 " at step " + std::to_string(t + 1));
+  }
+}
+
+}  // namespace
+
 void write_evaluation(const EvaluationRun& run, const std::string& dir,
                       const std::vector<std::pair<std::string, std::string>>& extra) {
+  require_finite_summary(run);
   std::filesystem::create_directories(dir);
   const auto& s = run.summary;
   const int64_t steps = run.options.steps;
@@ -108,6 +142,8 @@ void write_evaluation(const EvaluationRun& run, const std::string& dir,
                         {"umax", run.env.u_max},
                         {"sigma_frame", run.env.sigma_frame},
                         {"distance_floor", run.env.distance_floor},
+                        {"reset", reset_rejection_name(run.env.reset_rejection)},
+                        {"reset_disk_radius", run.env.disk_radius()},
                         {"steps", steps},
                         {"seeds", run.seeds}};
   for (const auto& [key, value] : extra) config[key] = value;
@@ -128,16 +164,10 @@ void write_evaluation(const EvaluationRun& run, const std::string& dir,
 }
 
 void write_trajectory(const Trajectory& trajectory, double dt, const std::string& path) {
-  std::ostringstream csv;
-  csv << std::setprecision(10) << "step,time,agent,x,y,vx,vy,theta\n";
-  for (std::size_t t = 0; t < trajectory.states.size(); ++t) {
-    const SwarmState& s = trajectory.states[t];
-    for (int64_t i = 0; i < s.size(); ++i)
-      csv << t << ',' << double(t) * dt << ',' << i << ',' << s.positions[i].real() << ','
-          << s.positions[i].imag() << ',' << s.velocities[i].real() << ',' << s.velocities[i].imag()
-          << ',' << s.thetas[i] << '\n';
-  }
-  nn::write_file_atomically(path, csv.str());
+  TrajectoryCsvWriter writer(path, dt);
+  for (std::size_t t = 0; t < trajectory.states.size(); ++t)
+    writer.write(static_cast<int64_t>(t), trajectory.states[t]);
+  writer.commit();
 }
 
 }  // namespace cvgnn::sim

@@ -37,11 +37,15 @@ EvaluationRun evaluate_policy(const std::string& name, const SwarmConfig& env,
 
 // dir/variance.csv (step, time, mean, std, then one column per episode) and dir/summary.json
 // (variance_mean, variance_std, final_variance_mean/std, cost_mean/std, episodes, steps,
-// near_collisions, config). `extra` is merged into the JSON's "config".
+// near_collisions, config). `extra` is merged into the JSON's "config". The config records the
+// environment, the reset used ("reset": "whole-configuration" or "per-agent", and
+// "reset_disk_radius") and the seeds as exact integers. A non-finite number anywhere in the
+// summary throws core::Error naming it, before anything is written.
 void write_evaluation(const EvaluationRun& run, const std::string& dir,
                       const std::vector<std::pair<std::string, std::string>>& extra = {});
 
-// One rollout's trajectory as CSV: step, agent, x, y, vx, vy, theta.
+// One rollout's trajectory as CSV: step, time, agent, x, y, vx, vy, theta (TrajectoryCsvWriter's
+// format and atomicity).
 void write_trajectory(const Trajectory& trajectory, double dt, const std::string& path);
 
 }  // namespace cvgnn::sim

@@ -3,8 +3,10 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
 #include <functional>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "cvgnn/sim/metrics.h"
@@ -26,6 +28,14 @@ struct RolloutOptions {
   bool clip_policy_actions = true;
   // min_pairwise_distance costs a few radius graphs per step; off for the cheapest rollouts.
   bool record_min_distance = true;
+  // Keep the per-step series (velocity_variance, min_distance, components, near_collisions,
+  // saturated) in the result. Off for very long rollouts: the result then holds only the cost,
+  // the totals and final_variance, and memory no longer grows with the step count.
+  bool record_series = true;
+  // Called with the state after the reset (step 0) and after every step t = 1..steps, before
+  // the next step, e.g. to stream the trajectory to disk (TrajectoryCsvWriter) instead of
+  // keeping it in memory (record_trajectory).
+  std::function<void(int64_t step, const SwarmState& state)> on_state;
 };
 
 struct Trajectory {
@@ -43,14 +53,46 @@ struct RolloutResult {
   std::vector<int64_t> near_collisions;  // neighbour pairs closer than distance_floor
   std::vector<int64_t> saturated;        // agents whose action was clipped at this step
   double cost = 0.0;                     // episode_cost(velocity_variance)
+  double final_variance = 0.0;           // after the last step (after the reset for 0 steps)
   int64_t total_near_collisions = 0;
   Trajectory trajectory;  // empty unless record_trajectory
 };
 
+// A velocity variance or cost that overflows (velocities beyond about 1e154) is an error naming
+// the step and the agent furthest from the mean velocity, never an inf in the result.
 RolloutResult rollout(const SwarmConfig& config, uint64_t seed, const Policy& policy,
                       const RolloutOptions& options = {});
 RolloutResult rollout(const SwarmConfig& config, uint64_t seed, const NominalController& controller,
                       const RolloutOptions& options = {});
+
+// A trajectory as CSV (step, time, agent, x, y, vx, vy, theta; one row per agent and state),
+// written as it is produced: rows go to a new temporary file beside `path` (created exclusively,
+// so concurrent writers never share it), commit() flushes it to disk and renames it onto `path`.
+// A writer destroyed without commit() (an error during the rollout) removes the temporary file,
+// so `path` is always either untouched or the complete new trajectory. An existing `path` that is
+// not a regular file (a directory, a device such as /dev/full) is refused, never replaced.
+class TrajectoryCsvWriter {
+ public:
+  TrajectoryCsvWriter(std::string path, double dt);
+  ~TrajectoryCsvWriter();
+  TrajectoryCsvWriter(const TrajectoryCsvWriter&) = delete;
+  TrajectoryCsvWriter& operator=(const TrajectoryCsvWriter&) = delete;
+
+  void write(int64_t step, const SwarmState& state);
+  // As an on_state callback (the writer must outlive the rollout).
+  std::function<void(int64_t, const SwarmState&)> callback();
+  void commit();
+
+  const std::string& path() const { return path_; }
+
+ private:
+  void fail(const std::string& what);
+  std::string path_, temp_path_;
+  double dt_;
+  std::FILE* file_ = nullptr;
+  std::string row_buffer_;
+  bool committed_ = false;
+};
 
 // Summary of a test set (one rollout per seed).
 struct EvaluationSummary {

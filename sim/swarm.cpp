@@ -178,6 +178,12 @@ void Swarm::reset(uint64_t seed) {
     double vx = gen_.uniform(-c.vmax, c.vmax) + bias_x;
     double vy = gen_.uniform(-c.vmax, c.vmax) + bias_y;
     state_.velocities[i] = {vx, vy};
+    if (!finite(state_.velocities[i])) {
+      std::ostringstream msg;
+      msg << "Swarm::reset: vmax = " << c.vmax << " is too large: the reset velocity of agent " << i
+          << " is not finite (seed " << seed << ")";
+      throw core::Error(msg.str());
+    }
   }
   for (int64_t i = 0; i < n; ++i) state_.thetas[i] = wrap_angle(gen_.uniform(0.0, two_pi));
 }

@@ -2,7 +2,10 @@
 #include "cvgnn/sim/rollout.h"
 
 #include <cmath>
+#include <filesystem>
 
+#include "cvgnn/nn/model_file.h"
+#include "cvgnn/sim/evaluation.h"
 #include "cvgnn/sim/frames.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
@@ -10,6 +13,7 @@
 using namespace cvgnn::sim;
 using Catch::Contains;
 using cvgnn::core::Error;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -170,4 +174,109 @@ TEST_CASE("summaries over a test set", "[sim][rollout]") {
   CHECK(s.cost.mean == Approx((results[0].cost + results[1].cost + results[2].cost) / 3));
   CHECK(s.cost.std > 0.0);
   CHECK(s.final_variance.mean == Approx(s.variance.mean.back()));
+}
+
+TEST_CASE("a streamed trajectory CSV equals the in-memory one", "[sim][rollout][stream]") {
+  SwarmConfig config;
+  config.num_agents = 20;
+  const NominalController expert(config);
+  const fs::path dir = fs::temp_directory_path() / "cvgnn_rollout_stream";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string in_memory = (dir / "memory.csv").string();
+  const std::string streamed = (dir / "streamed.csv").string();
+
+  RolloutOptions keep;
+  keep.steps = 30;
+  keep.record_trajectory = true;
+  const RolloutResult kept = rollout(config, 8, expert, keep);
+  write_trajectory(kept.trajectory, config.dt, in_memory);
+
+  RolloutOptions stream;
+  stream.steps = 30;
+  stream.record_series = false;
+  TrajectoryCsvWriter writer(streamed, config.dt);
+  stream.on_state = writer.callback();
+  const RolloutResult light = rollout(config, 8, expert, stream);
+  writer.commit();
+
+  const std::string text = cvgnn::nn::read_file(in_memory);
+  CHECK(cvgnn::nn::read_file(streamed) == text);
+  CHECK(std::count(text.begin(), text.end(), '\n') == 1 + 31 * 20);
+  CHECK(text.rfind("step,time,agent,x,y,vx,vy,theta\n0,0,0,", 0) == 0);
+  // Without the series the totals are the same numbers.
+  CHECK(light.velocity_variance.empty());
+  CHECK(light.components.empty());
+  CHECK(light.cost == kept.cost);
+  CHECK(light.final_variance == kept.velocity_variance.back());
+  CHECK(light.total_near_collisions == kept.total_near_collisions);
+  CHECK(kept.final_variance == kept.velocity_variance.back());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a trajectory writer replaces its file atomically or not at all",
+          "[sim][rollout][stream]") {
+  const fs::path dir = fs::temp_directory_path() / "cvgnn_rollout_atomic";
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string path = (dir / "t.csv").string();
+  cvgnn::nn::write_file_atomically(path, "old contents\n");
+  SwarmConfig config;
+  config.num_agents = 10;
+  Swarm swarm(config);
+  swarm.reset(1);
+  {
+    // An error mid-rollout: the writer goes away without commit().
+    TrajectoryCsvWriter writer(path, config.dt);
+    writer.write(0, swarm.state());
+    CHECK(cvgnn::nn::read_file(path) == "old contents\n");
+  }
+  CHECK(cvgnn::nn::read_file(path) == "old contents\n");
+  int64_t files = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) files += entry.is_regular_file();
+  CHECK(files == 1);  // no temporary left behind
+  {
+    TrajectoryCsvWriter writer(path, config.dt);
+    writer.write(0, swarm.state());
+    writer.commit();
+    CHECK_THROWS_WITH(writer.write(1, swarm.state()), Contains("committed"));
+  }
+  CHECK(cvgnn::nn::read_file(path).rfind("step,time", 0) == 0);
+  // Never a device node or a directory.
+  CHECK_THROWS_WITH(TrajectoryCsvWriter("/dev/full", 0.01), Contains("not a regular file"));
+  CHECK_THROWS_WITH(TrajectoryCsvWriter(dir.string(), 0.01), Contains("not a regular file"));
+  CHECK_THROWS_WITH(TrajectoryCsvWriter((dir / "missing" / "t.csv").string(), 0.01),
+                    Contains("cannot create"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("overflowing velocities are an error naming the step and agent, never an inf",
+          "[sim][rollout][errors]") {
+  SwarmConfig config;
+  config.num_agents = 10;
+  config.vmax = 1e160;  // the squared speeds overflow
+  const NominalController expert(config);
+  CHECK_THROWS_WITH(rollout(config, 3, expert),
+                    Contains("velocity variance at the reset") && Contains("agent"));
+  config.vmax = 1e308;  // the drawn velocities themselves overflow
+  Swarm swarm(config);
+  CHECK_THROWS_WITH(swarm.reset(3), Contains("vmax") && Contains("not finite"));
+  // A summary with an overflowing mean is refused before anything is written.
+  config.vmax = 3.0;
+  EvaluationRun run;
+  run.name = "x";
+  run.env = config;
+  run.options.steps = 1;
+  run.seeds = {1, 2};
+  RolloutResult a, b;
+  a.velocity_variance = {1e308};
+  b.velocity_variance = {1e308};
+  a.cost = b.cost = 1e308;
+  run.results = {a, b};
+  run.summary = summarize(run.results);
+  const fs::path dir = fs::temp_directory_path() / "cvgnn_rollout_nonfinite";
+  fs::remove_all(dir);
+  CHECK_THROWS_WITH(write_evaluation(run, dir.string()), Contains("not finite"));
+  CHECK(!fs::exists(dir / "summary.json"));
+  fs::remove_all(dir);
 }
