@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iomanip>
@@ -74,9 +75,125 @@ void Progress::finish() {
   if (tty_) std::fprintf(stderr, "\n");
 }
 
+namespace {
+
+// Doubles as JSON numbers; +-inf and NaN (u_max = +inf disables the clip) as strings, since JSON
+// numbers cannot hold them.
+json number(double x) {
+  if (std::isfinite(x)) return x;
+  return std::isnan(x) ? "nan" : (x > 0 ? "inf" : "-inf");
+}
+
+json config_json(const DaggerConfig& c) {
+  const SwarmConfig& e = c.env;
+  return {{"arch", c.arch},
+          {"layers", c.layers},
+          {"width", c.width},
+          {"episodes", c.episodes},
+          {"steps", c.steps},
+          {"beta_start", number(c.beta_start)},
+          {"beta_decay", number(c.beta_decay)},
+          {"beta_min", number(c.beta_min)},
+          {"buffer_capacity", c.buffer_capacity},
+          {"updates_per_episode", c.updates_per_episode},
+          {"batch_size", c.batch_size},
+          {"learning_rate", number(c.learning_rate)},
+          {"action_scale", number(c.action_scale)},
+          {"optimizer", c.optimizer},
+          {"seed", c.seed},
+          {"checkpoint_every", c.checkpoint_every},
+          {"env",
+           {{"num_agents", e.num_agents},
+            {"dt", number(e.dt)},
+            {"comm_radius", number(e.comm_radius)},
+            {"interaction_distance", number(e.interaction_distance)},
+            {"vmax", number(e.vmax)},
+            {"u_max", number(e.u_max)},
+            {"sigma_frame", number(e.sigma_frame)},
+            {"distance_floor", number(e.distance_floor)},
+            {"reset_disk_radius", number(e.reset_disk_radius)},
+            {"reset_degree_radius", number(e.reset_degree_radius)},
+            {"reset_min_degree", e.reset_min_degree},
+            {"reset_min_distance", number(e.reset_min_distance)},
+            {"reset", reset_rejection_name(e.reset_rejection)},
+            {"max_reset_attempts", e.max_reset_attempts}}}};
+}
+
+constexpr const char* kRecordFormat = "cvgnn-training-record";
+
+// The first field where `recorded` differs from `wanted` ("" when none), e.g.
+// "episodes = 4 (wanted 6)" or "env.vmax = 2 (wanted 3)".
+std::string first_difference(const json& wanted, const json& recorded, const std::string& at) {
+  if (wanted.is_object() && recorded.is_object()) {
+    for (const auto& [key, value] : wanted.items()) {
+      const std::string name = at.empty() ? key : at + "." + key;
+      if (!recorded.contains(key)) return name + " is not recorded";
+      std::string diff = first_difference(value, recorded.at(key), name);
+      if (!diff.empty()) return diff;
+    }
+    for (const auto& [key, value] : recorded.items())
+      if (!wanted.contains(key)) return (at.empty() ? key : at + "." + key) + " is not a field";
+    return "";
+  }
+  if (wanted == recorded) return "";
+  return at + " = " + recorded.dump() + " (wanted " + wanted.dump() + ")";
+}
+
+}  // namespace
+
+std::string training_record_path(const std::string& model_path) {
+  return model_path + ".training.json";
+}
+
+std::string training_config_json(const DaggerConfig& config) {
+  return config_json(config).dump();
+}
+
+void write_training_record(const std::string& model_path, const DaggerConfig& config) {
+  const json record{{"format", kRecordFormat},
+                    {"version", 1},
+                    {"model", fs::path(model_path).filename().string()},
+                    {"config", config_json(config)}};
+  nn::write_file_atomically(training_record_path(model_path), record.dump(1) + "\n");
+}
+
+std::string training_record_mismatch(const std::string& model_path, const DaggerConfig& config) {
+  const std::string record_path = training_record_path(model_path);
+  if (!fs::is_regular_file(record_path)) return "it has no training record " + record_path;
+  try {
+    const json record = json::parse(nn::read_file(record_path));
+    if (!record.is_object() || !record.contains("format") || record["format"] != kRecordFormat ||
+        !record.contains("version") || record["version"] != 1 || !record.contains("config"))
+      return record_path + " is not a version 1 training record";
+    // Compared as parsed JSON on both sides, so numbers compare as the same types.
+    const std::string diff =
+        first_difference(json::parse(training_config_json(config)), record["config"], "");
+    if (!diff.empty()) return record_path + " records " + diff;
+  } catch (const std::exception& e) {
+    return record_path + " is unreadable (" + e.what() + ")";
+  }
+  // The record matches; the model file must be what it describes.
+  try {
+    const nn::ModelFile<float> file = nn::load_model_file<float>(model_path);
+    const nn::ModelSpec spec = nn::model_spec(file.model);
+    if (spec.arch != config.arch || spec.layers != config.layers || spec.width != config.width)
+      return model_path + " holds " + spec.to_string() + ", not " + config.arch + " " +
+             std::to_string(config.layers) + " x " + std::to_string(config.width);
+    for (const auto& [key, wanted] :
+         {std::pair<std::string, double>{"episodes", double(config.episodes)},
+          {"action_scale", config.action_scale}}) {
+      const auto it = file.metadata.find(key);
+      if (it == file.metadata.end() || it->second != wanted)
+        return model_path + "'s metadata " + key + " does not match its training record";
+    }
+  } catch (const std::exception& e) {
+    return model_path + " does not load (" + e.what() + ")";
+  }
+  return "";
+}
+
 void train_model(const TrainJob& job) {
   DaggerTrainer trainer(job.dagger);
-  const nn::ModelSpec spec{job.dagger.arch, 0, job.dagger.width, job.dagger.layers, 0};
   Progress progress("train " + job.dagger.arch + " " + std::to_string(job.dagger.layers) + "x" +
                     std::to_string(job.dagger.width));
   trainer.train(job.checkpoint_dir, job.resume, [&](const EpisodeReport& r) {
@@ -89,7 +206,11 @@ void train_model(const TrainJob& job) {
   if (!job.quiet) progress.finish();
   const fs::path out(job.out);
   if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  // The old record goes first: a crash between the two writes then leaves a model without a
+  // record (retrained by a sweep), never a new model beside a record of another configuration.
+  fs::remove(training_record_path(job.out));
   trainer.save_model(job.out);
+  write_training_record(job.out, job.dagger);
 }
 
 EvaluationRun evaluate_named(const std::string& what, bool is_model, const SwarmConfig& env,
@@ -150,17 +271,40 @@ void run_sweep(const SweepOptions& o) {
       const Job& j = jobs[k];
       const std::string model_path = (root / "models" / (j.name + ".json")).string();
       try {
-        if (!fs::exists(model_path)) {
-          TrainJob t;
-          t.dagger = o.base;
-          t.dagger.arch = j.arch;
-          t.dagger.layers = j.layers;
-          t.dagger.width = j.width;
-          t.dagger.episodes = o.episodes;
+        TrainJob t;
+        t.dagger = o.base;
+        t.dagger.arch = j.arch;
+        t.dagger.layers = j.layers;
+        t.dagger.width = j.width;
+        t.dagger.episodes = o.episodes;
+        bool reuse = false;
+        if (fs::exists(model_path)) {
+          const std::string why = training_record_mismatch(model_path, t.dagger);
+          reuse = why.empty();
+          if (!reuse) {
+            std::lock_guard<std::mutex> lock(g_stderr_mutex);
+            std::cerr << "sweep: retraining " << j.name << ": " << why << "\n";
+          }
+        }
+        if (!reuse) {
           t.out = model_path;
           t.checkpoint_dir = (root / "checkpoints" / j.name).string();
           t.resume = true;
           t.quiet = true;
+          // The checkpoint directory is the sweep's own: a checkpoint of another configuration
+          // (an earlier sweep with other options) is dropped, not resumed.
+          const std::string record = t.checkpoint_dir + "/training.json";
+          bool same = false;
+          if (fs::is_regular_file(record)) {
+            try {
+              same =
+                  json::parse(nn::read_file(record)) == json::parse(training_config_json(t.dagger));
+            } catch (const std::exception&) {
+            }
+          }
+          if (!same) fs::remove_all(t.checkpoint_dir);
+          fs::create_directories(t.checkpoint_dir);
+          nn::write_file_atomically(record, training_config_json(t.dagger));
           train_model(t);
           fs::remove_all(t.checkpoint_dir);
         }
@@ -187,9 +331,14 @@ void run_sweep(const SweepOptions& o) {
   RolloutOptions standard;
   standard.steps = o.base.steps;
   standard.record_min_distance = false;
+  DaggerConfig training = o.base;
+  training.episodes = o.episodes;
+  json training_fields = json::parse(training_config_json(training));
+  for (const char* per_model : {"arch", "layers", "width"}) training_fields.erase(per_model);
   json results{{"episodes_per_model", o.episodes},
                {"test_episodes", o.test_episodes},
-               {"steps", standard.steps}};
+               {"steps", standard.steps},
+               {"training", training_fields}};
   auto nominal = evaluate_named("nominal", false, env, seeds, standard, o.threads);
   write_evaluation(nominal, (root / "eval" / "nominal").string());
   results["nominal"] = summary_json(nominal);
@@ -198,19 +347,23 @@ void run_sweep(const SweepOptions& o) {
   int64_t evaluated = 0;
   for (const Job& j : jobs) {
     const std::string path = (root / "models" / (j.name + ".json")).string();
-    auto run = evaluate_named(path, true, env, seeds, standard, o.threads);
+    // What is reported and compared is the model in the file, not what its name says.
+    auto policy = std::make_shared<GnnPolicy>(GnnPolicy::load(path));
+    const nn::ModelSpec spec = policy->spec();
+    auto run = evaluate_policy(
+        j.name, env, [policy] { return policy->as_policy(); }, seeds, standard, o.threads);
     write_evaluation(run, (root / "eval" / j.name).string(), {{"model", path}});
     json entry = summary_json(run);
     entry.update({{"name", j.name},
-                  {"arch", j.arch},
-                  {"layers", j.layers},
-                  {"width", j.width},
+                  {"arch", spec.arch},
+                  {"layers", spec.layers},
+                  {"width", spec.width},
                   {"final_variance_ratio",
                    run.summary.final_variance.mean / nominal.summary.final_variance.mean},
                   {"cost_ratio", run.summary.cost.mean / nominal.summary.cost.mean}});
     results["models"].push_back(entry);
-    if (!best.count(j.arch) || run.summary.cost.mean < best[j.arch].second)
-      best[j.arch] = {j.name, run.summary.cost.mean};
+    if (!best.count(spec.arch) || run.summary.cost.mean < best[spec.arch].second)
+      best[spec.arch] = {j.name, run.summary.cost.mean};
     eval_progress.update(++evaluated, static_cast<int64_t>(jobs.size()), j.name);
   }
   eval_progress.finish();

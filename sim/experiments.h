@@ -36,7 +36,22 @@ struct TrainJob {
   bool resume = false;
   bool quiet = false;  // no progress output
 };
+// Trains and writes the model file `out`, then its training record (training_record_path).
 void train_model(const TrainJob& job);
+
+// The training record of a model file: <model>.training.json, written atomically after the
+// model, holding every DaggerConfig field (environment included; the seed as an exact integer):
+//   { "format": "cvgnn-training-record", "version": 1, "model": "<file name>",
+//     "config": { "arch": ..., "layers": ..., ..., "seed": 18446744073709551615, "env": {...} } }
+std::string training_record_path(const std::string& model_path);
+// The configuration as that record's "config" object (JSON text).
+std::string training_config_json(const DaggerConfig& config);
+void write_training_record(const std::string& model_path, const DaggerConfig& config);
+// Why the model file cannot stand for a model trained with `config`, or "" when it can: the
+// record is missing, unreadable or of another configuration (the message names the first field
+// that differs), or the model file itself (its architecture, read from the file, never from its
+// name; its recorded episodes and action scale) disagrees.
+std::string training_record_mismatch(const std::string& model_path, const DaggerConfig& config);
 
 // "nominal" / "decentralized" controller or a model file, on `seeds`.
 EvaluationRun evaluate_named(const std::string& model_or_controller, bool is_model,
@@ -56,7 +71,10 @@ struct SweepOptions {
 };
 // Trains (or reuses) every model, evaluates all of them and the nominal controller on the same
 // test episodes (2 s), runs the extended (5 s) and reduced-radius (0.8) tests on the best model of
-// each architecture, writes results.md, results.json and the figures.
+// each architecture, writes results.md, results.json and the figures. A model already in
+// out/models is reused only when training_record_mismatch finds nothing; otherwise it is
+// retrained (and the reason printed). The reported architecture of every model is read from its
+// file.
 void run_sweep(const SweepOptions& options);
 
 struct DemoOptions {
