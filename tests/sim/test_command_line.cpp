@@ -1,0 +1,344 @@
+// The cvgnn command line: every range, exit code and message of docs/reliability_command_line.md,
+// through the parser (parse_command_line), the runner (run_command) and the built binary.
+#include <sys/stat.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "cvgnn/nn/model_file.h"
+#include "cvgnn/sim/command_line.h"
+#include "test_support.h"
+
+using namespace cvgnn;
+using namespace cvgnn::sim;
+namespace fs = std::filesystem;
+using Catch::Contains;
+
+// The out-of-memory test allocates far more than exists; under AddressSanitizer that must throw
+// std::bad_alloc as it does in a normal build instead of aborting.
+extern "C" const char* __asan_default_options() {
+  return "allocator_may_return_null=1";
+}
+
+namespace {
+
+ParsedCommand parse(const std::string& line) {
+  std::istringstream in(line);
+  std::vector<std::string> args;
+  for (std::string word; in >> word;) args.push_back(word == "''" ? "" : word);
+  return parse_command_line(args);
+}
+
+// A usage error: exit code 2 and a message containing every part.
+void check_refused(const std::string& line, const std::vector<std::string>& parts) {
+  INFO("cvgnn " << line);
+  const ParsedCommand p = parse(line);
+  INFO(p.message);
+  CHECK(p.kind == CommandKind::kError);
+  CHECK(p.exit_code == kExitUsage);
+  for (const auto& part : parts) CHECK_THAT(p.message, Contains(part));
+  CHECK(p.message.size() < 400);  // readable: no 309-digit bounds
+}
+
+fs::path scratch(const std::string& name) {
+  fs::path p = fs::temp_directory_path() / ("cvgnn_cli_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+struct Result {
+  int exit_code;
+  std::string output;  // stdout and stderr
+};
+
+// Runs the cvgnn binary (arguments as one shell string) and collects its output.
+Result run_cli(const std::string& args) {
+  const std::string command = std::string(CVGNN_CLI_PATH) + " " + args + " 2>&1";
+  std::FILE* pipe = ::popen(command.c_str(), "r");
+  REQUIRE(pipe != nullptr);
+  std::string output;
+  char buffer[4096];
+  for (size_t got; (got = std::fread(buffer, 1, sizeof buffer, pipe)) > 0;)
+    output.append(buffer, got);
+  const int status = ::pclose(pipe);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+}
+
+nlohmann::json read_json(const fs::path& path) {
+  return nlohmann::json::parse(nn::read_file(path.string()));
+}
+
+}  // namespace
+
+TEST_CASE("--agents: the range is what the reset can do, the reset is chosen by size",
+          "[cli][agents]") {
+  check_refused("eval --controller nominal --agents 2 --out x", {"--agents", "[3, 1000000]"});
+  check_refused("eval --controller nominal --agents 1 --out x", {"--agents"});
+  check_refused("rollout --controller nominal --agents 1000001 --out x.csv", {"--agents"});
+  check_refused("eval --controller nominal --agents 2.5 --out x", {"not an integer"});
+
+  const ParsedCommand small = parse("eval --controller nominal --agents 100 --out x");
+  REQUIRE(small.kind == CommandKind::kEval);
+  CHECK(small.eval.env.reset_rejection == ResetRejection::kWholeConfiguration);
+  CHECK(small.eval.env.disk_radius() == std::pow(100.0, 0.25));
+  const ParsedCommand large = parse("eval --controller nominal --agents 1000 --out x");
+  REQUIRE(large.kind == CommandKind::kEval);
+  CHECK(large.eval.env.reset_rejection == ResetRejection::kPerAgent);
+  CHECK(large.eval.env.disk_radius() == 10.0);  // sqrt(1000 / 10)
+  const ParsedCommand huge = parse("rollout --controller nominal --agents 1000000 --out x.csv");
+  REQUIRE(huge.kind == CommandKind::kRollout);
+  CHECK(huge.rollout.env.reset_rejection == ResetRejection::kPerAgent);
+  // The smallest N the command accepts resets under the paper's rule.
+  const ParsedCommand three = parse("eval --controller nominal --agents 3 --out x");
+  REQUIRE(three.kind == CommandKind::kEval);
+  Swarm swarm(three.eval.env);
+  for (uint64_t seed = 0; seed < 20; ++seed) CHECK_NOTHROW(swarm.reset(seed));
+}
+
+TEST_CASE("numbers: bad values exit 2 with readable messages", "[cli][values]") {
+  check_refused("eval --controller nominal --vmax 1e300 --out x",
+                {"--vmax", "out of range", "1e+06"});
+  check_refused("eval --controller nominal --vmax 1e400 --out x", {"--vmax", "out of range"});
+  check_refused("eval --controller nominal --radius abc --out x", {"--radius", "not a number"});
+  check_refused("eval --controller nominal --radius 0.01 --out x", {"0.01 < radius"});
+  check_refused("eval --controller nominal --dt 2 --out x", {"--dt", "dt <= 1"});
+  check_refused("eval --controller nominal --umax inf --out x", {"--umax", "out of range"});
+  check_refused("eval --controller nominal --sigma-frame -1 --out x", {"--sigma-frame"});
+  check_refused("eval --controller nominal --steps 0 --out x", {"--steps", "[1, 10000000]"});
+  check_refused("eval --controller nominal --steps 1x --out x", {"--steps", "not a number"});
+  check_refused("eval --controller nominal --episodes 99999999999999999999 --out x",
+                {"--episodes", "out of range"});
+  check_refused("train --arch invariant --layers 2 --width 8 --lr 5 --out m.json", {"--lr"});
+  check_refused("train --arch invariant --layers 65 --width 8 --out m.json", {"--layers", "64"});
+  check_refused("train --arch gcn --layers 2 --width 8 --out m.json",
+                {"--arch", "invariant, baseline"});
+  check_refused("train --arch invariant --layers 2 --width 8 --optimizer sgd --out m.json",
+                {"--optimizer"});
+  check_refused("train --arch invariant --layers 2 --width 8 --batch 0 --out m.json", {"--batch"});
+  // NaN in every spelling is a bad value (exit 2), not a runtime failure.
+  for (const char* nan : {"nan", "NaN", "-nan", "nan(0x1)"}) {
+    check_refused(std::string("eval --controller nominal --vmax=") + nan + " --out x",
+                  {"--vmax", "NaN"});
+    check_refused(std::string("sweep --out x --lr=") + nan, {"--lr", "NaN"});
+  }
+}
+
+TEST_CASE("seeds are unsigned 64-bit integers, stored exactly", "[cli][seed]") {
+  check_refused("eval --controller nominal --seed -1 --out x", {"--seed", "negative"});
+  check_refused("train --arch invariant --layers 2 --width 8 --seed abc --out m.json",
+                {"--seed", "not a number"});
+  check_refused("rollout --controller nominal --seed 18446744073709551616 --out x.csv",
+                {"--seed", "too large", "18446744073709551615"});
+  check_refused("sweep --out x --seed 1.5", {"--seed", "not an integer"});
+  check_refused("eval --controller nominal --seed 18446744073709551615 --episodes 2 --out x",
+                {"--seed", "largest seed"});
+  const ParsedCommand max = parse(
+      "train --arch invariant --layers 2 --width 8 --seed "
+      "18446744073709551615 --out m.json");
+  REQUIRE(max.kind == CommandKind::kTrain);
+  CHECK(max.train.dagger.seed == std::numeric_limits<uint64_t>::max());
+
+  // The last two seeds below 2^64 (not representable as doubles) come back exactly.
+  const fs::path dir = scratch("seeds");
+  const Result r = run_cli(
+      "eval --controller nominal --agents 10 --episodes 2 --steps 2 --seed "
+      "18446744073709551614 --out " +
+      dir.string());
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  const auto seeds = read_json(dir / "summary.json")["config"]["seeds"];
+  REQUIRE(seeds.size() == 2);
+  CHECK(seeds[0].get<uint64_t>() == 18446744073709551614ULL);
+  CHECK(seeds[1].get<uint64_t>() == 18446744073709551615ULL);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("subcommands, flags and help", "[cli][usage]") {
+  check_refused("frobnicate --out x", {"unknown subcommand", "\"frobnicate\""});
+  check_refused("", {"subcommand"});
+  check_refused("eval --out x", {"--model", "--controller"});
+  check_refused("eval --controller nominal --model m.json --out x", {"--model", "--controller"});
+  check_refused("eval --controller central --out x", {"--controller", "nominal"});
+  check_refused("train --arch invariant --layers 2 --width 8", {"--out"});
+  check_refused("train --arch invariant --layers 2 --width 8 --out m.json --resume",
+                {"--resume", "--checkpoint"});
+  check_refused("eval --controller nominal --out ''", {"--out", "empty"});
+  check_refused("rollout --controller nominal --out x.csv --bogus 3", {"--bogus"});
+  const ParsedCommand help = parse("--help");
+  CHECK(help.kind == CommandKind::kHelp);
+  CHECK(help.exit_code == 0);
+  CHECK_THAT(help.message, Contains("Exit codes"));
+  const ParsedCommand eval_help = parse("eval --help");
+  CHECK(eval_help.kind == CommandKind::kHelp);
+  CHECK_THAT(eval_help.message, Contains("--agents"));
+  const ParsedCommand ok = parse(
+      "train --arch baseline --layers 2 --width 8 --out m.json "
+      "--checkpoint ck --resume");
+  CHECK(ok.kind == CommandKind::kTrain);
+  CHECK(ok.train.resume);
+
+  // The binary reports the same way.
+  Result r = run_cli("frobnicate");
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("frobnicate"));
+  r = run_cli("eval --controller nominal --vmax nan --out /tmp/unused");
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("NaN"));
+  CHECK(run_cli("--help").exit_code == 0);
+}
+
+TEST_CASE("the parser never throws on arbitrary argument vectors", "[cli][usage]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 77);
+  const std::vector<std::string> words = {
+      "train",   "eval", "rollout", "sweep", "demo",     "--out",    "--agents", "--seed",
+      "--steps", "-1",   "nan",     "1e308", "",         "--help",   "--model",  "--controller",
+      "nominal", "--",   "-",       "3",     "\x01\xff", "--resume", "--lr",     "--radius=2"};
+  for (int trial = 0; trial < 300; ++trial) {
+    std::vector<std::string> args;
+    const int n = static_cast<int>(gen.below(8));
+    for (int k = 0; k < n; ++k) args.push_back(words[gen.below(words.size())]);
+    const ParsedCommand p = parse_command_line(args);
+    // Either a command to run (exit code 0 until it runs), help, or a usage error with a message.
+    if (p.kind == CommandKind::kError) {
+      CHECK(p.exit_code == kExitUsage);
+      CHECK(!p.message.empty());
+    } else {
+      CHECK(p.exit_code == kExitSuccess);
+    }
+  }
+}
+
+TEST_CASE("outputs are checked before any work starts", "[cli][paths]") {
+  const fs::path dir = scratch("paths");
+  fs::create_directories(dir / "a_directory");
+  nn::write_file_atomically((dir / "a_file").string(), "x");
+
+  // A directory where a file is expected, a file where a directory is expected, a path under a
+  // regular file, a directory that cannot be created, and device nodes.
+  Result r =
+      run_cli("rollout --controller nominal --steps 2 --out " + (dir / "a_directory").string());
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("is a directory"));
+  r = run_cli("eval --controller nominal --steps 2 --out " + (dir / "a_file").string());
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("not a directory"));
+  r = run_cli("rollout --controller nominal --steps 2 --out " +
+              (dir / "a_file" / "x.csv").string());
+  CHECK(r.exit_code == 2);
+  r = run_cli("eval --controller nominal --steps 2 --out /proc/cvgnn_cannot_exist/eval");
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("/proc/cvgnn_cannot_exist"));
+  for (const std::string sub : {"rollout --controller nominal --steps 2",
+                                "train --arch invariant --layers 1 --width 2 --episodes 1"}) {
+    r = run_cli(sub + " --out /dev/full");
+    CHECK(r.exit_code == 2);
+    CHECK_THAT(r.output, Contains("not a regular file"));
+  }
+  r = run_cli("eval --controller nominal --steps 2 --out /dev/full");
+  CHECK(r.exit_code == 2);
+  struct stat st;
+  REQUIRE(::stat("/dev/full", &st) == 0);
+  CHECK(S_ISCHR(st.st_mode));  // still the device, never replaced
+  // An existing summary.json that is a directory is found before the evaluation runs.
+  fs::create_directories(dir / "eval" / "summary.json");
+  r = run_cli("eval --controller nominal --steps 2 --out " + (dir / "eval").string());
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("summary.json"));
+
+  // Before any work: a training run with an unwritable --out leaves no checkpoint behind.
+  const fs::path ck = dir / "ck";
+  r = run_cli("train --arch invariant --layers 1 --width 2 --episodes 1 --checkpoint " +
+              ck.string() + " --out " + (dir / "a_directory").string());
+  CHECK(r.exit_code == 2);
+  CHECK(!fs::exists(ck / "checkpoint.json"));
+
+  // Inputs: a device or a FIFO as the model file is refused at once (no endless read or block).
+  r = run_cli("eval --model /dev/zero --out " + (dir / "e").string());
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("not a regular file"));
+  const fs::path fifo = dir / "fifo";
+  REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);
+  r = run_cli("rollout --model " + fifo.string() + " --out " + (dir / "t.csv").string());
+  CHECK(r.exit_code == 2);
+  r = run_cli("eval --model " + (dir / "missing.json").string() + " --out " + (dir / "e").string());
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("missing.json"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("memory and disk estimates refuse what cannot fit", "[cli][limits]") {
+  check_refused("eval --controller nominal --episodes 1000000 --steps 10000000 --out x",
+                {"memory", "--episodes"});
+  check_refused("train --arch invariant --layers 64 --width 4096 --batch 10000 --out m.json",
+                {"memory", "--width"});
+  check_refused("rollout --controller nominal --agents 1000000 --radius 1000000 --out x.csv",
+                {"memory", "--agents"});
+  // A long rollout streams its trajectory: memory does not grow with the steps...
+  const ParsedCommand long_rollout =
+      parse("rollout --controller nominal --steps 10000000 --out x.csv");
+  REQUIRE(long_rollout.kind == CommandKind::kRollout);
+  CHECK(long_rollout.warnings.empty());
+  // ...but the disk must hold it.
+  const fs::path dir = scratch("disk");
+  const ParsedCommand too_big = parse(
+      "rollout --controller nominal --agents 1000000 --steps "
+      "10000000 --out " +
+      (dir / "t.csv").string());
+  REQUIRE(too_big.kind == CommandKind::kRollout);
+  CHECK_THAT(check_paths(too_big), Contains("free"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("runtime failures exit 1; std::bad_alloc is reported readably", "[cli][runtime]") {
+  const fs::path dir = scratch("oom");
+  ParsedCommand c = parse("eval --controller nominal --agents 10 --steps 2 --out " + dir.string());
+  REQUIRE(c.kind == CommandKind::kEval);
+  c.eval.episodes = int64_t(1) << 59;  // past the parser's checks: 2^62 bytes of seeds
+  std::ostringstream out, err;
+  CHECK(run_command(c, out, err) == kExitFailure);
+  CHECK_THAT(err.str(), Contains("out of memory"));
+  CHECK_THAT(err.str(), Contains("cvgnn eval"));
+
+  // A model file that is not a model: exit 1 naming the file.
+  nn::write_file_atomically((dir / "bad.json").string(), "{\"format\": 3}");
+  const Result r = run_cli("eval --model " + (dir / "bad.json").string() + " --steps 2 --out " +
+                           (dir / "e").string());
+  CHECK(r.exit_code == 1);
+  CHECK_THAT(r.output, Contains("bad.json"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("eval at N = 1000 uses the per-agent reset and records it", "[cli][agents]") {
+  const fs::path dir = scratch("large");
+  Result r = run_cli("eval --controller nominal --agents 1000 --episodes 1 --steps 3 --out " +
+                     (dir / "large").string());
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  auto config = read_json(dir / "large" / "summary.json")["config"];
+  CHECK(config["agents"] == 1000);
+  CHECK(config["reset"] == "per-agent");
+  CHECK(config["reset_disk_radius"].get<double>() == 10.0);
+
+  r = run_cli("eval --controller decentralized --agents 30 --episodes 1 --steps 3 --out " +
+              (dir / "small").string());
+  REQUIRE(r.exit_code == 0);
+  config = read_json(dir / "small" / "summary.json")["config"];
+  CHECK(config["reset"] == "whole-configuration");
+  CHECK(config["reset_disk_radius"].get<double>() == std::pow(30.0, 0.25));
+
+  // rollout streams its CSV: 4 states of 1000 agents and a header.
+  r = run_cli("rollout --controller nominal --agents 1000 --steps 3 --out " +
+              (dir / "t.csv").string());
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  CHECK_THAT(r.output, Contains("per-agent"));
+  const std::string csv = nn::read_file((dir / "t.csv").string());
+  CHECK(std::count(csv.begin(), csv.end(), '\n') == 1 + 4 * 1000);
+  for (const auto& entry : fs::directory_iterator(dir))
+    CHECK(entry.path().filename().string().find(".tmp") == std::string::npos);
+  fs::remove_all(dir);
+}
