@@ -232,17 +232,30 @@ TEST_CASE("outputs are checked before any work starts", "[cli][paths]") {
   r = run_cli("eval --controller nominal --steps 2 --out /proc/cvgnn_cannot_exist/eval");
   CHECK(r.exit_code == 2);
   CHECK_THAT(r.output, Contains("/proc/cvgnn_cannot_exist"));
+  // Special files are refused, never replaced: a FIFO of our own stands for them in the runs
+  // (a broken check must not be able to damage the machine's /dev/full), /dev/full itself is
+  // only checked.
+  const fs::path special = dir / "special";
+  REQUIRE(::mkfifo(special.c_str(), 0600) == 0);
   for (const std::string sub : {"rollout --controller nominal --steps 2",
                                 "train --arch invariant --layers 1 --width 2 --episodes 1"}) {
-    r = run_cli(sub + " --out /dev/full");
+    r = run_cli(sub + " --out " + special.string());
     CHECK(r.exit_code == 2);
     CHECK_THAT(r.output, Contains("not a regular file"));
   }
-  r = run_cli("eval --controller nominal --steps 2 --out /dev/full");
+  r = run_cli("eval --controller nominal --steps 2 --out " + special.string());
   CHECK(r.exit_code == 2);
   struct stat st;
+  REQUIRE(::stat(special.c_str(), &st) == 0);
+  CHECK(S_ISFIFO(st.st_mode));  // still the FIFO
+  CHECK_THAT(check_paths(parse("rollout --controller nominal --out /dev/full")),
+             Contains("not a regular file"));
+  CHECK_THAT(check_paths(parse("train --arch baseline --layers 1 --width 2 --out /dev/full")),
+             Contains("not a regular file"));
+  CHECK_THAT(check_paths(parse("eval --controller nominal --out /dev/full")),
+             Contains("not a directory"));
   REQUIRE(::stat("/dev/full", &st) == 0);
-  CHECK(S_ISCHR(st.st_mode));  // still the device, never replaced
+  CHECK(S_ISCHR(st.st_mode));
   // An existing summary.json that is a directory is found before the evaluation runs.
   fs::create_directories(dir / "eval" / "summary.json");
   r = run_cli("eval --controller nominal --steps 2 --out " + (dir / "eval").string());

@@ -1,6 +1,8 @@
 // Rollouts under the expert, the decentralized controller and policy callbacks.
 #include "cvgnn/sim/rollout.h"
 
+#include <sys/stat.h>
+
 #include <cmath>
 #include <filesystem>
 
@@ -242,8 +244,10 @@ TEST_CASE("a trajectory writer replaces its file atomically or not at all",
     CHECK_THROWS_WITH(writer.write(1, swarm.state()), Contains("committed"));
   }
   CHECK(cvgnn::nn::read_file(path).rfind("step,time", 0) == 0);
-  // Never a device node or a directory.
-  CHECK_THROWS_WITH(TrajectoryCsvWriter("/dev/full", 0.01), Contains("not a regular file"));
+  // Never a special file (a FIFO here, standing for device nodes) or a directory.
+  const fs::path fifo = dir / "fifo";
+  REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);
+  CHECK_THROWS_WITH(TrajectoryCsvWriter(fifo.string(), 0.01), Contains("not a regular file"));
   CHECK_THROWS_WITH(TrajectoryCsvWriter(dir.string(), 0.01), Contains("not a regular file"));
   CHECK_THROWS_WITH(TrajectoryCsvWriter((dir / "missing" / "t.csv").string(), 0.01),
                     Contains("cannot create"));
