@@ -201,13 +201,14 @@ class Flags {
 };
 
 void add_env_flags(Flags& f) {
-  f.add("--agents", "number of agents N (the reset for N > 100 places agents one at a time)", "INT",
+  f.add("--agents",
+        "number of agents N, 3..1000000 (above 100 the reset places agents one at a time)", "INT",
         "100");
-  f.add("--radius", "communication radius R", "NUM", "1");
-  f.add("--vmax", "reset velocity range", "NUM", "3");
-  f.add("--umax", "actuator limit |u| <= umax", "NUM", "100");
-  f.add("--sigma-frame", "body-frame noise per step [rad]", "NUM", "0.1");
-  f.add("--dt", "time step [s]", "NUM", "0.01");
+  f.add("--radius", "communication radius R, 0.01 < R <= 1e6", "NUM", "1");
+  f.add("--vmax", "reset velocity range, 0..1e6", "NUM", "3");
+  f.add("--umax", "actuator limit |u| <= umax, 0 < umax <= 1e6", "NUM", "100");
+  f.add("--sigma-frame", "body-frame noise per step [rad], 0..10", "NUM", "0.1");
+  f.add("--dt", "time step [s], 0 < dt <= 1", "NUM", "0.01");
 }
 
 void read_env_flags(const Flags& f, SwarmConfig& env) {
@@ -314,13 +315,13 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   train.add("--arch", "invariant or baseline", "TEXT")->required();
   train.add("--layers", "GNN layers L, 1..64", "INT")->required();
   train.add("--width", "hidden width W, 1..4096", "INT")->required();
-  train.add("--episodes", "DAgger episodes", "INT", "400");
+  train.add("--episodes", "DAgger episodes, 0..10000000", "INT", "400");
   train.add("--seed", "training seed (unsigned 64-bit)", "UINT", "1");
-  train.add("--lr", "Adam learning rate", "NUM", "0.003");
-  train.add("--action-scale", "the model predicts u / scale", "NUM", "10");
+  train.add("--lr", "Adam learning rate, 0 < lr <= 1", "NUM", "0.003");
+  train.add("--action-scale", "the model predicts u / scale, 0 < scale <= 1e6", "NUM", "10");
   train.add("--optimizer", "adam or nlopt:<ALGORITHM> (e.g. nlopt:LD_LBFGS)", "TEXT", "adam");
-  train.add("--updates", "updates per episode", "INT", "200");
-  train.add("--batch", "transitions per minibatch", "INT", "20");
+  train.add("--updates", "updates per episode, 0..1000000", "INT", "200");
+  train.add("--batch", "transitions per minibatch, 1..10000", "INT", "20");
   train.add("--out", "model file to write (and <out>.training.json)", "FILE")->required();
   train.add("--checkpoint", "checkpoint directory", "DIR");
   train.add("--checkpoint-every", "episodes between checkpoints", "INT", "10");
@@ -332,10 +333,10 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   auto* model_opt = eval.add("--model", "model file", "FILE");
   auto* ctrl_opt = eval.add("--controller", "nominal or decentralized", "TEXT");
   model_opt->excludes(ctrl_opt);
-  eval.add("--episodes", "test episodes", "INT", "50");
-  eval.add("--steps", "steps per episode", "INT", "200");
+  eval.add("--episodes", "test episodes, 1..1000000", "INT", "50");
+  eval.add("--steps", "steps per episode, 1..10000000", "INT", "200");
   eval.add("--seed", "first test seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
-  eval.add("--threads", "worker threads", "INT", "2");
+  eval.add("--threads", "worker threads, 1..256", "INT", "2");
   eval.add("--out", "output directory (summary.json, variance.csv)", "DIR")->required();
   add_env_flags(eval);
 
@@ -345,7 +346,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   auto* rmodel = roll.add("--model", "model file", "FILE");
   auto* rctrl = roll.add("--controller", "nominal or decentralized", "TEXT");
   rmodel->excludes(rctrl);
-  roll.add("--steps", "steps", "INT", "200");
+  roll.add("--steps", "steps, 1..10000000", "INT", "200");
   roll.add("--seed", "episode seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
   roll.add("--out", "trajectory CSV to write", "FILE")->required();
   add_env_flags(roll);
