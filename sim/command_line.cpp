@@ -234,8 +234,8 @@ void validated(const std::string& what, Check check) {
 
 // ---- memory estimates ------------------------------------------------------------------------
 
-// The memory this process may use: physical memory, or a smaller cgroup limit.
-double usable_memory_bytes() {
+// The memory this process may use: physical memory, or a smaller cgroup limit (read once).
+double read_memory_limit() {
   double limit = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) *
                  static_cast<double>(::sysconf(_SC_PAGE_SIZE));
   if (!(limit > 0)) limit = std::numeric_limits<double>::infinity();
@@ -245,6 +245,10 @@ double usable_memory_bytes() {
     double value = 0;
     if (in >> value && value > 0) limit = std::min(limit, value);
   }
+  return limit;
+}
+double usable_memory_bytes() {
+  static const double limit = read_memory_limit();
   return limit;
 }
 
