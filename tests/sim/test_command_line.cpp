@@ -2,6 +2,7 @@
 // through the parser (parse_command_line), the runner (run_command) and the built binary.
 #include <sys/stat.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
@@ -45,7 +46,8 @@ void check_refused(const std::string& line, const std::vector<std::string>& part
 }
 
 fs::path scratch(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cvgnn_cli_" + name);
+  // Per process, so concurrent test runs never share a directory.
+  fs::path p = fs::temp_directory_path() / ("cvgnn_cli_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   return p;
 }
@@ -74,7 +76,7 @@ nlohmann::json read_json(const fs::path& path) {
 
 }  // namespace
 
-TEST_CASE("--agents: the range is what the reset can do, the reset is chosen by size",
+TEST_CASE("agents: the range is what the reset can do, the reset is chosen by size",
           "[cli][agents]") {
   check_refused("eval --controller nominal --agents 2 --out x", {"--agents", "[3, 1000000]"});
   check_refused("eval --controller nominal --agents 1 --out x", {"--agents"});

@@ -1,5 +1,7 @@
 // Training records and the sweep's reuse of trained models: a model is reused only when its
 // recorded configuration matches, and its architecture is read from the file.
+#include <unistd.h>
+
 #include <filesystem>
 #include <limits>
 #include <nlohmann/json.hpp>
@@ -31,7 +33,9 @@ DaggerConfig tiny_config(const std::string& arch) {
 }
 
 fs::path scratch(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cvgnn_experiments_" + name);
+  // Per process, so concurrent test runs never share a directory.
+  fs::path p =
+      fs::temp_directory_path() / ("cvgnn_experiments_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   return p;
 }

@@ -2,6 +2,7 @@
 #include "cvgnn/sim/rollout.h"
 
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -182,7 +183,8 @@ TEST_CASE("a streamed trajectory CSV equals the in-memory one", "[sim][rollout][
   SwarmConfig config;
   config.num_agents = 20;
   const NominalController expert(config);
-  const fs::path dir = fs::temp_directory_path() / "cvgnn_rollout_stream";
+  const fs::path dir =
+      fs::temp_directory_path() / ("cvgnn_rollout_stream_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string in_memory = (dir / "memory.csv").string();
@@ -218,7 +220,8 @@ TEST_CASE("a streamed trajectory CSV equals the in-memory one", "[sim][rollout][
 
 TEST_CASE("a trajectory writer replaces its file atomically or not at all",
           "[sim][rollout][stream]") {
-  const fs::path dir = fs::temp_directory_path() / "cvgnn_rollout_atomic";
+  const fs::path dir =
+      fs::temp_directory_path() / ("cvgnn_rollout_atomic_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string path = (dir / "t.csv").string();
@@ -278,7 +281,8 @@ TEST_CASE("overflowing velocities are an error naming the step and agent, never 
   a.cost = b.cost = 1e308;
   run.results = {a, b};
   run.summary = summarize(run.results);
-  const fs::path dir = fs::temp_directory_path() / "cvgnn_rollout_nonfinite";
+  const fs::path dir =
+      fs::temp_directory_path() / ("cvgnn_rollout_nonfinite_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   CHECK_THROWS_WITH(write_evaluation(run, dir.string()), Contains("not finite"));
   CHECK(!fs::exists(dir / "summary.json"));
