@@ -490,6 +490,8 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     demo.integer("--test-episodes", d.test_episodes, 1, kMaxSweepTestEpisodes);
     p.kind = CommandKind::kDemo;
   }
+  if (p.kind == CommandKind::kError)
+    usage("give a subcommand: train, eval, rollout, sweep or demo");
   p.exit_code = kExitSuccess;
   return p;
 }
