@@ -5,8 +5,10 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <limits>
+#include <new>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -19,10 +21,54 @@ using namespace cvgnn::sim;
 namespace fs = std::filesystem;
 using Catch::Contains;
 
-// The out-of-memory test allocates far more than exists; under AddressSanitizer that must throw
-// std::bad_alloc as it does in a normal build instead of aborting.
-extern "C" const char* __asan_default_options() {
-  return "allocator_may_return_null=1";
+// The out-of-memory test asks for 2^62 bytes. glibc's malloc refuses that and operator new
+// throws std::bad_alloc; AddressSanitizer's operator new aborts instead, so this binary replaces
+// the (non-aligned) global allocation functions: sizes beyond 2^50 bytes throw std::bad_alloc,
+// everything else goes to malloc and free, which the sanitizer still checks.
+namespace {
+void* allocate(std::size_t size) {
+  if (size > (std::size_t(1) << 50)) throw std::bad_alloc();
+  if (void* p = std::malloc(size == 0 ? 1 : size)) return p;
+  throw std::bad_alloc();
+}
+}  // namespace
+void* operator new(std::size_t size) {
+  return allocate(size);
+}
+void* operator new[](std::size_t size) {
+  return allocate(size);
+}
+void* operator new(std::size_t size, const std::nothrow_t&) noexcept {
+  try {
+    return allocate(size);
+  } catch (...) {
+    return nullptr;
+  }
+}
+void* operator new[](std::size_t size, const std::nothrow_t&) noexcept {
+  try {
+    return allocate(size);
+  } catch (...) {
+    return nullptr;
+  }
+}
+void operator delete(void* p) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, std::size_t) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, const std::nothrow_t&) noexcept {
+  std::free(p);
+}
+void operator delete[](void* p, const std::nothrow_t&) noexcept {
+  std::free(p);
 }
 
 namespace {
