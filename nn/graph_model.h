@@ -40,6 +40,10 @@ class SpecValue : public std::variant<double, std::string> {
   SpecValue(I x) : Base(static_cast<double>(x)) {}  // NOLINT
   SpecValue(std::string s) : Base(std::move(s)) {}  // NOLINT
   SpecValue(const char* s) : Base(std::string(s)) {}  // NOLINT
+  // Equal when of the same kind and value (so `metadata.at("episodes") == 400` works).
+  bool operator==(const SpecValue& other) const {
+    return static_cast<const Base&>(*this) == static_cast<const Base&>(other);
+  }
 };
 using SpecOptions = std::map<std::string, SpecValue>;
 

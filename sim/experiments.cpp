@@ -183,7 +183,8 @@ std::string training_record_mismatch(const std::string& model_path, const Dagger
          {std::pair<std::string, double>{"episodes", double(config.episodes)},
           {"action_scale", config.action_scale}}) {
       const auto it = file.metadata.find(key);
-      if (it == file.metadata.end() || it->second != wanted)
+      const double* value = it == file.metadata.end() ? nullptr : std::get_if<double>(&it->second);
+      if (!value || *value != wanted)
         return model_path + "'s metadata " + key + " does not match its training record";
     }
   } catch (const std::exception& e) {
