@@ -15,3 +15,9 @@ find_package(nlohmann_json 3 REQUIRED)
 cvgnn_add_benchmark(bench_compare bench_compare.cpp)
 target_link_libraries(bench_compare PRIVATE nlohmann_json::nlohmann_json)
 cvgnn_add_benchmark(bench_toolkit bench_toolkit.cpp)
+# bench_gemm_plain.cpp is the plain Eigen reference: a plain program's flags (-O3, the library's
+# target CPU, GCC's default contraction for GNU C++), not the library's; GCC 12's false
+# uninitialized warnings inside Eigen's AVX-512 kernels are silenced as for core/ops_matmul.cpp.
+cvgnn_add_benchmark(bench_gemm bench_gemm.cpp bench_gemm_plain.cpp)
+set_source_files_properties(bench_gemm_plain.cpp PROPERTIES COMPILE_OPTIONS
+  "-O3;-ffp-contract=fast;$<$<BOOL:${CVGNN_NATIVE}>:-march=native>;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized;-Wno-uninitialized>")
