@@ -89,15 +89,19 @@ bench: build
 	@for b in bench_core bench_graph bench_nn bench_sim; do echo "== $$b"; $(BUILD)/benchmarks/$$b; done
 
 # cvgnn against PyTorch on the same graphs, weights and inputs (Debian's python3-torch, CPU),
-# after checking that both compute the same outputs and gradients.
+# after checking that both compute the same outputs and gradients. First bench_gemm measures
+# this machine's peaks (the GEMM rate of a plain Eigen program and the copy bandwidth) and
+# core::matmul against them; the floors in torch_compare.py are computed from those peaks.
 COMPARE_DIR ?= $(BUILD)/compare
 bench-compare: build
 	@dpkg-query -W -f='$${Status}' python3-torch 2>/dev/null | grep -q 'install ok installed' || { \
 	  SUDO=""; [ "$$(id -u)" -ne 0 ] && SUDO=sudo; \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-torch; }
+	mkdir -p $(COMPARE_DIR)
+	$(BUILD)/benchmarks/bench_gemm --peaks $(COMPARE_DIR)/peaks.txt
 	$(BUILD)/benchmarks/bench_compare $(COMPARE_DIR)
 	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2 \
-	  --cvgnn $(BUILD)/benchmarks/bench_compare --budget 0.3
+	  --cvgnn $(BUILD)/benchmarks/bench_compare --budget 0.3 $$(cat $(COMPARE_DIR)/peaks.txt)
 	/usr/bin/python3 benchmarks/numpy_sim.py $(BUILD)
 
 format:

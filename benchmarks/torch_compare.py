@@ -162,9 +162,11 @@ def load_params(model_json):
     return params, names
 
 
-# The machine's measured rates (docs/benchmarks.md): complex<float> GEMM in bench_core and
-# a NumPy copy of 512 MB. Override with --gflops / --bandwidth.
-PEAK_FLOPS = 84e9
+# The machine's peaks: the complex<float> [3200, 64] x [64, 32] GEMM rate of a plain Eigen
+# program and the copy bandwidth (bytes read + written), which `make bench-compare` measures
+# with build/benchmarks/bench_gemm and passes in as --gflops / --bandwidth. These defaults are
+# the development machine's figures (docs/benchmarks.md), for runs without them.
+PEAK_FLOPS = 157e9
 PEAK_BYTES = 30e9
 
 
