@@ -74,10 +74,10 @@ target_compile_options(cvgnn_fast_complex INTERFACE
 # cvgnn never reads errno: without it sqrt compiles to one instruction and loops vectorise.
 target_compile_options(cvgnn PRIVATE -fno-math-errno)
 if(CVGNN_NATIVE)
-  # No fused multiply-add contraction outside the GEMMs: the elementwise, graph and reduction
-  # kernels give the same bits as a portable build. The GEMMs (core/ops_matmul.cpp) are
-  # compiled with contraction, which Eigen's complex kernel needs for its full rate
-  # (core/CMakeLists.txt); what that costs in bit-identity is in docs/engine.md.
+  # No fused multiply-add contraction: the elementwise, graph and reduction kernels give the
+  # same bits as a portable build. Eigen's real GEMM kernels use FMA through their own
+  # intrinsics; its complex kernel needs contraction for its full rate (core/CMakeLists.txt).
+  # What is and is not bit-identical across builds: docs/engine.md.
   target_compile_options(cvgnn PRIVATE -march=native -ffp-contract=off)
 endif()
 set_target_properties(cvgnn PROPERTIES POSITION_INDEPENDENT_CODE ON)
