@@ -64,7 +64,7 @@ test-clang: deps-clang
 # written to $(FUZZ_DIR)/crashes/<target>/: keep it in fuzz/crashes/<target>/ once fixed.
 FUZZ_DIR ?= build-fuzz
 FUZZ_SECONDS ?= 60
-FUZZ_TARGETS = model_file checkpoint
+FUZZ_TARGETS = model_file checkpoint command_line
 fuzz: deps-clang
 	cmake -S . -B $(FUZZ_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DCMAKE_CXX_COMPILER=clang++ -DCVGNN_FUZZ=ON -DCVGNN_BUILD_TESTS=OFF \

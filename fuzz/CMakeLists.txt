@@ -1,7 +1,7 @@
 # libFuzzer targets (-DCVGNN_FUZZ=ON, clang only). The whole build is instrumented for coverage
 # and ASan + UBSan by the top-level CMakeLists.txt; these programs add libFuzzer's main.
 # `make fuzz` builds them and runs each for FUZZ_SECONDS on a copy of fuzz/corpus/<target>.
-foreach(target model_file checkpoint)
+foreach(target model_file checkpoint command_line)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
   target_link_libraries(fuzz_${target} PRIVATE cvgnn::cvgnn)
   target_compile_options(fuzz_${target} PRIVATE -Wall -Wextra -fsanitize=fuzzer)

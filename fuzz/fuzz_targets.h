@@ -7,11 +7,14 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/checkpoint.h"
+#include "cvgnn/sim/command_line.h"
 #include "cvgnn/sim/dagger.h"
 
 namespace cvgnn::fuzz {
@@ -54,6 +57,28 @@ inline bool checkpoint_target(const uint8_t* data, std::size_t size) {
   } catch (const core::Error&) {
     return false;
   }
+}
+
+// sim::parse_command_line on the input as an argument vector (arguments separated by newlines
+// or NUL bytes). The parser never throws, reads no file and runs nothing; a refusal must carry
+// a message and exit code 2 (or 1 when out of memory). True if the command was accepted.
+inline bool command_line_target(const uint8_t* data, std::size_t size) {
+  std::vector<std::string> args(1);
+  for (std::size_t k = 0; k < size; ++k) {
+    const char c = static_cast<char>(data[k]);
+    if (c == '\n' || c == '\0')
+      args.emplace_back();
+    else
+      args.back() += c;
+  }
+  if (args.back().empty()) args.pop_back();
+  const sim::ParsedCommand command = sim::parse_command_line(args);
+  if (command.kind == sim::CommandKind::kError) {
+    if (command.message.empty() || (command.exit_code != 2 && command.exit_code != 1))
+      throw std::logic_error("parse_command_line: a refusal without a message or exit code 1/2");
+    return false;
+  }
+  return true;
 }
 
 }  // namespace cvgnn::fuzz

@@ -45,3 +45,8 @@ TEST_CASE("the checkpoint fuzz corpus and crash inputs are read safely", "[fuzz]
   CHECK(run_directory("corpus", "checkpoint", fuzz::checkpoint_target) >= 3);
   run_directory("crashes", "checkpoint", fuzz::checkpoint_target);
 }
+
+TEST_CASE("the command-line fuzz corpus and crash inputs are parsed safely", "[fuzz]") {
+  CHECK(run_directory("corpus", "command_line", fuzz::command_line_target) >= 8);
+  run_directory("crashes", "command_line", fuzz::command_line_target);
+}
