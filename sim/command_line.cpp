@@ -27,7 +27,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// ---- limits (docs/reliability_command_line.md explains each) -----------------------------------
+// ---- limits (docs/reliability.md explains each) -----------------------------------
 
 constexpr int64_t kMinAgents = 3;  // N = 2 can never give every agent 2 neighbours
 constexpr int64_t kMaxAgents = 1'000'000;

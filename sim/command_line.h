@@ -1,6 +1,6 @@
 // The `cvgnn` command line, in two steps: parse_command_line turns an argument vector into a
 // ParsedCommand (pure: no files touched, no work run, never throws, so a fuzzer can feed it
-// anything), and run_command checks the paths and runs it. docs/reliability_command_line.md
+// anything), and run_command checks the paths and runs it. docs/reliability.md
 // lists every flag's range, the exit codes and the limits.
 //
 //   exit 0: done (or help printed); 1: the work failed (message names what); 2: a bad flag,

@@ -1,6 +1,6 @@
 // The `cvgnn` command: train, evaluate, roll out, sweep and demo (see docs/results.md). The
 // parsing and the runs live in sim/command_line.h; exit codes: 0 done, 1 the work failed, 2 a
-// bad flag, value or path (docs/reliability_command_line.md).
+// bad flag, value or path (docs/reliability.md).
 #include <malloc.h>
 
 #include "cvgnn/sim/command_line.h"

@@ -1,4 +1,4 @@
-// The cvgnn command line: every range, exit code and message of docs/reliability_command_line.md,
+// The cvgnn command line: every range, exit code and message of docs/reliability.md,
 // through the parser (parse_command_line), the runner (run_command) and the built binary.
 #include <sys/stat.h>
 #include <sys/wait.h>
