@@ -20,6 +20,7 @@
 #include <new>
 #include <sstream>
 
+#include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/gnn_policy.h"
 
 namespace cvgnn::sim {
@@ -721,6 +722,25 @@ std::string check_paths(const ParsedCommand& c) {
   }
 }
 
+namespace {
+nn::FileLock lock_output(const ParsedCommand& c) {
+  switch (c.kind) {
+    case CommandKind::kTrain:
+      return nn::FileLock::output(c.train.out);
+    case CommandKind::kEval:
+      return nn::FileLock::directory(c.eval.out);
+    case CommandKind::kRollout:
+      return nn::FileLock::output(c.rollout.out);
+    case CommandKind::kSweep:
+      return nn::FileLock::directory(c.sweep.out);
+    case CommandKind::kDemo:
+      return nn::FileLock::directory(c.demo.out);
+    default:
+      throw core::Error("no output to lock");
+  }
+}
+}  // namespace
+
 int run_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) noexcept {
   const std::string name = std::string("cvgnn ") + command_name(c.kind);
   try {
@@ -738,6 +758,9 @@ int run_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) no
       err << name << ": " << problem << "\n";
       return kExitUsage;
     }
+    // One cvgnn process per output for the whole run: a second one on the same output fails
+    // at once ("... is in use by another cvgnn process (pid N)") instead of interleaving.
+    const nn::FileLock output_lock = lock_output(c);
     return run(c, out);
   } catch (const std::bad_alloc&) {
     try {
