@@ -12,6 +12,10 @@
 //                                           runs each case in its own process this way, in
 //                                           rounds alternating with PyTorch's, so that both see
 //                                           the same machine and the peak RSS is that case's.
+// Models: the paper's InvariantGNN ("invariant") and BaselineGNN ("baseline") at every size, and
+// at the paper sizes (100-node graphs) the toolkit's ComplexGCNConv ("gcn") and 4-head
+// ComplexGATConv ("gat") models of toolkit_models.h, the ones bench_toolkit times; their cases
+// also describe the layer stack ("stack": type, heads, slope) for the PyTorch rebuild.
 // Graphs: as bench_nn (100 nodes uniform in a disk of radius sqrt(10), edges closer than 1,
 // random frames); batches collate 32 of them; the scaled case has 100 000 nodes in a disk of
 // radius sqrt(10^4) = 100 (the same density, about 1M edges), numbered by graph::spatial_order
@@ -24,10 +28,14 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <type_traits>
+#include <variant>
+#include <vector>
 
 #include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/nn.h"
+#include "toolkit_models.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;
@@ -50,6 +58,12 @@ const std::vector<CaseSize>& all_sizes() {
       {2, 8, 1, 100},   {3, 16, 1, 100},  {4, 32, 1, 100},    {2, 8, 32, 100},
       {3, 16, 32, 100}, {4, 32, 32, 100}, {2, 32, 1, 100000}, {2, 32, 1, 100000, false}};
   return sizes;
+}
+
+// The architectures timed at size k: the toolkit's only at the paper sizes.
+std::vector<std::string> case_archs(const CaseSize& k) {
+  if (k.nodes > 100) return {"invariant", "baseline"};
+  return {"invariant", "baseline", "gcn", "gat"};
 }
 
 graph::Graph case_graph(const CaseSize& k) {
@@ -113,6 +127,27 @@ std::pair<double, double> time_case(const graph::Graph& g, Model& model, const T
   return {forward, step};
 }
 
+// The toolkit model's layers in order, with what PyTorch needs beyond the weights.
+json layer_stack(const benchmarks::ToolkitModel& model) {
+  json stack = json::array();
+  for (const auto* layer : model.stages()) {
+    if (const auto* gat = dynamic_cast<const nn::ComplexGATConv<float>*>(layer)) {
+      const nn::GATOptions& o = gat->options();
+      if (!o.concat || o.self_loops || o.bias)
+        throw Error(
+            "bench_compare: the PyTorch GAT has concatenated heads, no self loops, no bias");
+      stack.push_back({{"type", "gat"}, {"heads", o.heads}, {"negative_slope", o.negative_slope}});
+    } else if (dynamic_cast<const nn::ComplexGCNConv<float>*>(layer)) {
+      stack.push_back({{"type", "gcn"}});
+    } else if (dynamic_cast<const nn::NormGate<float>*>(layer)) {
+      stack.push_back({{"type", "norm_gate"}});
+    } else {
+      throw Error("bench_compare: no PyTorch twin for a stage of the toolkit model");
+    }
+  }
+  return stack;
+}
+
 // The shared input of one case (graph, features, targets, weights) and cvgnn's reference output,
 // loss and weight gradients from the initial weights.
 template <class Model, class In, class Out, class Loss>
@@ -136,6 +171,7 @@ json describe_case(const std::string& name, const graph::Graph& g, Model& model,
   c["graph"]["rot_re"] = rot_re;
   c["graph"]["rot_im"] = rot_im;
   c["graph"]["phi"] = g.angles();
+  if constexpr (std::is_same_v<Model, benchmarks::ToolkitModel>) c["stack"] = layer_stack(model);
   c["x"] = flat(x);
   c["target"] = flat(target);
   c["model"] = json::parse(nn::model_to_json<float>(model, model.spec()));
@@ -162,6 +198,22 @@ const auto baseline_loss = [](const auto& y, const auto& t) { return nn::mean_sq
 template <class F>
 void with_case(const std::string& arch, const CaseSize& k, const graph::Graph& g, F f) {
   const std::string name = arch + "_" + k.name();
+  if (arch == "gcn" || arch == "gat") {
+    Generator gen(arch == "gcn" ? 12 : 13);
+    const auto model = arch == "gcn" ? benchmarks::gcn_model(k.layers, k.width, gen)
+                                     : benchmarks::gat_model(k.layers, k.width, gen);
+    // NormGate starts at w = 1, b = 0: draw both, so the check covers the whole gate.
+    for (const auto& np : model->named_parameters()) {
+      const bool gate_scale = np.name.ends_with(".scale"), gate_bias = np.name.ends_with(".bias");
+      if (!gate_scale && !gate_bias) continue;
+      Variable<float> p = std::get<Variable<float>>(np.parameter);  // shares the parameter
+      p.mutable_value() = gate_scale ? Tensor<float>::uniform(p.shape(), gen, 0.5, 1.5)
+                                     : Tensor<float>::uniform(p.shape(), gen, -0.5, 0.5);
+    }
+    const auto cx = Tensor<cfloat>::randn({g.num_nodes(), 3}, gen);
+    const auto ct = Tensor<cfloat>::randn({g.num_nodes(), 1}, gen);
+    return f(name, g, *model, cx, ct, invariant_loss);
+  }
   // One generator per size, drawn in a fixed order: invariant model and data, then baseline.
   Generator gen(11);
   nn::InvariantGNN<float> invariant(k.width, k.layers, gen);
@@ -190,7 +242,7 @@ long peak_rss_kib() {
 
 int time_one(const std::string& wanted, double budget) {
   for (const CaseSize& k : all_sizes())
-    for (const std::string arch : {"invariant", "baseline"}) {
+    for (const std::string& arch : case_archs(k)) {
       if (arch + "_" + k.name() != wanted) continue;
       const graph::Graph g = case_graph(k);
       with_case(arch, k, g,
@@ -238,7 +290,7 @@ int main(int argc, char** argv) {
   for (const CaseSize& k : all_sizes()) {
     if (quick && k.nodes > 100) continue;
     const graph::Graph g = case_graph(k);
-    for (const std::string arch : {"invariant", "baseline"}) {
+    for (const std::string& arch : case_archs(k)) {
       if (!k.spatially_ordered && arch == "baseline") continue;  // one random-order row is enough
       with_case(arch, k, g,
                 [&](const std::string& name, const auto& gg, auto& model, const auto& x,

@@ -4,27 +4,22 @@
 //                      with the same arithmetic as direct kernel calls (rotated_mean +
 //                      matmul_concat), side by side in one run: the price of the generic API;
 //   BM_GCN, BM_GAT     training steps of L-layer ComplexGCNConv and 4-head ComplexGATConv
-//                      models (3 -> W -> ... -> 1 order-1 channels, NormGate between layers).
+//                      models (3 -> W -> ... -> 1 order-1 channels, NormGate between layers;
+//                      toolkit_models.h, shared with bench_compare's PyTorch comparison).
 // Every case is a training step: forward, backward and Adam.
 #include <benchmark/benchmark.h>
-
-#include <memory>
 
 #include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/message_passing.h"
 #include "cvgnn/nn/aggregation_order.h"
-#include "cvgnn/nn/complex_gat_conv.h"
-#include "cvgnn/nn/complex_gcn_conv.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/models.h"
-#include "cvgnn/nn/norm_gate.h"
 #include "cvgnn/nn/optimizer.h"
-#include "cvgnn/nn/sequential.h"
+#include "toolkit_models.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;
-using graph::RotationOrders;
 
 namespace {
 
@@ -80,46 +75,16 @@ void BM_SageMessagePassing(benchmark::State& state) {
                  [&](const auto& x, const auto& g) { return model.forward(x, g); });
 }
 
-// 3 -> W -> ... -> 1 order-1 channels, NormGate between layers.
-std::unique_ptr<nn::Sequential<float, cfloat>> gcn_model(int64_t layers, int64_t width,
-                                                         Generator& gen) {
-  auto model = std::make_unique<nn::Sequential<float, cfloat>>();
-  for (int64_t l = 0; l < layers; ++l) {
-    const int64_t in = l == 0 ? 3 : width, out = l + 1 == layers ? 1 : width;
-    model->emplace_back<nn::ComplexGCNConv<float>>(RotationOrders::uniform(in, 1),
-                                                  RotationOrders::uniform(out, 1), gen);
-    if (l + 1 < layers) model->emplace_back<nn::NormGate<float>>(RotationOrders::uniform(out, 1));
-  }
-  return model;
-}
-
-// Hidden layers: 4 heads of W/4 channels, concatenated; the last layer one head of 1 channel.
-std::unique_ptr<nn::Sequential<float, cfloat>> gat_model(int64_t layers, int64_t width,
-                                                         Generator& gen) {
-  auto model = std::make_unique<nn::Sequential<float, cfloat>>();
-  for (int64_t l = 0; l < layers; ++l) {
-    const int64_t in = l == 0 ? 3 : width;
-    const bool last = l + 1 == layers;
-    nn::GATOptions options;
-    options.heads = last ? 1 : 4;
-    model->emplace_back<nn::ComplexGATConv<float>>(RotationOrders::uniform(in, 1),
-                                                  RotationOrders::uniform(last ? 1 : width / 4, 1),
-                                                  gen, options);
-    if (!last) model->emplace_back<nn::NormGate<float>>(RotationOrders::uniform(width, 1));
-  }
-  return model;
-}
-
 void BM_GCN(benchmark::State& state) {
   Generator gen(1);
-  const auto model = gcn_model(state.range(0), state.range(1), gen);
+  const auto model = benchmarks::gcn_model(state.range(0), state.range(1), gen);
   training_steps(state, benchmarks::paper_graph_batch(state.range(2)), *model,
                  [&](const auto& x, const auto& g) { return model->forward(x, g); });
 }
 
 void BM_GAT(benchmark::State& state) {
   Generator gen(1);
-  const auto model = gat_model(state.range(0), state.range(1), gen);
+  const auto model = benchmarks::gat_model(state.range(0), state.range(1), gen);
   training_steps(state, benchmarks::paper_graph_batch(state.range(2)), *model,
                  [&](const auto& x, const auto& g) { return model->forward(x, g); });
 }
@@ -127,7 +92,8 @@ void BM_GAT(benchmark::State& state) {
 void paper_sizes(benchmark::internal::Benchmark* b) {
   b->ArgNames({"L", "W", "graphs"});
   for (int graphs : {1, 32})
-    for (auto [layers, width] : {std::pair{2, 8}, {3, 16}, {4, 32}}) b->Args({layers, width, graphs});
+    for (auto [layers, width] : {std::pair{2, 8}, {3, 16}, {4, 32}})
+      b->Args({layers, width, graphs});
   b->Unit(benchmark::kMicrosecond);
 }
 

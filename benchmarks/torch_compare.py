@@ -6,8 +6,8 @@ Usage: torch_compare.py DIR [--threads 1 2] [--budget SECONDS] [--cvgnn BENCH_CO
 
 DIR holds the cases written by build/benchmarks/bench_compare: for each, the graph, features,
 targets and cvgnn model weights, cvgnn's output, loss and weight gradients, and cvgnn's times.
-This script builds the same two models in PyTorch (CPU, float32 / complex64), loads the same
-weights, checks that output, loss and every weight gradient agree with cvgnn's (the two really do
+This script builds the same models in PyTorch (CPU, float32 / complex64), loads the same
+weights (by parameter name), checks that output, loss and every weight gradient agree with cvgnn's (the two really do
 the same work), then times forward and one training step (forward + loss + backward + Adam) with
 torch.set_num_threads(T), and prints one table row per case with both times and the ratio.
 
@@ -16,6 +16,11 @@ this script with --worker for PyTorch), in R rounds that alternate between the t
 time is the best round's median: on a shared machine whose speed drifts by tens of percent
 between minutes, both sides then see the same conditions. Each row also gets the peak RSS of
 its own training process.
+
+The models: the paper's InvariantGNN ("invariant_*") and BaselineGNN ("baseline_*"), and the
+equivariant toolkit's ComplexGCNConv ("gcn_*") and multi-head ComplexGATConv ("gat_*") stacks
+with NormGate between layers (benchmarks/toolkit_models.h), written here with plain PyTorch ops
+as PyTorch Geometric would run them (gather, index_add_, a max-shifted scatter softmax).
 """
 import argparse
 import glob
@@ -26,8 +31,12 @@ import statistics
 import subprocess
 import sys
 import time
+import warnings
 
 import torch
+
+# scatter_reduce (edge_softmax's max-shift) warns once that its API is in beta.
+warnings.filterwarnings("ignore", message="scatter_reduce\\(\\) is in beta")
 
 
 def complex_tensor(flat, shape):
@@ -51,8 +60,13 @@ class Graph:
         self.src, self.dst = tensors["src"], tensors["dst"]
         self.rot, self.phi = tensors["rot"], tensors["phi"]
         self.edges = self.src.numel()
-        count = torch.bincount(self.dst, minlength=n).clamp(min=1).to(torch.float32)
-        self.inv_count = (1.0 / count)[:, None]
+        in_degree = torch.bincount(self.dst, minlength=n).to(torch.float32)
+        self.inv_count = (1.0 / in_degree.clamp(min=1))[:, None]
+        # ComplexGCNConv's normalisation, a constant of the graph (PyG's gcn_norm, cached):
+        # d = in-degree + 1, self weight 1 / d_i, edge weight rot_ij / sqrt(d_i d_j).
+        d = in_degree + 1
+        self.gcn_self = (1.0 / d)[:, None]
+        self.gcn_edge = (self.rot * torch.rsqrt(d[self.src] * d[self.dst]))[:, None]
 
     def mean(self, messages, channels, dtype):
         out = torch.zeros(self.n, channels, dtype=dtype)
@@ -151,6 +165,118 @@ class BaselineGNN(torch.nn.Module):
         return x
 
 
+class EquivariantLinear(torch.nn.Module):
+    """h = x W; all channels here have order 1, so W has no mask."""
+
+    def __init__(self, c_in, c_out):
+        super().__init__()
+        self.weight = torch.nn.Parameter(torch.zeros(c_in, c_out, dtype=torch.complex64))
+
+    def forward(self, x):
+        return x @ self.weight
+
+
+class ComplexGCNConv(torch.nn.Module):
+    """y_i = h_i / d_i + sum_{j->i} rot_ij h_j / sqrt(d_i d_j), h = x W, d = in-degree + 1."""
+
+    def __init__(self, c_in, c_out):
+        super().__init__()
+        self.linear = EquivariantLinear(c_in, c_out)
+
+    def forward(self, x, g):
+        h = self.linear(x)
+        out = torch.zeros(g.n, h.shape[1], dtype=h.dtype)
+        return h * g.gcn_self + out.index_add_(0, g.dst, g.gcn_edge * h[g.src])
+
+
+def edge_softmax(s, g):
+    """Softmax of the scores s [E, H] over each node's incoming edges (PyG's softmax)."""
+    with torch.no_grad():  # the shift does not change the result, so it carries no gradient
+        shift = torch.full((g.n, s.shape[1]), -math.inf, dtype=s.dtype).scatter_reduce(
+            0, g.dst[:, None].expand_as(s), s, "amax", include_self=True)
+    e = (s - shift[g.dst]).exp()
+    total = torch.zeros(g.n, s.shape[1], dtype=s.dtype).index_add_(0, g.dst, e)
+    return e / total[g.dst]
+
+
+class ComplexGATConv(torch.nn.Module):
+    """h = x W [N, H C]; s_e,h = leaky_relu(a_src,h . |h_j,h| + a_dst,h . |h_i,h|);
+    alpha = softmax of s over the edges into i; y_i,h = sum_{j->i} alpha_e,h rot_ij h_j,h,
+    heads concatenated."""
+
+    def __init__(self, c_in, c_out, heads, negative_slope):
+        super().__init__()
+        self.heads, self.negative_slope = heads, negative_slope
+        self.linear = EquivariantLinear(c_in, c_out)
+        self.attention_source = torch.nn.Parameter(torch.zeros(c_out))
+        self.attention_target = torch.nn.Parameter(torch.zeros(c_out))
+
+    def forward(self, x, g):
+        h = self.linear(x)
+        n, hc = h.shape
+        heads, c = self.heads, hc // self.heads
+        modulus = h.abs()
+        source = (modulus * self.attention_source).view(n, heads, c).sum(2)
+        target = (modulus * self.attention_target).view(n, heads, c).sum(2)
+        s = torch.nn.functional.leaky_relu(source[g.src] + target[g.dst], self.negative_slope)
+        alpha = edge_softmax(s, g)
+        m = (g.rot[:, None] * h[g.src]).view(-1, heads, c) * alpha[:, :, None]
+        out = torch.zeros(n, hc, dtype=h.dtype)
+        return out.index_add_(0, g.dst, m.view(-1, hc))
+
+
+class NormGate(torch.nn.Module):
+    """y = sigmoid(w |z| + b) z."""
+
+    def __init__(self, channels):
+        super().__init__()
+        self.scale = torch.nn.Parameter(torch.ones(channels))
+        self.bias = torch.nn.Parameter(torch.zeros(channels))
+
+    def forward(self, z, g):
+        return z * torch.sigmoid(z.abs() * self.scale + self.bias)
+
+
+class ToolkitModel(torch.nn.Module):
+    """The layer stack bench_compare describes (case["stack"]), its weights loaded by cvgnn's
+    parameter names ("0.linear.weight", "0.attention_source", "1.scale", ...)."""
+
+    def __init__(self, stack, params, names):
+        super().__init__()
+        shapes = dict(zip(names, (p.shape for p in params)))
+        layers = []
+        for i, layer in enumerate(stack):
+            kind = layer["type"]
+            if kind == "gcn":
+                layers.append(ComplexGCNConv(*shapes[f"{i}.linear.weight"]))
+            elif kind == "gat":
+                layers.append(ComplexGATConv(*shapes[f"{i}.linear.weight"], layer["heads"],
+                                             layer["negative_slope"]))
+            elif kind == "norm_gate":
+                layers.append(NormGate(shapes[f"{i}.scale"][0]))
+            else:
+                sys.exit(f"torch_compare: no PyTorch layer for stack entry {i}: {kind!r}")
+        for i, layer in enumerate(layers):  # named "0", "1", ... as in cvgnn's Sequential
+            self.add_module(str(i), layer)
+        self.layers = layers
+        mine = dict(self.named_parameters())
+        if set(mine) != set(names):
+            sys.exit(f"torch_compare: parameter names differ: cvgnn has {sorted(names)}, "
+                     f"PyTorch {sorted(mine)}")
+        with torch.no_grad():
+            for name, p in zip(names, params):
+                if mine[name].shape != p.shape:
+                    sys.exit(f"torch_compare: {name} is {list(p.shape)} in cvgnn, "
+                             f"{list(mine[name].shape)} here")
+                mine[name].copy_(p)
+        self.ordered = [mine[name] for name in names]  # cvgnn's order, for the gradient check
+
+    def forward(self, x, g):
+        for layer in self.layers:
+            x = layer(x, g)
+        return x
+
+
 def load_params(model_json):
     params, names = [], []
     for p in model_json["parameters"]:
@@ -178,16 +304,23 @@ def floor_us(spec, nodes, edges):
     by later edges are taken as cache hits, which is what a spatially ordered graph achieves.
     A training step does about three times the forward's work (backward = two products per GEMM).
     """
-    complex_model = spec["arch"] == "invariant"
+    arch = spec["arch"]
+    complex_model = arch != "baseline"
     scalar = 8 if complex_model else 4          # bytes per element (complex64 or float32)
     mac = 8 if complex_model else 2              # flops per multiply-add
     widths = [spec["in"]] + [spec["width"]] * (spec["layers"] - 1) + [spec["out"]]
     flops = bytes_ = 0.0
     for l in range(spec["layers"]):
         c_in, c_out = widths[l], widths[l + 1]
-        k = 2 * c_in + (0 if complex_model else 1)
-        w = c_out if transform_before_aggregation(edges, c_in, c_out) else c_in
+        if arch in ("gcn", "gat"):  # x W first, then the sum over edges of the C_out products
+            k, w = c_in, c_out
+        else:
+            k = 2 * c_in + (0 if complex_model else 1)
+            w = c_out if transform_before_aggregation(edges, c_in, c_out) else c_in
         flops += edges * w * mac + nodes * k * c_out * mac
+        if arch == "gat":  # |h| and the two score dots per channel; per edge and head the
+            flops += nodes * c_out * 8  # leaky ReLU, exp and normalisation (about 10 flops)
+            flops += edges * (4 if l + 1 < spec["layers"] else 1) * 10
         bytes_ += edges * 16 + nodes * (c_in + w + c_out) * scalar
         if l + 1 < spec["layers"]:
             flops += nodes * c_out * 30
@@ -195,9 +328,16 @@ def floor_us(spec, nodes, edges):
     return max(flops / PEAK_FLOPS, bytes_ / PEAK_BYTES) * 1e6
 
 
-def rel_err(a, b):
+def rel_err(a, b, floor=1e-30):
     a, b = torch.as_tensor(a).flatten(), torch.as_tensor(b).flatten()
-    return float((a - b).abs().max() / max(float(b.abs().max()), 1e-30))
+    return float((a - b).abs().max() / max(float(b.abs().max()), floor))
+
+
+# A weight gradient below this fraction of the model's largest one is compared against that
+# fraction instead of its own size: it is roundoff around an exact zero. (GAT's a_dst gets one
+# when every edge into a node scores on the same side of the leaky ReLU: the softmax does not
+# change when a constant is added to all of a node's scores, so a_dst . |h_i| drops out.)
+GRAD_SCALE_FLOOR = 1e-4
 
 
 def median_us(f, budget):
@@ -215,12 +355,12 @@ def case_tensors(case):
     n, g = case["nodes"], case["graph"]
     arch = case["spec"]["arch"]
     params, names = load_params(case["model"])
-    if arch == "invariant":
+    if arch != "baseline":
         x, target = complex_tensor(case["x"], (n, 3)), complex_tensor(case["target"], (n, 1))
     else:
         x = torch.tensor(case["x"], dtype=torch.float32).reshape(n, 6)
         target = torch.tensor(case["target"], dtype=torch.float32).reshape(n, 2)
-    return {"arch": arch, "n": n, "names": names, "params": params, "x": x, "target": target,
+    return {"arch": arch, "n": n, "stack": case.get("stack"), "names": names, "params": params, "x": x, "target": target,
             "graph": {"src": torch.tensor(g["src"], dtype=torch.int64),
                       "dst": torch.tensor(g["dst"], dtype=torch.int64),
                       "rot": torch.complex(torch.tensor(g["rot_re"], dtype=torch.float32),
@@ -231,7 +371,12 @@ def case_tensors(case):
 def build(t):
     g = Graph(t["graph"], t["n"])
     params = [p.clone() for p in t["params"]]
-    if t["arch"] == "invariant":
+    if t["arch"] in ("gcn", "gat"):
+        model = ToolkitModel(t["stack"], params, t["names"])
+
+        def loss_fn(y):
+            return (y - t["target"]).abs().square().mean()
+    elif t["arch"] == "invariant":
         model = InvariantGNN(params)
 
         def loss_fn(y):
@@ -254,11 +399,14 @@ def check_case(case, t):
     out = torch.view_as_real(y.detach()).flatten() if y.is_complex() else y.detach().flatten()
     errors = {"output": rel_err(out, torch.tensor(ref["output"])),
               "loss": abs(float(loss) - ref["loss"]) / max(abs(ref["loss"]), 1e-30)}
-    worst_grad = 0.0
+    largest = max(max(abs(v) for v in ref["grads"][name]) for name in t["names"])
+    worst_grad, worst_name = 0.0, None
     for name, p in zip(t["names"], model.ordered):
         grad = torch.view_as_real(p.grad).flatten() if p.grad.is_complex() else p.grad.flatten()
-        worst_grad = max(worst_grad, rel_err(grad, torch.tensor(ref["grads"][name])))
-    errors["grads"] = worst_grad
+        err = rel_err(grad, torch.tensor(ref["grads"][name]), GRAD_SCALE_FLOOR * largest)
+        if err >= worst_grad:
+            worst_grad, worst_name = err, name
+    errors["grads"], errors["worst_grad"] = worst_grad, worst_name
     return errors
 
 
@@ -400,6 +548,10 @@ def main():
         errors = check_case(case, t)
         ok = errors["output"] < 1e-4 and errors["grads"] < 1e-3 and errors["loss"] < 1e-4
         failed |= not ok
+        if not ok:
+            print(f"MISMATCH in {case['name']}: output {errors['output']:.1e}, loss "
+                  f"{errors['loss']:.1e}, gradient of {errors['worst_grad']} {errors['grads']:.1e}",
+                  file=sys.stderr, flush=True)
         if args.cvgnn:
             pt_path = os.path.join(args.dir, case["name"] + ".pt")
             torch.save(t, pt_path)
