@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/command_line.h"
 #include "test_support.h"
@@ -401,5 +402,32 @@ TEST_CASE("eval at N = 1000 uses the per-agent reset and records it", "[cli][age
   CHECK(std::count(csv.begin(), csv.end(), '\n') == 1 + 4 * 1000);
   for (const auto& entry : fs::directory_iterator(dir))
     CHECK(entry.path().filename().string().find(".tmp") == std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a second cvgnn on the same output fails at once and writes nothing",
+          "[cli][lock]") {
+  const fs::path dir = scratch("lock");
+  fs::create_directories(dir);
+  const std::string model = (dir / "m.json").string(), eval_dir = (dir / "eval").string();
+  {
+    // Another process (here: this one) holds the outputs for its whole run.
+    const nn::FileLock model_lock = nn::FileLock::output(model);
+    const nn::FileLock eval_lock = nn::FileLock::directory(eval_dir);
+    const Result train = run_cli("train --arch invariant --layers 1 --width 2 --episodes 1 --out " +
+                                 model);
+    CHECK(train.exit_code == 1);
+    CHECK_THAT(train.output, Contains("in use by another cvgnn process"));
+    CHECK_FALSE(fs::exists(model));
+    const Result eval =
+        run_cli("eval --controller nominal --episodes 1 --agents 10 --out " + eval_dir);
+    CHECK(eval.exit_code == 1);
+    CHECK_THAT(eval.output, Contains("in use by another cvgnn process"));
+    CHECK_FALSE(fs::exists(eval_dir + "/summary.json"));
+  }
+  // Released: the same commands run.
+  CHECK(run_cli("eval --controller nominal --episodes 1 --agents 10 --out " + eval_dir).exit_code ==
+        0);
+  CHECK(fs::exists(eval_dir + "/summary.json"));
   fs::remove_all(dir);
 }
