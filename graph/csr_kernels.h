@@ -167,7 +167,9 @@ inline auto horizontal_sum_two(V a, V b) {
   if constexpr (L >= 16) v += rotate_within_halves<4>(v, lanes);
   if constexpr (L >= 8) v += rotate_within_halves<2>(v, lanes);
   if constexpr (L >= 4) v += rotate_within_halves<1>(v, lanes);
-  return std::pair{v[0], v[L / 2]};
+  // Copies first: clang does not bind a vector element to the pair's reference parameters.
+  const auto first = v[0], second = v[L / 2];
+  return std::pair{first, second};
 }
 
 template <class V, class R>
