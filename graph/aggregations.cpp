@@ -735,6 +735,7 @@ Variable<T> rotate_edges(const Variable<T>& edge_values, const Graph& graph,
   // y[e, c] = a_e * v[e, c] per block, a_e = rot_e^k (conj'd for the gradient).
   auto rotate = [orders, channels](const Tensor<T>& v, const std::vector<cdouble>& rot,
                                    bool conjugate) {
+    static_cast<void>(channels);  // unused for real T (orders are then all 0)
     Tensor<T> out = v;
     if constexpr (core::is_complex_v<T>) {
       for (int64_t e = 0, n = out.dim(0); e < n; ++e) {

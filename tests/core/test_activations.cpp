@@ -45,7 +45,7 @@ TEST_CASE("relu, leaky_relu, sigmoid and clamp values", "[ops][activation]") {
   sum(sb).backward();
   CHECK(big.grad().all_finite());
   // NaN passes through clamp (as torch.clamp).
-  Variable<double> nan(Tensor<double>(Shape{1}, {NAN}));
+  Variable<double> nan(Tensor<double>::full(Shape{1}, NAN));
   CHECK(std::isnan(clamp(nan, -1.0, 1.0).value()[0]));
 }
 
@@ -84,7 +84,7 @@ TEST_CASE("maximum and minimum broadcast and propagate NaN", "[ops][activation]"
   CHECK(a.grad().to_vector() == std::vector<double>{0, 1, 0, 0, 0.5, 1});
   CHECK(b.grad().to_vector() == std::vector<double>{2, 0.5, 1});
   CHECK(minimum(a, b).value().to_vector() == std::vector<double>{1, 2, -1, 0, 2, 2});
-  Variable<double> n(Tensor<double>(Shape{1}, {NAN}));
+  Variable<double> n(Tensor<double>::full(Shape{1}, NAN));
   CHECK(std::isnan(maximum(n, b).value()[1]));
   CHECK(std::isnan(minimum(b, n).value()[2]));
   CHECK_THROWS_WITH(maximum(a, Variable<double>(Tensor<double>(Shape{2}))), Contains("maximum"));

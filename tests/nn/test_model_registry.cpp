@@ -156,7 +156,8 @@ TEST_CASE("model files cannot make the loader allocate a huge model", "[model-fi
   const auto start = std::chrono::steady_clock::now();
   // The spec claims a model of ~10^9 parameters while the file lists a few: refused from the
   // spec alone, before anything is allocated.
-  for (auto [width, layers] : {std::pair{4096, 16}, {4096, 1024}, {65536, 3}}) {
+  for (const auto& size : {std::pair{4096, 16}, {4096, 1024}, {65536, 3}}) {
+    const int width = size.first, layers = size.second;
     const std::string bomb = edit(good, [&](auto& d) {
       d["spec"]["width"] = width;
       d["spec"]["layers"] = layers;
