@@ -98,3 +98,9 @@ add_subdirectory(docs/examples)
 if(CVGNN_BUILD_BENCHMARKS)
   add_subdirectory(benchmarks)
 endif()
+
+# The Python package (python/CMakeLists.txt defines CVGNN_PYTHON: ON when pybind11 and the
+# Python headers are found).
+if(NOT DEFINED CVGNN_PYTHON OR CVGNN_PYTHON)
+  add_subdirectory(python)
+endif()

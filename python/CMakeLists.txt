@@ -1,0 +1,71 @@
+# The Python package `cvgnn`: a pybind11 extension (_cvgnn) over the library plus pure-Python
+# modules (the Gymnasium-shaped environment, PyTorch interop). The build tree assembles the
+# importable package in ${CMAKE_CURRENT_BINARY_DIR}/cvgnn; `cmake --install` copies it to the
+# interpreter's site-packages, or to CVGNN_PYTHON_INSTALL_DIR (relative: under the prefix).
+
+# Debian's interpreter by default: its site-packages has numpy, pytest and torch.
+set(Python3_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "Python interpreter the package is built for")
+find_package(Python3 COMPONENTS Interpreter Development.Module QUIET)
+if(Python3_FOUND)
+  find_package(pybind11 2.6 CONFIG QUIET)
+endif()
+
+# An instrumented extension cannot load into an uninstrumented interpreter.
+if(Python3_FOUND AND pybind11_FOUND AND NOT CVGNN_SANITIZE)
+  set(cvgnn_python_default ON)
+else()
+  set(cvgnn_python_default OFF)
+endif()
+option(CVGNN_PYTHON "Build the Python package (pybind11)" ${cvgnn_python_default})
+if(NOT CVGNN_PYTHON)
+  return()
+endif()
+if(NOT Python3_FOUND OR NOT pybind11_FOUND)
+  message(FATAL_ERROR "CVGNN_PYTHON needs Python 3 headers and pybind11 (Debian: python3-dev pybind11-dev)")
+endif()
+message(STATUS "cvgnn Python package for ${Python3_EXECUTABLE} (Python ${Python3_VERSION})")
+
+set(CVGNN_PYTHON_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/cvgnn)
+
+pybind11_add_module(_cvgnn MODULE NO_EXTRAS
+  src/module.cpp src/core.cpp src/graph.cpp src/nn.cpp src/sim.cpp)
+target_link_libraries(_cvgnn PRIVATE cvgnn::cvgnn)
+target_compile_options(_cvgnn PRIVATE -Wall -Wextra)
+set_target_properties(_cvgnn PROPERTIES
+  CXX_VISIBILITY_PRESET hidden
+  VISIBILITY_INLINES_HIDDEN ON
+  LIBRARY_OUTPUT_DIRECTORY ${CVGNN_PYTHON_PACKAGE_DIR})
+
+# The pure-Python modules are copied next to the extension whenever they change.
+set(cvgnn_python_sources __init__.py env.py torch.py invariance.py)
+set(cvgnn_python_outputs "")
+foreach(file ${cvgnn_python_sources})
+  add_custom_command(OUTPUT ${CVGNN_PYTHON_PACKAGE_DIR}/${file}
+    COMMAND ${CMAKE_COMMAND} -E copy_if_different ${CMAKE_CURRENT_SOURCE_DIR}/cvgnn/${file}
+            ${CVGNN_PYTHON_PACKAGE_DIR}/${file}
+    DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cvgnn/${file}
+    COMMENT "cvgnn/${file}")
+  list(APPEND cvgnn_python_outputs ${CVGNN_PYTHON_PACKAGE_DIR}/${file})
+endforeach()
+add_custom_target(cvgnn_python ALL DEPENDS ${cvgnn_python_outputs} _cvgnn)
+
+if(Python3_SITEARCH)
+  set(cvgnn_python_site ${Python3_SITEARCH})
+else()
+  set(cvgnn_python_site ${CMAKE_INSTALL_LIBDIR}/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/site-packages)
+endif()
+set(CVGNN_PYTHON_INSTALL_DIR ${cvgnn_python_site} CACHE PATH
+  "Where `cmake --install` puts the cvgnn Python package (relative: under CMAKE_INSTALL_PREFIX)")
+install(TARGETS _cvgnn LIBRARY DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn)
+foreach(file ${cvgnn_python_sources})
+  install(FILES cvgnn/${file} DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn)
+endforeach()
+
+if(CVGNN_BUILD_TESTS)
+  add_test(NAME python_tests
+    COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests
+    WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(python_tests PROPERTIES
+    ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};CVGNN_SOURCE_DIR=${PROJECT_SOURCE_DIR};CVGNN_BUILD_DIR=${PROJECT_BINARY_DIR}"
+    TIMEOUT 600)
+endif()

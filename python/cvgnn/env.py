@@ -1,0 +1,222 @@
+"""SwarmEnv: the planar flocking swarm with the Gymnasium API shape, without gymnasium.
+
+One environment is one swarm of N agents; observations and actions are arrays over the agents
+(the environment is vectorised over agents, not over swarms). Everything an agent sees is in its
+own body frame: the observation holds the local features F1, F2, F3 (SPEC.md section 5) and the
+communication graph with the frame-to-frame rotations; an action is each agent's acceleration in
+its own frame. The reward is minus the velocity variance after the step (the paper's cost is the
+sum of variances over an episode, so an episode's return is minus its cost).
+"""
+
+import numpy as np
+
+from . import _cvgnn
+
+
+class Box:
+    """A box-shaped space descriptor (gymnasium.spaces.Box's fields, no gymnasium needed); None in
+    the shape stands for a variable extent (the number of edges)."""
+
+    def __init__(self, low, high, shape, dtype):
+        self.low, self.high = low, high
+        self.shape = tuple(shape)
+        self.dtype = np.dtype(dtype)
+
+    def sample(self, rng=None):
+        if None in self.shape:
+            raise ValueError("cannot sample a space of variable size %s" % (self.shape,))
+        rng = np.random.default_rng(rng)
+        lo = max(self.low, -1.0) if np.isinf(self.low) else self.low
+        hi = min(self.high, 1.0) if np.isinf(self.high) else self.high
+        draw = rng.uniform(lo, hi, size=self.shape)
+        if self.dtype.kind == "c":
+            draw = draw + 1j * rng.uniform(lo, hi, size=self.shape)
+        return draw.astype(self.dtype)
+
+    def contains(self, x):
+        x = np.asarray(x)
+        if x.dtype != self.dtype or len(x.shape) != len(self.shape):
+            return False
+        if any(want is not None and got != want for got, want in zip(x.shape, self.shape)):
+            return False
+        parts = [x.real, x.imag] if self.dtype.kind == "c" else [x]
+        return all(bool(np.all((p >= self.low) & (p <= self.high))) for p in parts)
+
+    def __repr__(self):
+        return "Box(%s, %s, %s, %s)" % (self.low, self.high, self.shape, self.dtype)
+
+
+class EdgeSpace:
+    """Descriptor of a variable-size edge list on num_nodes nodes (the communication graph)."""
+
+    def __init__(self, num_nodes):
+        self.num_nodes = num_nodes
+        self.dtype = np.dtype(np.int64)
+
+    def contains(self, edges):
+        edges = np.asarray(edges)
+        return (edges.ndim == 2 and edges.shape[0] == 2 and edges.dtype.kind in "iu"
+                and bool(np.all((edges >= 0) & (edges < self.num_nodes))))
+
+    def __repr__(self):
+        return "EdgeSpace(num_nodes=%d)" % self.num_nodes
+
+
+class SwarmEnv:
+    """The swarm as an environment: reset(seed=...) -> (obs, info), step(action) ->
+    (obs, reward, terminated, truncated, info), render() -> (H, W, 3) uint8.
+
+    config: a cvgnn.SwarmConfig, or keyword arguments for one (num_agents=20, comm_radius=1.0...).
+    max_steps: the episode length (truncated becomes True after that many steps; default 200,
+    the paper's 2 s). Observations are dicts of NumPy arrays:
+      features [N, 3] complex128 (F1, F2, F3 in each agent's frame), features_real [N, 6],
+      edges [2, E] int64 (row 0 = senders j, row 1 = receivers i), rot [E] complex128
+      (exp(i(theta_j - theta_i))), phi [E] float64.
+    An action is [N, 2] float (each agent's acceleration in its own frame) or [N] complex; its norm
+    is clipped to u_max, as the rollout does for every actor. There is no terminal state:
+    terminated is always False.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, config=None, max_steps=200, render_size=(480, 480), **config_fields):
+        if config is None:
+            config = _cvgnn.SwarmConfig(**config_fields)
+        elif config_fields:
+            raise TypeError("pass either a SwarmConfig or its fields, not both")
+        config.validate()
+        self.config = config
+        self.max_steps = int(max_steps)
+        self.render_mode = "rgb_array"
+        self.render_size = tuple(render_size)
+        self.swarm = _cvgnn.Swarm(config)
+        n = config.num_agents
+        self.num_agents = n
+        self.action_space = Box(-config.u_max, config.u_max, (n, 2), np.float64)
+        self.observation_space = {
+            "features": Box(-np.inf, np.inf, (n, 3), np.complex128),
+            "features_real": Box(-np.inf, np.inf, (n, 6), np.float64),
+            "edges": EdgeSpace(n),
+            "rot": Box(-1.0, 1.0, (None,), np.complex128),
+            "phi": Box(-np.pi, np.pi, (None,), np.float64),
+        }
+        self._controllers = {}
+        self.observation = None  # the cvgnn.Observation of the current state
+        self._rng = np.random.default_rng()
+
+    # ---- the Gymnasium API -------------------------------------------------------------------
+
+    def reset(self, seed=None, options=None):
+        """Starts an episode drawn from `seed` alone (random when None)."""
+        if seed is None:
+            seed = int(self._rng.integers(0, 2**63))
+        self.swarm.reset(int(seed))
+        self.observation = _cvgnn.observe(self.swarm, self.config)
+        info = {"seed": int(seed), "reset_attempts": self.swarm.reset_attempts,
+                "velocity_variance": _cvgnn.velocity_variance(self.swarm.velocities)}
+        return self._obs(), info
+
+    def step(self, action):
+        if self.observation is None:
+            raise RuntimeError("call reset() before step()")
+        local = self._local_actions(action)
+        u = _cvgnn.clip_norm(_cvgnn.to_global_frame(local, self.swarm.thetas), self.config.u_max)
+        self.swarm.step(u)
+        self.observation = _cvgnn.observe(self.swarm, self.config)
+        variance = _cvgnn.velocity_variance(self.swarm.velocities)
+        info = {"velocity_variance": variance, "step": self.swarm.steps_taken,
+                "near_collisions": self.observation.near_collisions,
+                "saturated": int(np.count_nonzero(np.abs(local) > self.config.u_max))}
+        truncated = self.swarm.steps_taken >= self.max_steps
+        return self._obs(), -variance, False, truncated, info
+
+    def render(self):
+        """The swarm as an RGB image: agents, communication edges, velocities and body-frame axes.
+        Drawn on a matplotlib Agg canvas (no window)."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.collections import LineCollection
+        from matplotlib.figure import Figure
+
+        width, height = self.render_size
+        fig = Figure(figsize=(width / 100.0, height / 100.0), dpi=100)
+        canvas = FigureCanvasAgg(fig)
+        ax = fig.add_axes([0, 0, 1, 1])
+        p = self.swarm.positions
+        v = self.swarm.velocities
+        if self.observation is not None and len(self.observation.src):
+            src, dst = self.observation.src, self.observation.dst
+            segments = np.stack([np.stack([p[src].real, p[src].imag], 1),
+                                 np.stack([p[dst].real, p[dst].imag], 1)], 1)
+            ax.add_collection(LineCollection(segments, colors="0.8", linewidths=0.5))
+        heading = np.exp(1j * self.swarm.thetas) * 0.08
+        ax.quiver(p.real, p.imag, heading.real, heading.imag, color="tab:red", angles="xy",
+                  scale_units="xy", scale=1, width=0.004)
+        ax.quiver(p.real, p.imag, v.real, v.imag, color="tab:blue", angles="xy", scale_units="xy",
+                  scale=4, width=0.003)
+        ax.scatter(p.real, p.imag, s=12, c="black", zorder=3)
+        span = max(float(np.ptp(p.real, initial=0.0)), float(np.ptp(p.imag, initial=0.0)), 1.0) / 2 + 0.5
+        cx, cy = float(np.mean(p.real)) if len(p) else 0.0, float(np.mean(p.imag)) if len(p) else 0.0
+        ax.set_xlim(cx - span, cx + span)
+        ax.set_ylim(cy - span, cy + span)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.text(0.02, 0.97, "step %d" % self.swarm.steps_taken, transform=ax.transAxes, va="top")
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+    def close(self):
+        pass
+
+    # ---- the controllers ---------------------------------------------------------------------
+
+    def nominal_action(self, mode="centralized"):
+        """The nominal controller's action as [N, 2] local accelerations; mode "centralized" (the
+        expert, every other agent) or "decentralized" (communication neighbours only)."""
+        if mode not in self._controllers:
+            self._controllers[mode] = _cvgnn.NominalController(self.config, mode)
+        return _pairs(self._controllers[mode](self.swarm)["local"])
+
+    def decentralized_action(self):
+        return self.nominal_action("decentralized")
+
+    def policy_action(self, policy):
+        """The action of a cvgnn.GnnPolicy (or any callable(observation) -> local actions)."""
+        if self.observation is None:
+            raise RuntimeError("call reset() first")
+        return self._local_pairs(policy(self.observation))
+
+    def graph(self):
+        """The current communication graph as a cvgnn.Graph (with rotations and angles)."""
+        return self.observation.graph()
+
+    # ---- helpers -----------------------------------------------------------------------------
+
+    def _obs(self):
+        o = self.observation
+        return {"features": o.features, "features_real": o.features_real,
+                "edges": np.stack([o.src, o.dst]), "rot": o.rot, "phi": o.phi}
+
+    def _local_actions(self, action):
+        a = np.asarray(action)
+        n = self.num_agents
+        if np.iscomplexobj(a):
+            if a.shape != (n,):
+                raise ValueError("a complex action must have shape (%d,), got %s" % (n, a.shape))
+            return np.ascontiguousarray(a, dtype=np.complex128)
+        if a.shape != (n, 2):
+            raise ValueError("an action must have shape (%d, 2) (or (%d,) complex), got %s" % (n, n, a.shape))
+        if a.dtype.kind not in "fi":
+            raise TypeError("action dtype must be float, got %s" % a.dtype)
+        a = a.astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action has non-finite entries")
+        return a[:, 0] + 1j * a[:, 1]
+
+    def _local_pairs(self, a):
+        return _pairs(self._local_actions(a))
+
+
+def _pairs(z):
+    z = np.asarray(z)
+    return np.stack([z.real, z.imag], axis=1)

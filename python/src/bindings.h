@@ -1,0 +1,217 @@
+// Shared pieces of the Python bindings: NumPy <-> Tensor conversion, the Python-side Variable
+// (one class for the four element types) and the per-part binding entry points.
+//
+// Conversions: NumPy -> cvgnn copies once (a Tensor owns its storage, a std::vector with the
+// library's caching allocator, so it cannot adopt NumPy's memory); cvgnn -> NumPy never copies:
+// a returned array owns the moved-out Tensor through a capsule, and Variable.value / .grad are
+// views of the node's tensors kept alive by the Variable.
+#pragma once
+
+#include <pybind11/complex.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <complex>
+#include <cstring>
+#include <exception>
+#include <memory>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include <cvgnn/core/dtype.h>
+#include <cvgnn/core/tensor.h>
+#include <cvgnn/core/variable.h>
+
+namespace cvgnn::python {
+
+namespace py = pybind11;
+using core::cdouble;
+using core::cfloat;
+
+void bind_core(py::module_& m);
+void bind_graph(py::module_& m);
+void bind_nn(py::module_& m);
+void bind_sim(py::module_& m);
+
+// ---- dtypes ------------------------------------------------------------------------------------
+
+template <class T>
+std::string dtype_string() {
+  return std::string(core::dtype_name<T>());
+}
+
+inline std::string dtype_string_of(const py::array& a) {
+  return py::str(a.dtype()).cast<std::string>();
+}
+
+// `obj` as a NumPy array: arrays pass through, anything else goes through numpy.asarray (with
+// `dtype` when given, so Python lists of numbers convert).
+inline py::array as_array(py::handle obj, py::object dtype = py::none()) {
+  if (py::isinstance<py::array>(obj)) return py::reinterpret_borrow<py::array>(obj);
+  py::module_ np = py::module_::import("numpy");
+  try {
+    return np.attr("asarray")(obj, dtype).cast<py::array>();
+  } catch (py::error_already_set& e) {
+    throw py::type_error("cannot convert " + py::repr(obj).cast<std::string>() +
+                         " to a NumPy array: " + e.what());
+  }
+}
+
+inline void require_contiguous(const py::array& a, const std::string& what) {
+  if (!(a.flags() & py::array::c_style))
+    throw py::value_error(what +
+                          " must be a C-contiguous array (use numpy.ascontiguousarray); got "
+                          "strides " +
+                          py::str(a.attr("strides")).cast<std::string>());
+}
+
+inline std::string shape_string(const py::array& a) {
+  std::string s = "(";
+  for (py::ssize_t k = 0; k < a.ndim(); ++k) s += (k ? ", " : "") + std::to_string(a.shape(k));
+  return s + (a.ndim() == 1 ? ",)" : ")");
+}
+
+// Checks rank and extents: -1 in `dims` accepts any extent.
+inline void require_shape(const py::array& a, const std::string& what,
+                          const std::vector<int64_t>& dims) {
+  bool ok = a.ndim() == static_cast<py::ssize_t>(dims.size());
+  for (std::size_t k = 0; ok && k < dims.size(); ++k)
+    ok = dims[k] < 0 || a.shape(k) == dims[k];
+  if (!ok) {
+    std::string want = "(";
+    for (std::size_t k = 0; k < dims.size(); ++k)
+      want += (k ? ", " : "") + (dims[k] < 0 ? std::string("n") : std::to_string(dims[k]));
+    want += dims.size() == 1 ? ",)" : ")";
+    throw py::value_error(what + " must have shape " + want + ", got " + shape_string(a));
+  }
+}
+
+// A NumPy array (or anything numpy.asarray converts) as a Tensor<T>: the dtype must be T's
+// (TypeError otherwise), the array C-contiguous (ValueError) and, when `dims` is given, of that
+// shape (ValueError). One copy.
+template <class T>
+core::Tensor<T> to_tensor(py::handle obj, const std::string& what,
+                          const std::vector<int64_t>* dims = nullptr) {
+  py::array a = py::isinstance<py::array>(obj) ? py::reinterpret_borrow<py::array>(obj)
+                                               : as_array(obj, py::dtype::of<T>());
+  if (!py::isinstance<py::array_t<T>>(a))
+    throw py::type_error(what + " must have dtype " + dtype_string<T>() + ", got " +
+                         dtype_string_of(a));
+  require_contiguous(a, what);
+  if (dims) require_shape(a, what, *dims);
+  if (a.ndim() > core::kMaxRank)
+    throw py::value_error(what + " has " + std::to_string(a.ndim()) + " axes; cvgnn tensors have at most " +
+                          std::to_string(core::kMaxRank));
+  std::vector<int64_t> extents(a.shape(), a.shape() + a.ndim());
+  auto t = core::Tensor<T>::uninitialized(core::Shape(extents));
+  if (t.numel() > 0) std::memcpy(t.data(), a.data(), sizeof(T) * static_cast<size_t>(t.numel()));
+  return t;
+}
+template <class T>
+core::Tensor<T> to_tensor(py::handle obj, const std::string& what, std::vector<int64_t> dims) {
+  return to_tensor<T>(obj, what, &dims);
+}
+
+// A 1-D array of T as a std::vector (one copy).
+template <class T>
+std::vector<T> to_vector(py::handle obj, const std::string& what, int64_t length = -1) {
+  core::Tensor<T> t = to_tensor<T>(obj, what, std::vector<int64_t>{length});
+  return t.to_vector();
+}
+
+// A 1-D array of integers (any integer dtype) as int64 values; floats are a TypeError.
+inline std::vector<int64_t> to_index(py::handle obj, const std::string& what, int64_t length = -1) {
+  py::array a = as_array(obj);
+  if (a.size() == 0 && a.ndim() == 1) return {};
+  const char kind = a.dtype().kind();
+  if (kind != 'i' && kind != 'u')
+    throw py::type_error(what + " must hold integers, got dtype " + dtype_string_of(a));
+  require_shape(a, what, {length});
+  py::array_t<int64_t, py::array::c_style | py::array::forcecast> b(a);
+  return std::vector<int64_t>(b.data(), b.data() + b.size());
+}
+
+// ---- cvgnn -> NumPy ----------------------------------------------------------------------------
+
+inline std::vector<py::ssize_t> strides_of(const core::Shape& shape, std::size_t item) {
+  std::vector<py::ssize_t> strides(shape.rank());
+  py::ssize_t s = static_cast<py::ssize_t>(item);
+  for (int k = shape.rank() - 1; k >= 0; --k) {
+    strides[k] = s;
+    s *= shape[k];
+  }
+  return strides;
+}
+inline std::vector<py::ssize_t> extents_of(const core::Shape& shape) {
+  std::vector<int64_t> v = shape.to_vector();
+  return {v.begin(), v.end()};
+}
+
+// The tensor moved into a NumPy array that owns it (no copy of the elements).
+template <class T>
+py::array_t<T> to_numpy(core::Tensor<T>&& t) {
+  auto* owner = new core::Tensor<T>(std::move(t));
+  py::capsule capsule(owner, [](void* p) { delete static_cast<core::Tensor<T>*>(p); });
+  return py::array_t<T>(extents_of(owner->shape()), strides_of(owner->shape(), sizeof(T)),
+                        owner->data(), capsule);
+}
+
+// A NumPy view of `t`, which `owner` (a Python object) keeps alive.
+template <class T>
+py::array_t<T> view_numpy(const core::Tensor<T>& t, py::handle owner, bool writeable = true) {
+  py::array_t<T> a(extents_of(t.shape()), strides_of(t.shape(), sizeof(T)), t.data(), owner);
+  if (!writeable) a.attr("setflags")(py::arg("write") = false);
+  return a;
+}
+
+// A vector moved into a NumPy array that owns it.
+template <class T>
+py::array_t<T> vector_to_numpy(std::vector<T>&& v) {
+  auto* owner = new std::vector<T>(std::move(v));
+  py::capsule capsule(owner, [](void* p) { delete static_cast<std::vector<T>*>(p); });
+  return py::array_t<T>({static_cast<py::ssize_t>(owner->size())}, {sizeof(T)}, owner->data(),
+                        capsule);
+}
+// A read-only view of a vector that `owner` keeps alive.
+template <class T>
+py::array_t<T> vector_view(const std::vector<T>& v, py::handle owner) {
+  py::array_t<T> a({static_cast<py::ssize_t>(v.size())}, {sizeof(T)}, v.data(), owner);
+  a.attr("setflags")(py::arg("write") = false);
+  return a;
+}
+
+// ---- Variables ---------------------------------------------------------------------------------
+
+// cvgnn.Variable: a handle to an autodiff node of any of the four element types.
+struct PyVariable {
+  std::variant<core::Variable<float>, core::Variable<double>, core::Variable<cfloat>,
+               core::Variable<cdouble>>
+      v;
+};
+
+template <class T>
+const core::Variable<T>& get_variable(const PyVariable& pv, const std::string& what) {
+  if (auto* p = std::get_if<core::Variable<T>>(&pv.v)) return *p;
+  std::string actual;
+  std::visit([&](const auto& x) {
+    actual = dtype_string<typename std::decay_t<decltype(x.value())>::value_type>();
+  }, pv.v);
+  throw py::type_error(what + " must be a " + dtype_string<T>() + " Variable, got " + actual);
+}
+
+template <class T>
+PyVariable wrap(core::Variable<T> v) {
+  return PyVariable{std::move(v)};
+}
+
+// Runs `body` with the GIL released; a C++ exception propagates after the GIL is back.
+template <class F>
+auto without_gil(F&& body) {
+  py::gil_scoped_release release;
+  return body();
+}
+
+}  // namespace cvgnn::python

@@ -1,0 +1,728 @@
+// Bindings of sim/: the swarm, the nominal controllers, observations and local features,
+// metrics, rollouts, evaluation, DAgger training with a per-episode callback, and the sweep.
+//
+// Long calls release the GIL. DaggerTrainer.train re-acquires it once per episode to check for
+// signals (Ctrl-C raises KeyboardInterrupt there) and to run the Python callback.
+#include <unistd.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+
+#include <cvgnn/core/error.h>
+#include <cvgnn/nn/model_file.h>
+#include <cvgnn/sim/dagger.h>
+#include <cvgnn/sim/evaluation.h>
+#include <cvgnn/sim/experiments.h>
+#include <cvgnn/sim/frames.h>
+#include <cvgnn/sim/gnn_policy.h>
+#include <cvgnn/sim/metrics.h>
+#include <cvgnn/sim/nominal_controller.h>
+#include <cvgnn/sim/observation.h>
+#include <cvgnn/sim/rollout.h>
+#include <cvgnn/sim/swarm.h>
+
+#include "bindings.h"
+
+namespace cvgnn::python {
+
+namespace {
+
+using sim::cdouble;
+
+// Applies keyword arguments to a config object's attributes; an unknown name is a TypeError.
+void apply_kwargs(py::object self, const py::kwargs& kwargs, const char* type) {
+  for (auto item : kwargs) {
+    const std::string name = item.first.cast<std::string>();
+    if (!py::hasattr(self, name.c_str()))
+      throw py::type_error(std::string(type) + " has no field \"" + name + "\"");
+    self.attr(name.c_str()) = item.second;
+  }
+}
+
+std::vector<cdouble> complex_vector(py::handle obj, const std::string& what, int64_t n) {
+  return to_vector<cdouble>(obj, what, n);
+}
+
+// Local actions from a policy's output: complex [N] or real [N, 2].
+std::vector<cdouble> actions_from(py::handle obj, int64_t n, const std::string& what) {
+  py::array a = as_array(obj);
+  if (a.ndim() == 2 && (a.dtype().kind() == 'f')) {
+    core::Tensor<double> t = to_tensor<double>(as_array(a, py::dtype::of<double>()), what, {n, 2});
+    std::vector<cdouble> u(n);
+    for (int64_t i = 0; i < n; ++i) u[i] = cdouble(t[2 * i], t[2 * i + 1]);
+    return u;
+  }
+  if (a.dtype().kind() == 'c') return complex_vector(as_array(a, py::dtype::of<cdouble>()), what, n);
+  throw py::type_error(what + " must be complex of shape (N,) or real of shape (N, 2), got dtype " +
+                       dtype_string_of(a) + " and shape " + shape_string(a));
+}
+
+const sim::SwarmState& state_of(py::handle obj) {
+  if (py::isinstance<sim::Swarm>(obj)) return obj.cast<const sim::Swarm&>().state();
+  return obj.cast<const sim::SwarmState&>();
+}
+
+sim::ControllerMode controller_mode(const std::string& mode) {
+  if (mode == "centralized" || mode == "nominal") return sim::ControllerMode::kCentralized;
+  if (mode == "decentralized") return sim::ControllerMode::kDecentralized;
+  throw py::value_error("mode must be \"centralized\" or \"decentralized\", got \"" + mode + "\"");
+}
+
+py::dict actions_dict(sim::NominalActions&& a) {
+  py::dict d;
+  d["global"] = vector_to_numpy(std::move(a.global));
+  d["local"] = vector_to_numpy(std::move(a.local));
+  d["saturated"] = a.saturated;
+  d["near_collisions"] = a.near_collisions;
+  return d;
+}
+
+// [T, N] complex or real arrays from per-step vectors.
+template <class T, class Get>
+py::array_t<T> stack(std::size_t rows, std::size_t cols, Get get) {
+  py::array_t<T> out({rows, cols});
+  auto w = out.template mutable_unchecked<2>();
+  for (std::size_t t = 0; t < rows; ++t) {
+    const std::vector<T>& row = get(t);
+    for (std::size_t i = 0; i < cols; ++i) w(t, i) = row[i];
+  }
+  return out;
+}
+
+py::dict rollout_dict(sim::RolloutResult&& r) {
+  py::dict d;
+  d["seed"] = r.seed;
+  d["reset_attempts"] = r.reset_attempts;
+  d["velocity_variance"] = vector_to_numpy(std::move(r.velocity_variance));
+  d["min_distance"] = vector_to_numpy(std::move(r.min_distance));
+  d["components"] = vector_to_numpy(std::move(r.components));
+  d["near_collisions"] = vector_to_numpy(std::move(r.near_collisions));
+  d["saturated"] = vector_to_numpy(std::move(r.saturated));
+  d["cost"] = r.cost;
+  d["total_near_collisions"] = r.total_near_collisions;
+  const auto& states = r.trajectory.states;
+  if (!states.empty()) {
+    const std::size_t n = states.front().positions.size();
+    py::dict traj;
+    traj["positions"] = stack<cdouble>(states.size(), n, [&](std::size_t t) -> const auto& { return states[t].positions; });
+    traj["velocities"] = stack<cdouble>(states.size(), n, [&](std::size_t t) -> const auto& { return states[t].velocities; });
+    traj["thetas"] = stack<double>(states.size(), n, [&](std::size_t t) -> const auto& { return states[t].thetas; });
+    const auto& actions = r.trajectory.actions;
+    traj["actions"] = stack<cdouble>(actions.size(), n, [&](std::size_t t) -> const auto& { return actions[t]; });
+    d["trajectory"] = traj;
+  }
+  return d;
+}
+
+py::dict evaluation_dict(sim::EvaluationRun&& run) {
+  py::dict d;
+  d["name"] = run.name;
+  d["episodes"] = run.summary.episodes;
+  d["steps"] = run.options.steps;
+  d["seeds"] = vector_to_numpy(std::vector<uint64_t>(run.seeds));
+  d["variance_mean"] = vector_to_numpy(std::move(run.summary.variance.mean));
+  d["variance_std"] = vector_to_numpy(std::move(run.summary.variance.std));
+  d["cost_mean"] = run.summary.cost.mean;
+  d["cost_std"] = run.summary.cost.std;
+  d["final_variance_mean"] = run.summary.final_variance.mean;
+  d["final_variance_std"] = run.summary.final_variance.std;
+  d["near_collisions"] = run.summary.near_collisions;
+  std::vector<double> costs, finals;
+  for (const auto& r : run.results) {
+    costs.push_back(r.cost);
+    finals.push_back(r.velocity_variance.empty() ? 0.0 : r.velocity_variance.back());
+  }
+  d["costs"] = vector_to_numpy(std::move(costs));
+  d["final_variances"] = vector_to_numpy(std::move(finals));
+  return d;
+}
+
+// A Python exception raised inside C++ work that runs without the GIL: kept here and re-raised
+// once the GIL is back (unwinding through the library carries only this marker).
+struct PythonErrorSlot {
+  std::exception_ptr error;
+};
+struct Unwind {};
+
+// A rollout Policy calling a Python function(observation) -> local actions.
+sim::Policy python_policy(py::function fn, std::shared_ptr<PythonErrorSlot> slot) {
+  auto shared_fn = std::make_shared<py::function>(std::move(fn));
+  return [shared_fn, slot](const sim::Observation& obs) {
+    py::gil_scoped_acquire gil;
+    try {
+      py::object out = (*shared_fn)(sim::Observation(obs));
+      return actions_from(out, obs.num_agents, "policy output");
+    } catch (py::error_already_set&) {
+      slot->error = std::current_exception();
+    } catch (...) {
+      slot->error = std::current_exception();
+    }
+    throw Unwind{};
+  };
+}
+
+// Runs `work` without the GIL; a Python error stored in `slot` is re-raised afterwards.
+template <class F>
+auto run_released(const std::shared_ptr<PythonErrorSlot>& slot, F&& work) {
+  try {
+    py::gil_scoped_release release;
+    return work();
+  } catch (const Unwind&) {
+  }
+  if (slot->error) std::rethrow_exception(slot->error);
+  throw std::runtime_error("policy stopped without an error");
+}
+
+// What the evaluation and rollout functions accept as an actor.
+struct Actor {
+  std::optional<sim::ControllerMode> mode;
+  std::shared_ptr<sim::GnnPolicy> gnn;
+  py::function python;
+  std::string name;
+};
+
+template <class M>
+std::shared_ptr<sim::GnnPolicy> policy_from_model(const M& model, double action_scale) {
+  using R = float;
+  const std::string text = nn::model_to_json<R>(model, model.spec());
+  return std::make_shared<sim::GnnPolicy>(nn::model_from_json<float>(text), action_scale);
+}
+
+Actor actor_from(py::handle obj, double action_scale) {
+  Actor a;
+  if (py::isinstance<py::str>(obj)) {
+    const std::string s = obj.cast<std::string>();
+    if (s == "nominal" || s == "centralized" || s == "decentralized") {
+      a.mode = controller_mode(s);
+      a.name = s == "decentralized" ? "decentralized" : "nominal";
+      return a;
+    }
+    py::gil_scoped_release release;
+    a.gnn = std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(s));
+    a.name = std::filesystem::path(s).stem().string();
+    return a;
+  }
+  if (py::isinstance<sim::GnnPolicy>(obj)) {
+    a.gnn = obj.cast<std::shared_ptr<sim::GnnPolicy>>();
+    a.name = a.gnn->spec().to_string();
+    return a;
+  }
+  if (py::isinstance<nn::InvariantGNN<float>>(obj)) {
+    a.gnn = policy_from_model(obj.cast<const nn::InvariantGNN<float>&>(), action_scale);
+  } else if (py::isinstance<nn::BaselineGNN<float>>(obj)) {
+    a.gnn = policy_from_model(obj.cast<const nn::BaselineGNN<float>&>(), action_scale);
+  } else if (py::isinstance<py::function>(obj) || py::hasattr(obj, "__call__")) {
+    a.python = py::reinterpret_borrow<py::function>(obj);
+    a.name = py::str(py::getattr(obj, "__name__", py::str("python policy"))).cast<std::string>();
+    return a;
+  } else {
+    throw py::type_error(
+        "controller must be \"nominal\", \"decentralized\", a model file path, a GnnPolicy, a "
+        "float32 InvariantGNN / BaselineGNN or a callable(observation) -> local actions");
+  }
+  a.name = a.gnn->spec().to_string();
+  return a;
+}
+
+sim::RolloutOptions rollout_options(int64_t steps, bool record_trajectory, bool clip,
+                                    bool record_min_distance) {
+  sim::RolloutOptions o;
+  o.steps = steps;
+  o.record_trajectory = record_trajectory;
+  o.clip_policy_actions = clip;
+  o.record_min_distance = record_min_distance;
+  return o;
+}
+
+py::dict report_dict(const sim::EpisodeReport& r) {
+  py::dict d;
+  d["episode"] = r.episode;
+  d["episodes"] = r.episodes;
+  d["beta"] = r.beta;
+  d["loss"] = r.loss;
+  d["episode_cost"] = r.episode_cost;
+  d["buffer_size"] = r.buffer_size;
+  d["seconds"] = r.seconds;
+  return d;
+}
+
+// Signals first (Ctrl-C -> KeyboardInterrupt), then the user's callback. Returns false to stop.
+bool episode_boundary(const py::object& callback, const sim::EpisodeReport* report) {
+  if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+  if (callback.is_none() || !report) return true;
+  try {
+    py::object result = callback(report_dict(*report));
+    return !(result.ptr() == Py_False);
+  } catch (py::error_already_set& e) {
+    if (e.matches(PyExc_StopIteration)) return false;
+    throw;
+  }
+}
+
+std::string temp_model_path() {
+  static std::atomic<uint64_t> counter{0};
+  const auto dir = std::filesystem::temp_directory_path();
+  return (dir / ("cvgnn-model-" + std::to_string(::getpid()) + "-" + std::to_string(counter++) +
+                 ".json"))
+      .string();
+}
+
+}  // namespace
+
+void bind_sim(py::module_& m) {
+  py::enum_<sim::ResetRejection>(m, "ResetRejection")
+      .value("whole_configuration", sim::ResetRejection::kWholeConfiguration)
+      .value("per_agent", sim::ResetRejection::kPerAgent);
+
+  py::class_<sim::SwarmConfig>(m, "SwarmConfig", R"doc(
+Every parameter of the planar flocking environment (SPEC.md section 5), reference defaults.
+SwarmConfig(num_agents=20, comm_radius=1.0, ...): keyword arguments set fields.)doc")
+      .def(py::init([](const py::kwargs& kwargs) {
+        auto c = std::make_unique<sim::SwarmConfig>();
+        py::object self = py::cast(c.get(), py::return_value_policy::reference);
+        apply_kwargs(self, kwargs, "SwarmConfig");
+        return c;
+      }))
+      .def_readwrite("num_agents", &sim::SwarmConfig::num_agents)
+      .def_readwrite("dt", &sim::SwarmConfig::dt)
+      .def_readwrite("comm_radius", &sim::SwarmConfig::comm_radius)
+      .def_readwrite("interaction_distance", &sim::SwarmConfig::interaction_distance)
+      .def_readwrite("vmax", &sim::SwarmConfig::vmax)
+      .def_readwrite("u_max", &sim::SwarmConfig::u_max)
+      .def_readwrite("sigma_frame", &sim::SwarmConfig::sigma_frame)
+      .def_readwrite("distance_floor", &sim::SwarmConfig::distance_floor)
+      .def_readwrite("reset_disk_radius", &sim::SwarmConfig::reset_disk_radius)
+      .def_readwrite("reset_degree_radius", &sim::SwarmConfig::reset_degree_radius)
+      .def_readwrite("reset_min_degree", &sim::SwarmConfig::reset_min_degree)
+      .def_readwrite("reset_min_distance", &sim::SwarmConfig::reset_min_distance)
+      .def_readwrite("reset_rejection", &sim::SwarmConfig::reset_rejection)
+      .def_readwrite("max_reset_attempts", &sim::SwarmConfig::max_reset_attempts)
+      .def("validate", &sim::SwarmConfig::validate)
+      .def("disk_radius", &sim::SwarmConfig::disk_radius)
+      .def("copy", [](const sim::SwarmConfig& c) { return sim::SwarmConfig(c); })
+      .def("__repr__", [](const sim::SwarmConfig& c) {
+        std::ostringstream s;
+        s << "SwarmConfig(num_agents=" << c.num_agents << ", dt=" << c.dt
+          << ", comm_radius=" << c.comm_radius << ", u_max=" << c.u_max
+          << ", sigma_frame=" << c.sigma_frame << ")";
+        return s.str();
+      });
+
+  py::class_<sim::DaggerConfig>(m, "DaggerConfig", R"doc(
+DAgger's training configuration (sim/dagger.h); keyword arguments set fields, `env` is a
+SwarmConfig.)doc")
+      .def(py::init([](const py::kwargs& kwargs) {
+        auto c = std::make_unique<sim::DaggerConfig>();
+        py::object self = py::cast(c.get(), py::return_value_policy::reference);
+        apply_kwargs(self, kwargs, "DaggerConfig");
+        return c;
+      }))
+      .def_readwrite("env", &sim::DaggerConfig::env)
+      .def_readwrite("arch", &sim::DaggerConfig::arch)
+      .def_readwrite("layers", &sim::DaggerConfig::layers)
+      .def_readwrite("width", &sim::DaggerConfig::width)
+      .def_readwrite("episodes", &sim::DaggerConfig::episodes)
+      .def_readwrite("steps", &sim::DaggerConfig::steps)
+      .def_readwrite("beta_start", &sim::DaggerConfig::beta_start)
+      .def_readwrite("beta_decay", &sim::DaggerConfig::beta_decay)
+      .def_readwrite("beta_min", &sim::DaggerConfig::beta_min)
+      .def_readwrite("buffer_capacity", &sim::DaggerConfig::buffer_capacity)
+      .def_readwrite("updates_per_episode", &sim::DaggerConfig::updates_per_episode)
+      .def_readwrite("batch_size", &sim::DaggerConfig::batch_size)
+      .def_readwrite("learning_rate", &sim::DaggerConfig::learning_rate)
+      .def_readwrite("action_scale", &sim::DaggerConfig::action_scale)
+      .def_readwrite("optimizer", &sim::DaggerConfig::optimizer)
+      .def_readwrite("seed", &sim::DaggerConfig::seed)
+      .def_readwrite("checkpoint_every", &sim::DaggerConfig::checkpoint_every)
+      .def("validate", &sim::DaggerConfig::validate)
+      .def("copy", [](const sim::DaggerConfig& c) { return sim::DaggerConfig(c); });
+
+  py::class_<sim::SwarmState>(m, "SwarmState",
+                              "Global positions, velocities (complex x + iy) and frame angles; "
+                              "the properties are copies")
+      .def(py::init([](py::handle p, py::handle v, py::handle t) {
+             sim::SwarmState s;
+             s.positions = to_vector<cdouble>(p, "positions");
+             const int64_t n = static_cast<int64_t>(s.positions.size());
+             s.velocities = complex_vector(v, "velocities", n);
+             s.thetas = to_vector<double>(t, "thetas", n);
+             return s;
+           }),
+           py::arg("positions"), py::arg("velocities"), py::arg("thetas"))
+      .def_property_readonly("positions", [](const sim::SwarmState& s) {
+        return vector_to_numpy(std::vector<cdouble>(s.positions));
+      })
+      .def_property_readonly("velocities", [](const sim::SwarmState& s) {
+        return vector_to_numpy(std::vector<cdouble>(s.velocities));
+      })
+      .def_property_readonly("thetas", [](const sim::SwarmState& s) {
+        return vector_to_numpy(std::vector<double>(s.thetas));
+      })
+      .def("__len__", &sim::SwarmState::size);
+
+  py::class_<sim::Swarm>(m, "Swarm", "N holonomic double integrators with rotating body frames")
+      .def(py::init<const sim::SwarmConfig&>(), py::arg("config") = sim::SwarmConfig())
+      .def("reset", &sim::Swarm::reset, py::arg("seed"),
+           "A fresh episode drawn from `seed` alone", py::call_guard<py::gil_scoped_release>())
+      .def(
+          "step",
+          [](sim::Swarm& s, py::handle u) {
+            const std::vector<cdouble> a = complex_vector(u, "accelerations", s.num_agents());
+            s.step(a);
+          },
+          py::arg("accelerations"),
+          "One step with global accelerations u (complex128 [N]); u is not clipped here")
+      .def("set_state", &sim::Swarm::set_state, py::arg("state"))
+      .def_property_readonly("state", [](const sim::Swarm& s) { return sim::SwarmState(s.state()); })
+      .def_property_readonly("positions", [](const sim::Swarm& s) {
+        return vector_to_numpy(std::vector<cdouble>(s.state().positions));
+      })
+      .def_property_readonly("velocities", [](const sim::Swarm& s) {
+        return vector_to_numpy(std::vector<cdouble>(s.state().velocities));
+      })
+      .def_property_readonly("thetas", [](const sim::Swarm& s) {
+        return vector_to_numpy(std::vector<double>(s.state().thetas));
+      })
+      .def_property_readonly("config", &sim::Swarm::config)
+      .def_property_readonly("num_agents", &sim::Swarm::num_agents)
+      .def_property_readonly("steps_taken", &sim::Swarm::steps_taken)
+      .def_property_readonly("reset_attempts", &sim::Swarm::reset_attempts)
+      .def_property_readonly("seed", &sim::Swarm::seed);
+
+  py::class_<sim::NominalController>(m, "NominalController", R"doc(
+The nominal flocking controller u_i = -sum_j (v_i - v_j) - sum_j grad V(r_ij), clipped to u_max.
+mode "centralized" (the expert: every other agent) or "decentralized" (communication neighbours).
+Calling it on a Swarm or SwarmState returns {"global", "local", "saturated", "near_collisions"}.)doc")
+      .def(py::init([](const sim::SwarmConfig& c, const std::string& mode) {
+             return sim::NominalController(c, controller_mode(mode));
+           }),
+           py::arg("config"), py::arg("mode") = "centralized")
+      .def("__call__",
+           [](const sim::NominalController& c, py::handle state) {
+             const sim::SwarmState& s = state_of(state);
+             sim::NominalActions a;
+             {
+               py::gil_scoped_release release;
+               a = c(s);
+             }
+             return actions_dict(std::move(a));
+           },
+           py::arg("state"))
+      .def_property_readonly("mode", [](const sim::NominalController& c) {
+        return c.mode() == sim::ControllerMode::kCentralized ? "centralized" : "decentralized";
+      });
+
+  py::class_<sim::Observation>(m, "Observation", R"doc(
+What the agents know at one step, each in its own frame: the communication graph (src, dst),
+rot_ij and phi_ij per edge, features [N, 3] complex (F1, F2, F3) and features_real [N, 6].
+The array properties are read-only views.)doc")
+      .def_readonly("step", &sim::Observation::step)
+      .def_readonly("num_agents", &sim::Observation::num_agents)
+      .def_readonly("near_collisions", &sim::Observation::near_collisions)
+      .def_property_readonly("src", [](py::object self) {
+        return vector_view(self.cast<const sim::Observation&>().edges.src, self);
+      })
+      .def_property_readonly("dst", [](py::object self) {
+        return vector_view(self.cast<const sim::Observation&>().edges.dst, self);
+      })
+      .def_property_readonly("rot", [](py::object self) {
+        return vector_view(self.cast<const sim::Observation&>().rot, self);
+      })
+      .def_property_readonly("phi", [](py::object self) {
+        return vector_view(self.cast<const sim::Observation&>().phi, self);
+      })
+      .def_property_readonly("features", [](py::object self) {
+        return view_numpy(self.cast<const sim::Observation&>().features, self, false);
+      })
+      .def_property_readonly("features_real", [](py::object self) {
+        return view_numpy(self.cast<const sim::Observation&>().features_real, self, false);
+      })
+      .def("graph", &sim::observation_graph, "The GNN input graph: the edges with rot and phi");
+
+  m.def(
+      "observe",
+      [](py::handle state, const sim::SwarmConfig& config, py::object step) {
+        int64_t t = 0;
+        if (!step.is_none())
+          t = step.cast<int64_t>();
+        else if (py::isinstance<sim::Swarm>(state))
+          t = state.cast<const sim::Swarm&>().steps_taken();
+        const sim::SwarmState& s = state_of(state);
+        py::gil_scoped_release release;
+        return sim::observe(s, config, t);
+      },
+      py::arg("state"), py::arg("config"), py::arg("step") = py::none(),
+      "The observation of a Swarm or SwarmState: graph, rotations, local features");
+  m.def("observation_graph", &sim::observation_graph, py::arg("observation"));
+
+  m.def(
+      "clip_norm",
+      [](py::handle u, double u_max) {
+        std::vector<cdouble> v = to_vector<cdouble>(u, "u");
+        for (auto& x : v) x = sim::clip_norm(x, u_max);
+        return vector_to_numpy(std::move(v));
+      },
+      py::arg("u"), py::arg("u_max"), "u * min(1, u_max / |u|) elementwise (complex128 [N])");
+  m.def(
+      "to_agent_frames",
+      [](py::handle w, py::handle thetas) {
+        const auto t = to_vector<double>(thetas, "thetas");
+        return vector_to_numpy(sim::to_agent_frames(complex_vector(w, "vectors", t.size()), t));
+      },
+      py::arg("vectors"), py::arg("thetas"), "w^(i) = exp(-i theta_i) w_i");
+  m.def(
+      "to_global_frame",
+      [](py::handle w, py::handle thetas) {
+        const auto t = to_vector<double>(thetas, "thetas");
+        return vector_to_numpy(sim::to_global_frame(complex_vector(w, "vectors", t.size()), t));
+      },
+      py::arg("vectors"), py::arg("thetas"), "w_i = exp(i theta_i) w^(i)");
+
+  m.def(
+      "velocity_variance",
+      [](py::handle v) { return sim::velocity_variance(to_vector<cdouble>(v, "velocities")); },
+      py::arg("velocities"), "(1/N) sum_i |v_i - mean(v)|^2");
+  m.def(
+      "episode_cost", [](py::handle v) { return sim::episode_cost(to_vector<double>(v, "variances")); },
+      py::arg("variance_per_step"));
+  m.def(
+      "min_pairwise_distance",
+      [](py::handle p) { return sim::min_pairwise_distance(to_vector<cdouble>(p, "positions")); },
+      py::arg("positions"));
+  m.def(
+      "connected_components",
+      [](int64_t n, py::handle src, py::handle dst) {
+        return sim::connected_components(n, graph::EdgeList{to_index(src, "src"), to_index(dst, "dst")});
+      },
+      py::arg("num_nodes"), py::arg("src"), py::arg("dst"));
+
+  py::class_<sim::GnnPolicy, std::shared_ptr<sim::GnnPolicy>>(m, "GnnPolicy", R"doc(
+A trained model as a swarm policy: act(observation) returns each agent's acceleration in its own
+frame, action_scale * model output. GnnPolicy(path) loads a model file (its metadata sets the
+scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
+      .def(py::init([](const std::string& path) {
+             py::gil_scoped_release release;
+             return std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path));
+           }),
+           py::arg("path"))
+      .def(py::init([](const nn::InvariantGNN<float>& model, double scale) {
+             return policy_from_model(model, scale);
+           }),
+           py::arg("model"), py::arg("action_scale"))
+      .def(py::init([](const nn::BaselineGNN<float>& model, double scale) {
+             return policy_from_model(model, scale);
+           }),
+           py::arg("model"), py::arg("action_scale"))
+      .def(
+          "act",
+          [](const sim::GnnPolicy& p, const sim::Observation& obs) {
+            std::vector<cdouble> u;
+            {
+              py::gil_scoped_release release;
+              u = p.act(obs);
+            }
+            return vector_to_numpy(std::move(u));
+          },
+          py::arg("observation"))
+      .def("__call__",
+           [](const sim::GnnPolicy& p, const sim::Observation& obs) {
+             std::vector<cdouble> u;
+             {
+               py::gil_scoped_release release;
+               u = p.act(obs);
+             }
+             return vector_to_numpy(std::move(u));
+           })
+      .def_property_readonly("action_scale", &sim::GnnPolicy::action_scale)
+      .def_property_readonly("spec", [](const sim::GnnPolicy& p) {
+        const nn::ModelSpec s = p.spec();
+        py::dict d;
+        d["arch"] = s.arch;
+        d["in"] = s.in;
+        d["width"] = s.width;
+        d["layers"] = s.layers;
+        d["out"] = s.out;
+        return d;
+      });
+
+  m.attr("FIRST_TEST_SEED") = sim::kFirstTestSeed;
+  m.def("test_seeds", &sim::test_seeds, py::arg("first_seed"), py::arg("episodes"));
+
+  m.def(
+      "rollout",
+      [](py::handle controller, const sim::SwarmConfig& config, uint64_t seed, int64_t steps,
+         bool record_trajectory, bool clip, bool record_min_distance, double action_scale) {
+        Actor a = actor_from(controller, action_scale);
+        const sim::RolloutOptions o = rollout_options(steps, record_trajectory, clip, record_min_distance);
+        auto slot = std::make_shared<PythonErrorSlot>();
+        sim::RolloutResult r = run_released(slot, [&] {
+          if (a.mode) return sim::rollout(config, seed, sim::NominalController(config, *a.mode), o);
+          if (a.gnn) return sim::rollout(config, seed, a.gnn->as_policy(), o);
+          sim::Policy p;
+          {
+            py::gil_scoped_acquire gil;
+            p = python_policy(a.python, slot);
+          }
+          return sim::rollout(config, seed, p, o);
+        });
+        return rollout_dict(std::move(r));
+      },
+      py::arg("controller"), py::arg("config") = sim::SwarmConfig(), py::arg("seed") = 0,
+      py::arg("steps") = 200, py::arg("record_trajectory") = false,
+      py::arg("clip_policy_actions") = true, py::arg("record_min_distance") = true,
+      py::arg("action_scale") = 10.0,
+      "One episode; returns per-step metrics (and the trajectory when recorded) as a dict");
+
+  m.def(
+      "evaluate",
+      [](py::handle controller, const sim::SwarmConfig& env, int64_t episodes, py::object seeds,
+         uint64_t first_seed, int64_t steps, int threads, std::string out_dir, double action_scale,
+         bool record_min_distance) {
+        Actor a = actor_from(controller, action_scale);
+        const std::vector<uint64_t> s = seeds.is_none() ? sim::test_seeds(first_seed, episodes)
+                                                        : seeds.cast<std::vector<uint64_t>>();
+        const sim::RolloutOptions o = rollout_options(steps, false, true, record_min_distance);
+        auto slot = std::make_shared<PythonErrorSlot>();
+        sim::EvaluationRun run = run_released(slot, [&] {
+          if (a.mode) return sim::evaluate_controller(a.name, env, *a.mode, s, o, threads);
+          if (a.gnn) {
+            auto policy = a.gnn;
+            return sim::evaluate_policy(
+                a.name, env, [policy] { return policy->as_policy(); }, s, o, threads);
+          }
+          sim::Policy p;
+          {
+            py::gil_scoped_acquire gil;
+            p = python_policy(a.python, slot);
+          }
+          // One worker: every call needs the GIL anyway.
+          return sim::evaluate_policy(a.name, env, [p] { return p; }, s, o, 1);
+        });
+        if (!out_dir.empty()) {
+          py::gil_scoped_release release;
+          sim::write_evaluation(run, out_dir);
+        }
+        return evaluation_dict(std::move(run));
+      },
+      py::arg("controller"), py::arg("env") = sim::SwarmConfig(), py::arg("episodes") = 10,
+      py::arg("seeds") = py::none(), py::arg("first_seed") = sim::kFirstTestSeed,
+      py::arg("steps") = 200, py::arg("threads") = 2, py::arg("out_dir") = "",
+      py::arg("action_scale") = 10.0, py::arg("record_min_distance") = true,
+      R"doc(Evaluates a controller on the test episodes (seeds first_seed, first_seed + 1, ...).
+controller: "nominal", "decentralized", a model file path, a GnnPolicy, a float32 model (scaled
+by action_scale) or a Python callable(observation) -> local actions (run on one thread). Returns
+the summary as a dict; out_dir also writes variance.csv and summary.json there.)doc");
+
+  py::class_<sim::DaggerTrainer>(m, "DaggerTrainer", R"doc(
+DAgger imitation of the centralized nominal controller (sim/dagger.h).
+
+train(callback=None) runs the remaining episodes. After every episode the callback receives a
+dict (episode, episodes, beta, loss, episode_cost, buffer_size, seconds); returning False or
+raising StopIteration stops training after that episode (train returns normally, and a later
+train() continues from there). Any other exception propagates. Ctrl-C (SIGINT) raises
+KeyboardInterrupt at the next episode boundary, with or without a callback; the finished episodes
+are kept. The GIL is released while an episode runs.)doc")
+      .def(py::init<sim::DaggerConfig>(), py::arg("config"))
+      .def(
+          "train",
+          [](sim::DaggerTrainer& t, py::object callback, const std::string& checkpoint_dir,
+             bool resume) {
+            auto slot = std::make_shared<PythonErrorSlot>();
+            auto on_episode = [&](const sim::EpisodeReport& r) {
+              py::gil_scoped_acquire gil;
+              bool go_on = false;
+              try {
+                go_on = episode_boundary(callback, &r);
+              } catch (...) {
+                slot->error = std::current_exception();
+              }
+              if (!go_on) throw Unwind{};
+            };
+            try {
+              py::gil_scoped_release release;
+              t.train(checkpoint_dir, resume, on_episode);
+            } catch (const Unwind&) {
+            }
+            if (slot->error) std::rethrow_exception(slot->error);
+            return t.episodes_done();
+          },
+          py::arg("callback") = py::none(), py::arg("checkpoint_dir") = "",
+          py::arg("resume") = false,
+          "Trains until config.episodes are done or the callback stops it; returns episodes_done")
+      .def(
+          "train_episodes",
+          [](sim::DaggerTrainer& t, int64_t episodes, const std::string& checkpoint_dir) {
+            for (int64_t k = 0; k < episodes && t.episodes_done() < t.config().episodes; ++k) {
+              episode_boundary(py::none(), nullptr);
+              py::gil_scoped_release release;
+              t.train_episodes(1, checkpoint_dir);
+            }
+            return t.episodes_done();
+          },
+          py::arg("episodes"), py::arg("checkpoint_dir") = "",
+          "At most `episodes` more episodes (Ctrl-C is checked between them)")
+      .def_property_readonly("episodes_done", &sim::DaggerTrainer::episodes_done)
+      .def_property_readonly("config", &sim::DaggerTrainer::config)
+      .def("save_model", &sim::DaggerTrainer::save_model, py::arg("path"),
+           "Writes the learner's model file with metadata (action_scale, episodes, seed)")
+      .def("flat_parameters",
+           [](const sim::DaggerTrainer& t) { return vector_to_numpy(t.flat_parameters()); })
+      .def(
+          "policy",
+          [](const sim::DaggerTrainer& t) {
+            const std::string path = temp_model_path();
+            t.save_model(path);
+            auto p = std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path));
+            std::filesystem::remove(path);
+            return p;
+          },
+          "A GnnPolicy with a copy of the current learner (and its action scale)")
+      .def(
+          "model",
+          [](const sim::DaggerTrainer& t) -> py::object {
+            const std::string path = temp_model_path();
+            t.save_model(path);
+            nn::AnyModel<float> model = nn::load_model<float>(path);
+            std::filesystem::remove(path);
+            return std::visit([](auto&& p) { return py::cast(std::move(p)); }, std::move(model));
+          },
+          "A float32 copy of the current learner (InvariantGNN or BaselineGNN)");
+
+  m.def(
+      "run_sweep",
+      [](const std::string& out, int64_t episodes, int jobs, int64_t test_episodes,
+         std::vector<int64_t> layers, std::vector<int64_t> widths, std::vector<std::string> archs,
+         py::object base, int threads) {
+        sim::SweepOptions o;
+        o.out = out;
+        o.episodes = episodes;
+        o.jobs = jobs;
+        o.test_episodes = test_episodes;
+        o.layers = std::move(layers);
+        o.widths = std::move(widths);
+        o.archs = std::move(archs);
+        if (!base.is_none()) o.base = base.cast<sim::DaggerConfig>();
+        o.threads = threads;
+        {
+          py::gil_scoped_release release;
+          sim::run_sweep(o);
+        }
+        py::module_ json = py::module_::import("json");
+        std::ifstream in(out + "/results.json");
+        std::stringstream text;
+        text << in.rdbuf();
+        return json.attr("loads")(text.str());
+      },
+      py::arg("out"), py::arg("episodes") = 400, py::arg("jobs") = 2, py::arg("test_episodes") = 50,
+      py::arg("layers") = std::vector<int64_t>{2, 3, 4},
+      py::arg("widths") = std::vector<int64_t>{8, 16, 32},
+      py::arg("archs") = std::vector<std::string>{"invariant", "baseline"},
+      py::arg("base") = py::none(), py::arg("threads") = 2,
+      "The paper's sweep (sim/experiments.h) into `out`; returns results.json as a dict. Not "
+      "interruptible from Python (it runs to the end once started).");
+}
+
+}  // namespace cvgnn::python
