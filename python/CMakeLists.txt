@@ -49,10 +49,13 @@ foreach(file ${cvgnn_python_sources})
 endforeach()
 add_custom_target(cvgnn_python ALL DEPENDS ${cvgnn_python_outputs} _cvgnn)
 
-if(Python3_SITEARCH)
+# The interpreter's own site directory for platform-specific packages (on Debian
+# /usr/local/lib/python3.X/dist-packages, which is on /usr/bin/python3's sys.path).
+execute_process(
+  COMMAND ${Python3_EXECUTABLE} -c "import sysconfig; print(sysconfig.get_path('platlib'))"
+  OUTPUT_VARIABLE cvgnn_python_site OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE site_status)
+if(NOT site_status EQUAL 0 OR cvgnn_python_site STREQUAL "")
   set(cvgnn_python_site ${Python3_SITEARCH})
-else()
-  set(cvgnn_python_site ${CMAKE_INSTALL_LIBDIR}/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/site-packages)
 endif()
 set(CVGNN_PYTHON_INSTALL_DIR ${cvgnn_python_site} CACHE PATH
   "Where `cmake --install` puts the cvgnn Python package (relative: under CMAKE_INSTALL_PREFIX)")

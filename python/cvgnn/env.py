@@ -148,14 +148,17 @@ class SwarmEnv:
             segments = np.stack([np.stack([p[src].real, p[src].imag], 1),
                                  np.stack([p[dst].real, p[dst].imag], 1)], 1)
             ax.add_collection(LineCollection(segments, colors="0.8", linewidths=0.5))
-        heading = np.exp(1j * self.swarm.thetas) * 0.08
+        heading = np.exp(1j * self.swarm.thetas) * 0.15
         ax.quiver(p.real, p.imag, heading.real, heading.imag, color="tab:red", angles="xy",
                   scale_units="xy", scale=1, width=0.004)
         ax.quiver(p.real, p.imag, v.real, v.imag, color="tab:blue", angles="xy", scale_units="xy",
                   scale=4, width=0.003)
         ax.scatter(p.real, p.imag, s=12, c="black", zorder=3)
-        span = max(float(np.ptp(p.real, initial=0.0)), float(np.ptp(p.imag, initial=0.0)), 1.0) / 2 + 0.5
-        cx, cy = float(np.mean(p.real)) if len(p) else 0.0, float(np.mean(p.imag)) if len(p) else 0.0
+        if len(p):
+            span = max(float(np.ptp(p.real)), float(np.ptp(p.imag)), 1.0) / 2 + 0.5
+            cx, cy = float(np.mean(p.real)), float(np.mean(p.imag))
+        else:
+            span, cx, cy = 1.0, 0.0, 0.0
         ax.set_xlim(cx - span, cx + span)
         ax.set_ylim(cy - span, cy + span)
         ax.set_aspect("equal")

@@ -1,0 +1,116 @@
+"""DAgger from Python with a per-episode callback, evaluation dicts and the sweep."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+import cvgnn
+
+
+def tiny_dagger(**fields):
+    config = cvgnn.DaggerConfig(width=4, layers=2, episodes=3, steps=8, updates_per_episode=3,
+                                batch_size=2, seed=3, **fields)
+    config.env = cvgnn.SwarmConfig(num_agents=10)
+    return config
+
+
+def test_callback_sees_every_episode():
+    trainer = cvgnn.DaggerTrainer(tiny_dagger())
+    reports = []
+    assert trainer.train(callback=reports.append) == 3
+    assert [r["episode"] for r in reports] == [1, 2, 3]
+    assert all(r["episodes"] == 3 and r["loss"] >= 0 and r["buffer_size"] == 8 * r["episode"] for r in reports)
+    assert reports[0]["beta"] == 1.0
+
+
+@pytest.mark.parametrize("stop", ["false", "stopiteration"])
+def test_callback_stops_training(stop):
+    trainer = cvgnn.DaggerTrainer(tiny_dagger())
+
+    def callback(report):
+        if stop == "false":
+            return False
+        raise StopIteration
+
+    assert trainer.train(callback=callback) == 1
+    assert trainer.episodes_done == 1
+    # train() continues where the stopped run left off, and ends as an uninterrupted run ends.
+    assert trainer.train() == 3
+    straight = cvgnn.DaggerTrainer(tiny_dagger())
+    straight.train()
+    np.testing.assert_array_equal(trainer.flat_parameters(), straight.flat_parameters())
+
+
+def test_callback_exceptions_propagate():
+    trainer = cvgnn.DaggerTrainer(tiny_dagger())
+
+    def callback(report):
+        raise RuntimeError("logger failed")
+
+    with pytest.raises(RuntimeError, match="logger failed"):
+        trainer.train(callback=callback)
+    assert trainer.episodes_done == 1
+
+
+def test_bad_configuration_raises_cvgnn_error():
+    with pytest.raises(cvgnn.Error, match="arch"):
+        cvgnn.DaggerTrainer(tiny_dagger(arch="transformer"))
+    with pytest.raises(TypeError, match="no field"):
+        cvgnn.DaggerConfig(widht=8)
+
+
+def test_trained_model_evaluates_like_its_file(tmp_path):
+    trainer = cvgnn.DaggerTrainer(tiny_dagger())
+    trainer.train()
+    path = str(tmp_path / "inv.json")
+    trainer.save_model(path)
+    env = cvgnn.SwarmConfig(num_agents=10)
+    from_file = cvgnn.evaluate(path, env, episodes=3, steps=10)
+    from_policy = cvgnn.evaluate(trainer.policy(), env, episodes=3, steps=10)
+    from_model = cvgnn.evaluate(trainer.model(), env, episodes=3, steps=10, action_scale=10.0)
+    for other in (from_policy, from_model):
+        np.testing.assert_array_equal(other["costs"], from_file["costs"])
+    assert from_file["episodes"] == 3 and from_file["variance_mean"].shape == (10,)
+    assert from_file["cost_mean"] == pytest.approx(np.mean(from_file["costs"]))
+    # A Python callable policy runs through the same rollout.
+    policy = trainer.policy()
+    from_callable = cvgnn.evaluate(lambda obs: policy.act(obs), env, episodes=3, steps=10)
+    np.testing.assert_array_equal(from_callable["costs"], from_file["costs"])
+
+
+def test_evaluation_summary_matches_rollouts_and_writes_files(tmp_path):
+    env = cvgnn.SwarmConfig(num_agents=10)
+    summary = cvgnn.evaluate("nominal", env, episodes=4, steps=12, threads=2, out_dir=str(tmp_path / "nom"))
+    costs = [cvgnn.rollout("nominal", env, seed=cvgnn.FIRST_TEST_SEED + k, steps=12)["cost"] for k in range(4)]
+    np.testing.assert_allclose(summary["costs"], costs, rtol=1e-12)
+    assert summary["cost_std"] == pytest.approx(np.std(costs), rel=1e-9)
+    with open(tmp_path / "nom" / "summary.json") as f:
+        assert json.load(f)["episodes"] == 4
+    decentralized = cvgnn.evaluate("decentralized", env, episodes=4, steps=12)
+    assert decentralized["name"] == "decentralized"
+    assert not np.array_equal(decentralized["costs"], summary["costs"])
+
+
+def test_python_policy_errors_propagate():
+    env = cvgnn.SwarmConfig(num_agents=10)
+
+    def broken(obs):
+        raise KeyError("no action")
+
+    with pytest.raises(KeyError, match="no action"):
+        cvgnn.evaluate(broken, env, episodes=1, steps=3)
+    with pytest.raises(ValueError, match=r"shape"):
+        cvgnn.evaluate(lambda obs: np.zeros(3, np.complex128), env, episodes=1, steps=3)
+
+
+def test_tiny_sweep(tmp_path):
+    base = tiny_dagger()
+    base.env = cvgnn.SwarmConfig(num_agents=8)
+    base.steps = 5
+    out = str(tmp_path / "sweep")
+    results = cvgnn.run_sweep(out, episodes=1, jobs=1, test_episodes=1, layers=[1], widths=[2],
+                              archs=["invariant", "baseline"], base=base, threads=1)
+    assert {m["name"] for m in results["models"]} == {"invariant_L1_W2", "baseline_L1_W2"}
+    assert "nominal" in results and "extended" in results
+    assert os.path.exists(os.path.join(out, "results.md"))
