@@ -59,9 +59,9 @@ if(NOT site_status EQUAL 0 OR cvgnn_python_site STREQUAL "")
 endif()
 set(CVGNN_PYTHON_INSTALL_DIR ${cvgnn_python_site} CACHE PATH
   "Where `cmake --install` puts the cvgnn Python package (relative: under CMAKE_INSTALL_PREFIX)")
-install(TARGETS _cvgnn LIBRARY DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn)
+install(TARGETS _cvgnn LIBRARY DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn COMPONENT python)
 foreach(file ${cvgnn_python_sources})
-  install(FILES cvgnn/${file} DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn)
+  install(FILES cvgnn/${file} DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn COMPONENT python)
 endforeach()
 
 if(CVGNN_BUILD_TESTS)

@@ -143,7 +143,9 @@ def module_from_model_file(path, precision=None):
 
     precision: "float32" or "float64" (default: the file's). The module's forward(x, graph) takes
     a torch tensor x ([N, in], complex for the invariant model, real for the baseline) and a
-    cvgnn.Graph (or GraphTensors); it has .spec and .metadata from the file.
+    cvgnn.Graph (or GraphTensors); it has .spec and .metadata from the file. Its parameter names
+    (and state_dict keys) are the file's; torch lists all convs before the activations, where
+    cvgnn interleaves them, so match parameters by name.
     """
     if precision is None:
         with open(path) as f:
@@ -175,10 +177,14 @@ def _grad_or_none(v, needed):
     return _torch.from_numpy(np.array(v.grad))
 
 
-def _backward(ctx, grad_output):
+def _backward(ctx, grad_output, inputs):
+    # torch may run backward through the same graph more than once (retain_graph, gradcheck):
+    # cvgnn keeps its graph as long as ctx does, and each pass starts from zero gradients.
     out = ctx.cvgnn_output
+    for v in inputs:
+        v.zero_grad()
     if out.requires_grad:
-        out.backward(grad_output.detach().cpu().contiguous().numpy())
+        out.backward(grad_output.detach().cpu().contiguous().numpy(), retain_graph=True)
 
 
 class ComplexSAGEConvFunction(_torch.autograd.Function):
@@ -196,8 +202,8 @@ class ComplexSAGEConvFunction(_torch.autograd.Function):
     @staticmethod
     @_torch.autograd.function.once_differentiable
     def backward(ctx, grad_output):
-        _backward(ctx, grad_output)
         xv, wv = ctx.cvgnn_inputs
+        _backward(ctx, grad_output, (xv, wv))
         return _grad_or_none(xv, ctx.needs_input_grad[0]), _grad_or_none(wv, ctx.needs_input_grad[1]), None
 
 
@@ -214,7 +220,7 @@ class PhaseAmplitudeTanhFunction(_torch.autograd.Function):
     @staticmethod
     @_torch.autograd.function.once_differentiable
     def backward(ctx, grad_output):
-        _backward(ctx, grad_output)
+        _backward(ctx, grad_output, ctx.cvgnn_inputs)
         return tuple(_grad_or_none(v, ctx.needs_input_grad[k]) for k, v in enumerate(ctx.cvgnn_inputs))
 
 
@@ -234,8 +240,8 @@ class InvariantGNNFunction(_torch.autograd.Function):
     @staticmethod
     @_torch.autograd.function.once_differentiable
     def backward(ctx, grad_output):
-        _backward(ctx, grad_output)
         xv, pv = ctx.cvgnn_inputs
+        _backward(ctx, grad_output, [xv, *pv])
         grads = [_grad_or_none(v, ctx.needs_input_grad[3 + k]) for k, v in enumerate(pv)]
         return (_grad_or_none(xv, ctx.needs_input_grad[0]), None, None, *grads)
 
