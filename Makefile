@@ -11,7 +11,8 @@ LAUNCHER := $(if $(CCACHE),-DCMAKE_CXX_COMPILER_LAUNCHER=$(CCACHE))
 
 # Debian packages the build, tests, plots and comparison benchmarks use.
 DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
-               nlohmann-json3-dev libcli11-dev python3-matplotlib python3-numpy
+               nlohmann-json3-dev libcli11-dev python3-matplotlib python3-numpy \
+               pybind11-dev python3-dev python3-pytest
 
 .PHONY: all deps configure build test test-asan demo bench bench-compare clean format
 

@@ -35,6 +35,7 @@ class GraphTensors:
     mean divisor 1 / max(in_degree, 1) per node."""
 
     def __init__(self, graph, dtype=_torch.float32):
+        self.graph = graph  # the cvgnn.Graph, for the autograd Functions
         self.num_nodes = graph.num_nodes
         self.src = _torch.from_numpy(np.array(graph.src, dtype=np.int64))
         self.dst = _torch.from_numpy(np.array(graph.dst, dtype=np.int64))
@@ -52,6 +53,10 @@ class GraphTensors:
 
 def graph_tensors(graph, dtype=_torch.float32):
     return graph if isinstance(graph, GraphTensors) else GraphTensors(graph, dtype)
+
+
+def _cvgnn_graph(graph):
+    return graph.graph if isinstance(graph, GraphTensors) else graph
 
 
 def _real_dtype(t):
@@ -195,7 +200,7 @@ class ComplexSAGEConvFunction(_torch.autograd.Function):
     def forward(ctx, x, weight, graph):
         xv = _to_cvgnn(x, ctx.needs_input_grad[0])
         wv = _to_cvgnn(weight, ctx.needs_input_grad[1])
-        out = _cvgnn.complex_sage_conv(xv, wv, graph)
+        out = _cvgnn.complex_sage_conv(xv, wv, _cvgnn_graph(graph))
         ctx.cvgnn_inputs, ctx.cvgnn_output = (xv, wv), out
         return _torch.from_numpy(out.numpy())
 
@@ -233,7 +238,7 @@ class InvariantGNNFunction(_torch.autograd.Function):
     def forward(ctx, x, graph, model, *parameters):
         xv = _to_cvgnn(x, ctx.needs_input_grad[0])
         pv = [_to_cvgnn(p, ctx.needs_input_grad[3 + k]) for k, p in enumerate(parameters)]
-        out = model.forward_with(pv, xv, graph)
+        out = model.forward_with(pv, xv, _cvgnn_graph(graph))
         ctx.cvgnn_inputs, ctx.cvgnn_output = (xv, pv), out
         return _torch.from_numpy(out.numpy())
 
