@@ -13,11 +13,13 @@ graph, a 2 x 8 model, Adam. Rows:
   torch            the same model in plain PyTorch (cvgnn.torch.module_from_model_file) with
                    torch.optim.Adam, torch.set_num_threads(1)
   torch + cvgnn    PyTorch driving cvgnn's forward and backward (cvgnn.torch.CvgnnModel)
-Each time is the median over rounds of the mean over `steps` steps, in microseconds.
+Each time is the median over rounds of the mean over `steps` steps, in microseconds; the runs
+alternate round by round, in a shuffled order. "overhead per call" is the median over rounds of train_step - C++ loop.
 """
 import argparse
 import os
 import platform
+import random
 import statistics
 import tempfile
 import time
@@ -45,14 +47,23 @@ def minibatch(batch, agents=100, seed=0):
     return b.graph, b.collate_nodes(xs), b.collate_nodes(xr), y, y_real
 
 
-def timed(run, steps, rounds):
-    run(2)  # warm-up (allocator caches, branch predictors)
-    per_round = []
+def timed(runs, steps, rounds):
+    """Median microseconds per step of each run; the runs alternate round by round, so that all of
+    them see the same machine conditions (a shared machine drifts between minutes). Also returns
+    the per-round times."""
+    for run in runs.values():
+        run(2)  # warm-up (allocator caches, branch predictors)
+    times = {name: [] for name in runs}
+    order = list(runs)
+    shuffle = random.Random(0).shuffle
     for _ in range(rounds):
-        start = time.perf_counter()
-        run(steps)
-        per_round.append((time.perf_counter() - start) / steps * 1e6)
-    return statistics.median(per_round)
+        shuffle(order)  # no run always follows the same one (caches, clock boosts)
+        for name in order:
+            run = runs[name]
+            start = time.perf_counter()
+            run(steps)
+            times[name].append((time.perf_counter() - start) / steps * 1e6)
+    return {name: statistics.median(t) for name, t in times.items()}, times
 
 
 def bench_case(arch, batch, steps, rounds, torch):
@@ -60,16 +71,16 @@ def bench_case(arch, batch, steps, rounds, torch):
     x, y = (x_c, y_c) if arch == "invariant" else (x_r, y_r)
     make = cvgnn.InvariantGNN if arch == "invariant" else cvgnn.BaselineGNN
     loss_fn = cvgnn.mean_squared_modulus if arch == "invariant" else cvgnn.mean_squared_norm
-    rows = {}
+    runs = {}
 
     model = make(8, 2, seed=1)
     opt = cvgnn.Adam(model, lr=1e-3)
-    rows["C++ loop"] = timed(lambda n: model._train_step_loop(opt, x, g, y, n), steps, rounds)
+    runs["C++ loop"] = lambda n: model._train_step_loop(opt, x, g, y, n)
 
     def python_calls(n):
         for _ in range(n):
             model.train_step(opt, x, g, y)
-    rows["train_step"] = timed(python_calls, steps, rounds)
+    runs["train_step"] = python_calls
 
     def composed(n):
         for _ in range(n):
@@ -77,7 +88,7 @@ def bench_case(arch, batch, steps, rounds, torch):
             loss = loss_fn(model.forward(cvgnn.Variable(x), g), cvgnn.Variable(y))
             loss.backward()
             opt.step()
-    rows["composed"] = timed(composed, steps, rounds)
+    runs["composed"] = composed
 
     if torch is not None:
         import cvgnn.torch as ct
@@ -88,21 +99,27 @@ def bench_case(arch, batch, steps, rounds, torch):
             module = ct.module_from_model_file(path)
         tg = ct.GraphTensors(g)
         tx, ty = torch.from_numpy(x), torch.from_numpy(y)
-        topt = torch.optim.Adam(module.parameters(), lr=1e-3)
 
-        def torch_steps(n, module=module, topt=topt):
-            for _ in range(n):
-                topt.zero_grad()
-                out = module(tx, tg)
-                loss = ((out - ty).abs() ** 2).mean() if arch == "invariant" else ((out - ty) ** 2).sum(1).mean()
-                loss.backward()
-                topt.step()
-        rows["torch"] = timed(torch_steps, steps, rounds)
+        def torch_steps(module, graph):
+            topt = torch.optim.Adam(module.parameters(), lr=1e-3)
+
+            def run(n):
+                for _ in range(n):
+                    topt.zero_grad()
+                    out = module(tx, graph)
+                    if arch == "invariant":
+                        loss = ((out - ty).abs() ** 2).mean()
+                    else:
+                        loss = ((out - ty) ** 2).sum(1).mean()
+                    loss.backward()
+                    topt.step()
+            return run
+        runs["torch"] = torch_steps(module, tg)
         if arch == "invariant":
-            wrapped = ct.CvgnnModel(make(8, 2, seed=1))
-            wopt = torch.optim.Adam(wrapped.parameters(), lr=1e-3)
-            rows["torch + cvgnn"] = timed(lambda n: torch_steps(n, wrapped, wopt), steps, rounds)
-    return g, rows
+            runs["torch + cvgnn"] = torch_steps(ct.CvgnnModel(make(8, 2, seed=1)), tg)
+    medians, times = timed(runs, steps, rounds)
+    overhead = statistics.median(a - b for a, b in zip(times["train_step"], times["C++ loop"]))
+    return g, medians, overhead
 
 
 def main():
@@ -115,17 +132,23 @@ def main():
     except ImportError:
         torch = None
         print("(PyTorch not importable: its rows are skipped)")
-    print("machine: %s, %d cores, Python %s, %s" % (platform.processor() or platform.machine(), os.cpu_count(),
+    cpu = platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    print("machine: %s, %d cores, Python %s, %s" % (cpu, os.cpu_count(),
                                                     platform.python_version(), "torch " + torch.__version__ if torch else "no torch"))
     print("| model | batch (nodes, edges) | C++ loop | train_step | overhead per call | composed | torch | torch + cvgnn |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for arch in ["invariant", "baseline"]:
         for batch in [1, 20]:
-            g, rows = bench_case(arch, batch, args.steps, args.rounds, torch)
+            g, rows, overhead = bench_case(arch, batch, args.steps, args.rounds, torch)
             fmt = lambda k: ("%.0f us" % rows[k]) if k in rows else "-"  # noqa: E731
             print("| %s 2x8 | %d (%d, %d) | %s | %s | %+.1f us | %s | %s | %s |" % (
                 arch, batch, g.num_nodes, g.num_edges, fmt("C++ loop"), fmt("train_step"),
-                rows["train_step"] - rows["C++ loop"], fmt("composed"), fmt("torch"), fmt("torch + cvgnn")))
+                overhead, fmt("composed"), fmt("torch"), fmt("torch + cvgnn")))
 
 
 if __name__ == "__main__":

@@ -215,15 +215,15 @@ py::object forward_any(const M& m, py::handle x, const graph::Graph& g) {
 }
 
 template <class T, class M>
-double train_step(const M& model, nn::Optimizer<core::real_t<T>>& opt, const core::Tensor<T>& x,
-                  const graph::Graph& g, const core::Tensor<T>& target) {
+double train_step(const M& model, nn::Optimizer<core::real_t<T>>& opt, core::Tensor<T> x,
+                  const graph::Graph& g, core::Tensor<T> target) {
   opt.zero_grad();
-  core::Variable<T> y = model.forward(core::Variable<T>(x), g);
+  core::Variable<T> y = model.forward(core::Variable<T>(std::move(x)), g);
   core::Variable<core::real_t<T>> loss;
   if constexpr (core::is_complex_v<T>)
-    loss = nn::mean_squared_modulus(y, core::Variable<T>(target));
+    loss = nn::mean_squared_modulus(y, core::Variable<T>(std::move(target)));
   else
-    loss = nn::mean_squared_norm(y, core::Variable<T>(target));
+    loss = nn::mean_squared_norm(y, core::Variable<T>(std::move(target)));
   loss.backward();
   opt.step();
   return static_cast<double>(loss.value().item());
@@ -255,7 +255,7 @@ void bind_model_io(py::class_<M>& c) {
             core::Tensor<T> xt = to_tensor<T>(x, "x", {g.num_nodes(), m.spec().in});
             core::Tensor<T> yt = to_tensor<T>(target, "target", {g.num_nodes(), m.spec().out});
             py::gil_scoped_release release;
-            return train_step<T>(m, o, xt, g, yt);
+            return train_step<T>(m, o, std::move(xt), g, std::move(yt));
           },
           py::arg("optimizer"), py::arg("x"), py::arg("graph"), py::arg("target"),
           "One training step in C++: zero_grad, forward, loss (mean squared modulus for the "
@@ -269,6 +269,7 @@ void bind_model_io(py::class_<M>& c) {
             core::Tensor<T> xt = to_tensor<T>(x, "x"), yt = to_tensor<T>(target, "target");
             py::gil_scoped_release release;
             const auto start = std::chrono::steady_clock::now();
+            // Each step copies its inputs once, as a call from Python converts them once.
             for (int64_t k = 0; k < iterations; ++k) train_step<T>(m, o, xt, g, yt);
             return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
           },

@@ -147,16 +147,15 @@ struct PythonErrorSlot {
 };
 struct Unwind {};
 
-// A rollout Policy calling a Python function(observation) -> local actions.
-sim::Policy python_policy(py::function fn, std::shared_ptr<PythonErrorSlot> slot) {
-  auto shared_fn = std::make_shared<py::function>(std::move(fn));
-  return [shared_fn, slot](const sim::Observation& obs) {
+// A rollout Policy calling a Python function(observation) -> local actions. The function is held
+// by the caller for the whole run; the Policy keeps only a non-owning handle, so copying and
+// destroying it (which the library does without the GIL) touches no reference count.
+sim::Policy python_policy(py::handle fn, std::shared_ptr<PythonErrorSlot> slot) {
+  return [fn, slot](const sim::Observation& obs) {
     py::gil_scoped_acquire gil;
     try {
-      py::object out = (*shared_fn)(sim::Observation(obs));
+      py::object out = fn(sim::Observation(obs));
       return actions_from(out, obs.num_agents, "policy output");
-    } catch (py::error_already_set&) {
-      slot->error = std::current_exception();
     } catch (...) {
       slot->error = std::current_exception();
     }
@@ -214,6 +213,8 @@ Actor actor_from(py::handle obj, double action_scale) {
     a.gnn = policy_from_model(obj.cast<const nn::InvariantGNN<float>&>(), action_scale);
   } else if (py::isinstance<nn::BaselineGNN<float>>(obj)) {
     a.gnn = policy_from_model(obj.cast<const nn::BaselineGNN<float>&>(), action_scale);
+  } else if (py::isinstance<nn::InvariantGNN<double>>(obj) || py::isinstance<nn::BaselineGNN<double>>(obj)) {
+    throw py::type_error("a policy runs in float32: pass a float32 model (InvariantGNN, BaselineGNN)");
   } else if (py::isinstance<py::function>(obj) || py::hasattr(obj, "__call__")) {
     a.python = py::reinterpret_borrow<py::function>(obj);
     a.name = py::str(py::getattr(obj, "__name__", py::str("python policy"))).cast<std::string>();

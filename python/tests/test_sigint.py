@@ -11,8 +11,8 @@ config = cvgnn.DaggerConfig(width=4, layers=2, episodes=100000, steps=10, update
                             batch_size=2)
 config.env = cvgnn.SwarmConfig(num_agents=10)
 trainer = cvgnn.DaggerTrainer(config)
-print("ready", flush=True)
 try:
+    print("ready", flush=True)
     trainer.train(callback=CALLBACK)
 except KeyboardInterrupt:
     print("interrupted after", trainer.episodes_done, flush=True)
@@ -28,7 +28,7 @@ def run_and_interrupt(callback):
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert child.stdout.readline().strip() == "ready"
-        time.sleep(0.5)  # inside train(), with the GIL released
+        time.sleep(1.0)  # by then inside train(), with the GIL released (an episode takes ~1 ms)
         child.send_signal(signal.SIGINT)
         out, err = child.communicate(timeout=60)
     finally:
