@@ -78,8 +78,7 @@ inline std::string shape_string(const py::array& a) {
 inline void require_shape(const py::array& a, const std::string& what,
                           const std::vector<int64_t>& dims) {
   bool ok = a.ndim() == static_cast<py::ssize_t>(dims.size());
-  for (std::size_t k = 0; ok && k < dims.size(); ++k)
-    ok = dims[k] < 0 || a.shape(k) == dims[k];
+  for (std::size_t k = 0; ok && k < dims.size(); ++k) ok = dims[k] < 0 || a.shape(k) == dims[k];
   if (!ok) {
     std::string want = "(";
     for (std::size_t k = 0; k < dims.size(); ++k)
@@ -103,8 +102,8 @@ core::Tensor<T> to_tensor(py::handle obj, const std::string& what,
   require_contiguous(a, what);
   if (dims) require_shape(a, what, *dims);
   if (a.ndim() > core::kMaxRank)
-    throw py::value_error(what + " has " + std::to_string(a.ndim()) + " axes; cvgnn tensors have at most " +
-                          std::to_string(core::kMaxRank));
+    throw py::value_error(what + " has " + std::to_string(a.ndim()) +
+                          " axes; cvgnn tensors have at most " + std::to_string(core::kMaxRank));
   std::vector<int64_t> extents(a.shape(), a.shape() + a.ndim());
   auto t = core::Tensor<T>::uninitialized(core::Shape(extents));
   if (t.numel() > 0) std::memcpy(t.data(), a.data(), sizeof(T) * static_cast<size_t>(t.numel()));
@@ -196,9 +195,11 @@ template <class T>
 const core::Variable<T>& get_variable(const PyVariable& pv, const std::string& what) {
   if (auto* p = std::get_if<core::Variable<T>>(&pv.v)) return *p;
   std::string actual;
-  std::visit([&](const auto& x) {
-    actual = dtype_string<typename std::decay_t<decltype(x.value())>::value_type>();
-  }, pv.v);
+  std::visit(
+      [&](const auto& x) {
+        actual = dtype_string<typename std::decay_t<decltype(x.value())>::value_type>();
+      },
+      pv.v);
   throw py::type_error(what + " must be a " + dtype_string<T>() + " Variable, got " + actual);
 }
 

@@ -54,15 +54,13 @@ Variable(value, requires_grad=False) copies `value` (a NumPy array) once. `.valu
 are NumPy views of the node's tensors (no copy; writing into `.value` changes the Variable).
 Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
       .def(py::init(&variable_from), py::arg("value"), py::arg("requires_grad") = false)
-      .def_property_readonly("value",
-                             [](py::object self) {
-                               const auto& pv = self.cast<const PyVariable&>();
-                               return std::visit(
-                                   [&](const auto& x) -> py::array {
-                                     return view_numpy(x.value(), self);
-                                   },
-                                   pv.v);
-                             })
+      .def_property_readonly(
+          "value",
+          [](py::object self) {
+            const auto& pv = self.cast<const PyVariable&>();
+            return std::visit(
+                [&](const auto& x) -> py::array { return view_numpy(x.value(), self); }, pv.v);
+          })
       .def_property_readonly(
           "grad",
           [](py::object self) -> py::object {
@@ -137,17 +135,17 @@ Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
            [](const PyVariable& pv) {
              return std::visit([](const auto& x) { return wrap(x.detach()); }, pv.v);
            })
-      .def("numpy",
-           [](const PyVariable& pv) {
-             return std::visit(
-                 [](const auto& x) -> py::array { return to_numpy(core::Tensor(x.value())); },
-                 pv.v);
-           },
-           "A copy of the value as a NumPy array")
+      .def(
+          "numpy",
+          [](const PyVariable& pv) {
+            return std::visit(
+                [](const auto& x) -> py::array { return to_numpy(core::Tensor(x.value())); }, pv.v);
+          },
+          "A copy of the value as a NumPy array")
       .def("item",
            [](const PyVariable& pv) {
-             return std::visit([](const auto& x) -> py::object { return py::cast(x.value().item()); },
-                               pv.v);
+             return std::visit(
+                 [](const auto& x) -> py::object { return py::cast(x.value().item()); }, pv.v);
            })
       .def("__repr__",
            [](const PyVariable& pv) {
@@ -173,7 +171,8 @@ Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
            })
       .def("__matmul__",
            [](const PyVariable& a, const PyVariable& b) {
-             return binary(a, b, "@", [](const auto& x, const auto& y) { return core::matmul(x, y); });
+             return binary(a, b, "@",
+                           [](const auto& x, const auto& y) { return core::matmul(x, y); });
            })
       .def("__neg__", [](const PyVariable& a) {
         return std::visit([](const auto& x) { return wrap(-x); }, a.v);
@@ -209,9 +208,12 @@ Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
         },
         py::arg("z"), doc);
   };
-  complex_to_real("real", [](const auto& z) { return core::real(z); }, "Re z");
-  complex_to_real("imag", [](const auto& z) { return core::imag(z); }, "Im z");
-  complex_to_real("abs2", [](const auto& z) { return core::abs2(z); }, "|z|^2");
+  complex_to_real(
+      "real", [](const auto& z) { return core::real(z); }, "Re z");
+  complex_to_real(
+      "imag", [](const auto& z) { return core::imag(z); }, "Im z");
+  complex_to_real(
+      "abs2", [](const auto& z) { return core::abs2(z); }, "|z|^2");
 
   m.def(
       "mse",

@@ -11,7 +11,8 @@ namespace cvgnn::python {
 namespace {
 
 py::tuple edges_to_numpy(graph::EdgeList&& edges) {
-  return py::make_tuple(vector_to_numpy(std::move(edges.src)), vector_to_numpy(std::move(edges.dst)));
+  return py::make_tuple(vector_to_numpy(std::move(edges.src)),
+                        vector_to_numpy(std::move(edges.dst)));
 }
 
 graph::EdgeList edges_from(py::handle src, py::handle dst) {
@@ -63,7 +64,8 @@ py::tuple radius_graph_any(py::handle positions, double r, py::object ptr) {
 template <class T>
 py::list split_nodes(const graph::GraphBatch& b, py::handle nodes) {
   py::list out;
-  for (auto& part : b.split_nodes(to_tensor<T>(nodes, "nodes"))) out.append(to_numpy(std::move(part)));
+  for (auto& part : b.split_nodes(to_tensor<T>(nodes, "nodes")))
+    out.append(to_numpy(std::move(part)));
   return out;
 }
 
@@ -89,7 +91,9 @@ auto by_dtype(py::handle sample, const char* what, Args&&... args) {
 }
 template <class T>
 struct SplitNodes {
-  static py::list run(const graph::GraphBatch& b, py::handle nodes) { return split_nodes<T>(b, nodes); }
+  static py::list run(const graph::GraphBatch& b, py::handle nodes) {
+    return split_nodes<T>(b, nodes);
+  }
 };
 template <class T>
 struct CollateNodes {
@@ -142,30 +146,32 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
           py::arg("positions"), py::arg("radius"), py::arg("theta") = py::none(),
           "The radius graph of `positions` (edges j -> i for |p_i - p_j| < radius), with frames "
           "from `theta` when given")
-      .def("with_edge_frames",
-           [](const graph::Graph& g, py::handle rot, py::handle ang) {
-             return g.with_edge_frames(optional_rotations(rot), optional_angles(ang));
-           },
-           py::arg("rotations"), py::arg("angles") = py::none())
+      .def(
+          "with_edge_frames",
+          [](const graph::Graph& g, py::handle rot, py::handle ang) {
+            return g.with_edge_frames(optional_rotations(rot), optional_angles(ang));
+          },
+          py::arg("rotations"), py::arg("angles") = py::none())
       .def_property_readonly("num_nodes", &graph::Graph::num_nodes)
       .def_property_readonly("num_edges", &graph::Graph::num_edges)
       .def_property_readonly("src",
                              [](py::object self) {
-                               return vector_view(self.cast<const graph::Graph&>().src().values(), self);
+                               return vector_view(self.cast<const graph::Graph&>().src().values(),
+                                                  self);
                              })
       .def_property_readonly("dst",
                              [](py::object self) {
-                               return vector_view(self.cast<const graph::Graph&>().dst().values(), self);
+                               return vector_view(self.cast<const graph::Graph&>().dst().values(),
+                                                  self);
                              })
       .def_property_readonly("has_rotations", &graph::Graph::has_rotations)
       .def_property_readonly("has_angles", &graph::Graph::has_angles)
-      .def_property_readonly(
-          "rotations",
-          [](py::object self) -> py::object {
-            const auto& g = self.cast<const graph::Graph&>();
-            if (!g.has_rotations()) return py::none();
-            return vector_view(g.rotations(), self);
-          })
+      .def_property_readonly("rotations",
+                             [](py::object self) -> py::object {
+                               const auto& g = self.cast<const graph::Graph&>();
+                               if (!g.has_rotations()) return py::none();
+                               return vector_view(g.rotations(), self);
+                             })
       .def_property_readonly("angles",
                              [](py::object self) -> py::object {
                                const auto& g = self.cast<const graph::Graph&>();
@@ -174,7 +180,8 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
                              })
       .def_property_readonly("in_degree",
                              [](py::object self) {
-                               return vector_view(self.cast<const graph::Graph&>().in_degree(), self);
+                               return vector_view(self.cast<const graph::Graph&>().in_degree(),
+                                                  self);
                              })
       .def_property_readonly("in_angle_mean",
                              [](py::object self) {
@@ -194,15 +201,21 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
       .def_property_readonly("num_graphs", &graph::GraphBatch::num_graphs)
       .def_property_readonly("num_nodes", &graph::GraphBatch::num_nodes)
       .def_property_readonly("num_edges", &graph::GraphBatch::num_edges)
-      .def_property_readonly("ptr", [](py::object self) {
-        return vector_view(self.cast<const graph::GraphBatch&>().ptr(), self);
-      })
-      .def_property_readonly("edge_ptr", [](py::object self) {
-        return vector_view(self.cast<const graph::GraphBatch&>().edge_ptr(), self);
-      })
-      .def_property_readonly("batch", [](py::object self) {
-        return vector_view(self.cast<const graph::GraphBatch&>().batch().values(), self);
-      })
+      .def_property_readonly("ptr",
+                             [](py::object self) {
+                               return vector_view(self.cast<const graph::GraphBatch&>().ptr(),
+                                                  self);
+                             })
+      .def_property_readonly("edge_ptr",
+                             [](py::object self) {
+                               return vector_view(self.cast<const graph::GraphBatch&>().edge_ptr(),
+                                                  self);
+                             })
+      .def_property_readonly("batch",
+                             [](py::object self) {
+                               return vector_view(
+                                   self.cast<const graph::GraphBatch&>().batch().values(), self);
+                             })
       .def(
           "collate_nodes",
           [](const graph::GraphBatch& b, const py::list& parts) {
@@ -240,15 +253,16 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
           return to_numpy(graph::perturb_node_features(to_tensor<cfloat>(a, "features"), d));
         if (py::isinstance<py::array_t<cdouble>>(a))
           return to_numpy(graph::perturb_node_features(to_tensor<cdouble>(a, "features"), d));
-        throw py::type_error("perturb_node_features: features must be complex64 or complex128, got " +
-                             dtype_string_of(a));
+        throw py::type_error(
+            "perturb_node_features: features must be complex64 or complex128, got " +
+            dtype_string_of(a));
       },
       py::arg("features"), py::arg("delta"), "g'_i = exp(-i delta_i) g_i for every row i");
   m.def(
       "random_perturbation",
       [](int64_t n, py::handle seed) {
-        return vector_to_numpy(
-            with_generator(seed, [&](core::Generator& gen) { return graph::random_perturbation(n, gen); }));
+        return vector_to_numpy(with_generator(
+            seed, [&](core::Generator& gen) { return graph::random_perturbation(n, gen); }));
       },
       py::arg("num_nodes"), py::arg("seed") = 0,
       "delta_i ~ U[0, 2 pi), one per node; seed: an int or a Generator (advanced)");
@@ -263,7 +277,8 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
         o.self_loops = self_loops;
         o.rotations = rotations;
         o.angles = angles;
-        return with_generator(seed, [&](core::Generator& gen) { return graph::random_graph(n, gen, o); });
+        return with_generator(seed,
+                              [&](core::Generator& gen) { return graph::random_graph(n, gen, o); });
       },
       py::arg("num_nodes"), py::arg("seed") = 0, py::arg("mean_in_degree") = 4.0,
       py::arg("isolated_fraction") = 0.15, py::arg("repeat_fraction") = 0.2,

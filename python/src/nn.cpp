@@ -49,7 +49,8 @@ py::dict spec_dict(const nn::ModelSpec& s) {
 nn::ModelMetadata metadata_from(py::handle obj) {
   nn::ModelMetadata meta;
   if (obj.is_none()) return meta;
-  for (auto item : obj.cast<py::dict>()) meta[item.first.cast<std::string>()] = item.second.cast<double>();
+  for (auto item : obj.cast<py::dict>())
+    meta[item.first.cast<std::string>()] = item.second.cast<double>();
   return meta;
 }
 py::dict metadata_dict(const nn::ModelMetadata& meta) {
@@ -95,8 +96,7 @@ void collect_parameters(py::handle params, std::vector<nn::Parameter<float>>& f,
     std::visit(
         [&](const auto& v) {
           using T = typename std::decay_t<decltype(v.value())>::value_type;
-          if (!v.requires_grad())
-            throw py::value_error("optimizer parameters must require grad");
+          if (!v.requires_grad()) throw py::value_error("optimizer parameters must require grad");
           if constexpr (std::is_same_v<core::real_t<T>, float>)
             f.push_back(v);
           else
@@ -169,15 +169,16 @@ void adopt_parameters(M& scratch, const py::list& params) {
 
 template <class R, class M>
 void bind_module_common(py::class_<M>& c) {
-  c.def("named_parameters",
-        [](const M& m) {
-          py::list out;
-          for (const auto& np : m.named_parameters())
-            out.append(py::make_tuple(np.name, wrap_parameter<R>(np.parameter)));
-          return out;
-        },
-        "(name, Variable) pairs in the order of model files and optimizers; the Variables share "
-        "the model's parameters (their .value views are the weights)")
+  c.def(
+       "named_parameters",
+       [](const M& m) {
+         py::list out;
+         for (const auto& np : m.named_parameters())
+           out.append(py::make_tuple(np.name, wrap_parameter<R>(np.parameter)));
+         return out;
+       },
+       "(name, Variable) pairs in the order of model files and optimizers; the Variables share "
+       "the model's parameters (their .value views are the weights)")
       .def("parameters",
            [](const M& m) {
              py::list out;
@@ -319,7 +320,8 @@ The frame-equivariant GraphSAGE layer y_i = W [x_i ; mean_{j->i} rot_ij x_j] (no
   py::class_<nn::PhaseAmplitudeTanh<R>> act(m, ("PhaseAmplitudeTanh" + suffix).c_str(),
                                             "sigma(c) = exp(i theta) tanh(|c| + b) c / |c|");
   act.def(py::init<int64_t>(), py::arg("channels"))
-      .def_property_readonly("bias", [](const nn::PhaseAmplitudeTanh<R>& a) { return wrap(a.bias); })
+      .def_property_readonly("bias",
+                             [](const nn::PhaseAmplitudeTanh<R>& a) { return wrap(a.bias); })
       .def_property_readonly("phase",
                              [](const nn::PhaseAmplitudeTanh<R>& a) { return wrap(a.phase); });
   bind_module_common<R>(act);
@@ -337,14 +339,15 @@ output: [N, out] in the same frames.)doc");
           }),
           py::arg("width"), py::arg("layers"), py::arg("seed") = 0, py::arg("in_features") = 3,
           py::arg("out_features") = 1, py::arg("init") = "he")
-      .def_property_readonly("convs",
-                             [](py::object self) {
-                               auto& model = self.cast<nn::InvariantGNN<R>&>();
-                               py::list out;
-                               for (auto& c : model.convs)
-                                 out.append(py::cast(c.get(), py::return_value_policy::reference_internal, self));
-                               return out;
-                             })
+      .def_property_readonly(
+          "convs",
+          [](py::object self) {
+            auto& model = self.cast<nn::InvariantGNN<R>&>();
+            py::list out;
+            for (auto& c : model.convs)
+              out.append(py::cast(c.get(), py::return_value_policy::reference_internal, self));
+            return out;
+          })
       .def_property_readonly("activations", [](py::object self) {
         auto& model = self.cast<nn::InvariantGNN<R>&>();
         py::list out;
@@ -382,9 +385,7 @@ them. Input: [N, in] real features (the complex ones as re, im pairs); output: [
       py::arg("model"), py::arg("x"), py::arg("graph"),
       "One InvariantAgent per node exchanging messages in synchronous rounds (what each robot "
       "runs on board); returns the [N, out] outputs");
-
 }
-
 
 template <class R>
 PyVariable complex_sage_conv_as(const PyVariable& x, const PyVariable& weight,
@@ -503,25 +504,28 @@ void bind_nn(py::module_& m) {
            })
       .def("zero_grad", [](PyOptimizer& o) { o.visit([](auto& opt) { opt.zero_grad(); }); })
       .def_property(
-          "learning_rate", [](PyOptimizer& o) { return o.visit([](auto& opt) { return opt.learning_rate(); }); },
+          "learning_rate",
+          [](PyOptimizer& o) { return o.visit([](auto& opt) { return opt.learning_rate(); }); },
           [](PyOptimizer& o, double lr) { o.visit([&](auto& opt) { opt.set_learning_rate(lr); }); })
-      .def_property_readonly("steps_taken",
-                             [](PyOptimizer& o) { return o.visit([](auto& opt) { return opt.steps_taken(); }); })
-      .def_property_readonly("precision",
-                             [](PyOptimizer& o) {
-                               return std::holds_alternative<std::unique_ptr<nn::Optimizer<float>>>(o.opt)
-                                          ? "float32"
-                                          : "float64";
-                             })
-      .def("state",
-           [](PyOptimizer& o) {
-             return o.visit([](auto& opt) {
-               py::list out;
-               for (auto v : opt.state()) out.append(vector_to_numpy(std::move(v)));
-               return out;
-             });
-           },
-           "The optimizer's state buffers as flat real arrays (for checkpoints)")
+      .def_property_readonly(
+          "steps_taken",
+          [](PyOptimizer& o) { return o.visit([](auto& opt) { return opt.steps_taken(); }); })
+      .def_property_readonly(
+          "precision",
+          [](PyOptimizer& o) {
+            return std::holds_alternative<std::unique_ptr<nn::Optimizer<float>>>(o.opt) ? "float32"
+                                                                                        : "float64";
+          })
+      .def(
+          "state",
+          [](PyOptimizer& o) {
+            return o.visit([](auto& opt) {
+              py::list out;
+              for (auto v : opt.state()) out.append(vector_to_numpy(std::move(v)));
+              return out;
+            });
+          },
+          "The optimizer's state buffers as flat real arrays (for checkpoints)")
       .def(
           "load_state",
           [](PyOptimizer& o, const py::list& state, int64_t steps) {

@@ -55,7 +55,8 @@ std::vector<cdouble> actions_from(py::handle obj, int64_t n, const std::string& 
     for (int64_t i = 0; i < n; ++i) u[i] = cdouble(t[2 * i], t[2 * i + 1]);
     return u;
   }
-  if (a.dtype().kind() == 'c') return complex_vector(as_array(a, py::dtype::of<cdouble>()), what, n);
+  if (a.dtype().kind() == 'c')
+    return complex_vector(as_array(a, py::dtype::of<cdouble>()), what, n);
   throw py::type_error(what + " must be complex of shape (N,) or real of shape (N, 2), got dtype " +
                        dtype_string_of(a) + " and shape " + shape_string(a));
 }
@@ -107,11 +108,15 @@ py::dict rollout_dict(sim::RolloutResult&& r) {
   if (!states.empty()) {
     const std::size_t n = states.front().positions.size();
     py::dict traj;
-    traj["positions"] = stack<cdouble>(states.size(), n, [&](std::size_t t) -> const auto& { return states[t].positions; });
-    traj["velocities"] = stack<cdouble>(states.size(), n, [&](std::size_t t) -> const auto& { return states[t].velocities; });
-    traj["thetas"] = stack<double>(states.size(), n, [&](std::size_t t) -> const auto& { return states[t].thetas; });
+    traj["positions"] = stack<cdouble>(
+        states.size(), n, [&](std::size_t t) -> const auto& { return states[t].positions; });
+    traj["velocities"] = stack<cdouble>(
+        states.size(), n, [&](std::size_t t) -> const auto& { return states[t].velocities; });
+    traj["thetas"] = stack<double>(
+        states.size(), n, [&](std::size_t t) -> const auto& { return states[t].thetas; });
     const auto& actions = r.trajectory.actions;
-    traj["actions"] = stack<cdouble>(actions.size(), n, [&](std::size_t t) -> const auto& { return actions[t]; });
+    traj["actions"] = stack<cdouble>(
+        actions.size(), n, [&](std::size_t t) -> const auto& { return actions[t]; });
     d["trajectory"] = traj;
   }
   return d;
@@ -213,8 +218,10 @@ Actor actor_from(py::handle obj, double action_scale) {
     a.gnn = policy_from_model(obj.cast<const nn::InvariantGNN<float>&>(), action_scale);
   } else if (py::isinstance<nn::BaselineGNN<float>>(obj)) {
     a.gnn = policy_from_model(obj.cast<const nn::BaselineGNN<float>&>(), action_scale);
-  } else if (py::isinstance<nn::InvariantGNN<double>>(obj) || py::isinstance<nn::BaselineGNN<double>>(obj)) {
-    throw py::type_error("a policy runs in float32: pass a float32 model (InvariantGNN, BaselineGNN)");
+  } else if (py::isinstance<nn::InvariantGNN<double>>(obj) ||
+             py::isinstance<nn::BaselineGNN<double>>(obj)) {
+    throw py::type_error(
+        "a policy runs in float32: pass a float32 model (InvariantGNN, BaselineGNN)");
   } else if (py::isinstance<py::function>(obj) || py::hasattr(obj, "__call__")) {
     a.python = py::reinterpret_borrow<py::function>(obj);
     a.name = py::str(py::getattr(obj, "__name__", py::str("python policy"))).cast<std::string>();
@@ -266,8 +273,8 @@ bool episode_boundary(const py::object& callback, const sim::EpisodeReport* repo
 std::string temp_model_path() {
   static std::atomic<uint64_t> counter{0};
   const auto dir = std::filesystem::temp_directory_path();
-  return (dir / ("cvgnn-model-" + std::to_string(::getpid()) + "-" + std::to_string(counter++) +
-                 ".json"))
+  return (dir /
+          ("cvgnn-model-" + std::to_string(::getpid()) + "-" + std::to_string(counter++) + ".json"))
       .string();
 }
 
@@ -353,21 +360,23 @@ SwarmConfig.)doc")
              return s;
            }),
            py::arg("positions"), py::arg("velocities"), py::arg("thetas"))
-      .def_property_readonly("positions", [](const sim::SwarmState& s) {
-        return vector_to_numpy(std::vector<cdouble>(s.positions));
-      })
-      .def_property_readonly("velocities", [](const sim::SwarmState& s) {
-        return vector_to_numpy(std::vector<cdouble>(s.velocities));
-      })
-      .def_property_readonly("thetas", [](const sim::SwarmState& s) {
-        return vector_to_numpy(std::vector<double>(s.thetas));
-      })
+      .def_property_readonly("positions",
+                             [](const sim::SwarmState& s) {
+                               return vector_to_numpy(std::vector<cdouble>(s.positions));
+                             })
+      .def_property_readonly("velocities",
+                             [](const sim::SwarmState& s) {
+                               return vector_to_numpy(std::vector<cdouble>(s.velocities));
+                             })
+      .def_property_readonly(
+          "thetas",
+          [](const sim::SwarmState& s) { return vector_to_numpy(std::vector<double>(s.thetas)); })
       .def("__len__", &sim::SwarmState::size);
 
   py::class_<sim::Swarm>(m, "Swarm", "N holonomic double integrators with rotating body frames")
       .def(py::init<const sim::SwarmConfig&>(), py::arg("config") = sim::SwarmConfig())
-      .def("reset", &sim::Swarm::reset, py::arg("seed"),
-           "A fresh episode drawn from `seed` alone", py::call_guard<py::gil_scoped_release>())
+      .def("reset", &sim::Swarm::reset, py::arg("seed"), "A fresh episode drawn from `seed` alone",
+           py::call_guard<py::gil_scoped_release>())
       .def(
           "step",
           [](sim::Swarm& s, py::handle u) {
@@ -377,16 +386,20 @@ SwarmConfig.)doc")
           py::arg("accelerations"),
           "One step with global accelerations u (complex128 [N]); u is not clipped here")
       .def("set_state", &sim::Swarm::set_state, py::arg("state"))
-      .def_property_readonly("state", [](const sim::Swarm& s) { return sim::SwarmState(s.state()); })
-      .def_property_readonly("positions", [](const sim::Swarm& s) {
-        return vector_to_numpy(std::vector<cdouble>(s.state().positions));
-      })
-      .def_property_readonly("velocities", [](const sim::Swarm& s) {
-        return vector_to_numpy(std::vector<cdouble>(s.state().velocities));
-      })
-      .def_property_readonly("thetas", [](const sim::Swarm& s) {
-        return vector_to_numpy(std::vector<double>(s.state().thetas));
-      })
+      .def_property_readonly("state",
+                             [](const sim::Swarm& s) { return sim::SwarmState(s.state()); })
+      .def_property_readonly("positions",
+                             [](const sim::Swarm& s) {
+                               return vector_to_numpy(std::vector<cdouble>(s.state().positions));
+                             })
+      .def_property_readonly("velocities",
+                             [](const sim::Swarm& s) {
+                               return vector_to_numpy(std::vector<cdouble>(s.state().velocities));
+                             })
+      .def_property_readonly("thetas",
+                             [](const sim::Swarm& s) {
+                               return vector_to_numpy(std::vector<double>(s.state().thetas));
+                             })
       .def_property_readonly("config", &sim::Swarm::config)
       .def_property_readonly("num_agents", &sim::Swarm::num_agents)
       .def_property_readonly("steps_taken", &sim::Swarm::steps_taken)
@@ -401,17 +414,18 @@ Calling it on a Swarm or SwarmState returns {"global", "local", "saturated", "ne
              return sim::NominalController(c, controller_mode(mode));
            }),
            py::arg("config"), py::arg("mode") = "centralized")
-      .def("__call__",
-           [](const sim::NominalController& c, py::handle state) {
-             const sim::SwarmState& s = state_of(state);
-             sim::NominalActions a;
-             {
-               py::gil_scoped_release release;
-               a = c(s);
-             }
-             return actions_dict(std::move(a));
-           },
-           py::arg("state"))
+      .def(
+          "__call__",
+          [](const sim::NominalController& c, py::handle state) {
+            const sim::SwarmState& s = state_of(state);
+            sim::NominalActions a;
+            {
+              py::gil_scoped_release release;
+              a = c(s);
+            }
+            return actions_dict(std::move(a));
+          },
+          py::arg("state"))
       .def_property_readonly("mode", [](const sim::NominalController& c) {
         return c.mode() == sim::ControllerMode::kCentralized ? "centralized" : "decentralized";
       });
@@ -423,24 +437,34 @@ The array properties are read-only views.)doc")
       .def_readonly("step", &sim::Observation::step)
       .def_readonly("num_agents", &sim::Observation::num_agents)
       .def_readonly("near_collisions", &sim::Observation::near_collisions)
-      .def_property_readonly("src", [](py::object self) {
-        return vector_view(self.cast<const sim::Observation&>().edges.src, self);
-      })
-      .def_property_readonly("dst", [](py::object self) {
-        return vector_view(self.cast<const sim::Observation&>().edges.dst, self);
-      })
-      .def_property_readonly("rot", [](py::object self) {
-        return vector_view(self.cast<const sim::Observation&>().rot, self);
-      })
-      .def_property_readonly("phi", [](py::object self) {
-        return vector_view(self.cast<const sim::Observation&>().phi, self);
-      })
-      .def_property_readonly("features", [](py::object self) {
-        return view_numpy(self.cast<const sim::Observation&>().features, self, false);
-      })
-      .def_property_readonly("features_real", [](py::object self) {
-        return view_numpy(self.cast<const sim::Observation&>().features_real, self, false);
-      })
+      .def_property_readonly("src",
+                             [](py::object self) {
+                               return vector_view(self.cast<const sim::Observation&>().edges.src,
+                                                  self);
+                             })
+      .def_property_readonly("dst",
+                             [](py::object self) {
+                               return vector_view(self.cast<const sim::Observation&>().edges.dst,
+                                                  self);
+                             })
+      .def_property_readonly("rot",
+                             [](py::object self) {
+                               return vector_view(self.cast<const sim::Observation&>().rot, self);
+                             })
+      .def_property_readonly("phi",
+                             [](py::object self) {
+                               return vector_view(self.cast<const sim::Observation&>().phi, self);
+                             })
+      .def_property_readonly("features",
+                             [](py::object self) {
+                               return view_numpy(self.cast<const sim::Observation&>().features,
+                                                 self, false);
+                             })
+      .def_property_readonly("features_real",
+                             [](py::object self) {
+                               return view_numpy(self.cast<const sim::Observation&>().features_real,
+                                                 self, false);
+                             })
       .def("graph", &sim::observation_graph, "The GNN input graph: the edges with rot and phi");
 
   m.def(
@@ -487,7 +511,8 @@ The array properties are read-only views.)doc")
       [](py::handle v) { return sim::velocity_variance(to_vector<cdouble>(v, "velocities")); },
       py::arg("velocities"), "(1/N) sum_i |v_i - mean(v)|^2");
   m.def(
-      "episode_cost", [](py::handle v) { return sim::episode_cost(to_vector<double>(v, "variances")); },
+      "episode_cost",
+      [](py::handle v) { return sim::episode_cost(to_vector<double>(v, "variances")); },
       py::arg("variance_per_step"));
   m.def(
       "min_pairwise_distance",
@@ -496,7 +521,8 @@ The array properties are read-only views.)doc")
   m.def(
       "connected_components",
       [](int64_t n, py::handle src, py::handle dst) {
-        return sim::connected_components(n, graph::EdgeList{to_index(src, "src"), to_index(dst, "dst")});
+        return sim::connected_components(
+            n, graph::EdgeList{to_index(src, "src"), to_index(dst, "dst")});
       },
       py::arg("num_nodes"), py::arg("src"), py::arg("dst"));
 
@@ -557,7 +583,8 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
       [](py::handle controller, const sim::SwarmConfig& config, uint64_t seed, int64_t steps,
          bool record_trajectory, bool clip, bool record_min_distance, double action_scale) {
         Actor a = actor_from(controller, action_scale);
-        const sim::RolloutOptions o = rollout_options(steps, record_trajectory, clip, record_min_distance);
+        const sim::RolloutOptions o =
+            rollout_options(steps, record_trajectory, clip, record_min_distance);
         auto slot = std::make_shared<PythonErrorSlot>();
         sim::RolloutResult r = run_released(slot, [&] {
           if (a.mode) return sim::rollout(config, seed, sim::NominalController(config, *a.mode), o);
@@ -600,7 +627,8 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
             p = python_policy(a.python, slot);
           }
           // One worker: every call needs the GIL anyway.
-          return sim::evaluate_policy(a.name, env, [p] { return p; }, s, o, 1);
+          return sim::evaluate_policy(
+              a.name, env, [p] { return p; }, s, o, 1);
         });
         if (!out_dir.empty()) {
           py::gil_scoped_release release;
