@@ -1,7 +1,7 @@
 # core/: tensors and the reverse-mode autodiff engine. Knows nothing of graphs.
 target_sources(cvgnn PRIVATE
   shape.cpp random.cpp storage.cpp tensor.cpp variable.cpp
-  ops_elementwise.cpp ops_complex.cpp ops_reduce.cpp ops_shape.cpp ops_matmul.cpp
+  ops_elementwise.cpp ops_activation.cpp ops_complex.cpp ops_reduce.cpp ops_shape.cpp ops_matmul.cpp
   gradcheck.cpp)
 set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   core/dtype.h core/error.h core/shape.h core/random.h core/storage.h core/tensor.h core/index.h
@@ -10,4 +10,5 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
 # GCC 12 reports false -W(maybe-)uninitialized warnings inside Eigen's AVX-512 GEMM kernels
 # (_mm512_shuffle_f64x2) when built with -march=native; it is not in cvgnn's code.
 set_source_files_properties(ops_matmul.cpp TARGET_DIRECTORY cvgnn
-                            PROPERTIES COMPILE_OPTIONS "-Wno-maybe-uninitialized;-Wno-uninitialized")
+                            PROPERTIES COMPILE_OPTIONS
+                            "$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized;-Wno-uninitialized>")

@@ -61,6 +61,40 @@ core::Tensor<T> perturb_node_features(const core::Tensor<T>& g, std::span<const 
   return out;
 }
 
+template <class T>
+core::Tensor<T> perturb_node_features(const core::Tensor<T>& g, std::span<const double> delta,
+                                      const RotationOrders& orders) {
+  if (g.rank() < 1)
+    throw Error("perturb_node_features: features of shape " + g.shape().to_string() +
+                " have no node axis");
+  const int64_t n = g.dim(0);
+  check_delta(delta, n, "perturb_node_features");
+  const int64_t row = n == 0 ? orders.dim() : g.numel() / n;
+  if (row != orders.dim())
+    throw Error("perturb_node_features: features of shape " + g.shape().to_string() + " have " +
+                std::to_string(row) + " channels per row but the rotation orders " +
+                orders.to_string() + " describe " + std::to_string(orders.dim()));
+  if constexpr (!core::is_complex_v<T>) {
+    if (!orders.is_invariant())
+      throw Error("perturb_node_features: real features can only have rotation order 0, not " +
+                  orders.to_string());
+    return g;
+  } else {
+    core::Tensor<T> out = g;
+    for (int64_t i = 0; i < n; ++i) {
+      T* p = out.data() + i * row;
+      for (const OrderBlock& b : orders.blocks()) {
+        if (b.order != 0) {
+          const T s(std::polar(1.0, -double(b.order) * delta[i]));
+          for (int64_t c = 0; c < b.multiplicity; ++c) p[c] *= s;
+        }
+        p += b.multiplicity;
+      }
+    }
+    return out;
+  }
+}
+
 Graph perturb_graph(const Graph& graph, std::span<const double> delta) {
   check_delta(delta, graph.num_nodes(), "perturb_graph");
   const int64_t e = graph.num_edges();
@@ -77,7 +111,15 @@ Graph perturb_graph(const Graph& graph, std::span<const double> delta) {
     for (int64_t k = 0; k < e; ++k)
       angles[k] = wrap_angle(graph.angles()[k] + delta[src[k]] - delta[dst[k]]);
   }
-  return graph.with_edge_frames(std::move(rotations), std::move(angles));
+  Graph out = graph.with_edge_frames(std::move(rotations), std::move(angles));
+  if (!graph.has_edge_attributes()) return out;
+  // Attributes live in the receiver's frame: channel c of order k on edge j -> i picks up
+  // exp(-i k delta_i), the node-feature rule with the destination's angle.
+  const RotationOrders& orders = graph.edge_attribute_orders();
+  std::vector<double> delta_dst(static_cast<size_t>(e));
+  for (int64_t k = 0; k < e; ++k) delta_dst[size_t(k)] = delta[dst[k]];
+  return out.with_edge_attributes(perturb_node_features(graph.edge_attributes(), delta_dst, orders),
+                                  orders);
 }
 
 std::vector<double> random_perturbation(int64_t num_nodes, core::Generator& gen) {
@@ -131,5 +173,13 @@ template core::Tensor<core::cfloat> perturb_node_features(const core::Tensor<cor
                                                           std::span<const double>);
 template core::Tensor<core::cdouble> perturb_node_features(const core::Tensor<core::cdouble>&,
                                                            std::span<const double>);
+#define CVGNN_INSTANTIATE(T)                                                                      \
+  template core::Tensor<T> perturb_node_features(const core::Tensor<T>&, std::span<const double>, \
+                                                 const RotationOrders&);
+CVGNN_INSTANTIATE(float)
+CVGNN_INSTANTIATE(double)
+CVGNN_INSTANTIATE(core::cfloat)
+CVGNN_INSTANTIATE(core::cdouble)
+#undef CVGNN_INSTANTIATE
 
 }  // namespace cvgnn::graph

@@ -28,7 +28,7 @@ message(STATUS "cvgnn Python package for ${Python3_EXECUTABLE} (Python ${Python3
 set(CVGNN_PYTHON_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/cvgnn)
 
 pybind11_add_module(_cvgnn MODULE NO_EXTRAS
-  src/module.cpp src/core.cpp src/graph.cpp src/nn.cpp src/sim.cpp)
+  src/module.cpp src/core.cpp src/graph.cpp src/nn.cpp src/toolkit.cpp src/sim.cpp)
 target_link_libraries(_cvgnn PRIVATE cvgnn::cvgnn)
 target_compile_options(_cvgnn PRIVATE -Wall -Wextra)
 set_target_properties(_cvgnn PROPERTIES

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include <cvgnn/core/dtype.h>
+#include <cvgnn/core/random.h>
 #include <cvgnn/core/tensor.h>
 #include <cvgnn/core/variable.h>
 
@@ -34,6 +35,7 @@ using core::cfloat;
 void bind_core(py::module_& m);
 void bind_graph(py::module_& m);
 void bind_nn(py::module_& m);
+void bind_toolkit(py::module_& m);
 void bind_sim(py::module_& m);
 
 // ---- dtypes ------------------------------------------------------------------------------------
@@ -206,6 +208,15 @@ const core::Variable<T>& get_variable(const PyVariable& pv, const std::string& w
 template <class T>
 PyVariable wrap(core::Variable<T> v) {
   return PyVariable{std::move(v)};
+}
+
+// A Generator argument advances the caller's generator; an int seed uses a fresh one.
+template <class F>
+auto with_generator(py::handle seed_or_generator, F&& f) {
+  if (py::isinstance<core::Generator>(seed_or_generator))
+    return f(seed_or_generator.cast<core::Generator&>());
+  core::Generator gen(seed_or_generator.cast<uint64_t>());
+  return f(gen);
 }
 
 // Runs `body` with the GIL released; a C++ exception propagates after the GIL is back.

@@ -2,7 +2,9 @@
 #include <cvgnn/graph/frames.h>
 #include <cvgnn/graph/graph.h>
 #include <cvgnn/graph/graph_batch.h>
+#include <cvgnn/graph/graph_transforms.h>
 #include <cvgnn/graph/radius_graph.h>
+#include <cvgnn/graph/rotation_orders.h>
 
 #include "bindings.h"
 
@@ -102,28 +104,96 @@ struct CollateNodes {
   }
 };
 
-// A Generator argument advances the caller's generator; an int seed uses a fresh one.
-template <class F>
-auto with_generator(py::handle seed_or_generator, F&& f) {
-  if (py::isinstance<core::Generator>(seed_or_generator))
-    return f(seed_or_generator.cast<core::Generator&>());
-  core::Generator gen(seed_or_generator.cast<uint64_t>());
-  return f(gen);
+graph::RotationOrders orders_arg(py::handle obj, const char* what) {
+  if (py::isinstance<graph::RotationOrders>(obj)) return obj.cast<graph::RotationOrders>();
+  if (py::isinstance<py::str>(obj)) return graph::RotationOrders::parse(obj.cast<std::string>());
+  throw py::type_error(std::string(what) + " must be a RotationOrders or a string such as \"3x1\"");
+}
+
+// [E, D] complex128 edge attributes with their orders.
+graph::Graph attach_edge_attributes(const graph::Graph& g, py::handle attributes,
+                                    py::handle orders) {
+  core::Tensor<cdouble> a = to_tensor<cdouble>(attributes, "edge_attributes");
+  graph::RotationOrders o = orders.is_none()
+                                ? graph::RotationOrders::uniform(a.rank() == 2 ? a.dim(1) : 0, 0)
+                                : orders_arg(orders, "edge_attribute_orders");
+  return g.with_edge_attributes(std::move(a), std::move(o));
+}
+
+void bind_rotation_orders(py::module_& m) {
+  using graph::RotationOrders;
+  py::class_<RotationOrders>(m, "RotationOrders", R"doc(
+How the channels of a feature tensor transform under a change of frame (SPEC.md section 6), like
+e3nn's Irreps: a channel of order k at node i becomes exp(-i k delta_i) z. Written as blocks
+"multiplicity x order" in channel order: RotationOrders("2x0+4x1") is two invariant channels
+followed by four of order 1; a bare "1" is one channel of order 1. Strings are accepted wherever
+a RotationOrders is expected.)doc")
+      .def(py::init<>())
+      .def(py::init([](const std::string& text) { return RotationOrders::parse(text); }),
+           py::arg("text"))
+      .def(py::init([](const std::vector<std::pair<int64_t, int>>& blocks) {
+             std::vector<graph::OrderBlock> b;
+             for (const auto& [mult, order] : blocks) b.push_back({mult, order});
+             return RotationOrders(std::move(b));
+           }),
+           py::arg("blocks"), "From (multiplicity, order) pairs")
+      .def_static("parse", &RotationOrders::parse, py::arg("text"))
+      .def_static("uniform", &RotationOrders::uniform, py::arg("channels"), py::arg("order"),
+                  "`channels` channels of order `order`")
+      .def_property_readonly("dim", &RotationOrders::dim, "Total channels")
+      .def_property_readonly(
+          "blocks",
+          [](const RotationOrders& o) {
+            py::list out;
+            for (const auto& b : o.blocks()) out.append(py::make_tuple(b.multiplicity, b.order));
+            return out;
+          },
+          "(multiplicity, order) pairs")
+      .def(
+          "channel_orders",
+          [](const RotationOrders& o) {
+            std::vector<int> k = o.channel_orders();
+            return vector_to_numpy(std::vector<int64_t>(k.begin(), k.end()));
+          },
+          "The order of every channel, as an int64 array")
+      .def("order", &RotationOrders::order, py::arg("channel"))
+      .def_property_readonly("is_invariant", &RotationOrders::is_invariant)
+      .def("is_uniform", &RotationOrders::is_uniform, py::arg("order"))
+      .def("negated", &RotationOrders::negated, "The orders of conj (k -> -k)")
+      .def("__add__", &RotationOrders::operator+)
+      .def("__add__", [](const RotationOrders& a,
+                         const std::string& b) { return a + RotationOrders::parse(b); })
+      .def("__len__", &RotationOrders::dim)
+      .def("__eq__", [](const RotationOrders& a, const RotationOrders& b) { return a == b; })
+      .def("__eq__", [](const RotationOrders& a,
+                        const std::string& b) { return a == RotationOrders::parse(b); })
+      .def("__hash__", [](const RotationOrders& o) { return py::hash(py::str(o.to_string())); })
+      .def("__str__", &RotationOrders::to_string)
+      .def("__repr__",
+           [](const RotationOrders& o) { return "RotationOrders(\"" + o.to_string() + "\")"; });
+  py::implicitly_convertible<py::str, RotationOrders>();
 }
 
 }  // namespace
 
 void bind_graph(py::module_& m) {
+  bind_rotation_orders(m);
   py::class_<graph::Graph>(m, "Graph", R"doc(
 A directed multigraph: edge k carries a message from src[k] to dst[k], optionally with the unit
 rotation rot_ij = exp(i(theta_j - theta_i)) and the angle phi_ij (SPEC.md section 1).
 Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, angles=None).)doc")
-      .def(py::init([](int64_t n, py::handle src, py::handle dst, py::handle rot, py::handle ang) {
-             return graph::Graph(n, edges_from(src, dst), optional_rotations(rot),
-                                 optional_angles(ang));
+      .def(py::init([](int64_t n, py::handle src, py::handle dst, py::handle rot, py::handle ang,
+                       py::handle attributes, py::handle attribute_orders) {
+             graph::Graph g(n, edges_from(src, dst), optional_rotations(rot), optional_angles(ang));
+             if (!attributes.is_none())
+               return attach_edge_attributes(g, attributes, attribute_orders);
+             if (!attribute_orders.is_none())
+               throw py::value_error("edge_attribute_orders given without edge_attributes");
+             return g;
            }),
            py::arg("num_nodes"), py::arg("src"), py::arg("dst"), py::arg("rotations") = py::none(),
-           py::arg("angles") = py::none())
+           py::arg("angles") = py::none(), py::kw_only(), py::arg("edge_attributes") = py::none(),
+           py::arg("edge_attribute_orders") = py::none())
       .def(py::init<>())
       .def_static(
           "from_orientations",
@@ -152,6 +222,21 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
             return g.with_edge_frames(optional_rotations(rot), optional_angles(ang));
           },
           py::arg("rotations"), py::arg("angles") = py::none())
+      .def("with_edge_attributes", &attach_edge_attributes, py::arg("edge_attributes"),
+           py::arg("orders") = py::none(),
+           "The same graph with complex128 edge attributes [E, D] whose channels have `orders` "
+           "(default: D invariant channels), expressed in each edge's receiving frame")
+      .def("without_edge_attributes", &graph::Graph::without_edge_attributes)
+      .def_property_readonly("has_edge_attributes", &graph::Graph::has_edge_attributes)
+      .def_property_readonly(
+          "edge_attributes",
+          [](py::object self) -> py::object {
+            const auto& g = self.cast<const graph::Graph&>();
+            if (!g.has_edge_attributes()) return py::none();
+            return view_numpy(g.edge_attributes(), self, /*writeable=*/false);
+          },
+          "[E, D] complex128 (read-only view), or None")
+      .def_property_readonly("edge_attribute_orders", &graph::Graph::edge_attribute_orders)
       .def_property_readonly("num_nodes", &graph::Graph::num_nodes)
       .def_property_readonly("num_edges", &graph::Graph::num_edges)
       .def_property_readonly("src",
@@ -191,7 +276,11 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
       .def("__repr__", [](const graph::Graph& g) {
         return "Graph(num_nodes=" + std::to_string(g.num_nodes()) +
                ", num_edges=" + std::to_string(g.num_edges()) +
-               (g.has_rotations() ? ", rotations" : "") + (g.has_angles() ? ", angles" : "") + ")";
+               (g.has_rotations() ? ", rotations" : "") + (g.has_angles() ? ", angles" : "") +
+               (g.has_edge_attributes()
+                    ? ", edge attributes " + g.edge_attribute_orders().to_string()
+                    : std::string()) +
+               ")";
       });
 
   py::class_<graph::GraphBatch>(m, "GraphBatch",
@@ -245,19 +334,34 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
       "delta_i)");
   m.def(
       "perturb_node_features",
-      [](py::handle g, py::handle delta) -> py::array {
+      [](py::handle g, py::handle delta, py::handle orders) -> py::array {
         py::array a = as_array(g);
         if (a.ndim() < 1) throw py::value_error("perturb_node_features: features need a node axis");
         const std::vector<double> d = to_vector<double>(delta, "delta", a.shape(0));
-        if (py::isinstance<py::array_t<cfloat>>(a))
-          return to_numpy(graph::perturb_node_features(to_tensor<cfloat>(a, "features"), d));
-        if (py::isinstance<py::array_t<cdouble>>(a))
-          return to_numpy(graph::perturb_node_features(to_tensor<cdouble>(a, "features"), d));
+        auto run = [&](auto t) {
+          using T = decltype(t);
+          core::Tensor<T> x = to_tensor<T>(a, "features");
+          if (orders.is_none()) return to_numpy(graph::perturb_node_features(x, d));
+          return to_numpy(graph::perturb_node_features(x, d, orders_arg(orders, "orders")));
+        };
+        if (py::isinstance<py::array_t<cfloat>>(a)) return run(cfloat{});
+        if (py::isinstance<py::array_t<cdouble>>(a)) return run(cdouble{});
         throw py::type_error(
             "perturb_node_features: features must be complex64 or complex128, got " +
             dtype_string_of(a));
       },
-      py::arg("features"), py::arg("delta"), "g'_i = exp(-i delta_i) g_i for every row i");
+      py::arg("features"), py::arg("delta"), py::arg("orders") = py::none(),
+      "g'_i = exp(-i delta_i) g_i for every row i; with orders, channel c of order k gets "
+      "exp(-i k delta_i)");
+  m.def(
+      "add_self_loops",
+      [](const graph::Graph& g, py::handle fill) {
+        if (fill.is_none()) return graph::add_self_loops(g);
+        return graph::add_self_loops(g, to_tensor<cdouble>(fill, "fill"));
+      },
+      py::arg("graph"), py::arg("fill") = py::none(),
+      "G with one edge i -> i per node appended (rotation 1, angle 0; edge attributes `fill` "
+      "[D] or zeros)");
   m.def(
       "random_perturbation",
       [](int64_t n, py::handle seed) {

@@ -12,5 +12,6 @@ PYBIND11_MODULE(_cvgnn, m) {
   cvgnn::python::bind_core(m);
   cvgnn::python::bind_graph(m);
   cvgnn::python::bind_nn(m);
+  cvgnn::python::bind_toolkit(m);
   cvgnn::python::bind_sim(m);
 }

@@ -1,6 +1,7 @@
-// Bindings of nn/: the paper's two models (float32 and float64), their layers, model files, the
-// per-agent runtime, optimizers and a training step. Everything model-related lives in this file
-// so that further architectures bind next to these.
+// Bindings of nn/: the class tree (Module, ComplexLayer / RealLayer, GraphModel), the paper's two
+// models (float32 and float64) and their layers, model specs, the architecture registry, model
+// files of any registered architecture, the per-agent runtime of any chain model, optimizers and
+// a training step. The toolkit's equivariant layers and Sequential are in toolkit.cpp.
 #include <chrono>
 #include <map>
 
@@ -8,32 +9,40 @@
 #include <cvgnn/nn/agent_runtime.h>
 #include <cvgnn/nn/loss.h>
 #include <cvgnn/nn/model_file.h>
+#include <cvgnn/nn/model_registry.h>
 #include <cvgnn/nn/models.h>
 #include <cvgnn/nn/optimizer.h>
 
-#include "bindings.h"
+#include "nn_bindings.h"
 
 namespace cvgnn::python {
 
 namespace {
 
-template <class R>
-std::string precision_name() {
-  return std::is_same_v<R, float> ? "float32" : "float64";
+nn::ModelMetadata metadata_from(py::handle obj) {
+  return spec_values_from(obj, "metadata");
 }
 
-nn::ComplexInit complex_init(const std::string& name) {
-  if (name == "he") return nn::ComplexInit::He;
-  if (name == "glorot") return nn::ComplexInit::Glorot;
-  throw py::value_error("init must be \"he\" or \"glorot\", got \"" + name + "\"");
-}
-
-// An int seed or a cvgnn.Generator (which the call advances).
-template <class F>
-auto with_generator(py::handle seed, F&& f) {
-  if (py::isinstance<core::Generator>(seed)) return f(seed.cast<core::Generator&>());
-  core::Generator gen(seed.cast<uint64_t>());
-  return f(gen);
+// A ModelSpec argument: a ModelSpec or a dict with the keys of a model file's "spec".
+nn::ModelSpec spec_from(py::handle obj) {
+  if (py::isinstance<nn::ModelSpec>(obj)) return obj.cast<nn::ModelSpec>();
+  if (!py::isinstance<py::dict>(obj))
+    throw py::type_error("spec must be a ModelSpec or a dict, got " +
+                         py::repr(obj).cast<std::string>());
+  py::dict d = obj.cast<py::dict>();
+  for (auto item : d) {
+    const std::string key = py::str(item.first).cast<std::string>();
+    if (key != "arch" && key != "in" && key != "out" && key != "width" && key != "layers" &&
+        key != "options")
+      throw py::value_error("spec: unknown key \"" + key +
+                            "\" (keys: arch, in, out, width, layers, options)");
+  }
+  if (!d.contains("arch") || !d.contains("in") || !d.contains("out"))
+    throw py::value_error("spec needs \"arch\", \"in\" and \"out\"");
+  auto get = [&](const char* k) { return d.contains(k) ? d[k].cast<int64_t>() : int64_t(0); };
+  return nn::ModelSpec(
+      d["arch"].cast<std::string>(), get("in"), get("width"), get("layers"), get("out"),
+      spec_values_from(d.contains("options") ? d["options"] : py::none(), "options"));
 }
 
 py::dict spec_dict(const nn::ModelSpec& s) {
@@ -43,20 +52,21 @@ py::dict spec_dict(const nn::ModelSpec& s) {
   d["width"] = s.width;
   d["layers"] = s.layers;
   d["out"] = s.out;
+  d["options"] = spec_values_dict(s.options);
   return d;
 }
 
-nn::ModelMetadata metadata_from(py::handle obj) {
-  nn::ModelMetadata meta;
-  if (obj.is_none()) return meta;
-  for (auto item : obj.cast<py::dict>())
-    meta[item.first.cast<std::string>()] = item.second.cast<double>();
-  return meta;
+bool spec_equals(const nn::ModelSpec& a, const nn::ModelSpec& b) {
+  return a.arch == b.arch && a.in == b.in && a.out == b.out && a.width == b.width &&
+         a.layers == b.layers && a.options == b.options;
 }
-py::dict metadata_dict(const nn::ModelMetadata& meta) {
-  py::dict d;
-  for (const auto& [k, v] : meta) d[py::str(k)] = v;
-  return d;
+
+nn::ModelRequirements requirements(py::handle in, py::handle out, py::handle complex_features) {
+  nn::ModelRequirements r;
+  if (!in.is_none()) r.in = in.cast<int64_t>();
+  if (!out.is_none()) r.out = out.cast<int64_t>();
+  if (!complex_features.is_none()) r.complex_features = complex_features.cast<bool>();
+  return r;
 }
 
 template <class R>
@@ -167,54 +177,6 @@ void adopt_parameters(M& scratch, const py::list& params) {
   }
 }
 
-template <class R, class M>
-void bind_module_common(py::class_<M>& c) {
-  c.def(
-       "named_parameters",
-       [](const M& m) {
-         py::list out;
-         for (const auto& np : m.named_parameters())
-           out.append(py::make_tuple(np.name, wrap_parameter<R>(np.parameter)));
-         return out;
-       },
-       "(name, Variable) pairs in the order of model files and optimizers; the Variables share "
-       "the model's parameters (their .value views are the weights)")
-      .def("parameters",
-           [](const M& m) {
-             py::list out;
-             for (const auto& p : m.parameters()) out.append(wrap_parameter<R>(p));
-             return out;
-           })
-      .def_property_readonly("parameter_count", &M::parameter_count)
-      .def("zero_grad", &M::zero_grad)
-      .def("train", &M::train, py::arg("on") = true)
-      .def("eval", &M::eval)
-      .def_property_readonly("is_training", &M::is_training)
-      .def_property_readonly("precision", [](const M&) { return precision_name<R>(); });
-}
-
-// forward on a NumPy array (no graph recorded, GIL released) or on a Variable (differentiable).
-template <class T, class M>
-py::object forward_any(const M& m, py::handle x, const graph::Graph& g) {
-  if (py::isinstance<PyVariable>(x)) {
-    const core::Variable<T>& v = get_variable<T>(x.cast<const PyVariable&>(), "x");
-    core::Variable<T> y;
-    {
-      py::gil_scoped_release release;
-      y = m.forward(v, g);
-    }
-    return py::cast(wrap(std::move(y)));
-  }
-  core::Variable<T> v(to_tensor<T>(x, "x"));
-  core::Tensor<T> y;
-  {
-    py::gil_scoped_release release;
-    core::NoGradGuard no_grad;
-    y = m.forward(v, g).value();
-  }
-  return to_numpy(std::move(y));
-}
-
 template <class T, class M>
 double train_step(const M& model, nn::Optimizer<core::real_t<T>>& opt, core::Tensor<T> x,
                   const graph::Graph& g, core::Tensor<T> target) {
@@ -230,69 +192,164 @@ double train_step(const M& model, nn::Optimizer<core::real_t<T>>& opt, core::Ten
   return static_cast<double>(loss.value().item());
 }
 
-template <class T, class M>
-void bind_model_io(py::class_<M>& c) {
-  using R = core::real_t<T>;
-  c.def("forward", &forward_any<T, M>, py::arg("x"), py::arg("graph"),
-        "x: a NumPy array (returns an array, no graph recorded) or a Variable (returns a "
-        "differentiable Variable)")
-      .def("__call__", &forward_any<T, M>, py::arg("x"), py::arg("graph"))
+// Module<R>: parameters, modes and the precision every layer and model has.
+template <class R>
+void bind_module(py::module_& m, const std::string& suffix) {
+  using M = nn::Module<R>;
+  py::class_<M, Holder<M>>(m, ("Module" + suffix).c_str(),
+                           "Base of every layer and model: parameters and train / eval mode")
       .def(
-          "forward_with",
-          [](const M& m, const py::list& params, const PyVariable& x, const graph::Graph& g) {
-            auto scratch = same_architecture<M>(m.spec());
-            adopt_parameters<M, R>(*scratch, params);
-            const core::Variable<T>& v = get_variable<T>(x, "x");
-            py::gil_scoped_release release;
-            return wrap(scratch->forward(v, g));
+          "named_parameters",
+          [](const M& self) {
+            py::list out;
+            for (const auto& np : self.named_parameters())
+              out.append(py::make_tuple(np.name, wrap_parameter<R>(np.parameter)));
+            return out;
           },
-          py::arg("parameters"), py::arg("x"), py::arg("graph"),
-          "The same architecture evaluated with the given parameter Variables (named_parameters "
-          "order) instead of the model's own: gradients land in those Variables")
+          "(name, Variable) pairs in the order of model files and optimizers; the Variables share "
+          "the module's parameters (their .value views are the weights)")
+      .def("parameters",
+           [](const M& self) {
+             py::list out;
+             for (const auto& p : self.parameters()) out.append(wrap_parameter<R>(p));
+             return out;
+           })
+      .def_property_readonly("parameter_count", &M::parameter_count)
+      .def("zero_grad", &M::zero_grad)
+      .def("train", &M::train, py::arg("on") = true)
+      .def("eval", &M::eval)
+      .def_property_readonly("is_training", &M::is_training)
+      .def_property_readonly("precision", [](const M&) { return precision_name<R>(); })
+      .def(
+          "load_parameters",
+          [](M& self, const std::string& path) {
+            py::gil_scoped_release release;
+            nn::load_parameters<R>(self, path);
+          },
+          py::arg("path"),
+          "Copies the parameters of a model file into this module (names, dtypes and shapes must "
+          "be exactly this module's; no registry needed)");
+}
+
+// GraphLayer<R, T>: one stage y = f(x, G) (ComplexLayer: complex features, RealLayer: real).
+template <class R, class T>
+void bind_graph_layer(py::module_& m, const std::string& name) {
+  using L = nn::GraphLayer<R, T>;
+  py::class_<L, nn::Module<R>, Holder<L>>(m, name.c_str(), R"doc(
+A graph layer y = f(x, G): x [N, in_channels] -> [N, out_channels]. forward(x, graph) takes a
+NumPy array (returns one) or a Variable (returns a differentiable Variable).)doc")
+      .def("forward", &forward_any<T, L>, py::arg("x"), py::arg("graph"))
+      .def("__call__", &forward_any<T, L>, py::arg("x"), py::arg("graph"))
+      .def_property_readonly("in_channels", &L::in_channels)
+      .def_property_readonly("out_channels", &L::out_channels)
+      .def_property_readonly("uses_neighbours", &L::uses_neighbours)
+      .def_property_readonly("complex_features", [](const L&) { return core::is_complex_v<T>; });
+}
+
+template <class R>
+py::object graph_model_forward(const nn::GraphModel<R>& model, py::handle x,
+                               const graph::Graph& g) {
+  if (model.complex_features()) return forward_any<std::complex<R>>(model, x, g);
+  return forward_any<R>(model, x, g);
+}
+
+template <class R>
+double graph_model_train_step(const nn::GraphModel<R>& model, nn::Optimizer<R>& o, py::handle x,
+                              const graph::Graph& g, py::handle target) {
+  const nn::ModelSpec s = model.spec();
+  auto run = [&](auto t) {
+    using T = decltype(t);
+    core::Tensor<T> xt = to_tensor<T>(x, "x", {g.num_nodes(), s.in});
+    core::Tensor<T> yt = to_tensor<T>(target, "target", {g.num_nodes(), s.out});
+    py::gil_scoped_release release;
+    return train_step<T>(model, o, std::move(xt), g, std::move(yt));
+  };
+  return model.complex_features() ? run(std::complex<R>{}) : run(R{});
+}
+
+template <class R>
+py::array run_agents_any(const nn::GraphModel<R>& model, py::handle x, const graph::Graph& g) {
+  auto run = [&](auto t) -> py::array {
+    using T = decltype(t);
+    core::Tensor<T> xt = to_tensor<T>(x, "x", {g.num_nodes(), model.in_channels()});
+    core::Tensor<T> y;
+    {
+      py::gil_scoped_release release;
+      y = nn::run_agents<R, T>(model, xt, g);
+    }
+    return to_numpy(std::move(y));
+  };
+  return model.complex_features() ? run(std::complex<R>{}) : run(R{});
+}
+
+template <class R>
+void bind_graph_model(py::module_& m, const std::string& suffix) {
+  using G = nn::GraphModel<R>;
+  py::class_<G, nn::Module<R>, Holder<G>>(m, ("GraphModel" + suffix).c_str(), R"doc(
+A whole model (any registered architecture): a ModelSpec, a forward on complex or real node
+features, model files, a training step and, for chains of layers, the per-agent runtime.)doc")
+      .def("forward", &graph_model_forward<R>, py::arg("x"), py::arg("graph"),
+           "x: a NumPy array (returns an array, no graph recorded) or a Variable (returns a "
+           "differentiable Variable); complex features or real ones as complex_features says")
+      .def("__call__", &graph_model_forward<R>, py::arg("x"), py::arg("graph"))
+      .def_property_readonly("spec", &G::spec)
+      .def_property_readonly("complex_features", &G::complex_features)
+      .def_property_readonly("in_channels", &G::in_channels)
+      .def_property_readonly("out_channels", &G::out_channels)
+      .def_property_readonly(
+          "num_stages",
+          [](const G& g) {
+            return g.complex_features() ? g.complex_stages().size() : g.real_stages().size();
+          },
+          "Graph layers of the model as a chain (0: not a chain, no per-agent runtime)")
       .def(
           "train_step",
-          [](const M& m, PyOptimizer& opt, py::handle x, const graph::Graph& g, py::handle target) {
-            nn::Optimizer<R>& o = optimizer_of<R>(opt, "train_step");
-            core::Tensor<T> xt = to_tensor<T>(x, "x", {g.num_nodes(), m.spec().in});
-            core::Tensor<T> yt = to_tensor<T>(target, "target", {g.num_nodes(), m.spec().out});
-            py::gil_scoped_release release;
-            return train_step<T>(m, o, std::move(xt), g, std::move(yt));
+          [](const G& g, PyOptimizer& opt, py::handle x, const graph::Graph& graph,
+             py::handle target) {
+            return graph_model_train_step<R>(g, optimizer_of<R>(opt, "train_step"), x, graph,
+                                             target);
           },
           py::arg("optimizer"), py::arg("x"), py::arg("graph"), py::arg("target"),
-          "One training step in C++: zero_grad, forward, loss (mean squared modulus for the "
-          "invariant model, mean squared norm for the baseline), backward, optimizer step. "
-          "Returns the loss before the step.")
+          "One training step in C++: zero_grad, forward, loss (mean squared modulus for complex "
+          "features, mean squared norm for real ones), backward, optimizer step. Returns the loss "
+          "before the step.")
       .def(
           "_train_step_loop",
-          [](const M& m, PyOptimizer& opt, py::handle x, const graph::Graph& g, py::handle target,
-             int64_t iterations) {
+          [](const G& g, PyOptimizer& opt, py::handle x, const graph::Graph& graph,
+             py::handle target, int64_t iterations) {
             nn::Optimizer<R>& o = optimizer_of<R>(opt, "_train_step_loop");
-            core::Tensor<T> xt = to_tensor<T>(x, "x"), yt = to_tensor<T>(target, "target");
-            py::gil_scoped_release release;
-            const auto start = std::chrono::steady_clock::now();
-            // Each step copies its inputs once, as a call from Python converts them once.
-            for (int64_t k = 0; k < iterations; ++k) train_step<T>(m, o, xt, g, yt);
-            return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+            auto loop = [&](auto t) {
+              using T = decltype(t);
+              core::Tensor<T> xt = to_tensor<T>(x, "x"), yt = to_tensor<T>(target, "target");
+              py::gil_scoped_release release;
+              const auto start = std::chrono::steady_clock::now();
+              // Each step copies its inputs once, as a call from Python converts them once.
+              for (int64_t k = 0; k < iterations; ++k) train_step<T>(g, o, xt, graph, yt);
+              return std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+                  .count();
+            };
+            return g.complex_features() ? loop(std::complex<R>{}) : loop(R{});
           },
           py::arg("optimizer"), py::arg("x"), py::arg("graph"), py::arg("target"),
           py::arg("iterations"),
           "Benchmark helper: `iterations` train_step calls in a C++ loop; returns the seconds")
-      .def_property_readonly("spec", [](const M& m) { return spec_dict(m.spec()); })
       .def(
           "save",
-          [](const M& m, const std::string& path, py::handle metadata) {
-            nn::save_model(m, path, metadata_from(metadata));
+          [](const G& g, const std::string& path, py::handle metadata) {
+            nn::ModelMetadata meta = metadata_from(metadata);
+            py::gil_scoped_release release;
+            nn::save_model<R>(g, path, meta);
           },
           py::arg("path"), py::arg("metadata") = py::none(),
-          "Writes the model file (atomically); metadata: {name: number}")
+          "Writes the model file (atomically); metadata: {name: number or string}")
       .def(
           "to_json",
-          [](const M& m, py::handle metadata) {
-            return nn::model_to_json<R>(m, m.spec(), metadata_from(metadata));
+          [](const G& g, py::handle metadata) {
+            return nn::model_to_json<R>(g, metadata_from(metadata));
           },
           py::arg("metadata") = py::none())
-      .def("__repr__", [](const M& m) {
-        return "<cvgnn model " + m.spec().to_string() + ", " + precision_name<R>() + ">";
+      .def("__repr__", [](const G& g) {
+        return "<cvgnn model " + g.spec().to_string() + ", " + precision_name<R>() + ">";
       });
 }
 
@@ -300,40 +357,50 @@ template <class R>
 void bind_models(py::module_& m, const std::string& suffix) {
   using C = std::complex<R>;
 
-  py::class_<nn::ComplexSAGEConv<R>> conv(m, ("ComplexSAGEConv" + suffix).c_str(), R"doc(
-The frame-equivariant GraphSAGE layer y_i = W [x_i ; mean_{j->i} rot_ij x_j] (no bias).)doc");
+  bind_module<R>(m, suffix);
+  bind_graph_layer<R, C>(m, "ComplexLayer" + suffix);
+  bind_graph_layer<R, R>(m, "RealLayer" + suffix);
+  bind_graph_model<R>(m, suffix);
+
+  py::class_<nn::ComplexSAGEConv<R>, nn::GraphLayer<R, C>, Holder<nn::ComplexSAGEConv<R>>> conv(
+      m, ("ComplexSAGEConv" + suffix).c_str(), R"doc(
+The frame-equivariant GraphSAGE layer y_i = W [x_i ; mean_{j->i} rot_ij x_j] (no bias), on
+channels of rotation order 1.)doc");
   conv.def(py::init([](int64_t in, int64_t out, py::handle seed, const std::string& init) {
              return with_generator(seed, [&](core::Generator& gen) {
-               return std::make_unique<nn::ComplexSAGEConv<R>>(in, out, gen, complex_init(init));
+               return std::make_shared<nn::ComplexSAGEConv<R>>(in, out, gen, complex_init(init));
              });
            }),
            py::arg("in_channels"), py::arg("out_channels"), py::arg("seed") = 0,
            py::arg("init") = "he")
       .def_property_readonly("weight",
                              [](const nn::ComplexSAGEConv<R>& c) { return wrap(c.weight); })
-      .def_property_readonly("in_channels", &nn::ComplexSAGEConv<R>::in_channels)
-      .def_property_readonly("out_channels", &nn::ComplexSAGEConv<R>::out_channels)
-      .def("forward", &forward_any<C, nn::ComplexSAGEConv<R>>, py::arg("x"), py::arg("graph"))
-      .def("__call__", &forward_any<C, nn::ComplexSAGEConv<R>>, py::arg("x"), py::arg("graph"));
-  bind_module_common<R>(conv);
+      .def_property_readonly("in_orders",
+                             [](const nn::ComplexSAGEConv<R>& c) { return c.in_orders(); })
+      .def_property_readonly("out_orders",
+                             [](const nn::ComplexSAGEConv<R>& c) { return c.out_orders(); });
 
-  py::class_<nn::PhaseAmplitudeTanh<R>> act(m, ("PhaseAmplitudeTanh" + suffix).c_str(),
-                                            "sigma(c) = exp(i theta) tanh(|c| + b) c / |c|");
-  act.def(py::init<int64_t>(), py::arg("channels"))
+  py::class_<nn::PhaseAmplitudeTanh<R>, nn::GraphLayer<R, C>, Holder<nn::PhaseAmplitudeTanh<R>>>(
+      m, ("PhaseAmplitudeTanh" + suffix).c_str(),
+      "sigma(c) = exp(i theta) tanh(|c| + b) c / |c| per channel (any rotation order)")
+      .def(py::init([](int64_t channels) {
+             return std::make_shared<nn::PhaseAmplitudeTanh<R>>(channels);
+           }),
+           py::arg("channels"))
       .def_property_readonly("bias",
                              [](const nn::PhaseAmplitudeTanh<R>& a) { return wrap(a.bias); })
       .def_property_readonly("phase",
                              [](const nn::PhaseAmplitudeTanh<R>& a) { return wrap(a.phase); });
-  bind_module_common<R>(act);
 
-  py::class_<nn::InvariantGNN<R>> inv(m, ("InvariantGNN" + suffix).c_str(), R"doc(
+  py::class_<nn::InvariantGNN<R>, nn::GraphModel<R>, Holder<nn::InvariantGNN<R>>> inv(
+      m, ("InvariantGNN" + suffix).c_str(), R"doc(
 The paper's basis-invariant model: `layers` ComplexSAGEConv layers (in -> width -> ... -> out) with
 PhaseAmplitudeTanh between them. Input: [N, in] complex features, each in its node's frame;
 output: [N, out] in the same frames.)doc");
   inv.def(py::init([](int64_t width, int64_t layers, py::handle seed, int64_t in, int64_t out,
                       const std::string& init) {
             return with_generator(seed, [&](core::Generator& gen) {
-              return std::make_unique<nn::InvariantGNN<R>>(width, layers, gen, in, out,
+              return std::make_shared<nn::InvariantGNN<R>>(width, layers, gen, in, out,
                                                            complex_init(init));
             });
           }),
@@ -355,36 +422,37 @@ output: [N, out] in the same frames.)doc");
           out.append(py::cast(a.get(), py::return_value_policy::reference_internal, self));
         return out;
       });
-  bind_module_common<R>(inv);
-  bind_model_io<C>(inv);
 
-  py::class_<nn::BaselineGNN<R>> base(m, ("BaselineGNN" + suffix).c_str(), R"doc(
+  py::class_<nn::BaselineGNN<R>, nn::GraphModel<R>, Holder<nn::BaselineGNN<R>>> base(
+      m, ("BaselineGNN" + suffix).c_str(), R"doc(
 The real baseline: `layers` SAGEConv layers with the edge angle in every message and tanh between
 them. Input: [N, in] real features (the complex ones as re, im pairs); output: [N, out] reals.)doc");
   base.def(py::init([](int64_t width, int64_t layers, py::handle seed, int64_t in, int64_t out) {
              return with_generator(seed, [&](core::Generator& gen) {
-               return std::make_unique<nn::BaselineGNN<R>>(width, layers, gen, in, out);
+               return std::make_shared<nn::BaselineGNN<R>>(width, layers, gen, in, out);
              });
            }),
            py::arg("width"), py::arg("layers"), py::arg("seed") = 0, py::arg("in_features") = 6,
            py::arg("out_features") = 2);
-  bind_module_common<R>(base);
-  bind_model_io<R>(base);
 
-  m.def(
-      "run_agents",
-      [](const nn::InvariantGNN<R>& model, py::handle x, const graph::Graph& g) {
-        core::Tensor<C> xt = to_tensor<C>(x, "x", {g.num_nodes(), model.spec().in});
-        core::Tensor<C> y;
-        {
+  auto forward_with = [](auto& cls, auto t) {
+    using M = typename std::decay_t<decltype(cls)>::type;
+    using T = decltype(t);
+    cls.def(
+        "forward_with",
+        [](const M& model, const py::list& params, const PyVariable& x, const graph::Graph& g) {
+          auto scratch = same_architecture<M>(model.spec());
+          adopt_parameters<M, R>(*scratch, params);
+          const core::Variable<T>& v = get_variable<T>(x, "x");
           py::gil_scoped_release release;
-          y = nn::run_agents(model, xt, g);
-        }
-        return to_numpy(std::move(y));
-      },
-      py::arg("model"), py::arg("x"), py::arg("graph"),
-      "One InvariantAgent per node exchanging messages in synchronous rounds (what each robot "
-      "runs on board); returns the [N, out] outputs");
+          return wrap(scratch->forward(v, g));
+        },
+        py::arg("parameters"), py::arg("x"), py::arg("graph"),
+        "The same architecture evaluated with the given parameter Variables (named_parameters "
+        "order) instead of the model's own: gradients land in those Variables");
+  };
+  forward_with(inv, C{});
+  forward_with(base, R{});
 }
 
 template <class R>
@@ -421,21 +489,62 @@ bool single_precision(const PyVariable& v, const char* what) {
   throw py::type_error(std::string(what) + " must be a complex64 or complex128 Variable");
 }
 
-template <class R>
-py::object model_object(nn::AnyModel<R>&& model) {
-  return std::visit([](auto&& p) { return py::cast(std::move(p)); }, std::move(model));
-}
-
-template <class F>
-py::object by_precision(const std::string& precision, F&& f) {
-  if (precision == "float32") return f(float{});
-  if (precision == "float64") return f(double{});
-  throw py::value_error("precision must be \"float32\" or \"float64\", got \"" + precision + "\"");
+void bind_model_spec(py::module_& m) {
+  py::class_<nn::ModelSpec>(m, "ModelSpec", R"doc(
+What a model file records about an architecture: ModelSpec(arch, in_channels, out_channels,
+width=0, layers=0, options=None). options: {name: number or string} for whatever else the
+architecture needs. spec["in"] etc. read the fields under their model-file names; a ModelSpec
+compares equal to the dict of its fields (spec.to_dict()).)doc")
+      .def(py::init([](std::string arch, int64_t in, int64_t out, int64_t width, int64_t layers,
+                       py::handle options) {
+             return nn::ModelSpec(std::move(arch), in, width, layers, out,
+                                  spec_values_from(options, "options"));
+           }),
+           py::arg("arch"), py::arg("in_channels"), py::arg("out_channels"), py::arg("width") = 0,
+           py::arg("layers") = 0, py::arg("options") = py::none())
+      .def(py::init([](const py::dict& d) { return spec_from(d); }), py::arg("fields"),
+           "From a dict with the keys of a model file's \"spec\" (arch, in, out, width, layers, "
+           "options)")
+      .def_readwrite("arch", &nn::ModelSpec::arch)
+      .def_readwrite("in_channels", &nn::ModelSpec::in)
+      .def_readwrite("out_channels", &nn::ModelSpec::out)
+      .def_readwrite("width", &nn::ModelSpec::width)
+      .def_readwrite("layers", &nn::ModelSpec::layers)
+      .def_property(
+          "options", [](const nn::ModelSpec& s) { return spec_values_dict(s.options); },
+          [](nn::ModelSpec& s, py::handle o) { s.options = spec_values_from(o, "options"); },
+          "A copy of the options as a dict (assign a dict to change them)")
+      .def("to_dict", &spec_dict)
+      .def("__getitem__",
+           [](const nn::ModelSpec& s, const std::string& key) -> py::object {
+             py::dict d = spec_dict(s);
+             if (!d.contains(key))
+               throw py::key_error("ModelSpec has no field \"" + key +
+                                   "\" (arch, in, out, width, layers, options)");
+             return d[py::str(key)];
+           })
+      .def("__eq__",
+           [](const nn::ModelSpec& s, py::handle other) {
+             if (py::isinstance<nn::ModelSpec>(other))
+               return spec_equals(s, other.cast<nn::ModelSpec>());
+             if (!py::isinstance<py::dict>(other)) return false;
+             py::dict d = spec_dict(s);
+             // A dict without "options" matches a spec without options.
+             if (!other.cast<py::dict>().contains("options") && s.options.empty())
+               PyDict_DelItemString(d.ptr(), "options");
+             return d.equal(other);
+           })
+      .def("__str__", &nn::ModelSpec::to_string)
+      .def("__repr__", [](const nn::ModelSpec& s) {
+        return "ModelSpec(" + py::repr(spec_dict(s)).cast<std::string>() + ")";
+      });
+  py::implicitly_convertible<py::dict, nn::ModelSpec>();
 }
 
 }  // namespace
 
 void bind_nn(py::module_& m) {
+  bind_model_spec(m);
   bind_models<float>(m, "");
   bind_models<double>(m, "64");
 
@@ -456,45 +565,81 @@ void bind_nn(py::module_& m) {
       py::arg("c"), py::arg("bias"), py::arg("phase"),
       "sigma(c) = exp(i phase) tanh(|c| + bias) c / |c| per channel (differentiable)");
 
+  m.def("registered_architectures", &nn::registered_architectures,
+        "The architecture names model files can hold (sorted)");
+  m.def("is_registered_architecture", &nn::is_registered_architecture, py::arg("name"));
   m.def(
-      "load_model",
-      [](const std::string& path, const std::string& precision) {
+      "make_model",
+      [](const nn::ModelSpec& spec, const std::string& precision) {
         return by_precision(precision, [&](auto r) {
           using R = decltype(r);
-          nn::ModelFile<R> file;
-          {
-            py::gil_scoped_release release;
-            file = nn::load_model_file<R>(path);
-          }
-          return model_object(std::move(file.model));
+          return model_object<R>(nn::make_model<R>(spec));
         });
       },
-      py::arg("path"), py::arg("precision") = "float32",
-      "The model in a model file (weights converted to `precision`)");
+      py::arg("spec"), py::arg("precision") = "float32",
+      "The model a spec describes, built by its registered architecture (weights as the "
+      "architecture initialises them from a spec)");
+
+  auto load_file = [](const std::string& path, const std::string& precision, py::handle in,
+                      py::handle out, py::handle complex_features, bool with_metadata) {
+    const nn::ModelRequirements needs = requirements(in, out, complex_features);
+    return by_precision(precision, [&](auto r) -> py::object {
+      using R = decltype(r);
+      nn::ModelFile<R> file;
+      {
+        py::gil_scoped_release release;
+        file = nn::load_model_file<R>(path, needs);
+      }
+      py::object model = model_object<R>(std::move(file.model));
+      if (!with_metadata) return model;
+      return py::make_tuple(model, spec_values_dict(file.metadata));
+    });
+  };
+  m.def(
+      "load_model",
+      [load_file](const std::string& path, const std::string& precision, py::handle in,
+                  py::handle out, py::handle complex_features) {
+        return load_file(path, precision, in, out, complex_features, false);
+      },
+      py::arg("path"), py::arg("precision") = "float32", py::kw_only(),
+      py::arg("in_channels") = py::none(), py::arg("out_channels") = py::none(),
+      py::arg("complex_features") = py::none(),
+      "The model in a model file of any registered architecture (weights converted to "
+      "`precision`); in_channels / out_channels / complex_features: what the caller needs, "
+      "checked before the model is built. A file of an unregistered architecture raises "
+      "cvgnn.Error naming it.");
   m.def(
       "load_model_file",
-      [](const std::string& path, const std::string& precision) {
-        return by_precision(precision, [&](auto r) -> py::object {
-          using R = decltype(r);
-          nn::ModelFile<R> file;
-          {
-            py::gil_scoped_release release;
-            file = nn::load_model_file<R>(path);
-          }
-          py::dict meta = metadata_dict(file.metadata);
-          return py::make_tuple(model_object(std::move(file.model)), meta);
-        });
+      [load_file](const std::string& path, const std::string& precision, py::handle in,
+                  py::handle out, py::handle complex_features) {
+        return load_file(path, precision, in, out, complex_features, true);
       },
-      py::arg("path"), py::arg("precision") = "float32", "(model, metadata dict) of a model file");
+      py::arg("path"), py::arg("precision") = "float32", py::kw_only(),
+      py::arg("in_channels") = py::none(), py::arg("out_channels") = py::none(),
+      py::arg("complex_features") = py::none(), "(model, metadata dict) of a model file");
   m.def(
       "model_from_json",
       [](const std::string& text, const std::string& precision) {
         return by_precision(precision, [&](auto r) {
           using R = decltype(r);
-          return model_object(nn::model_from_json<R>(text));
+          return model_object<R>(nn::model_from_json<R>(text));
         });
       },
       py::arg("text"), py::arg("precision") = "float32");
+  m.def(
+      "run_agents",
+      [](py::handle model, py::handle x, const graph::Graph& g) -> py::array {
+        if (py::isinstance<nn::GraphModel<float>>(model))
+          return run_agents_any<float>(model.cast<const nn::GraphModel<float>&>(), x, g);
+        if (py::isinstance<nn::GraphModel<double>>(model))
+          return run_agents_any<double>(model.cast<const nn::GraphModel<double>&>(), x, g);
+        throw py::type_error("run_agents: model must be a cvgnn GraphModel, got " +
+                             py::repr(model).cast<std::string>());
+      },
+      py::arg("model"), py::arg("x"), py::arg("graph"),
+      "One Agent per node exchanging degrees and states in synchronous rounds (what each robot "
+      "runs on board), for any model that is a chain of graph layers; returns the [N, out] "
+      "outputs, equal to model(x, graph) up to rounding");
 
   py::class_<PyOptimizer>(m, "Optimizer", "Base of the first-order optimizers (PyTorch semantics)")
       .def("step",

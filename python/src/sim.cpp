@@ -188,10 +188,10 @@ struct Actor {
   std::string name;
 };
 
-template <class M>
-std::shared_ptr<sim::GnnPolicy> policy_from_model(const M& model, double action_scale) {
-  using R = float;
-  const std::string text = nn::model_to_json<R>(model, model.spec());
+// A copy of the model (through its model file, so any registered architecture works).
+std::shared_ptr<sim::GnnPolicy> policy_from_model(const nn::GraphModel<float>& model,
+                                                  double action_scale) {
+  const std::string text = nn::model_to_json<float>(model);
   return std::make_shared<sim::GnnPolicy>(nn::model_from_json<float>(text), action_scale);
 }
 
@@ -214,14 +214,11 @@ Actor actor_from(py::handle obj, double action_scale) {
     a.name = a.gnn->spec().to_string();
     return a;
   }
-  if (py::isinstance<nn::InvariantGNN<float>>(obj)) {
-    a.gnn = policy_from_model(obj.cast<const nn::InvariantGNN<float>&>(), action_scale);
-  } else if (py::isinstance<nn::BaselineGNN<float>>(obj)) {
-    a.gnn = policy_from_model(obj.cast<const nn::BaselineGNN<float>&>(), action_scale);
-  } else if (py::isinstance<nn::InvariantGNN<double>>(obj) ||
-             py::isinstance<nn::BaselineGNN<double>>(obj)) {
+  if (py::isinstance<nn::GraphModel<float>>(obj)) {
+    a.gnn = policy_from_model(obj.cast<const nn::GraphModel<float>&>(), action_scale);
+  } else if (py::isinstance<nn::GraphModel<double>>(obj)) {
     throw py::type_error(
-        "a policy runs in float32: pass a float32 model (InvariantGNN, BaselineGNN)");
+        "a policy runs in float32: pass a float32 model (InvariantGNN, BaselineGNN, Sequential)");
   } else if (py::isinstance<py::function>(obj) || py::hasattr(obj, "__call__")) {
     a.python = py::reinterpret_borrow<py::function>(obj);
     a.name = py::str(py::getattr(obj, "__name__", py::str("python policy"))).cast<std::string>();
@@ -229,7 +226,8 @@ Actor actor_from(py::handle obj, double action_scale) {
   } else {
     throw py::type_error(
         "controller must be \"nominal\", \"decentralized\", a model file path, a GnnPolicy, a "
-        "float32 InvariantGNN / BaselineGNN or a callable(observation) -> local actions");
+        "float32 model (InvariantGNN, BaselineGNN, Sequential, ...) or a callable(observation) -> "
+        "local actions");
   }
   a.name = a.gnn->spec().to_string();
   return a;
@@ -535,11 +533,7 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
              return std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path));
            }),
            py::arg("path"))
-      .def(py::init([](const nn::InvariantGNN<float>& model, double scale) {
-             return policy_from_model(model, scale);
-           }),
-           py::arg("model"), py::arg("action_scale"))
-      .def(py::init([](const nn::BaselineGNN<float>& model, double scale) {
+      .def(py::init([](const nn::GraphModel<float>& model, double scale) {
              return policy_from_model(model, scale);
            }),
            py::arg("model"), py::arg("action_scale"))
@@ -716,7 +710,7 @@ are kept. The GIL is released while an episode runs.)doc")
             t.save_model(path);
             nn::AnyModel<float> model = nn::load_model<float>(path);
             std::filesystem::remove(path);
-            return std::visit([](auto&& p) { return py::cast(std::move(p)); }, std::move(model));
+            return py::cast(std::shared_ptr<nn::GraphModel<float>>(std::move(model)));
           },
           "A float32 copy of the current learner (InvariantGNN or BaselineGNN)");
 
