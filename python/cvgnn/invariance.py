@@ -1,14 +1,57 @@
-"""The frame-invariance check, written on top of the bound frame functions (graph/frames.h).
+"""Equivariance checks, backed by the library's nn::assert_equivariant (nn/equivariance.h).
 
-A basis-invariant model Theta satisfies Theta(delta |> G, delta |> x)_i = exp(-i delta_i) Theta(G, x)_i
-for every frame perturbation delta (SPEC.md section 1): rotating every body frame by delta_i
-rotates each node's features and outputs by exp(-i delta_i) and each edge's rotation by
-exp(i (delta_j - delta_i)).
+A layer or model f is equivariant (SPEC.md sections 1 and 6) when
+    frames:        f(delta |> x, delta |> G) = delta |> f(x, G)    for random delta per node,
+                   a channel of order k at node i picking up exp(-i k delta_i) and rot_ij becoming
+                   exp(i (delta_j - delta_i)) rot_ij (angles and edge attributes follow);
+    permutations:  f(P x, P G) = P f(x, G)                          for random relabellings.
+The paper's invariant model is equivariant with order-1 inputs and outputs; the real baseline is
+not (it sees the raw edge angles).
 """
 
 import numpy as np
 
 from . import _cvgnn
+
+
+def _default_orders(f, x, which):
+    """The layer's own orders when it has them, else uniform order 1 (complex) or 0 (real)."""
+    orders = getattr(f, which + "_orders", None)
+    if orders is not None:
+        return orders
+    channels = getattr(f, which + "_channels", None)
+    if channels is None:
+        return None
+    return "%dx%d" % (channels, 1 if np.iscomplexobj(x) else 0)
+
+
+def assert_equivariant(model_or_layer, x, graph, in_orders=None, out_orders=None, trials=4, seed=0,
+                       tolerance=None, frames=True, permutations=True):
+    """Checks that model_or_layer is equivariant on (x, graph); returns an EquivarianceResult
+    (frame_error, permutation_error, tolerance, max_error: the largest relative errors seen) and
+    raises cvgnn.Error, naming both errors and the seed, when one exceeds the tolerance.
+
+    model_or_layer: a cvgnn model (InvariantGNN, Sequential, ...), a layer (EquivariantLinear,
+    ComplexGCNConv, ...) or any callable (x array, graph) -> array (called with the GIL held).
+    x: [N, C] node features of the precision the model takes (float32 / complex64 models are
+    checked to 1e-4 by default, float64 / complex128 ones to 1e-10). in_orders / out_orders:
+    RotationOrders or text such as "3x1"; by default a layer's own orders, else C channels of
+    order 1 for complex features and of order 0 (invariance) for real ones.
+    """
+    x = np.asarray(x)
+    if in_orders is None:
+        in_orders = _default_orders(model_or_layer, x, "in")
+        if in_orders is None:
+            in_orders = "%dx%d" % (x.shape[1], 1 if np.iscomplexobj(x) else 0)
+    if out_orders is None:
+        out_orders = _default_orders(model_or_layer, x, "out")
+        if out_orders is None:
+            y = np.asarray(model_or_layer(x, graph))
+            out_orders = "%dx%d" % (y.shape[1], 1 if np.iscomplexobj(y) else 0)
+    return _cvgnn._assert_equivariant(model_or_layer, x, graph, _cvgnn.RotationOrders(str(in_orders)),
+                                      _cvgnn.RotationOrders(str(out_orders)), int(trials), int(seed),
+                                      -1.0 if tolerance is None else float(tolerance), bool(frames),
+                                      bool(permutations))
 
 
 def _as_complex(a):
@@ -32,7 +75,8 @@ def _like(z, real_pairs, dtype):
 
 
 def invariance_error(model, x, graph, delta):
-    """max_i |model(delta |> G, delta |> x)_i - exp(-i delta_i) model(G, x)_i|, relative to max |model(G, x)|.
+    """max_i |model(delta |> G, delta |> x)_i - exp(-i delta_i) model(G, x)_i|, relative to max |model(G, x)|,
+    for one given perturbation delta.
 
     model: any callable (x, graph) -> outputs, e.g. a cvgnn model; x: [N, in] complex features,
     or real [N, 2k] re/im pairs (the baseline's layout, outputs likewise).
@@ -51,23 +95,32 @@ def invariance_error(model, x, graph, delta):
 
 
 def assert_invariant(model, x, graph, trials=8, seed=0, rtol=None):
-    """Raises AssertionError unless model is frame-equivariant on (x, graph) for `trials` random
-    perturbations delta_i ~ U[0, 2 pi) (drawn by cvgnn.random_perturbation from `seed`).
-
-    rtol (relative to max |output|) defaults to 1e-4 for float32 / complex64 inputs and 1e-10
-    otherwise. Returns the largest relative error seen.
+    """The paper's basis-invariance (frame changes only, order-1 features and outputs) through
+    assert_equivariant; raises AssertionError when it fails. Real [N, 2k] inputs are read as
+    re/im pairs (the baseline's layout; outputs likewise), so the baseline is checked against the
+    same property. rtol defaults to 1e-4 for float32 / complex64 inputs and 1e-10 otherwise.
+    Returns the largest relative error seen.
     """
     x = np.asarray(x)
     if rtol is None:
         rtol = 1e-4 if x.dtype in (np.float32, np.complex64) else 1e-10
-    generator = _cvgnn.Generator(seed)
-    worst = 0.0
-    for trial in range(trials):
-        delta = _cvgnn.random_perturbation(graph.num_nodes, generator)
-        err = invariance_error(model, x, graph, delta)
-        worst = max(worst, err)
-        if not err <= rtol:
-            raise AssertionError(
-                "model is not frame-equivariant: relative error %.3g > %.3g on trial %d "
-                "(seed %d, %d nodes, %d edges)" % (err, rtol, trial, seed, graph.num_nodes, graph.num_edges))
-    return worst
+    z, real_pairs = _as_complex(x)
+    if real_pairs:
+        dtype = x.dtype
+
+        def f(zz, g):
+            y = np.asarray(model(_like(zz, True, dtype), g))
+            return np.ascontiguousarray(_as_complex(y)[0])
+
+        out = np.asarray(model(x, graph)).shape[1] // 2
+        xin = np.ascontiguousarray(z)
+    else:
+        f, xin = model, x
+        out = np.asarray(model(x, graph)).shape[1]
+    try:
+        result = assert_equivariant(f, xin, graph, "%dx1" % xin.shape[1], "%dx1" % out, trials=trials, seed=seed,
+                                    tolerance=rtol, permutations=False)
+    except _cvgnn.Error as e:
+        raise AssertionError("model is not frame-equivariant: %s (%d nodes, %d edges)"
+                             % (e, graph.num_nodes, graph.num_edges)) from None
+    return result.frame_error

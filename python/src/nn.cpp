@@ -538,7 +538,6 @@ compares equal to the dict of its fields (spec.to_dict()).)doc")
       .def("__repr__", [](const nn::ModelSpec& s) {
         return "ModelSpec(" + py::repr(spec_dict(s)).cast<std::string>() + ")";
       });
-  py::implicitly_convertible<py::dict, nn::ModelSpec>();
 }
 
 }  // namespace
@@ -570,14 +569,16 @@ void bind_nn(py::module_& m) {
   m.def("is_registered_architecture", &nn::is_registered_architecture, py::arg("name"));
   m.def(
       "make_model",
-      [](const nn::ModelSpec& spec, const std::string& precision) {
+      [](py::handle spec_or_dict, const std::string& precision) {
+        const nn::ModelSpec spec = spec_from(spec_or_dict);
         return by_precision(precision, [&](auto r) {
           using R = decltype(r);
           return model_object<R>(nn::make_model<R>(spec));
         });
       },
       py::arg("spec"), py::arg("precision") = "float32",
-      "The model a spec describes, built by its registered architecture (weights as the "
+      "The model a spec (a ModelSpec or a dict) describes, built by its registered architecture "
+      "(weights as the "
       "architecture initialises them from a spec)");
 
   auto load_file = [](const std::string& path, const std::string& precision, py::handle in,
