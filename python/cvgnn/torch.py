@@ -144,7 +144,8 @@ class BaselineGNN(_torch.nn.Module):
 
 
 def module_from_model_file(path, precision=None):
-    """A torch.nn.Module with the architecture and weights of a cvgnn model file.
+    """A torch.nn.Module with the architecture and weights of a cvgnn model file of the paper's
+    architectures (invariant, baseline; other architectures raise ValueError).
 
     precision: "float32" or "float64" (default: the file's). The module's forward(x, graph) takes
     a torch tensor x ([N, in], complex for the invariant model, real for the baseline) and a
@@ -158,6 +159,9 @@ def module_from_model_file(path, precision=None):
     model, metadata = _cvgnn.load_model_file(path, precision)
     named = {name: _torch.from_numpy(p.numpy()) for name, p in model.named_parameters()}
     spec = model.spec
+    if spec["arch"] not in ("invariant", "baseline"):
+        raise ValueError("module_from_model_file rebuilds the paper's architectures (invariant, baseline) in "
+                         "PyTorch; %s holds a \"%s\" model (use cvgnn.load_model for it)" % (path, spec["arch"]))
     module = InvariantGNN(named) if spec["arch"] == "invariant" else BaselineGNN(named)
     module.spec, module.metadata = spec, metadata
     return module

@@ -33,6 +33,6 @@ def torch_or_skip():
     try:
         import torch  # noqa: F401
     except ImportError as e:  # pragma: no cover - torch is installed on the CI machine
-        pytest.skip("PyTorch is not importable (%s): install python3-torch" % e)
+        pytest.skip("PyTorch is not importable (%s): install python3-torch" % e, allow_module_level=True)
     import cvgnn.torch as cvgnn_torch
     return torch, cvgnn_torch

@@ -32,6 +32,14 @@ def test_module_from_model_file_matches_cvgnn(tmp_path, rng):
             np.testing.assert_allclose(y, model(x, g), rtol=tol, atol=tol)
 
 
+def test_module_from_model_file_names_architectures_it_cannot_rebuild(tmp_path):
+    model = cvgnn.Sequential([cvgnn.ComplexGCNConv("3x1", "1x1", seed=1)])
+    path = str(tmp_path / "seq.json")
+    model.save(path)
+    with pytest.raises(ValueError, match="\"sequential\" model"):
+        ct.module_from_model_file(path)
+
+
 def test_module_gradients_match_cvgnn(tmp_path, rng):
     model = cvgnn.InvariantGNN64(6, 2, seed=4)
     path = str(tmp_path / "m.json")
