@@ -38,7 +38,7 @@ def test_docs_snippets_run_in_order(tmp_path, monkeypatch):
             continue
         code = compile(block, "%s [python block %d]" % (DOC, k + 1), "exec")
         exec(code, namespace)
-    for artefact in ["swarm.png", "variance.png", "invariant_2x8.json", "hand_trained.json"]:
+    for artefact in ["swarm.png", "variance.png", "invariant_2x8.json", "hand_trained.json", "toolkit_net.json"]:
         assert (tmp_path / artefact).stat().st_size > 0, artefact
     if skipped:
         pytest.skip("PyTorch is not importable: python block(s) %s not run" % skipped)
