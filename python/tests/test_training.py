@@ -114,3 +114,23 @@ def test_tiny_sweep(tmp_path):
     assert {m["name"] for m in results["models"]} == {"invariant_L1_W2", "baseline_L1_W2"}
     assert "nominal" in results and "extended" in results
     assert os.path.exists(os.path.join(out, "results.md"))
+
+
+def test_diverging_training_raises_with_the_episode_and_saves_nothing(tmp_path):
+    trainer = cvgnn.DaggerTrainer(tiny_dagger(learning_rate=1e30))
+    with pytest.raises(cvgnn.Error, match="DAgger episode .*diverged"):
+        trainer.train()
+    path = str(tmp_path / "m.json")
+    with pytest.raises(cvgnn.Error, match="non-finite"):
+        trainer.save_model(path)
+    assert not os.path.exists(path)
+
+
+def test_trainer_model_is_a_graph_model():
+    trainer = cvgnn.DaggerTrainer(tiny_dagger())
+    trainer.train_episodes(1)
+    model = trainer.model()
+    assert type(model) is cvgnn.InvariantGNN and isinstance(model, cvgnn.GraphModel)
+    np.testing.assert_array_equal(np.concatenate([p.numpy().ravel().view(np.float32) if p.numpy().dtype == np.complex64
+                                                  else p.numpy().ravel() for p in model.parameters()]),
+                                  trainer.flat_parameters())
