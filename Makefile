@@ -65,7 +65,7 @@ test-clang: deps-clang
 # written to $(FUZZ_DIR)/crashes/<target>/: keep it in fuzz/crashes/<target>/ once fixed.
 FUZZ_DIR ?= build-fuzz
 FUZZ_SECONDS ?= 60
-FUZZ_TARGETS = model_file checkpoint
+FUZZ_TARGETS = model_file checkpoint command_line
 fuzz: deps-clang
 	cmake -S . -B $(FUZZ_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DCMAKE_CXX_COMPILER=clang++ -DCVGNN_FUZZ=ON -DCVGNN_BUILD_TESTS=OFF \
@@ -90,15 +90,19 @@ bench: build
 	@for b in bench_core bench_graph bench_nn bench_sim; do echo "== $$b"; $(BUILD)/benchmarks/$$b; done
 
 # cvgnn against PyTorch on the same graphs, weights and inputs (Debian's python3-torch, CPU),
-# after checking that both compute the same outputs and gradients.
+# after checking that both compute the same outputs and gradients. First bench_gemm measures
+# this machine's peaks (the GEMM rate of a plain Eigen program and the copy bandwidth) and
+# core::matmul against them; the floors in torch_compare.py are computed from those peaks.
 COMPARE_DIR ?= $(BUILD)/compare
 bench-compare: build
 	@dpkg-query -W -f='$${Status}' python3-torch 2>/dev/null | grep -q 'install ok installed' || { \
 	  SUDO=""; [ "$$(id -u)" -ne 0 ] && SUDO=sudo; \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-torch; }
+	mkdir -p $(COMPARE_DIR)
+	$(BUILD)/benchmarks/bench_gemm --peaks $(COMPARE_DIR)/peaks.txt
 	$(BUILD)/benchmarks/bench_compare $(COMPARE_DIR)
 	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2 \
-	  --cvgnn $(BUILD)/benchmarks/bench_compare --budget 0.3
+	  --cvgnn $(BUILD)/benchmarks/bench_compare --budget 0.3 $$(cat $(COMPARE_DIR)/peaks.txt)
 	/usr/bin/python3 benchmarks/numpy_sim.py $(BUILD)
 
 format:
