@@ -10,8 +10,8 @@ if(Python3_FOUND)
   find_package(pybind11 2.6 CONFIG QUIET)
 endif()
 
-# An instrumented extension cannot load into an uninstrumented interpreter.
-if(Python3_FOUND AND pybind11_FOUND AND NOT CVGNN_SANITIZE)
+# An instrumented extension (sanitizers, fuzzing) cannot load into an uninstrumented interpreter.
+if(Python3_FOUND AND pybind11_FOUND AND NOT CVGNN_SANITIZE AND NOT CVGNN_FUZZ)
   set(cvgnn_python_default ON)
 else()
   set(cvgnn_python_default OFF)
