@@ -123,3 +123,9 @@ endif()
 if(CVGNN_FUZZ)
   add_subdirectory(fuzz)
 endif()
+
+# The Python package (python/CMakeLists.txt defines CVGNN_PYTHON: ON when pybind11 and the
+# Python headers are found).
+if(NOT DEFINED CVGNN_PYTHON OR CVGNN_PYTHON)
+  add_subdirectory(python)
+endif()
