@@ -66,6 +66,17 @@ graph::Graph permute_graph(const graph::Graph& g, const std::vector<int64_t>& pe
   const int64_t n = g.num_nodes(), e = g.num_edges();
   if (int64_t(permutation.size()) != n || int64_t(edge_order.size()) != e)
     throw core::Error("permute_graph: need one entry per node and per edge");
+  // Both must be permutations: every index in range, none twice.
+  auto check = [](const std::vector<int64_t>& p, const char* what) {
+    std::vector<char> seen(p.size(), 0);
+    for (int64_t v : p) {
+      if (v < 0 || v >= int64_t(p.size()) || seen[std::size_t(v)])
+        throw core::Error(std::string("permute_graph: ") + what + " is not a permutation");
+      seen[std::size_t(v)] = 1;
+    }
+  };
+  check(permutation, "the node permutation");
+  check(edge_order, "the edge order");
   std::vector<int64_t> src(e), dst(e);
   std::vector<core::cdouble> rot;
   std::vector<double> angle;

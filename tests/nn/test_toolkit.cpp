@@ -433,3 +433,21 @@ TEST_CASE("Sequential chains graph layers and checks widths", "[toolkit]") {
   CHECK(list.size() == 2);
   CHECK(list.named_parameters()[2].name == "1.scale");
 }
+
+TEST_CASE("permute_graph relabels nodes and edges and checks its permutations", "[toolkit]") {
+  Generator gen(4011);
+  auto g = graph::random_graph(6, gen);
+  std::vector<int64_t> p{5, 4, 3, 2, 1, 0}, order(g.num_edges());
+  for (int64_t k = 0; k < g.num_edges(); ++k) order[k] = g.num_edges() - 1 - k;
+  const auto moved = nn::permute_graph(g, p, order);
+  for (int64_t k = 0; k < g.num_edges(); ++k) {
+    CHECK(moved.src()[k] == p[g.src()[order[k]]]);
+    CHECK(moved.rotations()[k] == g.rotations()[order[k]]);
+  }
+  CHECK_THROWS_WITH(nn::permute_graph(g, {0, 1, 2, 3, 4, 6}, order), Contains("not a permutation"));
+  CHECK_THROWS_WITH(nn::permute_graph(g, {0, 0, 2, 3, 4, 5}, order), Contains("not a permutation"));
+  if (g.num_edges() > 1) {
+    order[0] = order[1];
+    CHECK_THROWS_WITH(nn::permute_graph(g, p, order), Contains("edge order"));
+  }
+}
