@@ -12,11 +12,8 @@ ComplexGCNConv<R>::ComplexGCNConv(graph::RotationOrders in, graph::RotationOrder
     : MessagePassing<R, C>(Aggregation::kSum, in, out), linear(in, out, gen) {
   this->register_module("linear", linear);
   if (bias) {
-    const std::vector<int> ko = this->out_orders().channel_orders();
-    core::Tensor<C> mask(core::Shape{int64_t(ko.size())});
-    for (std::size_t o = 0; o < ko.size(); ++o) mask[int64_t(o)] = ko[o] == 0 ? C(1) : C(0);
-    bias_ = this->register_parameter("bias", core::Tensor<C>(core::Shape{int64_t(ko.size())}));
-    bias_mask_ = core::Variable<C>(std::move(mask));
+    bias_ = this->register_parameter("bias", core::Tensor<C>(core::Shape{this->out_channels()}));
+    bias_mask_ = core::Variable<C>(order_zero_mask<R>(this->out_orders()));
   }
 }
 

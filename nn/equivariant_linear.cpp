@@ -7,6 +7,15 @@
 namespace cvgnn::nn {
 
 template <class R>
+core::Tensor<std::complex<R>> order_zero_mask(const graph::RotationOrders& orders) {
+  const std::vector<int> k = orders.channel_orders();
+  core::Tensor<std::complex<R>> mask(core::Shape{orders.dim()});
+  for (int64_t c = 0; c < orders.dim(); ++c)
+    if (k[c] == 0) mask[c] = std::complex<R>(1);
+  return mask;
+}
+
+template <class R>
 EquivariantLinear<R>::EquivariantLinear(graph::RotationOrders in, graph::RotationOrders out,
                                         core::Generator& gen, bool with_bias, ComplexInit init)
     : in_(std::move(in)), out_(std::move(out)) {
@@ -37,16 +46,8 @@ EquivariantLinear<R>::EquivariantLinear(graph::RotationOrders in, graph::Rotatio
   weight = this->register_parameter("weight", std::move(w));
   if (masked) mask_ = core::Variable<C>(std::move(m));
   if (with_bias) {
-    core::Tensor<C> b(core::Shape{co}), bm(core::Shape{co});
-    bool bias_masked = false;
-    for (int64_t o = 0; o < co; ++o) {
-      if (ko[o] == 0)
-        bm[o] = C(1);
-      else
-        bias_masked = true;
-    }
-    bias = this->register_parameter("bias", std::move(b));
-    if (bias_masked) bias_mask_ = core::Variable<C>(std::move(bm));
+    bias = this->register_parameter("bias", core::Tensor<C>(core::Shape{co}));
+    if (!out_.is_invariant()) bias_mask_ = core::Variable<C>(order_zero_mask<R>(out_));
   }
 }
 
@@ -67,6 +68,8 @@ core::Variable<std::complex<R>> EquivariantLinear<R>::forward(const core::Variab
   return forward(x);
 }
 
+template core::Tensor<std::complex<float>> order_zero_mask<float>(const graph::RotationOrders&);
+template core::Tensor<std::complex<double>> order_zero_mask<double>(const graph::RotationOrders&);
 template class EquivariantLinear<float>;
 template class EquivariantLinear<double>;
 

@@ -15,6 +15,10 @@
 
 namespace cvgnn::nn {
 
+// 1 on the channels of order 0, 0 elsewhere: the mask that keeps a bias on order 0 only.
+template <class R>
+core::Tensor<std::complex<R>> order_zero_mask(const graph::RotationOrders& orders);
+
 template <class R>
 class EquivariantLinear : public GraphLayer<R, std::complex<R>> {
  public:
