@@ -75,8 +75,8 @@ target_compile_options(cvgnn_fast_complex INTERFACE
 target_compile_options(cvgnn PRIVATE -fno-math-errno)
 if(CVGNN_NATIVE)
   # No fused multiply-add contraction: the elementwise, graph and reduction kernels give the
-  # same bits as a portable build. Eigen's real GEMM kernels use FMA through their own
-  # intrinsics; its complex kernel needs contraction for its full rate (core/CMakeLists.txt).
+  # same bits as a portable build. The GEMMs (core/ops_matmul.cpp) are the exception: Eigen's
+  # complex kernel needs contraction for its full rate (core/CMakeLists.txt).
   # What is and is not bit-identical across builds: docs/engine.md.
   target_compile_options(cvgnn PRIVATE -march=native -ffp-contract=off)
 endif()

@@ -9,12 +9,11 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   PARENT_SCOPE)
 # Eigen's complex GEMM kernel needs FMA contraction for its full rate: without it (the
 # library's flags, and GCC's default for ISO C++) complex<float> [3200, 64] x [64, 32] runs at
-# 60% of a plain Eigen program's rate (bench_gemm). Adding -ffp-contract=fast to the options
-# below gives that rate back, but test_checkpoint's "resumes exactly" case then fails (a resumed
-# DAgger run ends with weights ~1e-6 away from the uninterrupted one); it stays off until that
-# is understood (docs/engine.md, "Bit-identical results").
+# 60% of a plain Eigen program's rate (bench_gemm). So ops_matmul.cpp alone is compiled with
+# -ffp-contract=fast. Run-to-run bit-identity then needs aligned buffers (core/storage.cpp):
+# docs/engine.md, "Bit-identical results".
 # GCC 12 reports false -W(maybe-)uninitialized warnings inside Eigen's AVX-512 GEMM kernels
 # (_mm512_shuffle_f64x2) when built with -march=native; it is not in cvgnn's code.
 set_source_files_properties(ops_matmul.cpp TARGET_DIRECTORY cvgnn
                             PROPERTIES COMPILE_OPTIONS
-                            "$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized;-Wno-uninitialized>")
+                            "-ffp-contract=fast;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized;-Wno-uninitialized>")

@@ -15,6 +15,12 @@ constexpr std::size_t kCacheMaxBytes = std::size_t(1) << 30;
 // Blocks are freed with the unsized ::operator delete: the sized one is declared only with
 // sized deallocation (-fsized-deallocation), which clang 14 leaves off by default.
 
+// Every block starts on a cache line. Eigen's kernels take other code paths for data that is
+// not aligned to a full vector (a scalar peel before the packets); with fused multiply-adds
+// those paths round differently, so the same product of the same values could differ in the
+// last bit from run to run depending on where malloc placed a buffer.
+constexpr std::align_val_t kAlign{64};
+
 std::size_t rounded(std::size_t bytes) {
   return (bytes + kPage - 1) / kPage * kPage;
 }
@@ -24,7 +30,7 @@ struct BlockCache {
   std::size_t bytes = 0;
   void clear() {
     for (auto& entry : free_blocks)
-      for (void* p : entry.second) ::operator delete(p);
+      for (void* p : entry.second) ::operator delete(p, kAlign);
     free_blocks.clear();
     bytes = 0;
   }
@@ -41,7 +47,7 @@ BlockCache& cache() {
 namespace detail {
 
 void* storage_allocate(std::size_t bytes) {
-  if (bytes < kCacheMinBytes) return ::operator new(bytes);
+  if (bytes < kCacheMinBytes) return ::operator new(bytes, kAlign);
   const std::size_t size = rounded(bytes);
   BlockCache& c = cache();
   auto it = c.free_blocks.find(size);
@@ -51,25 +57,25 @@ void* storage_allocate(std::size_t bytes) {
     c.bytes -= size;
     return p;
   }
-  return ::operator new(size);
+  return ::operator new(size, kAlign);
 }
 
 void storage_deallocate(void* p, std::size_t bytes) noexcept {
   if (bytes < kCacheMinBytes) {
-    ::operator delete(p);
+    ::operator delete(p, kAlign);
     return;
   }
   const std::size_t size = rounded(bytes);
   BlockCache& c = cache();
   if (c.bytes + size > kCacheMaxBytes) {
-    ::operator delete(p);
+    ::operator delete(p, kAlign);
     return;
   }
   try {
     c.free_blocks[size].push_back(p);
     c.bytes += size;
   } catch (...) {
-    ::operator delete(p);
+    ::operator delete(p, kAlign);
   }
 }
 
