@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "cvgnn/core/broadcast.h"
+#include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
 
 namespace cvgnn::core {
@@ -125,10 +126,10 @@ Variable<R> sigmoid(const Variable<R>& a) {
   return real_unary(
       a,
       [](R x) {
-        // exp of a non-positive number only: no overflow for large |x|.
-        if (x >= 0) return R(1) / (R(1) + std::exp(-x));
-        const R e = std::exp(x);
-        return e / (R(1) + e);
+        // exp of a non-positive number only: no overflow for large |x|; branch-free, so the
+        // loop vectorises.
+        const R e = detail::real_exp(-std::abs(x));
+        return (x >= 0 ? R(1) : e) / (R(1) + e);
       },
       [](R, R y) { return y * (R(1) - y); });
 }

@@ -3,6 +3,7 @@
 // grad_z = conj(g) * ds/dconj(z) + g * conj(ds/dz); the closed forms are written out below.
 #include <cmath>
 
+#include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
 
 namespace cvgnn::core {
@@ -31,7 +32,7 @@ Variable<U> map(const Variable<T>& a, F f, DF df) {
 template <class T>
 T sgn_of(T z) {
   if constexpr (is_complex_v<T>) {
-    real_t<T> r = std::abs(z);
+    real_t<T> r = detail::modulus(z);
     return r == 0 ? T(0) : z / r;
   } else {
     return z > 0 ? T(1) : (z < 0 ? T(-1) : T(0));
@@ -67,9 +68,15 @@ Variable<real_t<T>> imag(const Variable<T>& a) {
 template <class T>
 Variable<real_t<T>> abs(const Variable<T>& a) {
   using R = real_t<T>;
-  // d|z|: grad_z = g * sgn(z), with sgn(0) = 0 (so the subgradient at 0 is 0, as in PyTorch)
-  return map<R>(
-      a, [](T z) { return R(std::abs(z)); }, [](R g, T z, R) { return T(g) * sgn_of(z); });
+  // d|z|: grad_z = g * sgn(z) = (g / |z|) z, with sgn(0) = 0 (so the subgradient at 0 is 0, as in
+  // PyTorch); |z| is the forward's output, not recomputed.
+  if constexpr (is_complex_v<T>)
+    return map<R>(
+        a, [](T z) { return detail::modulus(z); },
+        [](R g, T z, R r) { return r == 0 ? T(0) : T(g / r) * z; });
+  else
+    return map<R>(
+        a, [](T x) { return std::abs(x); }, [](R g, T x, R) { return T(g) * sgn_of(x); });
 }
 
 template <class T>
@@ -88,7 +95,7 @@ Variable<T> sgn(const Variable<T>& a) {
     return map<T>(
         a, [](T z) { return sgn_of(z); },
         [](T g, T z, T s) {
-          R r = std::abs(z);
+          R r = detail::modulus(z);
           if (r == 0) return T(0);
           return (g - s * s * std::conj(g)) / (R(2) * r);
         });

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/core/fast_math.h"
 #include "cvgnn/graph/csr_kernels.h"
 #include "cvgnn/graph/message_passing.h"
 
@@ -552,41 +553,40 @@ void check_orders_dtype(const RotationOrders& orders, const Graph& graph, const 
                 ") need the graph's edge rotations, and it has none");
 }
 
-// alpha = softmax over each node's incoming edges, per head, for H heads (H = 0: `heads` known
-// only at run time).
+// alpha = softmax over each node's incoming edges, per head. The scores are copied into slot
+// order (each node's incoming edges contiguous) and shifted by the node's maximum, so that the
+// exponentials are one vectorised pass over a contiguous array (a scalar exp per edge and head
+// was most of the op), then normalised per node and written back in edge order. H > 0: the head
+// count at compile time (the row copies are then a few moves, not a memmove call each).
 template <class R, int H>
-void softmax_rows(const Topology& t, const R* s, R* out, int64_t heads) {
+void softmax_rows(const Topology& t, const R* s, R* out, int64_t runtime_heads) {
   constexpr R minus_inf = -std::numeric_limits<R>::infinity();
-  std::vector<R> buffer(H > 0 ? 0 : 2 * size_t(heads));
-  R fixed[H > 0 ? 2 * H : 1];
-  R* top = H > 0 ? fixed : buffer.data();
-  R* total = top + heads;
+  const int64_t heads = H > 0 ? H : runtime_heads;
+  const int64_t slots = t.in_ptr[t.num_nodes];
+  auto buffer = Tensor<R>::uninitialized(Shape{slots * heads});
+  R* v = buffer.data();
+  for (int64_t k = 0; k < slots; ++k) {
+    const R* row = s + t.in_edge[k] * heads;
+    for (int64_t h = 0; h < heads; ++h) v[k * heads + h] = row[h];
+  }
   for (int64_t i = 0; i < t.num_nodes; ++i) {
     const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
-    if (begin == end) continue;
-    const int64_t n = H > 0 ? H : heads;
-    for (int64_t h = 0; h < n; ++h) {
-      top[h] = minus_inf;
-      total[h] = 0;
+    for (int64_t h = 0; h < heads; ++h) {
+      R top = minus_inf;
+      for (int64_t k = begin; k < end; ++k) top = std::max(top, v[k * heads + h]);
+      // All -inf: every weight 0 (exp(-inf - -inf) would be NaN; exp(-inf) is 0).
+      for (int64_t k = begin; k < end; ++k)
+        v[k * heads + h] = top == minus_inf ? minus_inf : v[k * heads + h] - top;
     }
-    for (int64_t k = begin; k < end; ++k) {
-      const R* row = s + t.in_edge[k] * n;
-      for (int64_t h = 0; h < n; ++h) top[h] = std::max(top[h], row[h]);
-    }
-    for (int64_t k = begin; k < end; ++k) {
-      const int64_t e = t.in_edge[k];
-      const R* row = s + e * n;
-      R* a = out + e * n;
-      for (int64_t h = 0; h < n; ++h) {
-        // All -inf: every weight 0 (exp(-inf - -inf) would be NaN).
-        a[h] = top[h] == minus_inf ? R(0) : std::exp(row[h] - top[h]);
-        total[h] += a[h];
-      }
-    }
-    for (int64_t h = 0; h < n; ++h) total[h] = total[h] > 0 ? R(1) / total[h] : R(0);
-    for (int64_t k = begin; k < end; ++k) {
-      R* a = out + t.in_edge[k] * n;
-      for (int64_t h = 0; h < n; ++h) a[h] *= total[h];
+  }
+  for (int64_t j = 0, n = slots * heads; j < n; ++j) v[j] = core::detail::real_exp(v[j]);
+  for (int64_t i = 0; i < t.num_nodes; ++i) {
+    const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
+    for (int64_t h = 0; h < heads; ++h) {
+      R total = 0;
+      for (int64_t k = begin; k < end; ++k) total += v[k * heads + h];
+      const R inv = total > 0 ? R(1) / total : R(0);
+      for (int64_t k = begin; k < end; ++k) out[t.in_edge[k] * heads + h] = v[k * heads + h] * inv;
     }
   }
 }
@@ -638,7 +638,7 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
                   std::to_string(k / std::max<int64_t>(heads, 1)) + " is not finite");
   const Topology& t = graph.topology();
   auto out = Tensor<R>::uninitialized(s.shape());
-  switch (heads) {  // a compile-time head count keeps the per-node maxima and sums in registers
+  switch (heads) {
     case 1:
       softmax_rows<R, 1>(t, s.data(), out.data(), 1);
       break;

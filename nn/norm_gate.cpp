@@ -3,6 +3,7 @@
 #include <cmath>
 #include <memory>
 
+#include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
 
 namespace cvgnn::nn {
@@ -13,11 +14,57 @@ using core::Variable;
 
 namespace {
 
-// sigmoid with exp of a non-positive number only (no overflow for large |x|).
+// sigmoid with exp of a non-positive number only (no overflow for large |x|); branch-free so
+// the loops below vectorise (core::detail::real_exp is a vectorisable exp for float).
 template <class R>
 R stable_sigmoid(R x) {
-  const R e = std::exp(-std::abs(x));
-  return x >= R(0) ? R(1) / (R(1) + e) : e / (R(1) + e);
+  const R e = core::detail::real_exp(-std::abs(x));
+  const R numerator = x >= R(0) ? R(1) : e;
+  return numerator / (R(1) + e);
+}
+
+template <class R>
+void gate_rows(const R* __restrict xs, const R* __restrict w, const R* __restrict b,
+               R* __restrict p, R* __restrict ys, int64_t n, int64_t channels) {
+  for (int64_t i = 0; i < n; ++i) {
+    const R* x = xs + 2 * i * channels;
+    R* y = ys + 2 * i * channels;
+    R* pi = p + i * channels;
+    for (int64_t c = 0; c < channels; ++c) {
+      const R zr = x[2 * c], zi = x[2 * c + 1];
+      const R gate = stable_sigmoid(w[c] * std::sqrt(zr * zr + zi * zi) + b[c]);
+      pi[c] = gate;
+      y[2 * c] = gate * zr;
+      y[2 * c + 1] = gate * zi;
+    }
+  }
+}
+
+// The backward pass of gate_rows (see norm_gate): input gradient (if kInput) and per-channel
+// sums.
+template <bool kInput, class R>
+void gate_rows_backward(const R* __restrict xs, const R* __restrict gs, const R* __restrict p,
+                        const R* __restrict w, R* __restrict gzs, R* __restrict gw,
+                        R* __restrict gb, int64_t n, int64_t channels) {
+  for (int64_t i = 0; i < n; ++i) {
+    const R* x = xs + 2 * i * channels;
+    const R* g = gs + 2 * i * channels;
+    const R* pi = p + i * channels;
+    R* gz = gzs + (kInput ? 2 * i * channels : 0);
+    for (int64_t c = 0; c < channels; ++c) {
+      const R zr = x[2 * c], zi = x[2 * c + 1], gr = g[2 * c], gi = g[2 * c + 1];
+      const R r2 = zr * zr + zi * zi, r = std::sqrt(r2);
+      const R s = pi[c] * (R(1) - pi[c]), q = gr * zr + gi * zi;
+      gw[c] += s * r * q;
+      gb[c] += s * q;
+      if constexpr (kInput) {
+        // r2 > 0 guards 0/0; the select keeps the loop branch-free.
+        const R t = s * w[c] * q / (r2 > R(0) ? r : R(1));
+        gz[2 * c] = pi[c] * gr + t * zr;
+        gz[2 * c + 1] = pi[c] * gi + t * zi;
+      }
+    }
+  }
 }
 
 // y = p z with p = sigmoid(w |z| + b), fused into one pass over the interleaved (re, im) storage
@@ -37,15 +84,7 @@ Variable<std::complex<R>> norm_gate(const Variable<std::complex<R>>& z, const Va
   R* ys = reinterpret_cast<R*>(out.data());
   auto gates = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(x.shape()));
   R* p = gates->data();
-  for (int64_t i = 0; i < n; ++i)
-    for (int64_t c = 0; c < channels; ++c) {
-      const int64_t k = i * channels + c;
-      const R zr = xs[2 * k], zi = xs[2 * k + 1];
-      const R gate = stable_sigmoid(w[c] * std::sqrt(zr * zr + zi * zi) + b[c]);
-      p[k] = gate;
-      ys[2 * k] = gate * zr;
-      ys[2 * k + 1] = gate * zi;
-    }
+  gate_rows(xs, w, b, p, ys, n, channels);
   Node<C>* pz = z.node();
   Node<R>*pw = scale.node(), *pb = bias.node();
   // With g = dL/dy (PyTorch's convention), r = |z|, s = p (1 - p) and q = Re(conj(g) z):
@@ -63,20 +102,10 @@ Variable<std::complex<R>> norm_gate(const Variable<std::complex<R>>& z, const Va
         auto gz = Tensor<C>::uninitialized(want_z ? pz->value.shape() : core::Shape{0});
         R* gzs = reinterpret_cast<R*>(gz.data());
         Tensor<R> gw(core::Shape{channels}), gb(core::Shape{channels});
-        for (int64_t i = 0; i < n; ++i)
-          for (int64_t c = 0; c < channels; ++c) {
-            const int64_t k = i * channels + c;
-            const R zr = xs[2 * k], zi = xs[2 * k + 1], gr = gs[2 * k], gi = gs[2 * k + 1];
-            const R r2 = zr * zr + zi * zi, r = std::sqrt(r2);
-            const R s = p[k] * (R(1) - p[k]), q = gr * zr + gi * zi;
-            gw[c] += s * r * q;
-            gb[c] += s * q;
-            if (want_z) {
-              const R t = r2 > R(0) ? s * w[c] * q / r : R(0);
-              gzs[2 * k] = p[k] * gr + t * zr;
-              gzs[2 * k + 1] = p[k] * gi + t * zi;
-            }
-          }
+        if (want_z)
+          gate_rows_backward<true>(xs, gs, p, w, gzs, gw.data(), gb.data(), n, channels);
+        else
+          gate_rows_backward<false>(xs, gs, p, w, gzs, gw.data(), gb.data(), n, channels);
         if (want_z) pz->accumulate_grad(std::move(gz));
         core::send_grad(pw, std::move(gw));
         core::send_grad(pb, std::move(gb));
