@@ -564,29 +564,35 @@ void softmax_rows(const Topology& t, const R* s, R* out, int64_t runtime_heads) 
   const int64_t heads = H > 0 ? H : runtime_heads;
   const int64_t slots = t.in_ptr[t.num_nodes];
   auto buffer = Tensor<R>::uninitialized(Shape{slots * heads});
+  auto peaks = Tensor<R>::uninitialized(Shape{heads});
   R* v = buffer.data();
-  for (int64_t k = 0; k < slots; ++k) {
-    const R* row = s + t.in_edge[k] * heads;
-    for (int64_t h = 0; h < heads; ++h) v[k * heads + h] = row[h];
-  }
+  R* top = peaks.data();
   for (int64_t i = 0; i < t.num_nodes; ++i) {
     const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
-    for (int64_t h = 0; h < heads; ++h) {
-      R top = minus_inf;
-      for (int64_t k = begin; k < end; ++k) top = std::max(top, v[k * heads + h]);
-      // All -inf: every weight 0 (exp(-inf - -inf) would be NaN; exp(-inf) is 0).
-      for (int64_t k = begin; k < end; ++k)
-        v[k * heads + h] = top == minus_inf ? minus_inf : v[k * heads + h] - top;
+    for (int64_t h = 0; h < heads; ++h) top[h] = minus_inf;
+    for (int64_t k = begin; k < end; ++k) {
+      const R* row = s + t.in_edge[k] * heads;
+      for (int64_t h = 0; h < heads; ++h) {
+        v[k * heads + h] = row[h];
+        top[h] = std::max(top[h], row[h]);
+      }
     }
+    // All -inf: every weight 0 (exp(-inf - -inf) would be NaN; exp(-inf) is 0).
+    for (int64_t h = 0; h < heads; ++h) top[h] = top[h] == minus_inf ? R(0) : top[h];
+    for (int64_t k = begin; k < end; ++k)
+      for (int64_t h = 0; h < heads; ++h) v[k * heads + h] -= top[h];
   }
   for (int64_t j = 0, n = slots * heads; j < n; ++j) v[j] = core::detail::real_exp(v[j]);
+  R* total = top;
   for (int64_t i = 0; i < t.num_nodes; ++i) {
     const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
-    for (int64_t h = 0; h < heads; ++h) {
-      R total = 0;
-      for (int64_t k = begin; k < end; ++k) total += v[k * heads + h];
-      const R inv = total > 0 ? R(1) / total : R(0);
-      for (int64_t k = begin; k < end; ++k) out[t.in_edge[k] * heads + h] = v[k * heads + h] * inv;
+    for (int64_t h = 0; h < heads; ++h) total[h] = 0;
+    for (int64_t k = begin; k < end; ++k)
+      for (int64_t h = 0; h < heads; ++h) total[h] += v[k * heads + h];
+    for (int64_t h = 0; h < heads; ++h) total[h] = total[h] > 0 ? R(1) / total[h] : R(0);
+    for (int64_t k = begin; k < end; ++k) {
+      R* a = out + t.in_edge[k] * heads;
+      for (int64_t h = 0; h < heads; ++h) a[h] = v[k * heads + h] * total[h];
     }
   }
 }
@@ -632,7 +638,12 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
     throw Error(std::string(op) + ": scores of shape " + s.shape().to_string() +
                 " must be [E] or [E, H]");
   const int64_t heads = row_size(s.shape());
+  // A branch-free count first (it vectorises); the position only when there is something to
+  // report.
+  int64_t bad = 0;
   for (int64_t k = 0; k < s.numel(); ++k)
+    bad += (s[k] != s[k]) | (s[k] == std::numeric_limits<R>::infinity());
+  for (int64_t k = 0; bad > 0 && k < s.numel(); ++k)
     if (std::isnan(s[k]) || s[k] == std::numeric_limits<R>::infinity())
       throw Error(std::string(op) + ": score " + std::to_string(double(s[k])) + " of edge " +
                   std::to_string(k / std::max<int64_t>(heads, 1)) + " is not finite");
