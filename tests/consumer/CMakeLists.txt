@@ -17,5 +17,7 @@ if(HEADER_LIST)
   endforeach()
   add_library(every_header OBJECT ${sources})
   target_link_libraries(every_header PRIVATE cvgnn::cvgnn)
-  target_compile_options(every_header PRIVATE -Wall -Wextra -Werror)
+  # Parsed and checked (templates instantiated), not compiled to code: the question is whether a
+  # header stands on its own, and code generation was a third of this test's time.
+  target_compile_options(every_header PRIVATE -Wall -Wextra -Werror -fsyntax-only)
 endif()
