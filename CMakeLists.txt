@@ -37,6 +37,13 @@ endif()
 include(GNUInstallDirs)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
+# MPI (docs/distributed.md): distributed sweeps, data-parallel training and the domain-decomposed
+# swarm. On by default when an MPI is found; without it the same code runs as one process.
+find_package(MPI COMPONENTS CXX QUIET)
+option(CVGNN_MPI "Build the MPI parts (sweeps, training and swarms over ranks)" ${MPI_CXX_FOUND})
+if(CVGNN_MPI)
+  find_package(MPI REQUIRED COMPONENTS CXX)
+endif()
 
 # In-tree code includes headers as <cvgnn/core/tensor.h>, exactly as installed code does:
 # the build tree gets an include/cvgnn link to the source root.
@@ -55,6 +62,11 @@ target_include_directories(cvgnn PUBLIC
 # Eigen is header-only; one installed header (sim/potential_autodiff.h, forward-mode
 # AutoDiffScalar) uses it, so the package config finds it for consumers too.
 target_link_libraries(cvgnn PUBLIC Eigen3::Eigen Threads::Threads)
+if(CVGNN_MPI)
+  # Only sim/mpi_context.cpp includes mpi.h (sim/CMakeLists.txt gives it MPI's include path and
+  # CVGNN_HAVE_MPI), so the other sources compile, and hit ccache, exactly as without MPI.
+  target_link_libraries(cvgnn PRIVATE $<LINK_ONLY:MPI::MPI_CXX>)
+endif()
 target_compile_options(cvgnn PRIVATE -Wall -Wextra)
 # Complex multiply and divide without the C99 Annex G inf/NaN recovery path (a libcall per
 # operation otherwise); non-finite values are rejected at the inputs instead.

@@ -12,7 +12,8 @@ LAUNCHER := $(if $(CCACHE),-DCMAKE_CXX_COMPILER_LAUNCHER=$(CCACHE))
 # Debian packages the build, tests, plots and comparison benchmarks use.
 DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
                nlohmann-json3-dev libcli11-dev zlib1g-dev python3-matplotlib python3-numpy \
-               pybind11-dev python3-dev python3-pytest python3-torch
+               pybind11-dev python3-dev python3-pytest python3-torch \
+               libopenmpi-dev openmpi-bin
 # The clang build and the fuzzers (libFuzzer and the sanitizers' runtimes) need these too.
 CLANG_DEB_PACKAGES = clang libclang-rt-14-dev
 

@@ -21,6 +21,7 @@
 #include <sstream>
 
 #include "cvgnn/nn/file_io.h"
+#include "cvgnn/sim/distributed_command.h"
 #include "cvgnn/sim/gnn_policy.h"
 
 namespace cvgnn::sim {
@@ -791,6 +792,8 @@ int command_main(int argc, char** argv) noexcept {
     return kExitFailure;
   }
   const ParsedCommand command = parse_command_line(args);
+  // Under mpirun (docs/distributed.md) the work is spread over the ranks.
+  if (launched_by_mpi()) return run_distributed_command(command, std::cout, std::cerr);
   return run_command(command, std::cout, std::cerr);
 }
 

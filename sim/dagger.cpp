@@ -264,15 +264,27 @@ struct DaggerTrainer::State {
     return report;
   }
 
+  // The minibatch loss, with its gradient accumulated into the parameters.
+  double gradient(const std::vector<const Transition*>& batch) const {
+    core::Variable<float> loss = batch_loss(batch);
+    loss.backward();
+    return loss.value().item();
+  }
+
+  // Data-parallel: this process's share of the gradient, summed over the processes
+  // (distributed_training.cpp).
+  int parallel_rank = 0, parallel_size = 1;
+  std::function<void(std::span<double>)> parallel_sum;
+  double shared_gradient(const std::vector<const Transition*>& batch) const;
+
   double update(int64_t e) {
     core::Generator gen(stream_seed(config.seed, e, 2));
     if (config.optimizer == "adam") {
       double total = 0;
       for (int64_t k = 0; k < config.updates_per_episode; ++k) {
         adam->zero_grad();
-        core::Variable<float> loss = batch_loss(sample(config.batch_size, gen));
-        loss.backward();
-        const double value = loss.value().item();
+        const auto batch = sample(config.batch_size, gen);
+        const double value = parallel_sum ? shared_gradient(batch) : gradient(batch);
         if (!std::isfinite(value))
           throw core::Error("DAgger episode " + std::to_string(e + 1) +
                             ": training diverged (the loss of update " + std::to_string(k + 1) +
@@ -495,6 +507,51 @@ struct DaggerTrainer::State {
   }
 };
 
+// Rank r of K takes the minibatch entries [B*r/K, B*(r+1)/K). Its mean loss over those entries'
+// agents, weighted by their share of the minibatch's agents, sums over the ranks to the loss of
+// the whole minibatch, and so do the gradients. The vector summed is every gradient component,
+// then one "has a gradient" count per parameter (a parameter no rank reached keeps none, as in
+// one process), then the loss.
+double DaggerTrainer::State::shared_gradient(const std::vector<const Transition*>& batch) const {
+  const auto params = parameters();
+  const int64_t size = nn::real_size(params);
+  const auto count = static_cast<int64_t>(parameters().size());
+  std::vector<double> flat(static_cast<std::size_t>(size + count + 1), 0.0);
+  const auto b = static_cast<int64_t>(batch.size());
+  const int64_t first = b * parallel_rank / parallel_size,
+                last = b * (parallel_rank + 1) / parallel_size;
+  if (last > first) {
+    const std::vector<const Transition*> share(batch.begin() + first, batch.begin() + last);
+    int64_t share_agents = 0, all_agents = 0;
+    for (const Transition* t : share) share_agents += static_cast<int64_t>(t->label.size());
+    for (const Transition* t : batch) all_agents += static_cast<int64_t>(t->label.size());
+    const double weight = double(share_agents) / double(all_agents);
+    const double loss = gradient(share);
+    nn::gather_grads(params, flat.data());
+    for (int64_t k = 0; k < size; ++k) flat[k] *= weight;
+    for (int64_t p = 0; p < count; ++p)
+      flat[size + p] =
+          std::visit([](const auto& v) { return v.has_grad() ? 1.0 : 0.0; }, params[p]);
+    flat[size + count] = loss * weight;
+  }
+  parallel_sum(flat);
+  const double* g = flat.data();
+  for (int64_t p = 0; p < count; ++p)
+    std::visit(
+        [&](auto v) {
+          using T = typename std::decay_t<decltype(v.value())>::value_type;
+          core::Tensor<T> grad(v.shape());
+          auto* real = reinterpret_cast<float*>(grad.data());
+          const int64_t n = v.numel() * (core::is_complex_v<T> ? 2 : 1);
+          for (int64_t k = 0; k < n; ++k) real[k] = static_cast<float>(g[k]);
+          g += n;
+          v.zero_grad();
+          if (flat[size + p] > 0) v.node()->accumulate_grad(std::move(grad));
+        },
+        params[p]);
+  return flat[size + count];
+}
+
 DaggerTrainer::DaggerTrainer(DaggerConfig config) {
   config.validate();
   state_ = std::make_unique<State>(std::move(config));
@@ -530,6 +587,19 @@ void DaggerTrainer::train_episodes(int64_t episodes, const std::string& checkpoi
   std::optional<nn::FileLock> lock;
   if (!checkpoint_dir.empty()) lock.emplace(nn::FileLock::directory(checkpoint_dir));
   state_->run_episodes(episodes, checkpoint_dir, /*checkpoint_at_end=*/false, {});
+}
+
+void DaggerTrainer::set_data_parallel(int rank, int size,
+                                      std::function<void(std::span<double>)> sum) {
+  if (size < 1 || rank < 0 || rank >= size || !sum)
+    throw core::Error("DaggerTrainer::set_data_parallel: rank " + std::to_string(rank) + " of " +
+                      std::to_string(size) + (sum ? "" : " without a sum"));
+  if (state_->config.optimizer != "adam")
+    throw core::Error("data-parallel training needs the adam optimizer, not " +
+                      state_->config.optimizer);
+  state_->parallel_rank = rank;
+  state_->parallel_size = size;
+  state_->parallel_sum = std::move(sum);
 }
 
 int64_t DaggerTrainer::episodes_done() const {

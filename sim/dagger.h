@@ -15,6 +15,7 @@
 
 #include <functional>
 #include <memory>
+#include <span>
 #include <string>
 
 #include "cvgnn/nn/model_file.h"
@@ -64,6 +65,12 @@ class DaggerTrainer {
   // a checkpoint of the same configuration, training continues from it.
   void train(const std::string& checkpoint_dir = "", bool resume = false,
              const std::function<void(const EpisodeReport&)>& on_episode = {});
+
+  // Data-parallel training (distributed_training.h): process `rank` of `size` computes the
+  // gradient of its contiguous share of every minibatch (each process runs the same episodes and
+  // draws the same minibatches), weighted by its share of the minibatch's agents; `sum` replaces
+  // a vector with its sum over the processes, the same on all of them. Adam only.
+  void set_data_parallel(int rank, int size, std::function<void(std::span<double>)> sum);
 
   // Runs at most `episodes` more episodes (for tests that interrupt training).
   void train_episodes(int64_t episodes, const std::string& checkpoint_dir = "");

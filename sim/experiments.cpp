@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "cvgnn/nn/model_file.h"
+#include "cvgnn/sim/distributed_sweep.h"
 #include "cvgnn/sim/gnn_policy.h"
 
 #ifndef CVGNN_PLOT_SCRIPT
@@ -268,7 +269,8 @@ void run_sweep(const SweepOptions& o) {
   std::exception_ptr error;
   Progress progress("sweep: training", 30.0);
   auto worker = [&] {
-    for (size_t k; (k = next++) < jobs.size();) {
+    auto next_job = [&] { return o.job_source ? o.job_source->next(jobs.size()) : next++; };
+    for (size_t k; (k = next_job()) < jobs.size();) {
       const Job& j = jobs[k];
       const std::string model_path = (root / "models" / (j.name + ".json")).string();
       try {
@@ -323,7 +325,10 @@ void run_sweep(const SweepOptions& o) {
     for (auto& t : pool) t.join();
   }
   progress.finish();
+  // Over MPI ranks only rank 0 goes on, once every rank has trained its share.
+  const bool evaluates = !o.job_source || o.job_source->finish_training();
   if (error) std::rethrow_exception(error);
+  if (!evaluates) return;
   const double train_seconds = now_seconds() - start;
 
   // 2. The standard test: every model and the nominal controller on the same episodes.

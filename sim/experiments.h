@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -11,6 +12,8 @@
 #include "cvgnn/sim/evaluation.h"
 
 namespace cvgnn::sim {
+
+class SweepJobSource;  // distributed_sweep.h
 
 inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
 
@@ -68,6 +71,8 @@ struct SweepOptions {
   std::vector<std::string> archs = {"invariant", "baseline"};
   DaggerConfig base;  // everything else of the training configuration
   int threads = 2;    // evaluation threads
+  // Where the training jobs come from (distributed_sweep.h: over MPI ranks); empty: all here.
+  std::shared_ptr<SweepJobSource> job_source;
 };
 // Trains (or reuses) every model, evaluates all of them and the nominal controller on the same
 // test episodes (2 s), runs the extended (5 s) and reduced-radius (0.8) tests on the best model of

@@ -20,6 +20,10 @@ foreach(part core graph nn sim fuzz)
   endif()
 endforeach()
 
+if(CVGNN_MPI)
+  add_subdirectory(mpi)
+endif()
+
 # The installed package works from an outside CMake project (find_package(cvgnn CONFIG)).
 add_test(NAME consumer_project
   COMMAND ${CMAKE_COMMAND}

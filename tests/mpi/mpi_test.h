@@ -1,0 +1,44 @@
+// A minimal harness for the tests that run under mpirun (tests/mpi/CMakeLists.txt): CHECK
+// records a failure with its rank and line, and the exit code of rank 0 says whether any rank
+// failed.
+#pragma once
+
+#include <cstdio>
+#include <exception>
+#include <functional>
+
+#include "cvgnn/sim/mpi_context.h"
+
+namespace cvgnn::mpi_test {
+
+inline int& failures() {
+  static int count = 0;
+  return count;
+}
+
+#define MPI_CHECK(condition)                                                                  \
+  do {                                                                                        \
+    if (!(condition)) {                                                                       \
+      std::fprintf(stderr, "rank %d: %s:%d: CHECK(%s) failed\n",                              \
+                   ::cvgnn::sim::MpiContext::world().rank(), __FILE__, __LINE__, #condition); \
+      ++::cvgnn::mpi_test::failures();                                                        \
+    }                                                                                         \
+  } while (0)
+
+// Runs the test body on every rank; returns 0 when no rank failed a check or threw.
+inline int run(const char* name, const std::function<void()>& body) {
+  auto& world = ::cvgnn::sim::MpiContext::world();
+  try {
+    body();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "rank %d: %s threw: %s\n", world.rank(), name, e.what());
+    ++failures();
+  }
+  const int64_t total = world.allreduce_sum(int64_t{failures()});
+  if (world.is_root())
+    std::printf("%s on %d ranks: %s (%lld failed checks)\n", name, world.size(),
+                total == 0 ? "passed" : "FAILED", static_cast<long long>(total));
+  return total == 0 ? 0 : 1;
+}
+
+}  // namespace cvgnn::mpi_test
