@@ -4,6 +4,7 @@
 #include <optional>
 
 #include "cvgnn/nn/file_io.h"
+#include "cvgnn/sim/distributed_evaluation.h"
 #include "cvgnn/sim/distributed_sweep.h"
 #include "cvgnn/sim/distributed_training.h"
 
@@ -30,13 +31,44 @@ std::string check_on_root(const ParsedCommand& c, const MpiContext& context,
   return problem;
 }
 
+void run_eval(const EvalCommand& e, const MpiContext& context, std::ostream& out) {
+  const bool is_model = !e.model.empty();
+  DistributedStats stats;
+  const EvaluationRun run =
+      evaluate_distributed(is_model ? e.model : e.controller, is_model, e.env,
+                           test_seeds(e.first_seed, e.episodes), e.options, context, &stats);
+  // Per rank and step: the busiest rank's bytes and agents, and the slowest rank's time.
+  const double steps = static_cast<double>(std::max<int64_t>(stats.steps, 1));
+  const int64_t most_bytes = context.allreduce_max(stats.bytes_sent);
+  const int64_t all_bytes = context.allreduce_sum(stats.bytes_sent);
+  const int64_t most_owned = context.allreduce_max(stats.max_owned);
+  const int64_t most_ghosts = context.allreduce_max(stats.max_ghosts);
+  const int64_t migrations = context.allreduce_sum(stats.migrations);
+  const int64_t slowest_us = context.allreduce_max(static_cast<int64_t>(stats.seconds * 1e6));
+  if (!context.is_root()) return;
+  std::vector<std::pair<std::string, std::string>> extra{{"ranks", std::to_string(context.size())}};
+  if (is_model) extra.emplace_back("model", e.model);
+  write_evaluation(run, e.out, extra);
+  out << run.name << ": final variance " << run.summary.final_variance.mean << " +- "
+      << run.summary.final_variance.std << ", cost " << run.summary.cost.mean << " +- "
+      << run.summary.cost.std << " over " << run.summary.episodes << " episodes ("
+      << reset_rejection_name(e.env.reset_rejection) << " reset); wrote " << e.out
+      << "/summary.json\n";
+  out << "over " << context.size() << " ranks: " << double(slowest_us) * 1e-6 / steps
+      << " s per step (slowest rank), bytes sent per step per rank " << double(most_bytes) / steps
+      << " (most), " << double(all_bytes) / steps / context.size() << " (mean); at most "
+      << most_owned << " owned and " << most_ghosts << " ghost agents on a rank; " << migrations
+      << " migrations\n";
+}
+
 }  // namespace
 
 int run_distributed_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) noexcept {
   MpiContext& context = MpiContext::world();
   if (!context.distributed()) return run_command(c, out, err);
   const bool root = context.is_root();
-  const bool collective = c.kind == CommandKind::kSweep || c.kind == CommandKind::kTrain;
+  const bool collective = c.kind == CommandKind::kSweep || c.kind == CommandKind::kTrain ||
+                          c.kind == CommandKind::kEval;
   if (!collective) {
     // Help, usage errors, rollout and demo: rank 0 alone.
     const int code = root ? run_command(c, out, err) : kExitSuccess;
@@ -73,6 +105,8 @@ int run_distributed_command(const ParsedCommand& c, std::ostream& out, std::ostr
     } else if (c.kind == CommandKind::kTrain) {
       train_model_distributed(c.train, context);
       if (root) out << "wrote " << c.train.out << " (trained on " << context.size() << " ranks)\n";
+    } else {
+      run_eval(c.eval, context, out);
     }
     context.barrier();
     return kExitSuccess;

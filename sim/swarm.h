@@ -51,6 +51,9 @@ class Swarm {
   // Whole configurations drawn by the last reset (1 = the first one was accepted).
   int64_t reset_attempts() const { return reset_attempts_; }
   uint64_t seed() const { return seed_; }
+  // The stream the next steps draw their frame noise from (N normals per step, agent order):
+  // a copy lets a process that holds part of the swarm draw the same noise.
+  const core::Generator& generator() const { return gen_; }
 
  private:
   SwarmConfig config_;
