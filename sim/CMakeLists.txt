@@ -3,7 +3,8 @@ target_sources(cvgnn PRIVATE
   swarm_config.cpp frames.cpp swarm.cpp potential.cpp nominal_controller.cpp observation.cpp
   metrics.cpp rollout.cpp gnn_policy.cpp dagger.cpp checkpoint.cpp evaluation.cpp experiments.cpp
   command_line.cpp mpi_context.cpp distributed_sweep.cpp distributed_training.cpp
-  distributed_command.cpp domain_decomposition.cpp distributed_evaluation.cpp)
+  distributed_command.cpp domain_decomposition.cpp distributed_evaluation.cpp
+  distributed_agents.cpp)
 if(CVGNN_MPI)
   set_source_files_properties(mpi_context.cpp TARGET_DIRECTORY cvgnn PROPERTIES
     COMPILE_DEFINITIONS CVGNN_HAVE_MPI=1
@@ -20,6 +21,7 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   sim/gnn_policy.h sim/dagger.h sim/checkpoint.h sim/evaluation.h sim/experiments.h
   sim/command_line.h sim/mpi_context.h sim/distributed_sweep.h sim/distributed_training.h
   sim/distributed_command.h sim/domain_decomposition.h sim/distributed_evaluation.h
+  sim/distributed_agents.h
   PARENT_SCOPE)
 target_compile_definitions(cvgnn PRIVATE CVGNN_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plots.py")
 

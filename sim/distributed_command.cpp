@@ -65,7 +65,9 @@ void run_eval(const EvalCommand& e, const MpiContext& context, std::ostream& out
 
 int run_distributed_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) noexcept {
   MpiContext& context = MpiContext::world();
-  if (!context.distributed()) return run_command(c, out, err);
+  // One rank: the ordinary command, except eval, which then reports its per-step costs as the
+  // distributed runs do (the baseline of docs/distributed.md's scaling; same results).
+  if (!context.distributed() && c.kind != CommandKind::kEval) return run_command(c, out, err);
   const bool root = context.is_root();
   const bool collective = c.kind == CommandKind::kSweep || c.kind == CommandKind::kTrain ||
                           c.kind == CommandKind::kEval;

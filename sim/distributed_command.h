@@ -1,5 +1,6 @@
 // The `cvgnn` command under an MPI launcher (docs/distributed.md): sweep, train and eval run over
-// all ranks; rollout and demo run on rank 0 alone. With one rank it is run_command.
+// all ranks; rollout and demo run on rank 0 alone. With one rank it is run_command (eval runs
+// its episodes one after another on the domain-decomposed swarm of one slab, same results).
 #pragma once
 
 #include <iosfwd>

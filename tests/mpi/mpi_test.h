@@ -31,8 +31,10 @@ inline int run(const char* name, const std::function<void()>& body) {
   try {
     body();
   } catch (const std::exception& e) {
+    // The other ranks may be waiting in a collective: end them all rather than hang.
     std::fprintf(stderr, "rank %d: %s threw: %s\n", world.rank(), name, e.what());
-    ++failures();
+    std::fflush(stderr);
+    world.abort(1);
   }
   const int64_t total = world.allreduce_sum(int64_t{failures()});
   if (world.is_root())
