@@ -9,10 +9,11 @@ CMAKE_ARGS ?=
 CCACHE := $(shell command -v ccache 2>/dev/null)
 LAUNCHER := $(if $(CCACHE),-DCMAKE_CXX_COMPILER_LAUNCHER=$(CCACHE))
 
-# Debian packages the build, tests, plots and comparison benchmarks use.
+# Debian packages the build, tests, plots and comparison benchmarks use (chromium: the
+# headless test of the rollout viewer page).
 DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
                nlohmann-json3-dev libcli11-dev zlib1g-dev python3-matplotlib python3-numpy \
-               pybind11-dev python3-dev python3-pytest python3-torch
+               pybind11-dev python3-dev python3-pytest python3-torch chromium
 # The clang build and the fuzzers (libFuzzer and the sanitizers' runtimes) need these too.
 CLANG_DEB_PACKAGES = clang libclang-rt-14-dev
 

@@ -22,6 +22,7 @@
 
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/sim/rollout_html.h"
 
 namespace cvgnn::sim {
 namespace {
@@ -297,6 +298,30 @@ double train_bytes(const DaggerConfig& c, double* parameters) {
 
 // ---- the subcommands ---------------------------------------------------------------------------
 
+// A page above this many bytes is refused (a browser struggles with it long before).
+constexpr double kMaxPageBytes = 256e6;
+
+// `--compare a,b,c`: controllers and model files, in order; empty entries are an error.
+std::vector<std::string> read_compare_list(const Flags& f) {
+  std::vector<std::string> list;
+  if (!f.given("--compare")) return list;
+  const std::string& text = f.text("--compare");
+  size_t at = 0;
+  while (true) {
+    const size_t comma = text.find(',', at);
+    const std::string item = text.substr(at, comma == std::string::npos ? comma : comma - at);
+    if (item.empty())
+      usage("--compare: " + as_typed(text) +
+            " has an empty entry (give controllers and model files separated by commas)");
+    if (item.find('\0') != std::string::npos) usage("--compare: a path contains a NUL byte");
+    list.push_back(item);
+    if (comma == std::string::npos) break;
+    at = comma + 1;
+  }
+  if (list.size() > 8) usage("--compare: at most 8 controllers on one page");
+  return list;
+}
+
 const std::vector<std::string> kSubcommands = {"train", "eval", "rollout", "sweep", "demo"};
 
 ParsedCommand parse(const std::vector<std::string>& args) {
@@ -353,7 +378,16 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   rmodel->excludes(rctrl);
   roll.add("--steps", "steps, 1..10000000", "INT", "200");
   roll.add("--seed", "episode seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
-  roll.add("--out", "trajectory CSV to write", "FILE")->required();
+  roll.add("--out", "trajectory CSV to write", "FILE");
+  roll.add("--html", "viewer page to write (self-contained HTML)", "FILE");
+  roll.add("--html-every", "the page keeps every K-th step (and the last), 1..10000000", "INT",
+           "1");
+  roll.add("--compare",
+           "comma-separated controllers (nominal, decentralized) and model files shown side by "
+           "side on the --html page, all from the same seed",
+           "LIST")
+      ->excludes(rmodel)
+      ->excludes(rctrl);
   add_env_flags(roll);
 
   auto* sweep_cmd = app.add_subcommand(
@@ -427,8 +461,11 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     std::string model, controller;
     f.path("--model", model);
     f.choice("--controller", controller, {"nominal", "decentralized"});
-    if (model.empty() == controller.empty())
-      usage("cvgnn " + name + ": give --model MODEL or --controller nominal|decentralized");
+    std::vector<std::string> compare;
+    if (!is_eval) compare = read_compare_list(roll);
+    if (compare.empty() && model.empty() == controller.empty())
+      usage("cvgnn " + name + ": give --model MODEL or --controller nominal|decentralized" +
+            (is_eval ? "" : " (or --compare LIST with --html)"));
     SwarmConfig env;
     read_env_flags(f, env);
     validated("cvgnn " + name, [&] { env.validate(); });
@@ -468,8 +505,35 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       r.options = options;
       f.seed("--seed", r.seed);
       f.path("--out", r.out);
-      // The trajectory goes to disk as it is produced; only one swarm is in memory.
-      check_memory(p, "rollout", swarm_bytes(env), "a swarm of " + readable(n) + " agents",
+      f.path("--html", r.html);
+      f.integer("--html-every", r.html_every, 1, kMaxSteps);
+      r.compare = compare;
+      if (r.out.empty() && r.html.empty())
+        usage(
+            "cvgnn rollout: give --out FILE (the trajectory CSV), --html FILE (the viewer "
+            "page) or both");
+      if (!compare.empty() && r.html.empty())
+        usage("cvgnn rollout: --compare shows several controllers on a page: give --html FILE");
+      if (!compare.empty() && !r.out.empty())
+        usage("cvgnn rollout: --out writes one trajectory; with --compare give only --html");
+      if (!f.given("--html") && f.given("--html-every"))
+        usage("cvgnn rollout: --html-every needs --html FILE");
+      // The trajectory goes to disk as it is produced; only one swarm is in memory, plus the
+      // page's frames.
+      double bytes = swarm_bytes(env);
+      if (!r.html.empty()) {
+        const int64_t runs = std::max<int64_t>(1, static_cast<int64_t>(compare.size()));
+        const int64_t frames = r.options.steps / r.html_every + 2;
+        const double page = rollout_page_bytes(runs, frames, env.num_agents, r.options.steps);
+        if (page > kMaxPageBytes)
+          usage("cvgnn rollout: the page would be about " + readable_bytes(page) + " (" +
+                std::to_string(runs) + " runs x " + std::to_string(frames) + " frames x " +
+                readable(n) + " agents), more than " + readable_bytes(kMaxPageBytes) +
+                "; keep fewer frames with --html-every K");
+        // The frames in memory (40 B per agent and frame) and the page text.
+        bytes += page / 36.0 * 40.0 + page;
+      }
+      check_memory(p, "rollout", bytes, "a swarm of " + readable(n) + " agents",
                    "use fewer --agents");
       p.kind = CommandKind::kRollout;
     }
@@ -575,6 +639,18 @@ std::string check_free_space(const std::string& flag, const std::string& path, d
   return "";
 }
 
+// The page's actors in order, each with whether it is a model file: the --compare list
+// ("nominal" and "decentralized" are controllers, anything else a model file), or the one
+// --model / --controller.
+std::vector<std::pair<std::string, bool>> page_actors(const RolloutCommand& r) {
+  std::vector<std::pair<std::string, bool>> actors;
+  for (const std::string& a : r.compare)
+    actors.emplace_back(a, a != "nominal" && a != "decentralized");
+  if (r.compare.empty())
+    actors.emplace_back(r.model.empty() ? r.controller : r.model, !r.model.empty());
+  return actors;
+}
+
 const char* command_name(CommandKind kind) {
   switch (kind) {
     case CommandKind::kTrain:
@@ -590,6 +666,32 @@ const char* command_name(CommandKind kind) {
     default:
       return "";
   }
+}
+
+// `cvgnn rollout --html`: every actor from the same seed, the page, and the CSV of the one actor
+// when --out is given too.
+void write_page(const RolloutCommand& r, std::ostream& out) {
+  std::unique_ptr<TrajectoryCsvWriter> writer;
+  RolloutOptions options = r.options;
+  if (!r.out.empty()) {
+    writer = std::make_unique<TrajectoryCsvWriter>(r.out, r.env.dt);
+    options.on_state = writer->callback();
+  }
+  std::vector<RolloutRecording> runs;
+  for (const auto& [actor, is_model] : page_actors(r)) {
+    runs.push_back(record_actor(actor, is_model, r.env, r.seed, options, r.html_every));
+    out << runs.back().name << ": final variance " << runs.back().final_variance << ", cost "
+        << runs.back().cost << "\n";
+  }
+  std::ostringstream title;
+  title << "cvgnn rollout: seed " << r.seed << ", " << r.env.num_agents << " agents, "
+        << r.options.steps << " steps";
+  write_rollout_page(r.html, runs, r.env, r.seed, title.str());
+  if (writer) writer->commit();
+  out << "wrote " << r.html << " (" << runs.front().frames.size() << " frames x " << runs.size()
+      << (runs.size() == 1 ? " run" : " runs") << ", " << fs::file_size(r.html) << " bytes)";
+  if (writer) out << " and " << r.out;
+  out << "\n";
 }
 
 int run(const ParsedCommand& c, std::ostream& out) {
@@ -617,6 +719,10 @@ int run(const ParsedCommand& c, std::ostream& out) {
     }
     case CommandKind::kRollout: {
       const RolloutCommand& r = c.rollout;
+      if (!r.html.empty()) {
+        write_page(r, out);
+        break;
+      }
       RolloutOptions options = r.options;
       options.record_trajectory = false;
       options.record_series = false;
@@ -707,6 +813,18 @@ std::string check_paths(const ParsedCommand& c) {
         std::string problem = check_input_file("--model", r.model);
         if (!problem.empty()) return problem;
       }
+      for (const auto& [actor, is_model] : page_actors(r)) {
+        if (!is_model) continue;
+        std::string problem = check_input_file("--compare", actor);
+        if (!problem.empty()) return problem;
+      }
+      if (!r.html.empty()) {
+        std::string problem = check_output_file("--html", r.html);
+        if (!problem.empty()) return problem;
+        if (!r.out.empty() && fs::weakly_canonical(r.out) == fs::weakly_canonical(r.html))
+          return "--html: " + r.html + " is also the --out trajectory";
+      }
+      if (r.out.empty()) return "";
       std::string problem = check_output_file("--out", r.out);
       if (!problem.empty()) return problem;
       return check_free_space("--out", r.out,
@@ -730,7 +848,7 @@ nn::FileLock lock_output(const ParsedCommand& c) {
     case CommandKind::kEval:
       return nn::FileLock::directory(c.eval.out);
     case CommandKind::kRollout:
-      return nn::FileLock::output(c.rollout.out);
+      return nn::FileLock::output(c.rollout.out.empty() ? c.rollout.html : c.rollout.out);
     case CommandKind::kSweep:
       return nn::FileLock::directory(c.sweep.out);
     case CommandKind::kDemo:

@@ -33,7 +33,12 @@ struct EvalCommand {
 
 struct RolloutCommand {
   std::string model, controller;
-  std::string out;  // trajectory CSV, streamed (TrajectoryCsvWriter)
+  std::string out;         // trajectory CSV, streamed (TrajectoryCsvWriter); optional with `html`
+  std::string html;        // the viewer page (rollout_html.h), optional
+  int64_t html_every = 1;  // the page keeps every html_every-th state (and the last)
+  // Side by side on the page, from the same seed: "nominal", "decentralized" or model files
+  // (`--compare nominal,inv.json,base.json`; instead of model / controller, needs html).
+  std::vector<std::string> compare;
   uint64_t seed = kFirstTestSeed;
   SwarmConfig env;
   RolloutOptions options;

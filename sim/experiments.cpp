@@ -16,6 +16,7 @@
 
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/sim/rollout_html.h"
 
 #ifndef CVGNN_PLOT_SCRIPT
 #define CVGNN_PLOT_SCRIPT "sim/plots.py"
@@ -398,15 +399,26 @@ void run_sweep(const SweepOptions& o) {
     const SwarmConfig& test_env = test == "extended" ? env : reduced;
     RolloutOptions snap = test == "extended" ? extended : standard;
     snap.record_trajectory = true;
+    // The same episodes on a viewer page (rollout_html.h), every 2nd step of the 5 s run.
+    const int64_t page_every = test == "extended" ? 2 : 1;
+    std::vector<RolloutRecording> page;
     const NominalController nominal_controller(test_env);
-    write_trajectory(rollout(test_env, seeds.front(), nominal_controller, snap).trajectory, env.dt,
+    const RolloutResult nominal_run = rollout(test_env, seeds.front(), nominal_controller, snap);
+    write_trajectory(nominal_run.trajectory, env.dt,
                      (root / "rollouts" / (test + "_nominal.csv")).string());
+    page.push_back(recording_from_result("nominal", nominal_run, page_every));
     for (const auto& [arch, name_cost] : best) {
       const GnnPolicy policy =
           GnnPolicy::load((root / "models" / (name_cost.first + ".json")).string());
-      write_trajectory(rollout(test_env, seeds.front(), policy.as_policy(), snap).trajectory,
-                       env.dt, (root / "rollouts" / (test + "_" + arch + ".csv")).string());
+      const RolloutResult run = rollout(test_env, seeds.front(), policy.as_policy(), snap);
+      write_trajectory(run.trajectory, env.dt,
+                       (root / "rollouts" / (test + "_" + arch + ".csv")).string());
+      page.push_back(recording_from_result(arch + ": " + name_cost.first, run, page_every));
     }
+    write_rollout_page(
+        (root / "rollouts" / (test + ".html")).string(), page, test_env, seeds.front(),
+        "cvgnn sweep: " + std::string(test == "extended" ? "the 5 s run" : "radius R = 0.8") +
+            ", first test episode (seed " + std::to_string(seeds.front()) + ")");
   }
   for (const auto& [arch, name_cost] : best) results["best"][arch] = name_cost.first;
   results["train_seconds"] = train_seconds;

@@ -8,7 +8,21 @@ find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(test_training PRIVATE nlohmann_json::nlohmann_json)
 cvgnn_add_test(test_checkpoint test_checkpoint.cpp)
 target_link_libraries(test_checkpoint PRIVATE nlohmann_json::nlohmann_json)
-cvgnn_add_test(test_command_line test_command_line.cpp test_experiments.cpp)
+cvgnn_add_test(test_command_line test_command_line.cpp test_experiments.cpp test_rollout_html.cpp)
 target_compile_definitions(test_command_line PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:cvgnn_cli>")
 add_dependencies(test_command_line cvgnn_cli)
 target_link_libraries(test_command_line PRIVATE nlohmann_json::nlohmann_json)
+
+# The viewer page in headless Chromium (Debian's chromium, which `make deps` installs).
+find_program(CVGNN_CHROMIUM NAMES chromium chromium-browser)
+find_program(CVGNN_TEST_PYTHON python3 HINTS /usr/bin)
+if(CVGNN_CHROMIUM AND CVGNN_TEST_PYTHON)
+  add_test(NAME viewer_browser
+    COMMAND ${CVGNN_TEST_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/test_viewer.py
+      --cvgnn $<TARGET_FILE:cvgnn_cli> --chromium ${CVGNN_CHROMIUM}
+      --work ${CMAKE_CURRENT_BINARY_DIR}/viewer_work)
+  set_tests_properties(viewer_browser PROPERTIES LABELS browser TIMEOUT 300)
+else()
+  message(STATUS "chromium not found: the viewer test (ctest label browser) is not registered; "
+                 "`make deps` installs chromium")
+endif()

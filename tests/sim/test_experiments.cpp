@@ -127,6 +127,13 @@ TEST_CASE("the sweep reuses a model only when its recorded configuration matches
   REQUIRE(fs::exists(inv));
   REQUIRE(fs::exists(training_record_path(base.string())));
   CHECK(read_json(dir / "results.json")["training"]["seed"] == 5);
+  // The viewer pages of the generalisation tests: nominal and the best of each architecture.
+  for (const char* page : {"extended.html", "radius08.html"}) {
+    const std::string html = nn::read_file((dir / "rollouts" / page).string());
+    CHECK_THAT(html, Contains("\"name\":\"nominal\""));
+    CHECK_THAT(html, Contains("\"name\":\"invariant: invariant_L1_W2\""));
+    CHECK_THAT(html, Contains("\"name\":\"baseline: baseline_L1_W2\""));
+  }
 
   // Same options: both models are reused as they are (the stamp survives).
   const auto stamp = fs::file_time_type::clock::now() - std::chrono::hours(24);
