@@ -371,7 +371,8 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   add_env_flags(eval);
 
   auto* roll_cmd = app.add_subcommand(
-      "rollout", "save one episode's trajectory (CSV, streamed to disk) for figures");
+      "rollout",
+      "one episode: its trajectory (CSV, streamed to disk) and/or a viewer page (--html)");
   Flags roll(roll_cmd);
   auto* rmodel = roll.add("--model", "model file", "FILE");
   auto* rctrl = roll.add("--controller", "nominal or decentralized", "TEXT");
