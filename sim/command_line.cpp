@@ -400,6 +400,10 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   sweep.add("--test-episodes", "test episodes", "INT", "50");
   sweep.add("--threads", "evaluation threads", "INT", "2");
   sweep.add("--seed", "training seed (unsigned 64-bit)", "UINT", "1");
+  sweep.add("--seeds",
+            "training seeds per configuration, 1..1000: seed, seed + 1, ... (models "
+            "<config>.json, <config>_s1.json, ...)",
+            "INT", "3");
   sweep.add("--lr", "Adam learning rate", "NUM", "0.003");
 
   auto* demo_cmd =
@@ -546,6 +550,10 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     sweep.integer("--test-episodes", s.test_episodes, 1, kMaxSweepTestEpisodes);
     sweep.integer("--threads", s.threads, 1, 256);
     sweep.seed("--seed", s.base.seed);
+    sweep.integer("--seeds", s.seeds, 1, 1000);
+    if (s.base.seed > std::numeric_limits<uint64_t>::max() - uint64_t(s.seeds - 1))
+      usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +
+            " passes the largest seed 18446744073709551615");
     sweep.real("--lr", s.base.learning_rate, {0.0, kMaxLearningRate, true});
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;

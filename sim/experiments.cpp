@@ -17,6 +17,7 @@
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/gnn_policy.h"
 #include "cvgnn/sim/rollout_html.h"
+#include "cvgnn/sim/seed_summary.h"
 
 #ifndef CVGNN_PLOT_SCRIPT
 #define CVGNN_PLOT_SCRIPT "sim/plots.py"
@@ -258,11 +259,16 @@ void run_sweep(const SweepOptions& o) {
   struct Job {
     std::string name, arch;
     int64_t layers, width;
+    std::string configuration;
+    int64_t seed_index;
   };
   std::vector<Job> jobs;
   for (const auto& arch : o.archs)
     for (int64_t L : o.layers)
-      for (int64_t W : o.widths) jobs.push_back({model_name(arch, L, W), arch, L, W});
+      for (int64_t W : o.widths)
+        for (int64_t s = 0; s < std::max<int64_t>(1, o.seeds); ++s)
+          jobs.push_back(
+              {seed_model_name(model_name(arch, L, W), s), arch, L, W, model_name(arch, L, W), s});
   std::atomic<size_t> next{0};
   std::atomic<int64_t> finished{0};
   std::mutex error_mutex;
@@ -279,6 +285,7 @@ void run_sweep(const SweepOptions& o) {
         t.dagger.layers = j.layers;
         t.dagger.width = j.width;
         t.dagger.episodes = o.episodes;
+        t.dagger.seed = seed_for_index(o.base.seed, j.seed_index);
         bool reuse = false;
         if (fs::exists(model_path)) {
           const std::string why = training_record_mismatch(model_path, t.dagger);
@@ -338,6 +345,7 @@ void run_sweep(const SweepOptions& o) {
   json training_fields = json::parse(training_config_json(training));
   for (const char* per_model : {"arch", "layers", "width"}) training_fields.erase(per_model);
   json results{{"episodes_per_model", o.episodes},
+               {"seeds_per_configuration", std::max<int64_t>(1, o.seeds)},
                {"test_episodes", o.test_episodes},
                {"steps", standard.steps},
                {"training", training_fields}};
@@ -347,6 +355,7 @@ void run_sweep(const SweepOptions& o) {
   std::map<std::string, std::pair<std::string, double>> best;  // arch -> (name, cost)
   Progress eval_progress("sweep: evaluating", 30.0);
   int64_t evaluated = 0;
+  std::vector<SeedRun> seed_runs;
   for (const Job& j : jobs) {
     const std::string path = (root / "models" / (j.name + ".json")).string();
     // What is reported and compared is the model in the file, not what its name says.
@@ -362,13 +371,22 @@ void run_sweep(const SweepOptions& o) {
                   {"width", spec.width},
                   {"final_variance_ratio",
                    run.summary.final_variance.mean / nominal.summary.final_variance.mean},
-                  {"cost_ratio", run.summary.cost.mean / nominal.summary.cost.mean}});
+                  {"cost_ratio", run.summary.cost.mean / nominal.summary.cost.mean},
+                  {"configuration", j.configuration},
+                  {"seed_index", j.seed_index},
+                  {"seed", seed_for_index(o.base.seed, j.seed_index)}});
     results["models"].push_back(entry);
+    seed_runs.push_back({j.configuration, spec.arch, spec.layers, spec.width, j.seed_index,
+                         seed_for_index(o.base.seed, j.seed_index),
+                         entry["final_variance_ratio"].get<double>(),
+                         entry["cost_ratio"].get<double>()});
     if (!best.count(spec.arch) || run.summary.cost.mean < best[spec.arch].second)
       best[spec.arch] = {j.name, run.summary.cost.mean};
     eval_progress.update(++evaluated, static_cast<int64_t>(jobs.size()), j.name);
   }
   eval_progress.finish();
+  const std::vector<ConfigurationSummary> configurations = summarize_seeds(seed_runs);
+  results["configurations"] = json::parse(seed_summaries_json(configurations));
 
   // 3. Generalisation: the best model of each architecture (lowest mean cost) for 5 s, and at
   //    communication radius 0.8; plus 5 s rollouts of the first test episode for snapshots.
@@ -441,6 +459,11 @@ void run_sweep(const SweepOptions& o) {
        << " +- " << m["final_variance_std"].get<double>() << " | "
        << m["final_variance_ratio"].get<double>() << " | " << m["cost_mean"].get<double>() << " +- "
        << m["cost_std"].get<double>() << " |\n";
+  if (o.seeds > 1)
+    md << "\n## Across " << o.seeds << " training seeds (seed " << o.base.seed << " + s)\n\n"
+       << "Per configuration, over its seeds: the median and the range [min, max] of the mean "
+          "final variance and the mean cost, each relative to the nominal controller's.\n\n"
+       << seed_summaries_markdown(configurations);
   for (const auto& test : {std::string("extended"), std::string("radius08")}) {
     md << "\n## " << (test == "extended" ? "Extended run (5 s)" : "Reduced radius (0.8)") << "\n\n";
     md << "| controller | final variance (mean +- std) | ratio to nominal | cost (mean +- std) "
@@ -464,6 +487,7 @@ void run_demo(const DemoOptions& o) {
   s.test_episodes = o.test_episodes;
   s.layers = {2};
   s.widths = {8};
+  s.seeds = 1;
   s.jobs = 2;
   s.threads = o.threads;
   run_sweep(s);

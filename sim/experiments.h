@@ -66,13 +66,18 @@ struct SweepOptions {
   std::vector<int64_t> layers = {2, 3, 4};
   std::vector<int64_t> widths = {8, 16, 32};
   std::vector<std::string> archs = {"invariant", "baseline"};
+  // Training seeds per configuration: seed index s trains with base.seed + s into
+  // <configuration>.json (s = 0) or <configuration>_s<s>.json (seed_summary.h).
+  int64_t seeds = 3;
   DaggerConfig base;  // everything else of the training configuration
   int threads = 2;    // evaluation threads
 };
-// Trains (or reuses) every model, evaluates all of them and the nominal controller on the same
-// test episodes (2 s), runs the extended (5 s) and reduced-radius (0.8) tests on the best model of
-// each architecture, writes results.md, results.json and the figures. A model already in
-// out/models is reused only when training_record_mismatch finds nothing; otherwise it is
+// Trains (or reuses) every model (every configuration with `seeds` seeds), evaluates all of them
+// and the nominal controller on the same test episodes (2 s), summarises each configuration over
+// its seeds (median and min-max of the final variance and cost relative to the nominal), runs the
+// extended (5 s) and reduced-radius (0.8) tests on the best model of each architecture (the
+// lowest mean cost of any seed), writes results.md, results.json and the figures. A model already
+// in out/models is reused only when training_record_mismatch finds nothing; otherwise it is
 // retrained (and the reason printed). The reported architecture of every model is read from its
 // file.
 void run_sweep(const SweepOptions& options);
