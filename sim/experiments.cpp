@@ -425,7 +425,9 @@ void run_sweep(const SweepOptions& o) {
     write_trajectory(nominal_run.trajectory, env.dt,
                      (root / "rollouts" / (test + "_nominal.csv")).string());
     page.push_back(recording_from_result("nominal", nominal_run, page_every));
-    for (const auto& [arch, name_cost] : best) {
+    for (const std::string arch : {"invariant", "baseline"}) {  // the figures' order
+      if (!best.count(arch)) continue;
+      const auto& name_cost = best.at(arch);
       const GnnPolicy policy =
           GnnPolicy::load((root / "models" / (name_cost.first + ".json")).string());
       const RolloutResult run = rollout(test_env, seeds.front(), policy.as_policy(), snap);

@@ -11,6 +11,12 @@ DIR/figures:
   snapshots_extended.png  swarm at the end of a 5 s rollout: positions, velocity arrows and each
                           agent's body-frame axes, for nominal, invariant and baseline
   snapshots_radius08.png  the same at radius 0.8
+With several training seeds per configuration (`cvgnn sweep --seeds S`, S > 1), also:
+  seeds.png               per configuration: final variance and cost relative to the nominal,
+                          the median over seeds (marker), min-max (bar) and every seed (dots)
+  seed_bands.png          velocity variance over time per configuration: the median over seeds
+                          of the per-seed mean curve, shaded between the seeds' min and max
+variance.png then shows the seed-0 models (the single-seed names) and the best model.
 """
 import csv
 import json
@@ -49,7 +55,9 @@ def variance_figure(root, results, out):
     cmap = plt.get_cmap("viridis")
     for ax, arch in zip(axes[0], archs):
         band(ax, t, m, s, COLORS["nominal"], "nominal")
-        models = [x for x in results["models"] if x["arch"] == arch]
+        # One curve per configuration (its seed-0 model), plus the best model of any seed.
+        models = [x for x in results["models"] if x["arch"] == arch and
+                  (x.get("seed_index", 0) == 0 or results.get("best", {}).get(arch) == x["name"])]
         for k, model in enumerate(models):
             tm, mm, sm = read_variance(os.path.join(root, "eval", model["name"], "variance.csv"))
             color = cmap(k / max(1, len(models) - 1)) if len(models) > 1 else COLORS[arch]
@@ -87,6 +95,60 @@ def test_figure(root, results, test, title, out):
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def seeds_figure(results, out):
+    configs = results["configurations"]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
+    names = [c["name"] for c in configs]
+    x = np.arange(len(configs))
+    for ax, key, title in ((axes[0], "final_variance_ratio", "final variance / nominal"),
+                           (axes[1], "cost_ratio", "episode cost / nominal")):
+        for k, c in enumerate(configs):
+            color = COLORS.get(c["arch"], "gray")
+            spread = c[key]
+            ax.errorbar([k], [spread["median"]],
+                        yerr=[[spread["median"] - spread["min"]], [spread["max"] - spread["median"]]],
+                        fmt="o", color=color, capsize=4, ms=6)
+            seeds = [m[key] for m in results["models"] if m.get("configuration") == c["name"]]
+            ax.scatter([k] * len(seeds), seeds, s=10, color=color, alpha=0.5, zorder=3)
+        ax.axhline(1.0, color="black", lw=1, ls="--")
+        ax.set_yscale("log")
+        ax.set_xticks(x)
+        ax.set_xticklabels([n.replace("invariant_", "inv ").replace("baseline_", "base ") for n in names],
+                           rotation=60, ha="right", fontsize=8)
+        ax.set_title(f"{title}: median, min-max over {results['seeds_per_configuration']} seeds")
+        ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def seed_bands_figure(root, results, out):
+    configs = results["configurations"]
+    archs = [a for a in ("invariant", "baseline") if any(c["arch"] == a for c in configs)]
+    fig, axes = plt.subplots(1, len(archs), figsize=(6.5 * len(archs), 4.5), sharey=True, squeeze=False)
+    t, m, _ = read_variance(os.path.join(root, "eval", "nominal", "variance.csv"))
+    cmap = plt.get_cmap("viridis")
+    for ax, arch in zip(axes[0], archs):
+        ax.plot(t, m, color="black", lw=2, label="nominal")
+        mine = [c for c in configs if c["arch"] == arch]
+        for k, c in enumerate(mine):
+            curves = [read_variance(os.path.join(root, "eval", mm["name"], "variance.csv"))[1]
+                      for mm in results["models"] if mm.get("configuration") == c["name"]]
+            curves = np.array(curves)
+            color = cmap(k / max(1, len(mine) - 1)) if len(mine) > 1 else COLORS[arch]
+            ax.plot(t, np.median(curves, axis=0), color=color, lw=1.4, label=f"{c['layers']}x{c['width']}")
+            ax.fill_between(t, curves.min(axis=0), curves.max(axis=0), color=color, alpha=0.15, lw=0)
+        ax.set_yscale("log")
+        ax.set_xlabel("time [s]")
+        ax.set_title(f"{arch}: median over seeds, band min-max")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8, ncol=2)
+    axes[0][0].set_ylabel("velocity variance (mean over test episodes)")
     fig.tight_layout()
     fig.savefig(out, dpi=130)
     plt.close(fig)
@@ -138,6 +200,9 @@ def main():
     figures = os.path.join(root, "figures")
     os.makedirs(figures, exist_ok=True)
     variance_figure(root, results, os.path.join(figures, "variance.png"))
+    if results.get("seeds_per_configuration", 1) > 1 and results.get("configurations"):
+        seeds_figure(results, os.path.join(figures, "seeds.png"))
+        seed_bands_figure(root, results, os.path.join(figures, "seed_bands.png"))
     test_figure(root, results, "extended", "Extended run (5 s), best models", os.path.join(figures, "extended.png"))
     test_figure(root, results, "radius08", "Communication radius 0.8, best models",
                 os.path.join(figures, "radius08.png"))
