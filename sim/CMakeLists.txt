@@ -2,7 +2,7 @@
 target_sources(cvgnn PRIVATE
   swarm_config.cpp frames.cpp swarm.cpp potential.cpp nominal_controller.cpp observation.cpp
   metrics.cpp rollout.cpp gnn_policy.cpp dagger.cpp checkpoint.cpp evaluation.cpp experiments.cpp
-  command_line.cpp rollout_html.cpp seed_summary.cpp)
+  command_line.cpp rollout_html.cpp seed_summary.cpp training_recipe.cpp)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 # Both header-only and used only inside the library's sources.
@@ -12,7 +12,7 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   sim/swarm_config.h sim/frames.h sim/swarm.h sim/potential.h sim/potential_autodiff.h
   sim/nominal_controller.h sim/observation.h sim/metrics.h sim/rollout.h sim/sim.h
   sim/gnn_policy.h sim/dagger.h sim/checkpoint.h sim/evaluation.h sim/experiments.h
-  sim/command_line.h sim/rollout_html.h sim/seed_summary.h
+  sim/command_line.h sim/rollout_html.h sim/seed_summary.h sim/training_recipe.h
   PARENT_SCOPE)
 target_compile_definitions(cvgnn PRIVATE CVGNN_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plots.py")
 

@@ -7,6 +7,7 @@
 #include "cvgnn/core/error.h"
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/optimizer.h"
+#include "cvgnn/sim/training_recipe.h"
 
 namespace cvgnn::sim {
 
@@ -137,6 +138,10 @@ std::string checkpoint_fingerprint(const DaggerConfig& c) {
          {"env",
           {c.env.num_agents, c.env.dt, c.env.comm_radius, c.env.interaction_distance, c.env.vmax,
            c.env.u_max, c.env.sigma_frame, c.env.distance_floor}}};
+  // Only when a recipe option is on, so that checkpoints of runs without it stay valid.
+  if (recipe_active(c))
+    j["recipe"] = {c.lr_schedule,    c.lr_final_factor,     c.grad_clip_norm,
+                   c.validate_every, c.validation_episodes, c.validation_first_seed};
   return j.dump();
 }
 
@@ -155,6 +160,10 @@ std::string checkpoint_to_json(const Checkpoint& cp, const DaggerConfig& config)
     state["adam_steps"] = cp.adam_steps;
     state["adam_state"] = cp.adam_state;
   }
+  if (config.validate_every > 0)
+    state["selection"] = {{"best_episode", cp.best_episode},
+                          {"best_score", cp.best_score},
+                          {"best_model", cp.best_model}};
   state["crc32"] = nn::crc32_hex(nn::crc32(state.dump()));
   return state.dump();
 }
@@ -275,6 +284,35 @@ ValidatedCheckpoint validate_checkpoint(const std::string& text, const DaggerCon
     }
   } else if (state.contains("adam_steps") || state.contains("adam_state")) {
     r.fail("Adam's state in a checkpoint of an " + config.optimizer + " run");
+  }
+
+  if (config.validate_every > 0) {
+    const json& selection = r.field(state, "selection", "");
+    if (!selection.is_object()) r.fail("\"selection\" must be an object");
+    cp.best_episode = r.integer(selection, "best_episode", 0, cp.episodes_done, "selection.");
+    const json& score = r.field(selection, "best_score", "selection.");
+    if (!score.is_number() || !std::isfinite(score.get<double>()) || score.get<double>() < 0)
+      r.fail("\"selection.best_score\" must be a finite number >= 0");
+    cp.best_score = score.get<double>();
+    cp.best_model = r.string(selection, "best_model", "selection.");
+    if (cp.best_episode == 0 && !cp.best_model.empty())
+      r.fail("\"selection.best_model\" is set but no episode was selected");
+    if (cp.best_episode > 0) {
+      nn::AnyModel<float> best;
+      try {
+        best = nn::model_file_from_json<float>(cp.best_model).model;
+      } catch (const core::Error& e) {
+        r.fail(std::string("the selected model: ") + e.what());
+      }
+      const nn::ModelSpec best_spec = nn::model_spec<float>(best);
+      if (best_spec.arch != config.arch || best_spec.layers != config.layers ||
+          best_spec.width != config.width)
+        r.fail("the selected model is " + best_spec.to_string() + ", not the configuration's");
+      if (!parameters_finite(best->parameters()))
+        r.fail("the selected model has a non-finite weight");
+    }
+  } else if (state.contains("selection")) {
+    r.fail("a model selection in a checkpoint of a run without validation");
   }
 
   // Last, so that the checks above explain a damaged field where they can.

@@ -41,6 +41,12 @@ struct Checkpoint {
   std::string model;          // the learner as a model file (nn/model_file.h)
   int64_t adam_steps = 0;
   std::vector<std::vector<float>> adam_state;  // Adam's moments; empty for an NLopt run
+  // Model selection (validate_every > 0; "selection" in checkpoint.json): the best validated
+  // weights so far as a model file ("" before the first validation), their mean validation
+  // cost and episode (0: none yet).
+  std::string best_model;
+  double best_score = 0.0;
+  int64_t best_episode = 0;
 };
 
 // The replay log's file name of a generation, and the bytes of one record for n agents.

@@ -224,6 +224,31 @@ void read_env_flags(const Flags& f, SwarmConfig& env) {
   env.choose_reset_for_size();
 }
 
+// The training recipe's options (training_recipe.h), for train and sweep; all off by default.
+void add_recipe_flags(Flags& f) {
+  f.add("--lr-schedule", "constant or cosine (to --lr-final-factor x lr at the last update)",
+        "TEXT", "constant");
+  f.add("--lr-final-factor", "the cosine schedule's last rate / lr, 0..1", "NUM", "0.1");
+  f.add("--grad-clip", "clip gradients to this global norm, 0 (off) .. 1e6", "NUM", "0");
+  f.add("--validate-every",
+        "keep the weights with the best validation cost, scored every K episodes, 0 (off) .. "
+        "10000000",
+        "INT", "0");
+  f.add("--validation-episodes", "validation episodes per score, 1..100000", "INT", "5");
+  f.add("--validation-seed",
+        "first validation seed (validation seeds stay below the test seeds, 1000000)", "UINT",
+        std::to_string(kFirstValidationSeed));
+}
+
+void read_recipe_flags(const Flags& f, DaggerConfig& c) {
+  f.choice("--lr-schedule", c.lr_schedule, {"constant", "cosine"});
+  f.real("--lr-final-factor", c.lr_final_factor, {0.0, 1.0, false});
+  f.real("--grad-clip", c.grad_clip_norm, {0.0, 1e6, false});
+  f.integer("--validate-every", c.validate_every, 0, kMaxTrainEpisodes);
+  f.integer("--validation-episodes", c.validation_episodes, 1, 100000);
+  f.seed("--validation-seed", c.validation_first_seed);
+}
+
 // A library check (SwarmConfig::validate, DaggerConfig::validate) as a usage error.
 template <class Check>
 void validated(const std::string& what, Check check) {
@@ -356,6 +381,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   train.add("--checkpoint", "checkpoint directory", "DIR");
   train.add("--checkpoint-every", "episodes between checkpoints", "INT", "10");
   train_cmd->add_flag("--resume", p.train.resume, "continue from the checkpoint in --checkpoint");
+  add_recipe_flags(train);
 
   auto* eval_cmd =
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
@@ -405,6 +431,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
             "<config>.json, <config>_s1.json, ...)",
             "INT", "3");
   sweep.add("--lr", "Adam learning rate", "NUM", "0.003");
+  add_recipe_flags(sweep);
 
   auto* demo_cmd =
       app.add_subcommand("demo", "train 2x8 invariant and baseline models briefly, compare, plot");
@@ -449,6 +476,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     train.path("--out", p.train.out);
     train.path("--checkpoint", p.train.checkpoint_dir);
     train.integer("--checkpoint-every", c.checkpoint_every, 1, kMaxTrainEpisodes);
+    read_recipe_flags(train, c);
     if (p.train.resume && p.train.checkpoint_dir.empty())
       usage("cvgnn train: --resume needs --checkpoint DIR (the checkpoint to continue from)");
     validated("cvgnn train", [&] { c.validate(); });
@@ -555,6 +583,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +
             " passes the largest seed 18446744073709551615");
     sweep.real("--lr", s.base.learning_rate, {0.0, kMaxLearningRate, true});
+    read_recipe_flags(sweep, s.base);
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;
   } else if (demo_cmd->parsed()) {

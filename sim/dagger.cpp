@@ -29,6 +29,7 @@
 #include "cvgnn/sim/nominal_controller.h"
 #include "cvgnn/sim/observation.h"
 #include "cvgnn/sim/swarm.h"
+#include "cvgnn/sim/training_recipe.h"
 
 namespace cvgnn::sim {
 
@@ -119,6 +120,19 @@ void DaggerConfig::validate() const {
   need(optimizer == "adam" || optimizer.rfind("nlopt:", 0) == 0,
        "optimizer must be \"adam\" or \"nlopt:<ALGORITHM>\", got \"" + optimizer + "\"");
   need(checkpoint_every >= 1, "checkpoint_every must be >= 1");
+  need(lr_schedule == "constant" || lr_schedule == "cosine",
+       "lr_schedule must be \"constant\" or \"cosine\", got \"" + lr_schedule + "\"");
+  need(lr_final_factor >= 0 && lr_final_factor <= 1, "lr_final_factor must be in [0, 1]");
+  need(grad_clip_norm >= 0 && std::isfinite(grad_clip_norm),
+       "grad_clip_norm must be >= 0 (0: no clipping)");
+  need(validate_every >= 0, "validate_every must be >= 0 (0: no model selection)");
+  need(validation_episodes >= 1 && validation_episodes <= 100000,
+       "validation_episodes must be in [1, 100000]");
+  need(validation_first_seed <= kFirstTestSeed &&
+           static_cast<uint64_t>(validation_episodes) <= kFirstTestSeed - validation_first_seed,
+       "validation seeds " + std::to_string(validation_first_seed) + " .. " +
+           std::to_string(validation_first_seed) + " + " + std::to_string(validation_episodes) +
+           " - 1 must stay below the test seeds (from " + std::to_string(kFirstTestSeed) + ")");
 }
 
 struct DaggerTrainer::State {
@@ -128,6 +142,10 @@ struct DaggerTrainer::State {
   NominalController expert;
   std::deque<Transition> buffer;
   int64_t episodes_done = 0;
+  // Model selection (validate_every): the best validated weights so far, as a model file.
+  std::string best_model;
+  double best_score = 0.0;
+  int64_t best_episode = 0;  // 0: none yet
   // The replay log this trainer last wrote (checkpoint.h): in `log_dir`, buffer-<generation>.bin
   // holds the states of records [log_first, log_end) of the run, with CRC-32 log_crc.
   std::string log_dir;
@@ -137,9 +155,7 @@ struct DaggerTrainer::State {
   explicit State(DaggerConfig c)
       : config(std::move(c)), expert(config.env, ControllerMode::kCentralized) {}
 
-  std::vector<nn::Parameter<float>> parameters() const {
-    return learner->model()->parameters();
-  }
+  std::vector<nn::Parameter<float>> parameters() const { return learner->model()->parameters(); }
 
   void push(Transition t) {
     buffer.push_back(std::move(t));
@@ -258,6 +274,17 @@ struct DaggerTrainer::State {
                         "rate than " +
                         std::to_string(config.learning_rate));
     ++episodes_done;
+    report.validation_score = std::numeric_limits<double>::quiet_NaN();
+    if (config.validate_every > 0 &&
+        (episodes_done % config.validate_every == 0 || episodes_done == config.episodes)) {
+      report.validation_score = validation_score(*learner, config);
+      if (best_episode == 0 || report.validation_score < best_score) {
+        best_score = report.validation_score;
+        best_episode = episodes_done;
+        best_model = model_json();
+      }
+    }
+    report.best_episode = best_episode;
     report.episode = episodes_done;
     report.episodes = config.episodes;
     report.buffer_size = static_cast<int64_t>(buffer.size());
@@ -272,6 +299,8 @@ struct DaggerTrainer::State {
         adam->zero_grad();
         core::Variable<float> loss = batch_loss(sample(config.batch_size, gen));
         loss.backward();
+        if (config.grad_clip_norm > 0)
+          clip_gradients_by_global_norm(parameters(), config.grad_clip_norm);
         const double value = loss.value().item();
         if (!std::isfinite(value))
           throw core::Error("DAgger episode " + std::to_string(e + 1) +
@@ -297,9 +326,7 @@ struct DaggerTrainer::State {
 
   // ---- checkpoints ---------------------------------------------------------------------------
 
-  std::string model_json() const {
-    return nn::model_to_json<float>(*learner->model());
-  }
+  std::string model_json() const { return nn::model_to_json<float>(*learner->model()); }
 
   int64_t records_done() const { return episodes_done * config.steps; }
 
@@ -394,6 +421,9 @@ struct DaggerTrainer::State {
     cp.buffer_first_record = log_first;
     cp.buffer_crc32 = log_crc;
     cp.model = model_json();
+    cp.best_model = best_model;
+    cp.best_score = best_score;
+    cp.best_episode = best_episode;
     if (adam) {
       cp.adam_steps = adam->steps_taken();
       cp.adam_state = adam->state();
@@ -432,6 +462,9 @@ struct DaggerTrainer::State {
     make_optimizer();
     if (adam) adam->load_state(cp.adam_state, cp.adam_steps);
     episodes_done = cp.episodes_done;
+    best_model = cp.best_model;
+    best_score = cp.best_score;
+    best_episode = cp.best_episode;
     // Records past the checkpoint (of episodes after it, cut short by a kill) are dropped and
     // redone. The replay buffer is rebuilt from the last min(capacity, records) of them.
     std::filesystem::resize_file(log, bytes);
@@ -489,6 +522,11 @@ struct DaggerTrainer::State {
       nn::AdamOptions<float> options;
       options.learning_rate = config.learning_rate;
       adam = std::make_unique<nn::Adam<float>>(parameters(), options);
+      // A function of the step count alone, which the checkpoint keeps: resume stays exact.
+      if (config.lr_schedule != "constant")
+        adam->set_schedule([c = config](int64_t step, double base) {
+          return scheduled_learning_rate(c, step, base);
+        });
     } else {
       adam.reset();
     }
@@ -545,6 +583,14 @@ void DaggerTrainer::save_model(const std::string& path) const {
                                {"seed", std::to_string(state_->config.seed)}};
   if (!parameters_finite(state_->parameters()))
     throw core::Error("refusing to save a model with a non-finite weight to " + path);
+  if (state_->config.validate_every > 0 && state_->best_episode > 0) {
+    nn::ModelMetadata selected = meta;
+    selected["selected_episode"] = double(state_->best_episode);
+    selected["validation_score"] = state_->best_score;
+    const nn::ModelFile<float> best = nn::model_file_from_json<float>(state_->best_model);
+    nn::save_model(*best.model, path, selected);
+    return;
+  }
   nn::save_model(*state_->learner->model(), path, meta);
 }
 

@@ -22,6 +22,10 @@
 
 namespace cvgnn::sim {
 
+inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
+// Validation episodes (model selection, training_recipe.h) start here, below the test seeds.
+inline constexpr uint64_t kFirstValidationSeed = 500'000;
+
 struct DaggerConfig {
   SwarmConfig env;                 // the training environment (N = 100, dt = 0.01, R = 1, ...)
   std::string arch = "invariant";  // or "baseline"
@@ -40,6 +44,13 @@ struct DaggerConfig {
   std::string optimizer = "adam";
   uint64_t seed = 1;
   int64_t checkpoint_every = 10;  // episodes between checkpoints (when a directory is given)
+  // The recipe (training_recipe.h); every default is off, reproducing runs made without it.
+  std::string lr_schedule = "constant";  // or "cosine": to lr_final_factor * lr at the last update
+  double lr_final_factor = 0.1;
+  double grad_clip_norm = 0.0;  // > 0: gradients clipped to this global norm before each update
+  int64_t validate_every = 0;   // > 0: model selection on validation episodes every K episodes
+  int64_t validation_episodes = 5;
+  uint64_t validation_first_seed = kFirstValidationSeed;  // + validation_episodes <= test seeds
 
   void validate() const;  // throws core::Error naming the first bad field
 };
@@ -52,6 +63,10 @@ struct EpisodeReport {
   double episode_cost = 0;  // velocity-variance cost of the episode as flown (mixed actors)
   int64_t buffer_size = 0;
   double seconds = 0;  // wall time since start (or resume)
+  // With validate_every: the learner's mean validation cost after this episode (NaN when it was
+  // not scored), and the episode whose weights are the best so far (0: none yet).
+  double validation_score = 0;
+  int64_t best_episode = 0;
 };
 
 class DaggerTrainer {
@@ -69,7 +84,8 @@ class DaggerTrainer {
   void train_episodes(int64_t episodes, const std::string& checkpoint_dir = "");
 
   int64_t episodes_done() const;
-  // Saves the learner with metadata (action_scale, episodes) to a model file.
+  // Saves the learner with metadata (action_scale, episodes) to a model file; with
+  // validate_every, the best validated weights (metadata selected_episode, validation_score).
   void save_model(const std::string& path) const;
   // The learner's flat real parameters (for comparing runs).
   std::vector<double> flat_parameters() const;

@@ -18,6 +18,7 @@
 #include "cvgnn/sim/gnn_policy.h"
 #include "cvgnn/sim/rollout_html.h"
 #include "cvgnn/sim/seed_summary.h"
+#include "cvgnn/sim/training_recipe.h"
 
 #ifndef CVGNN_PLOT_SCRIPT
 #define CVGNN_PLOT_SCRIPT "sim/plots.py"
@@ -88,37 +89,47 @@ json number(double x) {
 
 json config_json(const DaggerConfig& c) {
   const SwarmConfig& e = c.env;
-  return {{"arch", c.arch},
-          {"layers", c.layers},
-          {"width", c.width},
-          {"episodes", c.episodes},
-          {"steps", c.steps},
-          {"beta_start", number(c.beta_start)},
-          {"beta_decay", number(c.beta_decay)},
-          {"beta_min", number(c.beta_min)},
-          {"buffer_capacity", c.buffer_capacity},
-          {"updates_per_episode", c.updates_per_episode},
-          {"batch_size", c.batch_size},
-          {"learning_rate", number(c.learning_rate)},
-          {"action_scale", number(c.action_scale)},
-          {"optimizer", c.optimizer},
-          {"seed", c.seed},
-          {"checkpoint_every", c.checkpoint_every},
-          {"env",
-           {{"num_agents", e.num_agents},
-            {"dt", number(e.dt)},
-            {"comm_radius", number(e.comm_radius)},
-            {"interaction_distance", number(e.interaction_distance)},
-            {"vmax", number(e.vmax)},
-            {"u_max", number(e.u_max)},
-            {"sigma_frame", number(e.sigma_frame)},
-            {"distance_floor", number(e.distance_floor)},
-            {"reset_disk_radius", number(e.reset_disk_radius)},
-            {"reset_degree_radius", number(e.reset_degree_radius)},
-            {"reset_min_degree", e.reset_min_degree},
-            {"reset_min_distance", number(e.reset_min_distance)},
-            {"reset", reset_rejection_name(e.reset_rejection)},
-            {"max_reset_attempts", e.max_reset_attempts}}}};
+  json j = {{"arch", c.arch},
+            {"layers", c.layers},
+            {"width", c.width},
+            {"episodes", c.episodes},
+            {"steps", c.steps},
+            {"beta_start", number(c.beta_start)},
+            {"beta_decay", number(c.beta_decay)},
+            {"beta_min", number(c.beta_min)},
+            {"buffer_capacity", c.buffer_capacity},
+            {"updates_per_episode", c.updates_per_episode},
+            {"batch_size", c.batch_size},
+            {"learning_rate", number(c.learning_rate)},
+            {"action_scale", number(c.action_scale)},
+            {"optimizer", c.optimizer},
+            {"seed", c.seed},
+            {"checkpoint_every", c.checkpoint_every},
+            {"env",
+             {{"num_agents", e.num_agents},
+              {"dt", number(e.dt)},
+              {"comm_radius", number(e.comm_radius)},
+              {"interaction_distance", number(e.interaction_distance)},
+              {"vmax", number(e.vmax)},
+              {"u_max", number(e.u_max)},
+              {"sigma_frame", number(e.sigma_frame)},
+              {"distance_floor", number(e.distance_floor)},
+              {"reset_disk_radius", number(e.reset_disk_radius)},
+              {"reset_degree_radius", number(e.reset_degree_radius)},
+              {"reset_min_degree", e.reset_min_degree},
+              {"reset_min_distance", number(e.reset_min_distance)},
+              {"reset", reset_rejection_name(e.reset_rejection)},
+              {"max_reset_attempts", e.max_reset_attempts}}}};
+  // The recipe's fields only when one is on: records of runs without it stay as they were, so
+  // their models are still reused.
+  if (recipe_active(c))
+    j["recipe"] = {{"lr_schedule", c.lr_schedule},
+                   {"lr_final_factor", number(c.lr_final_factor)},
+                   {"grad_clip_norm", number(c.grad_clip_norm)},
+                   {"validate_every", c.validate_every},
+                   {"validation_episodes", c.validation_episodes},
+                   {"validation_first_seed", c.validation_first_seed}};
+  return j;
 }
 
 constexpr const char* kRecordFormat = "cvgnn-training-record";

@@ -12,7 +12,7 @@
 
 namespace cvgnn::sim {
 
-inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
+// kFirstTestSeed (test episodes: seeds 1000000, 1000001, ...) is in dagger.h.
 
 // Progress of long work on stderr: a redrawn bar when stderr is a terminal, otherwise a plain
 // line at most every `plain_every` seconds.

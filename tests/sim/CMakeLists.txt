@@ -6,7 +6,7 @@ target_compile_definitions(test_training PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:c
 add_dependencies(test_training cvgnn_cli)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(test_training PRIVATE nlohmann_json::nlohmann_json)
-cvgnn_add_test(test_checkpoint test_checkpoint.cpp)
+cvgnn_add_test(test_checkpoint test_checkpoint.cpp test_recipe.cpp)
 target_link_libraries(test_checkpoint PRIVATE nlohmann_json::nlohmann_json)
 cvgnn_add_test(test_command_line test_command_line.cpp test_experiments.cpp test_rollout_html.cpp
   test_seeds.cpp)
