@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <memory>
 #include <nlohmann/json.hpp>
 
 #include "cvgnn/nn/file_io.h"
@@ -155,7 +156,10 @@ TEST_CASE("validation seeds are disjoint from the test seeds", "[recipe]") {
 }
 
 TEST_CASE("model selection saves the weights with the best validation score", "[recipe]") {
-  const DaggerConfig c = recipe_config();
+  // Learning rate 0.3 and seed 4: the best weights come before the last episode's.
+  DaggerConfig c = recipe_config();
+  c.learning_rate = 0.3;
+  c.seed = 4;
   DaggerTrainer trainer(c);
   std::vector<double> scores;
   int64_t best_reported = 0;
@@ -167,6 +171,7 @@ TEST_CASE("model selection saves the weights with the best validation score", "[
   for (const double s : scores) CHECK(std::isfinite(s));
   const auto best = std::min_element(scores.begin(), scores.end()) - scores.begin() + 1;
   CHECK(best_reported == best);
+  REQUIRE(best < 4);
   const fs::path path = fs::temp_directory_path() / "cvgnn_recipe_selected.json";
   trainer.save_model(path.string());
   const nn::ModelFile<float> file = nn::load_model_file<float>(path.string());
@@ -175,7 +180,7 @@ TEST_CASE("model selection saves the weights with the best validation score", "[
   // Scored again independently, the saved model is the best one.
   const GnnPolicy saved = GnnPolicy::load(path.string());
   CHECK(validation_score(saved, c) == Approx(scores[size_t(best - 1)]).epsilon(1e-9));
-  // Without selection, the last weights are saved.
+  CHECK(validation_score(saved, c) < scores.back());
   fs::remove(path);
   // Every K episodes and after the last: K = 3 of 4 scores episodes 3 and 4.
   DaggerConfig every3 = c;
@@ -189,12 +194,25 @@ TEST_CASE("model selection saves the weights with the best validation score", "[
 }
 
 TEST_CASE("a run with the recipe resumes exactly, its selection included", "[recipe][checkpoint]") {
-  const DaggerConfig c = recipe_config();
+  // A seed whose best validated weights come before the checkpoint (episode 1 or 2), so that
+  // the resumed run must carry the selection over to save the same model.
+  DaggerConfig c = recipe_config();
+  std::vector<double> scores;
+  std::unique_ptr<DaggerTrainer> straight_run;
+  // (A large learning rate makes later episodes worse often enough.)
+  c.learning_rate = 0.3;
+  for (c.seed = 3; c.seed < 40; ++c.seed) {
+    scores.clear();
+    straight_run = std::make_unique<DaggerTrainer>(c);
+    straight_run->train("", false,
+                        [&](const EpisodeReport& r) { scores.push_back(r.validation_score); });
+    if (std::min(scores[0], scores[1]) < std::min(scores[2], scores[3])) break;
+  }
+  INFO("seed " << c.seed);
+  REQUIRE(std::min(scores[0], scores[1]) < std::min(scores[2], scores[3]));
+  DaggerTrainer& straight = *straight_run;
   const fs::path dir = fs::temp_directory_path() / "cvgnn_recipe_resume";
   fs::remove_all(dir);
-  DaggerTrainer straight(c);
-  std::vector<double> scores;
-  straight.train("", false, [&](const EpisodeReport& r) { scores.push_back(r.validation_score); });
   {
     DaggerTrainer interrupted(c);
     interrupted.train_episodes(3, dir.string());  // checkpoint after episode 2, then "killed"
