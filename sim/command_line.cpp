@@ -429,7 +429,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   sweep.add("--seeds",
             "training seeds per configuration, 1..1000: seed, seed + 1, ... (models "
             "<config>.json, <config>_s1.json, ...)",
-            "INT", "3");
+            "INT", std::to_string(kDefaultSweepSeeds));
   sweep.add("--lr", "Adam learning rate", "NUM", "0.003");
   add_recipe_flags(sweep);
 
@@ -578,6 +578,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     sweep.integer("--test-episodes", s.test_episodes, 1, kMaxSweepTestEpisodes);
     sweep.integer("--threads", s.threads, 1, 256);
     sweep.seed("--seed", s.base.seed);
+    s.seeds = kDefaultSweepSeeds;
     sweep.integer("--seeds", s.seeds, 1, 1000);
     if (s.base.seed > std::numeric_limits<uint64_t>::max() - uint64_t(s.seeds - 1))
       usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +

@@ -500,7 +500,6 @@ void run_demo(const DemoOptions& o) {
   s.test_episodes = o.test_episodes;
   s.layers = {2};
   s.widths = {8};
-  s.seeds = 1;
   s.jobs = 2;
   s.threads = o.threads;
   run_sweep(s);

@@ -58,6 +58,8 @@ EvaluationRun evaluate_named(const std::string& model_or_controller, bool is_mod
                              const SwarmConfig& env, const std::vector<uint64_t>& seeds,
                              const RolloutOptions& options, int threads);
 
+inline constexpr int64_t kDefaultSweepSeeds = 3;  // `cvgnn sweep --seeds`
+
 struct SweepOptions {
   std::string out = "results/sweep";
   int64_t episodes = 400;  // training episodes per model
@@ -67,8 +69,9 @@ struct SweepOptions {
   std::vector<int64_t> widths = {8, 16, 32};
   std::vector<std::string> archs = {"invariant", "baseline"};
   // Training seeds per configuration: seed index s trains with base.seed + s into
-  // <configuration>.json (s = 0) or <configuration>_s<s>.json (seed_summary.h).
-  int64_t seeds = 3;
+  // <configuration>.json (s = 0) or <configuration>_s<s>.json (seed_summary.h). 1 here, the
+  // single-seed sweep; `cvgnn sweep` defaults to kDefaultSweepSeeds.
+  int64_t seeds = 1;
   DaggerConfig base;  // everything else of the training configuration
   int threads = 2;    // evaluation threads
 };

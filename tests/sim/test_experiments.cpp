@@ -62,7 +62,6 @@ SweepOptions tiny_sweep(const fs::path& out) {
   o.widths = {2};
   o.base = tiny_config("invariant");
   o.threads = 1;
-  o.seeds = 1;
   return o;
 }
 
