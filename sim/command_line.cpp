@@ -23,6 +23,7 @@
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/distributed_command.h"
 #include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/sim/rollout_html.h"
 
 namespace cvgnn::sim {
 namespace {
@@ -224,6 +225,31 @@ void read_env_flags(const Flags& f, SwarmConfig& env) {
   env.choose_reset_for_size();
 }
 
+// The training recipe's options (training_recipe.h), for train and sweep; all off by default.
+void add_recipe_flags(Flags& f) {
+  f.add("--lr-schedule", "constant or cosine (to --lr-final-factor x lr at the last update)",
+        "TEXT", "constant");
+  f.add("--lr-final-factor", "the cosine schedule's last rate / lr, 0..1", "NUM", "0.1");
+  f.add("--grad-clip", "clip gradients to this global norm, 0 (off) .. 1e6", "NUM", "0");
+  f.add("--validate-every",
+        "keep the weights with the best validation cost, scored every K episodes, 0 (off) .. "
+        "10000000",
+        "INT", "0");
+  f.add("--validation-episodes", "validation episodes per score, 1..100000", "INT", "5");
+  f.add("--validation-seed",
+        "first validation seed (validation seeds stay below the test seeds, 1000000)", "UINT",
+        std::to_string(kFirstValidationSeed));
+}
+
+void read_recipe_flags(const Flags& f, DaggerConfig& c) {
+  f.choice("--lr-schedule", c.lr_schedule, {"constant", "cosine"});
+  f.real("--lr-final-factor", c.lr_final_factor, {0.0, 1.0, false});
+  f.real("--grad-clip", c.grad_clip_norm, {0.0, 1e6, false});
+  f.integer("--validate-every", c.validate_every, 0, kMaxTrainEpisodes);
+  f.integer("--validation-episodes", c.validation_episodes, 1, 100000);
+  f.seed("--validation-seed", c.validation_first_seed);
+}
+
 // A library check (SwarmConfig::validate, DaggerConfig::validate) as a usage error.
 template <class Check>
 void validated(const std::string& what, Check check) {
@@ -298,6 +324,30 @@ double train_bytes(const DaggerConfig& c, double* parameters) {
 
 // ---- the subcommands ---------------------------------------------------------------------------
 
+// A page above this many bytes is refused (a browser struggles with it long before).
+constexpr double kMaxPageBytes = 256e6;
+
+// `--compare a,b,c`: controllers and model files, in order; empty entries are an error.
+std::vector<std::string> read_compare_list(const Flags& f) {
+  std::vector<std::string> list;
+  if (!f.given("--compare")) return list;
+  const std::string& text = f.text("--compare");
+  size_t at = 0;
+  while (true) {
+    const size_t comma = text.find(',', at);
+    const std::string item = text.substr(at, comma == std::string::npos ? comma : comma - at);
+    if (item.empty())
+      usage("--compare: " + as_typed(text) +
+            " has an empty entry (give controllers and model files separated by commas)");
+    if (item.find('\0') != std::string::npos) usage("--compare: a path contains a NUL byte");
+    list.push_back(item);
+    if (comma == std::string::npos) break;
+    at = comma + 1;
+  }
+  if (list.size() > 8) usage("--compare: at most 8 controllers on one page");
+  return list;
+}
+
 const std::vector<std::string> kSubcommands = {"train", "eval", "rollout", "sweep", "demo"};
 
 ParsedCommand parse(const std::vector<std::string>& args) {
@@ -332,6 +382,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   train.add("--checkpoint", "checkpoint directory", "DIR");
   train.add("--checkpoint-every", "episodes between checkpoints", "INT", "10");
   train_cmd->add_flag("--resume", p.train.resume, "continue from the checkpoint in --checkpoint");
+  add_recipe_flags(train);
 
   auto* eval_cmd =
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
@@ -347,14 +398,24 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   add_env_flags(eval);
 
   auto* roll_cmd = app.add_subcommand(
-      "rollout", "save one episode's trajectory (CSV, streamed to disk) for figures");
+      "rollout",
+      "one episode: its trajectory (CSV, streamed to disk) and/or a viewer page (--html)");
   Flags roll(roll_cmd);
   auto* rmodel = roll.add("--model", "model file", "FILE");
   auto* rctrl = roll.add("--controller", "nominal or decentralized", "TEXT");
   rmodel->excludes(rctrl);
   roll.add("--steps", "steps, 1..10000000", "INT", "200");
   roll.add("--seed", "episode seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
-  roll.add("--out", "trajectory CSV to write", "FILE")->required();
+  roll.add("--out", "trajectory CSV to write", "FILE");
+  roll.add("--html", "viewer page to write (self-contained HTML)", "FILE");
+  roll.add("--html-every", "the page keeps every K-th step (and the last), 1..10000000", "INT",
+           "1");
+  roll.add("--compare",
+           "comma-separated controllers (nominal, decentralized) and model files shown side by "
+           "side on the --html page, all from the same seed",
+           "LIST")
+      ->excludes(rmodel)
+      ->excludes(rctrl);
   add_env_flags(roll);
 
   auto* sweep_cmd = app.add_subcommand(
@@ -366,7 +427,12 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   sweep.add("--test-episodes", "test episodes", "INT", "50");
   sweep.add("--threads", "evaluation threads", "INT", "2");
   sweep.add("--seed", "training seed (unsigned 64-bit)", "UINT", "1");
+  sweep.add("--seeds",
+            "training seeds per configuration, 1..1000: seed, seed + 1, ... (models "
+            "<config>.json, <config>_s1.json, ...)",
+            "INT", std::to_string(kDefaultSweepSeeds));
   sweep.add("--lr", "Adam learning rate", "NUM", "0.003");
+  add_recipe_flags(sweep);
 
   auto* demo_cmd =
       app.add_subcommand("demo", "train 2x8 invariant and baseline models briefly, compare, plot");
@@ -411,6 +477,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     train.path("--out", p.train.out);
     train.path("--checkpoint", p.train.checkpoint_dir);
     train.integer("--checkpoint-every", c.checkpoint_every, 1, kMaxTrainEpisodes);
+    read_recipe_flags(train, c);
     if (p.train.resume && p.train.checkpoint_dir.empty())
       usage("cvgnn train: --resume needs --checkpoint DIR (the checkpoint to continue from)");
     validated("cvgnn train", [&] { c.validate(); });
@@ -428,8 +495,11 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     std::string model, controller;
     f.path("--model", model);
     f.choice("--controller", controller, {"nominal", "decentralized"});
-    if (model.empty() == controller.empty())
-      usage("cvgnn " + name + ": give --model MODEL or --controller nominal|decentralized");
+    std::vector<std::string> compare;
+    if (!is_eval) compare = read_compare_list(roll);
+    if (compare.empty() && model.empty() == controller.empty())
+      usage("cvgnn " + name + ": give --model MODEL or --controller nominal|decentralized" +
+            (is_eval ? "" : " (or --compare LIST with --html)"));
     SwarmConfig env;
     read_env_flags(f, env);
     validated("cvgnn " + name, [&] { env.validate(); });
@@ -469,8 +539,35 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       r.options = options;
       f.seed("--seed", r.seed);
       f.path("--out", r.out);
-      // The trajectory goes to disk as it is produced; only one swarm is in memory.
-      check_memory(p, "rollout", swarm_bytes(env), "a swarm of " + readable(n) + " agents",
+      f.path("--html", r.html);
+      f.integer("--html-every", r.html_every, 1, kMaxSteps);
+      r.compare = compare;
+      if (r.out.empty() && r.html.empty())
+        usage(
+            "cvgnn rollout: give --out FILE (the trajectory CSV), --html FILE (the viewer "
+            "page) or both");
+      if (!compare.empty() && r.html.empty())
+        usage("cvgnn rollout: --compare shows several controllers on a page: give --html FILE");
+      if (!compare.empty() && !r.out.empty())
+        usage("cvgnn rollout: --out writes one trajectory; with --compare give only --html");
+      if (!f.given("--html") && f.given("--html-every"))
+        usage("cvgnn rollout: --html-every needs --html FILE");
+      // The trajectory goes to disk as it is produced; only one swarm is in memory, plus the
+      // page's frames.
+      double bytes = swarm_bytes(env);
+      if (!r.html.empty()) {
+        const int64_t runs = std::max<int64_t>(1, static_cast<int64_t>(compare.size()));
+        const int64_t frames = r.options.steps / r.html_every + 2;
+        const double page = rollout_page_bytes(runs, frames, env.num_agents, r.options.steps);
+        if (page > kMaxPageBytes)
+          usage("cvgnn rollout: the page would be about " + readable_bytes(page) + " (" +
+                std::to_string(runs) + " runs x " + std::to_string(frames) + " frames x " +
+                readable(n) + " agents), more than " + readable_bytes(kMaxPageBytes) +
+                "; keep fewer frames with --html-every K");
+        // The frames in memory (40 B per agent and frame) and the page text.
+        bytes += page / 36.0 * 40.0 + page;
+      }
+      check_memory(p, "rollout", bytes, "a swarm of " + readable(n) + " agents",
                    "use fewer --agents");
       p.kind = CommandKind::kRollout;
     }
@@ -482,7 +579,13 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     sweep.integer("--test-episodes", s.test_episodes, 1, kMaxSweepTestEpisodes);
     sweep.integer("--threads", s.threads, 1, 256);
     sweep.seed("--seed", s.base.seed);
+    s.seeds = kDefaultSweepSeeds;
+    sweep.integer("--seeds", s.seeds, 1, 1000);
+    if (s.base.seed > std::numeric_limits<uint64_t>::max() - uint64_t(s.seeds - 1))
+      usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +
+            " passes the largest seed 18446744073709551615");
     sweep.real("--lr", s.base.learning_rate, {0.0, kMaxLearningRate, true});
+    read_recipe_flags(sweep, s.base);
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;
   } else if (demo_cmd->parsed()) {
@@ -576,6 +679,18 @@ std::string check_free_space(const std::string& flag, const std::string& path, d
   return "";
 }
 
+// The page's actors in order, each with whether it is a model file: the --compare list
+// ("nominal" and "decentralized" are controllers, anything else a model file), or the one
+// --model / --controller.
+std::vector<std::pair<std::string, bool>> page_actors(const RolloutCommand& r) {
+  std::vector<std::pair<std::string, bool>> actors;
+  for (const std::string& a : r.compare)
+    actors.emplace_back(a, a != "nominal" && a != "decentralized");
+  if (r.compare.empty())
+    actors.emplace_back(r.model.empty() ? r.controller : r.model, !r.model.empty());
+  return actors;
+}
+
 const char* command_name(CommandKind kind) {
   switch (kind) {
     case CommandKind::kTrain:
@@ -591,6 +706,32 @@ const char* command_name(CommandKind kind) {
     default:
       return "";
   }
+}
+
+// `cvgnn rollout --html`: every actor from the same seed, the page, and the CSV of the one actor
+// when --out is given too.
+void write_page(const RolloutCommand& r, std::ostream& out) {
+  std::unique_ptr<TrajectoryCsvWriter> writer;
+  RolloutOptions options = r.options;
+  if (!r.out.empty()) {
+    writer = std::make_unique<TrajectoryCsvWriter>(r.out, r.env.dt);
+    options.on_state = writer->callback();
+  }
+  std::vector<RolloutRecording> runs;
+  for (const auto& [actor, is_model] : page_actors(r)) {
+    runs.push_back(record_actor(actor, is_model, r.env, r.seed, options, r.html_every));
+    out << runs.back().name << ": final variance " << runs.back().final_variance << ", cost "
+        << runs.back().cost << "\n";
+  }
+  std::ostringstream title;
+  title << "cvgnn rollout: seed " << r.seed << ", " << r.env.num_agents << " agents, "
+        << r.options.steps << " steps";
+  write_rollout_page(r.html, runs, r.env, r.seed, title.str());
+  if (writer) writer->commit();
+  out << "wrote " << r.html << " (" << runs.front().frames.size() << " frames x " << runs.size()
+      << (runs.size() == 1 ? " run" : " runs") << ", " << fs::file_size(r.html) << " bytes)";
+  if (writer) out << " and " << r.out;
+  out << "\n";
 }
 
 int run(const ParsedCommand& c, std::ostream& out) {
@@ -618,6 +759,10 @@ int run(const ParsedCommand& c, std::ostream& out) {
     }
     case CommandKind::kRollout: {
       const RolloutCommand& r = c.rollout;
+      if (!r.html.empty()) {
+        write_page(r, out);
+        break;
+      }
       RolloutOptions options = r.options;
       options.record_trajectory = false;
       options.record_series = false;
@@ -708,6 +853,18 @@ std::string check_paths(const ParsedCommand& c) {
         std::string problem = check_input_file("--model", r.model);
         if (!problem.empty()) return problem;
       }
+      for (const auto& [actor, is_model] : page_actors(r)) {
+        if (!is_model) continue;
+        std::string problem = check_input_file("--compare", actor);
+        if (!problem.empty()) return problem;
+      }
+      if (!r.html.empty()) {
+        std::string problem = check_output_file("--html", r.html);
+        if (!problem.empty()) return problem;
+        if (!r.out.empty() && fs::weakly_canonical(r.out) == fs::weakly_canonical(r.html))
+          return "--html: " + r.html + " is also the --out trajectory";
+      }
+      if (r.out.empty()) return "";
       std::string problem = check_output_file("--out", r.out);
       if (!problem.empty()) return problem;
       return check_free_space("--out", r.out,
@@ -731,7 +888,7 @@ nn::FileLock lock_output(const ParsedCommand& c) {
     case CommandKind::kEval:
       return nn::FileLock::directory(c.eval.out);
     case CommandKind::kRollout:
-      return nn::FileLock::output(c.rollout.out);
+      return nn::FileLock::output(c.rollout.out.empty() ? c.rollout.html : c.rollout.out);
     case CommandKind::kSweep:
       return nn::FileLock::directory(c.sweep.out);
     case CommandKind::kDemo:

@@ -17,6 +17,9 @@
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/distributed_sweep.h"
 #include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/sim/rollout_html.h"
+#include "cvgnn/sim/seed_summary.h"
+#include "cvgnn/sim/training_recipe.h"
 
 #ifndef CVGNN_PLOT_SCRIPT
 #define CVGNN_PLOT_SCRIPT "sim/plots.py"
@@ -87,37 +90,47 @@ json number(double x) {
 
 json config_json(const DaggerConfig& c) {
   const SwarmConfig& e = c.env;
-  return {{"arch", c.arch},
-          {"layers", c.layers},
-          {"width", c.width},
-          {"episodes", c.episodes},
-          {"steps", c.steps},
-          {"beta_start", number(c.beta_start)},
-          {"beta_decay", number(c.beta_decay)},
-          {"beta_min", number(c.beta_min)},
-          {"buffer_capacity", c.buffer_capacity},
-          {"updates_per_episode", c.updates_per_episode},
-          {"batch_size", c.batch_size},
-          {"learning_rate", number(c.learning_rate)},
-          {"action_scale", number(c.action_scale)},
-          {"optimizer", c.optimizer},
-          {"seed", c.seed},
-          {"checkpoint_every", c.checkpoint_every},
-          {"env",
-           {{"num_agents", e.num_agents},
-            {"dt", number(e.dt)},
-            {"comm_radius", number(e.comm_radius)},
-            {"interaction_distance", number(e.interaction_distance)},
-            {"vmax", number(e.vmax)},
-            {"u_max", number(e.u_max)},
-            {"sigma_frame", number(e.sigma_frame)},
-            {"distance_floor", number(e.distance_floor)},
-            {"reset_disk_radius", number(e.reset_disk_radius)},
-            {"reset_degree_radius", number(e.reset_degree_radius)},
-            {"reset_min_degree", e.reset_min_degree},
-            {"reset_min_distance", number(e.reset_min_distance)},
-            {"reset", reset_rejection_name(e.reset_rejection)},
-            {"max_reset_attempts", e.max_reset_attempts}}}};
+  json j = {{"arch", c.arch},
+            {"layers", c.layers},
+            {"width", c.width},
+            {"episodes", c.episodes},
+            {"steps", c.steps},
+            {"beta_start", number(c.beta_start)},
+            {"beta_decay", number(c.beta_decay)},
+            {"beta_min", number(c.beta_min)},
+            {"buffer_capacity", c.buffer_capacity},
+            {"updates_per_episode", c.updates_per_episode},
+            {"batch_size", c.batch_size},
+            {"learning_rate", number(c.learning_rate)},
+            {"action_scale", number(c.action_scale)},
+            {"optimizer", c.optimizer},
+            {"seed", c.seed},
+            {"checkpoint_every", c.checkpoint_every},
+            {"env",
+             {{"num_agents", e.num_agents},
+              {"dt", number(e.dt)},
+              {"comm_radius", number(e.comm_radius)},
+              {"interaction_distance", number(e.interaction_distance)},
+              {"vmax", number(e.vmax)},
+              {"u_max", number(e.u_max)},
+              {"sigma_frame", number(e.sigma_frame)},
+              {"distance_floor", number(e.distance_floor)},
+              {"reset_disk_radius", number(e.reset_disk_radius)},
+              {"reset_degree_radius", number(e.reset_degree_radius)},
+              {"reset_min_degree", e.reset_min_degree},
+              {"reset_min_distance", number(e.reset_min_distance)},
+              {"reset", reset_rejection_name(e.reset_rejection)},
+              {"max_reset_attempts", e.max_reset_attempts}}}};
+  // The recipe's fields only when one is on: records of runs without it stay as they were, so
+  // their models are still reused.
+  if (recipe_active(c))
+    j["recipe"] = {{"lr_schedule", c.lr_schedule},
+                   {"lr_final_factor", number(c.lr_final_factor)},
+                   {"grad_clip_norm", number(c.grad_clip_norm)},
+                   {"validate_every", c.validate_every},
+                   {"validation_episodes", c.validation_episodes},
+                   {"validation_first_seed", c.validation_first_seed}};
+  return j;
 }
 
 constexpr const char* kRecordFormat = "cvgnn-training-record";
@@ -258,11 +271,16 @@ void run_sweep(const SweepOptions& o) {
   struct Job {
     std::string name, arch;
     int64_t layers, width;
+    std::string configuration;
+    int64_t seed_index;
   };
   std::vector<Job> jobs;
   for (const auto& arch : o.archs)
     for (int64_t L : o.layers)
-      for (int64_t W : o.widths) jobs.push_back({model_name(arch, L, W), arch, L, W});
+      for (int64_t W : o.widths)
+        for (int64_t s = 0; s < std::max<int64_t>(1, o.seeds); ++s)
+          jobs.push_back(
+              {seed_model_name(model_name(arch, L, W), s), arch, L, W, model_name(arch, L, W), s});
   std::atomic<size_t> next{0};
   std::atomic<int64_t> finished{0};
   std::mutex error_mutex;
@@ -280,6 +298,7 @@ void run_sweep(const SweepOptions& o) {
         t.dagger.layers = j.layers;
         t.dagger.width = j.width;
         t.dagger.episodes = o.episodes;
+        t.dagger.seed = seed_for_index(o.base.seed, j.seed_index);
         bool reuse = false;
         if (fs::exists(model_path)) {
           const std::string why = training_record_mismatch(model_path, t.dagger);
@@ -342,6 +361,7 @@ void run_sweep(const SweepOptions& o) {
   json training_fields = json::parse(training_config_json(training));
   for (const char* per_model : {"arch", "layers", "width"}) training_fields.erase(per_model);
   json results{{"episodes_per_model", o.episodes},
+               {"seeds_per_configuration", std::max<int64_t>(1, o.seeds)},
                {"test_episodes", o.test_episodes},
                {"steps", standard.steps},
                {"training", training_fields}};
@@ -351,6 +371,7 @@ void run_sweep(const SweepOptions& o) {
   std::map<std::string, std::pair<std::string, double>> best;  // arch -> (name, cost)
   Progress eval_progress("sweep: evaluating", 30.0);
   int64_t evaluated = 0;
+  std::vector<SeedRun> seed_runs;
   for (const Job& j : jobs) {
     const std::string path = (root / "models" / (j.name + ".json")).string();
     // What is reported and compared is the model in the file, not what its name says.
@@ -366,13 +387,22 @@ void run_sweep(const SweepOptions& o) {
                   {"width", spec.width},
                   {"final_variance_ratio",
                    run.summary.final_variance.mean / nominal.summary.final_variance.mean},
-                  {"cost_ratio", run.summary.cost.mean / nominal.summary.cost.mean}});
+                  {"cost_ratio", run.summary.cost.mean / nominal.summary.cost.mean},
+                  {"configuration", j.configuration},
+                  {"seed_index", j.seed_index},
+                  {"seed", seed_for_index(o.base.seed, j.seed_index)}});
     results["models"].push_back(entry);
+    seed_runs.push_back({j.configuration, spec.arch, spec.layers, spec.width, j.seed_index,
+                         seed_for_index(o.base.seed, j.seed_index),
+                         entry["final_variance_ratio"].get<double>(),
+                         entry["cost_ratio"].get<double>()});
     if (!best.count(spec.arch) || run.summary.cost.mean < best[spec.arch].second)
       best[spec.arch] = {j.name, run.summary.cost.mean};
     eval_progress.update(++evaluated, static_cast<int64_t>(jobs.size()), j.name);
   }
   eval_progress.finish();
+  const std::vector<ConfigurationSummary> configurations = summarize_seeds(seed_runs);
+  results["configurations"] = json::parse(seed_summaries_json(configurations));
 
   // 3. Generalisation: the best model of each architecture (lowest mean cost) for 5 s, and at
   //    communication radius 0.8; plus 5 s rollouts of the first test episode for snapshots.
@@ -403,15 +433,28 @@ void run_sweep(const SweepOptions& o) {
     const SwarmConfig& test_env = test == "extended" ? env : reduced;
     RolloutOptions snap = test == "extended" ? extended : standard;
     snap.record_trajectory = true;
+    // The same episodes on a viewer page (rollout_html.h), every 2nd step of the 5 s run.
+    const int64_t page_every = test == "extended" ? 2 : 1;
+    std::vector<RolloutRecording> page;
     const NominalController nominal_controller(test_env);
-    write_trajectory(rollout(test_env, seeds.front(), nominal_controller, snap).trajectory, env.dt,
+    const RolloutResult nominal_run = rollout(test_env, seeds.front(), nominal_controller, snap);
+    write_trajectory(nominal_run.trajectory, env.dt,
                      (root / "rollouts" / (test + "_nominal.csv")).string());
-    for (const auto& [arch, name_cost] : best) {
+    page.push_back(recording_from_result("nominal", nominal_run, page_every));
+    for (const std::string arch : {"invariant", "baseline"}) {  // the figures' order
+      if (!best.count(arch)) continue;
+      const auto& name_cost = best.at(arch);
       const GnnPolicy policy =
           GnnPolicy::load((root / "models" / (name_cost.first + ".json")).string());
-      write_trajectory(rollout(test_env, seeds.front(), policy.as_policy(), snap).trajectory,
-                       env.dt, (root / "rollouts" / (test + "_" + arch + ".csv")).string());
+      const RolloutResult run = rollout(test_env, seeds.front(), policy.as_policy(), snap);
+      write_trajectory(run.trajectory, env.dt,
+                       (root / "rollouts" / (test + "_" + arch + ".csv")).string());
+      page.push_back(recording_from_result(arch + ": " + name_cost.first, run, page_every));
     }
+    write_rollout_page(
+        (root / "rollouts" / (test + ".html")).string(), page, test_env, seeds.front(),
+        "cvgnn sweep: " + std::string(test == "extended" ? "the 5 s run" : "radius R = 0.8") +
+            ", first test episode (seed " + std::to_string(seeds.front()) + ")");
   }
   for (const auto& [arch, name_cost] : best) results["best"][arch] = name_cost.first;
   results["train_seconds"] = train_seconds;
@@ -434,6 +477,11 @@ void run_sweep(const SweepOptions& o) {
        << " +- " << m["final_variance_std"].get<double>() << " | "
        << m["final_variance_ratio"].get<double>() << " | " << m["cost_mean"].get<double>() << " +- "
        << m["cost_std"].get<double>() << " |\n";
+  if (o.seeds > 1)
+    md << "\n## Across " << o.seeds << " training seeds (seed " << o.base.seed << " + s)\n\n"
+       << "Per configuration, over its seeds: the median and the range [min, max] of the mean "
+          "final variance and the mean cost, each relative to the nominal controller's.\n\n"
+       << seed_summaries_markdown(configurations);
   for (const auto& test : {std::string("extended"), std::string("radius08")}) {
     md << "\n## " << (test == "extended" ? "Extended run (5 s)" : "Reduced radius (0.8)") << "\n\n";
     md << "| controller | final variance (mean +- std) | ratio to nominal | cost (mean +- std) "

@@ -15,7 +15,7 @@ namespace cvgnn::sim {
 
 class SweepJobSource;  // distributed_sweep.h
 
-inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
+// kFirstTestSeed (test episodes: seeds 1000000, 1000001, ...) is in dagger.h.
 
 // Progress of long work on stderr: a redrawn bar when stderr is a terminal, otherwise a plain
 // line at most every `plain_every` seconds.
@@ -61,6 +61,8 @@ EvaluationRun evaluate_named(const std::string& model_or_controller, bool is_mod
                              const SwarmConfig& env, const std::vector<uint64_t>& seeds,
                              const RolloutOptions& options, int threads);
 
+inline constexpr int64_t kDefaultSweepSeeds = 3;  // `cvgnn sweep --seeds`
+
 struct SweepOptions {
   std::string out = "results/sweep";
   int64_t episodes = 400;  // training episodes per model
@@ -69,15 +71,21 @@ struct SweepOptions {
   std::vector<int64_t> layers = {2, 3, 4};
   std::vector<int64_t> widths = {8, 16, 32};
   std::vector<std::string> archs = {"invariant", "baseline"};
+  // Training seeds per configuration: seed index s trains with base.seed + s into
+  // <configuration>.json (s = 0) or <configuration>_s<s>.json (seed_summary.h). 1 here, the
+  // single-seed sweep; `cvgnn sweep` defaults to kDefaultSweepSeeds.
+  int64_t seeds = 1;
   DaggerConfig base;  // everything else of the training configuration
   int threads = 2;    // evaluation threads
   // Where the training jobs come from (distributed_sweep.h: over MPI ranks); empty: all here.
   std::shared_ptr<SweepJobSource> job_source;
 };
-// Trains (or reuses) every model, evaluates all of them and the nominal controller on the same
-// test episodes (2 s), runs the extended (5 s) and reduced-radius (0.8) tests on the best model of
-// each architecture, writes results.md, results.json and the figures. A model already in
-// out/models is reused only when training_record_mismatch finds nothing; otherwise it is
+// Trains (or reuses) every model (every configuration with `seeds` seeds), evaluates all of them
+// and the nominal controller on the same test episodes (2 s), summarises each configuration over
+// its seeds (median and min-max of the final variance and cost relative to the nominal), runs the
+// extended (5 s) and reduced-radius (0.8) tests on the best model of each architecture (the
+// lowest mean cost of any seed), writes results.md, results.json and the figures. A model already
+// in out/models is reused only when training_record_mismatch finds nothing; otherwise it is
 // retrained (and the reason printed). The reported architecture of every model is read from its
 // file.
 void run_sweep(const SweepOptions& options);
