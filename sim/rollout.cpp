@@ -223,8 +223,9 @@ void TrajectoryCsvWriter::commit() {
   if (std::rename(temp_path_.c_str(), path_.c_str()) != 0) fail("rename failed");
   committed_ = true;
   // The rename is durable once the directory is on disk too.
-  std::string dir = std::filesystem::path(path_).parent_path().string();
-  if (dir.empty()) dir = ".";
+  // (a path, not a string assignment: GCC 12 warns falsely on `dir = "."`, its bug 105651)
+  std::filesystem::path dir = std::filesystem::path(path_).parent_path();
+  if (dir.empty()) dir = std::filesystem::path(".");
   const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
   if (dfd >= 0) {
     ::fsync(dfd);
