@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -11,6 +12,8 @@
 #include "cvgnn/sim/evaluation.h"
 
 namespace cvgnn::sim {
+
+class SweepJobSource;  // distributed_sweep.h
 
 // kFirstTestSeed (test episodes: seeds 1000000, 1000001, ...) is in dagger.h.
 
@@ -74,6 +77,8 @@ struct SweepOptions {
   int64_t seeds = 1;
   DaggerConfig base;  // everything else of the training configuration
   int threads = 2;    // evaluation threads
+  // Where the training jobs come from (distributed_sweep.h: over MPI ranks); empty: all here.
+  std::shared_ptr<SweepJobSource> job_source;
 };
 // Trains (or reuses) every model (every configuration with `seeds` seeds), evaluates all of them
 // and the nominal controller on the same test episodes (2 s), summarises each configuration over
