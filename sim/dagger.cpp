@@ -312,6 +312,7 @@ struct DaggerTrainer::State {
         adam->zero_grad();
         const auto batch = sample(config.batch_size, gen);
         const double value = parallel_sum ? shared_gradient(batch) : gradient(batch);
+        // After the ranks' sum, so every rank clips the same gradient the same way.
         if (config.grad_clip_norm > 0)
           clip_gradients_by_global_norm(parameters(), config.grad_clip_norm);
         if (!std::isfinite(value))
