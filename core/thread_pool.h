@@ -1,0 +1,113 @@
+// The library's one thread pool (an Eigen::ThreadPool from the Tensor module, created lazily) and
+// the deterministic parallel loop every parallel kernel runs on.
+//
+// Determinism: parallel_for(n, grain, fn) cuts [0, n) into blocks [b grain, min(n, (b+1) grain))
+// whose boundaries depend only on n and grain, never on the thread count; threads only decide
+// which block runs where. A kernel whose blocks write disjoint outputs, or a reduction that keeps
+// one partial result per block and combines them in block order (parallel_reduce), gives the same
+// bits at any thread count.
+//
+//   core::set_num_threads(2);                      // or CVGNN_NUM_THREADS=2 in the environment
+//   core::parallel_for(n, 4096, [&](int64_t begin, int64_t end) {
+//     for (int64_t i = begin; i < end; ++i) y[i] = f(x[i]);
+//   });
+#pragma once
+
+#include <cstdint>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+namespace cvgnn::core {
+
+// Sets the library's thread count (the caller plus n - 1 pool threads); n >= 1, else
+// core::Error. Not to be called while a parallel_for runs.
+void set_num_threads(int n);
+
+// The library's thread count: the last set_num_threads, else CVGNN_NUM_THREADS from the
+// environment (a whole number in [1, kMaxThreads]; anything else is a core::Error naming the
+// variable), else 1.
+int num_threads();
+
+// The thread count CVGNN_NUM_THREADS asks for, or `fallback` when it is unset.
+// core::Error when it is set to anything but a whole number in [1, kMaxThreads].
+int threads_from_environment(int fallback);
+
+// Parses a thread count given as text (a command-line flag, the environment): a whole number in
+// [1, kMaxThreads], else core::Error naming `what`.
+int parse_thread_count(const char* text, const char* what);
+
+inline constexpr int kMaxThreads = 1024;
+
+// True inside a parallel_for block (on any thread): nested parallel_for calls run inline there.
+bool in_parallel_region();
+
+// Blocks of [0, n) at grain `grain` (>= 1): ceil(n / grain).
+inline int64_t block_count(int64_t n, int64_t grain) {
+  return n <= 0 ? 0 : (n + grain - 1) / grain;
+}
+
+namespace detail {
+// A non-owning reference to a callable void(int64_t block, int64_t begin, int64_t end).
+struct BlockFunction {
+  void* object;
+  void (*call)(void*, int64_t, int64_t, int64_t);
+};
+// Runs every block of [0, n) on the pool, the caller taking part; rethrows the exception of the
+// lowest-numbered block that threw.
+void run_blocks(int64_t n, int64_t grain, BlockFunction fn);
+bool parallel_available();
+}  // namespace detail
+
+// fn(block, begin, end) for every block of [0, n) (block = begin / grain), on the pool when there
+// is more than one block and more than one thread, inline otherwise.
+template <class F>
+void parallel_for_blocks(int64_t n, int64_t grain, F&& fn) {
+  if (grain < 1) grain = 1;
+  if (n <= grain || !detail::parallel_available()) {
+    for (int64_t b = 0, begin = 0; begin < n; ++b, begin += grain)
+      fn(b, begin, begin + grain < n ? begin + grain : n);
+    return;
+  }
+  using Fn = std::remove_reference_t<F>;
+  detail::run_blocks(n, grain,
+                     {const_cast<void*>(static_cast<const void*>(&fn)),
+                      [](void* object, int64_t b, int64_t begin, int64_t end) {
+                        (*static_cast<Fn*>(object))(b, begin, end);
+                      }});
+}
+
+// fn(begin, end) for every block of [0, n).
+template <class F>
+void parallel_for(int64_t n, int64_t grain, F&& fn) {
+  parallel_for_blocks(n, grain, [&fn](int64_t, int64_t begin, int64_t end) { fn(begin, end); });
+}
+
+// combine(...combine(combine(init, part_0), part_1)..., part_last) with part_b = partial(begin,
+// end) of block b: the same split and the same order of combination at any thread count.
+template <class T, class Partial, class Combine>
+T parallel_reduce(int64_t n, int64_t grain, T init, Partial&& partial, Combine&& combine) {
+  if (grain < 1) grain = 1;
+  std::vector<T> parts(static_cast<std::size_t>(block_count(n, grain)), init);
+  parallel_for_blocks(n, grain, [&](int64_t b, int64_t begin, int64_t end) {
+    parts[static_cast<std::size_t>(b)] = partial(begin, end);
+  });
+  T total = std::move(init);
+  for (T& part : parts) total = combine(std::move(total), std::move(part));
+  return total;
+}
+
+// Makes the calling thread's nested parallel_for calls run inline while it lives: for work that
+// is itself one of several running side by side (an evaluation episode, a sweep job).
+class SerialRegion {
+ public:
+  SerialRegion();
+  ~SerialRegion();
+  SerialRegion(const SerialRegion&) = delete;
+  SerialRegion& operator=(const SerialRegion&) = delete;
+
+ private:
+  bool previous_;
+};
+
+}  // namespace cvgnn::core

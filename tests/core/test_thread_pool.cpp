@@ -1,0 +1,152 @@
+// core/thread_pool.h: the block split, the thread count and its validation, determinism of
+// reductions across thread counts, nested loops, exceptions.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <numeric>
+#include <string>
+#include <vector>
+
+#include "cvgnn/core/error.h"
+#include "cvgnn/core/random.h"
+#include "cvgnn/core/thread_pool.h"
+#include "test_support.h"
+
+using namespace cvgnn;
+
+namespace {
+// Restores the thread count a test changed.
+struct ThreadCountGuard {
+  int saved = core::num_threads();
+  ~ThreadCountGuard() { core::set_num_threads(saved); }
+};
+}  // namespace
+
+TEST_CASE("parallel_for covers every index exactly once in fixed blocks", "[thread_pool]") {
+  ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 9101);
+  for (int threads : {1, 2, 3}) {
+    core::set_num_threads(threads);
+    for (int trial = 0; trial < 200; ++trial) {
+      const int64_t n = trial < 3 ? trial : int64_t(gen.below(5000));
+      const int64_t grain = 1 + int64_t(gen.below(trial % 2 ? 7 : 600));
+      std::vector<int> hits(size_t(n), 0);
+      std::vector<int64_t> block_of(size_t(n), -1);
+      core::parallel_for_blocks(n, grain, [&](int64_t b, int64_t begin, int64_t end) {
+        for (int64_t i = begin; i < end; ++i) {
+          ++hits[size_t(i)];
+          block_of[size_t(i)] = b;
+        }
+      });
+      INFO("threads " << threads << ", n " << n << ", grain " << grain);
+      for (int64_t i = 0; i < n; ++i) {
+        REQUIRE(hits[size_t(i)] == 1);
+        REQUIRE(block_of[size_t(i)] == i / grain);  // boundaries from n and grain only
+      }
+    }
+  }
+}
+
+TEST_CASE("parallel_reduce gives the same bits at 1, 2 and 3 threads", "[thread_pool]") {
+  ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 9102);
+  for (int trial = 0; trial < 20; ++trial) {
+    const int64_t n = int64_t(gen.below(200000));
+    std::vector<float> x(static_cast<size_t>(n));
+    for (float& v : x) v = float(gen.normal() * std::exp(4 * gen.uniform()));
+    std::vector<float> totals;
+    for (int threads : {1, 2, 3}) {
+      core::set_num_threads(threads);
+      totals.push_back(core::parallel_reduce(
+          n, 4096, 0.0f,
+          [&](int64_t begin, int64_t end) {
+            float s = 0;
+            for (int64_t i = begin; i < end; ++i) s += x[size_t(i)];
+            return s;
+          },
+          [](float a, float b) { return a + b; }));
+    }
+    INFO("n " << n);
+    REQUIRE(std::memcmp(&totals[0], &totals[1], sizeof(float)) == 0);
+    REQUIRE(std::memcmp(&totals[0], &totals[2], sizeof(float)) == 0);
+  }
+}
+
+TEST_CASE("nested parallel_for runs inline and completes", "[thread_pool]") {
+  ThreadCountGuard guard;
+  core::set_num_threads(2);
+  std::vector<int64_t> sums(64, 0);
+  core::parallel_for(64, 1, [&](int64_t begin, int64_t end) {
+    REQUIRE(core::in_parallel_region());
+    for (int64_t i = begin; i < end; ++i)
+      core::parallel_for(1000, 10, [&](int64_t b, int64_t e) {
+        for (int64_t j = b; j < e; ++j) sums[size_t(i)] += j;
+      });
+  });
+  for (int64_t s : sums) REQUIRE(s == 999 * 1000 / 2);
+  REQUIRE_FALSE(core::in_parallel_region());
+  {
+    core::SerialRegion serial;
+    REQUIRE(core::in_parallel_region());
+  }
+  REQUIRE_FALSE(core::in_parallel_region());
+}
+
+TEST_CASE("an exception in a block reaches the caller, the lowest block's first", "[thread_pool]") {
+  ThreadCountGuard guard;
+  for (int threads : {1, 2}) {
+    core::set_num_threads(threads);
+    try {
+      core::parallel_for_blocks(100, 1, [](int64_t b, int64_t, int64_t) {
+        if (b == 37 || b == 80) throw core::Error("block " + std::to_string(b));
+      });
+      FAIL("no exception");
+    } catch (const core::Error& e) {
+      REQUIRE(std::string(e.what()) == "block 37");
+    }
+    // The pool still works afterwards.
+    int64_t count = 0;
+    core::parallel_for(10, 1, [&](int64_t begin, int64_t end) {
+      if (end - begin != 1) throw core::Error("blocks of one");
+    });
+    count = core::parallel_reduce(
+        10, 3, int64_t(0), [](int64_t b, int64_t e) { return e - b; },
+        [](int64_t a, int64_t b) { return a + b; });
+    REQUIRE(count == 10);
+  }
+}
+
+TEST_CASE("thread counts are validated", "[thread_pool]") {
+  ThreadCountGuard guard;
+  REQUIRE_THROWS_WITH(core::set_num_threads(0), Catch::Contains("not a thread count"));
+  REQUIRE_THROWS_WITH(core::set_num_threads(-3), Catch::Contains("not a thread count"));
+  REQUIRE_THROWS_WITH(core::set_num_threads(core::kMaxThreads + 1),
+                      Catch::Contains("not a thread count"));
+  core::set_num_threads(3);
+  REQUIRE(core::num_threads() == 3);
+  REQUIRE(core::parse_thread_count("4", "--threads") == 4);
+  for (const char* bad : {"", "0", "-1", "two", "2x", " 2", "+2", "99999999999999999999", "1025"})
+    REQUIRE_THROWS_WITH(core::parse_thread_count(bad, "--threads"),
+                        Catch::Contains("--threads = '" + std::string(bad) + "'") &&
+                            Catch::Contains("not a thread count"));
+}
+
+TEST_CASE("CVGNN_NUM_THREADS is read and validated", "[thread_pool]") {
+  const char* saved = std::getenv("CVGNN_NUM_THREADS");
+  const std::string saved_value = saved ? saved : "";
+  ::unsetenv("CVGNN_NUM_THREADS");
+  REQUIRE(core::threads_from_environment(7) == 7);
+  ::setenv("CVGNN_NUM_THREADS", "3", 1);
+  REQUIRE(core::threads_from_environment(7) == 3);
+  ::setenv("CVGNN_NUM_THREADS", "lots", 1);
+  REQUIRE_THROWS_WITH(
+      core::threads_from_environment(7),
+      Catch::Contains("CVGNN_NUM_THREADS = 'lots'") && Catch::Contains("not a thread count"));
+  ::setenv("CVGNN_NUM_THREADS", "0", 1);
+  REQUIRE_THROWS_AS(core::threads_from_environment(7), core::Error);
+  if (saved)
+    ::setenv("CVGNN_NUM_THREADS", saved_value.c_str(), 1);
+  else
+    ::unsetenv("CVGNN_NUM_THREADS");
+}
