@@ -12,6 +12,8 @@
 //                                           runs each case in its own process this way, in
 //                                           rounds alternating with PyTorch's, so that both see
 //                                           the same machine and the peak RSS is that case's.
+//        either form with --threads N          cvgnn on N threads (core::set_num_threads;
+//                                           default: CVGNN_NUM_THREADS, else 1)
 // Models: the paper's InvariantGNN ("invariant") and BaselineGNN ("baseline") at every size, and
 // at the paper sizes (100-node graphs) the toolkit's ComplexGCNConv ("gcn") and 4-head
 // ComplexGATConv ("gat") models of toolkit_models.h, the ones bench_toolkit times; their cases
@@ -34,6 +36,7 @@
 
 #include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/nn.h"
 #include "toolkit_models.h"
 
@@ -262,8 +265,27 @@ int time_one(const std::string& wanted, double budget) {
 
 int main(int argc, char** argv) {
   const std::string usage =
-      "usage: bench_compare OUT_DIR [--quick]\n"
-      "       bench_compare --time CASE [--budget SECONDS]\n";
+      "usage: bench_compare OUT_DIR [--quick] [--threads N]\n"
+      "       bench_compare --time CASE [--budget SECONDS] [--threads N]\n";
+  // --threads N, wherever it is, is taken out before the other arguments are read.
+  std::vector<char*> args(argv, argv + argc);
+  for (size_t i = 1; i < args.size(); ++i) {
+    if (std::string(args[i]) != "--threads") continue;
+    if (i + 1 >= args.size()) {
+      std::fprintf(stderr, "bench_compare: --threads needs a thread count\n");
+      return 2;
+    }
+    try {
+      core::set_num_threads(core::parse_thread_count(args[i + 1], "--threads"));
+    } catch (const Error& e) {
+      std::fprintf(stderr, "bench_compare: %s\n", e.what());
+      return 2;
+    }
+    args.erase(args.begin() + long(i), args.begin() + long(i) + 2);
+    break;
+  }
+  argc = int(args.size());
+  argv = args.data();
   if (argc < 2) {
     std::fprintf(stderr, "%s", usage.c_str());
     return 2;

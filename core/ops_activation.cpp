@@ -6,6 +6,7 @@
 
 #include "cvgnn/core/broadcast.h"
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::core {
 
@@ -20,14 +21,14 @@ template <class R, class F, class DF>
 Variable<R> real_unary(const Variable<R>& a, F f, DF df) {
   const Tensor<R>& x = a.value();
   auto out = Tensor<R>::uninitialized(x.shape());
-  for (int64_t i = 0, n = x.numel(); i < n; ++i) out[i] = f(x[i]);
+  parallel_elementwise(x.numel(), [&](int64_t i) { out[i] = f(x[i]); });
   Node<R>* pa = a.node();
   return make_result<R>(
       std::move(out),
       [pa, df](Node<R>& self) {
         const Tensor<R>&g = self.grad, &x = pa->value, &y = self.value;
         auto gx = Tensor<R>::uninitialized(x.shape());
-        for (int64_t i = 0, n = x.numel(); i < n; ++i) gx[i] = g[i] * df(x[i], y[i]);
+        parallel_elementwise(x.numel(), [&](int64_t i) { gx[i] = g[i] * df(x[i], y[i]); });
         send_grad(pa, std::move(gx));
       },
       a);

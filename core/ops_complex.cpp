@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::core {
 
@@ -14,7 +15,7 @@ template <class U, class T, class F, class DF>
 Variable<U> map(const Variable<T>& a, F f, DF df) {
   const Tensor<T>& x = a.value();
   auto out = Tensor<U>::uninitialized(x.shape());
-  for (int64_t i = 0, n = x.numel(); i < n; ++i) out[i] = f(x[i]);
+  parallel_elementwise(x.numel(), [&](int64_t i) { out[i] = f(x[i]); });
   Node<T>* pa = a.node();
   return make_result<U>(
       std::move(out),
@@ -22,7 +23,7 @@ Variable<U> map(const Variable<T>& a, F f, DF df) {
         const Tensor<U>&g = self.grad, &y = self.value;
         const Tensor<T>& x = pa->value;
         auto gx = Tensor<T>::uninitialized(x.shape());
-        for (int64_t i = 0, n = x.numel(); i < n; ++i) gx[i] = df(g[i], x[i], y[i]);
+        parallel_elementwise(x.numel(), [&](int64_t i) { gx[i] = df(g[i], x[i], y[i]); });
         send_grad(pa, std::move(gx));
       },
       a);

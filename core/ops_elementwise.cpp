@@ -6,6 +6,7 @@
 #include "cvgnn/core/broadcast.h"
 #include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::core {
 
@@ -20,6 +21,10 @@ Tensor<T> broadcast_apply(const Tensor<T>& a, const Tensor<T>& b, const char* op
   auto out = Tensor<T>::uninitialized(broadcast_shapes(a.shape(), b.shape(), op));
   T* o = out.data();
   const T *pa = a.data(), *pb = b.data();
+  if (a.shape() == b.shape()) {
+    parallel_elementwise(out.numel(), [&](int64_t i) { o[i] = f(pa[i], pb[i]); });
+    return out;
+  }
   for_each_broadcast(out.shape(), a.shape(), b.shape(),
                      [&](int64_t i, int64_t ia, int64_t ib) { o[i] = f(pa[ia], pb[ib]); });
   return out;
@@ -32,6 +37,10 @@ Tensor<T> broadcast_grad(const Tensor<T>& g, const Tensor<T>& a, const Tensor<T>
   auto full = Tensor<T>::uninitialized(g.shape());
   T* o = full.data();
   const T *pg = g.data(), *pa = a.data(), *pb = b.data();
+  if (a.shape() == g.shape() && b.shape() == g.shape()) {
+    parallel_elementwise(g.numel(), [&](int64_t i) { o[i] = h(pg[i], pa[i], pb[i]); });
+    return sum_to(std::move(full), target);
+  }
   for_each_broadcast(g.shape(), a.shape(), b.shape(),
                      [&](int64_t i, int64_t ia, int64_t ib) { o[i] = h(pg[i], pa[ia], pb[ib]); });
   return sum_to(std::move(full), target);
@@ -42,14 +51,14 @@ template <class T, class F, class DF>
 Variable<T> unary(const Variable<T>& a, F f, DF df) {
   const Tensor<T>& x = a.value();
   auto out = Tensor<T>::uninitialized(x.shape());
-  for (int64_t i = 0, n = x.numel(); i < n; ++i) out[i] = f(x[i]);
+  parallel_elementwise(x.numel(), [&](int64_t i) { out[i] = f(x[i]); });
   Node<T>* pa = a.node();
   return make_result<T>(
       std::move(out),
       [pa, df](Node<T>& self) {
         const Tensor<T>&g = self.grad, &x = pa->value, &y = self.value;
         auto gx = Tensor<T>::uninitialized(x.shape());
-        for (int64_t i = 0, n = x.numel(); i < n; ++i) gx[i] = df(g[i], x[i], y[i]);
+        parallel_elementwise(x.numel(), [&](int64_t i) { gx[i] = df(g[i], x[i], y[i]); });
         send_grad(pa, std::move(gx));
       },
       a);

@@ -5,9 +5,12 @@
 //                             of w), without materialising [a, b]: a SAGE layer's [x_i ; a_i] W.
 //   grad_a = G w_top^H,  grad_b = G w_bottom^H,  grad_w = [a^H G ; b^H G].
 #include <Eigen/Core>
+#include <algorithm>
 #include <utility>
+#include <vector>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::core {
 
@@ -52,6 +55,48 @@ void add_adjoint_product(MutableMap<T> dst, const ConstMap<T>& a, const ConstMap
     dst.noalias() += a.adjoint() * g;
   }
 }
+
+// Large products run as GEMMs on blocks of kGemmRows rows on the library's pool; products of
+// fewer than 2 kGemmRows rows stay one GEMM. The blocks depend on the row count only, so the
+// bits do not depend on the thread count.
+constexpr int64_t kGemmRows = 1024;
+int64_t gemm_grain(int64_t rows) {
+  return rows < 2 * kGemmRows ? std::max<int64_t>(rows, 1) : kGemmRows;
+}
+template <class T>
+ConstMap<T> block_of(const ConstMap<T>& m, int64_t begin, int64_t count) {
+  return {m.data() + begin * m.cols(), count, m.cols()};
+}
+
+// dst = zeros, then f(dst rows [begin, begin + count), begin, count) on each row block: the zero
+// fill and the GEMMs of a block on one thread (Eigen's `=` for a GEMM would zero a second time).
+template <class T, class F>
+Tensor<T> blocked_product(const Shape& shape, F f) {
+  auto out = Tensor<T>::uninitialized(shape);
+  const int64_t rows = shape[0];
+  parallel_for(rows, gemm_grain(rows), [&](int64_t begin, int64_t end) {
+    MutableMap<T> block = rows_of(out, begin, end - begin);
+    block.setZero();
+    f(block, begin, end - begin);
+  });
+  return out;
+}
+
+// dst += a^H g with the sum over rows split into fixed blocks of rows, each block's product
+// computed on its own and the partial products added in block order.
+template <class T>
+void add_adjoint_product_blocked(MutableMap<T> dst, const ConstMap<T>& a, const ConstMap<T>& g) {
+  const int64_t rows = a.rows(), grain = gemm_grain(rows);
+  if (rows <= grain) return add_adjoint_product<T>(dst, a, g);
+  std::vector<Tensor<T>> parts(size_t(block_count(rows, grain)));
+  parallel_for_blocks(rows, grain, [&](int64_t b, int64_t begin, int64_t end) {
+    Tensor<T>& part = parts[size_t(b)];
+    part = Tensor<T>(Shape{dst.rows(), dst.cols()});
+    add_adjoint_product<T>(as_matrix(part), block_of(a, begin, end - begin),
+                           block_of(g, begin, end - begin));
+  });
+  for (const Tensor<T>& part : parts) dst += as_matrix(part);
+}
 }  // namespace
 
 template <class T>
@@ -61,21 +106,26 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
     throw Error("matmul: shapes " + x.shape().to_string() + " and " + y.shape().to_string() +
                 " are not [m, k] and [k, n]");
   // Zeros, then +=: Eigen's `=` for a GEMM would zero the destination a second time.
-  Tensor<T> out(Shape{x.shape()[0], y.shape()[1]});
-  if (x.shape()[1] > 0) as_matrix(out).noalias() += as_matrix(x) * as_matrix(y);
+  Tensor<T> out = blocked_product<T>(Shape{x.shape()[0], y.shape()[1]},
+                                     [&](MutableMap<T> block, int64_t begin, int64_t count) {
+                                       if (x.shape()[1] > 0)
+                                         block.noalias() += rows_of(x, begin, count) * as_matrix(y);
+                                     });
   Node<T>*pa = a.node(), *pb = b.node();
   return make_result<T>(
       std::move(out),
       [pa, pb](Node<T>& self) {
         const auto G = as_matrix(std::as_const(self.grad));
         if (pa->requires_grad) {
-          Tensor<T> ga(pa->value.shape());
-          as_matrix(ga).noalias() += G * as_matrix(pb->value).adjoint();
+          Tensor<T> ga = blocked_product<T>(
+              pa->value.shape(), [&](MutableMap<T> block, int64_t begin, int64_t count) {
+                block.noalias() += block_of(G, begin, count) * as_matrix(pb->value).adjoint();
+              });
           pa->accumulate_grad(std::move(ga));
         }
         if (pb->requires_grad) {
           Tensor<T> gb(pb->value.shape());
-          add_adjoint_product<T>(as_matrix(gb), as_matrix(std::as_const(pa->value)), G);
+          add_adjoint_product_blocked<T>(as_matrix(gb), as_matrix(std::as_const(pa->value)), G);
           pb->accumulate_grad(std::move(gb));
         }
       },
@@ -90,9 +140,11 @@ Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Vari
     throw Error("matmul_concat: shapes " + x.shape().to_string() + ", " + y.shape().to_string() +
                 " and " + m.shape().to_string() + " are not [m, k1], [m, k2] and [k1 + k2, n]");
   const int64_t ka = x.dim(1), kb = y.dim(1);
-  Tensor<T> out(Shape{x.dim(0), m.dim(1)});
-  if (ka > 0) as_matrix(out).noalias() += as_matrix(x) * rows_of(m, 0, ka);
-  if (kb > 0) as_matrix(out).noalias() += as_matrix(y) * rows_of(m, ka, kb);
+  Tensor<T> out = blocked_product<T>(
+      Shape{x.dim(0), m.dim(1)}, [&](MutableMap<T> block, int64_t begin, int64_t count) {
+        if (ka > 0) block.noalias() += rows_of(x, begin, count) * rows_of(m, 0, ka);
+        if (kb > 0) block.noalias() += rows_of(y, begin, count) * rows_of(m, ka, kb);
+      });
   Node<T>*pa = a.node(), *pb = b.node(), *pw = w.node();
   return make_result<T>(
       std::move(out),
@@ -100,21 +152,29 @@ Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Vari
         const auto G = as_matrix(std::as_const(self.grad));
         const Tensor<T>& m = pw->value;
         if (pa->requires_grad) {
-          Tensor<T> ga(pa->value.shape());
-          if (ka > 0) as_matrix(ga).noalias() += G * rows_of(m, 0, ka).adjoint();
+          Tensor<T> ga = blocked_product<T>(
+              pa->value.shape(), [&](MutableMap<T> block, int64_t begin, int64_t count) {
+                if (ka > 0)
+                  block.noalias() += block_of(G, begin, count) * rows_of(m, 0, ka).adjoint();
+              });
           pa->accumulate_grad(std::move(ga));
         }
         if (pb->requires_grad) {
-          Tensor<T> gb(pb->value.shape());
-          if (kb > 0) as_matrix(gb).noalias() += G * rows_of(m, ka, kb).adjoint();
+          Tensor<T> gb = blocked_product<T>(
+              pb->value.shape(), [&](MutableMap<T> block, int64_t begin, int64_t count) {
+                if (kb > 0)
+                  block.noalias() += block_of(G, begin, count) * rows_of(m, ka, kb).adjoint();
+              });
           pb->accumulate_grad(std::move(gb));
         }
         if (pw->requires_grad) {
           Tensor<T> gw(m.shape());
           if (ka > 0)
-            add_adjoint_product<T>(rows_of(gw, 0, ka), as_matrix(std::as_const(pa->value)), G);
+            add_adjoint_product_blocked<T>(rows_of(gw, 0, ka), as_matrix(std::as_const(pa->value)),
+                                           G);
           if (kb > 0)
-            add_adjoint_product<T>(rows_of(gw, ka, kb), as_matrix(std::as_const(pb->value)), G);
+            add_adjoint_product_blocked<T>(rows_of(gw, ka, kb), as_matrix(std::as_const(pb->value)),
+                                           G);
           pw->accumulate_grad(std::move(gw));
         }
       },

@@ -1,6 +1,7 @@
 // Sums and means, over all elements or along one axis, with their backward rules
 // (the gradient of a sum is the incoming gradient broadcast back; a mean also divides by n).
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::core {
 
@@ -21,15 +22,25 @@ AxisSplit split_at(const Shape& s, int axis) {
 template <class T>
 Variable<T> reduce_all(const Variable<T>& a, bool average) {
   const Tensor<T>& x = a.value();
-  T total(0);
-  for (int64_t i = 0, n = x.numel(); i < n; ++i) total += x[i];
+  // A fixed split into blocks, summed in block order: the same bits at any thread count.
+  T total = parallel_reduce(
+      x.numel(), kElementsPerBlock, T(0),
+      [&x](int64_t begin, int64_t end) {
+        T part(0);
+        for (int64_t i = begin; i < end; ++i) part += x[i];
+        return part;
+      },
+      [](T a, T b) { return a + b; });
   const real_t<T> scale = average ? real_t<T>(1) / static_cast<real_t<T>>(x.numel()) : 1;
   if (average) total *= scale;  // the mean of no elements is NaN, as in PyTorch
   Node<T>* pa = a.node();
   return make_result<T>(
       Tensor<T>::scalar(total),
       [pa, scale](Node<T>& self) {
-        send_grad(pa, Tensor<T>(pa->value.shape(), self.grad[0] * scale));
+        auto g = Tensor<T>::uninitialized(pa->value.shape());
+        const T value = self.grad[0] * scale;
+        parallel_elementwise(g.numel(), [&](int64_t i) { g[i] = value; });
+        send_grad(pa, std::move(g));
       },
       a);
 }

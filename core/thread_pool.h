@@ -97,6 +97,19 @@ T parallel_reduce(int64_t n, int64_t grain, T init, Partial&& partial, Combine&&
   return total;
 }
 
+// Elements per block of the elementwise kernels: tensors of up to this many elements (a
+// paper-size graph's features) run inline, as one loop.
+inline constexpr int64_t kElementsPerBlock = int64_t(1) << 15;
+
+// f(i) for every i in [0, n), in blocks of kElementsPerBlock: for kernels where element i writes
+// only output i.
+template <class F>
+void parallel_elementwise(int64_t n, F&& f) {
+  parallel_for(n, kElementsPerBlock, [&f](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) f(i);
+  });
+}
+
 // Makes the calling thread's nested parallel_for calls run inline while it lives: for work that
 // is itself one of several running side by side (an evaluation episode, a sweep job).
 class SerialRegion {

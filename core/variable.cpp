@@ -3,6 +3,8 @@
 #include <atomic>
 #include <utility>
 
+#include "cvgnn/core/thread_pool.h"
+
 namespace cvgnn::core {
 
 NodeBase::~NodeBase() {
@@ -32,7 +34,7 @@ void Node<T>::accumulate_grad(Tensor<T>&& g) {
   }
   T* dst = grad.data();
   const T* src = g.data();
-  for (int64_t i = 0, n = grad.numel(); i < n; ++i) dst[i] += src[i];
+  parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] += src[i]; });
 }
 
 template <class T>

@@ -129,29 +129,31 @@ void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, cons
   using C = std::complex<R>;
   constexpr int L = detail::kVecLanes<V>;
   const V sign = detail::imaginary_sign<V>();
-  for (int64_t r = 0; r < rows; ++r) {
-    V acc[S][K] = {};
-    for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
-      const int64_t e = edge[k];
-      const cdouble p = kConj ? std::conj(power[e]) : power[e];
-      const C a = C(p * slot_scale(k));
-      const R* x = in + other[k] * stride;
-      const R* w = weight + e * S;
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    for (int64_t r = first; r < last; ++r) {
+      V acc[S][K] = {};
+      for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
+        const int64_t e = edge[k];
+        const cdouble p = kConj ? std::conj(power[e]) : power[e];
+        const C a = C(p * slot_scale(k));
+        const R* x = in + other[k] * stride;
+        const R* w = weight + e * S;
 #pragma GCC unroll 8
-      for (int h = 0; h < S; ++h) {
-        const V re = V{} + a.real() * w[h], im = (a.imag() * w[h]) * sign;
+        for (int h = 0; h < S; ++h) {
+          const V re = V{} + a.real() * w[h], im = (a.imag() * w[h]) * sign;
 #pragma GCC unroll 4
-        for (int j = 0; j < K; ++j) {
-          const V xv = detail::load<V>(x + (h * K + j) * L);
-          acc[h][j] += re * xv + im * detail::swap_pairs(xv);
+          for (int j = 0; j < K; ++j) {
+            const V xv = detail::load<V>(x + (h * K + j) * L);
+            acc[h][j] += re * xv + im * detail::swap_pairs(xv);
+          }
         }
       }
+      const R s = R(row_scale(r));
+      R* o = out + r * stride;
+      for (int h = 0; h < S; ++h)
+        for (int j = 0; j < K; ++j) detail::store(o + (h * K + j) * L, acc[h][j] * s);
     }
-    const R s = R(row_scale(r));
-    R* o = out + r * stride;
-    for (int h = 0; h < S; ++h)
-      for (int j = 0; j < K; ++j) detail::store(o + (h * K + j) * L, acc[h][j] * s);
-  }
+  });
 }
 
 // Runs multi_head_csr if the plan is one order != 0 split into 2, 4 or 8 heads whose width is a
@@ -224,29 +226,31 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
   const int64_t stride = lanes * channels, heads = plan.heads;
   const R* in_r = reals(in);
   R* out_r = reals(out);
-  for (int64_t r = 0; r < rows; ++r) {
-    const int64_t begin = ptr[r], end = ptr[r + 1];
-    const R s = R(row_scale(r));
-    R* o = out_r + r * stride;
-    for (const Segment& seg : plan.segments) {
-      const R* x = in_r + lanes * seg.begin;
-      R* y = o + lanes * seg.begin;
-      if (!core::is_complex_v<T> || seg.order == 0) {
-        const SlotWeight<kWeighted, R, SlotScale> w{edge, weight, heads, seg.head, slot_scale};
-        detail::csr_row_real<R>(begin, end, other, x, stride, lanes * seg.channels, s, y, w);
-      } else if constexpr (!core::is_complex_v<T>) {
-        // unreachable: real rows have only order 0
-      } else if (conjugate != (seg.order < 0)) {
-        const SlotCoefficient<kWeighted, true, R, SlotScale> w{edge,  seg.power, weight,
-                                                               heads, seg.head,  slot_scale};
-        detail::csr_row_complex<R>(begin, end, other, x, stride, seg.channels, s, y, w);
-      } else {
-        const SlotCoefficient<kWeighted, false, R, SlotScale> w{edge,  seg.power, weight,
-                                                                heads, seg.head,  slot_scale};
-        detail::csr_row_complex<R>(begin, end, other, x, stride, seg.channels, s, y, w);
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    for (int64_t r = first; r < last; ++r) {
+      const int64_t begin = ptr[r], end = ptr[r + 1];
+      const R s = R(row_scale(r));
+      R* o = out_r + r * stride;
+      for (const Segment& seg : plan.segments) {
+        const R* x = in_r + lanes * seg.begin;
+        R* y = o + lanes * seg.begin;
+        if (!core::is_complex_v<T> || seg.order == 0) {
+          const SlotWeight<kWeighted, R, SlotScale> w{edge, weight, heads, seg.head, slot_scale};
+          detail::csr_row_real<R>(begin, end, other, x, stride, lanes * seg.channels, s, y, w);
+        } else if constexpr (!core::is_complex_v<T>) {
+          // unreachable: real rows have only order 0
+        } else if (conjugate != (seg.order < 0)) {
+          const SlotCoefficient<kWeighted, true, R, SlotScale> w{edge,  seg.power, weight,
+                                                                 heads, seg.head,  slot_scale};
+          detail::csr_row_complex<R>(begin, end, other, x, stride, seg.channels, s, y, w);
+        } else {
+          const SlotCoefficient<kWeighted, false, R, SlotScale> w{edge,  seg.power, weight,
+                                                                  heads, seg.head,  slot_scale};
+          detail::csr_row_complex<R>(begin, end, other, x, stride, seg.channels, s, y, w);
+        }
       }
     }
-  }
+  });
 }
 
 // Re(sum_c g_c conj(a x_c)) over `len` interleaved reals of complex rows (a = a_re + i a_im), or
@@ -316,31 +320,34 @@ void weight_gradient_one_order(const Topology& t, const double* row_scale, const
     }
     return R(p.real()) * pv + R(p.imag()) * qv;
   };
-  for (int64_t i = 0; i < t.num_nodes; ++i) {
-    const R s = row_scale ? R(row_scale[i]) : R(1);
-    const R* gi = g + i * stride;
-    const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
-    if (heads == 1) {
-      int64_t k = begin;
-      for (; k + 1 < end; k += 2) {
-        const auto [u, v] = detail::horizontal_sum_two(head(gi, k, 0), head(gi, k + 1, 0));
-        grad_w[t.in_edge[k]] = s * u;
-        grad_w[t.in_edge[k + 1]] = s * v;
+  // Every edge's row of grad_w belongs to its destination's block.
+  detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
+    for (int64_t i = first; i < last; ++i) {
+      const R s = row_scale ? R(row_scale[i]) : R(1);
+      const R* gi = g + i * stride;
+      const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
+      if (heads == 1) {
+        int64_t k = begin;
+        for (; k + 1 < end; k += 2) {
+          const auto [u, v] = detail::horizontal_sum_two(head(gi, k, 0), head(gi, k + 1, 0));
+          grad_w[t.in_edge[k]] = s * u;
+          grad_w[t.in_edge[k + 1]] = s * v;
+        }
+        if (k < end) grad_w[t.in_edge[k]] = s * detail::horizontal_sum(head(gi, k, 0));
+        continue;
       }
-      if (k < end) grad_w[t.in_edge[k]] = s * detail::horizontal_sum(head(gi, k, 0));
-      continue;
-    }
-    for (int64_t k = begin; k < end; ++k) {
-      R* w = grad_w + t.in_edge[k] * heads;
-      int64_t h = 0;
-      for (; h + 1 < heads; h += 2) {
-        const auto [u, v] = detail::horizontal_sum_two(head(gi, k, h), head(gi, k, h + 1));
-        w[h] = s * u;
-        w[h + 1] = s * v;
+      for (int64_t k = begin; k < end; ++k) {
+        R* w = grad_w + t.in_edge[k] * heads;
+        int64_t h = 0;
+        for (; h + 1 < heads; h += 2) {
+          const auto [u, v] = detail::horizontal_sum_two(head(gi, k, h), head(gi, k, h + 1));
+          w[h] = s * u;
+          w[h + 1] = s * v;
+        }
+        if (h < heads) w[h] = s * detail::horizontal_sum(head(gi, k, h));
       }
-      if (h < heads) w[h] = s * detail::horizontal_sum(head(gi, k, h));
     }
-  }
+  });
 }
 #endif
 
@@ -380,23 +387,25 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
     }
   }
 #endif
-  std::fill(grad_w, grad_w + t.num_edges() * heads, R(0));
-  for (int64_t i = 0; i < t.num_nodes; ++i) {
-    const R s = row_scale ? R(row_scale[i]) : R(1);
-    const R* gi = g_r + i * stride;
-    for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
-      const int64_t e = t.in_edge[k];
-      const R* xj = x_r + t.in_src[k] * stride;
-      R* w = grad_w + e * heads;
-      for (const Segment& seg : plan.segments) {
-        const int64_t at = lanes * seg.begin;
-        cdouble a(1.0, 0.0);
-        if (complex && seg.order != 0) a = seg.order < 0 ? std::conj(seg.power[e]) : seg.power[e];
-        w[seg.head] += s * weighted_dot<R, complex>(gi + at, xj + at, lanes * seg.channels,
-                                                    R(a.real()), R(a.imag()));
+  detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
+    for (int64_t i = first; i < last; ++i) {
+      const R s = row_scale ? R(row_scale[i]) : R(1);
+      const R* gi = g_r + i * stride;
+      for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+        const int64_t e = t.in_edge[k];
+        const R* xj = x_r + t.in_src[k] * stride;
+        R* w = grad_w + e * heads;
+        std::fill(w, w + heads, R(0));
+        for (const Segment& seg : plan.segments) {
+          const int64_t at = lanes * seg.begin;
+          cdouble a(1.0, 0.0);
+          if (complex && seg.order != 0) a = seg.order < 0 ? std::conj(seg.power[e]) : seg.power[e];
+          w[seg.head] += s * weighted_dot<R, complex>(gi + at, xj + at, lanes * seg.channels,
+                                                      R(a.real()), R(a.imag()));
+        }
       }
     }
-  }
+  });
 }
 
 template <class T, bool kWeighted>
@@ -463,29 +472,31 @@ Tensor<R> extreme_rows(const Tensor<R>& in, int64_t rows, const int64_t* ptr,
   const int64_t len = row_size(in.shape());
   auto out = Tensor<R>::uninitialized(in.shape().with_dim(0, rows));
   arg.resize(size_t(rows * len));
-  for (int64_t r = 0; r < rows; ++r) {
-    R* o = out.data() + r * len;
-    int64_t* a = arg.data() + r * len;
-    const int64_t begin = ptr[r], end = ptr[r + 1];
-    if (begin == end) {
-      std::fill(o, o + len, R(0));
-      std::fill(a, a + len, int64_t(-1));
-      continue;
-    }
-    const int64_t first = row_of_slot[begin];
-    std::copy_n(in.data() + first * len, len, o);
-    std::fill(a, a + len, first);
-    for (int64_t k = begin + 1; k < end; ++k) {
-      const int64_t row = row_of_slot[k];
-      const R* x = in.data() + row * len;
-      for (int64_t c = 0; c < len; ++c) {
-        const R best = o[c], v = x[c];
-        const bool take = best == best && (kMax ? !(v <= best) : !(v >= best));
-        o[c] = take ? v : best;
-        a[c] = take ? row : a[c];
+  detail::for_row_blocks(rows, len, [&](int64_t first_row, int64_t last_row) {
+    for (int64_t r = first_row; r < last_row; ++r) {
+      R* o = out.data() + r * len;
+      int64_t* a = arg.data() + r * len;
+      const int64_t begin = ptr[r], end = ptr[r + 1];
+      if (begin == end) {
+        std::fill(o, o + len, R(0));
+        std::fill(a, a + len, int64_t(-1));
+        continue;
+      }
+      const int64_t first = row_of_slot[begin];
+      std::copy_n(in.data() + first * len, len, o);
+      std::fill(a, a + len, first);
+      for (int64_t k = begin + 1; k < end; ++k) {
+        const int64_t row = row_of_slot[k];
+        const R* x = in.data() + row * len;
+        for (int64_t c = 0; c < len; ++c) {
+          const R best = o[c], v = x[c];
+          const bool take = best == best && (kMax ? !(v <= best) : !(v >= best));
+          o[c] = take ? v : best;
+          a[c] = take ? row : a[c];
+        }
       }
     }
-  }
+  });
   return out;
 }
 
@@ -502,12 +513,14 @@ Variable<R> extreme(const Variable<R>& values, int64_t rows, const int64_t* ptr,
         const int64_t len = row_size(pv->value.shape());
         auto g = Tensor<R>::uninitialized(pv->value.shape());
         const int64_t* idx = index.data();
-        for (int64_t k = 0, n = index.size(); k < n; ++k) {
-          const R* gi = self.grad.data() + idx[k] * len;
-          const int64_t* a = arg->data() + idx[k] * len;
-          R* o = g.data() + k * len;
-          for (int64_t c = 0; c < len; ++c) o[c] = a[c] == k ? gi[c] : R(0);
-        }
+        detail::for_row_blocks(index.size(), len, [&](int64_t first, int64_t last) {
+          for (int64_t k = first; k < last; ++k) {
+            const R* gi = self.grad.data() + idx[k] * len;
+            const int64_t* a = arg->data() + idx[k] * len;
+            R* o = g.data() + k * len;
+            for (int64_t c = 0; c < len; ++c) o[c] = a[c] == k ? gi[c] : R(0);
+          }
+        });
         core::send_grad(pv, std::move(g));
       },
       values);
@@ -555,13 +568,14 @@ void check_orders_dtype(const RotationOrders& orders, const Graph& graph, const 
 // alpha = softmax over each node's incoming edges, per head, for H heads (H = 0: `heads` known
 // only at run time).
 template <class R, int H>
-void softmax_rows(const Topology& t, const R* s, R* out, int64_t heads) {
+void softmax_node_range(const Topology& t, const R* s, R* out, int64_t heads, int64_t first,
+                        int64_t last) {
   constexpr R minus_inf = -std::numeric_limits<R>::infinity();
   std::vector<R> buffer(H > 0 ? 0 : 2 * size_t(heads));
   R fixed[H > 0 ? 2 * H : 1];
   R* top = H > 0 ? fixed : buffer.data();
   R* total = top + heads;
-  for (int64_t i = 0; i < t.num_nodes; ++i) {
+  for (int64_t i = first; i < last; ++i) {
     const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
     if (begin == end) continue;
     const int64_t n = H > 0 ? H : heads;
@@ -589,6 +603,14 @@ void softmax_rows(const Topology& t, const R* s, R* out, int64_t heads) {
       for (int64_t h = 0; h < n; ++h) a[h] *= total[h];
     }
   }
+}
+
+// softmax_node_range over blocks of nodes: a block writes the rows of its nodes' incoming edges.
+template <class R, int H>
+void softmax_rows(const Topology& t, const R* s, R* out, int64_t heads) {
+  detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
+    softmax_node_range<R, H>(t, s, out, heads, first, last);
+  });
 }
 
 }  // namespace
@@ -699,8 +721,9 @@ Variable<T> edge_sum(const Variable<T>& edge_values, const Graph& graph) {
         const R* gi = reals(self.grad.data());
         R* ge = reals(g.data());
         const int64_t* dst = topo->dst.data();
-        for (int64_t k = 0, e = topo->num_edges(); k < e; ++k)
-          std::copy_n(gi + dst[k] * len, len, ge + k * len);
+        detail::for_row_blocks(topo->num_edges(), len, [&](int64_t first, int64_t last) {
+          for (int64_t k = first; k < last; ++k) std::copy_n(gi + dst[k] * len, len, ge + k * len);
+        });
         core::send_grad(pe, std::move(g));
       },
       edge_values);
@@ -738,17 +761,19 @@ Variable<T> rotate_edges(const Variable<T>& edge_values, const Graph& graph,
     static_cast<void>(channels);  // unused for real T (orders are then all 0)
     Tensor<T> out = v;
     if constexpr (core::is_complex_v<T>) {
-      for (int64_t e = 0, n = out.dim(0); e < n; ++e) {
-        T* row = out.data() + e * channels;
-        for (const OrderBlock& b : orders.blocks()) {
-          if (b.order != 0) {
-            const cdouble a = detail::unit_power(rot[e], conjugate ? -b.order : b.order);
-            const T ac(a);
-            for (int64_t c = 0; c < b.multiplicity; ++c) row[c] *= ac;
+      detail::for_row_blocks(out.dim(0), 2 * channels, [&](int64_t first, int64_t last) {
+        for (int64_t e = first; e < last; ++e) {
+          T* row = out.data() + e * channels;
+          for (const OrderBlock& b : orders.blocks()) {
+            if (b.order != 0) {
+              const cdouble a = detail::unit_power(rot[e], conjugate ? -b.order : b.order);
+              const T ac(a);
+              for (int64_t c = 0; c < b.multiplicity; ++c) row[c] *= ac;
+            }
+            row += b.multiplicity;
           }
-          row += b.multiplicity;
         }
-      }
+      });
     }
     return out;
   };

@@ -12,6 +12,7 @@
 // results do not depend on the vector width.
 #pragma once
 
+#include <algorithm>
 #include <complex>
 #include <cstdint>
 #include <cstring>
@@ -23,6 +24,7 @@
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/index.h"
 #include "cvgnn/core/shape.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::graph::detail {
 
@@ -49,6 +51,21 @@ inline void check_index(const core::Index& index, int64_t num_nodes, const char*
       throw core::Error(std::string(op) + ": index[" + std::to_string(k) +
                         "] = " + std::to_string(p[k]) + " is out of range for " +
                         std::to_string(num_nodes) + " nodes");
+}
+
+// Rows per parallel block of a kernel over rows of `len` reals: about 16k reals and at least 64
+// rows a block. The split depends only on the problem, and each output row belongs to one block,
+// so a row kernel gives the same bits at any thread count; a graph of a few hundred nodes is one
+// block and runs inline.
+inline int64_t rows_per_block(int64_t len) {
+  const int64_t reals = int64_t(1) << 14;
+  return std::max<int64_t>(64, reals / std::max<int64_t>(len, 1));
+}
+
+// f(begin, end) over blocks of rows [0, rows) of `len` reals each, on the library's pool.
+template <class F>
+void for_row_blocks(int64_t rows, int64_t len, F&& f) {
+  core::parallel_for(rows, rows_per_block(len), std::forward<F>(f));
 }
 
 // Real view of a row-major tensor: complex rows become 2x as many interleaved reals.
@@ -421,9 +438,11 @@ void csr_real_weighted(int64_t rows, const int64_t* ptr, const int64_t* other, W
                        Scale scale, const R* __restrict in, R* __restrict out, int64_t len,
                        int64_t stride = -1) {
   if (stride < 0) stride = len;
-  for (int64_t r = 0; r < rows; ++r)
-    csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(r)), out + r * stride,
-                    weight);
+  for_row_blocks(rows, len, [&](int64_t first, int64_t last) {
+    for (int64_t r = first; r < last; ++r)
+      csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(r)), out + r * stride,
+                      weight);
+  });
 }
 
 // The complex form on `channels` complex columns, with a complex coefficient(k) per slot.
@@ -432,9 +451,11 @@ void csr_complex_weighted(int64_t rows, const int64_t* ptr, const int64_t* other
                           Coefficient coefficient, Scale scale, const R* __restrict in,
                           R* __restrict out, int64_t channels, int64_t stride = -1) {
   if (stride < 0) stride = 2 * channels;
-  for (int64_t r = 0; r < rows; ++r)
-    csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(r)),
-                       out + r * stride, coefficient);
+  for_row_blocks(rows, 2 * channels, [&](int64_t first, int64_t last) {
+    for (int64_t r = first; r < last; ++r)
+      csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(r)),
+                         out + r * stride, coefficient);
+  });
 }
 
 // rot^k for a unit complex rot (k < 0: conj(rot)^|k|), by repeated squaring.

@@ -183,11 +183,13 @@ Variable<T> edge_mean(const Variable<T>& edge_values, const Graph& graph) {
         const R* gi = reals(self.grad.data());
         R* ge = reals(g.data());
         const int64_t* dst = topo->dst.data();
-        for (int64_t k = 0, e = topo->num_edges(); k < e; ++k) {
-          const R s = R(topo->inv_in_count[dst[k]]);
-          const R* row = gi + dst[k] * len;
-          for (int64_t c = 0; c < len; ++c) ge[k * len + c] = s * row[c];
-        }
+        detail::for_row_blocks(topo->num_edges(), len, [&](int64_t first, int64_t last) {
+          for (int64_t k = first; k < last; ++k) {
+            const R s = R(topo->inv_in_count[dst[k]]);
+            const R* row = gi + dst[k] * len;
+            for (int64_t c = 0; c < len; ++c) ge[k * len + c] = s * row[c];
+          }
+        });
         core::send_grad(pe, std::move(g));
       },
       edge_values);

@@ -1,6 +1,7 @@
 #include "cvgnn/nn/phase_amplitude_tanh.h"
 
 #include "cvgnn/core/fast_math.h"
+#include "cvgnn/core/thread_pool.h"
 
 #include <algorithm>
 #include <cmath>
@@ -106,6 +107,14 @@ void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict 
   }
 }
 
+// Elements per parallel block: a whole number of pattern periods, about 32k elements (complex
+// values), fixed by the pattern alone so the split does not depend on the thread count.
+template <class R>
+int64_t block_elements(const ChannelPattern<R>& p) {
+  const int64_t target = int64_t(1) << 15;
+  return p.period * ((target + p.period - 1) / p.period);
+}
+
 }  // namespace
 
 template <class R>
@@ -127,12 +136,15 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
   R* ys = reinterpret_cast<R*>(out.data());
   // t = tanh(|c| + b) is kept for backward (a Tensor, so it comes from the caching allocator).
   std::shared_ptr<Tensor<R>> amplitude;
-  if (core::grad_enabled()) {
-    amplitude = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(x.shape()));
-    forward_kernel<true, R>(n * channels, *pattern, xs, amplitude->data(), ys);
-  } else {
-    forward_kernel<false, R>(n * channels, *pattern, xs, nullptr, ys);
-  }
+  const bool keep = core::grad_enabled();
+  if (keep) amplitude = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(x.shape()));
+  core::parallel_for(n * channels, block_elements(*pattern), [&](int64_t begin, int64_t end) {
+    if (keep)
+      forward_kernel<true, R>(end - begin, *pattern, xs + 2 * begin, amplitude->data() + begin,
+                              ys + 2 * begin);
+    else
+      forward_kernel<false, R>(end - begin, *pattern, xs + 2 * begin, nullptr, ys + 2 * begin);
+  });
   Node<C>* pc = c.node();
   Node<R>*pb = bias.node(), *pt = phase.node();
   return core::make_result<C>(
@@ -144,17 +156,27 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
         const R* gs = reinterpret_cast<const R*>(self.grad.data());
         const bool want_c = pc->requires_grad;
         auto gc = Tensor<C>::uninitialized(want_c ? pc->value.shape() : core::Shape{0});
-        std::vector<R> gb_at(pattern->period), gt_at(pattern->period);
-        if (want_c)
-          backward_kernel<true, R>(m, *pattern, xs, ys, gs, amplitude->data(),
-                                   reinterpret_cast<R*>(gc.data()), gb_at.data(), gt_at.data());
-        else
-          backward_kernel<false, R>(m, *pattern, xs, ys, gs, amplitude->data(), nullptr,
-                                    gb_at.data(), gt_at.data());
+        // Per block, the bias and phase gradients by position in the pattern; the blocks' sums
+        // are added in block order.
+        const int64_t grain = block_elements(*pattern), period = pattern->period;
+        std::vector<R> gb_at(size_t(core::block_count(m, grain) * period), R(0));
+        std::vector<R> gt_at(gb_at.size(), R(0));
+        core::parallel_for_blocks(m, grain, [&](int64_t b, int64_t begin, int64_t end) {
+          R* gb_b = gb_at.data() + b * period;
+          R* gt_b = gt_at.data() + b * period;
+          const R* t = amplitude->data() + begin;
+          if (want_c)
+            backward_kernel<true, R>(end - begin, *pattern, xs + 2 * begin, ys + 2 * begin,
+                                     gs + 2 * begin, t, reinterpret_cast<R*>(gc.data()) + 2 * begin,
+                                     gb_b, gt_b);
+          else
+            backward_kernel<false, R>(end - begin, *pattern, xs + 2 * begin, ys + 2 * begin,
+                                      gs + 2 * begin, t, nullptr, gb_b, gt_b);
+        });
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
-        for (int64_t j = 0; j < pattern->period; ++j) {
-          gb[j % channels] += gb_at[j];
-          gt[j % channels] += gt_at[j];
+        for (size_t j = 0; j < gb_at.size(); ++j) {
+          gb[int64_t(j % size_t(period)) % channels] += gb_at[j];
+          gt[int64_t(j % size_t(period)) % channels] += gt_at[j];
         }
         if (want_c) pc->accumulate_grad(std::move(gc));
         core::send_grad(pb, std::move(gb));
