@@ -101,13 +101,16 @@ SerialRegion::~SerialRegion() {
 
 namespace detail {
 
-bool parallel_available() {
-  return !t_in_region && num_threads() > 1;
-}
-
 void run_blocks(int64_t n, int64_t grain, BlockFunction fn) {
   const int64_t blocks = block_count(n, grain);
-  const int threads = num_threads();
+  const int threads = t_in_region ? 1 : num_threads();
+  if (threads == 1) {
+    for (int64_t b = 0; b < blocks; ++b) {
+      const int64_t begin = b * grain, end = begin + grain < n ? begin + grain : n;
+      fn.call(fn.object, b, begin, end);
+    }
+    return;
+  }
   // Which thread runs a block is decided by a shared counter; what a block computes is not.
   std::atomic<int64_t> next{0};
   std::mutex error_mutex;

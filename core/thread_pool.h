@@ -53,28 +53,31 @@ struct BlockFunction {
   void* object;
   void (*call)(void*, int64_t, int64_t, int64_t);
 };
-// Runs every block of [0, n) on the pool, the caller taking part; rethrows the exception of the
-// lowest-numbered block that threw.
+template <class Fn>
+[[gnu::noinline]] void call_block(void* object, int64_t block, int64_t begin, int64_t end) {
+  (*static_cast<Fn*>(object))(block, begin, end);
+}
+// Runs every block of [0, n), on the pool with the caller taking part when there is more than one
+// thread and the caller is not inside a block already, else inline in block order; rethrows the
+// exception of the lowest-numbered block that threw.
 void run_blocks(int64_t n, int64_t grain, BlockFunction fn);
-bool parallel_available();
 }  // namespace detail
 
 // fn(block, begin, end) for every block of [0, n) (block = begin / grain), on the pool when there
-// is more than one block and more than one thread, inline otherwise.
+// is more than one block and more than one thread, inline otherwise. With more than one block
+// every block runs through the same out-of-line instance of fn at any thread count: GCC may
+// vectorise (and contract) a loop inlined into its caller differently from the same loop behind
+// a call, which would make the bits depend on the path taken.
 template <class F>
 void parallel_for_blocks(int64_t n, int64_t grain, F&& fn) {
   if (grain < 1) grain = 1;
-  if (n <= grain || !detail::parallel_available()) {
-    for (int64_t b = 0, begin = 0; begin < n; ++b, begin += grain)
-      fn(b, begin, begin + grain < n ? begin + grain : n);
+  if (n <= grain) {
+    if (n > 0) fn(int64_t(0), int64_t(0), n);
     return;
   }
   using Fn = std::remove_reference_t<F>;
   detail::run_blocks(n, grain,
-                     {const_cast<void*>(static_cast<const void*>(&fn)),
-                      [](void* object, int64_t b, int64_t begin, int64_t end) {
-                        (*static_cast<Fn*>(object))(b, begin, end);
-                      }});
+                     {const_cast<void*>(static_cast<const void*>(&fn)), &detail::call_block<Fn>});
 }
 
 // fn(begin, end) for every block of [0, n).

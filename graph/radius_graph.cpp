@@ -6,6 +6,8 @@
 #include <sstream>
 #include <string>
 
+#include "cvgnn/core/thread_pool.h"
+
 namespace cvgnn::graph {
 namespace {
 
@@ -144,7 +146,9 @@ void append_radius_edges(const double* xy, int64_t n, int64_t offset, double r, 
   const int64_t gx = cell_coord(qx_max) + 1, gy = cell_coord(qy_max) + 1;
   const bool dense = gx * gy <= 2 * n + 64;
 
-  thread_local Workspace w;
+  // A reference, so the parallel blocks below use this thread's workspace, not their own.
+  thread_local Workspace workspace;
+  Workspace& w = workspace;
   w.cx.resize(n);
   w.cy.resize(n);
   w.cell_id.resize(n);
@@ -184,37 +188,64 @@ void append_radius_edges(const double* xy, int64_t n, int64_t offset, double r, 
   // point's neighbours; then place them at the point's position in (dst, src) order. In the
   // dense grid the three cells of a row are consecutive in cell order, so each row is one
   // contiguous run of candidates; the predicate is applied without a branch.
-  int64_t found = 0;
-  auto scan = [&](int64_t self, const double* p, int64_t first, int64_t last) {
-    if (static_cast<int64_t>(w.found.size()) < found + (last - first))
-      w.found.resize(std::max<int64_t>(2 * w.found.size(), found + (last - first)));
-    int64_t* out_slot = w.found.data();
-    const int64_t* index = w.sorted_index.data();
-    const double* q = w.sorted_xy.data();
-    for (int64_t t = first; t < last; ++t) {
-      out_slot[found] = index[t];
-      found += static_cast<int64_t>(within(p, q + 2 * t) & (t != self));
+  // Points in cell order run in fixed blocks on the library's pool: each block collects its
+  // points' neighbours in its own list (found_start relative to it), and the lists are joined
+  // in block order, which is the serial order.
+  auto search = [&](int64_t s_begin, int64_t s_end, std::vector<int64_t>& list) {
+    int64_t found = 0;
+    auto scan = [&](int64_t self, const double* p, int64_t first, int64_t last) {
+      if (static_cast<int64_t>(list.size()) < found + (last - first))
+        list.resize(std::max<int64_t>(2 * list.size(), found + (last - first)));
+      int64_t* out_slot = list.data();
+      const int64_t* index = w.sorted_index.data();
+      const double* q = w.sorted_xy.data();
+      for (int64_t t = first; t < last; ++t) {
+        out_slot[found] = index[t];
+        found += static_cast<int64_t>(within(p, q + 2 * t) & (t != self));
+      }
+    };
+    for (int64_t s = s_begin; s < s_end; ++s) {
+      const int64_t i = w.sorted_index[s];
+      const double* p = w.sorted_xy.data() + 2 * s;
+      w.found_start[s] = found;
+      const int64_t y_end = std::min(w.cy[i] + 1, gy - 1), x_end = std::min(w.cx[i] + 1, gx - 1);
+      const int64_t x_begin = std::max<int64_t>(w.cx[i] - 1, 0);
+      for (int64_t y = std::max<int64_t>(w.cy[i] - 1, 0); y <= y_end; ++y) {
+        if (dense) {
+          scan(s, p, w.cell_start[key_of(x_begin, y)], w.cell_start[key_of(x_end, y) + 1]);
+          continue;
+        }
+        for (int64_t x = x_begin; x <= x_end; ++x) {
+          const int64_t c = table.find(key_of(x, y));
+          if (c >= 0) scan(s, p, w.cell_start[c], w.cell_start[c + 1]);
+        }
+      }
+      w.degree[i] = found - w.found_start[s];
     }
+    return found;
   };
   w.found_start.resize(n + 1);
   w.degree.resize(n);
-  for (int64_t s = 0; s < n; ++s) {
-    const int64_t i = w.sorted_index[s];
-    const double* p = w.sorted_xy.data() + 2 * s;
-    w.found_start[s] = found;
-    const int64_t y_end = std::min(w.cy[i] + 1, gy - 1), x_end = std::min(w.cx[i] + 1, gx - 1);
-    const int64_t x_begin = std::max<int64_t>(w.cx[i] - 1, 0);
-    for (int64_t y = std::max<int64_t>(w.cy[i] - 1, 0); y <= y_end; ++y) {
-      if (dense) {
-        scan(s, p, w.cell_start[key_of(x_begin, y)], w.cell_start[key_of(x_end, y) + 1]);
-        continue;
-      }
-      for (int64_t x = x_begin; x <= x_end; ++x) {
-        const int64_t c = table.find(key_of(x, y));
-        if (c >= 0) scan(s, p, w.cell_start[c], w.cell_start[c + 1]);
-      }
+  constexpr int64_t kPointsPerBlock = 4096;
+  const int64_t blocks = core::block_count(n, kPointsPerBlock);
+  int64_t found = 0;
+  if (blocks == 1) {
+    found = search(0, n, w.found);
+  } else {
+    std::vector<std::vector<int64_t>> lists(static_cast<size_t>(blocks));
+    std::vector<int64_t> counts(static_cast<size_t>(blocks));
+    core::parallel_for_blocks(n, kPointsPerBlock, [&](int64_t b, int64_t begin, int64_t end) {
+      counts[size_t(b)] = search(begin, end, lists[size_t(b)]);
+    });
+    for (int64_t b = 0; b < blocks; ++b) found += counts[size_t(b)];
+    if (static_cast<int64_t>(w.found.size()) < found) w.found.resize(found);
+    int64_t at = 0;
+    for (int64_t b = 0; b < blocks; ++b) {
+      for (int64_t s = b * kPointsPerBlock, end = std::min(n, s + kPointsPerBlock); s < end; ++s)
+        w.found_start[s] += at;
+      std::copy_n(lists[size_t(b)].data(), counts[size_t(b)], w.found.data() + at);
+      at += counts[size_t(b)];
     }
-    w.degree[i] = found - w.found_start[s];
   }
   w.found_start[n] = found;
 
