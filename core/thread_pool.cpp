@@ -24,6 +24,7 @@ namespace cvgnn::core {
 namespace {
 
 thread_local bool t_in_region = false;
+thread_local int t_worker_slot = 0;
 
 // 0 until the first set_num_threads or num_threads.
 std::atomic<int> g_threads{0};
@@ -92,6 +93,17 @@ bool in_parallel_region() {
   return t_in_region;
 }
 
+int worker_slot() {
+  return t_worker_slot;
+}
+
+ScopedThreadCount::ScopedThreadCount(int n) : previous_(num_threads()) {
+  set_num_threads(n);
+}
+ScopedThreadCount::~ScopedThreadCount() {
+  g_threads.store(previous_);
+}
+
 SerialRegion::SerialRegion() : previous_(t_in_region) {
   t_in_region = true;
 }
@@ -136,6 +148,8 @@ void run_blocks(int64_t n, int64_t grain, BlockFunction fn) {
   Eigen::Barrier done(static_cast<unsigned>(helpers));
   for (int h = 0; h < helpers; ++h)
     pool.Schedule([&] {
+      // Slot 1 + the pool thread's own index: fixed for the thread, distinct from the caller's 0.
+      t_worker_slot = 1 + pool.CurrentThreadId();
       work();
       done.Notify();
     });

@@ -113,6 +113,23 @@ void parallel_elementwise(int64_t n, F&& f) {
   });
 }
 
+// Which of the num_threads() threads runs the calling code: 0 outside the pool's threads (the
+// caller of a parallel_for), 1 .. num_threads() - 1 on them. For per-thread scratch state (one
+// policy per thread), never for what a block computes.
+int worker_slot();
+
+// Sets the library's thread count for its lifetime and restores the previous one after.
+class ScopedThreadCount {
+ public:
+  explicit ScopedThreadCount(int n);
+  ~ScopedThreadCount();
+  ScopedThreadCount(const ScopedThreadCount&) = delete;
+  ScopedThreadCount& operator=(const ScopedThreadCount&) = delete;
+
+ private:
+  int previous_;
+};
+
 // Makes the calling thread's nested parallel_for calls run inline while it lives: for work that
 // is itself one of several running side by side (an evaluation episode, a sweep job).
 class SerialRegion {

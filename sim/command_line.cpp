@@ -19,7 +19,9 @@
 #include <map>
 #include <new>
 #include <sstream>
+#include <thread>
 
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/gnn_policy.h"
 
@@ -299,6 +301,19 @@ double train_bytes(const DaggerConfig& c, double* parameters) {
 
 const std::vector<std::string> kSubcommands = {"train", "eval", "rollout", "sweep", "demo"};
 
+// The default of --threads: CVGNN_NUM_THREADS, else the machine's hardware thread count.
+int default_threads() {
+  const int hardware = int(std::min<unsigned>(std::max(1u, std::thread::hardware_concurrency()),
+                                              unsigned(core::kMaxThreads)));
+  try {
+    return core::threads_from_environment(hardware);
+  } catch (const core::Error& e) {
+    usage(e.what());
+  }
+}
+const std::string kThreadsHelp =
+    "threads, 1.." + std::to_string(core::kMaxThreads) + " (default: CVGNN_NUM_THREADS, else all)";
+
 ParsedCommand parse(const std::vector<std::string>& args) {
   ParsedCommand p;
   if (!args.empty() && !args[0].empty() && args[0][0] != '-') {
@@ -331,6 +346,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   train.add("--checkpoint", "checkpoint directory", "DIR");
   train.add("--checkpoint-every", "episodes between checkpoints", "INT", "10");
   train_cmd->add_flag("--resume", p.train.resume, "continue from the checkpoint in --checkpoint");
+  train.add("--threads", kThreadsHelp, "INT");
 
   auto* eval_cmd =
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
@@ -341,7 +357,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   eval.add("--episodes", "test episodes, 1..1000000", "INT", "50");
   eval.add("--steps", "steps per episode, 1..10000000", "INT", "200");
   eval.add("--seed", "first test seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
-  eval.add("--threads", "worker threads, 1..256", "INT", "2");
+  eval.add("--threads", kThreadsHelp + "; episodes run side by side", "INT");
   eval.add("--out", "output directory (summary.json, variance.csv)", "DIR")->required();
   add_env_flags(eval);
 
@@ -354,16 +370,18 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   roll.add("--steps", "steps, 1..10000000", "INT", "200");
   roll.add("--seed", "episode seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
   roll.add("--out", "trajectory CSV to write", "FILE")->required();
+  roll.add("--threads", kThreadsHelp, "INT");
   add_env_flags(roll);
 
   auto* sweep_cmd = app.add_subcommand(
       "sweep", "the paper's experiments: 18 models, extended run, reduced radius");
   Flags sweep(sweep_cmd);
   sweep.add("--out", "experiment directory", "DIR")->required();
-  sweep.add("--jobs", "models trained in parallel", "INT", "2");
+  sweep.add("--jobs", "models trained at once, each on one thread (1: one on all --threads)", "INT",
+            "2");
   sweep.add("--episodes", "DAgger episodes per model", "INT", "400");
   sweep.add("--test-episodes", "test episodes", "INT", "50");
-  sweep.add("--threads", "evaluation threads", "INT", "2");
+  sweep.add("--threads", kThreadsHelp + "; evaluation and --jobs 1 training", "INT");
   sweep.add("--seed", "training seed (unsigned 64-bit)", "UINT", "1");
   sweep.add("--lr", "Adam learning rate", "NUM", "0.003");
 
@@ -373,6 +391,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   demo.add("--out", "experiment directory", "DIR", "results/demo");
   demo.add("--episodes", "DAgger episodes per model", "INT", "150");
   demo.add("--test-episodes", "test episodes", "INT", "50");
+  demo.add("--threads", kThreadsHelp, "INT");
 
   try {
     // CLI11 takes the arguments in reverse order.
@@ -387,7 +406,9 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     return p;
   }
 
+  p.threads = default_threads();
   if (train_cmd->parsed()) {
+    train.integer("--threads", p.threads, 1, core::kMaxThreads);
     DaggerConfig& c = p.train.dagger;
     train.choice("--arch", c.arch, {"invariant", "baseline"});
     train.integer("--layers", c.layers, 1, 64);
@@ -424,6 +445,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     const bool is_eval = eval_cmd->parsed();
     const Flags& f = is_eval ? eval : roll;
     const std::string name = is_eval ? "eval" : "rollout";
+    f.integer("--threads", p.threads, 1, core::kMaxThreads);
     std::string model, controller;
     f.path("--model", model);
     f.choice("--controller", controller, {"nominal", "decentralized"});
@@ -447,7 +469,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       if (e.first_seed > std::numeric_limits<uint64_t>::max() - uint64_t(e.episodes - 1))
         usage("--seed: " + std::to_string(e.first_seed) + " + " + std::to_string(e.episodes) +
               " episodes passes the largest seed 18446744073709551615");
-      f.integer("--threads", e.threads, 1, 256);
+      e.threads = p.threads;
       f.path("--out", e.out);
       // Per (episode, step): four recorded series (32 B), their copy in the summary, the CSV
       // text and the JSON (about 48 B).
@@ -479,7 +501,8 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     sweep.integer("--jobs", s.jobs, 1, 64);
     sweep.integer("--episodes", s.episodes, 0, kMaxTrainEpisodes);
     sweep.integer("--test-episodes", s.test_episodes, 1, kMaxSweepTestEpisodes);
-    sweep.integer("--threads", s.threads, 1, 256);
+    sweep.integer("--threads", p.threads, 1, core::kMaxThreads);
+    s.threads = p.threads;
     sweep.seed("--seed", s.base.seed);
     sweep.real("--lr", s.base.learning_rate, {0.0, kMaxLearningRate, true});
     validated("cvgnn sweep", [&] { s.base.validate(); });
@@ -489,6 +512,8 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     demo.path("--out", d.out);
     demo.integer("--episodes", d.episodes, 0, kMaxTrainEpisodes);
     demo.integer("--test-episodes", d.test_episodes, 1, kMaxSweepTestEpisodes);
+    demo.integer("--threads", p.threads, 1, core::kMaxThreads);
+    d.threads = p.threads;
     p.kind = CommandKind::kDemo;
   }
   if (p.kind == CommandKind::kError)
@@ -593,6 +618,7 @@ const char* command_name(CommandKind kind) {
 }
 
 int run(const ParsedCommand& c, std::ostream& out) {
+  if (c.threads >= 1) core::set_num_threads(c.threads);
   switch (c.kind) {
     case CommandKind::kTrain:
       train_model(c.train);

@@ -54,6 +54,7 @@ struct ParsedCommand {
   int exit_code = kExitUsage;
   std::string message;
   std::vector<std::string> warnings;  // printed on stderr before the work (large memory use)
+  int threads = 1;  // --threads: the library's thread count for the run (core::set_num_threads)
   TrainJob train;
   EvalCommand eval;
   RolloutCommand rollout;

@@ -5,8 +5,8 @@
 #include <iomanip>
 #include <nlohmann/json.hpp>
 #include <sstream>
-#include <thread>
 
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/model_file.h"
 
 namespace cvgnn::sim {
@@ -20,25 +20,27 @@ std::vector<uint64_t> test_seeds(uint64_t first_seed, int64_t episodes) {
 
 namespace {
 
-// Runs run(k) for k in [0, count) on `threads` workers; worker w takes k = w, w + T, ...
-// Exceptions are rethrown (the first by index) after all workers stop.
+// The thread count an evaluation runs on: `threads` when positive, else the library's.
+int evaluation_threads(int threads) {
+  return threads > 0 ? threads : core::num_threads();
+}
+
+// Runs run(k, slot) for every episode k in [0, count), one episode a block on the library's pool
+// (the kernels inside an episode then run inline: no nested parallelism); slot is the running
+// thread's core::worker_slot(). Exceptions are rethrown (the first by index) after all stop.
 void parallel_for(int64_t count, int threads, const std::function<void(int64_t, int)>& run) {
-  if (threads <= 0) threads = std::max(1u, std::thread::hardware_concurrency());
-  threads = static_cast<int>(std::min<int64_t>(threads, std::max<int64_t>(count, 1)));
+  const core::ScopedThreadCount scoped(evaluation_threads(threads));
   std::vector<std::exception_ptr> errors(count);
-  auto work = [&](int w) {
-    for (int64_t k = w; k < count; k += threads) {
+  core::parallel_for(count, 1, [&](int64_t begin, int64_t end) {
+    // A single episode (count 1) runs inline outside any region: its kernels may use the pool.
+    for (int64_t k = begin; k < end; ++k) {
       try {
-        run(k, w);
+        run(k, core::worker_slot());
       } catch (...) {
         errors[k] = std::current_exception();
       }
     }
-  };
-  std::vector<std::thread> pool;
-  for (int w = 1; w < threads; ++w) pool.emplace_back(work, w);
-  work(0);
-  for (auto& t : pool) t.join();
+  });
   for (auto& e : errors)
     if (e) std::rethrow_exception(e);
 }
@@ -73,9 +75,8 @@ EvaluationRun evaluate_policy(const std::string& name, const SwarmConfig& env,
                               const RolloutOptions& options, int threads) {
   if (!make_policy) throw core::Error("evaluate_policy: no policy factory");
   EvaluationRun run = make_run(name, env, seeds, options);
-  if (threads <= 0) threads = std::max(1u, std::thread::hardware_concurrency());
-  std::vector<Policy> policies;
-  for (int w = 0; w < threads; ++w) policies.push_back(make_policy());
+  std::vector<Policy> policies;  // one per thread of the pool
+  for (int w = 0, n = evaluation_threads(threads); w < n; ++w) policies.push_back(make_policy());
   parallel_for(static_cast<int64_t>(seeds.size()), threads, [&](int64_t k, int w) {
     run.results[k] = rollout(env, seeds[k], policies[w], options);
   });

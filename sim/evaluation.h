@@ -27,7 +27,9 @@ struct EvaluationRun {
   EvaluationSummary summary;
 };
 
-// Runs every seed under the given actor. threads <= 0 uses the hardware thread count.
+// Runs every seed under the given actor, the episodes side by side on the library's thread pool
+// with `threads` threads (the library's count, core::num_threads(), when threads <= 0; restored
+// afterwards). Results do not depend on the thread count.
 EvaluationRun evaluate_controller(const std::string& name, const SwarmConfig& env,
                                   ControllerMode mode, const std::vector<uint64_t>& seeds,
                                   const RolloutOptions& options, int threads);

@@ -12,8 +12,8 @@
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
-#include <thread>
 
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/gnn_policy.h"
 
@@ -317,10 +317,16 @@ void run_sweep(const SweepOptions& o) {
     }
   };
   {
-    std::vector<std::thread> pool;
-    for (int w = 1; w < std::max(1, o.jobs); ++w) pool.emplace_back(worker);
-    worker();
-    for (auto& t : pool) t.join();
+    // --jobs J > 1: J models at once, each on one of J threads of the library's pool (the
+    // kernels inside a model then run inline, so J jobs use J threads); --jobs 1: one model at a
+    // time on all the library's threads.
+    const int at_once = int(std::min<int64_t>(std::max(1, o.jobs), int64_t(jobs.size())));
+    if (at_once <= 1) {
+      worker();
+    } else {
+      const core::ScopedThreadCount scoped(at_once);
+      core::parallel_for(at_once, 1, [&](int64_t, int64_t) { worker(); });
+    }
   }
   progress.finish();
   if (error) std::rethrow_exception(error);

@@ -61,13 +61,13 @@ EvaluationRun evaluate_named(const std::string& model_or_controller, bool is_mod
 struct SweepOptions {
   std::string out = "results/sweep";
   int64_t episodes = 400;  // training episodes per model
-  int jobs = 2;            // models trained in parallel
+  int jobs = 2;            // models trained at once, each on one thread (1: one on every thread)
   int64_t test_episodes = 50;
   std::vector<int64_t> layers = {2, 3, 4};
   std::vector<int64_t> widths = {8, 16, 32};
   std::vector<std::string> archs = {"invariant", "baseline"};
   DaggerConfig base;  // everything else of the training configuration
-  int threads = 2;    // evaluation threads
+  int threads = 2;    // evaluation threads (episodes side by side)
 };
 // Trains (or reuses) every model, evaluates all of them and the nominal controller on the same
 // test episodes (2 s), runs the extended (5 s) and reduced-radius (0.8) tests on the best model of

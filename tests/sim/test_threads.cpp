@@ -1,0 +1,160 @@
+// Training and evaluation give bit-identical results at 1 and 2 threads, on problems large enough
+// that the kernels split into several blocks; --threads and CVGNN_NUM_THREADS are validated.
+#include <catch2/catch.hpp>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "cvgnn/core/thread_pool.h"
+#include "cvgnn/sim/command_line.h"
+#include "cvgnn/sim/dagger.h"
+#include "cvgnn/sim/evaluation.h"
+#include "cvgnn/sim/gnn_policy.h"
+
+using namespace cvgnn;
+using namespace cvgnn::sim;
+
+namespace {
+
+struct ThreadCountGuard {
+  int saved = core::num_threads();
+  ~ThreadCountGuard() { core::set_num_threads(saved); }
+};
+
+// Minibatches of 32 graphs of 100 agents (3200 nodes, width 16): every GEMM, aggregation and
+// activation of the forward and backward pass runs in several blocks.
+DaggerConfig split_config(const std::string& arch) {
+  DaggerConfig c;
+  c.env.num_agents = 100;
+  c.arch = arch;
+  c.layers = 2;
+  c.width = 16;
+  c.episodes = 2;
+  c.steps = 16;
+  c.updates_per_episode = 3;
+  c.batch_size = 32;
+  c.buffer_capacity = 64;
+  c.seed = 5;
+  c.learning_rate = 0.01;
+  return c;
+}
+
+bool same_bits(const std::vector<double>& a, const std::vector<double>& b) {
+  return a.size() == b.size() &&
+         (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(double)) == 0);
+}
+bool same_bits(double a, double b) {
+  return std::memcmp(&a, &b, sizeof(double)) == 0;
+}
+
+void require_same_runs(const EvaluationRun& a, const EvaluationRun& b) {
+  REQUIRE(a.results.size() == b.results.size());
+  for (size_t k = 0; k < a.results.size(); ++k) {
+    INFO("episode " << k);
+    REQUIRE(same_bits(a.results[k].velocity_variance, b.results[k].velocity_variance));
+    REQUIRE(a.results[k].near_collisions == b.results[k].near_collisions);
+    REQUIRE(same_bits(a.results[k].cost, b.results[k].cost));
+  }
+  REQUIRE(same_bits(a.summary.cost.mean, b.summary.cost.mean));
+  REQUIRE(same_bits(a.summary.cost.std, b.summary.cost.std));
+  REQUIRE(same_bits(a.summary.final_variance.mean, b.summary.final_variance.mean));
+  REQUIRE(same_bits(a.summary.variance.mean, b.summary.variance.mean));
+  REQUIRE(same_bits(a.summary.variance.std, b.summary.variance.std));
+}
+
+}  // namespace
+
+TEST_CASE("DAgger training gives bit-identical weights at 1 and 2 threads", "[threads][training]") {
+  ThreadCountGuard guard;
+  for (const std::string arch : {"invariant", "baseline"}) {
+    INFO(arch);
+    std::vector<std::vector<double>> weights;
+    for (int threads : {1, 2}) {
+      core::set_num_threads(threads);
+      DaggerTrainer trainer(split_config(arch));
+      trainer.train();
+      const auto flat = trainer.flat_parameters();
+      weights.emplace_back(flat.begin(), flat.end());
+    }
+    REQUIRE(!weights[0].empty());
+    REQUIRE(same_bits(weights[0], weights[1]));
+  }
+}
+
+TEST_CASE("evaluation summaries are bit-identical at 1 and 2 threads", "[threads][evaluation]") {
+  ThreadCountGuard guard;
+  core::set_num_threads(1);
+  DaggerConfig c = split_config("invariant");
+  c.episodes = 1;
+  DaggerTrainer trainer(c);
+  trainer.train();
+  const std::string path =
+      (std::filesystem::temp_directory_path() / "cvgnn_threads_model.json").string();
+  trainer.save_model(path);
+  const GnnPolicy policy = GnnPolicy::load(path);
+  RolloutOptions options;
+  options.steps = 12;
+  const auto seeds = test_seeds(11, 5);
+  const auto factory = [&] { return policy.as_policy(); };
+  // Explicit thread counts, and the library's count (threads <= 0).
+  const auto one = evaluate_policy("m", c.env, factory, seeds, options, 1);
+  const auto two = evaluate_policy("m", c.env, factory, seeds, options, 2);
+  core::set_num_threads(3);
+  const auto three = evaluate_policy("m", c.env, factory, seeds, options, 0);
+  REQUIRE(core::num_threads() == 3);  // restored after the evaluation
+  require_same_runs(one, two);
+  require_same_runs(one, three);
+  // One episode: its kernels themselves run on the pool.
+  const auto single_one = evaluate_policy("m", c.env, factory, {seeds[0]}, options, 1);
+  const auto single_two = evaluate_policy("m", c.env, factory, {seeds[0]}, options, 2);
+  require_same_runs(single_one, single_two);
+  const auto nominal_one =
+      evaluate_controller("n", c.env, ControllerMode::kCentralized, seeds, options, 1);
+  const auto nominal_two =
+      evaluate_controller("n", c.env, ControllerMode::kCentralized, seeds, options, 2);
+  require_same_runs(nominal_one, nominal_two);
+  std::filesystem::remove(path);
+}
+
+TEST_CASE("--threads is on every subcommand and validated", "[threads][cli]") {
+  const std::vector<std::vector<std::string>> commands = {
+      {"train", "--arch", "invariant", "--layers", "2", "--width", "8", "--out", "/tmp/m.json"},
+      {"eval", "--controller", "nominal", "--out", "/tmp/cvgnn_threads_eval"},
+      {"rollout", "--controller", "nominal", "--out", "/tmp/cvgnn_threads_rollout.csv"},
+      {"sweep", "--out", "/tmp/cvgnn_threads_sweep"},
+      {"demo"}};
+  for (const auto& base : commands) {
+    INFO(base[0]);
+    auto with = [&](const std::string& value) {
+      auto args = base;
+      args.push_back("--threads");
+      args.push_back(value);
+      return parse_command_line(args);
+    };
+    const ParsedCommand ok = with("3");
+    REQUIRE(ok.exit_code == kExitSuccess);
+    REQUIRE(ok.threads == 3);
+    for (const std::string bad : {"0", "-2", "many", "1025"}) {
+      const ParsedCommand p = with(bad);
+      INFO(bad << ": " << p.message);
+      REQUIRE(p.exit_code == kExitUsage);
+      REQUIRE(p.message.find("--threads") != std::string::npos);
+    }
+  }
+  // The default comes from CVGNN_NUM_THREADS, which is checked too.
+  const char* saved = std::getenv("CVGNN_NUM_THREADS");
+  const std::string saved_value = saved ? saved : "";
+  ::setenv("CVGNN_NUM_THREADS", "2", 1);
+  REQUIRE(parse_command_line(commands[1]).threads == 2);
+  REQUIRE(parse_command_line(commands[1]).eval.threads == 2);
+  ::setenv("CVGNN_NUM_THREADS", "zero", 1);
+  const ParsedCommand bad = parse_command_line(commands[1]);
+  REQUIRE(bad.exit_code == kExitUsage);
+  REQUIRE(bad.message.find("CVGNN_NUM_THREADS = 'zero'") != std::string::npos);
+  if (saved)
+    ::setenv("CVGNN_NUM_THREADS", saved_value.c_str(), 1);
+  else
+    ::unsetenv("CVGNN_NUM_THREADS");
+}
