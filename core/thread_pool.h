@@ -91,6 +91,7 @@ void parallel_for(int64_t n, int64_t grain, F&& fn) {
 template <class T, class Partial, class Combine>
 T parallel_reduce(int64_t n, int64_t grain, T init, Partial&& partial, Combine&& combine) {
   if (grain < 1) grain = 1;
+  if (n <= grain) return n > 0 ? combine(std::move(init), partial(int64_t(0), n)) : init;
   std::vector<T> parts(static_cast<std::size_t>(block_count(n, grain)), init);
   parallel_for_blocks(n, grain, [&](int64_t b, int64_t begin, int64_t end) {
     parts[static_cast<std::size_t>(b)] = partial(begin, end);
