@@ -4,6 +4,7 @@
 #include <algorithm>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::core {
 
@@ -84,16 +85,30 @@ Variable<T> slice_columns(const Variable<T>& a, int64_t begin, int64_t end) {
     throw Error("slice_columns: columns [" + std::to_string(begin) + ", " + std::to_string(end) +
                 ") out of range for shape " + x.shape().to_string());
   auto out = Tensor<T>::uninitialized(Shape{rows, width});
-  for (int64_t i = 0; i < rows; ++i)
-    std::copy_n(x.data() + i * cols + begin, width, out.data() + i * width);
+  const T* xs = x.data();
+  T* os = out.data();
+  // Row blocks of about kElementsPerBlock elements on the library's pool (disjoint rows).
+  const int64_t grain = std::max<int64_t>(1, kElementsPerBlock / std::max<int64_t>(cols, 1));
+  parallel_for(rows, grain, [&](int64_t first, int64_t last) {
+    for (int64_t i = first; i < last; ++i)
+      std::copy_n(xs + i * cols + begin, width, os + i * width);
+  });
   Node<T>* pa = a.node();
   return make_result<T>(
       std::move(out),
-      [pa, begin, width](Node<T>& self) {
-        Tensor<T> g(pa->value.shape());  // zeros outside the columns
+      [pa, begin, width, grain](Node<T>& self) {
+        auto g = Tensor<T>::uninitialized(pa->value.shape());  // zeros outside the columns
         const int64_t rows = g.dim(0), cols = g.dim(1);
-        for (int64_t i = 0; i < rows; ++i)
-          std::copy_n(self.grad.data() + i * width, width, g.data() + i * cols + begin);
+        const T* gs = self.grad.data();
+        T* d = g.data();
+        parallel_for(rows, grain, [&](int64_t first, int64_t last) {
+          for (int64_t i = first; i < last; ++i) {
+            T* row = d + i * cols;
+            std::fill(row, row + begin, T(0));
+            std::copy_n(gs + i * width, width, row + begin);
+            std::fill(row + begin + width, row + cols, T(0));
+          }
+        });
         send_grad(pa, std::move(g));
       },
       a);
