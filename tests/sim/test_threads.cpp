@@ -118,7 +118,7 @@ TEST_CASE("evaluation summaries are bit-identical at 1 and 2 threads", "[threads
   std::filesystem::remove(path);
 }
 
-TEST_CASE("--threads is on every subcommand and validated", "[threads][cli]") {
+TEST_CASE("every subcommand takes a validated --threads", "[threads][cli]") {
   const std::vector<std::vector<std::string>> commands = {
       {"train", "--arch", "invariant", "--layers", "2", "--width", "8", "--out", "/tmp/m.json"},
       {"eval", "--controller", "nominal", "--out", "/tmp/cvgnn_threads_eval"},
