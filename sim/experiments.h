@@ -66,7 +66,7 @@ inline constexpr int64_t kDefaultSweepSeeds = 3;  // `cvgnn sweep --seeds`
 struct SweepOptions {
   std::string out = "results/sweep";
   int64_t episodes = 400;  // training episodes per model
-  int jobs = 2;            // models trained in parallel
+  int jobs = 2;            // models trained at once, each on one thread (1: one on every thread)
   int64_t test_episodes = 50;
   std::vector<int64_t> layers = {2, 3, 4};
   std::vector<int64_t> widths = {8, 16, 32};
@@ -76,7 +76,7 @@ struct SweepOptions {
   // single-seed sweep; `cvgnn sweep` defaults to kDefaultSweepSeeds.
   int64_t seeds = 1;
   DaggerConfig base;  // everything else of the training configuration
-  int threads = 2;    // evaluation threads
+  int threads = 2;    // evaluation threads (episodes side by side)
   // Where the training jobs come from (distributed_sweep.h: over MPI ranks); empty: all here.
   std::shared_ptr<SweepJobSource> job_source;
 };

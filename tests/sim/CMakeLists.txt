@@ -27,3 +27,5 @@ else()
   message(STATUS "chromium not found: the viewer test (ctest label browser) is not registered; "
                  "`make deps` installs chromium")
 endif()
+
+cvgnn_add_test(test_threads test_threads.cpp)
