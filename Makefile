@@ -47,14 +47,19 @@ build: configure
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j$(JOBS)
 
-# The same tests under AddressSanitizer + UndefinedBehaviorSanitizer.
-test-asan: deps
-	cmake -S . -B $(ASAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCVGNN_SANITIZE=ON \
+# The same tests under AddressSanitizer + UndefinedBehaviorSanitizer, built with clang and with
+# libFuzzer's coverage instrumentation, so that the same tree also builds the fuzz targets
+# (`make fuzz`): one sanitized build serves both, and it is the clang build of the tests too.
+ASAN_CONFIGURE = cmake -S . -B $(ASAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DCMAKE_CXX_COMPILER=clang++ -DCVGNN_SANITIZE=ON -DCVGNN_FUZZ=ON \
 	  -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
+test-asan: deps-clang
+	$(ASAN_CONFIGURE)
 	cmake --build $(ASAN_DIR) -j$(JOBS)
 	cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j$(JOBS) -LE slow
 
-# The library and tests built with clang (warnings as for GCC), then the tests.
+# The library and tests built with clang without sanitizers (warnings as for GCC), then the tests.
+# Not part of CI: the sanitized tree above is a clang build of the same code.
 CLANG_DIR ?= build-clang
 test-clang: deps-clang
 	cmake -S . -B $(CLANG_DIR) -DCMAKE_BUILD_TYPE=Release \
@@ -62,25 +67,23 @@ test-clang: deps-clang
 	cmake --build $(CLANG_DIR) -j$(JOBS)
 	cd $(CLANG_DIR) && ctest --output-on-failure -j$(JOBS) -LE slow
 
-# The libFuzzer targets (clang, ASan + UBSan), each run for FUZZ_SECONDS on a working copy of
-# its seed corpus (fuzz/corpus/<target> is not changed). A crash fails the target; its input is
-# written to $(FUZZ_DIR)/crashes/<target>/: keep it in fuzz/crashes/<target>/ once fixed.
-FUZZ_DIR ?= build-fuzz
+# The libFuzzer targets (clang, ASan + UBSan) in the sanitized tree of test-asan, each run for
+# FUZZ_SECONDS on a working copy of its seed corpus (fuzz/corpus/<target> is not changed). A
+# crash fails the target; its input is written to $(ASAN_DIR)/crashes/<target>/: keep it in
+# fuzz/crashes/<target>/ once fixed.
 FUZZ_SECONDS ?= 60
 FUZZ_TARGETS = model_file checkpoint command_line
 fuzz: deps-clang
-	cmake -S . -B $(FUZZ_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-	  -DCMAKE_CXX_COMPILER=clang++ -DCVGNN_FUZZ=ON -DCVGNN_BUILD_TESTS=OFF \
-	  -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
-	cmake --build $(FUZZ_DIR) -j$(JOBS) --target $(addprefix fuzz_,$(FUZZ_TARGETS))
+	$(ASAN_CONFIGURE)
+	cmake --build $(ASAN_DIR) -j$(JOBS) --target $(addprefix fuzz_,$(FUZZ_TARGETS))
 	@for t in $(FUZZ_TARGETS); do \
-	  mkdir -p $(FUZZ_DIR)/work/$$t $(FUZZ_DIR)/crashes/$$t; \
+	  mkdir -p $(ASAN_DIR)/work/$$t $(ASAN_DIR)/crashes/$$t; \
 	  echo "== fuzz_$$t for $(FUZZ_SECONDS) s"; \
-	  $(FUZZ_DIR)/fuzz/fuzz_$$t $(FUZZ_DIR)/work/$$t fuzz/corpus/$$t \
+	  $(ASAN_DIR)/fuzz/fuzz_$$t $(ASAN_DIR)/work/$$t fuzz/corpus/$$t \
 	    -max_total_time=$(FUZZ_SECONDS) -timeout=20 -rss_limit_mb=4096 -print_final_stats=1 \
-	    -artifact_prefix=$(FUZZ_DIR)/crashes/$$t/ 2>$(FUZZ_DIR)/fuzz_$$t.log \
-	    || { tail -n 60 $(FUZZ_DIR)/fuzz_$$t.log; echo "fuzz_$$t failed: see $(FUZZ_DIR)/crashes/$$t/"; exit 1; }; \
-	  grep -E '^(#[0-9]+.*DONE|stat::number_of_executed_units)' $(FUZZ_DIR)/fuzz_$$t.log || true; \
+	    -artifact_prefix=$(ASAN_DIR)/crashes/$$t/ 2>$(ASAN_DIR)/fuzz_$$t.log \
+	    || { tail -n 60 $(ASAN_DIR)/fuzz_$$t.log; echo "fuzz_$$t failed: see $(ASAN_DIR)/crashes/$$t/"; exit 1; }; \
+	  grep -E '^(#[0-9]+.*DONE|stat::number_of_executed_units)' $(ASAN_DIR)/fuzz_$$t.log || true; \
 	done
 
 # The main job: trains 2x8 invariant and baseline models briefly, compares them with the nominal
@@ -111,4 +114,4 @@ format:
 	clang-format -i $$(git ls-files '*.h' '*.cpp')
 
 clean:
-	rm -rf $(BUILD) $(ASAN_DIR) $(CLANG_DIR) $(FUZZ_DIR)
+	rm -rf $(BUILD) $(ASAN_DIR) $(CLANG_DIR)

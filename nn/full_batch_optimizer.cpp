@@ -32,8 +32,14 @@ template <class R>
 FullBatchOptimizer<R>::FullBatchOptimizer(std::vector<Parameter<R>> parameters,
                                           FullBatchOptions options)
     : parameters_(std::move(parameters)), options_(std::move(options)) {
-  const nlopt_algorithm algo = nlopt_algorithm_from_string(options_.algorithm.c_str());
-  if (static_cast<int>(algo) < 0)
+  // Looked up among the valid enumerators (nlopt_algorithm_from_string returns -1 as an
+  // nlopt_algorithm for an unknown name, a value the enum does not have).
+  bool known = false;
+  for (int a = 0; a < NLOPT_NUM_ALGORITHMS && !known; ++a) {
+    const char* name = nlopt_algorithm_to_string(static_cast<nlopt_algorithm>(a));
+    known = name != nullptr && options_.algorithm == name;
+  }
+  if (!known)
     throw core::Error("FullBatchOptimizer: unknown NLopt algorithm '" + options_.algorithm + "'");
   // Gradient-based algorithms are named LD_* (local) or GD_* (global).
   if (options_.algorithm.size() < 2 || options_.algorithm[1] != 'D')

@@ -6,6 +6,12 @@ set(CVGNN_MPI_TEST_ENV
   OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
   OMPI_MCA_rmaps_base_oversubscribe=1 OMPI_MCA_btl=self,vader
   OMPI_MCA_btl_vader_single_copy_mechanism=none)
+# Under AddressSanitizer, LeakSanitizer reports OpenMPI's own allocations at exit (its plugins
+# are unloaded before the report, so they cannot be suppressed by name): leak detection is off
+# for these tests; memory errors are still caught.
+if(CVGNN_SANITIZE OR CVGNN_FUZZ)
+  list(APPEND CVGNN_MPI_TEST_ENV ASAN_OPTIONS=detect_leaks=0)
+endif()
 find_package(nlohmann_json 3 REQUIRED)
 
 # cvgnn_add_mpi_test(name "1;2;4" source...): the program under mpirun -n K for each K.
