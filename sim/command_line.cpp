@@ -450,6 +450,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
             "<config>.json, <config>_s1.json, ...)",
             "INT", std::to_string(kDefaultSweepSeeds));
   sweep.add("--lr", "Adam learning rate", "NUM", "0.003");
+  sweep.add("--baseline-lr", "Adam learning rate of the baseline models (default: --lr)", "NUM");
   add_recipe_flags(sweep);
 
   auto* demo_cmd =
@@ -608,6 +609,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +
             " passes the largest seed 18446744073709551615");
     sweep.real("--lr", s.base.learning_rate, {0.0, kMaxLearningRate, true});
+    sweep.real("--baseline-lr", s.baseline_learning_rate, {0.0, kMaxLearningRate, true});
     read_recipe_flags(sweep, s.base);
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;

@@ -299,6 +299,8 @@ void run_sweep(const SweepOptions& o) {
         t.dagger.width = j.width;
         t.dagger.episodes = o.episodes;
         t.dagger.seed = seed_for_index(o.base.seed, j.seed_index);
+        if (j.arch == "baseline" && o.baseline_learning_rate > 0.0)
+          t.dagger.learning_rate = o.baseline_learning_rate;
         bool reuse = false;
         if (fs::exists(model_path)) {
           const std::string why = training_record_mismatch(model_path, t.dagger);
@@ -371,6 +373,8 @@ void run_sweep(const SweepOptions& o) {
                {"test_episodes", o.test_episodes},
                {"steps", standard.steps},
                {"training", training_fields}};
+  if (o.baseline_learning_rate > 0.0)
+    results["baseline_learning_rate"] = number(o.baseline_learning_rate);
   auto nominal = evaluate_named("nominal", false, env, seeds, standard, o.threads);
   write_evaluation(nominal, (root / "eval" / "nominal").string());
   results["nominal"] = summary_json(nominal);

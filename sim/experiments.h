@@ -76,6 +76,9 @@ struct SweepOptions {
   // single-seed sweep; `cvgnn sweep` defaults to kDefaultSweepSeeds.
   int64_t seeds = 1;
   DaggerConfig base;  // everything else of the training configuration
+  // The baseline's Adam learning rate when it differs from base.learning_rate (its best rate is
+  // not the invariant model's: docs/results.md); 0 means base.learning_rate for both.
+  double baseline_learning_rate = 0.0;
   int threads = 2;    // evaluation threads (episodes side by side)
   // Where the training jobs come from (distributed_sweep.h: over MPI ranks); empty: all here.
   std::shared_ptr<SweepJobSource> job_source;

@@ -183,6 +183,8 @@ TEST_CASE("seeds are unsigned 64-bit integers, stored exactly", "[cli][seed]") {
   check_refused("rollout --controller nominal --seed 18446744073709551616 --out x.csv",
                 {"--seed", "too large", "18446744073709551615"});
   check_refused("sweep --out x --seed 1.5", {"--seed", "not an integer"});
+  check_refused("sweep --out x --baseline-lr 0", {"--baseline-lr"});
+  check_refused("sweep --out x --baseline-lr 2", {"--baseline-lr"});
   check_refused("eval --controller nominal --seed 18446744073709551615 --episodes 2 --out x",
                 {"--seed", "largest seed"});
   const ParsedCommand max = parse(

@@ -202,3 +202,25 @@ TEST_CASE("the sweep drops a checkpoint of another configuration instead of fail
   CHECK(!fs::exists(ck));
   fs::remove_all(dir);
 }
+
+TEST_CASE("the sweep trains the baseline at its own learning rate when one is given",
+          "[experiments][sweep]") {
+  const fs::path dir = scratch("baseline_lr");
+  SweepOptions o = tiny_sweep(dir);
+  o.base.learning_rate = 0.003;
+  o.baseline_learning_rate = 0.0007;
+  run_sweep(o);
+  const auto record = [&](const char* model) {
+    return read_json(training_record_path((dir / "models" / model).string()))["config"];
+  };
+  CHECK(record("invariant_L1_W2.json")["learning_rate"].get<double>() == 0.003);
+  CHECK(record("baseline_L1_W2.json")["learning_rate"].get<double>() == 0.0007);
+  CHECK(read_json(dir / "results.json")["baseline_learning_rate"].get<double>() == 0.0007);
+
+  // Back to one rate for both: the baseline's record no longer matches, so it is retrained.
+  o.baseline_learning_rate = 0.0;
+  run_sweep(o);
+  CHECK(record("baseline_L1_W2.json")["learning_rate"].get<double>() == 0.003);
+  CHECK(!read_json(dir / "results.json").contains("baseline_learning_rate"));
+  fs::remove_all(dir);
+}
