@@ -10,7 +10,8 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
 # Eigen's complex GEMM kernel needs FMA contraction for its full rate: without it (the
 # library's flags, and GCC's default for ISO C++) complex<float> [3200, 64] x [64, 32] runs at
 # 60% of a plain Eigen program's rate (bench_gemm). So ops_matmul.cpp alone is compiled with
-# -ffp-contract=fast. Run-to-run bit-identity then needs aligned buffers (core/storage.cpp):
+# -ffp-contract=fast; its own row-invariant forward kernel relies on it too, to fuse each
+# multiply-add into one FMA. Run-to-run bit-identity then needs aligned buffers (core/storage.cpp):
 # docs/engine.md, "Bit-identical results".
 # GCC 12 reports false -W(maybe-)uninitialized warnings inside Eigen's AVX-512 GEMM kernels
 # (_mm512_shuffle_f64x2) when built with -march=native; it is not in cvgnn's code.

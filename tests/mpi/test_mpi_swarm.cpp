@@ -3,11 +3,8 @@
 // every state of the trajectory, the per-step variance and the cost agree within 1e-12, with
 // agents migrating between ranks, with balanced slabs and with slabs that own no agent. A GNN
 // given ghosts within R only (too few for 2 layers) must not agree.
-//
-// The baseline GNN is checked over fewer steps and to float rounding: its real float GEMM
-// (Eigen's blocked kernel) rounds a row differently depending on the matrix's row count, so its
-// actions on a rank's local matrix differ from the whole swarm's by ~1e-7 relative, which the
-// dynamics amplify; a missing ghost or migration changes actions by O(1) instead.
+// (The baseline's real products are row-invariant, core/ops_matmul.cpp: a rank's share of the
+// rows gives the bits those rows get inside the whole swarm's matrix.)
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -81,8 +78,6 @@ int main() {
         RolloutOptions options;
         double tolerance;
       };
-      RolloutOptions short_options = options;
-      short_options.steps = 15;
       std::vector<Case> cases;
       cases.push_back({"nominal", rollout(env, seed, centralized, options),
                        distributed_nominal(env, ControllerMode::kCentralized), options, 1e-12});
@@ -90,8 +85,8 @@ int main() {
                        distributed_nominal(env, ControllerMode::kDecentralized), options, 1e-12});
       cases.push_back({"invariant GNN", rollout(env, seed, invariant.as_policy(), options),
                        distributed_policy(invariant, env), options, 1e-12});
-      cases.push_back({"baseline GNN", rollout(env, seed, baseline.as_policy(), short_options),
-                       distributed_policy(baseline, env), short_options, k == 1 ? 1e-12 : 1e-4});
+      cases.push_back({"baseline GNN", rollout(env, seed, baseline.as_policy(), options),
+                       distributed_policy(baseline, env), options, 1e-12});
       MPI_CHECK(cases[2].actor.halo == 3.0 * env.comm_radius);
       for (const Case& c : cases) {
         for (const Decomposition& d : {Decomposition{}, with_empty_ranks(k)}) {

@@ -407,8 +407,7 @@ TEST_CASE("eval at N = 1000 uses the per-agent reset and records it", "[cli][age
   fs::remove_all(dir);
 }
 
-TEST_CASE("a second cvgnn on the same output fails at once and writes nothing",
-          "[cli][lock]") {
+TEST_CASE("a second cvgnn on the same output fails at once and writes nothing", "[cli][lock]") {
   const fs::path dir = scratch("lock");
   fs::create_directories(dir);
   const std::string model = (dir / "m.json").string(), eval_dir = (dir / "eval").string();
@@ -416,8 +415,8 @@ TEST_CASE("a second cvgnn on the same output fails at once and writes nothing",
     // Another process (here: this one) holds the outputs for its whole run.
     const nn::FileLock model_lock = nn::FileLock::output(model);
     const nn::FileLock eval_lock = nn::FileLock::directory(eval_dir);
-    const Result train = run_cli("train --arch invariant --layers 1 --width 2 --episodes 1 --out " +
-                                 model);
+    const Result train =
+        run_cli("train --arch invariant --layers 1 --width 2 --episodes 1 --out " + model);
     CHECK(train.exit_code == 1);
     CHECK_THAT(train.output, Contains("in use by another cvgnn process"));
     CHECK_FALSE(fs::exists(model));
