@@ -3,6 +3,7 @@
 #include <cvgnn/core/ops.h>
 #include <cvgnn/core/random.h>
 #include <cvgnn/core/storage.h>
+#include <cvgnn/core/thread_pool.h>
 #include <cvgnn/nn/loss.h>
 
 #include "bindings.h"
@@ -250,6 +251,10 @@ Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
 
   m.def("grad_enabled", &core::grad_enabled);
   m.def("storage_cache_bytes", &core::storage_cache_bytes);
+  m.def("num_threads", &core::num_threads, "The library's thread count (core/thread_pool.h)");
+  m.def("set_num_threads", &core::set_num_threads, py::arg("threads"),
+        "Sets the library's thread count, 1..1024 (results do not depend on it); "
+        "CVGNN_NUM_THREADS sets the starting value");
 }
 
 }  // namespace cvgnn::python

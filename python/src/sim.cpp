@@ -343,6 +343,12 @@ SwarmConfig.)doc")
       .def_readwrite("optimizer", &sim::DaggerConfig::optimizer)
       .def_readwrite("seed", &sim::DaggerConfig::seed)
       .def_readwrite("checkpoint_every", &sim::DaggerConfig::checkpoint_every)
+      .def_readwrite("lr_schedule", &sim::DaggerConfig::lr_schedule)
+      .def_readwrite("lr_final_factor", &sim::DaggerConfig::lr_final_factor)
+      .def_readwrite("grad_clip_norm", &sim::DaggerConfig::grad_clip_norm)
+      .def_readwrite("validate_every", &sim::DaggerConfig::validate_every)
+      .def_readwrite("validation_episodes", &sim::DaggerConfig::validation_episodes)
+      .def_readwrite("validation_first_seed", &sim::DaggerConfig::validation_first_seed)
       .def("validate", &sim::DaggerConfig::validate)
       .def("copy", [](const sim::DaggerConfig& c) { return sim::DaggerConfig(c); });
 
@@ -718,7 +724,7 @@ are kept. The GIL is released while an episode runs.)doc")
       "run_sweep",
       [](const std::string& out, int64_t episodes, int jobs, int64_t test_episodes,
          std::vector<int64_t> layers, std::vector<int64_t> widths, std::vector<std::string> archs,
-         py::object base, int threads) {
+         py::object base, int threads, int64_t seeds, double baseline_learning_rate) {
         sim::SweepOptions o;
         o.out = out;
         o.episodes = episodes;
@@ -729,6 +735,15 @@ are kept. The GIL is released while an episode runs.)doc")
         o.archs = std::move(archs);
         if (!base.is_none()) o.base = base.cast<sim::DaggerConfig>();
         o.threads = threads;
+        if (seeds < 1 || seeds > 1000)
+          throw core::Error("run_sweep: seeds is " + std::to_string(seeds) + ", need 1..1000");
+        if (!(baseline_learning_rate >= 0.0 && baseline_learning_rate <= 1.0))
+          throw core::Error("run_sweep: baseline_learning_rate is " +
+                            std::to_string(baseline_learning_rate) +
+                            ", need 0 (the base rate) or 0 < rate <= 1");
+        o.seeds = seeds;
+        o.baseline_learning_rate = baseline_learning_rate;
+        o.base.validate();
         {
           py::gil_scoped_release release;
           sim::run_sweep(o);
@@ -743,8 +758,11 @@ are kept. The GIL is released while an episode runs.)doc")
       py::arg("layers") = std::vector<int64_t>{2, 3, 4},
       py::arg("widths") = std::vector<int64_t>{8, 16, 32},
       py::arg("archs") = std::vector<std::string>{"invariant", "baseline"},
-      py::arg("base") = py::none(), py::arg("threads") = 2,
-      "The paper's sweep (sim/experiments.h) into `out`; returns results.json as a dict. Not "
+      py::arg("base") = py::none(), py::arg("threads") = 2, py::arg("seeds") = 1,
+      py::arg("baseline_learning_rate") = 0.0,
+      "The paper's sweep (sim/experiments.h) into `out` with `seeds` training seeds per "
+      "configuration and the baseline at `baseline_learning_rate` (0: base's rate); returns "
+      "results.json as a dict. Not "
       "interruptible from Python (it runs to the end once started).");
 }
 

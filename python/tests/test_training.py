@@ -116,6 +116,41 @@ def test_tiny_sweep(tmp_path):
     assert os.path.exists(os.path.join(out, "results.md"))
 
 
+def test_sweep_with_seeds_recipe_and_baseline_rate(tmp_path):
+    base = tiny_dagger(lr_schedule="cosine", grad_clip_norm=1.0, validate_every=1, validation_episodes=1)
+    base.env = cvgnn.SwarmConfig(num_agents=8)
+    base.steps = 5
+    out = str(tmp_path / "sweep")
+    results = cvgnn.run_sweep(out, episodes=1, jobs=1, test_episodes=1, layers=[1], widths=[2],
+                              base=base, threads=1, seeds=2, baseline_learning_rate=1e-3)
+    assert {m["name"] for m in results["models"]} == {
+        "invariant_L1_W2", "invariant_L1_W2_s1", "baseline_L1_W2", "baseline_L1_W2_s1"}
+    assert results["baseline_learning_rate"] == 1e-3
+    assert results["training"]["recipe"]["lr_schedule"] == "cosine"
+    assert {c["name"] for c in results["configurations"]} == {"invariant_L1_W2", "baseline_L1_W2"}
+    with open(os.path.join(out, "models", "baseline_L1_W2_s1.json.training.json")) as f:
+        assert json.load(f)["config"]["learning_rate"] == 1e-3
+    with pytest.raises(cvgnn.Error, match="seeds"):
+        cvgnn.run_sweep(out, seeds=0)
+    with pytest.raises(cvgnn.Error, match="baseline_learning_rate"):
+        cvgnn.run_sweep(out, baseline_learning_rate=2.0)
+    bad = tiny_dagger(lr_schedule="linear")
+    with pytest.raises(cvgnn.Error, match="lr_schedule"):
+        cvgnn.run_sweep(out, base=bad)
+
+
+def test_thread_count_is_set_and_checked():
+    saved = cvgnn.num_threads()
+    try:
+        cvgnn.set_num_threads(1)
+        assert cvgnn.num_threads() == 1
+        with pytest.raises(cvgnn.Error, match="1024|thread"):
+            cvgnn.set_num_threads(0)
+        assert cvgnn.num_threads() == 1
+    finally:
+        cvgnn.set_num_threads(saved)
+
+
 def test_diverging_training_raises_with_the_episode_and_saves_nothing(tmp_path):
     trainer = cvgnn.DaggerTrainer(tiny_dagger(learning_rate=1e30))
     with pytest.raises(cvgnn.Error, match="DAgger episode .*diverged"):
