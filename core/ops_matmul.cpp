@@ -1,5 +1,6 @@
-// Matrix products: the forward on cvgnn's row-invariant kernel, the backward through Eigen's
-// GEMM on row-major maps of the tensors' storage.
+// Matrix products: the forward runs cvgnn's row-invariant kernel (row_invariant_product.h: a
+// row's bits depend on that row alone, and it outruns Eigen's GEMM on these shapes, bench_gemm);
+// the backward runs Eigen's GEMM on row-major maps of the tensors' storage.
 // Backward (PyTorch's rule): grad_A = G B^H, grad_B = A^H G (^H = conjugate transpose).
 //   matmul(a, b)            = a b
 //   matmul_concat(a, b, w)  = [a, b] w = a w_top + b w_bottom (w_top: the first cols(a) rows
@@ -7,13 +8,13 @@
 //   grad_a = G w_top^H,  grad_b = G w_bottom^H,  grad_w = [a^H G ; b^H G].
 #include <Eigen/Core>
 #include <algorithm>
-#include <cmath>
 #include <cstring>
 #include <utility>
 #include <vector>
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/thread_pool.h"
+#include "row_invariant_product.h"
 
 namespace cvgnn::core {
 
@@ -71,145 +72,10 @@ ConstMap<T> block_of(const ConstMap<T>& m, int64_t begin, int64_t count) {
   return {m.data() + begin * m.cols(), count, m.cols()};
 }
 
-// ---- the row-invariant product ---------------------------------------------------------------
-// out[i, :] += x[i, :] w with each element one multiply-add chain over k in order:
-//   real:     out[i, j] <- fma(x[i, k], w[k, j], out[i, j]),               k = 0, 1, ..., K - 1;
-//   complex:  with x[i, k] = a + i b and w[k, j] = u + i v,
-//             re <- fma(b, -v, fma(a, u, re)),  im <- fma(b, u, fma(a, v, im)).
-// So a row's result depends on that row and w alone: not on how many rows the matrix has, where
-// the row sits in it, or the thread count. Eigen's GEMM does not promise that (rows past its last
-// full panel, and few-row products, sum over k in other orders), and a swarm split over ranks
-// needs it: a rank's share of the rows must give the bits those rows get in the whole swarm.
-// The kernel works on reals: a complex row is its interleaved (re, im) pairs, and the complex
-// product is acc <- fma(a, w_k, acc), then fma(b, w_k', acc) on every lane, with w_k' = (-v, u)
-// per element formed once per product (no shuffles in the inner loop). Tiles of kTileRows rows
-// share each loaded row of w; w is copied once, its rows padded with zeros to whole vectors, so
-// every lane of every tile (the last columns too) runs the same vector instructions.
-#ifdef __AVX512F__
-constexpr size_t kVectorBytes = 64;
-#else
-constexpr size_t kVectorBytes = 32;
-#endif
-template <class R>
-struct VectorOf {
-  typedef R type __attribute__((vector_size(kVectorBytes)));
-};
-template <class R>
-using Vector = typename VectorOf<R>::type;
-template <class R>
-constexpr int64_t kLanes = int64_t(kVectorBytes / sizeof(R));
-constexpr int64_t kTileRows = 6;
+using detail::add_row_invariant_product;
+using detail::PaddedWeights;
 
-// c + a b on every lane: one fused multiply-add where the CPU has them (this file is compiled
-// with -ffp-contract=fast), else a multiply and an add; the same in every lane either way.
-template <class R, class V>
-inline V multiply_add(R a, V b, V c) {
-  return c + a * b;
-}
-
-// w as reals, each row padded with zeros to a whole number of vectors; for complex w also the
-// turned copy w' (the lanes (-v, u) of each element u + i v).
-template <class T>
-struct PaddedWeights {
-  using R = real_t<T>;
-  static constexpr bool kComplex = is_complex_v<T>;
-  int64_t depth = 0, lanes = 0, stride = 0;  // stride: the padded row length in reals
-  std::vector<R> w, turned;
-
-  PaddedWeights(const T* source, int64_t ld, int64_t rows, int64_t cols)
-      : depth(rows), lanes(kComplex ? 2 * cols : cols) {
-    stride = (lanes + kLanes<R> - 1) / kLanes<R> * kLanes<R>;
-    w.assign(size_t(depth * stride), R(0));
-    if (kComplex) turned.assign(size_t(depth * stride), R(0));
-    const R* s = reinterpret_cast<const R*>(source);
-    const int64_t lds = kComplex ? 2 * ld : ld;
-    for (int64_t k = 0; k < depth; ++k)
-      for (int64_t c = 0; c < lanes; ++c) {
-        w[size_t(k * stride + c)] = s[k * lds + c];
-        if (kComplex)
-          turned[size_t(k * stride + c)] = c % 2 == 0 ? -s[k * lds + c + 1] : s[k * lds + c - 1];
-      }
-  }
-};
-
-// Rows x (Vecs vectors) of out, `lanes` of them real (the rest of the last vector not stored).
-template <class R, bool Complex, int64_t Rows, int64_t Vecs>
-inline void product_tile(const R* x, int64_t ldx, const R* w, const R* turned, int64_t ldw, R* out,
-                         int64_t ldo, int64_t depth, int64_t lanes) {
-  using V = Vector<R>;
-  constexpr int64_t L = kLanes<R>;
-  V acc[Rows][Vecs];
-  for (int64_t r = 0; r < Rows; ++r)
-    for (int64_t v = 0; v < Vecs; ++v) {
-      acc[r][v] = V{};
-      const int64_t n = std::clamp<int64_t>(lanes - v * L, 0, L);
-      std::memcpy(&acc[r][v], out + r * ldo + v * L, sizeof(R) * size_t(n));
-    }
-  for (int64_t k = 0; k < depth; ++k) {
-    V wk[Vecs], tk[Vecs];
-    for (int64_t v = 0; v < Vecs; ++v) {
-      std::memcpy(&wk[v], w + k * ldw + v * L, sizeof(V));
-      if constexpr (Complex) std::memcpy(&tk[v], turned + k * ldw + v * L, sizeof(V));
-    }
-    for (int64_t r = 0; r < Rows; ++r) {
-      if constexpr (Complex) {
-        const R a = x[r * ldx + 2 * k], b = x[r * ldx + 2 * k + 1];
-        for (int64_t v = 0; v < Vecs; ++v) {
-          acc[r][v] = multiply_add(a, wk[v], acc[r][v]);
-          acc[r][v] = multiply_add(b, tk[v], acc[r][v]);
-        }
-      } else {
-        const R a = x[r * ldx + k];
-        for (int64_t v = 0; v < Vecs; ++v) acc[r][v] = multiply_add(a, wk[v], acc[r][v]);
-      }
-    }
-  }
-  for (int64_t r = 0; r < Rows; ++r)
-    for (int64_t v = 0; v < Vecs; ++v) {
-      const int64_t n = std::clamp<int64_t>(lanes - v * L, 0, L);
-      std::memcpy(out + r * ldo + v * L, &acc[r][v], sizeof(R) * size_t(n));
-    }
-}
-
-template <class R, bool Complex, int64_t Vecs>
-void product_columns(const R* x, int64_t ldx, const R* w, const R* turned, int64_t ldw, R* out,
-                     int64_t ldo, int64_t rows, int64_t depth, int64_t lanes) {
-  int64_t i = 0;
-  for (; i + kTileRows <= rows; i += kTileRows)
-    product_tile<R, Complex, kTileRows, Vecs>(x + i * ldx, ldx, w, turned, ldw, out + i * ldo, ldo,
-                                              depth, lanes);
-  for (; i < rows; ++i)
-    product_tile<R, Complex, 1, Vecs>(x + i * ldx, ldx, w, turned, ldw, out + i * ldo, ldo, depth,
-                                      lanes);
-}
-
-// out (rows x n, leading dimension ldo) += x (rows x K, leading dimension ldx) w, row-major;
-// w padded (PaddedWeights of a K x n matrix).
-template <class T>
-void add_row_invariant_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64_t rows,
-                               const PaddedWeights<T>& w) {
-  using R = real_t<T>;
-  constexpr bool C = is_complex_v<T>;
-  constexpr int64_t L = kLanes<R>, scale = C ? 2 : 1;
-  R* o = reinterpret_cast<R*>(out);
-  const R* xr = reinterpret_cast<const R*>(x);
-  const R* turned = C ? w.turned.data() : nullptr;
-  for (int64_t j = 0; j < w.lanes;) {
-    const int64_t left = w.lanes - j;
-    if (left > L) {  // two vectors (the second may be partly padding: stride covers it)
-      const int64_t lanes = std::min(2 * L, left);
-      product_columns<R, C, 2>(xr, scale * ldx, w.w.data() + j, turned ? turned + j : nullptr,
-                               w.stride, o + j, scale * ldo, rows, w.depth, lanes);
-      j += lanes;
-    } else {
-      product_columns<R, C, 1>(xr, scale * ldx, w.w.data() + j, turned ? turned + j : nullptr,
-                               w.stride, o + j, scale * ldo, rows, w.depth, left);
-      j += left;
-    }
-  }
-}
-
-// block += x w, x a row block, w padded.
+// block += x w for a row block x, w padded: the row-invariant kernel (row_invariant_product.h).
 template <class T>
 void add_product(MutableMap<T> block, const ConstMap<T>& x, const PaddedWeights<T>& w) {
   if (x.cols() == 0 || x.rows() == 0) return;

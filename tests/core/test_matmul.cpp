@@ -1,6 +1,6 @@
-// Products are row-invariant: a row of matmul(x, w) or matmul_concat(a, b, w) depends on
-// that row of the inputs and on w alone, bit for bit, whatever the row count and the row's
-// position (so a swarm split over ranks acts as the whole swarm does). Also their accuracy
+// Products are row-invariant: a row of matmul(x, w) or matmul_concat(a, b, w)
+// depends on that row of the inputs and on w alone, bit for bit, whatever the row count and the
+// row's position (so a swarm split over ranks acts as the whole swarm does). Also their accuracy
 // against a long-double reference, across shapes around the kernel's tile edges.
 #include <catch2/catch.hpp>
 #include <cmath>
@@ -84,15 +84,21 @@ TEST_CASE("a product's rows do not depend on the other rows", "[matmul]") {
   check_row_invariance<cdouble>(gen);
 }
 
-TEST_CASE("row invariance holds in training mode and for large products", "[matmul]") {
+TEST_CASE("row invariance holds across the pool's row blocks and when recording the graph",
+          "[matmul]") {
   CVGNN_PROPERTY_GENERATOR(gen, 7302);
   // 5000 rows: several of the pool's row blocks; the last rows of the last block against the
-  // same rows alone, with the graph recorded (requires_grad weights).
+  // same rows alone.
   const auto x = Tensor<cfloat>::randn(Shape{5000, 24}, gen);
-  const Variable<cfloat> w(Tensor<cfloat>::randn(Shape{24, 40}, gen), true);
+  const Variable<cfloat> w(Tensor<cfloat>::randn(Shape{24, 40}, gen));
   const auto whole = matmul(Variable<cfloat>(x), w).value();
   const auto tail = matmul(Variable<cfloat>(rows_subset(x, 4993, 7)), w).value();
   CHECK(same_bits(tail.data(), whole.data() + 4993 * 40, 7 * 40));
   const auto one = matmul(Variable<cfloat>(rows_subset(x, 1030, 1)), w).value();
   CHECK(same_bits(one.data(), whole.data() + 1030 * 40, 40));
+  // A forward that records its graph (weights that require grad) gives the same bits.
+  const Variable<cfloat> trained(w.value(), true);
+  const auto recorded = matmul(Variable<cfloat>(rows_subset(x, 4993, 7)), trained);
+  REQUIRE(recorded.requires_grad());
+  CHECK(same_bits(recorded.value().data(), whole.data() + 4993 * 40, 7 * 40));
 }
