@@ -72,14 +72,19 @@ ConstMap<T> block_of(const ConstMap<T>& m, int64_t begin, int64_t count) {
   return {m.data() + begin * m.cols(), count, m.cols()};
 }
 
-using detail::add_row_invariant_product;
-using detail::PaddedWeights;
-
-// block += x w for a row block x, w padded: the row-invariant kernel (row_invariant_product.h).
+// The forward: out = sum of the operands' x w on fixed row blocks (the pool's), each block one
+// call of the row-invariant kernel (row_invariant_product.h), which writes its rows once.
 template <class T>
-void add_product(MutableMap<T> block, const ConstMap<T>& x, const PaddedWeights<T>& w) {
-  if (x.cols() == 0 || x.rows() == 0) return;
-  add_row_invariant_product(block.data(), block.cols(), x.data(), x.cols(), x.rows(), w);
+Tensor<T> row_invariant_blocks(const Shape& shape, std::vector<detail::RowOperand<T>> operands) {
+  auto out = Tensor<T>::uninitialized(shape);
+  const int64_t rows = shape[0], cols = shape[1];
+  parallel_for(rows, gemm_grain(rows), [&](int64_t begin, int64_t end) {
+    std::vector<detail::RowOperand<T>> block = operands;
+    for (auto& o : block) o.x += begin * o.ldx;
+    detail::row_invariant_product(out.data() + begin * cols, cols, end - begin, block.data(),
+                                  int(block.size()));
+  });
+  return out;
 }
 
 // dst = zeros, then f(dst rows [begin, begin + count), begin, count) on each row block: the zero
@@ -119,12 +124,9 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
   if (x.rank() != 2 || y.rank() != 2 || x.shape()[1] != y.shape()[0])
     throw Error("matmul: shapes " + x.shape().to_string() + " and " + y.shape().to_string() +
                 " are not [m, k] and [k, n]");
-  // Zeros, then +=: Eigen's `=` for a GEMM would zero the destination a second time.
-  const PaddedWeights<T> padded(y.data(), y.dim(1), y.dim(0), y.dim(1));
-  Tensor<T> out = blocked_product<T>(Shape{x.shape()[0], y.shape()[1]},
-                                     [&](MutableMap<T> block, int64_t begin, int64_t count) {
-                                       add_product<T>(block, rows_of(x, begin, count), padded);
-                                     });
+  const detail::PaddedWeights<T> padded(y.data(), y.dim(1), y.dim(0), y.dim(1));
+  Tensor<T> out =
+      row_invariant_blocks<T>(Shape{x.dim(0), y.dim(1)}, {{x.data(), x.dim(1), &padded}});
   Node<T>*pa = a.node(), *pb = b.node();
   return make_result<T>(
       std::move(out),
@@ -154,13 +156,10 @@ Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Vari
     throw Error("matmul_concat: shapes " + x.shape().to_string() + ", " + y.shape().to_string() +
                 " and " + m.shape().to_string() + " are not [m, k1], [m, k2] and [k1 + k2, n]");
   const int64_t ka = x.dim(1), kb = y.dim(1);
-  const PaddedWeights<T> top(m.data(), m.dim(1), ka, m.dim(1));
-  const PaddedWeights<T> bottom(m.data() + ka * m.dim(1), m.dim(1), kb, m.dim(1));
-  Tensor<T> out = blocked_product<T>(Shape{x.dim(0), m.dim(1)},
-                                     [&](MutableMap<T> block, int64_t begin, int64_t count) {
-                                       add_product<T>(block, rows_of(x, begin, count), top);
-                                       add_product<T>(block, rows_of(y, begin, count), bottom);
-                                     });
+  const detail::PaddedWeights<T> top(m.data(), m.dim(1), ka, m.dim(1));
+  const detail::PaddedWeights<T> bottom(m.data() + ka * m.dim(1), m.dim(1), kb, m.dim(1));
+  Tensor<T> out = row_invariant_blocks<T>(Shape{x.dim(0), m.dim(1)},
+                                          {{x.data(), ka, &top}, {y.data(), kb, &bottom}});
   Node<T>*pa = a.node(), *pb = b.node(), *pw = w.node();
   return make_result<T>(
       std::move(out),

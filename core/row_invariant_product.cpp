@@ -9,6 +9,8 @@
 #include <algorithm>
 #include <cstring>
 
+#include "cvgnn/core/error.h"
+
 namespace cvgnn::core::detail {
 
 namespace {
@@ -31,9 +33,9 @@ template <int64_t Vecs>
 constexpr int64_t kTileRows = Vecs == 2 ? 6 : 12;
 
 // c + a b on every lane: a multiply, then an add, never fused (this file is compiled without
-// contraction: -ffp-contract=off, core/CMakeLists.txt), so every build and every lane rounds the same way. It is also
-// the faster form on AMD Zen, whose adders and multipliers are separate pipes (measured:
-// explicit FMA intrinsics ran this kernel at 55-70% of the speed of multiply + add).
+// contraction: -ffp-contract=off, core/CMakeLists.txt), so every build and every lane rounds the
+// same way. It is also the faster form on AMD Zen, whose adders and multipliers are separate pipes
+// (measured: explicit FMA intrinsics ran this kernel at 55-70% of the speed of multiply + add).
 template <class R, class V>
 inline V multiply_add(R a, V b, V c) {
   const V product = a * b;  // its own statement: not fused even where contraction is "on"
@@ -41,42 +43,57 @@ inline V multiply_add(R a, V b, V c) {
 }
 
 // Rows x (Vecs vectors) of out, `lanes` of them real (the rest of the last vector not stored).
-template <class R, size_t Bytes, bool Complex, int64_t Rows, int64_t Vecs>
-inline void product_tile(const R* x, int64_t ldx, const R* w, const R* turned, int64_t ldw, R* out,
-                         int64_t ldo, int64_t depth, int64_t lanes) {
-  using V = Vector<R, Bytes>;
+// One operand of the tile loop: rows of x (reals, leading dimension ldx) against padded w.
+template <class R>
+struct Operand {
+  const R* x;
+  int64_t ldx;
+  const R* w;
+  const R* turned;  // complex only
+  int64_t ldw, depth;
+};
+
+// acc[r][v] <- acc[r][v] + sum over k in order of x[r, k] w[k, v] (complex: two terms per k).
+template <class R, size_t Bytes, bool Complex, int64_t Rows, int64_t Vecs, class V>
+inline void accumulate(V (&acc)[Rows][Vecs], const Operand<R>& p) {
   constexpr int64_t L = kLanes<R, Bytes>;
-  V acc[Rows][Vecs];
-  const bool full = lanes == Vecs * L;  // whole vectors: fixed-size loads and stores
-  for (int64_t r = 0; r < Rows; ++r)
-    for (int64_t v = 0; v < Vecs; ++v) {
-      if (full) {
-        std::memcpy(&acc[r][v], out + r * ldo + v * L, sizeof(V));
-      } else {
-        acc[r][v] = V{};
-        const int64_t n = std::clamp<int64_t>(lanes - v * L, 0, L);
-        std::memcpy(&acc[r][v], out + r * ldo + v * L, sizeof(R) * size_t(n));
-      }
-    }
-  for (int64_t k = 0; k < depth; ++k) {
+  for (int64_t k = 0; k < p.depth; ++k) {
     V wk[Vecs], tk[Vecs];
     for (int64_t v = 0; v < Vecs; ++v) {
-      std::memcpy(&wk[v], w + k * ldw + v * L, sizeof(V));
-      if constexpr (Complex) std::memcpy(&tk[v], turned + k * ldw + v * L, sizeof(V));
+      std::memcpy(&wk[v], p.w + k * p.ldw + v * L, sizeof(V));
+      if constexpr (Complex) std::memcpy(&tk[v], p.turned + k * p.ldw + v * L, sizeof(V));
     }
     for (int64_t r = 0; r < Rows; ++r) {
       if constexpr (Complex) {
-        const R a = x[r * ldx + 2 * k], b = x[r * ldx + 2 * k + 1];
+        const R a = p.x[r * p.ldx + 2 * k], b = p.x[r * p.ldx + 2 * k + 1];
         for (int64_t v = 0; v < Vecs; ++v) {
           acc[r][v] = multiply_add(a, wk[v], acc[r][v]);
           acc[r][v] = multiply_add(b, tk[v], acc[r][v]);
         }
       } else {
-        const R a = x[r * ldx + k];
+        const R a = p.x[r * p.ldx + k];
         for (int64_t v = 0; v < Vecs; ++v) acc[r][v] = multiply_add(a, wk[v], acc[r][v]);
       }
     }
   }
+}
+
+// Rows x (Vecs vectors) of out, `lanes` of them real (the rest of the last vector not stored):
+// out = sum of the operands' products (from zero: nothing is read from out).
+template <class R, size_t Bytes, bool Complex, int64_t Rows, int64_t Vecs>
+inline void product_tile(const Operand<R>* ops, int count, int64_t row, R* out, int64_t ldo,
+                         int64_t lanes) {
+  using V = Vector<R, Bytes>;
+  constexpr int64_t L = kLanes<R, Bytes>;
+  V acc[Rows][Vecs];
+  for (int64_t r = 0; r < Rows; ++r)
+    for (int64_t v = 0; v < Vecs; ++v) acc[r][v] = V{};
+  for (int i = 0; i < count; ++i) {
+    Operand<R> p = ops[i];
+    p.x += row * p.ldx;
+    accumulate<R, Bytes, Complex, Rows, Vecs>(acc, p);
+  }
+  const bool full = lanes == Vecs * L;  // whole vectors: fixed-size stores
   for (int64_t r = 0; r < Rows; ++r)
     for (int64_t v = 0; v < Vecs; ++v) {
       if (full) {
@@ -89,18 +106,15 @@ inline void product_tile(const R* x, int64_t ldx, const R* w, const R* turned, i
 }
 
 template <class R, size_t Bytes, bool Complex, int64_t Vecs>
-void product_columns(const R* x, int64_t ldx, const R* w, const R* turned, int64_t ldw, R* out,
-                     int64_t ldo, int64_t rows, int64_t depth, int64_t lanes) {
+void product_columns(const Operand<R>* ops, int count, int64_t rows, R* out, int64_t ldo,
+                     int64_t lanes) {
   constexpr int64_t tile = kTileRows<Vecs>;
   int64_t i = 0;
   for (; i + tile <= rows; i += tile)
-    product_tile<R, Bytes, Complex, tile, Vecs>(x + i * ldx, ldx, w, turned, ldw, out + i * ldo,
-                                                ldo, depth, lanes);
+    product_tile<R, Bytes, Complex, tile, Vecs>(ops, count, i, out + i * ldo, ldo, lanes);
   for (; i < rows; ++i)
-    product_tile<R, Bytes, Complex, 1, Vecs>(x + i * ldx, ldx, w, turned, ldw, out + i * ldo, ldo,
-                                             depth, lanes);
+    product_tile<R, Bytes, Complex, 1, Vecs>(ops, count, i, out + i * ldo, ldo, lanes);
 }
-
 }  // namespace
 
 template <class T>
@@ -121,42 +135,46 @@ PaddedWeights<T>::PaddedWeights(const T* source, int64_t ld, int64_t rows, int64
 }
 
 template <class T>
-void add_row_invariant_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64_t rows,
-                               const PaddedWeights<T>& w) {
+void row_invariant_product(T* out, int64_t ldo, int64_t rows, const RowOperand<T>* operands,
+                           int count) {
   using R = real_t<T>;
   constexpr bool C = is_complex_v<T>;
   constexpr int64_t L = kLanes<R>, scale = C ? 2 : 1;
   constexpr size_t kHalf = kVectorBytes / 2;
+  if (count < 1 || count > 2) throw Error("row_invariant_product: 1 or 2 operands");
+  const int64_t total = operands[0].w->lanes;
   R* o = reinterpret_cast<R*>(out);
-  const R* xr = reinterpret_cast<const R*>(x);
-  const R* turned = C ? w.turned.data() : nullptr;
   // Column blocks two vectors wide, then one, then half a vector for a narrow rest (a width-8
   // float layer fills half an AVX-512 vector). The padded stride covers every block's reads.
-  for (int64_t j = 0; j < w.lanes;) {
-    const int64_t left = w.lanes - j;
-    const R* wj = w.w.data() + j;
-    const R* tj = turned ? turned + j : nullptr;
+  for (int64_t j = 0; j < total;) {
+    const int64_t left = total - j;
+    Operand<R> ops[2];
+    for (int i = 0; i < count; ++i) {
+      const PaddedWeights<T>& w = *operands[i].w;
+      ops[i] = {reinterpret_cast<const R*>(operands[i].x),
+                scale * operands[i].ldx,
+                w.w.data() + j,
+                C ? w.turned.data() + j : nullptr,
+                w.stride,
+                w.depth};
+    }
     if (left > L) {
       const int64_t lanes = std::min(2 * L, left);
-      product_columns<R, kVectorBytes, C, 2>(xr, scale * ldx, wj, tj, w.stride, o + j, scale * ldo,
-                                             rows, w.depth, lanes);
+      product_columns<R, kVectorBytes, C, 2>(ops, count, rows, o + j, scale * ldo, lanes);
       j += lanes;
     } else if (left > L / 2 || kHalf < 16) {
-      product_columns<R, kVectorBytes, C, 1>(xr, scale * ldx, wj, tj, w.stride, o + j, scale * ldo,
-                                             rows, w.depth, left);
+      product_columns<R, kVectorBytes, C, 1>(ops, count, rows, o + j, scale * ldo, left);
       j += left;
     } else {
-      product_columns<R, kHalf, C, 1>(xr, scale * ldx, wj, tj, w.stride, o + j, scale * ldo, rows,
-                                      w.depth, left);
+      product_columns<R, kHalf, C, 1>(ops, count, rows, o + j, scale * ldo, left);
       j += left;
     }
   }
 }
 
-#define CVGNN_INSTANTIATE(T)                                                       \
-  template struct PaddedWeights<T>;                                                \
-  template void add_row_invariant_product(T*, int64_t, const T*, int64_t, int64_t, \
-                                          const PaddedWeights<T>&);
+#define CVGNN_INSTANTIATE(T)        \
+  template struct PaddedWeights<T>; \
+  template void row_invariant_product(T*, int64_t, int64_t, const RowOperand<T>*, int);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)
 CVGNN_INSTANTIATE(cfloat)

@@ -2,7 +2,7 @@
 //   out[i, :] += x[i, :] w,
 // each element computed by the same sequence of roundings over k in order, whatever the row
 // count, the row's position or the thread count:
-//   real:     out[i, j] <- out[i, j] + x[i, k] w[k, j]            (a multiply, then an add)
+//   real:     out[i, j] <- out[i, j] + x[i, k] w[k, j]   (from 0; a multiply, then an add)
 //   complex:  with x[i, k] = a + i b and w[k, j] = u + i v,
 //             re <- (re + a u) + b (-v),  im <- (im + a v) + b u.
 // Eigen's GEMM does not promise that (rows past its last full panel, and few-row products, sum
@@ -28,9 +28,19 @@ struct PaddedWeights {
   PaddedWeights(const T* source, int64_t ld, int64_t depth, int64_t cols);
 };
 
-// out (rows x cols, leading dimension ldo) += x (rows x depth, leading dimension ldx) w.
+// One term x w of a product: x (rows x depth, leading dimension ldx) and w padded.
 template <class T>
-void add_row_invariant_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64_t rows,
-                               const PaddedWeights<T>& w);
+struct RowOperand {
+  const T* x;
+  int64_t ldx;
+  const PaddedWeights<T>* w;
+};
+
+// out (rows x cols, leading dimension ldo) = sum of the operands' x w (one or two terms, the
+// same cols; a SAGE layer's [x_i ; a_i] W is two), written without reading out: no zero fill,
+// one pass over the output.
+template <class T>
+void row_invariant_product(T* out, int64_t ldo, int64_t rows, const RowOperand<T>* operands,
+                           int count);
 
 }  // namespace cvgnn::core::detail
