@@ -42,7 +42,6 @@ inline V multiply_add(R a, V b, V c) {
   return c + product;
 }
 
-// Rows x (Vecs vectors) of out, `lanes` of them real (the rest of the last vector not stored).
 // One operand of the tile loop: rows of x (reals, leading dimension ldx) against padded w.
 template <class R>
 struct Operand {
@@ -151,10 +150,12 @@ void row_invariant_product(T* out, int64_t ldo, int64_t rows, const RowOperand<T
     Operand<R> ops[2];
     for (int i = 0; i < count; ++i) {
       const PaddedWeights<T>& w = *operands[i].w;
+      // A term with K = 0 adds nothing and has no rows of w to point into.
+      const bool empty = w.depth == 0;
       ops[i] = {reinterpret_cast<const R*>(operands[i].x),
                 scale * operands[i].ldx,
-                w.w.data() + j,
-                C ? w.turned.data() + j : nullptr,
+                empty ? nullptr : w.w.data() + j,
+                C && !empty ? w.turned.data() + j : nullptr,
                 w.stride,
                 w.depth};
     }
