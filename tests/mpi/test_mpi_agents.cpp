@@ -1,6 +1,7 @@
 // The per-agent runtime over K ranks: on random graphs (isolated nodes, ranks without agents,
-// multi-edges and self loops) the outputs equal nn::run_agents bit for bit and the batched
-// forward up to rounding, for invariant and baseline models in double and float.
+// multi-edges and self loops) the outputs equal nn::run_agents and the batched forward bit for
+// bit, for invariant and baseline models in double and float (the products are row-invariant,
+// core/row_invariant_product.h, so one agent's rows round as they do inside the batch).
 #include <algorithm>
 #include <cmath>
 
@@ -65,9 +66,9 @@ int main() {
     const nn::BaselineGNN<double> baseline(6, 2, gen);
     const nn::InvariantGNN<float> invariant_f(6, 2, gen);
     for (int64_t n : {1, 2, 3, 7, 20, 45}) {
-      MPI_CHECK((check<double, core::cdouble>(invariant, n, 3, gen, world)) < 1e-12);
-      MPI_CHECK((check<double, double>(baseline, n, 6, gen, world)) < 1e-12);
-      MPI_CHECK((check<float, core::cfloat>(invariant_f, n, 3, gen, world)) < 1e-4);
+      MPI_CHECK((check<double, core::cdouble>(invariant, n, 3, gen, world)) == 0.0);
+      MPI_CHECK((check<double, double>(baseline, n, 6, gen, world)) == 0.0);
+      MPI_CHECK((check<float, core::cfloat>(invariant_f, n, 3, gen, world)) == 0.0);
     }
   });
 }
