@@ -18,7 +18,8 @@ namespace {
 template <class T>
 Tensor<T> rows_subset(const Tensor<T>& t, int64_t begin, int64_t count) {
   Tensor<T> out(Shape{count, t.dim(1)});
-  if (count > 0) std::memcpy(out.data(), t.data() + begin * t.dim(1), sizeof(T) * count * t.dim(1));
+  if (count > 0 && t.dim(1) > 0)  // memcpy takes no null pointer, even for 0 bytes
+    std::memcpy(out.data(), t.data() + begin * t.dim(1), sizeof(T) * count * t.dim(1));
   return out;
 }
 
