@@ -8,7 +8,6 @@
 //   grad_a = G w_top^H,  grad_b = G w_bottom^H,  grad_w = [a^H G ; b^H G].
 #include <Eigen/Core>
 #include <algorithm>
-#include <cstring>
 #include <utility>
 #include <vector>
 
@@ -79,10 +78,8 @@ Tensor<T> row_invariant_blocks(const Shape& shape, std::vector<detail::RowOperan
   auto out = Tensor<T>::uninitialized(shape);
   const int64_t rows = shape[0], cols = shape[1];
   parallel_for(rows, gemm_grain(rows), [&](int64_t begin, int64_t end) {
-    std::vector<detail::RowOperand<T>> block = operands;
-    for (auto& o : block) o.x += begin * o.ldx;
-    detail::row_invariant_product(out.data() + begin * cols, cols, end - begin, block.data(),
-                                  int(block.size()));
+    detail::row_invariant_product(out.data(), cols, begin, end, operands.data(),
+                                  int(operands.size()));
   });
   return out;
 }

@@ -134,15 +134,16 @@ PaddedWeights<T>::PaddedWeights(const T* source, int64_t ld, int64_t rows, int64
 }
 
 template <class T>
-void row_invariant_product(T* out, int64_t ldo, int64_t rows, const RowOperand<T>* operands,
-                           int count) {
+void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
+                           const RowOperand<T>* operands, int count) {
   using R = real_t<T>;
   constexpr bool C = is_complex_v<T>;
   constexpr int64_t L = kLanes<R>, scale = C ? 2 : 1;
   constexpr size_t kHalf = kVectorBytes / 2;
   if (count < 1 || count > 2) throw Error("row_invariant_product: 1 or 2 operands");
   const int64_t total = operands[0].w->lanes;
-  R* o = reinterpret_cast<R*>(out);
+  const int64_t rows = end - begin;
+  R* o = reinterpret_cast<R*>(out) + scale * begin * ldo;
   // Column blocks two vectors wide, then one, then half a vector for a narrow rest (a width-8
   // float layer fills half an AVX-512 vector). The padded stride covers every block's reads.
   for (int64_t j = 0; j < total;) {
@@ -152,7 +153,7 @@ void row_invariant_product(T* out, int64_t ldo, int64_t rows, const RowOperand<T
       const PaddedWeights<T>& w = *operands[i].w;
       // A term with K = 0 adds nothing and has no rows of w to point into.
       const bool empty = w.depth == 0;
-      ops[i] = {reinterpret_cast<const R*>(operands[i].x),
+      ops[i] = {reinterpret_cast<const R*>(operands[i].x) + scale * begin * operands[i].ldx,
                 scale * operands[i].ldx,
                 empty ? nullptr : w.w.data() + j,
                 C && !empty ? w.turned.data() + j : nullptr,
@@ -175,7 +176,7 @@ void row_invariant_product(T* out, int64_t ldo, int64_t rows, const RowOperand<T
 
 #define CVGNN_INSTANTIATE(T)        \
   template struct PaddedWeights<T>; \
-  template void row_invariant_product(T*, int64_t, int64_t, const RowOperand<T>*, int);
+  template void row_invariant_product(T*, int64_t, int64_t, int64_t, const RowOperand<T>*, int);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)
 CVGNN_INSTANTIATE(cfloat)

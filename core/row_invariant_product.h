@@ -36,11 +36,12 @@ struct RowOperand {
   const PaddedWeights<T>* w;
 };
 
-// out (rows x cols, leading dimension ldo) = sum of the operands' x w (one or two terms, the
-// same cols; a SAGE layer's [x_i ; a_i] W is two), written without reading out: no zero fill,
-// one pass over the output.
+// Rows [begin, end) of out (leading dimension ldo) = the same rows of the sum of the operands'
+// x w (one or two terms, the same cols; a SAGE layer's [x_i ; a_i] W is two), written without
+// reading out: no zero fill, one pass over the output. Row blocks of one product may run
+// concurrently.
 template <class T>
-void row_invariant_product(T* out, int64_t ldo, int64_t rows, const RowOperand<T>* operands,
-                           int count);
+void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
+                           const RowOperand<T>* operands, int count);
 
 }  // namespace cvgnn::core::detail
