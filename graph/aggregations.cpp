@@ -566,29 +566,33 @@ void check_orders_dtype(const RotationOrders& orders, const Graph& graph, const 
                 ") need the graph's edge rotations, and it has none");
 }
 
-// alpha = softmax over each node's incoming edges, per head. The scores are copied into slot
-// order (each node's incoming edges contiguous) and shifted by the node's maximum, so that the
-// exponentials are one vectorised pass over a contiguous array (a scalar exp per edge and head
-// was most of the op), then normalised per node and written back in edge order. H > 0: the head
-// count at compile time (the row copies are then a few moves, not a memmove call each).
-template <class R, int H>
-void softmax_node_range(const Topology& t, const R* s, R* out, int64_t runtime_heads, int64_t first,
-                        int64_t last) {
+// alpha = softmax over each node's incoming edges, per head, of score(k, i, h) for slot k of node
+// i. The scores are written in slot order (each node's incoming edges contiguous) and shifted by
+// the node's maximum, so that the exponentials are one vectorised pass over a contiguous array
+// (a scalar exp per edge and head was most of the op), then normalised per node and written back
+// in edge order. H > 0: the head count at compile time, so that the per-node maxima and totals
+// live in registers (in a heap array they were reloaded after every store to the scores).
+template <class R, int H, class Score>
+void softmax_node_range(const Topology& t, const Score& score, R* out, int64_t runtime_heads,
+                        int64_t first, int64_t last) {
   constexpr R minus_inf = -std::numeric_limits<R>::infinity();
+  constexpr int64_t kStack = H > 0 ? H : 1;
   const int64_t heads = H > 0 ? H : runtime_heads;
   const int64_t first_slot = t.in_ptr[first], slots = t.in_ptr[last] - first_slot;
-  auto buffer = Tensor<R>::uninitialized(Shape{slots * heads});
-  auto peaks = Tensor<R>::uninitialized(Shape{heads});
+  std::vector<R> buffer(size_t(slots * heads));
+  std::vector<R> heap(H > 0 ? 0 : size_t(heads));
+  R stack[kStack];
+  R* top = H > 0 ? stack : heap.data();
   R* v = buffer.data();  // slot k of the graph at (k - first_slot) * heads
-  R* top = peaks.data();
   for (int64_t i = first; i < last; ++i) {
     const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
     for (int64_t h = 0; h < heads; ++h) top[h] = minus_inf;
     for (int64_t k = begin; k < end; ++k) {
-      const R* row = s + t.in_edge[k] * heads;
+      R* row = v + (k - first_slot) * heads;
       for (int64_t h = 0; h < heads; ++h) {
-        v[(k - first_slot) * heads + h] = row[h];
-        top[h] = std::max(top[h], row[h]);
+        const R x = score(k, i, h);
+        row[h] = x;
+        top[h] = std::max(top[h], x);
       }
     }
     // All -inf: every weight 0 (exp(-inf - -inf) would be NaN; exp(-inf) is 0).
@@ -611,12 +615,86 @@ void softmax_node_range(const Topology& t, const R* s, R* out, int64_t runtime_h
   }
 }
 
-// softmax_node_range over blocks of nodes: a block writes the rows of its nodes' incoming edges.
-template <class R, int H>
-void softmax_rows(const Topology& t, const R* s, R* out, int64_t heads) {
+// softmax_node_range over blocks of nodes (a block writes the rows of its nodes' incoming
+// edges), with the head count fixed at compile time for the common counts.
+template <class R, class MakeScore>
+void softmax_rows(const Topology& t, const MakeScore& make_score, R* out, int64_t heads) {
+  const auto run = [&]<int H>() {
+    const auto score = make_score.template operator()<H>();
+    detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
+      softmax_node_range<R, H>(t, score, out, heads, first, last);
+    });
+  };
+  switch (heads) {
+    case 1:
+      return run.template operator()<1>();
+    case 2:
+      return run.template operator()<2>();
+    case 4:
+      return run.template operator()<4>();
+    case 8:
+      return run.template operator()<8>();
+    default:
+      return run.template operator()<0>();
+  }
+}
+
+// Backward of a softmax over incoming edges, per node i and head (g, alpha in edge order):
+//   grad_s_e = alpha_e (g_e - sum_{e' -> i} alpha_e' g_e'),
+// handed to emit(k, i, h, grad_s) for every slot k of i.
+template <class R, int H, class Emit>
+void softmax_backward_rows(const Topology& t, const R* alpha, const R* g, int64_t runtime_heads,
+                           const Emit& emit) {
+  const int64_t heads = H > 0 ? H : runtime_heads;
   detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
-    softmax_node_range<R, H>(t, s, out, heads, first, last);
+    constexpr int64_t kStack = H > 0 ? H : 1;
+    std::vector<R> heap(H > 0 ? 0 : size_t(heads));
+    R stack[kStack];
+    R* dot = H > 0 ? stack : heap.data();
+    for (int64_t i = first; i < last; ++i) {
+      for (int64_t h = 0; h < heads; ++h) dot[h] = 0;
+      for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+        const int64_t at = t.in_edge[k] * heads;
+        for (int64_t h = 0; h < heads; ++h) dot[h] += alpha[at + h] * g[at + h];
+      }
+      for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+        const int64_t at = t.in_edge[k] * heads;
+        for (int64_t h = 0; h < heads; ++h) emit(k, i, h, alpha[at + h] * (g[at + h] - dot[h]));
+      }
+    }
   });
+}
+
+template <class R, class Emit>
+void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t heads,
+                      const Emit& emit) {
+  switch (heads) {
+    case 1:
+      return softmax_backward_rows<R, 1>(t, alpha, g, 1, emit);
+    case 2:
+      return softmax_backward_rows<R, 2>(t, alpha, g, 2, emit);
+    case 4:
+      return softmax_backward_rows<R, 4>(t, alpha, g, 4, emit);
+    case 8:
+      return softmax_backward_rows<R, 8>(t, alpha, g, 8, emit);
+    default:
+      return softmax_backward_rows<R, 0>(t, alpha, g, heads, emit);
+  }
+}
+
+// Throws unless every value is finite or -inf (NaN and +inf have no softmax weight).
+template <class R>
+void check_scores(const Tensor<R>& s, int64_t heads, const char* op, const char* what,
+                  const char* row) {
+  // A branch-free count first (it vectorises); the position only when there is something to
+  // report.
+  int64_t bad = 0;
+  for (int64_t k = 0; k < s.numel(); ++k)
+    bad += (s[k] != s[k]) | (s[k] == std::numeric_limits<R>::infinity());
+  for (int64_t k = 0; bad > 0 && k < s.numel(); ++k)
+    if (std::isnan(s[k]) || s[k] == std::numeric_limits<R>::infinity())
+      throw Error(std::string(op) + ": " + what + " " + std::to_string(double(s[k])) + " of " +
+                  row + " " + std::to_string(k / std::max<int64_t>(heads, 1)) + " is not finite");
 }
 
 }  // namespace
@@ -660,56 +738,108 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
     throw Error(std::string(op) + ": scores of shape " + s.shape().to_string() +
                 " must be [E] or [E, H]");
   const int64_t heads = row_size(s.shape());
-  // A branch-free count first (it vectorises); the position only when there is something to
-  // report.
-  int64_t bad = 0;
-  for (int64_t k = 0; k < s.numel(); ++k)
-    bad += (s[k] != s[k]) | (s[k] == std::numeric_limits<R>::infinity());
-  for (int64_t k = 0; bad > 0 && k < s.numel(); ++k)
-    if (std::isnan(s[k]) || s[k] == std::numeric_limits<R>::infinity())
-      throw Error(std::string(op) + ": score " + std::to_string(double(s[k])) + " of edge " +
-                  std::to_string(k / std::max<int64_t>(heads, 1)) + " is not finite");
+  check_scores(s, heads, op, "score", "edge");
   const Topology& t = graph.topology();
   auto out = Tensor<R>::uninitialized(s.shape());
-  switch (heads) {
-    case 1:
-      softmax_rows<R, 1>(t, s.data(), out.data(), 1);
-      break;
-    case 2:
-      softmax_rows<R, 2>(t, s.data(), out.data(), 2);
-      break;
-    case 4:
-      softmax_rows<R, 4>(t, s.data(), out.data(), 4);
-      break;
-    case 8:
-      softmax_rows<R, 8>(t, s.data(), out.data(), 8);
-      break;
-    default:
-      softmax_rows<R, 0>(t, s.data(), out.data(), heads);
-  }
+  const R* sv = s.data();
+  const int64_t* in_edge = t.in_edge.data();
+  softmax_rows<R>(
+      t,
+      [&]<int H>() {
+        const int64_t hs = H > 0 ? H : heads;
+        return [sv, in_edge, hs](int64_t k, int64_t, int64_t h) { return sv[in_edge[k] * hs + h]; };
+      },
+      out.data(), heads);
   Node<R>* ps = scores.node();
   return core::make_result<R>(
       std::move(out),
       [ps, topo = graph.topology_ptr(), heads](Node<R>& self) {
-        // grad_s_e = alpha_e (g_e - sum_{e' -> i} alpha_e' g_e'), per head.
         const Topology& t = *topo;
-        const R *alpha = self.value.data(), *g = self.grad.data();
         auto gs = Tensor<R>::uninitialized(ps->value.shape());
-        std::vector<R> dot(static_cast<size_t>(heads));
-        for (int64_t i = 0; i < t.num_nodes; ++i) {
-          std::fill(dot.begin(), dot.end(), R(0));
-          for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
-            const int64_t at = t.in_edge[k] * heads;
-            for (int64_t h = 0; h < heads; ++h) dot[h] += alpha[at + h] * g[at + h];
-          }
-          for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
-            const int64_t at = t.in_edge[k] * heads;
-            for (int64_t h = 0; h < heads; ++h) gs[at + h] = alpha[at + h] * (g[at + h] - dot[h]);
-          }
-        }
+        R* out = gs.data();
+        const int64_t* in_edge = t.in_edge.data();
+        softmax_backward<R>(t, self.value.data(), self.grad.data(), heads,
+                            [out, in_edge, heads](int64_t k, int64_t, int64_t h, R grad) {
+                              out[in_edge[k] * heads + h] = grad;
+                            });
         core::send_grad(ps, std::move(gs));
       },
       scores);
+}
+
+template <class R>
+Variable<R> additive_attention(const Variable<R>& source_logits, const Variable<R>& target_logits,
+                               const Graph& graph, std::type_identity_t<R> negative_slope) {
+  const char* op = "additive_attention";
+  const Tensor<R>& a = source_logits.value();
+  const Tensor<R>& b = target_logits.value();
+  const int64_t n = graph.num_nodes();
+  if (a.rank() != 2 || a.dim(0) != n || a.dim(1) < 1)
+    throw Error(std::string(op) + ": source_logits of shape " + a.shape().to_string() +
+                " must be [" + std::to_string(n) + ", H] (one row per node)");
+  if (b.shape() != a.shape())
+    throw Error(std::string(op) + ": target_logits of shape " + b.shape().to_string() +
+                " must match source_logits " + a.shape().to_string());
+  if (!std::isfinite(negative_slope))
+    throw Error(std::string(op) + ": negative_slope " + std::to_string(double(negative_slope)) +
+                " is not finite");
+  const int64_t heads = a.dim(1);
+  check_scores(a, heads, op, "source logit", "node");
+  check_scores(b, heads, op, "target logit", "node");
+  const Topology& t = graph.topology();
+  auto out = Tensor<R>::uninitialized(Shape{graph.num_edges(), heads});
+  const R *av = a.data(), *bv = b.data();
+  const int64_t* in_src = t.in_src.data();
+  const R slope = negative_slope;
+  softmax_rows<R>(
+      t,
+      [&]<int H>() {
+        const int64_t hs = H > 0 ? H : heads;
+        return [av, bv, in_src, hs, slope](int64_t k, int64_t i, int64_t h) {
+          // max(x, 0) + slope min(x, 0): leaky_relu without a branch (a score's sign is
+          // unpredictable, and a mispredicted branch per edge cost more than the arithmetic).
+          const R x = av[in_src[k] * hs + h] + bv[i * hs + h];
+          return std::max(x, R(0)) + slope * std::min(x, R(0));
+        };
+      },
+      out.data(), heads);
+  Node<R>*pa = source_logits.node(), *pb = target_logits.node();
+  auto backward = [pa, pb, topo = graph.topology_ptr(), heads, slope](Node<R>& self) {
+    // grad_raw_e = leaky_relu'(a_j + b_i) grad_s_e (slope at 0, as PyTorch), then
+    //   grad_b_i = sum_{e -> i} grad_raw_e   (by destination, in the same pass)
+    //   grad_a_j = sum_{e from j} grad_raw_e (by source, over the transposed CSR).
+    const Topology& t = *topo;
+    const R *av = pa->value.data(), *bv = pb->value.data();
+    const int64_t* in_src = t.in_src.data();
+    const int64_t* in_edge = t.in_edge.data();
+    auto raw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});  // grad_raw, edge order
+    Tensor<R> gb(pb->value.shape());
+    R *graw = raw.data(), *gbv = gb.data();
+    softmax_backward<R>(t, self.value.data(), self.grad.data(), heads,
+                        [=](int64_t k, int64_t i, int64_t h, R grad) {
+                          const R x = av[in_src[k] * heads + h] + bv[i * heads + h];
+                          const R gr = grad * (R(x > 0) + slope * R(x <= 0));
+                          graw[in_edge[k] * heads + h] = gr;
+                          gbv[i * heads + h] += gr;
+                        });
+    if (pa->requires_grad) {
+      auto ga = Tensor<R>::uninitialized(pa->value.shape());
+      R* gav = ga.data();
+      detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
+        for (int64_t j = first; j < last; ++j) {
+          R* row = gav + j * heads;
+          for (int64_t h = 0; h < heads; ++h) row[h] = 0;
+          for (int64_t k = t.out_ptr[j]; k < t.out_ptr[j + 1]; ++k) {
+            const R* g = graw + t.out_edge[k] * heads;
+            for (int64_t h = 0; h < heads; ++h) row[h] += g[h];
+          }
+        }
+      });
+      core::send_grad(pa, std::move(ga));
+    }
+    core::send_grad(pb, std::move(gb));
+  };
+  return core::make_result<R>(std::move(out), std::move(backward), source_logits, target_logits);
 }
 
 template <class T>
@@ -807,11 +937,13 @@ CVGNN_INSTANTIATE(double)
 CVGNN_INSTANTIATE(core::cfloat)
 CVGNN_INSTANTIATE(core::cdouble)
 #undef CVGNN_INSTANTIATE
-#define CVGNN_INSTANTIATE(R)                                                         \
-  template Variable<R> edge_softmax(const Variable<R>&, const Graph&);               \
-  template Variable<R> edge_max(const Variable<R>&, const Graph&);                   \
-  template Variable<R> edge_min(const Variable<R>&, const Graph&);                   \
-  template Variable<R> scatter_max(const Variable<R>&, const core::Index&, int64_t); \
+#define CVGNN_INSTANTIATE(R)                                                                    \
+  template Variable<R> edge_softmax(const Variable<R>&, const Graph&);                          \
+  template Variable<R> additive_attention(const Variable<R>&, const Variable<R>&, const Graph&, \
+                                          std::type_identity_t<R>);                             \
+  template Variable<R> edge_max(const Variable<R>&, const Graph&);                              \
+  template Variable<R> edge_min(const Variable<R>&, const Graph&);                              \
+  template Variable<R> scatter_max(const Variable<R>&, const core::Index&, int64_t);            \
   template Variable<R> scatter_min(const Variable<R>&, const core::Index&, int64_t);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)

@@ -9,7 +9,10 @@
 //       and head (attention coefficients, GCN normalisation). kSum or kMean (divides by
 //       max(count_i, 1), not by the sum of the weights).
 //   edge_softmax(s, G)        alpha_e = exp(s_e - max_i) / sum_{e' -> i} exp(s_e' - max_i), per
-//   head edge_sum / edge_max / edge_min (e, G)   per-node reductions of edge rows over incoming
+//   head
+//   additive_attention(a, b, G, slope)   alpha = edge_softmax(leaky_relu(a_j + b_i)) per edge
+//   e = j -> i and head, from per-node logits (GAT's scores), without building the scores
+//   edge_sum / edge_max / edge_min (e, G)   per-node reductions of edge rows over incoming
 //   edges scatter_max / scatter_min (src, index, N)   the same over any index, like scatter_sum
 //   rotate_edges(e, G, orders)   out[e, c] = rot_e^{k_c} * e[e, c]
 //
@@ -20,6 +23,7 @@
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
 
 #include "cvgnn/core/index.h"
 #include "cvgnn/core/variable.h"
@@ -49,6 +53,19 @@ core::Variable<T> rotated_aggregate(const core::Variable<T>& x, const Graph& gra
 // Backward: grad_s_e = alpha_e (g_e - sum_{e' -> i} alpha_e' g_e').
 template <class R>
 core::Variable<R> edge_softmax(const core::Variable<R>& scores, const Graph& graph);
+
+// GAT's attention weights from per-node logits, in one kernel:
+//   s[e, h] = leaky_relu(source_logits[j, h] + target_logits[i, h], negative_slope)
+//   alpha = edge_softmax(s, G)                                  for every edge e = j -> i,
+// i.e. edge_softmax(leaky_relu(gather(a, src) + gather(b, dst))) without the [E, H] scores and
+// their five nodes. source_logits and target_logits: [N, H] real (order 0; for an equivariant
+// layer, built from invariants such as |h|); result [E, H] in edge order. NaN or +inf in a logit,
+// or a non-finite slope -> core::Error. Gradients to both logits, with leaky_relu' = slope at 0
+// (as PyTorch).
+template <class R>
+core::Variable<R> additive_attention(const core::Variable<R>& source_logits,
+                                     const core::Variable<R>& target_logits, const Graph& graph,
+                                     std::type_identity_t<R> negative_slope);
 
 // out_i = sum over incoming edges of edge_values[e] (in CSR order); [E, ...] -> [N, ...].
 template <class T>

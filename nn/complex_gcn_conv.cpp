@@ -1,6 +1,7 @@
 #include "cvgnn/nn/complex_gcn_conv.h"
 
 #include <cmath>
+#include <vector>
 
 #include "cvgnn/core/ops.h"
 
@@ -26,12 +27,16 @@ core::Variable<std::complex<R>> ComplexGCNConv<R>::forward(const core::Variable<
 
 template <class R>
 Message<std::complex<R>> ComplexGCNConv<R>::message(const EdgeInputs<C>& edges) const {
-  // w_e = 1 / sqrt(d_i d_j) with d = in-degree + 1, a constant of the graph.
+  // w_e = 1 / sqrt(d_i d_j) with d = in-degree + 1, a constant of the graph: s = 1 / sqrt(d) per
+  // node, then one product per edge (a square root per edge was a sixth of a training step).
   const graph::Graph& g = edges.graph();
   const auto& degree = g.in_degree();
+  std::vector<R> s(size_t(g.num_nodes()));
+  for (int64_t i = 0; i < g.num_nodes(); ++i) s[size_t(i)] = R(1.0 / std::sqrt(degree[i] + 1.0));
   auto w = core::Tensor<R>::uninitialized(core::Shape{g.num_edges(), 1});
-  for (int64_t e = 0; e < g.num_edges(); ++e)
-    w[e] = R(1.0 / std::sqrt((degree[g.src()[e]] + 1.0) * (degree[g.dst()[e]] + 1.0)));
+  const int64_t* src = g.src().data();
+  const int64_t* dst = g.dst().data();
+  for (int64_t e = 0; e < g.num_edges(); ++e) w[e] = s[size_t(src[e])] * s[size_t(dst[e])];
   return edges.rotated_x_j().weighted(core::Variable<R>(std::move(w)));
 }
 

@@ -1,5 +1,7 @@
 #include "cvgnn/nn/message_passing.h"
 
+#include <cmath>
+
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/aggregations.h"
 #include "cvgnn/graph/message_passing.h"
@@ -11,8 +13,8 @@ namespace {
 template <class T>
 void check_rows(const core::Variable<T>& v, int64_t rows, int64_t cols, const char* what) {
   if (v.value().rank() != 2 || v.dim(0) != rows || (cols >= 0 && v.dim(1) != cols))
-    throw core::Error(std::string("Message: ") + what + " must be [" + std::to_string(rows) +
-                      ", " + (cols >= 0 ? std::to_string(cols) : std::string("H")) + "], got " +
+    throw core::Error(std::string("Message: ") + what + " must be [" + std::to_string(rows) + ", " +
+                      (cols >= 0 ? std::to_string(cols) : std::string("H")) + "], got " +
                       v.shape().to_string());
 }
 
@@ -96,8 +98,34 @@ Message<T> Message<T>::scored(core::Variable<R> scores) const {
   if (scores.value().rank() != 2 || scores.dim(1) < 1 || channels() % scores.dim(1) != 0)
     throw core::Error("Message: scores must be [E, H] with H dividing " +
                       std::to_string(channels()) + " channels, got " + scores.shape().to_string());
+  if (source_logits_.defined())
+    throw core::Error("Message: already scored (scored_additive); give one kind of scores");
   Message m = *this;
   m.scores_ = std::move(scores);
+  return m;
+}
+
+template <class T>
+Message<T> Message<T>::scored_additive(core::Variable<R> source_logits,
+                                       core::Variable<R> target_logits,
+                                       double negative_slope) const {
+  for (const auto* p : {&source_logits, &target_logits})
+    if (!p->defined() || p->value().rank() != 2 || p->dim(1) < 1 || channels() % p->dim(1) != 0)
+      throw core::Error("Message: additive logits must be [N, H] with H dividing " +
+                        std::to_string(channels()) + " channels, got " +
+                        (p->defined() ? p->shape().to_string() : std::string("none")));
+  if (source_logits.shape() != target_logits.shape())
+    throw core::Error("Message: source_logits " + source_logits.shape().to_string() +
+                      " and target_logits " + target_logits.shape().to_string() + " differ");
+  if (!std::isfinite(negative_slope))
+    throw core::Error("Message: negative_slope " + std::to_string(negative_slope) +
+                      " is not finite");
+  if (scores_.defined())
+    throw core::Error("Message: already scored (scored); give one kind of scores");
+  Message m = *this;
+  m.source_logits_ = std::move(source_logits);
+  m.target_logits_ = std::move(target_logits);
+  m.negative_slope_ = negative_slope;
   return m;
 }
 
@@ -116,7 +144,8 @@ core::Variable<T> EdgeInputs<T>::gather_source_rotated(const core::Variable<T>& 
 
 template <class T>
 core::Variable<T> EdgeInputs<T>::edge_attributes() const {
-  if (!graph_.has_edge_attributes()) throw core::Error("EdgeInputs: the graph has no edge attributes");
+  if (!graph_.has_edge_attributes())
+    throw core::Error("EdgeInputs: the graph has no edge attributes");
   const auto& a = graph_.edge_attributes();
   auto out = core::Tensor<T>::uninitialized(a.shape());
   if constexpr (core::is_complex_v<T>) {
@@ -151,20 +180,29 @@ core::Variable<T> aggregate(const Message<T>& m, const graph::Graph& g, Aggregat
     check_rows(m.values(), e, m.channels(), "edge values");
   if (m.weights().defined()) check_rows(m.weights(), e, -1, "weights");
   if (m.scores().defined()) check_rows(m.scores(), e, -1, "scores");
-  if ((aggregation == Aggregation::kSoftmax) != m.scores().defined())
+  if (m.source_logits().defined()) {
+    check_rows(m.source_logits(), n, -1, "source_logits");
+    check_rows(m.target_logits(), n, -1, "target_logits");
+  }
+  if ((aggregation == Aggregation::kSoftmax) != m.is_scored())
     throw core::Error(std::string("aggregate: ") +
-                      (m.scores().defined() ? "scores are used only by softmax aggregation"
-                                            : "softmax aggregation needs Message::scored"));
+                      (m.is_scored() ? "scores are used only by softmax aggregation"
+                                     : "softmax aggregation needs Message::scored or "
+                                       "Message::scored_additive"));
 
   core::Variable<R> weights = m.weights();
   if (aggregation == Aggregation::kSoftmax) {
-    const core::Variable<R> alpha = graph::edge_softmax(m.scores(), g);
+    const core::Variable<R> alpha =
+        m.scores().defined() ? graph::edge_softmax(m.scores(), g)
+                             : graph::additive_attention(m.source_logits(), m.target_logits(), g,
+                                                         R(m.negative_slope()));
     weights = weights.defined() ? core::Variable<R>(weights * alpha) : alpha;
   }
   if (aggregation == Aggregation::kMax || aggregation == Aggregation::kMin) {
     if constexpr (core::is_complex_v<T>) {
-      throw core::Error(std::string("aggregate: ") + aggregation_name(aggregation) +
-                        " aggregation needs real (order-0) features; complex numbers have no order");
+      throw core::Error(
+          std::string("aggregate: ") + aggregation_name(aggregation) +
+          " aggregation needs real (order-0) features; complex numbers have no order");
     } else {
       core::Variable<T> values = m.values();
       if (m.is_lazy()) values = graph::gather(values, g.src());
@@ -187,7 +225,9 @@ core::Variable<T> aggregate(const Message<T>& m, const graph::Graph& g, Aggregat
 template <class R, class T>
 MessagePassing<R, T>::MessagePassing(Aggregation aggregation, graph::RotationOrders in_orders,
                                      graph::RotationOrders out_orders)
-    : aggregation_(aggregation), in_orders_(std::move(in_orders)), out_orders_(std::move(out_orders)) {
+    : aggregation_(aggregation),
+      in_orders_(std::move(in_orders)),
+      out_orders_(std::move(out_orders)) {
   if constexpr (!core::is_complex_v<T>) {
     if (!in_orders_.is_invariant() || !out_orders_.is_invariant())
       throw core::Error("MessagePassing: a real layer has order-0 channels only, got " +
@@ -216,8 +256,8 @@ core::Variable<T> MessagePassing<R, T>::propagate(const graph::Graph& graph,
   if (y.value().rank() != 2 || y.dim(0) != graph.num_nodes() || y.dim(1) != out_orders_.dim())
     throw core::Error("propagate: update returned " + y.shape().to_string() + ", the layer's " +
                       "out orders " + out_orders_.to_string() + " need [" +
-                      std::to_string(graph.num_nodes()) + ", " +
-                      std::to_string(out_orders_.dim()) + "]");
+                      std::to_string(graph.num_nodes()) + ", " + std::to_string(out_orders_.dim()) +
+                      "]");
   return y;
 }
 

@@ -12,7 +12,8 @@
 //      m_e[c] = w[e, head(c)] * rot_ij^{k_c} * v_j[c]          Message::rotated_source(v, orders)
 // which runs as one fused CSR kernel without building an [E, C] tensor, or an explicit [E, C]
 // tensor built from the EdgeInputs helpers with any differentiable ops (Message::edges). For
-// softmax aggregation the message carries attention logits [E, H] (Message::scored):
+// softmax aggregation the message carries attention logits [E, H] (Message::scored), or GAT's
+// additive logits from per-node terms (Message::scored_additive, one fused kernel):
 //      a_i[c] = sum_{e -> i} softmax_{e -> i}(s[., head(c)])_e * m_e[c].
 // Max and min aggregation are for real features (order 0); sum and mean of an empty set are 0,
 // as are max and min (PyG's convention).
@@ -50,12 +51,21 @@ class Message {
   Message weighted(core::Variable<R> weights) const;
   // Attention logits [E, H] for Aggregation::kSoftmax (order 0).
   Message scored(core::Variable<R> scores) const;
+  // GAT's additive logits for Aggregation::kSoftmax, from per-node terms [N, H] (order 0):
+  //   s[e, h] = leaky_relu(source_logits[j, h] + target_logits[i, h], negative_slope),
+  // scored and normalised in one kernel (graph::additive_attention) without an [E, H] tensor.
+  Message scored_additive(core::Variable<R> source_logits, core::Variable<R> target_logits,
+                          double negative_slope = 0.2) const;
 
   bool is_lazy() const { return lazy_; }
   const core::Variable<T>& values() const { return values_; }  // [N, C] if lazy, else [E, C]
   const graph::RotationOrders& orders() const { return orders_; }
   const core::Variable<R>& weights() const { return weights_; }
-  const core::Variable<R>& scores() const { return scores_; }
+  const core::Variable<R>& scores() const { return scores_; }  // undefined if additive
+  const core::Variable<R>& source_logits() const { return source_logits_; }
+  const core::Variable<R>& target_logits() const { return target_logits_; }
+  double negative_slope() const { return negative_slope_; }
+  bool is_scored() const { return scores_.defined() || source_logits_.defined(); }
   int64_t channels() const { return orders_.dim(); }
 
  private:
@@ -64,6 +74,8 @@ class Message {
   graph::RotationOrders orders_;
   bool lazy_ = false;
   core::Variable<R> weights_, scores_;
+  core::Variable<R> source_logits_, target_logits_;
+  double negative_slope_ = 0.2;
 };
 
 // What message() sees: the graph, the propagated features and per-edge gathers of them.

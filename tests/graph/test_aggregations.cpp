@@ -5,6 +5,7 @@
 // every error path.
 #include "cvgnn/graph/aggregations.h"
 
+#include <array>
 #include <limits>
 #include <numbers>
 
@@ -23,6 +24,7 @@ using cvgnn::core::Error;
 using cvgnn::core::GradcheckFn;
 using cvgnn::core::Index;
 using cvgnn::core::real_t;
+using cvgnn::graph::additive_attention;
 using cvgnn::graph::edge_max;
 using cvgnn::graph::edge_min;
 using cvgnn::graph::edge_softmax;
@@ -330,6 +332,76 @@ TEST_CASE("edge_softmax weights sum to 1 per node and handle -inf", "[aggregatio
                     Contains("edge_softmax: scores of shape [3, 1] must have 4 rows"));
   CHECK_THROWS_WITH(edge_softmax(Variable<double>(Tensor<double>(Shape{4, 1, 1})), g),
                     Contains("must be [E] or [E, H]"));
+}
+
+TEST_CASE("additive_attention equals edge_softmax(leaky_relu(a_j + b_i)), values and gradients",
+          "[aggregations][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 309);
+  auto check = [&]<class R>(const Graph& g, int64_t heads, double spread, double slope) {
+    const int64_t n = g.num_nodes(), e = g.num_edges();
+    Variable<R> a(Tensor<R>::uniform(Shape{n, heads}, gen, -spread, spread), true);
+    Variable<R> b(Tensor<R>::uniform(Shape{n, heads}, gen, -spread, spread), true);
+    const Tensor<R> gy = random_tensor<R>(Shape{e, heads}, gen);
+    // The composition the op fuses, through the library's own differentiable ops.
+    Variable<R> a2(a.value(), true), b2(b.value(), true);
+    auto composed = edge_softmax(core::leaky_relu(core::add(cvgnn::graph::gather(a2, g.src()),
+                                                            cvgnn::graph::gather(b2, g.dst())),
+                                                  R(slope)),
+                                 g);
+    auto fused = additive_attention(a, b, g, R(slope));
+    REQUIRE(fused.shape() == Shape{e, heads});
+    REQUIRE(fused.value().all_finite());
+    const double tol = std::is_same_v<R, float> ? 2e-6 : 1e-14;
+    CHECK(max_abs_diff(composed.value(), fused.value()) <= tol);
+    composed.backward(gy);
+    fused.backward(gy);
+    const double gtol = std::is_same_v<R, float> ? 2e-5 : 1e-12;
+    CHECK(max_abs_diff(a2.grad(), a.grad()) <= gtol * std::max(1.0, spread));
+    CHECK(max_abs_diff(b2.grad(), b.grad()) <= gtol * std::max(1.0, spread));
+  };
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t n = trial < 3 ? trial : random_size(gen);
+    const Graph g = random_graph(n, gen);
+    // 1, 2, 4, 8 run the compile-time head counts; 3 and 5 the general path.
+    const int64_t heads = std::array<int64_t, 6>{1, 2, 3, 4, 5, 8}[gen.below(6)];
+    const double spread = trial % 3 == 0 ? 1e3 : 3.0;  // exp(1e3) overflows without the max
+    const double slope = trial % 4 == 0 ? 0.0 : gen.uniform(-0.5, 1.0);
+    INFO("trial " << trial << " nodes " << n << " heads " << heads << " spread " << spread
+                  << " slope " << slope);
+    check.operator()<double>(g, heads, spread, slope);
+    check.operator()<float>(g, heads, spread, slope);
+  }
+}
+
+TEST_CASE("additive_attention: gradcheck and its errors", "[aggregations][gradcheck][errors]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 310);
+  for (int trial = 0; trial < 40; ++trial) {
+    const Graph g = small_graph(gen);
+    const int64_t n = g.num_nodes();
+    GradcheckFn fn = [&](const std::vector<AnyVariable>& in) -> AnyVariable {
+      return additive_attention(as_real(in[0]), as_real(in[1]), g, 0.2);
+    };
+    expect_gradcheck(
+        fn, {random_tensor<double>(Shape{n, 2}, gen), random_tensor<double>(Shape{n, 2}, gen)},
+        "additive_attention trial " + std::to_string(trial));
+  }
+  const Graph g(3, EdgeList{{1, 0, 2}, {0, 1, 0}});
+  const Variable<double> ok(Tensor<double>(Shape{3, 2}));
+  CHECK_THROWS_WITH(additive_attention(Variable<double>(Tensor<double>(Shape{2, 2})), ok, g, 0.2),
+                    Contains("additive_attention: source_logits of shape [2, 2] must be [3, H]"));
+  CHECK_THROWS_WITH(additive_attention(ok, Variable<double>(Tensor<double>(Shape{3, 1})), g, 0.2),
+                    Contains("target_logits of shape [3, 1] must match source_logits [3, 2]"));
+  Tensor<double> bad(Shape{3, 2});
+  bad[3] = NAN;
+  CHECK_THROWS_WITH(additive_attention(ok, Variable<double>(bad), g, 0.2),
+                    Contains("additive_attention: target logit nan of node 1 is not finite"));
+  CHECK_THROWS_WITH(additive_attention(ok, ok, g, INFINITY), Contains("negative_slope inf"));
+  // A node without incoming edges gets no rows; one edge into a node gets weight 1.
+  const auto alpha =
+      additive_attention(Variable<double>(Tensor<double>::randn({3, 2}, gen)),
+                         Variable<double>(Tensor<double>::randn({3, 2}, gen)), g, 0.2);
+  CHECK(alpha.value()[2] == 1.0);  // edge 1 (0 -> 1) is node 1's only edge
+  CHECK(alpha.value()[0] + alpha.value()[4] == Approx(1.0).epsilon(1e-14));
 }
 
 TEST_CASE("edge_sum, edge_max, edge_min and scatter_max / min equal naive loops",

@@ -41,8 +41,8 @@ class GenericSAGE : public nn::MessagePassing<R> {
   GenericSAGE(int64_t in, int64_t out, Generator& gen)
       : nn::MessagePassing<R>(nn::Aggregation::kMean, RotationOrders::uniform(in, 1),
                               RotationOrders::uniform(out, 1)) {
-    weight = this->register_parameter("weight", nn::complex_weight<R>(2 * in, out,
-                                                                      nn::ComplexInit::He, gen));
+    weight = this->register_parameter("weight",
+                                      nn::complex_weight<R>(2 * in, out, nn::ComplexInit::He, gen));
   }
   Variable<C> weight;
 
@@ -97,7 +97,9 @@ class MaxNeighbour : public nn::MessagePassing<R, R> {
 template <class R>
 using C_ = std::complex<R>;
 
-int64_t graph_size(Generator& gen) { return cvgnn::testing::random_graph_size(gen, 30); }
+int64_t graph_size(Generator& gen) {
+  return cvgnn::testing::random_graph_size(gen, 30);
+}
 
 // Direct references: rot_ij^k per channel.
 cdouble power(cdouble rot, int k) {
@@ -175,8 +177,8 @@ TEST_CASE("assert_equivariant catches broken layers", "[toolkit][equivariance]")
                                        RotationOrders::uniform(2, 1), perms));
   // A function that mixes nodes is caught by the permutation check.
   nn::GraphFunction<cdouble> mixes = [](const Variable<cdouble>& v, const graph::Graph&) {
-    return v + core::slice(concat<cdouble>({slice(v, 1, v.dim(0)), slice(v, 0, 1)}, 0), 0,
-                           v.dim(0));
+    return v +
+           core::slice(concat<cdouble>({slice(v, 1, v.dim(0)), slice(v, 0, 1)}, 0), 0, v.dim(0));
   };
   nn::EquivarianceOptions no_frames;
   no_frames.frames = false;
@@ -187,8 +189,8 @@ TEST_CASE("assert_equivariant catches broken layers", "[toolkit][equivariance]")
   nn::BaselineGNN<double> baseline(8, 2, gen);
   nn::GraphFunction<cdouble> as_complex = [&](const Variable<cdouble>& v, const graph::Graph& gr) {
     auto xr = cvgnn::testing::as_real_pairs(v.value());
-    return Variable<cdouble>(cvgnn::testing::as_complex_pairs(
-        baseline.forward(Variable<double>(xr), gr).value()));
+    return Variable<cdouble>(
+        cvgnn::testing::as_complex_pairs(baseline.forward(Variable<double>(xr), gr).value()));
   };
   CHECK_THROWS_WITH(nn::assert_equivariant(as_complex, x, g, RotationOrders::uniform(3, 1),
                                            RotationOrders::uniform(1, 1)),
@@ -202,7 +204,8 @@ TEST_CASE("assert_equivariant catches broken layers", "[toolkit][equivariance]")
 TEST_CASE("ComplexGCNConv matches its definition and is equivariant", "[toolkit]") {
   CVGNN_PROPERTY_GENERATOR(gen, 4005);
   for (int trial = 0; trial < 50; ++trial) {
-    const RotationOrders in = RotationOrders::parse("1x0+2x1+1x-1"), out = RotationOrders::parse("1x0+1x1+2x-1");
+    const RotationOrders in = RotationOrders::parse("1x0+2x1+1x-1"),
+                         out = RotationOrders::parse("1x0+1x1+2x-1");
     nn::ComplexGCNConv<double> conv(in, out, gen, /*bias=*/true);
     auto g = graph::random_graph(graph_size(gen), gen);
     auto x = Tensor<cdouble>::randn({g.num_nodes(), in.dim()}, gen);
@@ -214,7 +217,8 @@ TEST_CASE("ComplexGCNConv matches its definition and is equivariant", "[toolkit]
     Tensor<cdouble> ref(Shape{g.num_nodes(), out.dim()});
     const auto& deg = g.in_degree();
     for (int64_t i = 0; i < g.num_nodes(); ++i)
-      for (int64_t c = 0; c < out.dim(); ++c) ref[i * out.dim() + c] = h[i * out.dim() + c] / (deg[i] + 1);
+      for (int64_t c = 0; c < out.dim(); ++c)
+        ref[i * out.dim() + c] = h[i * out.dim() + c] / (deg[i] + 1);
     for (int64_t e = 0; e < g.num_edges(); ++e) {
       const int64_t j = g.src()[e], i = g.dst()[e];
       for (int64_t c = 0; c < out.dim(); ++c)
@@ -293,16 +297,18 @@ TEST_CASE("NormGate and OrderProduct keep and add orders", "[toolkit]") {
   nn::NormGate<double> gate(orders);
   gate.scale.mutable_value() = Tensor<double>::uniform({orders.dim()}, gen, -2, 2);
   gate.bias.mutable_value() = Tensor<double>::uniform({orders.dim()}, gen, -1, 1);
-  nn::OrderProduct<double> outer(RotationOrders::parse("1x1+1x2"), RotationOrders::parse("1x-1+1x1"));
+  nn::OrderProduct<double> outer(RotationOrders::parse("1x1+1x2"),
+                                 RotationOrders::parse("1x-1+1x1"));
   CHECK(outer.out_orders() == RotationOrders::parse("1x0+1x2+1x1+1x3"));
   nn::OrderProduct<double> conj_product(RotationOrders::parse("2x1"), RotationOrders::parse("2x1"),
                                         nn::ProductKind::kElementwise, /*conjugate_right=*/true);
   CHECK(conj_product.out_orders() == RotationOrders::parse("2x0"));
   nn::OrderProduct<double> self(RotationOrders::parse("1x1+1x2"));
   CHECK(self.out_orders() == RotationOrders::parse("1x2+2x3+1x4"));
-  CHECK_THROWS_WITH(nn::OrderProduct<double>(RotationOrders::parse("2x1"), RotationOrders::parse("3x1"),
-                                             nn::ProductKind::kElementwise),
-                    Contains("equal channel counts"));
+  CHECK_THROWS_WITH(
+      nn::OrderProduct<double>(RotationOrders::parse("2x1"), RotationOrders::parse("3x1"),
+                               nn::ProductKind::kElementwise),
+      Contains("equal channel counts"));
   for (int trial = 0; trial < 40; ++trial) {
     auto g = graph::random_graph(graph_size(gen), gen);
     nn::EquivarianceOptions opt;
@@ -317,7 +323,8 @@ TEST_CASE("NormGate and OrderProduct keep and add orders", "[toolkit]") {
                                  conj_product.out_orders(), opt)
               .max_error() <= 1e-10);
     auto xs = Tensor<cdouble>::randn({g.num_nodes(), 2}, gen);
-    CHECK(nn::assert_equivariant(self, xs, g, RotationOrders::parse("1x1+1x2"), self.out_orders(), opt)
+    CHECK(nn::assert_equivariant(self, xs, g, RotationOrders::parse("1x1+1x2"), self.out_orders(),
+                                 opt)
               .max_error() <= 1e-10);
   }
   // The gate is 0 at 0 with finite gradients there.
@@ -367,10 +374,66 @@ TEST_CASE("max aggregation over real features and its errors", "[toolkit]") {
                     Contains("H dividing 1"));
 }
 
+TEST_CASE("scored_additive aggregates as scored(leaky_relu(a_j + b_i)) and checks its logits",
+          "[toolkit]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 4010);
+  const RotationOrders orders = RotationOrders::parse("2x1+2x-1+2x0");  // 3 heads of 2 channels
+  for (int trial = 0; trial < 30; ++trial) {
+    auto g = graph::random_graph(graph_size(gen), gen);
+    const int64_t n = g.num_nodes();
+    const double slope = gen.uniform(0, 0.5);
+    Variable<cdouble> x(Tensor<cdouble>::randn({n, orders.dim()}, gen), true);
+    Variable<double> a(Tensor<double>::randn({n, 3}, gen), true);
+    Variable<double> b(Tensor<double>::randn({n, 3}, gen), true);
+    const auto scores = leaky_relu(graph::gather(a, g.src()) + graph::gather(b, g.dst()), slope);
+    // Lazy (rotated source) and explicit [E, C] messages alike.
+    for (bool lazy : {true, false}) {
+      const auto m = lazy ? nn::Message<cdouble>::rotated_source(x, orders)
+                          : nn::Message<cdouble>::edges(
+                                graph::rotate_edges(graph::gather(x, g.src()), g, orders), orders);
+      auto fused = nn::aggregate(m.scored_additive(a, b, slope), g, nn::Aggregation::kSoftmax);
+      auto composed = nn::aggregate(m.scored(scores), g, nn::Aggregation::kSoftmax);
+      CHECK(nn::relative_error(fused.value(), composed.value()) <= 1e-13);
+      const auto gy = Tensor<cdouble>::randn(fused.shape(), gen);
+      for (auto* v : {&a, &b}) v->zero_grad();
+      x.zero_grad();
+      fused.backward(gy, /*retain_graph=*/true);
+      const Tensor<cdouble> gx = x.grad();
+      const Tensor<double> ga = a.grad(), gb = b.grad();
+      for (auto* v : {&a, &b}) v->zero_grad();
+      x.zero_grad();
+      composed.backward(gy, /*retain_graph=*/true);
+      CHECK(nn::relative_error(gx, x.grad()) <= 1e-12);
+      CHECK(nn::relative_error(ga, a.grad()) <= 1e-12);
+      CHECK(nn::relative_error(gb, b.grad()) <= 1e-12);
+    }
+  }
+  auto g = graph::random_graph(6, gen);
+  const auto m = nn::Message<cdouble>::rotated_source(
+      Variable<cdouble>(Tensor<cdouble>(Shape{6, orders.dim()})), orders);
+  const Variable<double> ok(Tensor<double>(Shape{6, 3}));
+  CHECK_THROWS_WITH(m.scored_additive(Variable<double>(Tensor<double>(Shape{6, 4})),
+                                      Variable<double>(Tensor<double>(Shape{6, 4}))),
+                    Contains("additive logits must be [N, H] with H dividing 6"));
+  CHECK_THROWS_WITH(m.scored_additive(ok, Variable<double>(Tensor<double>(Shape{6, 1}))),
+                    Contains("differ"));
+  CHECK_THROWS_WITH(m.scored_additive(ok, ok, NAN), Contains("negative_slope nan"));
+  CHECK_THROWS_WITH(
+      m.scored_additive(ok, ok).scored(Variable<double>(Tensor<double>(Shape{g.num_edges(), 3}))),
+      Contains("already scored"));
+  CHECK_THROWS_WITH(nn::aggregate(m.scored_additive(ok, ok), g, nn::Aggregation::kSum),
+                    Contains("scores are used only by softmax aggregation"));
+  const Variable<double> short_rows(Tensor<double>(Shape{5, 3}));
+  CHECK_THROWS_WITH(
+      nn::aggregate(m.scored_additive(short_rows, short_rows), g, nn::Aggregation::kSoftmax),
+      Contains("source_logits"));
+}
+
 TEST_CASE("layers gradcheck in their inputs and their own parameters", "[toolkit][gradcheck]") {
   Generator gen(4009);
   auto g = graph::random_graph(7, gen);
-  const RotationOrders in = RotationOrders::parse("1x0+2x1"), out = RotationOrders::parse("1x0+1x1");
+  const RotationOrders in = RotationOrders::parse("1x0+2x1"),
+                       out = RotationOrders::parse("1x0+1x1");
   nn::ComplexGCNConv<double> gcn(in, out, gen, true);
   nn::GATOptions two_heads;
   two_heads.heads = 2;
