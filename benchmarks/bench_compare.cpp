@@ -21,7 +21,8 @@
 // Graphs: as bench_nn (100 nodes uniform in a disk of radius sqrt(10), edges closer than 1,
 // random frames); batches collate 32 of them; the scaled case has 100 000 nodes in a disk of
 // radius sqrt(10^4) = 100 (the same density, about 1M edges), numbered by graph::spatial_order
-// (the "_random" variant, timed by cvgnn only, keeps the random numbering).
+// (the "_random" variant, timed by cvgnn only, keeps the random numbering); the 1M case (cvgnn
+// only) has 1 000 000 nodes at the same density (about 10M edges).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -50,16 +51,18 @@ struct CaseSize {
   int64_t layers, width, graphs, nodes;
   bool spatially_ordered = true;
   std::string name() const {
+    const std::string scaled = nodes >= 1000000 ? "1m" : "100k";
     return std::to_string(layers) + "x" + std::to_string(width) + "_" +
-           (nodes > 100 ? std::string("100k") + (spatially_ordered ? "" : "_random")
+           (nodes > 100 ? scaled + (spatially_ordered ? "" : "_random")
                         : (graphs == 1 ? "g1" : "g32"));
   }
 };
 
 const std::vector<CaseSize>& all_sizes() {
   static const std::vector<CaseSize> sizes = {
-      {2, 8, 1, 100},   {3, 16, 1, 100},  {4, 32, 1, 100},    {2, 8, 32, 100},
-      {3, 16, 32, 100}, {4, 32, 32, 100}, {2, 32, 1, 100000}, {2, 32, 1, 100000, false}};
+      {2, 8, 1, 100},     {3, 16, 1, 100},           {4, 32, 1, 100},
+      {2, 8, 32, 100},    {3, 16, 32, 100},          {4, 32, 32, 100},
+      {2, 32, 1, 100000}, {2, 32, 1, 100000, false}, {2, 32, 1, 1000000}};
   return sizes;
 }
 
@@ -69,8 +72,14 @@ std::vector<std::string> case_archs(const CaseSize& k) {
   return {"invariant", "baseline", "gcn", "gat"};
 }
 
+// The random-order row compares cvgnn with itself, and the 1M case would need a ~1 GB JSON file
+// for PyTorch's side: both are timed in cvgnn only (at every thread count, by torch_compare.py).
+bool compared_with_torch(const CaseSize& k) {
+  return k.spatially_ordered && k.nodes <= 100000;
+}
+
 graph::Graph case_graph(const CaseSize& k) {
-  if (k.nodes > 100) return benchmarks::scaled_graph(k.spatially_ordered);  // 100 000 nodes
+  if (k.nodes > 100) return benchmarks::scaled_graph(k.spatially_ordered, k.nodes);
   return benchmarks::paper_graph_batch(k.graphs);
 }
 
@@ -153,16 +162,22 @@ json layer_stack(const benchmarks::ToolkitModel& model) {
 
 // The shared input of one case (graph, features, targets, weights) and cvgnn's reference output,
 // loss and weight gradients from the initial weights.
+// The model's spec, from which torch_compare.py rebuilds it and derives its floor.
+template <class Model>
+json spec_json(const Model& model) {
+  return {{"arch", model.spec().arch},
+          {"layers", model.spec().layers},
+          {"width", model.spec().width},
+          {"in", model.spec().in},
+          {"out", model.spec().out}};
+}
+
 template <class Model, class In, class Out, class Loss>
 json describe_case(const std::string& name, const graph::Graph& g, Model& model,
                    const Tensor<In>& x, const Tensor<Out>& target, Loss loss_fn) {
   json c;
   c["name"] = name;
-  c["spec"] = {{"arch", model.spec().arch},
-               {"layers", model.spec().layers},
-               {"width", model.spec().width},
-               {"in", model.spec().in},
-               {"out", model.spec().out}};
+  c["spec"] = spec_json(model);
   c["nodes"] = g.num_nodes();
   c["edges"] = g.num_edges();
   c["graph"] = {{"src", g.src().values()}, {"dst", g.dst().values()}};
@@ -318,11 +333,12 @@ int main(int argc, char** argv) {
                 [&](const std::string& name, const auto& gg, auto& model, const auto& x,
                     const auto& t, auto loss) {
                   json c;
-                  if (k.spatially_ordered) {
+                  if (compared_with_torch(k)) {
                     c = describe_case(name, gg, model, x, t, loss);
                   } else {  // cvgnn only: no shared input for PyTorch
                     c["name"] = name;
                     c["cvgnn_only"] = true;
+                    c["spec"] = spec_json(model);
                     c["nodes"] = gg.num_nodes();
                     c["edges"] = gg.num_edges();
                   }

@@ -39,10 +39,11 @@ inline graph::Graph disk_graph(uint64_t seed, int64_t n, double disk_radius,
   return graph::Graph::from_orientations(n, graph::radius_graph(pos, 1.0), theta);
 }
 
-// The scaled case: 100 000 nodes at the paper graphs' density (100 per disk of radius sqrt(10),
-// so a disk of radius 100; about 1M edges), by default numbered by graph::spatial_order.
-inline graph::Graph scaled_graph(bool spatially_ordered = true) {
-  return disk_graph(7, 100000, 100.0, spatially_ordered);
+// The scaled cases: n nodes (default 100 000) at the paper graphs' density (100 per disk of
+// radius sqrt(10), so a disk of radius 100 sqrt(n / 100 000); about 10 n edges), by default
+// numbered by graph::spatial_order.
+inline graph::Graph scaled_graph(bool spatially_ordered = true, int64_t n = 100000) {
+  return disk_graph(7, n, 100.0 * std::sqrt(double(n) / 100000.0), spatially_ordered);
 }
 
 // One 100-node graph (count = 1, seed 0) or `count` of them collated into one disjoint graph.

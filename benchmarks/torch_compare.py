@@ -471,11 +471,19 @@ def measure_rounds(args, case, pt_path):
     for t in args.threads:
         best[t] = [math.inf, math.inf, 0.0]
     rounds = args.rounds if case["nodes"] <= 10000 else args.large_rounds
+    # Large cases: cvgnn at every thread count too (the strong-scaling table).
+    cvgnn_threads = args.threads if case["nodes"] > 10000 else [1]
+    for t in cvgnn_threads:
+        best[("cvgnn", t)] = [math.inf, math.inf, 0.0]
     for _ in range(rounds):
-        cmd = [args.cvgnn, "--time", case["name"], "--budget", str(args.budget)]
-        r, rss = run_measured(cmd)
-        b = best["cvgnn"]
-        b[0], b[1], b[2] = min(b[0], r["forward_us"]), min(b[1], r["step_us"]), max(b[2], rss)
+        for t in cvgnn_threads:
+            cmd = [args.cvgnn, "--time", case["name"], "--budget", str(args.budget),
+                   "--threads", str(t)]
+            r, rss = run_measured(cmd)
+            for key in (("cvgnn", t), "cvgnn") if t == 1 else (("cvgnn", t),):
+                b = best[key]
+                b[0], b[1] = min(b[0], r["forward_us"]), min(b[1], r["step_us"])
+                b[2] = max(b[2], rss)
         if pt_path is None:
             continue
         for t in args.threads:
@@ -485,6 +493,31 @@ def measure_rounds(args, case, pt_path):
             b = best[t]
             b[0], b[1], b[2] = min(b[0], r["forward_us"]), min(b[1], r["step_us"]), max(b[2], rss)
     return best
+
+
+def print_scaling(scaling, threads):
+    """cvgnn alone at each thread count on the large cases, with the speed-up over one thread
+    and, where the case has a floor, the one-thread times against it."""
+    print()
+    print("cvgnn at " + ", ".join(f"T={t}" for t in threads) +
+          " threads (bench_compare --time CASE --threads T; best of the same rounds):")
+    header = "| case | nodes | edges | " + " | ".join(f"fwd T={t}" for t in threads)
+    header += " | fwd speed-up | " + " | ".join(f"step T={t}" for t in threads)
+    header += " | step speed-up | T=1 / floor fwd, step |"
+    print(header)
+    print("|" + "---|" * (header.count("|") - 1))
+    for case, best in scaling:
+        fwd = [best[("cvgnn", t)][0] for t in threads]
+        step = [best[("cvgnn", t)][1] for t in threads]
+        row = f"| {case['name']} | {case['nodes']} | {case['edges']} | "
+        row += " | ".join(f"{v:.1f}" for v in fwd) + f" | {fwd[0] / fwd[-1]:.2f}x | "
+        row += " | ".join(f"{v:.1f}" for v in step) + f" | {step[0] / step[-1]:.2f}x | "
+        if "spec" in case:
+            floor = floor_us(case["spec"], case["nodes"], case["edges"])
+            row += f"{fwd[0] / floor:.1f}x, {step[0] / (3 * floor):.1f}x |"
+        else:
+            row += " |"
+        print(row, flush=True)
 
 
 def main():
@@ -533,6 +566,7 @@ def main():
     print("|" + "---|" * (header.count("|") - 1))
     failed = False
     results = []
+    scaling = []  # (case, best) of the large cases, for the thread table
     for path in files:
         with open(path) as f:
             case = json.load(f)
@@ -545,6 +579,8 @@ def main():
                   f"{case['cvgnn_train_step_us']:.1f} |", flush=True)
             results.append({"case": case["name"],
                             "cvgnn": [case["cvgnn_forward_us"], case["cvgnn_train_step_us"]]})
+            if args.cvgnn:
+                scaling.append((case, best))
             continue
         t = case_tensors(case)
         errors = check_case(case, t)
@@ -559,6 +595,8 @@ def main():
             torch.save(t, pt_path)
             best = measure_rounds(args, case, pt_path)
             os.remove(pt_path)
+            if case["nodes"] > 10000:
+                scaling.append((case, best))
             cv_fwd, cv_step, cv_rss = best["cvgnn"]
             timings = {th: best[th] for th in args.threads}
         else:
@@ -577,6 +615,12 @@ def main():
         results.append({"case": case["name"], "errors": errors, "floor_forward_us": floor,
                         "torch": {th: list(timings[th]) for th in args.threads},
                         "cvgnn": [cv_fwd, cv_step, cv_rss]})
+    if scaling:
+        print_scaling(scaling, args.threads)
+        for case, best in scaling:
+            for r in results:
+                if r["case"] == case["name"]:
+                    r["cvgnn_threads"] = {t: best[("cvgnn", t)][:2] for t in args.threads}
     with open(os.path.join(args.dir, "comparison.json.out"), "w") as f:
         json.dump(results, f, indent=1)
     if failed:
