@@ -1,5 +1,6 @@
 #include "cvgnn/core/storage.h"
 
+#include <algorithm>
 #include <new>
 #include <unordered_map>
 
@@ -8,10 +9,14 @@ namespace cvgnn::core {
 namespace {
 
 // Small blocks go straight to operator new (malloc is fast for them); larger ones, rounded up
-// to whole pages, are cached by exact size. The cache is per thread and bounded.
+// to whole pages, are cached by exact size. The cache is per thread and bounded: by 1 GiB, or
+// by 16 of the largest block it has seen when that is more. A training step on a million nodes
+// frees and reallocates a dozen 256 MB tensors; with a fixed 1 GiB most went back to the system
+// and came back as first-touch page faults, and the step took 2.5x as long.
 constexpr std::size_t kCacheMinBytes = 16 * 1024;
 constexpr std::size_t kPage = 4096;
 constexpr std::size_t kCacheMaxBytes = std::size_t(1) << 30;
+constexpr std::size_t kCacheLargestBlocks = 16;
 // Blocks are freed with the unsized ::operator delete: the sized one is declared only with
 // sized deallocation (-fsized-deallocation), which clang 14 leaves off by default.
 
@@ -28,6 +33,7 @@ std::size_t rounded(std::size_t bytes) {
 struct BlockCache {
   std::unordered_map<std::size_t, std::vector<void*>> free_blocks;
   std::size_t bytes = 0;
+  std::size_t largest = 0;  // the largest block offered to the cache
   void clear() {
     for (auto& entry : free_blocks)
       for (void* p : entry.second) ::operator delete(p, kAlign);
@@ -67,7 +73,8 @@ void storage_deallocate(void* p, std::size_t bytes) noexcept {
   }
   const std::size_t size = rounded(bytes);
   BlockCache& c = cache();
-  if (c.bytes + size > kCacheMaxBytes) {
+  c.largest = std::max(c.largest, size);
+  if (c.bytes + size > std::max(kCacheMaxBytes, kCacheLargestBlocks * c.largest)) {
     ::operator delete(p, kAlign);
     return;
   }

@@ -353,4 +353,16 @@ EdgeList radius_graph(const core::Tensor<float>& positions, const std::vector<in
   return batched(positions_xy(positions, "radius_graph (batched)"), ptr, r);
 }
 
+std::vector<int64_t> destination_offsets(const EdgeList& edges, int64_t num_nodes) {
+  const int64_t e = edges.size();
+  std::vector<int64_t> ptr(size_t(num_nodes) + 1, 0);
+  for (int64_t k = 0; k < e; ++k) {
+    const int64_t i = edges.dst[size_t(k)];
+    if (i < 0 || i >= num_nodes || (k > 0 && i < edges.dst[size_t(k - 1)])) return {};
+    ++ptr[size_t(i) + 1];
+  }
+  for (int64_t i = 0; i < num_nodes; ++i) ptr[size_t(i) + 1] += ptr[size_t(i)];
+  return ptr;
+}
+
 }  // namespace cvgnn::graph

@@ -20,6 +20,12 @@ struct EdgeList {
   bool operator==(const EdgeList&) const = default;
 };
 
+// If `edges` are sorted by destination (as radius_graph's are) and every destination is in
+// [0, num_nodes): the CSR offsets, node i's edges being [ptr[i], ptr[i+1]) (num_nodes + 1
+// entries). Otherwise empty. Lets per-node loops over incoming edges run in parallel blocks of
+// nodes, each node's edges in their original order.
+std::vector<int64_t> destination_offsets(const EdgeList& edges, int64_t num_nodes);
+
 // The predicate is dx*dx + dy*dy < r*r evaluated in double (float input is widened exactly);
 // for r outside [1e-150, 1e150], where squares would underflow or overflow, hypot(dx, dy) < r.
 // positions: [N, 2]. r = +inf connects every pair (N * (N - 1) edges, built in O(N^2); as

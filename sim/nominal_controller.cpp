@@ -4,6 +4,7 @@
 #include <string>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/sim/frames.h"
 
 namespace cvgnn::sim {
@@ -14,6 +15,39 @@ namespace {
 double magnitude(cdouble u) {
   const double n2 = std::norm(u);
   return std::isfinite(n2) ? std::sqrt(n2) : std::abs(u);
+}
+
+// Agents per parallel block (core::parallel_for): every agent's action is written by one block.
+constexpr int64_t kAgentGrain = 2048;
+
+// Node i's incoming edges, in their order in the list: slots [ptr[i], ptr[i+1]) of `order`, or
+// of the list itself when it is sorted by destination (radius_graph's order; `order` empty).
+// Summing each node's terms over its slots adds them in the order a serial pass over the list
+// would, so blocks of nodes in parallel give the serial loop's bits.
+struct IncomingEdges {
+  std::vector<int64_t> ptr, order;
+  int64_t edge(int64_t slot) const { return order.empty() ? slot : order[size_t(slot)]; }
+};
+
+IncomingEdges incoming_edges(const graph::EdgeList& edges, int64_t n, const char* what) {
+  IncomingEdges in;
+  in.ptr = graph::destination_offsets(edges, n);
+  if (!in.ptr.empty()) return in;
+  in.ptr.assign(size_t(n) + 1, 0);
+  for (int64_t k = 0; k < edges.size(); ++k) {
+    const int64_t i = edges.dst[size_t(k)], j = edges.src[size_t(k)];
+    if (i < 0 || i >= n || j < 0 || j >= n)
+      throw core::Error(std::string("NominalController: ") + what + " edge " + std::to_string(k) +
+                        " (" + std::to_string(j) + " -> " + std::to_string(i) +
+                        ") is out of range for " + std::to_string(n) + " agents");
+    ++in.ptr[size_t(i) + 1];
+  }
+  for (int64_t i = 0; i < n; ++i) in.ptr[size_t(i) + 1] += in.ptr[size_t(i)];
+  in.order.resize(size_t(edges.size()));
+  std::vector<int64_t> next(in.ptr.begin(), in.ptr.end() - 1);
+  for (int64_t k = 0; k < edges.size(); ++k)
+    in.order[size_t(next[size_t(edges.dst[size_t(k)])]++)] = k;
+  return in;
 }
 
 }  // namespace
@@ -58,63 +92,86 @@ void NominalController::compute(const SwarmState& state, const graph::EdgeList* 
   // for the centralized one when D <= R (every pair closer than D is then a neighbour pair).
   const bool needs_comm = !centralized || (d > 0.0 && d <= config_.comm_radius);
   // Per-thread scratch: rebuilt every step, so reusing it saves fresh (page-faulting) memory.
-  thread_local struct {
-    graph::EdgeList comm, near_d;
-    std::vector<cdouble> r, grad;
-    std::vector<int64_t> receiver;
-  } scratch;
+  thread_local struct { graph::EdgeList comm, near_d; } scratch;
   if (needs_comm && !comm_edges)
     graph::radius_graph(state.positions, config_.comm_radius, scratch.comm);
   const graph::EdgeList& comm = comm_edges ? *comm_edges : scratch.comm;
 
   // Alignment. Centralized: sum_{j != i} (v_i - v_j) = N*v_i - sum_j v_j, O(N) instead of O(N^2).
-  if (centralized) {
-    cdouble total = 0;
+  // Decentralized: the sum over i's neighbours, per node (below).
+  cdouble total = 0;
+  if (centralized)
     for (const cdouble& v : state.velocities) total += v;
-    for (int64_t i = 0; i < n; ++i) u[i] = -(static_cast<double>(n) * state.velocities[i] - total);
-  } else {
-    for (int64_t k = 0; k < comm.size(); ++k)
-      u[comm.dst[k]] -= state.velocities[comm.dst[k]] - state.velocities[comm.src[k]];
-  }
+  const IncomingEdges comm_in =
+      centralized ? IncomingEdges{} : incoming_edges(comm, n, "communication");
 
   // Potential over pairs closer than D: every such pair (centralized) or those among the
   // neighbours (decentralized). With D <= R both are subsets of the communication graph.
-  if (d > 0.0 && n > 1) {
-    if (!needs_comm) graph::radius_graph(state.positions, d, scratch.near_d);
-    const graph::EdgeList* pairs = needs_comm ? &comm : &scratch.near_d;
-    std::vector<cdouble>& r = scratch.r;
-    std::vector<int64_t>& receiver = scratch.receiver;
+  const bool potential = d > 0.0 && n > 1;
+  if (potential && !needs_comm) graph::radius_graph(state.positions, d, scratch.near_d);
+  const graph::EdgeList* pairs = needs_comm ? &comm : &scratch.near_d;
+  const IncomingEdges pairs_in = !potential ? IncomingEdges{}
+                                 : pairs == &comm && !centralized
+                                     ? comm_in
+                                     : incoming_edges(*pairs, n, "potential");
+
+  // Per block of agents: alignment, then the potential's terms, each agent's in edge order (as
+  // one serial pass over the edges would add them); returns the block's near collisions.
+  const auto block = [&](int64_t begin, int64_t end) -> int64_t {
+    for (int64_t i = begin; i < end; ++i) {
+      if (centralized) {
+        u[i] = -(static_cast<double>(n) * state.velocities[i] - total);
+        continue;
+      }
+      for (int64_t s = comm_in.ptr[size_t(i)]; s < comm_in.ptr[size_t(i) + 1]; ++s)
+        u[i] -= state.velocities[i] - state.velocities[comm.src[size_t(comm_in.edge(s))]];
+    }
+    if (!potential) return 0;
+    thread_local std::vector<cdouble> r, grad;
+    thread_local std::vector<int64_t> receiver;
     r.clear();
     receiver.clear();
-    for (int64_t k = 0; k < pairs->size(); ++k) {
-      const int64_t i = pairs->dst[k], j = pairs->src[k];
-      cdouble rij = state.positions[i] - state.positions[j];
-      const double dist2 = std::norm(rij);
-      if (!(dist2 < d * d)) continue;
-      if (dist2 < floor * floor) {
-        // Raise to the floor, keeping the direction; coincident agents are pushed apart along
-        // the x axis, in opposite directions so the pair stays antisymmetric.
-        rij = dist2 > 0.0 ? rij * (floor / std::sqrt(dist2)) : cdouble(i > j ? floor : -floor, 0.0);
-        if (i < j) ++out.near_collisions;
+    int64_t near = 0;
+    for (int64_t i = begin; i < end; ++i)
+      for (int64_t s = pairs_in.ptr[size_t(i)]; s < pairs_in.ptr[size_t(i) + 1]; ++s) {
+        const int64_t j = pairs->src[size_t(pairs_in.edge(s))];
+        cdouble rij = state.positions[i] - state.positions[j];
+        const double dist2 = std::norm(rij);
+        if (!(dist2 < d * d)) continue;
+        if (dist2 < floor * floor) {
+          // Raise to the floor, keeping the direction; coincident agents are pushed apart along
+          // the x axis, in opposite directions so the pair stays antisymmetric.
+          rij =
+              dist2 > 0.0 ? rij * (floor / std::sqrt(dist2)) : cdouble(i > j ? floor : -floor, 0.0);
+          if (i < j) ++near;
+        }
+        r.push_back(rij);
+        receiver.push_back(i);
       }
-      r.push_back(rij);
-      receiver.push_back(i);
-    }
-    std::vector<cdouble>& grad = scratch.grad;
     grad.resize(r.size());
     potential_.gradient(r, grad);
     for (size_t k = 0; k < r.size(); ++k) u[receiver[k]] -= grad[k];
-  }
+    return near;
+  };
+  const auto add = [](int64_t a, int64_t b) { return a + b; };
+  out.near_collisions = core::parallel_reduce(n, kAgentGrain, int64_t(0), block, add);
 
-  for (int64_t i = 0; i < n; ++i) {
-    if (!std::isfinite(u[i].real()) || !std::isfinite(u[i].imag()))
-      throw core::Error("NominalController: the action of agent " + std::to_string(i) +
-                        " is not finite (potential '" + potential_.name() + "')");
-    if (magnitude(u[i]) > config_.u_max) ++out.saturated;
-    u[i] = clip_norm(u[i], config_.u_max);
-  }
   out.local.resize(n);
-  for (int64_t i = 0; i < n; ++i) out.local[i] = std::polar(1.0, -state.thetas[i]) * u[i];
+  out.saturated = core::parallel_reduce(
+      n, kAgentGrain, int64_t(0),
+      [&](int64_t begin, int64_t end) {
+        int64_t saturated = 0;
+        for (int64_t i = begin; i < end; ++i) {
+          if (!std::isfinite(u[i].real()) || !std::isfinite(u[i].imag()))
+            throw core::Error("NominalController: the action of agent " + std::to_string(i) +
+                              " is not finite (potential '" + potential_.name() + "')");
+          if (magnitude(u[i]) > config_.u_max) ++saturated;
+          u[i] = clip_norm(u[i], config_.u_max);
+          out.local[i] = std::polar(1.0, -state.thetas[i]) * u[i];
+        }
+        return saturated;
+      },
+      add);
 }
 
 }  // namespace cvgnn::sim

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/sim/frames.h"
 
 namespace cvgnn::sim {
@@ -14,6 +15,10 @@ namespace {
 inline cdouble mul(cdouble a, cdouble b) {
   return {a.real() * b.real() - a.imag() * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
 }
+
+// Blocks of the library's pool (core::parallel_for): every agent's and every edge's outputs are
+// written by one block, so the results are the same bits at any thread count.
+constexpr int64_t kAgentGrain = 2048, kEdgeGrain = 8192;
 
 }  // namespace
 
@@ -37,24 +42,34 @@ void measure(const SwarmState& state, const graph::EdgeList& edges, LocalMeasure
   // rotation as the product exp(i*theta_j) * exp(-i*theta_i).
   thread_local std::vector<cdouble> to_frame;
   to_frame.resize(n);
-  for (int64_t i = 0; i < n; ++i) to_frame[i] = std::polar(1.0, -state.thetas[i]);
   m.own_velocity.resize(n);
-  for (int64_t i = 0; i < n; ++i) m.own_velocity[i] = mul(to_frame[i], state.velocities[i]);
-  m.relative_position.resize(e);
-  m.neighbour_velocity.resize(e);
-  m.rot.resize(e);
-  m.phi.resize(e);
+  cdouble* frame = to_frame.data();
+  core::parallel_for(n, kAgentGrain, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      frame[i] = std::polar(1.0, -state.thetas[i]);
+      m.own_velocity[i] = mul(frame[i], state.velocities[i]);
+    }
+  });
   for (int64_t k = 0; k < e; ++k) {
     const int64_t i = edges.dst[k], j = edges.src[k];
     if (i < 0 || i >= n || j < 0 || j >= n)
       throw core::Error("measure: edge " + std::to_string(k) + " (" + std::to_string(j) + " -> " +
                         std::to_string(i) + ") is out of range for " + std::to_string(n) +
                         " agents");
-    m.relative_position[k] = mul(to_frame[i], state.positions[i] - state.positions[j]);
-    m.neighbour_velocity[k] = m.own_velocity[j];
-    m.phi[k] = wrap_angle(state.thetas[j] - state.thetas[i]);
-    m.rot[k] = mul(std::conj(to_frame[j]), to_frame[i]);
   }
+  m.relative_position.resize(e);
+  m.neighbour_velocity.resize(e);
+  m.rot.resize(e);
+  m.phi.resize(e);
+  core::parallel_for(e, kEdgeGrain, [&](int64_t begin, int64_t end) {
+    for (int64_t k = begin; k < end; ++k) {
+      const int64_t i = edges.dst[k], j = edges.src[k];
+      m.relative_position[k] = mul(frame[i], state.positions[i] - state.positions[j]);
+      m.neighbour_velocity[k] = m.own_velocity[j];
+      m.phi[k] = wrap_angle(state.thetas[j] - state.thetas[i]);
+      m.rot[k] = mul(std::conj(frame[j]), frame[i]);
+    }
+  });
 }
 
 LocalFeatures local_features(const LocalMeasurements& m, const graph::EdgeList& edges,
@@ -70,8 +85,11 @@ LocalFeatures local_features(const LocalMeasurements& m, const graph::EdgeList& 
   out.complex_features = core::Tensor<cdouble>({num_agents, 3});
   cdouble* f = out.complex_features.data();
   const double floor2 = distance_floor * distance_floor;
-  for (int64_t k = 0; k < e; ++k) {
+  // Edge k's terms, added to its receiver's row; returns 1 for a near collision counted once
+  // per pair (on the edge with i < j).
+  const auto add_edge = [&](int64_t k) -> int64_t {
     const int64_t i = edges.dst[k], j = edges.src[k];
+    int64_t near = 0;
     f[3 * i] += m.own_velocity[i] - mul(m.rot[k], m.neighbour_velocity[k]);
     cdouble t = m.relative_position[k];
     double t2 = std::norm(t);
@@ -79,11 +97,27 @@ LocalFeatures local_features(const LocalMeasurements& m, const graph::EdgeList& 
       t = t2 > 0.0 ? t * (distance_floor / std::sqrt(t2))
                    : cdouble(i > j ? distance_floor : -distance_floor, 0.0);
       t2 = floor2;
-      if (i < j) ++out.near_collisions;
+      near = i < j;
     }
     const double inv_t2 = 1.0 / t2;
     f[3 * i + 1] += t * (inv_t2 * inv_t2);
     f[3 * i + 2] += t * inv_t2;
+    return near;
+  };
+  // Sorted by receiver (radius_graph's order): blocks of receivers in parallel, each row summed
+  // in edge order as the serial loop does, so the bits do not change; otherwise one serial pass.
+  const std::vector<int64_t> ptr = graph::destination_offsets(edges, num_agents);
+  if (ptr.empty()) {
+    for (int64_t k = 0; k < e; ++k) out.near_collisions += add_edge(k);
+  } else {
+    out.near_collisions = core::parallel_reduce(
+        num_agents, kAgentGrain, int64_t(0),
+        [&](int64_t begin, int64_t end) {
+          int64_t near = 0;
+          for (int64_t k = ptr[size_t(begin)]; k < ptr[size_t(end)]; ++k) near += add_edge(k);
+          return near;
+        },
+        [](int64_t a, int64_t b) { return a + b; });
   }
   out.real_features = core::Tensor<double>({num_agents, 6});
   double* g = out.real_features.data();

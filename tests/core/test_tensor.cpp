@@ -1,6 +1,8 @@
 // Tensor creation, access, reshaping, slicing, concatenation and printing.
 #include <sstream>
+#include <vector>
 
+#include "cvgnn/core/storage.h"
 #include "cvgnn/core/tensor.h"
 #include "test_support.h"
 
@@ -129,4 +131,25 @@ TEST_CASE("zeros stay zeros when the storage cache hands back a used block", "[t
   }
   const auto zeros = Tensor<double>::zeros({4096});
   for (int64_t i = 0; i < zeros.numel(); ++i) REQUIRE(zeros[i] == 0.0);
+}
+
+TEST_CASE("the storage cache keeps a large step's blocks: 16 of the largest block, past 1 GiB",
+          "[tensor][storage]") {
+  storage_cache_clear();
+  // 13 blocks of 80 MiB live at once (1040 MiB), then all freed: a fixed 1 GiB bound would
+  // return the last one to the system; 16 x 80 MiB keeps them all for the next step's reuse.
+  const std::size_t block = std::size_t(80) << 20;
+  {
+    std::vector<Tensor<float>> live;
+    for (int k = 0; k < 13; ++k)
+      live.push_back(Tensor<float>::uninitialized({int64_t(block / sizeof(float))}));
+  }
+  CHECK(storage_cache_bytes() == 13 * block);
+  // The next allocation of that size reuses a cached block.
+  {
+    const auto again = Tensor<float>::uninitialized({int64_t(block / sizeof(float))});
+    CHECK(storage_cache_bytes() == 12 * block);
+  }
+  storage_cache_clear();
+  CHECK(storage_cache_bytes() == 0);
 }

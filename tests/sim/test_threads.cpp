@@ -12,6 +12,10 @@
 #include "cvgnn/sim/dagger.h"
 #include "cvgnn/sim/evaluation.h"
 #include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/sim/nominal_controller.h"
+#include "cvgnn/sim/observation.h"
+#include "sim_test_helpers.h"
+#include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -64,7 +68,112 @@ void require_same_runs(const EvaluationRun& a, const EvaluationRun& b) {
   REQUIRE(same_bits(a.summary.variance.std, b.summary.variance.std));
 }
 
+bool same_bits(const std::vector<cdouble>& a, const std::vector<cdouble>& b) {
+  return a.size() == b.size() &&
+         (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(cdouble)) == 0);
+}
+template <class T>
+bool same_bits(const core::Tensor<T>& a, const core::Tensor<T>& b) {
+  return a.shape() == b.shape() &&
+         (a.numel() == 0 || std::memcmp(a.data(), b.data(), a.numel() * sizeof(T)) == 0);
+}
+
 }  // namespace
+
+TEST_CASE("the controller and the features: several blocks, any thread count, any edge order",
+          "[threads][sim]") {
+  ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 7101);
+  // 5000 agents (three blocks of 2048) at about 10 neighbours each, some closer than the floor.
+  const int64_t n = 5000;
+  const SwarmState state = cvgnn::sim::testing::random_state(gen, n, 40.0, 0.0);
+  SwarmConfig config;
+  config.num_agents = n;
+  config.distance_floor = 0.05;
+  for (ControllerMode mode : {ControllerMode::kCentralized, ControllerMode::kDecentralized}) {
+    INFO("mode " << (mode == ControllerMode::kCentralized ? "centralized" : "decentralized"));
+    const NominalController controller(config, mode);
+    core::set_num_threads(1);
+    const NominalActions one = controller.compute(state, nullptr);
+    const Observation obs_one = observe(state, config, 0);
+    REQUIRE(obs_one.edges.size() > 8 * n);
+    // The O(N^2) definition (SPEC.md section 5, before clipping) at agents spread over every
+    // block, including each block's first and last.
+    const double D = config.interaction_distance, R = config.comm_radius;
+    for (int64_t i : {int64_t(0), int64_t(2047), int64_t(2048), int64_t(4095), int64_t(4096),
+                      int64_t(4999), int64_t(gen.below(n))}) {
+      cdouble u = 0;
+      for (int64_t j = 0; j < n; ++j) {
+        const cdouble r = state.positions[i] - state.positions[j];
+        if (i == j || (mode == ControllerMode::kDecentralized && !(std::norm(r) < R * R))) continue;
+        u -= state.velocities[i] - state.velocities[j];
+        if (std::norm(r) < D * D) {
+          const double f = config.distance_floor;
+          const cdouble rf = std::norm(r) < f * f ? r * (f / std::abs(r)) : r;
+          u -= flocking_potential_gradient(rf);
+        }
+      }
+      INFO("agent " << i);
+      CHECK(std::abs(clip_norm(u, config.u_max) - one.global[i]) <=
+            1e-9 * std::max(1.0, std::abs(u)));
+    }
+    for (int threads : {2, 3}) {
+      INFO("threads " << threads);
+      core::set_num_threads(threads);
+      const NominalActions other = controller.compute(state, nullptr);
+      CHECK(same_bits(one.global, other.global));
+      CHECK(same_bits(one.local, other.local));
+      CHECK(one.saturated == other.saturated);
+      CHECK(one.near_collisions == other.near_collisions);
+      const Observation obs = observe(state, config, 0);
+      CHECK(obs.edges == obs_one.edges);
+      CHECK(same_bits(obs.rot, obs_one.rot));
+      CHECK(same_bits(obs.features, obs_one.features));
+      CHECK(same_bits(obs.features_real, obs_one.features_real));
+      CHECK(obs.near_collisions == obs_one.near_collisions);
+    }
+    // The communication graph in another order (a caller's own edge list): the same actions up
+    // to the order of each agent's sum, at 1 and 2 threads alike.
+    graph::EdgeList shuffled;
+    std::vector<int64_t> order(size_t(obs_one.edges.size()));
+    for (size_t k = 0; k < order.size(); ++k) order[k] = int64_t(k);
+    for (size_t k = order.size(); k > 1; --k) std::swap(order[k - 1], order[gen.below(k)]);
+    for (int64_t k : order) {
+      shuffled.src.push_back(obs_one.edges.src[size_t(k)]);
+      shuffled.dst.push_back(obs_one.edges.dst[size_t(k)]);
+    }
+    core::set_num_threads(1);
+    const NominalActions shuffled_one = controller.compute(state, &shuffled);
+    core::set_num_threads(2);
+    const NominalActions shuffled_two = controller.compute(state, &shuffled);
+    CHECK(same_bits(shuffled_one.global, shuffled_two.global));
+    double worst = 0;
+    for (int64_t i = 0; i < n; ++i)
+      worst = std::max(worst, std::abs(shuffled_one.global[i] - one.global[i]) /
+                                  std::max(1.0, std::abs(one.global[i])));
+    CHECK(worst <= 1e-12);
+    const LocalFeatures f_one =
+        local_features(measure(state, shuffled), shuffled, n, config.distance_floor);
+    core::set_num_threads(1);
+    const LocalFeatures f_two =
+        local_features(measure(state, shuffled), shuffled, n, config.distance_floor);
+    CHECK(same_bits(f_one.complex_features, f_two.complex_features));
+    CHECK(f_one.near_collisions == obs_one.near_collisions);
+    double worst_feature = 0;
+    for (int64_t k = 0; k < 3 * n; ++k)
+      worst_feature =
+          std::max(worst_feature, std::abs(f_one.complex_features[k] - obs_one.features[k]) /
+                                      std::max(1.0, std::abs(obs_one.features[k])));
+    CHECK(worst_feature <= 1e-12);
+    if (mode == ControllerMode::kDecentralized) {
+      graph::EdgeList bad = shuffled;
+      bad.dst[7] = n;
+      CHECK_THROWS_WITH(controller.compute(state, &bad),
+                        Catch::Contains("communication edge 7") &&
+                            Catch::Contains("out of range for 5000 agents"));
+    }
+  }
+}
 
 TEST_CASE("DAgger training gives bit-identical weights at 1 and 2 threads", "[threads][training]") {
   ThreadCountGuard guard;
