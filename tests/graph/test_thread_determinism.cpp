@@ -85,6 +85,12 @@ Bits run_kernels(const Graph& g, const Tensor<cfloat>& x, const Tensor<float>& r
     record(bits, "mean_aggregate", graph::mean_aggregate(xv, g), 2, xv);
   }
   {
+    // GAT's fused scores and softmax from per-node logits (rx's columns as heads).
+    auto av = leaf(rx);
+    auto bv = leaf(rx);
+    record(bits, "additive_attention", graph::additive_attention(av, bv, g, 0.2f), 9, av, bv);
+  }
+  {
     auto xv = leaf(x);
     auto sv = leaf(scores);
     const auto alpha = graph::edge_softmax(sv, g);
