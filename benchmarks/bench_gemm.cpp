@@ -7,8 +7,9 @@
 // `c.noalias() = a * b` in bench_gemm_plain.cpp (a plain program's flags), in R alternating
 // rounds of about S / R seconds each, and keeps each side's best round: the machine's speed
 // drifts, and alternating lets both sides see the same conditions. --peaks writes
-// "--gflops G --bandwidth B" (torch_compare.py's options) to FILE: G is the plain Eigen
-// complex<float> [3200, 64] x [64, 32] rate, B the copy bandwidth (bytes read + written).
+// "--gflops G --bandwidth B" (torch_compare.py's options) to FILE: G is the complex<float>
+// [3200, 64] x [64, 32] rate, the faster of plain Eigen's and core::matmul's (a floor must not be
+// beaten by the library's own kernel), B the copy bandwidth (bytes read + written).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -172,14 +173,14 @@ int main(int argc, char** argv) {
                 plain_rate / 1e9, 100.0 * library_rate / plain_rate);
     std::fflush(stdout);
     if (complex_type && c.m == 3200 && c.k == 64 && c.n == 32 && !c.backward)
-      peak_flops = plain_rate;
+      peak_flops = std::max(plain_rate, library_rate);
   }
   const double bandwidth = copy_bandwidth(int64_t{512} << 20, rounds);
   std::printf("copy bandwidth (memcpy of 512 MiB, bytes read + written): %.1f GB/s\n",
               bandwidth / 1e9);
   std::printf(
-      "peaks for the floors: GEMM %.1f GFLOP/s (plain Eigen, complex<float> "
-      "3200x64x32), memory %.1f GB/s\n",
+      "peaks for the floors: GEMM %.1f GFLOP/s (the faster of plain Eigen and core::matmul, "
+      "complex<float> 3200x64x32), memory %.1f GB/s\n",
       peak_flops / 1e9, bandwidth / 1e9);
   if (!peaks_path.empty()) {
     const std::filesystem::path path(peaks_path), temp(peaks_path + ".tmp");
