@@ -22,24 +22,30 @@ graph::RotationOrders layer_out(const graph::RotationOrders& head, const GATOpti
   return o.concat ? repeated(head, o.heads) : head;
 }
 
-// The per-node attention logits of each head, as one op:
+// |h| elementwise, [N, HC]: computed once per forward and shared by both logits ops (and their
+// backward passes).
+template <class R>
+std::shared_ptr<const core::Tensor<R>> moduli(const core::Tensor<std::complex<R>>& h) {
+  auto m = std::make_shared<core::Tensor<R>>(core::Tensor<R>::uninitialized(h.shape()));
+  const std::complex<R>* __restrict z = h.data();
+  R* __restrict out = m->data();
+  for (int64_t k = 0, total = h.numel(); k < total; ++k) out[k] = core::detail::modulus(z[k]);
+  return m;
+}
+
+// The per-node attention logits of each head, as one op (modulus = |h|, from moduli(h)):
 //   p[n, h] = sum_{c in h} a[c] |h_n[c]|          (order 0: |.| is invariant)
 // Gradients as the composition abs -> mul -> reshape -> sum would give:
 //   grad a[c] = sum_n g[n, h(c)] |h_n[c]|,   grad h_n[c] = g[n, h(c)] a[c] sgn(h_n[c]).
 template <class R>
-core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h, const core::Variable<R>& a,
-                              int64_t heads) {
+core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
+                              std::shared_ptr<const core::Tensor<R>> modulus,
+                              const core::Variable<R>& a, int64_t heads) {
   using C = std::complex<R>;
   const core::Tensor<C>& hv = h.value();
   const int64_t n = hv.dim(0), width = hv.dim(1), per_head = width / heads;
   const R* av = a.value().data();
-  auto modulus = std::make_shared<core::Tensor<R>>(core::Tensor<R>::uninitialized({n, width}));
   auto out = core::Tensor<R>::uninitialized({n, heads});
-  {
-    const C* __restrict z = hv.data();
-    R* __restrict m = modulus->data();
-    for (int64_t k = 0, total = n * width; k < total; ++k) m[k] = core::detail::modulus(z[k]);
-  }
   for (int64_t i = 0; i < n; ++i) {
     const R* m = modulus->data() + i * width;
     for (int64_t hd = 0; hd < heads; ++hd) {
@@ -50,7 +56,7 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h, const co
   }
   core::Node<C>* ph = h.node();
   core::Node<R>* pa = a.node();
-  auto backward = [ph, pa, modulus, heads](core::Node<R>& self) {
+  auto backward = [ph, pa, modulus = std::move(modulus), heads](core::Node<R>& self) {
     const int64_t n = ph->value.dim(0), width = ph->value.dim(1), per_head = width / heads;
     const R* g = self.grad.data();
     const R* m = modulus->data();
@@ -125,9 +131,10 @@ Message<std::complex<R>> ComplexGATConv<R>::message(const EdgeInputs<C>& edges) 
   // Per node and head a . |h| (order 0, so invariant); the score of edge j -> i is
   // leaky_relu(p_src[j] + p_dst[i]), which the softmax aggregation computes in its own pass.
   const int64_t heads = options_.heads;
-  return edges.rotated_x_j().scored_additive(head_logits(edges.x(), attention_source, heads),
-                                             head_logits(edges.x(), attention_target, heads),
-                                             R(options_.negative_slope));
+  const auto modulus = moduli(edges.x().value());
+  return edges.rotated_x_j().scored_additive(
+      head_logits(edges.x(), modulus, attention_source, heads),
+      head_logits(edges.x(), modulus, attention_target, heads), R(options_.negative_slope));
 }
 
 template <class R>
