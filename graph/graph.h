@@ -140,6 +140,8 @@ class Graph {
 
  private:
   friend class GraphBatch;
+  // Builds the looped CSRs from this graph's (no re-sorting, no re-validation).
+  friend Graph add_self_loops(const Graph& graph, const core::Tensor<core::cdouble>& fill);
   Graph(std::shared_ptr<const Topology> topo, std::vector<core::cdouble> rotations,
         std::vector<double> angles, bool validate_frames);
   // Parts assembled elsewhere (GraphBatch concatenates its members' CSRs).

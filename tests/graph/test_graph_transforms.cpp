@@ -47,6 +47,50 @@ TEST_CASE("add_self_loops appends one loop per node with rotation 1 and angle 0"
   }
 }
 
+TEST_CASE("add_self_loops builds exactly the graph the constructor builds from the looped edges",
+          "[transforms][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 503);
+  for (int trial = 0; trial < 100; ++trial) {
+    const int64_t n = trial < 2 ? trial : random_size(gen);
+    RandomGraphOptions options;
+    options.rotations = trial % 3 != 1;
+    options.angles = trial % 3 == 0;
+    const Graph g = random_graph(n, gen, options);
+    const int64_t e = g.num_edges();
+    EdgeList edges{g.src().values(), g.dst().values()};
+    std::vector<cdouble> rotations;
+    std::vector<double> angles;
+    if (g.has_rotations()) rotations = g.rotations();
+    if (g.has_angles()) angles = g.angles();
+    for (int64_t i = 0; i < n; ++i) {
+      edges.src.push_back(i);
+      edges.dst.push_back(i);
+      if (g.has_rotations()) rotations.push_back(cdouble(1, 0));
+      if (g.has_angles()) angles.push_back(0.0);
+    }
+    const Graph expected(n, std::move(edges), std::move(rotations), std::move(angles));
+    const Graph s = add_self_loops(g);
+    INFO("trial " << trial << " nodes " << n << " edges " << e);
+    const auto& a = s.topology();
+    const auto& b = expected.topology();
+    CHECK(a.src.values() == b.src.values());
+    CHECK(a.dst.values() == b.dst.values());
+    CHECK(a.in_ptr == b.in_ptr);
+    CHECK(a.in_edge == b.in_edge);
+    CHECK(a.in_src == b.in_src);
+    CHECK(a.out_ptr == b.out_ptr);
+    CHECK(a.out_edge == b.out_edge);
+    CHECK(a.out_dst == b.out_dst);
+    CHECK(a.in_count == b.in_count);
+    CHECK(a.inv_in_count == b.inv_in_count);
+    CHECK(s.rotations() == expected.rotations());
+    CHECK(s.angles() == expected.angles());
+    CHECK(s.edge_frames().in_rotation == expected.edge_frames().in_rotation);
+    CHECK(s.edge_frames().out_weight == expected.edge_frames().out_weight);
+    if (g.has_angles()) CHECK(s.in_angle_mean() == expected.in_angle_mean());
+  }
+}
+
 TEST_CASE("add_self_loops gives the loops zero or filled edge attributes", "[transforms]") {
   CVGNN_PROPERTY_GENERATOR(gen, 502);
   const Graph base = random_graph(12, gen);
