@@ -31,6 +31,26 @@ Tensor<T> random_tensor(const Shape& s, Generator& gen) {
 }
 
 // A node count in 0..200, biased towards the small sizes where corner cases live.
+// A graph assembled from parts (a batch, add_self_loops) has exactly the CSRs, counts and
+// permuted frames the Graph constructor builds from the same edges (`fresh`).
+inline void check_same_structure(const Graph& g, const Graph& fresh) {
+  const auto &a = g.topology(), &b = fresh.topology();
+  CHECK(a.src.values() == b.src.values());
+  CHECK(a.dst.values() == b.dst.values());
+  CHECK(a.in_ptr == b.in_ptr);
+  CHECK(a.in_edge == b.in_edge);
+  CHECK(a.in_src == b.in_src);
+  CHECK(a.out_ptr == b.out_ptr);
+  CHECK(a.out_edge == b.out_edge);
+  CHECK(a.out_dst == b.out_dst);
+  CHECK(a.in_count == b.in_count);
+  CHECK(a.inv_in_count == b.inv_in_count);
+  CHECK(g.rotations() == fresh.rotations());
+  CHECK(g.angles() == fresh.angles());
+  CHECK(g.edge_frames().in_rotation == fresh.edge_frames().in_rotation);
+  CHECK(g.edge_frames().out_weight == fresh.edge_frames().out_weight);
+}
+
 inline int64_t random_size(Generator& gen) {
   switch (gen.below(4)) {
     case 0:

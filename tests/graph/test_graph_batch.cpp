@@ -87,17 +87,7 @@ TEST_CASE("the batch's concatenated CSRs equal ones built from scratch", "[batch
     const GraphBatch batch(random_graphs(gen, int(gen.below(12))));
     const Graph& g = batch.graph();
     const Graph fresh(g.num_nodes(), g.src(), g.dst(), g.rotations(), g.angles());
-    const auto &a = g.topology(), &b = fresh.topology();
-    CHECK(a.in_ptr == b.in_ptr);
-    CHECK(a.in_edge == b.in_edge);
-    CHECK(a.in_src == b.in_src);
-    CHECK(a.out_ptr == b.out_ptr);
-    CHECK(a.out_edge == b.out_edge);
-    CHECK(a.out_dst == b.out_dst);
-    CHECK(a.in_count == b.in_count);
-    CHECK(a.inv_in_count == b.inv_in_count);
-    CHECK(g.edge_frames().in_rotation == fresh.edge_frames().in_rotation);
-    CHECK(g.edge_frames().out_weight == fresh.edge_frames().out_weight);
+    check_same_structure(g, fresh);
     for (int64_t b2 = 0; b2 < batch.num_graphs(); ++b2)
       for (int64_t v = batch.ptr()[b2]; v < batch.ptr()[b2 + 1]; ++v) CHECK(batch.batch()[v] == b2);
   }

@@ -14,7 +14,7 @@ using cvgnn::graph::random_graph;
 using cvgnn::graph::RandomGraphOptions;
 using cvgnn::graph::RotationOrders;
 
-TEST_CASE("add_self_loops appends one loop per node with rotation 1 and angle 0",
+TEST_CASE("add_self_loops appends one loop per node (rotation 1, angle 0) as the constructor would",
           "[transforms][property]") {
   CVGNN_PROPERTY_GENERATOR(gen, 501);
   for (int trial = 0; trial < 100; ++trial) {
@@ -44,19 +44,7 @@ TEST_CASE("add_self_loops appends one loop per node with rotation 1 and angle 0"
       for (int64_t k = 0; k < e; ++k) CHECK(s.rotations()[k] == g.rotations()[k]);
     }
     if (g.has_angles() && n > 0) CHECK(s.angles()[e] == 0.0);
-  }
-}
-
-TEST_CASE("add_self_loops builds exactly the graph the constructor builds from the looped edges",
-          "[transforms][property]") {
-  CVGNN_PROPERTY_GENERATOR(gen, 503);
-  for (int trial = 0; trial < 100; ++trial) {
-    const int64_t n = trial < 2 ? trial : random_size(gen);
-    RandomGraphOptions options;
-    options.rotations = trial % 3 != 1;
-    options.angles = trial % 3 == 0;
-    const Graph g = random_graph(n, gen, options);
-    const int64_t e = g.num_edges();
+    // Exactly the graph the constructor builds from the looped edges (CSRs, counts, frames).
     EdgeList edges{g.src().values(), g.dst().values()};
     std::vector<cdouble> rotations;
     std::vector<double> angles;
@@ -69,24 +57,7 @@ TEST_CASE("add_self_loops builds exactly the graph the constructor builds from t
       if (g.has_angles()) angles.push_back(0.0);
     }
     const Graph expected(n, std::move(edges), std::move(rotations), std::move(angles));
-    const Graph s = add_self_loops(g);
-    INFO("trial " << trial << " nodes " << n << " edges " << e);
-    const auto& a = s.topology();
-    const auto& b = expected.topology();
-    CHECK(a.src.values() == b.src.values());
-    CHECK(a.dst.values() == b.dst.values());
-    CHECK(a.in_ptr == b.in_ptr);
-    CHECK(a.in_edge == b.in_edge);
-    CHECK(a.in_src == b.in_src);
-    CHECK(a.out_ptr == b.out_ptr);
-    CHECK(a.out_edge == b.out_edge);
-    CHECK(a.out_dst == b.out_dst);
-    CHECK(a.in_count == b.in_count);
-    CHECK(a.inv_in_count == b.inv_in_count);
-    CHECK(s.rotations() == expected.rotations());
-    CHECK(s.angles() == expected.angles());
-    CHECK(s.edge_frames().in_rotation == expected.edge_frames().in_rotation);
-    CHECK(s.edge_frames().out_weight == expected.edge_frames().out_weight);
+    check_same_structure(s, expected);
     if (g.has_angles()) CHECK(s.in_angle_mean() == expected.in_angle_mean());
   }
 }
