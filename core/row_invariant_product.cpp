@@ -11,6 +11,11 @@
 
 #include "cvgnn/core/error.h"
 
+// The vector helpers below take and return GCC vectors by value. Without AVX enabled (a build
+// without CVGNN_NATIVE) the compiler notes that this ABI differs from an AVX build's; they are
+// file-local and never cross a library boundary, so the note does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
+
 namespace cvgnn::core::detail {
 
 namespace {

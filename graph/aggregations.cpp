@@ -690,7 +690,7 @@ void check_scores(const Tensor<R>& s, int64_t heads, const char* op, const char*
   // report.
   int64_t bad = 0;
   for (int64_t k = 0; k < s.numel(); ++k)
-    bad += (s[k] != s[k]) | (s[k] == std::numeric_limits<R>::infinity());
+    bad += int64_t(s[k] != s[k]) + int64_t(s[k] == std::numeric_limits<R>::infinity());
   for (int64_t k = 0; bad > 0 && k < s.numel(); ++k)
     if (std::isnan(s[k]) || s[k] == std::numeric_limits<R>::infinity())
       throw Error(std::string(op) + ": " + what + " " + std::to_string(double(s[k])) + " of " +
@@ -746,8 +746,10 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
   softmax_rows<R>(
       t,
       [&]<int H>() {
-        const int64_t hs = H > 0 ? H : heads;
-        return [sv, in_edge, hs](int64_t k, int64_t, int64_t h) { return sv[in_edge[k] * hs + h]; };
+        return [sv, in_edge, heads](int64_t k, int64_t, int64_t h) {
+          const int64_t hs = H > 0 ? H : heads;
+          return sv[in_edge[k] * hs + h];
+        };
       },
       out.data(), heads);
   Node<R>* ps = scores.node();
@@ -794,8 +796,8 @@ Variable<R> additive_attention(const Variable<R>& source_logits, const Variable<
   softmax_rows<R>(
       t,
       [&]<int H>() {
-        const int64_t hs = H > 0 ? H : heads;
-        return [av, bv, in_src, hs, slope](int64_t k, int64_t i, int64_t h) {
+        return [av, bv, in_src, heads, slope](int64_t k, int64_t i, int64_t h) {
+          const int64_t hs = H > 0 ? H : heads;
           // max(x, 0) + slope min(x, 0): leaky_relu without a branch (a score's sign is
           // unpredictable, and a mispredicted branch per edge cost more than the arithmetic).
           const R x = av[in_src[k] * hs + h] + bv[i * hs + h];
