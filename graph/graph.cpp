@@ -22,17 +22,33 @@ using core::Error;
 }
 
 // Stable counting sort of edges by `key` (src or dst): ptr[N+1], slot -> edge id, slot -> other
-// endpoint.
+// endpoint. Keys already in ascending order (radius_graph's destinations, and so every batch of
+// its graphs) make the permutation the identity: then the slots are filled by sequential copies.
 void build_csr(int64_t n, const core::Index& key, const core::Index& other,
                std::vector<int64_t>& ptr, std::vector<int64_t>& edge,
                std::vector<int64_t>& other_of_slot) {
   const int64_t e = key.size();
   const int64_t* k = key.data();
   const int64_t* o = other.data();
+  int64_t descents = 0;  // branch-free, so the check vectorises
+  for (int64_t i = 1; i < e; ++i) descents += k[i] < k[i - 1];
+  edge.resize(e);
+  if (descents == 0) {
+    // ptr[v] = the number of keys below v, read off the sorted keys in one sweep (counting
+    // increments would chain on the same counter through every run of equal keys).
+    ptr.resize(n + 1);
+    int64_t i = 0;
+    for (int64_t v = 0; v <= n; ++v) {
+      while (i < e && k[i] < v) ++i;
+      ptr[v] = i;
+    }
+    for (int64_t j = 0; j < e; ++j) edge[j] = j;
+    other_of_slot.assign(o, o + e);
+    return;
+  }
   ptr.assign(n + 1, 0);
   for (int64_t i = 0; i < e; ++i) ++ptr[k[i] + 1];
   for (int64_t i = 0; i < n; ++i) ptr[i + 1] += ptr[i];
-  edge.resize(e);
   other_of_slot.resize(e);
   std::vector<int64_t> next(ptr.begin(), ptr.end() - 1);
   for (int64_t i = 0; i < e; ++i) {
@@ -44,7 +60,12 @@ void build_csr(int64_t n, const core::Index& key, const core::Index& other,
 
 void check_endpoints(const core::Index& index, int64_t n, const char* name) {
   const int64_t* p = index.data();
-  for (int64_t k = 0, e = index.size(); k < e; ++k)
+  const int64_t e = index.size();
+  // One branch-free pass (it vectorises); the slow search for the culprit only on failure.
+  int64_t bad = 0;
+  for (int64_t k = 0; k < e; ++k) bad |= int64_t(uint64_t(p[k]) >= uint64_t(n));
+  if (!bad) return;
+  for (int64_t k = 0; k < e; ++k)
     if (p[k] < 0 || p[k] >= n) {
       std::ostringstream msg;
       msg << name << "[" << k << "] = " << p[k] << (p[k] < 0 ? " is negative" : " is out of range")
@@ -115,6 +136,12 @@ void check_frames(const std::vector<cdouble>& rotations, const std::vector<doubl
       }
 }
 
+bool is_identity(const std::vector<int64_t>& permutation) {
+  int64_t off = 0;
+  for (size_t k = 0; k < permutation.size(); ++k) off |= permutation[k] ^ int64_t(k);
+  return off == 0;
+}
+
 std::shared_ptr<const EdgeFrames> make_frames(const Topology& t, std::vector<cdouble> rotations,
                                               std::vector<double> angles, bool validate) {
   const int64_t e = t.num_edges();
@@ -126,8 +153,12 @@ std::shared_ptr<const EdgeFrames> make_frames(const Topology& t, std::vector<cdo
 
   auto f = std::make_shared<EdgeFrames>();
   if (!rotations.empty()) {
-    f->in_rotation.resize(e);
-    for (int64_t k = 0; k < e; ++k) f->in_rotation[k] = rotations[t.in_edge[k]];
+    if (e > 0 && t.in_edge[e - 1] == e - 1 && t.in_edge[0] == 0 && is_identity(t.in_edge)) {
+      f->in_rotation = rotations;
+    } else {
+      f->in_rotation.resize(e);
+      for (int64_t k = 0; k < e; ++k) f->in_rotation[k] = rotations[t.in_edge[k]];
+    }
     f->out_weight.resize(e);
     for (int64_t k = 0; k < e; ++k)
       f->out_weight[k] = std::conj(rotations[t.out_edge[k]]) * t.inv_in_count[t.out_dst[k]];
@@ -156,28 +187,57 @@ Graph::Graph(std::shared_ptr<const Topology> topo, std::vector<cdouble> rotation
     : topo_(std::move(topo)),
       frames_(make_frames(*topo_, std::move(rotations), std::move(angles), validate_frames)) {}
 
-Graph Graph::from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta) {
+Graph Graph::from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta,
+                               FrameParts parts) {
   if (int64_t(theta.size()) != num_nodes)
     fail(std::to_string(theta.size()) + " orientations for " + std::to_string(num_nodes) +
          " nodes");
+  const int part_bits = static_cast<int>(parts);
+  if (part_bits < 1 || part_bits > 3)
+    fail("from_orientations: frame parts " + std::to_string(part_bits) +
+         " is not kRotations, kAngles or kBoth");
   for (size_t i = 0; i < theta.size(); ++i)
     if (!std::isfinite(theta[i]))
       fail("orientation of node " + std::to_string(i) + " is not finite");
   auto topo = make_topology(num_nodes, core::Index(std::move(edges.src)),
                             core::Index(std::move(edges.dst)));
   const int64_t e = topo->num_edges();
-  std::vector<cdouble> rotations(e);
-  std::vector<double> angles(e);
-  // rot_ij = u_j * conj(u_i) with u_i = exp(i theta_i): one sincos per node, not per edge.
-  std::vector<cdouble> u(num_nodes);
-  for (int64_t i = 0; i < num_nodes; ++i) u[i] = std::polar(1.0, theta[i]);
   const int64_t *src = topo->src.data(), *dst = topo->dst.data();
-  for (int64_t k = 0; k < e; ++k) {
-    angles[k] = wrap_angle(theta[src[k]] - theta[dst[k]]);
-    rotations[k] = u[src[k]] * std::conj(u[dst[k]]);
+  std::vector<cdouble> rotations;
+  std::vector<double> angles;
+  if (part_bits & static_cast<int>(FrameParts::kAngles)) {
+    angles.resize(e);
+    // theta_j - theta_i wrapped by one shift of 2 pi where that suffices (orientations in
+    // [0, 2 pi): always), branch-free so the loop vectorises; equal to wrap_angle, which takes
+    // the rest.
+    constexpr double pi = std::numbers::pi;
+    int64_t unwrapped = 0;
+    for (int64_t k = 0; k < e; ++k) {
+      const double a = theta[src[k]] - theta[dst[k]];
+      double r = a > pi ? a - 2.0 * pi : a;
+      r = a <= -pi ? a + 2.0 * pi : r;
+      angles[k] = r;
+      unwrapped += int64_t(r <= -pi) + int64_t(r > pi);
+    }
+    if (unwrapped > 0)
+      for (int64_t k = 0; k < e; ++k)
+        if (!(angles[k] > -pi && angles[k] <= pi))
+          angles[k] = wrap_angle(theta[src[k]] - theta[dst[k]]);
+  }
+  if (part_bits & static_cast<int>(FrameParts::kRotations)) {
+    rotations.resize(e);
+    // rot_ij = u_j * conj(u_i) with u_i = exp(i theta_i): one sincos per node, not per edge.
+    std::vector<cdouble> u(num_nodes);
+    for (int64_t i = 0; i < num_nodes; ++i) u[i] = std::polar(1.0, theta[i]);
+    for (int64_t k = 0; k < e; ++k) rotations[k] = u[src[k]] * std::conj(u[dst[k]]);
   }
   // Consistent by construction: skip the per-edge rotation/angle checks.
   return Graph(std::move(topo), std::move(rotations), std::move(angles), false);
+}
+
+void Graph::memo_type_mismatch(std::string_view key) {
+  fail("memo: the value of key '" + std::string(key) +
+       "' was stored with another type (use one key per kind of value)");
 }
 
 Graph Graph::with_edge_frames(std::vector<cdouble> rotations, std::vector<double> angles) const {

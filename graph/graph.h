@@ -14,9 +14,14 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <span>
+#include <string>
+#include <string_view>
+#include <typeindex>
+#include <typeinfo>
 #include <vector>
 
 #include "cvgnn/core/dtype.h"
@@ -64,6 +69,13 @@ struct EdgeFrames {
   // that graphs only an invariant model sees never pay for it.
   mutable std::once_flag in_angle_mean_once;
   mutable std::vector<double> in_angle_mean;
+  // Graph::memo's values, by key (with their type, checked on every lookup).
+  struct MemoEntry {
+    std::type_index type;
+    std::shared_ptr<const void> value;
+  };
+  mutable std::mutex memo_mutex;
+  mutable std::map<std::string, MemoEntry, std::less<>> memo;
 };
 
 // Per-edge attributes in edge order and how their channels transform.
@@ -89,9 +101,16 @@ class Graph {
   Graph(int64_t num_nodes, EdgeList edges, std::vector<core::cdouble> rotations = {},
         std::vector<double> angles = {});
 
+  // Which per-edge frame data from_orientations computes. A model reads one kind (the invariant
+  // model the rotations, the real baseline the angles), so building only that saves a third of
+  // a graph's construction (nn::GraphModel::frame_parts says which one a model reads).
+  enum class FrameParts { kRotations = 1, kAngles = 2, kBoth = 3 };
+
   // Rotations and angles from per-node orientations theta (one per node):
-  // rot_ij = exp(i(theta_j - theta_i)), phi_ij = wrap(theta_j - theta_i).
-  static Graph from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta);
+  // rot_ij = exp(i(theta_j - theta_i)), phi_ij = wrap(theta_j - theta_i); only those `parts`
+  // asks for (the graph has no rotations, or no angles, otherwise).
+  static Graph from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta,
+                                 FrameParts parts = FrameParts::kBoth);
 
   // The same topology (shared, not copied) with other per-edge rotations and angles; edge
   // attributes are kept.
@@ -133,6 +152,16 @@ class Graph {
   const std::vector<double>& in_degree() const { return topo_->in_count; }
   core::Tensor<double> mean_divisor_tensor() const;  // [N, 1]
 
+  // A value computed from this graph's topology and frames (never its edge attributes) by
+  // make() on the first call with `key`, then shared by every copy of the graph and by the graphs
+  // that differ from it only in their edge attributes: PyG's `cached=True` for graph constants
+  // such as a GCN layer's edge weights, or the graph with self loops a layer adds on every
+  // forward. Thread-safe (two threads may both run make(), one result is kept; make() may use
+  // memo itself). Prefix keys with your project's name; the library's start with "cvgnn.".
+  // Throws core::Error if `key` was stored with another type T.
+  template <class T, class Make>
+  std::shared_ptr<const T> memo(std::string_view key, Make&& make) const;
+
   const Topology& topology() const { return *topo_; }
   const EdgeFrames& edge_frames() const { return *frames_; }
   const std::shared_ptr<const Topology>& topology_ptr() const { return topo_; }
@@ -149,9 +178,32 @@ class Graph {
         std::shared_ptr<const EdgeAttributes> attributes = nullptr)
       : topo_(std::move(topo)), frames_(std::move(frames)), attributes_(std::move(attributes)) {}
 
+  [[noreturn]] static void memo_type_mismatch(std::string_view key);
+
   std::shared_ptr<const Topology> topo_;
   std::shared_ptr<const EdgeFrames> frames_;
   std::shared_ptr<const EdgeAttributes> attributes_;  // null: none
 };
+
+template <class T, class Make>
+std::shared_ptr<const T> Graph::memo(std::string_view key, Make&& make) const {
+  const EdgeFrames& f = *frames_;
+  const auto lookup = [&]() -> std::shared_ptr<const T> {
+    const auto it = f.memo.find(key);
+    if (it == f.memo.end()) return nullptr;
+    if (it->second.type != std::type_index(typeid(T))) memo_type_mismatch(key);
+    return std::static_pointer_cast<const T>(it->second.value);
+  };
+  {
+    std::lock_guard<std::mutex> lock(f.memo_mutex);
+    if (auto found = lookup()) return found;
+  }
+  // Computed outside the lock, so that make() may memo other values of this graph.
+  auto value = std::make_shared<const T>(std::forward<Make>(make)());
+  std::lock_guard<std::mutex> lock(f.memo_mutex);
+  if (auto found = lookup()) return found;
+  f.memo.emplace(std::string(key), EdgeFrames::MemoEntry{std::type_index(typeid(T)), value});
+  return value;
+}
 
 }  // namespace cvgnn::graph

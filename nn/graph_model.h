@@ -36,9 +36,9 @@ class SpecValue : public std::variant<double, std::string> {
   SpecValue() : Base(0.0) {}
   SpecValue(double x) : Base(x) {}  // NOLINT: implicit on purpose, like the variant's
   template <class I>
-    requires(std::is_integral_v<I> && !std::is_same_v<I, bool>)
-  SpecValue(I x) : Base(static_cast<double>(x)) {}  // NOLINT
-  SpecValue(std::string s) : Base(std::move(s)) {}  // NOLINT
+  requires(std::is_integral_v<I> && !std::is_same_v<I, bool>) SpecValue(I x)
+      : Base(static_cast<double>(x)) {}               // NOLINT
+  SpecValue(std::string s) : Base(std::move(s)) {}    // NOLINT
   SpecValue(const char* s) : Base(std::string(s)) {}  // NOLINT
   // Equal when of the same kind and value (so `metadata.at("episodes") == 400` works).
   bool operator==(const SpecValue& other) const {
@@ -79,7 +79,8 @@ template <class R, class T>
 class GraphLayer : public Module<R> {
  public:
   // x: [N, in_channels()] with N = graph.num_nodes(); returns [N, out_channels()].
-  virtual core::Variable<T> forward(const core::Variable<T>& x, const graph::Graph& graph) const = 0;
+  virtual core::Variable<T> forward(const core::Variable<T>& x,
+                                    const graph::Graph& graph) const = 0;
   virtual int64_t in_channels() const = 0;
   virtual int64_t out_channels() const = 0;
   // False for layers whose row i depends on x_i alone (no communication round needed).
@@ -104,6 +105,10 @@ class GraphModel : public Module<R> {
   // The forward of the model's kind; the other one throws core::Error.
   virtual core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
   virtual core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const;
+
+  // The per-edge frame data forward reads of a graph (graph::Graph::from_orientations builds
+  // only that when asked); the default, both, is right for any model.
+  virtual graph::Graph::FrameParts frame_parts() const { return graph::Graph::FrameParts::kBoth; }
 
   // The model as a chain of graph layers (empty when it is not one): forward(x, G) must equal
   // applying the stages in order.

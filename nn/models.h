@@ -31,6 +31,10 @@ class InvariantGNN : public GraphModel<R> {
   core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
   ModelSpec spec() const override { return spec_; }
   bool complex_features() const override { return true; }
+  // ComplexSAGEConv rotates messages by rot_ij and never reads the angles.
+  graph::Graph::FrameParts frame_parts() const override {
+    return graph::Graph::FrameParts::kRotations;
+  }
   std::vector<const GraphLayer<R, C>*> complex_stages() const override;
   // Real scalars of the model a spec describes, without building it (model files check this
   // before allocating).
@@ -52,6 +56,10 @@ class BaselineGNN : public GraphModel<R> {
   core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const override;
   ModelSpec spec() const override { return spec_; }
   bool complex_features() const override { return false; }
+  // SAGEConv reads the mean incoming angle per node and no rotations.
+  graph::Graph::FrameParts frame_parts() const override {
+    return graph::Graph::FrameParts::kAngles;
+  }
   std::vector<const GraphLayer<R, R>*> real_stages() const override;
   static int64_t spec_parameter_count(const ModelSpec& spec);
 

@@ -183,9 +183,9 @@ struct DaggerTrainer::State {
       thetas.insert(thetas.end(), t->thetas.begin(), t->thetas.end());
       offset += static_cast<int64_t>(t->label.size());
     }
-    const graph::Graph g = graph::Graph::from_orientations(
-        nodes, graph::EdgeList{std::move(src), std::move(dst)}, thetas);
     const nn::GraphModel<float>& model = *learner->model();
+    const graph::Graph g = graph::Graph::from_orientations(
+        nodes, graph::EdgeList{std::move(src), std::move(dst)}, thetas, model.frame_parts());
     if (model.complex_features()) {
       core::Tensor<cfloat> x(core::Shape{nodes, 3}), y(core::Shape{nodes, 1});
       int64_t at = 0, row = 0;

@@ -30,7 +30,6 @@ Tensor<T> random_tensor(const Shape& s, Generator& gen) {
   return Tensor<T>::uniform(s, gen, -1.0, 1.0);
 }
 
-// A node count in 0..200, biased towards the small sizes where corner cases live.
 // A graph assembled from parts (a batch, add_self_loops) has exactly the CSRs, counts and
 // permuted frames the Graph constructor builds from the same edges (`fresh`).
 inline void check_same_structure(const Graph& g, const Graph& fresh) {
@@ -51,6 +50,7 @@ inline void check_same_structure(const Graph& g, const Graph& fresh) {
   CHECK(g.edge_frames().out_weight == fresh.edge_frames().out_weight);
 }
 
+// A node count in 0..200, biased towards the small sizes where corner cases live.
 inline int64_t random_size(Generator& gen) {
   switch (gen.below(4)) {
     case 0:

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <thread>
 
 #include "graph_test_support.h"
 
@@ -93,6 +94,140 @@ TEST_CASE("CSR views are consistent on random multigraphs", "[graph][property]")
                      std::conj(g.rotations()[k]) / std::max(cnt[g.dst()[k]], 1.0)) < 1e-15);
     }
   }
+}
+
+// Edges sorted stably by `key` (dst or src), as radius_graph returns them by destination.
+EdgeList sorted_by(const Graph& g, bool by_dst) {
+  std::vector<int64_t> order(g.num_edges());
+  for (int64_t k = 0; k < g.num_edges(); ++k) order[k] = k;
+  const Index& key = by_dst ? g.dst() : g.src();
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int64_t a, int64_t b) { return key[a] < key[b]; });
+  EdgeList out;
+  for (int64_t k : order) {
+    out.src.push_back(g.src()[k]);
+    out.dst.push_back(g.dst()[k]);
+  }
+  return out;
+}
+
+TEST_CASE("CSR views of edges already sorted by destination or source", "[graph][property]") {
+  // Sorted keys take the construction's sequential path (the slot permutation is the identity);
+  // one pair out of order must take the general one. Both must give the same views.
+  CVGNN_PROPERTY_GENERATOR(gen, 104);
+  int64_t identity_checked = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t n = trial < 3 ? trial : random_size(gen);
+    const Graph g = random_graph(n, gen);
+    for (bool by_dst : {true, false}) {
+      EdgeList edges = sorted_by(g, by_dst);
+      // Every other trial, break the order at one place where two keys differ.
+      bool broken = false;
+      if (trial % 2 == 1)
+        for (size_t k = 1; k < edges.src.size() && !broken; ++k)
+          if ((by_dst ? edges.dst : edges.src)[k] != (by_dst ? edges.dst : edges.src)[k - 1]) {
+            std::swap(edges.src[k], edges.src[k - 1]);
+            std::swap(edges.dst[k], edges.dst[k - 1]);
+            broken = true;
+          }
+      INFO("trial " << trial << " nodes " << n << " edges " << edges.src.size() << " by "
+                    << (by_dst ? "dst" : "src") << (broken ? " (one pair swapped)" : ""));
+      std::vector<double> theta(n);
+      for (double& t : theta) t = gen.uniform(0.0, 2 * kPi);
+      const Graph h = Graph::from_orientations(n, edges, theta);
+      const auto& t = h.topology();
+      check_csr(t.in_ptr, t.in_edge, t.in_src, h.dst(), h.src(), n);
+      check_csr(t.out_ptr, t.out_edge, t.out_dst, h.src(), h.dst(), n);
+      const auto& slots = by_dst ? t.in_edge : t.out_edge;
+      bool identity = true;
+      for (int64_t k = 0; k < h.num_edges(); ++k) identity = identity && slots[k] == k;
+      CHECK(identity == !broken);
+      identity_checked += identity && h.num_edges() > 1;
+      const auto& f = h.edge_frames();
+      for (int64_t s = 0; s < h.num_edges(); ++s)
+        CHECK(f.in_rotation[s] == h.rotations()[t.in_edge[s]]);
+    }
+  }
+  CHECK(identity_checked > 100);
+}
+
+TEST_CASE("from_orientations builds only the frame parts asked for, the same values",
+          "[graph][frames]") {
+  using Parts = Graph::FrameParts;
+  CVGNN_PROPERTY_GENERATOR(gen, 105);
+  for (int trial = 0; trial < 100; ++trial) {
+    const int64_t n = trial < 2 ? trial : random_size(gen);
+    const Graph g = random_graph(n, gen);
+    const EdgeList edges{g.src().values(), g.dst().values()};
+    std::vector<double> theta(n);
+    // Orientations in one turn (the wrap's single shift) and far outside it (the remainder).
+    const double spread = trial % 3 == 0 ? 60.0 : 2 * kPi;
+    for (double& t : theta)
+      t = trial % 3 == 0 ? gen.uniform(-spread, spread) : gen.uniform(0, spread);
+    INFO("trial " << trial << " nodes " << n << " edges " << g.num_edges());
+    const Graph both = Graph::from_orientations(n, edges, theta);
+    const Graph rotations = Graph::from_orientations(n, edges, theta, Parts::kRotations);
+    const Graph angles = Graph::from_orientations(n, edges, theta, Parts::kAngles);
+    CHECK(rotations.rotations() == both.rotations());
+    CHECK(rotations.edge_frames().in_rotation == both.edge_frames().in_rotation);
+    CHECK(rotations.edge_frames().out_weight == both.edge_frames().out_weight);
+    CHECK(angles.angles() == both.angles());
+    CHECK(angles.in_angle_mean() == both.in_angle_mean());
+    for (int64_t k = 0; k < g.num_edges(); ++k)  // bit for bit the documented wrap
+      CHECK(both.angles()[k] ==
+            cvgnn::graph::wrap_angle(theta[edges.src[k]] - theta[edges.dst[k]]));
+    if (g.num_edges() > 0) {
+      CHECK_FALSE(rotations.has_angles());
+      CHECK_FALSE(angles.has_rotations());
+      CHECK_THROWS_WITH(angles.rotation_tensor(), Contains("no edge rotations"));
+      CHECK_THROWS_WITH(rotations.in_angle_mean(), Contains("no edge angles"));
+    }
+  }
+  CHECK_THROWS_WITH(
+      Graph::from_orientations(1, EdgeList{}, std::vector<double>{0.0}, static_cast<Parts>(0)),
+      Contains("frame parts 0 is not kRotations, kAngles or kBoth"));
+}
+
+TEST_CASE("Graph::memo computes a graph constant once and shares it", "[graph]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 106);
+  const Graph g = random_graph(30, gen);
+  int calls = 0;
+  const auto degree_sum = [&] {
+    ++calls;
+    double total = 0;
+    for (double d : g.in_degree()) total += d;
+    return total;
+  };
+  const auto first = g.memo<double>("test.degree_sum", degree_sum);
+  CHECK(*first == double(g.num_edges()));
+  CHECK(g.memo<double>("test.degree_sum", degree_sum) == first);
+  const Graph copy = g;  // copies share it, and so do graphs differing only in attributes
+  CHECK(copy.memo<double>("test.degree_sum", degree_sum) == first);
+  const Graph with_attributes =
+      g.with_edge_attributes(cvgnn::core::Tensor<cdouble>(Shape{g.num_edges(), 1}),
+                             cvgnn::graph::RotationOrders::uniform(1, 0));
+  CHECK(with_attributes.memo<double>("test.degree_sum", degree_sum) == first);
+  CHECK(calls == 1);
+  // New frames make a new graph with its own values; other keys are other values.
+  const Graph reframed = g.with_edge_frames(g.rotations());
+  CHECK(reframed.memo<double>("test.degree_sum", degree_sum) != first);
+  CHECK(*g.memo<double>("test.other", [] { return 7.0; }) == 7.0);
+  CHECK(calls == 2);
+  // make() may memo other values of the same graph (no lock is held while it runs).
+  const auto nested = g.memo<double>(
+      "test.nested", [&] { return *g.memo<double>("test.inner", [] { return 2.0; }) + 1.0; });
+  CHECK(*nested == 3.0);
+  CHECK_THROWS_WITH(
+      g.memo<int>("test.degree_sum", [] { return 1; }),
+      Contains("memo: the value of key 'test.degree_sum' was stored with another type"));
+  // Threads racing on one key all get the one value that is kept.
+  std::vector<std::shared_ptr<const double>> seen(8);
+  std::vector<std::thread> threads;
+  for (size_t k = 0; k < seen.size(); ++k)
+    threads.emplace_back(
+        [&, k] { seen[k] = g.memo<double>("test.race", [k] { return double(k); }); });
+  for (auto& t : threads) t.join();
+  for (const auto& p : seen) CHECK(p == seen[0]);
 }
 
 TEST_CASE("an empty graph and a graph without edges", "[graph]") {

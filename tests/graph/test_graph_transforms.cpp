@@ -59,6 +59,17 @@ TEST_CASE("add_self_loops appends one loop per node (rotation 1, angle 0) as the
     const Graph expected(n, std::move(edges), std::move(rotations), std::move(angles));
     check_same_structure(s, expected);
     if (g.has_angles()) CHECK(s.in_angle_mean() == expected.in_angle_mean());
+    // Built once per graph: a second call (a GAT layer's next forward) and a copy's get it.
+    const Graph again = add_self_loops(g), copy = g;
+    CHECK(again.topology_ptr() == s.topology_ptr());
+    CHECK(add_self_loops(copy).edge_frames_ptr() == s.edge_frames_ptr());
+    // Other frames on the same topology are another graph: their loops are their own.
+    if (g.has_rotations() && e > 0) {
+      const Graph other = g.with_edge_frames(std::vector<cdouble>(size_t(e), cdouble(0, 1)));
+      const Graph looped = add_self_loops(other);
+      CHECK(looped.topology_ptr() != s.topology_ptr());
+      CHECK(looped.rotations()[0] == cdouble(0, 1));
+    }
   }
 }
 

@@ -169,3 +169,33 @@ TEST_CASE("both aggregation orders compute y = [x, a] W", "[modules]") {
   CHECK(transform_first >= 5);
   CHECK(aggregate_first >= 5);
 }
+
+TEST_CASE("each paper model reads only the frame part it declares", "[modules][frames]") {
+  // The DAgger trainer builds only frame_parts() of every batch graph: a model that read the
+  // other part would throw there (no wrong numbers), and must compute the same as on a full graph.
+  using Parts = graph::Graph::FrameParts;
+  CVGNN_PROPERTY_GENERATOR(gen, 120);
+  nn::InvariantGNN<double> inv(8, 3, gen);
+  nn::BaselineGNN<double> base(8, 3, gen);
+  CHECK(inv.frame_parts() == Parts::kRotations);
+  CHECK(base.frame_parts() == Parts::kAngles);
+  for (int trial = 0; trial < 20; ++trial) {
+    const int64_t n = 1 + int64_t(gen.below(60));
+    const graph::Graph g = graph::random_graph(n, gen);
+    REQUIRE(g.num_edges() > 0);
+    std::vector<double> theta(n);
+    for (double& t : theta) t = gen.uniform(0.0, 6.283185307179586);
+    const graph::EdgeList edges{g.src().values(), g.dst().values()};
+    const auto full = graph::Graph::from_orientations(n, edges, theta);
+    const auto rotations = graph::Graph::from_orientations(n, edges, theta, Parts::kRotations);
+    const auto angles = graph::Graph::from_orientations(n, edges, theta, Parts::kAngles);
+    const Variable<cdouble> z(Tensor<cdouble>::randn({n, 3}, gen));
+    const Variable<double> x(Tensor<double>::randn({n, 6}, gen));
+    INFO("trial " << trial << " nodes " << n << " edges " << g.num_edges());
+    CHECK(inv.forward(z, rotations).value().to_vector() ==
+          inv.forward(z, full).value().to_vector());
+    CHECK(base.forward(x, angles).value().to_vector() == base.forward(x, full).value().to_vector());
+    CHECK_THROWS_WITH(inv.forward(z, angles), Catch::Contains("rotation"));
+    CHECK_THROWS_WITH(base.forward(x, rotations), Catch::Contains("no edge angles"));
+  }
+}
