@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -281,6 +282,14 @@ void run_sweep(const SweepOptions& o) {
         for (int64_t s = 0; s < std::max<int64_t>(1, o.seeds); ++s)
           jobs.push_back(
               {seed_model_name(model_name(arch, L, W), s), arch, L, W, model_name(arch, L, W), s});
+  // Trained longest first (a step's cost grows about as layers x width; the baseline's and the
+  // invariant model's are alike), so that with --jobs J > 1 the last model to finish is a small
+  // one and no worker idles through a large one at the end. Results keep the order of `jobs`.
+  std::vector<size_t> training_order(jobs.size());
+  for (size_t k = 0; k < jobs.size(); ++k) training_order[k] = k;
+  std::stable_sort(training_order.begin(), training_order.end(), [&](size_t a, size_t b) {
+    return jobs[a].layers * jobs[a].width > jobs[b].layers * jobs[b].width;
+  });
   std::atomic<size_t> next{0};
   std::atomic<int64_t> finished{0};
   std::mutex error_mutex;
@@ -289,7 +298,7 @@ void run_sweep(const SweepOptions& o) {
   auto worker = [&] {
     auto next_job = [&] { return o.job_source ? o.job_source->next(jobs.size()) : next++; };
     for (size_t k; (k = next_job()) < jobs.size();) {
-      const Job& j = jobs[k];
+      const Job& j = jobs[training_order[k]];
       const std::string model_path = (root / "models" / (j.name + ".json")).string();
       try {
         TrainJob t;
