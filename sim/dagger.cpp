@@ -169,19 +169,23 @@ struct DaggerTrainer::State {
       nodes += static_cast<int64_t>(t->label.size());
       edges += static_cast<int64_t>(t->src.size());
     }
-    std::vector<int64_t> src, dst;
-    std::vector<double> thetas;
-    src.reserve(edges);
-    dst.reserve(edges);
-    thetas.reserve(nodes);
-    int64_t offset = 0;
+    // Sized once and written by index (push_back's capacity check kept these loops scalar).
+    std::vector<int64_t> src(static_cast<size_t>(edges)), dst(static_cast<size_t>(edges));
+    std::vector<double> thetas(static_cast<size_t>(nodes));
+    int64_t offset = 0, at_edge = 0;
     for (const Transition* t : batch) {
-      for (std::size_t k = 0; k < t->src.size(); ++k) {
-        src.push_back(offset + t->src[k]);
-        dst.push_back(offset + t->dst[k]);
+      const int32_t* ts = t->src.data();
+      const int32_t* td = t->dst.data();
+      int64_t* bs = src.data() + at_edge;
+      int64_t* bd = dst.data() + at_edge;
+      const int64_t count = static_cast<int64_t>(t->src.size());
+      for (int64_t k = 0; k < count; ++k) {
+        bs[k] = offset + ts[k];
+        bd[k] = offset + td[k];
       }
-      thetas.insert(thetas.end(), t->thetas.begin(), t->thetas.end());
+      std::copy(t->thetas.begin(), t->thetas.end(), thetas.begin() + offset);
       offset += static_cast<int64_t>(t->label.size());
+      at_edge += count;
     }
     const nn::GraphModel<float>& model = *learner->model();
     const graph::Graph g = graph::Graph::from_orientations(
@@ -212,20 +216,28 @@ struct DaggerTrainer::State {
                                  core::Variable<float>(std::move(y)));
   }
 
-  // k distinct buffer entries (all of them if the buffer is smaller), by partial Fisher-Yates.
+  // k distinct buffer entries (all of them if the buffer is smaller), by partial Fisher-Yates
+  // on the identity permutation of the buffer's positions. The permutation is kept between
+  // calls and its k swaps undone after each draw, so a draw costs O(k), not O(buffer).
   std::vector<const Transition*> sample(int64_t k, core::Generator& gen) const {
     const int64_t size = static_cast<int64_t>(buffer.size());
-    std::vector<int64_t> index(size);
-    for (int64_t i = 0; i < size; ++i) index[i] = i;
+    while (static_cast<int64_t>(positions.size()) < size)
+      positions.push_back(static_cast<int64_t>(positions.size()));
     k = std::min(k, size);
     std::vector<const Transition*> out;
+    out.reserve(static_cast<size_t>(k));
+    swaps.clear();
     for (int64_t i = 0; i < k; ++i) {
       const int64_t j = i + static_cast<int64_t>(gen.below(static_cast<uint64_t>(size - i)));
-      std::swap(index[i], index[j]);
-      out.push_back(&buffer[index[i]]);
+      std::swap(positions[i], positions[j]);
+      swaps.push_back(j);
+      out.push_back(&buffer[positions[i]]);
     }
+    for (int64_t i = k - 1; i >= 0; --i) std::swap(positions[i], positions[swaps[i]]);
     return out;
   }
+  // sample's scratch: positions[p] = p between calls (entries past the buffer's size unused).
+  mutable std::vector<int64_t> positions, swaps;
 
   double beta(int64_t episode) const {
     return std::max(config.beta_start * std::pow(config.beta_decay, double(episode)),
