@@ -321,7 +321,17 @@ int main(int argc, char** argv) {
     return time_one(argv[2], budget);
   }
   const std::string out = argv[1];
-  const bool quick = argc > 2 && std::string(argv[2]) == "--quick";
+  const bool quick = argc == 3 && std::string(argv[2]) == "--quick";
+  if (out == "-h" || out == "--help") {
+    std::printf("%s", usage.c_str());
+    return 0;
+  }
+  // An unknown flag is an error, not the name of a directory to write the cases into.
+  if (out.starts_with("-") || argc > 3 || (argc == 3 && !quick)) {
+    std::fprintf(stderr, "bench_compare: unknown argument '%s'\n%s",
+                 (out.starts_with("-") ? out : std::string(argv[argc - 1])).c_str(), usage.c_str());
+    return 2;
+  }
   const double budget = quick ? 0.05 : 0.5;
   std::filesystem::create_directories(out);
   for (const CaseSize& k : all_sizes()) {

@@ -388,6 +388,36 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
     }
   }
 #endif
+  if constexpr (complex) {
+    bool single = heads > 0 && int64_t(plan.segments.size()) == heads && stride == 2 * heads &&
+                  plan.segments[0].order != 0;
+    for (const Segment& seg : plan.segments) single = single && seg.order == plan.segments[0].order;
+    if (single) {
+      // One complex channel per head (a GAT output layer): the scalar tail of weighted_dot
+      // without the per-segment bookkeeping around it, which was most of the pass.
+      const cdouble* power = plan.segments[0].power;
+      const bool conj = plan.segments[0].order < 0;
+      detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
+        for (int64_t i = first; i < last; ++i) {
+          const R s = row_scale ? R(row_scale[i]) : R(1);
+          const R* gi = g_r + i * stride;
+          for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+            const int64_t e = t.in_edge[k];
+            const cdouble a = conj ? std::conj(power[e]) : power[e];
+            const R a_re = R(a.real()), a_im = R(a.imag());
+            const R* xj = x_r + t.in_src[k] * stride;
+            R* w = grad_w + e * heads;
+            for (int64_t h = 0; h < heads; ++h) {
+              const R g0 = gi[2 * h], g1 = gi[2 * h + 1], x0 = xj[2 * h], x1 = xj[2 * h + 1];
+              const R p = g0 * x0 + g1 * x1, q = g1 * x0 - g0 * x1;
+              w[h] = R(0) + s * (a_re * p + a_im * q);
+            }
+          }
+        }
+      });
+      return;
+    }
+  }
   detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
     for (int64_t i = first; i < last; ++i) {
       const R s = row_scale ? R(row_scale[i]) : R(1);
@@ -682,6 +712,122 @@ void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t hea
   }
 }
 
+#if CVGNN_GRAPH_VECTORS
+// additive_attention's passes with the H heads of a slot in one vector (H = 2, 4 or 8): lane by
+// lane the arithmetic of the scalar passes above (so bit-identical results), in a third of their
+// time (the per-head scalar loops were a third of a GAT training step).
+template <class R, int H>
+struct HeadVector {
+  typedef R type __attribute__((vector_size(sizeof(R) * H)));
+};
+template <class V>
+inline V lane_max(V a, V b) {  // std::max(a, b) per lane
+  return a < b ? b : a;
+}
+template <class V>
+inline V lane_min(V a, V b) {  // std::min(a, b) per lane
+  return b < a ? b : a;
+}
+
+// alpha = softmax over incoming edges of leaky_relu(a_src + b_dst), H heads per vector.
+template <class R, int H>
+void additive_softmax_heads(const Topology& t, const R* av, const R* bv, R slope, R* out) {
+  using V = typename HeadVector<R, H>::type;
+  const V zero{}, one = zero + R(1), minus_inf = zero - std::numeric_limits<R>::infinity();
+  const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
+  detail::for_row_blocks(t.num_nodes, 8 * H, [&](int64_t first, int64_t last) {
+    const int64_t first_slot = in_ptr[first], slots = in_ptr[last] - first_slot;
+    const std::unique_ptr<R[]> buffer(new R[size_t(slots * H)]);
+    R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
+    for (int64_t i = first; i < last; ++i) {
+      const V b = detail::load<V>(bv + i * H);
+      V top = minus_inf;
+      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) {
+        const V x = detail::load<V>(av + in_src[k] * H) + b;
+        const V score = lane_max(x, zero) + slope * lane_min(x, zero);
+        detail::store(v + k * H, score);
+        top = lane_max(top, score);
+      }
+      top = top == minus_inf ? zero : top;
+      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k)
+        detail::store(v + k * H, detail::load<V>(v + k * H) - top);
+    }
+    R* flat = buffer.get();
+    for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
+    for (int64_t i = first; i < last; ++i) {
+      V total = zero;
+      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) total += detail::load<V>(v + k * H);
+      const V scale = total > zero ? one / total : zero;
+      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k)
+        detail::store(out + in_edge[k] * H, detail::load<V>(v + k * H) * scale);
+    }
+  });
+}
+
+// Its backward by destination: grad_s = alpha (g - sum alpha g), then through the leaky_relu:
+// graw (edge order) and grad_b_i = sum_{e -> i} graw_e.
+template <class R, int H>
+void additive_softmax_heads_backward(const Topology& t, const R* alpha, const R* g, const R* av,
+                                     const R* bv, R slope, R* graw, R* gb) {
+  using V = typename HeadVector<R, H>::type;
+  const V zero{}, one = zero + R(1);
+  const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
+  detail::for_row_blocks(t.num_nodes, 8 * H, [&](int64_t first, int64_t last) {
+    for (int64_t i = first; i < last; ++i) {
+      V dot = zero;
+      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) {
+        const int64_t at = in_edge[k] * H;
+        dot += detail::load<V>(alpha + at) * detail::load<V>(g + at);
+      }
+      const V b = detail::load<V>(bv + i * H);
+      V sum = zero;
+      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) {
+        const int64_t at = in_edge[k] * H;
+        const V grad = detail::load<V>(alpha + at) * (detail::load<V>(g + at) - dot);
+        const V x = detail::load<V>(av + in_src[k] * H) + b;
+        const V gr = grad * ((x > zero ? one : zero) + slope * (x <= zero ? one : zero));
+        detail::store(graw + at, gr);
+        sum += gr;
+      }
+      detail::store(gb + i * H, sum);
+    }
+  });
+}
+
+// grad_a_j = sum_{e from j} graw_e, by source.
+template <class R, int H>
+void sum_outgoing_heads(const Topology& t, const R* graw, R* ga) {
+  using V = typename HeadVector<R, H>::type;
+  const int64_t *out_ptr = t.out_ptr.data(), *out_edge = t.out_edge.data();
+  detail::for_row_blocks(t.num_nodes, 8 * H, [&](int64_t first, int64_t last) {
+    for (int64_t j = first; j < last; ++j) {
+      V row{};
+      for (int64_t k = out_ptr[j]; k < out_ptr[j + 1]; ++k)
+        row += detail::load<V>(graw + out_edge[k] * H);
+      detail::store(ga + j * H, row);
+    }
+  });
+}
+
+// Runs f.template operator()<H>() for H = 2, 4 or 8 and returns true; false for other counts.
+template <class F>
+bool with_vector_heads(int64_t heads, F&& f) {
+  switch (heads) {
+    case 2:
+      f.template operator()<2>();
+      return true;
+    case 4:
+      f.template operator()<4>();
+      return true;
+    case 8:
+      f.template operator()<8>();
+      return true;
+    default:
+      return false;
+  }
+}
+#endif
+
 // Throws unless every value is finite or -inf (NaN and +inf have no softmax weight).
 template <class R>
 void check_scores(const Tensor<R>& s, int64_t heads, const char* op, const char* what,
@@ -793,18 +939,24 @@ Variable<R> additive_attention(const Variable<R>& source_logits, const Variable<
   const R *av = a.data(), *bv = b.data();
   const int64_t* in_src = t.in_src.data();
   const R slope = negative_slope;
-  softmax_rows<R>(
-      t,
-      [&]<int H>() {
-        return [av, bv, in_src, heads, slope](int64_t k, int64_t i, int64_t h) {
-          const int64_t hs = H > 0 ? H : heads;
-          // max(x, 0) + slope min(x, 0): leaky_relu without a branch (a score's sign is
-          // unpredictable, and a mispredicted branch per edge cost more than the arithmetic).
-          const R x = av[in_src[k] * hs + h] + bv[i * hs + h];
-          return std::max(x, R(0)) + slope * std::min(x, R(0));
-        };
-      },
-      out.data(), heads);
+  bool vectorised = false;
+#if CVGNN_GRAPH_VECTORS
+  vectorised = with_vector_heads(
+      heads, [&]<int H>() { additive_softmax_heads<R, H>(t, av, bv, slope, out.data()); });
+#endif
+  if (!vectorised)
+    softmax_rows<R>(
+        t,
+        [&]<int H>() {
+          return [av, bv, in_src, heads, slope](int64_t k, int64_t i, int64_t h) {
+            const int64_t hs = H > 0 ? H : heads;
+            // max(x, 0) + slope min(x, 0): leaky_relu without a branch (a score's sign is
+            // unpredictable, and a mispredicted branch per edge cost more than the arithmetic).
+            const R x = av[in_src[k] * hs + h] + bv[i * hs + h];
+            return std::max(x, R(0)) + slope * std::min(x, R(0));
+          };
+        },
+        out.data(), heads);
   Node<R>*pa = source_logits.node(), *pb = target_logits.node();
   auto backward = [pa, pb, topo = graph.topology_ptr(), heads, slope](Node<R>& self) {
     // grad_raw_e = leaky_relu'(a_j + b_i) grad_s_e (slope at 0, as PyTorch), then
@@ -817,16 +969,31 @@ Variable<R> additive_attention(const Variable<R>& source_logits, const Variable<
     auto raw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});  // grad_raw, edge order
     Tensor<R> gb(pb->value.shape());
     R *graw = raw.data(), *gbv = gb.data();
-    softmax_backward<R>(t, self.value.data(), self.grad.data(), heads,
-                        [=](int64_t k, int64_t i, int64_t h, R grad) {
-                          const R x = av[in_src[k] * heads + h] + bv[i * heads + h];
-                          const R gr = grad * (R(x > 0) + slope * R(x <= 0));
-                          graw[in_edge[k] * heads + h] = gr;
-                          gbv[i * heads + h] += gr;
-                        });
+    bool vectorised = false;
+#if CVGNN_GRAPH_VECTORS
+    vectorised = with_vector_heads(heads, [&]<int H>() {
+      additive_softmax_heads_backward<R, H>(t, self.value.data(), self.grad.data(), av, bv, slope,
+                                            graw, gbv);
+    });
+#endif
+    if (!vectorised)
+      softmax_backward<R>(t, self.value.data(), self.grad.data(), heads,
+                          [=](int64_t k, int64_t i, int64_t h, R grad) {
+                            const R x = av[in_src[k] * heads + h] + bv[i * heads + h];
+                            const R gr = grad * (R(x > 0) + slope * R(x <= 0));
+                            graw[in_edge[k] * heads + h] = gr;
+                            gbv[i * heads + h] += gr;
+                          });
     if (pa->requires_grad) {
       auto ga = Tensor<R>::uninitialized(pa->value.shape());
       R* gav = ga.data();
+#if CVGNN_GRAPH_VECTORS
+      if (with_vector_heads(heads, [&]<int H>() { sum_outgoing_heads<R, H>(t, graw, gav); })) {
+        core::send_grad(pa, std::move(ga));
+        core::send_grad(pb, std::move(gb));
+        return;
+      }
+#endif
       detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
         for (int64_t j = first; j < last; ++j) {
           R* row = gav + j * heads;
