@@ -22,8 +22,7 @@ graph::RotationOrders layer_out(const graph::RotationOrders& head, const GATOpti
   return o.concat ? repeated(head, o.heads) : head;
 }
 
-// |h| elementwise, [N, HC]: computed once per forward and shared by both logits ops (and their
-// backward passes).
+// |h| elementwise, [N, HC]: computed once per forward for both logits (and their backward).
 template <class R>
 std::shared_ptr<const core::Tensor<R>> moduli(const core::Tensor<std::complex<R>>& h) {
   auto m = std::make_shared<core::Tensor<R>>(core::Tensor<R>::uninitialized(h.shape()));
@@ -33,57 +32,69 @@ std::shared_ptr<const core::Tensor<R>> moduli(const core::Tensor<std::complex<R>
   return m;
 }
 
-// The per-node attention logits of each head, as one op (modulus = |h|, from moduli(h)):
-//   p[n, h] = sum_{c in h} a[c] |h_n[c]|          (order 0: |.| is invariant)
-// Gradients as the composition abs -> mul -> reshape -> sum would give:
-//   grad a[c] = sum_n g[n, h(c)] |h_n[c]|,   grad h_n[c] = g[n, h(c)] a[c] sgn(h_n[c]).
+// The per-node attention logits of each head for both ends of an edge, as one op
+// (modulus = |h|, from moduli(h)): columns 0..H-1 and H..2H-1 of
+//   p[n, h] = sum_{c in h} a_src[c] |h_n[c]|,   q[n, h] = sum_{c in h} a_dst[c] |h_n[c]|
+// (order 0: |.| is invariant). Gradients as the composition abs -> mul -> reshape -> sum would
+// give, for both at once (one pass and one [N, HC] gradient of h, not two):
+//   grad a_src[c] = sum_n g_p[n, h(c)] |h_n[c]|  (a_dst likewise with g_q),
+//   grad h_n[c] = (g_p[n, h(c)] a_src[c] + g_q[n, h(c)] a_dst[c]) sgn(h_n[c]).
 template <class R>
 core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
                               std::shared_ptr<const core::Tensor<R>> modulus,
-                              const core::Variable<R>& a, int64_t heads) {
+                              const core::Variable<R>& a_src, const core::Variable<R>& a_dst,
+                              int64_t heads) {
   using C = std::complex<R>;
   const core::Tensor<C>& hv = h.value();
   const int64_t n = hv.dim(0), width = hv.dim(1), per_head = width / heads;
-  const R* av = a.value().data();
-  auto out = core::Tensor<R>::uninitialized({n, heads});
+  const R* as = a_src.value().data();
+  const R* ad = a_dst.value().data();
+  auto out = core::Tensor<R>::uninitialized({n, 2 * heads});
   for (int64_t i = 0; i < n; ++i) {
     const R* m = modulus->data() + i * width;
     for (int64_t hd = 0; hd < heads; ++hd) {
-      R u = 0;
-      for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) u += av[c] * m[c];
-      out[i * heads + hd] = u;
+      R u = 0, v = 0;
+      for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
+        u += as[c] * m[c];
+        v += ad[c] * m[c];
+      }
+      out[i * 2 * heads + hd] = u;
+      out[i * 2 * heads + heads + hd] = v;
     }
   }
   core::Node<C>* ph = h.node();
-  core::Node<R>* pa = a.node();
-  auto backward = [ph, pa, modulus = std::move(modulus), heads](core::Node<R>& self) {
+  core::Node<R>* ps = a_src.node();
+  core::Node<R>* pd = a_dst.node();
+  auto backward = [ph, ps, pd, modulus = std::move(modulus), heads](core::Node<R>& self) {
     const int64_t n = ph->value.dim(0), width = ph->value.dim(1), per_head = width / heads;
     const R* g = self.grad.data();
     const R* m = modulus->data();
-    if (pa->requires_grad) {
+    for (auto [node, column] : {std::pair{ps, int64_t(0)}, std::pair{pd, heads}}) {
+      if (!node->requires_grad) continue;
       core::Tensor<R> ga({width});
       R* __restrict u = ga.data();
       for (int64_t i = 0; i < n; ++i)
         for (int64_t hd = 0; hd < heads; ++hd) {
-          const R gi = g[i * heads + hd];
+          const R gi = g[i * 2 * heads + column + hd];
           const R* mi = m + i * width;
           for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) u[c] += gi * mi[c];
         }
-      core::send_grad(pa, std::move(ga));
+      core::send_grad(node, std::move(ga));
     }
     if (ph->requires_grad) {
-      const R* av = pa->value.data();
+      const R* as = ps->value.data();
+      const R* ad = pd->value.data();
       auto gh = core::Tensor<C>::uninitialized(ph->value.shape());
       const R* __restrict z = reinterpret_cast<const R*>(ph->value.data());
       R* __restrict out = reinterpret_cast<R*>(gh.data());
       for (int64_t i = 0; i < n; ++i)
         for (int64_t hd = 0; hd < heads; ++hd) {
-          const R gi = g[i * heads + hd];
+          const R gp = g[i * 2 * heads + hd], gq = g[i * 2 * heads + heads + hd];
           for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
             const int64_t k = i * width + c;
             // sgn(z) = z / |z|, 0 at z = 0 (as core::abs); the select keeps the loop branch-free
             const R r = m[k];
-            const R scale = gi * av[c] / (r > 0 ? r : R(1));
+            const R scale = (gp * as[c] + gq * ad[c]) / (r > 0 ? r : R(1));
             out[2 * k] = r > 0 ? scale * z[2 * k] : R(0);
             out[2 * k + 1] = r > 0 ? scale * z[2 * k + 1] : R(0);
           }
@@ -91,7 +102,7 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
       core::send_grad(ph, std::move(gh));
     }
   };
-  return core::make_result<R>(std::move(out), std::move(backward), h, a);
+  return core::make_result<R>(std::move(out), std::move(backward), h, a_src, a_dst);
 }
 }  // namespace
 
@@ -131,10 +142,11 @@ Message<std::complex<R>> ComplexGATConv<R>::message(const EdgeInputs<C>& edges) 
   // Per node and head a . |h| (order 0, so invariant); the score of edge j -> i is
   // leaky_relu(p_src[j] + p_dst[i]), which the softmax aggregation computes in its own pass.
   const int64_t heads = options_.heads;
-  const auto modulus = moduli(edges.x().value());
-  return edges.rotated_x_j().scored_additive(
-      head_logits(edges.x(), modulus, attention_source, heads),
-      head_logits(edges.x(), modulus, attention_target, heads), R(options_.negative_slope));
+  const core::Variable<R> logits =
+      head_logits(edges.x(), moduli(edges.x().value()), attention_source, attention_target, heads);
+  return edges.rotated_x_j().scored_additive(core::slice_columns(logits, 0, heads),
+                                             core::slice_columns(logits, heads, 2 * heads),
+                                             R(options_.negative_slope));
 }
 
 template <class R>
