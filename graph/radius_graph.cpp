@@ -6,6 +6,7 @@
 #include <sstream>
 #include <string>
 
+#include "cvgnn/core/error.h"
 #include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::graph {
@@ -353,16 +354,29 @@ EdgeList radius_graph(const core::Tensor<float>& positions, const std::vector<in
   return batched(positions_xy(positions, "radius_graph (batched)"), ptr, r);
 }
 
-std::vector<int64_t> destination_offsets(const EdgeList& edges, int64_t num_nodes) {
+IncomingEdges incoming_edges(const EdgeList& edges, int64_t num_nodes, const char* nodes) {
   const int64_t e = edges.size();
-  std::vector<int64_t> ptr(size_t(num_nodes) + 1, 0);
+  if (int64_t(edges.src.size()) != e)
+    throw core::Error("incoming_edges: " + std::to_string(edges.src.size()) + " sources for " +
+                      std::to_string(e) + " destinations");
+  IncomingEdges in;
+  in.ptr.assign(size_t(num_nodes) + 1, 0);
+  int64_t descents = 0;
   for (int64_t k = 0; k < e; ++k) {
-    const int64_t i = edges.dst[size_t(k)];
-    if (i < 0 || i >= num_nodes || (k > 0 && i < edges.dst[size_t(k - 1)])) return {};
-    ++ptr[size_t(i) + 1];
+    const int64_t i = edges.dst[size_t(k)], j = edges.src[size_t(k)];
+    if (i < 0 || i >= num_nodes || j < 0 || j >= num_nodes)
+      throw core::Error("edge " + std::to_string(k) + " (" + std::to_string(j) + " -> " +
+                        std::to_string(i) + ") is out of range for " + std::to_string(num_nodes) +
+                        " " + nodes);
+    ++in.ptr[size_t(i) + 1];
+    descents += k > 0 && i < edges.dst[size_t(k - 1)];
   }
-  for (int64_t i = 0; i < num_nodes; ++i) ptr[size_t(i) + 1] += ptr[size_t(i)];
-  return ptr;
+  for (int64_t i = 0; i < num_nodes; ++i) in.ptr[size_t(i) + 1] += in.ptr[size_t(i)];
+  if (descents == 0) return in;
+  in.order.resize(size_t(e));
+  std::vector<int64_t> next(in.ptr.begin(), in.ptr.end() - 1);
+  for (int64_t k = 0; k < e; ++k) in.order[size_t(next[size_t(edges.dst[size_t(k)])]++)] = k;
+  return in;
 }
 
 }  // namespace cvgnn::graph

@@ -20,11 +20,18 @@ struct EdgeList {
   bool operator==(const EdgeList&) const = default;
 };
 
-// If `edges` are sorted by destination (as radius_graph's are) and every destination is in
-// [0, num_nodes): the CSR offsets, node i's edges being [ptr[i], ptr[i+1]) (num_nodes + 1
-// entries). Otherwise empty. Lets per-node loops over incoming edges run in parallel blocks of
-// nodes, each node's edges in their original order.
-std::vector<int64_t> destination_offsets(const EdgeList& edges, int64_t num_nodes);
+// Node i's incoming edges of an edge list: slots [ptr[i], ptr[i+1]) (num_nodes + 1 offsets) of
+// `order`, which lists edge ids per node in their order in the list (a stable counting sort), or
+// of the list itself when it is sorted by destination, as radius_graph's are (then `order` is
+// empty and no sort is done). Summing each node's terms over its slots adds them in the order a
+// serial pass over the list would, so per-node loops can run in parallel blocks of nodes and
+// give the serial loop's bits. Throws core::Error naming the first edge with an endpoint
+// outside [0, num_nodes) (`nodes` names what the nodes are in that message).
+struct IncomingEdges {
+  std::vector<int64_t> ptr, order;
+  int64_t edge(int64_t slot) const { return order.empty() ? slot : order[size_t(slot)]; }
+};
+IncomingEdges incoming_edges(const EdgeList& edges, int64_t num_nodes, const char* nodes = "nodes");
 
 // The predicate is dx*dx + dy*dy < r*r evaluated in double (float input is widened exactly);
 // for r outside [1e-150, 1e150], where squares would underflow or overflow, hypot(dx, dy) < r.

@@ -20,34 +20,14 @@ double magnitude(cdouble u) {
 // Agents per parallel block (core::parallel_for): every agent's action is written by one block.
 constexpr int64_t kAgentGrain = 2048;
 
-// Node i's incoming edges, in their order in the list: slots [ptr[i], ptr[i+1]) of `order`, or
-// of the list itself when it is sorted by destination (radius_graph's order; `order` empty).
-// Summing each node's terms over its slots adds them in the order a serial pass over the list
-// would, so blocks of nodes in parallel give the serial loop's bits.
-struct IncomingEdges {
-  std::vector<int64_t> ptr, order;
-  int64_t edge(int64_t slot) const { return order.empty() ? slot : order[size_t(slot)]; }
-};
-
-IncomingEdges incoming_edges(const graph::EdgeList& edges, int64_t n, const char* what) {
-  IncomingEdges in;
-  in.ptr = graph::destination_offsets(edges, n);
-  if (!in.ptr.empty()) return in;
-  in.ptr.assign(size_t(n) + 1, 0);
-  for (int64_t k = 0; k < edges.size(); ++k) {
-    const int64_t i = edges.dst[size_t(k)], j = edges.src[size_t(k)];
-    if (i < 0 || i >= n || j < 0 || j >= n)
-      throw core::Error(std::string("NominalController: ") + what + " edge " + std::to_string(k) +
-                        " (" + std::to_string(j) + " -> " + std::to_string(i) +
-                        ") is out of range for " + std::to_string(n) + " agents");
-    ++in.ptr[size_t(i) + 1];
+// graph::incoming_edges, its error naming the edge list.
+graph::IncomingEdges controller_incoming_edges(const graph::EdgeList& edges, int64_t n,
+                                               const char* what) {
+  try {
+    return graph::incoming_edges(edges, n, "agents");
+  } catch (const core::Error& e) {
+    throw core::Error(std::string("NominalController: ") + what + " " + e.what());
   }
-  for (int64_t i = 0; i < n; ++i) in.ptr[size_t(i) + 1] += in.ptr[size_t(i)];
-  in.order.resize(size_t(edges.size()));
-  std::vector<int64_t> next(in.ptr.begin(), in.ptr.end() - 1);
-  for (int64_t k = 0; k < edges.size(); ++k)
-    in.order[size_t(next[size_t(edges.dst[size_t(k)])]++)] = k;
-  return in;
 }
 
 }  // namespace
@@ -102,18 +82,18 @@ void NominalController::compute(const SwarmState& state, const graph::EdgeList* 
   cdouble total = 0;
   if (centralized)
     for (const cdouble& v : state.velocities) total += v;
-  const IncomingEdges comm_in =
-      centralized ? IncomingEdges{} : incoming_edges(comm, n, "communication");
+  const graph::IncomingEdges comm_in =
+      centralized ? graph::IncomingEdges{} : controller_incoming_edges(comm, n, "communication");
 
   // Potential over pairs closer than D: every such pair (centralized) or those among the
   // neighbours (decentralized). With D <= R both are subsets of the communication graph.
   const bool potential = d > 0.0 && n > 1;
   if (potential && !needs_comm) graph::radius_graph(state.positions, d, scratch.near_d);
   const graph::EdgeList* pairs = needs_comm ? &comm : &scratch.near_d;
-  const IncomingEdges pairs_in = !potential ? IncomingEdges{}
-                                 : pairs == &comm && !centralized
-                                     ? comm_in
-                                     : incoming_edges(*pairs, n, "potential");
+  const graph::IncomingEdges pairs_in = !potential ? graph::IncomingEdges{}
+                                        : pairs == &comm && !centralized
+                                            ? comm_in
+                                            : controller_incoming_edges(*pairs, n, "potential");
 
   // Per block of agents: alignment, then the potential's terms, each agent's in edge order (as
   // one serial pass over the edges would add them); returns the block's near collisions.

@@ -104,21 +104,18 @@ LocalFeatures local_features(const LocalMeasurements& m, const graph::EdgeList& 
     f[3 * i + 2] += t * inv_t2;
     return near;
   };
-  // Sorted by receiver (radius_graph's order): blocks of receivers in parallel, each row summed
-  // in edge order as the serial loop does, so the bits do not change; otherwise one serial pass.
-  const std::vector<int64_t> ptr = graph::destination_offsets(edges, num_agents);
-  if (ptr.empty()) {
-    for (int64_t k = 0; k < e; ++k) out.near_collisions += add_edge(k);
-  } else {
-    out.near_collisions = core::parallel_reduce(
-        num_agents, kAgentGrain, int64_t(0),
-        [&](int64_t begin, int64_t end) {
-          int64_t near = 0;
-          for (int64_t k = ptr[size_t(begin)]; k < ptr[size_t(end)]; ++k) near += add_edge(k);
-          return near;
-        },
-        [](int64_t a, int64_t b) { return a + b; });
-  }
+  // Blocks of receivers in parallel, each row summed in edge order as a serial pass over the
+  // edges would (graph::incoming_edges), so the bits do not depend on the thread count.
+  const graph::IncomingEdges in = graph::incoming_edges(edges, num_agents, "agents");
+  out.near_collisions = core::parallel_reduce(
+      num_agents, kAgentGrain, int64_t(0),
+      [&](int64_t begin, int64_t end) {
+        int64_t near = 0;
+        for (int64_t s = in.ptr[size_t(begin)]; s < in.ptr[size_t(end)]; ++s)
+          near += add_edge(in.edge(s));
+        return near;
+      },
+      [](int64_t a, int64_t b) { return a + b; });
   out.real_features = core::Tensor<double>({num_agents, 6});
   double* g = out.real_features.data();
   for (int64_t q = 0; q < 3 * num_agents; ++q) {

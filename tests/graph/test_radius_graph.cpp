@@ -279,3 +279,45 @@ TEST_CASE("radius_graph rejects bad radii, positions and ptr", "[radius_graph][e
   CHECK(radius_graph(p, {0, 3}, 1.5).size() == 4);
   CHECK(radius_graph(Tensor<double>({0, 2}), {0}, 1.0).size() == 0);
 }
+
+TEST_CASE("incoming_edges lists each node's incoming edges in list order",
+          "[radius_graph][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 220);
+  int64_t sorted_seen = 0;
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t n = int64_t(gen.below(30));
+    EdgeList edges;
+    if (trial % 2 == 0 && n > 0) {  // radius_graph's order: sorted by destination
+      Tensor<double> p = Tensor<double>::uniform({n, 2}, gen, 0.0, 3.0);
+      edges = radius_graph(p, 1.0);
+    } else if (n > 0) {
+      for (int64_t k = 0, e = int64_t(gen.below(4 * uint64_t(n) + 1)); k < e; ++k) {
+        edges.src.push_back(int64_t(gen.below(uint64_t(n))));
+        edges.dst.push_back(int64_t(gen.below(uint64_t(n))));
+      }
+    }
+    INFO("trial " << trial << " nodes " << n << " edges " << edges.size());
+    const auto in = cvgnn::graph::incoming_edges(edges, n);
+    REQUIRE(int64_t(in.ptr.size()) == n + 1);
+    REQUIRE(in.ptr.back() == edges.size());
+    bool sorted = true;
+    for (int64_t k = 1; k < edges.size(); ++k) sorted = sorted && edges.dst[k] >= edges.dst[k - 1];
+    CHECK(in.order.empty() == sorted);
+    sorted_seen += sorted && edges.size() > 1;
+    // Node i's slots name exactly its incoming edges, ascending (the order of a serial pass).
+    for (int64_t i = 0; i < n; ++i) {
+      std::vector<int64_t> expected, got;
+      for (int64_t k = 0; k < edges.size(); ++k)
+        if (edges.dst[k] == i) expected.push_back(k);
+      for (int64_t s = in.ptr[i]; s < in.ptr[i + 1]; ++s) got.push_back(in.edge(s));
+      CHECK(got == expected);
+    }
+  }
+  CHECK(sorted_seen > 50);
+  CHECK_THROWS_WITH(cvgnn::graph::incoming_edges(EdgeList{{0, 3}, {1, 0}}, 3, "agents"),
+                    Contains("edge 1 (3 -> 0) is out of range for 3 agents"));
+  CHECK_THROWS_WITH(cvgnn::graph::incoming_edges(EdgeList{{0}, {-1}}, 3),
+                    Contains("edge 0 (0 -> -1) is out of range for 3 nodes"));
+  CHECK_THROWS_WITH(cvgnn::graph::incoming_edges(EdgeList{{0, 1}, {1}}, 3),
+                    Contains("2 sources for 1 destinations"));
+}

@@ -167,4 +167,8 @@ TEST_CASE("measurement misuse throws", "[sim][observation][errors]") {
   CHECK_THROWS_WITH(measure(s, uneven), Contains("sources"));
   LocalMeasurements m = measure(s, graph::radius_graph(s.positions, 1.0));
   CHECK_THROWS_WITH(local_features(m, graph::EdgeList{}, 2, 0.01), Contains("do not match"));
+  // Measurements of one edge list, features asked for another of the same size that names an
+  // agent the swarm does not have: an error, not a write past the features.
+  CHECK_THROWS_WITH(local_features(m, graph::EdgeList{{0, 1}, {1, 7}}, 2, 0.01),
+                    Contains("edge 1 (1 -> 7) is out of range for 2 agents"));
 }
