@@ -361,14 +361,17 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
   const int64_t stride = lanes * channels, heads = plan.heads;
   const R* g_r = reals(g);
   const R* x_r = reals(x);
+  // One order != 0 split evenly into the heads (an attention layer's aggregation).
+  bool one_order =
+      complex && heads > 0 && int64_t(plan.segments.size()) == heads && plan.segments[0].order != 0;
+  for (const Segment& seg : plan.segments)
+    one_order = one_order && seg.order == plan.segments[0].order;
 #if CVGNN_GRAPH_VECTORS
   if constexpr (complex) {
     using Wide = typename detail::VectorTypes<R>::Wide;
     using Narrow = typename detail::VectorTypes<R>::Narrow;
-    bool single = int64_t(plan.segments.size()) == heads && plan.segments[0].order != 0;
-    for (const Segment& seg : plan.segments) single = single && seg.order == plan.segments[0].order;
     const int64_t len = heads > 0 ? stride / heads : 0;  // reals per head
-    if (single) {
+    if (one_order) {
       const Segment& first = plan.segments[0];
       bool done = false;
       auto run = [&]<class V, int K>() {
@@ -388,36 +391,9 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
     }
   }
 #endif
-  if constexpr (complex) {
-    bool single = heads > 0 && int64_t(plan.segments.size()) == heads && stride == 2 * heads &&
-                  plan.segments[0].order != 0;
-    for (const Segment& seg : plan.segments) single = single && seg.order == plan.segments[0].order;
-    if (single) {
-      // One complex channel per head (a GAT output layer): the scalar tail of weighted_dot
-      // without the per-segment bookkeeping around it, which was most of the pass.
-      const cdouble* power = plan.segments[0].power;
-      const bool conj = plan.segments[0].order < 0;
-      detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
-        for (int64_t i = first; i < last; ++i) {
-          const R s = row_scale ? R(row_scale[i]) : R(1);
-          const R* gi = g_r + i * stride;
-          for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
-            const int64_t e = t.in_edge[k];
-            const cdouble a = conj ? std::conj(power[e]) : power[e];
-            const R a_re = R(a.real()), a_im = R(a.imag());
-            const R* xj = x_r + t.in_src[k] * stride;
-            R* w = grad_w + e * heads;
-            for (int64_t h = 0; h < heads; ++h) {
-              const R g0 = gi[2 * h], g1 = gi[2 * h + 1], x0 = xj[2 * h], x1 = xj[2 * h + 1];
-              const R p = g0 * x0 + g1 * x1, q = g1 * x0 - g0 * x1;
-              w[h] = R(0) + s * (a_re * p + a_im * q);
-            }
-          }
-        }
-      });
-      return;
-    }
-  }
+  // One complex channel per head (a GAT output layer): per slot the scalar tail of weighted_dot
+  // without the per-segment bookkeeping around it, which was most of the pass.
+  const bool one_channel = one_order && stride == 2 * heads;
   detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
     for (int64_t i = first; i < last; ++i) {
       const R s = row_scale ? R(row_scale[i]) : R(1);
@@ -426,6 +402,17 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
         const int64_t e = t.in_edge[k];
         const R* xj = x_r + t.in_src[k] * stride;
         R* w = grad_w + e * heads;
+        if (one_channel) {
+          const Segment& seg = plan.segments[0];
+          const cdouble a = seg.order < 0 ? std::conj(seg.power[e]) : seg.power[e];
+          const R a_re = R(a.real()), a_im = R(a.imag());
+          for (int64_t h = 0; h < heads; ++h) {
+            const R g0 = gi[2 * h], g1 = gi[2 * h + 1], x0 = xj[2 * h], x1 = xj[2 * h + 1];
+            const R p = g0 * x0 + g1 * x1, q = g1 * x0 - g0 * x1;
+            w[h] = R(0) + s * (a_re * p + a_im * q);
+          }
+          continue;
+        }
         std::fill(w, w + heads, R(0));
         for (const Segment& seg : plan.segments) {
           const int64_t at = lanes * seg.begin;
