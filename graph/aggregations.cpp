@@ -16,6 +16,12 @@
 #include "cvgnn/graph/csr_kernels.h"
 #include "cvgnn/graph/message_passing.h"
 
+// The per-head vectors below (up to 8 floats or doubles) are passed to and returned from
+// file-local helpers by value. Without AVX enabled (a build without CVGNN_NATIVE) the compiler
+// notes that this ABI differs from an AVX build's; they never cross a library boundary, so the
+// note does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
+
 namespace cvgnn::graph {
 
 namespace {
