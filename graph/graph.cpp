@@ -22,40 +22,23 @@ using core::Error;
 }
 
 // Stable counting sort of edges by `key` (src or dst): ptr[N+1], slot -> edge id, slot -> other
-// endpoint. Keys already in ascending order (radius_graph's destinations, and so every batch of
-// its graphs) make the permutation the identity: then the slots are filled by sequential copies.
+// endpoint (detail::stable_key_order). Keys already in ascending order (radius_graph's
+// destinations, and so every batch of its graphs) make the permutation the identity: then the
+// slots are filled by sequential copies.
 void build_csr(int64_t n, const core::Index& key, const core::Index& other,
                std::vector<int64_t>& ptr, std::vector<int64_t>& edge,
                std::vector<int64_t>& other_of_slot) {
   const int64_t e = key.size();
-  const int64_t* k = key.data();
   const int64_t* o = other.data();
-  int64_t descents = 0;  // branch-free, so the check vectorises
-  for (int64_t i = 1; i < e; ++i) descents += k[i] < k[i - 1];
-  edge.resize(e);
-  if (descents == 0) {
-    // ptr[v] = the number of keys below v, read off the sorted keys in one sweep (counting
-    // increments would chain on the same counter through every run of equal keys).
-    ptr.resize(n + 1);
-    int64_t i = 0;
-    for (int64_t v = 0; v <= n; ++v) {
-      while (i < e && k[i] < v) ++i;
-      ptr[v] = i;
-    }
+  detail::stable_key_order(key.data(), e, n, ptr, edge);
+  if (edge.empty()) {
+    edge.resize(e);
     for (int64_t j = 0; j < e; ++j) edge[j] = j;
     other_of_slot.assign(o, o + e);
     return;
   }
-  ptr.assign(n + 1, 0);
-  for (int64_t i = 0; i < e; ++i) ++ptr[k[i] + 1];
-  for (int64_t i = 0; i < n; ++i) ptr[i + 1] += ptr[i];
   other_of_slot.resize(e);
-  std::vector<int64_t> next(ptr.begin(), ptr.end() - 1);
-  for (int64_t i = 0; i < e; ++i) {
-    const int64_t slot = next[k[i]]++;
-    edge[slot] = i;
-    other_of_slot[slot] = o[i];
-  }
+  for (int64_t s = 0; s < e; ++s) other_of_slot[s] = o[edge[s]];
 }
 
 void check_endpoints(const core::Index& index, int64_t n, const char* name) {

@@ -354,28 +354,44 @@ EdgeList radius_graph(const core::Tensor<float>& positions, const std::vector<in
   return batched(positions_xy(positions, "radius_graph (batched)"), ptr, r);
 }
 
+void detail::stable_key_order(const int64_t* key, int64_t count, int64_t n,
+                              std::vector<int64_t>& ptr, std::vector<int64_t>& order) {
+  int64_t descents = 0;  // branch-free, so the check vectorises
+  for (int64_t i = 1; i < count; ++i) descents += key[i] < key[i - 1];
+  ptr.resize(size_t(n) + 1);
+  order.clear();
+  if (descents == 0) {
+    // ptr[v] = the number of keys below v, read off the sorted keys in one sweep (counting
+    // increments would chain on the same counter through every run of equal keys).
+    int64_t i = 0;
+    for (int64_t v = 0; v <= n; ++v) {
+      while (i < count && key[i] < v) ++i;
+      ptr[size_t(v)] = i;
+    }
+    return;
+  }
+  std::fill(ptr.begin(), ptr.end(), int64_t(0));
+  for (int64_t i = 0; i < count; ++i) ++ptr[size_t(key[i]) + 1];
+  for (int64_t i = 0; i < n; ++i) ptr[size_t(i) + 1] += ptr[size_t(i)];
+  order.resize(size_t(count));
+  std::vector<int64_t> next(ptr.begin(), ptr.end() - 1);
+  for (int64_t i = 0; i < count; ++i) order[size_t(next[size_t(key[i])]++)] = i;
+}
+
 IncomingEdges incoming_edges(const EdgeList& edges, int64_t num_nodes, const char* nodes) {
   const int64_t e = edges.size();
   if (int64_t(edges.src.size()) != e)
     throw core::Error("incoming_edges: " + std::to_string(edges.src.size()) + " sources for " +
                       std::to_string(e) + " destinations");
-  IncomingEdges in;
-  in.ptr.assign(size_t(num_nodes) + 1, 0);
-  int64_t descents = 0;
   for (int64_t k = 0; k < e; ++k) {
     const int64_t i = edges.dst[size_t(k)], j = edges.src[size_t(k)];
     if (i < 0 || i >= num_nodes || j < 0 || j >= num_nodes)
       throw core::Error("edge " + std::to_string(k) + " (" + std::to_string(j) + " -> " +
                         std::to_string(i) + ") is out of range for " + std::to_string(num_nodes) +
                         " " + nodes);
-    ++in.ptr[size_t(i) + 1];
-    descents += k > 0 && i < edges.dst[size_t(k - 1)];
   }
-  for (int64_t i = 0; i < num_nodes; ++i) in.ptr[size_t(i) + 1] += in.ptr[size_t(i)];
-  if (descents == 0) return in;
-  in.order.resize(size_t(e));
-  std::vector<int64_t> next(in.ptr.begin(), in.ptr.end() - 1);
-  for (int64_t k = 0; k < e; ++k) in.order[size_t(next[size_t(edges.dst[size_t(k)])]++)] = k;
+  IncomingEdges in;
+  detail::stable_key_order(edges.dst.data(), e, num_nodes, in.ptr, in.order);
   return in;
 }
 

@@ -33,6 +33,14 @@ struct IncomingEdges {
 };
 IncomingEdges incoming_edges(const EdgeList& edges, int64_t num_nodes, const char* nodes = "nodes");
 
+namespace detail {
+// The stable counting sort behind incoming_edges and Graph's CSR views: for keys in [0, n)
+// (checked by the caller), ptr = n + 1 offsets and order = the positions of each key's entries in
+// list order, or empty when the keys are already ascending (the identity; no sort is done).
+void stable_key_order(const int64_t* key, int64_t count, int64_t n, std::vector<int64_t>& ptr,
+                      std::vector<int64_t>& order);
+}  // namespace detail
+
 // The predicate is dx*dx + dy*dy < r*r evaluated in double (float input is widened exactly);
 // for r outside [1e-150, 1e150], where squares would underflow or overflow, hypot(dx, dy) < r.
 // positions: [N, 2]. r = +inf connects every pair (N * (N - 1) edges, built in O(N^2); as
