@@ -36,9 +36,9 @@ class SpecValue : public std::variant<double, std::string> {
   SpecValue() : Base(0.0) {}
   SpecValue(double x) : Base(x) {}  // NOLINT: implicit on purpose, like the variant's
   template <class I>
-  requires(std::is_integral_v<I> && !std::is_same_v<I, bool>) SpecValue(I x)
-      : Base(static_cast<double>(x)) {}               // NOLINT
-  SpecValue(std::string s) : Base(std::move(s)) {}    // NOLINT
+    requires(std::is_integral_v<I> && !std::is_same_v<I, bool>)
+  SpecValue(I x) : Base(static_cast<double>(x)) {}  // NOLINT
+  SpecValue(std::string s) : Base(std::move(s)) {}  // NOLINT
   SpecValue(const char* s) : Base(std::string(s)) {}  // NOLINT
   // Equal when of the same kind and value (so `metadata.at("episodes") == 400` works).
   bool operator==(const SpecValue& other) const {
@@ -79,8 +79,7 @@ template <class R, class T>
 class GraphLayer : public Module<R> {
  public:
   // x: [N, in_channels()] with N = graph.num_nodes(); returns [N, out_channels()].
-  virtual core::Variable<T> forward(const core::Variable<T>& x,
-                                    const graph::Graph& graph) const = 0;
+  virtual core::Variable<T> forward(const core::Variable<T>& x, const graph::Graph& graph) const = 0;
   virtual int64_t in_channels() const = 0;
   virtual int64_t out_channels() const = 0;
   // False for layers whose row i depends on x_i alone (no communication round needed).
