@@ -980,23 +980,21 @@ Variable<R> additive_attention(const Variable<R>& source_logits, const Variable<
     if (pa->requires_grad) {
       auto ga = Tensor<R>::uninitialized(pa->value.shape());
       R* gav = ga.data();
+      bool summed = false;
 #if CVGNN_GRAPH_VECTORS
-      if (with_vector_heads(heads, [&]<int H>() { sum_outgoing_heads<R, H>(t, graw, gav); })) {
-        core::send_grad(pa, std::move(ga));
-        core::send_grad(pb, std::move(gb));
-        return;
-      }
+      summed = with_vector_heads(heads, [&]<int H>() { sum_outgoing_heads<R, H>(t, graw, gav); });
 #endif
-      detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
-        for (int64_t j = first; j < last; ++j) {
-          R* row = gav + j * heads;
-          for (int64_t h = 0; h < heads; ++h) row[h] = 0;
-          for (int64_t k = t.out_ptr[j]; k < t.out_ptr[j + 1]; ++k) {
-            const R* g = graw + t.out_edge[k] * heads;
-            for (int64_t h = 0; h < heads; ++h) row[h] += g[h];
+      if (!summed)
+        detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
+          for (int64_t j = first; j < last; ++j) {
+            R* row = gav + j * heads;
+            for (int64_t h = 0; h < heads; ++h) row[h] = 0;
+            for (int64_t k = t.out_ptr[j]; k < t.out_ptr[j + 1]; ++k) {
+              const R* g = graw + t.out_edge[k] * heads;
+              for (int64_t h = 0; h < heads; ++h) row[h] += g[h];
+            }
           }
-        }
-      });
+        });
       core::send_grad(pa, std::move(ga));
     }
     core::send_grad(pb, std::move(gb));

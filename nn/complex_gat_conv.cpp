@@ -22,18 +22,8 @@ graph::RotationOrders layer_out(const graph::RotationOrders& head, const GATOpti
   return o.concat ? repeated(head, o.heads) : head;
 }
 
-// |h| elementwise, [N, HC]: computed once per forward for both logits (and their backward).
-template <class R>
-std::shared_ptr<const core::Tensor<R>> moduli(const core::Tensor<std::complex<R>>& h) {
-  auto m = std::make_shared<core::Tensor<R>>(core::Tensor<R>::uninitialized(h.shape()));
-  const std::complex<R>* __restrict z = h.data();
-  R* __restrict out = m->data();
-  for (int64_t k = 0, total = h.numel(); k < total; ++k) out[k] = core::detail::modulus(z[k]);
-  return m;
-}
-
-// The per-node attention logits of each head for both ends of an edge, as one op
-// (modulus = |h|, from moduli(h)): columns 0..H-1 and H..2H-1 of
+// The per-node attention logits of each head for both ends of an edge, as one op: columns
+// 0..H-1 and H..2H-1 of
 //   p[n, h] = sum_{c in h} a_src[c] |h_n[c]|,   q[n, h] = sum_{c in h} a_dst[c] |h_n[c]|
 // (order 0: |.| is invariant). Gradients as the composition abs -> mul -> reshape -> sum would
 // give, for both at once (one pass and one [N, HC] gradient of h, not two):
@@ -41,12 +31,18 @@ std::shared_ptr<const core::Tensor<R>> moduli(const core::Tensor<std::complex<R>
 //   grad h_n[c] = (g_p[n, h(c)] a_src[c] + g_q[n, h(c)] a_dst[c]) sgn(h_n[c]).
 template <class R>
 core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
-                              std::shared_ptr<const core::Tensor<R>> modulus,
                               const core::Variable<R>& a_src, const core::Variable<R>& a_dst,
                               int64_t heads) {
   using C = std::complex<R>;
   const core::Tensor<C>& hv = h.value();
   const int64_t n = hv.dim(0), width = hv.dim(1), per_head = width / heads;
+  // |h|, kept for the backward.
+  auto modulus = std::make_shared<core::Tensor<R>>(core::Tensor<R>::uninitialized({n, width}));
+  {
+    const C* __restrict z = hv.data();
+    R* __restrict m = modulus->data();
+    for (int64_t k = 0, total = n * width; k < total; ++k) m[k] = core::detail::modulus(z[k]);
+  }
   const R* as = a_src.value().data();
   const R* ad = a_dst.value().data();
   auto out = core::Tensor<R>::uninitialized({n, 2 * heads});
@@ -143,7 +139,7 @@ Message<std::complex<R>> ComplexGATConv<R>::message(const EdgeInputs<C>& edges) 
   // leaky_relu(p_src[j] + p_dst[i]), which the softmax aggregation computes in its own pass.
   const int64_t heads = options_.heads;
   const core::Variable<R> logits =
-      head_logits(edges.x(), moduli(edges.x().value()), attention_source, attention_target, heads);
+      head_logits(edges.x(), attention_source, attention_target, heads);
   return edges.rotated_x_j().scored_additive(core::slice_columns(logits, 0, heads),
                                              core::slice_columns(logits, heads, 2 * heads),
                                              R(options_.negative_slope));
