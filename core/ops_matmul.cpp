@@ -1,6 +1,7 @@
-// Matrix products: the forward runs cvgnn's row-invariant kernel (row_invariant_product.h: a
-// row's bits depend on that row alone, and it outruns Eigen's GEMM on these shapes, bench_gemm);
-// the backward runs Eigen's GEMM on row-major maps of the tensors' storage.
+// Matrix products on cvgnn's row-invariant kernels (row_invariant_product.h: a row's bits depend
+// on that row alone, and they outrun Eigen's GEMM on these shapes, bench_gemm): the forward and
+// grad_A = G B^H are one kernel, grad_B = A^H G the other; Eigen's GEMM (on row-major maps of the
+// tensors' storage) computes grad_B only when G's rows are not whole half vectors.
 // Backward (PyTorch's rule): grad_A = G B^H, grad_B = A^H G (^H = conjugate transpose).
 //   matmul(a, b)            = a b
 //   matmul_concat(a, b, w)  = [a, b] w = a w_top + b w_bottom (w_top: the first cols(a) rows
@@ -43,13 +44,17 @@ MutableMap<T> rows_of(Tensor<T>& t, int64_t begin, int64_t count) {
   return {t.data() + begin * t.shape()[1], count, t.shape()[1]};
 }
 
-// dst += a^H g, dst [k, n]. For a wider than g (k > n: a weight gradient with more inputs than
-// outputs) it is computed as (g^T conj(a))^T, which Eigen runs up to 2x faster and which avoids
+// dst += a^H g, dst [k, n], by the row-invariant kernel where it applies. Otherwise by Eigen; for
+// a wider than g (k > n: a weight gradient with more inputs than outputs) as
+// (g^T conj(a))^T, which Eigen runs up to 2x faster and which avoids
 // a shape-and-alignment case (complex [3200, 64]^H [3200, 32]) where a^H g ran at a sixth of
 // the GEMM rate.
 template <class T>
 void add_adjoint_product(MutableMap<T> dst, const ConstMap<T>& a, const ConstMap<T>& g) {
   const int64_t k = a.cols(), n = g.cols();
+  if (detail::add_adjoint_row_product(dst.data(), dst.cols(), a.data(), k, k, g.data(), n, n,
+                                      a.rows()))
+    return;
   if (k > n) {
     Tensor<T> transposed(Shape{n, k});
     as_matrix(transposed).noalias() += g.transpose() * a.conjugate();
@@ -80,20 +85,6 @@ Tensor<T> row_invariant_blocks(const Shape& shape, std::vector<detail::RowOperan
   parallel_for(rows, gemm_grain(rows), [&](int64_t begin, int64_t end) {
     detail::row_invariant_product(out.data(), cols, begin, end, operands.data(),
                                   int(operands.size()));
-  });
-  return out;
-}
-
-// dst = zeros, then f(dst rows [begin, begin + count), begin, count) on each row block: the zero
-// fill and the GEMMs of a block on one thread (Eigen's `=` for a GEMM would zero a second time).
-template <class T, class F>
-Tensor<T> blocked_product(const Shape& shape, F f) {
-  auto out = Tensor<T>::uninitialized(shape);
-  const int64_t rows = shape[0];
-  parallel_for(rows, gemm_grain(rows), [&](int64_t begin, int64_t end) {
-    MutableMap<T> block = rows_of(out, begin, end - begin);
-    block.setZero();
-    f(block, begin, end - begin);
   });
   return out;
 }
@@ -130,11 +121,10 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
       [pa, pb](Node<T>& self) {
         const auto G = as_matrix(std::as_const(self.grad));
         if (pa->requires_grad) {
-          Tensor<T> ga = blocked_product<T>(
-              pa->value.shape(), [&](MutableMap<T> block, int64_t begin, int64_t count) {
-                block.noalias() += block_of(G, begin, count) * as_matrix(pb->value).adjoint();
-              });
-          pa->accumulate_grad(std::move(ga));
+          const Tensor<T>& y = pb->value;
+          const detail::PaddedWeights<T> adjoint(y.data(), y.dim(1), y.dim(1), y.dim(0), true);
+          pa->accumulate_grad(
+              row_invariant_blocks<T>(pa->value.shape(), {{self.grad.data(), y.dim(1), &adjoint}}));
         }
         if (pb->requires_grad) {
           Tensor<T> gb(pb->value.shape());
@@ -163,21 +153,17 @@ Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Vari
       [pa, pb, pw, ka, kb](Node<T>& self) {
         const auto G = as_matrix(std::as_const(self.grad));
         const Tensor<T>& m = pw->value;
+        // g [x | y]-block of W^H, each through the forward's row-invariant kernel.
+        const int64_t n = m.dim(1);
         if (pa->requires_grad) {
-          Tensor<T> ga = blocked_product<T>(
-              pa->value.shape(), [&](MutableMap<T> block, int64_t begin, int64_t count) {
-                if (ka > 0)
-                  block.noalias() += block_of(G, begin, count) * rows_of(m, 0, ka).adjoint();
-              });
-          pa->accumulate_grad(std::move(ga));
+          const detail::PaddedWeights<T> adjoint(m.data(), n, n, ka, true);
+          pa->accumulate_grad(
+              row_invariant_blocks<T>(pa->value.shape(), {{self.grad.data(), n, &adjoint}}));
         }
         if (pb->requires_grad) {
-          Tensor<T> gb = blocked_product<T>(
-              pb->value.shape(), [&](MutableMap<T> block, int64_t begin, int64_t count) {
-                if (kb > 0)
-                  block.noalias() += block_of(G, begin, count) * rows_of(m, ka, kb).adjoint();
-              });
-          pb->accumulate_grad(std::move(gb));
+          const detail::PaddedWeights<T> adjoint(m.data() + ka * n, n, n, kb, true);
+          pb->accumulate_grad(
+              row_invariant_blocks<T>(pb->value.shape(), {{self.grad.data(), n, &adjoint}}));
         }
         if (pw->requires_grad) {
           Tensor<T> gw(m.shape());

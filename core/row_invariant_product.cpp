@@ -7,7 +7,10 @@
 #include "row_invariant_product.h"
 
 #include <algorithm>
+#include <complex>
 #include <cstring>
+#include <type_traits>
+#include <utility>
 
 #include "cvgnn/core/error.h"
 
@@ -119,22 +122,110 @@ void product_columns(const Operand<R>* ops, int count, int64_t rows, R* out, int
   for (; i < rows; ++i)
     product_tile<R, Bytes, Complex, 1, Vecs>(ops, count, i, out + i * ldo, ldo, lanes);
 }
+
+template <class T>
+inline T conj_of(T v) {
+  if constexpr (is_complex_v<T>)
+    return std::conj(v);
+  else
+    return v;
+}
+
+// (u, v) pairs -> (v, -u) pairs: g's lanes for the b term of conj(a + i b) (u + i v).
+template <class V, std::size_t... I>
+inline V turned_conjugate(V g, std::index_sequence<I...>) {
+  using R = std::remove_reference_t<decltype(g[0])>;
+  const V sign = {(I % 2 == 0 ? R(1) : R(-1))...};
+  return __builtin_shufflevector(g, g, (I ^ 1)...) * sign;
+}
+
+// A tile of the weight gradient: Rows consecutive k (x's columns from `x`) against Vecs
+// vectors of g's columns (from `g`): out[i, :] += sum over r of conj(x[r, i]) g[r, :].
+template <class R, size_t Bytes, bool Complex, int64_t Rows, int64_t Vecs>
+inline void adjoint_tile(const R* x, int64_t ldx, const R* g, int64_t ldg, int64_t rows, R* out,
+                         int64_t ldo) {
+  using V = Vector<R, Bytes>;
+  constexpr int64_t L = kLanes<R, Bytes>;
+  constexpr auto lanes = std::make_index_sequence<size_t(L)>{};
+  V acc[Rows][Vecs];
+  for (int64_t i = 0; i < Rows; ++i)
+    for (int64_t v = 0; v < Vecs; ++v) acc[i][v] = V{};
+  for (int64_t r = 0; r < rows; ++r) {
+    V gv[Vecs], tv[Vecs];
+    for (int64_t v = 0; v < Vecs; ++v) {
+      std::memcpy(&gv[v], g + r * ldg + v * L, sizeof(V));
+      if constexpr (Complex) tv[v] = turned_conjugate(gv[v], lanes);
+    }
+    const R* xr = x + r * ldx;
+    for (int64_t i = 0; i < Rows; ++i) {
+      if constexpr (Complex) {
+        const R a = xr[2 * i], b = xr[2 * i + 1];
+        for (int64_t v = 0; v < Vecs; ++v) {
+          acc[i][v] = multiply_add(a, gv[v], acc[i][v]);
+          acc[i][v] = multiply_add(b, tv[v], acc[i][v]);
+        }
+      } else {
+        const R a = xr[i];
+        for (int64_t v = 0; v < Vecs; ++v) acc[i][v] = multiply_add(a, gv[v], acc[i][v]);
+      }
+    }
+  }
+  for (int64_t i = 0; i < Rows; ++i)
+    for (int64_t v = 0; v < Vecs; ++v) {
+      V o;
+      std::memcpy(&o, out + i * ldo + v * L, sizeof(V));
+      o += acc[i][v];
+      std::memcpy(out + i * ldo + v * L, &o, sizeof(V));
+    }
+}
+
+// The last `count` (< a full tile) k of a column block, as one tile of that many rows.
+template <class R, size_t Bytes, bool Complex, int64_t Vecs, int64_t Rows = 1>
+inline void adjoint_rest(int64_t count, const R* x, int64_t ldx, const R* g, int64_t ldg,
+                         int64_t rows, R* out, int64_t ldo) {
+  if constexpr (Rows < kTileRows<Vecs>) {
+    if (count == Rows)
+      return adjoint_tile<R, Bytes, Complex, Rows, Vecs>(x, ldx, g, ldg, rows, out, ldo);
+    adjoint_rest<R, Bytes, Complex, Vecs, Rows + 1>(count, x, ldx, g, ldg, rows, out, ldo);
+  }
+}
+
+// Every k of one column block of Vecs vectors: tiles of kTileRows k, then the rest.
+template <class R, size_t Bytes, bool Complex, int64_t Vecs>
+void adjoint_columns(const R* x, int64_t ldx, int64_t depth, const R* g, int64_t ldg, int64_t rows,
+                     R* out, int64_t ldo) {
+  constexpr int64_t tile = kTileRows<Vecs>, scale = Complex ? 2 : 1;
+  int64_t k = 0;
+  for (; k + tile <= depth; k += tile)
+    adjoint_tile<R, Bytes, Complex, tile, Vecs>(x + scale * k, ldx, g, ldg, rows, out + k * ldo,
+                                                ldo);
+  if (k < depth)
+    adjoint_rest<R, Bytes, Complex, Vecs>(depth - k, x + scale * k, ldx, g, ldg, rows,
+                                          out + k * ldo, ldo);
+}
 }  // namespace
 
 template <class T>
-PaddedWeights<T>::PaddedWeights(const T* source, int64_t ld, int64_t rows, int64_t cols)
+PaddedWeights<T>::PaddedWeights(const T* source, int64_t ld, int64_t rows, int64_t cols,
+                                bool adjoint)
     : depth(rows), lanes(is_complex_v<T> ? 2 * cols : cols) {
   constexpr bool kComplex = is_complex_v<T>;
   stride = (lanes + kLanes<R> - 1) / kLanes<R> * kLanes<R>;
   w.assign(size_t(depth * stride), R(0));
   if (kComplex) turned.assign(size_t(depth * stride), R(0));
-  const R* s = reinterpret_cast<const R*>(source);
-  const int64_t lds = kComplex ? 2 * ld : ld;
   for (int64_t k = 0; k < depth; ++k)
-    for (int64_t c = 0; c < lanes; ++c) {
-      w[size_t(k * stride + c)] = s[k * lds + c];
-      if (kComplex)
-        turned[size_t(k * stride + c)] = c % 2 == 0 ? -s[k * lds + c + 1] : s[k * lds + c - 1];
+    for (int64_t j = 0; j < cols; ++j) {
+      const T e = adjoint ? conj_of(source[j * ld + k]) : source[k * ld + j];
+      if constexpr (kComplex) {
+        R* at = w.data() + k * stride + 2 * j;
+        R* turned_at = turned.data() + k * stride + 2 * j;
+        at[0] = e.real();
+        at[1] = e.imag();
+        turned_at[0] = -e.imag();
+        turned_at[1] = e.real();
+      } else {
+        w[size_t(k * stride + j)] = e;
+      }
     }
 }
 
@@ -179,9 +270,44 @@ void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
   }
 }
 
-#define CVGNN_INSTANTIATE(T)        \
-  template struct PaddedWeights<T>; \
-  template void row_invariant_product(T*, int64_t, int64_t, int64_t, const RowOperand<T>*, int);
+template <class T>
+bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64_t depth,
+                             const T* g, int64_t ldg, int64_t cols, int64_t rows) {
+  using R = real_t<T>;
+  constexpr bool C = is_complex_v<T>;
+  constexpr int64_t L = kLanes<R>, scale = C ? 2 : 1;
+  constexpr size_t kHalf = kVectorBytes / 2;
+  constexpr int64_t H = kLanes<R, kHalf>;
+  const int64_t total = scale * cols;
+  if (total % H != 0) return false;
+  const R* xr = reinterpret_cast<const R*>(x);
+  const R* gr = reinterpret_cast<const R*>(g);
+  R* o = reinterpret_cast<R*>(out);
+  // Column blocks two vectors wide, then one, then half a vector (a row of g is whole halves).
+  for (int64_t j = 0; j < total;) {
+    const int64_t left = total - j;
+    if (left >= 2 * L) {
+      adjoint_columns<R, kVectorBytes, C, 2>(xr, scale * ldx, depth, gr + j, scale * ldg, rows,
+                                             o + j, scale * ldo);
+      j += 2 * L;
+    } else if (left >= L) {
+      adjoint_columns<R, kVectorBytes, C, 1>(xr, scale * ldx, depth, gr + j, scale * ldg, rows,
+                                             o + j, scale * ldo);
+      j += L;
+    } else {
+      adjoint_columns<R, kHalf, C, 1>(xr, scale * ldx, depth, gr + j, scale * ldg, rows, o + j,
+                                      scale * ldo);
+      j += H;
+    }
+  }
+  return true;
+}
+
+#define CVGNN_INSTANTIATE(T)                                                                     \
+  template struct PaddedWeights<T>;                                                              \
+  template void row_invariant_product(T*, int64_t, int64_t, int64_t, const RowOperand<T>*, int); \
+  template bool add_adjoint_row_product(T*, int64_t, const T*, int64_t, int64_t, const T*,       \
+                                        int64_t, int64_t, int64_t);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)
 CVGNN_INSTANTIATE(cfloat)

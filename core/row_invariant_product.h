@@ -17,15 +17,17 @@
 
 namespace cvgnn::core::detail {
 
-// w [depth, cols] (row-major, leading dimension ld) as reals, each row padded with zeros to a
-// whole number of vectors; for complex w also the turned copy w' (the lanes (-v, u) of each
-// element u + i v). Built once per product, shared by every row block.
+// w [depth, cols] as reals, each row padded with zeros to a whole number of vectors; for complex
+// w also the turned copy w' (the lanes (-v, u) of each element u + i v). w is `source` (row-major
+// [depth, cols], leading dimension ld) or, with `adjoint`, the adjoint of a row-major
+// [cols, depth] source: w[k, j] = conj(source[j, k]), the W^H of a backward's g W^H. Built once
+// per product, shared by every row block.
 template <class T>
 struct PaddedWeights {
   using R = real_t<T>;
   int64_t depth = 0, lanes = 0, stride = 0;  // stride: the padded row length in reals
   std::vector<R> w, turned;
-  PaddedWeights(const T* source, int64_t ld, int64_t depth, int64_t cols);
+  PaddedWeights(const T* source, int64_t ld, int64_t depth, int64_t cols, bool adjoint = false);
 };
 
 // One term x w of a product: x (rows x depth, leading dimension ldx) and w padded.
@@ -43,5 +45,16 @@ struct RowOperand {
 template <class T>
 void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
                            const RowOperand<T>* operands, int count);
+
+// The weight gradient of a product, row-invariant in the same sense: for every k < depth,
+//   out[k, :] <- out[k, :] + sum over rows r in [0, rows), in order, of conj(x[r, k]) g[r, :]
+// (x [rows, depth] and g [rows, cols] row-major with leading dimensions ldx and ldg; conj is
+// the identity for real T). Each element is summed from zero over r in order (complex: with
+// x[r, k] = a + i b and g[r, j] = u + i v, re <- (re + a u) + b v, im <- (im + a v) + b (-u)),
+// then added to out. Returns false, writing nothing, when a row of g is not a whole number of
+// half vectors (the caller then uses a GEMM).
+template <class T>
+bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64_t depth,
+                             const T* g, int64_t ldg, int64_t cols, int64_t rows);
 
 }  // namespace cvgnn::core::detail

@@ -1,7 +1,8 @@
 // Products are row-invariant: a row of matmul(x, w) or matmul_concat(a, b, w)
 // depends on that row of the inputs and on w alone, bit for bit, whatever the row count and the
 // row's position (so a swarm split over ranks acts as the whole swarm does). Also their accuracy
-// against a long-double reference, across shapes around the kernel's tile edges.
+// against a long-double reference, across shapes around the kernel's tile edges, and the same
+// for their gradients.
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <complex>
@@ -9,6 +10,7 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/random.h"
+#include "cvgnn/core/thread_pool.h"
 #include "test_support.h"
 
 using namespace cvgnn;
@@ -102,4 +104,82 @@ TEST_CASE("row invariance holds across the pool's row blocks and when recording 
   const auto recorded = matmul(Variable<cfloat>(rows_subset(x, 4993, 7)), trained);
   REQUIRE(recorded.requires_grad());
   CHECK(same_bits(recorded.value().data(), whole.data() + 4993 * 40, 7 * 40));
+}
+
+namespace {
+// The backward (PyTorch's rule, grad_a = G w^H, grad_w = a^H G) against long-double sums, for
+// matmul_concat([a, b], w) with a random seed G; and the gradients' bits at 1 and 2 threads.
+template <class T>
+void check_gradients(Generator& gen) {
+  using R = real_t<T>;
+  for (int trial = 0; trial < 80; ++trial) {
+    // Rows across the pool's row blocks now and then (2048 rows and more are split).
+    const bool tall = trial % 20 == 0;  // narrow, so that the reference sums stay quick
+    const int64_t m =
+        tall ? 2048 + int64_t(gen.below(1500)) : int64_t(gen.below(trial % 3 ? 40 : 300));
+    const int64_t k1 = int64_t(gen.below(tall ? 10 : 40)), k2 = int64_t(gen.below(tall ? 10 : 40));
+    const int64_t n = 1 + int64_t(gen.below(tall ? 20 : (trial % 4 ? 40 : 70)));
+    INFO("m " << m << ", k " << k1 << " + " << k2 << ", n " << n);
+    const auto a = Tensor<T>::randn(Shape{m, k1}, gen), b = Tensor<T>::randn(Shape{m, k2}, gen);
+    const auto w = Tensor<T>::randn(Shape{k1 + k2, n}, gen);
+    const auto seed = Tensor<T>::randn(Shape{m, n}, gen);
+    auto gradients = [&](int threads) {
+      ScopedThreadCount scoped(threads);
+      Variable<T> va(a, true), vb(b, true), vw(w, true);
+      matmul_concat(va, vb, vw).backward(seed);
+      return std::vector<Tensor<T>>{va.grad(), vb.grad(), vw.grad()};
+    };
+    const auto one = gradients(1), two = gradients(2);
+    for (int i = 0; i < 3; ++i) CHECK(same_bits(one[i].data(), two[i].data(), one[i].numel()));
+    auto x_at = [&](int64_t i, int64_t k) {
+      return wide(k < k1 ? a.data()[i * k1 + k] : b.data()[i * k2 + k - k1]);
+    };
+    auto got_x = [&](int64_t i, int64_t k) {
+      return wide(k < k1 ? one[0].data()[i * k1 + k] : one[1].data()[i * k2 + k - k1]);
+    };
+    double worst_x = 0, worst_w = 0;
+    for (int64_t i = 0; i < m; ++i)
+      for (int64_t k = 0; k < k1 + k2; ++k) {
+        std::complex<long double> ref = 0;
+        long double scale = 0;
+        for (int64_t j = 0; j < n; ++j) {
+          const auto g = wide(seed.data()[i * n + j]), v = std::conj(wide(w.data()[k * n + j]));
+          ref += g * v;
+          scale += std::abs(g) * std::abs(v);
+        }
+        worst_x = std::max(worst_x, double(std::abs(ref - got_x(i, k)) / (scale + 1e-30L)));
+      }
+    for (int64_t k = 0; k < k1 + k2; ++k)
+      for (int64_t j = 0; j < n; ++j) {
+        std::complex<long double> ref = 0;
+        long double scale = 0;
+        for (int64_t i = 0; i < m; ++i) {
+          const auto x = std::conj(x_at(i, k)), g = wide(seed.data()[i * n + j]);
+          ref += x * g;
+          scale += std::abs(x) * std::abs(g);
+        }
+        worst_w = std::max(
+            worst_w, double(std::abs(ref - wide(one[2].data()[k * n + j])) / (scale + 1e-30L)));
+      }
+    CHECK(worst_x < 50 * std::numeric_limits<R>::epsilon());
+    CHECK(worst_w < 50 * std::sqrt(double(m) + 1) * std::numeric_limits<R>::epsilon());
+    // grad_a is row-invariant too: a run of rows' gradient alone gives the same bits.
+    if (m > 0 && k1 > 0) {
+      const int64_t begin = int64_t(gen.below(uint64_t(m)));
+      const int64_t count = 1 + int64_t(gen.below(uint64_t(m - begin)));
+      Variable<T> va(rows_subset(a, begin, count), true);
+      matmul(va, Variable<T>(rows_subset(w, 0, k1), true))
+          .backward(rows_subset(seed, begin, count));
+      CHECK(same_bits(va.grad().data(), one[0].data() + begin * k1, count * k1));
+    }
+  }
+}
+}  // namespace
+
+TEST_CASE("a product's gradients are accurate and the same at any thread count", "[matmul]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 7303);
+  check_gradients<float>(gen);
+  check_gradients<double>(gen);
+  check_gradients<cfloat>(gen);
+  check_gradients<cdouble>(gen);
 }
