@@ -225,6 +225,30 @@ void BM_BuildGraph(benchmark::State& state) {
 }
 BENCHMARK(BM_BuildGraph)->Arg(100)->Arg(100000)->Unit(benchmark::kMicrosecond);
 
+// A DAgger minibatch's graph as the invariant model reads it: 20 paper graphs (2000 nodes,
+// ~17 000 edges sorted by destination), rotations only, from orientation angles (units: 0) or
+// from the stored unit orientations exp(i theta) (units: 1).
+void BM_MinibatchGraph(benchmark::State& state) {
+  const Graph batch = cvgnn::benchmarks::paper_graph_batch(20);
+  const int64_t n = batch.num_nodes();
+  const EdgeList edges{batch.src().values(), batch.dst().values()};
+  Generator gen(3);
+  std::vector<double> theta(size_t(n), 0.0);
+  std::vector<cdouble> exp_theta(static_cast<size_t>(n));
+  for (int64_t i = 0; i < n; ++i) {
+    theta[size_t(i)] = gen.uniform(0.0, 6.283185307179586);
+    exp_theta[size_t(i)] = std::polar(1.0, theta[size_t(i)]);
+  }
+  for (auto _ : state) {
+    Graph h = state.range(0)
+                  ? Graph::from_unit_orientations(n, edges, exp_theta)
+                  : Graph::from_orientations(n, edges, theta, Graph::FrameParts::kRotations);
+    benchmark::DoNotOptimize(h.topology().in_ptr.data());
+  }
+  state.counters["edges"] = double(batch.num_edges());
+}
+BENCHMARK(BM_MinibatchGraph)->Arg(0)->Arg(1)->ArgName("units")->Unit(benchmark::kMicrosecond);
+
 void BM_Batch20(benchmark::State& state) {
   std::vector<Graph> graphs;
   for (int b = 0; b < 20; ++b) graphs.push_back(make_graph(100, 10, true, b + 1));

@@ -41,6 +41,31 @@ void build_csr(int64_t n, const core::Index& key, const core::Index& other,
   for (int64_t s = 0; s < e; ++s) other_of_slot[s] = o[edge[s]];
 }
 
+// The CSR by source when every node sends as many edges as it receives (a symmetric graph:
+// radius graphs and their batches): then its offsets are the CSR by destination's, and one pass
+// in edge order places every edge at its node's next slot, which is the stable counting sort's
+// order without its counting pass. Returns false when the degrees do not balance (a node's
+// slots ran past its offsets: checked at the end, writes kept in bounds meanwhile); the caller
+// then sorts.
+bool build_balanced_out_csr(const Topology& t, std::vector<int64_t>& ptr,
+                            std::vector<int64_t>& edge, std::vector<int64_t>& other_of_slot) {
+  const int64_t e = t.num_edges(), n = t.num_nodes;
+  const int64_t *src = t.src.data(), *dst = t.dst.data();
+  std::vector<int64_t> next(t.in_ptr.begin(), t.in_ptr.end() - 1);
+  edge.resize(e);
+  other_of_slot.resize(e);
+  for (int64_t k = 0; k < e; ++k) {
+    const int64_t slot = std::min(next[src[k]]++, e - 1);
+    edge[slot] = k;
+    other_of_slot[slot] = dst[k];
+  }
+  int64_t off = 0;
+  for (int64_t j = 0; j < n; ++j) off |= next[j] ^ t.in_ptr[j + 1];
+  if (off != 0) return false;
+  ptr = t.in_ptr;
+  return true;
+}
+
 void check_endpoints(const core::Index& index, int64_t n, const char* name) {
   const int64_t* p = index.data();
   const int64_t e = index.size();
@@ -70,7 +95,8 @@ std::shared_ptr<const Topology> make_topology(int64_t num_nodes, core::Index src
   t->src = std::move(src);
   t->dst = std::move(dst);
   build_csr(num_nodes, t->dst, t->src, t->in_ptr, t->in_edge, t->in_src);
-  build_csr(num_nodes, t->src, t->dst, t->out_ptr, t->out_edge, t->out_dst);
+  if (!build_balanced_out_csr(*t, t->out_ptr, t->out_edge, t->out_dst))
+    build_csr(num_nodes, t->src, t->dst, t->out_ptr, t->out_edge, t->out_dst);
   t->in_count.resize(num_nodes);
   t->inv_in_count.resize(num_nodes);
   for (int64_t i = 0; i < num_nodes; ++i) {
@@ -117,6 +143,15 @@ void check_frames(const std::vector<cdouble>& rotations, const std::vector<doubl
             << "for its angle " << angles[k];
         fail(msg.str());
       }
+}
+
+// rot_ij = u_j conj(u_i) for every edge j -> i.
+std::vector<cdouble> rotations_from_units(const Topology& t, const cdouble* u) {
+  const int64_t e = t.num_edges();
+  const int64_t *src = t.src.data(), *dst = t.dst.data();
+  std::vector<cdouble> rotations(e);
+  for (int64_t k = 0; k < e; ++k) rotations[k] = u[src[k]] * std::conj(u[dst[k]]);
+  return rotations;
 }
 
 bool is_identity(const std::vector<int64_t>& permutation) {
@@ -208,14 +243,38 @@ Graph Graph::from_orientations(int64_t num_nodes, EdgeList edges, std::span<cons
           angles[k] = wrap_angle(theta[src[k]] - theta[dst[k]]);
   }
   if (part_bits & static_cast<int>(FrameParts::kRotations)) {
-    rotations.resize(e);
-    // rot_ij = u_j * conj(u_i) with u_i = exp(i theta_i): one sincos per node, not per edge.
+    // One sincos per node, not per edge.
     std::vector<cdouble> u(num_nodes);
     for (int64_t i = 0; i < num_nodes; ++i) u[i] = std::polar(1.0, theta[i]);
-    for (int64_t k = 0; k < e; ++k) rotations[k] = u[src[k]] * std::conj(u[dst[k]]);
+    rotations = rotations_from_units(*topo, u.data());
   }
   // Consistent by construction: skip the per-edge rotation/angle checks.
   return Graph(std::move(topo), std::move(rotations), std::move(angles), false);
+}
+
+Graph Graph::from_unit_orientations(int64_t num_nodes, EdgeList edges,
+                                    std::span<const cdouble> units) {
+  if (int64_t(units.size()) != num_nodes)
+    fail("from_unit_orientations: " + std::to_string(units.size()) + " orientations for " +
+         std::to_string(num_nodes) + " nodes");
+  // Branch-free (it vectorises); the culprit is looked for only on failure.
+  bool bad = false;
+  for (const cdouble& u : units) bad |= !(std::abs(std::norm(u) - 1.0) <= 2.0 * kUnitTolerance);
+  if (bad)
+    for (size_t i = 0; i < units.size(); ++i)
+      if (!(std::abs(std::norm(units[i]) - 1.0) <= 2.0 * kUnitTolerance)) {
+        std::ostringstream msg;
+        msg.precision(17);
+        msg << "from_unit_orientations: orientation " << units[i] << " of node " << i
+            << (std::isfinite(units[i].real()) && std::isfinite(units[i].imag())
+                    ? " is not a unit complex number"
+                    : " is not finite");
+        fail(msg.str());
+      }
+  auto topo = make_topology(num_nodes, core::Index(std::move(edges.src)),
+                            core::Index(std::move(edges.dst)));
+  std::vector<cdouble> rotations = rotations_from_units(*topo, units.data());
+  return Graph(std::move(topo), std::move(rotations), {}, false);
 }
 
 void Graph::memo_type_mismatch(std::string_view key) {

@@ -111,6 +111,13 @@ class Graph {
   // asks for (the graph has no rotations, or no angles, otherwise).
   static Graph from_orientations(int64_t num_nodes, EdgeList edges, std::span<const double> theta,
                                  FrameParts parts = FrameParts::kBoth);
+  // Rotations only, from the unit orientations u_i = exp(i theta_i) (one per node; finite and of
+  // modulus 1 to within kUnitTolerance, else core::Error): rot_ij = u_j conj(u_i), the same bits
+  // as from_orientations with u_i = std::polar(1.0, theta_i). For a caller that builds many
+  // graphs over the same nodes' orientations (a training minibatch of stored swarm states) and
+  // keeps u: a node's sincos was a third of a rotations-only construction.
+  static Graph from_unit_orientations(int64_t num_nodes, EdgeList edges,
+                                      std::span<const core::cdouble> units);
 
   // The same topology (shared, not copied) with other per-edge rotations and angles; edge
   // attributes are kept.

@@ -315,7 +315,8 @@ void check_memory(ParsedCommand& p, const std::string& command, double bytes,
 double train_bytes(const DaggerConfig& c, double* parameters) {
   const double n = static_cast<double>(c.env.num_agents);
   const double degree = expected_degree(c.env);
-  const double buffer = static_cast<double>(c.buffer_capacity) * n * (160.0 + 8.0 * degree);
+  // Per agent: state, theta and exp(i theta), features, label; per edge: two int32 indices.
+  const double buffer = static_cast<double>(c.buffer_capacity) * n * (176.0 + 8.0 * degree);
   const double w = static_cast<double>(c.width), layers = static_cast<double>(c.layers);
   *parameters = layers * 2.0 * (w + 6.0) * (w + 1.0);  // self and neighbour weights, bias
   const double model = *parameters * 8.0 * 4.0;

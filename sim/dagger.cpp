@@ -55,6 +55,7 @@ struct Transition {
   SwarmState state;  // kept for checkpoints (the buffer is rebuilt from states on resume)
   std::vector<int32_t> src, dst;
   std::vector<double> thetas;
+  std::vector<cdouble> units;        // [n]: exp(i theta), computed once for every minibatch
   std::vector<cfloat> features;      // [n, 3]
   std::vector<float> features_real;  // [n, 6]
   std::vector<cfloat> label;         // [n]: expert action in the agent's frame / action_scale
@@ -67,6 +68,8 @@ Transition make_transition(const SwarmState& state, const Observation& obs,
   t.src.assign(obs.edges.src.begin(), obs.edges.src.end());
   t.dst.assign(obs.edges.dst.begin(), obs.edges.dst.end());
   t.thetas = state.thetas;
+  t.units.reserve(state.thetas.size());
+  for (double theta : state.thetas) t.units.push_back(std::polar(1.0, theta));
   t.features.reserve(obs.features.numel());
   for (int64_t k = 0; k < obs.features.numel(); ++k) t.features.push_back(cfloat(obs.features[k]));
   t.features_real.reserve(obs.features_real.numel());
@@ -171,7 +174,11 @@ struct DaggerTrainer::State {
     }
     // Sized once and written by index (push_back's capacity check kept these loops scalar).
     std::vector<int64_t> src(static_cast<size_t>(edges)), dst(static_cast<size_t>(edges));
-    std::vector<double> thetas(static_cast<size_t>(nodes));
+    // A model that reads rotations only gets them from the stored exp(i theta) (same bits).
+    const nn::GraphModel<float>& model = *learner->model();
+    const bool units_only = model.frame_parts() == graph::Graph::FrameParts::kRotations;
+    std::vector<double> thetas(units_only ? 0 : static_cast<size_t>(nodes));
+    std::vector<cdouble> units(units_only ? static_cast<size_t>(nodes) : 0);
     int64_t offset = 0, at_edge = 0;
     for (const Transition* t : batch) {
       const int32_t* ts = t->src.data();
@@ -183,13 +190,18 @@ struct DaggerTrainer::State {
         bs[k] = offset + ts[k];
         bd[k] = offset + td[k];
       }
-      std::copy(t->thetas.begin(), t->thetas.end(), thetas.begin() + offset);
+      if (units_only)
+        std::copy(t->units.begin(), t->units.end(), units.begin() + offset);
+      else
+        std::copy(t->thetas.begin(), t->thetas.end(), thetas.begin() + offset);
       offset += static_cast<int64_t>(t->label.size());
       at_edge += count;
     }
-    const nn::GraphModel<float>& model = *learner->model();
-    const graph::Graph g = graph::Graph::from_orientations(
-        nodes, graph::EdgeList{std::move(src), std::move(dst)}, thetas, model.frame_parts());
+    graph::EdgeList edge_list{std::move(src), std::move(dst)};
+    const graph::Graph g =
+        units_only ? graph::Graph::from_unit_orientations(nodes, std::move(edge_list), units)
+                   : graph::Graph::from_orientations(nodes, std::move(edge_list), thetas,
+                                                     model.frame_parts());
     if (model.complex_features()) {
       core::Tensor<cfloat> x(core::Shape{nodes, 3}), y(core::Shape{nodes, 1});
       int64_t at = 0, row = 0;

@@ -151,6 +151,99 @@ TEST_CASE("CSR views of edges already sorted by destination or source", "[graph]
   CHECK(identity_checked > 100);
 }
 
+TEST_CASE("CSR by source of graphs whose degrees balance, and of graphs that nearly do",
+          "[graph][property]") {
+  // A node sending as many edges as it receives (symmetric graphs, unions of cycles) takes the
+  // one-pass construction; one edge more or less anywhere must fall back to the sort.
+  CVGNN_PROPERTY_GENERATOR(gen, 106);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t n = trial < 3 ? trial : random_size(gen);
+    EdgeList edges;
+    const Graph g = random_graph(n, gen);
+    if (trial % 3 == 2) {
+      // A union of directed cycles through random nodes: balanced, not symmetric.
+      for (int c = 0; c < 3 && n > 0; ++c) {
+        const int64_t len = 1 + int64_t(gen.below(uint64_t(n)));
+        std::vector<int64_t> nodes;
+        for (int64_t k = 0; k < len; ++k) nodes.push_back(int64_t(gen.below(uint64_t(n))));
+        for (int64_t k = 0; k < len; ++k) {
+          edges.src.push_back(nodes[size_t(k)]);
+          edges.dst.push_back(nodes[size_t((k + 1) % len)]);
+        }
+      }
+    } else {
+      // Symmetric: every edge and its reverse, in random order or sorted by destination.
+      for (int64_t k = 0; k < g.num_edges(); ++k) {
+        edges.src.push_back(g.src()[k]);
+        edges.dst.push_back(g.dst()[k]);
+        edges.src.push_back(g.dst()[k]);
+        edges.dst.push_back(g.src()[k]);
+      }
+      if (trial % 3 == 1) {
+        const Graph unsorted(n, edges);
+        edges = sorted_by(unsorted, true);
+      }
+    }
+    // Every fourth trial unbalances it by one edge: into node 0 or out of the last node (whose
+    // slots would run past the end of the slot array).
+    const int unbalance = n > 1 ? trial % 4 : 0;
+    if (unbalance == 1) {
+      edges.src.push_back(n - 1);
+      edges.dst.push_back(0);
+    } else if (unbalance == 2 && !edges.src.empty()) {
+      edges.src.pop_back();
+      edges.dst.pop_back();
+    } else if (unbalance == 3) {
+      edges.src.insert(edges.src.begin(), n - 1);
+      edges.dst.insert(edges.dst.begin(), n - 2);
+    }
+    INFO("trial " << trial << " nodes " << n << " edges " << edges.src.size() << " unbalanced "
+                  << unbalance);
+    const Graph h(n, edges);
+    const auto& t = h.topology();
+    check_csr(t.in_ptr, t.in_edge, t.in_src, h.dst(), h.src(), n);
+    check_csr(t.out_ptr, t.out_edge, t.out_dst, h.src(), h.dst(), n);
+  }
+}
+
+TEST_CASE("from_unit_orientations gives from_orientations' rotations bit for bit",
+          "[graph][frames]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 107);
+  for (int trial = 0; trial < 100; ++trial) {
+    const int64_t n = trial < 2 ? trial : random_size(gen);
+    const Graph g = random_graph(n, gen);
+    const EdgeList edges{g.src().values(), g.dst().values()};
+    std::vector<double> theta(n);
+    std::vector<cvgnn::core::cdouble> units(n);
+    for (int64_t i = 0; i < n; ++i) {
+      theta[i] = gen.uniform(-20.0, 20.0);
+      units[i] = std::polar(1.0, theta[i]);
+    }
+    INFO("trial " << trial << " nodes " << n << " edges " << g.num_edges());
+    const Graph expected = Graph::from_orientations(n, edges, theta, Graph::FrameParts::kRotations);
+    const Graph h = Graph::from_unit_orientations(n, edges, units);
+    CHECK(h.rotations() == expected.rotations());
+    CHECK(h.edge_frames().in_rotation == expected.edge_frames().in_rotation);
+    CHECK(h.edge_frames().out_weight == expected.edge_frames().out_weight);
+    CHECK(h.topology().out_edge == expected.topology().out_edge);
+    if (g.num_edges() > 0) CHECK_FALSE(h.has_angles());
+  }
+  const EdgeList e{{0, 1}, {1, 0}};
+  using C = cvgnn::core::cdouble;
+  CHECK_THROWS_WITH(Graph::from_unit_orientations(2, e, std::vector<C>{C(1, 0)}),
+                    Contains("from_unit_orientations: 1 orientations for 2 nodes"));
+  CHECK_THROWS_WITH(Graph::from_unit_orientations(2, e, std::vector<C>{C(1, 0), C(0.6, 0.7)}),
+                    Contains("orientation (0.59999999999999998,0.69999999999999996) of node 1 "
+                             "is not a unit complex number"));
+  CHECK_THROWS_WITH(
+      Graph::from_unit_orientations(
+          2, e, std::vector<C>{C(std::numeric_limits<double>::quiet_NaN(), 0), C(1, 0)}),
+      Contains("of node 0 is not finite"));
+  CHECK_THROWS_WITH(
+      Graph::from_unit_orientations(2, EdgeList{{0, 2}, {1, 0}}, std::vector<C>{C(1, 0), C(0, 1)}),
+      Contains("src[1] = 2 is out of range"));
+}
+
 TEST_CASE("from_orientations builds only the frame parts asked for, the same values",
           "[graph][frames]") {
   using Parts = Graph::FrameParts;
