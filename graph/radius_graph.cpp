@@ -361,13 +361,14 @@ void detail::stable_key_order(const int64_t* key, int64_t count, int64_t n,
   ptr.resize(size_t(n) + 1);
   order.clear();
   if (descents == 0) {
-    // ptr[v] = the number of keys below v, read off the sorted keys in one sweep (counting
-    // increments would chain on the same counter through every run of equal keys).
-    int64_t i = 0;
-    for (int64_t v = 0; v <= n; ++v) {
-      while (i < count && key[i] < v) ++i;
-      ptr[size_t(v)] = i;
-    }
+    // ptr[v] = the number of keys below v. Sorted, key v's last position + 1 is that count for
+    // v + 1: stores only, branch-free (counting increments would chain on one counter through
+    // each run of equal keys, and a search mispredicts at every run's end); then a running
+    // maximum carries the count over keys that do not occur.
+    int64_t* p = ptr.data();
+    std::fill(p, p + n + 1, int64_t(0));
+    for (int64_t i = 0; i < count; ++i) p[key[i] + 1] = i + 1;
+    for (int64_t v = 1; v <= n; ++v) p[v] = std::max(p[v], p[v - 1]);
     return;
   }
   std::fill(ptr.begin(), ptr.end(), int64_t(0));
