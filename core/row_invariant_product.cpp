@@ -112,6 +112,19 @@ inline void product_tile(const Operand<R>* ops, int count, int64_t row, R* out, 
     }
 }
 
+// The last `left` (< a full tile) rows as one tile of that many rows: one row at a time would
+// leave the adders waiting on a single chain (a 100-row product spent ~10% of its time on its
+// last 4 rows).
+template <class R, size_t Bytes, bool Complex, int64_t Vecs, int64_t Rows = 1>
+inline void product_rest(int64_t left, const Operand<R>* ops, int count, int64_t row, R* out,
+                         int64_t ldo, int64_t lanes) {
+  if constexpr (Rows < kTileRows<Vecs>) {
+    if (left == Rows)
+      return product_tile<R, Bytes, Complex, Rows, Vecs>(ops, count, row, out, ldo, lanes);
+    product_rest<R, Bytes, Complex, Vecs, Rows + 1>(left, ops, count, row, out, ldo, lanes);
+  }
+}
+
 template <class R, size_t Bytes, bool Complex, int64_t Vecs>
 void product_columns(const Operand<R>* ops, int count, int64_t rows, R* out, int64_t ldo,
                      int64_t lanes) {
@@ -119,8 +132,8 @@ void product_columns(const Operand<R>* ops, int count, int64_t rows, R* out, int
   int64_t i = 0;
   for (; i + tile <= rows; i += tile)
     product_tile<R, Bytes, Complex, tile, Vecs>(ops, count, i, out + i * ldo, ldo, lanes);
-  for (; i < rows; ++i)
-    product_tile<R, Bytes, Complex, 1, Vecs>(ops, count, i, out + i * ldo, ldo, lanes);
+  if (i < rows)
+    product_rest<R, Bytes, Complex, Vecs>(rows - i, ops, count, i, out + i * ldo, ldo, lanes);
 }
 
 template <class T>
