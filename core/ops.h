@@ -5,7 +5,7 @@
 //   ops_activation.cpp   relu leaky_relu sigmoid clamp maximum minimum where
 //   ops_reduce.cpp       sum mean (all elements, or along one axis)
 //   ops_shape.cpp        reshape transpose slice slice_columns concat index_select index_add
-//   ops_matmul.cpp       matmul matmul_concat (Eigen GEMM)
+//   ops_matmul.cpp       matmul matmul_concat (row-invariant kernels)
 // Binary elementwise ops broadcast NumPy-style (size-1 axes and missing leading axes stretch).
 // Complex backward rules follow PyTorch's derivative table (SPEC.md section 3); each is written
 // with its conj even where T is real and conj is the identity.
@@ -123,13 +123,20 @@ template <class T>
 Variable<T> index_add(const Variable<T>& dst, const Index& index, const Variable<T>& src);
 
 // ---- linear algebra ------------------------------------------------------------------------
-// [m, k] @ [k, n] -> [m, n] through Eigen's GEMM.
+// [m, k] @ [k, n] -> [m, n]. Row-invariant: a row of the result has the same bits whatever the
+// other rows (docs/engine.md).
 template <class T>
 Variable<T> matmul(const Variable<T>& a, const Variable<T>& b);
 // [a, b] @ w for a [m, k1], b [m, k2], w [k1 + k2, n], without building [a, b] (one copy of each
-// operand less, forward and backward): a SAGE layer's [x_i ; a_i] W.
+// operand less, forward and backward): a SAGE layer's [x_i ; a_i] W. The value and the input
+// gradients have the bits of matmul(concat({a, b}, 1), w); so does w's gradient where it runs on
+// the row kernel (docs/engine.md: rows of G whole half vectors), else it is equal to rounding.
 template <class T>
 Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Variable<T>& w);
+// The same for 1 to 4 parts [m, k_q] and w [sum of k_q, n]: the real baseline's
+// [x_i ; a_i ; phi_i] W.
+template <class T>
+Variable<T> matmul_concat(const std::vector<Variable<T>>& parts, const Variable<T>& w);
 
 // ---- operators -----------------------------------------------------------------------------
 template <class T>

@@ -6,9 +6,11 @@
 //   matmul(a, b)            = a b
 //   matmul_concat(a, b, w)  = [a, b] w = a w_top + b w_bottom (w_top: the first cols(a) rows
 //                             of w), without materialising [a, b]: a SAGE layer's [x_i ; a_i] W.
-//   grad_a = G w_top^H,  grad_b = G w_bottom^H,  grad_w = [a^H G ; b^H G].
+//   grad_a = G w_top^H,  grad_b = G w_bottom^H,  grad_w = [a^H G ; b^H G];
+//   matmul_concat({x_1, ..., x_p}, w) the same for 1 to 4 parts.
 #include <Eigen/Core>
 #include <algorithm>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -135,6 +137,63 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
       a, b);
 }
 
+namespace {
+// [x_1, ..., x_p] w from parts already checked: each part's block of w's rows through the
+// forward kernel as one operand, and the same blocks in the backward.
+template <class T>
+Variable<T> concat_product(const std::vector<Variable<T>>& parts, const Variable<T>& w) {
+  const Tensor<T>& m = w.value();
+  const int64_t n = m.dim(1), rows = parts[0].dim(0);
+  std::vector<detail::PaddedWeights<T>> blocks;
+  blocks.reserve(parts.size());
+  std::vector<int64_t> first;  // each part's first row of w
+  std::vector<detail::RowOperand<T>> operands;
+  for (int64_t at = 0; const Variable<T>& p : parts) {
+    const int64_t k = p.dim(1);
+    blocks.emplace_back(m.data() + at * n, n, k, n);
+    first.push_back(at);
+    at += k;
+  }
+  for (size_t q = 0; q < parts.size(); ++q)
+    operands.push_back({parts[q].value().data(), parts[q].dim(1), &blocks[q]});
+  Tensor<T> out = row_invariant_blocks<T>(Shape{rows, n}, std::move(operands));
+  std::vector<Node<T>*> inputs;
+  for (const Variable<T>& p : parts) inputs.push_back(p.node());
+  Node<T>* pw = w.node();
+  auto backward = [inputs = std::move(inputs), first = std::move(first), pw](Node<T>& self) {
+    const auto G = as_matrix(std::as_const(self.grad));
+    const Tensor<T>& m = pw->value;
+    const int64_t n = m.dim(1);
+    Tensor<T> gw = pw->requires_grad ? Tensor<T>(m.shape()) : Tensor<T>();
+    for (size_t q = 0; q < inputs.size(); ++q) {
+      Node<T>* in = inputs[q];
+      const int64_t k = in->value.dim(1);
+      // grad x_q = G w_q^H (w_q: the part's block of rows of w), by the forward's kernel.
+      if (in->requires_grad) {
+        const detail::PaddedWeights<T> adjoint(m.data() + first[q] * n, n, n, k, true);
+        in->accumulate_grad(
+            row_invariant_blocks<T>(in->value.shape(), {{self.grad.data(), n, &adjoint}}));
+      }
+      // grad w_q = x_q^H G.
+      if (pw->requires_grad && k > 0)
+        add_adjoint_product_blocked<T>(rows_of(gw, first[q], k),
+                                       as_matrix(std::as_const(in->value)), G);
+    }
+    if (pw->requires_grad) pw->accumulate_grad(std::move(gw));
+  };
+  auto node = std::make_shared<Node<T>>(std::move(out));
+  bool any = pw->requires_grad;
+  for (const Variable<T>& p : parts) any = any || p.requires_grad();
+  if (grad_enabled() && any) {
+    node->requires_grad = true;
+    for (const Variable<T>& p : parts) node->parents.push_back(p.node_ptr());
+    node->parents.push_back(w.node_ptr());
+    node->backward_fn = std::move(backward);
+  }
+  return Variable<T>(std::move(node));
+}
+}  // namespace
+
 template <class T>
 Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Variable<T>& w) {
   const Tensor<T>&x = a.value(), &y = b.value(), &m = w.value();
@@ -142,46 +201,31 @@ Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Vari
       x.dim(1) + y.dim(1) != m.dim(0))
     throw Error("matmul_concat: shapes " + x.shape().to_string() + ", " + y.shape().to_string() +
                 " and " + m.shape().to_string() + " are not [m, k1], [m, k2] and [k1 + k2, n]");
-  const int64_t ka = x.dim(1), kb = y.dim(1);
-  const detail::PaddedWeights<T> top(m.data(), m.dim(1), ka, m.dim(1));
-  const detail::PaddedWeights<T> bottom(m.data() + ka * m.dim(1), m.dim(1), kb, m.dim(1));
-  Tensor<T> out = row_invariant_blocks<T>(Shape{x.dim(0), m.dim(1)},
-                                          {{x.data(), ka, &top}, {y.data(), kb, &bottom}});
-  Node<T>*pa = a.node(), *pb = b.node(), *pw = w.node();
-  return make_result<T>(
-      std::move(out),
-      [pa, pb, pw, ka, kb](Node<T>& self) {
-        const auto G = as_matrix(std::as_const(self.grad));
-        const Tensor<T>& m = pw->value;
-        // g [x | y]-block of W^H, each through the forward's row-invariant kernel.
-        const int64_t n = m.dim(1);
-        if (pa->requires_grad) {
-          const detail::PaddedWeights<T> adjoint(m.data(), n, n, ka, true);
-          pa->accumulate_grad(
-              row_invariant_blocks<T>(pa->value.shape(), {{self.grad.data(), n, &adjoint}}));
-        }
-        if (pb->requires_grad) {
-          const detail::PaddedWeights<T> adjoint(m.data() + ka * n, n, n, kb, true);
-          pb->accumulate_grad(
-              row_invariant_blocks<T>(pb->value.shape(), {{self.grad.data(), n, &adjoint}}));
-        }
-        if (pw->requires_grad) {
-          Tensor<T> gw(m.shape());
-          if (ka > 0)
-            add_adjoint_product_blocked<T>(rows_of(gw, 0, ka), as_matrix(std::as_const(pa->value)),
-                                           G);
-          if (kb > 0)
-            add_adjoint_product_blocked<T>(rows_of(gw, ka, kb), as_matrix(std::as_const(pb->value)),
-                                           G);
-          pw->accumulate_grad(std::move(gw));
-        }
-      },
-      a, b, w);
+  return concat_product<T>({a, b}, w);
 }
 
-#define CVGNN_INSTANTIATE(T)                                           \
-  template Variable<T> matmul(const Variable<T>&, const Variable<T>&); \
-  template Variable<T> matmul_concat(const Variable<T>&, const Variable<T>&, const Variable<T>&);
+template <class T>
+Variable<T> matmul_concat(const std::vector<Variable<T>>& parts, const Variable<T>& w) {
+  const Tensor<T>& m = w.value();
+  std::string shapes;
+  bool ok = !parts.empty() && int(parts.size()) <= detail::kMaxOperands && m.rank() == 2;
+  int64_t depth = 0;
+  for (const Variable<T>& p : parts) {
+    shapes += p.shape().to_string() + ", ";
+    ok = ok && p.value().rank() == 2 && p.dim(0) == parts[0].dim(0);
+    if (p.value().rank() == 2) depth += p.dim(1);
+  }
+  if (!ok || depth != m.dim(0))
+    throw Error("matmul_concat: parts " + shapes + "and w " + m.shape().to_string() +
+                " are not 1 to " + std::to_string(detail::kMaxOperands) +
+                " parts [m, k_q] and w [sum of k_q, n]");
+  return concat_product<T>(parts, w);
+}
+
+#define CVGNN_INSTANTIATE(T)                                                                      \
+  template Variable<T> matmul(const Variable<T>&, const Variable<T>&);                            \
+  template Variable<T> matmul_concat(const Variable<T>&, const Variable<T>&, const Variable<T>&); \
+  template Variable<T> matmul_concat(const std::vector<Variable<T>>&, const Variable<T>&);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)
 CVGNN_INSTANTIATE(cfloat)

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <complex>
 #include <cstring>
+#include <string>
 #include <type_traits>
 #include <utility>
 
@@ -249,7 +250,8 @@ void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
   constexpr bool C = is_complex_v<T>;
   constexpr int64_t L = kLanes<R>, scale = C ? 2 : 1;
   constexpr size_t kHalf = kVectorBytes / 2;
-  if (count < 1 || count > 2) throw Error("row_invariant_product: 1 or 2 operands");
+  if (count < 1 || count > kMaxOperands)
+    throw Error("row_invariant_product: 1 to " + std::to_string(kMaxOperands) + " operands");
   const int64_t total = operands[0].w->lanes;
   const int64_t rows = end - begin;
   R* o = reinterpret_cast<R*>(out) + scale * begin * ldo;
@@ -257,7 +259,7 @@ void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
   // float layer fills half an AVX-512 vector). The padded stride covers every block's reads.
   for (int64_t j = 0; j < total;) {
     const int64_t left = total - j;
-    Operand<R> ops[2];
+    Operand<R> ops[kMaxOperands];
     for (int i = 0; i < count; ++i) {
       const PaddedWeights<T>& w = *operands[i].w;
       // A term with K = 0 adds nothing and has no rows of w to point into.

@@ -39,9 +39,11 @@ struct RowOperand {
 };
 
 // Rows [begin, end) of out (leading dimension ldo) = the same rows of the sum of the operands'
-// x w (one or two terms, the same cols; a SAGE layer's [x_i ; a_i] W is two), written without
-// reading out: no zero fill, one pass over the output. Row blocks of one product may run
-// concurrently.
+// x w (1 to kMaxOperands terms, the same cols, summed in operand order, so the bits are those of
+// one product over the concatenated depth; a SAGE layer's [x_i ; a_i] W is two, the real
+// baseline's [x_i ; a_i ; phi_i] W three), written without reading out: no zero fill, one pass
+// over the output. Row blocks of one product may run concurrently.
+constexpr int kMaxOperands = 4;
 template <class T>
 void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
                            const RowOperand<T>* operands, int count);

@@ -37,8 +37,9 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
            graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph) + angle_mean * angle +
            bias;
   }
+  // [x_i ; a_i ; phi_i] W without building the concatenation.
   core::Variable<R> a = graph::mean_aggregate(x, graph);
-  return core::matmul(core::concat<R>({x, a, angle_mean}, 1), weight) + bias;
+  return core::matmul_concat<R>({x, a, angle_mean}, weight) + bias;
 }
 
 template <class R>

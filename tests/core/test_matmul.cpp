@@ -183,3 +183,67 @@ TEST_CASE("a product's gradients are accurate and the same at any thread count",
   check_gradients<cfloat>(gen);
   check_gradients<cdouble>(gen);
 }
+
+namespace {
+template <class T>
+void check_parts_against_concatenation(Generator& gen) {
+  for (int trial = 0; trial < 60; ++trial) {
+    const int64_t count = 1 + int64_t(gen.below(4)), m = int64_t(gen.below(trial % 5 ? 30 : 200));
+    // Rows of 8k entries are whole vectors in every build: the weight gradient's own kernel,
+    // bit for bit. Other widths may take Eigen's GEMM for it (docs/engine.md): close, not equal.
+    const bool whole = trial % 2 == 0;
+    const int64_t n = whole ? 8 * (1 + int64_t(gen.below(4))) : 1 + int64_t(gen.below(40));
+    std::vector<Tensor<T>> values;
+    int64_t depth = 0;
+    for (int64_t q = 0; q < count; ++q) {
+      const int64_t k = int64_t(gen.below(trial % 3 ? 6 : 20));  // a part may be empty
+      values.push_back(Tensor<T>::randn(Shape{m, k}, gen));
+      depth += k;
+    }
+    const auto w = Tensor<T>::randn(Shape{depth, n}, gen);
+    const auto seed = Tensor<T>::randn(Shape{m, n}, gen);
+    INFO("parts " << count << ", m " << m << ", depth " << depth << ", n " << n);
+    std::vector<Variable<T>> fused_parts, plain_parts;
+    for (const auto& v : values) {
+      fused_parts.emplace_back(v, true);
+      plain_parts.emplace_back(v, true);
+    }
+    Variable<T> fused_w(w, true), plain_w(w, true);
+    auto fused = matmul_concat(fused_parts, fused_w);
+    auto plain = matmul(concat(plain_parts, 1), plain_w);
+    CHECK(same_bits(fused.value().data(), plain.value().data(), m * n));
+    fused.backward(seed);
+    plain.backward(seed);
+    for (int64_t q = 0; q < count; ++q)
+      CHECK(
+          same_bits(fused_parts[q].grad().data(), plain_parts[q].grad().data(), values[q].numel()));
+    if (whole) {
+      CHECK(same_bits(fused_w.grad().data(), plain_w.grad().data(), w.numel()));
+    } else {
+      const double tol = 100 * std::numeric_limits<real_t<T>>::epsilon() * (1 + std::sqrt(m));
+      for (int64_t k = 0; k < w.numel(); ++k)
+        CHECK(std::abs(wide(fused_w.grad()[k]) - wide(plain_w.grad()[k])) <=
+              tol * (1 + std::abs(wide(plain_w.grad()[k]))));
+    }
+  }
+}
+}  // namespace
+
+TEST_CASE("matmul_concat of 1 to 4 parts is matmul of their concatenation", "[matmul]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 7304);
+  check_parts_against_concatenation<float>(gen);
+  check_parts_against_concatenation<double>(gen);
+  check_parts_against_concatenation<cfloat>(gen);
+  check_parts_against_concatenation<cdouble>(gen);
+  using V = Variable<float>;
+  const V a(Tensor<float>::zeros(Shape{3, 2})), b(Tensor<float>::zeros(Shape{4, 1}));
+  CHECK_THROWS_WITH(matmul_concat<float>({a, b}, V(Tensor<float>::zeros(Shape{3, 2}))),
+                    Catch::Contains("matmul_concat: parts [3, 2], [4, 1], and w [3, 2] are not "
+                                    "1 to 4 parts [m, k_q] and w [sum of k_q, n]"));
+  CHECK_THROWS_WITH(matmul_concat<float>({a, a, a}, V(Tensor<float>::zeros(Shape{5, 2}))),
+                    Catch::Contains("are not 1 to 4 parts"));
+  CHECK_THROWS_WITH(matmul_concat<float>({a, a, a, a, a}, V(Tensor<float>::zeros(Shape{10, 2}))),
+                    Catch::Contains("are not 1 to 4 parts"));
+  CHECK_THROWS_WITH(matmul_concat<float>({}, V(Tensor<float>::zeros(Shape{0, 2}))),
+                    Catch::Contains("are not 1 to 4 parts"));
+}
