@@ -295,6 +295,8 @@ bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64
   constexpr int64_t H = kLanes<R, kHalf>;
   const int64_t total = scale * cols;
   if (total % H != 0) return false;
+  // Nothing to add (and an empty operand may have no storage to point into).
+  if (rows == 0 || depth == 0 || cols == 0) return true;
   const R* xr = reinterpret_cast<const R*>(x);
   const R* gr = reinterpret_cast<const R*>(g);
   R* o = reinterpret_cast<R*>(out);
