@@ -106,40 +106,10 @@ void add_adjoint_product_blocked(MutableMap<T> dst, const ConstMap<T>& a, const 
   });
   for (const Tensor<T>& part : parts) dst += as_matrix(part);
 }
-}  // namespace
 
-template <class T>
-Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
-  const Tensor<T>&x = a.value(), &y = b.value();
-  if (x.rank() != 2 || y.rank() != 2 || x.shape()[1] != y.shape()[0])
-    throw Error("matmul: shapes " + x.shape().to_string() + " and " + y.shape().to_string() +
-                " are not [m, k] and [k, n]");
-  const detail::PaddedWeights<T> padded(y.data(), y.dim(1), y.dim(0), y.dim(1));
-  Tensor<T> out =
-      row_invariant_blocks<T>(Shape{x.dim(0), y.dim(1)}, {{x.data(), x.dim(1), &padded}});
-  Node<T>*pa = a.node(), *pb = b.node();
-  return make_result<T>(
-      std::move(out),
-      [pa, pb](Node<T>& self) {
-        const auto G = as_matrix(std::as_const(self.grad));
-        if (pa->requires_grad) {
-          const Tensor<T>& y = pb->value;
-          const detail::PaddedWeights<T> adjoint(y.data(), y.dim(1), y.dim(1), y.dim(0), true);
-          pa->accumulate_grad(
-              row_invariant_blocks<T>(pa->value.shape(), {{self.grad.data(), y.dim(1), &adjoint}}));
-        }
-        if (pb->requires_grad) {
-          Tensor<T> gb(pb->value.shape());
-          add_adjoint_product_blocked<T>(as_matrix(gb), as_matrix(std::as_const(pa->value)), G);
-          pb->accumulate_grad(std::move(gb));
-        }
-      },
-      a, b);
-}
-
-namespace {
-// [x_1, ..., x_p] w from parts already checked: each part's block of w's rows through the
-// forward kernel as one operand, and the same blocks in the backward.
+// [x_1, ..., x_p] w from parts already checked (matmul is the product of one part): each
+// part's block of w's rows through the forward kernel as one operand, and the same blocks in the
+// backward.
 template <class T>
 Variable<T> concat_product(const std::vector<Variable<T>>& parts, const Variable<T>& w) {
   const Tensor<T>& m = w.value();
@@ -193,6 +163,15 @@ Variable<T> concat_product(const std::vector<Variable<T>>& parts, const Variable
   return Variable<T>(std::move(node));
 }
 }  // namespace
+
+template <class T>
+Variable<T> matmul(const Variable<T>& a, const Variable<T>& b) {
+  const Tensor<T>&x = a.value(), &y = b.value();
+  if (x.rank() != 2 || y.rank() != 2 || x.shape()[1] != y.shape()[0])
+    throw Error("matmul: shapes " + x.shape().to_string() + " and " + y.shape().to_string() +
+                " are not [m, k] and [k, n]");
+  return concat_product<T>({a}, b);  // a product of one part
+}
 
 template <class T>
 Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Variable<T>& w) {

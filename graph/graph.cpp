@@ -107,6 +107,12 @@ std::shared_ptr<const Topology> make_topology(int64_t num_nodes, core::Index src
   return t;
 }
 
+// |r| = 1 to within Graph::kUnitTolerance (false for NaN); |r|^2 - 1 ~ 2 (|r| - 1), so no square
+// root is needed.
+bool near_unit(cdouble r) {
+  return std::abs(std::norm(r) - 1.0) <= 2.0 * Graph::kUnitTolerance;
+}
+
 void check_frames(const std::vector<cdouble>& rotations, const std::vector<double>& angles) {
   for (size_t k = 0; k < rotations.size(); ++k) {
     const cdouble r = rotations[k];
@@ -115,8 +121,7 @@ void check_frames(const std::vector<cdouble>& rotations, const std::vector<doubl
       msg << "rotation of edge " << k << " is not finite: " << r;
       fail(msg.str());
     }
-    // |r|^2 - 1 ~ 2 (|r| - 1): no square root needed.
-    if (!(std::abs(std::norm(r) - 1.0) <= 2.0 * Graph::kUnitTolerance)) {
+    if (!near_unit(r)) {
       std::ostringstream msg;
       msg.precision(17);
       msg << "rotation of edge " << k << " is not a unit complex number: " << r << " has modulus "
@@ -259,10 +264,10 @@ Graph Graph::from_unit_orientations(int64_t num_nodes, EdgeList edges,
          std::to_string(num_nodes) + " nodes");
   // Branch-free (it vectorises); the culprit is looked for only on failure.
   bool bad = false;
-  for (const cdouble& u : units) bad |= !(std::abs(std::norm(u) - 1.0) <= 2.0 * kUnitTolerance);
+  for (const cdouble& u : units) bad |= !near_unit(u);
   if (bad)
     for (size_t i = 0; i < units.size(); ++i)
-      if (!(std::abs(std::norm(units[i]) - 1.0) <= 2.0 * kUnitTolerance)) {
+      if (!near_unit(units[i])) {
         std::ostringstream msg;
         msg.precision(17);
         msg << "from_unit_orientations: orientation " << units[i] << " of node " << i
