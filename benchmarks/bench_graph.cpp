@@ -211,6 +211,35 @@ BENCHMARK(BM_EdgeSoftmax)
     ->ArgNames({"heads", "bwd", "fused"})
     ->Unit(benchmark::kMicrosecond);
 
+// additive_attention (GAT's scores and their softmax in one op) on the same batch: node logits
+// a, b [N, H], alpha_e = softmax over i's incoming edges of leaky_relu(a_j + b_i). Args: heads,
+// backward.
+void BM_AdditiveAttention(benchmark::State& state) {
+  const int64_t heads = state.range(0);
+  const bool backward = state.range(1) != 0;
+  const Graph g = cvgnn::benchmarks::paper_graph_batch(32);
+  const int64_t n = g.num_nodes(), e = g.num_edges();
+  Generator gen(6);
+  Variable<float> a(Tensor<float>::randn({n, heads}, gen), true);
+  Variable<float> b(Tensor<float>::randn({n, heads}, gen), true);
+  const Tensor<float> seed = Tensor<float>::randn({e, heads}, gen);
+  for (auto _ : state) {
+    Variable<float> alpha = cvgnn::graph::additive_attention(a, b, g, 0.2f);
+    if (backward) {
+      alpha.backward(seed);
+      benchmark::DoNotOptimize(a.grad().data());
+      a.zero_grad();
+      b.zero_grad();
+    }
+    benchmark::DoNotOptimize(alpha.value().data());
+  }
+  state.counters["edges"] = double(e);
+}
+BENCHMARK(BM_AdditiveAttention)
+    ->ArgsProduct({{1, 4}, {0, 1}})
+    ->ArgNames({"heads", "bwd"})
+    ->Unit(benchmark::kMicrosecond);
+
 // Graph construction (both CSRs, rotations from orientations) and batching 20 such graphs: the
 // per-step cost of a training minibatch.
 void BM_BuildGraph(benchmark::State& state) {

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <string>
@@ -15,6 +16,10 @@
 #include "cvgnn/core/fast_math.h"
 #include "cvgnn/graph/csr_kernels.h"
 #include "cvgnn/graph/message_passing.h"
+
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
 
 // The per-head vectors below (up to 8 floats or doubles) are passed to and returned from
 // file-local helpers by value. Without AVX enabled (a build without CVGNN_NATIVE) the compiler
@@ -125,6 +130,118 @@ struct SlotCoefficient {
 };
 
 #if CVGNN_GRAPH_VECTORS
+// The H heads of one slot (or one node) side by side in one vector.
+template <class R, int H>
+struct HeadVector {
+  typedef R type __attribute__((vector_size(sizeof(R) * H)));
+};
+
+#if defined(__clang__) || __GNUC__ >= 12
+#define CVGNN_PACKED_HEADS 1
+// Rows whose heads are narrower than one vector (the 2 x 8 model's 4 heads of 2 complex
+// channels: one 16-lane vector) hold G = H / M heads in each of their M vectors. Lane l of vector
+// m belongs to head m G + l / (L / G).
+// H reals into the first lanes of a vector V (the other lanes unspecified). Through registers:
+// a narrow store and a wide reload of it stall on store forwarding, which made a permutation
+// from a narrow vector four times slower than the multiply-adds it fed.
+template <class V, int H, class R>
+inline V load_first_lanes(const R* p) {
+  constexpr std::size_t bytes = sizeof(R) * H;
+  if constexpr (bytes == sizeof(V)) {
+    return detail::load<V>(p);
+#if defined(__AVX__)
+  } else if constexpr (sizeof(V) == 32 && bytes == 16) {
+    return V(_mm256_castps128_ps256(_mm_loadu_ps(reinterpret_cast<const float*>(p))));
+  } else if constexpr (sizeof(V) == 32 && bytes == 8) {
+    return V(
+        _mm256_castps128_ps256(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(p)))));
+#endif
+#if defined(__AVX512F__)
+  } else if constexpr (sizeof(V) == 64 && bytes == 32) {
+    return V(_mm512_castps256_ps512(_mm256_loadu_ps(reinterpret_cast<const float*>(p))));
+  } else if constexpr (sizeof(V) == 64 && bytes == 16) {
+    return V(_mm512_castps128_ps512(_mm_loadu_ps(reinterpret_cast<const float*>(p))));
+  } else if constexpr (sizeof(V) == 64 && bytes == 8) {
+    return V(
+        _mm512_castps128_ps512(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(p)))));
+#endif
+  } else {
+    V v{};
+    std::memcpy(&v, p, bytes);
+    return v;
+  }
+}
+template <class V, int G, int M, std::size_t... I>
+inline V spread_heads(V w, std::index_sequence<I...>) {
+  constexpr int n = int(sizeof...(I)) / G;
+  return __builtin_shufflevector(w, w, (M * G + int(I) / n)...);
+}
+// Lane l of the result: head M G + l / (L / G) of w's first lanes.
+template <class V, int G, int M>
+inline V spread_heads(V w) {
+  return spread_heads<V, G, M>(w, std::make_index_sequence<detail::kVecLanes<V>>{});
+}
+// Every lane of a group of n lanes (n a power of two) gets the group's sum.
+template <int Step, class V, std::size_t... I>
+inline V flip_lanes(V v, std::index_sequence<I...>) {
+  return __builtin_shufflevector(v, v, int(I ^ Step)...);
+}
+template <int N, class V>
+inline V group_sums(V v) {
+  constexpr auto lanes = std::make_index_sequence<detail::kVecLanes<V>>{};
+  if constexpr (N >= 2) v += flip_lanes<1>(v, lanes);
+  if constexpr (N >= 4) v += flip_lanes<2>(v, lanes);
+  if constexpr (N >= 8) v += flip_lanes<4>(v, lanes);
+  if constexpr (N >= 16) v += flip_lanes<8>(v, lanes);
+  return v;
+}
+// The first lane of each group of n, from one or two vectors: the H = M G head sums in order.
+template <class HV, int n, class V, std::size_t... J>
+inline HV first_of_groups(V a, V b, std::index_sequence<J...>) {
+  return __builtin_shufflevector(a, b, int(J * n)...);
+}
+// f.template operator()<m>() for m = 0 .. M - 1.
+template <int M, class F>
+inline void for_each_vector(F&& f) {
+  [&]<int... m>(std::integer_sequence<int, m...>) {
+    (f.template operator()<m>(), ...);
+  }
+  (std::make_integer_sequence<int, M>{});
+}
+
+// multi_head_csr for such rows: per slot one load of the H weights, spread over the lanes of
+// each vector. Lane by lane the arithmetic of multi_head_csr (a_re w_h and a_im w_h rounded as
+// scalars, then the same products and sums), so the same bits, with M wide multiply-adds per
+// slot instead of H narrow ones.
+template <class R, class V, int M, int H, bool kConj, class SlotScale, class RowScale>
+void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, const int64_t* edge,
+                     const cdouble* power, const R* weight, SlotScale slot_scale,
+                     RowScale row_scale, const R* __restrict in, R* __restrict out,
+                     int64_t stride) {
+  using C = std::complex<R>;
+  constexpr int L = detail::kVecLanes<V>, G = H / M;
+  const V sign = detail::imaginary_sign<V>();
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    for (int64_t r = first; r < last; ++r) {
+      V acc[M] = {};
+      for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
+        const int64_t e = edge[k];
+        const cdouble p = kConj ? std::conj(power[e]) : power[e];
+        const C a = C(p * slot_scale(k));
+        const R* x = in + other[k] * stride;
+        const V w = load_first_lanes<V, H>(weight + e * H);
+        for_each_vector<M>([&]<int m>() {
+          const V wm = spread_heads<V, G, m>(w), xv = detail::load<V>(x + m * L);
+          acc[m] += (a.real() * wm) * xv + ((a.imag() * wm) * sign) * detail::swap_pairs(xv);
+        });
+      }
+      const R s = R(row_scale(r));
+      for (int m = 0; m < M; ++m) detail::store(out + r * stride + m * L, acc[m] * s);
+    }
+  });
+}
+#endif
+
 // The multi-head case of one rotation order (an attention layer's aggregation): S heads of K
 // vectors V each, in one pass over every row's slots with the whole row in S * K registers. Per
 // slot the rotation is loaded and scaled once and multiplied by each head's weight in R, where
@@ -192,6 +309,23 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     };
     using Wide = typename detail::VectorTypes<R>::Wide;
     using Narrow = typename detail::VectorTypes<R>::Narrow;
+#if CVGNN_PACKED_HEADS
+    // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
+    auto packed = [&]<int M, int H>() {
+      constexpr int L = detail::kVecLanes<Wide>;
+      if constexpr (L % (H / M) == 0 && L / (H / M) >= 2) {
+        if (done || heads != H || stride != M * L) return;
+        packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, power, weight, slot_scale,
+                                              row_scale, in_r, out_r, stride);
+        done = true;
+      }
+    };
+    packed.template operator()<1, 2>();
+    packed.template operator()<1, 4>();
+    packed.template operator()<1, 8>();
+    packed.template operator()<2, 4>();
+    packed.template operator()<2, 8>();
+#endif
     run.template operator()<Wide, 1, 2>();
     run.template operator()<Wide, 2, 2>();
     run.template operator()<Wide, 4, 2>();
@@ -358,6 +492,45 @@ void weight_gradient_one_order(const Topology& t, const double* row_scale, const
 }
 #endif
 
+#if CVGNN_PACKED_HEADS
+// weight_gradient_one_order for rows of M vectors holding G = H / M heads each (packed_head_csr's
+// layout): per slot a_re P + a_im Q over whole vectors, then the lanes of each head summed in
+// log2(L / G) shuffles within the vector, and the H sums written as one vector. The per-head
+// horizontal sums of narrow vectors had been three quarters of the pass.
+template <class R, class V, int M, int H>
+void packed_head_weight_gradient(const Topology& t, const double* row_scale, const cdouble* power,
+                                 bool conjugate, const R* g, const R* x, R* grad_w) {
+  using HV = typename HeadVector<R, H>::type;
+  constexpr int L = detail::kVecLanes<V>, G = H / M, n = L / G;
+  constexpr int64_t stride = M * L;
+  const V sign = detail::imaginary_sign<V>();
+  detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
+    for (int64_t i = first; i < last; ++i) {
+      const R s = row_scale ? R(row_scale[i]) : R(1);
+      V gv[M], gs[M];
+      for (int m = 0; m < M; ++m) {
+        gv[m] = detail::load<V>(g + i * stride + m * L);
+        gs[m] = sign * gv[m];
+      }
+      for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
+        const int64_t e = t.in_edge[k];
+        const cdouble p = conjugate ? std::conj(power[e]) : power[e];
+        const R* xj = x + t.in_src[k] * stride;
+        V v[2];
+        for_each_vector<M>([&]<int m>() {
+          const V xv = detail::load<V>(xj + m * L);
+          v[m] = group_sums<n>(R(p.real()) * (gv[m] * xv) +
+                               R(p.imag()) * (gs[m] * detail::swap_pairs(xv)));
+        });
+        const HV sums =
+            first_of_groups<HV, n>(v[0], M > 1 ? v[1] : v[0], std::make_index_sequence<H>{});
+        detail::store(grad_w + e * H, sums * s);
+      }
+    }
+  });
+}
+#endif
+
 template <class T>
 void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
                      const T* x, core::real_t<T>* grad_w, int64_t channels) {
@@ -380,6 +553,22 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
     if (one_order) {
       const Segment& first = plan.segments[0];
       bool done = false;
+#if CVGNN_PACKED_HEADS
+      auto packed = [&]<int M, int H>() {
+        constexpr int L = detail::kVecLanes<Wide>;
+        if constexpr (L % (H / M) == 0 && L / (H / M) >= 2) {
+          if (done || heads != H || stride != M * L) return;
+          packed_head_weight_gradient<R, Wide, M, H>(t, row_scale, first.power, first.order < 0,
+                                                     g_r, x_r, grad_w);
+          done = true;
+        }
+      };
+      packed.template operator()<1, 2>();
+      packed.template operator()<1, 4>();
+      packed.template operator()<1, 8>();
+      packed.template operator()<2, 4>();
+      packed.template operator()<2, 8>();
+#endif
       auto run = [&]<class V, int K>() {
         if (done || len != K * detail::kVecLanes<V>) return;
         weight_gradient_one_order<R, V, K>(t, row_scale, first.power, first.order < 0, heads, g_r,
@@ -709,10 +898,6 @@ void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t hea
 // additive_attention's passes with the H heads of a slot in one vector (H = 2, 4 or 8): lane by
 // lane the arithmetic of the scalar passes above (so bit-identical results), in a third of their
 // time (the per-head scalar loops were a third of a GAT training step).
-template <class R, int H>
-struct HeadVector {
-  typedef R type __attribute__((vector_size(sizeof(R) * H)));
-};
 template <class V>
 inline V lane_max(V a, V b) {  // std::max(a, b) per lane
   return a < b ? b : a;

@@ -194,6 +194,25 @@ TEST_CASE("rotated_aggregate at the widths the vector tiers cover", "[aggregatio
         CHECK(max_abs_diff(x.grad(), expected.grad_x) <= 2e-5 * scale);
         CHECK(max_abs_diff(w.grad(), expected.grad_w) <= 2e-5 * scale * double(c));
       }
+  // Heads narrower than a vector share it (2, 4 or 8 heads of 1, 2 or 4 channels in one or two
+  // vectors per row), in double as well as float.
+  for (int64_t per_head : {1, 2, 4})
+    for (int64_t heads : {2, 4, 8}) {
+      const Graph g = random_graph(40, gen);
+      const int64_t c = per_head * heads;
+      const RotationOrders orders = RotationOrders::uniform(c, 1);
+      Variable<cdouble> x(random_tensor<cdouble>(Shape{40, c}, gen), true);
+      Variable<double> w(random_tensor<double>(Shape{g.num_edges(), heads}, gen), true);
+      const Tensor<cdouble> gy = random_tensor<cdouble>(Shape{40, c}, gen);
+      auto y = rotated_aggregate(x, g, orders, Reduction::kSum, w);
+      const auto expected = naive_aggregate(g, x.value(), orders, false, &w.value(), heads, gy);
+      y.backward(gy);
+      INFO("double, per head " << per_head << " heads " << heads);
+      const double scale = 1.0 + max_abs(expected.y) + max_abs(expected.grad_w);
+      CHECK(max_abs_diff(y.value(), expected.y) <= 1e-12 * scale);
+      CHECK(max_abs_diff(x.grad(), expected.grad_x) <= 1e-12 * scale);
+      CHECK(max_abs_diff(w.grad(), expected.grad_w) <= 1e-12 * scale * double(c));
+    }
 }
 
 TEST_CASE("rotated_aggregate's fast paths are the paper's kernels", "[aggregations]") {
