@@ -135,6 +135,10 @@ template <class R, int H>
 struct HeadVector {
   typedef R type __attribute__((vector_size(sizeof(R) * H)));
 };
+template <class R>
+struct HeadVector<R, 1> {  // one head: the scalar, so the per-head kernels below serve H = 1 too
+  using type = R;
+};
 
 #if defined(__clang__) || __GNUC__ >= 12
 #define CVGNN_PACKED_HEADS 1
@@ -504,7 +508,9 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
   constexpr int L = detail::kVecLanes<V>, G = H / M, n = L / G;
   constexpr int64_t stride = M * L;
   const V sign = detail::imaginary_sign<V>();
-  detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
+  const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
+  // By value: the vector stores may alias anything, and would reload what a reference reads.
+  detail::for_row_blocks(t.num_nodes, stride, [=](int64_t first, int64_t last) {
     for (int64_t i = first; i < last; ++i) {
       const R s = row_scale ? R(row_scale[i]) : R(1);
       V gv[M], gs[M];
@@ -512,10 +518,10 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
         gv[m] = detail::load<V>(g + i * stride + m * L);
         gs[m] = sign * gv[m];
       }
-      for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
-        const int64_t e = t.in_edge[k];
+      for (int64_t k = in_ptr[i], end = in_ptr[i + 1]; k < end; ++k) {
+        const int64_t e = in_edge[k];
         const cdouble p = conjugate ? std::conj(power[e]) : power[e];
-        const R* xj = x + t.in_src[k] * stride;
+        const R* xj = x + in_src[k] * stride;
         V v[2];
         for_each_vector<M>([&]<int m>() {
           const V xv = detail::load<V>(xj + m * L);
@@ -900,20 +906,37 @@ void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t hea
 // time (the per-head scalar loops were a third of a GAT training step).
 template <class V>
 inline V lane_max(V a, V b) {  // std::max(a, b) per lane
-  return a < b ? b : a;
+  if constexpr (std::is_arithmetic_v<V>)
+    return std::max(a, b);
+  else
+    return a < b ? b : a;
 }
 template <class V>
 inline V lane_min(V a, V b) {  // std::min(a, b) per lane
-  return b < a ? b : a;
+  if constexpr (std::is_arithmetic_v<V>)
+    return std::min(a, b);
+  else
+    return b < a ? b : a;
+}
+// 1 where x > 0, else 0, per lane; for one head (a scalar) as a conversion, not a branch on the
+// score's sign, which no predictor can learn.
+template <class V>
+inline V lane_positive(V x) {
+  if constexpr (std::is_arithmetic_v<V>)
+    return V(x > 0);
+  else
+    return x > V{} ? V{} + 1 : V{};
 }
 
-// alpha = softmax over incoming edges of leaky_relu(a_src + b_dst), H heads per vector.
+// alpha = softmax over incoming edges of leaky_relu(a_src + b_dst), H heads per vector. The
+// blocks take the pointers by value: the stores go through memcpy, which may alias anything, so
+// pointers read through a reference capture were reloaded after every store.
 template <class R, int H>
 void additive_softmax_heads(const Topology& t, const R* av, const R* bv, R slope, R* out) {
   using V = typename HeadVector<R, H>::type;
   const V zero{}, one = zero + R(1), minus_inf = zero - std::numeric_limits<R>::infinity();
   const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
-  detail::for_row_blocks(t.num_nodes, 8 * H, [&](int64_t first, int64_t last) {
+  detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
     const int64_t first_slot = in_ptr[first], slots = in_ptr[last] - first_slot;
     const std::unique_ptr<R[]> buffer(new R[size_t(slots * H)]);
     R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
@@ -950,7 +973,7 @@ void additive_softmax_heads_backward(const Topology& t, const R* alpha, const R*
   using V = typename HeadVector<R, H>::type;
   const V zero{}, one = zero + R(1);
   const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
-  detail::for_row_blocks(t.num_nodes, 8 * H, [&](int64_t first, int64_t last) {
+  detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
     for (int64_t i = first; i < last; ++i) {
       V dot = zero;
       for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) {
@@ -963,7 +986,8 @@ void additive_softmax_heads_backward(const Topology& t, const R* alpha, const R*
         const int64_t at = in_edge[k] * H;
         const V grad = detail::load<V>(alpha + at) * (detail::load<V>(g + at) - dot);
         const V x = detail::load<V>(av + in_src[k] * H) + b;
-        const V gr = grad * ((x > zero ? one : zero) + slope * (x <= zero ? one : zero));
+        const V positive = lane_positive(x);
+        const V gr = grad * (positive + slope * (one - positive));
         detail::store(graw + at, gr);
         sum += gr;
       }
@@ -977,7 +1001,7 @@ template <class R, int H>
 void sum_outgoing_heads(const Topology& t, const R* graw, R* ga) {
   using V = typename HeadVector<R, H>::type;
   const int64_t *out_ptr = t.out_ptr.data(), *out_edge = t.out_edge.data();
-  detail::for_row_blocks(t.num_nodes, 8 * H, [&](int64_t first, int64_t last) {
+  detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
     for (int64_t j = first; j < last; ++j) {
       V row{};
       for (int64_t k = out_ptr[j]; k < out_ptr[j + 1]; ++k)
@@ -987,10 +1011,13 @@ void sum_outgoing_heads(const Topology& t, const R* graw, R* ga) {
   });
 }
 
-// Runs f.template operator()<H>() for H = 2, 4 or 8 and returns true; false for other counts.
+// Runs f.template operator()<H>() for H = 1, 2, 4 or 8 and returns true; false for other counts.
 template <class F>
 bool with_vector_heads(int64_t heads, F&& f) {
   switch (heads) {
+    case 1:
+      f.template operator()<1>();
+      return true;
     case 2:
       f.template operator()<2>();
       return true;
