@@ -5,6 +5,7 @@
 #include "cvgnn/graph/aggregations.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -901,113 +902,148 @@ void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t hea
 }
 
 #if CVGNN_GRAPH_VECTORS
-// additive_attention's passes with the H heads of a slot in one vector (H = 2, 4 or 8): lane by
+// additive_attention's passes with the H heads of a slot in one vector (H = 1, 2, 4 or 8): lane by
 // lane the arithmetic of the scalar passes above (so bit-identical results), in a third of their
 // time (the per-head scalar loops were a third of a GAT training step).
 template <class V>
 inline V lane_max(V a, V b) {  // std::max(a, b) per lane
-  if constexpr (std::is_arithmetic_v<V>)
-    return std::max(a, b);
-  else
-    return a < b ? b : a;
+  return a < b ? b : a;
 }
 template <class V>
 inline V lane_min(V a, V b) {  // std::min(a, b) per lane
-  if constexpr (std::is_arithmetic_v<V>)
-    return std::min(a, b);
-  else
-    return b < a ? b : a;
+  return b < a ? b : a;
 }
-// 1 where x > 0, else 0, per lane; for one head (a scalar) as a conversion, not a branch on the
-// score's sign, which no predictor can learn.
+// 1 where x > 0, else 0, per lane. For one head (a scalar) from the bits: the sign bit clear and
+// not +0. The compiler turns a scalar's R(x > 0) into a branch on the score's sign, which no
+// predictor learns (a one-lane vector keeps the select but costs more elsewhere).
 template <class V>
 inline V lane_positive(V x) {
-  if constexpr (std::is_arithmetic_v<V>)
-    return V(x > 0);
-  else
+  if constexpr (std::is_floating_point_v<V>) {
+    using U = std::conditional_t<sizeof(V) == 4, uint32_t, uint64_t>;
+    constexpr int top = int(sizeof(U)) * 8 - 1;
+    const U u = std::bit_cast<U>(x);
+    return V((~u >> top) & ((u | (U(0) - u)) >> top));
+  } else {
     return x > V{} ? V{} + 1 : V{};
+  }
 }
 
-// alpha = softmax over incoming edges of leaky_relu(a_src + b_dst), H heads per vector. The
-// blocks take the pointers by value: the stores go through memcpy, which may alias anything, so
-// pointers read through a reference capture were reloaded after every store.
+// The CSR arrays additive_attention's passes read, as plain pointers.
+struct SlotArrays {
+  const int64_t *ptr, *other, *edge;  // in-CSR: in_ptr, in_src, in_edge; out-CSR likewise
+};
+
+// The passes below run on blocks of nodes through functions whose pointers are parameters (a
+// parallel_for lambda's captures live in memory, and every memcpy store of a vector may alias
+// them, so the captures were reloaded after each store: half the time of the softmax passes).
+
+// alpha = softmax over incoming edges of leaky_relu(a_src + b_dst), H heads per vector, for
+// nodes [first, last).
 template <class R, int H>
-void additive_softmax_heads(const Topology& t, const R* av, const R* bv, R slope, R* out) {
+void additive_softmax_block(SlotArrays in, const R* av, const R* bv, R slope, R* out, int64_t first,
+                            int64_t last) {
   using V = typename HeadVector<R, H>::type;
   const V zero{}, one = zero + R(1), minus_inf = zero - std::numeric_limits<R>::infinity();
-  const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
-  detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
-    const int64_t first_slot = in_ptr[first], slots = in_ptr[last] - first_slot;
-    const std::unique_ptr<R[]> buffer(new R[size_t(slots * H)]);
-    R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
-    for (int64_t i = first; i < last; ++i) {
-      const V b = detail::load<V>(bv + i * H);
-      V top = minus_inf;
-      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) {
-        const V x = detail::load<V>(av + in_src[k] * H) + b;
-        const V score = lane_max(x, zero) + slope * lane_min(x, zero);
-        detail::store(v + k * H, score);
-        top = lane_max(top, score);
-      }
-      top = top == minus_inf ? zero : top;
-      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k)
-        detail::store(v + k * H, detail::load<V>(v + k * H) - top);
+  const int64_t first_slot = in.ptr[first], slots = in.ptr[last] - first_slot;
+  const std::unique_ptr<R[]> buffer(new R[size_t(slots * H)]);
+  R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
+  for (int64_t i = first; i < last; ++i) {
+    const V b = detail::load<V>(bv + i * H);
+    const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
+    V top = minus_inf;
+    for (int64_t k = begin; k < end; ++k) {
+      const V x = detail::load<V>(av + in.other[k] * H) + b;
+      const V score = lane_max(x, zero) + slope * lane_min(x, zero);
+      detail::store(v + k * H, score);
+      top = lane_max(top, score);
     }
-    R* flat = buffer.get();
-    for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
-    for (int64_t i = first; i < last; ++i) {
-      V total = zero;
-      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) total += detail::load<V>(v + k * H);
-      const V scale = total > zero ? one / total : zero;
-      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k)
-        detail::store(out + in_edge[k] * H, detail::load<V>(v + k * H) * scale);
-    }
-  });
+    top = top == minus_inf ? zero : top;
+    for (int64_t k = begin; k < end; ++k)
+      detail::store(v + k * H, detail::load<V>(v + k * H) - top);
+  }
+  R* flat = buffer.get();
+  for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
+  for (int64_t i = first; i < last; ++i) {
+    const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
+    V total = zero;
+    for (int64_t k = begin; k < end; ++k) total += detail::load<V>(v + k * H);
+    const V scale = total > zero ? one / total : zero;
+    for (int64_t k = begin; k < end; ++k)
+      detail::store(out + in.edge[k] * H, detail::load<V>(v + k * H) * scale);
+  }
 }
 
 // Its backward by destination: grad_s = alpha (g - sum alpha g), then through the leaky_relu:
 // graw (edge order) and grad_b_i = sum_{e -> i} graw_e.
 template <class R, int H>
-void additive_softmax_heads_backward(const Topology& t, const R* alpha, const R* g, const R* av,
-                                     const R* bv, R slope, R* graw, R* gb) {
+void additive_softmax_backward_block(SlotArrays in, const R* alpha, const R* g, const R* av,
+                                     const R* bv, R slope, R* graw, R* gb, int64_t first,
+                                     int64_t last) {
   using V = typename HeadVector<R, H>::type;
   const V zero{}, one = zero + R(1);
-  const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
-  detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
-    for (int64_t i = first; i < last; ++i) {
-      V dot = zero;
-      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) {
-        const int64_t at = in_edge[k] * H;
-        dot += detail::load<V>(alpha + at) * detail::load<V>(g + at);
-      }
-      const V b = detail::load<V>(bv + i * H);
-      V sum = zero;
-      for (int64_t k = in_ptr[i]; k < in_ptr[i + 1]; ++k) {
-        const int64_t at = in_edge[k] * H;
-        const V grad = detail::load<V>(alpha + at) * (detail::load<V>(g + at) - dot);
-        const V x = detail::load<V>(av + in_src[k] * H) + b;
-        const V positive = lane_positive(x);
-        const V gr = grad * (positive + slope * (one - positive));
-        detail::store(graw + at, gr);
-        sum += gr;
-      }
-      detail::store(gb + i * H, sum);
+  for (int64_t i = first; i < last; ++i) {
+    const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
+    V dot = zero;
+    for (int64_t k = begin; k < end; ++k) {
+      const int64_t at = in.edge[k] * H;
+      dot += detail::load<V>(alpha + at) * detail::load<V>(g + at);
     }
+    const V b = detail::load<V>(bv + i * H);
+    V sum = zero;
+    for (int64_t k = begin; k < end; ++k) {
+      const int64_t at = in.edge[k] * H;
+      const V grad = detail::load<V>(alpha + at) * (detail::load<V>(g + at) - dot);
+      const V x = detail::load<V>(av + in.other[k] * H) + b;
+      const V positive = lane_positive(x);
+      const V gr = grad * (positive + slope * (one - positive));
+      detail::store(graw + at, gr);
+      sum += gr;
+    }
+    detail::store(gb + i * H, sum);
+  }
+}
+
+// grad_a_j = sum_{e from j} graw_e, by source (out-CSR).
+template <class R, int H>
+void sum_outgoing_block(SlotArrays out, const R* graw, R* ga, int64_t first, int64_t last) {
+  using V = typename HeadVector<R, H>::type;
+  for (int64_t j = first; j < last; ++j) {
+    V row{};
+    for (int64_t k = out.ptr[j], end = out.ptr[j + 1]; k < end; ++k)
+      row += detail::load<V>(graw + out.edge[k] * H);
+    detail::store(ga + j * H, row);
+  }
+}
+
+SlotArrays in_slots(const Topology& t) {
+  return {t.in_ptr.data(), t.in_src.data(), t.in_edge.data()};
+}
+SlotArrays out_slots(const Topology& t) {
+  return {t.out_ptr.data(), t.out_dst.data(), t.out_edge.data()};
+}
+
+template <class R, int H>
+void additive_softmax_heads(const Topology& t, const R* av, const R* bv, R slope, R* out) {
+  const SlotArrays in = in_slots(t);
+  detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
+    additive_softmax_block<R, H>(in, av, bv, slope, out, first, last);
   });
 }
 
-// grad_a_j = sum_{e from j} graw_e, by source.
+template <class R, int H>
+void additive_softmax_heads_backward(const Topology& t, const R* alpha, const R* g, const R* av,
+                                     const R* bv, R slope, R* graw, R* gb) {
+  const SlotArrays in = in_slots(t);
+  detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
+    additive_softmax_backward_block<R, H>(in, alpha, g, av, bv, slope, graw, gb, first, last);
+  });
+}
+
 template <class R, int H>
 void sum_outgoing_heads(const Topology& t, const R* graw, R* ga) {
-  using V = typename HeadVector<R, H>::type;
-  const int64_t *out_ptr = t.out_ptr.data(), *out_edge = t.out_edge.data();
+  const SlotArrays out = out_slots(t);
   detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
-    for (int64_t j = first; j < last; ++j) {
-      V row{};
-      for (int64_t k = out_ptr[j]; k < out_ptr[j + 1]; ++k)
-        row += detail::load<V>(graw + out_edge[k] * H);
-      detail::store(ga + j * H, row);
-    }
+    sum_outgoing_block<R, H>(out, graw, ga, first, last);
   });
 }
 
