@@ -94,6 +94,18 @@ std::shared_ptr<Plan> make_plan(const RotationOrders& orders, int64_t heads, con
   return plan;
 }
 
+// A CSR's arrays as plain pointers, for kernels that take them as parameters (in-CSR: in_ptr,
+// in_src, in_edge; out-CSR: out_ptr, out_dst, out_edge).
+struct SlotArrays {
+  const int64_t *ptr, *other, *edge;
+};
+SlotArrays in_slots(const Topology& t) {
+  return {t.in_ptr.data(), t.in_src.data(), t.in_edge.data()};
+}
+SlotArrays out_slots(const Topology& t) {
+  return {t.out_ptr.data(), t.out_dst.data(), t.out_edge.data()};
+}
+
 struct UnitScale {
   double operator()(int64_t) const { return 1.0; }
 };
@@ -372,6 +384,39 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
   const int64_t stride = lanes * channels, heads = plan.heads;
   const R* in_r = reals(in);
   R* out_r = reals(out);
+  if constexpr (kWeighted && core::is_complex_v<T>) {
+    if (plan.segments.size() == 1 && plan.segments[0].order != 0) {
+      // One complex segment (one head, one order: a GCN layer, an attention output layer): the
+      // coefficients w_e rot_e^k (times the slot's scale) first, one pass in slot order, then
+      // the rows read them in order. Built inside the row loop from the edge's rotation and
+      // weight (in edge order, so scattered for the out-CSR), they were most of its time. The
+      // same values rounded the same way, so the same bits.
+      const Segment& seg = plan.segments[0];
+      const int64_t slots = ptr[rows];
+      const std::unique_ptr<R[]> table(new R[size_t(2 * slots)]);
+      R* c = table.get();
+      const auto fill = [&](auto coefficient) {
+        detail::for_row_blocks(slots, 2, [&](int64_t first, int64_t last) {
+          for (int64_t k = first; k < last; ++k) {
+            const cdouble a = coefficient(k);
+            c[2 * k] = R(a.real());
+            c[2 * k + 1] = R(a.imag());
+          }
+        });
+      };
+      if (conjugate != (seg.order < 0))
+        fill(SlotCoefficient<true, true, R, SlotScale>{edge, seg.power, weight, 1, 0, slot_scale});
+      else
+        fill(SlotCoefficient<true, false, R, SlotScale>{edge, seg.power, weight, 1, 0, slot_scale});
+      const auto coefficient = [c](int64_t k) { return std::complex<R>(c[2 * k], c[2 * k + 1]); };
+      detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+        for (int64_t r = first; r < last; ++r)
+          detail::csr_row_complex<R>(ptr[r], ptr[r + 1], other, in_r, stride, channels,
+                                     R(row_scale(r)), out_r + r * stride, coefficient);
+      });
+      return;
+    }
+  }
   detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
     for (int64_t r = first; r < last; ++r) {
       const int64_t begin = ptr[r], end = ptr[r + 1];
@@ -497,6 +542,50 @@ void weight_gradient_one_order(const Topology& t, const double* row_scale, const
 }
 #endif
 
+// weight_gradient_one_order with the head count H (2, 4 or 8) fixed and at most 8 vectors per
+// row: node i's row of g and sign * g stay in registers through its slots, and the block runs in
+// a function whose pointers are parameters (a lambda's captures, reloaded after each store, and
+// the row reloaded per head were most of the pass).
+template <class R, class V, int K, int H>
+void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, const cdouble* power,
+                                     bool conjugate, const R* g, const R* x, R* grad_w,
+                                     int64_t first, int64_t last) {
+  constexpr int64_t L = detail::kVecLanes<V>, stride = H * K * L;
+  const V sign = detail::imaginary_sign<V>();
+  for (int64_t i = first; i < last; ++i) {
+    const R s = row_scale ? R(row_scale[i]) : R(1);
+    V gv[H * K], gs[H * K];
+#pragma GCC unroll 8
+    for (int j = 0; j < H * K; ++j) {
+      gv[j] = detail::load<V>(g + i * stride + j * L);
+      gs[j] = sign * gv[j];
+    }
+    for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
+      const int64_t e = in.edge[k];
+      const cdouble p = conjugate ? std::conj(power[e]) : power[e];
+      const R a_re = R(p.real()), a_im = R(p.imag());
+      const R* xj = x + in.other[k] * stride;
+      R* w = grad_w + e * H;
+      const auto head = [&](int h) {
+        V pv{}, qv{};
+#pragma GCC unroll 4
+        for (int j = 0; j < K; ++j) {
+          const V xv = detail::load<V>(xj + (h * K + j) * L);
+          pv += gv[h * K + j] * xv;
+          qv += gs[h * K + j] * detail::swap_pairs(xv);
+        }
+        return a_re * pv + a_im * qv;
+      };
+#pragma GCC unroll 4
+      for (int h = 0; h < H; h += 2) {
+        const auto [u, v] = detail::horizontal_sum_two(head(h), head(h + 1));
+        w[h] = s * u;
+        w[h + 1] = s * v;
+      }
+    }
+  }
+}
+
 #if CVGNN_PACKED_HEADS
 // weight_gradient_one_order for rows of M vectors holding G = H / M heads each (packed_head_csr's
 // layout): per slot a_re P + a_im Q over whole vectors, then the lanes of each head summed in
@@ -576,6 +665,23 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       packed.template operator()<2, 4>();
       packed.template operator()<2, 8>();
 #endif
+      auto wide = [&]<class V, int K, int H>() {
+        if (done || heads != H || len != K * detail::kVecLanes<V>) return;
+        const SlotArrays in = in_slots(t);
+        const cdouble* power = first.power;
+        const bool conj = first.order < 0;
+        detail::for_row_blocks(t.num_nodes, stride, [=](int64_t begin, int64_t end) {
+          wide_head_weight_gradient_block<R, V, K, H>(in, row_scale, power, conj, g_r, x_r, grad_w,
+                                                      begin, end);
+        });
+        done = true;
+      };
+      wide.template operator()<Wide, 1, 2>();
+      wide.template operator()<Wide, 2, 2>();
+      wide.template operator()<Wide, 4, 2>();
+      wide.template operator()<Wide, 1, 4>();
+      wide.template operator()<Wide, 2, 4>();
+      wide.template operator()<Wide, 1, 8>();
       auto run = [&]<class V, int K>() {
         if (done || len != K * detail::kVecLanes<V>) return;
         weight_gradient_one_order<R, V, K>(t, row_scale, first.power, first.order < 0, heads, g_r,
@@ -928,11 +1034,6 @@ inline V lane_positive(V x) {
   }
 }
 
-// The CSR arrays additive_attention's passes read, as plain pointers.
-struct SlotArrays {
-  const int64_t *ptr, *other, *edge;  // in-CSR: in_ptr, in_src, in_edge; out-CSR likewise
-};
-
 // The passes below run on blocks of nodes through functions whose pointers are parameters (a
 // parallel_for lambda's captures live in memory, and every memcpy store of a vector may alias
 // them, so the captures were reloaded after each store: half the time of the softmax passes).
@@ -1013,13 +1114,6 @@ void sum_outgoing_block(SlotArrays out, const R* graw, R* ga, int64_t first, int
       row += detail::load<V>(graw + out.edge[k] * H);
     detail::store(ga + j * H, row);
   }
-}
-
-SlotArrays in_slots(const Topology& t) {
-  return {t.in_ptr.data(), t.in_src.data(), t.in_edge.data()};
-}
-SlotArrays out_slots(const Topology& t) {
-  return {t.out_ptr.data(), t.out_dst.data(), t.out_edge.data()};
 }
 
 template <class R, int H>

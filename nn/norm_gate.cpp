@@ -1,7 +1,9 @@
 #include "cvgnn/nn/norm_gate.h"
 
+#include <algorithm>
 #include <cmath>
 #include <memory>
+#include <vector>
 
 #include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
@@ -23,47 +25,82 @@ R stable_sigmoid(R x) {
   return numerator / (R(1) + e);
 }
 
+// The gates run over tiles of whole rows, up to 64 gates each (channels dividing 64; else one row
+// a tile), with w and b repeated across the tile: one long contiguous inner loop that
+// vectorises, where a loop over a row's few channels did not (it was a scalar exp and division
+// per gate, an eighth of a GCN training step).
+struct GateTiles {
+  int64_t rows_per_tile, tile;
+  explicit GateTiles(int64_t channels)
+      : rows_per_tile(channels > 0 && channels <= 64 && 64 % channels == 0 ? 64 / channels : 1),
+        tile(rows_per_tile * channels) {}
+};
+
 template <class R>
-void gate_rows(const R* __restrict xs, const R* __restrict w, const R* __restrict b,
-               R* __restrict p, R* __restrict ys, int64_t n, int64_t channels) {
-  for (int64_t i = 0; i < n; ++i) {
+std::vector<R> repeat_over_tile(const R* v, int64_t channels, const GateTiles& tiles) {
+  std::vector<R> out(size_t(tiles.tile));
+  for (int64_t j = 0; j < tiles.tile; ++j) out[size_t(j)] = v[j % channels];
+  return out;
+}
+
+template <class R>
+void gate_rows(const R* __restrict xs, const R* w, const R* b, R* __restrict p, R* __restrict ys,
+               int64_t n, int64_t channels) {
+  const GateTiles tiles(channels);
+  const std::vector<R> wt = repeat_over_tile(w, channels, tiles);
+  const std::vector<R> bt = repeat_over_tile(b, channels, tiles);
+  const R* __restrict wv = wt.data();
+  const R* __restrict bv = bt.data();
+  for (int64_t i = 0; i < n; i += tiles.rows_per_tile) {
+    const int64_t len = std::min(tiles.rows_per_tile, n - i) * channels;
     const R* x = xs + 2 * i * channels;
     R* y = ys + 2 * i * channels;
     R* pi = p + i * channels;
-    for (int64_t c = 0; c < channels; ++c) {
-      const R zr = x[2 * c], zi = x[2 * c + 1];
-      const R gate = stable_sigmoid(w[c] * std::sqrt(zr * zr + zi * zi) + b[c]);
-      pi[c] = gate;
-      y[2 * c] = gate * zr;
-      y[2 * c + 1] = gate * zi;
+    for (int64_t j = 0; j < len; ++j) {
+      const R zr = x[2 * j], zi = x[2 * j + 1];
+      const R gate = stable_sigmoid(wv[j] * std::sqrt(zr * zr + zi * zi) + bv[j]);
+      pi[j] = gate;
+      y[2 * j] = gate * zr;
+      y[2 * j + 1] = gate * zi;
     }
   }
 }
 
 // The backward pass of gate_rows (see norm_gate): input gradient (if kInput) and per-channel
-// sums.
+// sums, kept per tile position and folded into channels at the end (a fixed order: the result
+// does not depend on anything but the shapes).
 template <bool kInput, class R>
 void gate_rows_backward(const R* __restrict xs, const R* __restrict gs, const R* __restrict p,
-                        const R* __restrict w, R* __restrict gzs, R* __restrict gw,
-                        R* __restrict gb, int64_t n, int64_t channels) {
-  for (int64_t i = 0; i < n; ++i) {
+                        const R* w, R* __restrict gzs, R* gw, R* gb, int64_t n, int64_t channels) {
+  const GateTiles tiles(channels);
+  const std::vector<R> wt = repeat_over_tile(w, channels, tiles);
+  std::vector<R> gwt(size_t(tiles.tile)), gbt(size_t(tiles.tile));
+  const R* __restrict wv = wt.data();
+  R* __restrict gwv = gwt.data();
+  R* __restrict gbv = gbt.data();
+  for (int64_t i = 0; i < n; i += tiles.rows_per_tile) {
+    const int64_t len = std::min(tiles.rows_per_tile, n - i) * channels;
     const R* x = xs + 2 * i * channels;
     const R* g = gs + 2 * i * channels;
     const R* pi = p + i * channels;
     R* gz = gzs + (kInput ? 2 * i * channels : 0);
-    for (int64_t c = 0; c < channels; ++c) {
-      const R zr = x[2 * c], zi = x[2 * c + 1], gr = g[2 * c], gi = g[2 * c + 1];
+    for (int64_t j = 0; j < len; ++j) {
+      const R zr = x[2 * j], zi = x[2 * j + 1], gr = g[2 * j], gi = g[2 * j + 1];
       const R r2 = zr * zr + zi * zi, r = std::sqrt(r2);
-      const R s = pi[c] * (R(1) - pi[c]), q = gr * zr + gi * zi;
-      gw[c] += s * r * q;
-      gb[c] += s * q;
+      const R s = pi[j] * (R(1) - pi[j]), q = gr * zr + gi * zi;
+      gwv[j] += s * r * q;
+      gbv[j] += s * q;
       if constexpr (kInput) {
         // r2 > 0 guards 0/0; the select keeps the loop branch-free.
-        const R t = s * w[c] * q / (r2 > R(0) ? r : R(1));
-        gz[2 * c] = pi[c] * gr + t * zr;
-        gz[2 * c + 1] = pi[c] * gi + t * zi;
+        const R t = s * wv[j] * q / (r2 > R(0) ? r : R(1));
+        gz[2 * j] = pi[j] * gr + t * zr;
+        gz[2 * j + 1] = pi[j] * gi + t * zi;
       }
     }
+  }
+  for (int64_t j = 0; j < tiles.tile; ++j) {
+    gw[j % channels] += gwv[j];
+    gb[j % channels] += gbv[j];
   }
 }
 

@@ -291,6 +291,52 @@ TEST_CASE("ComplexGATConv matches its definition and is equivariant", "[toolkit]
   }
 }
 
+TEST_CASE("NormGate equals p z, p = sigmoid(w |z| + b), values and gradients, at every tile width",
+          "[toolkit]") {
+  // The gate runs over tiles of whole rows when the channel count divides 64 (one row a tile
+  // otherwise), and sums the parameter gradients per tile position: every count from 1 to 66
+  // and row counts that leave a partial tile, against a direct loop in long double.
+  CVGNN_PROPERTY_GENERATOR(gen, 4011);
+  for (int64_t c = 1; c <= 66; ++c) {
+    const int64_t n = 1 + int64_t(gen.below(40));
+    nn::NormGate<float> gate(RotationOrders::uniform(c, 1));
+    gate.scale.mutable_value() = Tensor<float>::uniform({c}, gen, -2, 2);
+    gate.bias.mutable_value() = Tensor<float>::uniform({c}, gen, -1, 1);
+    Variable<cfloat> z(Tensor<cfloat>::randn({n, c}, gen), true);
+    const Tensor<cfloat> gy = Tensor<cfloat>::randn({n, c}, gen);
+    gate.zero_grad();
+    auto y = gate.forward(z);
+    y.backward(gy);
+    std::vector<long double> gw(static_cast<size_t>(c)), gb(static_cast<size_t>(c));
+    double worst_y = 0, worst_z = 0;
+    for (int64_t i = 0; i < n; ++i)
+      for (int64_t k = 0; k < c; ++k) {
+        const std::complex<long double> zz(z.value()[i * c + k].real(),
+                                           z.value()[i * c + k].imag());
+        const std::complex<long double> g(gy[i * c + k].real(), gy[i * c + k].imag());
+        const long double w = gate.scale.value()[k], b = gate.bias.value()[k];
+        const long double r = std::abs(zz), p = 1 / (1 + std::exp(-(w * r + b)));
+        const long double s = p * (1 - p), q = (std::conj(g) * zz).real();
+        gw[size_t(k)] += s * r * q;
+        gb[size_t(k)] += s * q;
+        const std::complex<long double> yy = p * zz, gz = p * g + (s * w * q / r) * zz;
+        const cfloat got_y = y.value()[i * c + k], got_z = z.grad()[i * c + k];
+        worst_y = std::max(
+            worst_y, double(std::abs(std::complex<long double>(got_y.real(), got_y.imag()) - yy)));
+        worst_z = std::max(
+            worst_z, double(std::abs(std::complex<long double>(got_z.real(), got_z.imag()) - gz)));
+      }
+    double worst_w = 0;
+    for (int64_t k = 0; k < c; ++k)
+      worst_w = std::max({worst_w, double(std::abs(gate.scale.grad()[k] - gw[size_t(k)])),
+                          double(std::abs(gate.bias.grad()[k] - gb[size_t(k)]))});
+    INFO("channels " << c << " rows " << n);
+    CHECK(worst_y <= 1e-5);
+    CHECK(worst_z <= 1e-4);
+    CHECK(worst_w <= 1e-4 * double(n));
+  }
+}
+
 TEST_CASE("NormGate and OrderProduct keep and add orders", "[toolkit]") {
   CVGNN_PROPERTY_GENERATOR(gen, 4007);
   const RotationOrders orders = RotationOrders::parse("1x0+2x1+1x-2+1x3");
