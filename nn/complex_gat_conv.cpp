@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <memory>
+#include <vector>
 
 #include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
@@ -20,6 +21,47 @@ graph::RotationOrders repeated(const graph::RotationOrders& orders, int64_t time
 graph::RotationOrders layer_out(const graph::RotationOrders& head, const GATOptions& o) {
   if (o.heads < 1) throw core::Error("ComplexGATConv: heads must be >= 1");
   return o.concat ? repeated(head, o.heads) : head;
+}
+
+// head_logits' backward, first pass: per row i and channel c of head h(c), with
+// gp = g_p[i, h(c)] and gq = g_q[i, h(c)] (spread over the channels first),
+//   grad a_src[c] += gp |h_i[c]|,  grad a_dst[c] += gq |h_i[c]|,  u[i, c] = gp a_src[c] + gq
+//   a_dst[c].
+template <class R>
+void accumulate_head_gradients(const R* __restrict g, const R* __restrict m, const R* __restrict as,
+                               const R* __restrict ad, int64_t n, int64_t width, int64_t heads,
+                               R* __restrict spread, R* __restrict ga_src, R* __restrict ga_dst,
+                               R* __restrict u) {
+  const int64_t per_head = width / heads;
+  R* __restrict gp = spread;
+  R* __restrict gq = spread + width;
+  for (int64_t i = 0; i < n; ++i) {
+    const R* gi = g + i * 2 * heads;
+    for (int64_t hd = 0; hd < heads; ++hd)
+      for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
+        gp[c] = gi[hd];
+        gq[c] = gi[heads + hd];
+      }
+    const R* mi = m + i * width;
+    for (int64_t c = 0; c < width; ++c) {
+      ga_src[c] += gp[c] * mi[c];
+      ga_dst[c] += gq[c] * mi[c];
+    }
+    if (u)
+      for (int64_t c = 0; c < width; ++c) u[i * width + c] = gp[c] * as[c] + gq[c] * ad[c];
+  }
+}
+
+// Second pass: grad h = u sgn(h) = (u / |h|) h, 0 at h = 0 (as core::abs: there h = 0, so the
+// quotient by 1 instead of |h| gives it), one flat vector loop over the interleaved storage.
+template <class R>
+void scale_by_phase(const R* __restrict u, const R* __restrict m, const R* __restrict z,
+                    R* __restrict out, int64_t count) {
+  for (int64_t k = 0; k < count; ++k) {
+    const R t = u[k] / (m[k] > 0 ? m[k] : R(1));
+    out[2 * k] = t * z[2 * k];
+    out[2 * k + 1] = t * z[2 * k + 1];
+  }
 }
 
 // The per-node attention logits of each head for both ends of an edge, as one op: columns
@@ -62,39 +104,25 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
   core::Node<R>* ps = a_src.node();
   core::Node<R>* pd = a_dst.node();
   auto backward = [ph, ps, pd, modulus = std::move(modulus), heads](core::Node<R>& self) {
-    const int64_t n = ph->value.dim(0), width = ph->value.dim(1), per_head = width / heads;
+    const int64_t n = ph->value.dim(0), width = ph->value.dim(1);
     const R* g = self.grad.data();
     const R* m = modulus->data();
-    for (auto [node, column] : {std::pair{ps, int64_t(0)}, std::pair{pd, heads}}) {
-      if (!node->requires_grad) continue;
-      core::Tensor<R> ga({width});
-      R* __restrict u = ga.data();
-      for (int64_t i = 0; i < n; ++i)
-        for (int64_t hd = 0; hd < heads; ++hd) {
-          const R gi = g[i * 2 * heads + column + hd];
-          const R* mi = m + i * width;
-          for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) u[c] += gi * mi[c];
-        }
-      core::send_grad(node, std::move(ga));
-    }
-    if (ph->requires_grad) {
-      const R* as = ps->value.data();
-      const R* ad = pd->value.data();
+    const R* as = ps->value.data();
+    const R* ad = pd->value.data();
+    // Two vector loops (a division per element inside per-head loops was most of the op).
+    core::Tensor<R> gs({width}), gd({width});
+    const bool want_h = ph->requires_grad;
+    auto scale = core::Tensor<R>::uninitialized(core::Shape{want_h ? n * width : 0});
+    // The row's gp and gq spread over its channels, so that the channel loop is one vector loop.
+    std::vector<R> spread(static_cast<size_t>(2 * width));
+    accumulate_head_gradients(g, m, as, ad, n, width, heads, spread.data(), gs.data(), gd.data(),
+                              want_h ? scale.data() : nullptr);
+    if (ps->requires_grad) core::send_grad(ps, std::move(gs));
+    if (pd->requires_grad) core::send_grad(pd, std::move(gd));
+    if (want_h) {
       auto gh = core::Tensor<C>::uninitialized(ph->value.shape());
-      const R* __restrict z = reinterpret_cast<const R*>(ph->value.data());
-      R* __restrict out = reinterpret_cast<R*>(gh.data());
-      for (int64_t i = 0; i < n; ++i)
-        for (int64_t hd = 0; hd < heads; ++hd) {
-          const R gp = g[i * 2 * heads + hd], gq = g[i * 2 * heads + heads + hd];
-          for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
-            const int64_t k = i * width + c;
-            // sgn(z) = z / |z|, 0 at z = 0 (as core::abs); the select keeps the loop branch-free
-            const R r = m[k];
-            const R scale = (gp * as[c] + gq * ad[c]) / (r > 0 ? r : R(1));
-            out[2 * k] = r > 0 ? scale * z[2 * k] : R(0);
-            out[2 * k + 1] = r > 0 ? scale * z[2 * k + 1] : R(0);
-          }
-        }
+      scale_by_phase(scale.data(), m, reinterpret_cast<const R*>(ph->value.data()),
+                     reinterpret_cast<R*>(gh.data()), n * width);
       core::send_grad(ph, std::move(gh));
     }
   };
