@@ -1009,8 +1009,9 @@ void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t hea
 
 #if CVGNN_GRAPH_VECTORS
 // additive_attention's passes with the H heads of a slot in one vector (H = 1, 2, 4 or 8): lane by
-// lane the arithmetic of the scalar passes above (so bit-identical results), in a third of their
-// time (the per-head scalar loops were a third of a GAT training step).
+// lane the arithmetic of the scalar passes above, except that sums over a node's slots run in two
+// halves (so equal to rounding), in a third of their time (the per-head scalar loops were a
+// third of a GAT training step).
 template <class V>
 inline V lane_max(V a, V b) {  // std::max(a, b) per lane
   return a < b ? b : a;
@@ -1051,13 +1052,23 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, R slope, R*
   for (int64_t i = first; i < last; ++i) {
     const V b = detail::load<V>(bv + i * H);
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
-    V top = minus_inf;
-    for (int64_t k = begin; k < end; ++k) {
-      const V x = detail::load<V>(av + in.other[k] * H) + b;
-      const V score = lane_max(x, zero) + slope * lane_min(x, zero);
-      detail::store(v + k * H, score);
-      top = lane_max(top, score);
+    // Two running maxima (even and odd slots; the maximum is exact in any order): a node's
+    // slots are a chain of dependent operations, whose latency, not their count, bounds these
+    // loops.
+    V top0 = minus_inf, top1 = minus_inf;
+    int64_t k = begin;
+    const auto score = [&](int64_t slot) {
+      const V x = detail::load<V>(av + in.other[slot] * H) + b;
+      const V s = lane_max(x, zero) + slope * lane_min(x, zero);
+      detail::store(v + slot * H, s);
+      return s;
+    };
+    for (; k + 1 < end; k += 2) {
+      top0 = lane_max(top0, score(k));
+      top1 = lane_max(top1, score(k + 1));
     }
+    if (k < end) top0 = lane_max(top0, score(k));
+    V top = lane_max(top0, top1);
     top = top == minus_inf ? zero : top;
     for (int64_t k = begin; k < end; ++k)
       detail::store(v + k * H, detail::load<V>(v + k * H) - top);
@@ -1066,8 +1077,14 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, R slope, R*
   for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
   for (int64_t i = first; i < last; ++i) {
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
-    V total = zero;
-    for (int64_t k = begin; k < end; ++k) total += detail::load<V>(v + k * H);
+    V total0 = zero, total1 = zero;  // even and odd slots, as the maxima above
+    int64_t k = begin;
+    for (; k + 1 < end; k += 2) {
+      total0 += detail::load<V>(v + k * H);
+      total1 += detail::load<V>(v + (k + 1) * H);
+    }
+    if (k < end) total0 += detail::load<V>(v + k * H);
+    const V total = total0 + total1;
     const V scale = total > zero ? one / total : zero;
     for (int64_t k = begin; k < end; ++k)
       detail::store(out + in.edge[k] * H, detail::load<V>(v + k * H) * scale);
@@ -1084,23 +1101,36 @@ void additive_softmax_backward_block(SlotArrays in, const R* alpha, const R* g, 
   const V zero{}, one = zero + R(1);
   for (int64_t i = first; i < last; ++i) {
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
-    V dot = zero;
-    for (int64_t k = begin; k < end; ++k) {
-      const int64_t at = in.edge[k] * H;
-      dot += detail::load<V>(alpha + at) * detail::load<V>(g + at);
+    // Sums over the node's slots in two running halves (even and odd slots), as in the forward.
+    const auto product = [&](int64_t slot) {
+      const int64_t at = in.edge[slot] * H;
+      return detail::load<V>(alpha + at) * detail::load<V>(g + at);
+    };
+    V dot0 = zero, dot1 = zero;
+    int64_t k = begin;
+    for (; k + 1 < end; k += 2) {
+      dot0 += product(k);
+      dot1 += product(k + 1);
     }
+    if (k < end) dot0 += product(k);
+    const V dot = dot0 + dot1;
     const V b = detail::load<V>(bv + i * H);
-    V sum = zero;
-    for (int64_t k = begin; k < end; ++k) {
-      const int64_t at = in.edge[k] * H;
+    const auto raw = [&](int64_t slot) {
+      const int64_t at = in.edge[slot] * H;
       const V grad = detail::load<V>(alpha + at) * (detail::load<V>(g + at) - dot);
-      const V x = detail::load<V>(av + in.other[k] * H) + b;
+      const V x = detail::load<V>(av + in.other[slot] * H) + b;
       const V positive = lane_positive(x);
       const V gr = grad * (positive + slope * (one - positive));
       detail::store(graw + at, gr);
-      sum += gr;
+      return gr;
+    };
+    V sum0 = zero, sum1 = zero;
+    for (k = begin; k + 1 < end; k += 2) {
+      sum0 += raw(k);
+      sum1 += raw(k + 1);
     }
-    detail::store(gb + i * H, sum);
+    if (k < end) sum0 += raw(k);
+    detail::store(gb + i * H, sum0 + sum1);
   }
 }
 
@@ -1109,10 +1139,15 @@ template <class R, int H>
 void sum_outgoing_block(SlotArrays out, const R* graw, R* ga, int64_t first, int64_t last) {
   using V = typename HeadVector<R, H>::type;
   for (int64_t j = first; j < last; ++j) {
-    V row{};
-    for (int64_t k = out.ptr[j], end = out.ptr[j + 1]; k < end; ++k)
-      row += detail::load<V>(graw + out.edge[k] * H);
-    detail::store(ga + j * H, row);
+    V row0{}, row1{};  // even and odd slots
+    int64_t k = out.ptr[j];
+    const int64_t end = out.ptr[j + 1];
+    for (; k + 1 < end; k += 2) {
+      row0 += detail::load<V>(graw + out.edge[k] * H);
+      row1 += detail::load<V>(graw + out.edge[k + 1] * H);
+    }
+    if (k < end) row0 += detail::load<V>(graw + out.edge[k] * H);
+    detail::store(ga + j * H, row0 + row1);
   }
 }
 
