@@ -172,7 +172,7 @@ void BM_WeightedRotatedAggregate(benchmark::State& state) {
   state.counters["edges"] = double(e);
 }
 BENCHMARK(BM_WeightedRotatedAggregate)
-    ->ArgsProduct({{8, 32}, {0, 1, 4}, {0, 1}, {1, 0}})
+    ->ArgsProduct({{1, 8, 32}, {0, 1, 4}, {0, 1}, {1, 0}})
     ->ArgNames({"ch", "heads", "bwd", "fused"})
     ->Unit(benchmark::kMicrosecond);
 

@@ -627,6 +627,25 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
 }
 #endif
 
+// grad_w[e] = s_i Re(g_i conj(rot_e x_j)) for one head of one complex channel (a GAT output
+// layer), for the destinations [first, last).
+template <class R>
+void one_channel_weight_gradient_block(SlotArrays in, const double* row_scale, const cdouble* power,
+                                       bool conjugate, const R* g, const R* x, R* grad_w,
+                                       int64_t first, int64_t last) {
+  for (int64_t i = first; i < last; ++i) {
+    const R s = row_scale ? R(row_scale[i]) : R(1);
+    const R g0 = g[2 * i], g1 = g[2 * i + 1];
+    for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
+      const int64_t e = in.edge[k];
+      const cdouble a = conjugate ? std::conj(power[e]) : power[e];
+      const R x0 = x[2 * in.other[k]], x1 = x[2 * in.other[k] + 1];
+      const R p = g0 * x0 + g1 * x1, q = g1 * x0 - g0 * x1;
+      grad_w[e] = R(0) + s * (R(a.real()) * p + R(a.imag()) * q);
+    }
+  }
+}
+
 template <class T>
 void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
                      const T* x, core::real_t<T>* grad_w, int64_t channels) {
@@ -702,6 +721,18 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
   // One complex channel per head (a GAT output layer): per slot the scalar tail of weighted_dot
   // without the per-segment bookkeeping around it, which was most of the pass.
   const bool one_channel = one_order && stride == 2 * heads;
+  if constexpr (complex) {
+    if (one_channel && heads == 1) {  // one head: its own block function, g_i kept in registers
+      const SlotArrays in = in_slots(t);
+      const cdouble* power = plan.segments[0].power;
+      const bool conj = plan.segments[0].order < 0;
+      detail::for_row_blocks(t.num_nodes, stride, [=](int64_t first, int64_t last) {
+        one_channel_weight_gradient_block(in, row_scale, power, conj, g_r, x_r, grad_w, first,
+                                          last);
+      });
+      return;
+    }
+  }
   detail::for_row_blocks(t.num_nodes, stride, [&](int64_t first, int64_t last) {
     for (int64_t i = first; i < last; ++i) {
       const R s = row_scale ? R(row_scale[i]) : R(1);
