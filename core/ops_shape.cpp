@@ -89,9 +89,17 @@ Variable<T> slice_columns(const Variable<T>& a, int64_t begin, int64_t end) {
   T* os = out.data();
   // Row blocks of about kElementsPerBlock elements on the library's pool (disjoint rows).
   const int64_t grain = std::max<int64_t>(1, kElementsPerBlock / std::max<int64_t>(cols, 1));
+  // Narrow rows (GAT's per-head logit columns) element by element: a copy call per row of a few
+  // numbers cost more than the copy.
+  const bool narrow = cols * int64_t(sizeof(T)) <= 256;
   parallel_for(rows, grain, [&](int64_t first, int64_t last) {
-    for (int64_t i = first; i < last; ++i)
-      std::copy_n(xs + i * cols + begin, width, os + i * width);
+    if (narrow) {
+      for (int64_t i = first; i < last; ++i)
+        for (int64_t c = 0; c < width; ++c) os[i * width + c] = xs[i * cols + begin + c];
+    } else {
+      for (int64_t i = first; i < last; ++i)
+        std::copy_n(xs + i * cols + begin, width, os + i * width);
+    }
   });
   Node<T>* pa = a.node();
   return make_result<T>(
@@ -101,9 +109,17 @@ Variable<T> slice_columns(const Variable<T>& a, int64_t begin, int64_t end) {
         const int64_t rows = g.dim(0), cols = g.dim(1);
         const T* gs = self.grad.data();
         T* d = g.data();
+        const bool narrow = cols * int64_t(sizeof(T)) <= 256;
         parallel_for(rows, grain, [&](int64_t first, int64_t last) {
           for (int64_t i = first; i < last; ++i) {
             T* row = d + i * cols;
+            if (narrow) {  // one select per element, as in the forward
+              for (int64_t c = 0; c < cols; ++c) {
+                const bool inside = c >= begin && c < begin + width;
+                row[c] = inside ? gs[i * width + (inside ? c - begin : 0)] : T(0);
+              }
+              continue;
+            }
             std::fill(row, row + begin, T(0));
             std::copy_n(gs + i * width, width, row + begin);
             std::fill(row + begin + width, row + cols, T(0));
