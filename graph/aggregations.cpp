@@ -1073,15 +1073,15 @@ inline V lane_positive(V x) {
 // alpha = softmax over incoming edges of leaky_relu(a_src + b_dst), H heads per vector, for
 // nodes [first, last).
 template <class R, int H>
-void additive_softmax_block(SlotArrays in, const R* av, const R* bv, R slope, R* out, int64_t first,
-                            int64_t last) {
+void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld, R slope, R* out,
+                            int64_t first, int64_t last) {
   using V = typename HeadVector<R, H>::type;
   const V zero{}, one = zero + R(1), minus_inf = zero - std::numeric_limits<R>::infinity();
   const int64_t first_slot = in.ptr[first], slots = in.ptr[last] - first_slot;
   const std::unique_ptr<R[]> buffer(new R[size_t(slots * H)]);
   R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
   for (int64_t i = first; i < last; ++i) {
-    const V b = detail::load<V>(bv + i * H);
+    const V b = detail::load<V>(bv + i * ld);
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
     // Two running maxima (even and odd slots; the maximum is exact in any order): a node's
     // slots are a chain of dependent operations, whose latency, not their count, bounds these
@@ -1089,7 +1089,7 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, R slope, R*
     V top0 = minus_inf, top1 = minus_inf;
     int64_t k = begin;
     const auto score = [&](int64_t slot) {
-      const V x = detail::load<V>(av + in.other[slot] * H) + b;
+      const V x = detail::load<V>(av + in.other[slot] * ld) + b;
       const V s = lane_max(x, zero) + slope * lane_min(x, zero);
       detail::store(v + slot * H, s);
       return s;
@@ -1126,8 +1126,8 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, R slope, R*
 // graw (edge order) and grad_b_i = sum_{e -> i} graw_e.
 template <class R, int H>
 void additive_softmax_backward_block(SlotArrays in, const R* alpha, const R* g, const R* av,
-                                     const R* bv, R slope, R* graw, R* gb, int64_t first,
-                                     int64_t last) {
+                                     const R* bv, int64_t ld, R slope, R* graw, R* gb,
+                                     int64_t first, int64_t last) {
   using V = typename HeadVector<R, H>::type;
   const V zero{}, one = zero + R(1);
   for (int64_t i = first; i < last; ++i) {
@@ -1145,11 +1145,11 @@ void additive_softmax_backward_block(SlotArrays in, const R* alpha, const R* g, 
     }
     if (k < end) dot0 += product(k);
     const V dot = dot0 + dot1;
-    const V b = detail::load<V>(bv + i * H);
+    const V b = detail::load<V>(bv + i * ld);
     const auto raw = [&](int64_t slot) {
       const int64_t at = in.edge[slot] * H;
       const V grad = detail::load<V>(alpha + at) * (detail::load<V>(g + at) - dot);
-      const V x = detail::load<V>(av + in.other[slot] * H) + b;
+      const V x = detail::load<V>(av + in.other[slot] * ld) + b;
       const V positive = lane_positive(x);
       const V gr = grad * (positive + slope * (one - positive));
       detail::store(graw + at, gr);
@@ -1161,13 +1161,14 @@ void additive_softmax_backward_block(SlotArrays in, const R* alpha, const R* g, 
       sum1 += raw(k + 1);
     }
     if (k < end) sum0 += raw(k);
-    detail::store(gb + i * H, sum0 + sum1);
+    detail::store(gb + i * ld, sum0 + sum1);
   }
 }
 
 // grad_a_j = sum_{e from j} graw_e, by source (out-CSR).
 template <class R, int H>
-void sum_outgoing_block(SlotArrays out, const R* graw, R* ga, int64_t first, int64_t last) {
+void sum_outgoing_block(SlotArrays out, const R* graw, R* ga, int64_t ld, int64_t first,
+                        int64_t last) {
   using V = typename HeadVector<R, H>::type;
   for (int64_t j = first; j < last; ++j) {
     V row0{}, row1{};  // even and odd slots
@@ -1178,32 +1179,35 @@ void sum_outgoing_block(SlotArrays out, const R* graw, R* ga, int64_t first, int
       row1 += detail::load<V>(graw + out.edge[k + 1] * H);
     }
     if (k < end) row0 += detail::load<V>(graw + out.edge[k] * H);
-    detail::store(ga + j * H, row0 + row1);
+    detail::store(ga + j * ld, row0 + row1);
   }
 }
 
+// The drivers: node logits a and b with rows `ld` apart (H for separate tensors, 2H for one
+// [N, 2H] tensor of both), gradients likewise.
 template <class R, int H>
-void additive_softmax_heads(const Topology& t, const R* av, const R* bv, R slope, R* out) {
+void additive_softmax_heads(const Topology& t, const R* av, const R* bv, int64_t ld, R slope,
+                            R* out) {
   const SlotArrays in = in_slots(t);
   detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
-    additive_softmax_block<R, H>(in, av, bv, slope, out, first, last);
+    additive_softmax_block<R, H>(in, av, bv, ld, slope, out, first, last);
   });
 }
 
 template <class R, int H>
 void additive_softmax_heads_backward(const Topology& t, const R* alpha, const R* g, const R* av,
-                                     const R* bv, R slope, R* graw, R* gb) {
+                                     const R* bv, int64_t ld, R slope, R* graw, R* gb) {
   const SlotArrays in = in_slots(t);
   detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
-    additive_softmax_backward_block<R, H>(in, alpha, g, av, bv, slope, graw, gb, first, last);
+    additive_softmax_backward_block<R, H>(in, alpha, g, av, bv, ld, slope, graw, gb, first, last);
   });
 }
 
 template <class R, int H>
-void sum_outgoing_heads(const Topology& t, const R* graw, R* ga) {
+void sum_outgoing_heads(const Topology& t, const R* graw, R* ga, int64_t ld) {
   const SlotArrays out = out_slots(t);
   detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
-    sum_outgoing_block<R, H>(out, graw, ga, first, last);
+    sum_outgoing_block<R, H>(out, graw, ga, ld, first, last);
   });
 }
 
@@ -1316,6 +1320,83 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
       scores);
 }
 
+namespace {
+// additive_attention on node logits a = av and b = bv, rows `ld` apart, H heads: alpha [E, H].
+template <class R>
+Tensor<R> additive_softmax(const Topology& t, const R* av, const R* bv, int64_t ld, int64_t heads,
+                           R slope) {
+  auto out = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});
+  const int64_t* in_src = t.in_src.data();
+  bool vectorised = false;
+#if CVGNN_GRAPH_VECTORS
+  vectorised = with_vector_heads(
+      heads, [&]<int H>() { additive_softmax_heads<R, H>(t, av, bv, ld, slope, out.data()); });
+#endif
+  if (!vectorised)
+    softmax_rows<R>(
+        t,
+        [&]<int H>() {
+          return [av, bv, in_src, ld, slope](int64_t k, int64_t i, int64_t h) {
+            // max(x, 0) + slope min(x, 0): leaky_relu without a branch (a score's sign is
+            // unpredictable, and a mispredicted branch per edge cost more than the arithmetic).
+            const R x = av[in_src[k] * ld + h] + bv[i * ld + h];
+            return std::max(x, R(0)) + slope * std::min(x, R(0));
+          };
+        },
+        out.data(), heads);
+  return out;
+}
+
+// Its backward: grad_raw_e = leaky_relu'(a_j + b_i) grad_s_e (slope at 0, as PyTorch), then
+//   grad_b_i = sum_{e -> i} grad_raw_e   (by destination, in the same pass; into gb, rows ld apart)
+//   grad_a_j = sum_{e from j} grad_raw_e (by source, over the transposed CSR; into ga if not null).
+// gb must be zero on entry.
+template <class R>
+void additive_softmax_backward(const Topology& t, const R* alpha, const R* g, const R* av,
+                               const R* bv, int64_t ld, int64_t heads, R slope, R* ga, R* gb) {
+  const int64_t* in_src = t.in_src.data();
+  const int64_t* in_edge = t.in_edge.data();
+  auto raw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});  // grad_raw, edge order
+  R* graw = raw.data();
+  bool vectorised = false;
+#if CVGNN_GRAPH_VECTORS
+  vectorised = with_vector_heads(heads, [&]<int H>() {
+    additive_softmax_heads_backward<R, H>(t, alpha, g, av, bv, ld, slope, graw, gb);
+  });
+#endif
+  if (!vectorised)
+    softmax_backward<R>(t, alpha, g, heads, [=](int64_t k, int64_t i, int64_t h, R grad) {
+      const R x = av[in_src[k] * ld + h] + bv[i * ld + h];
+      const R gr = grad * (R(x > 0) + slope * R(x <= 0));
+      graw[in_edge[k] * heads + h] = gr;
+      gb[i * ld + h] += gr;
+    });
+  if (!ga) return;
+  bool summed = false;
+#if CVGNN_GRAPH_VECTORS
+  summed = with_vector_heads(heads, [&]<int H>() { sum_outgoing_heads<R, H>(t, graw, ga, ld); });
+#endif
+  if (!summed)
+    detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
+      for (int64_t j = first; j < last; ++j) {
+        R* row = ga + j * ld;
+        for (int64_t h = 0; h < heads; ++h) row[h] = 0;
+        for (int64_t k = t.out_ptr[j]; k < t.out_ptr[j + 1]; ++k) {
+          const R* gr = graw + t.out_edge[k] * heads;
+          for (int64_t h = 0; h < heads; ++h) row[h] += gr[h];
+        }
+      }
+    });
+}
+
+template <class R>
+void check_slope(R negative_slope, const char* op) {
+  if (!std::isfinite(negative_slope))
+    throw Error(std::string(op) + ": negative_slope " + std::to_string(double(negative_slope)) +
+                " is not finite");
+}
+}  // namespace
+
 template <class R>
 Variable<R> additive_attention(const Variable<R>& source_logits, const Variable<R>& target_logits,
                                const Graph& graph, std::type_identity_t<R> negative_slope) {
@@ -1329,85 +1410,49 @@ Variable<R> additive_attention(const Variable<R>& source_logits, const Variable<
   if (b.shape() != a.shape())
     throw Error(std::string(op) + ": target_logits of shape " + b.shape().to_string() +
                 " must match source_logits " + a.shape().to_string());
-  if (!std::isfinite(negative_slope))
-    throw Error(std::string(op) + ": negative_slope " + std::to_string(double(negative_slope)) +
-                " is not finite");
+  check_slope(negative_slope, op);
   const int64_t heads = a.dim(1);
   check_scores(a, heads, op, "source logit", "node");
   check_scores(b, heads, op, "target logit", "node");
-  const Topology& t = graph.topology();
-  auto out = Tensor<R>::uninitialized(Shape{graph.num_edges(), heads});
-  const R *av = a.data(), *bv = b.data();
-  const int64_t* in_src = t.in_src.data();
   const R slope = negative_slope;
-  bool vectorised = false;
-#if CVGNN_GRAPH_VECTORS
-  vectorised = with_vector_heads(
-      heads, [&]<int H>() { additive_softmax_heads<R, H>(t, av, bv, slope, out.data()); });
-#endif
-  if (!vectorised)
-    softmax_rows<R>(
-        t,
-        [&]<int H>() {
-          return [av, bv, in_src, heads, slope](int64_t k, int64_t i, int64_t h) {
-            const int64_t hs = H > 0 ? H : heads;
-            // max(x, 0) + slope min(x, 0): leaky_relu without a branch (a score's sign is
-            // unpredictable, and a mispredicted branch per edge cost more than the arithmetic).
-            const R x = av[in_src[k] * hs + h] + bv[i * hs + h];
-            return std::max(x, R(0)) + slope * std::min(x, R(0));
-          };
-        },
-        out.data(), heads);
+  Tensor<R> out = additive_softmax(graph.topology(), a.data(), b.data(), heads, heads, slope);
   Node<R>*pa = source_logits.node(), *pb = target_logits.node();
   auto backward = [pa, pb, topo = graph.topology_ptr(), heads, slope](Node<R>& self) {
-    // grad_raw_e = leaky_relu'(a_j + b_i) grad_s_e (slope at 0, as PyTorch), then
-    //   grad_b_i = sum_{e -> i} grad_raw_e   (by destination, in the same pass)
-    //   grad_a_j = sum_{e from j} grad_raw_e (by source, over the transposed CSR).
-    const Topology& t = *topo;
-    const R *av = pa->value.data(), *bv = pb->value.data();
-    const int64_t* in_src = t.in_src.data();
-    const int64_t* in_edge = t.in_edge.data();
-    auto raw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});  // grad_raw, edge order
     Tensor<R> gb(pb->value.shape());
-    R *graw = raw.data(), *gbv = gb.data();
-    bool vectorised = false;
-#if CVGNN_GRAPH_VECTORS
-    vectorised = with_vector_heads(heads, [&]<int H>() {
-      additive_softmax_heads_backward<R, H>(t, self.value.data(), self.grad.data(), av, bv, slope,
-                                            graw, gbv);
-    });
-#endif
-    if (!vectorised)
-      softmax_backward<R>(t, self.value.data(), self.grad.data(), heads,
-                          [=](int64_t k, int64_t i, int64_t h, R grad) {
-                            const R x = av[in_src[k] * heads + h] + bv[i * heads + h];
-                            const R gr = grad * (R(x > 0) + slope * R(x <= 0));
-                            graw[in_edge[k] * heads + h] = gr;
-                            gbv[i * heads + h] += gr;
-                          });
-    if (pa->requires_grad) {
-      auto ga = Tensor<R>::uninitialized(pa->value.shape());
-      R* gav = ga.data();
-      bool summed = false;
-#if CVGNN_GRAPH_VECTORS
-      summed = with_vector_heads(heads, [&]<int H>() { sum_outgoing_heads<R, H>(t, graw, gav); });
-#endif
-      if (!summed)
-        detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
-          for (int64_t j = first; j < last; ++j) {
-            R* row = gav + j * heads;
-            for (int64_t h = 0; h < heads; ++h) row[h] = 0;
-            for (int64_t k = t.out_ptr[j]; k < t.out_ptr[j + 1]; ++k) {
-              const R* g = graw + t.out_edge[k] * heads;
-              for (int64_t h = 0; h < heads; ++h) row[h] += g[h];
-            }
-          }
-        });
-      core::send_grad(pa, std::move(ga));
-    }
+    auto ga = Tensor<R>::uninitialized(pa->requires_grad ? pa->value.shape() : Shape{0});
+    additive_softmax_backward(*topo, self.value.data(), self.grad.data(), pa->value.data(),
+                              pb->value.data(), heads, heads, slope,
+                              pa->requires_grad ? ga.data() : nullptr, gb.data());
+    if (pa->requires_grad) core::send_grad(pa, std::move(ga));
     core::send_grad(pb, std::move(gb));
   };
   return core::make_result<R>(std::move(out), std::move(backward), source_logits, target_logits);
+}
+
+template <class R>
+Variable<R> additive_attention(const Variable<R>& logits, const Graph& graph,
+                               std::type_identity_t<R> negative_slope) {
+  const char* op = "additive_attention";
+  const Tensor<R>& ab = logits.value();
+  const int64_t n = graph.num_nodes();
+  if (ab.rank() != 2 || ab.dim(0) != n || ab.dim(1) < 2 || ab.dim(1) % 2 != 0)
+    throw Error(std::string(op) + ": logits of shape " + ab.shape().to_string() + " must be [" +
+                std::to_string(n) + ", 2H] (per node the H source terms, then the H target terms)");
+  check_slope(negative_slope, op);
+  const int64_t heads = ab.dim(1) / 2;
+  check_scores(ab, 2 * heads, op, "logit", "node");
+  const R slope = negative_slope;
+  Tensor<R> out =
+      additive_softmax(graph.topology(), ab.data(), ab.data() + heads, 2 * heads, heads, slope);
+  Node<R>* pl = logits.node();
+  auto backward = [pl, topo = graph.topology_ptr(), heads, slope](Node<R>& self) {
+    Tensor<R> g(pl->value.shape());  // zeros: the target half is summed into
+    const R* ab = pl->value.data();
+    additive_softmax_backward(*topo, self.value.data(), self.grad.data(), ab, ab + heads, 2 * heads,
+                              heads, slope, g.data(), g.data() + heads);
+    core::send_grad(pl, std::move(g));
+  };
+  return core::make_result<R>(std::move(out), std::move(backward), logits);
 }
 
 template <class T>
@@ -1508,6 +1553,8 @@ CVGNN_INSTANTIATE(core::cdouble)
 #define CVGNN_INSTANTIATE(R)                                                                    \
   template Variable<R> edge_softmax(const Variable<R>&, const Graph&);                          \
   template Variable<R> additive_attention(const Variable<R>&, const Variable<R>&, const Graph&, \
+                                          std::type_identity_t<R>);                             \
+  template Variable<R> additive_attention(const Variable<R>&, const Graph&,                     \
                                           std::type_identity_t<R>);                             \
   template Variable<R> edge_max(const Variable<R>&, const Graph&);                              \
   template Variable<R> edge_min(const Variable<R>&, const Graph&);                              \

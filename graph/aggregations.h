@@ -11,7 +11,8 @@
 //   edge_softmax(s, G)        alpha_e = exp(s_e - max_i) / sum_{e' -> i} exp(s_e' - max_i), per
 //   head
 //   additive_attention(a, b, G, slope)   alpha = edge_softmax(leaky_relu(a_j + b_i)) per edge
-//   e = j -> i and head, from per-node logits (GAT's scores), without building the scores
+//   e = j -> i and head, from per-node logits (GAT's scores), without building the scores;
+//   additive_attention([a b], G, slope) takes both in one [N, 2H] tensor
 //   edge_sum / edge_max / edge_min (e, G)   per-node reductions of edge rows over incoming
 //   edges scatter_max / scatter_min (src, index, N)   the same over any index, like scatter_sum
 //   rotate_edges(e, G, orders)   out[e, c] = rot_e^{k_c} * e[e, c]
@@ -65,6 +66,12 @@ core::Variable<R> edge_softmax(const core::Variable<R>& scores, const Graph& gra
 template <class R>
 core::Variable<R> additive_attention(const core::Variable<R>& source_logits,
                                      const core::Variable<R>& target_logits, const Graph& graph,
+                                     std::type_identity_t<R> negative_slope);
+// The same with both terms in one tensor, logits [N, 2H]: columns [0, H) are the source terms a,
+// [H, 2H) the target terms b (one op's output, such as ComplexGATConv's per-head logits, used
+// without slicing it; its gradient is one [N, 2H] tensor).
+template <class R>
+core::Variable<R> additive_attention(const core::Variable<R>& logits, const Graph& graph,
                                      std::type_identity_t<R> negative_slope);
 
 // out_i = sum over incoming edges of edge_values[e] (in CSR order); [E, ...] -> [N, ...].

@@ -164,13 +164,11 @@ core::Variable<std::complex<R>> ComplexGATConv<R>::forward(const core::Variable<
 template <class R>
 Message<std::complex<R>> ComplexGATConv<R>::message(const EdgeInputs<C>& edges) const {
   // Per node and head a . |h| (order 0, so invariant); the score of edge j -> i is
-  // leaky_relu(p_src[j] + p_dst[i]), which the softmax aggregation computes in its own pass.
-  const int64_t heads = options_.heads;
+  // leaky_relu(p_src[j] + p_dst[i]), which the softmax aggregation computes in its own pass,
+  // from the [N, 2H] logits as they are (p_src in the first H columns, p_dst in the others).
   const core::Variable<R> logits =
-      head_logits(edges.x(), attention_source, attention_target, heads);
-  return edges.rotated_x_j().scored_additive(core::slice_columns(logits, 0, heads),
-                                             core::slice_columns(logits, heads, 2 * heads),
-                                             R(options_.negative_slope));
+      head_logits(edges.x(), attention_source, attention_target, options_.heads);
+  return edges.rotated_x_j().scored_additive(logits, options_.negative_slope);
 }
 
 template <class R>

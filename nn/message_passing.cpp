@@ -98,7 +98,7 @@ Message<T> Message<T>::scored(core::Variable<R> scores) const {
   if (scores.value().rank() != 2 || scores.dim(1) < 1 || channels() % scores.dim(1) != 0)
     throw core::Error("Message: scores must be [E, H] with H dividing " +
                       std::to_string(channels()) + " channels, got " + scores.shape().to_string());
-  if (source_logits_.defined())
+  if (source_logits_.defined() || paired_logits_.defined())
     throw core::Error("Message: already scored (scored_additive); give one kind of scores");
   Message m = *this;
   m.scores_ = std::move(scores);
@@ -122,9 +122,31 @@ Message<T> Message<T>::scored_additive(core::Variable<R> source_logits,
                       " is not finite");
   if (scores_.defined())
     throw core::Error("Message: already scored (scored); give one kind of scores");
+  if (paired_logits_.defined())
+    throw core::Error("Message: already scored (scored_additive); give one kind of scores");
   Message m = *this;
   m.source_logits_ = std::move(source_logits);
   m.target_logits_ = std::move(target_logits);
+  m.negative_slope_ = negative_slope;
+  return m;
+}
+
+template <class T>
+Message<T> Message<T>::scored_additive(core::Variable<R> logits, double negative_slope) const {
+  if (!logits.defined() || logits.value().rank() != 2 || logits.dim(1) < 2 ||
+      logits.dim(1) % 2 != 0 || channels() % (logits.dim(1) / 2) != 0)
+    throw core::Error("Message: paired additive logits must be [N, 2H] with H dividing " +
+                      std::to_string(channels()) + " channels, got " +
+                      (logits.defined() ? logits.shape().to_string() : std::string("none")));
+  if (!std::isfinite(negative_slope))
+    throw core::Error("Message: negative_slope " + std::to_string(negative_slope) +
+                      " is not finite");
+  if (scores_.defined())
+    throw core::Error("Message: already scored (scored); give one kind of scores");
+  if (source_logits_.defined() || paired_logits_.defined())
+    throw core::Error("Message: already scored (scored_additive); give one kind of scores");
+  Message m = *this;
+  m.paired_logits_ = std::move(logits);
   m.negative_slope_ = negative_slope;
   return m;
 }
@@ -194,8 +216,10 @@ core::Variable<T> aggregate(const Message<T>& m, const graph::Graph& g, Aggregat
   if (aggregation == Aggregation::kSoftmax) {
     const core::Variable<R> alpha =
         m.scores().defined() ? graph::edge_softmax(m.scores(), g)
-                             : graph::additive_attention(m.source_logits(), m.target_logits(), g,
-                                                         R(m.negative_slope()));
+        : m.paired_logits().defined()
+            ? graph::additive_attention(m.paired_logits(), g, R(m.negative_slope()))
+            : graph::additive_attention(m.source_logits(), m.target_logits(), g,
+                                        R(m.negative_slope()));
     weights = weights.defined() ? core::Variable<R>(weights * alpha) : alpha;
   }
   if (aggregation == Aggregation::kMax || aggregation == Aggregation::kMin) {

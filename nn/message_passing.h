@@ -56,6 +56,9 @@ class Message {
   // scored and normalised in one kernel (graph::additive_attention) without an [E, H] tensor.
   Message scored_additive(core::Variable<R> source_logits, core::Variable<R> target_logits,
                           double negative_slope = 0.2) const;
+  // The same with both terms in one [N, 2H] tensor: columns [0, H) are source_logits, [H, 2H)
+  // target_logits (one op's output used whole, without slicing it).
+  Message scored_additive(core::Variable<R> logits, double negative_slope = 0.2) const;
 
   bool is_lazy() const { return lazy_; }
   const core::Variable<T>& values() const { return values_; }  // [N, C] if lazy, else [E, C]
@@ -64,8 +67,11 @@ class Message {
   const core::Variable<R>& scores() const { return scores_; }  // undefined if additive
   const core::Variable<R>& source_logits() const { return source_logits_; }
   const core::Variable<R>& target_logits() const { return target_logits_; }
+  const core::Variable<R>& paired_logits() const { return paired_logits_; }  // [N, 2H] or none
   double negative_slope() const { return negative_slope_; }
-  bool is_scored() const { return scores_.defined() || source_logits_.defined(); }
+  bool is_scored() const {
+    return scores_.defined() || source_logits_.defined() || paired_logits_.defined();
+  }
   int64_t channels() const { return orders_.dim(); }
 
  private:
@@ -74,7 +80,7 @@ class Message {
   graph::RotationOrders orders_;
   bool lazy_ = false;
   core::Variable<R> weights_, scores_;
-  core::Variable<R> source_logits_, target_logits_;
+  core::Variable<R> source_logits_, target_logits_, paired_logits_;
   double negative_slope_ = 0.2;
 };
 

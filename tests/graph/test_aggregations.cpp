@@ -377,6 +377,25 @@ TEST_CASE("additive_attention equals edge_softmax(leaky_relu(a_j + b_i)), values
     const double gtol = std::is_same_v<R, float> ? 2e-5 : 1e-12;
     CHECK(max_abs_diff(a2.grad(), a.grad()) <= gtol * std::max(1.0, spread));
     CHECK(max_abs_diff(b2.grad(), b.grad()) <= gtol * std::max(1.0, spread));
+    // Both terms in one [N, 2H] tensor: the same op, bit for bit, and one gradient split the
+    // same way.
+    Tensor<R> both(Shape{n, 2 * heads});
+    for (int64_t i = 0; i < n; ++i)
+      for (int64_t h = 0; h < heads; ++h) {
+        both[i * 2 * heads + h] = a.value()[i * heads + h];
+        both[i * 2 * heads + heads + h] = b.value()[i * heads + h];
+      }
+    Variable<R> ab(both, true);
+    auto paired = additive_attention(ab, g, R(slope));
+    CHECK(max_abs_diff(paired.value(), fused.value()) == 0.0);
+    paired.backward(gy);
+    double split = 0;
+    for (int64_t i = 0; i < n; ++i)
+      for (int64_t h = 0; h < heads; ++h)
+        split = std::max(
+            {split, std::abs(double(ab.grad()[i * 2 * heads + h] - a.grad()[i * heads + h])),
+             std::abs(double(ab.grad()[i * 2 * heads + heads + h] - b.grad()[i * heads + h]))});
+    CHECK(split == 0.0);
   };
   for (int trial = 0; trial < 200; ++trial) {
     const int64_t n = trial < 3 ? trial : random_size(gen);
@@ -415,6 +434,10 @@ TEST_CASE("additive_attention: gradcheck and its errors", "[aggregations][gradch
   CHECK_THROWS_WITH(additive_attention(ok, Variable<double>(bad), g, 0.2),
                     Contains("additive_attention: target logit nan of node 1 is not finite"));
   CHECK_THROWS_WITH(additive_attention(ok, ok, g, INFINITY), Contains("negative_slope inf"));
+  CHECK_THROWS_WITH(additive_attention(Variable<double>(Tensor<double>(Shape{3, 3})), g, 0.2),
+                    Contains("additive_attention: logits of shape [3, 3] must be [3, 2H]"));
+  CHECK_THROWS_WITH(additive_attention(Variable<double>(bad), g, 0.2),
+                    Contains("additive_attention: logit nan of node 1 is not finite"));
   // A node without incoming edges gets no rows; one edge into a node gets weight 1.
   const auto alpha =
       additive_attention(Variable<double>(Tensor<double>::randn({3, 2}, gen)),

@@ -464,6 +464,32 @@ TEST_CASE("scored_additive aggregates as scored(leaky_relu(a_j + b_i)) and check
   CHECK_THROWS_WITH(m.scored_additive(ok, Variable<double>(Tensor<double>(Shape{6, 1}))),
                     Contains("differ"));
   CHECK_THROWS_WITH(m.scored_additive(ok, ok, NAN), Contains("negative_slope nan"));
+  // Both terms in one [N, 2H] tensor: the same errors, and the same aggregation as the pair.
+  CHECK_THROWS_WITH(m.scored_additive(Variable<double>(Tensor<double>(Shape{6, 3}))),
+                    Contains("paired additive logits must be [N, 2H] with H dividing 6"));
+  CHECK_THROWS_WITH(m.scored_additive(Variable<double>(Tensor<double>(Shape{6, 8}))),
+                    Contains("paired additive logits must be [N, 2H] with H dividing 6"));
+  CHECK_THROWS_WITH(m.scored_additive(Variable<double>(Tensor<double>(Shape{6, 6})), NAN),
+                    Contains("negative_slope nan"));
+  CHECK_THROWS_WITH(
+      m.scored_additive(Variable<double>(Tensor<double>(Shape{6, 6}))).scored_additive(ok, ok),
+      Contains("already scored"));
+  {
+    const auto a = Tensor<double>::randn({6, 3}, gen), b = Tensor<double>::randn({6, 3}, gen);
+    Tensor<double> ab(Shape{6, 6});
+    for (int64_t i = 0; i < 6; ++i)
+      for (int64_t h = 0; h < 3; ++h) {
+        ab[i * 6 + h] = a[i * 3 + h];
+        ab[i * 6 + 3 + h] = b[i * 3 + h];
+      }
+    const auto mx = nn::Message<cdouble>::rotated_source(
+        Variable<cdouble>(Tensor<cdouble>::randn({6, orders.dim()}, gen)), orders);
+    const auto pair = nn::aggregate(mx.scored_additive(Variable<double>(a), Variable<double>(b)), g,
+                                    nn::Aggregation::kSoftmax);
+    const auto whole =
+        nn::aggregate(mx.scored_additive(Variable<double>(ab)), g, nn::Aggregation::kSoftmax);
+    CHECK(nn::relative_error(whole.value(), pair.value()) == 0.0);
+  }
   CHECK_THROWS_WITH(
       m.scored_additive(ok, ok).scored(Variable<double>(Tensor<double>(Shape{g.num_edges(), 3}))),
       Contains("already scored"));
