@@ -226,6 +226,21 @@ inline void for_each_vector(F&& f) {
   (std::make_integer_sequence<int, M>{});
 }
 
+// f.template operator()<M, H>() for each layout of H heads in M wide vectors per row (M = 1 or
+// 2, H = 2, 4 or 8) that gives every head a whole number of complex channels within a vector.
+template <class R, class F>
+void for_each_packed_layout(F&& f) {
+  constexpr int L = detail::kVecLanes<typename detail::VectorTypes<R>::Wide>;
+  const auto layout = [&]<int M, int H>() {
+    if constexpr (L % (H / M) == 0 && L / (H / M) >= 2) f.template operator()<M, H>();
+  };
+  layout.template operator()<1, 2>();
+  layout.template operator()<1, 4>();
+  layout.template operator()<1, 8>();
+  layout.template operator()<2, 4>();
+  layout.template operator()<2, 8>();
+}
+
 // multi_head_csr for such rows: per slot one load of the H weights, spread over the lanes of
 // each vector. Lane by lane the arithmetic of multi_head_csr (a_re w_h and a_im w_h rounded as
 // scalars, then the same products and sums), so the same bits, with M wide multiply-adds per
@@ -328,20 +343,12 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     using Narrow = typename detail::VectorTypes<R>::Narrow;
 #if CVGNN_PACKED_HEADS
     // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
-    auto packed = [&]<int M, int H>() {
-      constexpr int L = detail::kVecLanes<Wide>;
-      if constexpr (L % (H / M) == 0 && L / (H / M) >= 2) {
-        if (done || heads != H || stride != M * L) return;
-        packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, power, weight, slot_scale,
-                                              row_scale, in_r, out_r, stride);
-        done = true;
-      }
-    };
-    packed.template operator()<1, 2>();
-    packed.template operator()<1, 4>();
-    packed.template operator()<1, 8>();
-    packed.template operator()<2, 4>();
-    packed.template operator()<2, 8>();
+    for_each_packed_layout<R>([&]<int M, int H>() {
+      if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
+      packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, power, weight, slot_scale,
+                                            row_scale, in_r, out_r, stride);
+      done = true;
+    });
 #endif
     run.template operator()<Wide, 1, 2>();
     run.template operator()<Wide, 2, 2>();
@@ -669,20 +676,12 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       const Segment& first = plan.segments[0];
       bool done = false;
 #if CVGNN_PACKED_HEADS
-      auto packed = [&]<int M, int H>() {
-        constexpr int L = detail::kVecLanes<Wide>;
-        if constexpr (L % (H / M) == 0 && L / (H / M) >= 2) {
-          if (done || heads != H || stride != M * L) return;
-          packed_head_weight_gradient<R, Wide, M, H>(t, row_scale, first.power, first.order < 0,
-                                                     g_r, x_r, grad_w);
-          done = true;
-        }
-      };
-      packed.template operator()<1, 2>();
-      packed.template operator()<1, 4>();
-      packed.template operator()<1, 8>();
-      packed.template operator()<2, 4>();
-      packed.template operator()<2, 8>();
+      for_each_packed_layout<R>([&]<int M, int H>() {
+        if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
+        packed_head_weight_gradient<R, Wide, M, H>(t, row_scale, first.power, first.order < 0, g_r,
+                                                   x_r, grad_w);
+        done = true;
+      });
 #endif
       auto wide = [&]<class V, int K, int H>() {
         if (done || heads != H || len != K * detail::kVecLanes<V>) return;

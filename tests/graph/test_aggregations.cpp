@@ -174,45 +174,40 @@ TEST_CASE("rotated_aggregate at the widths the vector tiers cover", "[aggregatio
   CVGNN_PROPERTY_GENERATOR(gen, 302);
   // One order split into 2, 4 or 8 heads runs the multi-head kernel; two orders the per-segment
   // path.
+  // One weighted sum against the naive loop, values and both gradients.
+  const auto check = [&]<class T>(int64_t per_head, int64_t heads, const RotationOrders& orders,
+                                  double tolerance) {
+    using R = real_t<T>;
+    const Graph g = random_graph(40, gen);
+    const int64_t c = per_head * heads;
+    Variable<T> x(random_tensor<T>(Shape{40, c}, gen), true);
+    Variable<R> w(random_tensor<R>(Shape{g.num_edges(), heads}, gen), true);
+    const Tensor<T> gy = random_tensor<T>(Shape{40, c}, gen);
+    auto y = rotated_aggregate(x, g, orders, Reduction::kSum, w);
+    const auto expected = naive_aggregate(g, x.value(), orders, false, &w.value(), heads, gy);
+    y.backward(gy);
+    INFO((sizeof(R) == 4 ? "float" : "double")
+         << ", per head " << per_head << " heads " << heads << " orders " << orders.to_string());
+    const double scale = 1.0 + max_abs(expected.y) + max_abs(expected.grad_w);
+    CHECK(max_abs_diff(y.value(), expected.y) <= tolerance * scale);
+    CHECK(max_abs_diff(x.grad(), expected.grad_x) <= tolerance * scale);
+    CHECK(max_abs_diff(w.grad(), expected.grad_w) <= tolerance * scale * double(c));
+  };
   for (int64_t per_head = 1; per_head <= 20; ++per_head)
     for (int64_t heads : {1, 2, 4, 8})
       for (const int mixed : {0, 1, 2}) {
-        const Graph g = random_graph(40, gen);
         const int64_t c = per_head * heads;
         const RotationOrders orders = mixed == 0   ? RotationOrders({{c / 2, 1}, {c - c / 2, -1}})
                                       : mixed == 1 ? RotationOrders::uniform(c, 1)
                                                    : RotationOrders::uniform(c, -2);
-        Variable<cfloat> x(random_tensor<cfloat>(Shape{40, c}, gen), true);
-        Variable<float> w(random_tensor<float>(Shape{g.num_edges(), heads}, gen), true);
-        const Tensor<cfloat> gy = random_tensor<cfloat>(Shape{40, c}, gen);
-        auto y = rotated_aggregate(x, g, orders, Reduction::kSum, w);
-        const auto expected = naive_aggregate(g, x.value(), orders, false, &w.value(), heads, gy);
-        y.backward(gy);
-        INFO("per head " << per_head << " heads " << heads << " orders " << orders.to_string());
-        const double scale = 1.0 + max_abs(expected.y) + max_abs(expected.grad_w);
-        CHECK(max_abs_diff(y.value(), expected.y) <= 2e-5 * scale);
-        CHECK(max_abs_diff(x.grad(), expected.grad_x) <= 2e-5 * scale);
-        CHECK(max_abs_diff(w.grad(), expected.grad_w) <= 2e-5 * scale * double(c));
+        check.operator()<cfloat>(per_head, heads, orders, 2e-5);
       }
   // Heads narrower than a vector share it (2, 4 or 8 heads of 1, 2 or 4 channels in one or two
   // vectors per row), in double as well as float.
   for (int64_t per_head : {1, 2, 4})
-    for (int64_t heads : {2, 4, 8}) {
-      const Graph g = random_graph(40, gen);
-      const int64_t c = per_head * heads;
-      const RotationOrders orders = RotationOrders::uniform(c, 1);
-      Variable<cdouble> x(random_tensor<cdouble>(Shape{40, c}, gen), true);
-      Variable<double> w(random_tensor<double>(Shape{g.num_edges(), heads}, gen), true);
-      const Tensor<cdouble> gy = random_tensor<cdouble>(Shape{40, c}, gen);
-      auto y = rotated_aggregate(x, g, orders, Reduction::kSum, w);
-      const auto expected = naive_aggregate(g, x.value(), orders, false, &w.value(), heads, gy);
-      y.backward(gy);
-      INFO("double, per head " << per_head << " heads " << heads);
-      const double scale = 1.0 + max_abs(expected.y) + max_abs(expected.grad_w);
-      CHECK(max_abs_diff(y.value(), expected.y) <= 1e-12 * scale);
-      CHECK(max_abs_diff(x.grad(), expected.grad_x) <= 1e-12 * scale);
-      CHECK(max_abs_diff(w.grad(), expected.grad_w) <= 1e-12 * scale * double(c));
-    }
+    for (int64_t heads : {2, 4, 8})
+      check.operator()<cdouble>(per_head, heads, RotationOrders::uniform(per_head * heads, 1),
+                                1e-12);
 }
 
 TEST_CASE("rotated_aggregate's fast paths are the paper's kernels", "[aggregations]") {
