@@ -1441,14 +1441,16 @@ Variable<R> additive_attention(const Variable<R>& logits, const Graph& graph,
   const int64_t heads = ab.dim(1) / 2;
   check_scores(ab, 2 * heads, op, "logit", "node");
   const R slope = negative_slope;
+  // The target terms' columns; an empty tensor has no storage to offset into.
+  const auto targets = [heads](auto* p) { return p ? p + heads : p; };
   Tensor<R> out =
-      additive_softmax(graph.topology(), ab.data(), ab.data() + heads, 2 * heads, heads, slope);
+      additive_softmax(graph.topology(), ab.data(), targets(ab.data()), 2 * heads, heads, slope);
   Node<R>* pl = logits.node();
-  auto backward = [pl, topo = graph.topology_ptr(), heads, slope](Node<R>& self) {
+  auto backward = [pl, topo = graph.topology_ptr(), heads, slope, targets](Node<R>& self) {
     Tensor<R> g(pl->value.shape());  // zeros: the target half is summed into
     const R* ab = pl->value.data();
-    additive_softmax_backward(*topo, self.value.data(), self.grad.data(), ab, ab + heads, 2 * heads,
-                              heads, slope, g.data(), g.data() + heads);
+    additive_softmax_backward(*topo, self.value.data(), self.grad.data(), ab, targets(ab),
+                              2 * heads, heads, slope, g.data(), targets(g.data()));
     core::send_grad(pl, std::move(g));
   };
   return core::make_result<R>(std::move(out), std::move(backward), logits);
