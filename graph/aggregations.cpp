@@ -158,6 +158,7 @@ struct HeadVector<R, 1> {  // one head: the scalar, so the per-head kernels belo
 // Rows whose heads are narrower than one vector (the 2 x 8 model's 4 heads of 2 complex
 // channels: one 16-lane vector) hold G = H / M heads in each of their M vectors. Lane l of vector
 // m belongs to head m G + l / (L / G).
+
 // H reals into the first lanes of a vector V (the other lanes unspecified). Through registers:
 // a narrow store and a wide reload of it stall on store forwarding, which made a permutation
 // from a narrow vector four times slower than the multiply-adds it fed.
@@ -605,7 +606,7 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
   constexpr int L = detail::kVecLanes<V>, G = H / M, n = L / G;
   constexpr int64_t stride = M * L;
   const V sign = detail::imaginary_sign<V>();
-  const int64_t *in_ptr = t.in_ptr.data(), *in_src = t.in_src.data(), *in_edge = t.in_edge.data();
+  const SlotArrays in = in_slots(t);
   // By value: the vector stores may alias anything, and would reload what a reference reads.
   detail::for_row_blocks(t.num_nodes, stride, [=](int64_t first, int64_t last) {
     for (int64_t i = first; i < last; ++i) {
@@ -615,10 +616,10 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
         gv[m] = detail::load<V>(g + i * stride + m * L);
         gs[m] = sign * gv[m];
       }
-      for (int64_t k = in_ptr[i], end = in_ptr[i + 1]; k < end; ++k) {
-        const int64_t e = in_edge[k];
+      for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
+        const int64_t e = in.edge[k];
         const cdouble p = conjugate ? std::conj(power[e]) : power[e];
-        const R* xj = x + in_src[k] * stride;
+        const R* xj = x + in.other[k] * stride;
         V v[2];
         for_each_vector<M>([&]<int m>() {
           const V xv = detail::load<V>(xj + m * L);
