@@ -1070,39 +1070,98 @@ inline V lane_positive(V x) {
 // parallel_for lambda's captures live in memory, and every memcpy store of a vector may alias
 // them, so the captures were reloaded after each store: half the time of the softmax passes).
 
-// alpha = softmax over incoming edges of leaky_relu(a_src + b_dst), H heads per vector, for
-// nodes [first, last).
+// True if any lane of a comparison's result is set (a scalar's bool for one head).
+template <class M>
+inline bool any_lane(M mask) {
+  if constexpr (std::is_same_v<M, bool>) {
+    return mask;
+  } else {
+    for (int l = 0; l < int(sizeof(M) / sizeof(mask[0])); ++l)
+      if (mask[l]) return true;
+    return false;
+  }
+}
+
+// lo[h] = min_j a_j[h] and hi[h] = max_j a_j[h] over all N nodes, for additive_softmax_block's
+// shifts; false (no bounds) when some a_j is -inf.
+template <class R>
+bool source_bounds(const R* av, int64_t n, int64_t ld, int64_t heads, R* lo, R* hi) {
+  std::fill_n(lo, heads, std::numeric_limits<R>::infinity());
+  std::fill_n(hi, heads, -std::numeric_limits<R>::infinity());
+  for (int64_t j = 0; j < n; ++j)
+    for (int64_t h = 0; h < heads; ++h) {
+      lo[h] = std::min(lo[h], av[j * ld + h]);
+      hi[h] = std::max(hi[h], av[j * ld + h]);
+    }
+  for (int64_t h = 0; h < heads; ++h)
+    if (!(lo[h] > -std::numeric_limits<R>::infinity())) return false;
+  return true;
+}
+
+// alpha = softmax over incoming edges of s_e = leaky_relu(a_src + b_dst), H heads per vector,
+// for nodes [first, last). Every score is shifted by an upper bound of its node's scores, not by
+// their maximum: leaky_relu is piecewise linear with its kink at 0, so over the interval
+// [lo + b_i, hi + b_i] that holds every a_j + b_i (`bound` = lo, hi; see source_bounds) it peaks
+// at an end or at 0. The maximum would cost a pass and a chain of dependent maxima over the
+// slots. A shift only changes the rounding, unless it is so far above the scores that their
+// exponentials lose precision: a node whose total falls below kAccept is redone with its
+// maximum (as is every node when `bound` is null).
 template <class R, int H>
-void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld, R slope, R* out,
-                            int64_t first, int64_t last) {
+void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld, R slope,
+                            const R* bound, R* out, int64_t first, int64_t last) {
   using V = typename HeadVector<R, H>::type;
   const V zero{}, one = zero + R(1), minus_inf = zero - std::numeric_limits<R>::infinity();
+  // The largest exponential is then at least kAccept / (in-degree): far above the smallest
+  // normal number, so no term that matters to the sum has lost bits.
+  const V accept = zero + R(1e-20);
   const int64_t first_slot = in.ptr[first], slots = in.ptr[last] - first_slot;
   const std::unique_ptr<R[]> buffer(new R[size_t(slots * H)]);
   R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
-  for (int64_t i = first; i < last; ++i) {
+  const auto leaky = [slope, zero](V x) { return lane_max(x, zero) + slope * lane_min(x, zero); };
+  const auto score = [&](int64_t slot, V b) {
+    return leaky(detail::load<V>(av + in.other[slot] * ld) + b);
+  };
+  // Node i with its maximum: the scores' exponentials, and their total.
+  const auto exact = [&](int64_t i, bool exponentials) {
     const V b = detail::load<V>(bv + i * ld);
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
     // Two running maxima (even and odd slots; the maximum is exact in any order): a node's
-    // slots are a chain of dependent operations, whose latency, not their count, bounds these
-    // loops.
+    // slots are a chain of dependent operations, whose latency, not their count, bounds it.
     V top0 = minus_inf, top1 = minus_inf;
     int64_t k = begin;
-    const auto score = [&](int64_t slot) {
-      const V x = detail::load<V>(av + in.other[slot] * ld) + b;
-      const V s = lane_max(x, zero) + slope * lane_min(x, zero);
-      detail::store(v + slot * H, s);
-      return s;
-    };
     for (; k + 1 < end; k += 2) {
-      top0 = lane_max(top0, score(k));
-      top1 = lane_max(top1, score(k + 1));
+      top0 = lane_max(top0, score(k, b));
+      top1 = lane_max(top1, score(k + 1, b));
     }
-    if (k < end) top0 = lane_max(top0, score(k));
+    if (k < end) top0 = lane_max(top0, score(k, b));
     V top = lane_max(top0, top1);
     top = top == minus_inf ? zero : top;
-    for (int64_t k = begin; k < end; ++k)
-      detail::store(v + k * H, detail::load<V>(v + k * H) - top);
+    V total = zero;
+    for (k = begin; k < end; ++k) {
+      V x = score(k, b) - top;
+      if (exponentials) {
+        R lanes[H];
+        std::memcpy(lanes, &x, sizeof(lanes));
+        for (R& e : lanes) e = core::detail::real_exp(e);
+        std::memcpy(&x, lanes, sizeof(lanes));
+        total += x;
+      }
+      detail::store(v + k * H, x);
+    }
+    return total;
+  };
+  const V lo = bound ? detail::load<V>(bound) : zero, hi = bound ? detail::load<V>(bound + H) : zero;
+  for (int64_t i = first; i < last; ++i) {
+    const V b = detail::load<V>(bv + i * ld);
+    V shift = lane_max(leaky(lo + b), leaky(hi + b));
+    if (slope > R(1))  // concave: the peak may be the kink
+      shift = lane_max(shift, (lo + b < zero) & (hi + b > zero) ? zero : minus_inf);
+    if (!bound || any_lane(!(shift - shift == zero))) {  // no finite shift
+      exact(i, false);
+      continue;
+    }
+    for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k)
+      detail::store(v + k * H, score(k, b) - shift);
   }
   R* flat = buffer.get();
   for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
@@ -1115,7 +1174,8 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
       total1 += detail::load<V>(v + (k + 1) * H);
     }
     if (k < end) total0 += detail::load<V>(v + k * H);
-    const V total = total0 + total1;
+    V total = total0 + total1;
+    if (begin < end && any_lane(total < accept)) total = exact(i, true);
     const V scale = total > zero ? one / total : zero;
     for (int64_t k = begin; k < end; ++k)
       detail::store(out + in.edge[k] * H, detail::load<V>(v + k * H) * scale);
@@ -1189,8 +1249,10 @@ template <class R, int H>
 void additive_softmax_heads(const Topology& t, const R* av, const R* bv, int64_t ld, R slope,
                             R* out) {
   const SlotArrays in = in_slots(t);
+  R bound[2 * H];
+  const R* shift_bound = source_bounds(av, t.num_nodes, ld, H, bound, bound + H) ? bound : nullptr;
   detail::for_row_blocks(t.num_nodes, 8 * H, [=](int64_t first, int64_t last) {
-    additive_softmax_block<R, H>(in, av, bv, ld, slope, out, first, last);
+    additive_softmax_block<R, H>(in, av, bv, ld, slope, shift_bound, out, first, last);
   });
 }
 

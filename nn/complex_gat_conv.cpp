@@ -24,31 +24,79 @@ graph::RotationOrders layer_out(const graph::RotationOrders& head, const GATOpti
 }
 
 // head_logits' backward, first pass: per row i and channel c of head h(c), with
-// gp = g_p[i, h(c)] and gq = g_q[i, h(c)] (spread over the channels first),
+// gp = g_p[i, h(c)] and gq = g_q[i, h(c)],
 //   grad a_src[c] += gp |h_i[c]|,  grad a_dst[c] += gq |h_i[c]|,  u[i, c] = gp a_src[c] + gq
 //   a_dst[c].
-template <class R>
+// P: channels per head at compile time (0: at run time). gp and gq stay scalars broadcast over
+// their head's channels (spread into a buffer first, each vector load of the spread waited for
+// its scalar stores to retire). Rows add into kCopies copies of the sums in turn: with one copy,
+// each row's read-add-write of the sums (in memory, their length being a run-time value) waited
+// on the row before.
+template <class R, int P>
 void accumulate_head_gradients(const R* __restrict g, const R* __restrict m, const R* __restrict as,
                                const R* __restrict ad, int64_t n, int64_t width, int64_t heads,
-                               R* __restrict spread, R* __restrict ga_src, R* __restrict ga_dst,
-                               R* __restrict u) {
-  const int64_t per_head = width / heads;
-  R* __restrict gp = spread;
-  R* __restrict gq = spread + width;
+                               R* __restrict ga_src, R* __restrict ga_dst, R* __restrict u) {
+  constexpr int64_t kCopies = 4;
+  const int64_t per_head = P > 0 ? P : width / heads;
+  std::vector<R> copies(static_cast<size_t>(kCopies * 2 * width), R(0));
   for (int64_t i = 0; i < n; ++i) {
+    R* __restrict cs = copies.data() + (i % kCopies) * 2 * width;
+    R* __restrict cd = cs + width;
     const R* gi = g + i * 2 * heads;
-    for (int64_t hd = 0; hd < heads; ++hd)
-      for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
-        gp[c] = gi[hd];
-        gq[c] = gi[heads + hd];
-      }
     const R* mi = m + i * width;
-    for (int64_t c = 0; c < width; ++c) {
-      ga_src[c] += gp[c] * mi[c];
-      ga_dst[c] += gq[c] * mi[c];
+    R* ui = u ? u + i * width : nullptr;
+    for (int64_t hd = 0; hd < heads; ++hd) {
+      const R gp = gi[hd], gq = gi[heads + hd];
+      const int64_t c0 = hd * per_head;
+      for (int64_t c = c0; c < c0 + per_head; ++c) {
+        cs[c] += gp * mi[c];
+        cd[c] += gq * mi[c];
+      }
+      if (ui)
+        for (int64_t c = c0; c < c0 + per_head; ++c) ui[c] = gp * as[c] + gq * ad[c];
     }
-    if (u)
-      for (int64_t c = 0; c < width; ++c) u[i * width + c] = gp[c] * as[c] + gq[c] * ad[c];
+  }
+  for (int64_t k = 0; k < kCopies; ++k)
+    for (int64_t c = 0; c < width; ++c) {
+      ga_src[c] += copies[k * 2 * width + c];
+      ga_dst[c] += copies[k * 2 * width + width + c];
+    }
+}
+
+// Runs f.template operator()<P>() with P = the channels per head for 1, 2, 4 or 8, else 0 (the
+// kernels then read it at run time).
+template <class F>
+void with_channels_per_head(int64_t per_head, F&& f) {
+  switch (per_head) {
+    case 1:
+      return f.template operator()<1>();
+    case 2:
+      return f.template operator()<2>();
+    case 4:
+      return f.template operator()<4>();
+    case 8:
+      return f.template operator()<8>();
+    default:
+      return f.template operator()<0>();
+  }
+}
+
+// The forward's logits per row (P as above).
+template <class R, int P>
+void head_dots(const R* __restrict m, const R* __restrict as, const R* __restrict ad, int64_t n,
+               int64_t width, int64_t heads, R* __restrict out) {
+  const int64_t per_head = P > 0 ? P : width / heads;
+  for (int64_t i = 0; i < n; ++i) {
+    const R* mi = m + i * width;
+    for (int64_t hd = 0; hd < heads; ++hd) {
+      R u = 0, v = 0;
+      for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
+        u += as[c] * mi[c];
+        v += ad[c] * mi[c];
+      }
+      out[i * 2 * heads + hd] = u;
+      out[i * 2 * heads + heads + hd] = v;
+    }
   }
 }
 
@@ -88,18 +136,9 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
   const R* as = a_src.value().data();
   const R* ad = a_dst.value().data();
   auto out = core::Tensor<R>::uninitialized({n, 2 * heads});
-  for (int64_t i = 0; i < n; ++i) {
-    const R* m = modulus->data() + i * width;
-    for (int64_t hd = 0; hd < heads; ++hd) {
-      R u = 0, v = 0;
-      for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
-        u += as[c] * m[c];
-        v += ad[c] * m[c];
-      }
-      out[i * 2 * heads + hd] = u;
-      out[i * 2 * heads + heads + hd] = v;
-    }
-  }
+  with_channels_per_head(per_head, [&]<int P>() {
+    head_dots<R, P>(modulus->data(), as, ad, n, width, heads, out.data());
+  });
   core::Node<C>* ph = h.node();
   core::Node<R>* ps = a_src.node();
   core::Node<R>* pd = a_dst.node();
@@ -113,10 +152,10 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
     core::Tensor<R> gs({width}), gd({width});
     const bool want_h = ph->requires_grad;
     auto scale = core::Tensor<R>::uninitialized(core::Shape{want_h ? n * width : 0});
-    // The row's gp and gq spread over its channels, so that the channel loop is one vector loop.
-    std::vector<R> spread(static_cast<size_t>(2 * width));
-    accumulate_head_gradients(g, m, as, ad, n, width, heads, spread.data(), gs.data(), gd.data(),
-                              want_h ? scale.data() : nullptr);
+    with_channels_per_head(width / heads, [&]<int P>() {
+      accumulate_head_gradients<R, P>(g, m, as, ad, n, width, heads, gs.data(), gd.data(),
+                                      want_h ? scale.data() : nullptr);
+    });
     if (ps->requires_grad) core::send_grad(ps, std::move(gs));
     if (pd->requires_grad) core::send_grad(pd, std::move(gd));
     if (want_h) {
