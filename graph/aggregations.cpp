@@ -1150,7 +1150,8 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
     }
     return total;
   };
-  const V lo = bound ? detail::load<V>(bound) : zero, hi = bound ? detail::load<V>(bound + H) : zero;
+  const V lo = bound ? detail::load<V>(bound) : zero,
+          hi = bound ? detail::load<V>(bound + H) : zero;
   for (int64_t i = first; i < last; ++i) {
     const V b = detail::load<V>(bv + i * ld);
     V shift = lane_max(leaky(lo + b), leaky(hi + b));

@@ -7,11 +7,17 @@
 #include <string>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/graph/radius_graph.h"
 #include "cvgnn/sim/frames.h"
 
 namespace cvgnn::sim {
 namespace {
+
+// Agents per parallel block of Swarm::step (core::parallel_for): a block validates and then moves
+// only its own agents, so the step is the same at any thread count, and the lowest-numbered
+// block's error (the lowest bad agent's) is the one reported.
+constexpr int64_t kStepGrain = 8192;
 
 bool finite(cdouble z) {
   return std::isfinite(z.real()) && std::isfinite(z.imag());
@@ -199,22 +205,28 @@ void Swarm::step(std::span<const cdouble> accelerations) {
     return state_.positions[i] + state_.velocities[i] * dt + half_dt2 * u;
   };
   // Validate everything first so a rejected step leaves the state untouched.
-  for (int64_t i = 0; i < n; ++i) {
-    const cdouble u = accelerations[i];
-    const cdouble p = next_position(i, u);
-    const cdouble v = state_.velocities[i] + u * dt;
-    if (!finite(u) || !finite(p) || !finite(v)) {
-      std::ostringstream msg;
-      msg << "Swarm::step: at step " << steps_ << " agent " << i << " has acceleration " << u
-          << (finite(u) ? " that drives its state to infinity" : " that is not finite");
-      throw core::Error(msg.str());
+  core::parallel_for(n, kStepGrain, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const cdouble u = accelerations[i];
+      const cdouble p = next_position(i, u);
+      const cdouble v = state_.velocities[i] + u * dt;
+      if (!finite(u) || !finite(p) || !finite(v)) {
+        std::ostringstream msg;
+        msg << "Swarm::step: at step " << steps_ << " agent " << i << " has acceleration " << u
+            << (finite(u) ? " that drives its state to infinity" : " that is not finite");
+        throw core::Error(msg.str());
+      }
     }
-  }
-  for (int64_t i = 0; i < n; ++i) {
-    const cdouble u = accelerations[i];
-    state_.positions[i] = next_position(i, u);
-    state_.velocities[i] += u * dt;
-  }
+  });
+  core::parallel_for(n, kStepGrain, [&](int64_t begin, int64_t end) {
+    for (int64_t i = begin; i < end; ++i) {
+      const cdouble u = accelerations[i];
+      state_.positions[i] = next_position(i, u);
+      state_.velocities[i] += u * dt;
+    }
+  });
+  // One generator stream, drawn in agent order: parallel draws would need a stream per agent
+  // and change every noisy run's frames (N normals are a small part of a step in any case).
   if (config_.sigma_frame > 0.0)
     for (double& theta : state_.thetas)
       theta = wrap_angle(theta + config_.sigma_frame * gen_.normal());

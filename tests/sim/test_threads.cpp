@@ -14,6 +14,7 @@
 #include "cvgnn/sim/gnn_policy.h"
 #include "cvgnn/sim/nominal_controller.h"
 #include "cvgnn/sim/observation.h"
+#include "cvgnn/sim/swarm.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
 
@@ -266,4 +267,60 @@ TEST_CASE("every subcommand takes a validated --threads", "[threads][cli]") {
     ::setenv("CVGNN_NUM_THREADS", saved_value.c_str(), 1);
   else
     ::unsetenv("CVGNN_NUM_THREADS");
+}
+
+TEST_CASE("Swarm::step: several blocks, the same state at any thread count, the lowest bad agent",
+          "[threads][sim][swarm]") {
+  ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 7103);
+  // 20 000 agents: three blocks of Swarm::step's 8192.
+  const int64_t n = 20000;
+  SwarmConfig config;
+  config.num_agents = n;
+  config.sigma_frame = 0.1;
+  SwarmState start;
+  for (int64_t i = 0; i < n; ++i) {
+    start.positions.push_back({gen.uniform(0, 100), gen.uniform(0, 100)});
+    start.velocities.push_back({gen.uniform(-3, 3), gen.uniform(-3, 3)});
+    start.thetas.push_back(gen.uniform(-3, 3));
+  }
+  std::vector<std::vector<cdouble>> pushes(5, std::vector<cdouble>(n));
+  for (auto& u : pushes)
+    for (cdouble& a : u) a = {gen.normal(), gen.normal()};
+  const auto run = [&](int threads) {
+    core::set_num_threads(threads);
+    Swarm swarm(config);
+    swarm.set_state(start);
+    for (const auto& u : pushes) swarm.step(u);
+    return swarm.state();
+  };
+  const SwarmState one = run(1);
+  // The zero-order hold, at agents in every block.
+  for (int64_t i : {int64_t(0), int64_t(8191), int64_t(8192), int64_t(19999)}) {
+    cdouble p = start.positions[i], v = start.velocities[i];
+    for (const auto& u : pushes) {
+      p += v * config.dt + 0.5 * config.dt * config.dt * u[i];
+      v += u[i] * config.dt;
+    }
+    CHECK(std::abs(one.positions[i] - p) <= 1e-12 * std::max(1.0, std::abs(p)));
+    CHECK(std::abs(one.velocities[i] - v) <= 1e-12 * std::max(1.0, std::abs(v)));
+  }
+  for (int threads : {2, 3}) {
+    INFO(threads << " threads");
+    const SwarmState many = run(threads);
+    CHECK(same_bits(one.positions, many.positions));
+    CHECK(same_bits(one.velocities, many.velocities));
+    CHECK(same_bits(one.thetas, many.thetas));
+    // Bad accelerations in the last and the second block: the error names the lower agent, and
+    // the rejected step leaves every block's agents where they were.
+    Swarm swarm(config);
+    swarm.set_state(start);
+    std::vector<cdouble> bad(n);
+    bad[19000] = {NAN, 0};
+    bad[9000] = {0, INFINITY};
+    CHECK_THROWS_WITH(swarm.step(bad),
+                      Catch::Contains("agent 9000 ") && Catch::Contains("not finite"));
+    CHECK(same_bits(swarm.state().positions, start.positions));
+    CHECK(same_bits(swarm.state().velocities, start.velocities));
+  }
 }
