@@ -495,13 +495,38 @@ inline R weighted_dot(const R* __restrict g, const R* __restrict x, int64_t len,
 
 // grad_w[e, h] = s_i Re(sum_{c in h} g_i[c] conj(rot_e^{k_c} x_j[c])) for every edge e = j -> i,
 // streamed by destination: each edge's row of grad_w is written once.
+//
+// The kernels hand each slot's row of grad_w to a sink, node by node (sink.node(i) gives the
+// node's part): put(e, j, w) takes the row as one vector of H heads (or a scalar for one head);
+// row(e) gives somewhere to write it head by head, and row_done(e, j) takes it from there;
+// done() ends the node. StoreWeights writes grad_w; attention_aggregate's sink (below) turns each
+// row into the softmax's gradient on the spot. kHeads: the head count the sink takes (0: any).
+template <class R>
+struct StoreWeights {
+  static constexpr int kHeads = 0;
+  R* grad_w;
+  int64_t heads;
+  struct Node {
+    R* grad_w;
+    int64_t heads;
+    template <class HV>
+    void put(int64_t e, int64_t, HV w) const {
+      detail::store(grad_w + e * heads, w);
+    }
+    R* row(int64_t e) const { return grad_w + e * heads; }
+    void row_done(int64_t, int64_t) const {}
+    void done() const {}
+  };
+  Node node(int64_t) const { return {grad_w, heads}; }
+};
+
 #if CVGNN_GRAPH_VECTORS
 // The case of one order != 0 with K vectors V per head: the rotation is loaded once per slot, and
 // the lane sums, whose latency bounds this loop, are taken two at a time (two heads of a slot, or
 // for a single head two consecutive slots of a node).
-template <class R, class V, int K>
+template <class R, class V, int K, class Sink>
 void weight_gradient_one_order(const Topology& t, const double* row_scale, const cdouble* power,
-                               bool conjugate, int64_t heads, const R* g, const R* x, R* grad_w) {
+                               bool conjugate, int64_t heads, const R* g, const R* x, Sink sink) {
   constexpr int64_t L = detail::kVecLanes<V>;
   const int64_t stride = heads * K * L;
   const V sign = detail::imaginary_sign<V>();
@@ -525,26 +550,33 @@ void weight_gradient_one_order(const Topology& t, const double* row_scale, const
       const R s = row_scale ? R(row_scale[i]) : R(1);
       const R* gi = g + i * stride;
       const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
-      if (heads == 1) {
+      auto node = sink.node(i);
+      if (Sink::kHeads <= 1 && heads == 1) {
         int64_t k = begin;
         for (; k + 1 < end; k += 2) {
           const auto [u, v] = detail::horizontal_sum_two(head(gi, k, 0), head(gi, k + 1, 0));
-          grad_w[t.in_edge[k]] = s * u;
-          grad_w[t.in_edge[k + 1]] = s * v;
+          node.put(t.in_edge[k], t.in_src[k], R(s * u));
+          node.put(t.in_edge[k + 1], t.in_src[k + 1], R(s * v));
         }
-        if (k < end) grad_w[t.in_edge[k]] = s * detail::horizontal_sum(head(gi, k, 0));
+        if (k < end)
+          node.put(t.in_edge[k], t.in_src[k], R(s * detail::horizontal_sum(head(gi, k, 0))));
+        node.done();
         continue;
       }
-      for (int64_t k = begin; k < end; ++k) {
-        R* w = grad_w + t.in_edge[k] * heads;
-        int64_t h = 0;
-        for (; h + 1 < heads; h += 2) {
-          const auto [u, v] = detail::horizontal_sum_two(head(gi, k, h), head(gi, k, h + 1));
-          w[h] = s * u;
-          w[h + 1] = s * v;
+      if constexpr (Sink::kHeads != 1) {  // a one-head sink takes only the branch above
+        for (int64_t k = begin; k < end; ++k) {
+          R* w = node.row(t.in_edge[k]);
+          int64_t h = 0;
+          for (; h + 1 < heads; h += 2) {
+            const auto [u, v] = detail::horizontal_sum_two(head(gi, k, h), head(gi, k, h + 1));
+            w[h] = s * u;
+            w[h + 1] = s * v;
+          }
+          if (h < heads) w[h] = s * detail::horizontal_sum(head(gi, k, h));
+          node.row_done(t.in_edge[k], t.in_src[k]);
         }
-        if (h < heads) w[h] = s * detail::horizontal_sum(head(gi, k, h));
       }
+      node.done();
     }
   });
 }
@@ -554,10 +586,11 @@ void weight_gradient_one_order(const Topology& t, const double* row_scale, const
 // row: node i's row of g and sign * g stay in registers through its slots, and the block runs in
 // a function whose pointers are parameters (a lambda's captures, reloaded after each store, and
 // the row reloaded per head were most of the pass).
-template <class R, class V, int K, int H>
+template <class R, class V, int K, int H, class Sink>
 void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, const cdouble* power,
-                                     bool conjugate, const R* g, const R* x, R* grad_w,
+                                     bool conjugate, const R* g, const R* x, Sink sink,
                                      int64_t first, int64_t last) {
+  using HV = typename HeadVector<R, H>::type;
   constexpr int64_t L = detail::kVecLanes<V>, stride = H * K * L;
   const V sign = detail::imaginary_sign<V>();
   for (int64_t i = first; i < last; ++i) {
@@ -568,12 +601,12 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
       gv[j] = detail::load<V>(g + i * stride + j * L);
       gs[j] = sign * gv[j];
     }
+    auto node = sink.node(i);
     for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
       const int64_t e = in.edge[k];
       const cdouble p = conjugate ? std::conj(power[e]) : power[e];
       const R a_re = R(p.real()), a_im = R(p.imag());
       const R* xj = x + in.other[k] * stride;
-      R* w = grad_w + e * H;
       const auto head = [&](int h) {
         V pv{}, qv{};
 #pragma GCC unroll 4
@@ -584,13 +617,16 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
         }
         return a_re * pv + a_im * qv;
       };
+      HV w{};
 #pragma GCC unroll 4
       for (int h = 0; h < H; h += 2) {
         const auto [u, v] = detail::horizontal_sum_two(head(h), head(h + 1));
         w[h] = s * u;
         w[h + 1] = s * v;
       }
+      node.put(e, in.other[k], w);
     }
+    node.done();
   }
 }
 
@@ -599,9 +635,9 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
 // layout): per slot a_re P + a_im Q over whole vectors, then the lanes of each head summed in
 // log2(L / G) shuffles within the vector, and the H sums written as one vector. The per-head
 // horizontal sums of narrow vectors had been three quarters of the pass.
-template <class R, class V, int M, int H>
+template <class R, class V, int M, int H, class Sink>
 void packed_head_weight_gradient(const Topology& t, const double* row_scale, const cdouble* power,
-                                 bool conjugate, const R* g, const R* x, R* grad_w) {
+                                 bool conjugate, const R* g, const R* x, Sink sink) {
   using HV = typename HeadVector<R, H>::type;
   constexpr int L = detail::kVecLanes<V>, G = H / M, n = L / G;
   constexpr int64_t stride = M * L;
@@ -616,6 +652,7 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
         gv[m] = detail::load<V>(g + i * stride + m * L);
         gs[m] = sign * gv[m];
       }
+      auto node = sink.node(i);
       for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
         const int64_t e = in.edge[k];
         const cdouble p = conjugate ? std::conj(power[e]) : power[e];
@@ -628,8 +665,9 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
         });
         const HV sums =
             first_of_groups<HV, n>(v[0], M > 1 ? v[1] : v[0], std::make_index_sequence<H>{});
-        detail::store(grad_w + e * H, sums * s);
+        node.put(e, in.other[k], sums * s);
       }
+      node.done();
     }
   });
 }
@@ -637,26 +675,28 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
 
 // grad_w[e] = s_i Re(g_i conj(rot_e x_j)) for one head of one complex channel (a GAT output
 // layer), for the destinations [first, last).
-template <class R>
+template <class R, class Sink>
 void one_channel_weight_gradient_block(SlotArrays in, const double* row_scale, const cdouble* power,
-                                       bool conjugate, const R* g, const R* x, R* grad_w,
+                                       bool conjugate, const R* g, const R* x, Sink sink,
                                        int64_t first, int64_t last) {
   for (int64_t i = first; i < last; ++i) {
     const R s = row_scale ? R(row_scale[i]) : R(1);
     const R g0 = g[2 * i], g1 = g[2 * i + 1];
+    auto node = sink.node(i);
     for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
       const int64_t e = in.edge[k];
       const cdouble a = conjugate ? std::conj(power[e]) : power[e];
       const R x0 = x[2 * in.other[k]], x1 = x[2 * in.other[k] + 1];
       const R p = g0 * x0 + g1 * x1, q = g1 * x0 - g0 * x1;
-      grad_w[e] = R(0) + s * (R(a.real()) * p + R(a.imag()) * q);
+      node.put(e, in.other[k], R(R(0) + s * (R(a.real()) * p + R(a.imag()) * q)));
     }
+    node.done();
   }
 }
 
-template <class T>
+template <class T, class Sink>
 void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
-                     const T* x, core::real_t<T>* grad_w, int64_t channels) {
+                     const T* x, Sink sink, int64_t channels) {
   using R = core::real_t<T>;
   constexpr int64_t lanes = kLanes<T>;
   constexpr bool complex = core::is_complex_v<T>;
@@ -678,22 +718,26 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       bool done = false;
 #if CVGNN_PACKED_HEADS
       for_each_packed_layout<R>([&]<int M, int H>() {
-        if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
-        packed_head_weight_gradient<R, Wide, M, H>(t, row_scale, first.power, first.order < 0, g_r,
-                                                   x_r, grad_w);
-        done = true;
+        if constexpr (Sink::kHeads == 0 || Sink::kHeads == H) {
+          if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
+          packed_head_weight_gradient<R, Wide, M, H>(t, row_scale, first.power, first.order < 0,
+                                                     g_r, x_r, sink);
+          done = true;
+        }
       });
 #endif
       auto wide = [&]<class V, int K, int H>() {
-        if (done || heads != H || len != K * detail::kVecLanes<V>) return;
-        const SlotArrays in = in_slots(t);
-        const cdouble* power = first.power;
-        const bool conj = first.order < 0;
-        detail::for_row_blocks(t.num_nodes, stride, [=](int64_t begin, int64_t end) {
-          wide_head_weight_gradient_block<R, V, K, H>(in, row_scale, power, conj, g_r, x_r, grad_w,
-                                                      begin, end);
-        });
-        done = true;
+        if constexpr (Sink::kHeads == 0 || Sink::kHeads == H) {
+          if (done || heads != H || len != K * detail::kVecLanes<V>) return;
+          const SlotArrays in = in_slots(t);
+          const cdouble* power = first.power;
+          const bool conj = first.order < 0;
+          detail::for_row_blocks(t.num_nodes, stride, [=](int64_t begin, int64_t end) {
+            wide_head_weight_gradient_block<R, V, K, H>(in, row_scale, power, conj, g_r, x_r, sink,
+                                                        begin, end);
+          });
+          done = true;
+        }
       };
       wide.template operator()<Wide, 1, 2>();
       wide.template operator()<Wide, 2, 2>();
@@ -704,7 +748,7 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       auto run = [&]<class V, int K>() {
         if (done || len != K * detail::kVecLanes<V>) return;
         weight_gradient_one_order<R, V, K>(t, row_scale, first.power, first.order < 0, heads, g_r,
-                                           x_r, grad_w);
+                                           x_r, sink);
         done = true;
       };
       run.template operator()<Wide, 1>();
@@ -722,12 +766,12 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
   // without the per-segment bookkeeping around it, which was most of the pass.
   const bool one_channel = one_order && stride == 2 * heads;
   if constexpr (complex) {
-    if (one_channel && heads == 1) {  // one head: its own block function, g_i kept in registers
+    if (Sink::kHeads <= 1 && one_channel && heads == 1) {  // one head: its own block function
       const SlotArrays in = in_slots(t);
       const cdouble* power = plan.segments[0].power;
       const bool conj = plan.segments[0].order < 0;
       detail::for_row_blocks(t.num_nodes, stride, [=](int64_t first, int64_t last) {
-        one_channel_weight_gradient_block(in, row_scale, power, conj, g_r, x_r, grad_w, first,
+        one_channel_weight_gradient_block(in, row_scale, power, conj, g_r, x_r, sink, first,
                                           last);
       });
       return;
@@ -737,10 +781,11 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
     for (int64_t i = first; i < last; ++i) {
       const R s = row_scale ? R(row_scale[i]) : R(1);
       const R* gi = g_r + i * stride;
+      auto node = sink.node(i);
       for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
         const int64_t e = t.in_edge[k];
         const R* xj = x_r + t.in_src[k] * stride;
-        R* w = grad_w + e * heads;
+        R* w = node.row(e);
         if (one_channel) {
           const Segment& seg = plan.segments[0];
           const cdouble a = seg.order < 0 ? std::conj(seg.power[e]) : seg.power[e];
@@ -750,6 +795,7 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
             const R p = g0 * x0 + g1 * x1, q = g1 * x0 - g0 * x1;
             w[h] = R(0) + s * (a_re * p + a_im * q);
           }
+          node.row_done(e, t.in_src[k]);
           continue;
         }
         std::fill(w, w + heads, R(0));
@@ -760,9 +806,45 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
           w[seg.head] += s * weighted_dot<R, complex>(gi + at, xj + at, lanes * seg.channels,
                                                       R(a.real()), R(a.imag()));
         }
+        node.row_done(e, t.in_src[k]);
       }
+      node.done();
     }
   });
+}
+
+template <class T>
+void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
+                     const T* x, core::real_t<T>* grad_w, int64_t channels) {
+  weight_gradient<T>(plan, t, row_scale, g, x,
+                     StoreWeights<core::real_t<T>>{grad_w, plan.heads}, channels);
+}
+
+// out_i = s_i sum_{e = j -> i} w[e, h] rot_e^k x_j (s_i = 1 / max(count_i, 1) for a mean, else
+// 1; w null: unweighted), by destination.
+template <class T, bool kWeighted>
+void aggregate_rows(const Plan& plan, const Topology& t, bool mean, const core::real_t<T>* w,
+                    const T* x, T* out, int64_t channels) {
+  const double* inv = t.inv_in_count.data();
+  const auto row_scale = [inv, mean](int64_t r) { return mean ? inv[r] : 1.0; };
+  segmented_csr<T, kWeighted>(plan, t.num_nodes, t.in_ptr.data(), t.in_src.data(),
+                              t.in_edge.data(), false, w, UnitScale{}, row_scale, x, out, channels);
+}
+
+// Its input gradient: grad_x_j = sum_{e = j -> i} conj(w[e, h] rot_e^k) s_i g_i, by source.
+template <class T, bool kWeighted>
+void aggregate_input_gradient(const Plan& plan, const Topology& t, bool mean,
+                              const core::real_t<T>* w, const T* g, T* gx, int64_t channels) {
+  const double* inv = t.inv_in_count.data();
+  const int64_t* out_dst = t.out_dst.data();
+  const auto run = [&](auto slot_scale) {
+    segmented_csr<T, kWeighted>(plan, t.num_nodes, t.out_ptr.data(), out_dst, t.out_edge.data(),
+                                true, w, slot_scale, UnitScale{}, g, gx, channels);
+  };
+  if (mean)
+    run([inv, out_dst](int64_t k) { return inv[out_dst[k]]; });
+  else
+    run(UnitScale{});
 }
 
 template <class T, bool kWeighted>
@@ -772,15 +854,11 @@ Variable<T> rotated_aggregate_general(const Variable<T>& x, const Graph& graph,
   using R = core::real_t<T>;
   const Tensor<T>& xv = x.value();
   const int64_t channels = row_size(xv.shape());
-  const Topology& t = graph.topology();
   const bool mean = reduction == Reduction::kMean;
-  const R* w = kWeighted ? weights.value().data() : nullptr;
   auto out = Tensor<T>::uninitialized(xv.shape());
-  const double* inv = t.inv_in_count.data();
-  const auto row_scale = [inv, mean](int64_t r) { return mean ? inv[r] : 1.0; };
-  segmented_csr<T, kWeighted>(*plan, t.num_nodes, t.in_ptr.data(), t.in_src.data(),
-                              t.in_edge.data(), false, w, UnitScale{}, row_scale, xv.data(),
-                              out.data(), channels);
+  aggregate_rows<T, kWeighted>(*plan, graph.topology(), mean,
+                               kWeighted ? weights.value().data() : nullptr, xv.data(), out.data(),
+                               channels);
   Node<T>* px = x.node();
   Node<R>* pw = kWeighted ? weights.node() : nullptr;
   auto backward = [px, pw, plan = std::move(plan), topo = graph.topology_ptr(),
@@ -788,19 +866,9 @@ Variable<T> rotated_aggregate_general(const Variable<T>& x, const Graph& graph,
     const Topology& t = *topo;
     const R* w = kWeighted ? pw->value.data() : nullptr;
     if (px->requires_grad) {
-      // grad_x_j = sum_{e = j -> i} conj(w[e, h] rot_e^k) s_i g_i, by source.
       auto g = Tensor<T>::uninitialized(px->value.shape());
-      const double* inv = t.inv_in_count.data();
-      const int64_t* out_dst = t.out_dst.data();
-      const auto run = [&](auto slot_scale) {
-        segmented_csr<T, kWeighted>(*plan, t.num_nodes, t.out_ptr.data(), out_dst,
-                                    t.out_edge.data(), true, w, slot_scale, UnitScale{},
-                                    self.grad.data(), g.data(), channels);
-      };
-      if (mean)
-        run([inv, out_dst](int64_t k) { return inv[out_dst[k]]; });
-      else
-        run(UnitScale{});
+      aggregate_input_gradient<T, kWeighted>(*plan, t, mean, w, self.grad.data(), g.data(),
+                                             channels);
       core::send_grad(px, std::move(g));
     }
     if constexpr (kWeighted) {
@@ -1274,6 +1342,60 @@ void sum_outgoing_heads(const Topology& t, const R* graw, R* ga, int64_t ld) {
   });
 }
 
+// attention_aggregate's sink for the aggregation's weight gradient (see StoreWeights): slot
+// e = j -> i's row w = grad_alpha[e, :] becomes, through the softmax and the leaky_relu,
+//   graw_e = alpha_e (w - D_i) leaky_relu'(a_j + b_i),   grad_b_i = sum_{e -> i} graw_e,
+// where D_i = sum_{e -> i} alpha_e grad_alpha_e = Re <g_i, out_i> per head (`dot`, from the
+// aggregation's output): the softmax backward's per-node sum without its pass over the slots.
+// graw in edge order; grad_b into gb, rows ld apart.
+template <class R, int H>
+struct AttentionSink {
+  static constexpr int kHeads = H;
+  using HV = typename HeadVector<R, H>::type;
+  const R *alpha, *dot, *av, *bv;
+  int64_t ld;
+  R slope;
+  R *graw, *gb;
+
+  struct Node {
+    const R *alpha, *av;
+    int64_t ld;
+    R slope;
+    R *graw, *gb_row;
+    HV d, b, sum;
+    R row_buffer[H];
+
+    template <class W>
+    void put(int64_t e, int64_t j, W w) {
+      if constexpr (std::is_same_v<W, HV>) {
+        const HV zero{}, one = zero + R(1);
+        const HV positive = lane_positive(detail::load<HV>(av + j * ld) + b);
+        const HV gr =
+            detail::load<HV>(alpha + e * H) * (w - d) * (positive + slope * (one - positive));
+        detail::store(graw + e * H, gr);
+        sum += gr;
+      } else {
+        std::abort();  // unreachable: a kernel hands other widths only for other head counts
+      }
+    }
+    R* row(int64_t) { return row_buffer; }
+    void row_done(int64_t e, int64_t j) { put(e, j, detail::load<HV>(row_buffer)); }
+    void done() const { detail::store(gb_row, sum); }
+  };
+  Node node(int64_t i) const {
+    return {alpha,
+            av,
+            ld,
+            slope,
+            graw,
+            gb + i * ld,
+            detail::load<HV>(dot + i * H),
+            detail::load<HV>(bv + i * ld),
+            HV{},
+            {}};
+  }
+};
+
 // Runs f.template operator()<H>() for H = 1, 2, 4 or 8 and returns true; false for other counts.
 template <class F>
 bool with_vector_heads(int64_t heads, F&& f) {
@@ -1458,6 +1580,24 @@ void check_slope(R negative_slope, const char* op) {
     throw Error(std::string(op) + ": negative_slope " + std::to_string(double(negative_slope)) +
                 " is not finite");
 }
+
+// Checks [N, 2H] logits (and the slope) for additive_attention's paired form; returns H.
+template <class R>
+int64_t check_paired_logits(const Tensor<R>& ab, int64_t n, R negative_slope, const char* op) {
+  if (ab.rank() != 2 || ab.dim(0) != n || ab.dim(1) < 2 || ab.dim(1) % 2 != 0)
+    throw Error(std::string(op) + ": logits of shape " + ab.shape().to_string() + " must be [" +
+                std::to_string(n) + ", 2H] (per node the H source terms, then the H target terms)");
+  check_slope(negative_slope, op);
+  const int64_t heads = ab.dim(1) / 2;
+  check_scores(ab, 2 * heads, op, "logit", "node");
+  return heads;
+}
+
+// The target terms' columns of paired logits (or of their gradient); an empty tensor has no
+// storage to offset into.
+inline auto target_columns(int64_t heads) {
+  return [heads](auto* p) { return p ? p + heads : p; };
+}
 }  // namespace
 
 template <class R>
@@ -1497,16 +1637,9 @@ Variable<R> additive_attention(const Variable<R>& logits, const Graph& graph,
                                std::type_identity_t<R> negative_slope) {
   const char* op = "additive_attention";
   const Tensor<R>& ab = logits.value();
-  const int64_t n = graph.num_nodes();
-  if (ab.rank() != 2 || ab.dim(0) != n || ab.dim(1) < 2 || ab.dim(1) % 2 != 0)
-    throw Error(std::string(op) + ": logits of shape " + ab.shape().to_string() + " must be [" +
-                std::to_string(n) + ", 2H] (per node the H source terms, then the H target terms)");
-  check_slope(negative_slope, op);
-  const int64_t heads = ab.dim(1) / 2;
-  check_scores(ab, 2 * heads, op, "logit", "node");
+  const int64_t heads = check_paired_logits(ab, graph.num_nodes(), R(negative_slope), op);
   const R slope = negative_slope;
-  // The target terms' columns; an empty tensor has no storage to offset into.
-  const auto targets = [heads](auto* p) { return p ? p + heads : p; };
+  const auto targets = target_columns(heads);
   Tensor<R> out =
       additive_softmax(graph.topology(), ab.data(), targets(ab.data()), 2 * heads, heads, slope);
   Node<R>* pl = logits.node();
@@ -1518,6 +1651,96 @@ Variable<R> additive_attention(const Variable<R>& logits, const Graph& graph,
     core::send_grad(pl, std::move(g));
   };
   return core::make_result<R>(std::move(out), std::move(backward), logits);
+}
+
+// d[q] = sum_{r < len} g[q len + r] o[q len + r] for the heads q in [first, last) (all rows'
+// heads in a row); Len > 0 fixes len at compile time.
+template <class R, int Len>
+void head_dots(const R* __restrict g, const R* __restrict o, R* __restrict d, int64_t first,
+               int64_t last, int64_t runtime_len) {
+  const int64_t len = Len > 0 ? Len : runtime_len;
+  for (int64_t q = first; q < last; ++q) {
+    R sum = 0;
+    for (int64_t r = q * len; r < (q + 1) * len; ++r) sum += g[r] * o[r];
+    d[q] = sum;
+  }
+}
+
+template <class T>
+Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_t<T>>& logits,
+                                const Graph& graph, const RotationOrders& orders,
+                                std::type_identity_t<core::real_t<T>> negative_slope) {
+  using R = core::real_t<T>;
+  const char* op = "attention_aggregate";
+  const Tensor<T>& xv = x.value();
+  check_rows(xv.shape(), graph.num_nodes(), op, "x");
+  const int64_t channels = row_size(xv.shape());
+  check_orders_fit(orders, channels, op, "x");
+  check_orders_dtype<T>(orders, graph, op);
+  const Tensor<R>& ab = logits.value();
+  const int64_t heads = check_paired_logits(ab, graph.num_nodes(), R(negative_slope), op);
+  if (channels % heads != 0)
+    throw Error(std::string(op) + ": logits have " + std::to_string(heads) +
+                " heads, which must divide the " + std::to_string(channels) + " channels of x");
+  const R slope = negative_slope;
+#if CVGNN_GRAPH_VECTORS
+  if (heads == 1 || heads == 2 || heads == 4 || heads == 8) {
+    const Topology& t = graph.topology();
+    const auto targets = target_columns(heads);
+    auto alpha = std::make_shared<Tensor<R>>(
+        additive_softmax(t, ab.data(), targets(ab.data()), 2 * heads, heads, slope));
+    std::shared_ptr<Plan> plan = make_plan(orders, heads, graph);
+    auto out = Tensor<T>::uninitialized(xv.shape());
+    aggregate_rows<T, true>(*plan, t, false, alpha->data(), xv.data(), out.data(), channels);
+    Node<T>* px = x.node();
+    Node<R>* pl = logits.node();
+    auto backward = [px, pl, plan = std::move(plan), alpha = std::move(alpha),
+                     topo = graph.topology_ptr(), frames = graph.edge_frames_ptr(), heads, slope,
+                     channels, targets](Node<T>& self) {
+      const Topology& t = *topo;
+      if (px->requires_grad) {
+        auto gx = Tensor<T>::uninitialized(px->value.shape());
+        aggregate_input_gradient<T, true>(*plan, t, false, alpha->data(), self.grad.data(),
+                                          gx.data(), channels);
+        core::send_grad(px, std::move(gx));
+      }
+      if (!pl->requires_grad) return;
+      // D_i per head: Re <g_i, out_i>, a dot product of the rows' reals over the head's part.
+      const int64_t n = t.num_nodes, len = kLanes<T> * channels / heads;
+      auto dot = Tensor<R>::uninitialized(Shape{n, heads});
+      const R* g = reals(self.grad.data());
+      const R* o = reals(self.value.data());
+      R* d = dot.data();
+      detail::for_row_blocks(n, heads * len, [=](int64_t first, int64_t last) {
+        switch (len) {  // the common head widths unrolled
+          case 2:
+            return head_dots<R, 2>(g, o, d, first * heads, last * heads, len);
+          case 4:
+            return head_dots<R, 4>(g, o, d, first * heads, last * heads, len);
+          case 8:
+            return head_dots<R, 8>(g, o, d, first * heads, last * heads, len);
+          case 16:
+            return head_dots<R, 16>(g, o, d, first * heads, last * heads, len);
+          default:
+            return head_dots<R, 0>(g, o, d, first * heads, last * heads, len);
+        }
+      });
+      auto graw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});
+      auto gl = Tensor<R>::uninitialized(pl->value.shape());
+      const R* ab = pl->value.data();
+      with_vector_heads(heads, [&]<int H>() {
+        const AttentionSink<R, H> sink{alpha->data(), dot.data(), ab,          targets(ab),
+                                       2 * heads,     slope,      graw.data(), targets(gl.data())};
+        weight_gradient<T>(*plan, t, nullptr, self.grad.data(), px->value.data(), sink, channels);
+        sum_outgoing_heads<R, H>(t, graw.data(), gl.data(), 2 * heads);
+      });
+      core::send_grad(pl, std::move(gl));
+    };
+    return core::make_result<T>(std::move(out), std::move(backward), x, logits);
+  }
+#endif
+  return rotated_aggregate(x, graph, orders, Reduction::kSum,
+                           additive_attention(logits, graph, slope));
 }
 
 template <class T>
@@ -1609,6 +1832,8 @@ Variable<T> rotate_edges(const Variable<T>& edge_values, const Graph& graph,
   template Variable<T> rotated_aggregate(const Variable<T>&, const Graph&, const RotationOrders&, \
                                          Reduction, const Variable<core::real_t<T>>&);            \
   template Variable<T> edge_sum(const Variable<T>&, const Graph&);                                \
+  template Variable<T> attention_aggregate(const Variable<T>&, const Variable<core::real_t<T>>&,  \
+                                           const Graph&, const RotationOrders&, core::real_t<T>); \
   template Variable<T> rotate_edges(const Variable<T>&, const Graph&, const RotationOrders&);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)

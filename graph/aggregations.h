@@ -13,6 +13,7 @@
 //   additive_attention(a, b, G, slope)   alpha = edge_softmax(leaky_relu(a_j + b_i)) per edge
 //   e = j -> i and head, from per-node logits (GAT's scores), without building the scores;
 //   additive_attention([a b], G, slope) takes both in one [N, 2H] tensor
+//   attention_aggregate(x, [a b], G, orders, slope)   rotated_aggregate weighted by it, one op
 //   edge_sum / edge_max / edge_min (e, G)   per-node reductions of edge rows over incoming
 //   edges scatter_max / scatter_min (src, index, N)   the same over any index, like scatter_sum
 //   rotate_edges(e, G, orders)   out[e, c] = rot_e^{k_c} * e[e, c]
@@ -73,6 +74,18 @@ core::Variable<R> additive_attention(const core::Variable<R>& source_logits,
 template <class R>
 core::Variable<R> additive_attention(const core::Variable<R>& logits, const Graph& graph,
                                      std::type_identity_t<R> negative_slope);
+
+// rotated_aggregate(x, G, orders, kSum, additive_attention(logits, G, negative_slope)) as one op
+// (a GAT layer's aggregation; what nn::aggregate runs for Message::scored_additive with paired
+// logits): the same values, and the same gradients up to rounding, with the softmax's backward
+// folded into the aggregation's weight gradient: no [E, H] gradient of the weights is written,
+// and the softmax's per-node sum is taken as Re <g_i, out_i> per head instead of over the edges.
+// x: [N, C], logits: [N, 2H] with H dividing C, orders: dim C. Errors as the two ops'.
+template <class T>
+core::Variable<T> attention_aggregate(const core::Variable<T>& x,
+                                      const core::Variable<core::real_t<T>>& logits,
+                                      const Graph& graph, const RotationOrders& orders,
+                                      std::type_identity_t<core::real_t<T>> negative_slope);
 
 // out_i = sum over incoming edges of edge_values[e] (in CSR order); [E, ...] -> [N, ...].
 template <class T>

@@ -213,6 +213,11 @@ core::Variable<T> aggregate(const Message<T>& m, const graph::Graph& g, Aggregat
                                        "Message::scored_additive"));
 
   core::Variable<R> weights = m.weights();
+  // A GAT layer's aggregation: the attention and the weighted sum as one op.
+  if (aggregation == Aggregation::kSoftmax && m.is_lazy() && !weights.defined() &&
+      m.paired_logits().defined())
+    return graph::attention_aggregate(m.values(), m.paired_logits(), g, m.orders(),
+                                      R(m.negative_slope()));
   if (aggregation == Aggregation::kSoftmax) {
     const core::Variable<R> alpha =
         m.scores().defined() ? graph::edge_softmax(m.scores(), g)

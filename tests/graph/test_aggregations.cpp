@@ -441,6 +441,101 @@ TEST_CASE("additive_attention: gradcheck and its errors", "[aggregations][gradch
   CHECK(alpha.value()[0] + alpha.value()[4] == Approx(1.0).epsilon(1e-14));
 }
 
+TEST_CASE("attention_aggregate equals rotated_aggregate weighted by additive_attention",
+          "[aggregations][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 311);
+  // Values bit for bit (the same kernels), gradients to rounding: the fused backward takes the
+  // softmax's per-node sum as Re <g_i, out_i> instead of summing over the edges.
+  auto check = [&]<class T>(const Graph& g, const RotationOrders& orders, int64_t heads,
+                            double spread, double slope) {
+    using R = real_t<T>;
+    const int64_t n = g.num_nodes(), c = orders.dim();
+    Variable<T> x(random_tensor<T>(Shape{n, c}, gen), true);
+    Variable<R> logits(Tensor<R>::uniform(Shape{n, 2 * heads}, gen, -spread, spread), true);
+    const Tensor<T> gy = random_tensor<T>(Shape{n, c}, gen);
+    Variable<T> x2(x.value(), true);
+    Variable<R> logits2(logits.value(), true);
+    auto composed = rotated_aggregate(
+        x2, g, orders, Reduction::kSum, additive_attention(logits2, g, R(slope)));
+    auto fused = cvgnn::graph::attention_aggregate(x, logits, g, orders, R(slope));
+    REQUIRE(fused.shape() == Shape{n, c});
+    CHECK(max_abs_diff(composed.value(), fused.value()) == 0.0);
+    composed.backward(gy);
+    fused.backward(gy);
+    CHECK(max_abs_diff(x2.grad(), x.grad()) == 0.0);
+    const double tol = tolerance<T>() * std::max(1.0, spread) * double(c + 1);
+    CHECK(max_abs_diff(logits2.grad(), logits.grad()) <= tol * (1.0 + max_abs(logits2.grad())));
+  };
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t n = trial < 3 ? trial : random_size(gen);
+    const Graph g = random_graph(n, gen);
+    // 1, 2, 4 and 8 heads run the fused kernels; 3 and 5 the composition.
+    const int64_t heads = std::array<int64_t, 6>{1, 2, 3, 4, 5, 8}[gen.below(6)];
+    const int64_t per_head = 1 + int64_t(gen.below(trial % 2 ? 9 : 3));
+    // Uniform order 1 (the packed and wide kernels) or mixed orders (the general path).
+    const RotationOrders orders =
+        trial % 3 == 0 ? RotationOrders::parse(std::to_string(per_head * heads) + "x1")
+                       : RotationOrders::parse(std::to_string(heads) + "x0+" +
+                                               std::to_string(heads * (per_head - 1) + heads) +
+                                               "x-2");
+    const double spread = trial % 5 == 0 ? 1e2 : 3.0;
+    const double slope = trial % 4 == 0 ? 0.0 : gen.uniform(-0.5, 1.0);
+    INFO("trial " << trial << " nodes " << n << " heads " << heads << " orders "
+                  << orders.to_string() << " spread " << spread << " slope " << slope);
+    check.operator()<cdouble>(g, orders, heads, spread, slope);
+    check.operator()<cfloat>(g, orders, heads, spread, slope);
+    if (trial % 3 != 0) {  // real features: order 0 only
+      const RotationOrders invariant = RotationOrders::uniform(orders.dim(), 0);
+      check.operator()<double>(g, invariant, heads, spread, slope);
+    }
+  }
+}
+
+TEST_CASE("attention_aggregate: gradcheck and its errors", "[aggregations][gradcheck][errors]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 312);
+  for (int trial = 0; trial < 40; ++trial) {
+    const Graph g = small_graph(gen);
+    const int64_t n = g.num_nodes();
+    const int64_t heads = trial % 2 ? 2 : 1;
+    const RotationOrders orders = RotationOrders::parse(trial % 3 ? "4x1" : "1x0+2x1+1x-2");
+    GradcheckFn fn = [&](const std::vector<AnyVariable>& in) -> AnyVariable {
+      auto y = cvgnn::graph::attention_aggregate(as_complex(in[0]), as_real(in[1]), g, orders, 0.2);
+      return core::mul(core::mul(y, core::conj(y)), as_complex(in[0]));  // not only linear seeds
+    };
+    expect_gradcheck(fn,
+                     {random_tensor<cdouble>(Shape{n, 4}, gen),
+                      random_tensor<double>(Shape{n, 2 * heads}, gen)},
+                     "attention_aggregate trial " + std::to_string(trial));
+  }
+  const Graph g(3, EdgeList{{1, 0, 2}, {0, 1, 0}});  // no rotations: order 0 channels
+  const auto orders = RotationOrders::uniform(4, 0);
+  const Variable<cdouble> x(Tensor<cdouble>(Shape{3, 4}));
+  CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(
+                        x, Variable<double>(Tensor<double>(Shape{3, 2})), g,
+                        RotationOrders::uniform(4, 1), 0.2),
+                    Contains("attention_aggregate: channels of order != 0"));
+  CHECK_THROWS_WITH(
+      cvgnn::graph::attention_aggregate(x, Variable<double>(Tensor<double>(Shape{3, 3})), g,
+                                        orders, 0.2),
+      Contains("attention_aggregate: logits of shape [3, 3] must be [3, 2H]"));
+  CHECK_THROWS_WITH(
+      cvgnn::graph::attention_aggregate(x, Variable<double>(Tensor<double>(Shape{3, 6})), g,
+                                        orders, 0.2),
+      Contains("3 heads, which must divide the 4 channels"));
+  CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(Variable<cdouble>(Tensor<cdouble>(Shape{2, 4})),
+                                                      Variable<double>(Tensor<double>(Shape{3, 2})),
+                                                      g, orders, 0.2),
+                    Contains("attention_aggregate"));
+  Tensor<double> bad(Shape{3, 2});
+  bad[3] = NAN;
+  CHECK_THROWS_WITH(
+      cvgnn::graph::attention_aggregate(x, Variable<double>(bad), g, orders, 0.2),
+      Contains("attention_aggregate: logit nan of node 1 is not finite"));
+  CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(
+                        x, Variable<double>(Tensor<double>(Shape{3, 2})), g, orders, INFINITY),
+                    Contains("negative_slope inf"));
+}
+
 TEST_CASE("edge_sum, edge_max, edge_min and scatter_max / min equal naive loops",
           "[aggregations][property]") {
   CVGNN_PROPERTY_GENERATOR(gen, 307);
