@@ -11,6 +11,7 @@
 #include <limits>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "cvgnn/core/error.h"
@@ -372,11 +373,41 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
 // out_row(r)[segment] = row_scale(r) * sum_{slots k of r} coefficient_segment(k) * in_row(other[k])
 // for every segment: the forward pass (in-CSR, conjugate = false) and the input gradient
 // (out-CSR, conjugate = true) of rotated_aggregate.
+// The one-segment path's coefficients (below) for every slot of a CSR: w_e rot_e^k, conjugated
+// as the pass needs, times the slot's scale, as interleaved reals [2 * slots].
+template <class R, class SlotScale>
+std::unique_ptr<R[]> coefficient_table(const Segment& seg, bool conjugate, int64_t slots,
+                                       const int64_t* edge, const R* weight, SlotScale slot_scale) {
+  std::unique_ptr<R[]> table(new R[size_t(2 * slots)]);
+  R* c = table.get();
+  const auto fill = [&](auto coefficient) {
+    detail::for_row_blocks(slots, 2, [&](int64_t first, int64_t last) {
+      for (int64_t k = first; k < last; ++k) {
+        const cdouble a = coefficient(k);
+        c[2 * k] = R(a.real());
+        c[2 * k + 1] = R(a.imag());
+      }
+    });
+  };
+  if (conjugate != (seg.order < 0))
+    fill(SlotCoefficient<true, true, R, SlotScale>{edge, seg.power, weight, 1, 0, slot_scale});
+  else
+    fill(SlotCoefficient<true, false, R, SlotScale>{edge, seg.power, weight, 1, 0, slot_scale});
+  return table;
+}
+
+// True if segmented_csr takes its one-segment path (with a coefficient table) for this plan.
+template <class T>
+bool uses_coefficient_table(const Plan& plan) {
+  return core::is_complex_v<T> && plan.heads == 1 && plan.segments.size() == 1 &&
+         plan.segments[0].order != 0;
+}
+
 template <class T, bool kWeighted, class SlotScale, class RowScale>
 void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int64_t* other,
                    const int64_t* edge, bool conjugate, const core::real_t<T>* weight,
-                   SlotScale slot_scale, RowScale row_scale, const T* in, T* out,
-                   int64_t channels) {
+                   SlotScale slot_scale, RowScale row_scale, const T* in, T* out, int64_t channels,
+                   const core::real_t<T>* cached_table = nullptr) {
   using R = core::real_t<T>;
 #if CVGNN_GRAPH_VECTORS
   if constexpr (kWeighted) {
@@ -398,24 +429,13 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
       // coefficients w_e rot_e^k (times the slot's scale) first, one pass in slot order, then
       // the rows read them in order. Built inside the row loop from the edge's rotation and
       // weight (in edge order, so scattered for the out-CSR), they were most of its time. The
-      // same values rounded the same way, so the same bits.
-      const Segment& seg = plan.segments[0];
-      const int64_t slots = ptr[rows];
-      const std::unique_ptr<R[]> table(new R[size_t(2 * slots)]);
-      R* c = table.get();
-      const auto fill = [&](auto coefficient) {
-        detail::for_row_blocks(slots, 2, [&](int64_t first, int64_t last) {
-          for (int64_t k = first; k < last; ++k) {
-            const cdouble a = coefficient(k);
-            c[2 * k] = R(a.real());
-            c[2 * k + 1] = R(a.imag());
-          }
-        });
-      };
-      if (conjugate != (seg.order < 0))
-        fill(SlotCoefficient<true, true, R, SlotScale>{edge, seg.power, weight, 1, 0, slot_scale});
-      else
-        fill(SlotCoefficient<true, false, R, SlotScale>{edge, seg.power, weight, 1, 0, slot_scale});
+      // same values rounded the same way, so the same bits. Weights that are a constant of the
+      // graph bring the table from Graph::memo (`cached_table`).
+      std::unique_ptr<R[]> table;
+      if (!cached_table)
+        table =
+            coefficient_table<R>(plan.segments[0], conjugate, ptr[rows], edge, weight, slot_scale);
+      const R* c = cached_table ? cached_table : table.get();
       const auto coefficient = [c](int64_t k) { return std::complex<R>(c[2 * k], c[2 * k + 1]); };
       detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
         for (int64_t r = first; r < last; ++r)
@@ -771,8 +791,7 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       const cdouble* power = plan.segments[0].power;
       const bool conj = plan.segments[0].order < 0;
       detail::for_row_blocks(t.num_nodes, stride, [=](int64_t first, int64_t last) {
-        one_channel_weight_gradient_block(in, row_scale, power, conj, g_r, x_r, sink, first,
-                                          last);
+        one_channel_weight_gradient_block(in, row_scale, power, conj, g_r, x_r, sink, first, last);
       });
       return;
     }
@@ -816,30 +835,32 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
 template <class T>
 void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
                      const T* x, core::real_t<T>* grad_w, int64_t channels) {
-  weight_gradient<T>(plan, t, row_scale, g, x,
-                     StoreWeights<core::real_t<T>>{grad_w, plan.heads}, channels);
+  weight_gradient<T>(plan, t, row_scale, g, x, StoreWeights<core::real_t<T>>{grad_w, plan.heads},
+                     channels);
 }
 
 // out_i = s_i sum_{e = j -> i} w[e, h] rot_e^k x_j (s_i = 1 / max(count_i, 1) for a mean, else
 // 1; w null: unweighted), by destination.
 template <class T, bool kWeighted>
 void aggregate_rows(const Plan& plan, const Topology& t, bool mean, const core::real_t<T>* w,
-                    const T* x, T* out, int64_t channels) {
+                    const T* x, T* out, int64_t channels,
+                    const core::real_t<T>* cached_table = nullptr) {
   const double* inv = t.inv_in_count.data();
   const auto row_scale = [inv, mean](int64_t r) { return mean ? inv[r] : 1.0; };
-  segmented_csr<T, kWeighted>(plan, t.num_nodes, t.in_ptr.data(), t.in_src.data(),
-                              t.in_edge.data(), false, w, UnitScale{}, row_scale, x, out, channels);
+  segmented_csr<T, kWeighted>(plan, t.num_nodes, t.in_ptr.data(), t.in_src.data(), t.in_edge.data(),
+                              false, w, UnitScale{}, row_scale, x, out, channels, cached_table);
 }
 
 // Its input gradient: grad_x_j = sum_{e = j -> i} conj(w[e, h] rot_e^k) s_i g_i, by source.
 template <class T, bool kWeighted>
 void aggregate_input_gradient(const Plan& plan, const Topology& t, bool mean,
-                              const core::real_t<T>* w, const T* g, T* gx, int64_t channels) {
+                              const core::real_t<T>* w, const T* g, T* gx, int64_t channels,
+                              const core::real_t<T>* cached_table = nullptr) {
   const double* inv = t.inv_in_count.data();
   const int64_t* out_dst = t.out_dst.data();
   const auto run = [&](auto slot_scale) {
     segmented_csr<T, kWeighted>(plan, t.num_nodes, t.out_ptr.data(), out_dst, t.out_edge.data(),
-                                true, w, slot_scale, UnitScale{}, g, gx, channels);
+                                true, w, slot_scale, UnitScale{}, g, gx, channels, cached_table);
   };
   if (mean)
     run([inv, out_dst](int64_t k) { return inv[out_dst[k]]; });
@@ -847,28 +868,65 @@ void aggregate_input_gradient(const Plan& plan, const Topology& t, bool mean,
     run(UnitScale{});
 }
 
+// The coefficient tables (segmented_csr's one-segment path) of weights that are a constant of
+// the graph, from Graph::memo under `key`: built on first use exactly as segmented_csr builds
+// them per call, so the same bits. Both null when there is no key or the plan has no table.
+template <class R>
+struct CachedTables {
+  std::shared_ptr<const std::unique_ptr<R[]>> in, out;
+};
+
+template <class T>
+CachedTables<core::real_t<T>> cached_tables(const Graph& graph, const Plan& plan, bool mean,
+                                            const core::real_t<T>* w, std::string_view key) {
+  using R = core::real_t<T>;
+  using Table = std::unique_ptr<R[]>;
+  CachedTables<R> tables;
+  if (key.empty() || !uses_coefficient_table<T>(plan)) return tables;
+  const Topology& t = graph.topology();
+  const Segment& seg = plan.segments[0];
+  const std::string base = std::string(key) + ".cvgnn.coefficients.order" +
+                           std::to_string(seg.order) + (sizeof(R) == 4 ? ".f32" : ".f64");
+  tables.in = graph.memo<Table>(base + ".in", [&] {
+    return coefficient_table<R>(seg, false, t.num_edges(), t.in_edge.data(), w, UnitScale{});
+  });
+  tables.out = graph.memo<Table>(base + (mean ? ".out.mean" : ".out.sum"), [&] {
+    const double* inv = t.inv_in_count.data();
+    const int64_t* out_dst = t.out_dst.data();
+    if (mean)
+      return coefficient_table<R>(seg, true, t.num_edges(), t.out_edge.data(), w,
+                                  [inv, out_dst](int64_t k) { return inv[out_dst[k]]; });
+    return coefficient_table<R>(seg, true, t.num_edges(), t.out_edge.data(), w, UnitScale{});
+  });
+  return tables;
+}
+
 template <class T, bool kWeighted>
 Variable<T> rotated_aggregate_general(const Variable<T>& x, const Graph& graph,
                                       std::shared_ptr<Plan> plan, Reduction reduction,
-                                      const Variable<core::real_t<T>>& weights) {
+                                      const Variable<core::real_t<T>>& weights,
+                                      std::string_view constant_weights_key = {}) {
   using R = core::real_t<T>;
   const Tensor<T>& xv = x.value();
   const int64_t channels = row_size(xv.shape());
   const bool mean = reduction == Reduction::kMean;
+  const R* wv = kWeighted ? weights.value().data() : nullptr;
+  CachedTables<R> tables;
+  if constexpr (kWeighted) tables = cached_tables<T>(graph, *plan, mean, wv, constant_weights_key);
   auto out = Tensor<T>::uninitialized(xv.shape());
-  aggregate_rows<T, kWeighted>(*plan, graph.topology(), mean,
-                               kWeighted ? weights.value().data() : nullptr, xv.data(), out.data(),
-                               channels);
+  aggregate_rows<T, kWeighted>(*plan, graph.topology(), mean, wv, xv.data(), out.data(), channels,
+                               tables.in ? tables.in->get() : nullptr);
   Node<T>* px = x.node();
   Node<R>* pw = kWeighted ? weights.node() : nullptr;
   auto backward = [px, pw, plan = std::move(plan), topo = graph.topology_ptr(),
-                   frames = graph.edge_frames_ptr(), mean, channels](Node<T>& self) {
+                   frames = graph.edge_frames_ptr(), mean, channels,
+                   out_table = std::move(tables.out)](Node<T>& self) {
     const Topology& t = *topo;
     const R* w = kWeighted ? pw->value.data() : nullptr;
     if (px->requires_grad) {
       auto g = Tensor<T>::uninitialized(px->value.shape());
       aggregate_input_gradient<T, kWeighted>(*plan, t, mean, w, self.grad.data(), g.data(),
-                                             channels);
+                                             channels, out_table ? out_table->get() : nullptr);
       core::send_grad(px, std::move(g));
     }
     if constexpr (kWeighted) {
@@ -1438,7 +1496,8 @@ void check_scores(const Tensor<R>& s, int64_t heads, const char* op, const char*
 template <class T>
 Variable<T> rotated_aggregate(const Variable<T>& x, const Graph& graph,
                               const RotationOrders& orders, Reduction reduction,
-                              const Variable<core::real_t<T>>& edge_weights) {
+                              const Variable<core::real_t<T>>& edge_weights,
+                              std::string_view constant_weights_key) {
   const char* op = "rotated_aggregate";
   const Tensor<T>& xv = x.value();
   check_rows(xv.shape(), graph.num_nodes(), op, "x");
@@ -1446,6 +1505,10 @@ Variable<T> rotated_aggregate(const Variable<T>& x, const Graph& graph,
   check_orders_fit(orders, channels, op, "x");
   check_orders_dtype<T>(orders, graph, op);
   const bool mean = reduction == Reduction::kMean;
+  if (!constant_weights_key.empty() && (!edge_weights.defined() || edge_weights.requires_grad()))
+    throw Error(std::string(op) + ": constant_weights_key \"" + std::string(constant_weights_key) +
+                "\" names weights that are a constant of the graph, but the edge_weights " +
+                (edge_weights.defined() ? "require grad" : "are undefined"));
   if (!edge_weights.defined()) {
     if constexpr (core::is_complex_v<T>)
       if (mean && orders.is_uniform(1)) return rotated_mean(x, graph);
@@ -1462,7 +1525,7 @@ Variable<T> rotated_aggregate(const Variable<T>& x, const Graph& graph,
     throw Error(std::string(op) + ": edge_weights has " + std::to_string(heads) +
                 " heads, which must divide the " + std::to_string(channels) + " channels of x");
   return rotated_aggregate_general<T, true>(x, graph, make_plan(orders, heads, graph), reduction,
-                                            edge_weights);
+                                            edge_weights, constant_weights_key);
 }
 
 template <class R>
@@ -1830,7 +1893,8 @@ Variable<T> rotate_edges(const Variable<T>& edge_values, const Graph& graph,
 
 #define CVGNN_INSTANTIATE(T)                                                                      \
   template Variable<T> rotated_aggregate(const Variable<T>&, const Graph&, const RotationOrders&, \
-                                         Reduction, const Variable<core::real_t<T>>&);            \
+                                         Reduction, const Variable<core::real_t<T>>&,             \
+                                         std::string_view);                                       \
   template Variable<T> edge_sum(const Variable<T>&, const Graph&);                                \
   template Variable<T> attention_aggregate(const Variable<T>&, const Variable<core::real_t<T>>&,  \
                                            const Graph&, const RotationOrders&, core::real_t<T>); \

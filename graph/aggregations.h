@@ -25,6 +25,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string_view>
 #include <type_traits>
 
 #include "cvgnn/core/index.h"
@@ -43,11 +44,17 @@ enum class Reduction { kSum, kMean };
 //   grad_w[e, h] = s_i * Re(sum_{c in head h} g_i[c] * conj(rot_ij^{k_c} x_j[c])),
 // with s_i = 1 (kSum) or 1 / max(count_i, 1) (kMean).
 // Uniform order 1 (or 0) without weights runs the rotated_mean (mean_aggregate) kernels.
+// constant_weights_key: for weights that are a constant of the graph (no gradient, the same
+// values whenever the key is used with this graph, such as a GCN layer's normalisation from
+// Graph::memo), a Graph::memo key under which the per-edge coefficients w_e rot_e^k the kernels
+// build from them are kept, instead of being rebuilt on every call (the same bits either way).
+// A key with weights that require grad, or without weights, is a core::Error.
 template <class T>
 core::Variable<T> rotated_aggregate(const core::Variable<T>& x, const Graph& graph,
                                     const RotationOrders& orders,
                                     Reduction reduction = Reduction::kSum,
-                                    const core::Variable<core::real_t<T>>& edge_weights = {});
+                                    const core::Variable<core::real_t<T>>& edge_weights = {},
+                                    std::string_view constant_weights_key = {});
 
 // Softmax over each node's incoming edges, per head: scores [E, H] (or [E]) real, result of the
 // same shape. Stable for every finite input (the node's maximum is subtracted first); a score of

@@ -50,7 +50,9 @@ Message<std::complex<R>> ComplexGCNConv<R>::message(const EdgeInputs<C>& edges) 
     for (int64_t e = 0; e < g.num_edges(); ++e) w[e] = s[size_t(src[e])] * s[size_t(dst[e])];
     return w;
   });
-  return edges.rotated_x_j().weighted(core::Variable<R>(core::Tensor<R>(*weights)));
+  // Named as a constant, so that the aggregation keeps its w_e rot_e tables in Graph::memo too.
+  return edges.rotated_x_j().weighted(core::Variable<R>(core::Tensor<R>(*weights)),
+                                      memo_key<R>("edge_weights"));
 }
 
 template <class R>

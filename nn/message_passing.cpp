@@ -90,6 +90,19 @@ Message<T> Message<T>::weighted(core::Variable<R> weights) const {
                       std::to_string(channels()) + " channels, got " + weights.shape().to_string());
   Message m = *this;
   m.weights_ = weights_.defined() ? core::Variable<R>(weights_ * weights) : std::move(weights);
+  m.constant_weights_key_.clear();  // a product with other weights is not the named constant
+  return m;
+}
+
+template <class T>
+Message<T> Message<T>::weighted(core::Variable<R> weights, std::string constant_key) const {
+  if (constant_key.empty()) throw core::Error("Message::weighted: the constant's key is empty");
+  if (weights.requires_grad())
+    throw core::Error("Message::weighted: weights named as a constant of the graph (\"" +
+                      constant_key + "\") must not require grad");
+  const bool alone = !weights_.defined();
+  Message m = weighted(std::move(weights));
+  if (alone) m.constant_weights_key_ = std::move(constant_key);
   return m;
 }
 
@@ -242,7 +255,11 @@ core::Variable<T> aggregate(const Message<T>& m, const graph::Graph& g, Aggregat
   }
   const graph::Reduction reduction =
       aggregation == Aggregation::kMean ? graph::Reduction::kMean : graph::Reduction::kSum;
-  if (m.is_lazy()) return graph::rotated_aggregate(m.values(), g, m.orders(), reduction, weights);
+  if (m.is_lazy())
+    return graph::rotated_aggregate(m.values(), g, m.orders(), reduction, weights,
+                                    aggregation == Aggregation::kSoftmax
+                                        ? std::string_view()
+                                        : std::string_view(m.constant_weights_key()));
   core::Variable<T> values = m.values();
   if (weights.defined()) values = scale_heads(values, weights);
   return reduction == graph::Reduction::kMean ? graph::edge_mean(values, g)

@@ -25,6 +25,7 @@
 
 #include <complex>
 #include <cstdint>
+#include <string>
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
@@ -49,6 +50,11 @@ class Message {
 
   // Scales the channels of head h of edge e by weights[e, h] ([E, H], H divides C; order 0).
   Message weighted(core::Variable<R> weights) const;
+  // The same for weights that are a constant of the graph under `constant_key` (no gradient; the
+  // same values whenever the key is used with a graph, such as a GCN's normalisation kept in
+  // Graph::memo under that key): the aggregation keeps what it builds from them in Graph::memo
+  // too (graph::rotated_aggregate's constant_weights_key), rather than rebuilding it per call.
+  Message weighted(core::Variable<R> weights, std::string constant_key) const;
   // Attention logits [E, H] for Aggregation::kSoftmax (order 0).
   Message scored(core::Variable<R> scores) const;
   // GAT's additive logits for Aggregation::kSoftmax, from per-node terms [N, H] (order 0):
@@ -69,6 +75,7 @@ class Message {
   const core::Variable<R>& target_logits() const { return target_logits_; }
   const core::Variable<R>& paired_logits() const { return paired_logits_; }  // [N, 2H] or none
   double negative_slope() const { return negative_slope_; }
+  const std::string& constant_weights_key() const { return constant_weights_key_; }  // or ""
   bool is_scored() const {
     return scores_.defined() || source_logits_.defined() || paired_logits_.defined();
   }
@@ -82,6 +89,7 @@ class Message {
   core::Variable<R> weights_, scores_;
   core::Variable<R> source_logits_, target_logits_, paired_logits_;
   double negative_slope_ = 0.2;
+  std::string constant_weights_key_;
 };
 
 // What message() sees: the graph, the propagated features and per-edge gathers of them.

@@ -455,8 +455,8 @@ TEST_CASE("attention_aggregate equals rotated_aggregate weighted by additive_att
     const Tensor<T> gy = random_tensor<T>(Shape{n, c}, gen);
     Variable<T> x2(x.value(), true);
     Variable<R> logits2(logits.value(), true);
-    auto composed = rotated_aggregate(
-        x2, g, orders, Reduction::kSum, additive_attention(logits2, g, R(slope)));
+    auto composed =
+        rotated_aggregate(x2, g, orders, Reduction::kSum, additive_attention(logits2, g, R(slope)));
     auto fused = cvgnn::graph::attention_aggregate(x, logits, g, orders, R(slope));
     REQUIRE(fused.shape() == Shape{n, c});
     CHECK(max_abs_diff(composed.value(), fused.value()) == 0.0);
@@ -474,10 +474,10 @@ TEST_CASE("attention_aggregate equals rotated_aggregate weighted by additive_att
     const int64_t per_head = 1 + int64_t(gen.below(trial % 2 ? 9 : 3));
     // Uniform order 1 (the packed and wide kernels) or mixed orders (the general path).
     const RotationOrders orders =
-        trial % 3 == 0 ? RotationOrders::parse(std::to_string(per_head * heads) + "x1")
-                       : RotationOrders::parse(std::to_string(heads) + "x0+" +
-                                               std::to_string(heads * (per_head - 1) + heads) +
-                                               "x-2");
+        trial % 3 == 0
+            ? RotationOrders::parse(std::to_string(per_head * heads) + "x1")
+            : RotationOrders::parse(std::to_string(heads) + "x0+" +
+                                    std::to_string(heads * (per_head - 1) + heads) + "x-2");
     const double spread = trial % 5 == 0 ? 1e2 : 3.0;
     const double slope = trial % 4 == 0 ? 0.0 : gen.uniform(-0.5, 1.0);
     INFO("trial " << trial << " nodes " << n << " heads " << heads << " orders "
@@ -502,38 +502,83 @@ TEST_CASE("attention_aggregate: gradcheck and its errors", "[aggregations][gradc
       auto y = cvgnn::graph::attention_aggregate(as_complex(in[0]), as_real(in[1]), g, orders, 0.2);
       return core::mul(core::mul(y, core::conj(y)), as_complex(in[0]));  // not only linear seeds
     };
-    expect_gradcheck(fn,
-                     {random_tensor<cdouble>(Shape{n, 4}, gen),
-                      random_tensor<double>(Shape{n, 2 * heads}, gen)},
-                     "attention_aggregate trial " + std::to_string(trial));
+    expect_gradcheck(
+        fn,
+        {random_tensor<cdouble>(Shape{n, 4}, gen), random_tensor<double>(Shape{n, 2 * heads}, gen)},
+        "attention_aggregate trial " + std::to_string(trial));
   }
   const Graph g(3, EdgeList{{1, 0, 2}, {0, 1, 0}});  // no rotations: order 0 channels
   const auto orders = RotationOrders::uniform(4, 0);
   const Variable<cdouble> x(Tensor<cdouble>(Shape{3, 4}));
+  CHECK_THROWS_WITH(
+      cvgnn::graph::attention_aggregate(x, Variable<double>(Tensor<double>(Shape{3, 2})), g,
+                                        RotationOrders::uniform(4, 1), 0.2),
+      Contains("attention_aggregate: channels of order != 0"));
   CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(
-                        x, Variable<double>(Tensor<double>(Shape{3, 2})), g,
-                        RotationOrders::uniform(4, 1), 0.2),
-                    Contains("attention_aggregate: channels of order != 0"));
-  CHECK_THROWS_WITH(
-      cvgnn::graph::attention_aggregate(x, Variable<double>(Tensor<double>(Shape{3, 3})), g,
-                                        orders, 0.2),
-      Contains("attention_aggregate: logits of shape [3, 3] must be [3, 2H]"));
-  CHECK_THROWS_WITH(
-      cvgnn::graph::attention_aggregate(x, Variable<double>(Tensor<double>(Shape{3, 6})), g,
-                                        orders, 0.2),
-      Contains("3 heads, which must divide the 4 channels"));
-  CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(Variable<cdouble>(Tensor<cdouble>(Shape{2, 4})),
-                                                      Variable<double>(Tensor<double>(Shape{3, 2})),
-                                                      g, orders, 0.2),
+                        x, Variable<double>(Tensor<double>(Shape{3, 3})), g, orders, 0.2),
+                    Contains("attention_aggregate: logits of shape [3, 3] must be [3, 2H]"));
+  CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(
+                        x, Variable<double>(Tensor<double>(Shape{3, 6})), g, orders, 0.2),
+                    Contains("3 heads, which must divide the 4 channels"));
+  CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(
+                        Variable<cdouble>(Tensor<cdouble>(Shape{2, 4})),
+                        Variable<double>(Tensor<double>(Shape{3, 2})), g, orders, 0.2),
                     Contains("attention_aggregate"));
   Tensor<double> bad(Shape{3, 2});
   bad[3] = NAN;
-  CHECK_THROWS_WITH(
-      cvgnn::graph::attention_aggregate(x, Variable<double>(bad), g, orders, 0.2),
-      Contains("attention_aggregate: logit nan of node 1 is not finite"));
+  CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(x, Variable<double>(bad), g, orders, 0.2),
+                    Contains("attention_aggregate: logit nan of node 1 is not finite"));
   CHECK_THROWS_WITH(cvgnn::graph::attention_aggregate(
                         x, Variable<double>(Tensor<double>(Shape{3, 2})), g, orders, INFINITY),
                     Contains("negative_slope inf"));
+}
+
+TEST_CASE("rotated_aggregate with constant weights: the same bits, the tables kept per graph",
+          "[aggregations][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 313);
+  auto check = [&]<class T>(const Graph& g, const RotationOrders& orders, Reduction reduction,
+                            const std::string& key) {
+    using R = real_t<T>;
+    const int64_t n = g.num_nodes(), e = g.num_edges(), c = orders.dim();
+    const Variable<R> w(Tensor<R>::uniform(Shape{e, 1}, gen, R(0.1), R(1)));
+    const Tensor<T> gy = random_tensor<T>(Shape{n, c}, gen);
+    Variable<T> x(random_tensor<T>(Shape{n, c}, gen), true);
+    Variable<T> x2(x.value(), true);
+    auto plain = rotated_aggregate(x, g, orders, reduction, w);
+    plain.backward(gy);
+    for (int call = 0; call < 2; ++call) {  // the first builds the tables, the second reuses them
+      x2.zero_grad();
+      auto cached = rotated_aggregate(x2, g, orders, reduction, w, key);
+      CHECK(max_abs_diff(plain.value(), cached.value()) == 0.0);
+      cached.backward(gy);
+      CHECK(max_abs_diff(x.grad(), x2.grad()) == 0.0);
+    }
+    // The key promises the same weights: other weights under it get the kept tables' result.
+    if (e > 0) {
+      const Variable<R> other(Tensor<R>::uniform(Shape{e, 1}, gen, R(2), R(3)));
+      auto again = rotated_aggregate(Variable<T>(x.value()), g, orders, reduction, other, key);
+      CHECK(max_abs_diff(plain.value(), again.value()) == 0.0);
+    }
+  };
+  for (int trial = 0; trial < 100; ++trial) {
+    const int64_t n = trial < 3 ? trial : random_size(gen);
+    const Graph g = random_graph(n, gen);
+    const int64_t c = 1 + int64_t(gen.below(9));
+    const auto orders = RotationOrders::uniform(c, trial % 2 ? 1 : -2);
+    const auto reduction = trial % 3 ? Reduction::kSum : Reduction::kMean;
+    INFO("trial " << trial << " nodes " << n << " orders " << orders.to_string());
+    check.operator()<cdouble>(g, orders, reduction, "test.constant." + std::to_string(trial));
+    check.operator()<cfloat>(g, orders, reduction, "test.constant." + std::to_string(trial));
+  }
+  const Graph g(3, EdgeList{{1, 0, 2}, {0, 1, 0}});
+  const auto orders = RotationOrders::uniform(2, 0);
+  const Variable<double> x(Tensor<double>(Shape{3, 2}));
+  CHECK_THROWS_WITH(
+      rotated_aggregate(x, g, orders, Reduction::kSum,
+                        Variable<double>(Tensor<double>(Shape{3, 1}), true), "test.key"),
+      Contains("rotated_aggregate: constant_weights_key \"test.key\"") && Contains("require grad"));
+  CHECK_THROWS_WITH(rotated_aggregate(x, g, orders, Reduction::kSum, {}, "test.key"),
+                    Contains("are undefined"));
 }
 
 TEST_CASE("edge_sum, edge_max, edge_min and scatter_max / min equal naive loops",

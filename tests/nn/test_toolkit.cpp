@@ -499,6 +499,20 @@ TEST_CASE("scored_additive aggregates as scored(leaky_relu(a_j + b_i)) and check
   CHECK_THROWS_WITH(
       nn::aggregate(m.scored_additive(short_rows, short_rows), g, nn::Aggregation::kSoftmax),
       Contains("source_logits"));
+  // Weights named as a constant of the graph: the same aggregation, and their errors.
+  {
+    const auto mx = nn::Message<cdouble>::rotated_source(
+        Variable<cdouble>(Tensor<cdouble>::randn({6, orders.dim()}, gen)), orders);
+    const Variable<double> w(Tensor<double>::uniform(Shape{g.num_edges(), 1}, gen));
+    for (auto a : {nn::Aggregation::kSum, nn::Aggregation::kMean}) {
+      const auto plain = nn::aggregate(mx.weighted(w), g, a);
+      const auto named = nn::aggregate(mx.weighted(w, "test.toolkit.constant"), g, a);
+      CHECK(nn::relative_error(named.value(), plain.value()) == 0.0);
+    }
+    CHECK_THROWS_WITH(mx.weighted(w, ""), Contains("the constant's key is empty"));
+    CHECK_THROWS_WITH(mx.weighted(Variable<double>(w.value(), true), "test.toolkit.constant"),
+                      Contains("\"test.toolkit.constant\") must not require grad"));
+  }
 }
 
 TEST_CASE("layers gradcheck in their inputs and their own parameters", "[toolkit][gradcheck]") {
