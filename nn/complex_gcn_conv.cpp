@@ -1,10 +1,13 @@
 #include "cvgnn/nn/complex_gcn_conv.h"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::nn {
 
@@ -13,6 +16,53 @@ namespace {
 template <class R>
 std::string memo_key(const char* what) {
   return std::string("cvgnn.ComplexGCNConv.") + what + (sizeof(R) == 4 ? ".f32" : ".f64");
+}
+
+// Rows of `width` complex numbers per parallel block: about 16k of them (every row is one
+// block's, so the bits do not depend on the thread count).
+inline int64_t rows_per_block(int64_t width) {
+  return std::max<int64_t>(1, 16384 / std::max<int64_t>(width, 1));
+}
+
+// y_i = a_i + s_i h_i with s a constant per row ([N]): the self loop's term as one op (a
+// broadcast multiply and an add, with their backward, were a sixth of a training step).
+// Backward: grad_a = g, grad_h_i = s_i g_i.
+template <class R>
+core::Variable<std::complex<R>> add_scaled_rows(const core::Variable<std::complex<R>>& a,
+                                                const core::Variable<std::complex<R>>& h,
+                                                std::shared_ptr<const std::vector<R>> s) {
+  using C = std::complex<R>;
+  const int64_t n = a.dim(0), width = a.dim(1);
+  auto out = core::Tensor<C>::uninitialized(a.shape());
+  {
+    const C* av = a.value().data();
+    const C* hv = h.value().data();
+    C* o = out.data();
+    const R* sv = s->data();
+    core::parallel_for(n, rows_per_block(width), [=](int64_t first, int64_t last) {
+      for (int64_t i = first; i < last; ++i)
+        for (int64_t c = 0; c < width; ++c)
+          o[i * width + c] = av[i * width + c] + sv[i] * hv[i * width + c];
+    });
+  }
+  core::Node<C>* pa = a.node();
+  core::Node<C>* ph = h.node();
+  auto backward = [pa, ph, s = std::move(s)](core::Node<C>& self) {
+    if (pa->requires_grad) core::send_grad(pa, core::Tensor<C>(self.grad));
+    if (ph->requires_grad) {
+      const int64_t n = self.grad.dim(0), width = self.grad.dim(1);
+      auto g = core::Tensor<C>::uninitialized(self.grad.shape());
+      const C* gv = self.grad.data();
+      const R* sv = s->data();
+      C* gp = g.data();
+      core::parallel_for(n, rows_per_block(width), [=](int64_t first, int64_t last) {
+        for (int64_t i = first; i < last; ++i)
+          for (int64_t c = 0; c < width; ++c) gp[i * width + c] = sv[i] * gv[i * width + c];
+      });
+      core::send_grad(ph, std::move(g));
+    }
+  };
+  return core::make_result<C>(std::move(out), std::move(backward), a, h);
 }
 }  // namespace
 
@@ -60,13 +110,13 @@ core::Variable<std::complex<R>> ComplexGCNConv<R>::update(const core::Variable<C
                                                           const core::Variable<C>& h,
                                                           const graph::Graph& graph) const {
   // h_i / d_i: the self loop's term, also a constant of the graph.
-  const auto self = graph.memo<core::Tensor<C>>(memo_key<R>("self_weights"), [&graph] {
+  auto self = graph.memo<std::vector<R>>(memo_key<R>("self_weights"), [&graph] {
     const auto& degree = graph.in_degree();
-    auto t = core::Tensor<C>::uninitialized(core::Shape{graph.num_nodes(), 1});
-    for (int64_t i = 0; i < graph.num_nodes(); ++i) t[i] = C(R(1.0 / (degree[i] + 1.0)));
+    std::vector<R> t(size_t(graph.num_nodes()));
+    for (int64_t i = 0; i < graph.num_nodes(); ++i) t[size_t(i)] = R(1.0 / (degree[i] + 1.0));
     return t;
   });
-  core::Variable<C> y = aggregated + h * core::Variable<C>(core::Tensor<C>(*self));
+  core::Variable<C> y = add_scaled_rows(aggregated, h, std::move(self));
   if (bias_.defined()) y = y + bias_ * bias_mask_;
   return y;
 }

@@ -4,8 +4,9 @@
 //   y_i = h_i / d_i + sum_{j -> i} rot_ij^k h_j / sqrt(d_i d_j) (+ b on order 0),
 //   d_i = in-degree of i + 1 (its self loop).
 // The self loop is handled in closed form, so the graph needs no extra edges; the edge term is
-// one fused weighted rotated sum. Written on MessagePassing (sum aggregation of a lazy,
-// weighted rotated message).
+// one fused weighted rotated sum (its weights named as a constant of the graph, so its per-edge
+// coefficients are built once per graph), the self term one op. Written on MessagePassing (sum
+// aggregation of a lazy, weighted rotated message).
 #pragma once
 
 #include "cvgnn/nn/equivariant_linear.h"
