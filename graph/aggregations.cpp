@@ -1048,6 +1048,17 @@ void check_orders_dtype(const RotationOrders& orders, const Graph& graph, const 
                 ") need the graph's edge rotations, and it has none");
 }
 
+// Checks node features x [N, ...] against the graph and their orders; returns the channels.
+template <class T>
+int64_t check_node_features(const Tensor<T>& xv, const Graph& graph, const RotationOrders& orders,
+                            const char* op) {
+  check_rows(xv.shape(), graph.num_nodes(), op, "x");
+  const int64_t channels = row_size(xv.shape());
+  check_orders_fit(orders, channels, op, "x");
+  check_orders_dtype<T>(orders, graph, op);
+  return channels;
+}
+
 // alpha = softmax over each node's incoming edges, per head, of score(k, i, h) for slot k of node
 // i. The scores are written in slot order (each node's incoming edges contiguous) and shifted by
 // the node's maximum, so that the exponentials are one vectorised pass over a contiguous array
@@ -1500,10 +1511,7 @@ Variable<T> rotated_aggregate(const Variable<T>& x, const Graph& graph,
                               std::string_view constant_weights_key) {
   const char* op = "rotated_aggregate";
   const Tensor<T>& xv = x.value();
-  check_rows(xv.shape(), graph.num_nodes(), op, "x");
-  const int64_t channels = row_size(xv.shape());
-  check_orders_fit(orders, channels, op, "x");
-  check_orders_dtype<T>(orders, graph, op);
+  const int64_t channels = check_node_features(xv, graph, orders, op);
   const bool mean = reduction == Reduction::kMean;
   if (!constant_weights_key.empty() && (!edge_weights.defined() || edge_weights.requires_grad()))
     throw Error(std::string(op) + ": constant_weights_key \"" + std::string(constant_weights_key) +
@@ -1736,10 +1744,7 @@ Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_
   using R = core::real_t<T>;
   const char* op = "attention_aggregate";
   const Tensor<T>& xv = x.value();
-  check_rows(xv.shape(), graph.num_nodes(), op, "x");
-  const int64_t channels = row_size(xv.shape());
-  check_orders_fit(orders, channels, op, "x");
-  check_orders_dtype<T>(orders, graph, op);
+  const int64_t channels = check_node_features(xv, graph, orders, op);
   const Tensor<R>& ab = logits.value();
   const int64_t heads = check_paired_logits(ab, graph.num_nodes(), R(negative_slope), op);
   if (channels % heads != 0)
