@@ -1293,7 +1293,7 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
     const V b = detail::load<V>(bv + i * ld);
     V shift = lane_max(leaky(lo + b), leaky(hi + b));
     if (slope > R(1))  // concave: the peak may be the kink
-      shift = lane_max(shift, (lo + b < zero) & (hi + b > zero) ? zero : minus_inf);
+      shift = lane_max(shift, ((lo + b < zero) & (hi + b > zero)) ? zero : minus_inf);
     if (!bound || any_lane(!(shift - shift == zero))) {  // no finite shift
       exact(i, false);
       continue;
