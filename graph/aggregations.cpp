@@ -143,6 +143,33 @@ struct SlotCoefficient {
   }
 };
 
+// In an out-CSR pass (`scattered` below) the slots' edge ids jump around, so a slot's rotation
+// and weights, in edge order and written long before, are cache misses the hardware prefetcher
+// cannot foresee: ask for those of the slot kPrefetchSlots ahead. (In the in-CSR order edge ids
+// mostly ascend, the prefetcher keeps up, and the extra loads would only cost.)
+constexpr int64_t kPrefetchSlots = 16;
+// Row e = edge[k + kPrefetchSlots] of `rows` (`width` elements each), for slot k of `slots`.
+// The index is clamped rather than tested, so the loop stays free of branches.
+// On x86 an asm statement: GCC 12 drops some __builtin_prefetch calls in these loops (all of
+// them in multi_head_csr under a runtime condition).
+template <class X>
+inline void prefetch_slot_row(const int64_t* edge, int64_t slots, int64_t k, const X* rows,
+                              int64_t width) {
+  const X* p = rows + edge[std::min(k + kPrefetchSlots, slots - 1)] * width;
+#if defined(__x86_64__) || defined(__i386__)
+  asm volatile("prefetcht0 %0" : : "m"(*reinterpret_cast<const char*>(p)));
+#else
+  __builtin_prefetch(p);
+#endif
+}
+// A weighted rotated sum's slot data: the edge's rotation and its `heads` weights.
+template <class R>
+inline void prefetch_edge(const int64_t* edge, int64_t slots, int64_t k, const cdouble* power,
+                          const R* weight, int64_t heads) {
+  prefetch_slot_row(edge, slots, k, power, 1);
+  prefetch_slot_row(edge, slots, k, weight, heads);
+}
+
 #if CVGNN_GRAPH_VECTORS
 // The H heads of one slot (or one node) side by side in one vector.
 template <class R, int H>
@@ -249,17 +276,19 @@ void for_each_packed_layout(F&& f) {
 // slot instead of H narrow ones.
 template <class R, class V, int M, int H, bool kConj, class SlotScale, class RowScale>
 void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, const int64_t* edge,
-                     const cdouble* power, const R* weight, SlotScale slot_scale,
+                     bool scattered, const cdouble* power, const R* weight, SlotScale slot_scale,
                      RowScale row_scale, const R* __restrict in, R* __restrict out,
                      int64_t stride) {
   using C = std::complex<R>;
   constexpr int L = detail::kVecLanes<V>, G = H / M;
   const V sign = detail::imaginary_sign<V>();
+  const int64_t slots = ptr[rows];
   detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
     for (int64_t r = first; r < last; ++r) {
       V acc[M] = {};
       for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
         const int64_t e = edge[k];
+        if (scattered) prefetch_edge(edge, slots, k, power, weight, H);
         const cdouble p = kConj ? std::conj(power[e]) : power[e];
         const C a = C(p * slot_scale(k));
         const R* x = in + other[k] * stride;
@@ -282,16 +311,18 @@ void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, con
 // the per-segment path would walk the slots once per head and rebuild the coefficient each time.
 template <class R, class V, int K, int S, bool kConj, class SlotScale, class RowScale>
 void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, const int64_t* edge,
-                    const cdouble* power, const R* weight, SlotScale slot_scale, RowScale row_scale,
-                    const R* __restrict in, R* __restrict out, int64_t stride) {
+                    bool scattered, const cdouble* power, const R* weight, SlotScale slot_scale,
+                    RowScale row_scale, const R* __restrict in, R* __restrict out, int64_t stride) {
   using C = std::complex<R>;
   constexpr int L = detail::kVecLanes<V>;
   const V sign = detail::imaginary_sign<V>();
+  const int64_t slots = ptr[rows];
   detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
     for (int64_t r = first; r < last; ++r) {
       V acc[S][K] = {};
       for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
         const int64_t e = edge[k];
+        if (scattered) prefetch_edge(edge, slots, k, power, weight, S);
         const cdouble p = kConj ? std::conj(power[e]) : power[e];
         const C a = C(p * slot_scale(k));
         const R* x = in + other[k] * stride;
@@ -318,8 +349,9 @@ void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, cons
 // whole number of vectors, at most 8 in all; false otherwise.
 template <class T, bool kConj, class SlotScale, class RowScale>
 bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const int64_t* other,
-                    const int64_t* edge, const core::real_t<T>* weight, SlotScale slot_scale,
-                    RowScale row_scale, const T* in, T* out, int64_t channels) {
+                    const int64_t* edge, bool scattered, const core::real_t<T>* weight,
+                    SlotScale slot_scale, RowScale row_scale, const T* in, T* out,
+                    int64_t channels) {
   using R = core::real_t<T>;
   if constexpr (!core::is_complex_v<T>) {
     return false;
@@ -337,8 +369,8 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     bool done = false;
     auto run = [&]<class V, int K, int S>() {
       if (done || heads != S || len != K * detail::kVecLanes<V>) return;
-      multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, power, weight, slot_scale,
-                                        row_scale, in_r, out_r, stride);
+      multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, scattered, power, weight,
+                                        slot_scale, row_scale, in_r, out_r, stride);
       done = true;
     };
     using Wide = typename detail::VectorTypes<R>::Wide;
@@ -347,8 +379,8 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
     for_each_packed_layout<R>([&]<int M, int H>() {
       if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
-      packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, power, weight, slot_scale,
-                                            row_scale, in_r, out_r, stride);
+      packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, scattered, power, weight,
+                                            slot_scale, row_scale, in_r, out_r, stride);
       done = true;
     });
 #endif
@@ -383,6 +415,7 @@ std::unique_ptr<R[]> coefficient_table(const Segment& seg, bool conjugate, int64
   const auto fill = [&](auto coefficient) {
     detail::for_row_blocks(slots, 2, [&](int64_t first, int64_t last) {
       for (int64_t k = first; k < last; ++k) {
+        if (conjugate) prefetch_edge(edge, slots, k, seg.power, weight, 1);
         const cdouble a = coefficient(k);
         c[2 * k] = R(a.real());
         c[2 * k + 1] = R(a.imag());
@@ -412,10 +445,11 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
 #if CVGNN_GRAPH_VECTORS
   if constexpr (kWeighted) {
     const bool conj = conjugate != (!plan.segments.empty() && plan.segments[0].order < 0);
-    if (conj ? try_multi_head<T, true>(plan, rows, ptr, other, edge, weight, slot_scale, row_scale,
-                                       in, out, channels)
-             : try_multi_head<T, false>(plan, rows, ptr, other, edge, weight, slot_scale, row_scale,
-                                        in, out, channels))
+    // `conjugate` marks the input gradient, the pass over the out-CSR.
+    if (conj ? try_multi_head<T, true>(plan, rows, ptr, other, edge, conjugate, weight, slot_scale,
+                                       row_scale, in, out, channels)
+             : try_multi_head<T, false>(plan, rows, ptr, other, edge, conjugate, weight, slot_scale,
+                                        row_scale, in, out, channels))
       return;
   }
 #endif
@@ -1368,11 +1402,14 @@ template <class R, int H>
 void sum_outgoing_block(SlotArrays out, const R* graw, R* ga, int64_t ld, int64_t first,
                         int64_t last) {
   using V = typename HeadVector<R, H>::type;
+  const int64_t slots = out.ptr[last];
   for (int64_t j = first; j < last; ++j) {
     V row0{}, row1{};  // even and odd slots
     int64_t k = out.ptr[j];
     const int64_t end = out.ptr[j + 1];
     for (; k + 1 < end; k += 2) {
+      prefetch_slot_row(out.edge, slots, k, graw, H);
+      prefetch_slot_row(out.edge, slots, k + 1, graw, H);
       row0 += detail::load<V>(graw + out.edge[k] * H);
       row1 += detail::load<V>(graw + out.edge[k + 1] * H);
     }
