@@ -1246,12 +1246,68 @@ template <class M>
 inline bool any_lane(M mask) {
   if constexpr (std::is_same_v<M, bool>) {
     return mask;
+  } else if constexpr (sizeof(M) % sizeof(uint64_t) == 0) {
+    // The mask's words ORed: a lane-by-lane test extracted every lane (8 instructions for 4).
+    uint64_t words[sizeof(M) / sizeof(uint64_t)], any = 0;
+    std::memcpy(words, &mask, sizeof(M));
+    for (uint64_t w : words) any |= w;
+    return any != 0;
   } else {
     for (int l = 0; l < int(sizeof(M) / sizeof(mask[0])); ++l)
       if (mask[l]) return true;
     return false;
   }
 }
+
+#if CVGNN_PACKED_HEADS
+// Chunks of S = L / H slots in one wide vector W of L lanes, slot s in lanes [s H, s H + H): the
+// softmax passes below take a node's slots a chunk at a time (a node has about as many slots as
+// a vector has lanes), where one vector per slot held only H lanes.
+template <int Wd, class W, std::size_t... I>
+inline W join_first(W a, W b, std::index_sequence<I...>) {  // a's first Wd lanes, then b's
+  constexpr int L = int(sizeof...(I));
+  return __builtin_shufflevector(a, b,
+                                 (int(I) < Wd       ? int(I)
+                                  : int(I) < 2 * Wd ? L + int(I) - Wd
+                                                    : 0)...);
+}
+// N vectors whose first Wd lanes hold rows, as one vector of their N Wd lanes (rows[] clobbered).
+template <int Wd, int N, class W>
+inline W join_rows(W* rows) {
+  if constexpr (N == 1) {
+    return rows[0];
+  } else {
+    for (int s = 0; s < N / 2; ++s)
+      rows[s] = join_first<Wd>(rows[2 * s], rows[2 * s + 1],
+                               std::make_index_sequence<detail::kVecLanes<W>>{});
+    return join_rows<2 * Wd, N / 2>(rows);
+  }
+}
+// Lane l of the result: lane l % H of v (the H heads repeated across the chunk's slots).
+template <int H, class W, std::size_t... I>
+inline W repeat_heads(W v, std::index_sequence<I...>) {
+  return __builtin_shufflevector(v, v, int(I % H)...);
+}
+// Every lane l gets the sum of the lanes congruent to l mod H (the per-head totals of a chunk
+// sum, repeated), by halving.
+template <int H, class W>
+inline W fold_heads(W v) {
+  constexpr int L = detail::kVecLanes<W>;
+  constexpr auto lanes = std::make_index_sequence<L>{};
+  if constexpr (L / 2 >= H) v += detail::rotate_lanes<L / 2>(v, lanes);
+  if constexpr (L / 4 >= H) v += detail::rotate_lanes<L / 4>(v, lanes);
+  if constexpr (L / 8 >= H) v += detail::rotate_lanes<L / 8>(v, lanes);
+  if constexpr (L / 16 >= H) v += detail::rotate_lanes<L / 16>(v, lanes);
+  return v;
+}
+// v with lanes from `count` on set to zero.
+template <class W, std::size_t... I>
+inline W first_lanes_only(W v, int count, std::index_sequence<I...>) {
+  using R = std::remove_cvref_t<decltype(v[0])>;
+  const W index{R(I)...};
+  return index < R(count) ? v : W{};
+}
+#endif
 
 // lo[h] = min_j a_j[h] and hi[h] = max_j a_j[h] over all N nodes, for additive_softmax_block's
 // shifts; false (no bounds) when some a_j is -inf.
@@ -1276,7 +1332,9 @@ bool source_bounds(const R* av, int64_t n, int64_t ld, int64_t heads, R* lo, R* 
 // at an end or at 0. The maximum would cost a pass and a chain of dependent maxima over the
 // slots. A shift only changes the rounding, unless it is so far above the scores that their
 // exponentials lose precision: a node whose total falls below kAccept is redone with its
-// maximum (as is every node when `bound` is null).
+// maximum (as is every node when `bound` is null). Where a wide vector holds S >= 2 slots, the
+// scores and the totals go a chunk of S slots at a time (the totals then sum in S interleaved
+// parts, equal to rounding).
 template <class R, int H>
 void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld, R slope,
                             const R* bound, R* out, int64_t first, int64_t last) {
@@ -1286,7 +1344,24 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
   // normal number, so no term that matters to the sum has lost bits.
   const V accept = zero + R(1e-20);
   const int64_t first_slot = in.ptr[first], slots = in.ptr[last] - first_slot;
-  const std::unique_ptr<R[]> buffer(new R[size_t(slots * H)]);
+#if CVGNN_PACKED_HEADS
+  using Wide = typename detail::VectorTypes<R>::Wide;
+  constexpr int L = detail::kVecLanes<Wide>, S = L / H;
+  constexpr bool chunked = S >= 2;
+  constexpr auto lanes = std::make_index_sequence<L>{};
+  // Edge ids that run on with the slots (a graph whose edges are sorted by destination): whole
+  // chunks of alpha are stored at once.
+  int64_t jumps = 0;  // counted without an early exit, so that the loop vectorises
+  for (int64_t k = first_slot, base = slots > 0 ? in.edge[first_slot] - first_slot : 0;
+       k < in.ptr[last]; ++k)
+    jumps += int64_t(in.edge[k] != base + k);
+  const bool consecutive = chunked && slots > 0 && jumps == 0;
+#else
+  constexpr bool chunked = false;
+#endif
+  // One chunk of padding: a node's last chunk is stored whole, over its successor's first slots
+  // (written after it) or past the block's last slot.
+  const std::unique_ptr<R[]> buffer(new R[size_t(slots * H + (chunked ? L : 0))]);
   R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
   const auto leaky = [slope, zero](V x) { return lane_max(x, zero) + slope * lane_min(x, zero); };
   const auto score = [&](int64_t slot, V b) {
@@ -1332,6 +1407,22 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
       exact(i, false);
       continue;
     }
+#if CVGNN_PACKED_HEADS
+    if constexpr (chunked) {
+      const Wide bw = repeat_heads<H>(load_first_lanes<Wide, H>(bv + i * ld), lanes);
+      const Wide sw =
+          repeat_heads<H>(load_first_lanes<Wide, H>(reinterpret_cast<R*>(&shift)), lanes);
+      const Wide wzero{};
+      for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; k += S) {
+        Wide rows[S];
+        for (int s = 0; s < S; ++s)  // the last slot again past the node's end
+          rows[s] = load_first_lanes<Wide, H>(av + in.other[std::min(k + s, end - 1)] * ld);
+        const Wide x = join_rows<H, S>(rows) + bw;
+        detail::store(v + k * H, lane_max(x, wzero) + slope * lane_min(x, wzero) - sw);
+      }
+      continue;
+    }
+#endif
     for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k)
       detail::store(v + k * H, score(k, b) - shift);
   }
@@ -1339,6 +1430,30 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
   for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
   for (int64_t i = first; i < last; ++i) {
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
+#if CVGNN_PACKED_HEADS
+    if constexpr (chunked) {
+      Wide tw{};
+      for (int64_t k = begin; k < end; k += S) {
+        const Wide x = detail::load<Wide>(v + k * H);
+        tw += k + S <= end ? x : first_lanes_only(x, int(end - k) * H, lanes);
+      }
+      tw = fold_heads<H>(tw);
+      V total = detail::load<V>(reinterpret_cast<const R*>(&tw));
+      if (begin < end && any_lane(total < accept)) {
+        total = exact(i, true);
+        tw = repeat_heads<H>(load_first_lanes<Wide, H>(reinterpret_cast<R*>(&total)), lanes);
+      }
+      const V scale = total > zero ? one / total : zero;
+      const Wide wzero{}, sw = tw > wzero ? (wzero + R(1)) / tw : wzero;
+      int64_t k = begin;
+      if (consecutive) {
+        R* o = out + (in.edge[first_slot] - first_slot) * H;  // slot k's row at o + k * H
+        for (; k + S <= end; k += S) detail::store(o + k * H, detail::load<Wide>(v + k * H) * sw);
+      }
+      for (; k < end; ++k) detail::store(out + in.edge[k] * H, detail::load<V>(v + k * H) * scale);
+      continue;
+    }
+#endif
     V total0 = zero, total1 = zero;  // even and odd slots, as the maxima above
     int64_t k = begin;
     for (; k + 1 < end; k += 2) {
