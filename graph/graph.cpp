@@ -354,6 +354,22 @@ const std::vector<double>& Graph::in_angle_mean() const {
   return f.in_angle_mean;
 }
 
+const EdgeFrames::FloatRotations& Graph::float_rotations() const {
+  if (!has_rotations()) fail("float_rotations: this graph has no edge rotations");
+  const EdgeFrames& f = *frames_;
+  std::call_once(f.float_rotations_once, [&] {
+    const auto rounded = [](const std::vector<cdouble>& v) {
+      std::vector<std::complex<float>> r(v.size());
+      for (size_t k = 0; k < v.size(); ++k)
+        r[k] = std::complex<float>(float(v[k].real()), float(v[k].imag()));
+      return r;
+    };
+    f.float_rotations.in_rotation = rounded(f.in_rotation);
+    f.float_rotations.out_weight = rounded(f.out_weight);
+  });
+  return f.float_rotations;
+}
+
 core::Tensor<double> Graph::angle_tensor() const {
   if (!has_angles()) fail("angle_tensor: this graph has no edge angles");
   return core::Tensor<double>(core::Shape{num_edges(), 1}, frames_->angles);

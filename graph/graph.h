@@ -13,6 +13,7 @@
 // closures through the same shared pointers, so a graph costs nothing per op.
 #pragma once
 
+#include <complex>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -69,6 +70,14 @@ struct EdgeFrames {
   // that graphs only an invariant model sees never pay for it.
   mutable std::once_flag in_angle_mean_once;
   mutable std::vector<double> in_angle_mean;
+  // in_rotation and out_weight rounded to complex<float>, as float kernels round them per slot
+  // (so the same bits), made on first use (Graph::float_rotations): a float kernel then reads
+  // 8 bytes a slot and converts nothing.
+  struct FloatRotations {
+    std::vector<std::complex<float>> in_rotation, out_weight;
+  };
+  mutable std::once_flag float_rotations_once;
+  mutable FloatRotations float_rotations;
   // Graph::memo's values, by key (with their type, checked on every lookup).
   struct MemoEntry {
     std::type_index type;
@@ -142,6 +151,9 @@ class Graph {
   const std::vector<double>& angles() const { return frames_->angles; }
   // mean_{j -> i} phi_ij per node, computed once on first use (throws without angles).
   const std::vector<double>& in_angle_mean() const;
+  // The in-CSR rotations and out-CSR weights of edge_frames() as complex<float>, computed once
+  // on first use (throws without rotations).
+  const EdgeFrames::FloatRotations& float_rotations() const;
   bool has_edge_attributes() const { return static_cast<bool>(attributes_); }
   // [E, D]; throws if the graph has none.
   const core::Tensor<core::cdouble>& edge_attributes() const;

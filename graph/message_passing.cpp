@@ -112,23 +112,37 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
   const Topology& t = graph.topology();
   const EdgeFrames& f = graph.edge_frames();
   auto out = Tensor<T>::uninitialized(xv.shape());
-  const core::cdouble* rot = f.in_rotation.data();
   const double* inv = t.inv_in_count.data();
-  csr_complex_weighted<R>(
-      t.num_nodes, t.in_ptr.data(), t.in_src.data(), [rot](int64_t k) { return rot[k]; },
-      [inv](int64_t r) { return R(inv[r]); }, reals(xv.data()), reals(out.data()), channels,
-      2 * channels);
+  // The per-slot rotations (forward) and weights (backward): for float rows the graph's rounded
+  // copies, the same values as rounding each slot's complex<double>.
+  const auto* rounded = std::is_same_v<R, float> ? &graph.float_rotations() : nullptr;
+  const auto run = [&](const auto* rot) {
+    csr_complex_weighted<R>(
+        t.num_nodes, t.in_ptr.data(), t.in_src.data(), [rot](int64_t k) { return rot[k]; },
+        [inv](int64_t r) { return R(inv[r]); }, reals(xv.data()), reals(out.data()), channels,
+        2 * channels);
+  };
+  if (rounded)
+    run(rounded->in_rotation.data());
+  else
+    run(f.in_rotation.data());
   Node<T>* px = x.node();
   return core::make_result<T>(
       std::move(out),
-      [px, topo = graph.topology_ptr(), frames = graph.edge_frames_ptr(), channels](Node<T>& self) {
+      [px, topo = graph.topology_ptr(), frames = graph.edge_frames_ptr(), rounded,
+       channels](Node<T>& self) {
         // grad_x_j = sum over edges j -> i of conj(rot_ij) / max(count_i, 1) * g_i
         auto g = Tensor<T>::uninitialized(px->value.shape());
-        const core::cdouble* w = frames->out_weight.data();
-        csr_complex_weighted<R>(
-            topo->num_nodes, topo->out_ptr.data(), topo->out_dst.data(),
-            [w](int64_t k) { return w[k]; }, [](int64_t) { return R(1); }, reals(self.grad.data()),
-            reals(g.data()), channels, 2 * channels);
+        const auto run = [&](const auto* w) {
+          csr_complex_weighted<R>(
+              topo->num_nodes, topo->out_ptr.data(), topo->out_dst.data(),
+              [w](int64_t k) { return w[k]; }, [](int64_t) { return R(1); },
+              reals(self.grad.data()), reals(g.data()), channels, 2 * channels);
+        };
+        if (rounded)  // owned by *frames, which the closure holds
+          run(rounded->out_weight.data());
+        else
+          run(frames->out_weight.data());
         core::send_grad(px, std::move(g));
       },
       x);

@@ -3,9 +3,11 @@
 // included).
 #include "cvgnn/graph/graph_batch.h"
 
+#include <complex>
 #include <numbers>
 #include <stdexcept>
 
+#include "cvgnn/graph/graph_transforms.h"
 #include "graph_test_support.h"
 
 namespace core = cvgnn::core;
@@ -204,4 +206,37 @@ TEST_CASE("in_angle_mean is the edge mean of the angles, for graphs and their ba
   cvgnn::graph::RandomGraphOptions no_angles;
   no_angles.angles = false;
   CHECK_THROWS_WITH(random_graph(4, gen, no_angles).in_angle_mean(), Contains("no edge angles"));
+}
+
+TEST_CASE("float_rotations are the CSR-ordered rotations and weights rounded to complex<float>",
+          "[batch][frames]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 613);
+  // The float kernels of rotated_mean read these instead of rounding each slot's
+  // complex<double>: equal to the rounding of the definitions, bit for bit.
+  const auto rounded = [](std::complex<double> z) {
+    return std::complex<float>(float(z.real()), float(z.imag()));
+  };
+  auto check = [&](const Graph& g) {
+    const auto& t = g.topology();
+    const auto& f = g.float_rotations();
+    REQUIRE(int64_t(f.in_rotation.size()) == g.num_edges());
+    REQUIRE(int64_t(f.out_weight.size()) == g.num_edges());
+    for (int64_t k = 0; k < g.num_edges(); ++k) {
+      CHECK(f.in_rotation[k] == rounded(g.rotations()[t.in_edge[k]]));
+      CHECK(f.out_weight[k] ==
+            rounded(std::conj(g.rotations()[t.out_edge[k]]) * t.inv_in_count[t.out_dst[k]]));
+    }
+  };
+  for (int trial = 0; trial < 30; ++trial) {
+    const std::vector<Graph> graphs = random_graphs(gen, 1 + int(gen.below(6)));
+    for (const Graph& g : graphs) check(g);
+    check(GraphBatch(graphs).graph());
+    check(cvgnn::graph::add_self_loops(graphs[0]));
+    check(cvgnn::graph::perturb_graph(
+        graphs[0], cvgnn::graph::random_perturbation(graphs[0].num_nodes(), gen)));
+  }
+  cvgnn::graph::RandomGraphOptions no_rotations;
+  no_rotations.rotations = false;
+  CHECK_THROWS_WITH(random_graph(4, gen, no_rotations).float_rotations(),
+                    Contains("no edge rotations"));
 }
