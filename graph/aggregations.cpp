@@ -329,7 +329,7 @@ void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, cons
         const R* w = weight + e * S;
 #pragma GCC unroll 8
         for (int h = 0; h < S; ++h) {
-          const V re = V{} + a.real() * w[h], im = (a.imag() * w[h]) * sign;
+          const V re = a.real() * w[h] - V{}, im = (a.imag() * w[h]) * sign;  // as ComplexTerm
 #pragma GCC unroll 4
           for (int j = 0; j < K; ++j) {
             const V xv = detail::load<V>(x + (h * K + j) * L);

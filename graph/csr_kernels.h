@@ -385,7 +385,9 @@ struct ComplexTerm {
   V sign = imaginary_sign<V>();
   std::pair<V, V> coefficients(int64_t k) const {
     const auto w = coefficient(k);
-    return {V{} + R(w.real()), R(w.imag()) * sign};
+    // `x - V{}` broadcasts x exactly (x - 0 = x, -0 included) and compiles to a broadcast;
+    // `V{} + x` must keep an add, as 0 + -0 is +0.
+    return {R(w.real()) - V{}, R(w.imag()) * sign};
   }
   V apply(const std::pair<V, V>& ab, V x) const {
     return ab.first * x + ab.second * swap_pairs(x);
