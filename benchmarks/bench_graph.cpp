@@ -7,6 +7,7 @@
 
 #include "benchmark_graphs.h"
 #include "cvgnn/core/core.h"
+#include "cvgnn/graph/aggregations.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/graph_batch.h"
@@ -238,6 +239,42 @@ void BM_AdditiveAttention(benchmark::State& state) {
 BENCHMARK(BM_AdditiveAttention)
     ->ArgsProduct({{1, 4}, {0, 1}})
     ->ArgNames({"heads", "bwd"})
+    ->Unit(benchmark::kMicrosecond);
+
+// attention_aggregate (a GAT layer's softmax and weighted rotated sum as one op) on the same
+// batch, at the toolkit models' layer shapes: 4 heads of 2, 4 or 8 order-1 channels (the hidden
+// layers of the 2 x 8, 3 x 16 and 4 x 32 GAT models) and 1 head of 1 channel (their output
+// layer). Args: heads, channels per head, backward.
+void BM_AttentionAggregate(benchmark::State& state) {
+  const int64_t heads = state.range(0), channels = heads * state.range(1);
+  const bool backward = state.range(2) != 0;
+  const Graph g = cvgnn::benchmarks::paper_graph_batch(32);
+  const int64_t n = g.num_nodes();
+  const auto orders = cvgnn::graph::RotationOrders::uniform(channels, 1);
+  Generator gen(7);
+  Variable<cfloat> x(Tensor<cfloat>::randn({n, channels}, gen), true);
+  Variable<float> logits(Tensor<float>::randn({n, 2 * heads}, gen), true);
+  const Tensor<cfloat> seed = Tensor<cfloat>::randn({n, channels}, gen);
+  for (auto _ : state) {
+    Variable<cfloat> y = cvgnn::graph::attention_aggregate(x, logits, g, orders, 0.2f);
+    if (backward) {
+      y.backward(seed);
+      benchmark::DoNotOptimize(x.grad().data());
+      x.zero_grad();
+      logits.zero_grad();
+    }
+    benchmark::DoNotOptimize(y.value().data());
+  }
+  state.counters["edges"] = double(g.num_edges());
+}
+BENCHMARK(BM_AttentionAggregate)
+    ->Args({4, 2, 0})
+    ->Args({4, 2, 1})
+    ->Args({4, 8, 0})
+    ->Args({4, 8, 1})
+    ->Args({1, 1, 0})
+    ->Args({1, 1, 1})
+    ->ArgNames({"heads", "per_head", "bwd"})
     ->Unit(benchmark::kMicrosecond);
 
 // Graph construction (both CSRs, rotations from orientations) and batching 20 such graphs: the

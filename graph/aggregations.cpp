@@ -408,10 +408,10 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
 // The one-segment path's coefficients (below) for every slot of a CSR: w_e rot_e^k, conjugated
 // as the pass needs, times the slot's scale, as interleaved reals [2 * slots].
 template <class R, class SlotScale>
-std::unique_ptr<R[]> coefficient_table(const Segment& seg, bool conjugate, int64_t slots,
-                                       const int64_t* edge, const R* weight, SlotScale slot_scale) {
-  std::unique_ptr<R[]> table(new R[size_t(2 * slots)]);
-  R* c = table.get();
+core::Storage<R> coefficient_table(const Segment& seg, bool conjugate, int64_t slots,
+                                   const int64_t* edge, const R* weight, SlotScale slot_scale) {
+  core::Storage<R> table(size_t(2 * slots));
+  R* c = table.data();
   const auto fill = [&](auto coefficient) {
     detail::for_row_blocks(slots, 2, [&](int64_t first, int64_t last) {
       for (int64_t k = first; k < last; ++k) {
@@ -465,11 +465,11 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
       // weight (in edge order, so scattered for the out-CSR), they were most of its time. The
       // same values rounded the same way, so the same bits. Weights that are a constant of the
       // graph bring the table from Graph::memo (`cached_table`).
-      std::unique_ptr<R[]> table;
+      core::Storage<R> table;
       if (!cached_table)
         table =
             coefficient_table<R>(plan.segments[0], conjugate, ptr[rows], edge, weight, slot_scale);
-      const R* c = cached_table ? cached_table : table.get();
+      const R* c = cached_table ? cached_table : table.data();
       const auto coefficient = [c](int64_t k) { return std::complex<R>(c[2 * k], c[2 * k + 1]); };
       detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
         for (int64_t r = first; r < last; ++r)
@@ -907,14 +907,14 @@ void aggregate_input_gradient(const Plan& plan, const Topology& t, bool mean,
 // them per call, so the same bits. Both null when there is no key or the plan has no table.
 template <class R>
 struct CachedTables {
-  std::shared_ptr<const std::unique_ptr<R[]>> in, out;
+  std::shared_ptr<const core::Storage<R>> in, out;
 };
 
 template <class T>
 CachedTables<core::real_t<T>> cached_tables(const Graph& graph, const Plan& plan, bool mean,
                                             const core::real_t<T>* w, std::string_view key) {
   using R = core::real_t<T>;
-  using Table = std::unique_ptr<R[]>;
+  using Table = core::Storage<R>;
   CachedTables<R> tables;
   if (key.empty() || !uses_coefficient_table<T>(plan)) return tables;
   const Topology& t = graph.topology();
@@ -949,7 +949,7 @@ Variable<T> rotated_aggregate_general(const Variable<T>& x, const Graph& graph,
   if constexpr (kWeighted) tables = cached_tables<T>(graph, *plan, mean, wv, constant_weights_key);
   auto out = Tensor<T>::uninitialized(xv.shape());
   aggregate_rows<T, kWeighted>(*plan, graph.topology(), mean, wv, xv.data(), out.data(), channels,
-                               tables.in ? tables.in->get() : nullptr);
+                               tables.in ? tables.in->data() : nullptr);
   Node<T>* px = x.node();
   Node<R>* pw = kWeighted ? weights.node() : nullptr;
   auto backward = [px, pw, plan = std::move(plan), topo = graph.topology_ptr(),
@@ -960,7 +960,7 @@ Variable<T> rotated_aggregate_general(const Variable<T>& x, const Graph& graph,
     if (px->requires_grad) {
       auto g = Tensor<T>::uninitialized(px->value.shape());
       aggregate_input_gradient<T, kWeighted>(*plan, t, mean, w, self.grad.data(), g.data(),
-                                             channels, out_table ? out_table->get() : nullptr);
+                                             channels, out_table ? out_table->data() : nullptr);
       core::send_grad(px, std::move(g));
     }
     if constexpr (kWeighted) {
@@ -1106,7 +1106,7 @@ void softmax_node_range(const Topology& t, const Score& score, R* out, int64_t r
   constexpr int64_t kStack = H > 0 ? H : 1;
   const int64_t heads = H > 0 ? H : runtime_heads;
   const int64_t first_slot = t.in_ptr[first], slots = t.in_ptr[last] - first_slot;
-  std::vector<R> buffer(size_t(slots * heads));
+  core::Storage<R> buffer(size_t(slots * heads));
   std::vector<R> heap(H > 0 ? 0 : size_t(heads));
   R stack[kStack];
   R* top = H > 0 ? stack : heap.data();
@@ -1361,8 +1361,10 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
 #endif
   // One chunk of padding: a node's last chunk is stored whole, over its successor's first slots
   // (written after it) or past the block's last slot.
-  const std::unique_ptr<R[]> buffer(new R[size_t(slots * H + (chunked ? L : 0))]);
-  R* v = buffer.get() - first_slot * H;  // slot k at v + k * H
+  // From the storage cache (a kernel's scratch from malloc was returned to the system and
+  // faulted back in on every call); never empty, so that v below offsets a real pointer.
+  core::Storage<R> buffer(size_t(slots * H + (chunked ? L : 1)));
+  R* v = buffer.data() - first_slot * H;  // slot k at v + k * H
   const auto leaky = [slope, zero](V x) { return lane_max(x, zero) + slope * lane_min(x, zero); };
   const auto score = [&](int64_t slot, V b) {
     return leaky(detail::load<V>(av + in.other[slot] * ld) + b);
@@ -1426,7 +1428,7 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
     for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k)
       detail::store(v + k * H, score(k, b) - shift);
   }
-  R* flat = buffer.get();
+  R* flat = buffer.data();
   for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
   for (int64_t i = first; i < last; ++i) {
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
@@ -1635,6 +1637,109 @@ bool with_vector_heads(int64_t heads, F&& f) {
       return true;
     default:
       return false;
+  }
+}
+
+// ---- one head of one complex channel (a GAT output layer) ----------------------------------
+// attention_aggregate's passes for one head of one channel of order +-1, fused: with one complex
+// value per slot the separate passes (softmax, coefficient table, weighted sum; in the backward
+// the input gradient's table and sum, the head dots, the weight gradient and the sum over
+// outgoing edges) were mostly bookkeeping, and a third of the 2 x 8 GAT model's training step.
+// Coefficients and sums are rounded as segmented_csr's one-segment path rounds them
+// (SlotCoefficient's w_e rot_e in double, then per slot a x - b swap(x) into one running pair),
+// so the values and grad_x are those of the separate kernels, bit for bit.
+
+// The running complex sum of one row: (re, im) += (a + ib) (v0 + i v1), as the pair tile adds it.
+template <class R>
+inline void add_product(R& re, R& im, cdouble c, const R* v) {
+  const R a = R(c.real()), b = R(c.imag());
+  re += a * v[0] + -b * v[1];
+  im += a * v[1] + b * v[0];
+}
+
+// Forward, for the destinations [first, last) of one block: the block's softmax
+// (additive_softmax_block, into alpha in edge order), then at once each row
+// out_i = sum_{e = j -> i} alpha_e rot_e^{+-1} x_j while alpha and the slots are in cache.
+template <class R, bool kConj>
+void one_channel_attention_block(SlotArrays in, const R* ab, R slope, const R* bound,
+                                 const cdouble* power, const R* x, R* alpha, R* out, int64_t first,
+                                 int64_t last) {
+  additive_softmax_block<R, 1>(in, ab, ab + 1, 2, slope, bound, alpha, first, last);
+  for (int64_t i = first; i < last; ++i) {
+    R re = 0, im = 0;
+    for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
+      const int64_t e = in.edge[k];
+      const cdouble rot = kConj ? std::conj(power[e]) : power[e];
+      add_product(re, im, rot * double(alpha[e]), x + 2 * in.other[k]);
+    }
+    out[2 * i] = re;
+    out[2 * i + 1] = im;
+  }
+}
+
+// Backward by destination: with D_i = Re <g_i, out_i>, per slot e = j -> i
+//   grad_w = Re(g_i conj(rot_e^{+-1} x_j)),  graw_e = alpha_e (grad_w - D_i) leaky_relu'(a_j +
+//   b_i),
+// and grad_b_i = sum_{e -> i} graw_e (AttentionSink's arithmetic).
+// rotation: rot_k of each in-CSR slot (for float rows rounded once, Graph::float_rotations).
+template <class R, bool kConj>
+void one_channel_attention_backward_block(SlotArrays in, const R* ab, R slope,
+                                          const std::complex<R>* rotation, const R* x,
+                                          const R* alpha, const R* g, const R* o, R* graw, R* gl,
+                                          int64_t first, int64_t last) {
+  for (int64_t i = first; i < last; ++i) {
+    const R g0 = g[2 * i], g1 = g[2 * i + 1];
+    R d = 0;
+    d += g0 * o[2 * i];
+    d += g1 * o[2 * i + 1];
+    const R b = ab[2 * i + 1];
+    R sum = 0;
+    for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
+      const int64_t e = in.edge[k], j = in.other[k];
+      const std::complex<R> rot = kConj ? std::conj(rotation[k]) : rotation[k];
+      const R x0 = x[2 * j], x1 = x[2 * j + 1];
+      const R p = g0 * x0 + g1 * x1, q = g1 * x0 - g0 * x1;
+      const R w = R(0) + (rot.real() * p + rot.imag() * q);
+      const R positive = lane_positive(ab[2 * j] + b);
+      const R gr = alpha[e] * (w - d) * (positive + slope * (R(1) - positive));
+      graw[e] = gr;
+      sum += gr;
+    }
+    gl[2 * i + 1] = sum;
+  }
+}
+
+// Backward by source: grad_x_j = sum_{e = j -> i} conj(alpha_e rot_e^{+-1}) g_i and
+// grad_a_j = sum_{e from j} graw_e, in one pass over the out-CSR (the sum in two halves, even and
+// odd slots, as sum_outgoing_block). The slots' edge ids jump around: their alpha, rotation and
+// graw are prefetched kPrefetchSlots ahead.
+template <class R, bool kConj>
+void one_channel_attention_source_block(SlotArrays out, const cdouble* power, const R* alpha,
+                                        const R* graw, const R* g, R* gx, R* gl, int64_t first,
+                                        int64_t last) {
+  const int64_t slots = out.ptr[last];
+  const auto term = [&](int64_t k, R& re, R& im) {
+    prefetch_edge(out.edge, slots, k, power, alpha, 1);
+    prefetch_slot_row(out.edge, slots, k, graw, 1);
+    const int64_t e = out.edge[k];
+    const cdouble rot = kConj ? std::conj(power[e]) : power[e];
+    add_product(re, im, rot * double(alpha[e]), g + 2 * out.other[k]);
+    return graw[e];
+  };
+  for (int64_t j = first; j < last; ++j) {
+    R re = 0, im = 0, row0 = 0, row1 = 0;
+    int64_t k = out.ptr[j];
+    const int64_t end = out.ptr[j + 1];
+    for (; k + 1 < end; k += 2) {
+      row0 += term(k, re, im);
+      row1 += term(k + 1, re, im);
+    }
+    if (k < end) row0 += term(k, re, im);
+    if (gx) {
+      gx[2 * j] = re;
+      gx[2 * j + 1] = im;
+    }
+    gl[2 * j] = row0 + row1;
   }
 }
 #endif
@@ -1889,6 +1994,89 @@ void head_dots(const R* __restrict g, const R* __restrict o, R* __restrict d, in
   }
 }
 
+#if CVGNN_GRAPH_VECTORS
+namespace {
+// attention_aggregate for one head of one channel of order +-1 (checked by the caller): the
+// fused passes above.
+template <class T>
+Variable<T> one_channel_attention(const Variable<T>& x, const Variable<core::real_t<T>>& logits,
+                                  const Graph& graph, bool negative_order, core::real_t<T> slope) {
+  using R = core::real_t<T>;
+  const Topology& t = graph.topology();
+  const R* ab = logits.value().data();
+  R bound[2];
+  const R* shift_bound = source_bounds(ab, t.num_nodes, 2, 1, bound, bound + 1) ? bound : nullptr;
+  auto alpha = std::make_shared<Tensor<R>>(Tensor<R>::uninitialized(Shape{t.num_edges(), 1}));
+  auto out = Tensor<T>::uninitialized(x.value().shape());
+  const SlotArrays in = in_slots(t);
+  const cdouble* power = graph.rotations().data();
+  const R* xv = reals(x.value().data());
+  R* a = alpha->data();
+  R* o = reals(out.data());
+  detail::for_row_blocks(t.num_nodes, 8, [=](int64_t first, int64_t last) {
+    if (negative_order)
+      one_channel_attention_block<R, true>(in, ab, slope, shift_bound, power, xv, a, o, first,
+                                           last);
+    else
+      one_channel_attention_block<R, false>(in, ab, slope, shift_bound, power, xv, a, o, first,
+                                            last);
+  });
+  Node<T>* px = x.node();
+  Node<R>* pl = logits.node();
+  const std::complex<R>* rotation;
+  if constexpr (std::is_same_v<R, float>)
+    rotation = graph.float_rotations().in_rotation.data();
+  else
+    rotation = graph.edge_frames().in_rotation.data();
+  auto backward = [px, pl, alpha = std::move(alpha), topo = graph.topology_ptr(),
+                   frames = graph.edge_frames_ptr(), rotation, negative_order,
+                   slope](Node<T>& self) {
+    const Topology& t = *topo;
+    const cdouble* power = frames->rotations.data();
+    const R* g = reals(self.grad.data());
+    const R* xv = reals(px->value.data());
+    if (!pl->requires_grad) {  // grad_x only: the weighted sum's input gradient
+      if (!px->requires_grad) return;
+      const Plan plan{{Segment{0, 1, negative_order ? -1 : 1, 0, power}}, {}, 1};
+      auto gx = Tensor<T>::uninitialized(px->value.shape());
+      aggregate_input_gradient<T, true>(plan, t, false, alpha->data(), self.grad.data(), gx.data(),
+                                        1);
+      core::send_grad(px, std::move(gx));
+      return;
+    }
+    auto graw = Tensor<R>::uninitialized(Shape{t.num_edges(), 1});
+    auto gl = Tensor<R>::uninitialized(pl->value.shape());
+    auto gx = Tensor<T>::uninitialized(px->requires_grad ? px->value.shape() : Shape{0});
+    const R* ab = pl->value.data();
+    const R* o = reals(self.value.data());
+    const R* a = alpha->data();
+    R* gr = graw.data();
+    R* glv = gl.data();
+    R* gxv = px->requires_grad ? reals(gx.data()) : nullptr;
+    const SlotArrays in = in_slots(t), out = out_slots(t);
+    detail::for_row_blocks(t.num_nodes, 8, [=](int64_t first, int64_t last) {
+      if (negative_order)
+        one_channel_attention_backward_block<R, true>(in, ab, slope, rotation, xv, a, g, o, gr, glv,
+                                                      first, last);
+      else
+        one_channel_attention_backward_block<R, false>(in, ab, slope, rotation, xv, a, g, o, gr,
+                                                       glv, first, last);
+    });
+    // grad_x takes conj(alpha_e rot_e^k): conj(rot) for order +1, rot for order -1.
+    detail::for_row_blocks(t.num_nodes, 8, [=](int64_t first, int64_t last) {
+      if (negative_order)
+        one_channel_attention_source_block<R, false>(out, power, a, gr, g, gxv, glv, first, last);
+      else
+        one_channel_attention_source_block<R, true>(out, power, a, gr, g, gxv, glv, first, last);
+    });
+    if (px->requires_grad) core::send_grad(px, std::move(gx));
+    core::send_grad(pl, std::move(gl));
+  };
+  return core::make_result<T>(std::move(out), std::move(backward), x, logits);
+}
+}  // namespace
+#endif
+
 template <class T>
 Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_t<T>>& logits,
                                 const Graph& graph, const RotationOrders& orders,
@@ -1904,6 +2092,9 @@ Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_
                 " heads, which must divide the " + std::to_string(channels) + " channels of x");
   const R slope = negative_slope;
 #if CVGNN_GRAPH_VECTORS
+  if constexpr (core::is_complex_v<T>)
+    if (heads == 1 && channels == 1 && std::abs(orders.order(0)) == 1)
+      return one_channel_attention(x, logits, graph, orders.order(0) < 0, slope);
   if (heads == 1 || heads == 2 || heads == 4 || heads == 8) {
     const Topology& t = graph.topology();
     const auto targets = target_columns(heads);

@@ -469,12 +469,15 @@ TEST_CASE("attention_aggregate equals rotated_aggregate weighted by additive_att
   for (int trial = 0; trial < 200; ++trial) {
     const int64_t n = trial < 3 ? trial : random_size(gen);
     const Graph g = random_graph(n, gen);
-    // 1, 2, 4 and 8 heads run the fused kernels; 3 and 5 the composition.
-    const int64_t heads = std::array<int64_t, 6>{1, 2, 3, 4, 5, 8}[gen.below(6)];
+    // 1, 2, 4 and 8 heads run the fused kernels; 3 and 5 the composition. Every fourth trial
+    // has one head of one channel of order +-1 (a GAT output layer), which has kernels of its own.
+    const bool one_channel = trial % 4 == 1;
+    const int64_t heads = one_channel ? 1 : std::array<int64_t, 6>{1, 2, 3, 4, 5, 8}[gen.below(6)];
     const int64_t per_head = 1 + int64_t(gen.below(trial % 2 ? 9 : 3));
     // Uniform order 1 (the packed and wide kernels) or mixed orders (the general path).
     const RotationOrders orders =
-        trial % 3 == 0
+        one_channel ? RotationOrders::parse(trial % 8 == 1 ? "1x1" : "1x-1")
+        : trial % 3 == 0
             ? RotationOrders::parse(std::to_string(per_head * heads) + "x1")
             : RotationOrders::parse(std::to_string(heads) + "x0+" +
                                     std::to_string(heads * (per_head - 1) + heads) + "x-2");
@@ -496,16 +499,20 @@ TEST_CASE("attention_aggregate: gradcheck and its errors", "[aggregations][gradc
   for (int trial = 0; trial < 40; ++trial) {
     const Graph g = small_graph(gen);
     const int64_t n = g.num_nodes();
-    const int64_t heads = trial % 2 ? 2 : 1;
-    const RotationOrders orders = RotationOrders::parse(trial % 3 ? "4x1" : "1x0+2x1+1x-2");
+    // Trials 3 and 7 mod 8: one head of one channel of order +-1 (its own kernels).
+    const bool one_channel = trial % 4 == 3;
+    const int64_t heads = !one_channel && trial % 2 ? 2 : 1;
+    const RotationOrders orders = one_channel
+                                      ? RotationOrders::parse(trial % 8 == 3 ? "1x1" : "1x-1")
+                                      : RotationOrders::parse(trial % 3 ? "4x1" : "1x0+2x1+1x-2");
     GradcheckFn fn = [&](const std::vector<AnyVariable>& in) -> AnyVariable {
       auto y = cvgnn::graph::attention_aggregate(as_complex(in[0]), as_real(in[1]), g, orders, 0.2);
       return core::mul(core::mul(y, core::conj(y)), as_complex(in[0]));  // not only linear seeds
     };
-    expect_gradcheck(
-        fn,
-        {random_tensor<cdouble>(Shape{n, 4}, gen), random_tensor<double>(Shape{n, 2 * heads}, gen)},
-        "attention_aggregate trial " + std::to_string(trial));
+    expect_gradcheck(fn,
+                     {random_tensor<cdouble>(Shape{n, orders.dim()}, gen),
+                      random_tensor<double>(Shape{n, 2 * heads}, gen)},
+                     "attention_aggregate trial " + std::to_string(trial));
   }
   const Graph g(3, EdgeList{{1, 0, 2}, {0, 1, 0}});  // no rotations: order 0 channels
   const auto orders = RotationOrders::uniform(4, 0);
