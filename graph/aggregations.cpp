@@ -246,6 +246,25 @@ template <class HV, int n, class V, std::size_t... J>
 inline HV first_of_groups(V a, V b, std::index_sequence<J...>) {
   return __builtin_shufflevector(a, b, int(J * n)...);
 }
+// The lane sums of four vectors a, b, c, d as one vector of four, in a reduction tree over all
+// four at once: fold_two pairs them up (a | b, c | d), quarters() brings the four halves' halves
+// together (a | b | c | d, L / 4 lanes each), and group_sums finishes within each quarter. Two
+// horizontal_sum_two took twice the shuffles, then rebuilt the four sums from scalars.
+template <int Second, class V, std::size_t... I>
+inline V quarters(V ab, V cd, std::index_sequence<I...>) {
+  constexpr int L = int(sizeof...(I)), Q = L / 4;
+  return __builtin_shufflevector(
+      ab, cd, (int(I) / Q % 2 * (L / 2) + int(I) / Q / 2 * L + int(I) % Q + Second * Q)...);
+}
+template <class HV, class V>
+inline HV horizontal_sums_four(V a, V b, V c, V d) {
+  constexpr int L = detail::kVecLanes<V>, Q = L / 4;
+  static_assert(L >= 8, "vectors of at least 8 lanes");
+  constexpr auto lanes = std::make_index_sequence<L>{};
+  const V ab = detail::fold_two(a, b, lanes), cd = detail::fold_two(c, d, lanes);
+  const V v = group_sums<Q>(quarters<0>(ab, cd, lanes) + quarters<1>(ab, cd, lanes));
+  return first_of_groups<HV, Q>(v, v, std::make_index_sequence<4>{});
+}
 // f.template operator()<m>() for m = 0 .. M - 1.
 template <int M, class F>
 inline void for_each_vector(F&& f) {
@@ -672,11 +691,18 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
         return a_re * pv + a_im * qv;
       };
       HV w{};
+#if CVGNN_PACKED_HEADS
+      if constexpr (H == 4 && detail::kVecLanes<V> >= 8) {
+        w = s * horizontal_sums_four<HV>(head(0), head(1), head(2), head(3));
+      } else
+#endif
+      {
 #pragma GCC unroll 4
-      for (int h = 0; h < H; h += 2) {
-        const auto [u, v] = detail::horizontal_sum_two(head(h), head(h + 1));
-        w[h] = s * u;
-        w[h + 1] = s * v;
+        for (int h = 0; h < H; h += 2) {
+          const auto [u, v] = detail::horizontal_sum_two(head(h), head(h + 1));
+          w[h] = s * u;
+          w[h + 1] = s * v;
+        }
       }
       node.put(e, in.other[k], w);
     }
