@@ -289,22 +289,48 @@ void for_each_packed_layout(F&& f) {
   layout.template operator()<2, 8>();
 }
 
+// What the multi-head row kernels below add up beside their rows. NoRowSum: nothing.
+// OutgoingSum (attention_aggregate's input gradient, a pass over the out-CSR): each row's sum of
+// the H values per slot of `slot_values` (graw, in edge order) into `sums` (rows ld apart), so
+// that the sum over outgoing edges of the attention scores' gradient needs no pass of its own.
+struct NoRowSum {
+  static constexpr bool active = false;
+  template <class R>
+  static void prefetch(const int64_t*, int64_t, int64_t) {}
+};
+template <class R, int H>
+struct OutgoingSum {
+  static constexpr bool active = true;
+  using HV = typename HeadVector<R, H>::type;
+  const R* slot_values;
+  R* sums;
+  int64_t ld;
+  void prefetch(const int64_t* edge, int64_t slots, int64_t k) const {
+    prefetch_slot_row(edge, slots, k, slot_values, H);
+  }
+  HV slot(int64_t e) const { return detail::load<HV>(slot_values + e * H); }
+  void store(int64_t r, HV sum) const { detail::store(sums + r * ld, sum); }
+};
+
 // multi_head_csr for such rows: per slot one load of the H weights, spread over the lanes of
 // each vector. Lane by lane the arithmetic of multi_head_csr (a_re w_h and a_im w_h rounded as
 // scalars, then the same products and sums), so the same bits, with M wide multiply-adds per
 // slot instead of H narrow ones.
-template <class R, class V, int M, int H, bool kConj, class SlotScale, class RowScale>
+template <class R, class V, int M, int H, bool kConj, class SlotScale, class RowScale,
+          class RowSum = NoRowSum>
 void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, const int64_t* edge,
                      bool scattered, const cdouble* power, const R* weight, SlotScale slot_scale,
-                     RowScale row_scale, const R* __restrict in, R* __restrict out,
-                     int64_t stride) {
+                     RowScale row_scale, const R* __restrict in, R* __restrict out, int64_t stride,
+                     RowSum row_sum = {}) {
   using C = std::complex<R>;
+  using HV = typename HeadVector<R, H>::type;
   constexpr int L = detail::kVecLanes<V>, G = H / M;
   const V sign = detail::imaginary_sign<V>();
   const int64_t slots = ptr[rows];
   detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
     for (int64_t r = first; r < last; ++r) {
       V acc[M] = {};
+      HV sum{};
       for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
         const int64_t e = edge[k];
         if (scattered) prefetch_edge(edge, slots, k, power, weight, H);
@@ -316,9 +342,14 @@ void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, con
           const V wm = spread_heads<V, G, m>(w), xv = detail::load<V>(x + m * L);
           acc[m] += (a.real() * wm) * xv + ((a.imag() * wm) * sign) * detail::swap_pairs(xv);
         });
+        if constexpr (RowSum::active) {
+          row_sum.prefetch(edge, slots, k);
+          sum += row_sum.slot(e);
+        }
       }
       const R s = R(row_scale(r));
       for (int m = 0; m < M; ++m) detail::store(out + r * stride + m * L, acc[m] * s);
+      if constexpr (RowSum::active) row_sum.store(r, sum);
     }
   });
 }
@@ -328,17 +359,21 @@ void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, con
 // vectors V each, in one pass over every row's slots with the whole row in S * K registers. Per
 // slot the rotation is loaded and scaled once and multiplied by each head's weight in R, where
 // the per-segment path would walk the slots once per head and rebuild the coefficient each time.
-template <class R, class V, int K, int S, bool kConj, class SlotScale, class RowScale>
+template <class R, class V, int K, int S, bool kConj, class SlotScale, class RowScale,
+          class RowSum = NoRowSum>
 void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, const int64_t* edge,
                     bool scattered, const cdouble* power, const R* weight, SlotScale slot_scale,
-                    RowScale row_scale, const R* __restrict in, R* __restrict out, int64_t stride) {
+                    RowScale row_scale, const R* __restrict in, R* __restrict out, int64_t stride,
+                    RowSum row_sum = {}) {
   using C = std::complex<R>;
+  using HV = typename HeadVector<R, S>::type;
   constexpr int L = detail::kVecLanes<V>;
   const V sign = detail::imaginary_sign<V>();
   const int64_t slots = ptr[rows];
   detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
     for (int64_t r = first; r < last; ++r) {
       V acc[S][K] = {};
+      HV sum{};
       for (int64_t k = ptr[r], end = ptr[r + 1]; k < end; ++k) {
         const int64_t e = edge[k];
         if (scattered) prefetch_edge(edge, slots, k, power, weight, S);
@@ -355,22 +390,28 @@ void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, cons
             acc[h][j] += re * xv + im * detail::swap_pairs(xv);
           }
         }
+        if constexpr (RowSum::active) {
+          row_sum.prefetch(edge, slots, k);
+          sum += row_sum.slot(e);
+        }
       }
       const R s = R(row_scale(r));
       R* o = out + r * stride;
       for (int h = 0; h < S; ++h)
         for (int j = 0; j < K; ++j) detail::store(o + (h * K + j) * L, acc[h][j] * s);
+      if constexpr (RowSum::active) row_sum.store(r, sum);
     }
   });
 }
 
 // Runs multi_head_csr if the plan is one order != 0 split into 2, 4 or 8 heads whose width is a
 // whole number of vectors, at most 8 in all; false otherwise.
-template <class T, bool kConj, class SlotScale, class RowScale>
+// A RowSum other than NoRowSum (one of H heads) runs only with kernels of H heads.
+template <class T, bool kConj, class SlotScale, class RowScale, class RowSum = NoRowSum>
 bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const int64_t* other,
                     const int64_t* edge, bool scattered, const core::real_t<T>* weight,
-                    SlotScale slot_scale, RowScale row_scale, const T* in, T* out,
-                    int64_t channels) {
+                    SlotScale slot_scale, RowScale row_scale, const T* in, T* out, int64_t channels,
+                    RowSum row_sum = {}) {
   using R = core::real_t<T>;
   if constexpr (!core::is_complex_v<T>) {
     return false;
@@ -387,20 +428,24 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     const int64_t stride = 2 * channels;
     bool done = false;
     auto run = [&]<class V, int K, int S>() {
-      if (done || heads != S || len != K * detail::kVecLanes<V>) return;
-      multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, scattered, power, weight,
-                                        slot_scale, row_scale, in_r, out_r, stride);
-      done = true;
+      if constexpr (!RowSum::active || std::is_same_v<RowSum, OutgoingSum<R, S>>) {
+        if (done || heads != S || len != K * detail::kVecLanes<V>) return;
+        multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, scattered, power, weight,
+                                          slot_scale, row_scale, in_r, out_r, stride, row_sum);
+        done = true;
+      }
     };
     using Wide = typename detail::VectorTypes<R>::Wide;
     using Narrow = typename detail::VectorTypes<R>::Narrow;
 #if CVGNN_PACKED_HEADS
     // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
     for_each_packed_layout<R>([&]<int M, int H>() {
-      if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
-      packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, scattered, power, weight,
-                                            slot_scale, row_scale, in_r, out_r, stride);
-      done = true;
+      if constexpr (!RowSum::active || std::is_same_v<RowSum, OutgoingSum<R, H>>) {
+        if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
+        packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, scattered, power, weight,
+                                              slot_scale, row_scale, in_r, out_r, stride, row_sum);
+        done = true;
+      }
     });
 #endif
     run.template operator()<Wide, 1, 2>();
@@ -2135,13 +2180,16 @@ Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_
                      topo = graph.topology_ptr(), frames = graph.edge_frames_ptr(), heads, slope,
                      channels, targets](Node<T>& self) {
       const Topology& t = *topo;
-      if (px->requires_grad) {
+      const auto input_gradient = [&] {
         auto gx = Tensor<T>::uninitialized(px->value.shape());
         aggregate_input_gradient<T, true>(*plan, t, false, alpha->data(), self.grad.data(),
                                           gx.data(), channels);
         core::send_grad(px, std::move(gx));
+      };
+      if (!pl->requires_grad) {
+        if (px->requires_grad) input_gradient();
+        return;
       }
-      if (!pl->requires_grad) return;
       // D_i per head: Re <g_i, out_i>, a dot product of the rows' reals over the head's part.
       const int64_t n = t.num_nodes, len = kLanes<T> * channels / heads;
       auto dot = Tensor<R>::uninitialized(Shape{n, heads});
@@ -2169,7 +2217,26 @@ Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_
         const AttentionSink<R, H> sink{alpha->data(), dot.data(), ab,          targets(ab),
                                        2 * heads,     slope,      graw.data(), targets(gl.data())};
         weight_gradient<T>(*plan, t, nullptr, self.grad.data(), px->value.data(), sink, channels);
-        sum_outgoing_heads<R, H>(t, graw.data(), gl.data(), 2 * heads);
+        // grad_x and grad_a_j = sum_{e from j} graw_e are both sums over the out-CSR: one pass
+        // where a multi-head kernel takes this layout, else two.
+        bool both = false;
+        if (px->requires_grad) {
+          auto gx = Tensor<T>::uninitialized(px->value.shape());
+          const bool conj = plan->segments[0].order > 0;  // conj(rot^k) for k > 0
+          const OutgoingSum<R, H> sum{graw.data(), gl.data(), 2 * heads};
+          const auto run = [&](auto conj_tag) {
+            return try_multi_head<T, decltype(conj_tag)::value>(
+                *plan, t.num_nodes, t.out_ptr.data(), t.out_dst.data(), t.out_edge.data(), true,
+                alpha->data(), UnitScale{}, UnitScale{}, self.grad.data(), gx.data(), channels,
+                sum);
+          };
+          both = conj ? run(std::true_type{}) : run(std::false_type{});
+          if (both)
+            core::send_grad(px, std::move(gx));
+          else
+            input_gradient();
+        }
+        if (!both) sum_outgoing_heads<R, H>(t, graw.data(), gl.data(), 2 * heads);
       });
       core::send_grad(pl, std::move(gl));
     };
