@@ -1,7 +1,8 @@
 // Message-passing benchmarks: the fused rotated_mean (CSR forward, transposed-CSR backward)
 // against the unfused path from core ops (index_select -> mul -> index_add -> div), complex<float>;
 // the attention / GCN aggregations (rotated_aggregate with per-edge, per-head weights, and
-// edge_softmax) at the paper's batch size against their compositions from core ops.
+// edge_softmax) at the paper's batch size against their compositions from core ops; GAT's scores
+// (additive_attention) and a GAT layer's whole aggregation (attention_aggregate).
 // Run: build/benchmarks/bench_graph (figures in docs/benchmarks.md, section "graph").
 #include <benchmark/benchmark.h>
 
