@@ -295,8 +295,6 @@ void for_each_packed_layout(F&& f) {
 // that the sum over outgoing edges of the attention scores' gradient needs no pass of its own.
 struct NoRowSum {
   static constexpr bool active = false;
-  template <class R>
-  static void prefetch(const int64_t*, int64_t, int64_t) {}
 };
 template <class R, int H>
 struct OutgoingSum {
@@ -1720,7 +1718,10 @@ bool with_vector_heads(int64_t heads, F&& f) {
 // (SlotCoefficient's w_e rot_e in double, then per slot a x - b swap(x) into one running pair),
 // so the values and grad_x are those of the separate kernels, bit for bit.
 
-// The running complex sum of one row: (re, im) += (a + ib) (v0 + i v1), as the pair tile adds it.
+// The running complex sum of one row: (re, im) += (a + ib) (v0 + i v1), lane by lane the
+// arithmetic of the pair tile (csr_row_complex on a one-channel row): so the same bits, which the
+// property test checks. (complex_pair, the scalar fallback, gave other last bits in the native
+// build.)
 template <class R>
 inline void add_product(R& re, R& im, cdouble c, const R* v) {
   const R a = R(c.real()), b = R(c.imag());
@@ -1749,9 +1750,10 @@ void one_channel_attention_block(SlotArrays in, const R* ab, R slope, const R* b
 }
 
 // Backward by destination: with D_i = Re <g_i, out_i>, per slot e = j -> i
-//   grad_w = Re(g_i conj(rot_e^{+-1} x_j)),  graw_e = alpha_e (grad_w - D_i) leaky_relu'(a_j +
-//   b_i),
-// and grad_b_i = sum_{e -> i} graw_e (AttentionSink's arithmetic).
+//   grad_w = Re(g_i conj(rot_e^{+-1} x_j)),
+//   graw_e = alpha_e (grad_w - D_i) leaky_relu'(a_j + b_i),
+// and grad_b_i = sum_{e -> i} graw_e: AttentionSink's arithmetic on one_channel_weight_gradient's
+// product, with D_i formed here instead of in a pass of its own (head_dots).
 // rotation: rot_k of each in-CSR slot (for float rows rounded once, Graph::float_rotations).
 template <class R, bool kConj>
 void one_channel_attention_backward_block(SlotArrays in, const R* ab, R slope,
