@@ -1719,9 +1719,9 @@ bool with_vector_heads(int64_t heads, F&& f) {
 // so the values and grad_x are those of the separate kernels, bit for bit.
 
 // The running complex sum of one row: (re, im) += (a + ib) (v0 + i v1), lane by lane the
-// arithmetic of the pair tile (csr_row_complex on a one-channel row): so the same bits, which the
-// property test checks. (complex_pair, the scalar fallback, gave other last bits in the native
-// build.)
+// arithmetic of the pair tile (csr_row_complex on a one-channel row), for the source pass, whose
+// loop also sums graw: so the same bits, which the property test checks. (complex_pair, the
+// scalar fallback, gave other last bits in the native build.)
 template <class R>
 inline void add_product(R& re, R& im, cdouble c, const R* v) {
   const R a = R(c.real()), b = R(c.imag());
@@ -1737,16 +1737,11 @@ void one_channel_attention_block(SlotArrays in, const R* ab, R slope, const R* b
                                  const cdouble* power, const R* x, R* alpha, R* out, int64_t first,
                                  int64_t last) {
   additive_softmax_block<R, 1>(in, ab, ab + 1, 2, slope, bound, alpha, first, last);
-  for (int64_t i = first; i < last; ++i) {
-    R re = 0, im = 0;
-    for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k) {
-      const int64_t e = in.edge[k];
-      const cdouble rot = kConj ? std::conj(power[e]) : power[e];
-      add_product(re, im, rot * double(alpha[e]), x + 2 * in.other[k]);
-    }
-    out[2 * i] = re;
-    out[2 * i + 1] = im;
-  }
+  // The weighted sum's own coefficient and row kernel (segmented_csr's one-segment path).
+  const SlotCoefficient<true, kConj, R, UnitScale> coefficient{in.edge, power, alpha, 1, 0, {}};
+  for (int64_t i = first; i < last; ++i)
+    detail::csr_row_complex<R>(in.ptr[i], in.ptr[i + 1], in.other, x, 2, 1, R(1), out + 2 * i,
+                               coefficient);
 }
 
 // Backward by destination: with D_i = Re <g_i, out_i>, per slot e = j -> i
