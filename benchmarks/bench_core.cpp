@@ -1,4 +1,5 @@
-// Engine micro-benchmarks: per-op overhead on tiny tensors, complex GEMM, gather/scatter-add.
+// Engine micro-benchmarks: per-op overhead on tiny tensors, a bias add, complex GEMM,
+// gather/scatter-add.
 // Run: build/benchmarks/bench_core (see docs/benchmarks.md for recorded figures).
 #include <benchmark/benchmark.h>
 
@@ -38,6 +39,30 @@ static void BM_AddForward_1x1_NoGrad(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_AddForward_1x1_NoGrad);
+
+// A bias: x [rows, cols] + b [cols], forward and forward + backward (b's gradient sums the
+// rows). The layers' shapes: the paper's batch of 32 graphs (3200 rows) and the scaled case.
+static void BM_BiasAdd(benchmark::State& state) {
+  const int64_t rows = state.range(0), cols = state.range(1);
+  const bool backward = state.range(2) != 0;
+  Generator gen(1);
+  Variable<float> x(Tensor<float>::randn({rows, cols}, gen), true);
+  Variable<float> b(Tensor<float>::randn({cols}, gen), true);
+  const Tensor<float> seed = Tensor<float>::ones({rows, cols});
+  for (auto _ : state) {
+    auto y = add(x, b);
+    if (backward) {
+      y.backward(seed);
+      benchmark::DoNotOptimize(b.grad().data());
+      x.zero_grad();
+      b.zero_grad();
+    }
+    benchmark::DoNotOptimize(y.value().data());
+  }
+}
+BENCHMARK(BM_BiasAdd)
+    ->ArgsProduct({{3200, 100000}, {16, 32}, {0, 1}})
+    ->ArgNames({"rows", "cols", "bwd"});
 
 // Complex matmul [m, 64] @ [64, 32], forward and forward + backward.
 template <class T>

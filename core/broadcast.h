@@ -2,10 +2,12 @@
 // Not part of the installed API.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 
 #include "cvgnn/core/tensor.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::core::detail {
 
@@ -19,6 +21,18 @@ inline std::array<int64_t, kMaxRank> broadcast_strides(const Shape& s, const Sha
     stride *= s[i];
   }
   return strides;
+}
+
+// True when s, without its leading 1s, is out's trailing axes: an element of s pairs with the same
+// position in every row of out (a bias).
+inline bool is_trailing_block(const Shape& s, const Shape& out) {
+  int lead = 0;
+  while (lead < s.rank() && s[lead] == 1) ++lead;
+  const int kept = s.rank() - lead;
+  if (out.rank() < kept) return false;
+  for (int i = 0; i < kept; ++i)
+    if (s[s.rank() - 1 - i] != out[out.rank() - 1 - i]) return false;
+  return true;
 }
 
 // Calls f(out_flat, a_flat, b_flat) for every element of `out`, where a and b are broadcast
@@ -58,27 +72,166 @@ void for_each_broadcast(const Shape& out, const Shape& a, const Shape& b, F&& f)
   }
 }
 
-// Sums a gradient of the broadcast shape back down to an operand's shape.
+// As for_each_broadcast, for an f that writes only element i of its output (an output no input
+// aliases): on the pool, in
+// blocks of whole innermost rows (about kElementsPerBlock elements each). Each element is computed
+// alone, so the result does not depend on the thread count.
+template <class F>
+void parallel_for_each_broadcast(const Shape& out, const Shape& a, const Shape& b, F&& f) {
+  const int64_t n = out.numel();
+  if (n == 0) return;
+  if (a == out && b == out) {
+    parallel_elementwise(n, [&](int64_t i) { f(i, i, i); });
+    return;
+  }
+  if (a == out && b.numel() == 1) {
+    parallel_elementwise(n, [&](int64_t i) { f(i, i, int64_t(0)); });
+    return;
+  }
+  if (b == out && a.numel() == 1) {
+    parallel_elementwise(n, [&](int64_t i) { f(i, int64_t(0), i); });
+    return;
+  }
+  // A bias on either side: rows of out against the whole of the other operand.
+  if ((a == out && is_trailing_block(b, out)) || (b == out && is_trailing_block(a, out))) {
+    const bool bias_b = a == out;
+    const int64_t block = bias_b ? b.numel() : a.numel();
+    parallel_for(n / block, std::max<int64_t>(1, kElementsPerBlock / block),
+                 [&](int64_t begin, int64_t end) {
+                   for (int64_t row = begin; row < end; ++row) {
+                     const int64_t o = row * block;
+                     if (bias_b) {
+#pragma GCC ivdep
+                       for (int64_t k = 0; k < block; ++k) f(o + k, o + k, k);
+                     } else {
+#pragma GCC ivdep
+                       for (int64_t k = 0; k < block; ++k) f(o + k, k, o + k);
+                     }
+                   }
+                 });
+    return;
+  }
+  const int r = out.rank();
+  const auto sa = broadcast_strides(a, out), sb = broadcast_strides(b, out);
+  const int64_t inner = out[r - 1], ia = sa[r - 1], ib = sb[r - 1];
+  if (inner == 0) return;
+  const int64_t rows = n / inner;
+  parallel_for(rows, std::max<int64_t>(1, kElementsPerBlock / inner),
+               [&](int64_t begin, int64_t end) {
+                 // The odometer at row `begin`: its multi-index over the outer axes.
+                 std::array<int64_t, kMaxRank> counter{};
+                 int64_t oa = 0, ob = 0;
+                 for (int64_t axis = r - 2, rest = begin; axis >= 0; --axis) {
+                   counter[axis] = rest % out[int(axis)];
+                   rest /= out[int(axis)];
+                   oa += counter[axis] * sa[axis];
+                   ob += counter[axis] * sb[axis];
+                 }
+                 for (int64_t row = begin; row < end; ++row) {
+                   const int64_t o = row * inner;
+                   // Inner strides of 0 or 1 as constants, so the loop vectorises (a bias row,
+                   // a column times a row).
+                   // (ivdep: f writes only its own output element, which no input aliases.)
+                   if (ia == 1 && ib == 1) {
+#pragma GCC ivdep
+                     for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k, ob + k);
+                   } else if (ia == 1 && ib == 0) {
+#pragma GCC ivdep
+                     for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k, ob);
+                   } else if (ia == 0 && ib == 1) {
+#pragma GCC ivdep
+                     for (int64_t k = 0; k < inner; ++k) f(o + k, oa, ob + k);
+                   } else {
+                     for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k * ia, ob + k * ib);
+                   }
+                   for (int axis = r - 2; axis >= 0; --axis) {
+                     oa += sa[axis];
+                     ob += sb[axis];
+                     if (++counter[axis] < out[axis]) break;
+                     oa -= sa[axis] * out[axis];
+                     ob -= sb[axis] * out[axis];
+                     counter[axis] = 0;
+                   }
+                 }
+               });
+}
+
+// Sums a gradient of the broadcast shape back down to an operand's shape. Every element of the
+// result is summed over g's elements in flat order; the two common layouts run on the pool:
+//  - a bias (target = g's trailing axes, after dropping target's leading 1s): g is a stack of
+//    target-sized blocks. The stack is cut into chunks of a fixed number of blocks (set by the
+//    sizes alone, never by the thread count), each chunk summed from zero, then the chunks'
+//    sums added in order: the same bits at any thread count, and the serial loop's bits when
+//    there is one chunk.
+//  - per-row sums (target = g's leading axes followed by 1s, such as [N, 1] from [N, C]): each
+//    element sums one contiguous run of g, in order.
 template <class T>
-Tensor<T> sum_to(Tensor<T>&& g, const Shape& target) {
-  if (g.shape() == target) return std::move(g);
+Tensor<T> sum_to(const Tensor<T>& g, const Shape& target) {
+  if (g.shape() == target) return Tensor<T>(g);
   Tensor<T> out(target);
   T* dst = out.data();
   const T* src = g.data();
-  // The common case, a bias: target = g's trailing axes, so g is a stack of target-sized blocks
-  // to add up.
-  const int64_t block = target.numel();
-  bool trailing = block > 0 && g.rank() >= target.rank();
-  for (int i = 0; trailing && i < target.rank(); ++i)
-    trailing = target[target.rank() - 1 - i] == g.shape()[g.rank() - 1 - i];
-  if (trailing) {
-    for (int64_t start = 0, n = g.numel(); start < n; start += block)
-      for (int64_t j = 0; j < block; ++j) dst[j] += src[start + j];
+  const int64_t block = target.numel(), n = g.numel();
+  if (block == 0 || n == 0) return out;
+  if (is_trailing_block(target, g.shape())) {
+    const int64_t stack = n / block;
+    const int64_t chunk = std::max<int64_t>(1, kElementsPerBlock / block);  // blocks per chunk
+    // sum[j] += from[s * block + j] for s in [first, last), in order. In strips of kStrip
+    // elements whose sums stay in a local array (registers), not reloaded from `sum` per block.
+    const auto add_blocks = [block](T* sum, const T* from, int64_t first, int64_t last) {
+      constexpr int64_t kStrip = 64 / sizeof(T);  // one cache line
+      int64_t j0 = 0;
+      for (; j0 + kStrip <= block; j0 += kStrip) {
+        T strip[kStrip];
+        for (int64_t j = 0; j < kStrip; ++j) strip[j] = sum[j0 + j];
+        for (int64_t s = first; s < last; ++s) {
+          const T* row = from + s * block + j0;
+          for (int64_t j = 0; j < kStrip; ++j) strip[j] += row[j];
+        }
+        for (int64_t j = 0; j < kStrip; ++j) sum[j0 + j] = strip[j];
+      }
+      for (int64_t s = first; s < last; ++s) {
+        const T* row = from + s * block;
+        for (int64_t j = j0; j < block; ++j) sum[j] += row[j];
+      }
+    };
+    if (stack <= chunk) {
+      add_blocks(dst, src, 0, stack);
+      return out;
+    }
+    Tensor<T> partial(Shape{block_count(stack, chunk), block});
+    parallel_for_blocks(stack, chunk, [&](int64_t c, int64_t first, int64_t last) {
+      add_blocks(partial.data() + c * block, src, first, last);
+    });
+    add_blocks(dst, partial.data(), 0, partial.dim(0));
+    return out;
+  }
+  const int pad = g.rank() - target.rank();  // target right-aligned against g
+  int prefix = pad < 0 ? -1 : 0;             // target[i] == g[pad + i] for i < prefix, then 1s
+  while (prefix >= 0 && prefix < target.rank() && target[prefix] == g.shape()[pad + prefix])
+    ++prefix;
+  bool rows = prefix >= 0 && pad == 0;
+  for (int i = prefix; rows && i < target.rank(); ++i) rows = target[i] == 1;
+  if (rows) {
+    const int64_t run = n / block;
+    parallel_for(block, std::max<int64_t>(1, kElementsPerBlock / run), [&](int64_t b, int64_t e) {
+      for (int64_t t = b; t < e; ++t) {
+        T sum = T(0);
+        for (int64_t k = 0; k < run; ++k) sum += src[t * run + k];
+        dst[t] = sum;
+      }
+    });
     return out;
   }
   for_each_broadcast(g.shape(), target, g.shape(),
                      [&](int64_t i, int64_t t, int64_t) { dst[t] += src[i]; });
   return out;
+}
+
+template <class T>
+Tensor<T> sum_to(Tensor<T>&& g, const Shape& target) {
+  if (g.shape() == target) return std::move(g);
+  return sum_to(static_cast<const Tensor<T>&>(g), target);
 }
 
 }  // namespace cvgnn::core::detail

@@ -13,6 +13,7 @@ namespace cvgnn::core {
 
 using detail::broadcast_strides;
 using detail::for_each_broadcast;
+using detail::parallel_for_each_broadcast;
 using detail::sum_to;
 
 namespace {
@@ -43,10 +44,11 @@ Variable<R> extremum(const Variable<R>& a, const Variable<R>& b, const char* op)
   R* o = out.data();
   const R *px = x.data(), *py = y.data();
   // NaN propagates, as in torch.maximum.
-  for_each_broadcast(out.shape(), x.shape(), y.shape(), [&](int64_t i, int64_t ia, int64_t ib) {
-    const R u = px[ia], v = py[ib];
-    o[i] = std::isnan(u) || std::isnan(v) ? u + v : (kMax ? std::max(u, v) : std::min(u, v));
-  });
+  parallel_for_each_broadcast(
+      out.shape(), x.shape(), y.shape(), [&](int64_t i, int64_t ia, int64_t ib) {
+        const R u = px[ia], v = py[ib];
+        o[i] = std::isnan(u) || std::isnan(v) ? u + v : (kMax ? std::max(u, v) : std::min(u, v));
+      });
   Node<R>*pa = a.node(), *pb = b.node();
   return make_result<R>(
       std::move(out),
@@ -67,11 +69,11 @@ Variable<R> extremum(const Variable<R>& a, const Variable<R>& b, const char* op)
           auto full = Tensor<R>::uninitialized(g.shape());
           const R *pg = g.data(), *px = x.data(), *py = y.data();
           R* f = full.data();
-          for_each_broadcast(g.shape(), x.shape(), y.shape(),
-                             [&](int64_t i, int64_t ia, int64_t ib) {
-                               const R s = share(px[ia], py[ib]);
-                               f[i] = pg[i] * (first ? s : R(1) - s);
-                             });
+          parallel_for_each_broadcast(g.shape(), x.shape(), y.shape(),
+                                      [&](int64_t i, int64_t ia, int64_t ib) {
+                                        const R s = share(px[ia], py[ib]);
+                                        f[i] = pg[i] * (first ? s : R(1) - s);
+                                      });
           target->accumulate_grad(sum_to(std::move(full), target->value.shape()));
         }
       },
@@ -177,7 +179,7 @@ Variable<T> where(const Tensor<real_t<T>>& condition, const Variable<T>& a, cons
         // The gradient goes to the operand that was selected; 0 to the other.
         const Tensor<T>& g = self.grad;
         if (pa == pb) {  // where(c, a, a): every element selects a
-          if (pa->requires_grad) pa->accumulate_grad(sum_to(Tensor<T>(g), pa->value.shape()));
+          if (pa->requires_grad) pa->accumulate_grad(sum_to(g, pa->value.shape()));
           return;
         }
         const real_t<T>* c = condition.data();

@@ -10,7 +10,7 @@
 
 namespace cvgnn::core {
 
-using detail::for_each_broadcast;
+using detail::parallel_for_each_broadcast;
 using detail::sum_to;
 
 namespace {
@@ -21,12 +21,8 @@ Tensor<T> broadcast_apply(const Tensor<T>& a, const Tensor<T>& b, const char* op
   auto out = Tensor<T>::uninitialized(broadcast_shapes(a.shape(), b.shape(), op));
   T* o = out.data();
   const T *pa = a.data(), *pb = b.data();
-  if (a.shape() == b.shape()) {
-    parallel_elementwise(out.numel(), [&](int64_t i) { o[i] = f(pa[i], pb[i]); });
-    return out;
-  }
-  for_each_broadcast(out.shape(), a.shape(), b.shape(),
-                     [&](int64_t i, int64_t ia, int64_t ib) { o[i] = f(pa[ia], pb[ib]); });
+  parallel_for_each_broadcast(out.shape(), a.shape(), b.shape(),
+                              [&](int64_t i, int64_t ia, int64_t ib) { o[i] = f(pa[ia], pb[ib]); });
   return out;
 }
 
@@ -37,12 +33,9 @@ Tensor<T> broadcast_grad(const Tensor<T>& g, const Tensor<T>& a, const Tensor<T>
   auto full = Tensor<T>::uninitialized(g.shape());
   T* o = full.data();
   const T *pg = g.data(), *pa = a.data(), *pb = b.data();
-  if (a.shape() == g.shape() && b.shape() == g.shape()) {
-    parallel_elementwise(g.numel(), [&](int64_t i) { o[i] = h(pg[i], pa[i], pb[i]); });
-    return sum_to(std::move(full), target);
-  }
-  for_each_broadcast(g.shape(), a.shape(), b.shape(),
-                     [&](int64_t i, int64_t ia, int64_t ib) { o[i] = h(pg[i], pa[ia], pb[ib]); });
+  parallel_for_each_broadcast(
+      g.shape(), a.shape(), b.shape(),
+      [&](int64_t i, int64_t ia, int64_t ib) { o[i] = h(pg[i], pa[ia], pb[ib]); });
   return sum_to(std::move(full), target);
 }
 
@@ -64,6 +57,17 @@ Variable<T> unary(const Variable<T>& a, F f, DF df) {
       a);
 }
 
+// Sends g, summed down to the input's shape, to an input of add or sub. An input of g's own shape
+// takes g itself (copied only when it has no gradient yet).
+template <class T>
+void send_broadcast_grad(Node<T>* input, const Tensor<T>& g) {
+  if (!input->requires_grad) return;
+  if (input->value.shape() == g.shape())
+    input->accumulate_grad(g);
+  else
+    input->accumulate_grad(sum_to(g, input->value.shape()));
+}
+
 }  // namespace
 
 template <class T>
@@ -72,8 +76,8 @@ Variable<T> add(const Variable<T>& a, const Variable<T>& b) {
   return make_result<T>(
       broadcast_apply(a.value(), b.value(), "add", [](T x, T y) { return x + y; }),
       [pa, pb](Node<T>& self) {
-        if (pa->requires_grad) pa->accumulate_grad(sum_to(Tensor<T>(self.grad), pa->value.shape()));
-        if (pb->requires_grad) pb->accumulate_grad(sum_to(Tensor<T>(self.grad), pb->value.shape()));
+        send_broadcast_grad(pa, self.grad);
+        send_broadcast_grad(pb, self.grad);
       },
       a, b);
 }
@@ -84,11 +88,12 @@ Variable<T> sub(const Variable<T>& a, const Variable<T>& b) {
   return make_result<T>(
       broadcast_apply(a.value(), b.value(), "sub", [](T x, T y) { return x - y; }),
       [pa, pb](Node<T>& self) {
-        if (pa->requires_grad) pa->accumulate_grad(sum_to(Tensor<T>(self.grad), pa->value.shape()));
+        send_broadcast_grad(pa, self.grad);
         if (pb->requires_grad) {
-          Tensor<T> g = self.grad;
-          for (auto& x : g.storage()) x = -x;
-          pb->accumulate_grad(sum_to(std::move(g), pb->value.shape()));
+          const Tensor<T>& g = self.grad;
+          auto negated = Tensor<T>::uninitialized(g.shape());
+          parallel_elementwise(g.numel(), [&](int64_t i) { negated[i] = -g[i]; });
+          pb->accumulate_grad(sum_to(std::move(negated), pb->value.shape()));
         }
       },
       a, b);

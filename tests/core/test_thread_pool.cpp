@@ -1,5 +1,6 @@
 // core/thread_pool.h: the block split, the thread count and its validation, determinism of
-// reductions across thread counts, nested loops, exceptions.
+// reductions across thread counts (the pool's and the broadcast ops' gradient sums), nested
+// loops, exceptions.
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdlib>
@@ -9,6 +10,7 @@
 #include <vector>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/core/ops.h"
 #include "cvgnn/core/random.h"
 #include "cvgnn/core/thread_pool.h"
 #include "test_support.h"
@@ -149,4 +151,68 @@ TEST_CASE("CVGNN_NUM_THREADS is read and validated", "[thread_pool]") {
     ::setenv("CVGNN_NUM_THREADS", saved_value.c_str(), 1);
   else
     ::unsetenv("CVGNN_NUM_THREADS");
+}
+
+TEST_CASE("broadcast ops and their gradient sums are right and the same at 1, 2 and 3 threads",
+          "[thread_pool][broadcast]") {
+  // y = a + bias + col * row over [N, C]; L = sum(y * w). Then grad_bias[j] = sum_i w[i, j],
+  // grad_col[i] = sum_j w[i, j] row[j], grad_row[j] = sum_i w[i, j] col[i]. N reaches several
+  // of sum_to's fixed chunks (32768 elements) and of the elementwise blocks.
+  ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 9107);
+  for (int trial = 0; trial < 24; ++trial) {
+    const int64_t n = trial == 0 ? 0 : trial == 1 ? 1 : int64_t(gen.below(9000));
+    const int64_t c = 1 + int64_t(gen.below(trial % 3 == 0 ? 3 : 40));
+    const bool flat_bias = trial % 2 == 0;  // bias [C], else [1, C]
+    INFO("trial " << trial << ": N = " << n << ", C = " << c);
+    const auto a = core::Tensor<float>::randn({n, c}, gen);
+    const auto w = core::Tensor<float>::randn({n, c}, gen);
+    const auto bias =
+        core::Tensor<float>::randn(flat_bias ? core::Shape{c} : core::Shape{1, c}, gen);
+    const auto col = core::Tensor<float>::randn({n, 1}, gen);
+    const auto row = core::Tensor<float>::randn({1, c}, gen);
+    std::vector<std::vector<core::Tensor<float>>> results;
+    for (int threads : {1, 2, 3}) {
+      core::set_num_threads(threads);
+      core::Variable<float> va(a, true), vb(bias, true), vc(col, true), vr(row, true);
+      // The bias on either side of the add (both orders of broadcast_apply).
+      const core::Variable<float> y = (trial % 4 < 2 ? va + vb : vb + va) + vc * vr;
+      core::sum(y * core::Variable<float>(w)).backward();
+      results.push_back({y.value(), va.grad(), vb.grad(), vc.grad(), vr.grad()});
+    }
+    for (size_t t = 1; t < results.size(); ++t)
+      for (size_t k = 0; k < results[0].size(); ++k) {
+        INFO("threads " << t + 1 << ", tensor " << k);
+        REQUIRE(results[t][k].to_vector() == results[0][k].to_vector());
+      }
+    const auto& r = results[0];
+    int64_t wrong_values = 0, wrong_grads = 0;  // elementwise: exact
+    for (int64_t i = 0; i < n; ++i)
+      for (int64_t j = 0; j < c; ++j) {
+        wrong_values += r[0][i * c + j] != (a[i * c + j] + bias[j]) + col[i] * row[j];
+        wrong_grads += r[1][i * c + j] != w[i * c + j];
+      }
+    REQUIRE(wrong_values == 0);
+    REQUIRE(wrong_grads == 0);
+    int64_t inaccurate = 0;
+    for (int64_t j = 0; j < c; ++j) {
+      double bias_sum = 0, row_sum = 0, scale = 0;
+      for (int64_t i = 0; i < n; ++i) {
+        bias_sum += w[i * c + j];
+        row_sum += double(w[i * c + j]) * col[i];
+        scale += std::abs(double(w[i * c + j])) * (1 + std::abs(double(col[i])));
+      }
+      inaccurate += std::abs(r[2][j] - bias_sum) > 1e-5 * (1 + scale);
+      inaccurate += std::abs(r[4][j] - row_sum) > 1e-5 * (1 + scale);
+    }
+    for (int64_t i = 0; i < n; ++i) {
+      double col_sum = 0, scale = 0;
+      for (int64_t j = 0; j < c; ++j) {
+        col_sum += double(w[i * c + j]) * row[j];
+        scale += std::abs(double(w[i * c + j]) * row[j]);
+      }
+      inaccurate += std::abs(r[3][i] - col_sum) > 1e-5 * (1 + scale);
+    }
+    REQUIRE(inaccurate == 0);
+  }
 }
