@@ -100,6 +100,9 @@ void RotatedMeanArgs(benchmark::internal::Benchmark* b) {
       b->Args({100000, 10, 32, backward, fused, 1});
       b->Args({100000, 10, 32, backward, fused, 0});
     }
+  // The scaled invariant model's two aggregations: its 3 input channels and its 1 output.
+  for (int backward : {0, 1})
+    for (int c : {1, 3}) b->Args({100000, 10, c, backward, 1, 1});
   b->ArgNames({"nodes", "deg", "ch", "bwd", "fused", "local"});
 }
 BENCHMARK(BM_RotatedMean)->Apply(RotatedMeanArgs)->Unit(benchmark::kMicrosecond);
