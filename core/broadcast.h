@@ -73,9 +73,9 @@ void for_each_broadcast(const Shape& out, const Shape& a, const Shape& b, F&& f)
 }
 
 // As for_each_broadcast, for an f that writes only element i of its output (an output no input
-// aliases): on the pool, in
-// blocks of whole innermost rows (about kElementsPerBlock elements each). Each element is computed
-// alone, so the result does not depend on the thread count.
+// aliases, hence the loops' ivdep): on the pool, in blocks of whole innermost rows (about
+// kElementsPerBlock elements each). Each element is computed alone, so the result does not depend
+// on the thread count.
 template <class F>
 void parallel_for_each_broadcast(const Shape& out, const Shape& a, const Shape& b, F&& f) {
   const int64_t n = out.numel();
@@ -129,9 +129,8 @@ void parallel_for_each_broadcast(const Shape& out, const Shape& a, const Shape& 
                  }
                  for (int64_t row = begin; row < end; ++row) {
                    const int64_t o = row * inner;
-                   // Inner strides of 0 or 1 as constants, so the loop vectorises (a bias row,
-                   // a column times a row).
-                   // (ivdep: f writes only its own output element, which no input aliases.)
+                   // Inner strides of 0 or 1 as constants, so the loop vectorises (a column
+                   // times a row, a row over a batch axis).
                    if (ia == 1 && ib == 1) {
 #pragma GCC ivdep
                      for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k, ob + k);
@@ -206,12 +205,11 @@ Tensor<T> sum_to(const Tensor<T>& g, const Shape& target) {
     add_blocks(dst, partial.data(), 0, partial.dim(0));
     return out;
   }
-  const int pad = g.rank() - target.rank();  // target right-aligned against g
-  int prefix = pad < 0 ? -1 : 0;             // target[i] == g[pad + i] for i < prefix, then 1s
-  while (prefix >= 0 && prefix < target.rank() && target[prefix] == g.shape()[pad + prefix])
-    ++prefix;
-  bool rows = prefix >= 0 && pad == 0;
-  for (int i = prefix; rows && i < target.rank(); ++i) rows = target[i] == 1;
+  // Per-row sums: the same rank, target's axes g's up to some axis and 1 from there on.
+  bool rows = target.rank() == g.rank();
+  int kept = 0;
+  while (rows && kept < target.rank() && target[kept] == g.shape()[kept]) ++kept;
+  for (int i = kept; rows && i < target.rank(); ++i) rows = target[i] == 1;
   if (rows) {
     const int64_t run = n / block;
     parallel_for(block, std::max<int64_t>(1, kElementsPerBlock / run), [&](int64_t b, int64_t e) {
