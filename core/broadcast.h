@@ -35,6 +35,43 @@ inline bool is_trailing_block(const Shape& s, const Shape& out) {
   return true;
 }
 
+// The offsets into broadcast operands a and b of the rows (innermost axis) of `out`, one row
+// after another: a multi-index over the outer axes, advanced like an odometer.
+class BroadcastRows {
+ public:
+  BroadcastRows(const Shape& out, const Shape& a, const Shape& b)
+      : out_(out), sa_(broadcast_strides(a, out)), sb_(broadcast_strides(b, out)) {}
+  // Positions the odometer at row `row` of out.
+  void seek(int64_t row) {
+    a_ = b_ = 0;
+    for (int axis = out_.rank() - 2; axis >= 0; --axis) {
+      counter_[axis] = row % out_[axis];
+      row /= out_[axis];
+      a_ += counter_[axis] * sa_[axis];
+      b_ += counter_[axis] * sb_[axis];
+    }
+  }
+  void next() {
+    for (int axis = out_.rank() - 2; axis >= 0; --axis) {
+      a_ += sa_[axis];
+      b_ += sb_[axis];
+      if (++counter_[axis] < out_[axis]) return;
+      a_ -= sa_[axis] * out_[axis];
+      b_ -= sb_[axis] * out_[axis];
+      counter_[axis] = 0;
+    }
+  }
+  int64_t a() const { return a_; }  // the row's first element in a and b
+  int64_t b() const { return b_; }
+  int64_t inner_a() const { return sa_[out_.rank() - 1]; }  // strides along the row
+  int64_t inner_b() const { return sb_[out_.rank() - 1]; }
+
+ private:
+  const Shape& out_;
+  std::array<int64_t, kMaxRank> sa_, sb_, counter_{};
+  int64_t a_ = 0, b_ = 0;
+};
+
 // Calls f(out_flat, a_flat, b_flat) for every element of `out`, where a and b are broadcast
 // operands. The innermost axis runs as a plain loop.
 template <class F>
@@ -53,22 +90,12 @@ void for_each_broadcast(const Shape& out, const Shape& a, const Shape& b, F&& f)
     for (int64_t i = 0; i < n; ++i) f(i, int64_t(0), i);
     return;
   }
-  const int r = out.rank();  // >= 1 here: a rank-0 `out` forces a == b == out
-  const auto sa = broadcast_strides(a, out), sb = broadcast_strides(b, out);
-  const int64_t inner = out[r - 1], ia = sa[r - 1], ib = sb[r - 1];
-  std::array<int64_t, kMaxRank> counter{};
-  int64_t oa = 0, ob = 0;
-  for (int64_t o = 0; o < n; o += inner) {
+  // out's rank is >= 1 here: a rank-0 `out` forces a == b == out.
+  BroadcastRows rows(out, a, b);
+  const int64_t inner = out[out.rank() - 1], ia = rows.inner_a(), ib = rows.inner_b();
+  for (int64_t o = 0; o < n; o += inner, rows.next()) {
+    const int64_t oa = rows.a(), ob = rows.b();
     for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k * ia, ob + k * ib);
-    // Advance the multi-index over the outer axes (odometer).
-    for (int axis = r - 2; axis >= 0; --axis) {
-      oa += sa[axis];
-      ob += sb[axis];
-      if (++counter[axis] < out[axis]) break;
-      oa -= sa[axis] * out[axis];
-      ob -= sb[axis] * out[axis];
-      counter[axis] = 0;
-    }
   }
 }
 
@@ -111,24 +138,15 @@ void parallel_for_each_broadcast(const Shape& out, const Shape& a, const Shape& 
                  });
     return;
   }
-  const int r = out.rank();
-  const auto sa = broadcast_strides(a, out), sb = broadcast_strides(b, out);
-  const int64_t inner = out[r - 1], ia = sa[r - 1], ib = sb[r - 1];
+  const int64_t inner = out[out.rank() - 1];
   if (inner == 0) return;
-  const int64_t rows = n / inner;
-  parallel_for(rows, std::max<int64_t>(1, kElementsPerBlock / inner),
+  parallel_for(n / inner, std::max<int64_t>(1, kElementsPerBlock / inner),
                [&](int64_t begin, int64_t end) {
-                 // The odometer at row `begin`: its multi-index over the outer axes.
-                 std::array<int64_t, kMaxRank> counter{};
-                 int64_t oa = 0, ob = 0;
-                 for (int64_t axis = r - 2, rest = begin; axis >= 0; --axis) {
-                   counter[axis] = rest % out[int(axis)];
-                   rest /= out[int(axis)];
-                   oa += counter[axis] * sa[axis];
-                   ob += counter[axis] * sb[axis];
-                 }
-                 for (int64_t row = begin; row < end; ++row) {
-                   const int64_t o = row * inner;
+                 BroadcastRows rows(out, a, b);
+                 const int64_t ia = rows.inner_a(), ib = rows.inner_b();
+                 rows.seek(begin);
+                 for (int64_t row = begin; row < end; ++row, rows.next()) {
+                   const int64_t o = row * inner, oa = rows.a(), ob = rows.b();
                    // Inner strides of 0 or 1 as constants, so the loop vectorises (a column
                    // times a row, a row over a batch axis).
                    if (ia == 1 && ib == 1) {
@@ -142,14 +160,6 @@ void parallel_for_each_broadcast(const Shape& out, const Shape& a, const Shape& 
                      for (int64_t k = 0; k < inner; ++k) f(o + k, oa, ob + k);
                    } else {
                      for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k * ia, ob + k * ib);
-                   }
-                   for (int axis = r - 2; axis >= 0; --axis) {
-                     oa += sa[axis];
-                     ob += sb[axis];
-                     if (++counter[axis] < out[axis]) break;
-                     oa -= sa[axis] * out[axis];
-                     ob -= sb[axis] * out[axis];
-                     counter[axis] = 0;
                    }
                  }
                });

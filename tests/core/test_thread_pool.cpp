@@ -216,3 +216,54 @@ TEST_CASE("broadcast ops and their gradient sums are right and the same at 1, 2 
     REQUIRE(inaccurate == 0);
   }
 }
+
+TEST_CASE("three-axis broadcasts are right and the same at 1, 2 and 3 threads",
+          "[thread_pool][broadcast]") {
+  // y = x * s + t with x [B, N, C], s [B, 1, C], t [1, N, 1]: rows over two outer axes, split
+  // into blocks that start mid-way through the outer index (the odometer's seek).
+  ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 9109);
+  for (int trial = 0; trial < 12; ++trial) {
+    const int64_t batch = 1 + int64_t(gen.below(5)), n = int64_t(gen.below(3000)),
+                  c = 1 + int64_t(gen.below(12));
+    INFO("trial " << trial << ": B = " << batch << ", N = " << n << ", C = " << c);
+    const auto x = core::Tensor<float>::randn({batch, n, c}, gen);
+    const auto scale = core::Tensor<float>::randn({batch, 1, c}, gen);
+    const auto shift = core::Tensor<float>::randn({1, n, 1}, gen);
+    const auto w = core::Tensor<float>::randn({batch, n, c}, gen);
+    std::vector<std::vector<core::Tensor<float>>> results;
+    for (int threads : {1, 2, 3}) {
+      core::set_num_threads(threads);
+      core::Variable<float> vx(x, true), vs(scale, true), vt(shift, true);
+      const core::Variable<float> y = vx * vs + vt;
+      core::sum(y * core::Variable<float>(w)).backward();
+      results.push_back({y.value(), vx.grad(), vs.grad(), vt.grad()});
+    }
+    for (size_t t = 1; t < results.size(); ++t)
+      for (size_t k = 0; k < results[0].size(); ++k) {
+        INFO("threads " << t + 1 << ", tensor " << k);
+        REQUIRE(results[t][k].to_vector() == results[0][k].to_vector());
+      }
+    const auto& r = results[0];
+    int64_t wrong = 0, inaccurate = 0;
+    std::vector<double> grad_scale(size_t(batch * c), 0.0), grad_shift(size_t(n), 0.0);
+    std::vector<double> size_scale(grad_scale.size(), 0.0), size_shift(grad_shift.size(), 0.0);
+    for (int64_t b = 0; b < batch; ++b)
+      for (int64_t i = 0; i < n; ++i)
+        for (int64_t j = 0; j < c; ++j) {
+          const int64_t at = (b * n + i) * c + j;
+          wrong += r[0][at] != x[at] * scale[b * c + j] + shift[i];  // elementwise: exact
+          wrong += r[1][at] != w[at] * scale[b * c + j];
+          grad_scale[size_t(b * c + j)] += double(w[at]) * x[at];
+          size_scale[size_t(b * c + j)] += std::abs(double(w[at]) * x[at]);
+          grad_shift[size_t(i)] += w[at];
+          size_shift[size_t(i)] += std::abs(double(w[at]));
+        }
+    for (size_t k = 0; k < grad_scale.size(); ++k)
+      inaccurate += std::abs(r[2][int64_t(k)] - grad_scale[k]) > 1e-5 * (1 + size_scale[k]);
+    for (size_t k = 0; k < grad_shift.size(); ++k)
+      inaccurate += std::abs(r[3][int64_t(k)] - grad_shift[k]) > 1e-5 * (1 + size_shift[k]);
+    REQUIRE(wrong == 0);
+    REQUIRE(inaccurate == 0);
+  }
+}
