@@ -42,25 +42,9 @@ Variable<T> scatter_sum(const Variable<T>& src, const core::Index& index, int64_
   const Tensor<T>& s = src.value();
   check_rows(s.shape(), index.size(), "scatter_sum", "src");
   check_index(index, num_nodes, "scatter_sum");
-  const int64_t row = row_size(s.shape());
-  Tensor<T> out(s.shape().with_dim(0, num_nodes));
-  const int64_t* idx = index.data();
-  for (int64_t k = 0, e = index.size(); k < e; ++k) {
-    T* o = out.data() + idx[k] * row;
-    const T* x = s.data() + k * row;
-    for (int64_t c = 0; c < row; ++c) o[c] += x[c];
-  }
-  Node<T>* ps = src.node();
-  return core::make_result<T>(
-      std::move(out),
-      [ps, index, row](Node<T>& self) {
-        auto g = Tensor<T>::uninitialized(ps->value.shape());
-        const int64_t* idx = index.data();
-        for (int64_t k = 0, e = index.size(); k < e; ++k)
-          std::copy_n(self.grad.data() + idx[k] * row, row, g.data() + k * row);
-        core::send_grad(ps, std::move(g));
-      },
-      src);
+  // index_add into zeros: the same sums (each node's rows in index order, on the pool for large
+  // scatters), and its backward, a gather, is scatter_sum's.
+  return core::index_add(Variable<T>(Tensor<T>(s.shape().with_dim(0, num_nodes))), index, src);
 }
 
 template <class T>
@@ -69,33 +53,25 @@ Variable<T> scatter_mean(const Variable<T>& src, const core::Index& index, int64
   const Tensor<T>& s = src.value();
   check_rows(s.shape(), index.size(), "scatter_mean", "src");
   check_index(index, num_nodes, "scatter_mean");
-  const int64_t row = row_size(s.shape());
-  const int64_t* idx = index.data();
   auto count = std::make_shared<std::vector<R>>(num_nodes, R(0));
-  for (int64_t k = 0, e = index.size(); k < e; ++k) (*count)[idx[k]] += R(1);
+  for (int64_t k = 0, e = index.size(); k < e; ++k) (*count)[index.data()[k]] += R(1);
   for (R& c : *count) c = std::max(c, R(1));  // now the divisor
-  Tensor<T> out(s.shape().with_dim(0, num_nodes));
-  for (int64_t k = 0, e = index.size(); k < e; ++k) {
-    T* o = out.data() + idx[k] * row;
-    const T* x = s.data() + k * row;
-    for (int64_t c = 0; c < row; ++c) o[c] += x[c];
-  }
-  for (int64_t i = 0; i < num_nodes; ++i)
-    for (int64_t c = 0; c < row; ++c) out[i * row + c] /= (*count)[i];
-  Node<T>* ps = src.node();
+  const Variable<T> sum = scatter_sum(src, index, num_nodes);
+  // Each node's row divided by its divisor; the backward divides the incoming rows the same way
+  // (the sum's backward then gathers them to the sources).
+  const int64_t row = row_size(s.shape());
+  const auto divide_rows = [row, count](const Tensor<T>& in) {
+    auto out = Tensor<T>::uninitialized(in.shape());
+    detail::for_row_blocks(int64_t(count->size()), row, [&](int64_t first, int64_t last) {
+      for (int64_t i = first; i < last; ++i)
+        for (int64_t c = 0; c < row; ++c) out[i * row + c] = in[i * row + c] / (*count)[i];
+    });
+    return out;
+  };
+  Node<T>* ps = sum.node();
   return core::make_result<T>(
-      std::move(out),
-      [ps, index, row, count = std::move(count)](Node<T>& self) {
-        auto g = Tensor<T>::uninitialized(ps->value.shape());
-        const int64_t* idx = index.data();
-        for (int64_t k = 0, e = index.size(); k < e; ++k) {
-          const T* gi = self.grad.data() + idx[k] * row;
-          const R d = (*count)[idx[k]];
-          for (int64_t c = 0; c < row; ++c) g[k * row + c] = gi[c] / d;
-        }
-        core::send_grad(ps, std::move(g));
-      },
-      src);
+      divide_rows(sum.value()),
+      [ps, divide_rows](Node<T>& self) { core::send_grad(ps, divide_rows(self.grad)); }, sum);
 }
 
 template <class T>

@@ -6,6 +6,7 @@
 #include <functional>
 
 #include "cvgnn/core/gradcheck.h"
+#include "cvgnn/core/thread_pool.h"
 #include "graph_test_support.h"
 
 namespace core = cvgnn::core;
@@ -332,4 +333,52 @@ TEST_CASE("message-passing ops validate their inputs", "[message_passing][errors
   Variable<double> none(Tensor<double>(Shape{0, 1}));
   CHECK(scatter_sum(none, Index{}, 4).value().to_vector() == std::vector<double>{0, 0, 0, 0});
   CHECK(gather(x, Index{}).shape() == Shape{0, 2});
+}
+
+TEST_CASE("large scatters on the pool equal the serial loop bit for bit at 1, 2 and 3 threads",
+          "[message_passing][threads]") {
+  // From 64k scattered elements on, scatter_sum / scatter_mean (and core::index_add,
+  // index_select's backward) group the sources by destination and sum node rows in blocks; every
+  // node must still add its rows in index order, as the serial loop does.
+  CVGNN_PROPERTY_GENERATOR(gen, 7331);
+  const int saved = core::num_threads();
+  for (int trial = 0; trial < 6; ++trial) {
+    const int64_t nodes = trial == 0 ? 1 : 1 + int64_t(gen.below(4000));
+    const int64_t sources = 70000 + int64_t(gen.below(40000)), row = 1 + int64_t(gen.below(6));
+    INFO("trial " << trial << ": " << sources << " rows of " << row << " into " << nodes);
+    std::vector<int64_t> idx(static_cast<size_t>(sources));
+    // Half the nodes receive nothing on odd trials (isolated nodes).
+    for (auto& i : idx) i = int64_t(gen.below(uint64_t(trial % 2 ? (nodes + 1) / 2 : nodes)));
+    const Index index(idx);
+    const auto src = core::Tensor<float>::randn({sources, row}, gen);
+    const auto seed = core::Tensor<float>::randn({nodes, row}, gen);
+    // The serial definitions.
+    std::vector<float> sum(size_t(nodes * row), 0.0f), count(size_t(nodes), 0.0f);
+    for (int64_t k = 0; k < sources; ++k) {
+      count[size_t(idx[size_t(k)])] += 1.0f;
+      for (int64_t c = 0; c < row; ++c) sum[size_t(idx[size_t(k)] * row + c)] += src[k * row + c];
+    }
+    std::vector<float> mean(sum.size());
+    for (int64_t i = 0; i < nodes; ++i)
+      for (int64_t c = 0; c < row; ++c)
+        mean[size_t(i * row + c)] = sum[size_t(i * row + c)] / std::max(count[size_t(i)], 1.0f);
+    for (int threads : {1, 2, 3}) {
+      core::set_num_threads(threads);
+      INFO("threads " << threads);
+      core::Variable<float> x(src, true);
+      const auto s = scatter_sum(x, index, nodes);
+      const auto m = scatter_mean(x, index, nodes);
+      REQUIRE(s.value().to_vector() == sum);
+      REQUIRE(m.value().to_vector() == mean);
+      core::sum(m * core::Variable<float>(seed)).backward();
+      int64_t wrong = 0;  // grad_x[k] = seed[idx[k]] / count: a gather, exact
+      for (int64_t k = 0; k < sources; ++k) {
+        const int64_t i = idx[size_t(k)];
+        for (int64_t c = 0; c < row; ++c)
+          wrong += x.grad()[k * row + c] != seed[i * row + c] / std::max(count[size_t(i)], 1.0f);
+      }
+      REQUIRE(wrong == 0);
+    }
+  }
+  core::set_num_threads(saved);
 }
