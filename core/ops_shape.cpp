@@ -27,38 +27,18 @@ void check_indices(const Index& index, int64_t rows, const char* op, const Shape
                   " rows (shape " + shape.to_string() + ")");
 }
 
-// dst[index[k]] += src[k] for rows of length `row` (dst has `rows` rows), each destination row
-// summed over its k in increasing order: the bits of the serial loop at any thread count. On more
-// than one thread a large scatter first groups the k by destination (a stable counting sort),
-// then sums whole destination rows in blocks.
+// dst[index[k]] += src[k] for rows of length `row`, serially: each element summed over k in
+// order. (Two ways of splitting it were measured slower on two threads than this loop on one:
+// grouping the sources by destination, which makes their reads random, and splitting the
+// columns between threads, which halves the work per source row.)
 template <class T>
-void scatter_add_rows(T* dst, const T* src, const Index& index, int64_t row, int64_t rows) {
+void scatter_add_rows(T* dst, const T* src, const Index& index, int64_t row) {
   const int64_t* idx = index.data();
-  const int64_t n = index.size();
-  if (num_threads() == 1 || in_parallel_region() || n * row < 2 * kElementsPerBlock) {
-    for (int64_t k = 0; k < n; ++k) {
-      T* d = dst + idx[k] * row;
-      const T* s = src + k * row;
-      for (int64_t c = 0; c < row; ++c) d[c] += s[c];
-    }
-    return;
+  for (int64_t k = 0, n = index.size(); k < n; ++k) {
+    T* d = dst + idx[k] * row;
+    const T* s = src + k * row;
+    for (int64_t c = 0; c < row; ++c) d[c] += s[c];
   }
-  std::vector<int64_t> first(static_cast<size_t>(rows + 1), 0);
-  std::vector<int64_t> order(static_cast<size_t>(n));
-  for (int64_t k = 0; k < n; ++k) ++first[size_t(idx[k] + 1)];
-  for (int64_t d = 0; d < rows; ++d) first[size_t(d + 1)] += first[size_t(d)];
-  std::vector<int64_t> next(first.begin(), first.end() - 1);
-  for (int64_t k = 0; k < n; ++k) order[size_t(next[size_t(idx[k])]++)] = k;
-  parallel_for(rows, std::max<int64_t>(1, kElementsPerBlock / std::max<int64_t>(row, 1)),
-               [&](int64_t begin, int64_t end) {
-                 for (int64_t d = begin; d < end; ++d) {
-                   T* o = dst + d * row;
-                   for (int64_t p = first[size_t(d)]; p < first[size_t(d + 1)]; ++p) {
-                     const T* s = src + order[size_t(p)] * row;
-                     for (int64_t c = 0; c < row; ++c) o[c] += s[c];
-                   }
-                 }
-               });
 }
 
 // dst[k] = src[index[k]] for rows of length `row`, in blocks of rows on the pool.
@@ -211,7 +191,7 @@ Variable<T> index_select(const Variable<T>& a, const Index& index) {
       [pa, index, row](Node<T>& self) {
         // adjoint of a gather is a scatter-add
         Tensor<T> g(pa->value.shape());
-        scatter_add_rows(g.data(), self.grad.data(), index, row, pa->value.shape()[0]);
+        scatter_add_rows(g.data(), self.grad.data(), index, row);
         send_grad(pa, std::move(g));
       },
       a);
@@ -229,7 +209,7 @@ Variable<T> index_add(const Variable<T>& dst, const Index& index, const Variable
   check_indices(index, d.shape()[0], "index_add", d.shape());
   const int64_t row = row_size(d.shape());
   Tensor<T> out = d;
-  scatter_add_rows(out.data(), s.data(), index, row, d.shape()[0]);
+  scatter_add_rows(out.data(), s.data(), index, row);
   Node<T>*pd = dst.node(), *ps = src.node();
   return make_result<T>(
       std::move(out),

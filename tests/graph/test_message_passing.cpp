@@ -335,11 +335,11 @@ TEST_CASE("message-passing ops validate their inputs", "[message_passing][errors
   CHECK(gather(x, Index{}).shape() == Shape{0, 2});
 }
 
-TEST_CASE("large scatters on the pool equal the serial loop bit for bit at 1, 2 and 3 threads",
+TEST_CASE("large scatters equal the serial loop bit for bit at 1, 2 and 3 threads",
           "[message_passing][threads]") {
-  // From 64k scattered elements on, scatter_sum / scatter_mean (and core::index_add,
-  // index_select's backward) group the sources by destination and sum node rows in blocks; every
-  // node must still add its rows in index order, as the serial loop does.
+  // scatter_sum and scatter_mean run on core::index_add; scatter_mean's division and every
+  // backward gather run in blocks on the pool. Each node must still add its rows in index order,
+  // as the serial loop does, and every block must land where it belongs.
   CVGNN_PROPERTY_GENERATOR(gen, 7331);
   const int saved = core::num_threads();
   for (int trial = 0; trial < 6; ++trial) {
