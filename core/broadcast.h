@@ -9,6 +9,16 @@
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/core/thread_pool.h"
 
+// A loop whose iterations are independent (no store aliases a later load): GCC's ivdep, clang's
+// assume_safety.
+#if defined(__clang__)
+#define CVGNN_IVDEP _Pragma("clang loop vectorize(assume_safety)")
+#elif defined(__GNUC__)
+#define CVGNN_IVDEP _Pragma("GCC ivdep")
+#else
+#define CVGNN_IVDEP
+#endif
+
 namespace cvgnn::core::detail {
 
 // Strides of `s` viewed as a tensor of shape `out` (right-aligned; 0 on broadcast axes).
@@ -128,10 +138,10 @@ void parallel_for_each_broadcast(const Shape& out, const Shape& a, const Shape& 
                    for (int64_t row = begin; row < end; ++row) {
                      const int64_t o = row * block;
                      if (bias_b) {
-#pragma GCC ivdep
+                       CVGNN_IVDEP
                        for (int64_t k = 0; k < block; ++k) f(o + k, o + k, k);
                      } else {
-#pragma GCC ivdep
+                       CVGNN_IVDEP
                        for (int64_t k = 0; k < block; ++k) f(o + k, k, o + k);
                      }
                    }
@@ -150,13 +160,13 @@ void parallel_for_each_broadcast(const Shape& out, const Shape& a, const Shape& 
                    // Inner strides of 0 or 1 as constants, so the loop vectorises (a column
                    // times a row, a row over a batch axis).
                    if (ia == 1 && ib == 1) {
-#pragma GCC ivdep
+                     CVGNN_IVDEP
                      for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k, ob + k);
                    } else if (ia == 1 && ib == 0) {
-#pragma GCC ivdep
+                     CVGNN_IVDEP
                      for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k, ob);
                    } else if (ia == 0 && ib == 1) {
-#pragma GCC ivdep
+                     CVGNN_IVDEP
                      for (int64_t k = 0; k < inner; ++k) f(o + k, oa, ob + k);
                    } else {
                      for (int64_t k = 0; k < inner; ++k) f(o + k, oa + k * ia, ob + k * ib);

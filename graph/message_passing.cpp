@@ -56,7 +56,8 @@ Variable<T> scatter_mean(const Variable<T>& src, const core::Index& index, int64
   auto count = std::make_shared<std::vector<R>>(num_nodes, R(0));
   for (int64_t k = 0, e = index.size(); k < e; ++k) (*count)[index.data()[k]] += R(1);
   for (R& c : *count) c = std::max(c, R(1));  // now the divisor
-  const Variable<T> sum = scatter_sum(src, index, num_nodes);
+  const Variable<T> sum =
+      core::index_add(Variable<T>(Tensor<T>(s.shape().with_dim(0, num_nodes))), index, src);
   // Each node's row divided by its divisor; the backward divides the incoming rows the same way
   // (the sum's backward then gathers them to the sources).
   const int64_t row = row_size(s.shape());
