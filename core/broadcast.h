@@ -9,11 +9,10 @@
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/core/thread_pool.h"
 
-// A loop whose iterations are independent (no store aliases a later load): GCC's ivdep, clang's
-// assume_safety.
-#if defined(__clang__)
-#define CVGNN_IVDEP _Pragma("clang loop vectorize(assume_safety)")
-#elif defined(__GNUC__)
+// A loop whose iterations are independent (no store aliases a later load): GCC's ivdep. Clang
+// has no plain equivalent (its vectorize(assume_safety) warns wherever it cannot vectorise) and
+// checks the aliasing at run time instead.
+#if defined(__GNUC__) && !defined(__clang__)
 #define CVGNN_IVDEP _Pragma("GCC ivdep")
 #else
 #define CVGNN_IVDEP
