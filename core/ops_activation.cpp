@@ -12,7 +12,6 @@
 namespace cvgnn::core {
 
 using detail::broadcast_strides;
-using detail::for_each_broadcast;
 using detail::parallel_for_each_broadcast;
 using detail::sum_to;
 

@@ -40,17 +40,17 @@ void Node<T>::accumulate_grad(Tensor<T>&& g) {
 template <class T>
 void Node<T>::accumulate_grad(const Tensor<T>& g) {
   if (g.shape() != value.shape()) return accumulate_grad(Tensor<T>(g));  // throws the mismatch
-  T* dst = nullptr;
-  const T* src = g.data();
-  if (!grad_defined) {  // a copy made on the pool (Tensor's copy is one memcpy on this thread)
+  const bool first = !grad_defined;
+  if (first) {  // a copy made on the pool (Tensor's copy is one memcpy on this thread)
     grad = Tensor<T>::uninitialized(g.shape());
     grad_defined = true;
-    dst = grad.data();
-    parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] = src[i]; });
-    return;
   }
-  dst = grad.data();
-  parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] += src[i]; });
+  T* dst = grad.data();
+  const T* src = g.data();
+  if (first)
+    parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] = src[i]; });
+  else
+    parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] += src[i]; });
 }
 
 // ---- Variable ------------------------------------------------------------------------------

@@ -42,8 +42,8 @@ Variable<T> scatter_sum(const Variable<T>& src, const core::Index& index, int64_
   const Tensor<T>& s = src.value();
   check_rows(s.shape(), index.size(), "scatter_sum", "src");
   check_index(index, num_nodes, "scatter_sum");
-  // index_add into zeros: the same sums (each node's rows in index order, on the pool for large
-  // scatters), and its backward, a gather, is scatter_sum's.
+  // index_add into zeros: the same sums (each node's rows in index order), and its backward, a
+  // gather, is scatter_sum's.
   return core::index_add(Variable<T>(Tensor<T>(s.shape().with_dim(0, num_nodes))), index, src);
 }
 
