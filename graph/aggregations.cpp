@@ -534,9 +534,8 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
       const R* c = cached_table ? cached_table : table.data();
       const auto coefficient = [c](int64_t k) { return std::complex<R>(c[2 * k], c[2 * k + 1]); };
       detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
-        for (int64_t r = first; r < last; ++r)
-          detail::csr_row_complex<R>(ptr[r], ptr[r + 1], other, in_r, stride, channels,
-                                     R(row_scale(r)), out_r + r * stride, coefficient);
+        detail::csr_rows_complex<R>(first, last, ptr, other, coefficient, row_scale, in_r, out_r,
+                                    channels, stride);
       });
       return;
     }

@@ -9,7 +9,8 @@
 // GCC/Clang vector extensions as wide as the target allows (16 bytes, so SSE2 or NEON, without
 // -march flags; 64 with AVX-512), which is ~2x faster than the loop GCC vectorises itself at the
 // same width and gives bit-identical results. Every lane adds the same terms in edge order, so
-// results do not depend on the vector width.
+// results do not depend on the vector width, nor on whether a narrow row shares its vectors
+// with the next row (csr_two_rows, for the paper's rows of 1 and 3 channels).
 #pragma once
 
 #include <algorithm>
@@ -96,7 +97,8 @@ typedef float FloatWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
 typedef double DoubleWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
 typedef float Float4 __attribute__((vector_size(16)));
 typedef double Double2 __attribute__((vector_size(16)));
-typedef float Float2 __attribute__((vector_size(8)));  // one complex<float>
+typedef float Float2 __attribute__((vector_size(8)));   // one complex<float>
+typedef float Float8 __attribute__((vector_size(32)));  // two rows of 16 bytes side by side
 
 template <class V>
 constexpr int kVecLanes = int(sizeof(V) / sizeof(decltype(V{}[0])));
@@ -124,6 +126,68 @@ inline V swap_pairs(V v, std::index_sequence<I...>) {
 template <class V>
 inline V swap_pairs(V v) {
   return swap_pairs(v, std::make_index_sequence<kVecLanes<V>>{});
+}
+
+// Lanes (I0, I1, I2, I3) of a four-lane vector.
+template <int I0, int I1, int I2, int I3, class V>
+inline V permute4(V v) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(v, v, I0, I1, I2, I3);
+#else
+  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
+  typedef Int IntV __attribute__((vector_size(sizeof(V))));
+  return __builtin_shuffle(v, IntV{I0, I1, I2, I3});
+#endif
+}
+
+// Two vectors of two lanes as one of four, and back: built in registers (assembling them through
+// memory makes every load wait for two stores it cannot forward from).
+template <class V4, class V2>
+inline V4 join_pairs(V2 a, V2 b) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(a, b, 0, 1, 2, 3);
+#else
+  return V4{a[0], a[1], b[0], b[1]};
+#endif
+}
+template <class V2, int Half, class V4>
+inline V2 half_of(V4 v) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(v, v, 2 * Half, 2 * Half + 1);
+#else
+  return V2{v[2 * Half], v[2 * Half + 1]};
+#endif
+}
+
+// Two four-lane vectors as one of eight, its halves, and a two-row coefficient of four lanes
+// (row r on lanes 0-1, row r + 1 on lanes 2-3) spread over eight (row r on lanes 0-3).
+template <class V8, class V4>
+inline V8 join_quads(V4 a, V4 b) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(a, b, 0, 1, 2, 3, 4, 5, 6, 7);
+#else
+  return V8{a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]};
+#endif
+}
+template <class V4, int Half, class V8>
+inline V4 quad_of(V8 v) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(v, v, 4 * Half, 4 * Half + 1, 4 * Half + 2, 4 * Half + 3);
+#else
+  return V4{v[4 * Half], v[4 * Half + 1], v[4 * Half + 2], v[4 * Half + 3]};
+#endif
+}
+template <class V8, class V4>
+inline V8 spread_pairs(V4 v) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(v, v, 0, 1, 0, 1, 2, 3, 2, 3);
+#else
+  return V8{v[0], v[1], v[0], v[1], v[2], v[3], v[2], v[3]};
+#endif
+}
+template <class V8, class V4>
+inline std::pair<V8, V8> spread_pairs(const std::pair<V4, V4>& ab) {
+  return {spread_pairs<V8>(ab.first), spread_pairs<V8>(ab.second)};
 }
 
 // The sum of a vector's lanes, by halving (log2(lanes) shuffles and adds, not lanes - 1 adds).
@@ -351,6 +415,18 @@ struct RealTerm {
   V apply(R w, V x) const {
     return w * x;
   }
+#if CVGNN_GRAPH_VECTORS
+  // Two narrow rows side by side (csr_two_rows): slot k0's weight on lanes 0-1, k1's on
+  // lanes 2-3.
+  typename VectorTypes<R>::Narrow coefficients_two(int64_t k0, int64_t k1) const {
+    const R w0 = weight(k0), w1 = weight(k1);
+    return typename VectorTypes<R>::Narrow{w0, w0, w1, w1};
+  }
+  template <class V>
+  V apply(V w, V x) const {
+    return w * x;
+  }
+#endif
   void scalar(int64_t begin, int64_t end, const int64_t* other, const R* in, int64_t stride,
               int64_t c, R s, R* o) const {
     R a = 0;
@@ -392,6 +468,15 @@ struct ComplexTerm {
   V apply(const std::pair<V, V>& ab, V x) const {
     return ab.first * x + ab.second * swap_pairs(x);
   }
+  // Two narrow rows side by side (csr_two_rows, V of four lanes): slot k0's coefficient on
+  // lanes 0-1, k1's on lanes 2-3, each lane the value coefficients() gives it.
+  std::pair<V, V> coefficients_two(int64_t k0, int64_t k1) const {
+    static_assert(kVecLanes<V> == 4, "two pairs of lanes");
+    using Pair = typename VectorTypes<R>::Pair;
+    const auto w0 = coefficient(k0), w1 = coefficient(k1);
+    const V w = join_pairs<V>(Pair{R(w0.real()), R(w0.imag())}, Pair{R(w1.real()), R(w1.imag())});
+    return {permute4<0, 0, 2, 2>(w), permute4<1, 1, 3, 3>(w) * sign};
+  }
 #endif
   static constexpr int64_t scalar_step = 2;
   void scalar(int64_t begin, int64_t end, const int64_t* other, const R* in, int64_t stride,
@@ -431,6 +516,115 @@ inline void csr_row_complex(int64_t begin, int64_t end, const int64_t* other,
   csr_row_any<R>(begin, end, other, in, stride, 2 * channels, s, o, wide, narrow, pair);
 }
 
+// ---- narrow rows: two at a time ---------------------------------------------------------------
+
+#if CVGNN_GRAPH_VECTORS
+// Rows r and r + 1 of float rows of 2 or 6 reals (1 or 3 complex channels; 2 or 6 real lanes),
+// side by side: the pairs of both rows in one four-lane vector (row r on lanes 0-1), and with
+// kSix their first four reals in one eight-lane vector (row r on lanes 0-3), over their common
+// number of slots; then each row's remaining slots on its own. A narrow row alone is a chain of
+// dependent adds, one per slot, with a few instructions beside each; two side by side share
+// the instructions and run two chains at once. Every lane does what csr_row does for it, in the
+// same slot order, so the bits are csr_row's.
+template <bool kSix, class Pair, class Narrow, class Eight>
+inline void csr_two_rows(const int64_t* ptr, int64_t r, const int64_t* other,
+                         const float* __restrict in, int64_t stride, float s0, float s1,
+                         float* __restrict o0, float* __restrict o1, const Pair& pair,
+                         const Narrow& narrow, const Eight& eight) {
+  constexpr int64_t kPairAt = kSix ? 4 : 0;
+  const int64_t b0 = ptr[r], e0 = ptr[r + 1], b1 = e0, e1 = ptr[r + 2];
+  const int64_t common = std::min(e0 - b0, e1 - b1);
+  Float4 acc_pairs = {};
+  Float8 acc_quads = {};
+  for (int64_t j = 0; j < common; ++j) {
+    const float* x0 = in + other[b0 + j] * stride;
+    const float* x1 = in + other[b1 + j] * stride;
+    const auto c = narrow.coefficients_two(b0 + j, b1 + j);
+    if constexpr (kSix)
+      acc_quads += eight.apply(spread_pairs<Float8>(c),
+                               join_quads<Float8>(load<Float4>(x0), load<Float4>(x1)));
+    acc_pairs +=
+        narrow.apply(c, join_pairs<Float4>(load<Float2>(x0 + kPairAt), load<Float2>(x1 + kPairAt)));
+  }
+  // Row r's and row r + 1's sums so far, finished on their own.
+  Float2 p0 = half_of<Float2, 0>(acc_pairs), p1 = half_of<Float2, 1>(acc_pairs);
+  Float4 q0 = quad_of<Float4, 0>(acc_quads), q1 = quad_of<Float4, 1>(acc_quads);
+  const auto finish = [&](int64_t k, int64_t end, Float2& p, Float4& q) {
+    for (; k < end; ++k) {
+      const float* x = in + other[k] * stride;
+      if constexpr (kSix) q += narrow.apply(narrow.coefficients(k), load<Float4>(x));
+      p += pair.apply(pair.coefficients(k), load<Float2>(x + kPairAt));
+    }
+  };
+  finish(b0 + common, e0, p0, q0);
+  finish(b1 + common, e1, p1, q1);
+  if constexpr (kSix) {
+    store(o0, q0 * s0);
+    store(o1, q1 * s1);
+  }
+  store(o0 + kPairAt, p0 * s0);
+  store(o1 + kPairAt, p1 * s1);
+}
+
+// Pairs of rows from `first` on, for float rows of 2 or 6 reals (6 only where 32-byte vectors
+// are native); returns the first row left for the one-row kernel (the last of an odd count, or
+// every row of another width).
+template <class Pair, class Narrow, class Eight, class Scale>
+inline int64_t csr_two_rows_from(int64_t first, int64_t last, const int64_t* ptr,
+                                 const int64_t* other, const Scale& scale,
+                                 const float* __restrict in, float* __restrict out, int64_t len,
+                                 int64_t stride, const Pair& pair, const Narrow& narrow,
+                                 const Eight& eight) {
+  int64_t r = first;
+  const auto two = [&]<bool kSix>() {
+    for (; r + 1 < last; r += 2)
+      csr_two_rows<kSix>(ptr, r, other, in, stride, float(scale(r)), float(scale(r + 1)),
+                         out + r * stride, out + (r + 1) * stride, pair, narrow, eight);
+  };
+  if (len == 2) two.template operator()<false>();
+  if (CVGNN_WIDE_BYTES >= 32 && len == 6) two.template operator()<true>();
+  return r;
+}
+#endif
+
+// Rows [first, last) of csr_real_weighted / csr_complex_weighted (out rows `stride` reals
+// apart, like the input's); float rows of 2 or 6 reals go two at a time (csr_two_rows).
+template <class R, class Weight, class Scale>
+inline void csr_rows_real(int64_t first, int64_t last, const int64_t* ptr, const int64_t* other,
+                          const Weight& weight, const Scale& scale, const R* __restrict in,
+                          R* __restrict out, int64_t len, int64_t stride) {
+#if CVGNN_GRAPH_VECTORS
+  if constexpr (std::is_same_v<R, float>) {
+    const RealTerm<R, Weight> term{weight};
+    first =
+        csr_two_rows_from(first, last, ptr, other, scale, in, out, len, stride, term, term, term);
+  }
+#endif
+  for (int64_t r = first; r < last; ++r)
+    csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(r)), out + r * stride,
+                    weight);
+}
+template <class R, class Coefficient, class Scale>
+inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, const int64_t* other,
+                             const Coefficient& coefficient, const Scale& scale,
+                             const R* __restrict in, R* __restrict out, int64_t channels,
+                             int64_t stride) {
+#if CVGNN_GRAPH_VECTORS
+  if constexpr (std::is_same_v<R, float>) {
+    if (channels == 1 || channels == 3) {
+      const ComplexTerm<R, Float2, Coefficient> pair{coefficient};
+      const ComplexTerm<R, Float4, Coefficient> narrow{coefficient};
+      const ComplexTerm<R, Float8, Coefficient> eight{coefficient};
+      first = csr_two_rows_from(first, last, ptr, other, scale, in, out, 2 * channels, stride, pair,
+                                narrow, eight);
+    }
+  }
+#endif
+  for (int64_t r = first; r < last; ++r)
+    csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(r)),
+                       out + r * stride, coefficient);
+}
+
 // ---- whole-CSR drivers -----------------------------------------------------------------------
 
 // out_row(r)[0, len) = scale(r) * sum_{k in [ptr[r], ptr[r+1])} weight(k) * in_row(other[k]),
@@ -441,9 +635,7 @@ void csr_real_weighted(int64_t rows, const int64_t* ptr, const int64_t* other, W
                        int64_t stride = -1) {
   if (stride < 0) stride = len;
   for_row_blocks(rows, len, [&](int64_t first, int64_t last) {
-    for (int64_t r = first; r < last; ++r)
-      csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(r)), out + r * stride,
-                      weight);
+    csr_rows_real<R>(first, last, ptr, other, weight, scale, in, out, len, stride);
   });
 }
 
@@ -454,9 +646,7 @@ void csr_complex_weighted(int64_t rows, const int64_t* ptr, const int64_t* other
                           R* __restrict out, int64_t channels, int64_t stride = -1) {
   if (stride < 0) stride = 2 * channels;
   for_row_blocks(rows, 2 * channels, [&](int64_t first, int64_t last) {
-    for (int64_t r = first; r < last; ++r)
-      csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(r)),
-                         out + r * stride, coefficient);
+    csr_rows_complex<R>(first, last, ptr, other, coefficient, scale, in, out, channels, stride);
   });
 }
 

@@ -129,6 +129,49 @@ GradcheckFn either_dtype(Op op) {
   };
 }
 
+// Products out of line, so that no compiler fuses them with the adds (the library's kernels are
+// compiled with -ffp-contract=off).
+[[gnu::noinline]] float product(float a, float b) {
+  return a * b;
+}
+
+// The fused aggregations' float arithmetic written out per real, in CSR slot order: for slot k
+// with coefficient w = a + ib and input x = xr + i xi, re += a xr + (-b) xi, im += a xi + b xr;
+// a real weight w adds w x to each lane; then the row times its scale. The kernels keep this
+// order in every lane at every vector width, and take narrow rows two at a time, so they must
+// give these bits.
+template <class Coefficient, class Scale>
+std::vector<float> slot_order_sums(const std::vector<int64_t>& ptr,
+                                   const std::vector<int64_t>& other, const std::vector<float>& in,
+                                   int64_t len, bool complex, Coefficient coefficient,
+                                   Scale scale) {
+  const int64_t rows = int64_t(ptr.size()) - 1;
+  std::vector<float> out(size_t(rows * len));
+  for (int64_t r = 0; r < rows; ++r) {
+    std::vector<float> acc(size_t(len), 0.0f);
+    for (int64_t k = ptr[size_t(r)]; k < ptr[size_t(r) + 1]; ++k) {
+      const float* x = in.data() + other[size_t(k)] * len;
+      const std::complex<float> w = coefficient(k);
+      for (int64_t c = 0; c < len; c += complex ? 2 : 1) {
+        if (complex) {
+          acc[size_t(c)] += product(w.real(), x[c]) + product(-w.imag(), x[c + 1]);
+          acc[size_t(c) + 1] += product(w.real(), x[c + 1]) + product(w.imag(), x[c]);
+        } else {
+          acc[size_t(c)] += product(w.real(), x[c]);
+        }
+      }
+    }
+    for (int64_t c = 0; c < len; ++c) out[size_t(r * len + c)] = product(acc[size_t(c)], scale(r));
+  }
+  return out;
+}
+
+template <class T>
+std::vector<float> floats_of(const Tensor<T>& t) {
+  const auto* p = reinterpret_cast<const float*>(t.data());
+  return std::vector<float>(p, p + t.numel() * (core::is_complex_v<T> ? 2 : 1));
+}
+
 }  // namespace
 
 TEST_CASE("every op equals a naive loop over the edges, values and gradients",
@@ -378,6 +421,66 @@ TEST_CASE("large scatters equal the serial loop bit for bit at 1, 2 and 3 thread
           wrong += x.grad()[k * row + c] != seed[i * row + c] / std::max(count[size_t(i)], 1.0f);
       }
       REQUIRE(wrong == 0);
+    }
+  }
+  core::set_num_threads(saved);
+}
+
+TEST_CASE("float aggregations equal the slot-order loop bit for bit, narrow rows included",
+          "[message_passing][property][threads]") {
+  // Rows of 1 and 3 complex channels (and of 2 and 6 real lanes) run two rows side by side in one
+  // vector; every other width one row at a time. Either way each lane must add its slot terms in
+  // CSR order, so rotated_mean and mean_aggregate, forward and backward, give the loop's bits:
+  // odd row counts, isolated nodes, rows of different degrees, and graphs of several blocks.
+  CVGNN_PROPERTY_GENERATOR(gen, 8117);
+  const int saved = core::num_threads();
+  for (int trial = 0; trial < 60; ++trial) {
+    const int64_t n = trial == 0   ? 0
+                      : trial == 1 ? 1
+                      : trial < 4  ? 9000 + int64_t(gen.below(9000))  // blocks of 8192 rows
+                                   : random_size(gen);
+    RandomGraphOptions options;
+    options.mean_in_degree = 1.0 + gen.uniform(0.0, 9.0);
+    const Graph g = random_graph(n, gen, options);
+    const auto& t = g.topology();
+    const auto& rounded = g.float_rotations();
+    const auto inv = [&](int64_t r) { return float(t.inv_in_count[size_t(r)]); };
+    const auto one = [](int64_t) { return 1.0f; };
+    for (int64_t channels = 1; channels <= 4; ++channels) {
+      INFO("trial " << trial << " nodes " << n << " edges " << g.num_edges() << " channels "
+                    << channels);
+      const auto x = random_tensor<cfloat>(Shape{n, channels}, gen);
+      const auto seed = random_tensor<cfloat>(Shape{n, channels}, gen);
+      const int64_t len = 2 * channels;
+      const auto expected = slot_order_sums(
+          t.in_ptr, t.in_src, floats_of(x), len, true,
+          [&](int64_t k) { return rounded.in_rotation[size_t(k)]; }, inv);
+      const auto expected_grad = slot_order_sums(
+          t.out_ptr, t.out_dst, floats_of(seed), len, true,
+          [&](int64_t k) { return rounded.out_weight[size_t(k)]; }, one);
+      // The same numbers as real rows of 2 channels' lanes: mean_aggregate's weights are 1 and,
+      // backward, 1 / count of the slot's destination.
+      const auto xr = random_tensor<float>(Shape{n, len}, gen);
+      const auto seed_r = random_tensor<float>(Shape{n, len}, gen);
+      const auto expected_r = slot_order_sums(
+          t.in_ptr, t.in_src, floats_of(xr), len, false,
+          [](int64_t) { return std::complex<float>(1.0f); }, inv);
+      const auto expected_grad_r = slot_order_sums(
+          t.out_ptr, t.out_dst, floats_of(seed_r), len, false,
+          [&](int64_t k) { return std::complex<float>(inv(t.out_dst[size_t(k)])); }, one);
+      for (int threads : {1, 2, 3}) {
+        if (trial >= 4 && threads > 1) break;  // small graphs are one block
+        core::set_num_threads(threads);
+        INFO("threads " << threads);
+        Variable<cfloat> xv(x, true);
+        const auto y = rotated_mean(xv, g);
+        CHECK(floats_of(y.value()) == expected);
+        CHECK(floats_of(grad_of(y, seed, xv)) == expected_grad);
+        Variable<float> xrv(xr, true);
+        const auto yr = mean_aggregate(xrv, g);
+        CHECK(floats_of(yr.value()) == expected_r);
+        CHECK(floats_of(grad_of(yr, seed_r, xrv)) == expected_grad_r);
+      }
     }
   }
   core::set_num_threads(saved);
