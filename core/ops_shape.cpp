@@ -111,28 +111,8 @@ Variable<T> slice_columns(const Variable<T>& a, int64_t begin, int64_t end) {
   Node<T>* pa = a.node();
   return make_result<T>(
       std::move(out),
-      [pa, begin, width, grain](Node<T>& self) {
-        auto g = Tensor<T>::uninitialized(pa->value.shape());  // zeros outside the columns
-        const int64_t rows = g.dim(0), cols = g.dim(1);
-        const T* gs = self.grad.data();
-        T* d = g.data();
-        const bool narrow = cols * int64_t(sizeof(T)) <= 256;
-        parallel_for(rows, grain, [&](int64_t first, int64_t last) {
-          for (int64_t i = first; i < last; ++i) {
-            T* row = d + i * cols;
-            if (narrow) {  // one select per element, as in the forward
-              for (int64_t c = 0; c < cols; ++c) {
-                const bool inside = c >= begin && c < begin + width;
-                row[c] = inside ? gs[i * width + (inside ? c - begin : 0)] : T(0);
-              }
-              continue;
-            }
-            std::fill(row, row + begin, T(0));
-            std::copy_n(gs + i * width, width, row + begin);
-            std::fill(row + begin + width, row + cols, T(0));
-          }
-        });
-        send_grad(pa, std::move(g));
+      [pa, begin](Node<T>& self) {
+        if (pa->requires_grad) pa->accumulate_grad_columns(begin, self.grad);
       },
       a);
 }

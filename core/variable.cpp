@@ -1,5 +1,6 @@
 #include "cvgnn/core/variable.h"
 
+#include <algorithm>
 #include <atomic>
 #include <utility>
 
@@ -51,6 +52,38 @@ void Node<T>::accumulate_grad(const Tensor<T>& g) {
     parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] = src[i]; });
   else
     parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] += src[i]; });
+}
+
+template <class T>
+void Node<T>::accumulate_grad_columns(int64_t begin, const Tensor<T>& g) {
+  const int64_t width = g.rank() == 2 ? g.dim(1) : -1;
+  if (value.rank() != 2 || width < 0 || g.dim(0) != value.dim(0) || begin < 0 ||
+      begin + width > value.dim(1))
+    throw Error("backward: gradient of shape " + g.shape().to_string() + " at column " +
+                std::to_string(begin) + " does not fit value of shape " +
+                value.shape().to_string());
+  const int64_t rows = value.dim(0), cols = value.dim(1);
+  const bool first = !grad_defined;
+  if (first) {
+    grad = Tensor<T>::uninitialized(value.shape());
+    grad_defined = true;
+  }
+  T* dst = grad.data();
+  const T* src = g.data();
+  const int64_t grain = std::max<int64_t>(1, kElementsPerBlock / std::max<int64_t>(cols, 1));
+  parallel_for(rows, grain, [&](int64_t first_row, int64_t last_row) {
+    for (int64_t i = first_row; i < last_row; ++i) {
+      T* row = dst + i * cols + begin;
+      const T* in = src + i * width;
+      if (first) {
+        std::fill(dst + i * cols, row, T(0));
+        std::copy_n(in, width, row);
+        std::fill(row + width, dst + (i + 1) * cols, T(0));
+      } else {
+        for (int64_t c = 0; c < width; ++c) row[c] += in[c];
+      }
+    }
+  });
 }
 
 // ---- Variable ------------------------------------------------------------------------------

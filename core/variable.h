@@ -51,6 +51,11 @@ class Node final : public NodeBase {
   // Adds g (same shape as value) into this node's gradient.
   void accumulate_grad(Tensor<T>&& g);
   void accumulate_grad(const Tensor<T>& g);
+  // Adds g [rows, w] into columns [begin, begin + w) of this node's [rows, cols] gradient: in
+  // place when it has one, else into a new one that is zero outside those columns. Slices of
+  // one tensor (slice_columns' backward) then fill its gradient without a full-size temporary
+  // and a full-size add each.
+  void accumulate_grad_columns(int64_t begin, const Tensor<T>& g);
 
   bool has_backward() const override { return static_cast<bool>(backward_fn); }
   bool has_grad() const override { return grad_defined; }

@@ -142,3 +142,51 @@ TEST_CASE("a diamond-shaped graph gives the exact gradient", "[autodiff]") {
     CHECK(x.grad()[i] == Approx(ev * tv + ev * (1 - tv * tv) + ev));
   }
 }
+
+TEST_CASE("column slices of one tensor fill its gradient, used whole or not",
+          "[autodiff][property]") {
+  // slice_columns' backward adds each slice's gradient into its columns of the input's gradient,
+  // in place once the input has one. Slices may overlap, leave columns out, repeat, and mix with
+  // uses of the whole tensor; the gradient is the sum of every use's, zero where none reaches.
+  // Integer-valued seeds keep every sum exact, whatever order the uses' gradients arrive in.
+  CVGNN_PROPERTY_GENERATOR(gen, 611);
+  for (int trial = 0; trial < 200; ++trial) {
+    const int64_t rows = int64_t(gen.below(70)), cols = 1 + int64_t(gen.below(9));
+    const int uses = 1 + int(gen.below(4));
+    const bool whole_first = gen.below(2) == 1, whole_last = gen.below(2) == 1;
+    INFO("trial " << trial << ": [" << rows << ", " << cols << "], " << uses << " slices");
+    auto integers = [&](int64_t r, int64_t c) {
+      std::vector<cfloat> v(size_t(r * c));
+      for (auto& e : v) e = cfloat(float(int(gen.below(9)) - 4), float(int(gen.below(9)) - 4));
+      return Tensor<cfloat>(Shape{r, c}, v);
+    };
+    Variable<cfloat> x(integers(rows, cols), true);
+    std::vector<cfloat> expected(size_t(rows * cols), cfloat(0));
+    std::vector<Variable<float>> terms;
+    const auto use_whole = [&] {
+      const Tensor<cfloat> w = integers(rows, cols);
+      for (int64_t i = 0; i < rows * cols; ++i) expected[size_t(i)] += w[i];
+      terms.push_back(real(sum(x * Variable<cfloat>(w))));
+    };
+    if (whole_first) use_whole();
+    for (int u = 0; u < uses; ++u) {
+      const int64_t begin = int64_t(gen.below(uint64_t(cols + 1)));
+      const int64_t end = begin + int64_t(gen.below(uint64_t(cols - begin + 1)));
+      const Tensor<cfloat> w = integers(rows, end - begin);
+      for (int64_t i = 0; i < rows; ++i)
+        for (int64_t c = begin; c < end; ++c)
+          expected[size_t(i * cols + c)] += w[i * (end - begin) + (c - begin)];
+      terms.push_back(real(sum(slice_columns(x, begin, end) * Variable<cfloat>(w))));
+    }
+    if (whole_last) use_whole();
+    Variable<float> loss = terms[0];
+    for (size_t t = 1; t < terms.size(); ++t) loss = loss + terms[t];
+    loss.backward();
+    // d Re(sum(x w)) / d conj(x) = conj(w) under the PyTorch convention (SPEC.md).
+    REQUIRE(x.has_grad());
+    int64_t wrong = 0;
+    for (int64_t i = 0; i < rows * cols; ++i)
+      wrong += x.grad()[i] != std::conj(expected[size_t(i)]);
+    CHECK(wrong == 0);
+  }
+}
