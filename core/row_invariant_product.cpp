@@ -86,6 +86,31 @@ inline void accumulate(V (&acc)[Rows][Vecs], const Operand<R>& p) {
   }
 }
 
+// The first n (< lanes) lanes of v to p: fixed-size copies of a half, a quarter and an eighth of
+// the vector (plain vector and scalar stores). A copy of a run-time size compiles to `rep movs`,
+// whose start-up cost was more than half of a narrow product's time (the 2-complex-wide
+// neighbour-and-self product of a narrowing layer stores 4 of 8 or 16 lanes per row).
+template <class R, class V>
+inline void store_lanes(R* p, const V& v, int64_t n) {
+  constexpr int64_t L = int64_t(sizeof(V) / sizeof(R));
+  const char* src = reinterpret_cast<const char*>(&v);
+  char* dst = reinterpret_cast<char*>(p);
+  int64_t done = 0;
+  const auto copy = [&](auto width) {
+    constexpr int64_t w = decltype(width)::value;
+    if constexpr (w >= 1) {
+      if (n - done >= w) {
+        std::memcpy(dst + done * sizeof(R), src + done * sizeof(R), size_t(w) * sizeof(R));
+        done += w;
+      }
+    }
+  };
+  copy(std::integral_constant<int64_t, L / 2>{});
+  copy(std::integral_constant<int64_t, L / 4>{});
+  copy(std::integral_constant<int64_t, L / 8>{});
+  copy(std::integral_constant<int64_t, L / 16>{});
+}
+
 // Rows x (Vecs vectors) of out, `lanes` of them real (the rest of the last vector not stored):
 // out = sum of the operands' products (from zero: nothing is read from out).
 template <class R, size_t Bytes, bool Complex, int64_t Rows, int64_t Vecs>
@@ -108,7 +133,10 @@ inline void product_tile(const Operand<R>* ops, int count, int64_t row, R* out, 
         std::memcpy(out + r * ldo + v * L, &acc[r][v], sizeof(V));
       } else {
         const int64_t n = std::clamp<int64_t>(lanes - v * L, 0, L);
-        std::memcpy(out + r * ldo + v * L, &acc[r][v], sizeof(R) * size_t(n));
+        if (n == L)
+          std::memcpy(out + r * ldo + v * L, &acc[r][v], sizeof(V));
+        else
+          store_lanes(out + r * ldo + v * L, acc[r][v], n);
       }
     }
 }
