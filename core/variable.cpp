@@ -71,11 +71,19 @@ void Node<T>::accumulate_grad_columns(int64_t begin, const Tensor<T>& g) {
   T* dst = grad.data();
   const T* src = g.data();
   const int64_t grain = std::max<int64_t>(1, kElementsPerBlock / std::max<int64_t>(cols, 1));
+  // Narrow rows (a narrowing layer's [self | neighbour] columns) element by element: fill and
+  // copy calls of a few elements a row cost more than the copy.
+  const bool narrow = cols * int64_t(sizeof(T)) <= 256;
   parallel_for(rows, grain, [&](int64_t first_row, int64_t last_row) {
     for (int64_t i = first_row; i < last_row; ++i) {
       T* row = dst + i * cols + begin;
       const T* in = src + i * width;
-      if (first) {
+      if (first && narrow) {
+        for (int64_t c = 0; c < cols; ++c) {
+          const bool inside = c >= begin && c < begin + width;
+          dst[i * cols + c] = inside ? in[inside ? c - begin : 0] : T(0);
+        }
+      } else if (first) {
         std::fill(dst + i * cols, row, T(0));
         std::copy_n(in, width, row);
         std::fill(row + width, dst + (i + 1) * cols, T(0));
