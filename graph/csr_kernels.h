@@ -535,7 +535,7 @@ inline void csr_two_rows(const int64_t* ptr, int64_t r, const int64_t* other,
   const int64_t b0 = ptr[r], e0 = ptr[r + 1], b1 = e0, e1 = ptr[r + 2];
   const int64_t common = std::min(e0 - b0, e1 - b1);
   Float4 acc_pairs = {};
-  Float8 acc_quads = {};
+  std::conditional_t<kSix, Float8, Float4> acc_quads = {};
   for (int64_t j = 0; j < common; ++j) {
     const float* x0 = in + other[b0 + j] * stride;
     const float* x1 = in + other[b1 + j] * stride;
@@ -548,7 +548,11 @@ inline void csr_two_rows(const int64_t* ptr, int64_t r, const int64_t* other,
   }
   // Row r's and row r + 1's sums so far, finished on their own.
   Float2 p0 = half_of<Float2, 0>(acc_pairs), p1 = half_of<Float2, 1>(acc_pairs);
-  Float4 q0 = quad_of<Float4, 0>(acc_quads), q1 = quad_of<Float4, 1>(acc_quads);
+  Float4 q0 = {}, q1 = {};
+  if constexpr (kSix) {
+    q0 = quad_of<Float4, 0>(acc_quads);
+    q1 = quad_of<Float4, 1>(acc_quads);
+  }
   const auto finish = [&](int64_t k, int64_t end, Float2& p, Float4& q) {
     for (; k < end; ++k) {
       const float* x = in + other[k] * stride;
@@ -566,6 +570,12 @@ inline void csr_two_rows(const int64_t* ptr, int64_t r, const int64_t* other,
   store(o1 + kPairAt, p1 * s1);
 }
 
+// Rows of 6 reals go two at a time only where 32-byte vectors are native: elsewhere an
+// eight-lane vector is two registers, and passing one by value changes the ABI (-Wpsabi). The
+// eight-lane term is then a placeholder that nothing calls.
+constexpr bool kTwoRowsOfSix = CVGNN_WIDE_BYTES >= 32;
+using TwoRowQuads = std::conditional_t<kTwoRowsOfSix, Float8, Float4>;
+
 // Pairs of rows from `first` on, for float rows of 2 or 6 reals (6 only where 32-byte vectors
 // are native); returns the first row left for the one-row kernel (the last of an odd count, or
 // every row of another width).
@@ -582,7 +592,9 @@ inline int64_t csr_two_rows_from(int64_t first, int64_t last, const int64_t* ptr
                          out + r * stride, out + (r + 1) * stride, pair, narrow, eight);
   };
   if (len == 2) two.template operator()<false>();
-  if (CVGNN_WIDE_BYTES >= 32 && len == 6) two.template operator()<true>();
+  if constexpr (kTwoRowsOfSix) {
+    if (len == 6) two.template operator()<true>();
+  }
   return r;
 }
 #endif
@@ -614,7 +626,7 @@ inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, co
     if (channels == 1 || channels == 3) {
       const ComplexTerm<R, Float2, Coefficient> pair{coefficient};
       const ComplexTerm<R, Float4, Coefficient> narrow{coefficient};
-      const ComplexTerm<R, Float8, Coefficient> eight{coefficient};
+      const ComplexTerm<R, TwoRowQuads, Coefficient> eight{coefficient};
       first = csr_two_rows_from(first, last, ptr, other, scale, in, out, 2 * channels, stride, pair,
                                 narrow, eight);
     }
