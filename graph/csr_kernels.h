@@ -128,62 +128,52 @@ inline V swap_pairs(V v) {
   return swap_pairs(v, std::make_index_sequence<kVecLanes<V>>{});
 }
 
+// Lanes I... of a followed by b, as a vector Out of sizeof...(I) lanes: the one shuffle the
+// two-row kernels below build their vectors with, in registers (assembling them through memory
+// makes every load wait for stores it cannot forward from).
+template <int I, class In>
+inline auto lane_of(In a, In b) {
+  if constexpr (I < kVecLanes<In>)
+    return a[I];
+  else
+    return b[I - kVecLanes<In>];
+}
+template <class Out, int... I, class In>
+inline Out lanes_of(In a, In b) {
+#if defined(__clang__) || __GNUC__ >= 12
+  return __builtin_shufflevector(a, b, I...);
+#else
+  return Out{lane_of<I>(a, b)...};
+#endif
+}
+
 // Lanes (I0, I1, I2, I3) of a four-lane vector.
 template <int I0, int I1, int I2, int I3, class V>
 inline V permute4(V v) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, I0, I1, I2, I3);
-#else
-  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
-  typedef Int IntV __attribute__((vector_size(sizeof(V))));
-  return __builtin_shuffle(v, IntV{I0, I1, I2, I3});
-#endif
+  return lanes_of<V, I0, I1, I2, I3>(v, v);
 }
-
-// Two vectors of two lanes as one of four, and back: built in registers (assembling them through
-// memory makes every load wait for two stores it cannot forward from).
+// Two vectors of two lanes as one of four, and its halves.
 template <class V4, class V2>
 inline V4 join_pairs(V2 a, V2 b) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(a, b, 0, 1, 2, 3);
-#else
-  return V4{a[0], a[1], b[0], b[1]};
-#endif
+  return lanes_of<V4, 0, 1, 2, 3>(a, b);
 }
 template <class V2, int Half, class V4>
 inline V2 half_of(V4 v) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, 2 * Half, 2 * Half + 1);
-#else
-  return V2{v[2 * Half], v[2 * Half + 1]};
-#endif
+  return lanes_of<V2, 2 * Half, 2 * Half + 1>(v, v);
 }
-
 // Two four-lane vectors as one of eight, its halves, and a two-row coefficient of four lanes
 // (row r on lanes 0-1, row r + 1 on lanes 2-3) spread over eight (row r on lanes 0-3).
 template <class V8, class V4>
 inline V8 join_quads(V4 a, V4 b) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(a, b, 0, 1, 2, 3, 4, 5, 6, 7);
-#else
-  return V8{a[0], a[1], a[2], a[3], b[0], b[1], b[2], b[3]};
-#endif
+  return lanes_of<V8, 0, 1, 2, 3, 4, 5, 6, 7>(a, b);
 }
 template <class V4, int Half, class V8>
 inline V4 quad_of(V8 v) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, 4 * Half, 4 * Half + 1, 4 * Half + 2, 4 * Half + 3);
-#else
-  return V4{v[4 * Half], v[4 * Half + 1], v[4 * Half + 2], v[4 * Half + 3]};
-#endif
+  return lanes_of<V4, 4 * Half, 4 * Half + 1, 4 * Half + 2, 4 * Half + 3>(v, v);
 }
 template <class V8, class V4>
 inline V8 spread_pairs(V4 v) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, 0, 1, 0, 1, 2, 3, 2, 3);
-#else
-  return V8{v[0], v[1], v[0], v[1], v[2], v[3], v[2], v[3]};
-#endif
+  return lanes_of<V8, 0, 1, 0, 1, 2, 3, 2, 3>(v, v);
 }
 template <class V8, class V4>
 inline std::pair<V8, V8> spread_pairs(const std::pair<V4, V4>& ab) {
