@@ -130,7 +130,8 @@ Variable<T> matmul(const Variable<T>& a, const Variable<T>& b);
 // [a, b] @ w for a [m, k1], b [m, k2], w [k1 + k2, n], without building [a, b] (one copy of each
 // operand less, forward and backward): a SAGE layer's [x_i ; a_i] W. The value and the input
 // gradients have the bits of matmul(concat({a, b}, 1), w); so does w's gradient where it runs on
-// the row kernel (docs/engine.md: rows of G whole half vectors), else it is equal to rounding.
+// the row kernel (docs/engine.md: rows of G whole half vectors or narrower than half a vector),
+// else it is equal to rounding.
 template <class T>
 Variable<T> matmul_concat(const Variable<T>& a, const Variable<T>& b, const Variable<T>& w);
 // The same for 1 to 4 parts [m, k_q] and w [sum of k_q, n]: the real baseline's

@@ -40,6 +40,8 @@ constexpr int64_t kLanes = int64_t(Bytes / sizeof(R));
 // enough to stay in registers (12 accumulators for tiles two vectors wide or one).
 template <int64_t Vecs>
 constexpr int64_t kTileRows = Vecs == 2 ? 6 : 12;
+// The widest g (columns) the weight gradient's across-k kernel takes (adjoint_across).
+constexpr int64_t kMaxAcrossColumns = 7;
 
 // c + a b on every lane: a multiply, then an add, never fused (this file is compiled without
 // contraction: -ffp-contract=off, core/CMakeLists.txt), so every build and every lane rounds the
@@ -245,6 +247,132 @@ void adjoint_columns(const R* x, int64_t ldx, int64_t depth, const R* g, int64_t
     adjoint_rest<R, Bytes, Complex, Vecs>(depth - k, x + scale * k, ldx, g, ldg, rows,
                                           out + k * ldo, ldo);
 }
+
+// Lanes [0, n) of v from p and the rest zero, by fixed-size pieces (store_lanes' mirror).
+template <class R, class V>
+inline V load_lanes(const R* p, int64_t n) {
+  constexpr int64_t L = int64_t(sizeof(V) / sizeof(R));
+  V v{};
+  char* dst = reinterpret_cast<char*>(&v);
+  const char* src = reinterpret_cast<const char*>(p);
+  int64_t done = 0;
+  const auto copy = [&](auto width) {
+    constexpr int64_t w = decltype(width)::value;
+    if constexpr (w >= 1) {
+      if (n - done >= w) {
+        std::memcpy(dst + done * sizeof(R), src + done * sizeof(R), size_t(w) * sizeof(R));
+        done += w;
+      }
+    }
+  };
+  copy(std::integral_constant<int64_t, L / 2>{});
+  copy(std::integral_constant<int64_t, L / 4>{});
+  copy(std::integral_constant<int64_t, L / 8>{});
+  copy(std::integral_constant<int64_t, L / 16>{});
+  return v;
+}
+
+// Lanes of v at I & ~1 (complex: the real part on both lanes of a pair) or I | 1 (the
+// imaginary part).
+template <bool Imaginary, class V, std::size_t... I>
+inline V duplicate_parts(V v, std::index_sequence<I...>) {
+  return __builtin_shufflevector(v, v, (Imaginary ? (I | 1) : (I & ~std::size_t(1)))...);
+}
+
+// The weight gradient when a row of g is narrower than half a vector (a narrowing layer's one or
+// two complex output columns, where a tile along g's columns would leave most lanes idle): here
+// the lanes run along k, x's columns, and each of g's Cols columns has its own accumulators.
+// acc[j][v] holds out[k, j] for the k of vector v (complex: a (re, im) pair a k). Every element
+// is the sum adjoint_tile forms, term for term: over r in order, from zero, a u then b v on the
+// real lane and a v then b (-u) on the imaginary one, so the bits do not depend on the kernel.
+// `lanes`: the reals of x's row this tile covers (the last vector may be partial).
+template <class R, size_t Bytes, bool Complex, int64_t Vecs, int64_t Cols>
+void adjoint_across_tile(const R* x, int64_t ldx, const R* g, int64_t ldg, int64_t rows, R* out,
+                         int64_t ldo, int64_t lanes) {
+  using V = Vector<R, Bytes>;
+  constexpr int64_t L = kLanes<R, Bytes>;
+  constexpr auto sequence = std::make_index_sequence<size_t(L)>{};
+  const bool full = lanes == Vecs * L;
+  V acc[Cols][Vecs];
+  for (int64_t j = 0; j < Cols; ++j)
+    for (int64_t v = 0; v < Vecs; ++v) acc[j][v] = V{};
+  for (int64_t r = 0; r < rows; ++r) {
+    const R* xr = x + r * ldx;
+    const R* gr = g + r * ldg;
+    V xv[Vecs];
+    for (int64_t v = 0; v < Vecs; ++v) {
+      if (full || (v + 1) * L <= lanes)
+        std::memcpy(&xv[v], xr + v * L, sizeof(V));
+      else
+        xv[v] = load_lanes<R, V>(xr + v * L, std::max<int64_t>(lanes - v * L, 0));
+    }
+    if constexpr (Complex) {
+      V re[Vecs], im[Vecs];
+      for (int64_t v = 0; v < Vecs; ++v) {
+        re[v] = duplicate_parts<false>(xv[v], sequence);
+        im[v] = duplicate_parts<true>(xv[v], sequence);
+      }
+      for (int64_t j = 0; j < Cols; ++j) {
+        const R u = gr[2 * j], w = gr[2 * j + 1];
+        V gv, tv;  // (u, w) and (w, -u) on every pair of lanes
+        for (int64_t i = 0; i < L; i += 2) {
+          gv[i] = u;
+          gv[i + 1] = w;
+          tv[i] = w;
+          tv[i + 1] = -u;
+        }
+        for (int64_t v = 0; v < Vecs; ++v) {
+          const V first = re[v] * gv;  // own statements: never fused
+          acc[j][v] = acc[j][v] + first;
+          const V second = im[v] * tv;
+          acc[j][v] = acc[j][v] + second;
+        }
+      }
+    } else {
+      for (int64_t j = 0; j < Cols; ++j) {
+        const V gj = gr[j] - V{};  // broadcast (exact: x - 0 = x)
+        for (int64_t v = 0; v < Vecs; ++v) {
+          const V product = xv[v] * gj;
+          acc[j][v] = acc[j][v] + product;
+        }
+      }
+    }
+  }
+  constexpr int64_t per = Complex ? 2 : 1;  // reals a k
+  for (int64_t v = 0; v < Vecs; ++v)
+    for (int64_t i = 0; i < L && v * L + i < lanes; i += per) {
+      const int64_t k = (v * L + i) / per;
+      for (int64_t j = 0; j < Cols; ++j)
+        for (int64_t c = 0; c < per; ++c) out[per * (k * ldo + j) + c] += acc[j][v][i + c];
+    }
+}
+
+// Every k of the narrow-g weight gradient: tiles of Vecs vectors along x's row, the last one
+// partial when the row's reals are not whole vectors.
+template <class R, bool Complex, int64_t Cols>
+void adjoint_across(const R* x, int64_t ldx, int64_t depth, const R* g, int64_t ldg, int64_t rows,
+                    R* out, int64_t ldo) {
+  constexpr int64_t L = kLanes<R>, per = Complex ? 2 : 1;
+  constexpr int64_t Vecs = Cols <= 3 ? 4 : 2;
+  const int64_t total = per * depth;
+  int64_t c = 0;
+  for (; c + Vecs * L <= total; c += Vecs * L)
+    adjoint_across_tile<R, kVectorBytes, Complex, Vecs, Cols>(x + c, ldx, g, ldg, rows,
+                                                              out + c * ldo, ldo, Vecs * L);
+  for (; c < total; c += L)
+    adjoint_across_tile<R, kVectorBytes, Complex, 1, Cols>(x + c, ldx, g, ldg, rows, out + c * ldo,
+                                                           ldo, std::min<int64_t>(L, total - c));
+}
+
+template <class R, bool Complex, int64_t Cols = 1>
+void adjoint_across_columns(int64_t cols, const R* x, int64_t ldx, int64_t depth, const R* g,
+                            int64_t ldg, int64_t rows, R* out, int64_t ldo) {
+  if constexpr (Cols <= kMaxAcrossColumns) {
+    if (cols == Cols)
+      return adjoint_across<R, Complex, Cols>(x, ldx, depth, g, ldg, rows, out, ldo);
+    adjoint_across_columns<R, Complex, Cols + 1>(cols, x, ldx, depth, g, ldg, rows, out, ldo);
+  }
+}
 }  // namespace
 
 template <class T>
@@ -322,12 +450,16 @@ bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64
   constexpr size_t kHalf = kVectorBytes / 2;
   constexpr int64_t H = kLanes<R, kHalf>;
   const int64_t total = scale * cols;
-  if (total % H != 0) return false;
+  if (total % H != 0 && !(total < H && cols <= kMaxAcrossColumns)) return false;
   // Nothing to add (and an empty operand may have no storage to point into).
   if (rows == 0 || depth == 0 || cols == 0) return true;
   const R* xr = reinterpret_cast<const R*>(x);
   const R* gr = reinterpret_cast<const R*>(g);
   R* o = reinterpret_cast<R*>(out);
+  if (total < H && cols <= kMaxAcrossColumns) {
+    adjoint_across_columns<R, C>(cols, xr, scale * ldx, depth, gr, scale * ldg, rows, o, ldo);
+    return true;
+  }
   // Column blocks two vectors wide, then one, then half a vector (a row of g is whole halves).
   for (int64_t j = 0; j < total;) {
     const int64_t left = total - j;

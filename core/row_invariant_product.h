@@ -53,7 +53,9 @@ void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
 // (x [rows, depth] and g [rows, cols] row-major with leading dimensions ldx and ldg; conj is
 // the identity for real T). Each element is summed from zero over r in order (complex: with
 // x[r, k] = a + i b and g[r, j] = u + i v, re <- (re + a u) + b v, im <- (im + a v) + b (-u)),
-// then added to out. Returns false, writing nothing, when a row of g is not a whole number of
+// then added to out. A row of g narrower than half a vector (an output layer of one or two
+// complex channels) runs with the lanes along k instead, the same sums term for term. Returns
+// false, writing nothing, when a row of g is wider than half a vector but not a whole number of
 // half vectors (the caller then uses a GEMM).
 template <class T>
 bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64_t depth,

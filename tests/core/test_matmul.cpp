@@ -191,8 +191,11 @@ void check_parts_against_concatenation(Generator& gen) {
     const int64_t count = 1 + int64_t(gen.below(4)), m = int64_t(gen.below(trial % 5 ? 30 : 200));
     // Rows of 8k entries are whole vectors in every build: the weight gradient's own kernel,
     // bit for bit. Other widths may take Eigen's GEMM for it (docs/engine.md): close, not equal.
-    const bool whole = trial % 2 == 0;
-    const int64_t n = whole ? 8 * (1 + int64_t(gen.below(4))) : 1 + int64_t(gen.below(40));
+    // So are rows of at most 16 bytes (fewer reals than half a vector, or exactly half).
+    const bool whole = trial % 2 == 0, narrow = trial % 4 == 1;
+    const int64_t n = whole    ? 8 * (1 + int64_t(gen.below(4)))
+                      : narrow ? 1 + int64_t(gen.below(16 / sizeof(T)))
+                               : 1 + int64_t(gen.below(40));
     std::vector<Tensor<T>> values;
     int64_t depth = 0;
     for (int64_t q = 0; q < count; ++q) {
@@ -217,7 +220,7 @@ void check_parts_against_concatenation(Generator& gen) {
     for (int64_t q = 0; q < count; ++q)
       CHECK(
           same_bits(fused_parts[q].grad().data(), plain_parts[q].grad().data(), values[q].numel()));
-    if (whole) {
+    if (whole || n * int64_t(sizeof(T)) <= 16) {
       CHECK(same_bits(fused_w.grad().data(), plain_w.grad().data(), w.numel()));
     } else {
       const double tol = 100 * std::numeric_limits<real_t<T>>::epsilon() * (1 + std::sqrt(m));
@@ -228,6 +231,49 @@ void check_parts_against_concatenation(Generator& gen) {
   }
 }
 }  // namespace
+
+namespace {
+// grad_w = a^H G column by column: the columns of a narrow G (fewer reals a row than half a
+// vector: the across-k kernel) give the bits the same columns get inside a G of 8 columns
+// (whole vectors: the kernel along G's columns), at any thread count.
+template <class T>
+void check_weight_gradient_columns(Generator& gen) {
+  for (int trial = 0; trial < 40; ++trial) {
+    const int64_t m = int64_t(gen.below(trial % 8 ? 60 : 3000));
+    const int64_t k = 1 + int64_t(gen.below(trial % 3 ? 40 : 70));
+    const int64_t n = 1 + int64_t(gen.below(uint64_t(std::max<size_t>(16 / sizeof(T), 1))));
+    const int64_t wide_n = 8;
+    INFO("m " << m << ", k " << k << ", n " << n);
+    const auto a = Tensor<T>::randn(Shape{m, k}, gen);
+    const auto seed_wide = Tensor<T>::randn(Shape{m, wide_n}, gen);
+    Tensor<T> seed(Shape{m, n});
+    for (int64_t i = 0; i < m; ++i)
+      for (int64_t j = 0; j < n; ++j) seed.data()[i * n + j] = seed_wide.data()[i * wide_n + j];
+    const auto narrow_grad = [&](int threads) {
+      ScopedThreadCount scoped(threads);
+      Variable<T> w(Tensor<T>::randn(Shape{k, n}, gen), true);
+      matmul(Variable<T>(a), w).backward(seed);
+      return w.grad();
+    };
+    Variable<T> w_wide(Tensor<T>::randn(Shape{k, wide_n}, gen), true);
+    matmul(Variable<T>(a), w_wide).backward(seed_wide);
+    const auto one = narrow_grad(1), two = narrow_grad(2);
+    CHECK(same_bits(one.data(), two.data(), one.numel()));
+    bool same = true;
+    for (int64_t i = 0; i < k; ++i)
+      same = same && same_bits(one.data() + i * n, w_wide.grad().data() + i * wide_n, n);
+    CHECK(same);
+  }
+}
+}  // namespace
+
+TEST_CASE("a weight gradient's columns do not depend on how many columns G has", "[matmul]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 7305);
+  check_weight_gradient_columns<float>(gen);
+  check_weight_gradient_columns<double>(gen);
+  check_weight_gradient_columns<cfloat>(gen);
+  check_weight_gradient_columns<cdouble>(gen);
+}
 
 TEST_CASE("matmul_concat of 1 to 4 parts is matmul of their concatenation", "[matmul]") {
   CVGNN_PROPERTY_GENERATOR(gen, 7304);
