@@ -1,7 +1,8 @@
 // Matrix products on cvgnn's row-invariant kernels (row_invariant_product.h: a row's bits depend
 // on that row alone, and they outrun Eigen's GEMM on these shapes, bench_gemm): the forward and
 // grad_A = G B^H are one kernel, grad_B = A^H G the other; Eigen's GEMM (on row-major maps of the
-// tensors' storage) computes grad_B only when G's rows are not whole half vectors.
+// tensors' storage) computes grad_B only when G's rows are wider than half a vector and not
+// whole half vectors.
 // Backward (PyTorch's rule): grad_A = G B^H, grad_B = A^H G (^H = conjugate transpose).
 //   matmul(a, b)            = a b
 //   matmul_concat(a, b, w)  = [a, b] w = a w_top + b w_bottom (w_top: the first cols(a) rows
@@ -91,20 +92,32 @@ Tensor<T> row_invariant_blocks(const Shape& shape, std::vector<detail::RowOperan
   return out;
 }
 
-// dst += a^H g with the sum over rows split into fixed blocks of rows, each block's product
-// computed on its own and the partial products added in block order.
+// grad w = [x_1^H G ; ... ; x_p^H G] added to gw: part q's product goes to gw's rows from
+// first[q] on. The sum over rows is split into fixed blocks of rows, each block's products
+// computed on their own and the partial products added in block order; every part's product of
+// a block runs while that block of G is in cache (a pass over G per part read G from memory p
+// times: 25 MB each for a 100k-node layer of 32 complex channels).
 template <class T>
-void add_adjoint_product_blocked(MutableMap<T> dst, const ConstMap<T>& a, const ConstMap<T>& g) {
-  const int64_t rows = a.rows(), grain = gemm_grain(rows);
-  if (rows <= grain) return add_adjoint_product<T>(dst, a, g);
-  std::vector<Tensor<T>> parts(size_t(block_count(rows, grain)));
+void add_adjoint_products_blocked(Tensor<T>& gw, const std::vector<Node<T>*>& parts,
+                                  const std::vector<int64_t>& first, const ConstMap<T>& g) {
+  const int64_t rows = g.rows(), grain = gemm_grain(rows);
+  auto block_products = [&](Tensor<T>& dst, int64_t begin, int64_t count) {
+    for (size_t q = 0; q < parts.size(); ++q) {
+      const int64_t k = parts[q]->value.dim(1);
+      if (k > 0)
+        add_adjoint_product<T>(rows_of(dst, first[q], k),
+                               block_of(as_matrix(std::as_const(parts[q]->value)), begin, count),
+                               block_of(g, begin, count));
+    }
+  };
+  if (rows <= grain) return block_products(gw, 0, rows);
+  std::vector<Tensor<T>> partial(size_t(block_count(rows, grain)));
   parallel_for_blocks(rows, grain, [&](int64_t b, int64_t begin, int64_t end) {
-    Tensor<T>& part = parts[size_t(b)];
-    part = Tensor<T>(Shape{dst.rows(), dst.cols()});
-    add_adjoint_product<T>(as_matrix(part), block_of(a, begin, end - begin),
-                           block_of(g, begin, end - begin));
+    Tensor<T>& part = partial[size_t(b)];
+    part = Tensor<T>(gw.shape());
+    block_products(part, begin, end - begin);
   });
-  for (const Tensor<T>& part : parts) dst += as_matrix(part);
+  for (const Tensor<T>& part : partial) as_matrix(gw) += as_matrix(part);
 }
 
 // [x_1, ..., x_p] w from parts already checked (matmul is the product of one part): each
@@ -144,12 +157,12 @@ Variable<T> concat_product(const std::vector<Variable<T>>& parts, const Variable
         in->accumulate_grad(
             row_invariant_blocks<T>(in->value.shape(), {{self.grad.data(), n, &adjoint}}));
       }
-      // grad w_q = x_q^H G.
-      if (pw->requires_grad && k > 0)
-        add_adjoint_product_blocked<T>(rows_of(gw, first[q], k),
-                                       as_matrix(std::as_const(in->value)), G);
     }
-    if (pw->requires_grad) pw->accumulate_grad(std::move(gw));
+    // grad w_q = x_q^H G, every part in one pass over G.
+    if (pw->requires_grad) {
+      add_adjoint_products_blocked<T>(gw, inputs, first, G);
+      pw->accumulate_grad(std::move(gw));
+    }
   };
   auto node = std::make_shared<Node<T>>(std::move(out));
   bool any = pw->requires_grad;
