@@ -72,16 +72,17 @@ void forward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict x
 //   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
 //   grad_c = conj(G) h' c^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
 // At c = 0 every term is 0 through inv_r = 0 (sigma is flat there). Without want_c, gc is unused.
+// y is formed again from c and t by the forward's own expressions, so it has the forward's bits;
+// reading the stored output instead was a quarter of the kernel's memory traffic.
 template <bool want_c, class R>
 void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict xs,
-                     const R* __restrict ys, const R* __restrict gs, const R* __restrict t,
-                     R* __restrict gc, R* __restrict gb, R* __restrict gt) {
+                     const R* __restrict gs, const R* __restrict t, R* __restrict gc,
+                     R* __restrict gb, R* __restrict gt) {
   const R* __restrict ur = p.ur.data();
   const R* __restrict ui = p.ui.data();
   for (int64_t start = 0; start < m; start += p.period) {
     const int64_t len = std::min(p.period, m - start);
     const R* __restrict x = xs + 2 * start;
-    const R* __restrict y = ys + 2 * start;
     const R* __restrict g = gs + 2 * start;
     const R* __restrict tb = t + start;
     for (int64_t j = 0; j < len; ++j) {
@@ -91,10 +92,13 @@ void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict 
       const R r = std::sqrt(r2);
       const R inv_r = r2 > R(0) ? R(1) / r : R(0);
       const R tk = tb[j], dt = R(1) - tk * tk;
+      const R scale = r2 > R(0) ? tk / r : R(0);  // y as forward_kernel forms it
+      const R yr = ur[j] * (zr * scale) - ui[j] * (zi * scale);
+      const R yi = ur[j] * (zi * scale) + ui[j] * (zr * scale);
       const R sr = zr * inv_r, si = zi * inv_r;
       const R wr = ur[j] * sr - ui[j] * si, wi = ur[j] * si + ui[j] * sr;  // u s
       gb[j] += dt * (gr * wr + gi * wi);                                   // Re(conj(g) u t' s)
-      gt[j] += gi * y[2 * j] - gr * y[2 * j + 1];                          // Re(conj(g) i y)
+      gt[j] += gi * yr - gr * yi;                                          // Re(conj(g) i y)
       if constexpr (want_c) {
         const R Gr = gr * ur[j] + gi * ui[j], Gi = gi * ur[j] - gr * ui[j];
         const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
@@ -152,7 +156,6 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
       [pc, pb, pt, pattern, amplitude](Node<C>& self) {
         const int64_t m = pc->value.numel(), channels = pc->value.dim(1);
         const R* xs = reinterpret_cast<const R*>(pc->value.data());
-        const R* ys = reinterpret_cast<const R*>(self.value.data());
         const R* gs = reinterpret_cast<const R*>(self.grad.data());
         const bool want_c = pc->requires_grad;
         auto gc = Tensor<C>::uninitialized(want_c ? pc->value.shape() : core::Shape{0});
@@ -166,12 +169,11 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
           R* gt_b = gt_at.data() + b * period;
           const R* t = amplitude->data() + begin;
           if (want_c)
-            backward_kernel<true, R>(end - begin, *pattern, xs + 2 * begin, ys + 2 * begin,
-                                     gs + 2 * begin, t, reinterpret_cast<R*>(gc.data()) + 2 * begin,
-                                     gb_b, gt_b);
+            backward_kernel<true, R>(end - begin, *pattern, xs + 2 * begin, gs + 2 * begin, t,
+                                     reinterpret_cast<R*>(gc.data()) + 2 * begin, gb_b, gt_b);
           else
-            backward_kernel<false, R>(end - begin, *pattern, xs + 2 * begin, ys + 2 * begin,
-                                      gs + 2 * begin, t, nullptr, gb_b, gt_b);
+            backward_kernel<false, R>(end - begin, *pattern, xs + 2 * begin, gs + 2 * begin, t,
+                                      nullptr, gb_b, gt_b);
         });
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
         for (size_t j = 0; j < gb_at.size(); ++j) {
