@@ -38,8 +38,9 @@ template <class R, size_t Bytes = kVectorBytes>
 constexpr int64_t kLanes = int64_t(Bytes / sizeof(R));
 // Rows per tile: enough independent accumulator chains to hide the multiply-add latency, few
 // enough to stay in registers (12 accumulators for tiles two vectors wide or one).
+// (Four vectors wide, for the weight gradient: three k of 4 vectors each.)
 template <int64_t Vecs>
-constexpr int64_t kTileRows = Vecs == 2 ? 6 : 12;
+constexpr int64_t kTileRows = Vecs == 4 ? 3 : Vecs == 2 ? 6 : 12;
 // The widest g (columns) the weight gradient's across-k kernel takes (adjoint_across).
 constexpr int64_t kMaxAcrossColumns = 7;
 
@@ -460,10 +461,17 @@ bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64
     adjoint_across_columns<R, C>(cols, xr, scale * ldx, depth, gr, scale * ldg, rows, o, ldo);
     return true;
   }
-  // Column blocks two vectors wide, then one, then half a vector (a row of g is whole halves).
+  // Column blocks four vectors wide (a block of rows of g is then read in whole cache lines,
+  // row after row, once per tile of k: two blocks of two vectors each read every other pair of
+  // lines and ran at half the speed on a 100k-row g from memory), then two, one, and half a
+  // vector (a row of g is whole halves).
   for (int64_t j = 0; j < total;) {
     const int64_t left = total - j;
-    if (left >= 2 * L) {
+    if (left >= 4 * L) {
+      adjoint_columns<R, kVectorBytes, C, 4>(xr, scale * ldx, depth, gr + j, scale * ldg, rows,
+                                             o + j, scale * ldo);
+      j += 4 * L;
+    } else if (left >= 2 * L) {
       adjoint_columns<R, kVectorBytes, C, 2>(xr, scale * ldx, depth, gr + j, scale * ldg, rows,
                                              o + j, scale * ldo);
       j += 2 * L;
