@@ -37,9 +37,15 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
            graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph) + angle_mean * angle +
            bias;
   }
-  // [x_i ; a_i ; phi_i] W without building the concatenation.
+  // [x_i ; a_i ; phi_i ; 1] [W ; b] without building the concatenation: the bias is the
+  // product's last term, 1 b = b added to the sum, so the value has the bits of the product
+  // plus b, without a pass over the [N, out] output to add it (nor one over its gradient to
+  // sum it: the weight gradient's kernel sums b's gradient in the same pass).
   core::Variable<R> a = graph::mean_aggregate(x, graph);
-  return core::matmul_concat<R>({x, a, angle_mean}, weight) + bias;
+  const core::Variable<R> ones(core::Tensor<R>::ones(core::Shape{x.dim(0), 1}));
+  const core::Variable<R> weight_and_bias =
+      core::concat<R>({weight, core::reshape(bias, core::Shape{1, out})}, 0);
+  return core::matmul_concat<R>({x, a, angle_mean, ones}, weight_and_bias);
 }
 
 template <class R>
