@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <complex>
+#include <cstdint>
 #include <cstring>
 #include <string>
 #include <type_traits>
@@ -273,6 +274,27 @@ inline V load_lanes(const R* p, int64_t n) {
   return v;
 }
 
+// The complex value at p, (re, im), on every pair of lanes.
+template <class V, class R, std::size_t... I>
+inline V broadcast_pair(const R* p, std::index_sequence<I...>) {
+  if constexpr (sizeof(R) == 4) {
+    // A float pair as one 64-bit integer, broadcast (an 8-byte vector shuffled up went
+    // through the stack, and each load then waited on a store it could not forward from).
+    typedef std::uint64_t Bits __attribute__((vector_size(sizeof(V))));
+    std::uint64_t pair;
+    std::memcpy(&pair, p, sizeof(pair));
+    const Bits bits = pair - Bits{};
+    V v;
+    std::memcpy(&v, &bits, sizeof(V));
+    return v;
+  } else {
+    typedef R Pair __attribute__((vector_size(2 * sizeof(R))));
+    Pair pair;
+    std::memcpy(&pair, p, sizeof(Pair));
+    return __builtin_shufflevector(pair, pair, (I % 2)...);
+  }
+}
+
 // Lanes of v at I & ~1 (complex: the real part on both lanes of a pair) or I | 1 (the
 // imaginary part).
 template <bool Imaginary, class V, std::size_t... I>
@@ -314,14 +336,10 @@ void adjoint_across_tile(const R* x, int64_t ldx, const R* g, int64_t ldg, int64
         im[v] = duplicate_parts<true>(xv[v], sequence);
       }
       for (int64_t j = 0; j < Cols; ++j) {
-        const R u = gr[2 * j], w = gr[2 * j + 1];
-        V gv, tv;  // (u, w) and (w, -u) on every pair of lanes
-        for (int64_t i = 0; i < L; i += 2) {
-          gv[i] = u;
-          gv[i + 1] = w;
-          tv[i] = w;
-          tv[i + 1] = -u;
-        }
+        // (u, w) and (w, -u) on every pair of lanes: one broadcast of the pair, one shuffle
+        // (filled lane by lane, they took 32 masked broadcasts a row and doubled the time).
+        const V gv = broadcast_pair<V>(gr + 2 * j, sequence);
+        const V tv = turned_conjugate(gv, sequence);
         for (int64_t v = 0; v < Vecs; ++v) {
           const V first = re[v] * gv;  // own statements: never fused
           acc[j][v] = acc[j][v] + first;
