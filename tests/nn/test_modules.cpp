@@ -1,4 +1,6 @@
 // Module bookkeeping, initialisation statistics, shapes and input errors of the layers.
+#include <cstring>
+
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/models.h"
@@ -164,6 +166,15 @@ TEST_CASE("both aggregation orders compute y = [x, a] W", "[modules]") {
           worst = std::max(worst, std::abs(y[i * out + o] - ref));
         }
       CHECK(worst < 1e-12);
+      // Aggregating first, the bias is the product's last term: the bits of product + bias.
+      if (!nn::transform_before_aggregation(g.num_edges(), in, out)) {
+        const Variable<double> xv(x);
+        const auto separate =
+            (core::matmul_concat<double>({xv, graph::mean_aggregate(xv, g), angle}, conv.weight) +
+             conv.bias)
+                .value();
+        CHECK(std::memcmp(separate.data(), y.data(), sizeof(double) * size_t(y.numel())) == 0);
+      }
     }
   }
   CHECK(transform_first >= 5);
