@@ -41,7 +41,9 @@ constexpr int64_t kLanes = int64_t(Bytes / sizeof(R));
 // enough to stay in registers (12 accumulators for tiles two vectors wide or one).
 // (Four vectors wide, for the weight gradient: three k of 4 vectors each.)
 template <int64_t Vecs>
-constexpr int64_t kTileRows = Vecs == 4 ? 3 : Vecs == 2 ? 6 : 12;
+constexpr int64_t kTileRows = Vecs == 4   ? 3
+                              : Vecs == 2 ? 6
+                                          : 12;
 // The widest g (columns) the weight gradient's across-k kernel takes (adjoint_across).
 constexpr int64_t kMaxAcrossColumns = 7;
 
@@ -94,17 +96,14 @@ inline void accumulate(V (&acc)[Rows][Vecs], const Operand<R>& p) {
 // the vector (plain vector and scalar stores). A copy of a run-time size compiles to `rep movs`,
 // whose start-up cost was more than half of a narrow product's time (the 2-complex-wide
 // neighbour-and-self product of a narrowing layer stores 4 of 8 or 16 lanes per row).
-template <class R, class V>
-inline void store_lanes(R* p, const V& v, int64_t n) {
-  constexpr int64_t L = int64_t(sizeof(V) / sizeof(R));
-  const char* src = reinterpret_cast<const char*>(&v);
-  char* dst = reinterpret_cast<char*>(p);
+template <int64_t L, class R>
+inline void copy_lanes(R* dst, const R* src, int64_t n) {
   int64_t done = 0;
   const auto copy = [&](auto width) {
     constexpr int64_t w = decltype(width)::value;
     if constexpr (w >= 1) {
       if (n - done >= w) {
-        std::memcpy(dst + done * sizeof(R), src + done * sizeof(R), size_t(w) * sizeof(R));
+        std::memcpy(dst + done, src + done, size_t(w) * sizeof(R));
         done += w;
       }
     }
@@ -113,6 +112,10 @@ inline void store_lanes(R* p, const V& v, int64_t n) {
   copy(std::integral_constant<int64_t, L / 4>{});
   copy(std::integral_constant<int64_t, L / 8>{});
   copy(std::integral_constant<int64_t, L / 16>{});
+}
+template <class R, class V>
+inline void store_lanes(R* p, const V& v, int64_t n) {
+  copy_lanes<int64_t(sizeof(V) / sizeof(R))>(p, reinterpret_cast<const R*>(&v), n);
 }
 
 // Rows x (Vecs vectors) of out, `lanes` of them real (the rest of the last vector not stored):
@@ -250,27 +253,11 @@ void adjoint_columns(const R* x, int64_t ldx, int64_t depth, const R* g, int64_t
                                           out + k * ldo, ldo);
 }
 
-// Lanes [0, n) of v from p and the rest zero, by fixed-size pieces (store_lanes' mirror).
+// Lanes [0, n) of v from p and the rest zero (store_lanes' mirror).
 template <class R, class V>
 inline V load_lanes(const R* p, int64_t n) {
-  constexpr int64_t L = int64_t(sizeof(V) / sizeof(R));
   V v{};
-  char* dst = reinterpret_cast<char*>(&v);
-  const char* src = reinterpret_cast<const char*>(p);
-  int64_t done = 0;
-  const auto copy = [&](auto width) {
-    constexpr int64_t w = decltype(width)::value;
-    if constexpr (w >= 1) {
-      if (n - done >= w) {
-        std::memcpy(dst + done * sizeof(R), src + done * sizeof(R), size_t(w) * sizeof(R));
-        done += w;
-      }
-    }
-  };
-  copy(std::integral_constant<int64_t, L / 2>{});
-  copy(std::integral_constant<int64_t, L / 4>{});
-  copy(std::integral_constant<int64_t, L / 8>{});
-  copy(std::integral_constant<int64_t, L / 16>{});
+  copy_lanes<int64_t(sizeof(V) / sizeof(R))>(reinterpret_cast<R*>(&v), p, n);
   return v;
 }
 
