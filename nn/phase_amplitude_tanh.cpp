@@ -132,6 +132,11 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
                       (x.rank() == 2 ? std::to_string(x.dim(1)) : std::string("C")) + "], got " +
                       bias.shape().to_string() + " and " + phase.shape().to_string());
   const int64_t n = x.dim(0), channels = x.dim(1);
+  // No channels: nothing to act on and no gradient to send (the channel pattern below would
+  // divide by the channel count).
+  if (channels == 0)
+    return core::make_result<C>(
+        Tensor<C>(x.shape()), [](Node<C>&) {}, c, bias, phase);
   const R* b = bias.value().data();
   const R* th = phase.value().data();
   auto pattern = std::make_shared<const ChannelPattern<R>>(channels, b, th);

@@ -99,6 +99,14 @@ TEST_CASE("PhaseAmplitudeTanh computes the paper's formula", "[modules]") {
   CHECK(std::abs(y[1] - std::tanh(-1.0) * cdouble(0.6, 0.8)) < 1e-14);
   CHECK(y[2] == cdouble(0, 0));
   CHECK(std::abs(y[3] - std::tanh(-1.0) * cdouble(-1, 0)) < 1e-14);
+  // No channels (and no rows): an empty output, and a backward through it that does nothing.
+  for (const int64_t rows : {int64_t(0), int64_t(5)}) {
+    Variable<cfloat> c(Tensor<cfloat>::zeros({rows, 0}), true);
+    Variable<float> bias(Tensor<float>::zeros({0}), true), phase(Tensor<float>::zeros({0}), true);
+    auto out = nn::phase_amplitude_tanh(c, bias, phase);
+    CHECK(out.shape() == Shape{rows, 0});
+    CHECK_NOTHROW(core::sum(core::abs2(out)).backward());
+  }
 }
 
 // y_i = [x_i ; a_i] W with a_i = mean_{j -> i} w_ij x_j, evaluated directly from the edge list
