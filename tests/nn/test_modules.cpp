@@ -181,7 +181,10 @@ TEST_CASE("both aggregation orders compute y = [x, a] W", "[modules]") {
             (core::matmul_concat<double>({xv, graph::mean_aggregate(xv, g), angle}, conv.weight) +
              conv.bias)
                 .value();
-        CHECK(std::memcmp(separate.data(), y.data(), sizeof(double) * size_t(y.numel())) == 0);
+        CHECK(separate.shape() == y.shape());
+        // memcmp takes no null pointer, even for 0 bytes (a graph of no nodes)
+        if (y.numel() > 0)
+          CHECK(std::memcmp(separate.data(), y.data(), sizeof(double) * size_t(y.numel())) == 0);
       }
     }
   }
