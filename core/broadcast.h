@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <cstdint>
+#include <type_traits>
 
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/core/thread_pool.h"
@@ -194,24 +195,25 @@ Tensor<T> sum_to(const Tensor<T>& g, const Shape& target) {
   if (is_trailing_block(target, g.shape())) {
     const int64_t stack = n / block;
     const int64_t chunk = std::max<int64_t>(1, kElementsPerBlock / block);  // blocks per chunk
-    // sum[j] += from[s * block + j] for s in [first, last), in order. In strips of kStrip
-    // elements whose sums stay in a local array (registers), not reloaded from `sum` per block.
+    // sum[j] += from[s * block + j] for s in [first, last), in order. In strips of at most
+    // kStrip elements whose sums stay in a local array (registers) and are stored once: a
+    // narrow bias's chunks share a cache line of `partial`, and a store per block from two
+    // threads into one line made the reduction 3x slower at 2 threads than at 1.
     const auto add_blocks = [block](T* sum, const T* from, int64_t first, int64_t last) {
       constexpr int64_t kStrip = 64 / sizeof(T);  // one cache line
-      int64_t j0 = 0;
-      for (; j0 + kStrip <= block; j0 += kStrip) {
+      const auto add_strip = [&](int64_t j0, auto width) {
         T strip[kStrip];
-        for (int64_t j = 0; j < kStrip; ++j) strip[j] = sum[j0 + j];
+        for (int64_t j = 0; j < width; ++j) strip[j] = sum[j0 + j];
         for (int64_t s = first; s < last; ++s) {
           const T* row = from + s * block + j0;
-          for (int64_t j = 0; j < kStrip; ++j) strip[j] += row[j];
+          for (int64_t j = 0; j < width; ++j) strip[j] += row[j];
         }
-        for (int64_t j = 0; j < kStrip; ++j) sum[j0 + j] = strip[j];
-      }
-      for (int64_t s = first; s < last; ++s) {
-        const T* row = from + s * block;
-        for (int64_t j = j0; j < block; ++j) sum[j] += row[j];
-      }
+        for (int64_t j = 0; j < width; ++j) sum[j0 + j] = strip[j];
+      };
+      int64_t j0 = 0;
+      for (; j0 + kStrip <= block; j0 += kStrip)
+        add_strip(j0, std::integral_constant<int64_t, kStrip>{});
+      if (j0 < block) add_strip(j0, block - j0);
     };
     if (stack <= chunk) {
       add_blocks(dst, src, 0, stack);

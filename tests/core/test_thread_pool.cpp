@@ -2,6 +2,7 @@
 // reductions across thread counts (the pool's and the broadcast ops' gradient sums), nested
 // loops, exceptions.
 #include <catch2/catch.hpp>
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -194,6 +195,20 @@ TEST_CASE("broadcast ops and their gradient sums are right and the same at 1, 2 
       }
     REQUIRE(wrong_values == 0);
     REQUIRE(wrong_grads == 0);
+    // The bias gradient is sum_to's documented sum, bit for bit: chunks of 32768 / C rows, each
+    // summed from zero in row order, then the chunks' sums added in order.
+    const int64_t chunk = std::max<int64_t>(1, core::kElementsPerBlock / c);
+    int64_t wrong_order = 0;
+    for (int64_t j = 0; j < c; ++j) {
+      float total = 0;
+      for (int64_t first = 0; first < n; first += chunk) {
+        float part = 0;
+        for (int64_t i = first; i < std::min(n, first + chunk); ++i) part += w[i * c + j];
+        total += part;
+      }
+      wrong_order += r[2][j] != total;
+    }
+    REQUIRE(wrong_order == 0);
     int64_t inaccurate = 0;
     for (int64_t j = 0; j < c; ++j) {
       double bias_sum = 0, row_sum = 0, scale = 0;
