@@ -2,6 +2,8 @@
 #include "cvgnn/core/gradcheck.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/frames.h"
+#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/models.h"
 #include "test_support.h"
@@ -67,6 +69,62 @@ TEST_CASE("gradcheck of ComplexSAGEConv and SAGEConv in input and weights",
                                     Tensor<double>::randn({2 * in + 1, out}, gen),
                                     Tensor<double>::randn({out}, gen)}),
               "SAGEConv");
+  }
+}
+
+// gradcheck's graphs are too small for a layer to transform first (nn::aggregation_order.h), so
+// that path's gradients are checked against the aggregate-first form, written out in core ops:
+// [x ; mean(x)] W (complex, rotated) and [x ; mean(x) ; phi ; 1] [W ; b] (real).
+TEST_CASE("transforming first gives the gradients of the aggregate-first form",
+          "[gradcheck][modules]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 404);
+  graph::RandomGraphOptions options;
+  options.mean_in_degree = 12.0;
+  for (int trial = 0; trial < 6; ++trial) {
+    const int64_t out = 1 + gen.below(2), in = out + 2 + gen.below(4);
+    // E is drawn uniformly up to 2 x 12 N: redraw the few graphs with too few edges.
+    graph::Graph g = graph::random_graph(700 + gen.below(400), gen, options);
+    for (int redraw = 0; redraw < 100 && !nn::transform_before_aggregation(g.num_edges(), in, out);
+         ++redraw)
+      g = graph::random_graph(700 + gen.below(400), gen, options);
+    const int64_t n = g.num_nodes();
+    INFO("trial " << trial << ": " << n << " nodes, " << g.num_edges() << " edges, " << in << " -> "
+                  << out);
+    REQUIRE(nn::transform_before_aggregation(g.num_edges(), in, out));
+    const auto worst_gap = [](const Tensor<auto>& a, const auto& b) {
+      double worst = 0, scale = 0;
+      for (int64_t i = 0; i < a.numel(); ++i) {
+        worst = std::max(worst, double(std::abs(a[i] - b[i])));
+        scale = std::max(scale, double(std::abs(b[i])));
+      }
+      return worst / (1 + scale);
+    };
+    {
+      nn::ComplexSAGEConv<double> conv(in, out, gen);
+      const auto xt = Tensor<cdouble>::randn({n, in}, gen);
+      const Variable<cdouble> r(Tensor<cdouble>::randn({n, out}, gen));
+      Variable<cdouble> x(xt, true), xr(xt, true), w(conv.weight.value(), true);
+      sum(abs2(conv.forward(x, g) + r)).backward();
+      sum(abs2(matmul_concat<cdouble>({xr, graph::rotated_mean(xr, g)}, w) + r)).backward();
+      CHECK(worst_gap(x.grad(), xr.grad()) < 1e-12);
+      CHECK(worst_gap(conv.weight.grad(), w.grad()) < 1e-12);
+    }
+    {
+      nn::SAGEConv<double> conv(in, out, gen);
+      const auto xt = Tensor<double>::randn({n, in}, gen);
+      const Variable<double> r(Tensor<double>::randn({n, out}, gen));
+      const auto angle = nn::edge_angle_mean<double>(g);
+      const Variable<double> ones(Tensor<double>::ones({n, 1}));
+      Variable<double> x(xt, true), xr(xt, true), w(conv.weight.value(), true),
+          b(conv.bias.value(), true);
+      sum(square(conv.forward(x, g, angle) + r)).backward();
+      const auto wb = concat<double>({w, reshape(b, Shape{1, out})}, 0);
+      sum(square(matmul_concat<double>({xr, graph::mean_aggregate(xr, g), angle, ones}, wb) + r))
+          .backward();
+      CHECK(worst_gap(x.grad(), xr.grad()) < 1e-12);
+      CHECK(worst_gap(conv.weight.grad(), w.grad()) < 1e-12);
+      CHECK(worst_gap(conv.bias.grad(), b.grad()) < 1e-12);
+    }
   }
 }
 
