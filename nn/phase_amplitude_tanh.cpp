@@ -165,13 +165,18 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
         const bool want_c = pc->requires_grad;
         auto gc = Tensor<C>::uninitialized(want_c ? pc->value.shape() : core::Shape{0});
         // Per block, the bias and phase gradients by position in the pattern; the blocks' sums
-        // are added in block order.
+        // are added in block order. Each block's sums start on a cache line of their own
+        // (64-byte aligned tensors, rows padded to whole lines): blocks next to each other run
+        // at the same time on two threads, and a line shared by their sums would move between
+        // the cores on every pass over the pattern.
         const int64_t grain = block_elements(*pattern), period = pattern->period;
-        std::vector<R> gb_at(size_t(core::block_count(m, grain) * period), R(0));
-        std::vector<R> gt_at(gb_at.size(), R(0));
+        constexpr int64_t kLine = 64 / sizeof(R);
+        const int64_t blocks = core::block_count(m, grain);
+        const int64_t stride = (period + kLine - 1) / kLine * kLine;
+        Tensor<R> gb_at(core::Shape{blocks, stride}), gt_at(core::Shape{blocks, stride});
         core::parallel_for_blocks(m, grain, [&](int64_t b, int64_t begin, int64_t end) {
-          R* gb_b = gb_at.data() + b * period;
-          R* gt_b = gt_at.data() + b * period;
+          R* gb_b = gb_at.data() + b * stride;
+          R* gt_b = gt_at.data() + b * stride;
           const R* t = amplitude->data() + begin;
           if (want_c)
             backward_kernel<true, R>(end - begin, *pattern, xs + 2 * begin, gs + 2 * begin, t,
@@ -181,10 +186,11 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
                                       nullptr, gb_b, gt_b);
         });
         Tensor<R> gb(core::Shape{channels}), gt(core::Shape{channels});
-        for (size_t j = 0; j < gb_at.size(); ++j) {
-          gb[int64_t(j % size_t(period)) % channels] += gb_at[j];
-          gt[int64_t(j % size_t(period)) % channels] += gt_at[j];
-        }
+        for (int64_t b = 0; b < blocks; ++b)
+          for (int64_t j = 0; j < period; ++j) {
+            gb[j % channels] += gb_at[b * stride + j];
+            gt[j % channels] += gt_at[b * stride + j];
+          }
         if (want_c) pc->accumulate_grad(std::move(gc));
         core::send_grad(pb, std::move(gb));
         core::send_grad(pt, std::move(gt));
