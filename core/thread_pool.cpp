@@ -123,37 +123,54 @@ void run_blocks(int64_t n, int64_t grain, BlockFunction fn) {
     }
     return;
   }
-  // Which thread runs a block is decided by a shared counter; what a block computes is not.
-  std::atomic<int64_t> next{0};
+  // Which thread runs a block is decided at run time; what a block computes is not. Task p (the
+  // caller is task 0) starts on the p-th contiguous share of the blocks and then takes what is
+  // left of the others', each share handed out by its own counter. Consecutive ops over the same
+  // rows then mostly run a row on the core that wrote it (a shared counter dealt the blocks
+  // alternately, and each op read half its input from the other core's cache), while a thread
+  // that is held up still has its share finished by the others.
+  const int tasks = int(std::min<int64_t>(threads, blocks));
+  struct alignas(64) Share {
+    std::atomic<int64_t> next;
+    int64_t end;
+  };
+  std::unique_ptr<Share[]> shares(new Share[size_t(tasks)]);
+  for (int p = 0; p < tasks; ++p) {
+    shares[p].next.store(blocks * p / tasks, std::memory_order_relaxed);
+    shares[p].end = blocks * (p + 1) / tasks;
+  }
   std::mutex error_mutex;
   std::exception_ptr error;
   int64_t error_block = blocks;
-  auto work = [&] {
+  auto work = [&](int task) {
     RegionFlag region;
-    for (int64_t b = next.fetch_add(1); b < blocks; b = next.fetch_add(1)) {
-      const int64_t begin = b * grain, end = begin + grain < n ? begin + grain : n;
-      try {
-        fn.call(fn.object, b, begin, end);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (b < error_block) {
-          error_block = b;
-          error = std::current_exception();
+    for (int k = 0; k < tasks; ++k) {
+      Share& share = shares[(task + k) % tasks];
+      for (int64_t b = share.next.fetch_add(1); b < share.end; b = share.next.fetch_add(1)) {
+        const int64_t begin = b * grain, end = begin + grain < n ? begin + grain : n;
+        try {
+          fn.call(fn.object, b, begin, end);
+        } catch (...) {
+          std::lock_guard<std::mutex> lock(error_mutex);
+          if (b < error_block) {
+            error_block = b;
+            error = std::current_exception();
+          }
         }
       }
     }
   };
-  const int helpers = int(std::min<int64_t>(threads - 1, blocks - 1));
+  const int helpers = tasks - 1;
   Eigen::ThreadPool& pool = pool_for(threads);
   Eigen::Barrier done(static_cast<unsigned>(helpers));
   for (int h = 0; h < helpers; ++h)
-    pool.Schedule([&] {
+    pool.Schedule([&, h] {
       // Slot 1 + the pool thread's own index: fixed for the thread, distinct from the caller's 0.
       t_worker_slot = 1 + pool.CurrentThreadId();
-      work();
+      work(1 + h);
       done.Notify();
     });
-  work();
+  work(0);
   done.Wait();
   if (error) std::rethrow_exception(error);
 }

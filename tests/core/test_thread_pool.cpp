@@ -1,13 +1,16 @@
 // core/thread_pool.h: the block split, the thread count and its validation, determinism of
 // reductions across thread counts (the pool's and the broadcast ops' gradient sums), nested
 // loops, exceptions.
-#include <catch2/catch.hpp>
 #include <algorithm>
+#include <atomic>
+#include <catch2/catch.hpp>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
 #include <numeric>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "cvgnn/core/error.h"
@@ -29,7 +32,7 @@ struct ThreadCountGuard {
 TEST_CASE("parallel_for covers every index exactly once in fixed blocks", "[thread_pool]") {
   ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9101);
-  for (int threads : {1, 2, 3}) {
+  for (int threads : {1, 2, 3, 5}) {
     core::set_num_threads(threads);
     for (int trial = 0; trial < 200; ++trial) {
       const int64_t n = trial < 3 ? trial : int64_t(gen.below(5000));
@@ -48,6 +51,32 @@ TEST_CASE("parallel_for covers every index exactly once in fixed blocks", "[thre
         REQUIRE(block_of[size_t(i)] == i / grain);  // boundaries from n and grain only
       }
     }
+  }
+}
+
+TEST_CASE("a held-up block does not hold up the rest of its thread's share", "[thread_pool]") {
+  // Each task starts on its own contiguous share of the blocks; the others take what is left of
+  // it. Block 0 (the caller's share) waits until some other block of that share has run: only a
+  // thread taking over the share can run it while block 0 waits (else this times out).
+  ThreadCountGuard guard;
+  for (int threads : {2, 3}) {
+    core::set_num_threads(threads);
+    const int64_t blocks = 64;
+    std::atomic<bool> other_ran{false}, timed_out{false};
+    std::vector<int> runs(size_t(blocks), 0);
+    core::parallel_for_blocks(blocks, 1, [&](int64_t b, int64_t, int64_t) {
+      ++runs[size_t(b)];
+      if (b == 0) {
+        const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+        while (!other_ran.load() && !(timed_out = std::chrono::steady_clock::now() > give_up))
+          std::this_thread::yield();
+      } else if (b < blocks / threads) {
+        other_ran = true;
+      }
+    });
+    INFO("threads " << threads);
+    CHECK_FALSE(timed_out.load());
+    CHECK(std::all_of(runs.begin(), runs.end(), [](int r) { return r == 1; }));
   }
 }
 
