@@ -59,7 +59,8 @@ template <class Fn>
 }
 // Runs every block of [0, n), on the pool with the caller taking part when there is more than one
 // thread and the caller is not inside a block already, else inline in block order; rethrows the
-// exception of the lowest-numbered block that threw.
+// exception of the lowest-numbered block that threw. Each of the T threads starts on its own
+// contiguous share of the blocks (the caller on the first) and then helps with the others'.
 void run_blocks(int64_t n, int64_t grain, BlockFunction fn);
 }  // namespace detail
 
