@@ -26,28 +26,23 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::
   if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
     throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
   const int64_t out = out_channels();
-  const core::Variable<R> ones(core::Tensor<R>::ones(core::Shape{x.dim(0), 1}));
   if (transform_before_aggregation(graph.num_edges(), in, out)) {
-    // mean_j(x_j) W_n = mean_j(x_j W_n): the mean runs over out channels. One product,
-    //   z = [x_i ; phi_i ; 1] [[W_root | W_n] ; [w_phi | 0] ; [b | 0]],   [N, 2 out],
-    // reads x once and gives the root half with its angle and bias terms already added (no
-    // passes over [N, out] for them, nor reductions of their gradients); the neighbour half is
-    // x W_n alone (exact zeros added), which the mean then averages.
-    const core::Variable<R> zeros(core::Tensor<R>::zeros(core::Shape{1, out}));
-    const core::Variable<R> w = core::concat<R>(
-        {core::concat<R>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1),
-         core::concat<R>({core::slice(weight, 2 * in, 2 * in + 1), zeros}, 1),
-         core::concat<R>({core::reshape(bias, core::Shape{1, out}), zeros}, 1)},
-        0);  // [in + 2, 2 out]
-    const core::Variable<R> z = core::matmul_concat<R>({x, angle_mean, ones}, w);  // [N, 2 out]
+    // mean_j(x_j) W_n = mean_j(x_j W_n): the mean runs over out channels. One GEMM with
+    // [W_root | W_neighbour] reads x once.
+    const core::Variable<R> both =
+        core::concat<R>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
+    const core::Variable<R> z = core::matmul(x, both);                        // [N, 2 out]
+    const core::Variable<R> angle = core::slice(weight, 2 * in, 2 * in + 1);  // [1, out]
     return core::slice_columns(z, 0, out) +
-           graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph);
+           graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph) + angle_mean * angle +
+           bias;
   }
   // [x_i ; a_i ; phi_i ; 1] [W ; b] without building the concatenation: the bias is the
   // product's last term, 1 b = b added to the sum, so the value has the bits of the product
   // plus b, without a pass over the [N, out] output to add it (nor one over its gradient to
   // sum it: the weight gradient's kernel sums b's gradient in the same pass).
   core::Variable<R> a = graph::mean_aggregate(x, graph);
+  const core::Variable<R> ones(core::Tensor<R>::ones(core::Shape{x.dim(0), 1}));
   const core::Variable<R> weight_and_bias =
       core::concat<R>({weight, core::reshape(bias, core::Shape{1, out})}, 0);
   return core::matmul_concat<R>({x, a, angle_mean, ones}, weight_and_bias);
