@@ -134,7 +134,10 @@ void run_blocks(int64_t n, int64_t grain, BlockFunction fn) {
     std::atomic<int64_t> next;
     int64_t end;
   };
-  std::unique_ptr<Share[]> shares(new Share[size_t(tasks)]);
+  // On the stack for up to 8 threads (no allocation per parallel op), else on the heap.
+  Share on_stack[8];
+  std::unique_ptr<Share[]> on_heap(tasks > 8 ? new Share[size_t(tasks)] : nullptr);
+  Share* shares = tasks > 8 ? on_heap.get() : on_stack;
   for (int p = 0; p < tasks; ++p) {
     shares[p].next.store(blocks * p / tasks, std::memory_order_relaxed);
     shares[p].end = blocks * (p + 1) / tasks;
