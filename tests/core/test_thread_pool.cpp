@@ -32,7 +32,7 @@ struct ThreadCountGuard {
 TEST_CASE("parallel_for covers every index exactly once in fixed blocks", "[thread_pool]") {
   ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9101);
-  for (int threads : {1, 2, 3, 5}) {
+  for (int threads : {1, 2, 3, 5, 9}) {  // 9: more shares than fit on the stack
     core::set_num_threads(threads);
     for (int trial = 0; trial < 200; ++trial) {
       const int64_t n = trial < 3 ? trial : int64_t(gen.below(5000));
