@@ -589,6 +589,69 @@ inline int64_t csr_two_rows_from(int64_t first, int64_t last, const int64_t* ptr
 }
 #endif
 
+#if CVGNN_GRAPH_VECTORS
+// Rows r and r + 1 of rows of exactly K wide vectors (K = 1 or 2: 8 or 16 complex float
+// channels at AVX-512), side by side over their common number of slots, then each row's
+// remaining slots on its own. Such a row adds into K accumulators per slot, chains whose add
+// latency, not the work per slot, bounded it; two rows run twice the chains at once. Every lane
+// does what row_tile does for it, in the same slot order, so the bits are row_tile's.
+template <int K, class V, class R, class Term>
+inline void row_tile_two(const int64_t* ptr, int64_t r, const int64_t* other,
+                         const R* __restrict in, int64_t stride, R s0, R s1, R* __restrict o0,
+                         R* __restrict o1, const Term& term) {
+  constexpr int L = kVecLanes<V>;
+  const int64_t b0 = ptr[r], e0 = ptr[r + 1], b1 = e0, e1 = ptr[r + 2];
+  const int64_t common = std::min(e0 - b0, e1 - b1);
+  V acc0[K] = {}, acc1[K] = {};
+  for (int64_t j = 0; j < common; ++j) {
+    const R* x0 = in + other[b0 + j] * stride;
+    const R* x1 = in + other[b1 + j] * stride;
+    const auto c0 = term.coefficients(b0 + j);
+    const auto c1 = term.coefficients(b1 + j);
+#pragma GCC unroll 2
+    for (int i = 0; i < K; ++i) {
+      acc0[i] += term.apply(c0, load<V>(x0 + i * L));
+      acc1[i] += term.apply(c1, load<V>(x1 + i * L));
+    }
+  }
+  const auto finish = [&](int64_t k, int64_t end, V* acc) {
+    for (; k < end; ++k) {
+      const R* x = in + other[k] * stride;
+      const auto c = term.coefficients(k);
+#pragma GCC unroll 2
+      for (int i = 0; i < K; ++i) acc[i] += term.apply(c, load<V>(x + i * L));
+    }
+  };
+  finish(b0 + common, e0, acc0);
+  finish(b1 + common, e1, acc1);
+#pragma GCC unroll 2
+  for (int i = 0; i < K; ++i) {
+    store(o0 + i * L, acc0[i] * s0);
+    store(o1 + i * L, acc1[i] * s1);
+  }
+}
+
+// Pairs of rows from `first` on for rows of exactly one or two wide vectors (what csr_row runs
+// as one row_tile<1> or row_tile<2>); returns the first row left for the one-row kernel.
+template <class R, class Term, class Scale>
+inline int64_t csr_two_wide_rows_from(int64_t first, int64_t last, const int64_t* ptr,
+                                      const int64_t* other, const Scale& scale,
+                                      const R* __restrict in, R* __restrict out, int64_t len,
+                                      int64_t stride, const Term& term) {
+  using Wide = typename VectorTypes<R>::Wide;
+  constexpr int64_t L = kVecLanes<Wide>;
+  int64_t r = first;
+  const auto two = [&]<int K>() {
+    for (; r + 1 < last; r += 2)
+      row_tile_two<K, Wide>(ptr, r, other, in, stride, R(scale(r)), R(scale(r + 1)),
+                            out + r * stride, out + (r + 1) * stride, term);
+  };
+  if (len == L) two.template operator()<1>();
+  if (len == 2 * L) two.template operator()<2>();
+  return r;
+}
+#endif
+
 // Rows [first, last) of csr_real_weighted / csr_complex_weighted (out rows `stride` reals
 // apart, like the input's); float rows of 2 or 6 reals go two at a time (csr_two_rows).
 template <class R, class Weight, class Scale>
@@ -596,11 +659,11 @@ inline void csr_rows_real(int64_t first, int64_t last, const int64_t* ptr, const
                           const Weight& weight, const Scale& scale, const R* __restrict in,
                           R* __restrict out, int64_t len, int64_t stride) {
 #if CVGNN_GRAPH_VECTORS
-  if constexpr (std::is_same_v<R, float>) {
-    const RealTerm<R, Weight> term{weight};
+  const RealTerm<R, Weight> term{weight};
+  if constexpr (std::is_same_v<R, float>)
     first =
         csr_two_rows_from(first, last, ptr, other, scale, in, out, len, stride, term, term, term);
-  }
+  first = csr_two_wide_rows_from<R>(first, last, ptr, other, scale, in, out, len, stride, term);
 #endif
   for (int64_t r = first; r < last; ++r)
     csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(r)), out + r * stride,
@@ -621,6 +684,9 @@ inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, co
                                 narrow, eight);
     }
   }
+  const ComplexTerm<R, typename VectorTypes<R>::Wide, Coefficient> wide{coefficient};
+  first = csr_two_wide_rows_from<R>(first, last, ptr, other, scale, in, out, 2 * channels, stride,
+                                    wide);
 #endif
   for (int64_t r = first; r < last; ++r)
     csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(r)),
