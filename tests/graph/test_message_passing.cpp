@@ -426,18 +426,19 @@ TEST_CASE("large scatters equal the serial loop bit for bit at 1, 2 and 3 thread
   core::set_num_threads(saved);
 }
 
-TEST_CASE("float aggregations of wide rows equal the slot-order loop bit for bit",
-          "[message_passing][property][threads]") {
-  // Rows of exactly one or two wide vectors (8 and 16 complex channels, 16 and 32 real lanes
-  // with AVX-512; 2 and 4 complex channels with 16-byte vectors) run two rows side by side
-  // (row_tile_two); each lane must still add its slot terms in CSR order: odd row counts,
-  // isolated nodes, rows of different degrees, several blocks.
-  CVGNN_PROPERTY_GENERATOR(gen, 8118);
+namespace {
+// rotated_mean and mean_aggregate, forward and backward, against slot_order_sums bit for bit on
+// `trials` random graphs (the first four: no nodes, one node, two of `big` to 2 `big` nodes,
+// several blocks), rows of each of `channel_counts` complex channels (and as many real lanes as
+// their reals), at each of `thread_counts` for the large graphs.
+void check_slot_order(Generator& gen, int trials, int64_t big,
+                      std::initializer_list<int64_t> channel_counts,
+                      std::initializer_list<int> thread_counts) {
   const int saved = core::num_threads();
-  for (int trial = 0; trial < 16; ++trial) {
+  for (int trial = 0; trial < trials; ++trial) {
     const int64_t n = trial == 0   ? 0
                       : trial == 1 ? 1
-                      : trial < 4  ? 1500 + int64_t(gen.below(1500))  // blocks of 512 rows
+                      : trial < 4  ? big + int64_t(gen.below(uint64_t(big)))
                                    : random_size(gen);
     RandomGraphOptions options;
     options.mean_in_degree = 1.0 + gen.uniform(0.0, 9.0);
@@ -446,65 +447,7 @@ TEST_CASE("float aggregations of wide rows equal the slot-order loop bit for bit
     const auto& rounded = g.float_rotations();
     const auto inv = [&](int64_t r) { return float(t.inv_in_count[size_t(r)]); };
     const auto one = [](int64_t) { return 1.0f; };
-    for (int64_t channels : {2, 4, 8, 16}) {
-      INFO("trial " << trial << " nodes " << n << " edges " << g.num_edges() << " channels "
-                    << channels);
-      const auto x = random_tensor<cfloat>(Shape{n, channels}, gen);
-      const auto seed = random_tensor<cfloat>(Shape{n, channels}, gen);
-      const int64_t len = 2 * channels;
-      const auto expected = slot_order_sums(
-          t.in_ptr, t.in_src, floats_of(x), len, true,
-          [&](int64_t k) { return rounded.in_rotation[size_t(k)]; }, inv);
-      const auto expected_grad = slot_order_sums(
-          t.out_ptr, t.out_dst, floats_of(seed), len, true,
-          [&](int64_t k) { return rounded.out_weight[size_t(k)]; }, one);
-      const auto xr = random_tensor<float>(Shape{n, len}, gen);
-      const auto seed_r = random_tensor<float>(Shape{n, len}, gen);
-      const auto expected_r = slot_order_sums(
-          t.in_ptr, t.in_src, floats_of(xr), len, false,
-          [](int64_t) { return std::complex<float>(1.0f); }, inv);
-      const auto expected_grad_r = slot_order_sums(
-          t.out_ptr, t.out_dst, floats_of(seed_r), len, false,
-          [&](int64_t k) { return std::complex<float>(inv(t.out_dst[size_t(k)])); }, one);
-      for (int threads : {1, 2}) {
-        if (trial >= 4 && threads > 1) break;  // small graphs are one block
-        core::set_num_threads(threads);
-        INFO("threads " << threads);
-        Variable<cfloat> xv(x, true);
-        const auto y = rotated_mean(xv, g);
-        CHECK(floats_of(y.value()) == expected);
-        CHECK(floats_of(grad_of(y, seed, xv)) == expected_grad);
-        Variable<float> xrv(xr, true);
-        const auto yr = mean_aggregate(xrv, g);
-        CHECK(floats_of(yr.value()) == expected_r);
-        CHECK(floats_of(grad_of(yr, seed_r, xrv)) == expected_grad_r);
-      }
-    }
-  }
-  core::set_num_threads(saved);
-}
-
-TEST_CASE("float aggregations equal the slot-order loop bit for bit, narrow rows included",
-          "[message_passing][property][threads]") {
-  // Rows of 1 and 3 complex channels (and of 2 and 6 real lanes) run two rows side by side in one
-  // vector; every other width one row at a time. Either way each lane must add its slot terms in
-  // CSR order, so rotated_mean and mean_aggregate, forward and backward, give the loop's bits:
-  // odd row counts, isolated nodes, rows of different degrees, and graphs of several blocks.
-  CVGNN_PROPERTY_GENERATOR(gen, 8117);
-  const int saved = core::num_threads();
-  for (int trial = 0; trial < 60; ++trial) {
-    const int64_t n = trial == 0   ? 0
-                      : trial == 1 ? 1
-                      : trial < 4  ? 9000 + int64_t(gen.below(9000))  // blocks of 8192 rows
-                                   : random_size(gen);
-    RandomGraphOptions options;
-    options.mean_in_degree = 1.0 + gen.uniform(0.0, 9.0);
-    const Graph g = random_graph(n, gen, options);
-    const auto& t = g.topology();
-    const auto& rounded = g.float_rotations();
-    const auto inv = [&](int64_t r) { return float(t.inv_in_count[size_t(r)]); };
-    const auto one = [](int64_t) { return 1.0f; };
-    for (int64_t channels = 1; channels <= 4; ++channels) {
+    for (int64_t channels : channel_counts) {
       INFO("trial " << trial << " nodes " << n << " edges " << g.num_edges() << " channels "
                     << channels);
       const auto x = random_tensor<cfloat>(Shape{n, channels}, gen);
@@ -526,7 +469,7 @@ TEST_CASE("float aggregations equal the slot-order loop bit for bit, narrow rows
       const auto expected_grad_r = slot_order_sums(
           t.out_ptr, t.out_dst, floats_of(seed_r), len, false,
           [&](int64_t k) { return std::complex<float>(inv(t.out_dst[size_t(k)])); }, one);
-      for (int threads : {1, 2, 3}) {
+      for (int threads : thread_counts) {
         if (trial >= 4 && threads > 1) break;  // small graphs are one block
         core::set_num_threads(threads);
         INFO("threads " << threads);
@@ -542,4 +485,26 @@ TEST_CASE("float aggregations equal the slot-order loop bit for bit, narrow rows
     }
   }
   core::set_num_threads(saved);
+}
+}  // namespace
+
+TEST_CASE("float aggregations of wide rows equal the slot-order loop bit for bit",
+          "[message_passing][property][threads]") {
+  // Rows of exactly one or two wide vectors (8 and 16 complex channels, 16 and 32 real lanes
+  // with AVX-512; 2 and 4 complex channels with 16-byte vectors) run two rows side by side
+  // (row_tile_two); each lane must still add its slot terms in CSR order. 1500 rows and more:
+  // blocks of 512 rows.
+  CVGNN_PROPERTY_GENERATOR(gen, 8118);
+  check_slot_order(gen, 16, 1500, {2, 4, 8, 16}, {1, 2});
+}
+
+TEST_CASE("float aggregations equal the slot-order loop bit for bit, narrow rows included",
+          "[message_passing][property][threads]") {
+  // Rows of 1 and 3 complex channels (and of 2 and 6 real lanes) run two rows side by side in one
+  // vector; every other width one row at a time. Either way each lane must add its slot terms in
+  // CSR order, so rotated_mean and mean_aggregate, forward and backward, give the loop's bits:
+  // odd row counts, isolated nodes, rows of different degrees, and graphs of several blocks
+  // (9000 rows and more: blocks of 8192).
+  CVGNN_PROPERTY_GENERATOR(gen, 8117);
+  check_slot_order(gen, 60, 9000, {1, 2, 3, 4}, {1, 2, 3});
 }
