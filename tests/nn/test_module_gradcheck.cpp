@@ -91,7 +91,7 @@ TEST_CASE("transforming first gives the gradients of the aggregate-first form",
     INFO("trial " << trial << ": " << n << " nodes, " << g.num_edges() << " edges, " << in << " -> "
                   << out);
     REQUIRE(nn::transform_before_aggregation(g.num_edges(), in, out));
-    const auto worst_gap = [](const Tensor<auto>& a, const auto& b) {
+    const auto worst_gap = []<class T>(const Tensor<T>& a, const Tensor<T>& b) {
       double worst = 0, scale = 0;
       for (int64_t i = 0; i < a.numel(); ++i) {
         worst = std::max(worst, double(std::abs(a[i] - b[i])));
