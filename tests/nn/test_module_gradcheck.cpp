@@ -4,6 +4,7 @@
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/message_passing.h"
 #include "cvgnn/nn/aggregation_order.h"
+#include "cvgnn/nn/equivariance.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/models.h"
 #include "test_support.h"
@@ -75,6 +76,7 @@ TEST_CASE("gradcheck of ComplexSAGEConv and SAGEConv in input and weights",
 // gradcheck's graphs are too small for a layer to transform first (nn::aggregation_order.h), so
 // that path's gradients are checked against the aggregate-first form, written out in core ops:
 // [x ; mean(x)] W (complex, rotated) and [x ; mean(x) ; phi ; 1] [W ; b] (real).
+// Gaps relative to the larger of 1 and the reference's largest element (nn::relative_error).
 TEST_CASE("transforming first gives the gradients of the aggregate-first form",
           "[gradcheck][modules]") {
   CVGNN_PROPERTY_GENERATOR(gen, 404);
@@ -91,14 +93,6 @@ TEST_CASE("transforming first gives the gradients of the aggregate-first form",
     INFO("trial " << trial << ": " << n << " nodes, " << g.num_edges() << " edges, " << in << " -> "
                   << out);
     REQUIRE(nn::transform_before_aggregation(g.num_edges(), in, out));
-    const auto worst_gap = []<class T>(const Tensor<T>& a, const Tensor<T>& b) {
-      double worst = 0, scale = 0;
-      for (int64_t i = 0; i < a.numel(); ++i) {
-        worst = std::max(worst, double(std::abs(a[i] - b[i])));
-        scale = std::max(scale, double(std::abs(b[i])));
-      }
-      return worst / (1 + scale);
-    };
     {
       nn::ComplexSAGEConv<double> conv(in, out, gen);
       const auto xt = Tensor<cdouble>::randn({n, in}, gen);
@@ -106,8 +100,8 @@ TEST_CASE("transforming first gives the gradients of the aggregate-first form",
       Variable<cdouble> x(xt, true), xr(xt, true), w(conv.weight.value(), true);
       sum(abs2(conv.forward(x, g) + r)).backward();
       sum(abs2(matmul_concat<cdouble>({xr, graph::rotated_mean(xr, g)}, w) + r)).backward();
-      CHECK(worst_gap(x.grad(), xr.grad()) < 1e-12);
-      CHECK(worst_gap(conv.weight.grad(), w.grad()) < 1e-12);
+      CHECK(nn::relative_error(x.grad(), xr.grad(), 1.0) < 1e-12);
+      CHECK(nn::relative_error(conv.weight.grad(), w.grad(), 1.0) < 1e-12);
     }
     {
       nn::SAGEConv<double> conv(in, out, gen);
@@ -121,9 +115,9 @@ TEST_CASE("transforming first gives the gradients of the aggregate-first form",
       const auto wb = concat<double>({w, reshape(b, Shape{1, out})}, 0);
       sum(square(matmul_concat<double>({xr, graph::mean_aggregate(xr, g), angle, ones}, wb) + r))
           .backward();
-      CHECK(worst_gap(x.grad(), xr.grad()) < 1e-12);
-      CHECK(worst_gap(conv.weight.grad(), w.grad()) < 1e-12);
-      CHECK(worst_gap(conv.bias.grad(), b.grad()) < 1e-12);
+      CHECK(nn::relative_error(x.grad(), xr.grad(), 1.0) < 1e-12);
+      CHECK(nn::relative_error(conv.weight.grad(), w.grad(), 1.0) < 1e-12);
+      CHECK(nn::relative_error(conv.bias.grad(), b.grad(), 1.0) < 1e-12);
     }
   }
 }
