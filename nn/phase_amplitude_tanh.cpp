@@ -37,76 +37,116 @@ struct ChannelPattern {
   }
 };
 
-// y = u t s with t = tanh(r + b), r = |c|, s = c / r (sigma(0) = 0), in one pass over the
-// interleaved storage of m elements; with keep_amplitude, t is stored for backward.
+// Elements per stage of the kernels below. Each element's arithmetic is one long chain of
+// dependent operations (sqrt, tanh's two polynomials, two divisions: ~100 cycles of latency), and
+// in one loop over the whole computation the out-of-order core holds only about two vectors'
+// chains at a time. Split into stages over kStage elements (|c| for all, then tanh for all, ...)
+// each loop runs kStage / lanes independent short chains side by side: the forward a quarter
+// faster ([3200, 16] and [100000, 32] complex<float>) with every element's operations, and so its
+// bits, unchanged.
+constexpr int64_t kStage = 64;
+
+// y = u t s with t = tanh(r + b), r = |c|, s = c / r (sigma(0) = 0), on n <= kStage elements
+// of interleaved storage (b, ur, ui: their pattern positions); with keep_amplitude, t is stored.
+template <bool keep_amplitude, class R>
+inline void forward_stage(int64_t n, const R* __restrict b, const R* __restrict ur,
+                          const R* __restrict ui, const R* __restrict x, R* __restrict amplitude,
+                          R* __restrict y) {
+  alignas(64) R r2_at[kStage], r_at[kStage], t_at[kStage];
+  for (int64_t j = 0; j < n; ++j) {
+    const R zr = x[2 * j], zi = x[2 * j + 1];
+    r2_at[j] = zr * zr + zi * zi;
+    r_at[j] = std::sqrt(r2_at[j]);
+  }
+  for (int64_t j = 0; j < n; ++j) t_at[j] = core::detail::real_tanh(r_at[j] + b[j]);
+  if constexpr (keep_amplitude) std::copy(t_at, t_at + n, amplitude);
+  for (int64_t j = 0; j < n; ++j) {
+    const R zr = x[2 * j], zi = x[2 * j + 1];
+    const R scale = r2_at[j] > R(0) ? t_at[j] / r_at[j] : R(0);
+    const R sr = zr * scale, si = zi * scale;
+    y[2 * j] = ur[j] * sr - ui[j] * si;
+    y[2 * j + 1] = ur[j] * si + ui[j] * sr;
+  }
+}
+
+// forward_stage over m elements, in whole stages (a constant trip count: no remainder loops)
+// where the pattern allows.
 template <bool keep_amplitude, class R>
 void forward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict xs,
                     R* __restrict amplitude, R* __restrict ys) {
-  const R* __restrict b = p.b.data();
-  const R* __restrict ur = p.ur.data();
-  const R* __restrict ui = p.ui.data();
   for (int64_t start = 0; start < m; start += p.period) {
     const int64_t len = std::min(p.period, m - start);
-    const R* __restrict x = xs + 2 * start;
-    R* __restrict y = ys + 2 * start;
-    for (int64_t j = 0; j < len; ++j) {
-      const R zr = x[2 * j], zi = x[2 * j + 1];
-      const R r2 = zr * zr + zi * zi;
-      const R r = std::sqrt(r2);
-      const R t = core::detail::real_tanh(r + b[j]);
-      if constexpr (keep_amplitude) amplitude[start + j] = t;
-      const R scale = r2 > R(0) ? t / r : R(0);
-      const R sr = zr * scale, si = zi * scale;
-      y[2 * j] = ur[j] * sr - ui[j] * si;
-      y[2 * j + 1] = ur[j] * si + ui[j] * sr;
+    for (int64_t at = 0; at < len; at += kStage) {
+      const int64_t n = std::min(kStage, len - at);
+      R* kept = keep_amplitude ? amplitude + start + at : nullptr;
+      const R *b = p.b.data() + at, *ur = p.ur.data() + at, *ui = p.ui.data() + at;
+      const R* x = xs + 2 * (start + at);
+      R* y = ys + 2 * (start + at);
+      if (n == kStage)
+        forward_stage<keep_amplitude, R>(kStage, b, ur, ui, x, kept, y);
+      else
+        forward_stage<keep_amplitude, R>(n, b, ur, ui, x, kept, y);
     }
   }
 }
 
-// Backward of y = u t(|c| + b) c / |c| over m elements, written for the vectoriser: restrict
-// pointers, no branches (the r = 0 case selects 0 instead of branching), and the bias and phase
-// sums accumulated per block position (gb, gt: `period` entries, folded to channels by the
-// caller).
-//   dy/db = u t' s (s = c / r),  dy/dtheta = i y,
-//   y = u h(r) c with h = t / r: with G = g conj(u) (the gradient reaching h(r) c),
-//   d(hc)/dc = h + h' r / 2,  d(hc)/dconj(c) = h' c^2 / (2r),
-//   grad_c = conj(G) h' c^2 / (2r) + G (h + h' r / 2),  h' = (t' r - t) / r^2.
-// At c = 0 every term is 0 through inv_r = 0 (sigma is flat there). Without want_c, gc is unused.
-// y is formed again from c and t by the forward's own expressions, so it has the forward's bits;
-// reading the stored output instead was a quarter of the kernel's memory traffic.
+// Backward of y = u t(|c| + b) c / |c| on n <= kStage elements, written for the vectoriser:
+// restrict pointers, no branches (the r = 0 case selects 0 instead of branching), and the bias and
+// phase sums accumulated per pattern position (gb, gt; folded to channels by the caller). With
+// h = t / r, s = c / r, t' = 1 - t^2, G = conj(u) g (the gradient reaching h(r) c) and
+// conj(G) c = P + iQ:
+//   dy/db = u t' s:      Re(conj(g) u t' s) = t' P / r,
+//   dy/dtheta = i y:     Re(conj(g) i y) = Re(i h conj(G) c) = -h Q,
+//   y = u h(r) c:        d(hc)/dc = h + h' r / 2 = (h + t') / 2 =: d,
+//                        d(hc)/dconj(c) = h' c^2 / (2r) = a c^2, a = (t' - h) / (2 r^2)
+//                        (h' = (t' r - t) / r^2 = (t' - h) / r),
+//   grad_c = conj(G) a c^2 + G d,  conj(G) c^2 = (P + iQ) c.
+// At c = 0 every term is 0 (1 / r, and d, select 0: sigma is flat there). Without want_c, gc is
+// unused. Stage 1 (sqrt and division) runs apart from the rest, as in forward_stage.
+template <bool want_c, class R>
+inline void backward_stage(int64_t n, const R* __restrict ur, const R* __restrict ui,
+                           const R* __restrict x, const R* __restrict g, const R* __restrict tb,
+                           R* __restrict gc, R* __restrict gb, R* __restrict gt) {
+  alignas(64) R inv_r_at[kStage];
+  for (int64_t j = 0; j < n; ++j) {
+    const R zr = x[2 * j], zi = x[2 * j + 1];
+    const R r2 = zr * zr + zi * zi;
+    inv_r_at[j] = r2 > R(0) ? R(1) / std::sqrt(r2) : R(0);
+  }
+  for (int64_t j = 0; j < n; ++j) {
+    const R zr = x[2 * j], zi = x[2 * j + 1];
+    const R gr = g[2 * j], gi = g[2 * j + 1];
+    const R inv_r = inv_r_at[j], tk = tb[j];
+    const R dt = R(1) - tk * tk, h = tk * inv_r;
+    const R Gr = gr * ur[j] + gi * ui[j], Gi = gi * ur[j] - gr * ui[j];
+    const R P = Gr * zr + Gi * zi, Q = Gr * zi - Gi * zr;
+    gb[j] += dt * (P * inv_r);
+    gt[j] -= h * Q;
+    if constexpr (want_c) {
+      const R d = inv_r > R(0) ? R(0.5) * (h + dt) : R(0);
+      const R a = R(0.5) * (dt - h) * (inv_r * inv_r);
+      gc[2 * j] = a * (P * zr - Q * zi) + d * Gr;
+      gc[2 * j + 1] = a * (P * zi + Q * zr) + d * Gi;
+    }
+  }
+}
+
+// backward_stage over m elements, in whole stages where the pattern allows (as forward_kernel).
 template <bool want_c, class R>
 void backward_kernel(int64_t m, const ChannelPattern<R>& p, const R* __restrict xs,
                      const R* __restrict gs, const R* __restrict t, R* __restrict gc,
                      R* __restrict gb, R* __restrict gt) {
-  const R* __restrict ur = p.ur.data();
-  const R* __restrict ui = p.ui.data();
   for (int64_t start = 0; start < m; start += p.period) {
     const int64_t len = std::min(p.period, m - start);
-    const R* __restrict x = xs + 2 * start;
-    const R* __restrict g = gs + 2 * start;
-    const R* __restrict tb = t + start;
-    for (int64_t j = 0; j < len; ++j) {
-      const R zr = x[2 * j], zi = x[2 * j + 1];
-      const R gr = g[2 * j], gi = g[2 * j + 1];
-      const R r2 = zr * zr + zi * zi;
-      const R r = std::sqrt(r2);
-      const R inv_r = r2 > R(0) ? R(1) / r : R(0);
-      const R tk = tb[j], dt = R(1) - tk * tk;
-      const R scale = r2 > R(0) ? tk / r : R(0);  // y as forward_kernel forms it
-      const R yr = ur[j] * (zr * scale) - ui[j] * (zi * scale);
-      const R yi = ur[j] * (zi * scale) + ui[j] * (zr * scale);
-      const R sr = zr * inv_r, si = zi * inv_r;
-      const R wr = ur[j] * sr - ui[j] * si, wi = ur[j] * si + ui[j] * sr;  // u s
-      gb[j] += dt * (gr * wr + gi * wi);                                   // Re(conj(g) u t' s)
-      gt[j] += gi * yr - gr * yi;                                          // Re(conj(g) i y)
-      if constexpr (want_c) {
-        const R Gr = gr * ur[j] + gi * ui[j], Gi = gi * ur[j] - gr * ui[j];
-        const R h = tk * inv_r, dh = (dt * r - tk) * inv_r * inv_r;
-        const R a = dh * inv_r * R(0.5), d = h + dh * r * R(0.5);
-        const R qr = zr * zr - zi * zi, qi = R(2) * zr * zi;  // c^2
-        gc[2 * (start + j)] = a * (Gr * qr + Gi * qi) + d * Gr;
-        gc[2 * (start + j) + 1] = a * (Gr * qi - Gi * qr) + d * Gi;
-      }
+    for (int64_t at = 0; at < len; at += kStage) {
+      const int64_t n = std::min(kStage, len - at);
+      const R *ur = p.ur.data() + at, *ui = p.ui.data() + at;
+      const R *x = xs + 2 * (start + at), *g = gs + 2 * (start + at), *tb = t + start + at;
+      R* gc_at = want_c ? gc + 2 * (start + at) : nullptr;
+      if (n == kStage)
+        backward_stage<want_c, R>(kStage, ur, ui, x, g, tb, gc_at, gb + at, gt + at);
+      else
+        backward_stage<want_c, R>(n, ur, ui, x, g, tb, gc_at, gb + at, gt + at);
     }
   }
 }
