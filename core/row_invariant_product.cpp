@@ -10,6 +10,9 @@
 #include <complex>
 #include <cstdint>
 #include <cstring>
+#ifdef __AVX512F__
+#include <immintrin.h>
+#endif
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -171,6 +174,103 @@ void product_columns(const Operand<R>* ops, int count, int64_t rows, R* out, int
   if (i < rows)
     product_rest<R, Bytes, Complex, Vecs>(rows - i, ops, count, i, out + i * ldo, ldo, lanes);
 }
+
+#ifdef __AVX512F__
+// Narrow complex<float> products (one or two complex output columns, at most four reals a row: a
+// narrowing layer's self-and-neighbour product), where a tile along the columns (above) fills a
+// quarter or half of each vector: here each 128-bit quarter of a vector holds one row's four
+// output reals, so a vector runs four rows. For k and k + 1 one vector holds
+// (a_k, b_k, a_k+1, b_k+1) of each of its rows, and in-quarter shuffles spread each part over
+// its row's quarter; every element gets acc + a u, then acc + b (-v) (and + a v, + b u on the
+// imaginary lane), over k in order from zero: the product_tile sums, so the same bits.
+using Quarter = Vector<float, 16>;
+using Whole = Vector<float, 64>;
+
+inline Whole join_quarters(Quarter q0, Quarter q1, Quarter q2, Quarter q3) {
+  typedef float Half __attribute__((vector_size(32)));
+  const Half h0 = __builtin_shufflevector(q0, q1, 0, 1, 2, 3, 4, 5, 6, 7);
+  const Half h1 = __builtin_shufflevector(q2, q3, 0, 1, 2, 3, 4, 5, 6, 7);
+  return __builtin_shufflevector(h0, h1, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+}
+// Lane I of every quarter on the whole quarter.
+template <int I>
+inline Whole spread_in_quarters(Whole v) {
+  return __builtin_shufflevector(v, v, I, I, I, I, 4 + I, 4 + I, 4 + I, 4 + I, 8 + I, 8 + I, 8 + I,
+                                 8 + I, 12 + I, 12 + I, 12 + I, 12 + I);
+}
+// Four reals from each of p, p + ld, p + 2 ld, p + 3 ld, one quarter each (a load and three
+// inserts from memory: GCC builds join_quarters of four loads with twice the shuffles).
+inline Whole load_quarters(const float* p, int64_t ld) {
+  __m512 v = _mm512_castps128_ps512(_mm_loadu_ps(p));
+  v = _mm512_insertf32x4(v, _mm_loadu_ps(p + ld), 1);
+  v = _mm512_insertf32x4(v, _mm_loadu_ps(p + 2 * ld), 2);
+  v = _mm512_insertf32x4(v, _mm_loadu_ps(p + 3 * ld), 3);
+  return Whole(v);
+}
+inline Whole quarter_on_all(const float* p) {
+  Quarter q;
+  std::memcpy(&q, p, sizeof(q));
+  return join_quarters(q, q, q, q);
+}
+
+// Rows [row, row + 4 Groups) of a narrow complex product (`lanes` <= 4 reals a row).
+template <int64_t Groups>
+inline void packed_rows_tile(const Operand<float>* ops, int count, int64_t row, float* out,
+                             int64_t ldo, int64_t lanes) {
+  Whole acc[Groups];
+  for (int64_t g = 0; g < Groups; ++g) acc[g] = Whole{};
+  for (int i = 0; i < count; ++i) {
+    const Operand<float>& p = ops[i];
+    const float* x = p.x + row * p.ldx;
+    int64_t k = 0;
+    for (; k + 1 < p.depth; k += 2) {
+      const Whole w0 = quarter_on_all(p.w + k * p.ldw), t0 = quarter_on_all(p.turned + k * p.ldw);
+      const Whole w1 = quarter_on_all(p.w + (k + 1) * p.ldw);
+      const Whole t1 = quarter_on_all(p.turned + (k + 1) * p.ldw);
+      for (int64_t g = 0; g < Groups; ++g) {
+        const float* xg = x + 4 * g * p.ldx + 2 * k;
+        const Whole v = load_quarters(xg, p.ldx);
+        acc[g] = multiply_add(spread_in_quarters<0>(v), w0, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<1>(v), t0, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<2>(v), w1, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<3>(v), t1, acc[g]);
+      }
+    }
+    if (k < p.depth) {  // the last k of an odd depth: one complex a row
+      const Whole w0 = quarter_on_all(p.w + k * p.ldw), t0 = quarter_on_all(p.turned + k * p.ldw);
+      for (int64_t g = 0; g < Groups; ++g) {
+        const float* xg = x + 4 * g * p.ldx + 2 * k;
+        Quarter q[4] = {};
+        for (int r = 0; r < 4; ++r) std::memcpy(&q[r], xg + r * p.ldx, 2 * sizeof(float));
+        const Whole v = join_quarters(q[0], q[1], q[2], q[3]);
+        acc[g] = multiply_add(spread_in_quarters<0>(v), w0, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<1>(v), t0, acc[g]);
+      }
+    }
+  }
+  for (int64_t g = 0; g < Groups; ++g)
+    for (int r = 0; r < 4; ++r) {
+      float* o = out + (4 * g + r) * ldo;
+      const float* a = reinterpret_cast<const float*>(&acc[g]) + 4 * r;
+      if (lanes == 4)
+        std::memcpy(o, a, 4 * sizeof(float));
+      else
+        std::memcpy(o, a, 2 * sizeof(float));
+    }
+}
+
+// Tiles of 24 rows (six accumulator chains, each two dependent adds a k), then of 4; the last
+// rows (fewer than 4) go to product_columns, whose bits are the same.
+inline int64_t packed_rows_product(const Operand<float>* ops, int count, int64_t rows, float* out,
+                                   int64_t ldo, int64_t lanes) {
+  constexpr int64_t kGroups = 6;
+  int64_t i = 0;
+  for (; i + 4 * kGroups <= rows; i += 4 * kGroups)
+    packed_rows_tile<kGroups>(ops, count, i, out + i * ldo, ldo, lanes);
+  for (; i + 4 <= rows; i += 4) packed_rows_tile<1>(ops, count, i, out + i * ldo, ldo, lanes);
+  return i;
+}
+#endif
 
 template <class T>
 inline T conj_of(T v) {
@@ -433,6 +533,17 @@ void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
                 w.stride,
                 w.depth};
     }
+#ifdef __AVX512F__
+    if constexpr (C && std::is_same_v<R, float>) {
+      if (j == 0 && total <= 4) {
+        const int64_t done = packed_rows_product(ops, count, rows, o, scale * ldo, total);
+        for (int i = 0; i < count; ++i) ops[i].x += done * ops[i].ldx;
+        product_columns<R, kHalf, C, 1>(ops, count, rows - done, o + done * scale * ldo,
+                                        scale * ldo, total);
+        break;
+      }
+    }
+#endif
     if (left > L) {
       const int64_t lanes = std::min(2 * L, left);
       product_columns<R, kVectorBytes, C, 2>(ops, count, rows, o + j, scale * ldo, lanes);

@@ -267,6 +267,51 @@ void check_weight_gradient_columns(Generator& gen) {
 }
 }  // namespace
 
+namespace {
+// The forward column by column: a narrow product (1 or 2 complex columns: rows packed four to a
+// vector; 1 to 4 reals otherwise) gives the bits its columns get inside a product of 24 columns
+// (the kernel along w's columns), for 1 to 3 parts of any depth (0 and odd included) and row
+// counts around the packed tiles' 4 and 24, at 1 and 2 threads.
+template <class T>
+void check_product_columns(Generator& gen) {
+  for (int trial = 0; trial < 60; ++trial) {
+    const int64_t m = trial % 10 == 0 ? 2048 + int64_t(gen.below(3000))
+                                      : int64_t(gen.below(trial % 2 ? 30 : 130));
+    const int parts = 1 + int(gen.below(3));
+    std::vector<int64_t> depth(static_cast<size_t>(parts));
+    int64_t total = 0;
+    for (auto& d : depth) total += d = int64_t(gen.below(trial % 3 ? 20 : 5));
+    const int64_t n = 1 + int64_t(gen.below(2)), wide_n = 24;
+    INFO("m " << m << ", parts " << parts << ", depth " << total << ", n " << n);
+    std::vector<Variable<T>> xs;
+    for (int64_t d : depth) xs.emplace_back(Tensor<T>::randn(Shape{m, d}, gen));
+    const auto w_wide = Tensor<T>::randn(Shape{total, wide_n}, gen);
+    Tensor<T> w(Shape{total, n});
+    for (int64_t k = 0; k < total; ++k)
+      for (int64_t j = 0; j < n; ++j) w.data()[k * n + j] = w_wide.data()[k * wide_n + j];
+    const auto wide = matmul_concat(xs, Variable<T>(w_wide)).value();
+    const auto narrow = [&](int threads) {
+      ScopedThreadCount scoped(threads);
+      return matmul_concat(xs, Variable<T>(w)).value();
+    };
+    const auto one = narrow(1), two = narrow(2);
+    CHECK(same_bits(one.data(), two.data(), one.numel()));
+    bool same = true;
+    for (int64_t i = 0; i < m; ++i)
+      same = same && same_bits(one.data() + i * n, wide.data() + i * wide_n, n);
+    CHECK(same);
+  }
+}
+}  // namespace
+
+TEST_CASE("a product's columns do not depend on how many columns w has", "[matmul]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 7306);
+  check_product_columns<float>(gen);
+  check_product_columns<double>(gen);
+  check_product_columns<cfloat>(gen);
+  check_product_columns<cdouble>(gen);
+}
+
 TEST_CASE("a weight gradient's columns do not depend on how many columns G has", "[matmul]") {
   CVGNN_PROPERTY_GENERATOR(gen, 7305);
   check_weight_gradient_columns<float>(gen);
