@@ -216,12 +216,18 @@ inline Whole quarter_on_all(const float* p) {
 // Rows [row, row + 4 Groups) of a narrow complex product (`lanes` <= 4 reals a row).
 template <int64_t Groups>
 inline void packed_rows_tile(const Operand<float>* ops, int count, int64_t row, float* out,
-                             int64_t ldo, int64_t lanes) {
+                             int64_t ldo, int64_t lanes, int64_t prefetch_rows) {
   Whole acc[Groups];
   for (int64_t g = 0; g < Groups; ++g) acc[g] = Whole{};
   for (int i = 0; i < count; ++i) {
     const Operand<float>& p = ops[i];
     const float* x = p.x + row * p.ldx;
+    // The next tile's rows, a cache line at a time (from memory, the tile's column-wise walk
+    // over rows `ldx` apart defeats the hardware prefetcher: [100000, 32] x [32, 2] ran at 80%
+    // of the memory bandwidth without this, at 100% with it).
+    for (int64_t r = 0; r < prefetch_rows; ++r)
+      for (int64_t at = 0; at < 2 * p.depth; at += 16)
+        __builtin_prefetch(x + (4 * Groups + r) * p.ldx + at);
     int64_t k = 0;
     for (; k + 1 < p.depth; k += 2) {
       const Whole w0 = quarter_on_all(p.w + k * p.ldw), t0 = quarter_on_all(p.turned + k * p.ldw);
@@ -261,13 +267,17 @@ inline void packed_rows_tile(const Operand<float>* ops, int count, int64_t row, 
 
 // Tiles of 24 rows (six accumulator chains, each two dependent adds a k), then of 4; the last
 // rows (fewer than 4) go to product_columns, whose bits are the same.
+// With `prefetch`, each tile fetches the next one's rows (only for operands from memory: in
+// cache, a 3200-node batch's products ran 9% slower with it).
 inline int64_t packed_rows_product(const Operand<float>* ops, int count, int64_t rows, float* out,
-                                   int64_t ldo, int64_t lanes) {
-  constexpr int64_t kGroups = 6;
+                                   int64_t ldo, int64_t lanes, bool prefetch) {
+  constexpr int64_t kGroups = 6, kTile = 4 * kGroups;
   int64_t i = 0;
-  for (; i + 4 * kGroups <= rows; i += 4 * kGroups)
-    packed_rows_tile<kGroups>(ops, count, i, out + i * ldo, ldo, lanes);
-  for (; i + 4 <= rows; i += 4) packed_rows_tile<1>(ops, count, i, out + i * ldo, ldo, lanes);
+  for (; i + kTile <= rows; i += kTile) {
+    const int64_t next = prefetch ? std::clamp<int64_t>(rows - i - kTile, 0, kTile) : 0;
+    packed_rows_tile<kGroups>(ops, count, i, out + i * ldo, ldo, lanes, next);
+  }
+  for (; i + 4 <= rows; i += 4) packed_rows_tile<1>(ops, count, i, out + i * ldo, ldo, lanes, 0);
   return i;
 }
 #endif
@@ -507,7 +517,8 @@ PaddedWeights<T>::PaddedWeights(const T* source, int64_t ld, int64_t rows, int64
 
 template <class T>
 void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
-                           const RowOperand<T>* operands, int count) {
+                           const RowOperand<T>* operands, int count,
+                           [[maybe_unused]] bool from_memory) {
   using R = real_t<T>;
   constexpr bool C = is_complex_v<T>;
   constexpr int64_t L = kLanes<R>, scale = C ? 2 : 1;
@@ -536,7 +547,8 @@ void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
 #ifdef __AVX512F__
     if constexpr (C && std::is_same_v<R, float>) {
       if (j == 0 && total <= 4) {
-        const int64_t done = packed_rows_product(ops, count, rows, o, scale * ldo, total);
+        const int64_t done =
+            packed_rows_product(ops, count, rows, o, scale * ldo, total, from_memory);
         for (int i = 0; i < count; ++i) ops[i].x += done * ops[i].ldx;
         product_columns<R, kHalf, C, 1>(ops, count, rows - done, o + done * scale * ldo,
                                         scale * ldo, total);
@@ -604,10 +616,11 @@ bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64
   return true;
 }
 
-#define CVGNN_INSTANTIATE(T)                                                                     \
-  template struct PaddedWeights<T>;                                                              \
-  template void row_invariant_product(T*, int64_t, int64_t, int64_t, const RowOperand<T>*, int); \
-  template bool add_adjoint_row_product(T*, int64_t, const T*, int64_t, int64_t, const T*,       \
+#define CVGNN_INSTANTIATE(T)                                                                    \
+  template struct PaddedWeights<T>;                                                             \
+  template void row_invariant_product(T*, int64_t, int64_t, int64_t, const RowOperand<T>*, int, \
+                                      bool);                                                    \
+  template bool add_adjoint_row_product(T*, int64_t, const T*, int64_t, int64_t, const T*,      \
                                         int64_t, int64_t, int64_t);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)

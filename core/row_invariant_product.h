@@ -42,11 +42,12 @@ struct RowOperand {
 // x w (1 to kMaxOperands terms, the same cols, summed in operand order, so the bits are those of
 // one product over the concatenated depth; a SAGE layer's [x_i ; a_i] W is two, the real
 // baseline's [x_i ; a_i ; phi_i] W three), written without reading out: no zero fill, one pass
-// over the output. Row blocks of one product may run concurrently.
+// over the output. Row blocks of one product may run concurrently. `from_memory` (the operands
+// are larger than the caches) lets a kernel prefetch the rows it reads next; it changes no bits.
 constexpr int kMaxOperands = 4;
 template <class T>
 void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
-                           const RowOperand<T>* operands, int count);
+                           const RowOperand<T>* operands, int count, bool from_memory = false);
 
 // The weight gradient of a product, row-invariant in the same sense: for every k < depth,
 //   out[k, :] <- out[k, :] + sum over rows r in [0, rows), in order, of conj(x[r, k]) g[r, :]

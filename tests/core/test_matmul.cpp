@@ -270,17 +270,22 @@ void check_weight_gradient_columns(Generator& gen) {
 namespace {
 // The forward column by column: a narrow product (1 or 2 complex columns: rows packed four to a
 // vector; 1 to 4 reals otherwise) gives the bits its columns get inside a product of 24 columns
-// (the kernel along w's columns), for 1 to 3 parts of any depth (0 and odd included) and row
-// counts around the packed tiles' 4 and 24, at 1 and 2 threads.
+// (the kernel along w's columns), for 1 to 3 parts of any depth (0 and odd included), row
+// counts around the packed tiles' 4 and 24, operands larger than the caches (trial 5: the
+// kernel then prefetches), at 1 and 2 threads.
 template <class T>
 void check_product_columns(Generator& gen) {
   for (int trial = 0; trial < 60; ++trial) {
-    const int64_t m = trial % 10 == 0 ? 2048 + int64_t(gen.below(3000))
-                                      : int64_t(gen.below(trial % 2 ? 30 : 130));
-    const int parts = 1 + int(gen.below(3));
+    const bool from_memory = trial == 5;  // > 2 MiB of operands
+    const int64_t m = from_memory       ? 12000 + int64_t(gen.below(500))
+                      : trial % 10 == 0 ? 2048 + int64_t(gen.below(3000))
+                                        : int64_t(gen.below(trial % 2 ? 30 : 130));
+    const int parts = from_memory ? 3 : 1 + int(gen.below(3));
     std::vector<int64_t> depth(static_cast<size_t>(parts));
     int64_t total = 0;
-    for (auto& d : depth) total += d = int64_t(gen.below(trial % 3 ? 20 : 5));
+    for (auto& d : depth)
+      total += d =
+          from_memory ? 12 + int64_t(gen.below(8)) : int64_t(gen.below(trial % 3 ? 20 : 5));
     const int64_t n = 1 + int64_t(gen.below(2)), wide_n = 24;
     INFO("m " << m << ", parts " << parts << ", depth " << total << ", n " << n);
     std::vector<Variable<T>> xs;
