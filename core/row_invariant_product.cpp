@@ -176,13 +176,14 @@ void product_columns(const Operand<R>* ops, int count, int64_t rows, R* out, int
 }
 
 #ifdef __AVX512F__
-// Narrow complex<float> products (one or two complex output columns, at most four reals a row: a
-// narrowing layer's self-and-neighbour product), where a tile along the columns (above) fills a
-// quarter or half of each vector: here each 128-bit quarter of a vector holds one row's four
-// output reals, so a vector runs four rows. For k and k + 1 one vector holds
-// (a_k, b_k, a_k+1, b_k+1) of each of its rows, and in-quarter shuffles spread each part over
-// its row's quarter; every element gets acc + a u, then acc + b (-v) (and + a v, + b u on the
-// imaginary lane), over k in order from zero: the product_tile sums, so the same bits.
+// Narrow float and complex<float> products (at most four reals a row: a narrowing layer's
+// self-and-neighbour product of one or two complex channels, or up to four real ones), where a
+// tile along the columns (above) fills a quarter or half of each vector: here each 128-bit
+// quarter of a vector holds one row's output reals, so a vector runs four rows. One load a row
+// brings four of x's reals (complex: (a_k, b_k, a_k+1, b_k+1)), and in-quarter shuffles spread
+// each over its row's quarter; every element gets acc + a w_k over k in order from zero
+// (complex: acc + a u, then acc + b (-v), and + a v, + b u on the imaginary lane): the
+// product_tile sums, so the same bits.
 using Quarter = Vector<float, 16>;
 using Whole = Vector<float, 64>;
 
@@ -213,44 +214,57 @@ inline Whole quarter_on_all(const float* p) {
   return join_quarters(q, q, q, q);
 }
 
-// Rows [row, row + 4 Groups) of a narrow complex product (`lanes` <= 4 reals a row).
-template <int64_t Groups>
+// The multiplier of real lane j (0-3) of x's reals [at, at + 4) on every quarter: w's row k for
+// a real product; for a complex one, lane pairs are (a, b) of one k, against w's row k and the
+// turned row (the a u, then b (-v) of the same element).
+template <bool Complex>
+inline Whole lane_multiplier(const Operand<float>& p, int64_t at, int j) {
+  if constexpr (Complex)
+    return quarter_on_all((j % 2 == 0 ? p.w : p.turned) + (at + j) / 2 * p.ldw);
+  else
+    return quarter_on_all(p.w + (at + j) * p.ldw);
+}
+
+// Rows [row, row + 4 Groups) of a narrow product (`lanes` <= 4 reals a row): four of x's reals
+// per step, one quarter a row, spread lane by lane over the row's quarter.
+template <bool Complex, int64_t Groups>
 inline void packed_rows_tile(const Operand<float>* ops, int count, int64_t row, float* out,
-                             int64_t ldo, int64_t lanes, int64_t prefetch_rows) {
+                             int64_t ldo, int64_t lanes, int64_t ahead, int64_t prefetch_rows) {
   Whole acc[Groups];
   for (int64_t g = 0; g < Groups; ++g) acc[g] = Whole{};
   for (int i = 0; i < count; ++i) {
     const Operand<float>& p = ops[i];
     const float* x = p.x + row * p.ldx;
-    // The next tile's rows, a cache line at a time (from memory, the tile's column-wise walk
-    // over rows `ldx` apart defeats the hardware prefetcher: [100000, 32] x [32, 2] ran at 80%
-    // of the memory bandwidth without this, at 100% with it).
+    const int64_t reals = Complex ? 2 * p.depth : p.depth;
+    // The rows of a tile `ahead` rows on, a cache line at a time (from memory, the tile's
+    // column-wise walk over rows `ldx` apart defeats the hardware prefetcher: [100000, 32] x
+    // [32, 2] ran at 80% of the memory bandwidth without this, at 100% with it).
     for (int64_t r = 0; r < prefetch_rows; ++r)
-      for (int64_t at = 0; at < 2 * p.depth; at += 16)
-        __builtin_prefetch(x + (4 * Groups + r) * p.ldx + at);
-    int64_t k = 0;
-    for (; k + 1 < p.depth; k += 2) {
-      const Whole w0 = quarter_on_all(p.w + k * p.ldw), t0 = quarter_on_all(p.turned + k * p.ldw);
-      const Whole w1 = quarter_on_all(p.w + (k + 1) * p.ldw);
-      const Whole t1 = quarter_on_all(p.turned + (k + 1) * p.ldw);
+      for (int64_t at = 0; at < reals; at += 16) __builtin_prefetch(x + (ahead + r) * p.ldx + at);
+    int64_t at = 0;
+    for (; at + 4 <= reals; at += 4) {
+      const Whole m0 = lane_multiplier<Complex>(p, at, 0), m1 = lane_multiplier<Complex>(p, at, 1);
+      const Whole m2 = lane_multiplier<Complex>(p, at, 2), m3 = lane_multiplier<Complex>(p, at, 3);
       for (int64_t g = 0; g < Groups; ++g) {
-        const float* xg = x + 4 * g * p.ldx + 2 * k;
-        const Whole v = load_quarters(xg, p.ldx);
-        acc[g] = multiply_add(spread_in_quarters<0>(v), w0, acc[g]);
-        acc[g] = multiply_add(spread_in_quarters<1>(v), t0, acc[g]);
-        acc[g] = multiply_add(spread_in_quarters<2>(v), w1, acc[g]);
-        acc[g] = multiply_add(spread_in_quarters<3>(v), t1, acc[g]);
+        const Whole v = load_quarters(x + 4 * g * p.ldx + at, p.ldx);
+        acc[g] = multiply_add(spread_in_quarters<0>(v), m0, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<1>(v), m1, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<2>(v), m2, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<3>(v), m3, acc[g]);
       }
     }
-    if (k < p.depth) {  // the last k of an odd depth: one complex a row
-      const Whole w0 = quarter_on_all(p.w + k * p.ldw), t0 = quarter_on_all(p.turned + k * p.ldw);
+    if (const int64_t rest = reals - at; rest > 0) {  // 1 to 3 reals (complex: 2, one k)
+      Whole m[3];
+      for (int j = 0; j < rest; ++j) m[j] = lane_multiplier<Complex>(p, at, j);
       for (int64_t g = 0; g < Groups; ++g) {
-        const float* xg = x + 4 * g * p.ldx + 2 * k;
+        const float* xg = x + 4 * g * p.ldx + at;
         Quarter q[4] = {};
-        for (int r = 0; r < 4; ++r) std::memcpy(&q[r], xg + r * p.ldx, 2 * sizeof(float));
+        for (int r = 0; r < 4; ++r)
+          std::memcpy(&q[r], xg + r * p.ldx, size_t(rest) * sizeof(float));
         const Whole v = join_quarters(q[0], q[1], q[2], q[3]);
-        acc[g] = multiply_add(spread_in_quarters<0>(v), w0, acc[g]);
-        acc[g] = multiply_add(spread_in_quarters<1>(v), t0, acc[g]);
+        acc[g] = multiply_add(spread_in_quarters<0>(v), m[0], acc[g]);
+        if (rest > 1) acc[g] = multiply_add(spread_in_quarters<1>(v), m[1], acc[g]);
+        if (rest > 2) acc[g] = multiply_add(spread_in_quarters<2>(v), m[2], acc[g]);
       }
     }
   }
@@ -258,26 +272,48 @@ inline void packed_rows_tile(const Operand<float>* ops, int count, int64_t row, 
     for (int r = 0; r < 4; ++r) {
       float* o = out + (4 * g + r) * ldo;
       const float* a = reinterpret_cast<const float*>(&acc[g]) + 4 * r;
-      if (lanes == 4)
-        std::memcpy(o, a, 4 * sizeof(float));
-      else
-        std::memcpy(o, a, 2 * sizeof(float));
+      switch (lanes) {  // fixed-size copies (copy_lanes above says why)
+        case 4:
+          std::memcpy(o, a, 4 * sizeof(float));
+          break;
+        case 3:
+          std::memcpy(o, a, 3 * sizeof(float));
+          break;
+        case 2:
+          std::memcpy(o, a, 2 * sizeof(float));
+          break;
+        default:
+          std::memcpy(o, a, sizeof(float));
+          break;
+      }
     }
 }
 
 // Tiles of 24 rows (six accumulator chains, each two dependent adds a k), then of 4; the last
 // rows (fewer than 4) go to product_columns, whose bits are the same.
-// With `prefetch`, each tile fetches the next one's rows (only for operands from memory: in
-// cache, a 3200-node batch's products ran 9% slower with it).
+// With `from_memory`, each tile fetches the rows of a tile about 8 KiB of operand rows ahead,
+// for complex products of at least 256 bytes a row only. Measured at 100 000 rows, against no
+// prefetch: complex [32] x [32, 2] 1017 -> 858 us, [16 | 16] x [32, 2] 1234 -> 1055 us,
+// [32 | 32] x [64, 1] 5378 -> 3236 us; but [16] x [16, 2] 414 -> 469 us, and every real shape
+// measured slower (the hardware prefetcher keeps up with those). In cache a 3200-node batch's
+// products ran 9% slower with it.
+template <bool Complex>
 inline int64_t packed_rows_product(const Operand<float>* ops, int count, int64_t rows, float* out,
-                                   int64_t ldo, int64_t lanes, bool prefetch) {
+                                   int64_t ldo, int64_t lanes, bool from_memory) {
   constexpr int64_t kGroups = 6, kTile = 4 * kGroups;
+  int64_t row_bytes = 0;
+  for (int i = 0; i < count; ++i)
+    row_bytes += (Complex ? 2 : 1) * ops[i].depth * int64_t(sizeof(float));
+  const bool prefetch = Complex && from_memory && row_bytes >= 256;
+  const int64_t ahead =
+      std::max<int64_t>(1, (8192 / std::max<int64_t>(row_bytes, 1)) / kTile) * kTile;
   int64_t i = 0;
   for (; i + kTile <= rows; i += kTile) {
-    const int64_t next = prefetch ? std::clamp<int64_t>(rows - i - kTile, 0, kTile) : 0;
-    packed_rows_tile<kGroups>(ops, count, i, out + i * ldo, ldo, lanes, next);
+    const int64_t next = prefetch ? std::clamp<int64_t>(rows - i - ahead, 0, kTile) : 0;
+    packed_rows_tile<Complex, kGroups>(ops, count, i, out + i * ldo, ldo, lanes, ahead, next);
   }
-  for (; i + 4 <= rows; i += 4) packed_rows_tile<1>(ops, count, i, out + i * ldo, ldo, lanes, 0);
+  for (; i + 4 <= rows; i += 4)
+    packed_rows_tile<Complex, 1>(ops, count, i, out + i * ldo, ldo, lanes, 0, 0);
   return i;
 }
 #endif
@@ -545,10 +581,10 @@ void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
                 w.depth};
     }
 #ifdef __AVX512F__
-    if constexpr (C && std::is_same_v<R, float>) {
+    if constexpr (std::is_same_v<R, float>) {
       if (j == 0 && total <= 4) {
         const int64_t done =
-            packed_rows_product(ops, count, rows, o, scale * ldo, total, from_memory);
+            packed_rows_product<C>(ops, count, rows, o, scale * ldo, total, from_memory);
         for (int i = 0; i < count; ++i) ops[i].x += done * ops[i].ldx;
         product_columns<R, kHalf, C, 1>(ops, count, rows - done, o + done * scale * ldo,
                                         scale * ldo, total);

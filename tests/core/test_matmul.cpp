@@ -268,8 +268,8 @@ void check_weight_gradient_columns(Generator& gen) {
 }  // namespace
 
 namespace {
-// The forward column by column: a narrow product (1 or 2 complex columns: rows packed four to a
-// vector; 1 to 4 reals otherwise) gives the bits its columns get inside a product of 24 columns
+// The forward column by column: a narrow product (1 or 2 complex or 1 to 4 real columns: rows
+// packed four to a vector for float) gives the bits its columns get inside a product of 24 columns
 // (the kernel along w's columns), for 1 to 3 parts of any depth (0 and odd included), row
 // counts around the packed tiles' 4 and 24, operands larger than the caches (trial 5: the
 // kernel then prefetches), at 1 and 2 threads.
@@ -286,7 +286,7 @@ void check_product_columns(Generator& gen) {
     for (auto& d : depth)
       total += d =
           from_memory ? 12 + int64_t(gen.below(8)) : int64_t(gen.below(trial % 3 ? 20 : 5));
-    const int64_t n = 1 + int64_t(gen.below(2)), wide_n = 24;
+    const int64_t n = 1 + int64_t(gen.below(is_complex_v<T> ? 2 : 4)), wide_n = 24;
     INFO("m " << m << ", parts " << parts << ", depth " << total << ", n " << n);
     std::vector<Variable<T>> xs;
     for (int64_t d : depth) xs.emplace_back(Tensor<T>::randn(Shape{m, d}, gen));
