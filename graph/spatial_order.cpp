@@ -56,6 +56,20 @@ std::vector<int64_t> spatial_order(const core::Tensor<double>& positions, double
   return order;
 }
 
+std::vector<int64_t> degree_window_order(const Graph& graph, int64_t window) {
+  if (window < 1)
+    throw core::Error("degree_window_order: window = " + std::to_string(window) +
+                      " must be at least 1");
+  const int64_t n = graph.num_nodes();
+  const std::vector<double>& degree = graph.in_degree();
+  std::vector<int64_t> order(static_cast<size_t>(n));
+  std::iota(order.begin(), order.end(), int64_t(0));
+  for (int64_t begin = 0; begin < n; begin += window)
+    std::stable_sort(order.begin() + begin, order.begin() + std::min(n, begin + window),
+                     [&](int64_t a, int64_t b) { return degree[a] < degree[b]; });
+  return order;
+}
+
 template <class T>
 core::Tensor<T> permute_rows(const core::Tensor<T>& t, std::span<const int64_t> order) {
   if (t.rank() < 1) throw core::Error("permute_rows: needs a tensor of rank >= 1");

@@ -115,6 +115,39 @@ TEST_CASE("a graph built from reordered points is the same graph relabelled", "[
   }
 }
 
+TEST_CASE("degree_window_order sorts each window by in-degree and keeps its nodes",
+          "[spatial_order]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 74);
+  for (int trial = 0; trial < 150; ++trial) {
+    // Empty graphs, isolated nodes (sparse points), dense ones; windows from 1 past n.
+    const int64_t n = trial < 3 ? trial : int64_t(gen.below(400));
+    const Tensor<double> p = random_points(n, 0.5 + 15 * gen.uniform(), gen);
+    const Graph g(n, radius_graph(p, 1.0));
+    const int64_t window = trial % 4 == 0 ? 1 + int64_t(gen.below(uint64_t(n + 5))) : 1024;
+    INFO("trial " << trial << ": n = " << n << ", window = " << window);
+    const std::vector<int64_t> order = degree_window_order(g, window);
+    REQUIRE(int64_t(order.size()) == n);
+    inverse_permutation(order);  // throws if not a permutation
+    const std::vector<double>& degree = g.in_degree();
+    bool same_nodes = true, sorted = true, stable = true;
+    for (int64_t begin = 0; begin < n; begin += window) {
+      const int64_t end = std::min(n, begin + window);
+      for (int64_t k = begin; k < end; ++k) {
+        same_nodes = same_nodes && order[k] >= begin && order[k] < end;
+        if (k + 1 < end) {
+          const double d0 = degree[order[k]], d1 = degree[order[k + 1]];
+          sorted = sorted && d0 <= d1;
+          stable = stable && (d0 != d1 || order[k] < order[k + 1]);
+        }
+      }
+    }
+    CHECK(same_nodes);
+    CHECK(sorted);
+    CHECK(stable);
+  }
+  CHECK_THROWS_WITH(degree_window_order(Graph(), 0), Contains("window = 0 must be at least 1"));
+}
+
 TEST_CASE("spatial_order, permute_rows and inverse_permutation reject bad input",
           "[spatial_order][errors]") {
   const Tensor<double> p = Tensor<double>::zeros({3, 2});
