@@ -69,6 +69,13 @@ void for_row_blocks(int64_t rows, int64_t len, F&& f) {
   core::parallel_for(rows, rows_per_block(len), std::forward<F>(f));
 }
 
+// The output row of CSR position i: rows[i] for a CSR stored in another order than its rows'
+// (OrderedCsr, graph/message_passing.cpp), i itself otherwise.
+struct RowOrder {
+  const int64_t* rows = nullptr;
+  int64_t operator()(int64_t i) const { return rows ? rows[i] : i; }
+};
+
 // Real view of a row-major tensor: complex rows become 2x as many interleaved reals.
 template <class T>
 constexpr int64_t kLanes = core::is_complex_v<T> ? 2 : 1;
@@ -574,12 +581,14 @@ inline int64_t csr_two_rows_from(int64_t first, int64_t last, const int64_t* ptr
                                  const int64_t* other, const Scale& scale,
                                  const float* __restrict in, float* __restrict out, int64_t len,
                                  int64_t stride, const Pair& pair, const Narrow& narrow,
-                                 const Eight& eight) {
+                                 const Eight& eight, const RowOrder& row) {
   int64_t r = first;
   const auto two = [&]<bool kSix>() {
-    for (; r + 1 < last; r += 2)
-      csr_two_rows<kSix>(ptr, r, other, in, stride, float(scale(r)), float(scale(r + 1)),
-                         out + r * stride, out + (r + 1) * stride, pair, narrow, eight);
+    for (; r + 1 < last; r += 2) {
+      const int64_t o0 = row(r), o1 = row(r + 1);
+      csr_two_rows<kSix>(ptr, r, other, in, stride, float(scale(o0)), float(scale(o1)),
+                         out + o0 * stride, out + o1 * stride, pair, narrow, eight);
+    }
   };
   if (len == 2) two.template operator()<false>();
   if constexpr (kTwoRowsOfSix) {
@@ -637,14 +646,16 @@ template <class R, class Term, class Scale>
 inline int64_t csr_two_wide_rows_from(int64_t first, int64_t last, const int64_t* ptr,
                                       const int64_t* other, const Scale& scale,
                                       const R* __restrict in, R* __restrict out, int64_t len,
-                                      int64_t stride, const Term& term) {
+                                      int64_t stride, const Term& term, const RowOrder& row) {
   using Wide = typename VectorTypes<R>::Wide;
   constexpr int64_t L = kVecLanes<Wide>;
   int64_t r = first;
   const auto two = [&]<int K>() {
-    for (; r + 1 < last; r += 2)
-      row_tile_two<K, Wide>(ptr, r, other, in, stride, R(scale(r)), R(scale(r + 1)),
-                            out + r * stride, out + (r + 1) * stride, term);
+    for (; r + 1 < last; r += 2) {
+      const int64_t o0 = row(r), o1 = row(r + 1);
+      row_tile_two<K, Wide>(ptr, r, other, in, stride, R(scale(o0)), R(scale(o1)),
+                            out + o0 * stride, out + o1 * stride, term);
+    }
   };
   if (len == L) two.template operator()<1>();
   if (len == 2 * L) two.template operator()<2>();
@@ -657,23 +668,25 @@ inline int64_t csr_two_wide_rows_from(int64_t first, int64_t last, const int64_t
 template <class R, class Weight, class Scale>
 inline void csr_rows_real(int64_t first, int64_t last, const int64_t* ptr, const int64_t* other,
                           const Weight& weight, const Scale& scale, const R* __restrict in,
-                          R* __restrict out, int64_t len, int64_t stride) {
+                          R* __restrict out, int64_t len, int64_t stride,
+                          const RowOrder& row = {}) {
 #if CVGNN_GRAPH_VECTORS
   const RealTerm<R, Weight> term{weight};
   if constexpr (std::is_same_v<R, float>)
-    first =
-        csr_two_rows_from(first, last, ptr, other, scale, in, out, len, stride, term, term, term);
-  first = csr_two_wide_rows_from<R>(first, last, ptr, other, scale, in, out, len, stride, term);
+    first = csr_two_rows_from(first, last, ptr, other, scale, in, out, len, stride, term, term,
+                              term, row);
+  first =
+      csr_two_wide_rows_from<R>(first, last, ptr, other, scale, in, out, len, stride, term, row);
 #endif
   for (int64_t r = first; r < last; ++r)
-    csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(r)), out + r * stride,
-                    weight);
+    csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(row(r))),
+                    out + row(r) * stride, weight);
 }
 template <class R, class Coefficient, class Scale>
 inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, const int64_t* other,
                              const Coefficient& coefficient, const Scale& scale,
                              const R* __restrict in, R* __restrict out, int64_t channels,
-                             int64_t stride) {
+                             int64_t stride, const RowOrder& row = {}) {
 #if CVGNN_GRAPH_VECTORS
   if constexpr (std::is_same_v<R, float>) {
     if (channels == 1 || channels == 3) {
@@ -681,16 +694,16 @@ inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, co
       const ComplexTerm<R, Float4, Coefficient> narrow{coefficient};
       const ComplexTerm<R, TwoRowQuads, Coefficient> eight{coefficient};
       first = csr_two_rows_from(first, last, ptr, other, scale, in, out, 2 * channels, stride, pair,
-                                narrow, eight);
+                                narrow, eight, row);
     }
   }
   const ComplexTerm<R, typename VectorTypes<R>::Wide, Coefficient> wide{coefficient};
   first = csr_two_wide_rows_from<R>(first, last, ptr, other, scale, in, out, 2 * channels, stride,
-                                    wide);
+                                    wide, row);
 #endif
   for (int64_t r = first; r < last; ++r)
-    csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(r)),
-                       out + r * stride, coefficient);
+    csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(row(r))),
+                       out + row(r) * stride, coefficient);
 }
 
 // ---- whole-CSR drivers -----------------------------------------------------------------------
@@ -700,10 +713,10 @@ inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, co
 template <class R, class Weight, class Scale>
 void csr_real_weighted(int64_t rows, const int64_t* ptr, const int64_t* other, Weight weight,
                        Scale scale, const R* __restrict in, R* __restrict out, int64_t len,
-                       int64_t stride = -1) {
+                       int64_t stride = -1, RowOrder row = {}) {
   if (stride < 0) stride = len;
   for_row_blocks(rows, len, [&](int64_t first, int64_t last) {
-    csr_rows_real<R>(first, last, ptr, other, weight, scale, in, out, len, stride);
+    csr_rows_real<R>(first, last, ptr, other, weight, scale, in, out, len, stride, row);
   });
 }
 
@@ -711,10 +724,12 @@ void csr_real_weighted(int64_t rows, const int64_t* ptr, const int64_t* other, W
 template <class R, class Coefficient, class Scale>
 void csr_complex_weighted(int64_t rows, const int64_t* ptr, const int64_t* other,
                           Coefficient coefficient, Scale scale, const R* __restrict in,
-                          R* __restrict out, int64_t channels, int64_t stride = -1) {
+                          R* __restrict out, int64_t channels, int64_t stride = -1,
+                          RowOrder row = {}) {
   if (stride < 0) stride = 2 * channels;
   for_row_blocks(rows, 2 * channels, [&](int64_t first, int64_t last) {
-    csr_rows_complex<R>(first, last, ptr, other, coefficient, scale, in, out, channels, stride);
+    csr_rows_complex<R>(first, last, ptr, other, coefficient, scale, in, out, channels, stride,
+                        row);
   });
 }
 

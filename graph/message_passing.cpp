@@ -30,6 +30,46 @@ using detail::kLanes;
 using detail::reals;
 using detail::row_size;
 
+// A CSR with its rows stored in the order the kernels visit them: windows of kWindow rows, each
+// window's rows by their number of slots (a counting sort, so stable). Consecutive rows then
+// loop over as many slots as each other, and the loop's exit is predicted; the slots stay one
+// sequential stream. `row[i]` is the node of position i. A row's sum is formed exactly as in the
+// graph's own CSR (the same slots in the same order), so the results keep their bits.
+struct OrderedCsr {
+  static constexpr int64_t kWindow = 1024, kBins = 64, kMinNodes = int64_t(1) << 14;
+  std::vector<int64_t> ptr, other, row;
+  std::vector<std::complex<float>> coefficient;
+
+  // c: the per-slot coefficients to carry along, or null.
+  OrderedCsr(const std::vector<int64_t>& p, const std::vector<int64_t>& o,
+             const std::complex<float>* c = nullptr) {
+    const int64_t n = int64_t(p.size()) - 1;
+    row.resize(size_t(std::max<int64_t>(n, 0)));
+    for (int64_t w0 = 0; w0 < n; w0 += kWindow) {
+      const int64_t w1 = std::min(n, w0 + kWindow);
+      int64_t start[kBins + 2] = {};  // bins 0 .. kBins (kBins slots or more)
+      for (int64_t r = w0; r < w1; ++r) ++start[std::min(p[r + 1] - p[r], kBins) + 1];
+      for (int64_t b = 0; b <= kBins; ++b) start[b + 1] += start[b];
+      int64_t* out = row.data() + w0;
+      for (int64_t r = w0; r < w1; ++r) out[start[std::min(p[r + 1] - p[r], kBins)]++] = r;
+      std::stable_sort(out + start[kBins - 1], out + (w1 - w0),
+                       [&p](int64_t a, int64_t b) { return p[a + 1] - p[a] < p[b + 1] - p[b]; });
+    }
+    ptr.resize(size_t(n + 1));
+    other.resize(o.size());
+    if (c) coefficient.resize(o.size());
+    int64_t at = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      ptr[size_t(i)] = at;
+      for (int64_t k = p[row[i]]; k < p[row[i] + 1]; ++k, ++at) {
+        other[size_t(at)] = o[size_t(k)];
+        if (c) coefficient[size_t(at)] = c[k];
+      }
+    }
+    if (n >= 0) ptr[size_t(n)] = at;
+  }
+};
+
 }  // namespace
 
 template <class T>
@@ -99,17 +139,42 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
         [inv](int64_t r) { return R(inv[r]); }, reals(xv.data()), reals(out.data()), channels,
         2 * channels);
   };
-  if (rounded)
+  // Large float graphs only: in the 3200-node batches the rows' exits were predicted anyway (a
+  // graph seen step after step) and the ordered rows' scattered writes cost more (8-14%).
+  std::shared_ptr<const OrderedCsr> in_ordered, out_ordered;
+  if (rounded && t.num_nodes >= OrderedCsr::kMinNodes) {
+    in_ordered = graph.memo<OrderedCsr>("rotated_mean.in", [&] {
+      return OrderedCsr(t.in_ptr, t.in_src, rounded->in_rotation.data());
+    });
+    out_ordered = graph.memo<OrderedCsr>("rotated_mean.out", [&] {
+      return OrderedCsr(t.out_ptr, t.out_dst, rounded->out_weight.data());
+    });
+    const auto* rot = in_ordered->coefficient.data();
+    csr_complex_weighted<R>(
+        t.num_nodes, in_ordered->ptr.data(), in_ordered->other.data(),
+        [rot](int64_t k) { return rot[k]; }, [inv](int64_t r) { return R(inv[r]); },
+        reals(xv.data()), reals(out.data()), channels, 2 * channels, {in_ordered->row.data()});
+  } else if (rounded)
     run(rounded->in_rotation.data());
   else
     run(f.in_rotation.data());
   Node<T>* px = x.node();
   return core::make_result<T>(
       std::move(out),
-      [px, topo = graph.topology_ptr(), frames = graph.edge_frames_ptr(), rounded,
-       channels](Node<T>& self) {
+      [px, topo = graph.topology_ptr(), frames = graph.edge_frames_ptr(), rounded, channels,
+       out_ordered](Node<T>& self) {
         // grad_x_j = sum over edges j -> i of conj(rot_ij) / max(count_i, 1) * g_i
         auto g = Tensor<T>::uninitialized(px->value.shape());
+        if (out_ordered) {
+          const auto* w = out_ordered->coefficient.data();
+          csr_complex_weighted<R>(
+              topo->num_nodes, out_ordered->ptr.data(), out_ordered->other.data(),
+              [w](int64_t k) { return w[k]; }, [](int64_t) { return R(1); },
+              reals(self.grad.data()), reals(g.data()), channels, 2 * channels,
+              {out_ordered->row.data()});
+          core::send_grad(px, std::move(g));
+          return;
+        }
         const auto run = [&](const auto* w) {
           csr_complex_weighted<R>(
               topo->num_nodes, topo->out_ptr.data(), topo->out_dst.data(),
@@ -134,20 +199,33 @@ Variable<T> mean_aggregate(const Variable<T>& x, const Graph& graph) {
   const Topology& t = graph.topology();
   auto out = Tensor<T>::uninitialized(xv.shape());
   const double* inv = t.inv_in_count.data();
+  // Large float graphs in the rows' visiting order, as rotated_mean.
+  std::shared_ptr<const OrderedCsr> in_ordered, out_ordered;
+  if (std::is_same_v<R, float> && t.num_nodes >= OrderedCsr::kMinNodes) {
+    in_ordered =
+        graph.memo<OrderedCsr>("mean_aggregate.in", [&] { return OrderedCsr(t.in_ptr, t.in_src); });
+    out_ordered = graph.memo<OrderedCsr>("mean_aggregate.out",
+                                         [&] { return OrderedCsr(t.out_ptr, t.out_dst); });
+  }
+  const auto& in_csr = in_ordered ? in_ordered->ptr : t.in_ptr;
+  const auto& in_other = in_ordered ? in_ordered->other : t.in_src;
   csr_real_weighted<R>(
-      t.num_nodes, t.in_ptr.data(), t.in_src.data(), [](int64_t) { return R(1); },
-      [inv](int64_t r) { return R(inv[r]); }, reals(xv.data()), reals(out.data()), len);
+      t.num_nodes, in_csr.data(), in_other.data(), [](int64_t) { return R(1); },
+      [inv](int64_t r) { return R(inv[r]); }, reals(xv.data()), reals(out.data()), len, len,
+      {in_ordered ? in_ordered->row.data() : nullptr});
   Node<T>* px = x.node();
   return core::make_result<T>(
       std::move(out),
-      [px, topo = graph.topology_ptr(), len](Node<T>& self) {
+      [px, topo = graph.topology_ptr(), len, out_ordered](Node<T>& self) {
         auto g = Tensor<T>::uninitialized(px->value.shape());
         const double* inv = topo->inv_in_count.data();
-        const int64_t* out_dst = topo->out_dst.data();
+        const int64_t* out_ptr = out_ordered ? out_ordered->ptr.data() : topo->out_ptr.data();
+        const int64_t* out_dst = out_ordered ? out_ordered->other.data() : topo->out_dst.data();
         csr_real_weighted<R>(
-            topo->num_nodes, topo->out_ptr.data(), out_dst,
+            topo->num_nodes, out_ptr, out_dst,
             [inv, out_dst](int64_t k) { return R(inv[out_dst[k]]); }, [](int64_t) { return R(1); },
-            reals(self.grad.data()), reals(g.data()), len);
+            reals(self.grad.data()), reals(g.data()), len, len,
+            {out_ordered ? out_ordered->row.data() : nullptr});
         core::send_grad(px, std::move(g));
       },
       x);

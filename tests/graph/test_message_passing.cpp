@@ -3,6 +3,7 @@
 // the fused aggregations against the unfused core-op path, and every error path.
 #include "cvgnn/graph/message_passing.h"
 
+#include <cstring>
 #include <functional>
 
 #include "cvgnn/core/gradcheck.h"
@@ -430,10 +431,11 @@ namespace {
 // rotated_mean and mean_aggregate, forward and backward, against slot_order_sums bit for bit on
 // `trials` random graphs (the first four: no nodes, one node, two of `big` to 2 `big` nodes,
 // several blocks), rows of each of `channel_counts` complex channels (and as many real lanes as
-// their reals), at each of `thread_counts` for the large graphs.
+// their reals), at each of `thread_counts` for the large graphs. With `hubs`, the large graphs
+// also have a few nodes of 64 to 300 incoming edges.
 void check_slot_order(Generator& gen, int trials, int64_t big,
                       std::initializer_list<int64_t> channel_counts,
-                      std::initializer_list<int> thread_counts) {
+                      std::initializer_list<int> thread_counts, bool hubs = false) {
   const int saved = core::num_threads();
   for (int trial = 0; trial < trials; ++trial) {
     const int64_t n = trial == 0   ? 0
@@ -442,7 +444,21 @@ void check_slot_order(Generator& gen, int trials, int64_t big,
                                    : random_size(gen);
     RandomGraphOptions options;
     options.mean_in_degree = 1.0 + gen.uniform(0.0, 9.0);
-    const Graph g = random_graph(n, gen, options);
+    Graph g = random_graph(n, gen, options);
+    if (hubs && n >= big) {
+      std::vector<int64_t> src(g.src().data(), g.src().data() + g.num_edges());
+      std::vector<int64_t> dst(g.dst().data(), g.dst().data() + g.num_edges());
+      std::vector<cdouble> rotations = g.rotations();
+      for (int h = 0; h < 5; ++h) {
+        const int64_t hub = int64_t(gen.below(uint64_t(n)));
+        for (int64_t e = 64 + int64_t(gen.below(240)); e > 0; --e) {
+          src.push_back(int64_t(gen.below(uint64_t(n))));
+          dst.push_back(hub);
+          rotations.push_back(std::polar(1.0, gen.uniform(-3.14159, 3.14159)));
+        }
+      }
+      g = Graph(n, Index(std::move(src)), Index(std::move(dst)), std::move(rotations));
+    }
     const auto& t = g.topology();
     const auto& rounded = g.float_rotations();
     const auto inv = [&](int64_t r) { return float(t.inv_in_count[size_t(r)]); };
@@ -473,14 +489,22 @@ void check_slot_order(Generator& gen, int trials, int64_t big,
         if (trial >= 4 && threads > 1) break;  // small graphs are one block
         core::set_num_threads(threads);
         INFO("threads " << threads);
+        // Counts of differing floats (not the vectors: a failure would print millions of them).
+        const auto differing = [](const std::vector<float>& a, const std::vector<float>& b) {
+          if (a.size() != b.size()) return int64_t(-1);
+          int64_t count = 0;
+          for (size_t i = 0; i < a.size(); ++i)
+            count += std::memcmp(&a[i], &b[i], sizeof(float)) != 0;
+          return count;
+        };
         Variable<cfloat> xv(x, true);
         const auto y = rotated_mean(xv, g);
-        CHECK(floats_of(y.value()) == expected);
-        CHECK(floats_of(grad_of(y, seed, xv)) == expected_grad);
+        CHECK(differing(floats_of(y.value()), expected) == 0);
+        CHECK(differing(floats_of(grad_of(y, seed, xv)), expected_grad) == 0);
         Variable<float> xrv(xr, true);
         const auto yr = mean_aggregate(xrv, g);
-        CHECK(floats_of(yr.value()) == expected_r);
-        CHECK(floats_of(grad_of(yr, seed_r, xrv)) == expected_grad_r);
+        CHECK(differing(floats_of(yr.value()), expected_r) == 0);
+        CHECK(differing(floats_of(grad_of(yr, seed_r, xrv)), expected_grad_r) == 0);
       }
     }
   }
@@ -496,6 +520,16 @@ TEST_CASE("float aggregations of wide rows equal the slot-order loop bit for bit
   // blocks of 512 rows.
   CVGNN_PROPERTY_GENERATOR(gen, 8118);
   check_slot_order(gen, 16, 1500, {2, 4, 8, 16}, {1, 2});
+}
+
+TEST_CASE("float aggregations of large graphs equal the slot-order loop bit for bit",
+          "[message_passing][property][threads]") {
+  // From 2^14 nodes the float rotated_mean and mean_aggregate read a copy of the CSR stored in
+  // their rows' visiting order (windows of 1024 rows by slot count); each row must still add its
+  // slot terms in the graph's CSR order, and land in its own row: 20 000 to 40 000 nodes,
+  // with hubs of 64 to 300 incoming edges (the counting sort's last bin), at 1, 2 and 3 threads.
+  CVGNN_PROPERTY_GENERATOR(gen, 8119);
+  check_slot_order(gen, 4, 20000, {1, 3, 8}, {1, 2, 3}, true);
 }
 
 TEST_CASE("float aggregations equal the slot-order loop bit for bit, narrow rows included",
