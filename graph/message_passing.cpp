@@ -146,9 +146,11 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
     in_ordered = graph.memo<OrderedCsr>("rotated_mean.in", [&] {
       return OrderedCsr(t.in_ptr, t.in_src, rounded->in_rotation.data());
     });
-    out_ordered = graph.memo<OrderedCsr>("rotated_mean.out", [&] {
-      return OrderedCsr(t.out_ptr, t.out_dst, rounded->out_weight.data());
-    });
+    // The out-CSR's copy only for a backward to come (an inference pass never builds it).
+    if (core::grad_enabled() && x.requires_grad())
+      out_ordered = graph.memo<OrderedCsr>("rotated_mean.out", [&] {
+        return OrderedCsr(t.out_ptr, t.out_dst, rounded->out_weight.data());
+      });
     const auto* rot = in_ordered->coefficient.data();
     csr_complex_weighted<R>(
         t.num_nodes, in_ordered->ptr.data(), in_ordered->other.data(),
@@ -204,8 +206,9 @@ Variable<T> mean_aggregate(const Variable<T>& x, const Graph& graph) {
   if (std::is_same_v<R, float> && t.num_nodes >= OrderedCsr::kMinNodes) {
     in_ordered =
         graph.memo<OrderedCsr>("mean_aggregate.in", [&] { return OrderedCsr(t.in_ptr, t.in_src); });
-    out_ordered = graph.memo<OrderedCsr>("mean_aggregate.out",
-                                         [&] { return OrderedCsr(t.out_ptr, t.out_dst); });
+    if (core::grad_enabled() && x.requires_grad())
+      out_ordered = graph.memo<OrderedCsr>("mean_aggregate.out",
+                                           [&] { return OrderedCsr(t.out_ptr, t.out_dst); });
   }
   const auto& in_csr = in_ordered ? in_ordered->ptr : t.in_ptr;
   const auto& in_other = in_ordered ? in_ordered->other : t.in_src;
