@@ -2,10 +2,10 @@
 target_sources(cvgnn PRIVATE
   shape.cpp random.cpp storage.cpp tensor.cpp variable.cpp thread_pool.cpp
   ops_elementwise.cpp ops_activation.cpp ops_complex.cpp ops_reduce.cpp ops_shape.cpp ops_matmul.cpp
-  row_invariant_product.cpp gradcheck.cpp)
+  row_invariant_product.cpp row_chain.cpp gradcheck.cpp)
 set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   core/dtype.h core/error.h core/shape.h core/random.h core/storage.h core/tensor.h core/index.h
-  core/variable.h core/ops.h core/gradcheck.h core/thread_pool.h core/core.h
+  core/variable.h core/ops.h core/gradcheck.h core/thread_pool.h core/row_chain.h core/core.h
   PARENT_SCOPE)
 # Eigen's complex GEMM kernel needs FMA contraction for its full rate: without it (the
 # library's flags, and GCC's default for ISO C++) complex<float> [3200, 64] x [64, 32] runs at

@@ -27,8 +27,7 @@ core::Variable<std::complex<R>> ComplexLinear<R>::forward(const core::Variable<C
 }
 
 template <class R>
-ComplexSAGEConv<R>::ComplexSAGEConv(int64_t in, int64_t out, core::Generator& gen,
-                                    ComplexInit init)
+ComplexSAGEConv<R>::ComplexSAGEConv(int64_t in, int64_t out, core::Generator& gen, ComplexInit init)
     : MessagePassing<R, C>(Aggregation::kMean, graph::RotationOrders::uniform(in, 1),
                            graph::RotationOrders::uniform(out, 1)) {
   // fan_in of W is 2 in: it sees [x_i ; a_i].
@@ -36,20 +35,45 @@ ComplexSAGEConv<R>::ComplexSAGEConv(int64_t in, int64_t out, core::Generator& ge
 }
 
 template <class R>
+bool ComplexSAGEConv<R>::transforms_first(const graph::Graph& graph) const {
+  return transform_before_aggregation(graph.num_edges(), this->in_channels(), this->out_channels());
+}
+
+template <class R>
+core::Variable<std::complex<R>> ComplexSAGEConv<R>::transform_weight() const {
+  const int64_t in = this->in_channels();
+  return core::concat<C>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
+}
+
+template <class R>
+core::Variable<std::complex<R>> ComplexSAGEConv<R>::propagate_transformed(
+    const core::Variable<C>& z, const graph::Graph& graph) const {
+  const int64_t out = this->out_channels();
+  if (z.value().rank() != 2 || z.dim(0) != graph.num_nodes() || z.dim(1) != 2 * out)
+    throw core::Error("ComplexSAGEConv: propagate_transformed expects z [" +
+                      std::to_string(graph.num_nodes()) + ", " + std::to_string(2 * out) +
+                      "], got " + z.shape().to_string());
+  const auto neighbour =
+      Message<C>::rotated_source(core::slice_columns(z, out, 2 * out), this->out_orders());
+  return core::slice_columns(z, 0, out) + aggregate(neighbour, graph, this->aggregation());
+}
+
+template <class R>
+std::vector<core::Variable<std::complex<R>>> ComplexSAGEConv<R>::product_inputs(
+    const core::Variable<C>& x, const graph::Graph& graph) const {
+  this->check_input(x, graph, "ComplexSAGEConv");
+  return {x,
+          aggregate(Message<C>::rotated_source(x, this->in_orders()), graph, this->aggregation())};
+}
+
+template <class R>
 core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable<C>& x,
                                                             const graph::Graph& graph) const {
   this->check_input(x, graph, "ComplexSAGEConv");
-  const int64_t in = this->in_channels(), out = this->out_channels();
-  if (transform_before_aggregation(graph.num_edges(), in, out)) {
-    // mean_j(rot_ij x_j) W_n = mean_j(rot_ij (x_j W_n)): the mean runs over out channels. One
-    // GEMM with [W_self | W_neighbour] reads x once; the propagated tensor is x W_n.
-    const core::Variable<C> both =
-        core::concat<C>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
-    const core::Variable<C> z = core::matmul(x, both);  // [N, 2 out]
-    const auto neighbour = Message<C>::rotated_source(core::slice_columns(z, out, 2 * out),
-                                                      this->out_orders());
-    return core::slice_columns(z, 0, out) + aggregate(neighbour, graph, this->aggregation());
-  }
+  // mean_j(rot_ij x_j) W_n = mean_j(rot_ij (x_j W_n)): transformed first, the mean runs over out
+  // channels. One GEMM with [W_self | W_neighbour] reads x once; the propagated tensor is x W_n.
+  if (transforms_first(graph))
+    return propagate_transformed(core::matmul(x, transform_weight()), graph);
   return this->propagate(graph, x);
 }
 

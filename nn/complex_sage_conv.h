@@ -11,6 +11,7 @@
 #pragma once
 
 #include <complex>
+#include <vector>
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
@@ -41,6 +42,20 @@ class ComplexSAGEConv : public MessagePassing<R, std::complex<R>> {
   // x: [N, in] complex features (order 1), each in its node's frame; the graph must carry
   // rotations.
   core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
+
+  // The layer as a product with what comes before and after it, for inference that chains the
+  // product with the row-local stages around it (core::RowChain; InvariantGNN under a
+  // NoGradGuard). forward(x, graph) is, with the same ops and bits,
+  //   transforms_first(graph):  propagate_transformed(x transform_weight(), graph)
+  //   otherwise:                [product_inputs(x, graph)] weight  (= [x, a] W).
+  bool transforms_first(const graph::Graph& graph) const;
+  core::Variable<C> transform_weight() const;  // [W_self | W_neighbour]: [in, 2 out]
+  // z_self + mean_j(rot_ij z_n) for z = [z_self | z_n] = x transform_weight(): [N, 2 out].
+  core::Variable<C> propagate_transformed(const core::Variable<C>& z,
+                                          const graph::Graph& graph) const;
+  // {x, a} with a_i = mean_j(rot_ij x_j).
+  std::vector<core::Variable<C>> product_inputs(const core::Variable<C>& x,
+                                                const graph::Graph& graph) const;
 
   core::Variable<C> weight;  // [2 in, out]: rows 0..in-1 act on x_i, rows in..2in-1 on a_i
 

@@ -1,6 +1,7 @@
 #include "cvgnn/nn/models.h"
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/row_chain.h"
 
 namespace cvgnn::nn {
 
@@ -32,6 +33,18 @@ int64_t stack_weight_count(const ModelSpec& s, int64_t rows_per_in, int64_t extr
     n += (rows_per_in * layer_in(l, s.in, s.width) + extra_rows) *
          layer_out(l, s.layers, s.width, s.out) * scalars;
   return n;
+}
+// The first layer's input check (GraphLayer::check_input's messages), for the fused inference
+// paths, whose first op may be a RowChain's product.
+template <class T>
+void check_features(const core::Variable<T>& x, const graph::Graph& graph, int64_t in,
+                    const char* layer) {
+  if (x.value().rank() != 2 || x.dim(1) != in)
+    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in) + "], got " +
+                      x.shape().to_string());
+  if (x.dim(0) != graph.num_nodes())
+    throw core::Error(std::string(layer) + ": input has " + std::to_string(x.dim(0)) +
+                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
 }
 }  // namespace
 
@@ -83,6 +96,25 @@ std::vector<const GraphLayer<R, std::complex<R>>*> InvariantGNN<R>::complex_stag
 template <class R>
 core::Variable<std::complex<R>> InvariantGNN<R>::forward(const core::Variable<C>& x,
                                                          const graph::Graph& graph) const {
+  if (!core::grad_enabled()) {
+    // Inference: a layer's product, its activation and the next layer's product when that layer
+    // transforms first run as one core::RowChain over tiles of rows, so the [N, width] tensors
+    // between them are never written. The same ops as below, so the same bits (tested).
+    check_features(x, graph, convs[0]->in_channels(), "ComplexSAGEConv");
+    core::RowChain<C> chain({x});  // stages pending on the rows of the layer's input
+    for (std::size_t l = 0; l < convs.size(); ++l) {
+      const ComplexSAGEConv<R>& conv = *convs[l];
+      if (conv.transforms_first(graph)) {
+        chain.then_product(conv.transform_weight());
+        chain = core::RowChain<C>({conv.propagate_transformed(chain.run(), graph)});
+      } else {
+        chain = core::RowChain<C>(conv.product_inputs(chain.run(), graph));
+        chain.then_product(conv.weight);
+      }
+      if (l < activations.size()) chain.then_map(activations[l]->row_map());
+    }
+    return chain.run();
+  }
   core::Variable<C> h = x;
   for (std::size_t l = 0; l < convs.size(); ++l) {
     h = convs[l]->forward(h, graph);
@@ -100,7 +132,8 @@ BaselineGNN<R>::BaselineGNN(int64_t width, int64_t layers, core::Generator& gen,
     convs.push_back(std::make_unique<SAGEConv<R>>(layer_in(l, in, width),
                                                   layer_out(l, layers, width, out), gen));
     this->register_module("convs." + std::to_string(l), *convs.back());
-    if (l + 1 < layers) activations.push_back(std::make_unique<Activation<R>>(ActivationKind::kTanh, width));
+    if (l + 1 < layers)
+      activations.push_back(std::make_unique<Activation<R>>(ActivationKind::kTanh, width));
   }
 }
 
@@ -131,6 +164,23 @@ template <class R>
 core::Variable<R> BaselineGNN<R>::forward(const core::Variable<R>& x,
                                           const graph::Graph& graph) const {
   const core::Variable<R> angle_mean = edge_angle_mean<R>(graph);
+  if (!core::grad_enabled()) {
+    // Inference as one core::RowChain per aggregation (InvariantGNN::forward): the same bits.
+    check_features(x, graph, convs[0]->in_channels(), "SAGEConv");
+    core::RowChain<R> chain({x});
+    for (std::size_t l = 0; l < convs.size(); ++l) {
+      const SAGEConv<R>& conv = *convs[l];
+      if (conv.transforms_first(graph)) {
+        chain.then_product(conv.transform_weight());
+        chain = core::RowChain<R>({conv.propagate_transformed(chain.run(), graph, angle_mean)});
+      } else {
+        chain = core::RowChain<R>(conv.product_inputs(chain.run(), graph, angle_mean));
+        chain.then_product(conv.product_weight());
+      }
+      if (l + 1 < convs.size()) chain.then_map(core::tanh_map<R>(chain.cols()));
+    }
+    return chain.run();
+  }
   core::Variable<R> h = x;
   for (std::size_t l = 0; l < convs.size(); ++l) {
     h = convs[l]->forward(h, graph, angle_mean);

@@ -239,6 +239,24 @@ Variable<std::complex<R>> phase_amplitude_tanh(const Variable<std::complex<R>>& 
 }
 
 template <class R>
+core::RowMap<std::complex<R>> phase_amplitude_tanh_map(const Variable<R>& bias,
+                                                       const Variable<R>& phase) {
+  using C = std::complex<R>;
+  if (bias.value().rank() != 1 || phase.shape() != bias.shape())
+    throw core::Error("phase_amplitude_tanh_map: bias and phase must be [C], got " +
+                      bias.shape().to_string() + " and " + phase.shape().to_string());
+  const int64_t channels = bias.numel();
+  if (channels == 0) return [](const C*, C*, int64_t) {};
+  // The pattern holds copies of b and exp(i theta): the map keeps the values of now.
+  auto pattern = std::make_shared<const ChannelPattern<R>>(channels, bias.value().data(),
+                                                           phase.value().data());
+  return [pattern, channels](const C* in, C* out, int64_t rows) {
+    forward_kernel<false, R>(rows * channels, *pattern, reinterpret_cast<const R*>(in), nullptr,
+                             reinterpret_cast<R*>(out));
+  };
+}
+
+template <class R>
 PhaseAmplitudeTanh<R>::PhaseAmplitudeTanh(int64_t channels) {
   if (channels <= 0) throw core::Error("PhaseAmplitudeTanh: channels must be positive");
   bias = this->register_parameter("bias", Tensor<R>::zeros({channels}));
@@ -251,6 +269,10 @@ template Variable<std::complex<float>> phase_amplitude_tanh(const Variable<std::
 template Variable<std::complex<double>> phase_amplitude_tanh(const Variable<std::complex<double>>&,
                                                              const Variable<double>&,
                                                              const Variable<double>&);
+template core::RowMap<std::complex<float>> phase_amplitude_tanh_map(const Variable<float>&,
+                                                                    const Variable<float>&);
+template core::RowMap<std::complex<double>> phase_amplitude_tanh_map(const Variable<double>&,
+                                                                     const Variable<double>&);
 template class PhaseAmplitudeTanh<float>;
 template class PhaseAmplitudeTanh<double>;
 

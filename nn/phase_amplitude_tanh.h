@@ -6,6 +6,7 @@
 // against c (negative saturation). The gradient at c = 0 is defined as 0, like sgn's.
 #pragma once
 
+#include "cvgnn/core/row_chain.h"
 #include "cvgnn/core/variable.h"
 #include "cvgnn/nn/graph_model.h"
 
@@ -16,6 +17,12 @@ template <class R>
 core::Variable<std::complex<R>> phase_amplitude_tanh(const core::Variable<std::complex<R>>& c,
                                                      const core::Variable<R>& bias,
                                                      const core::Variable<R>& phase);
+
+// The same function as a row-local map for core::RowChain (inference: the forward's kernel, so
+// the same bits, with bias and phase copied as they are at the call).
+template <class R>
+core::RowMap<std::complex<R>> phase_amplitude_tanh_map(const core::Variable<R>& bias,
+                                                       const core::Variable<R>& phase);
 
 template <class R>
 class PhaseAmplitudeTanh : public GraphLayer<R, std::complex<R>> {
@@ -31,6 +38,8 @@ class PhaseAmplitudeTanh : public GraphLayer<R, std::complex<R>> {
     this->check_input(c, graph, "PhaseAmplitudeTanh");
     return forward(c);
   }
+  // For core::RowChain (inference): this activation as a row-local map.
+  core::RowMap<std::complex<R>> row_map() const { return phase_amplitude_tanh_map(bias, phase); }
   int64_t channels() const { return bias.numel(); }
   int64_t in_channels() const override { return channels(); }
   int64_t out_channels() const override { return channels(); }

@@ -16,36 +16,73 @@ SAGEConv<R>::SAGEConv(int64_t in, int64_t out, core::Generator& gen) {
   bias = this->register_parameter("bias", linear_uniform<R>({out}, in + 1, gen));
 }
 
+namespace {
 template <class R>
-core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::Graph& graph,
-                                       const core::Variable<R>& angle_mean) const {
-  const int64_t in = in_channels();
+void check_inputs(const core::Variable<R>& x, const graph::Graph& graph,
+                  const core::Variable<R>& angle_mean, int64_t in) {
   if (x.value().rank() != 2 || x.dim(1) != in || x.dim(0) != graph.num_nodes())
     throw core::Error("SAGEConv: expects input [" + std::to_string(graph.num_nodes()) + ", " +
                       std::to_string(in) + "] for this graph, got " + x.shape().to_string());
   if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
     throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
-  const int64_t out = out_channels();
-  if (transform_before_aggregation(graph.num_edges(), in, out)) {
-    // mean_j(x_j) W_n = mean_j(x_j W_n): the mean runs over out channels. One GEMM with
-    // [W_root | W_neighbour] reads x once.
-    const core::Variable<R> both =
-        core::concat<R>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
-    const core::Variable<R> z = core::matmul(x, both);                        // [N, 2 out]
-    const core::Variable<R> angle = core::slice(weight, 2 * in, 2 * in + 1);  // [1, out]
-    return core::slice_columns(z, 0, out) +
-           graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph) + angle_mean * angle +
-           bias;
-  }
+}
+}  // namespace
+
+template <class R>
+bool SAGEConv<R>::transforms_first(const graph::Graph& graph) const {
+  return transform_before_aggregation(graph.num_edges(), in_channels(), out_channels());
+}
+
+template <class R>
+core::Variable<R> SAGEConv<R>::transform_weight() const {
+  const int64_t in = in_channels();
+  return core::concat<R>({core::slice(weight, 0, in), core::slice(weight, in, 2 * in)}, 1);
+}
+
+template <class R>
+core::Variable<R> SAGEConv<R>::propagate_transformed(const core::Variable<R>& z,
+                                                     const graph::Graph& graph,
+                                                     const core::Variable<R>& angle_mean) const {
+  const int64_t in = in_channels(), out = out_channels();
+  if (z.value().rank() != 2 || z.dim(0) != graph.num_nodes() || z.dim(1) != 2 * out)
+    throw core::Error("SAGEConv: propagate_transformed expects z [" +
+                      std::to_string(graph.num_nodes()) + ", " + std::to_string(2 * out) +
+                      "], got " + z.shape().to_string());
+  if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
+    throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
+  const core::Variable<R> angle = core::slice(weight, 2 * in, 2 * in + 1);  // [1, out]
+  return core::slice_columns(z, 0, out) +
+         graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph) + angle_mean * angle +
+         bias;
+}
+
+template <class R>
+std::vector<core::Variable<R>> SAGEConv<R>::product_inputs(
+    const core::Variable<R>& x, const graph::Graph& graph,
+    const core::Variable<R>& angle_mean) const {
+  check_inputs(x, graph, angle_mean, in_channels());
+  const core::Variable<R> ones(core::Tensor<R>::ones(core::Shape{x.dim(0), 1}));
+  return {x, graph::mean_aggregate(x, graph), angle_mean, ones};
+}
+
+template <class R>
+core::Variable<R> SAGEConv<R>::product_weight() const {
+  return core::concat<R>({weight, core::reshape(bias, core::Shape{1, out_channels()})}, 0);
+}
+
+template <class R>
+core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::Graph& graph,
+                                       const core::Variable<R>& angle_mean) const {
+  check_inputs(x, graph, angle_mean, in_channels());
+  // mean_j(x_j) W_n = mean_j(x_j W_n): transformed first, the mean runs over out channels. One
+  // GEMM with [W_root | W_neighbour] reads x once.
+  if (transforms_first(graph))
+    return propagate_transformed(core::matmul(x, transform_weight()), graph, angle_mean);
   // [x_i ; a_i ; phi_i ; 1] [W ; b] without building the concatenation: the bias is the
   // product's last term, 1 b = b added to the sum, so the value has the bits of the product
   // plus b, without a pass over the [N, out] output to add it (nor one over its gradient to
   // sum it: the weight gradient's kernel sums b's gradient in the same pass).
-  core::Variable<R> a = graph::mean_aggregate(x, graph);
-  const core::Variable<R> ones(core::Tensor<R>::ones(core::Shape{x.dim(0), 1}));
-  const core::Variable<R> weight_and_bias =
-      core::concat<R>({weight, core::reshape(bias, core::Shape{1, out})}, 0);
-  return core::matmul_concat<R>({x, a, angle_mean, ones}, weight_and_bias);
+  return core::matmul_concat<R>(product_inputs(x, graph, angle_mean), product_weight());
 }
 
 template <class R>

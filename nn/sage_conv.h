@@ -8,6 +8,8 @@
 // aggregated part and the bias with fan_in = in + 1). It is not frame-invariant.
 #pragma once
 
+#include <vector>
+
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/nn/graph_model.h"
@@ -26,6 +28,23 @@ class SAGEConv : public GraphLayer<R, R> {
                             const core::Variable<R>& angle_mean) const;
   int64_t in_channels() const override { return (weight.dim(0) - 1) / 2; }
   int64_t out_channels() const override { return weight.dim(1); }
+
+  // The layer as a product with what comes before and after it, for inference that chains the
+  // product with the row-local stages around it (core::RowChain; BaselineGNN under a
+  // NoGradGuard). forward(x, graph, angle_mean) is, with the same ops and bits,
+  //   transforms_first(graph):  propagate_transformed(x transform_weight(), graph, angle_mean)
+  //   otherwise:                [product_inputs(x, graph, angle_mean)] product_weight()
+  //                             (= [x, a, phi, 1] [W ; b]).
+  bool transforms_first(const graph::Graph& graph) const;
+  core::Variable<R> transform_weight() const;  // [W_root | W_neighbour]: [in, 2 out]
+  // z_root + mean_j(z_n) + phi w_phi + b for z = [z_root | z_n] = x transform_weight().
+  core::Variable<R> propagate_transformed(const core::Variable<R>& z, const graph::Graph& graph,
+                                          const core::Variable<R>& angle_mean) const;
+  // {x, a, phi, 1}: a_i = mean_j(x_j), phi = angle_mean, a column of ones for the bias.
+  std::vector<core::Variable<R>> product_inputs(const core::Variable<R>& x,
+                                                const graph::Graph& graph,
+                                                const core::Variable<R>& angle_mean) const;
+  core::Variable<R> product_weight() const;  // [W ; b]: [2 in + 2, out]
 
   core::Variable<R> weight;  // [2 in + 1, out]
   core::Variable<R> bias;    // [out]

@@ -2,6 +2,7 @@
 // X W ~ Y by gradient descent on the mean squared modulus, using PyTorch's complex-gradient
 // convention (grad = dL/dRe + i dL/dIm, so plain gradient descent works on complex weights).
 #include <cstdio>
+#include <cstring>
 
 #include "cvgnn/core/core.h"
 
@@ -31,5 +32,18 @@ int main() {
   double err = 0;
   for (int64_t i = 0; i < w.numel(); ++i) err = std::max(err, std::abs(w.value()[i] - w_true[i]));
   std::printf("final loss %.3e, max |W - W_true| = %.3e\n", loss_value, err);
-  return err < 1e-6 ? 0 : 1;
+
+  // Inference of tanh(X W) V in one pass over tiles of rows (RowChain): tanh(X W) is never
+  // written as a whole, and the result has the bits of the ops applied one at a time.
+  NoGradGuard inference;
+  const Variable<cdouble> v(Tensor<cdouble>::randn({2, 4}, gen));
+  RowChain<cdouble> chain({X});
+  chain.then_product(w).then_map(tanh_map<cdouble>(2)).then_product(v);
+  const Tensor<cdouble> fused = chain.run().value();
+  const Tensor<cdouble> op_by_op = matmul(tanh(matmul(X, w)), v).value();
+  const bool same =
+      std::memcmp(fused.data(), op_by_op.data(), sizeof(cdouble) * size_t(fused.numel())) == 0;
+  std::printf("row chain [%lld, %lld], the op-by-op bits: %s\n", (long long)fused.dim(0),
+              (long long)fused.dim(1), same ? "yes" : "no");
+  return err < 1e-6 && same ? 0 : 1;
 }
