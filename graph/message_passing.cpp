@@ -133,11 +133,14 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
   // The per-slot rotations (forward) and weights (backward): for float rows the graph's rounded
   // copies, the same values as rounding each slot's complex<double>.
   const auto* rounded = std::is_same_v<R, float> ? &graph.float_rotations() : nullptr;
-  const auto run = [&](const auto* rot) {
+  // out_i = inv_i sum over CSR slots k of row i of rot[k] x_other[k], over the graph's in-CSR or
+  // its ordered copy (rows stored in visiting order; `order` names each position's row).
+  const auto run = [&](const int64_t* ptr, const int64_t* other, const auto* rot,
+                       detail::RowOrder order) {
     csr_complex_weighted<R>(
-        t.num_nodes, t.in_ptr.data(), t.in_src.data(), [rot](int64_t k) { return rot[k]; },
+        t.num_nodes, ptr, other, [rot](int64_t k) { return rot[k]; },
         [inv](int64_t r) { return R(inv[r]); }, reals(xv.data()), reals(out.data()), channels,
-        2 * channels);
+        2 * channels, order);
   };
   // Large float graphs only: in the 3200-node batches the rows' exits were predicted anyway (a
   // graph seen step after step) and the ordered rows' scattered writes cost more (8-14%).
@@ -151,15 +154,13 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
       out_ordered = graph.memo<OrderedCsr>("rotated_mean.out", [&] {
         return OrderedCsr(t.out_ptr, t.out_dst, rounded->out_weight.data());
       });
-    const auto* rot = in_ordered->coefficient.data();
-    csr_complex_weighted<R>(
-        t.num_nodes, in_ordered->ptr.data(), in_ordered->other.data(),
-        [rot](int64_t k) { return rot[k]; }, [inv](int64_t r) { return R(inv[r]); },
-        reals(xv.data()), reals(out.data()), channels, 2 * channels, {in_ordered->row.data()});
-  } else if (rounded)
-    run(rounded->in_rotation.data());
-  else
-    run(f.in_rotation.data());
+    run(in_ordered->ptr.data(), in_ordered->other.data(), in_ordered->coefficient.data(),
+        {in_ordered->row.data()});
+  } else if (rounded) {
+    run(t.in_ptr.data(), t.in_src.data(), rounded->in_rotation.data(), {});
+  } else {
+    run(t.in_ptr.data(), t.in_src.data(), f.in_rotation.data(), {});
+  }
   Node<T>* px = x.node();
   return core::make_result<T>(
       std::move(out),
@@ -167,26 +168,20 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
        out_ordered](Node<T>& self) {
         // grad_x_j = sum over edges j -> i of conj(rot_ij) / max(count_i, 1) * g_i
         auto g = Tensor<T>::uninitialized(px->value.shape());
-        if (out_ordered) {
-          const auto* w = out_ordered->coefficient.data();
+        const auto run = [&](const int64_t* ptr, const int64_t* other, const auto* w,
+                             detail::RowOrder order) {
           csr_complex_weighted<R>(
-              topo->num_nodes, out_ordered->ptr.data(), out_ordered->other.data(),
-              [w](int64_t k) { return w[k]; }, [](int64_t) { return R(1); },
-              reals(self.grad.data()), reals(g.data()), channels, 2 * channels,
-              {out_ordered->row.data()});
-          core::send_grad(px, std::move(g));
-          return;
-        }
-        const auto run = [&](const auto* w) {
-          csr_complex_weighted<R>(
-              topo->num_nodes, topo->out_ptr.data(), topo->out_dst.data(),
-              [w](int64_t k) { return w[k]; }, [](int64_t) { return R(1); },
-              reals(self.grad.data()), reals(g.data()), channels, 2 * channels);
+              topo->num_nodes, ptr, other, [w](int64_t k) { return w[k]; },
+              [](int64_t) { return R(1); }, reals(self.grad.data()), reals(g.data()), channels,
+              2 * channels, order);
         };
-        if (rounded)  // owned by *frames, which the closure holds
-          run(rounded->out_weight.data());
+        if (out_ordered)
+          run(out_ordered->ptr.data(), out_ordered->other.data(), out_ordered->coefficient.data(),
+              {out_ordered->row.data()});
+        else if (rounded)  // owned by *frames, which the closure holds
+          run(topo->out_ptr.data(), topo->out_dst.data(), rounded->out_weight.data(), {});
         else
-          run(frames->out_weight.data());
+          run(topo->out_ptr.data(), topo->out_dst.data(), frames->out_weight.data(), {});
         core::send_grad(px, std::move(g));
       },
       x);
