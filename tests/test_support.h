@@ -4,9 +4,11 @@
 #include <catch2/catch.hpp>
 #include <cstdint>
 #include <cstdlib>
+#include <cstring>
 #include <string>
 
 #include "cvgnn/core/random.h"
+#include "cvgnn/core/tensor.h"
 
 namespace cvgnn::testing {
 
@@ -15,6 +17,17 @@ namespace cvgnn::testing {
 inline uint64_t test_seed() {
   const char* env = std::getenv("CVGNN_TEST_SEED");
   return env ? std::strtoull(env, nullptr, 10) : 20261213ULL;
+}
+
+// The elements of a and b whose bits differ (-1 when the shapes differ): bit-identity checks
+// then report a count instead of printing whole tensors.
+template <class T>
+int64_t differing_elements(const core::Tensor<T>& a, const core::Tensor<T>& b) {
+  if (a.shape() != b.shape()) return -1;
+  int64_t n = 0;
+  for (int64_t i = 0; i < a.numel(); ++i)
+    n += std::memcmp(a.data() + i, b.data() + i, sizeof(T)) != 0;
+  return n;
 }
 
 }  // namespace cvgnn::testing

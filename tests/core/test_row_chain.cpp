@@ -4,7 +4,6 @@
 // 1 to 4 input parts and 1 and 2 threads; and each misuse must be a clear error.
 #include <catch2/catch.hpp>
 #include <complex>
-#include <cstring>
 #include <string>
 #include <vector>
 
@@ -17,15 +16,6 @@ using namespace cvgnn;
 using namespace cvgnn::core;
 
 namespace {
-
-template <class T>
-int64_t differing(const Tensor<T>& a, const Tensor<T>& b) {
-  if (a.shape() != b.shape()) return -1;
-  int64_t n = 0;
-  for (int64_t i = 0; i < a.numel(); ++i)
-    n += std::memcmp(a.data() + i, b.data() + i, sizeof(T)) != 0;
-  return n;
-}
 
 // The op-by-op twin of a map stage: core::tanh, or a row-local map that mixes a row's columns
 // (out[r, j] = in[r, j] + 2 in[r, (j + 1) % cols]) applied to the whole tensor at once.
@@ -91,7 +81,7 @@ void check_chains(Generator& gen) {
     for (int threads : {1, 2}) {
       ScopedThreadCount use(threads);
       INFO(threads << " threads");
-      CHECK(differing(chain.run().value(), h.value()) == 0);
+      CHECK(testing::differing_elements(chain.run().value(), h.value()) == 0);
     }
   }
 }
@@ -120,7 +110,7 @@ TEST_CASE("a row chain of 100k rows from memory matches the op-by-op product", "
   chain.then_product(w1).then_map(tanh_map<C>(32)).then_product(w2);
   for (int threads : {1, 2}) {
     ScopedThreadCount use(threads);
-    CHECK(differing(chain.run().value(), reference) == 0);
+    CHECK(testing::differing_elements(chain.run().value(), reference) == 0);
   }
 }
 

@@ -4,7 +4,6 @@
 // nodes, multi-edges, and graphs large enough for a narrowing layer to transform first), for
 // 1 to 4 layers, float and double, at 1 and 2 threads. And the activation's row map must be the
 // activation.
-#include <cstring>
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/thread_pool.h"
@@ -16,15 +15,6 @@ using namespace cvgnn;
 using namespace cvgnn::core;
 
 namespace {
-
-template <class T>
-int64_t differing(const Tensor<T>& a, const Tensor<T>& b) {
-  if (a.shape() != b.shape()) return -1;
-  int64_t n = 0;
-  for (int64_t i = 0; i < a.numel(); ++i)
-    n += std::memcmp(a.data() + i, b.data() + i, sizeof(T)) != 0;
-  return n;
-}
 
 // A random graph: mostly small, every fourth up to 1500 nodes at a mean in-degree of 8 (so the
 // last layer of a width-16 or -32 model transforms first).
@@ -55,7 +45,7 @@ void check_invariant_inference(Generator& gen, int& transformed_first) {
     for (int threads : {1, 2}) {
       ScopedThreadCount use(threads);
       NoGradGuard inference;
-      CHECK(differing(model.forward(x, g).value(), recorded) == 0);
+      CHECK(testing::differing_elements(model.forward(x, g).value(), recorded) == 0);
     }
   }
 }
@@ -74,7 +64,7 @@ void check_baseline_inference(Generator& gen, int& transformed_first) {
     for (int threads : {1, 2}) {
       ScopedThreadCount use(threads);
       NoGradGuard inference;
-      CHECK(differing(model.forward(x, g).value(), recorded) == 0);
+      CHECK(testing::differing_elements(model.forward(x, g).value(), recorded) == 0);
     }
   }
 }
@@ -105,7 +95,7 @@ TEST_CASE("the activation's row map is the activation", "[inference]") {
     auto mapped = Tensor<cfloat>::uninitialized({rows, channels});
     act.row_map()(x.data(), mapped.data(), rows);
     INFO("channels " << channels << ", rows " << rows);
-    CHECK(differing(mapped, reference) == 0);
+    CHECK(testing::differing_elements(mapped, reference) == 0);
   }
   CHECK_THROWS_WITH(nn::phase_amplitude_tanh_map(Variable<float>(Tensor<float>::zeros({3})),
                                                  Variable<float>(Tensor<float>::zeros({4}))),
