@@ -29,7 +29,8 @@
 namespace cvgnn::core {
 
 // out[r, :] = f(in[r, :]) for `rows` contiguous rows of the stage's columns (row-major, leading
-// dimension the column count; in and out never overlap).
+// dimension the column count; in and out never overlap). With more than one thread a map runs
+// on several tiles at once, so it must not write shared state.
 template <class T>
 using RowMap = std::function<void(const T* in, T* out, int64_t rows)>;
 
