@@ -36,9 +36,9 @@ class SpecValue : public std::variant<double, std::string> {
   SpecValue() : Base(0.0) {}
   SpecValue(double x) : Base(x) {}  // NOLINT: implicit on purpose, like the variant's
   template <class I>
-    requires(std::is_integral_v<I> && !std::is_same_v<I, bool>)
-  SpecValue(I x) : Base(static_cast<double>(x)) {}  // NOLINT
-  SpecValue(std::string s) : Base(std::move(s)) {}  // NOLINT
+  requires(std::is_integral_v<I> && !std::is_same_v<I, bool>) SpecValue(I x)
+      : Base(static_cast<double>(x)) {}               // NOLINT
+  SpecValue(std::string s) : Base(std::move(s)) {}    // NOLINT
   SpecValue(const char* s) : Base(std::string(s)) {}  // NOLINT
   // Equal when of the same kind and value (so `metadata.at("episodes") == 400` works).
   bool operator==(const SpecValue& other) const {
@@ -79,15 +79,14 @@ template <class R, class T>
 class GraphLayer : public Module<R> {
  public:
   // x: [N, in_channels()] with N = graph.num_nodes(); returns [N, out_channels()].
-  virtual core::Variable<T> forward(const core::Variable<T>& x, const graph::Graph& graph) const = 0;
+  virtual core::Variable<T> forward(const core::Variable<T>& x,
+                                    const graph::Graph& graph) const = 0;
   virtual int64_t in_channels() const = 0;
   virtual int64_t out_channels() const = 0;
   // False for layers whose row i depends on x_i alone (no communication round needed).
   virtual bool uses_neighbours() const { return true; }
   // Appends the layer's stages in order (a composite appends its children's).
   virtual void append_stages(std::vector<const GraphLayer*>& out) const { out.push_back(this); }
-
- protected:
   // Throws core::Error naming `layer` unless x is [graph.num_nodes(), in_channels()].
   void check_input(const core::Variable<T>& x, const graph::Graph& graph, const char* layer) const;
 };

@@ -34,18 +34,6 @@ int64_t stack_weight_count(const ModelSpec& s, int64_t rows_per_in, int64_t extr
          layer_out(l, s.layers, s.width, s.out) * scalars;
   return n;
 }
-// The first layer's input check (GraphLayer::check_input's messages), for the fused inference
-// paths, whose first op may be a RowChain's product.
-template <class T>
-void check_features(const core::Variable<T>& x, const graph::Graph& graph, int64_t in,
-                    const char* layer) {
-  if (x.value().rank() != 2 || x.dim(1) != in)
-    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in) + "], got " +
-                      x.shape().to_string());
-  if (x.dim(0) != graph.num_nodes())
-    throw core::Error(std::string(layer) + ": input has " + std::to_string(x.dim(0)) +
-                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
-}
 }  // namespace
 
 // The generator for models built from a spec: their weights are overwritten by the loader.
@@ -100,7 +88,7 @@ core::Variable<std::complex<R>> InvariantGNN<R>::forward(const core::Variable<C>
     // Inference: a layer's product, its activation and the next layer's product when that layer
     // transforms first run as one core::RowChain over tiles of rows, so the [N, width] tensors
     // between them are never written. The same ops as below, so the same bits (tested).
-    check_features(x, graph, convs[0]->in_channels(), "ComplexSAGEConv");
+    convs[0]->check_input(x, graph, "ComplexSAGEConv");
     core::RowChain<C> chain({x});  // stages pending on the rows of the layer's input
     for (std::size_t l = 0; l < convs.size(); ++l) {
       const ComplexSAGEConv<R>& conv = *convs[l];
@@ -166,7 +154,7 @@ core::Variable<R> BaselineGNN<R>::forward(const core::Variable<R>& x,
   const core::Variable<R> angle_mean = edge_angle_mean<R>(graph);
   if (!core::grad_enabled()) {
     // Inference as one core::RowChain per aggregation (InvariantGNN::forward): the same bits.
-    check_features(x, graph, convs[0]->in_channels(), "SAGEConv");
+    convs[0]->check_inputs(x, graph, angle_mean);
     core::RowChain<R> chain({x});
     for (std::size_t l = 0; l < convs.size(); ++l) {
       const SAGEConv<R>& conv = *convs[l];

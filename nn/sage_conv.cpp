@@ -18,15 +18,21 @@ SAGEConv<R>::SAGEConv(int64_t in, int64_t out, core::Generator& gen) {
 
 namespace {
 template <class R>
-void check_inputs(const core::Variable<R>& x, const graph::Graph& graph,
-                  const core::Variable<R>& angle_mean, int64_t in) {
-  if (x.value().rank() != 2 || x.dim(1) != in || x.dim(0) != graph.num_nodes())
-    throw core::Error("SAGEConv: expects input [" + std::to_string(graph.num_nodes()) + ", " +
-                      std::to_string(in) + "] for this graph, got " + x.shape().to_string());
+void check_angle_mean(const graph::Graph& graph, const core::Variable<R>& angle_mean) {
   if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
     throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
 }
 }  // namespace
+
+template <class R>
+void SAGEConv<R>::check_inputs(const core::Variable<R>& x, const graph::Graph& graph,
+                               const core::Variable<R>& angle_mean) const {
+  const int64_t in = in_channels();
+  if (x.value().rank() != 2 || x.dim(1) != in || x.dim(0) != graph.num_nodes())
+    throw core::Error("SAGEConv: expects input [" + std::to_string(graph.num_nodes()) + ", " +
+                      std::to_string(in) + "] for this graph, got " + x.shape().to_string());
+  check_angle_mean(graph, angle_mean);
+}
 
 template <class R>
 bool SAGEConv<R>::transforms_first(const graph::Graph& graph) const {
@@ -48,8 +54,7 @@ core::Variable<R> SAGEConv<R>::propagate_transformed(const core::Variable<R>& z,
     throw core::Error("SAGEConv: propagate_transformed expects z [" +
                       std::to_string(graph.num_nodes()) + ", " + std::to_string(2 * out) +
                       "], got " + z.shape().to_string());
-  if (angle_mean.shape() != core::Shape{graph.num_nodes(), 1})
-    throw core::Error("SAGEConv: angle_mean must be [N, 1], got " + angle_mean.shape().to_string());
+  check_angle_mean(graph, angle_mean);
   const core::Variable<R> angle = core::slice(weight, 2 * in, 2 * in + 1);  // [1, out]
   return core::slice_columns(z, 0, out) +
          graph::mean_aggregate(core::slice_columns(z, out, 2 * out), graph) + angle_mean * angle +
@@ -60,7 +65,7 @@ template <class R>
 std::vector<core::Variable<R>> SAGEConv<R>::product_inputs(
     const core::Variable<R>& x, const graph::Graph& graph,
     const core::Variable<R>& angle_mean) const {
-  check_inputs(x, graph, angle_mean, in_channels());
+  check_inputs(x, graph, angle_mean);
   const core::Variable<R> ones(core::Tensor<R>::ones(core::Shape{x.dim(0), 1}));
   return {x, graph::mean_aggregate(x, graph), angle_mean, ones};
 }
@@ -73,7 +78,7 @@ core::Variable<R> SAGEConv<R>::product_weight() const {
 template <class R>
 core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x, const graph::Graph& graph,
                                        const core::Variable<R>& angle_mean) const {
-  check_inputs(x, graph, angle_mean, in_channels());
+  check_inputs(x, graph, angle_mean);
   // mean_j(x_j) W_n = mean_j(x_j W_n): transformed first, the mean runs over out channels. One
   // GEMM with [W_root | W_neighbour] reads x once.
   if (transforms_first(graph))

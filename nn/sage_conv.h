@@ -26,6 +26,9 @@ class SAGEConv : public GraphLayer<R, R> {
   // (edge_angle_mean(graph)); it is the same for every layer, so a model computes it once.
   core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph,
                             const core::Variable<R>& angle_mean) const;
+  // Throws core::Error unless x is [graph.num_nodes(), in_channels()] and angle_mean [N, 1].
+  void check_inputs(const core::Variable<R>& x, const graph::Graph& graph,
+                    const core::Variable<R>& angle_mean) const;
   int64_t in_channels() const override { return (weight.dim(0) - 1) / 2; }
   int64_t out_channels() const override { return weight.dim(1); }
 

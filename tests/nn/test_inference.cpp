@@ -5,6 +5,8 @@
 // 1 to 4 layers, float and double, at 1 and 2 threads. And the activation's row map must be the
 // activation.
 
+#include <optional>
+
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/models.h"
@@ -107,12 +109,18 @@ TEST_CASE("inference names a wrong input as the recorded forward does", "[infere
   nn::InvariantGNN<float> invariant(8, 2, gen);
   nn::BaselineGNN<float> baseline(8, 2, gen);
   const graph::Graph g = graph::random_graph(10, gen);
-  NoGradGuard inference;
   using Catch::Matchers::Contains;
-  CHECK_THROWS_WITH(invariant.forward(Variable<cfloat>(Tensor<cfloat>::zeros({10, 2})), g),
-                    Contains("ComplexSAGEConv: expects input [N, 3], got [10, 2]"));
-  CHECK_THROWS_WITH(invariant.forward(Variable<cfloat>(Tensor<cfloat>::zeros({9, 3})), g),
-                    Contains("input has 9 rows but the graph has 10 nodes"));
-  CHECK_THROWS_WITH(baseline.forward(Variable<float>(Tensor<float>::zeros({10, 5})), g),
-                    Contains("SAGEConv: expects input [N, 6], got [10, 5]"));
+  for (const bool recorded : {true, false}) {
+    INFO((recorded ? "recorded forward" : "inference"));
+    std::optional<NoGradGuard> inference;
+    if (!recorded) inference.emplace();
+    CHECK_THROWS_WITH(invariant.forward(Variable<cfloat>(Tensor<cfloat>::zeros({10, 2})), g),
+                      Contains("ComplexSAGEConv: expects input [N, 3], got [10, 2]"));
+    CHECK_THROWS_WITH(invariant.forward(Variable<cfloat>(Tensor<cfloat>::zeros({9, 3})), g),
+                      Contains("input has 9 rows but the graph has 10 nodes"));
+    CHECK_THROWS_WITH(baseline.forward(Variable<float>(Tensor<float>::zeros({10, 5})), g),
+                      Contains("SAGEConv: expects input [10, 6] for this graph, got [10, 5]"));
+    CHECK_THROWS_WITH(baseline.forward(Variable<float>(Tensor<float>::zeros({9, 6})), g),
+                      Contains("SAGEConv: expects input [10, 6] for this graph, got [9, 6]"));
+  }
 }
