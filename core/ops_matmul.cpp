@@ -85,10 +85,9 @@ template <class T>
 Tensor<T> row_invariant_blocks(const Shape& shape, std::vector<detail::RowOperand<T>> operands) {
   auto out = Tensor<T>::uninitialized(shape);
   const int64_t rows = shape[0], cols = shape[1];
-  // Operands past about twice a core's L2 come from memory (or a shared L3).
   int64_t bytes = 0;
   for (const auto& op : operands) bytes += rows * op.w->depth * int64_t(sizeof(T));
-  const bool from_memory = bytes > (int64_t(2) << 20);
+  const bool from_memory = bytes > detail::kFromMemoryBytes;
   parallel_for(rows, gemm_grain(rows), [&](int64_t begin, int64_t end) {
     detail::row_invariant_product(out.data(), cols, begin, end, operands.data(),
                                   int(operands.size()), from_memory);

@@ -106,11 +106,11 @@ Variable<T> RowChain<T>::run() const {
   constexpr int64_t kTileBytes = 32768, kRowMultiple = 24;
   const int64_t tile =
       std::max<int64_t>(kRowMultiple, (kTileBytes / row_bytes) / kRowMultiple * kRowMultiple);
-  // The first product reads the parts from memory when they are larger than about twice a
-  // core's L2 (as matmul); later stages read a tile in cache.
+  // The first product may read its parts from memory (as matmul's); later stages read a tile
+  // in cache.
   int64_t input_bytes = 0;
   for (const Variable<T>& p : parts_) input_bytes += p.value().numel() * int64_t(sizeof(T));
-  const bool from_memory = input_bytes > (int64_t(2) << 20);
+  const bool from_memory = input_bytes > detail::kFromMemoryBytes;
 
   auto out = Tensor<T>::uninitialized(Shape{rows_, cols_});
   // Parallel blocks of about 1024 rows, whole tiles (a row's bits do not depend on either).

@@ -45,6 +45,9 @@ struct RowOperand {
 // over the output. Row blocks of one product may run concurrently. `from_memory` (the operands
 // are larger than the caches) lets a kernel prefetch the rows it reads next; it changes no bits.
 constexpr int kMaxOperands = 4;
+// Operands of more bytes than this (about twice a core's L2) come from memory (or a shared L3):
+// the callers' test for `from_memory`.
+constexpr int64_t kFromMemoryBytes = int64_t(2) << 20;
 template <class T>
 void row_invariant_product(T* out, int64_t ldo, int64_t begin, int64_t end,
                            const RowOperand<T>* operands, int count, bool from_memory = false);
