@@ -130,16 +130,14 @@ template <class T>
 Variable<T> concat_product(const std::vector<Variable<T>>& parts, const Variable<T>& w) {
   const Tensor<T>& m = w.value();
   const int64_t n = m.dim(1), rows = parts[0].dim(0);
-  std::vector<detail::PaddedWeights<T>> blocks;
-  blocks.reserve(parts.size());
-  std::vector<int64_t> first;  // each part's first row of w
-  std::vector<detail::RowOperand<T>> operands;
+  std::vector<int64_t> depths, first;  // each part's columns, and its first row of w
   for (int64_t at = 0; const Variable<T>& p : parts) {
-    const int64_t k = p.dim(1);
-    blocks.emplace_back(m.data() + at * n, n, k, n);
+    depths.push_back(p.dim(1));
     first.push_back(at);
-    at += k;
+    at += p.dim(1);
   }
+  const std::vector<detail::PaddedWeights<T>> blocks = detail::row_blocks_of(m.data(), n, depths);
+  std::vector<detail::RowOperand<T>> operands;
   for (size_t q = 0; q < parts.size(); ++q)
     operands.push_back({parts[q].value().data(), parts[q].dim(1), &blocks[q]});
   Tensor<T> out = row_invariant_blocks<T>(Shape{rows, n}, std::move(operands));

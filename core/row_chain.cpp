@@ -88,14 +88,12 @@ Variable<T> RowChain<T>::run() const {
     if (!stages_[s].weight.defined()) continue;
     const Tensor<T>& m = stages_[s].weight.value();
     const int64_t n = m.dim(1);
+    std::vector<int64_t> depths{m.dim(0)};
     if (s == 0) {
-      for (int64_t at = 0; const Variable<T>& p : parts_) {
-        weights[s].emplace_back(m.data() + at * n, n, p.dim(1), n);
-        at += p.dim(1);
-      }
-    } else {
-      weights[s].emplace_back(m.data(), n, m.dim(0), n);
+      depths.clear();
+      for (const Variable<T>& p : parts_) depths.push_back(p.dim(1));
     }
+    weights[s] = detail::row_blocks_of(m.data(), n, depths);
   }
   // Tiles of about 32 KiB of the widest stage's rows (a stage's input and output tiles stay in
   // L1/L2; at 16 KiB the 32-channel layers of a 3200-node batch ran 4% slower than op by op),

@@ -30,6 +30,20 @@ struct PaddedWeights {
   PaddedWeights(const T* source, int64_t ld, int64_t depth, int64_t cols, bool adjoint = false);
 };
 
+// w [sum of depths, cols] (row-major) split into consecutive blocks of depths[0], depths[1], ...
+// rows, each padded: the weights of [x_1, ..., x_p] w as the p terms x_q w_q.
+template <class T>
+std::vector<PaddedWeights<T>> row_blocks_of(const T* w, int64_t cols,
+                                            const std::vector<int64_t>& depths) {
+  std::vector<PaddedWeights<T>> blocks;
+  blocks.reserve(depths.size());
+  for (int64_t at = 0; const int64_t depth : depths) {
+    blocks.emplace_back(w + at * cols, cols, depth, cols);
+    at += depth;
+  }
+  return blocks;
+}
+
 // One term x w of a product: x (rows x depth, leading dimension ldx) and w padded.
 template <class T>
 struct RowOperand {
