@@ -19,17 +19,42 @@ AxisSplit split_at(const Shape& s, int axis) {
   return p;
 }
 
+// Pairwise summation of x[0, n) (NumPy's scheme): halves split on a multiple of kLanes down to
+// leaves of at most kLeaf elements; a leaf runs kLanes running sums (element i into sum i mod
+// kLanes), folded 16 -> 8 -> 4 -> 2 -> 1, then adds its last n mod kLanes elements in order.
+// The rounding error grows with log n instead of n (a sum of one large element and many small
+// ones keeps the small ones), and the lanes vectorise without reassociation: the order is the
+// source's, so the bits are the same in every build and at every thread count.
+template <class T>
+T pairwise_sum(const T* x, int64_t n) {
+  constexpr int64_t kLanes = 16, kLeaf = 256;
+  if (n > kLeaf) {
+    const int64_t half = (n / 2 + kLanes - 1) / kLanes * kLanes;
+    return pairwise_sum(x, half) + pairwise_sum(x + half, n - half);
+  }
+  T total(0);
+  int64_t i = 0;
+  if (n >= kLanes) {
+    T lane[kLanes];
+    for (int64_t j = 0; j < kLanes; ++j) lane[j] = x[j];
+    for (i = kLanes; i + kLanes <= n; i += kLanes)
+      for (int64_t j = 0; j < kLanes; ++j) lane[j] += x[i + j];
+    for (int64_t width = kLanes / 2; width > 0; width /= 2)
+      for (int64_t j = 0; j < width; ++j) lane[j] += lane[j + width];
+    total = lane[0];
+  }
+  for (; i < n; ++i) total += x[i];
+  return total;
+}
+
 template <class T>
 Variable<T> reduce_all(const Variable<T>& a, bool average) {
   const Tensor<T>& x = a.value();
-  // A fixed split into blocks, summed in block order: the same bits at any thread count.
+  // A fixed split into blocks, each summed pairwise, the blocks' sums added in block order: the
+  // same bits at any thread count.
   T total = parallel_reduce(
       x.numel(), kElementsPerBlock, T(0),
-      [&x](int64_t begin, int64_t end) {
-        T part(0);
-        for (int64_t i = begin; i < end; ++i) part += x[i];
-        return part;
-      },
+      [&x](int64_t begin, int64_t end) { return pairwise_sum(x.data() + begin, end - begin); },
       [](T a, T b) { return a + b; });
   const real_t<T> scale = average ? real_t<T>(1) / static_cast<real_t<T>>(x.numel()) : 1;
   if (average) total *= scale;  // the mean of no elements is NaN, as in PyTorch
