@@ -9,6 +9,7 @@
 
 #include "cvgnn/core/random.h"
 #include "cvgnn/core/tensor.h"
+#include "cvgnn/core/thread_pool.h"
 
 namespace cvgnn::testing {
 
@@ -29,6 +30,12 @@ int64_t differing_elements(const core::Tensor<T>& a, const core::Tensor<T>& b) {
     n += std::memcmp(a.data() + i, b.data() + i, sizeof(T)) != 0;
   return n;
 }
+
+// Restores the library's thread count when a test that sets it ends (also on a failed REQUIRE).
+struct ThreadCountGuard {
+  int saved = core::num_threads();
+  ~ThreadCountGuard() { core::set_num_threads(saved); }
+};
 
 }  // namespace cvgnn::testing
 

@@ -19,11 +19,6 @@ using core::Variable;
 
 namespace {
 
-struct ThreadCountGuard {
-  int saved = core::num_threads();
-  ~ThreadCountGuard() { core::set_num_threads(saved); }
-};
-
 // Pairwise summation of n terms errs by at most about (sequential adds per leaf lane + lane
 // folds + levels) eps sum |x_i| (16 + 4 + log2(n / 256)); a sequential sum's bound is n eps
 // sum |x_i|. The test allows (24 + log2 n) eps sum |x_i|.
@@ -104,7 +99,7 @@ TEST_CASE("sum of an empty tensor is 0 and its mean NaN", "[reduce]") {
 }
 
 TEST_CASE("sum and mean give the same bits at 1, 2 and 3 threads", "[reduce][thread_pool]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9302);
   for (int trial = 0; trial < 8; ++trial) {
     const int64_t n = 32768 + int64_t(gen.below(200000));

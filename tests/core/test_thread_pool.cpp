@@ -21,16 +21,8 @@
 
 using namespace cvgnn;
 
-namespace {
-// Restores the thread count a test changed.
-struct ThreadCountGuard {
-  int saved = core::num_threads();
-  ~ThreadCountGuard() { core::set_num_threads(saved); }
-};
-}  // namespace
-
 TEST_CASE("parallel_for covers every index exactly once in fixed blocks", "[thread_pool]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9101);
   for (int threads : {1, 2, 3, 5, 9}) {  // 9: more shares than fit on the stack
     core::set_num_threads(threads);
@@ -58,7 +50,7 @@ TEST_CASE("a held-up block does not hold up the rest of its thread's share", "[t
   // Each task starts on its own contiguous share of the blocks; the others take what is left of
   // it. Block 0 (the caller's share) waits until some other block of that share has run: only a
   // thread taking over the share can run it while block 0 waits (else this times out).
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   for (int threads : {2, 3}) {
     core::set_num_threads(threads);
     const int64_t blocks = 64;
@@ -81,7 +73,7 @@ TEST_CASE("a held-up block does not hold up the rest of its thread's share", "[t
 }
 
 TEST_CASE("parallel_reduce gives the same bits at 1, 2 and 3 threads", "[thread_pool]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9102);
   for (int trial = 0; trial < 20; ++trial) {
     const int64_t n = int64_t(gen.below(200000));
@@ -106,7 +98,7 @@ TEST_CASE("parallel_reduce gives the same bits at 1, 2 and 3 threads", "[thread_
 }
 
 TEST_CASE("nested parallel_for runs inline and completes", "[thread_pool]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   core::set_num_threads(2);
   std::vector<int64_t> sums(64, 0);
   core::parallel_for(64, 1, [&](int64_t begin, int64_t end) {
@@ -126,7 +118,7 @@ TEST_CASE("nested parallel_for runs inline and completes", "[thread_pool]") {
 }
 
 TEST_CASE("an exception in a block reaches the caller, the lowest block's first", "[thread_pool]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   for (int threads : {1, 2}) {
     core::set_num_threads(threads);
     try {
@@ -150,7 +142,7 @@ TEST_CASE("an exception in a block reaches the caller, the lowest block's first"
 }
 
 TEST_CASE("thread counts are validated", "[thread_pool]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   REQUIRE_THROWS_WITH(core::set_num_threads(0), Catch::Contains("not a thread count"));
   REQUIRE_THROWS_WITH(core::set_num_threads(-3), Catch::Contains("not a thread count"));
   REQUIRE_THROWS_WITH(core::set_num_threads(core::kMaxThreads + 1),
@@ -188,7 +180,7 @@ TEST_CASE("broadcast ops and their gradient sums are right and the same at 1, 2 
   // y = a + bias + col * row over [N, C]; L = sum(y * w). Then grad_bias[j] = sum_i w[i, j],
   // grad_col[i] = sum_j w[i, j] row[j], grad_row[j] = sum_i w[i, j] col[i]. N reaches several
   // of sum_to's fixed chunks (32768 elements) and of the elementwise blocks.
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9107);
   for (int trial = 0; trial < 24; ++trial) {
     const int64_t n = trial == 0 ? 0 : trial == 1 ? 1 : int64_t(gen.below(9000));
@@ -265,7 +257,7 @@ TEST_CASE("three-axis broadcasts are right and the same at 1, 2 and 3 threads",
           "[thread_pool][broadcast]") {
   // y = x * s + t with x [B, N, C], s [B, 1, C], t [1, N, 1]: rows over two outer axes, split
   // into blocks that start mid-way through the outer index (the odometer's seek).
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9109);
   for (int trial = 0; trial < 12; ++trial) {
     const int64_t batch = 1 + int64_t(gen.below(5)), n = int64_t(gen.below(3000)),

@@ -25,11 +25,6 @@ using graph::Graph;
 
 namespace {
 
-struct ThreadCountGuard {
-  int saved = core::num_threads();
-  ~ThreadCountGuard() { core::set_num_threads(saved); }
-};
-
 // The raw bytes of a run's tensors, concatenated.
 struct Bits {
   std::vector<unsigned char> bytes;
@@ -153,7 +148,7 @@ Bits run_kernels(const Graph& g, const Tensor<cfloat>& x, const Tensor<float>& r
 }  // namespace
 
 TEST_CASE("kernels give the same bits at 1, 2 and 3 threads", "[threads][determinism]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9201);
   const auto mixed = graph::RotationOrders::parse("4x0+20x1+4x-1+4x2");
   for (int trial = 0; trial < 8; ++trial) {
@@ -184,7 +179,7 @@ TEST_CASE("kernels give the same bits at 1, 2 and 3 threads", "[threads][determi
 }
 
 TEST_CASE("radius_graph gives the same edges at 1, 2 and 3 threads", "[threads][determinism]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 9202);
   for (int trial = 0; trial < 6; ++trial) {
     const int64_t n = trial == 0 ? 0 : int64_t(gen.below(20000));

@@ -23,11 +23,6 @@ using namespace cvgnn::sim;
 
 namespace {
 
-struct ThreadCountGuard {
-  int saved = core::num_threads();
-  ~ThreadCountGuard() { core::set_num_threads(saved); }
-};
-
 // Minibatches of 32 graphs of 100 agents (3200 nodes, width 16): every GEMM, aggregation and
 // activation of the forward and backward pass runs in several blocks.
 DaggerConfig split_config(const std::string& arch) {
@@ -83,7 +78,7 @@ bool same_bits(const core::Tensor<T>& a, const core::Tensor<T>& b) {
 
 TEST_CASE("the controller and the features: several blocks, any thread count, any edge order",
           "[threads][sim]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 7101);
   // 5000 agents (three blocks of 2048) at about 10 neighbours each, some closer than the floor.
   const int64_t n = 5000;
@@ -177,7 +172,7 @@ TEST_CASE("the controller and the features: several blocks, any thread count, an
 }
 
 TEST_CASE("DAgger training gives bit-identical weights at 1 and 2 threads", "[threads][training]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   for (const std::string arch : {"invariant", "baseline"}) {
     INFO(arch);
     std::vector<std::vector<double>> weights;
@@ -194,7 +189,7 @@ TEST_CASE("DAgger training gives bit-identical weights at 1 and 2 threads", "[th
 }
 
 TEST_CASE("evaluation summaries are bit-identical at 1 and 2 threads", "[threads][evaluation]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   core::set_num_threads(1);
   DaggerConfig c = split_config("invariant");
   c.episodes = 1;
@@ -271,7 +266,7 @@ TEST_CASE("every subcommand takes a validated --threads", "[threads][cli]") {
 
 TEST_CASE("Swarm::step: several blocks, the same state at any thread count, the lowest bad agent",
           "[threads][sim][swarm]") {
-  ThreadCountGuard guard;
+  cvgnn::testing::ThreadCountGuard guard;
   CVGNN_PROPERTY_GENERATOR(gen, 7103);
   // 20 000 agents: three blocks of Swarm::step's 8192.
   const int64_t n = 20000;
