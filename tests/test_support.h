@@ -32,9 +32,8 @@ int64_t differing_elements(const core::Tensor<T>& a, const core::Tensor<T>& b) {
 }
 
 // Restores the library's thread count when a test that sets it ends (also on a failed REQUIRE).
-struct ThreadCountGuard {
-  int saved = core::num_threads();
-  ~ThreadCountGuard() { core::set_num_threads(saved); }
+struct ThreadCountGuard : core::ScopedThreadCount {
+  ThreadCountGuard() : core::ScopedThreadCount(core::num_threads()) {}
 };
 
 }  // namespace cvgnn::testing
