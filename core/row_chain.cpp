@@ -88,11 +88,11 @@ Variable<T> RowChain<T>::run() const {
     if (!stages_[s].weight.defined()) continue;
     const Tensor<T>& m = stages_[s].weight.value();
     const int64_t n = m.dim(1);
-    std::vector<int64_t> depths{m.dim(0)};
-    if (s == 0) {
-      depths.clear();
+    std::vector<int64_t> depths;
+    if (s == 0)
       for (const Variable<T>& p : parts_) depths.push_back(p.dim(1));
-    }
+    else
+      depths.push_back(m.dim(0));
     weights[s] = detail::row_blocks_of(m.data(), n, depths);
   }
   // Tiles of about 32 KiB of the widest stage's rows (a stage's input and output tiles stay in
