@@ -24,15 +24,31 @@ NodeBase::~NodeBase() {
 }
 
 template <class T>
+void Node<T>::pin_grad() {
+  grad_pinned_ = true;
+}
+
+template <class T>
+Tensor<T>& Node<T>::grad_to_overwrite() {
+  if (!grad_pinned_ || grad.shape() != value.shape()) {
+    if (grad_pinned_ && grad.numel() > 0) retired_grads_.push_back(std::move(grad));
+    grad = Tensor<T>::uninitialized(value.shape());
+  }
+  grad_defined = true;
+  return grad;
+}
+
+template <class T>
 void Node<T>::accumulate_grad(Tensor<T>&& g) {
   if (g.shape() != value.shape())
     throw Error("backward: gradient of shape " + g.shape().to_string() +
                 " does not match value of shape " + value.shape().to_string());
-  if (!grad_defined) {
+  if (!grad_defined && !grad_pinned_) {
     grad = std::move(g);
     grad_defined = true;
     return;
   }
+  if (!grad_defined) return accumulate_grad(static_cast<const Tensor<T>&>(g));  // into the pin
   T* dst = grad.data();
   const T* src = g.data();
   parallel_elementwise(grad.numel(), [&](int64_t i) { dst[i] += src[i]; });
@@ -42,10 +58,7 @@ template <class T>
 void Node<T>::accumulate_grad(const Tensor<T>& g) {
   if (g.shape() != value.shape()) return accumulate_grad(Tensor<T>(g));  // throws the mismatch
   const bool first = !grad_defined;
-  if (first) {  // a copy made on the pool (Tensor's copy is one memcpy on this thread)
-    grad = Tensor<T>::uninitialized(g.shape());
-    grad_defined = true;
-  }
+  if (first) grad_to_overwrite();  // copied on the pool (Tensor's copy is one memcpy here)
   T* dst = grad.data();
   const T* src = g.data();
   if (first)
@@ -64,10 +77,7 @@ void Node<T>::accumulate_grad_columns(int64_t begin, const Tensor<T>& g) {
                 value.shape().to_string());
   const int64_t rows = value.dim(0), cols = value.dim(1);
   const bool first = !grad_defined;
-  if (first) {
-    grad = Tensor<T>::uninitialized(value.shape());
-    grad_defined = true;
-  }
+  if (first) grad_to_overwrite();
   T* dst = grad.data();
   const T* src = g.data();
   const int64_t grain = std::max<int64_t>(1, kElementsPerBlock / std::max<int64_t>(cols, 1));

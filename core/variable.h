@@ -48,6 +48,13 @@ class Node final : public NodeBase {
   bool grad_defined = false;
   BackwardFn backward_fn;
 
+  // Shares the gradient's buffer with a view outside the engine (a NumPy array): from then on
+  // the node never frees or moves that buffer while it lives. Forgetting the gradient
+  // (release_grad, zero_grad) only marks it undefined, and the next gradient is written into the
+  // same buffer, so a live view reads the current gradient or the last one, never freed memory.
+  void pin_grad();
+  bool grad_pinned() const { return grad_pinned_; }
+
   // Adds g (same shape as value) into this node's gradient.
   void accumulate_grad(Tensor<T>&& g);
   void accumulate_grad(const Tensor<T>& g);
@@ -66,9 +73,18 @@ class Node final : public NodeBase {
     parents.clear();
   }
   void release_grad() override {
-    grad = Tensor<T>();
+    if (!grad_pinned_) grad = Tensor<T>();
     grad_defined = false;
   }
+
+ private:
+  // The buffer a first gradient is written into (every element is overwritten): the pinned
+  // buffer when it fits value's shape, else a new one (a pinned buffer that no longer fits is
+  // kept in retired_grads_ until the node dies).
+  Tensor<T>& grad_to_overwrite();
+
+  bool grad_pinned_ = false;
+  std::vector<Tensor<T>> retired_grads_;
 };
 
 template <class T>

@@ -1,4 +1,5 @@
 // The reverse-mode machinery: accumulation, graph freeing, no-grad mode, detach, deep chains.
+#include <cmath>
 #include <memory>
 
 #include "cvgnn/core/ops.h"
@@ -189,4 +190,63 @@ TEST_CASE("column slices of one tensor fill its gradient, used whole or not",
       wrong += x.grad()[i] != std::conj(expected[size_t(i)]);
     CHECK(wrong == 0);
   }
+}
+
+TEST_CASE("a pinned gradient buffer is never freed or moved while its node lives",
+          "[autodiff][pin]") {
+  // What a NumPy view of .grad relies on (python/src/core.cpp): every way a gradient arrives
+  // (moved in, copied in, column slices) and every way it is forgotten (zero_grad, a backward
+  // that frees non-leaf gradients) keeps the pinned buffer, and each new gradient is written
+  // into it whole. The unpinned engine moves and frees buffers as before.
+  CVGNN_PROPERTY_GENERATOR(gen, 907);
+  for (int trial = 0; trial < 100; ++trial) {
+    const int64_t rows = 1 + int64_t(gen.below(40)), cols = 1 + int64_t(gen.below(6));
+    INFO("trial " << trial << ": [" << rows << ", " << cols << "]");
+    Variable<cdouble> x(Tensor<cdouble>::randn({rows, cols}, gen), true);
+    Variable<cdouble> w(Tensor<cdouble>::randn({rows, cols}, gen));
+    auto loss_of = [&](int form) {
+      switch (form) {
+        case 0:
+          return real(sum(x * w));  // moved in
+        case 1:
+          return real(sum(x * w)) + real(sum(x * w));  // moved, then added
+        default:
+          return real(sum(slice_columns(x, 0, cols) * w));  // column slices
+      }
+    };
+    loss_of(0).backward();
+    Node<cdouble>* node = x.node();
+    node->pin_grad();
+    const cdouble* buffer = x.grad().data();
+    for (int step = 0; step < 6; ++step) {
+      x.zero_grad();
+      CHECK_FALSE(x.has_grad());
+      CHECK(node->grad.data() == buffer);  // kept, not freed
+      const int form = int(gen.below(3));
+      loss_of(form).backward();
+      REQUIRE(x.has_grad());
+      CHECK(x.grad().data() == buffer);  // the new gradient written into it
+      int64_t wrong = 0;
+      const cdouble factor = form == 1 ? 2.0 : 1.0;
+      for (int64_t i = 0; i < rows * cols; ++i)
+        wrong += x.grad()[i] != factor * std::conj(w.value()[i]);
+      CHECK(wrong == 0);
+    }
+    // A value whose shape changes gets a new buffer; the pinned one stays allocated.
+    x.zero_grad();
+    x.mutable_value() = Tensor<cdouble>::randn({rows + 1, cols}, gen);
+    w = Variable<cdouble>(Tensor<cdouble>::randn({rows + 1, cols}, gen));
+    real(sum(x * w)).backward();
+    CHECK(x.grad().shape() == Shape{rows + 1, cols});
+    CHECK(x.grad().data() != buffer);
+    // Reading the old buffer is a use after free unless it is still held (ASan, make test-asan).
+    double sum_of_old = 0;
+    for (int64_t i = 0; i < rows * cols; ++i) sum_of_old += std::abs(buffer[i]);
+    CHECK(std::isfinite(sum_of_old));
+  }
+  // Unpinned: zero_grad frees the buffer (no memory is held for gradients nobody views).
+  Variable<double> y(Tensor<double>::ones({64}), true);
+  sum(y * y).backward();
+  y.zero_grad();
+  CHECK(y.node()->grad.numel() == 0);
 }
