@@ -55,12 +55,36 @@ void gather_grads(const std::vector<Parameter<R>>& parameters, double* out) {
 
 // ---- Optimizer -----------------------------------------------------------------------------
 
+namespace {
+
+void require_learning_rate(double lr) {
+  if (!(lr > 0) || !std::isfinite(lr))
+    throw core::Error("optimizer: learning rate must be positive and finite, got " +
+                      std::to_string(lr));
+}
+
+// torch.optim's checks: a hyperparameter outside [lo, hi) (or NaN) is refused by name.
+void require_hyperparameter(const char* optimizer, const char* name, double value, double lo,
+                            double hi, bool hi_included = true) {
+  const bool ok = value >= lo && (hi_included ? value <= hi : value < hi) && std::isfinite(value);
+  if (!ok)
+    throw core::Error(std::string(optimizer) + ": " + name + " must be in [" + std::to_string(lo) +
+                      ", " + std::to_string(hi) + (hi_included ? "]" : ")") + ", got " +
+                      std::to_string(value));
+}
+
+}  // namespace
+
 template <class R>
 Optimizer<R>::Optimizer(std::vector<Parameter<R>> parameters, double learning_rate)
     : parameters_(std::move(parameters)), learning_rate_(learning_rate) {
-  if (!(learning_rate > 0) || !std::isfinite(learning_rate))
-    throw core::Error("optimizer: learning rate must be positive and finite, got " +
-                      std::to_string(learning_rate));
+  require_learning_rate(learning_rate);
+}
+
+template <class R>
+void Optimizer<R>::set_learning_rate(double lr) {
+  require_learning_rate(lr);
+  learning_rate_ = lr;
 }
 
 template <class R>
@@ -82,6 +106,10 @@ void Optimizer<R>::zero_grad() {
 template <class R>
 Adam<R>::Adam(std::vector<Parameter<R>> parameters, AdamOptions<R> options)
     : Optimizer<R>(std::move(parameters), options.learning_rate), options_(options) {
+  require_hyperparameter("Adam", "beta1", options.beta1, 0.0, 1.0, false);
+  require_hyperparameter("Adam", "beta2", options.beta2, 0.0, 1.0, false);
+  require_hyperparameter("Adam", "eps", options.eps, 0.0, 1.0);
+  require_hyperparameter("Adam", "weight_decay", options.weight_decay, 0.0, 1e6);
   for_each_real_view(this->parameters(), [&](std::size_t, R*, const R*, int64_t n) {
     m_.emplace_back(n, R(0));
     v_.emplace_back(n, R(0));
@@ -135,7 +163,8 @@ SGD<R>::SGD(std::vector<Parameter<R>> parameters, double learning_rate, double m
     : Optimizer<R>(std::move(parameters), learning_rate),
       momentum_(momentum),
       weight_decay_(weight_decay) {
-  if (momentum < 0) throw core::Error("SGD: momentum must be >= 0");
+  require_hyperparameter("SGD", "momentum", momentum, 0.0, 1e6);
+  require_hyperparameter("SGD", "weight_decay", weight_decay, 0.0, 1e6);
   for_each_real_view(this->parameters(),
                      [&](std::size_t, R*, const R*, int64_t n) { buffers_.emplace_back(n, R(0)); });
 }

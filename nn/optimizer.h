@@ -21,7 +21,7 @@ class Optimizer {
   void zero_grad();
 
   double learning_rate() const { return learning_rate_; }
-  void set_learning_rate(double lr) { learning_rate_ = lr; }
+  void set_learning_rate(double lr);  // positive and finite, else core::Error
   // Called before every step with the step number (from 1) and the base learning rate; its
   // result is the rate for that step.
   void set_schedule(std::function<double(int64_t step, double base_lr)> schedule) {
