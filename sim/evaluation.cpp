@@ -1,6 +1,7 @@
 #include "cvgnn/sim/evaluation.h"
 
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <iomanip>
 #include <nlohmann/json.hpp>
@@ -13,6 +14,10 @@ namespace cvgnn::sim {
 
 std::vector<uint64_t> test_seeds(uint64_t first_seed, int64_t episodes) {
   if (episodes < 0) throw core::Error("test_seeds: negative episode count");
+  // The seeds first_seed .. first_seed + episodes - 1 must not wrap around to 0.
+  if (episodes > 0 && static_cast<uint64_t>(episodes - 1) > UINT64_MAX - first_seed)
+    throw core::Error("test_seeds: " + std::to_string(episodes) + " episodes from seed " +
+                      std::to_string(first_seed) + " pass the largest seed, 2^64 - 1");
   std::vector<uint64_t> seeds(episodes);
   for (int64_t k = 0; k < episodes; ++k) seeds[k] = first_seed + static_cast<uint64_t>(k);
   return seeds;
