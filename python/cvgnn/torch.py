@@ -153,10 +153,14 @@ def module_from_model_file(path, precision=None):
     (and state_dict keys) are the file's; torch lists all convs before the activations, where
     cvgnn interleaves them, so match parameters by name.
     """
+    # The library reads and validates the file first, so a malformed one raises cvgnn.Error
+    # naming it; only then is its precision read here.
+    model, metadata = _cvgnn.load_model_file(path, precision or "float64")
     if precision is None:
-        with open(path) as f:
+        with open(path, encoding="utf-8") as f:
             precision = json.load(f).get("precision", "float32")
-    model, metadata = _cvgnn.load_model_file(path, precision)
+        if precision != "float64":
+            model, metadata = _cvgnn.load_model_file(path, precision)
     named = {name: _torch.from_numpy(p.numpy()) for name, p in model.named_parameters()}
     spec = model.spec
     if spec["arch"] not in ("invariant", "baseline"):

@@ -184,6 +184,49 @@ py::array_t<T> vector_view(const std::vector<T>& v, py::handle owner) {
   return a;
 }
 
+// ---- argument ranges ---------------------------------------------------------------------------
+
+// `fn`: argument `arg` must be in [lo, hi] (ValueError otherwise). The ranges are the command
+// line's (docs/reliability.md), so a Python call accepts exactly what `cvgnn` accepts.
+inline void require_range(const char* fn, const char* arg, int64_t value, int64_t lo, int64_t hi) {
+  if (value < lo || value > hi)
+    throw py::value_error(std::string(fn) + ": " + arg + " must be in [" + std::to_string(lo) +
+                          ", " + std::to_string(hi) + "], got " + std::to_string(value));
+}
+// `fn`: argument `arg` must be finite and in (0, hi].
+inline void require_positive(const char* fn, const char* arg, double value, double hi) {
+  if (!(value > 0.0 && value <= hi))
+    throw py::value_error(std::string(fn) + ": " + arg + " must be a number in (0, " +
+                          py::repr(py::float_(hi)).cast<std::string>() + "], got " +
+                          py::repr(py::float_(value)).cast<std::string>());
+}
+
+// ---- paths -------------------------------------------------------------------------------------
+
+// A file-system path argument: a str or an os.PathLike (pathlib.Path) whose path is a str. A NUL
+// byte is a ValueError: the C++ side would cut the path there and open another file.
+struct FilePath {
+  std::string value;
+  bool empty() const { return value.empty(); }
+};
+
+inline FilePath file_path(py::handle obj, const char* what = "path") {
+  py::object fs = py::reinterpret_steal<py::object>(PyOS_FSPath(obj.ptr()));
+  if (!fs) {
+    PyErr_Clear();
+    throw py::type_error(std::string(what) + " must be a str or os.PathLike, got " +
+                         py::repr(obj).cast<std::string>());
+  }
+  if (!py::isinstance<py::str>(fs))
+    throw py::type_error(std::string(what) + " must be a str path, got bytes " +
+                         py::repr(fs).cast<std::string>());
+  FilePath p{fs.cast<std::string>()};
+  if (p.value.find('\0') != std::string::npos)
+    throw py::value_error(std::string(what) +
+                          " contains a NUL byte: " + py::repr(fs).cast<std::string>());
+  return p;
+}
+
 // ---- Variables ---------------------------------------------------------------------------------
 
 // cvgnn.Variable: a handle to an autodiff node of any of the four element types.
@@ -227,3 +270,20 @@ auto without_gil(F&& body) {
 }
 
 }  // namespace cvgnn::python
+
+namespace pybind11::detail {
+template <>
+struct type_caster<cvgnn::python::FilePath> {
+  PYBIND11_TYPE_CASTER(cvgnn::python::FilePath, const_name("os.PathLike"));
+  bool load(handle src, bool) {
+    if (!PyUnicode_Check(src.ptr()) && !PyObject_HasAttrString(src.ptr(), "__fspath__"))
+      return false;  // not a path: overload resolution goes on (and reports the signature)
+    value = cvgnn::python::file_path(src);
+    return true;
+  }
+  static handle cast(const cvgnn::python::FilePath& p, return_value_policy, handle) {
+    return PyUnicode_DecodeFSDefaultAndSize(p.value.data(),
+                                            static_cast<Py_ssize_t>(p.value.size()));
+  }
+};
+}  // namespace pybind11::detail

@@ -7,6 +7,7 @@
 #include <cvgnn/nn/loss.h>
 
 #include "bindings.h"
+#include "exclusive_use.h"
 
 namespace cvgnn::python {
 
@@ -53,7 +54,9 @@ A node of cvgnn's reverse-mode autodiff graph (float32, float64, complex64 or co
 
 Variable(value, requires_grad=False) copies `value` (a NumPy array) once. `.value` and `.grad`
 are NumPy views of the node's tensors (no copy; writing into `.value` changes the Variable).
-Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
+A `.grad` view stays valid for as long as it lives: zero_grad marks the gradient as gone (`.grad`
+is then None) but keeps its buffer, which the next backward overwrites, so an old view reads the
+Variable's latest gradient. Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
       .def(py::init(&variable_from), py::arg("value"), py::arg("requires_grad") = false)
       .def_property_readonly(
           "value",
@@ -69,6 +72,8 @@ Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
             return std::visit(
                 [&](const auto& x) -> py::object {
                   if (!x.has_grad()) return py::none();
+                  // The view must never outlive the buffer: the node keeps it from now on.
+                  x.node()->pin_grad();
                   return view_numpy(x.grad(), self);
                 },
                 pv.v);
@@ -116,11 +121,13 @@ Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
                   using T = typename std::decay_t<decltype(x.value())>::value_type;
                   if (seed.is_none()) {
                     py::gil_scoped_release release;
+                    std::unique_lock graphs(autodiff_mutex());
                     x.backward(retain_graph);
                   } else {
                     const std::vector<int64_t> dims = x.shape().to_vector();
                     core::Tensor<T> s = to_tensor<T>(seed, "backward seed", dims);
                     py::gil_scoped_release release;
+                    std::unique_lock graphs(autodiff_mutex());
                     x.backward(s, retain_graph);
                   }
                 },
@@ -129,7 +136,12 @@ Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
           py::arg("seed") = py::none(), py::arg("retain_graph") = false,
           "Backward pass. Without a seed the Variable must be a real one-element loss; with one "
           "(an array of the Variable's shape and dtype: dL/dRe + i dL/dIm) any Variable.")
-      .def("zero_grad", [](PyVariable& pv) { std::visit([](auto& x) { x.zero_grad(); }, pv.v); })
+      .def("zero_grad",
+           [](PyVariable& pv) {
+             py::gil_scoped_release release;
+             std::unique_lock graphs(autodiff_mutex());
+             std::visit([](auto& x) { x.zero_grad(); }, pv.v);
+           })
       .def("retain_grad",
            [](PyVariable& pv) { std::visit([](auto& x) { x.retain_grad(); }, pv.v); })
       .def("detach",

@@ -2,7 +2,9 @@
 // models (float32 and float64) and their layers, model specs, the architecture registry, model
 // files of any registered architecture, the per-agent runtime of any chain model, optimizers and
 // a training step. The toolkit's equivariant layers and Sequential are in toolkit.cpp.
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <map>
 
 #include <cvgnn/core/error.h>
@@ -13,6 +15,7 @@
 #include <cvgnn/nn/models.h>
 #include <cvgnn/nn/optimizer.h>
 
+#include "exclusive_use.h"
 #include "nn_bindings.h"
 
 namespace cvgnn::python {
@@ -177,6 +180,31 @@ void adopt_parameters(M& scratch, const py::list& params) {
   }
 }
 
+// A training step with an optimizer that holds none of the model's parameters would change
+// nothing and report a falling loss never: refused.
+template <class R>
+void require_optimizer_of(const nn::Module<R>& model, const nn::Optimizer<R>& opt,
+                          const char* what) {
+  auto node_of = [](const nn::Parameter<R>& p) {
+    return std::visit([](const auto& v) -> const void* { return v.node(); }, p);
+  };
+  std::vector<const void*> own;
+  for (const auto& p : opt.parameters()) own.push_back(node_of(p));
+  for (const auto& p : model.parameters())
+    if (std::find(own.begin(), own.end(), node_of(p)) != own.end()) return;
+  throw py::value_error(std::string(what) +
+                        ": the optimizer holds none of this model's parameters (build it from "
+                        "this model: cvgnn.Adam(model, ...))");
+}
+
+// The model and the optimizer held for a whole training call (ExclusiveUse).
+struct TrainingUse {
+  TrainingUse(const void* model, const void* optimizer, const char* call)
+      : model_use(model, "model", call, Access::Write),
+        optimizer_use(optimizer, "Optimizer", call, Access::Write) {}
+  ExclusiveUse model_use, optimizer_use;
+};
+
 template <class T, class M>
 double train_step(const M& model, nn::Optimizer<core::real_t<T>>& opt, core::Tensor<T> x,
                   const graph::Graph& g, core::Tensor<T> target) {
@@ -215,16 +243,23 @@ void bind_module(py::module_& m, const std::string& suffix) {
              return out;
            })
       .def_property_readonly("parameter_count", &M::parameter_count)
-      .def("zero_grad", &M::zero_grad)
+      .def("zero_grad",
+           [](M& self) {
+             ExclusiveUse use(&self, "model", "zero_grad", Access::Write);
+             py::gil_scoped_release release;
+             std::unique_lock graphs(autodiff_mutex());
+             self.zero_grad();
+           })
       .def("train", &M::train, py::arg("on") = true)
       .def("eval", &M::eval)
       .def_property_readonly("is_training", &M::is_training)
       .def_property_readonly("precision", [](const M&) { return precision_name<R>(); })
       .def(
           "load_parameters",
-          [](M& self, const std::string& path) {
+          [](M& self, const FilePath& path) {
+            ExclusiveUse use(&self, "model", "load_parameters", Access::Write);
             py::gil_scoped_release release;
-            nn::load_parameters<R>(self, path);
+            nn::load_parameters<R>(self, path.value);
           },
           py::arg("path"),
           "Copies the parameters of a model file into this module (names, dtypes and shapes must "
@@ -262,6 +297,7 @@ double graph_model_train_step(const nn::GraphModel<R>& model, nn::Optimizer<R>& 
     core::Tensor<T> xt = to_tensor<T>(x, "x", {g.num_nodes(), s.in});
     core::Tensor<T> yt = to_tensor<T>(target, "target", {g.num_nodes(), s.out});
     py::gil_scoped_release release;
+    std::shared_lock graphs(autodiff_mutex());
     return train_step<T>(model, o, std::move(xt), g, std::move(yt));
   };
   return model.complex_features() ? run(std::complex<R>{}) : run(R{});
@@ -306,8 +342,10 @@ features, model files, a training step and, for chains of layers, the per-agent 
           "train_step",
           [](const G& g, PyOptimizer& opt, py::handle x, const graph::Graph& graph,
              py::handle target) {
-            return graph_model_train_step<R>(g, optimizer_of<R>(opt, "train_step"), x, graph,
-                                             target);
+            nn::Optimizer<R>& o = optimizer_of<R>(opt, "train_step");
+            require_optimizer_of<R>(g, o, "train_step");
+            const TrainingUse use(static_cast<const nn::Module<R>*>(&g), &opt, "train_step");
+            return graph_model_train_step<R>(g, o, x, graph, target);
           },
           py::arg("optimizer"), py::arg("x"), py::arg("graph"), py::arg("target"),
           "One training step in C++: zero_grad, forward, loss (mean squared modulus for complex "
@@ -318,10 +356,13 @@ features, model files, a training step and, for chains of layers, the per-agent 
           [](const G& g, PyOptimizer& opt, py::handle x, const graph::Graph& graph,
              py::handle target, int64_t iterations) {
             nn::Optimizer<R>& o = optimizer_of<R>(opt, "_train_step_loop");
+            require_optimizer_of<R>(g, o, "_train_step_loop");
+            const TrainingUse use(static_cast<const nn::Module<R>*>(&g), &opt, "_train_step_loop");
             auto loop = [&](auto t) {
               using T = decltype(t);
               core::Tensor<T> xt = to_tensor<T>(x, "x"), yt = to_tensor<T>(target, "target");
               py::gil_scoped_release release;
+              std::shared_lock graphs(autodiff_mutex());
               const auto start = std::chrono::steady_clock::now();
               // Each step copies its inputs once, as a call from Python converts them once.
               for (int64_t k = 0; k < iterations; ++k) train_step<T>(g, o, xt, graph, yt);
@@ -335,10 +376,10 @@ features, model files, a training step and, for chains of layers, the per-agent 
           "Benchmark helper: `iterations` train_step calls in a C++ loop; returns the seconds")
       .def(
           "save",
-          [](const G& g, const std::string& path, py::handle metadata) {
+          [](const G& g, const FilePath& path, py::handle metadata) {
             nn::ModelMetadata meta = metadata_from(metadata);
             py::gil_scoped_release release;
-            nn::save_model<R>(g, path, meta);
+            nn::save_model<R>(g, path.value, meta);
           },
           py::arg("path"), py::arg("metadata") = py::none(),
           "Writes the model file (atomically); metadata: {name: number or string}")
@@ -581,7 +622,7 @@ void bind_nn(py::module_& m) {
       "(weights as the "
       "architecture initialises them from a spec)");
 
-  auto load_file = [](const std::string& path, const std::string& precision, py::handle in,
+  auto load_file = [](const FilePath& path, const std::string& precision, py::handle in,
                       py::handle out, py::handle complex_features, bool with_metadata) {
     const nn::ModelRequirements needs = requirements(in, out, complex_features);
     return by_precision(precision, [&](auto r) -> py::object {
@@ -589,7 +630,7 @@ void bind_nn(py::module_& m) {
       nn::ModelFile<R> file;
       {
         py::gil_scoped_release release;
-        file = nn::load_model_file<R>(path, needs);
+        file = nn::load_model_file<R>(path.value, needs);
       }
       py::object model = model_object<R>(std::move(file.model));
       if (!with_metadata) return model;
@@ -598,8 +639,8 @@ void bind_nn(py::module_& m) {
   };
   m.def(
       "load_model",
-      [load_file](const std::string& path, const std::string& precision, py::handle in,
-                  py::handle out, py::handle complex_features) {
+      [load_file](const FilePath& path, const std::string& precision, py::handle in, py::handle out,
+                  py::handle complex_features) {
         return load_file(path, precision, in, out, complex_features, false);
       },
       py::arg("path"), py::arg("precision") = "float32", py::kw_only(),
@@ -611,8 +652,8 @@ void bind_nn(py::module_& m) {
       "cvgnn.Error naming it.");
   m.def(
       "load_model_file",
-      [load_file](const std::string& path, const std::string& precision, py::handle in,
-                  py::handle out, py::handle complex_features) {
+      [load_file](const FilePath& path, const std::string& precision, py::handle in, py::handle out,
+                  py::handle complex_features) {
         return load_file(path, precision, in, out, complex_features, true);
       },
       py::arg("path"), py::arg("precision") = "float32", py::kw_only(),
@@ -645,17 +686,33 @@ void bind_nn(py::module_& m) {
   py::class_<PyOptimizer>(m, "Optimizer", "Base of the first-order optimizers (PyTorch semantics)")
       .def("step",
            [](PyOptimizer& o) {
+             ExclusiveUse use(&o, "Optimizer", "step", Access::Write);
              py::gil_scoped_release release;
+             std::unique_lock graphs(autodiff_mutex());
              o.visit([](auto& opt) { opt.step(); });
            })
-      .def("zero_grad", [](PyOptimizer& o) { o.visit([](auto& opt) { opt.zero_grad(); }); })
+      .def("zero_grad",
+           [](PyOptimizer& o) {
+             ExclusiveUse use(&o, "Optimizer", "zero_grad", Access::Write);
+             py::gil_scoped_release release;
+             std::unique_lock graphs(autodiff_mutex());
+             o.visit([](auto& opt) { opt.zero_grad(); });
+           })
       .def_property(
           "learning_rate",
-          [](PyOptimizer& o) { return o.visit([](auto& opt) { return opt.learning_rate(); }); },
-          [](PyOptimizer& o, double lr) { o.visit([&](auto& opt) { opt.set_learning_rate(lr); }); })
-      .def_property_readonly(
-          "steps_taken",
-          [](PyOptimizer& o) { return o.visit([](auto& opt) { return opt.steps_taken(); }); })
+          [](PyOptimizer& o) {
+            ExclusiveUse use(&o, "Optimizer", "learning_rate", Access::Read);
+            return o.visit([](auto& opt) { return opt.learning_rate(); });
+          },
+          [](PyOptimizer& o, double lr) {
+            ExclusiveUse use(&o, "Optimizer", "learning_rate", Access::Write);
+            o.visit([&](auto& opt) { opt.set_learning_rate(lr); });
+          })
+      .def_property_readonly("steps_taken",
+                             [](PyOptimizer& o) {
+                               ExclusiveUse use(&o, "Optimizer", "steps_taken", Access::Read);
+                               return o.visit([](auto& opt) { return opt.steps_taken(); });
+                             })
       .def_property_readonly(
           "precision",
           [](PyOptimizer& o) {
@@ -665,6 +722,7 @@ void bind_nn(py::module_& m) {
       .def(
           "state",
           [](PyOptimizer& o) {
+            ExclusiveUse use(&o, "Optimizer", "state", Access::Read);
             return o.visit([](auto& opt) {
               py::list out;
               for (auto v : opt.state()) out.append(vector_to_numpy(std::move(v)));
@@ -675,6 +733,7 @@ void bind_nn(py::module_& m) {
       .def(
           "load_state",
           [](PyOptimizer& o, const py::list& state, int64_t steps) {
+            ExclusiveUse use(&o, "Optimizer", "load_state", Access::Write);
             if (auto* p = std::get_if<std::unique_ptr<nn::Optimizer<float>>>(&o.opt)) {
               std::vector<std::vector<float>> s;
               for (auto a : state) s.push_back(to_vector<float>(a, "state buffer"));

@@ -12,6 +12,7 @@
 #include <sstream>
 
 #include <cvgnn/core/error.h>
+#include <cvgnn/core/thread_pool.h>
 #include <cvgnn/nn/model_file.h>
 #include <cvgnn/sim/dagger.h>
 #include <cvgnn/sim/evaluation.h>
@@ -25,12 +26,20 @@
 #include <cvgnn/sim/swarm.h>
 
 #include "bindings.h"
+#include "exclusive_use.h"
 
 namespace cvgnn::python {
 
 namespace {
 
 using sim::cdouble;
+
+// The command line's limits (sim/command_line.cpp, docs/reliability.md).
+constexpr int64_t kMaxSteps = 10'000'000;
+constexpr int64_t kMaxEvalEpisodes = 1'000'000;
+constexpr int64_t kMaxTrainEpisodes = 10'000'000;
+constexpr int64_t kMaxSweepTestEpisodes = 100'000;
+constexpr double kMaxActionScale = 1e6;
 
 // Applies keyword arguments to a config object's attributes; an unknown name is a TypeError.
 void apply_kwargs(py::object self, const py::kwargs& kwargs, const char* type) {
@@ -198,7 +207,7 @@ std::shared_ptr<sim::GnnPolicy> policy_from_model(const nn::GraphModel<float>& m
 Actor actor_from(py::handle obj, double action_scale) {
   Actor a;
   if (py::isinstance<py::str>(obj)) {
-    const std::string s = obj.cast<std::string>();
+    const std::string s = file_path(obj, "controller").value;
     if (s == "nominal" || s == "centralized" || s == "decentralized") {
       a.mode = controller_mode(s);
       a.name = s == "decentralized" ? "decentralized" : "nominal";
@@ -534,9 +543,9 @@ The array properties are read-only views.)doc")
 A trained model as a swarm policy: act(observation) returns each agent's acceleration in its own
 frame, action_scale * model output. GnnPolicy(path) loads a model file (its metadata sets the
 scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
-      .def(py::init([](const std::string& path) {
+      .def(py::init([](const FilePath& path) {
              py::gil_scoped_release release;
-             return std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path));
+             return std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path.value));
            }),
            py::arg("path"))
       .def(py::init([](const nn::GraphModel<float>& model, double scale) {
@@ -582,6 +591,8 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
       "rollout",
       [](py::handle controller, const sim::SwarmConfig& config, uint64_t seed, int64_t steps,
          bool record_trajectory, bool clip, bool record_min_distance, double action_scale) {
+        require_range("rollout", "steps", steps, 1, kMaxSteps);
+        require_positive("rollout", "action_scale", action_scale, kMaxActionScale);
         Actor a = actor_from(controller, action_scale);
         const sim::RolloutOptions o =
             rollout_options(steps, record_trajectory, clip, record_min_distance);
@@ -607,11 +618,16 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
   m.def(
       "evaluate",
       [](py::handle controller, const sim::SwarmConfig& env, int64_t episodes, py::object seeds,
-         uint64_t first_seed, int64_t steps, int threads, std::string out_dir, double action_scale,
-         bool record_min_distance) {
+         uint64_t first_seed, int64_t steps, int threads, const FilePath& out_dir,
+         double action_scale, bool record_min_distance) {
+        require_range("evaluate", "steps", steps, 1, kMaxSteps);
+        require_range("evaluate", "threads", threads, 1, core::kMaxThreads);
+        require_positive("evaluate", "action_scale", action_scale, kMaxActionScale);
+        if (seeds.is_none()) require_range("evaluate", "episodes", episodes, 1, kMaxEvalEpisodes);
         Actor a = actor_from(controller, action_scale);
         const std::vector<uint64_t> s = seeds.is_none() ? sim::test_seeds(first_seed, episodes)
                                                         : seeds.cast<std::vector<uint64_t>>();
+        if (s.empty()) throw py::value_error("evaluate: seeds is empty (need at least one)");
         const sim::RolloutOptions o = rollout_options(steps, false, true, record_min_distance);
         auto slot = std::make_shared<PythonErrorSlot>();
         sim::EvaluationRun run = run_released(slot, [&] {
@@ -632,7 +648,7 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
         });
         if (!out_dir.empty()) {
           py::gil_scoped_release release;
-          sim::write_evaluation(run, out_dir);
+          sim::write_evaluation(run, out_dir.value);
         }
         return evaluation_dict(std::move(run));
       },
@@ -657,8 +673,9 @@ are kept. The GIL is released while an episode runs.)doc")
       .def(py::init<sim::DaggerConfig>(), py::arg("config"))
       .def(
           "train",
-          [](sim::DaggerTrainer& t, py::object callback, const std::string& checkpoint_dir,
+          [](sim::DaggerTrainer& t, py::object callback, const FilePath& checkpoint_dir,
              bool resume) {
+            ExclusiveUse use(&t, "DaggerTrainer", "train", Access::Write);
             auto slot = std::make_shared<PythonErrorSlot>();
             auto on_episode = [&](const sim::EpisodeReport& r) {
               py::gil_scoped_acquire gil;
@@ -672,7 +689,7 @@ are kept. The GIL is released while an episode runs.)doc")
             };
             try {
               py::gil_scoped_release release;
-              t.train(checkpoint_dir, resume, on_episode);
+              t.train(checkpoint_dir.value, resume, on_episode);
             } catch (const Unwind&) {
             }
             if (slot->error) std::rethrow_exception(slot->error);
@@ -683,25 +700,48 @@ are kept. The GIL is released while an episode runs.)doc")
           "Trains until config.episodes are done or the callback stops it; returns episodes_done")
       .def(
           "train_episodes",
-          [](sim::DaggerTrainer& t, int64_t episodes, const std::string& checkpoint_dir) {
+          [](sim::DaggerTrainer& t, int64_t episodes, const FilePath& checkpoint_dir) {
+            if (episodes < 0)
+              throw py::value_error("train_episodes: episodes must be >= 0, got " +
+                                    std::to_string(episodes));
+            ExclusiveUse use(&t, "DaggerTrainer", "train_episodes", Access::Write);
             for (int64_t k = 0; k < episodes && t.episodes_done() < t.config().episodes; ++k) {
               episode_boundary(py::none(), nullptr);
               py::gil_scoped_release release;
-              t.train_episodes(1, checkpoint_dir);
+              t.train_episodes(1, checkpoint_dir.value);
             }
             return t.episodes_done();
           },
           py::arg("episodes"), py::arg("checkpoint_dir") = "",
           "At most `episodes` more episodes (Ctrl-C is checked between them)")
-      .def_property_readonly("episodes_done", &sim::DaggerTrainer::episodes_done)
-      .def_property_readonly("config", &sim::DaggerTrainer::config)
-      .def("save_model", &sim::DaggerTrainer::save_model, py::arg("path"),
-           "Writes the learner's model file with metadata (action_scale, episodes, seed)")
+      .def_property_readonly("episodes_done",
+                             [](const sim::DaggerTrainer& t) {
+                               ExclusiveUse use(&t, "DaggerTrainer", "episodes_done", Access::Read);
+                               return t.episodes_done();
+                             })
+      .def_property_readonly("config",
+                             [](const sim::DaggerTrainer& t) {
+                               ExclusiveUse use(&t, "DaggerTrainer", "config", Access::Read);
+                               return t.config();
+                             })
+      .def(
+          "save_model",
+          [](const sim::DaggerTrainer& t, const FilePath& path) {
+            ExclusiveUse use(&t, "DaggerTrainer", "save_model", Access::Read);
+            py::gil_scoped_release release;
+            t.save_model(path.value);
+          },
+          py::arg("path"),
+          "Writes the learner's model file with metadata (action_scale, episodes, seed)")
       .def("flat_parameters",
-           [](const sim::DaggerTrainer& t) { return vector_to_numpy(t.flat_parameters()); })
+           [](const sim::DaggerTrainer& t) {
+             ExclusiveUse use(&t, "DaggerTrainer", "flat_parameters", Access::Read);
+             return vector_to_numpy(t.flat_parameters());
+           })
       .def(
           "policy",
           [](const sim::DaggerTrainer& t) {
+            ExclusiveUse use(&t, "DaggerTrainer", "policy", Access::Read);
             const std::string path = temp_model_path();
             t.save_model(path);
             auto p = std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path));
@@ -712,6 +752,7 @@ are kept. The GIL is released while an episode runs.)doc")
       .def(
           "model",
           [](const sim::DaggerTrainer& t) -> py::object {
+            ExclusiveUse use(&t, "DaggerTrainer", "model", Access::Read);
             const std::string path = temp_model_path();
             t.save_model(path);
             nn::AnyModel<float> model = nn::load_model<float>(path);
@@ -722,11 +763,26 @@ are kept. The GIL is released while an episode runs.)doc")
 
   m.def(
       "run_sweep",
-      [](const std::string& out, int64_t episodes, int jobs, int64_t test_episodes,
+      [](const FilePath& out, int64_t episodes, int jobs, int64_t test_episodes,
          std::vector<int64_t> layers, std::vector<int64_t> widths, std::vector<std::string> archs,
          py::object base, int threads, int64_t seeds, double baseline_learning_rate) {
+        if (out.empty()) throw py::value_error("run_sweep: out is empty");
+        require_range("run_sweep", "episodes", episodes, 0, kMaxTrainEpisodes);
+        require_range("run_sweep", "jobs", jobs, 1, 64);
+        require_range("run_sweep", "test_episodes", test_episodes, 1, kMaxSweepTestEpisodes);
+        require_range("run_sweep", "threads", threads, 1, core::kMaxThreads);
+        if (layers.empty() || widths.empty() || archs.empty())
+          throw py::value_error("run_sweep: layers, widths and archs must each be non-empty");
+        for (int64_t l : layers) require_range("run_sweep", "every entry of layers", l, 1, 64);
+        for (int64_t w : widths) require_range("run_sweep", "every entry of widths", w, 1, 4096);
+        for (const std::string& arch : archs)
+          if (arch != "invariant" && arch != "baseline")
+            throw py::value_error(
+                "run_sweep: archs entries must be \"invariant\" or "
+                "\"baseline\", got \"" +
+                arch + "\"");
         sim::SweepOptions o;
-        o.out = out;
+        o.out = out.value;
         o.episodes = episodes;
         o.jobs = jobs;
         o.test_episodes = test_episodes;
@@ -749,7 +805,7 @@ are kept. The GIL is released while an episode runs.)doc")
           sim::run_sweep(o);
         }
         py::module_ json = py::module_::import("json");
-        std::ifstream in(out + "/results.json");
+        std::ifstream in(out.value + "/results.json");
         std::stringstream text;
         text << in.rdbuf();
         return json.attr("loads")(text.str());
