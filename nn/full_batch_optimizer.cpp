@@ -28,23 +28,28 @@ std::string result_name(nlopt::result r) {
 }
 }  // namespace
 
-template <class R>
-FullBatchOptimizer<R>::FullBatchOptimizer(std::vector<Parameter<R>> parameters,
-                                          FullBatchOptions options)
-    : parameters_(std::move(parameters)), options_(std::move(options)) {
+std::string full_batch_algorithm_problem(const std::string& algorithm) {
   // Looked up among the valid enumerators (nlopt_algorithm_from_string returns -1 as an
   // nlopt_algorithm for an unknown name, a value the enum does not have).
   bool known = false;
   for (int a = 0; a < NLOPT_NUM_ALGORITHMS && !known; ++a) {
     const char* name = nlopt_algorithm_to_string(static_cast<nlopt_algorithm>(a));
-    known = name != nullptr && options_.algorithm == name;
+    known = name != nullptr && algorithm == name;
   }
-  if (!known)
-    throw core::Error("FullBatchOptimizer: unknown NLopt algorithm '" + options_.algorithm + "'");
+  if (!known) return "unknown NLopt algorithm '" + algorithm + "'";
   // Gradient-based algorithms are named LD_* (local) or GD_* (global).
-  if (options_.algorithm.size() < 2 || options_.algorithm[1] != 'D')
-    throw core::Error("FullBatchOptimizer: '" + options_.algorithm +
-                      "' is derivative-free; use a gradient-based NLopt algorithm (LD_* or GD_*)");
+  if (algorithm.size() < 2 || algorithm[1] != 'D')
+    return "'" + algorithm +
+           "' is derivative-free; use a gradient-based NLopt algorithm (LD_* or GD_*)";
+  return "";
+}
+
+template <class R>
+FullBatchOptimizer<R>::FullBatchOptimizer(std::vector<Parameter<R>> parameters,
+                                          FullBatchOptions options)
+    : parameters_(std::move(parameters)), options_(std::move(options)) {
+  const std::string problem = full_batch_algorithm_problem(options_.algorithm);
+  if (!problem.empty()) throw core::Error("FullBatchOptimizer: " + problem);
   if (options_.max_evaluations <= 0)
     throw core::Error("FullBatchOptimizer: max_evaluations must be positive");
 }

@@ -25,6 +25,10 @@ struct FullBatchResult {
   std::string status;  // NLopt's result code, e.g. "SUCCESS", "FTOL_REACHED", "MAXEVAL_REACHED"
 };
 
+// Why FullBatchOptimizer cannot run `algorithm`, or "" when it can: a name NLopt does not know,
+// or a derivative-free algorithm (the optimizer hands NLopt gradients: LD_* or GD_*).
+std::string full_batch_algorithm_problem(const std::string& algorithm);
+
 template <class R>
 class FullBatchOptimizer {
  public:
