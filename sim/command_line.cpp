@@ -1,6 +1,7 @@
 #include "cvgnn/sim/command_line.h"
 
 #include <fcntl.h>
+#include <limits.h>
 #include <sys/stat.h>
 #include <sys/statvfs.h>
 #include <unistd.h>
@@ -23,6 +24,7 @@
 
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/file_io.h"
+#include "cvgnn/nn/full_batch_optimizer.h"
 #include "cvgnn/sim/distributed_command.h"
 #include "cvgnn/sim/gnn_policy.h"
 #include "cvgnn/sim/rollout_html.h"
@@ -46,8 +48,26 @@ constexpr double kMaxSpeed = 1e6;
 constexpr double kMaxRadius = 1e6;
 constexpr double kMaxDt = 1.0;
 constexpr double kMaxSigmaFrame = 10.0;  // rad per step; beyond pi the frames are uniform anyway
+// The model predicts u / scale in single precision: from 1e-6 up the targets stay below 1e12
+// (|u| <= 1e6) and their squared errors far inside the float range; a scale such as 4.9e-324
+// makes them inf.
+constexpr double kMinActionScale = 1e-6;
 constexpr double kMaxActionScale = 1e6;
 constexpr double kMaxLearningRate = 1.0;
+constexpr int64_t kMaxJobs = 64;
+constexpr int64_t kMaxSeeds = 1000;
+constexpr int64_t kMaxLayers = 64;
+constexpr int64_t kMaxWidth = 4096;
+constexpr int64_t kMaxUpdates = 1'000'000;
+constexpr int64_t kMaxValidationEpisodes = 100'000;
+constexpr double kMaxGradClip = 1e6;
+// Room left in a file name for the names the command makes from an output file (<out>.lock,
+// <out>.training.json, the temporaries .<out>.tmp.XXXXXX and <out>.tmp.<pid>.<n>), and in a
+// whole path for the files it writes under an output directory.
+constexpr size_t kNameRoom = 40;
+constexpr size_t kPathRoom = 256;
+constexpr size_t kMaxFileName = NAME_MAX - kNameRoom;
+constexpr size_t kMaxPath = PATH_MAX - kPathRoom;
 
 struct UsageError {
   std::string message;
@@ -80,6 +100,13 @@ std::string readable(double x) {
   return os.str();
 }
 
+// A bound as the help, the messages and docs/reliability.md print it: an integer in full, other
+// values with 6 significant digits.
+std::string bound_text(double x) {
+  if (x == std::floor(x) && std::fabs(x) < 1e15) return std::to_string(static_cast<int64_t>(x));
+  return readable(x);
+}
+
 std::string readable_bytes(double bytes) {
   const char* units[] = {"B", "KB", "MB", "GB", "TB", "PB", "EB"};
   int u = 0;
@@ -102,7 +129,15 @@ bool looks_like_real(const std::string& text) {
 uint64_t to_seed(const std::string& flag, const std::string& text) {
   const std::string need = " (need an integer in [0, 18446744073709551615])";
   const char* end = text.data() + text.size();
-  if (!text.empty() && text[0] == '-') usage(flag + ": " + as_typed(text) + " is negative" + need);
+  if (!text.empty() && (text[0] == '-' || text[0] == '+')) {
+    const bool digits =
+        text.size() > 1 && text.find_first_not_of("0123456789", 1) == std::string::npos;
+    if (digits && text[0] == '-' && text.find_first_not_of('0', 1) != std::string::npos)
+      usage(flag + ": " + as_typed(text) + " is negative" + need);
+    if (digits)
+      usage(flag + ": " + as_typed(text) + " is not an unsigned integer (write it without a sign)" +
+            need);
+  }
   uint64_t value = 0;
   const auto [ptr, ec] = std::from_chars(text.data(), end, value);
   if (ec == std::errc::result_out_of_range)
@@ -137,8 +172,8 @@ struct RealRange {
 
 double to_real(const std::string& flag, const std::string& text, RealRange range) {
   const std::string name = flag.substr(2);
-  const std::string need = " (need " + readable(range.lo) + (range.lo_open ? " < " : " <= ") +
-                           name + " <= " + readable(range.hi) + ")";
+  const std::string need = " (need " + bound_text(range.lo) + (range.lo_open ? " < " : " <= ") +
+                           name + " <= " + bound_text(range.hi) + ")";
   std::string_view digits = text;
   if (digits.size() > 1 && digits[0] == '+' && digits[1] != '-') digits.remove_prefix(1);
   const char* end = digits.data() + digits.size();
@@ -154,8 +189,55 @@ double to_real(const std::string& flag, const std::string& text, RealRange range
   return value;
 }
 
+// Ranges as the help and docs/reliability.md state them: "in [lo, hi]", "in (lo, hi]".
+std::string range_text(int64_t lo, int64_t hi) {
+  return "in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+}
+std::string range_text(RealRange r) {
+  return std::string("in ") + (r.lo_open ? "(" : "[") + bound_text(r.lo) + ", " + bound_text(r.hi) +
+         "]";
+}
+const std::string kSeedRange = "in [0, 18446744073709551615]";
+
+// What a path flag names: what it may hold depends on what the command makes of it.
+enum class PathUse {
+  kInput,
+  kOutputFile,  // names are made from it: <out>.lock, <out>.training.json, temporaries
+  kOutputDirectory,
+};
+
+// A path the kernel would refuse (a name longer than NAME_MAX, a path longer than PATH_MAX), once
+// the command adds its own names to it, is a usage error naming the flag.
+void check_path_text(const std::string& flag, const std::string& path, PathUse use) {
+  if (path.empty()) usage(flag + ": the path is empty");
+  if (path.find('\0') != std::string::npos) usage(flag + ": the path contains a NUL byte");
+  if (path.size() > kMaxPath)
+    usage(flag + ": the path is " + std::to_string(path.size()) + " bytes long, more than " +
+          std::to_string(kMaxPath) + " (PATH_MAX " + std::to_string(PATH_MAX) +
+          " less room for the files written under or beside it)");
+  const size_t last_end = path.find_last_not_of('/');
+  size_t at = 0;
+  while (at < path.size()) {
+    const size_t slash = std::min(path.find('/', at), path.size());
+    const size_t length = slash - at;
+    const bool file_name =
+        use == PathUse::kOutputFile && last_end != std::string::npos && slash == last_end + 1;
+    if (file_name && length > kMaxFileName)
+      usage(flag + ": the file name " + as_typed(path.substr(at, length)) + " is " +
+            std::to_string(length) + " bytes long, more than " + std::to_string(kMaxFileName) +
+            " (NAME_MAX " + std::to_string(NAME_MAX) +
+            " less room for the names made from it, such as <out>.training.json)");
+    if (length > NAME_MAX)
+      usage(flag + ": the name " + as_typed(path.substr(at, length)) + " is " +
+            std::to_string(length) + " bytes long, more than NAME_MAX " + std::to_string(NAME_MAX));
+    at = slash + 1;
+  }
+}
+
 // Value options registered as text, converted by the functions above: CLI11's own conversion
-// would wrap "-1" into 2^64 - 1 and report "abc" as out of range.
+// would wrap "-1" into 2^64 - 1 and report "abc" as out of range. A numeric flag is registered
+// with its range, which its help states ("{range}" in the help, else appended) and its reading
+// enforces, so the two cannot differ.
 class Flags {
  public:
   explicit Flags(CLI::App* app) : app_(app) {}
@@ -166,27 +248,43 @@ class Flags {
     if (!default_text.empty()) option->default_str(default_text);
     return option;
   }
+  CLI::Option* add_integer(const std::string& name, const std::string& help, int64_t lo, int64_t hi,
+                           const std::string& default_text = "", const std::string& why = "") {
+    integer_ranges_[name] = {lo, hi, why};
+    return add(name, with_range(help, range_text(lo, hi)), "INT", default_text);
+  }
+  CLI::Option* add_real(const std::string& name, const std::string& help, RealRange range,
+                        const std::string& default_text = "") {
+    real_ranges_[name] = range;
+    return add(name, with_range(help, range_text(range)), "NUM", default_text);
+  }
+  CLI::Option* add_seed(const std::string& name, const std::string& help,
+                        const std::string& default_text) {
+    return add(name, with_range(help, kSeedRange), "UINT", default_text);
+  }
+
   bool given(const std::string& name) const { return app_->count(name) > 0; }
   const std::string& text(const std::string& name) const { return values_.at(name); }
 
-  void integer(const std::string& name, int64_t& target, int64_t lo, int64_t hi,
-               const std::string& why = "") const {
-    if (given(name)) target = to_integer(name, text(name), lo, hi, why);
+  void integer(const std::string& name, int64_t& target) const {
+    const IntegerRange& r = integer_ranges_.at(name);
+    if (given(name)) target = to_integer(name, text(name), r.lo, r.hi, r.why);
   }
-  void integer(const std::string& name, int& target, int64_t lo, int64_t hi) const {
-    if (given(name)) target = static_cast<int>(to_integer(name, text(name), lo, hi));
+  void integer(const std::string& name, int& target) const {
+    int64_t value = target;
+    integer(name, value);
+    target = static_cast<int>(value);
   }
-  void real(const std::string& name, double& target, RealRange range) const {
-    if (given(name)) target = to_real(name, text(name), range);
+  void real(const std::string& name, double& target) const {
+    if (given(name)) target = to_real(name, text(name), real_ranges_.at(name));
   }
   void seed(const std::string& name, uint64_t& target) const {
     if (given(name)) target = to_seed(name, text(name));
   }
-  void path(const std::string& name, std::string& target) const {
+  void path(const std::string& name, std::string& target, PathUse use) const {
     if (!given(name)) return;
     target = text(name);
-    if (target.empty()) usage(name + ": the path is empty");
-    if (target.find('\0') != std::string::npos) usage(name + ": the path contains a NUL byte");
+    check_path_text(name, target, use);
   }
   void choice(const std::string& name, std::string& target,
               const std::vector<std::string>& choices) const {
@@ -201,55 +299,82 @@ class Flags {
   }
 
  private:
+  static std::string with_range(const std::string& help, const std::string& range) {
+    const size_t at = help.find("{range}");
+    if (at == std::string::npos) return help + ", " + range;
+    return help.substr(0, at) + range + help.substr(at + 7);
+  }
+  struct IntegerRange {
+    int64_t lo, hi;
+    std::string why;
+  };
   CLI::App* app_;
   std::map<std::string, std::string> values_;  // node-based: references stay valid
+  std::map<std::string, IntegerRange> integer_ranges_;
+  std::map<std::string, RealRange> real_ranges_;
 };
 
 void add_env_flags(Flags& f) {
-  f.add("--agents",
-        "number of agents N, 3..1000000 (above 100 the reset places agents one at a time)", "INT",
-        "100");
-  f.add("--radius", "communication radius R, 0.01 < R <= 1e6", "NUM", "1");
-  f.add("--vmax", "reset velocity range, 0..1e6", "NUM", "3");
-  f.add("--umax", "actuator limit |u| <= umax, 0 < umax <= 1e6", "NUM", "100");
-  f.add("--sigma-frame", "body-frame noise per step [rad], 0..10", "NUM", "0.1");
-  f.add("--dt", "time step [s], 0 < dt <= 1", "NUM", "0.01");
+  const SwarmConfig defaults;
+  f.add_integer(
+      "--agents", "number of agents N, {range} (above 100 the reset places agents one at a time)",
+      kMinAgents, kMaxAgents, "100", "the reset gives every agent 2 neighbours, so N >= 3");
+  f.add_real("--radius", "communication radius R", {defaults.distance_floor, kMaxRadius, true},
+             "1");
+  f.add_real("--vmax", "reset velocity range", {0.0, kMaxSpeed, false}, "3");
+  f.add_real("--umax", "actuator limit |u| <= umax", {0.0, kMaxSpeed, true}, "100");
+  f.add_real("--sigma-frame", "body-frame noise per step [rad]", {0.0, kMaxSigmaFrame, false},
+             "0.1");
+  f.add_real("--dt", "time step [s]", {0.0, kMaxDt, true}, "0.01");
 }
 
 void read_env_flags(const Flags& f, SwarmConfig& env) {
-  f.integer("--agents", env.num_agents, kMinAgents, kMaxAgents,
-            "the reset gives every agent 2 neighbours, so N >= 3");
-  f.real("--radius", env.comm_radius, {env.distance_floor, kMaxRadius, true});
-  f.real("--vmax", env.vmax, {0.0, kMaxSpeed, false});
-  f.real("--umax", env.u_max, {0.0, kMaxSpeed, true});
-  f.real("--sigma-frame", env.sigma_frame, {0.0, kMaxSigmaFrame, false});
-  f.real("--dt", env.dt, {0.0, kMaxDt, true});
+  f.integer("--agents", env.num_agents);
+  f.real("--radius", env.comm_radius);
+  f.real("--vmax", env.vmax);
+  f.real("--umax", env.u_max);
+  f.real("--sigma-frame", env.sigma_frame);
+  f.real("--dt", env.dt);
   env.choose_reset_for_size();
 }
 
 // The training recipe's options (training_recipe.h), for train and sweep; all off by default.
 void add_recipe_flags(Flags& f) {
+  const DaggerConfig defaults;
   f.add("--lr-schedule", "constant or cosine (to --lr-final-factor x lr at the last update)",
         "TEXT", "constant");
-  f.add("--lr-final-factor", "the cosine schedule's last rate / lr, 0..1", "NUM", "0.1");
-  f.add("--grad-clip", "clip gradients to this global norm, 0 (off) .. 1e6", "NUM", "0");
-  f.add("--validate-every",
-        "keep the weights with the best validation cost, scored every K episodes, 0 (off) .. "
-        "10000000",
-        "INT", "0");
-  f.add("--validation-episodes", "validation episodes per score, 1..100000", "INT", "5");
+  f.add_real("--lr-final-factor", "the cosine schedule's last rate / lr", {0.0, 1.0, false}, "0.1");
+  f.add_real("--grad-clip", "clip gradients to this global norm (0: off)",
+             {0.0, kMaxGradClip, false}, "0");
+  f.add_integer("--validate-every",
+                "keep the weights with the best validation cost, scored every K episodes (0: off)",
+                0, kMaxTrainEpisodes, "0");
+  f.add_integer("--validation-episodes", "validation episodes per score", 1, kMaxValidationEpisodes,
+                "5");
+  // The range with the default --validation-episodes: validation seeds stay below the test
+  // seeds.
   f.add("--validation-seed",
-        "first validation seed (validation seeds stay below the test seeds, 1000000)", "UINT",
-        std::to_string(kFirstValidationSeed));
+        "first validation seed, in [0, " +
+            std::to_string(kFirstTestSeed - uint64_t(defaults.validation_episodes)) +
+            "] (at most " + std::to_string(kFirstTestSeed) +
+            " - --validation-episodes: validation seeds stay below the test seeds)",
+        "UINT", std::to_string(kFirstValidationSeed));
 }
 
 void read_recipe_flags(const Flags& f, DaggerConfig& c) {
   f.choice("--lr-schedule", c.lr_schedule, {"constant", "cosine"});
-  f.real("--lr-final-factor", c.lr_final_factor, {0.0, 1.0, false});
-  f.real("--grad-clip", c.grad_clip_norm, {0.0, 1e6, false});
-  f.integer("--validate-every", c.validate_every, 0, kMaxTrainEpisodes);
-  f.integer("--validation-episodes", c.validation_episodes, 1, 100000);
+  f.real("--lr-final-factor", c.lr_final_factor);
+  f.real("--grad-clip", c.grad_clip_norm);
+  f.integer("--validate-every", c.validate_every);
+  f.integer("--validation-episodes", c.validation_episodes);
   f.seed("--validation-seed", c.validation_first_seed);
+  const uint64_t last_first = kFirstTestSeed - uint64_t(c.validation_episodes);
+  if (c.validation_first_seed > last_first)
+    usage("--validation-seed: " + std::to_string(c.validation_first_seed) + " with " +
+          (f.given("--validation-episodes") ? "--validation-episodes " : "the default ") +
+          std::to_string(c.validation_episodes) +
+          " validation episodes reaches the test seeds (from " + std::to_string(kFirstTestSeed) +
+          "); need a seed in [0, " + std::to_string(last_first) + "]");
 }
 
 // A library check (SwarmConfig::validate, DaggerConfig::validate) as a usage error.
@@ -342,7 +467,8 @@ std::vector<std::string> read_compare_list(const Flags& f) {
     if (item.empty())
       usage("--compare: " + as_typed(text) +
             " has an empty entry (give controllers and model files separated by commas)");
-    if (item.find('\0') != std::string::npos) usage("--compare: a path contains a NUL byte");
+    if (item != "nominal" && item != "decentralized")
+      check_path_text("--compare", item, PathUse::kInput);
     list.push_back(item);
     if (comma == std::string::npos) break;
     at = comma + 1;
@@ -363,8 +489,7 @@ int default_threads() {
     usage(e.what());
   }
 }
-const std::string kThreadsHelp =
-    "threads, 1.." + std::to_string(core::kMaxThreads) + " (default: CVGNN_NUM_THREADS, else all)";
+const std::string kThreadsHelp = "threads, {range} (default: CVGNN_NUM_THREADS, else all)";
 
 ParsedCommand parse(const std::vector<std::string>& args) {
   ParsedCommand p;
@@ -385,21 +510,26 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       app.add_subcommand("train", "train a model by DAgger imitation of the nominal controller");
   Flags train(train_cmd);
   train.add("--arch", "invariant or baseline", "TEXT")->required();
-  train.add("--layers", "GNN layers L, 1..64", "INT")->required();
-  train.add("--width", "hidden width W, 1..4096", "INT")->required();
-  train.add("--episodes", "DAgger episodes, 0..10000000", "INT", "400");
-  train.add("--seed", "training seed (unsigned 64-bit)", "UINT", "1");
-  train.add("--lr", "Adam learning rate, 0 < lr <= 1", "NUM", "0.003");
-  train.add("--action-scale", "the model predicts u / scale, 0 < scale <= 1e6", "NUM", "10");
-  train.add("--optimizer", "adam or nlopt:<ALGORITHM> (e.g. nlopt:LD_LBFGS)", "TEXT", "adam");
-  train.add("--updates", "updates per episode, 0..1000000", "INT", "200");
-  train.add("--batch", "transitions per minibatch, 1..10000", "INT", "20");
+  train.add_integer("--layers", "GNN layers L", 1, kMaxLayers)->required();
+  train.add_integer("--width", "hidden width W", 1, kMaxWidth)->required();
+  train.add_integer("--episodes", "DAgger episodes", 0, kMaxTrainEpisodes, "400");
+  train.add_seed("--seed", "training seed", "1");
+  train.add_real("--lr", "Adam learning rate", {0.0, kMaxLearningRate, true}, "0.003");
+  train.add_real("--action-scale", "the model predicts u / scale",
+                 {kMinActionScale, kMaxActionScale, false}, "10");
+  train.add("--optimizer",
+            "adam or nlopt:<ALGORITHM>, a gradient-based NLopt algorithm (e.g. nlopt:LD_LBFGS)",
+            "TEXT", "adam");
+  train.add_integer("--updates", "updates per episode", 0, kMaxUpdates, "200");
+  train.add_integer("--batch", "transitions per minibatch, {range} (the replay buffer's capacity)",
+                    1, DaggerConfig{}.buffer_capacity, "20");
   train.add("--out", "model file to write (and <out>.training.json)", "FILE")->required();
   train.add("--checkpoint", "checkpoint directory", "DIR");
-  train.add("--checkpoint-every", "episodes between checkpoints", "INT", "10");
+  train.add_integer("--checkpoint-every", "episodes between checkpoints", 1, kMaxTrainEpisodes,
+                    "10");
   train_cmd->add_flag("--resume", p.train.resume, "continue from the checkpoint in --checkpoint");
   add_recipe_flags(train);
-  train.add("--threads", kThreadsHelp, "INT");
+  train.add_integer("--threads", kThreadsHelp, 1, core::kMaxThreads);
 
   auto* eval_cmd =
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
@@ -407,10 +537,11 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   auto* model_opt = eval.add("--model", "model file", "FILE");
   auto* ctrl_opt = eval.add("--controller", "nominal or decentralized", "TEXT");
   model_opt->excludes(ctrl_opt);
-  eval.add("--episodes", "test episodes, 1..1000000", "INT", "50");
-  eval.add("--steps", "steps per episode, 1..10000000", "INT", "200");
-  eval.add("--seed", "first test seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
-  eval.add("--threads", kThreadsHelp + "; episodes run side by side", "INT");
+  eval.add_integer("--episodes", "test episodes", 1, kMaxEvalEpisodes, "50");
+  eval.add_integer("--steps", "steps per episode", 1, kMaxSteps, "200");
+  eval.add_seed("--seed", "first test seed, {range} (the last, seed + episodes - 1, too)",
+                std::to_string(kFirstTestSeed));
+  eval.add_integer("--threads", kThreadsHelp + "; episodes run side by side", 1, core::kMaxThreads);
   eval.add("--out", "output directory (summary.json, variance.csv)", "DIR")->required();
   add_env_flags(eval);
 
@@ -421,46 +552,49 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   auto* rmodel = roll.add("--model", "model file", "FILE");
   auto* rctrl = roll.add("--controller", "nominal or decentralized", "TEXT");
   rmodel->excludes(rctrl);
-  roll.add("--steps", "steps, 1..10000000", "INT", "200");
-  roll.add("--seed", "episode seed (unsigned 64-bit)", "UINT", std::to_string(kFirstTestSeed));
+  roll.add_integer("--steps", "steps", 1, kMaxSteps, "200");
+  roll.add_seed("--seed", "episode seed", std::to_string(kFirstTestSeed));
   roll.add("--out", "trajectory CSV to write", "FILE");
   roll.add("--html", "viewer page to write (self-contained HTML)", "FILE");
-  roll.add("--html-every", "the page keeps every K-th step (and the last), 1..10000000", "INT",
-           "1");
+  roll.add_integer("--html-every", "the page keeps every K-th step (and the last)", 1, kMaxSteps,
+                   "1");
   roll.add("--compare",
            "comma-separated controllers (nominal, decentralized) and model files shown side by "
            "side on the --html page, all from the same seed",
            "LIST")
       ->excludes(rmodel)
       ->excludes(rctrl);
-  roll.add("--threads", kThreadsHelp, "INT");
+  roll.add_integer("--threads", kThreadsHelp, 1, core::kMaxThreads);
   add_env_flags(roll);
 
   auto* sweep_cmd = app.add_subcommand(
       "sweep", "the paper's experiments: 18 models, extended run, reduced radius");
   Flags sweep(sweep_cmd);
   sweep.add("--out", "experiment directory", "DIR")->required();
-  sweep.add("--jobs", "models trained at once, each on one thread (1: one on all --threads)", "INT",
-            "2");
-  sweep.add("--episodes", "DAgger episodes per model", "INT", "400");
-  sweep.add("--test-episodes", "test episodes", "INT", "50");
-  sweep.add("--threads", kThreadsHelp + "; evaluation and --jobs 1 training", "INT");
-  sweep.add("--seed", "training seed (unsigned 64-bit)", "UINT", "1");
-  sweep.add("--seeds",
-            "training seeds per configuration, 1..1000: seed, seed + 1, ... (models "
-            "<config>.json, <config>_s1.json, ...)",
-            "INT", std::to_string(kDefaultSweepSeeds));
-  sweep.add("--lr", "Adam learning rate", "NUM", "0.003");
-  sweep.add("--baseline-lr", "Adam learning rate of the baseline models (default: --lr)", "NUM");
+  sweep.add_integer("--jobs",
+                    "models trained at once, each on one thread, {range} (1: one on all --threads)",
+                    1, kMaxJobs, "2");
+  sweep.add_integer("--episodes", "DAgger episodes per model", 0, kMaxTrainEpisodes, "400");
+  sweep.add_integer("--test-episodes", "test episodes", 1, kMaxSweepTestEpisodes, "50");
+  sweep.add_integer("--threads", kThreadsHelp + "; evaluation and --jobs 1 training", 1,
+                    core::kMaxThreads);
+  sweep.add_seed("--seed", "training seed, {range} (the last, seed + seeds - 1, too)", "1");
+  sweep.add_integer("--seeds",
+                    "training seeds per configuration, {range}: seed, seed + 1, ... (models "
+                    "<config>.json, <config>_s1.json, ...)",
+                    1, kMaxSeeds, std::to_string(kDefaultSweepSeeds));
+  sweep.add_real("--lr", "Adam learning rate", {0.0, kMaxLearningRate, true}, "0.003");
+  sweep.add_real("--baseline-lr", "Adam learning rate of the baseline models (default: --lr)",
+                 {0.0, kMaxLearningRate, true});
   add_recipe_flags(sweep);
 
   auto* demo_cmd =
       app.add_subcommand("demo", "train 2x8 invariant and baseline models briefly, compare, plot");
   Flags demo(demo_cmd);
   demo.add("--out", "experiment directory", "DIR", "results/demo");
-  demo.add("--episodes", "DAgger episodes per model", "INT", "150");
-  demo.add("--test-episodes", "test episodes", "INT", "50");
-  demo.add("--threads", kThreadsHelp, "INT");
+  demo.add_integer("--episodes", "DAgger episodes per model", 0, kMaxTrainEpisodes, "150");
+  demo.add_integer("--test-episodes", "test episodes", 1, kMaxSweepTestEpisodes, "50");
+  demo.add_integer("--threads", kThreadsHelp, 1, core::kMaxThreads);
 
   try {
     // CLI11 takes the arguments in reverse order.
@@ -477,29 +611,34 @@ ParsedCommand parse(const std::vector<std::string>& args) {
 
   p.threads = default_threads();
   if (train_cmd->parsed()) {
-    train.integer("--threads", p.threads, 1, core::kMaxThreads);
+    train.integer("--threads", p.threads);
     DaggerConfig& c = p.train.dagger;
     train.choice("--arch", c.arch, {"invariant", "baseline"});
-    train.integer("--layers", c.layers, 1, 64);
-    train.integer("--width", c.width, 1, 4096);
-    train.integer("--episodes", c.episodes, 0, kMaxTrainEpisodes);
+    train.integer("--layers", c.layers);
+    train.integer("--width", c.width);
+    train.integer("--episodes", c.episodes);
     train.seed("--seed", c.seed);
-    train.real("--lr", c.learning_rate, {0.0, kMaxLearningRate, true});
-    train.real("--action-scale", c.action_scale, {0.0, kMaxActionScale, true});
+    train.real("--lr", c.learning_rate);
+    train.real("--action-scale", c.action_scale);
     if (train.given("--optimizer")) {
       c.optimizer = train.text("--optimizer");
-      const bool nlopt = c.optimizer.rfind("nlopt:", 0) == 0 && c.optimizer.size() > 6 &&
-                         c.optimizer.find_first_not_of("ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_",
-                                                       6) == std::string::npos;
+      const bool nlopt = c.optimizer.rfind("nlopt:", 0) == 0;
       if (c.optimizer != "adam" && !nlopt)
         usage("--optimizer: " + as_typed(c.optimizer) +
               " is not adam or nlopt:<ALGORITHM> (e.g. nlopt:LD_LBFGS)");
+      // Checked here, not when training starts: no checkpoint directory is made for a name
+      // NLopt does not know.
+      const std::string problem =
+          nlopt ? nn::full_batch_algorithm_problem(c.optimizer.substr(6)) : "";
+      if (!problem.empty())
+        usage("--optimizer: " + as_typed(c.optimizer) + ": " + problem +
+              " (e.g. nlopt:LD_LBFGS, nlopt:LD_MMA)");
     }
-    train.integer("--updates", c.updates_per_episode, 0, 1'000'000);
-    train.integer("--batch", c.batch_size, 1, c.buffer_capacity);
-    train.path("--out", p.train.out);
-    train.path("--checkpoint", p.train.checkpoint_dir);
-    train.integer("--checkpoint-every", c.checkpoint_every, 1, kMaxTrainEpisodes);
+    train.integer("--updates", c.updates_per_episode);
+    train.integer("--batch", c.batch_size);
+    train.path("--out", p.train.out, PathUse::kOutputFile);
+    train.path("--checkpoint", p.train.checkpoint_dir, PathUse::kOutputDirectory);
+    train.integer("--checkpoint-every", c.checkpoint_every);
     read_recipe_flags(train, c);
     if (p.train.resume && p.train.checkpoint_dir.empty())
       usage("cvgnn train: --resume needs --checkpoint DIR (the checkpoint to continue from)");
@@ -515,9 +654,9 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     const bool is_eval = eval_cmd->parsed();
     const Flags& f = is_eval ? eval : roll;
     const std::string name = is_eval ? "eval" : "rollout";
-    f.integer("--threads", p.threads, 1, core::kMaxThreads);
+    f.integer("--threads", p.threads);
     std::string model, controller;
-    f.path("--model", model);
+    f.path("--model", model, PathUse::kInput);
     f.choice("--controller", controller, {"nominal", "decentralized"});
     std::vector<std::string> compare;
     if (!is_eval) compare = read_compare_list(roll);
@@ -528,7 +667,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     read_env_flags(f, env);
     validated("cvgnn " + name, [&] { env.validate(); });
     RolloutOptions options;
-    f.integer("--steps", options.steps, 1, kMaxSteps);
+    f.integer("--steps", options.steps);
     const double n = static_cast<double>(env.num_agents);
     if (is_eval) {
       EvalCommand& e = p.eval;
@@ -537,13 +676,13 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       e.env = env;
       e.options = options;
       e.options.record_min_distance = false;
-      f.integer("--episodes", e.episodes, 1, kMaxEvalEpisodes);
+      f.integer("--episodes", e.episodes);
       f.seed("--seed", e.first_seed);
       if (e.first_seed > std::numeric_limits<uint64_t>::max() - uint64_t(e.episodes - 1))
         usage("--seed: " + std::to_string(e.first_seed) + " + " + std::to_string(e.episodes) +
               " episodes passes the largest seed 18446744073709551615");
       e.threads = p.threads;
-      f.path("--out", e.out);
+      f.path("--out", e.out, PathUse::kOutputDirectory);
       // Per (episode, step): four recorded series (32 B), their copy in the summary, the CSV
       // text and the JSON (about 48 B).
       const double records =
@@ -562,9 +701,9 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       r.env = env;
       r.options = options;
       f.seed("--seed", r.seed);
-      f.path("--out", r.out);
-      f.path("--html", r.html);
-      f.integer("--html-every", r.html_every, 1, kMaxSteps);
+      f.path("--out", r.out, PathUse::kOutputFile);
+      f.path("--html", r.html, PathUse::kOutputFile);
+      f.integer("--html-every", r.html_every);
       r.compare = compare;
       if (r.out.empty() && r.html.empty())
         usage(
@@ -597,29 +736,29 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     }
   } else if (sweep_cmd->parsed()) {
     SweepOptions& s = p.sweep;
-    sweep.path("--out", s.out);
-    sweep.integer("--jobs", s.jobs, 1, 64);
-    sweep.integer("--episodes", s.episodes, 0, kMaxTrainEpisodes);
-    sweep.integer("--test-episodes", s.test_episodes, 1, kMaxSweepTestEpisodes);
-    sweep.integer("--threads", p.threads, 1, core::kMaxThreads);
+    sweep.path("--out", s.out, PathUse::kOutputDirectory);
+    sweep.integer("--jobs", s.jobs);
+    sweep.integer("--episodes", s.episodes);
+    sweep.integer("--test-episodes", s.test_episodes);
+    sweep.integer("--threads", p.threads);
     s.threads = p.threads;
     sweep.seed("--seed", s.base.seed);
     s.seeds = kDefaultSweepSeeds;
-    sweep.integer("--seeds", s.seeds, 1, 1000);
+    sweep.integer("--seeds", s.seeds);
     if (s.base.seed > std::numeric_limits<uint64_t>::max() - uint64_t(s.seeds - 1))
       usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +
             " passes the largest seed 18446744073709551615");
-    sweep.real("--lr", s.base.learning_rate, {0.0, kMaxLearningRate, true});
-    sweep.real("--baseline-lr", s.baseline_learning_rate, {0.0, kMaxLearningRate, true});
+    sweep.real("--lr", s.base.learning_rate);
+    sweep.real("--baseline-lr", s.baseline_learning_rate);
     read_recipe_flags(sweep, s.base);
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;
   } else if (demo_cmd->parsed()) {
     DemoOptions& d = p.demo;
-    demo.path("--out", d.out);
-    demo.integer("--episodes", d.episodes, 0, kMaxTrainEpisodes);
-    demo.integer("--test-episodes", d.test_episodes, 1, kMaxSweepTestEpisodes);
-    demo.integer("--threads", p.threads, 1, core::kMaxThreads);
+    demo.path("--out", d.out, PathUse::kOutputDirectory);
+    demo.integer("--episodes", d.episodes);
+    demo.integer("--test-episodes", d.test_episodes);
+    demo.integer("--threads", p.threads);
     d.threads = p.threads;
     p.kind = CommandKind::kDemo;
   }

@@ -150,7 +150,7 @@ TEST_CASE("agents: the range is what the reset can do, the reset is chosen by si
 
 TEST_CASE("numbers: bad values exit 2 with readable messages", "[cli][values]") {
   check_refused("eval --controller nominal --vmax 1e300 --out x",
-                {"--vmax", "out of range", "1e+06"});
+                {"--vmax", "out of range", "1000000"});
   check_refused("eval --controller nominal --vmax 1e400 --out x", {"--vmax", "out of range"});
   check_refused("eval --controller nominal --radius abc --out x", {"--radius", "not a number"});
   check_refused("eval --controller nominal --radius 0.01 --out x", {"0.01 < radius"});
