@@ -1065,14 +1065,33 @@ nn::FileLock lock_output(const ParsedCommand& c) {
       throw core::Error("no output to lock");
   }
 }
+
+// `code`, or a failure when what was written to `out` or `err` did not all arrive: a report
+// that was not seen (stdout on a full disk, a closed pipe) is not a success.
+int check_written(int code, const std::string& name, std::ostream& out, std::ostream& err) {
+  errno = 0;
+  out.flush();
+  const int out_error = errno;
+  if (!out) {
+    err << name << ": cannot write to standard output"
+        << (out_error != 0 ? std::string(": ") + errno_text(out_error) : std::string()) << "\n";
+    err.flush();
+    return code == kExitSuccess ? kExitFailure : code;
+  }
+  err.flush();
+  if (!err) return code == kExitSuccess ? kExitFailure : code;
+  return code;
+}
 }  // namespace
 
 int run_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) noexcept {
-  const std::string name = std::string("cvgnn ") + command_name(c.kind);
+  const std::string name = c.kind == CommandKind::kHelp || c.kind == CommandKind::kError
+                               ? std::string("cvgnn")
+                               : std::string("cvgnn ") + command_name(c.kind);
   try {
     if (c.kind == CommandKind::kHelp) {
       out << c.message;
-      return kExitSuccess;
+      return check_written(kExitSuccess, name, out, err);
     }
     if (c.kind == CommandKind::kError) {
       err << c.message;
@@ -1087,7 +1106,7 @@ int run_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) no
     // One cvgnn process per output for the whole run: a second one on the same output fails
     // at once ("... is in use by another cvgnn process (pid N)") instead of interleaving.
     const nn::FileLock output_lock = lock_output(c);
-    return run(c, out);
+    return check_written(run(c, out), name, out, err);
   } catch (const std::bad_alloc&) {
     try {
       err << name << ": out of memory: the run needed more memory than it could get; use fewer "
@@ -1109,6 +1128,17 @@ int run_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) no
 }
 
 int command_main(int argc, char** argv) noexcept {
+  // A closed standard stream would be handed to the next file opened (a lock file, the
+  // trajectory), which then receives the messages. /dev/null opened read-only holds its place:
+  // writes to it still fail (EBADF), so a closed stdout is reported, not written into a file.
+  for (int fd = 0; fd <= 2; ++fd) {
+    if (::fcntl(fd, F_GETFD) != -1 || errno != EBADF) continue;
+    const int null_fd = ::open("/dev/null", O_RDONLY);
+    if (null_fd >= 0 && null_fd != fd) {
+      ::dup2(null_fd, fd);
+      ::close(null_fd);
+    }
+  }
   std::vector<std::string> args;
   try {
     for (int i = 1; i < argc; ++i) args.emplace_back(argv[i]);
@@ -1118,7 +1148,14 @@ int command_main(int argc, char** argv) noexcept {
   }
   const ParsedCommand command = parse_command_line(args);
   // Under mpirun (docs/distributed.md) the work is spread over the ranks.
-  if (launched_by_mpi()) return run_distributed_command(command, std::cout, std::cerr);
+  if (launched_by_mpi()) {
+    const int code = run_distributed_command(command, std::cout, std::cerr);
+    try {
+      return check_written(code, "cvgnn", std::cout, std::cerr);
+    } catch (...) {
+      return kExitFailure;
+    }
+  }
   return run_command(command, std::cout, std::cerr);
 }
 

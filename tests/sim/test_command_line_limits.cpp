@@ -310,6 +310,50 @@ TEST_CASE("docs/reliability.md's table of ranges states the help's ranges", "[cl
   }
 }
 
+TEST_CASE("write errors on standard output are failures with the reason", "[cli][output]") {
+  // Through the runner: a stream that cannot be written.
+  std::ostringstream bad, err;
+  bad.setstate(std::ios::badbit);
+  CHECK(run_command(parse_line("--help"), bad, err) == kExitFailure);
+  CHECK_THAT(err.str(), Contains("cannot write to standard output"));
+  const fs::path dir = scratch("output");
+  std::ostringstream bad_run, run_err;
+  bad_run.setstate(std::ios::badbit);
+  CHECK(run_command(parse_line("eval --controller nominal --agents 5 --episodes 1 --steps 2 "
+                               "--out " +
+                               (dir / "eval").string()),
+                    bad_run, run_err) == kExitFailure);
+  CHECK_THAT(run_err.str(), Contains("cvgnn eval: cannot write to standard output"));
+
+  // Through the binary: stdout on a full device, or closed.
+  Run r = run_redirected("--help", ">/dev/full");
+  CHECK(r.exit_code == 1);
+  CHECK_THAT(r.output, Contains("cannot write to standard output: No space left on device"));
+  r = run_redirected("rollout --help", ">&-");
+  CHECK(r.exit_code == 1);
+  CHECK_THAT(r.output, Contains("cannot write to standard output"));
+  r = run_redirected(
+      "rollout --controller nominal --agents 5 --steps 2 --out " + (dir / "t.csv").string(),
+      ">/dev/full");
+  CHECK(r.exit_code == 1);
+  CHECK_THAT(r.output, Contains("cvgnn rollout: cannot write to standard output"));
+  CHECK(fs::exists(dir / "t.csv"));  // the work itself was done
+  // A closed stdout is not handed to a file the run opens: the messages never land in the
+  // trajectory (or the lock file).
+  const fs::path closed = dir / "closed.csv";
+  r = run_redirected("rollout --controller nominal --agents 5 --steps 2 --out " + closed.string(),
+                     ">&-");
+  CHECK(r.exit_code == 1);
+  CHECK_THAT(r.output, Contains("cannot write to standard output: Bad file descriptor"));
+  const std::string csv = nn::read_file(closed.string());
+  CHECK(csv.rfind("step,", 0) == 0);
+  CHECK_THAT(csv, !Contains("wrote"));
+  // A usage error stays a usage error.
+  r = run_redirected("eval --controller nominal --agents 2 --out x", ">/dev/full");
+  CHECK(r.exit_code == 2);
+  fs::remove_all(dir);
+}
+
 TEST_CASE("optimizer names are checked at parse time, before any directory is made",
           "[cli][values]") {
   const std::string train = "train --arch invariant --layers 1 --width 2 --out m.json";
