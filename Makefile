@@ -72,7 +72,7 @@ test-clang: deps-clang
 # crash fails the target; its input is written to $(ASAN_DIR)/crashes/<target>/: keep it in
 # fuzz/crashes/<target>/ once fixed.
 FUZZ_SECONDS ?= 60
-FUZZ_TARGETS = model_file checkpoint command_line
+FUZZ_TARGETS = model_file checkpoint command_line training_record sweep_model model_json graph
 fuzz: deps-clang
 	$(ASAN_CONFIGURE)
 	cmake --build $(ASAN_DIR) -j$(JOBS) --target $(addprefix fuzz_,$(FUZZ_TARGETS))

@@ -50,3 +50,23 @@ TEST_CASE("the command-line fuzz corpus and crash inputs are parsed safely", "[f
   CHECK(run_directory("corpus", "command_line", fuzz::command_line_target) >= 8);
   run_directory("crashes", "command_line", fuzz::command_line_target);
 }
+
+TEST_CASE("the training-record fuzz corpus and crash inputs are read safely", "[fuzz]") {
+  CHECK(run_directory("corpus", "training_record", fuzz::training_record_target) >= 6);
+  run_directory("crashes", "training_record", fuzz::training_record_target);
+}
+
+TEST_CASE("the sweep-model fuzz corpus and crash inputs are read safely", "[fuzz]") {
+  CHECK(run_directory("corpus", "sweep_model", fuzz::sweep_model_target) >= 5);
+  run_directory("crashes", "sweep_model", fuzz::sweep_model_target);
+}
+
+TEST_CASE("the model-JSON fuzz corpus and crash inputs are read safely", "[fuzz]") {
+  CHECK(run_directory("corpus", "model_json", fuzz::model_json_target) >= 5);
+  run_directory("crashes", "model_json", fuzz::model_json_target);
+}
+
+TEST_CASE("the graph fuzz corpus and crash inputs are built safely", "[fuzz]") {
+  CHECK(run_directory("corpus", "graph", fuzz::graph_target) >= 8);
+  run_directory("crashes", "graph", fuzz::graph_target);
+}
