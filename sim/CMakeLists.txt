@@ -22,7 +22,7 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   sim/command_line.h sim/mpi_context.h sim/distributed_sweep.h sim/distributed_training.h
   sim/distributed_command.h sim/domain_decomposition.h sim/distributed_evaluation.h
   sim/distributed_agents.h sim/rollout_html.h sim/seed_summary.h sim/training_recipe.h
-  PARENT_SCOPE)
+  sim/limits.h PARENT_SCOPE)
 target_compile_definitions(cvgnn PRIVATE CVGNN_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plots.py")
 
 # The `cvgnn` command (its parser and runs are sim/command_line.cpp, in the library).

@@ -27,6 +27,7 @@
 #include "cvgnn/nn/full_batch_optimizer.h"
 #include "cvgnn/sim/distributed_command.h"
 #include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/sim/limits.h"
 #include "cvgnn/sim/rollout_html.h"
 
 namespace cvgnn::sim {
@@ -36,31 +37,7 @@ namespace fs = std::filesystem;
 
 // ---- limits (docs/reliability.md explains each) -----------------------------------
 
-constexpr int64_t kMinAgents = 3;  // N = 2 can never give every agent 2 neighbours
-constexpr int64_t kMaxAgents = 1'000'000;
-constexpr int64_t kMaxSteps = 10'000'000;
-constexpr int64_t kMaxEvalEpisodes = 1'000'000;
-constexpr int64_t kMaxTrainEpisodes = 10'000'000;
-constexpr int64_t kMaxSweepTestEpisodes = 100'000;
-// Velocities, accelerations and radii up to 1e6, dt <= 1 and 10^7 steps keep every state and
-// metric below about 1e34, far from overflow, for any actor that obeys |u| <= u_max.
-constexpr double kMaxSpeed = 1e6;
-constexpr double kMaxRadius = 1e6;
-constexpr double kMaxDt = 1.0;
-constexpr double kMaxSigmaFrame = 10.0;  // rad per step; beyond pi the frames are uniform anyway
-// The model predicts u / scale in single precision: from 1e-6 up the targets stay below 1e12
-// (|u| <= 1e6) and their squared errors far inside the float range; a scale such as 4.9e-324
-// makes them inf.
-constexpr double kMinActionScale = 1e-6;
-constexpr double kMaxActionScale = 1e6;
-constexpr double kMaxLearningRate = 1.0;
-constexpr int64_t kMaxJobs = 64;
-constexpr int64_t kMaxSeeds = 1000;
-constexpr int64_t kMaxLayers = 64;
-constexpr int64_t kMaxWidth = 4096;
-constexpr int64_t kMaxUpdates = 1'000'000;
-constexpr int64_t kMaxValidationEpisodes = 100'000;
-constexpr double kMaxGradClip = 1e6;
+using namespace limits;  // the numeric ranges, shared with the Python API (sim/limits.h)
 // Room left in a file name for the names the command makes from an output file (<out>.lock,
 // <out>.training.json, the temporaries .<out>.tmp.XXXXXX and <out>.tmp.<pid>.<n>), and in a
 // whole path for the files it writes under an output directory.

@@ -193,10 +193,11 @@ inline void require_range(const char* fn, const char* arg, int64_t value, int64_
     throw py::value_error(std::string(fn) + ": " + arg + " must be in [" + std::to_string(lo) +
                           ", " + std::to_string(hi) + "], got " + std::to_string(value));
 }
-// `fn`: argument `arg` must be finite and in (0, hi].
-inline void require_positive(const char* fn, const char* arg, double value, double hi) {
-  if (!(value > 0.0 && value <= hi))
-    throw py::value_error(std::string(fn) + ": " + arg + " must be a number in (0, " +
+// `fn`: argument `arg` must be a number in [lo, hi] (NaN is not).
+inline void require_in(const char* fn, const char* arg, double value, double lo, double hi) {
+  if (!(value >= lo && value <= hi))
+    throw py::value_error(std::string(fn) + ": " + arg + " must be a number in [" +
+                          py::repr(py::float_(lo)).cast<std::string>() + ", " +
                           py::repr(py::float_(hi)).cast<std::string>() + "], got " +
                           py::repr(py::float_(value)).cast<std::string>());
 }

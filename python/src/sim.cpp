@@ -19,6 +19,7 @@
 #include <cvgnn/sim/experiments.h>
 #include <cvgnn/sim/frames.h>
 #include <cvgnn/sim/gnn_policy.h>
+#include <cvgnn/sim/limits.h>
 #include <cvgnn/sim/metrics.h>
 #include <cvgnn/sim/nominal_controller.h>
 #include <cvgnn/sim/observation.h>
@@ -34,12 +35,7 @@ namespace {
 
 using sim::cdouble;
 
-// The command line's limits (sim/command_line.cpp, docs/reliability.md).
-constexpr int64_t kMaxSteps = 10'000'000;
-constexpr int64_t kMaxEvalEpisodes = 1'000'000;
-constexpr int64_t kMaxTrainEpisodes = 10'000'000;
-constexpr int64_t kMaxSweepTestEpisodes = 100'000;
-constexpr double kMaxActionScale = 1e6;
+using namespace sim::limits;  // the command line's ranges
 
 // Applies keyword arguments to a config object's attributes; an unknown name is a TypeError.
 void apply_kwargs(py::object self, const py::kwargs& kwargs, const char* type) {
@@ -592,7 +588,7 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
       [](py::handle controller, const sim::SwarmConfig& config, uint64_t seed, int64_t steps,
          bool record_trajectory, bool clip, bool record_min_distance, double action_scale) {
         require_range("rollout", "steps", steps, 1, kMaxSteps);
-        require_positive("rollout", "action_scale", action_scale, kMaxActionScale);
+        require_in("rollout", "action_scale", action_scale, kMinActionScale, kMaxActionScale);
         Actor a = actor_from(controller, action_scale);
         const sim::RolloutOptions o =
             rollout_options(steps, record_trajectory, clip, record_min_distance);
@@ -622,7 +618,7 @@ scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
          double action_scale, bool record_min_distance) {
         require_range("evaluate", "steps", steps, 1, kMaxSteps);
         require_range("evaluate", "threads", threads, 1, core::kMaxThreads);
-        require_positive("evaluate", "action_scale", action_scale, kMaxActionScale);
+        require_in("evaluate", "action_scale", action_scale, kMinActionScale, kMaxActionScale);
         if (seeds.is_none()) require_range("evaluate", "episodes", episodes, 1, kMaxEvalEpisodes);
         Actor a = actor_from(controller, action_scale);
         const std::vector<uint64_t> s = seeds.is_none() ? sim::test_seeds(first_seed, episodes)
@@ -768,13 +764,15 @@ are kept. The GIL is released while an episode runs.)doc")
          py::object base, int threads, int64_t seeds, double baseline_learning_rate) {
         if (out.empty()) throw py::value_error("run_sweep: out is empty");
         require_range("run_sweep", "episodes", episodes, 0, kMaxTrainEpisodes);
-        require_range("run_sweep", "jobs", jobs, 1, 64);
+        require_range("run_sweep", "jobs", jobs, 1, kMaxJobs);
         require_range("run_sweep", "test_episodes", test_episodes, 1, kMaxSweepTestEpisodes);
         require_range("run_sweep", "threads", threads, 1, core::kMaxThreads);
         if (layers.empty() || widths.empty() || archs.empty())
           throw py::value_error("run_sweep: layers, widths and archs must each be non-empty");
-        for (int64_t l : layers) require_range("run_sweep", "every entry of layers", l, 1, 64);
-        for (int64_t w : widths) require_range("run_sweep", "every entry of widths", w, 1, 4096);
+        for (int64_t l : layers)
+          require_range("run_sweep", "every entry of layers", l, 1, kMaxLayers);
+        for (int64_t w : widths)
+          require_range("run_sweep", "every entry of widths", w, 1, kMaxWidth);
         for (const std::string& arch : archs)
           if (arch != "invariant" && arch != "baseline")
             throw py::value_error(
