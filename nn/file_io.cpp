@@ -7,6 +7,7 @@
 #include <zlib.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -132,6 +133,31 @@ void write_file_atomically(const std::string& path, std::string_view contents) {
         system_error("fsync of directory " + dir + " (after writing " + path + ") failed", errno));
 }
 
+std::vector<std::string> remove_stale_temporaries(const std::string& path) {
+  std::vector<std::string> removed;
+  if (path.empty() || path.back() == '/') return removed;
+  const std::string dir = parent_directory(path);
+  // write_file_atomically's mkstemp names: exactly six characters after the prefix.
+  std::string prefix = ".";
+  prefix += base_name(path);
+  prefix += ".tmp.";
+  std::error_code ec;
+  for (std::filesystem::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() != prefix.size() + 6 || name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string suffix = name.substr(prefix.size());
+    if (!std::all_of(suffix.begin(), suffix.end(),
+                     [](char c) { return std::isalnum(static_cast<unsigned char>(c)) != 0; }))
+      continue;
+    const std::string full = dir + "/" + name;
+    struct stat info {};
+    if (::lstat(full.c_str(), &info) != 0 || !S_ISREG(info.st_mode)) continue;
+    if (::unlink(full.c_str()) == 0) removed.push_back(full);
+  }
+  std::sort(removed.begin(), removed.end());
+  return removed;
+}
+
 std::string read_file(const std::string& path, std::size_t max_bytes) {
   if (path.empty()) throw core::Error("cannot read a file with an empty path");
   // O_NONBLOCK: opening a FIFO without a writer returns at once instead of waiting for one.
@@ -177,8 +203,38 @@ FileLock::FileLock(std::string lock_path, std::string what) : path_(std::move(lo
   // A holder releasing the lock removes the file; a process that opened the old file just
   // before may then lock an unlinked file, so a lock counts only if the path still names it.
   for (int attempt = 0; attempt < 100; ++attempt) {
-    const int fd = ::open(path_.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
-    if (fd < 0) throw core::Error(system_error("cannot create lock file " + path_, errno));
+    // O_NOFOLLOW: a symbolic link at the path is never followed; no O_TRUNC: a file that turns
+    // out not to be a lock file of our own (a hard link to another file) is left as it was.
+    const int fd = ::open(path_.c_str(),
+                          O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW | O_NONBLOCK | O_NOCTTY, 0644);
+    if (fd < 0) {
+      const int error = errno;
+      struct stat link {};
+      if (::lstat(path_.c_str(), &link) == 0 && S_ISLNK(link.st_mode))
+        throw core::Error("refusing to use lock file " + path_ +
+                          ": it is a symbolic link; remove it if no cvgnn process is running");
+      throw core::Error(system_error("cannot create lock file " + path_, error));
+    }
+    struct stat locked {};
+    if (::fstat(fd, &locked) != 0) {
+      const int error = errno;
+      ::close(fd);
+      throw core::Error(system_error("cannot stat lock file " + path_, error));
+    }
+    if (S_ISREG(locked.st_mode) && locked.st_nlink == 0) {  // just removed by its holder
+      ::close(fd);
+      continue;
+    }
+    if (!S_ISREG(locked.st_mode) || locked.st_nlink != 1) {
+      ::close(fd);
+      throw core::Error(
+          "refusing to use lock file " + path_ + ": it is " +
+          (S_ISREG(locked.st_mode)
+               ? "a regular file with " + std::to_string(locked.st_nlink) + " hard links"
+               : std::string(file_kind(locked.st_mode))) +
+          ", not a lock file of cvgnn's own; remove it if no cvgnn process is "
+          "running");
+    }
     if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
       const int error = errno;
       std::string holder;
@@ -196,10 +252,17 @@ FileLock::FileLock(std::string lock_path, std::string what) : path_(std::move(lo
                           "; wait for it to finish or use another path (lock file " + path_ + ")");
       throw core::Error(system_error("cannot lock " + path_, error));
     }
-    struct stat locked {
-    }, current{};
-    if (::fstat(fd, &locked) == 0 && ::stat(path_.c_str(), &current) == 0 &&
+    // Checked again under the lock: the path must still name this file, and nothing may have
+    // linked it elsewhere in the meantime, before it is truncated.
+    struct stat current {};
+    if (::fstat(fd, &locked) == 0 && ::lstat(path_.c_str(), &current) == 0 &&
         locked.st_dev == current.st_dev && locked.st_ino == current.st_ino) {
+      if (locked.st_nlink > 1) {
+        ::close(fd);
+        throw core::Error("refusing to use lock file " + path_ + ": it has " +
+                          std::to_string(locked.st_nlink) +
+                          " hard links; remove it if no cvgnn process is running");
+      }
       const std::string pid = std::to_string(::getpid()) + "\n";
       if (::ftruncate(fd, 0) == 0) {
         [[maybe_unused]] const ssize_t written = ::pwrite(fd, pid.data(), pid.size(), 0);

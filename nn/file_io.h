@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <string>
 #include <string_view>
+#include <vector>
 
 namespace cvgnn::nn {
 
@@ -31,6 +32,12 @@ inline constexpr std::size_t kDefaultMaxReadBytes = std::size_t(4) << 30;
 // such as /dev/full, a FIFO, a socket); a symbolic link to a regular file is replaced by the file.
 void write_file_atomically(const std::string& path, std::string_view contents);
 
+// Removes the temporary files an interrupted write_file_atomically of `path` left beside it
+// (regular files named exactly ".<name>.tmp." and six letters or digits) and returns their
+// paths. The caller must hold the lock of `path` (FileLock::output, or a lock of its
+// directory), so that no other writer can be using them.
+std::vector<std::string> remove_stale_temporaries(const std::string& path);
+
 // The whole content of the regular file `path`. Refused (core::Error naming the file): a file
 // that cannot be opened, is not a regular file (a FIFO, a device such as /dev/zero, a directory;
 // checked before any read, and the open never blocks), or is larger than `max_bytes`.
@@ -40,7 +47,9 @@ std::string read_file(const std::string& path, std::size_t max_bytes = kDefaultM
 // lifetime, so that two cvgnn processes never write the same checkpoint directory or output at
 // once. A second holder, in this process or another, gets core::Error "<what> is in use by
 // another cvgnn process (pid N)". The lock file holds the holder's pid and is removed on release
-// (safely: a holder checks that the file it locked is still the one at the path).
+// (safely: a holder checks that the file it locked is still the one at the path). A lock path
+// that is a symbolic link, a hard link (more than one link) or not a regular file is refused
+// and never written through.
 class FileLock {
  public:
   // Locks `lock_path` (created if missing), reporting conflicts as `what`.

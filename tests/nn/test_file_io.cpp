@@ -181,3 +181,69 @@ TEST_CASE("crc32 is zlib's CRC-32 and continues across pieces", "[file_io][check
   }
   fs::remove_all(dir);
 }
+
+TEST_CASE("a lock file that is a hard or symbolic link is refused and never written through",
+          "[file_io][lock]") {
+  const fs::path dir = scratch("lock_links");
+  const std::string precious = (dir / "precious.txt").string();
+  nn::write_file_atomically(precious, "do not overwrite");
+  const fs::path ckpt = dir / "ckpt";
+  fs::create_directories(ckpt);
+
+  fs::create_hard_link(precious, ckpt / ".lock");
+  CHECK_THROWS_WITH(nn::FileLock::directory(ckpt.string()),
+                    Catch::Contains((ckpt / ".lock").string()) && Catch::Contains("hard links"));
+  CHECK(nn::read_file(precious) == "do not overwrite");
+  fs::remove(ckpt / ".lock");
+
+  fs::create_symlink(precious, ckpt / ".lock");
+  CHECK_THROWS_WITH(nn::FileLock::directory(ckpt.string()),
+                    Catch::Contains((ckpt / ".lock").string()) && Catch::Contains("symbolic link"));
+  CHECK(nn::read_file(precious) == "do not overwrite");
+  // A dangling link is not followed to create its target either.
+  const std::string out = (dir / "model.json").string();
+  fs::create_symlink(dir / "created_through_link", out + ".lock");
+  CHECK_THROWS_WITH(nn::FileLock::output(out), Catch::Contains("symbolic link"));
+  CHECK_FALSE(fs::exists(dir / "created_through_link"));
+
+  // An output lock beside a hard link of another file: the same.
+  fs::remove(out + ".lock");
+  fs::create_hard_link(precious, out + ".lock");
+  CHECK_THROWS_WITH(nn::FileLock::output(out), Catch::Contains("hard links"));
+  CHECK(nn::read_file(precious) == "do not overwrite");
+  CHECK(fs::hard_link_count(precious) == 2);
+  fs::remove_all(dir);
+}
+
+TEST_CASE("remove_stale_temporaries removes exactly the temporaries of one destination",
+          "[file_io][stale]") {
+  const fs::path dir = scratch("stale");
+  const std::string path = (dir / "m.json").string();
+  nn::write_file_atomically(path, "model");
+  const std::vector<std::string> stale = {".m.json.tmp.AbC123", ".m.json.tmp.zzzzzz"};
+  const std::vector<std::string> kept = {
+      ".m.json.tmp.AbC12",       // five characters: not a mkstemp name
+      ".m.json.tmp.AbC1234",     // seven
+      ".m.json.tmp.AbC-12",      // not a letter or digit
+      "m.json.tmp.AbC123",       // no leading dot
+      ".other.json.tmp.AbC123",  // another destination
+      ".m.json.lock.tmp.AbC123"};
+  for (const auto& name : stale) nn::write_file_atomically((dir / name).string(), "partial");
+  for (const auto& name : kept) nn::write_file_atomically((dir / name).string(), "other");
+  fs::create_directories(dir / ".m.json.tmp.Dir123");  // a directory is never removed
+  const std::vector<std::string> removed = nn::remove_stale_temporaries(path);
+  CHECK(removed == std::vector<std::string>{(dir / stale[0]).string(), (dir / stale[1]).string()});
+  for (const auto& name : stale) CHECK_FALSE(fs::exists(dir / name));
+  for (const auto& name : kept) CHECK(fs::exists(dir / name));
+  CHECK(fs::is_directory(dir / ".m.json.tmp.Dir123"));
+  CHECK(nn::read_file(path) == "model");
+  CHECK(nn::remove_stale_temporaries(path).empty());
+  // A destination in the current directory, and one whose directory does not exist.
+  const fs::path cwd = fs::current_path();
+  fs::current_path(dir);
+  nn::write_file_atomically(".b.txt.tmp.Q1w2E3", "partial");
+  CHECK(nn::remove_stale_temporaries("b.txt") == std::vector<std::string>{"./.b.txt.tmp.Q1w2E3"});
+  fs::current_path(cwd);
+  CHECK(nn::remove_stale_temporaries((dir / "missing" / "x.json").string()).empty());
+  fs::remove_all(dir);
+}
