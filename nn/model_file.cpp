@@ -187,8 +187,7 @@ CheckedEntry check_entry(const json& entry, std::size_t k, int64_t budget, int64
   }
   scalars += expected;
   if (scalars > budget)
-    fail("the parameters hold more than the limit of " + std::to_string(budget) +
-         " real values");
+    fail("the parameters hold more than the limit of " + std::to_string(budget) + " real values");
   return c;
 }
 
@@ -253,6 +252,35 @@ void fill_module(Module<R>& module, const std::vector<CheckedEntry>& entries,
   for (std::size_t k = 0; k < expected.size(); ++k) fill_parameter(entries[k], expected[k]);
 }
 
+// The checksum of a "parameters" array: CRC-32 of its compact JSON text, which a parse and a
+// dump reproduce exactly (doubles are written with round-trip digits).
+std::string parameters_checksum(const json& parameters) {
+  try {
+    return "crc32:" + crc32_hex(crc32(parameters.dump()));
+  } catch (const json::exception& e) {
+    fail(std::string("the parameters cannot be serialized (") + e.what() + ")");
+  }
+}
+
+// Version 3 files must carry "checksum"; older ones have none (one present is still checked).
+void check_checksum(const json& doc, int64_t version) {
+  const auto it = doc.find("checksum");
+  if (it == doc.end()) {
+    if (version >= 3)
+      fail("has no \"checksum\" (a version " + std::to_string(version) +
+           " model file must have one)");
+    return;
+  }
+  if (!it->is_string()) fail("\"checksum\" is not a string");
+  const std::string expected = it->get<std::string>();
+  if (expected.rfind("crc32:", 0) != 0 || expected.size() != 14)
+    fail("\"checksum\" = " + it->dump().substr(0, 40) + " is not \"crc32:\" and 8 hex digits");
+  const std::string found = parameters_checksum(doc["parameters"]);
+  if (found != expected)
+    fail("checksum mismatch (the file records " + expected + ", its parameters have " + found +
+         "): the weights were changed or damaged");
+}
+
 std::string with_path(const std::string& path, const core::Error& e) {
   return path + ": " + e.what();
 }
@@ -277,10 +305,12 @@ std::string model_to_json(const Module<R>& model, const ModelSpec& spec,
   if (spec.width > 0) s["width"] = spec.width;
   if (spec.layers > 0) s["layers"] = spec.layers;
   if (!spec.options.empty()) s["options"] = values_json(spec.options, "spec option");
+  const std::string checksum = parameters_checksum(params);
   json doc{{"format", "cvgnn-model"},
            {"version", kModelFormatVersion},
            {"precision", std::string(core::dtype_name<R>())},
            {"spec", std::move(s)},
+           {"checksum", checksum},
            {"parameters", std::move(params)}};
   if (!metadata.empty()) doc["metadata"] = values_json(metadata, "metadata");
   return doc.dump(1);
@@ -299,9 +329,9 @@ ModelFile<R> read_model_document(const std::string& text, const ModelRequirement
   if (string_field(doc, "format", "file") != "cvgnn-model")
     fail("\"format\" is not \"cvgnn-model\"");
   const int64_t version = integer_field(doc, "version", 0, 1 << 20, "file");
-  if (version != 1 && version != kModelFormatVersion)
+  if (version < 1 || version > kModelFormatVersion)
     fail("format version " + std::to_string(version) + " is not supported (this build reads 1 " +
-         "and " + std::to_string(kModelFormatVersion) + ")");
+         "to " + std::to_string(kModelFormatVersion) + ")");
   const ModelSpec spec = read_spec(doc, version);
   ModelMetadata metadata;
   if (doc.contains("metadata"))
@@ -326,6 +356,9 @@ ModelFile<R> read_model_document(const std::string& text, const ModelRequirement
     fail(spec.to_string() + " takes " + (model->complex_features() ? "complex" : "real") +
          " features, the caller needs " + (*needs.complex_features ? "complex" : "real") + " ones");
   fill_module<R>(*model, entries, spec.to_string() + " model");
+  // Last, so that an entry that does not fit the model is named rather than reported as a
+  // checksum mismatch (the model built so far is bounded by the checks above and dropped).
+  check_checksum(doc, version);
   return {std::move(model), std::move(metadata)};
 }
 
@@ -350,7 +383,13 @@ void load_parameters_from_json(Module<R>& module, const std::string& text) {
   if (!doc.is_object()) fail("top level is not a JSON object");
   int64_t scalars = 0;
   const ModelFileLimits limits;
-  fill_module<R>(module, check_parameters<R>(doc, limits, scalars), "module");
+  const std::vector<CheckedEntry> entries = check_parameters<R>(doc, limits, scalars);
+  // Before the module is touched: a refused file leaves it as it was.
+  const auto version = doc.find("version");
+  check_checksum(doc, version != doc.end() && version->is_number_integer()
+                          ? version->get<int64_t>()
+                          : int64_t(kModelFormatVersion));
+  fill_module<R>(module, entries, "module");
 }
 
 template <class R>
@@ -380,7 +419,7 @@ void load_parameters(Module<R>& module, const std::string& path) {
 
 #define CVGNN_INSTANTIATE(R)                                                                    \
   template std::string model_to_json(const Module<R>&, const ModelSpec&, const ModelMetadata&); \
-  template ModelFile<R> model_file_from_json<R>(const std::string&, const ModelRequirements&,    \
+  template ModelFile<R> model_file_from_json<R>(const std::string&, const ModelRequirements&,   \
                                                 const ModelFileLimits&);                        \
   template void save_model(const GraphModel<R>&, const std::string&, const ModelMetadata&);     \
   template ModelFile<R> load_model_file<R>(const std::string&, const ModelRequirements&,        \

@@ -1,14 +1,18 @@
 // Model files: a model's architecture and weights as JSON.
 //
-//   { "format": "cvgnn-model", "version": 2, "precision": "float32" | "float64",
+//   { "format": "cvgnn-model", "version": 3, "precision": "float32" | "float64",
 //     "spec": { "arch": "invariant", "in": 3, "width": 8, "layers": 2, "out": 1,
 //               "options": { "heads": 4, "norm": "gcn" } },          (options: numbers, strings)
 //     "metadata": { "action_scale": 10, "trained_by": "dagger" },     (numbers and strings)
+//     "checksum": "crc32:1a2b3c4d",
 //     "parameters": [ { "name": "convs.0.weight", "dtype": "complex64", "shape": [6, 8],
 //                       "data": [re, im, re, im, ...] }, ... ] }
 //
-// Any registered architecture (model_registry.h) can be saved and loaded. Version 1 files
-// (numeric metadata, no options) are still read.
+// "checksum" is the CRC-32 (file_io.h) of the "parameters" array as nlohmann::json::dump writes
+// it compactly; version 3 files must have it, and a changed digit of a weight is refused
+// ("checksum mismatch"). Any registered architecture (model_registry.h) can be saved and
+// loaded. Version 2 files (no checksum) and version 1 files (numeric metadata, no options) are
+// still read.
 //
 // Loading validates the whole file before it allocates the model: the JSON, format, version,
 // every spec field and its range, the caller's requirements (ModelRequirements: in and out
@@ -37,7 +41,7 @@
 
 namespace cvgnn::nn {
 
-inline constexpr int kModelFormatVersion = 2;
+inline constexpr int kModelFormatVersion = 3;
 
 template <class R>
 using AnyModel = std::unique_ptr<GraphModel<R>>;
@@ -55,8 +59,8 @@ struct ModelRequirements {
 };
 
 struct ModelFileLimits {
-  int64_t max_file_bytes = int64_t(1) << 30;   // 1 GiB of JSON
-  int64_t max_parameters = int64_t(1) << 26;   // real scalars (a complex weight counts twice)
+  int64_t max_file_bytes = int64_t(1) << 30;  // 1 GiB of JSON
+  int64_t max_parameters = int64_t(1) << 26;  // real scalars (a complex weight counts twice)
 };
 
 template <class R>

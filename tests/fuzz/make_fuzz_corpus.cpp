@@ -48,6 +48,12 @@ int main(int argc, char** argv) {
                                {{"action_scale", 10.0}, {"episodes", 4.0}}));
   put(models, "valid_baseline_L1_W2.json",
       nn::model_to_json<float>(nn::BaselineGNN<float>(2, 1, gen), {"baseline", 6, 2, 1, 2}));
+  // One weight changed, the checksum left as it was.
+  json changed_weight =
+      json::parse(nn::read_file((models / "valid_invariant_L1_W2.json").string()));
+  json& weight = changed_weight["parameters"][0]["data"][0];
+  weight = weight.get<double>() + 0.5;
+  put(models, "bad_checksum_mismatch.json", changed_weight.dump(1));
   put(models, "bad_number.json", "1");
   put(models, "bad_array.json", "[]");
   put(models, "bad_truncated.json", "{\"format\": \"cvgnn-model\", \"version\": 1, \"spec\": {");

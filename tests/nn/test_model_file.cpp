@@ -43,7 +43,8 @@ TEST_CASE("saved models load back with identical outputs", "[model-file]") {
   const std::string p_inv = temp_path("inv.json"), p_base = temp_path("base.json");
   nn::save_model(inv, p_inv);
   nn::save_model(base, p_base);
-  for (const auto& entry : std::filesystem::directory_iterator(std::filesystem::path(p_inv).parent_path()))
+  for (const auto& entry :
+       std::filesystem::directory_iterator(std::filesystem::path(p_inv).parent_path()))
     CHECK(entry.path().string().find("cvgnn_test_inv.json.") == std::string::npos);  // no temp left
 
   NoGradGuard inference;
@@ -213,4 +214,53 @@ TEST_CASE("model metadata round-trips and is validated", "[model-file]") {
       Contains("metadata \"x\" is not a finite number"));
   CHECK_THROWS_WITH(nn::model_to_json<float>(model, model.spec(), {{"bad", std::nan("")}}),
                     Contains("not finite"));
+}
+
+TEST_CASE("a changed digit of a weight fails the model file's checksum", "[model-file][checksum]") {
+  Generator gen(26);
+  nn::InvariantGNN<float> model(8, 2, gen);
+  const std::string path = temp_path("checksum.json");
+  nn::save_model(model, path, {{"action_scale", 10.0}});
+  const std::string good = nn::read_file(path);
+  REQUIRE_NOTHROW(nn::load_model_file<float>(path));
+  const auto doc = nlohmann::json::parse(good);
+  CHECK(doc["version"] == nn::kModelFormatVersion);
+  const std::string recorded = doc["checksum"].get<std::string>();
+  CHECK(recorded.rfind("crc32:", 0) == 0);
+
+  // One digit of one weight, changed in the file's text.
+  std::string text = good;
+  std::size_t at = text.find("\"data\"");
+  REQUIRE(at != std::string::npos);
+  at = text.find_first_of("123456789", at);
+  REQUIRE(at != std::string::npos);
+  text[at] = static_cast<char>('1' + (text[at] - '1' + 1) % 9);
+  nn::write_file_atomically(path, text);
+  // Catch's combined matchers refer to their parts, so each check builds its own.
+  const std::string found = "checksum mismatch (the file records " + recorded;
+  CHECK_THROWS_WITH(nn::load_model_file<float>(path), Contains(path) && Contains(found));
+  CHECK_THROWS_WITH(nn::load_model<double>(path), Contains(path) && Contains(found));
+  CHECK_THROWS_WITH(nn::model_from_json<float>(text), Contains("checksum mismatch"));
+  nn::InvariantGNN<float> target(8, 2, gen);
+  const auto before = target.convs[0]->weight.value().storage();
+  CHECK_THROWS_WITH(nn::load_parameters(target, path), Contains(path) && Contains(found));
+  CHECK(target.convs[0]->weight.value().storage() == before);  // left as it was
+
+  // The current version requires the checksum; a damaged one is named.
+  auto without = nlohmann::json::parse(good);
+  without.erase("checksum");
+  CHECK_THROWS_WITH(nn::model_from_json<float>(without.dump()),
+                    Contains("no \"checksum\"") && Contains("version 3"));
+  auto malformed = nlohmann::json::parse(good);
+  malformed["checksum"] = "md5:0";
+  CHECK_THROWS_WITH(nn::model_from_json<float>(malformed.dump()), Contains("\"checksum\""));
+  // Version 2 files, written before checksums, are still read; one with a checksum is checked.
+  without["version"] = 2;
+  CHECK_NOTHROW(nn::model_from_json<float>(without.dump()));
+  auto v2 = nlohmann::json::parse(text);
+  v2["version"] = 2;
+  CHECK_THROWS_WITH(nn::model_from_json<float>(v2.dump()), Contains("checksum mismatch"));
+  // Whitespace and the order of fields do not matter, only the values.
+  CHECK_NOTHROW(nn::model_from_json<float>(doc.dump(4)));
+  std::remove(path.c_str());
 }

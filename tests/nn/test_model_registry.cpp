@@ -127,13 +127,13 @@ TEST_CASE("registry misuse and unregistered architectures are clear errors", "[r
   CHECK_THROWS_WITH(nn::model_from_json<float>(
                         edit(text, [](auto& d) { d["spec"]["options"]["gain"] = "high"; })),
                     Contains("model file: ") && Contains("\"gain\" is not a number"));
-  CHECK_THROWS_WITH(nn::model_from_json<float>(
-                        edit(text, [](auto& d) { d["spec"]["options"].erase("label"); })),
-                    Contains("no option \"label\""));
-  // A factory that builds other sizes than the spec's.
   CHECK_THROWS_WITH(
-      nn::model_from_json<float>(edit(text, [](auto& d) { d["spec"]["arch"] = "test_wrong_size"; })),
-      Contains("the factory built"));
+      nn::model_from_json<float>(edit(text, [](auto& d) { d["spec"]["options"].erase("label"); })),
+      Contains("no option \"label\""));
+  // A factory that builds other sizes than the spec's.
+  CHECK_THROWS_WITH(nn::model_from_json<float>(
+                        edit(text, [](auto& d) { d["spec"]["arch"] = "test_wrong_size"; })),
+                    Contains("the factory built"));
 }
 
 TEST_CASE("load_parameters fills an existing module of any architecture", "[registry]") {
@@ -165,20 +165,23 @@ TEST_CASE("model files cannot make the loader allocate a huge model", "[model-fi
     CHECK_THROWS_WITH(nn::model_from_json<float>(bomb), Contains("more than the limit"));
   }
   // A parameter entry whose shape claims 2^32 values with no data behind them.
-  CHECK_THROWS_WITH(nn::model_from_json<float>(edit(
-                        good, [](auto& d) { d["parameters"][0]["shape"] = {65536, 65536}; })),
-                    Contains("more values than the limit"));
-  // An absurd extent or rank, or an extent beyond int64.
   CHECK_THROWS_WITH(nn::model_from_json<float>(edit(good,
                                                     [](auto& d) {
-                                                      d["parameters"][0]["shape"] =
-                                                          nlohmann::json::array({1, 1, 1, 1, 1, 1,
-                                                                                 1, 1, 1});
+                                                      d["parameters"][0]["shape"] = {65536, 65536};
                                                     })),
-                    Contains("at most 8 extents"));
-  CHECK_THROWS_WITH(nn::model_from_json<float>(edit(
-                        good, [](auto& d) { d["parameters"][0]["shape"][0] = 18446744073709551615ULL; })),
-                    Contains("outside"));
+                    Contains("more values than the limit"));
+  // An absurd extent or rank, or an extent beyond int64.
+  CHECK_THROWS_WITH(
+      nn::model_from_json<float>(
+          edit(good,
+               [](auto& d) {
+                 d["parameters"][0]["shape"] = nlohmann::json::array({1, 1, 1, 1, 1, 1, 1, 1, 1});
+               })),
+      Contains("at most 8 extents"));
+  CHECK_THROWS_WITH(
+      nn::model_from_json<float>(
+          edit(good, [](auto& d) { d["parameters"][0]["shape"][0] = 18446744073709551615ULL; })),
+      Contains("outside"));
   // Limits the caller sets.
   nn::ModelFileLimits tight;
   tight.max_parameters = 100;
@@ -196,9 +199,14 @@ TEST_CASE("values that overflow the target precision are errors", "[model-file][
   Generator gen(34);
   nn::InvariantGNN<double> model(8, 2, gen);
   std::string text = nn::model_to_json<double>(model);
-  text = edit(text, [](auto& d) { d["parameters"][3]["data"][5] = 1e39; });
-  CHECK_THROWS_WITH(nn::model_from_json<float>(text),
-                    Contains("convs.1.weight") && Contains("value 5") && Contains("overflows float32"));
+  text = edit(text, [](auto& d) {
+    d["parameters"][3]["data"][5] = 1e39;
+    // Resealed, so that the precision check, not the checksum, decides.
+    d["checksum"] = "crc32:" + nn::crc32_hex(nn::crc32(d["parameters"].dump()));
+  });
+  CHECK_THROWS_WITH(nn::model_from_json<float>(text), Contains("convs.1.weight") &&
+                                                          Contains("value 5") &&
+                                                          Contains("overflows float32"));
   CHECK_NOTHROW(nn::model_from_json<double>(text));  // fits a double
 }
 
