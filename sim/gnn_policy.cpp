@@ -38,11 +38,21 @@ GnnPolicy::GnnPolicy(nn::AnyModel<float> model, double action_scale)
                       model_->spec().to_string() + " does not");
 }
 
-GnnPolicy GnnPolicy::load(const std::string& path) {
+GnnPolicy GnnPolicy::load(const std::string& path, std::optional<double> action_scale) {
   nn::ModelFile<float> file = nn::load_model_file<float>(path);
-  const double scale = nn::metadata_number(file.metadata, "action_scale", 1.0);
   try {
-    return GnnPolicy(std::move(file.model), scale);
+    // A missing scale is an error, not 1: a model trained at scale 10 would run ten times too
+    // weak and still look plausible.
+    if (!action_scale) {
+      if (!file.metadata.count("action_scale"))
+        throw core::Error(
+            "the model file has no \"action_scale\" in its metadata, so the scale of its "
+            "actions is unknown; pass the action scale explicitly (the one it was trained with, "
+            "cvgnn train's --action-scale, 10 by default) or add \"metadata\": "
+            "{\"action_scale\": S} to the file");
+      action_scale = nn::metadata_number(file.metadata, "action_scale", 0.0);
+    }
+    return GnnPolicy(std::move(file.model), *action_scale);
   } catch (const core::Error& e) {
     throw core::Error(path + ": " + e.what());
   }

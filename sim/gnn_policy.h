@@ -4,6 +4,7 @@
 // u / action_scale, SPEC.md section 5). The rollout applies the actuator limit.
 #pragma once
 
+#include <optional>
 #include <string>
 
 #include "cvgnn/graph/graph.h"
@@ -21,8 +22,10 @@ class GnnPolicy {
   // Throws core::Error unless the model takes the 3 complex (or 6 real) features per agent and
   // returns 1 complex (or 2 real) action channels.
   GnnPolicy(nn::AnyModel<float> model, double action_scale);
-  // Loads a model file; its metadata "action_scale" (default 1) sets the scale.
-  static GnnPolicy load(const std::string& path);
+  // Loads a model file; its metadata "action_scale" sets the scale, or `action_scale` when
+  // given. A file without that metadata and no explicit scale is refused (core::Error naming the
+  // file).
+  static GnnPolicy load(const std::string& path, std::optional<double> action_scale = {});
 
   std::vector<cdouble> act(const Observation& observation) const;
   // As a rollout Policy (the policy object must outlive it).

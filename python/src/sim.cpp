@@ -533,12 +533,13 @@ The array properties are read-only views.)doc")
   py::class_<sim::GnnPolicy, std::shared_ptr<sim::GnnPolicy>>(m, "GnnPolicy", R"doc(
 A trained model as a swarm policy: act(observation) returns each agent's acceleration in its own
 frame, action_scale * model output. GnnPolicy(path) loads a model file (its metadata sets the
-scale); GnnPolicy(model, action_scale) copies a float32 model.)doc")
-      .def(py::init([](const std::string& path) {
+scale; a file without it needs GnnPolicy(path, action_scale=S)); GnnPolicy(model, action_scale)
+copies a float32 model.)doc")
+      .def(py::init([](const std::string& path, std::optional<double> action_scale) {
              py::gil_scoped_release release;
-             return std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path));
+             return std::make_shared<sim::GnnPolicy>(sim::GnnPolicy::load(path, action_scale));
            }),
-           py::arg("path"))
+           py::arg("path"), py::arg("action_scale") = py::none())
       .def(py::init([](const nn::GraphModel<float>& model, double scale) {
              return policy_from_model(model, scale);
            }),
