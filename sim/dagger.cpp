@@ -400,15 +400,47 @@ struct DaggerTrainer::State {
     std::error_code ec;
     std::filesystem::resize_file(path, committed, ec);
     if (ec) throw core::Error("cannot truncate the replay log " + path + ": " + ec.message());
-    {
-      std::ofstream out(path, std::ios::binary | std::ios::app);
-      out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-      out.flush();
-      if (!out) throw core::Error("writing the replay log " + path + " failed");
-    }
+    append_to_file(path, bytes);
     sync_file(path);
     log_end = end;
     log_crc = nn::crc32(bytes, log_crc);
+  }
+
+  // Appends `bytes` to the existing file `path`, reporting the system's reason on failure.
+  static void append_to_file(const std::string& path, const std::string& bytes) {
+    const int fd = ::open(path.c_str(), O_WRONLY | O_APPEND | O_CLOEXEC | O_NOFOLLOW);
+    if (fd < 0)
+      throw core::Error("cannot open the replay log " + path + ": " + std::strerror(errno));
+    const char* data = bytes.data();
+    std::size_t left = bytes.size();
+    while (left > 0) {
+      const ssize_t n = ::write(fd, data, left);
+      if (n < 0) {
+        if (errno == EINTR) continue;
+        const int error = errno;
+        ::close(fd);
+        throw core::Error("writing the replay log " + path + " failed: " + std::strerror(error));
+      }
+      data += n;
+      left -= static_cast<std::size_t>(n);
+    }
+    if (::close(fd) != 0)
+      throw core::Error("closing the replay log " + path + " failed: " + std::strerror(errno));
+  }
+
+  // Whether `dir` holds a replay log with records in it (an empty one holds nothing to lose).
+  static std::string replay_log_in(const std::string& dir) {
+    std::error_code ec;
+    for (std::filesystem::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+      const std::string name = it->path().filename().string();
+      if (name.rfind("buffer", 0) != 0 || name.size() < 4 ||
+          name.compare(name.size() - 4, 4, ".bin") != 0)
+        continue;
+      std::error_code size_error;
+      const auto size = std::filesystem::file_size(it->path(), size_error);
+      if (size_error || size > 0) return name;
+    }
+    return "";
   }
 
   // fsync of a file written through a stream.
@@ -469,9 +501,25 @@ struct DaggerTrainer::State {
     remove_stale_files(dir, log_generation);
   }
 
-  bool load_checkpoint(const std::string& dir) {
+  // Loads the checkpoint in `dir`; false when `if_present` and the directory holds neither
+  // checkpoint.json nor a replay log. Anything else without a usable checkpoint is an error:
+  // a resume never silently becomes a fresh start (which would delete the replay log).
+  bool load_checkpoint(const std::string& dir, bool if_present) {
     const std::string path = dir + "/checkpoint.json";
-    if (!std::filesystem::exists(path)) return false;
+    std::error_code ec;
+    const auto link = std::filesystem::symlink_status(path, ec);
+    const auto target = std::filesystem::status(path, ec);
+    if (!std::filesystem::exists(target)) {
+      const std::string log = replay_log_in(dir);
+      if (if_present && !std::filesystem::exists(link) && log.empty()) return false;
+      throw core::Error(
+          "cannot resume from checkpoint directory " + dir + ": " +
+          (std::filesystem::is_symlink(link) ? "checkpoint.json is a dangling symbolic link"
+                                             : std::string("it has no checkpoint.json")) +
+          (log.empty() ? "" : " (but a replay log, " + log + ")") +
+          "; the checkpoint was removed or damaged; train without --resume (or in another "
+          "directory) to start again");
+    }
     ValidatedCheckpoint valid = validate_checkpoint_json(nn::read_file(path), config, path);
     const Checkpoint& cp = valid.checkpoint;
 
@@ -481,7 +529,6 @@ struct DaggerTrainer::State {
     const std::size_t record = checkpoint_record_bytes(n);
     const int64_t records = cp.records_logged - cp.buffer_first_record;
     const auto bytes = static_cast<std::uint64_t>(records) * record;
-    std::error_code ec;
     if (!std::filesystem::is_regular_file(std::filesystem::symlink_status(log, ec)))
       throw core::Error(log + ": the replay log checkpoint.json names is missing");
     const std::uint64_t size = std::filesystem::file_size(log, ec);
@@ -633,15 +680,32 @@ DaggerTrainer::~DaggerTrainer() = default;
 
 void DaggerTrainer::train(const std::string& checkpoint_dir, bool resume,
                           const std::function<void(const EpisodeReport&)>& on_episode) {
+  train(checkpoint_dir, resume ? Resume::kRequired : Resume::kNo, on_episode);
+}
+
+void DaggerTrainer::train(const std::string& checkpoint_dir, Resume resume,
+                          const std::function<void(const EpisodeReport&)>& on_episode,
+                          const nn::FileLock* held_lock) {
   State& s = *state_;
   std::optional<nn::FileLock> lock;  // held for the whole run: one trainer per directory
   if (!checkpoint_dir.empty()) {
-    lock.emplace(nn::FileLock::directory(checkpoint_dir));
-    if (!resume || !s.load_checkpoint(checkpoint_dir)) {
+    if (held_lock) {
+      if (held_lock->path() != checkpoint_dir + "/.lock")
+        throw core::Error("DaggerTrainer::train: the lock given (" + held_lock->path() +
+                          ") is not the one of " + checkpoint_dir);
+    } else {
+      lock.emplace(nn::FileLock::directory(checkpoint_dir));
+    }
+    if (resume == Resume::kNo || !s.load_checkpoint(checkpoint_dir, resume == Resume::kIfPresent)) {
       std::filesystem::remove(checkpoint_dir + "/checkpoint.json");
       State::remove_stale_files(checkpoint_dir, -1);
       s.log_dir.clear();
+      // At once, so that a run killed before its first interval leaves a checkpoint to resume
+      // rather than a directory that a resume would have to guess about.
+      s.save_checkpoint(checkpoint_dir);
     }
+  } else if (held_lock) {
+    throw core::Error("DaggerTrainer::train: a lock was given without a checkpoint directory");
   }
   s.run_episodes(s.config.episodes, checkpoint_dir, /*checkpoint_at_end=*/true, on_episode);
 }

@@ -21,6 +21,10 @@
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/swarm_config.h"
 
+namespace cvgnn::nn {
+class FileLock;  // file_io.h
+}
+
 namespace cvgnn::sim {
 
 inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
@@ -70,16 +74,33 @@ struct EpisodeReport {
   int64_t best_episode = 0;
 };
 
+// How DaggerTrainer::train treats the checkpoint directory it is given.
+enum class Resume {
+  kNo,        // start afresh: a checkpoint and replay log already there are removed
+  kRequired,  // continue from the directory's checkpoint; a missing one is an error (--resume)
+  // Continue from a checkpoint when the directory holds one, start afresh when it holds neither
+  // checkpoint.json nor a replay log (the sweep's own directories); a replay log without a
+  // checkpoint is an error, as with kRequired.
+  kIfPresent,
+};
+
 class DaggerTrainer {
  public:
   explicit DaggerTrainer(DaggerConfig config);
   ~DaggerTrainer();
 
   // Trains until config.episodes are done. With a checkpoint directory, state is saved there
-  // atomically every checkpoint_every episodes and at the end; if `resume` and the directory has
-  // a checkpoint of the same configuration, training continues from it.
+  // atomically at the start, every checkpoint_every episodes and at the end. `resume` true is
+  // Resume::kRequired: the directory must hold a checkpoint of the same configuration, and
+  // training continues from it; false is Resume::kNo.
   void train(const std::string& checkpoint_dir = "", bool resume = false,
              const std::function<void(const EpisodeReport&)>& on_episode = {});
+  // The same with an explicit mode. `held_lock`, when given, is the caller's lock of
+  // `checkpoint_dir` (nn::FileLock::directory), held for the whole call; the trainer then takes
+  // none of its own.
+  void train(const std::string& checkpoint_dir, Resume resume,
+             const std::function<void(const EpisodeReport&)>& on_episode = {},
+             const nn::FileLock* held_lock = nullptr);
 
   // Data-parallel training (distributed_training.h): process `rank` of `size` computes the
   // gradient of its contiguous share of every minibatch (each process runs the same episodes and

@@ -2,9 +2,11 @@
 // with an error naming the file, one trainer per directory, the replay log stays bounded, a run
 // killed at any moment resumes to the same weights, and diverging training fails loudly.
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -69,6 +71,14 @@ void edit_fields(const fs::path& dir, const std::function<void(json&)>& edit) {
   state.erase("crc32");
   state["crc32"] = nn::crc32_hex(nn::crc32(state.dump()));
   write_checkpoint_text(dir, state.dump());
+}
+
+// The replay log in `dir`, or an empty path.
+fs::path buffer_file_if_any(const fs::path& dir) {
+  if (!fs::is_directory(dir)) return {};
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().filename().string().rfind("buffer-", 0) == 0) return e.path();
+  return {};
 }
 
 fs::path buffer_file(const fs::path& dir) {
@@ -336,7 +346,7 @@ TEST_CASE("a run killed (SIGKILL) at random moments resumes to the same weights"
       int code = 0;
       try {
         DaggerTrainer trainer(c);
-        trainer.train(dir.string(), /*resume=*/true);
+        trainer.train(dir.string(), Resume::kIfPresent);
       } catch (...) {
         code = 3;
       }
@@ -399,5 +409,124 @@ TEST_CASE("stale logs and temporary files of a killed run are cleaned up on resu
   CHECK(names[0].rfind("buffer-", 0) == 0);
   CHECK(names[0] != "buffer-99.bin");
   CHECK(names[1] == "checkpoint.json");
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a resume without a usable checkpoint is an error, never a fresh start",
+          "[checkpoint][resume]") {
+  const fs::path dir = scratch("strict_resume");
+  auto resume_fails = [&](const std::string& what) {
+    const fs::path log = buffer_file_if_any(dir);
+    const std::uintmax_t log_size = log.empty() ? 0 : fs::file_size(log);
+    DaggerTrainer trainer(small_config());
+    try {
+      trainer.train(dir.string(), /*resume=*/true);
+      FAIL("resume succeeded, expected an error containing \"" << what << "\"");
+    } catch (const core::Error& e) {
+      const std::string message = e.what();
+      INFO(message);
+      CHECK(message.find(dir.string()) != std::string::npos);
+      CHECK(message.find(what) != std::string::npos);
+    }
+    CHECK(trainer.episodes_done() == 0);
+    // The replay log is kept for whoever can repair the checkpoint.
+    if (!log.empty()) CHECK(fs::file_size(log) == log_size);
+  };
+  // checkpoint.json deleted: the log of two episodes is still there.
+  make_checkpoint(dir);
+  fs::remove(dir / "checkpoint.json");
+  resume_fails("no checkpoint.json");
+  // A dangling symbolic link in its place.
+  fs::create_symlink(dir / "gone.json", dir / "checkpoint.json");
+  resume_fails("dangling symbolic link");
+  // An empty directory, and one that does not exist.
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  resume_fails("no checkpoint.json");
+  fs::remove_all(dir);
+  resume_fails("no checkpoint.json");
+  fs::remove_all(dir);
+}
+
+TEST_CASE("resume-if-present starts afresh only in a directory without checkpoint or log",
+          "[checkpoint][resume]") {
+  const fs::path dir = scratch("resume_if_present");
+  auto c = small_config();
+  DaggerTrainer straight(c);
+  straight.train();
+  {
+    DaggerTrainer fresh(c);  // a directory that does not exist yet
+    fresh.train(dir.string(), Resume::kIfPresent);
+    CHECK(fresh.flat_parameters() == straight.flat_parameters());
+  }
+  make_checkpoint(dir);
+  {
+    DaggerTrainer resumed(c);  // continues from episode 2
+    int first = 0;
+    resumed.train(dir.string(), Resume::kIfPresent,
+                  [&](const EpisodeReport& r) { first = first ? first : int(r.episode); });
+    CHECK(first == 3);
+    CHECK(resumed.flat_parameters() == straight.flat_parameters());
+  }
+  make_checkpoint(dir);
+  fs::remove(dir / "checkpoint.json");  // a replay log without its checkpoint
+  DaggerTrainer refused(c);
+  CHECK_THROWS_WITH(refused.train(dir.string(), Resume::kIfPresent),
+                    Catch::Contains(dir.string()) && Catch::Contains("no checkpoint.json") &&
+                        Catch::Contains("replay log"));
+  // A run started afresh leaves a checkpoint at once: killed before its first interval, it
+  // still resumes strictly.
+  fs::remove_all(dir);
+  auto slow = c;
+  slow.checkpoint_every = 100;
+  {
+    DaggerTrainer started(slow);
+    CHECK_THROWS_WITH(
+        started.train(dir.string(), false,
+                      [&](const EpisodeReport&) { throw core::Error("interrupted"); }),
+        Catch::Contains("interrupted"));
+  }
+  DaggerTrainer resumed(slow);
+  resumed.train(dir.string(), true);
+  CHECK(resumed.flat_parameters() == straight.flat_parameters());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a failed replay-log write reports the system's reason", "[checkpoint][errors]") {
+  const fs::path dir = scratch("log_write");
+  auto c = small_config();
+  c.checkpoint_every = 1;
+  int pipe_fds[2];
+  REQUIRE(::pipe(pipe_fds) == 0);
+  const pid_t child = ::fork();
+  REQUIRE(child >= 0);
+  if (child == 0) {
+    ::close(pipe_fds[0]);
+    std::string message = "no error";
+    try {
+      DaggerTrainer trainer(c);
+      trainer.train_episodes(1, dir.string());
+      // The next append passes a file-size limit just above the log's size: EFBIG.
+      ::signal(SIGXFSZ, SIG_IGN);
+      const auto size = static_cast<rlim_t>(fs::file_size(buffer_file(dir)));
+      const struct rlimit limit { size + 16, size + 16 };
+      ::setrlimit(RLIMIT_FSIZE, &limit);
+      trainer.train_episodes(1, dir.string());
+    } catch (const std::exception& e) {
+      message = e.what();
+    }
+    [[maybe_unused]] const ssize_t n = ::write(pipe_fds[1], message.data(), message.size());
+    ::_exit(0);
+  }
+  ::close(pipe_fds[1]);
+  std::string message;
+  char chunk[512];
+  for (ssize_t n; (n = ::read(pipe_fds[0], chunk, sizeof(chunk))) > 0;) message.append(chunk, n);
+  ::close(pipe_fds[0]);
+  int status = 0;
+  REQUIRE(::waitpid(child, &status, 0) == child);
+  INFO(message);
+  CHECK(message.find("replay log") != std::string::npos);
+  CHECK(message.find(std::strerror(EFBIG)) != std::string::npos);
   fs::remove_all(dir);
 }
