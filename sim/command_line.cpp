@@ -926,6 +926,24 @@ nn::FileLock lock_output(const ParsedCommand& c) {
       throw core::Error("no output to lock");
   }
 }
+
+// Under the output's lock no other cvgnn writes these files, so temporaries of their atomic
+// writes (nn::write_file_atomically) are left by an interrupted run and can go.
+void remove_stale_temporaries(const ParsedCommand& c, const std::string& name, std::ostream& err) {
+  std::vector<std::string> files;
+  const auto in = [](const std::string& dir, const char* file) { return dir + "/" + file; };
+  if (c.kind == CommandKind::kTrain) files = {c.train.out, training_record_path(c.train.out)};
+  if (c.kind == CommandKind::kEval)
+    files = {in(c.eval.out, "summary.json"), in(c.eval.out, "variance.csv")};
+  if (c.kind == CommandKind::kRollout && !c.rollout.html.empty()) files = {c.rollout.html};
+  if (c.kind == CommandKind::kSweep)
+    files = {in(c.sweep.out, "results.json"), in(c.sweep.out, "results.md")};
+  if (c.kind == CommandKind::kDemo)
+    files = {in(c.demo.out, "results.json"), in(c.demo.out, "results.md")};
+  for (const std::string& file : files)
+    for (const std::string& removed : nn::remove_stale_temporaries(file))
+      err << name << ": removed " << removed << ", a temporary file of an interrupted write\n";
+}
 }  // namespace
 
 int run_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) noexcept {
@@ -948,6 +966,7 @@ int run_command(const ParsedCommand& c, std::ostream& out, std::ostream& err) no
     // One cvgnn process per output for the whole run: a second one on the same output fails
     // at once ("... is in use by another cvgnn process (pid N)") instead of interleaving.
     const nn::FileLock output_lock = lock_output(c);
+    remove_stale_temporaries(c, name, err);
     return run(c, out);
   } catch (const std::bad_alloc&) {
     try {

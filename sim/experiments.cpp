@@ -136,8 +136,36 @@ json config_json(const DaggerConfig& c) {
 
 constexpr const char* kRecordFormat = "cvgnn-training-record";
 
+// Whether two JSON values are equal as values of the same kind: integers as integers (signed
+// or unsigned alike, never through a double), a float never equal to an integer. nlohmann's
+// == compares numbers through double, so 2^53 + 1 would equal 9007199254740992.0.
+bool same_value(const json& a, const json& b) {
+  if (a.is_number_integer() || b.is_number_integer()) {
+    if (!a.is_number_integer() || !b.is_number_integer()) return false;
+    const bool a_negative = !a.is_number_unsigned() && a.get<int64_t>() < 0;
+    const bool b_negative = !b.is_number_unsigned() && b.get<int64_t>() < 0;
+    if (a_negative != b_negative) return false;
+    return a_negative ? a.get<int64_t>() == b.get<int64_t>()
+                      : a.get<uint64_t>() == b.get<uint64_t>();
+  }
+  if (a.type() != b.type()) return false;
+  if (a.is_array()) {
+    if (a.size() != b.size()) return false;
+    for (std::size_t k = 0; k < a.size(); ++k)
+      if (!same_value(a[k], b[k])) return false;
+    return true;
+  }
+  if (a.is_object()) {
+    if (a.size() != b.size()) return false;
+    for (const auto& [key, value] : a.items())
+      if (!b.contains(key) || !same_value(value, b.at(key))) return false;
+    return true;
+  }
+  return a == b;
+}
+
 // The first field where `recorded` differs from `wanted` ("" when none), e.g.
-// "episodes = 4 (wanted 6)" or "env.vmax = 2 (wanted 3)".
+// "episodes = 4 (wanted 6)" or "env.vmax = 2 (wanted 3)"; values compare typed (same_value).
 std::string first_difference(const json& wanted, const json& recorded, const std::string& at) {
   if (wanted.is_object() && recorded.is_object()) {
     for (const auto& [key, value] : wanted.items()) {
@@ -150,7 +178,7 @@ std::string first_difference(const json& wanted, const json& recorded, const std
       if (!wanted.contains(key)) return (at.empty() ? key : at + "." + key) + " is not a field";
     return "";
   }
-  if (wanted == recorded) return "";
+  if (same_value(wanted, recorded)) return "";
   return at + " = " + recorded.dump() + " (wanted " + wanted.dump() + ")";
 }
 
@@ -177,9 +205,18 @@ std::string training_record_mismatch(const std::string& model_path, const Dagger
   if (!fs::is_regular_file(record_path)) return "it has no training record " + record_path;
   try {
     const json record = json::parse(nn::read_file(record_path));
-    if (!record.is_object() || !record.contains("format") || record["format"] != kRecordFormat ||
-        !record.contains("version") || record["version"] != 1 || !record.contains("config"))
+    if (!record.is_object() || !record.contains("format") ||
+        !same_value(record["format"], kRecordFormat) || !record.contains("version") ||
+        !same_value(record["version"], 1) || !record.contains("config") ||
+        !record.contains("model"))
       return record_path + " is not a version 1 training record";
+    for (const auto& [key, value] : record.items())
+      if (key != "format" && key != "version" && key != "model" && key != "config")
+        return record_path + " has a field \"" + key + "\" that a training record does not";
+    const std::string name = fs::path(model_path).filename().string();
+    if (!same_value(record["model"], name))
+      return record_path + " is the record of model " + record["model"].dump() + ", not of \"" +
+             name + "\"";
     // Compared as parsed JSON on both sides, so numbers compare as the same types.
     const std::string diff =
         first_difference(json::parse(training_config_json(config)), record["config"], "");
@@ -212,13 +249,19 @@ void train_model(const TrainJob& job) {
   DaggerTrainer trainer(job.dagger);
   Progress progress("train " + job.dagger.arch + " " + std::to_string(job.dagger.layers) + "x" +
                     std::to_string(job.dagger.width));
-  trainer.train(job.checkpoint_dir, job.resume, [&](const EpisodeReport& r) {
-    if (job.quiet) return;
-    std::ostringstream detail;
-    detail << std::setprecision(3) << "beta " << r.beta << " loss " << r.loss << " cost "
-           << r.episode_cost;
-    progress.update(r.episode, r.episodes, detail.str());
-  });
+  const Resume resume = job.resume_if_present ? Resume::kIfPresent
+                        : job.resume          ? Resume::kRequired
+                                              : Resume::kNo;
+  trainer.train(
+      job.checkpoint_dir, resume,
+      [&](const EpisodeReport& r) {
+        if (job.quiet) return;
+        std::ostringstream detail;
+        detail << std::setprecision(3) << "beta " << r.beta << " loss " << r.loss << " cost "
+               << r.episode_cost;
+        progress.update(r.episode, r.episodes, detail.str());
+      },
+      job.checkpoint_lock);
   if (!job.quiet) progress.finish();
   const fs::path out(job.out);
   if (out.has_parent_path()) fs::create_directories(out.parent_path());
@@ -251,6 +294,24 @@ namespace {
 
 std::string model_name(const std::string& arch, int64_t layers, int64_t width) {
   return arch + "_L" + std::to_string(layers) + "_W" + std::to_string(width);
+}
+
+// Removes everything in `dir` but its lock file (which the caller holds): the checkpoint
+// record training.json first, so that a sweep killed part-way finds no record and clears the
+// rest again.
+void clear_locked_directory(const fs::path& dir) {
+  fs::remove(dir / "training.json");
+  std::vector<fs::path> entries;
+  for (const auto& entry : fs::directory_iterator(dir))
+    if (entry.path().filename() != ".lock") entries.push_back(entry.path());
+  for (const fs::path& entry : entries) fs::remove_all(entry);
+}
+
+void report_removed(const std::vector<std::string>& removed) {
+  if (removed.empty()) return;
+  std::lock_guard<std::mutex> lock(g_stderr_mutex);
+  for (const std::string& path : removed)
+    std::cerr << "sweep: removed " << path << ", a temporary file of an interrupted write\n";
 }
 
 json summary_json(const EvaluationRun& run) {
@@ -310,6 +371,12 @@ void run_sweep(const SweepOptions& o) {
         t.dagger.seed = seed_for_index(o.base.seed, j.seed_index);
         if (j.arch == "baseline" && o.baseline_learning_rate > 0.0)
           t.dagger.learning_rate = o.baseline_learning_rate;
+        // Each file of the model is touched only under its lock: first the model's (the one
+        // cvgnn train --out takes), then its checkpoint directory's. A cvgnn train holding
+        // either makes this job fail, naming its pid, instead of losing or overwriting its work.
+        const nn::FileLock model_lock = nn::FileLock::output(model_path);
+        report_removed(nn::remove_stale_temporaries(model_path));
+        report_removed(nn::remove_stale_temporaries(training_record_path(model_path)));
         bool reuse = false;
         if (fs::exists(model_path)) {
           const std::string why = training_record_mismatch(model_path, t.dagger);
@@ -322,24 +389,33 @@ void run_sweep(const SweepOptions& o) {
         if (!reuse) {
           t.out = model_path;
           t.checkpoint_dir = (root / "checkpoints" / j.name).string();
-          t.resume = true;
+          t.resume_if_present = true;
           t.quiet = true;
-          // The checkpoint directory is the sweep's own: a checkpoint of another configuration
-          // (an earlier sweep with other options) is dropped, not resumed.
-          const std::string record = t.checkpoint_dir + "/training.json";
-          bool same = false;
-          if (fs::is_regular_file(record)) {
-            try {
-              same =
-                  json::parse(nn::read_file(record)) == json::parse(training_config_json(t.dagger));
-            } catch (const std::exception&) {
+          {
+            const nn::FileLock checkpoint_lock = nn::FileLock::directory(t.checkpoint_dir);
+            t.checkpoint_lock = &checkpoint_lock;
+            // The checkpoint directory is the sweep's own: a checkpoint of another
+            // configuration (an earlier sweep with other options) is dropped, not resumed.
+            const std::string record = t.checkpoint_dir + "/training.json";
+            bool same = false;
+            if (fs::is_regular_file(record)) {
+              try {
+                same = first_difference(json::parse(training_config_json(t.dagger)),
+                                        json::parse(nn::read_file(record)), "")
+                           .empty();
+              } catch (const std::exception&) {
+              }
             }
+            if (!same) clear_locked_directory(t.checkpoint_dir);
+            nn::write_file_atomically(record, training_config_json(t.dagger));
+            train_model(t);
+            clear_locked_directory(t.checkpoint_dir);
+            t.checkpoint_lock = nullptr;
           }
-          if (!same) fs::remove_all(t.checkpoint_dir);
-          fs::create_directories(t.checkpoint_dir);
-          nn::write_file_atomically(record, training_config_json(t.dagger));
-          train_model(t);
-          fs::remove_all(t.checkpoint_dir);
+          // Released (and its lock file removed) first: only an empty directory is removed, so
+          // one that another process has just locked again stays.
+          std::error_code ignored;
+          fs::remove(t.checkpoint_dir, ignored);
         }
       } catch (...) {
         std::lock_guard<std::mutex> lock(error_mutex);

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/dagger.h"
 #include "cvgnn/sim/evaluation.h"
 
@@ -34,12 +35,16 @@ class Progress {
 
 struct TrainJob {
   DaggerConfig dagger;
-  std::string out;             // model file
-  std::string checkpoint_dir;  // optional
-  bool resume = false;
+  std::string out;                 // model file
+  std::string checkpoint_dir;      // optional
+  bool resume = false;             // Resume::kRequired (cvgnn train --resume), else Resume::kNo
+  bool resume_if_present = false;  // Resume::kIfPresent instead (the sweep)
+  // The caller's lock of checkpoint_dir, if it holds one (DaggerTrainer::train's held_lock).
+  const nn::FileLock* checkpoint_lock = nullptr;
   bool quiet = false;  // no progress output
 };
-// Trains and writes the model file `out`, then its training record (training_record_path).
+// Trains and writes the model file `out`, then its training record (training_record_path). The
+// caller holds the lock of `out` (nn::FileLock::output), as cvgnn train and the sweep do.
 void train_model(const TrainJob& job);
 
 // The training record of a model file: <model>.training.json, written atomically after the
@@ -51,9 +56,11 @@ std::string training_record_path(const std::string& model_path);
 std::string training_config_json(const DaggerConfig& config);
 void write_training_record(const std::string& model_path, const DaggerConfig& config);
 // Why the model file cannot stand for a model trained with `config`, or "" when it can: the
-// record is missing, unreadable or of another configuration (the message names the first field
-// that differs), or the model file itself (its architecture, read from the file, never from its
-// name; its recorded episodes and action scale) disagrees.
+// record is missing, unreadable, names another model file, has a field it should not, or is of
+// another configuration (the message names the first field that differs; values compare with
+// their JSON types, so 9007199254740992.0 never stands for the integer 9007199254740993), or
+// the model file itself (its architecture, read from the file, never from its name; its
+// recorded episodes and action scale) disagrees.
 std::string training_record_mismatch(const std::string& model_path, const DaggerConfig& config);
 
 // "nominal" / "decentralized" controller or a model file, on `seeds`.
@@ -79,7 +86,7 @@ struct SweepOptions {
   // The baseline's Adam learning rate when it differs from base.learning_rate (its best rate is
   // not the invariant model's: docs/results.md); 0 means base.learning_rate for both.
   double baseline_learning_rate = 0.0;
-  int threads = 2;    // evaluation threads (episodes side by side)
+  int threads = 2;  // evaluation threads (episodes side by side)
   // Where the training jobs come from (distributed_sweep.h: over MPI ranks); empty: all here.
   std::shared_ptr<SweepJobSource> job_source;
 };

@@ -3,10 +3,13 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "cvgnn/nn/model_file.h"
+#include "cvgnn/sim/command_line.h"
 #include "cvgnn/sim/experiments.h"
 #include "test_support.h"
 
@@ -222,5 +225,154 @@ TEST_CASE("the sweep trains the baseline at its own learning rate when one is gi
   run_sweep(o);
   CHECK(record("baseline_L1_W2.json")["learning_rate"].get<double>() == 0.003);
   CHECK(!read_json(dir / "results.json").contains("baseline_learning_rate"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a training record compares typed, names its model and has no other fields",
+          "[experiments][record]") {
+  const fs::path dir = scratch("typed_record");
+  fs::create_directories(dir);
+  const std::string model = (dir / "m.json").string();
+  DaggerConfig c = tiny_config("invariant");
+  c.seed = (uint64_t(1) << 53) + 1;  // the double nearest to it is 2^53
+  train(c, model);
+  REQUIRE(training_record_mismatch(model, c).empty());
+  const std::string good = nn::read_file(training_record_path(model));
+  auto with_text = [&](const std::string& from, const std::string& to) {
+    std::string text = good;
+    const std::size_t at = text.find(from);
+    REQUIRE(at != std::string::npos);
+    text.replace(at, from.size(), to);
+    nn::write_file_atomically(training_record_path(model), text);
+    return training_record_mismatch(model, c);
+  };
+  auto with_json = [&](const std::function<void(nlohmann::json&)>& change) {
+    auto record = nlohmann::json::parse(good);
+    change(record);
+    nn::write_file_atomically(training_record_path(model), record.dump(1));
+    return training_record_mismatch(model, c);
+  };
+  // 2^53 as a float, where the integer 2^53 + 1 is wanted.
+  CHECK_THAT(with_text("9007199254740993", "9007199254740992.0"),
+             Contains("seed = 9.007199254740992e+15 (wanted 9007199254740993)"));
+  CHECK_THAT(with_text("9007199254740993", "9007199254740993.0"), Contains("seed"));
+  CHECK_THAT(with_text("\"episodes\": 1", "\"episodes\": 1.0"), Contains("episodes = 1.0"));
+  CHECK_THAT(with_json([](auto& r) { r["model"] = "other.json"; }),
+             Contains("record of model \"other.json\", not of \"m.json\""));
+  CHECK_THAT(with_json([](auto& r) { r.erase("model"); }),
+             Contains("not a version 1 training record"));
+  CHECK_THAT(with_json([](auto& r) { r["extra"] = 1; }), Contains("\"extra\""));
+  CHECK_THAT(with_json([](auto& r) { r["version"] = 1.0; }),
+             Contains("not a version 1 training record"));
+  CHECK_THAT(with_json([](auto& r) { r["config"]["env"]["extra"] = 1; }),
+             Contains("env.extra is not a field"));
+  CHECK(with_json([](auto&) {}).empty());
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the sweep resumes a checkpoint only when its record matches, typed",
+          "[experiments][sweep]") {
+  const fs::path dir = scratch("sweep_typed_checkpoint");
+  SweepOptions o = tiny_sweep(dir);
+  o.archs = {"invariant"};
+  o.base.seed = (uint64_t(1) << 53) + 1;
+  // A checkpoint of seed 2^53 whose record writes that seed as a float.
+  DaggerConfig old = o.base;
+  old.layers = 1;
+  old.width = 2;
+  old.episodes = o.episodes;
+  old.seed = uint64_t(1) << 53;
+  old.checkpoint_every = 1;
+  const fs::path ck = dir / "checkpoints" / "invariant_L1_W2";
+  {
+    DaggerTrainer interrupted(old);
+    interrupted.train_episodes(1, ck.string());
+  }
+  std::string record = training_config_json(old);
+  const std::size_t at = record.find("9007199254740992");
+  REQUIRE(at != std::string::npos);
+  record.replace(at, 16, "9007199254740992.0");
+  nn::write_file_atomically((ck / "training.json").string(), record);
+  REQUIRE_NOTHROW(run_sweep(o));
+  CHECK(read_json(training_record_path(
+            (dir / "models" / "invariant_L1_W2.json").string()))["config"]["seed"]
+            .get<uint64_t>() == o.base.seed);
+  CHECK(!fs::exists(ck));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the sweep leaves a checkpoint directory that another trainer holds untouched",
+          "[experiments][sweep][lock]") {
+  const fs::path dir = scratch("sweep_locked_checkpoint");
+  SweepOptions o = tiny_sweep(dir);
+  o.archs = {"invariant"};
+  const fs::path ck = dir / "checkpoints" / "invariant_L1_W2";
+  // A cvgnn train on the sweep's checkpoint directory (here: a lock of this process).
+  const nn::FileLock held = nn::FileLock::directory(ck.string());
+  nn::write_file_atomically((ck / "checkpoint.json").string(), "the other run's checkpoint");
+  CHECK_THROWS_WITH(run_sweep(o), Contains("directory " + ck.string()) &&
+                                      Contains("in use by another cvgnn process (pid " +
+                                               std::to_string(::getpid()) + ")"));
+  CHECK(nn::read_file((ck / "checkpoint.json").string()) == "the other run's checkpoint");
+  CHECK(fs::exists(ck / ".lock"));
+  CHECK_FALSE(fs::exists(dir / "models" / "invariant_L1_W2.json"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the sweep writes no model whose output another process holds",
+          "[experiments][sweep][lock]") {
+  const fs::path dir = scratch("sweep_locked_model");
+  SweepOptions o = tiny_sweep(dir);
+  o.archs = {"invariant"};
+  fs::create_directories(dir / "models");
+  const std::string model = (dir / "models" / "invariant_L1_W2.json").string();
+  {
+    // A cvgnn train --out on the sweep's model file.
+    const nn::FileLock held = nn::FileLock::output(model);
+    CHECK_THROWS_WITH(run_sweep(o), Contains(model + " is in use by another cvgnn process (pid " +
+                                             std::to_string(::getpid()) + ")"));
+    CHECK_FALSE(fs::exists(model));
+    CHECK_FALSE(fs::exists(training_record_path(model)));
+    CHECK_FALSE(fs::exists(dir / "checkpoints" / "invariant_L1_W2" / "checkpoint.json"));
+  }
+  REQUIRE_NOTHROW(run_sweep(o));
+  CHECK(fs::exists(model));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("the sweep removes the temporaries that interrupted writes of its models left",
+          "[experiments][sweep][stale]") {
+  const fs::path dir = scratch("sweep_stale");
+  SweepOptions o = tiny_sweep(dir);
+  o.archs = {"invariant"};
+  const fs::path models = dir / "models";
+  fs::create_directories(models);
+  const std::vector<std::string> stale = {".invariant_L1_W2.json.tmp.Ab12Cd",
+                                          ".invariant_L1_W2.json.training.json.tmp.x9Y8z7"};
+  const std::string unrelated = ".invariant_L1_W2.json.tmp.Ab12Cd.keep";
+  for (const auto& name : stale) nn::write_file_atomically((models / name).string(), "partial");
+  nn::write_file_atomically((models / unrelated).string(), "not ours");
+  run_sweep(o);
+  for (const auto& name : stale) CHECK_FALSE(fs::exists(models / name));
+  CHECK(fs::exists(models / unrelated));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("a command removes the temporaries of interrupted writes of its outputs",
+          "[cli][stale]") {
+  const fs::path dir = scratch("cli_stale");
+  fs::create_directories(dir);
+  const std::string stale = (dir / ".summary.json.tmp.Zq8Wx1").string();
+  nn::write_file_atomically(stale, "partial");
+  const ParsedCommand c =
+      parse_command_line({"eval", "--controller", "nominal", "--episodes", "1", "--agents", "10",
+                          "--steps", "5", "--out", dir.string()});
+  REQUIRE(c.kind == CommandKind::kEval);
+  std::ostringstream out, err;
+  CHECK(run_command(c, out, err) == kExitSuccess);
+  INFO(err.str());
+  CHECK_FALSE(fs::exists(stale));
+  CHECK_THAT(err.str(), Contains("removed " + stale));
+  CHECK(fs::exists(dir / "summary.json"));
   fs::remove_all(dir);
 }
