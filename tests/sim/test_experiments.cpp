@@ -276,13 +276,13 @@ TEST_CASE("the sweep resumes a checkpoint only when its record matches, typed",
   SweepOptions o = tiny_sweep(dir);
   o.archs = {"invariant"};
   o.base.seed = (uint64_t(1) << 53) + 1;
-  // A checkpoint of seed 2^53 whose record writes that seed as a float.
+  o.base.checkpoint_every = 1;
+  // A checkpoint of seed 2^53 (all else equal) whose record writes that seed as a float.
   DaggerConfig old = o.base;
   old.layers = 1;
   old.width = 2;
   old.episodes = o.episodes;
   old.seed = uint64_t(1) << 53;
-  old.checkpoint_every = 1;
   const fs::path ck = dir / "checkpoints" / "invariant_L1_W2";
   {
     DaggerTrainer interrupted(old);
