@@ -48,6 +48,14 @@ def sgd(**kw):
     return cvgnn.SGD(cvgnn.InvariantGNN(width=2, layers=1, seed=0), **args)
 
 
+def policy_with_scale(scale, _files={}):
+    if "path" not in _files:
+        import tempfile
+        _files["path"] = tempfile.mkdtemp() + "/m.json"
+        cvgnn.InvariantGNN(width=2, layers=1, seed=0).save(_files["path"])  # no metadata
+    return cvgnn.GnnPolicy(_files["path"], action_scale=scale)
+
+
 def set_lr(value):
     adam().learning_rate = value
 
@@ -59,11 +67,13 @@ CASES = [
     ("evaluate.threads", lambda v: evaluate(threads=v), [1, 1024], [0, -4, 1025], "threads"),
     ("evaluate.first_seed", lambda v: evaluate(first_seed=v, episodes=3), [0, U64 - 2], [U64 - 1, U64],
      "seed"),
-    ("evaluate.action_scale", lambda v: evaluate(action_scale=v), [1e-300, 1e6],
-     [0.0, -1.0, math.nan, math.inf, 1.000001e6], "action_scale"),
+    ("evaluate.action_scale", lambda v: evaluate(action_scale=v), [1e-6, 1e6],
+     [0.99e-6, 4.9e-324, 0.0, -1.0, math.nan, math.inf, 1.000001e6], "action_scale"),
     ("evaluate.seeds", lambda v: evaluate(seeds=v), [[5]], [[]], "seeds"),
     ("rollout.steps", lambda v: rollout(steps=v), [1], [0, 10_000_001], "steps"),
-    ("rollout.action_scale", lambda v: rollout(action_scale=v), [1.0, 1e6], [0.0, math.nan, 2e6],
+    ("rollout.action_scale", lambda v: rollout(action_scale=v), [1e-6, 1e6],
+     [0.99e-6, 0.0, math.nan, 2e6], "action_scale"),
+    ("GnnPolicy.action_scale", lambda v: policy_with_scale(v), [1e-6, 1e6], [0.0, math.nan, 2e6],
      "action_scale"),
     ("train_episodes.episodes", lambda v: trainer().train_episodes(v), [0, 1], [-1], "episodes"),
     ("Adam.lr", lambda v: adam(lr=v), [1e-12, 10.0], [0.0, -1e-3, math.nan, math.inf], "learning rate"),
