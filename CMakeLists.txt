@@ -22,6 +22,15 @@ if(CVGNN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
+# ThreadSanitizer (`make test-tsan`): the thread pool, the threaded tests and the Python threads.
+option(CVGNN_TSAN "Build with ThreadSanitizer" OFF)
+if(CVGNN_TSAN)
+  if(CVGNN_SANITIZE)
+    message(FATAL_ERROR "CVGNN_TSAN and CVGNN_SANITIZE exclude each other (one sanitizer runtime)")
+  endif()
+  add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=thread)
+endif()
 # libFuzzer targets in fuzz/ (clang only): everything is built with coverage instrumentation
 # and ASan + UBSan; `make fuzz` runs them.
 option(CVGNN_FUZZ "Build the libFuzzer targets in fuzz/ (clang)" OFF)

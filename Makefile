@@ -18,8 +18,8 @@ DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark
 # The clang build and the fuzzers (libFuzzer and the sanitizers' runtimes) need these too.
 CLANG_DEB_PACKAGES = clang libclang-rt-14-dev
 
-.PHONY: all deps deps-clang install-debs configure build test test-asan test-clang fuzz demo bench bench-compare \
-        clean format
+.PHONY: all deps deps-clang install-debs configure build test test-asan test-tsan test-clang fuzz demo \
+        bench bench-compare soak soak-short clean format
 
 all: build
 
@@ -50,6 +50,8 @@ test: build
 # The same tests under AddressSanitizer + UndefinedBehaviorSanitizer, built with clang and with
 # libFuzzer's coverage instrumentation, so that the same tree also builds the fuzz targets
 # (`make fuzz`): one sanitized build serves both, and it is the clang build of the tests too.
+# The Python suite runs in it as well: the sanitized extension in /usr/bin/python3 with clang's
+# ASan runtime preloaded (python/CMakeLists.txt).
 ASAN_CONFIGURE = cmake -S . -B $(ASAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DCMAKE_CXX_COMPILER=clang++ -DCVGNN_SANITIZE=ON -DCVGNN_FUZZ=ON \
 	  -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
@@ -57,6 +59,24 @@ test-asan: deps-clang
 	$(ASAN_CONFIGURE)
 	cmake --build $(ASAN_DIR) -j$(JOBS)
 	cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j$(JOBS) -LE slow
+
+# ThreadSanitizer over the threaded tests: the thread pool, the bit-identity tests at several
+# thread counts (training, evaluation, kernels, radius graphs), and the Python tests that use
+# threads (the sanitized extension with clang's TSan runtime preloaded). A report fails the run.
+TSAN_DIR ?= build-tsan
+TSAN_RUNTIME = $$(clang++ -print-file-name=libclang_rt.tsan-x86_64.so)
+TSAN_ENV = TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 history_size=4"
+test-tsan: deps-clang
+	cmake -S . -B $(TSAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+	  -DCVGNN_TSAN=ON -DCVGNN_MPI=OFF -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
+	cmake --build $(TSAN_DIR) -j$(JOBS) --target test_core test_graph test_threads cvgnn_python
+	$(TSAN_ENV) $(TSAN_DIR)/tests/core/test_core "[thread_pool]"
+	$(TSAN_ENV) $(TSAN_DIR)/tests/graph/test_graph "[threads]"
+	$(TSAN_ENV) $(TSAN_DIR)/tests/sim/test_threads
+	cd $(TSAN_DIR) && $(TSAN_ENV) LD_PRELOAD=$(TSAN_RUNTIME) PYTHONPATH=$(CURDIR)/$(TSAN_DIR)/python \
+	  CVGNN_SANITIZED=tsan /usr/bin/python3 -m pytest -q -p no:cacheprovider \
+	  $(CURDIR)/python/tests/test_ownership.py $(CURDIR)/python/tests/test_sigint.py \
+	  $(CURDIR)/python/tests/test_training.py
 
 # The library and tests built with clang without sanitizers (warnings as for GCC), then the tests.
 # Not part of CI: the sanitized tree above is a clang build of the same code.
@@ -86,6 +106,17 @@ fuzz: deps-clang
 	  grep -E '^(#[0-9]+.*DONE|stat::number_of_executed_units)' $(ASAN_DIR)/fuzz_$$t.log || true; \
 	done
 
+# The soak test of the sweep (tests/soak/soak.py): kill -9 at random moments, disk-full episodes
+# on a small tmpfs and concurrent readers, every model byte-identical to an uninterrupted sweep.
+# `make soak` goes on for SOAK_SECONDS (3 h); CI runs `make soak-short` (until 4 kills and 2
+# disk-full events are survived and one round is compared, about 1 min).
+SOAK_SECONDS ?= 10800
+soak: build
+	/usr/bin/python3 tests/soak/soak.py --cvgnn $(BUILD)/cvgnn --work $(BUILD)/soak --seconds $(SOAK_SECONDS)
+soak-short: build
+	/usr/bin/python3 tests/soak/soak.py --cvgnn $(BUILD)/cvgnn --work $(BUILD)/soak-short --seconds 0 \
+	  --min-kills 4 --min-disk-full 2
+
 # The main job: trains 2x8 invariant and baseline models briefly, compares them with the nominal
 # controller on the test episodes, writes results/demo/results.md and figures.
 demo: build
@@ -114,4 +145,4 @@ format:
 	clang-format -i $$(git ls-files '*.h' '*.cpp')
 
 clean:
-	rm -rf $(BUILD) $(ASAN_DIR) $(CLANG_DIR)
+	rm -rf $(BUILD) $(ASAN_DIR) $(CLANG_DIR) $(TSAN_DIR)

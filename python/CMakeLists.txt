@@ -10,8 +10,30 @@ if(Python3_FOUND)
   find_package(pybind11 2.6 CONFIG QUIET)
 endif()
 
-# An instrumented extension (sanitizers, fuzzing) cannot load into an uninstrumented interpreter.
-if(Python3_FOUND AND pybind11_FOUND AND NOT CVGNN_SANITIZE AND NOT CVGNN_FUZZ)
+# A sanitized extension (ASan + UBSan, or TSan) loads into the ordinary interpreter when the
+# sanitizer's shared runtime is loaded first: the tests preload clang's runtime (LD_PRELOAD) and
+# the extension links against it (-shared-libsan). GCC's sanitized builds have no Python package.
+set(cvgnn_sanitizer_runtime "")
+if(CVGNN_SANITIZE OR CVGNN_TSAN)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    if(CVGNN_TSAN)
+      set(cvgnn_runtime_name tsan)
+    else()
+      set(cvgnn_runtime_name asan)
+    endif()
+    execute_process(
+      COMMAND ${CMAKE_CXX_COMPILER}
+              -print-file-name=libclang_rt.${cvgnn_runtime_name}-${CMAKE_SYSTEM_PROCESSOR}.so
+      OUTPUT_VARIABLE cvgnn_sanitizer_runtime OUTPUT_STRIP_TRAILING_WHITESPACE)
+    if(NOT EXISTS "${cvgnn_sanitizer_runtime}")
+      set(cvgnn_sanitizer_runtime "")
+    endif()
+  endif()
+  set(cvgnn_python_sanitized ON)
+else()
+  set(cvgnn_python_sanitized OFF)
+endif()
+if(Python3_FOUND AND pybind11_FOUND AND (NOT cvgnn_python_sanitized OR cvgnn_sanitizer_runtime))
   set(cvgnn_python_default ON)
 else()
   set(cvgnn_python_default OFF)
@@ -23,14 +45,22 @@ endif()
 if(NOT Python3_FOUND OR NOT pybind11_FOUND)
   message(FATAL_ERROR "CVGNN_PYTHON needs Python 3 headers and pybind11 (Debian: python3-dev pybind11-dev)")
 endif()
+if(cvgnn_python_sanitized AND NOT cvgnn_sanitizer_runtime)
+  message(FATAL_ERROR "a sanitized CVGNN_PYTHON needs clang's shared sanitizer runtime "
+                      "(Debian: libclang-rt-14-dev)")
+endif()
 message(STATUS "cvgnn Python package for ${Python3_EXECUTABLE} (Python ${Python3_VERSION})")
 
 set(CVGNN_PYTHON_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/cvgnn)
 
 pybind11_add_module(_cvgnn MODULE NO_EXTRAS
-  src/module.cpp src/core.cpp src/graph.cpp src/nn.cpp src/toolkit.cpp src/sim.cpp)
+  src/module.cpp src/exclusive_use.cpp src/core.cpp src/graph.cpp src/nn.cpp src/toolkit.cpp
+  src/sim.cpp)
 target_link_libraries(_cvgnn PRIVATE cvgnn::cvgnn)
 target_compile_options(_cvgnn PRIVATE -Wall -Wextra)
+if(cvgnn_python_sanitized)
+  target_link_options(_cvgnn PRIVATE -shared-libsan)
+endif()
 set_target_properties(_cvgnn PROPERTIES
   CXX_VISIBILITY_PRESET hidden
   VISIBILITY_INLINES_HIDDEN ON
@@ -68,7 +98,16 @@ if(CVGNN_BUILD_TESTS)
   add_test(NAME python_tests
     COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
-  set_tests_properties(python_tests PROPERTIES
-    ENVIRONMENT "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};CVGNN_SOURCE_DIR=${PROJECT_SOURCE_DIR};CVGNN_BUILD_DIR=${PROJECT_BINARY_DIR}"
-    TIMEOUT 600)
+  set(cvgnn_python_test_env
+    "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};CVGNN_SOURCE_DIR=${PROJECT_SOURCE_DIR};CVGNN_BUILD_DIR=${PROJECT_BINARY_DIR}")
+  if(cvgnn_python_sanitized)
+    # The interpreter and NumPy leak by design at exit, so leak checking is off; every
+    # allocation goes through malloc (PYTHONMALLOC), where the sanitizer sees it.
+    list(APPEND cvgnn_python_test_env "LD_PRELOAD=${cvgnn_sanitizer_runtime}" "PYTHONMALLOC=malloc"
+         "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1"
+         "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
+         "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1"
+         "CVGNN_SANITIZED=${cvgnn_runtime_name}")
+  endif()
+  set_tests_properties(python_tests PROPERTIES ENVIRONMENT "${cvgnn_python_test_env}" TIMEOUT 1200)
 endif()
