@@ -61,10 +61,10 @@ test-asan: deps-clang
 	cd $(ASAN_DIR) && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j$(JOBS) -LE slow
 
 # ThreadSanitizer over the threaded tests: the thread pool, the bit-identity tests at several
-# thread counts (training, evaluation, kernels, radius graphs), and the Python tests that use
-# threads (the sanitized extension with clang's TSan runtime preloaded). A report fails the run.
+# thread counts (training, evaluation, kernels, radius graphs), and the whole Python suite (its
+# threaded tests among them) in python3-sanitized, the interpreter built as a TSan program
+# (python/tools/). A report fails the run.
 TSAN_DIR ?= build-tsan
-TSAN_RUNTIME = $$(clang++ -print-file-name=libclang_rt.tsan-x86_64.so)
 TSAN_ENV = TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 history_size=4"
 test-tsan: deps-clang
 	cmake -S . -B $(TSAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
@@ -73,10 +73,7 @@ test-tsan: deps-clang
 	$(TSAN_ENV) $(TSAN_DIR)/tests/core/test_core "[thread_pool]"
 	$(TSAN_ENV) $(TSAN_DIR)/tests/graph/test_graph "[threads]"
 	$(TSAN_ENV) $(TSAN_DIR)/tests/sim/test_threads
-	cd $(TSAN_DIR) && $(TSAN_ENV) LD_PRELOAD=$(TSAN_RUNTIME) PYTHONPATH=$(CURDIR)/$(TSAN_DIR)/python \
-	  CVGNN_SANITIZED=tsan /usr/bin/python3 -m pytest -q -p no:cacheprovider \
-	  $(CURDIR)/python/tests/test_ownership.py $(CURDIR)/python/tests/test_sigint.py \
-	  $(CURDIR)/python/tests/test_training.py
+	cd $(TSAN_DIR) && ctest --output-on-failure -R '^python_tests$$'
 
 # The library and tests built with clang without sanitizers (warnings as for GCC), then the tests.
 # Not part of CI: the sanitized tree above is a clang build of the same code.

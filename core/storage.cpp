@@ -4,6 +4,24 @@
 #include <new>
 #include <unordered_map>
 
+// Under AddressSanitizer a cached block is poisoned until it is handed out again, so that a
+// pointer kept past its tensor's end (a stale view) is reported as it would be after free().
+#if defined(__SANITIZE_ADDRESS__)
+#define CVGNN_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define CVGNN_ASAN 1
+#endif
+#endif
+#ifdef CVGNN_ASAN
+#include <sanitizer/asan_interface.h>
+#define CVGNN_POISON(p, n) ASAN_POISON_MEMORY_REGION(p, n)
+#define CVGNN_UNPOISON(p, n) ASAN_UNPOISON_MEMORY_REGION(p, n)
+#else
+#define CVGNN_POISON(p, n) ((void)(p), (void)(n))
+#define CVGNN_UNPOISON(p, n) ((void)(p), (void)(n))
+#endif
+
 namespace cvgnn::core {
 
 namespace {
@@ -36,7 +54,10 @@ struct BlockCache {
   std::size_t largest = 0;  // the largest block offered to the cache
   void clear() {
     for (auto& entry : free_blocks)
-      for (void* p : entry.second) ::operator delete(p, kAlign);
+      for (void* p : entry.second) {
+        CVGNN_UNPOISON(p, entry.first);
+        ::operator delete(p, kAlign);
+      }
     free_blocks.clear();
     bytes = 0;
   }
@@ -61,6 +82,7 @@ void* storage_allocate(std::size_t bytes) {
     void* p = it->second.back();
     it->second.pop_back();
     c.bytes -= size;
+    CVGNN_UNPOISON(p, size);
     return p;
   }
   return ::operator new(size, kAlign);
@@ -81,6 +103,7 @@ void storage_deallocate(void* p, std::size_t bytes) noexcept {
   try {
     c.free_blocks[size].push_back(p);
     c.bytes += size;
+    CVGNN_POISON(p, size);
   } catch (...) {
     ::operator delete(p, kAlign);
   }

@@ -10,9 +10,11 @@ if(Python3_FOUND)
   find_package(pybind11 2.6 CONFIG QUIET)
 endif()
 
-# A sanitized extension (ASan + UBSan, or TSan) loads into the ordinary interpreter when the
-# sanitizer's shared runtime is loaded first: the tests preload clang's runtime (LD_PRELOAD) and
-# the extension links against it (-shared-libsan). GCC's sanitized builds have no Python package.
+# A sanitized extension loads into the ordinary interpreter when the sanitizer's shared runtime is
+# loaded first: with ASan + UBSan the tests preload clang's runtime (LD_PRELOAD) and the extension
+# links against it (-shared-libsan); with TSan, which cannot run in Debian's non-PIE interpreter,
+# the tests run in python3-sanitized (below), which holds the runtime. GCC's sanitized builds have
+# no Python package.
 set(cvgnn_sanitizer_runtime "")
 if(CVGNN_SANITIZE OR CVGNN_TSAN)
   if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
@@ -58,13 +60,23 @@ pybind11_add_module(_cvgnn MODULE NO_EXTRAS
   src/sim.cpp)
 target_link_libraries(_cvgnn PRIVATE cvgnn::cvgnn)
 target_compile_options(_cvgnn PRIVATE -Wall -Wextra)
-if(cvgnn_python_sanitized)
+if(cvgnn_python_sanitized AND NOT CVGNN_TSAN)
   target_link_options(_cvgnn PRIVATE -shared-libsan)
 endif()
 set_target_properties(_cvgnn PROPERTIES
   CXX_VISIBILITY_PRESET hidden
   VISIBILITY_INLINES_HIDDEN ON
   LIBRARY_OUTPUT_DIRECTORY ${CVGNN_PYTHON_PACKAGE_DIR})
+
+# ThreadSanitizer cannot run inside Debian's non-PIE /usr/bin/python3: a TSan build also makes
+# python3-sanitized, the same interpreter embedded in a sanitized program (tools/).
+if(CVGNN_TSAN)
+  find_package(Python3 COMPONENTS Interpreter Development.Embed REQUIRED)
+  add_executable(cvgnn_sanitized_interpreter tools/sanitized_interpreter.cpp)
+  target_link_libraries(cvgnn_sanitized_interpreter PRIVATE Python3::Python)
+  set_target_properties(cvgnn_sanitized_interpreter PROPERTIES
+    OUTPUT_NAME python3-sanitized RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+endif()
 
 # The pure-Python modules are copied next to the extension whenever they change.
 set(cvgnn_python_sources __init__.py env.py torch.py invariance.py)
@@ -78,6 +90,9 @@ foreach(file ${cvgnn_python_sources})
   list(APPEND cvgnn_python_outputs ${CVGNN_PYTHON_PACKAGE_DIR}/${file})
 endforeach()
 add_custom_target(cvgnn_python ALL DEPENDS ${cvgnn_python_outputs} _cvgnn)
+if(CVGNN_TSAN)
+  add_dependencies(cvgnn_python cvgnn_sanitized_interpreter)
+endif()
 
 # The interpreter's own site directory for platform-specific packages (on Debian
 # /usr/local/lib/python3.X/dist-packages, which is on /usr/bin/python3's sys.path).
@@ -95,19 +110,25 @@ foreach(file ${cvgnn_python_sources})
 endforeach()
 
 if(CVGNN_BUILD_TESTS)
+  if(CVGNN_TSAN)
+    set(cvgnn_test_interpreter $<TARGET_FILE:cvgnn_sanitized_interpreter>)
+  else()
+    set(cvgnn_test_interpreter ${Python3_EXECUTABLE})
+  endif()
   add_test(NAME python_tests
-    COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests
+    COMMAND ${cvgnn_test_interpreter} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests
     WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   set(cvgnn_python_test_env
     "PYTHONPATH=${CMAKE_CURRENT_BINARY_DIR};CVGNN_SOURCE_DIR=${PROJECT_SOURCE_DIR};CVGNN_BUILD_DIR=${PROJECT_BINARY_DIR}")
-  if(cvgnn_python_sanitized)
+  if(CVGNN_TSAN)
+    list(APPEND cvgnn_python_test_env "PYTHONMALLOC=malloc" "CVGNN_SANITIZED=tsan"
+         "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1:history_size=4")
+  elseif(cvgnn_python_sanitized)
     # The interpreter and NumPy leak by design at exit, so leak checking is off; every
     # allocation goes through malloc (PYTHONMALLOC), where the sanitizer sees it.
     list(APPEND cvgnn_python_test_env "LD_PRELOAD=${cvgnn_sanitizer_runtime}" "PYTHONMALLOC=malloc"
          "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1"
-         "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1"
-         "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1"
-         "CVGNN_SANITIZED=${cvgnn_runtime_name}")
+         "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1" "CVGNN_SANITIZED=asan")
   endif()
   set_tests_properties(python_tests PROPERTIES ENVIRONMENT "${cvgnn_python_test_env}" TIMEOUT 1200)
 endif()

@@ -9,6 +9,15 @@ import pytest
 
 import cvgnn
 
+# In a sanitized run (make test-asan, make test-tsan) the sanitizer's runtime must really be in
+# this process, or the run would pass without checking anything.
+SANITIZED = os.environ.get("CVGNN_SANITIZED", "")
+if SANITIZED:
+    import ctypes
+    symbol = {"asan": "__asan_init", "tsan": "__tsan_init"}[SANITIZED]
+    if not hasattr(ctypes.CDLL(None), symbol):
+        raise RuntimeError("CVGNN_SANITIZED=%s but %s is not in this process" % (SANITIZED, symbol))
+
 SOURCE_DIR = os.environ.get("CVGNN_SOURCE_DIR", os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..")))
 
 

@@ -101,13 +101,15 @@ TEST_CASE("nested parallel_for runs inline and completes", "[thread_pool]") {
   cvgnn::testing::ThreadCountGuard guard;
   core::set_num_threads(2);
   std::vector<int64_t> sums(64, 0);
+  std::atomic<int> outside_region{0};  // Catch's assertions are not thread-safe: counted here
   core::parallel_for(64, 1, [&](int64_t begin, int64_t end) {
-    REQUIRE(core::in_parallel_region());
+    if (!core::in_parallel_region()) ++outside_region;
     for (int64_t i = begin; i < end; ++i)
       core::parallel_for(1000, 10, [&](int64_t b, int64_t e) {
         for (int64_t j = b; j < e; ++j) sums[size_t(i)] += j;
       });
   });
+  REQUIRE(outside_region == 0);
   for (int64_t s : sums) REQUIRE(s == 999 * 1000 / 2);
   REQUIRE_FALSE(core::in_parallel_region());
   {
