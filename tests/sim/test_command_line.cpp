@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "cli_runner.h"
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/command_line.h"
@@ -99,23 +100,8 @@ fs::path scratch(const std::string& name) {
   return p;
 }
 
-struct Result {
-  int exit_code;
-  std::string output;  // stdout and stderr
-};
-
-// Runs the cvgnn binary (arguments as one shell string) and collects its output.
-Result run_cli(const std::string& args) {
-  const std::string command = std::string(CVGNN_CLI_PATH) + " " + args + " 2>&1";
-  std::FILE* pipe = ::popen(command.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  std::string output;
-  char buffer[4096];
-  for (size_t got; (got = std::fread(buffer, 1, sizeof buffer, pipe)) > 0;)
-    output.append(buffer, got);
-  const int status = ::pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
-}
+using Result = cvgnn::sim::testing::CliRun;
+using cvgnn::sim::testing::run_cli;
 
 nlohmann::json read_json(const fs::path& path) {
   return nlohmann::json::parse(nn::read_file(path.string()));

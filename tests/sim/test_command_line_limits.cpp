@@ -14,6 +14,7 @@
 #include <set>
 #include <sstream>
 
+#include "cli_runner.h"
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/command_line.h"
 #include "test_support.h"
@@ -44,23 +45,11 @@ void check_usage_error(const ParsedCommand& p, const std::vector<std::string>& p
   for (const auto& part : parts) CHECK_THAT(p.message, Contains(part));
 }
 
-struct Run {
-  int exit_code;
-  std::string output;  // what the command wrote on stderr
-};
+using Run = cvgnn::sim::testing::CliRun;
 
-// Runs the cvgnn binary through the shell with `redirect` applied to its stdout (e.g.
-// ">/dev/full", ">&-"); stderr is collected.
+// The command with `redirect` applied to its stdout; stderr is collected.
 Run run_redirected(const std::string& args, const std::string& redirect) {
-  const std::string command = std::string(CVGNN_CLI_PATH) + " " + args + " 2>&1 " + redirect;
-  std::FILE* pipe = ::popen(command.c_str(), "r");
-  REQUIRE(pipe != nullptr);
-  std::string output;
-  char buffer[4096];
-  for (size_t got; (got = std::fread(buffer, 1, sizeof buffer, pipe)) > 0;)
-    output.append(buffer, got);
-  const int status = ::pclose(pipe);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, output};
+  return cvgnn::sim::testing::run_cli(args, redirect);
 }
 
 fs::path scratch(const std::string& name) {
