@@ -8,6 +8,10 @@ CMAKE_ARGS ?=
 # ccache, where installed, makes rebuilds in fresh build trees (CI, worktrees) cheap.
 CCACHE := $(shell command -v ccache 2>/dev/null)
 LAUNCHER := $(if $(CCACHE),-DCMAKE_CXX_COMPILER_LAUNCHER=$(CCACHE))
+# Paths below the checkout are hashed relative to it (and the build directory of -g builds not
+# at all), so that a clone in another folder hits the same cache entries.
+export CCACHE_BASEDIR ?= $(CURDIR)
+export CCACHE_NOHASHDIR ?= 1
 
 # Debian packages the build, tests, plots and comparison benchmarks use (chromium: the
 # headless test of the rollout viewer page).
