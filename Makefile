@@ -73,10 +73,8 @@ TSAN_ENV = TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 history_size=4"
 test-tsan: deps-clang
 	cmake -S . -B $(TSAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
 	  -DCVGNN_TSAN=ON -DCVGNN_MPI=OFF -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
-	cmake --build $(TSAN_DIR) -j$(JOBS) --target test_core test_graph test_threads cvgnn_python
-	$(TSAN_ENV) $(TSAN_DIR)/tests/core/test_core "[thread_pool]"
-	$(TSAN_ENV) $(TSAN_DIR)/tests/graph/test_graph "[threads]"
-	$(TSAN_ENV) $(TSAN_DIR)/tests/sim/test_threads
+	cmake --build $(TSAN_DIR) -j$(JOBS) --target test_tsan_threads cvgnn_python
+	$(TSAN_ENV) $(TSAN_DIR)/tests/test_tsan_threads
 	cd $(TSAN_DIR) && ctest --output-on-failure -R '^python_tests$$'
 
 # The library and tests built with clang without sanitizers (warnings as for GCC), then the tests.

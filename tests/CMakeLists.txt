@@ -24,6 +24,14 @@ if(CVGNN_MPI)
   add_subdirectory(mpi)
 endif()
 
+# The threaded tests of every layer in one binary, for the ThreadSanitizer tree (make test-tsan):
+# the thread pool, reductions, message passing, the kernels and radius graphs at 1-3 threads,
+# training and evaluation at 1 and 2 threads, without building the rest of the suite under TSan.
+if(CVGNN_TSAN)
+  cvgnn_add_test(test_tsan_threads core/test_thread_pool.cpp core/test_reduce.cpp
+    graph/test_thread_determinism.cpp graph/test_message_passing.cpp sim/test_threads.cpp)
+endif()
+
 # The installed package works from an outside CMake project (find_package(cvgnn CONFIG)).
 add_test(NAME consumer_project
   COMMAND ${CMAKE_COMMAND}
