@@ -76,7 +76,7 @@ class MpiContext {
     messages_sent_ += messages;
   }
   int rank_ = 0, size_ = 1;
-  bool initialised_ = false;
+  [[maybe_unused]] bool initialised_ = false;  // read only in builds with MPI
   mutable std::atomic<int64_t> bytes_sent_{0}, messages_sent_{0};
 };
 
