@@ -97,9 +97,9 @@ void change_digit_after(const fs::path& dir, const std::string& marker) {
   write_checkpoint_text(dir, text);
 }
 
-// Resuming from `dir` must fail with a core::Error whose message names `file` and contains
-// `what`, without a raw JSON library message.
-void require_resume_fails(const fs::path& dir, const std::string& file, const std::string& what) {
+// Resuming from `dir` must fail with a core::Error whose message names `named` and contains
+// `what`, without a raw JSON library message, and train nothing.
+void require_resume_error(const fs::path& dir, const fs::path& named, const std::string& what) {
   DaggerTrainer trainer(small_config());
   try {
     trainer.train(dir.string(), /*resume=*/true);
@@ -107,10 +107,16 @@ void require_resume_fails(const fs::path& dir, const std::string& file, const st
   } catch (const core::Error& e) {
     const std::string message = e.what();
     INFO(message);
-    CHECK(message.find((dir / file).string()) != std::string::npos);
+    CHECK(message.find(named.string()) != std::string::npos);
     CHECK(message.find(what) != std::string::npos);
     CHECK(message.find("json.exception") == std::string::npos);
   }
+  CHECK(trainer.episodes_done() == 0);
+}
+
+// The same for an error that names `file` in `dir`.
+void require_resume_fails(const fs::path& dir, const std::string& file, const std::string& what) {
+  require_resume_error(dir, dir / file, what);
 }
 
 }  // namespace
@@ -418,17 +424,7 @@ TEST_CASE("a resume without a usable checkpoint is an error, never a fresh start
   auto resume_fails = [&](const std::string& what) {
     const fs::path log = buffer_file_if_any(dir);
     const std::uintmax_t log_size = log.empty() ? 0 : fs::file_size(log);
-    DaggerTrainer trainer(small_config());
-    try {
-      trainer.train(dir.string(), /*resume=*/true);
-      FAIL("resume succeeded, expected an error containing \"" << what << "\"");
-    } catch (const core::Error& e) {
-      const std::string message = e.what();
-      INFO(message);
-      CHECK(message.find(dir.string()) != std::string::npos);
-      CHECK(message.find(what) != std::string::npos);
-    }
-    CHECK(trainer.episodes_done() == 0);
+    require_resume_error(dir, dir, what);
     // The replay log is kept for whoever can repair the checkpoint.
     if (!log.empty()) CHECK(fs::file_size(log) == log_size);
   };
