@@ -2,8 +2,8 @@ cmake_minimum_required(VERSION 3.20)
 project(cvgnn VERSION 0.1.0 LANGUAGES CXX)
 
 # cvgnn: complex-valued, basis-invariant graph neural networks.
-# One library target (cvgnn, alias cvgnn::cvgnn) built from core/, graph/, nn/ and sim/;
-# dependencies point one way: core <- graph <- nn <- sim.
+# Four layer targets, cvgnn::core <- cvgnn::graph <- cvgnn::nn <- cvgnn::sim, the umbrella
+# cvgnn::cvgnn, and the `cvgnn` application (app/) on top; docs/architecture.md.
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -54,70 +54,97 @@ if(CVGNN_MPI)
   find_package(MPI REQUIRED COMPONENTS CXX)
 endif()
 
-# In-tree code includes headers as <cvgnn/core/tensor.h>, exactly as installed code does:
-# the build tree gets an include/cvgnn link to the source root.
+# ---- the layers: one target each, dependencies pointing one way -----------------------------
+# cvgnn::core <- cvgnn::graph <- cvgnn::nn <- cvgnn::sim, and cvgnn::cvgnn, the umbrella users
+# link. Code includes headers as <cvgnn/core/tensor.h>, exactly as installed code does. In the
+# build tree every layer has its own include root (include/<layer>/cvgnn/<layer>, a link to the
+# layer's folder), which only that layer and the layers above it see: a header of a higher
+# layer is not found, so an include against the arrows fails to compile (tests/layering).
 set(CVGNN_BUILD_INCLUDE ${CMAKE_CURRENT_BINARY_DIR}/include)
-file(MAKE_DIRECTORY ${CVGNN_BUILD_INCLUDE})
-if(NOT EXISTS ${CVGNN_BUILD_INCLUDE}/cvgnn)
-  file(CREATE_LINK ${CMAKE_CURRENT_SOURCE_DIR} ${CVGNN_BUILD_INCLUDE}/cvgnn SYMBOLIC)
-endif()
+function(cvgnn_include_root layer)
+  set(root ${CVGNN_BUILD_INCLUDE}/${layer})
+  file(MAKE_DIRECTORY ${root}/cvgnn)
+  if(NOT EXISTS ${root}/cvgnn/${layer})
+    file(CREATE_LINK ${PROJECT_SOURCE_DIR}/${layer} ${root}/cvgnn/${layer} SYMBOLIC)
+  endif()
+endfunction()
 
-add_library(cvgnn)
-add_library(cvgnn::cvgnn ALIAS cvgnn)
-target_compile_features(cvgnn PUBLIC cxx_std_20)
-target_include_directories(cvgnn PUBLIC
-  $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}>
-  $<INSTALL_INTERFACE:include>)
-# Eigen is header-only; one installed header (sim/potential_autodiff.h, forward-mode
-# AutoDiffScalar) uses it, so the package config finds it for consumers too.
-target_link_libraries(cvgnn PUBLIC Eigen3::Eigen Threads::Threads)
-if(CVGNN_MPI)
-  # Only sim/mpi_context.cpp includes mpi.h (sim/CMakeLists.txt gives it MPI's include path and
-  # CVGNN_HAVE_MPI), so the other sources compile, and hit ccache, exactly as without MPI.
-  target_link_libraries(cvgnn PRIVATE $<LINK_ONLY:MPI::MPI_CXX>)
-endif()
-target_compile_options(cvgnn PRIVATE -Wall -Wextra)
-# Complex multiply and divide without the C99 Annex G inf/NaN recovery path (a libcall per
-# operation otherwise); non-finite values are rejected at the inputs instead.
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-fcx-fortran-rules CVGNN_HAVE_CX_FORTRAN_RULES)
-if(CVGNN_HAVE_CX_FORTRAN_RULES)
-  target_compile_options(cvgnn PRIVATE -fcx-fortran-rules)
-endif()
-# The same flag for user code with its own complex kernels (docs/extending.md): opt in by
-# linking cvgnn::fast_complex. It is not forced on every consumer because it changes the
-# inf/NaN semantics of complex multiply and divide in the consumer's own code.
+
+# cvgnn_layer(<layer> <layers it builds on>...): the static library cvgnn_<layer>, alias and
+# export name cvgnn::<layer>, with the library's compile options. Its sources and public headers
+# come from <layer>/CMakeLists.txt.
+set(CVGNN_LAYERS "")
+function(cvgnn_layer layer)
+  cvgnn_include_root(${layer})
+  add_library(cvgnn_${layer})
+  add_library(cvgnn::${layer} ALIAS cvgnn_${layer})
+  set_target_properties(cvgnn_${layer} PROPERTIES EXPORT_NAME ${layer} POSITION_INDEPENDENT_CODE ON)
+  target_compile_features(cvgnn_${layer} PUBLIC cxx_std_20)
+  target_include_directories(cvgnn_${layer} PUBLIC
+    $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}/${layer}> $<INSTALL_INTERFACE:include>)
+  foreach(below ${ARGN})
+    target_link_libraries(cvgnn_${layer} PUBLIC cvgnn_${below})
+  endforeach()
+  target_compile_options(cvgnn_${layer} PRIVATE -Wall -Wextra)
+  # Complex multiply and divide without the C99 Annex G inf/NaN recovery path (a libcall per
+  # operation otherwise); non-finite values are rejected at the inputs instead.
+  if(CVGNN_HAVE_CX_FORTRAN_RULES)
+    target_compile_options(cvgnn_${layer} PRIVATE -fcx-fortran-rules)
+  endif()
+  # cvgnn never reads errno: without it sqrt compiles to one instruction and loops vectorise.
+  target_compile_options(cvgnn_${layer} PRIVATE -fno-math-errno)
+  if(CVGNN_NATIVE)
+    # No fused multiply-add contraction: the elementwise, graph and reduction kernels give the
+    # same bits as a portable build. The GEMMs (core/ops_matmul.cpp) are the exception: Eigen's
+    # complex kernel needs contraction for its full rate (core/CMakeLists.txt).
+    # What is and is not bit-identical across builds: docs/engine.md.
+    target_compile_options(cvgnn_${layer} PRIVATE -march=native -ffp-contract=off)
+  endif()
+  set(CVGNN_LAYERS ${CVGNN_LAYERS} ${layer} PARENT_SCOPE)
+endfunction()
+
+# cvgnn_public_headers(<layer> <headers relative to the layer's folder>...): installed under
+# include/cvgnn/<layer>/.
+function(cvgnn_public_headers layer)
+  foreach(header ${ARGN})
+    get_filename_component(dir ${header} DIRECTORY)
+    install(FILES ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/${header}
+            DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cvgnn/${layer}/${dir})
+  endforeach()
+endfunction()
+
+cvgnn_layer(core)
+cvgnn_layer(graph core)
+cvgnn_layer(nn graph)
+cvgnn_layer(sim nn)
+# Eigen is header-only; installed headers use it (core's tensors, sim/env/potential_autodiff.h's
+# forward-mode AutoDiffScalar), so the package config finds it for consumers too.
+target_link_libraries(cvgnn_core PUBLIC Eigen3::Eigen Threads::Threads)
+foreach(layer core graph nn sim)
+  add_subdirectory(${layer})
+endforeach()
+
+add_library(cvgnn INTERFACE)
+add_library(cvgnn::cvgnn ALIAS cvgnn)
+target_link_libraries(cvgnn INTERFACE cvgnn_sim)
+
+# The same complex-arithmetic flag for user code with its own complex kernels
+# (docs/extending.md): opt in by linking cvgnn::fast_complex. It is not forced on every consumer
+# because it changes the inf/NaN semantics of complex multiply and divide in the consumer's code.
 add_library(cvgnn_fast_complex INTERFACE)
 add_library(cvgnn::fast_complex ALIAS cvgnn_fast_complex)
 set_target_properties(cvgnn_fast_complex PROPERTIES EXPORT_NAME fast_complex)
 target_compile_options(cvgnn_fast_complex INTERFACE
   $<$<AND:$<COMPILE_LANG_AND_ID:CXX,GNU>,$<BOOL:${CVGNN_HAVE_CX_FORTRAN_RULES}>>:-fcx-fortran-rules>)
-# cvgnn never reads errno: without it sqrt compiles to one instruction and loops vectorise.
-target_compile_options(cvgnn PRIVATE -fno-math-errno)
-if(CVGNN_NATIVE)
-  # No fused multiply-add contraction: the elementwise, graph and reduction kernels give the
-  # same bits as a portable build. The GEMMs (core/ops_matmul.cpp) are the exception: Eigen's
-  # complex kernel needs contraction for its full rate (core/CMakeLists.txt).
-  # What is and is not bit-identical across builds: docs/engine.md.
-  target_compile_options(cvgnn PRIVATE -march=native -ffp-contract=off)
-endif()
-set_target_properties(cvgnn PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
-# Each layer lists its own sources and public headers (CVGNN_PUBLIC_HEADERS).
-set(CVGNN_PUBLIC_HEADERS "")
-foreach(part core graph nn sim)
-  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
-    add_subdirectory(${part})
-  endif()
-endforeach()
+# The `cvgnn` application (command line, demo, figures): built on the library, not part of it.
+add_subdirectory(app)
 
 # ---- install and package config -------------------------------------------------------------
 include(CMakePackageConfigHelpers)
-foreach(header ${CVGNN_PUBLIC_HEADERS})
-  get_filename_component(dir ${header} DIRECTORY)
-  install(FILES ${header} DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cvgnn/${dir})
-endforeach()
-install(TARGETS cvgnn cvgnn_fast_complex EXPORT cvgnnTargets
+install(TARGETS cvgnn_core cvgnn_graph cvgnn_nn cvgnn_sim cvgnn cvgnn_fast_complex EXPORT cvgnnTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}

@@ -357,7 +357,7 @@ int main(int argc, char** argv) {
                   c["cvgnn_train_step_us"] = step;
                   std::fprintf(stderr, "%-30s forward %10.1f us   train step %10.1f us\n",
                                name.c_str(), forward, step);
-                  nn::write_file_atomically(out + "/" + name + ".json", c.dump());
+                  core::write_file_atomically(out + "/" + name + ".json", c.dump());
                 });
     }
   }

@@ -10,9 +10,9 @@
 
 #include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/loss.h"
-#include "cvgnn/nn/models.h"
-#include "cvgnn/nn/optimizer.h"
+#include "cvgnn/nn/optim/loss.h"
+#include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/nn/optim/optimizer.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

@@ -12,10 +12,10 @@
 #include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/message_passing.h"
-#include "cvgnn/nn/aggregation_order.h"
-#include "cvgnn/nn/loss.h"
-#include "cvgnn/nn/models.h"
-#include "cvgnn/nn/optimizer.h"
+#include "cvgnn/nn/framework/aggregation_order.h"
+#include "cvgnn/nn/optim/loss.h"
+#include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/nn/optim/optimizer.h"
 #include "toolkit_models.h"
 
 using namespace cvgnn;

@@ -9,10 +9,10 @@
 #include <memory>
 #include <utility>
 
-#include "cvgnn/nn/complex_gat_conv.h"
-#include "cvgnn/nn/complex_gcn_conv.h"
-#include "cvgnn/nn/norm_gate.h"
-#include "cvgnn/nn/sequential.h"
+#include "cvgnn/nn/layers/complex_gat_conv.h"
+#include "cvgnn/nn/layers/complex_gcn_conv.h"
+#include "cvgnn/nn/layers/norm_gate.h"
+#include "cvgnn/nn/framework/sequential.h"
 
 namespace cvgnn::benchmarks {
 

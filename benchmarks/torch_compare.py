@@ -44,7 +44,7 @@ def complex_tensor(flat, shape):
     return torch.view_as_complex(t.contiguous())
 
 
-# nn/aggregation_order.h: a narrowing layer on a large enough graph applies its neighbour weight
+# nn/framework/aggregation_order.h: a narrowing layer on a large enough graph applies its neighbour weight
 # before the mean (mean_j(w_ij x_j) W_n = mean_j(w_ij (x_j W_n))). Both sides follow the same rule,
 # so they do the same arithmetic.
 MIN_TRANSFORM_FIRST_SAVING = 16384

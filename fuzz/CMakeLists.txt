@@ -4,7 +4,7 @@
 find_package(nlohmann_json 3 REQUIRED)
 foreach(target model_file checkpoint command_line training_record sweep_model model_json graph)
   add_executable(fuzz_${target} fuzz_${target}.cpp)
-  target_link_libraries(fuzz_${target} PRIVATE cvgnn::cvgnn nlohmann_json::nlohmann_json)
+  target_link_libraries(fuzz_${target} PRIVATE cvgnn::app nlohmann_json::nlohmann_json)
   target_compile_options(fuzz_${target} PRIVATE -Wall -Wextra -fsanitize=fuzzer)
   target_link_options(fuzz_${target} PRIVATE -fsanitize=fuzzer)
 endforeach()

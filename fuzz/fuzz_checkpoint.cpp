@@ -1,5 +1,5 @@
 // libFuzzer target: the checkpoint reader (sim::validate_checkpoint_json).
-#include "cvgnn/fuzz/fuzz_targets.h"
+#include "fuzz_targets.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   cvgnn::fuzz::checkpoint_target(data, size);

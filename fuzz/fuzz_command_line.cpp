@@ -1,5 +1,5 @@
-// libFuzzer target: the command-line parser (sim::parse_command_line).
-#include "cvgnn/fuzz/fuzz_targets.h"
+// libFuzzer target: the command-line parser (app::parse_command_line).
+#include "fuzz_targets.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   cvgnn::fuzz::command_line_target(data, size);

@@ -1,6 +1,6 @@
 // libFuzzer target: model JSON from a string, as Python reads it (nn::model_from_json), and a
 // forward.
-#include "cvgnn/fuzz/fuzz_targets.h"
+#include "fuzz_targets.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   cvgnn::fuzz::model_json_target(data, size);

@@ -21,13 +21,13 @@
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/nn/model_file.h"
-#include "cvgnn/sim/checkpoint.h"
-#include "cvgnn/sim/command_line.h"
-#include "cvgnn/sim/dagger.h"
-#include "cvgnn/sim/experiments.h"
-#include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/sim/train/checkpoint.h"
+#include "cvgnn/app/command_line.h"
+#include "cvgnn/sim/train/dagger.h"
+#include "cvgnn/sim/experiments/experiments.h"
+#include "cvgnn/sim/eval/gnn_policy.h"
 
 namespace cvgnn::fuzz {
 
@@ -71,7 +71,7 @@ inline bool checkpoint_target(const uint8_t* data, std::size_t size) {
   }
 }
 
-// sim::parse_command_line on the input as an argument vector (arguments separated by newlines
+// app::parse_command_line on the input as an argument vector (arguments separated by newlines
 // or NUL bytes). The parser never throws, reads no file and runs nothing; a refusal must carry
 // a message and exit code 2 (or 1 when out of memory). True if the command was accepted.
 inline bool command_line_target(const uint8_t* data, std::size_t size) {
@@ -84,8 +84,8 @@ inline bool command_line_target(const uint8_t* data, std::size_t size) {
       args.back() += c;
   }
   if (args.back().empty()) args.pop_back();
-  const sim::ParsedCommand command = sim::parse_command_line(args);
-  if (command.kind == sim::CommandKind::kError) {
+  const app::ParsedCommand command = app::parse_command_line(args);
+  if (command.kind == app::CommandKind::kError) {
     if (command.message.empty() || (command.exit_code != 2 && command.exit_code != 1))
       throw std::logic_error("parse_command_line: a refusal without a message or exit code 1/2");
     return false;
@@ -135,8 +135,8 @@ class SweepModelFiles {
     sim::train_model(job);
     model_path = job.out;
     record_path = sim::training_record_path(job.out);
-    model_text = nn::read_file(model_path);
-    record_text = nn::read_file(record_path);
+    model_text = core::read_file(model_path);
+    record_text = core::read_file(record_path);
   }
   ~SweepModelFiles() {
     std::error_code ec;

@@ -1,24 +1,35 @@
-# nn/: modules, losses, optimizers and model files. Knows graphs, not swarms.
+# nn/: modules, layers, models, model files, optimizers and the per-agent runtime. Knows graphs,
+# not swarms.
+#   framework/  Module, GraphModel, Sequential, the message-passing base, equivariance checks
+#   layers/     the shipped layers (the paper's and the SO(2) toolkit's)
+#   models/     the paper's two models
+#   io/         model files and the architecture registry
+#   optim/      losses and optimizers
+#   agents/     one model per agent, exchanging messages (the per-agent runtime)
+target_sources(cvgnn_nn PRIVATE
+  framework/module.cpp framework/init.cpp framework/graph_model.cpp framework/message_passing.cpp
+  framework/equivariance.cpp framework/parameter_gradcheck.cpp
+  layers/activations.cpp layers/phase_amplitude_tanh.cpp layers/norm_gate.cpp
+  layers/equivariant_linear.cpp layers/order_product.cpp layers/complex_sage_conv.cpp
+  layers/sage_conv.cpp layers/complex_gcn_conv.cpp layers/complex_gat_conv.cpp
+  models/paper_models.cpp
+  io/model_file.cpp io/model_registry.cpp
+  optim/loss.cpp optim/optimizer.cpp optim/full_batch_optimizer.cpp
+  agents/agent_runtime.cpp)
+cvgnn_public_headers(nn
+  nn.h
+  framework/module.h framework/init.h framework/graph_model.h framework/sequential.h
+  framework/message_passing.h framework/aggregation_order.h framework/equivariance.h
+  framework/parameter_gradcheck.h
+  layers/activations.h layers/phase_amplitude_tanh.h layers/norm_gate.h
+  layers/equivariant_linear.h layers/order_product.h layers/complex_sage_conv.h
+  layers/sage_conv.h layers/complex_gcn_conv.h layers/complex_gat_conv.h
+  models/paper_models.h
+  io/model_file.h io/model_registry.h
+  optim/loss.h optim/optimizer.h optim/full_batch_optimizer.h
+  agents/agent_runtime.h)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(NLopt REQUIRED)
-target_sources(cvgnn PRIVATE
-  module.cpp init.cpp phase_amplitude_tanh.cpp complex_sage_conv.cpp sage_conv.cpp models.cpp
-  loss.cpp optimizer.cpp full_batch_optimizer.cpp model_file.cpp agent_runtime.cpp
-  file_io.cpp graph_model.cpp model_registry.cpp activations.cpp message_passing.cpp
-  equivariant_linear.cpp complex_gcn_conv.cpp complex_gat_conv.cpp norm_gate.cpp
-  order_product.cpp equivariance.cpp parameter_gradcheck.cpp)
-# Both are used only inside nn/*.cpp; the static library's users still link NLopt
-# (cvgnnConfig.cmake finds it for them).
-target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> NLopt::nlopt
-                            $<BUILD_INTERFACE:Eigen3::Eigen>)
-set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
-  nn/module.h nn/init.h nn/phase_amplitude_tanh.h nn/complex_sage_conv.h nn/sage_conv.h
-  nn/models.h nn/loss.h nn/optimizer.h nn/full_batch_optimizer.h nn/model_file.h
-  nn/agent_runtime.h nn/aggregation_order.h nn/nn.h
-  nn/file_io.h nn/graph_model.h nn/model_registry.h nn/activations.h nn/message_passing.h
-  nn/equivariant_linear.h nn/complex_gcn_conv.h nn/complex_gat_conv.h nn/norm_gate.h
-  nn/order_product.h nn/sequential.h nn/equivariance.h nn/parameter_gradcheck.h
-  PARENT_SCOPE)
-# zlib's crc32 for file checksums (file_io.cpp).
-find_package(ZLIB REQUIRED)
-target_link_libraries(cvgnn PRIVATE ZLIB::ZLIB)
+# nlohmann_json is header-only and used only inside nn/*.cpp; the static library's users still
+# link NLopt (cvgnnConfig.cmake finds it for them).
+target_link_libraries(cvgnn_nn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> NLopt::nlopt)

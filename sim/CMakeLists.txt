@@ -1,33 +1,38 @@
-# sim/: the planar swarm environment, nominal controller, observations, metrics and rollouts.
-target_sources(cvgnn PRIVATE
-  swarm_config.cpp frames.cpp swarm.cpp potential.cpp nominal_controller.cpp observation.cpp
-  metrics.cpp rollout.cpp gnn_policy.cpp dagger.cpp checkpoint.cpp evaluation.cpp experiments.cpp
-  command_line.cpp mpi_context.cpp distributed_sweep.cpp distributed_training.cpp
-  distributed_command.cpp domain_decomposition.cpp distributed_evaluation.cpp
-  distributed_agents.cpp rollout_html.cpp seed_summary.cpp training_recipe.cpp)
+# sim/: the planar swarm and the research on it. Builds on nn/.
+#   env/          the environment: configuration, swarm, potential, nominal controller,
+#                 observations, metrics
+#   eval/         rollouts, evaluation of controllers and models, the learned policy, viewer pages
+#   train/        DAgger, its configuration, checkpoints and training recipe
+#   experiments/  sweeps over architectures and seeds, and their summaries
+#   distributed/  MPI: the context, distributed sweeps, training, evaluation, agents and the
+#                 domain-decomposed swarm
+target_sources(cvgnn_sim PRIVATE
+  env/swarm_config.cpp env/frames.cpp env/swarm.cpp env/potential.cpp env/nominal_controller.cpp
+  env/observation.cpp env/metrics.cpp
+  eval/rollout.cpp eval/evaluation.cpp eval/gnn_policy.cpp eval/rollout_html.cpp
+  train/dagger_config.cpp train/dagger.cpp train/checkpoint.cpp train/training_recipe.cpp
+  experiments/experiments.cpp experiments/seed_summary.cpp
+  distributed/mpi_context.cpp distributed/distributed_sweep.cpp
+  distributed/distributed_training.cpp distributed/distributed_evaluation.cpp
+  distributed/distributed_agents.cpp distributed/domain_decomposition.cpp)
+cvgnn_public_headers(sim
+  sim.h limits.h
+  env/swarm_config.h env/frames.h env/swarm.h env/potential.h env/potential_autodiff.h
+  env/nominal_controller.h env/observation.h env/metrics.h
+  eval/rollout.h eval/evaluation.h eval/gnn_policy.h eval/rollout_html.h
+  train/dagger_config.h train/dagger.h train/checkpoint.h train/training_recipe.h
+  experiments/experiments.h experiments/seed_summary.h
+  distributed/mpi_context.h distributed/distributed_sweep.h distributed/distributed_training.h
+  distributed/distributed_evaluation.h distributed/distributed_agents.h
+  distributed/domain_decomposition.h)
 if(CVGNN_MPI)
-  set_source_files_properties(mpi_context.cpp TARGET_DIRECTORY cvgnn PROPERTIES
+  # Only distributed/mpi_context.cpp includes mpi.h; it alone gets MPI's include path and
+  # CVGNN_HAVE_MPI, so the other sources compile, and hit ccache, exactly as without MPI.
+  set_source_files_properties(distributed/mpi_context.cpp TARGET_DIRECTORY cvgnn_sim PROPERTIES
     COMPILE_DEFINITIONS CVGNN_HAVE_MPI=1
     INCLUDE_DIRECTORIES "${MPI_CXX_INCLUDE_DIRS}")
+  target_link_libraries(cvgnn_sim PRIVATE $<LINK_ONLY:MPI::MPI_CXX>)
 endif()
 find_package(nlohmann_json 3 REQUIRED)
-find_package(CLI11 REQUIRED)
-# Both header-only and used only inside the library's sources.
-target_link_libraries(cvgnn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>
-  $<BUILD_INTERFACE:CLI11::CLI11>)
-set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
-  sim/swarm_config.h sim/frames.h sim/swarm.h sim/potential.h sim/potential_autodiff.h
-  sim/nominal_controller.h sim/observation.h sim/metrics.h sim/rollout.h sim/sim.h
-  sim/gnn_policy.h sim/dagger.h sim/checkpoint.h sim/evaluation.h sim/experiments.h
-  sim/command_line.h sim/mpi_context.h sim/distributed_sweep.h sim/distributed_training.h
-  sim/distributed_command.h sim/domain_decomposition.h sim/distributed_evaluation.h
-  sim/distributed_agents.h sim/rollout_html.h sim/seed_summary.h sim/training_recipe.h
-  sim/limits.h PARENT_SCOPE)
-target_compile_definitions(cvgnn PRIVATE CVGNN_PLOT_SCRIPT="${CMAKE_CURRENT_SOURCE_DIR}/plots.py")
-
-# The `cvgnn` command (its parser and runs are sim/command_line.cpp, in the library).
-add_executable(cvgnn_cli cvgnn_main.cpp)
-set_target_properties(cvgnn_cli PROPERTIES OUTPUT_NAME cvgnn RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
-target_link_libraries(cvgnn_cli PRIVATE cvgnn)
-target_compile_options(cvgnn_cli PRIVATE -Wall -Wextra)
-install(TARGETS cvgnn_cli RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# Header-only and used only inside the layer's sources.
+target_link_libraries(cvgnn_sim PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>)

@@ -1,4 +1,4 @@
-// The ranges of the numbers a run takes, one place for the `cvgnn` command (sim/command_line.cpp)
+// The ranges of the numbers a run takes, one place for the `cvgnn` command (app/command_line.cpp)
 // and the Python API (python/src/sim.cpp), so that both accept exactly the same values.
 // docs/reliability.md lists them; `cvgnn <command> --help` prints each flag's.
 #pragma once

@@ -1,11 +1,11 @@
 // Umbrella header for the swarm environment.
 #pragma once
 
-#include "cvgnn/sim/frames.h"
-#include "cvgnn/sim/metrics.h"
-#include "cvgnn/sim/nominal_controller.h"
-#include "cvgnn/sim/observation.h"
-#include "cvgnn/sim/potential.h"
-#include "cvgnn/sim/rollout.h"
-#include "cvgnn/sim/swarm.h"
-#include "cvgnn/sim/swarm_config.h"
+#include "cvgnn/sim/env/frames.h"
+#include "cvgnn/sim/env/metrics.h"
+#include "cvgnn/sim/env/nominal_controller.h"
+#include "cvgnn/sim/env/observation.h"
+#include "cvgnn/sim/env/potential.h"
+#include "cvgnn/sim/eval/rollout.h"
+#include "cvgnn/sim/env/swarm.h"
+#include "cvgnn/sim/env/swarm_config.h"

@@ -23,6 +23,7 @@ endforeach()
 if(CVGNN_MPI)
   add_subdirectory(mpi)
 endif()
+add_subdirectory(layering)
 
 # The threaded tests of every layer in one binary, for the ThreadSanitizer tree (make test-tsan):
 # the thread pool, reductions, message passing, the kernels and radius graphs at 1-3 threads,
@@ -30,6 +31,7 @@ endif()
 if(CVGNN_TSAN)
   cvgnn_add_test(test_tsan_threads core/test_thread_pool.cpp core/test_reduce.cpp
     graph/test_thread_determinism.cpp graph/test_message_passing.cpp sim/test_threads.cpp)
+  target_link_libraries(test_tsan_threads PRIVATE cvgnn::app)
 endif()
 
 # The installed package works from an outside CMake project (find_package(cvgnn CONFIG)).

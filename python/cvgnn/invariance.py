@@ -1,4 +1,4 @@
-"""Equivariance checks, backed by the library's nn::assert_equivariant (nn/equivariance.h).
+"""Equivariance checks, backed by the library's nn::assert_equivariant (nn/framework/equivariance.h).
 
 A layer or model f is equivariant (SPEC.md sections 1 and 6) when
     frames:        f(delta |> x, delta |> G) = delta |> f(x, G)    for random delta per node,

@@ -4,7 +4,7 @@
 #include <cvgnn/core/random.h>
 #include <cvgnn/core/storage.h>
 #include <cvgnn/core/thread_pool.h>
-#include <cvgnn/nn/loss.h>
+#include <cvgnn/nn/optim/loss.h>
 
 #include "bindings.h"
 #include "exclusive_use.h"

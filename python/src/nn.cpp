@@ -8,12 +8,12 @@
 #include <map>
 
 #include <cvgnn/core/error.h>
-#include <cvgnn/nn/agent_runtime.h>
-#include <cvgnn/nn/loss.h>
-#include <cvgnn/nn/model_file.h>
-#include <cvgnn/nn/model_registry.h>
-#include <cvgnn/nn/models.h>
-#include <cvgnn/nn/optimizer.h>
+#include <cvgnn/nn/agents/agent_runtime.h>
+#include <cvgnn/nn/optim/loss.h>
+#include <cvgnn/nn/io/model_file.h>
+#include <cvgnn/nn/io/model_registry.h>
+#include <cvgnn/nn/models/paper_models.h>
+#include <cvgnn/nn/optim/optimizer.h>
 
 #include "exclusive_use.h"
 #include "nn_bindings.h"

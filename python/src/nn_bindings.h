@@ -14,9 +14,9 @@
 #include <cvgnn/core/error.h>
 #include <cvgnn/graph/graph.h>
 #include <cvgnn/graph/rotation_orders.h>
-#include <cvgnn/nn/graph_model.h>
-#include <cvgnn/nn/init.h>
-#include <cvgnn/nn/model_file.h>
+#include <cvgnn/nn/framework/graph_model.h>
+#include <cvgnn/nn/framework/init.h>
+#include <cvgnn/nn/io/model_file.h>
 
 #include "bindings.h"
 

@@ -13,18 +13,18 @@
 
 #include <cvgnn/core/error.h>
 #include <cvgnn/core/thread_pool.h>
-#include <cvgnn/nn/model_file.h>
-#include <cvgnn/sim/dagger.h>
-#include <cvgnn/sim/evaluation.h>
-#include <cvgnn/sim/experiments.h>
-#include <cvgnn/sim/frames.h>
-#include <cvgnn/sim/gnn_policy.h>
+#include <cvgnn/nn/io/model_file.h>
+#include <cvgnn/sim/train/dagger.h>
+#include <cvgnn/sim/eval/evaluation.h>
+#include <cvgnn/sim/experiments/experiments.h>
+#include <cvgnn/sim/env/frames.h>
+#include <cvgnn/sim/eval/gnn_policy.h>
 #include <cvgnn/sim/limits.h>
-#include <cvgnn/sim/metrics.h>
-#include <cvgnn/sim/nominal_controller.h>
-#include <cvgnn/sim/observation.h>
-#include <cvgnn/sim/rollout.h>
-#include <cvgnn/sim/swarm.h>
+#include <cvgnn/sim/env/metrics.h>
+#include <cvgnn/sim/env/nominal_controller.h>
+#include <cvgnn/sim/env/observation.h>
+#include <cvgnn/sim/eval/rollout.h>
+#include <cvgnn/sim/env/swarm.h>
 
 #include "bindings.h"
 #include "exclusive_use.h"
@@ -323,7 +323,7 @@ SwarmConfig(num_agents=20, comm_radius=1.0, ...): keyword arguments set fields.)
       });
 
   py::class_<sim::DaggerConfig>(m, "DaggerConfig", R"doc(
-DAgger's training configuration (sim/dagger.h); keyword arguments set fields, `env` is a
+DAgger's training configuration (sim/train/dagger.h); keyword arguments set fields, `env` is a
 SwarmConfig.)doc")
       .def(py::init([](const py::kwargs& kwargs) {
         auto c = std::make_unique<sim::DaggerConfig>();
@@ -663,7 +663,7 @@ by action_scale) or a Python callable(observation) -> local actions (run on one 
 the summary as a dict; out_dir also writes variance.csv and summary.json there.)doc");
 
   py::class_<sim::DaggerTrainer>(m, "DaggerTrainer", R"doc(
-DAgger imitation of the centralized nominal controller (sim/dagger.h).
+DAgger imitation of the centralized nominal controller (sim/train/dagger.h).
 
 train(callback=None) runs the remaining episodes. After every episode the callback receives a
 dict (episode, episodes, beta, loss, episode_cost, buffer_size, seconds); returning False or
@@ -819,7 +819,7 @@ are kept. The GIL is released while an episode runs.)doc")
       py::arg("archs") = std::vector<std::string>{"invariant", "baseline"},
       py::arg("base") = py::none(), py::arg("threads") = 2, py::arg("seeds") = 1,
       py::arg("baseline_learning_rate") = 0.0,
-      "The paper's sweep (sim/experiments.h) into `out` with `seeds` training seeds per "
+      "The paper's sweep (sim/experiments/experiments.h) into `out` with `seeds` training seeds per "
       "configuration and the baseline at `baseline_learning_rate` (0: base's rate); returns "
       "results.json as a dict. Not "
       "interruptible from Python (it runs to the end once started).");

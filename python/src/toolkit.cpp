@@ -14,16 +14,16 @@
 #include <sstream>
 
 #include <cvgnn/core/error.h>
-#include <cvgnn/nn/activations.h>
-#include <cvgnn/nn/complex_gat_conv.h>
-#include <cvgnn/nn/complex_gcn_conv.h>
-#include <cvgnn/nn/complex_sage_conv.h>
-#include <cvgnn/nn/equivariance.h>
-#include <cvgnn/nn/equivariant_linear.h>
-#include <cvgnn/nn/model_registry.h>
-#include <cvgnn/nn/norm_gate.h>
-#include <cvgnn/nn/order_product.h>
-#include <cvgnn/nn/phase_amplitude_tanh.h>
+#include <cvgnn/nn/layers/activations.h>
+#include <cvgnn/nn/layers/complex_gat_conv.h>
+#include <cvgnn/nn/layers/complex_gcn_conv.h>
+#include <cvgnn/nn/layers/complex_sage_conv.h>
+#include <cvgnn/nn/framework/equivariance.h>
+#include <cvgnn/nn/layers/equivariant_linear.h>
+#include <cvgnn/nn/io/model_registry.h>
+#include <cvgnn/nn/layers/norm_gate.h>
+#include <cvgnn/nn/layers/order_product.h>
+#include <cvgnn/nn/layers/phase_amplitude_tanh.h>
 
 #include "nn_bindings.h"
 

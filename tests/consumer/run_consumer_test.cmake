@@ -15,6 +15,12 @@ list(LENGTH headers count)
 if(count LESS 30)
   message(FATAL_ERROR "only ${count} headers were installed")
 endif()
+# The application's plotting script is installed where the installed program looks for it.
+foreach(file bin/cvgnn share/cvgnn/plots.py)
+  if(NOT EXISTS ${WORK_DIR}/prefix/${file})
+    message(FATAL_ERROR "cmake --install did not install ${file}")
+  endif()
+endforeach()
 set(list_file ${WORK_DIR}/headers.cmake)
 file(WRITE ${list_file} "set(CVGNN_INSTALLED_HEADERS \"${headers}\")\n")
 

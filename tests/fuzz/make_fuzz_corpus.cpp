@@ -8,8 +8,8 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "cvgnn/fuzz/fuzz_targets.h"
-#include "cvgnn/nn/file_io.h"
+#include "fuzz_targets.h"
+#include "cvgnn/core/file_io.h"
 
 using namespace cvgnn;
 namespace fs = std::filesystem;
@@ -19,13 +19,13 @@ namespace {
 
 void put(const fs::path& dir, const std::string& name, const std::string& text) {
   fs::create_directories(dir);
-  nn::write_file_atomically((dir / name).string(), text);
+  core::write_file_atomically((dir / name).string(), text);
 }
 
 // A checkpoint edited and its checksum recomputed (so that only the range checks catch it).
 std::string resealed(json state) {
   state.erase("crc32");
-  state["crc32"] = nn::crc32_hex(nn::crc32(state.dump()));
+  state["crc32"] = core::crc32_hex(core::crc32(state.dump()));
   return state.dump();
 }
 
@@ -51,7 +51,7 @@ int main(int argc, char** argv) {
       nn::model_to_json<float>(nn::BaselineGNN<float>(2, 1, gen), {"baseline", 6, 2, 1, 2}));
   // One weight changed, the checksum left as it was.
   json changed_weight =
-      json::parse(nn::read_file((models / "valid_invariant_L1_W2.json").string()));
+      json::parse(core::read_file((models / "valid_invariant_L1_W2.json").string()));
   json& weight = changed_weight["parameters"][0]["data"][0];
   weight = weight.get<double>() + 0.5;
   put(models, "bad_checksum_mismatch.json", changed_weight.dump(1));
@@ -64,9 +64,9 @@ int main(int argc, char** argv) {
     sim::DaggerTrainer trainer(config);
     trainer.train_episodes(episodes, work.string());
     put(checkpoints, "valid_after_" + std::to_string(episodes) + ".json",
-        nn::read_file((work / "checkpoint.json").string()));
+        core::read_file((work / "checkpoint.json").string()));
   }
-  const json state = json::parse(nn::read_file((work / "checkpoint.json").string()));
+  const json state = json::parse(core::read_file((work / "checkpoint.json").string()));
   put(checkpoints, "bad_number.json", "1");
   put(checkpoints, "bad_array.json", "[]");
   auto edited = [&](const std::string& name, auto edit) {
@@ -132,7 +132,7 @@ int main(int argc, char** argv) {
   const fs::path model_json = root / "model_json";
   for (const char* name :
        {"valid_invariant_L1_W2.json", "valid_invariant_L2_W3.json", "valid_baseline_L1_W2.json"})
-    put(model_json, name, nn::read_file((models / name).string()));
+    put(model_json, name, core::read_file((models / name).string()));
   put(model_json, "valid_sweep_model.json", files.model_text);
   put(model_json, "bad_number.json", "1");
   put(model_json, "bad_truncated.json", files.model_text.substr(0, files.model_text.size() / 3));

@@ -4,8 +4,8 @@
 // accepted, bad_* refused.
 #include <filesystem>
 
-#include "cvgnn/fuzz/fuzz_targets.h"
-#include "cvgnn/nn/file_io.h"
+#include "fuzz_targets.h"
+#include "cvgnn/core/file_io.h"
 #include "test_support.h"
 
 using namespace cvgnn;
@@ -24,7 +24,7 @@ int run_directory(const std::string& kind, const std::string& target, Target run
     const std::string name = entry.path().filename().string();
     if (!entry.is_regular_file() || name == "README.md") continue;
     INFO(entry.path().string());
-    const std::string bytes = nn::read_file(entry.path().string());
+    const std::string bytes = core::read_file(entry.path().string());
     bool accepted = false;
     REQUIRE_NOTHROW(accepted = run(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size()));
     if (name.rfind("valid_", 0) == 0) CHECK(accepted);

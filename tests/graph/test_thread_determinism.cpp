@@ -13,7 +13,7 @@
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/radius_graph.h"
-#include "cvgnn/nn/phase_amplitude_tanh.h"
+#include "cvgnn/nn/layers/phase_amplitude_tanh.h"
 #include "graph_test_support.h"
 
 using namespace cvgnn;

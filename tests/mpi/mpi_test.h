@@ -7,7 +7,7 @@
 #include <exception>
 #include <functional>
 
-#include "cvgnn/sim/mpi_context.h"
+#include "cvgnn/sim/distributed/mpi_context.h"
 
 namespace cvgnn::mpi_test {
 

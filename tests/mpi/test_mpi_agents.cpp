@@ -6,8 +6,8 @@
 #include <cmath>
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/models.h"
-#include "cvgnn/sim/distributed_agents.h"
+#include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/sim/distributed/distributed_agents.h"
 #include "mpi_test.h"
 
 using namespace cvgnn;

@@ -1,15 +1,16 @@
-// `cvgnn eval` under mpirun (the command's distributed path, sim/distributed_command.h) against
+// `cvgnn eval` under mpirun (the command's distributed path, app/distributed_command.h) against
 // the single-process evaluation: the same episode costs within 1e-12, the summary written once.
 #include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/sim/distributed_command.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/app/distributed_command.h"
 #include "mpi_test.h"
 
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 namespace fs = std::filesystem;
 
 int main(int argc, char** argv) {
@@ -31,7 +32,7 @@ int main(int argc, char** argv) {
           evaluate_named(controller, false, command.eval.env,
                          test_seeds(command.eval.first_seed, 3), command.eval.options, 1);
       const auto summary =
-          nlohmann::json::parse(cvgnn::nn::read_file((fs::path(out) / "summary.json").string()));
+          nlohmann::json::parse(cvgnn::core::read_file((fs::path(out) / "summary.json").string()));
       MPI_CHECK(summary["episodes"] == 3);
       MPI_CHECK(summary["costs"].size() == 3);
       for (size_t k = 0; k < 3 && k < summary["costs"].size(); ++k) {

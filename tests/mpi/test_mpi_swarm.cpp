@@ -9,8 +9,8 @@
 #include <cmath>
 #include <limits>
 
-#include "cvgnn/nn/models.h"
-#include "cvgnn/sim/domain_decomposition.h"
+#include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/sim/distributed/domain_decomposition.h"
 #include "mpi_test.h"
 
 using namespace cvgnn;

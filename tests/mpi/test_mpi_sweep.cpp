@@ -3,9 +3,9 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/sim/distributed_sweep.h"
-#include "cvgnn/sim/experiments.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/distributed/distributed_sweep.h"
+#include "cvgnn/sim/experiments/experiments.h"
 #include "mpi_test.h"
 
 using namespace cvgnn::sim;
@@ -45,13 +45,13 @@ int main(int argc, char** argv) {
       const fs::path other = shared / "models" / entry.path().filename();
       MPI_CHECK(fs::exists(other));
       if (fs::exists(other))
-        MPI_CHECK(cvgnn::nn::read_file(entry.path().string()) ==
-                  cvgnn::nn::read_file(other.string()));
+        MPI_CHECK(cvgnn::core::read_file(entry.path().string()) ==
+                  cvgnn::core::read_file(other.string()));
       ++models;
     }
     MPI_CHECK(models == 16);  // 8 models and their training records
     auto results = [](const fs::path& dir) {
-      auto j = nlohmann::json::parse(cvgnn::nn::read_file((dir / "results.json").string()));
+      auto j = nlohmann::json::parse(cvgnn::core::read_file((dir / "results.json").string()));
       j.erase("train_seconds");
       j.erase("total_seconds");
       return j;

@@ -6,8 +6,8 @@
 #include <cstring>
 #include <string>
 
-#include "cvgnn/sim/dagger.h"
-#include "cvgnn/sim/distributed_training.h"
+#include "cvgnn/sim/train/dagger.h"
+#include "cvgnn/sim/distributed/distributed_training.h"
 #include "mpi_test.h"
 
 using namespace cvgnn::sim;

@@ -1,13 +1,13 @@
 // Distributed evaluation: N agents that each know only their own features, incoming rotations
 // and neighbours' messages reproduce the batched InvariantGNN to 1e-12.
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/agent_runtime.h"
-#include "cvgnn/nn/complex_gat_conv.h"
-#include "cvgnn/nn/complex_gcn_conv.h"
-#include "cvgnn/nn/message_passing.h"
-#include "cvgnn/nn/models.h"
-#include "cvgnn/nn/norm_gate.h"
-#include "cvgnn/nn/sequential.h"
+#include "cvgnn/nn/agents/agent_runtime.h"
+#include "cvgnn/nn/layers/complex_gat_conv.h"
+#include "cvgnn/nn/layers/complex_gcn_conv.h"
+#include "cvgnn/nn/framework/message_passing.h"
+#include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/nn/layers/norm_gate.h"
+#include "cvgnn/nn/framework/sequential.h"
 #include "nn_test_support.h"
 #include "test_support.h"
 

@@ -1,4 +1,4 @@
-// nn/file_io.h: atomic writes that refuse non-regular destinations, bounded reads of regular
+// core/file_io.h: atomic writes that refuse non-regular destinations, bounded reads of regular
 // files only (never blocking on a FIFO), exclusive locks between processes, CRC-32.
 #include <sys/stat.h>
 #include <sys/sysmacros.h>
@@ -9,7 +9,7 @@
 #include <fstream>
 
 #include "cvgnn/core/error.h"
-#include "cvgnn/nn/file_io.h"
+#include "cvgnn/core/file_io.h"
 #include "test_support.h"
 
 using namespace cvgnn;
@@ -36,49 +36,49 @@ std::vector<std::string> names_in(const fs::path& dir) {
 TEST_CASE("write_file_atomically writes, replaces and leaves no temporary file", "[file_io]") {
   const fs::path dir = scratch("write");
   const std::string path = (dir / "a.json").string();
-  nn::write_file_atomically(path, "first");
-  CHECK(nn::read_file(path) == "first");
+  core::write_file_atomically(path, "first");
+  CHECK(core::read_file(path) == "first");
   fs::permissions(path, fs::perms(0640));
   const std::string big(1 << 20, 'x');
-  nn::write_file_atomically(path, big);
-  CHECK(nn::read_file(path) == big);
+  core::write_file_atomically(path, big);
+  CHECK(core::read_file(path) == big);
   CHECK(fs::status(path).permissions() == fs::perms(0640));  // a replaced file keeps its mode
-  nn::write_file_atomically(path, "");
-  CHECK(nn::read_file(path).empty());
+  core::write_file_atomically(path, "");
+  CHECK(core::read_file(path).empty());
   CHECK(names_in(dir) == std::vector<std::string>{"a.json"});
   // A path without a directory part lands in the current directory (relative names work).
   const fs::path cwd = fs::current_path();
   fs::current_path(dir);
-  nn::write_file_atomically("b.txt", "b");
+  core::write_file_atomically("b.txt", "b");
   fs::current_path(cwd);
-  CHECK(nn::read_file((dir / "b.txt").string()) == "b");
+  CHECK(core::read_file((dir / "b.txt").string()) == "b");
   fs::remove_all(dir);
 }
 
 TEST_CASE("write_file_atomically refuses what it must not replace", "[file_io][errors]") {
   const fs::path dir = scratch("refuse");
-  CHECK_THROWS_WITH(nn::write_file_atomically("", "x"), Catch::Contains("empty path"));
+  CHECK_THROWS_WITH(core::write_file_atomically("", "x"), Catch::Contains("empty path"));
 
   const std::string fifo = (dir / "fifo").string();
   REQUIRE(::mkfifo(fifo.c_str(), 0644) == 0);
-  CHECK_THROWS_WITH(nn::write_file_atomically(fifo, "x"),
+  CHECK_THROWS_WITH(core::write_file_atomically(fifo, "x"),
                     Catch::Contains(fifo) && Catch::Contains("a FIFO"));
   CHECK(fs::is_fifo(fifo));  // still the FIFO, not replaced by a regular file
 
   const std::string sub = (dir / "sub").string();
   fs::create_directories(sub);
-  CHECK_THROWS_WITH(nn::write_file_atomically(sub, "x"), Catch::Contains("a directory"));
+  CHECK_THROWS_WITH(core::write_file_atomically(sub, "x"), Catch::Contains("a directory"));
   CHECK(fs::is_directory(sub));
-  CHECK_THROWS_WITH(nn::write_file_atomically(sub + "/", "x"), Catch::Contains("directory"));
+  CHECK_THROWS_WITH(core::write_file_atomically(sub + "/", "x"), Catch::Contains("directory"));
 
   // A character device like /dev/full (1, 7): a node of our own, where the system allows one.
   const std::string device = (dir / "full").string();
   if (::mknod(device.c_str(), S_IFCHR | 0666, makedev(1, 7)) == 0) {
-    CHECK_THROWS_WITH(nn::write_file_atomically(device, "x"),
+    CHECK_THROWS_WITH(core::write_file_atomically(device, "x"),
                       Catch::Contains("a character device"));
     CHECK(fs::is_character_file(device));
   }
-  CHECK_THROWS_WITH(nn::write_file_atomically((dir / "missing" / "a.json").string(), "x"),
+  CHECK_THROWS_WITH(core::write_file_atomically((dir / "missing" / "a.json").string(), "x"),
                     Catch::Contains("temporary file"));
   // No temporary file is left behind by any refusal.
   for (const std::string& name : names_in(dir)) CHECK(name.find(".tmp.") == std::string::npos);
@@ -90,22 +90,22 @@ TEST_CASE("read_file refuses non-regular and oversized files at once", "[file_io
   const std::string fifo = (dir / "fifo").string();
   REQUIRE(::mkfifo(fifo.c_str(), 0644) == 0);
   // No writer: a blocking open would wait forever.
-  CHECK_THROWS_WITH(nn::read_file(fifo), Catch::Contains(fifo) && Catch::Contains("a FIFO"));
-  CHECK_THROWS_WITH(nn::read_file("/dev/zero"),
+  CHECK_THROWS_WITH(core::read_file(fifo), Catch::Contains(fifo) && Catch::Contains("a FIFO"));
+  CHECK_THROWS_WITH(core::read_file("/dev/zero"),
                     Catch::Contains("/dev/zero") && Catch::Contains("character device"));
-  CHECK_THROWS_WITH(nn::read_file(dir.string()), Catch::Contains("a directory"));
-  CHECK_THROWS_WITH(nn::read_file((dir / "none").string()),
+  CHECK_THROWS_WITH(core::read_file(dir.string()), Catch::Contains("a directory"));
+  CHECK_THROWS_WITH(core::read_file((dir / "none").string()),
                     Catch::Contains("cannot open") && Catch::Contains("none"));
-  CHECK_THROWS_WITH(nn::read_file(""), Catch::Contains("empty path"));
+  CHECK_THROWS_WITH(core::read_file(""), Catch::Contains("empty path"));
 
   const std::string path = (dir / "f").string();
-  nn::write_file_atomically(path, std::string(1000, 'a'));
-  CHECK(nn::read_file(path, 1000).size() == 1000);
-  CHECK_THROWS_WITH(nn::read_file(path, 999),
+  core::write_file_atomically(path, std::string(1000, 'a'));
+  CHECK(core::read_file(path, 1000).size() == 1000);
+  CHECK_THROWS_WITH(core::read_file(path, 999),
                     Catch::Contains(path) && Catch::Contains("limit of 999 bytes"));
   // Files that report size 0 (procfs) are read to their end all the same.
-  CHECK(nn::read_file("/proc/self/status").find("Pid:") != std::string::npos);
-  CHECK_THROWS_WITH(nn::read_file("/proc/self/status", 8), Catch::Contains("limit of 8 bytes"));
+  CHECK(core::read_file("/proc/self/status").find("Pid:") != std::string::npos);
+  CHECK_THROWS_WITH(core::read_file("/proc/self/status", 8), Catch::Contains("limit of 8 bytes"));
   fs::remove_all(dir);
 }
 
@@ -113,10 +113,10 @@ TEST_CASE("FileLock is exclusive between holders and processes", "[file_io][lock
   const fs::path dir = scratch("lock");
   const std::string ckpt = (dir / "ckpt" / "nested").string();
   {
-    nn::FileLock lock = nn::FileLock::directory(ckpt);  // creates the directory
+    core::FileLock lock = core::FileLock::directory(ckpt);  // creates the directory
     CHECK(fs::is_directory(ckpt));
     CHECK(fs::exists(ckpt + "/.lock"));
-    CHECK_THROWS_WITH(nn::FileLock::directory(ckpt),
+    CHECK_THROWS_WITH(core::FileLock::directory(ckpt),
                       Catch::Contains("directory " + ckpt) &&
                           Catch::Contains("in use by another cvgnn process (pid " +
                                           std::to_string(::getpid()) + ")"));
@@ -126,7 +126,7 @@ TEST_CASE("FileLock is exclusive between holders and processes", "[file_io][lock
     if (child == 0) {
       int code = 0;
       try {
-        nn::FileLock other = nn::FileLock::directory(ckpt);
+        core::FileLock other = core::FileLock::directory(ckpt);
       } catch (const core::Error&) {
         code = 3;
       }
@@ -137,30 +137,30 @@ TEST_CASE("FileLock is exclusive between holders and processes", "[file_io][lock
     CHECK(WIFEXITED(status));
     CHECK(WEXITSTATUS(status) == 3);
     // A moved lock stays held.
-    nn::FileLock moved = std::move(lock);
-    CHECK_THROWS(nn::FileLock::directory(ckpt));
+    core::FileLock moved = std::move(lock);
+    CHECK_THROWS(core::FileLock::directory(ckpt));
   }
   CHECK_FALSE(fs::exists(ckpt + "/.lock"));  // released and removed
-  nn::FileLock again = nn::FileLock::directory(ckpt);
+  core::FileLock again = core::FileLock::directory(ckpt);
 
   const std::string out = (dir / "model.json").string();
   {
-    nn::FileLock lock = nn::FileLock::output(out);
+    core::FileLock lock = core::FileLock::output(out);
     CHECK(lock.path() == out + ".lock");
-    CHECK_THROWS_WITH(nn::FileLock::output(out), Catch::Contains(out + " is in use"));
+    CHECK_THROWS_WITH(core::FileLock::output(out), Catch::Contains(out + " is in use"));
   }
-  CHECK_NOTHROW(nn::FileLock::output(out));
+  CHECK_NOTHROW(core::FileLock::output(out));
   const std::string plain_file = (dir / "file").string();
-  nn::write_file_atomically(plain_file, "x");
-  CHECK_THROWS_WITH(nn::FileLock::directory(plain_file), Catch::Contains("directory"));
+  core::write_file_atomically(plain_file, "x");
+  CHECK_THROWS_WITH(core::FileLock::directory(plain_file), Catch::Contains("directory"));
   fs::remove_all(dir);
 }
 
 TEST_CASE("crc32 is zlib's CRC-32 and continues across pieces", "[file_io][checksum]") {
-  CHECK(nn::crc32(std::string_view("123456789")) == 0xCBF43926u);  // the standard check value
-  CHECK(nn::crc32(std::string_view("")) == 0u);
-  CHECK(nn::crc32_hex(0xCBF43926u) == "cbf43926");
-  CHECK(nn::crc32_hex(0x1u) == "00000001");
+  CHECK(core::crc32(std::string_view("123456789")) == 0xCBF43926u);  // the standard check value
+  CHECK(core::crc32(std::string_view("")) == 0u);
+  CHECK(core::crc32_hex(0xCBF43926u) == "cbf43926");
+  CHECK(core::crc32_hex(0x1u) == "00000001");
   CVGNN_PROPERTY_GENERATOR(gen, 51);
   const fs::path dir = scratch("crc");
   for (int trial = 0; trial < 50; ++trial) {
@@ -168,16 +168,16 @@ TEST_CASE("crc32 is zlib's CRC-32 and continues across pieces", "[file_io][check
     for (char& c : bytes) c = static_cast<char>(gen.below(256));
     const std::size_t cut = bytes.empty() ? 0 : gen.below(bytes.size() + 1);
     const std::string_view all(bytes), head = all.substr(0, cut), tail = all.substr(cut);
-    CHECK(nn::crc32(tail, nn::crc32(head)) == nn::crc32(all));
+    CHECK(core::crc32(tail, core::crc32(head)) == core::crc32(all));
     if (!bytes.empty()) {
       std::string flipped = bytes;
       flipped[gen.below(bytes.size())] ^= static_cast<char>(1 << gen.below(8));
-      CHECK(nn::crc32(std::string_view(flipped)) != nn::crc32(all));  // CRC-32 finds 1-bit flips
+      CHECK(core::crc32(std::string_view(flipped)) != core::crc32(all));  // CRC-32 finds 1-bit flips
     }
     const std::string path = (dir / "f").string();
-    nn::write_file_atomically(path, bytes);
-    CHECK(nn::crc32_of_file(path, cut) == nn::crc32(head));
-    CHECK_THROWS_WITH(nn::crc32_of_file(path, bytes.size() + 1), Catch::Contains("shorter"));
+    core::write_file_atomically(path, bytes);
+    CHECK(core::crc32_of_file(path, cut) == core::crc32(head));
+    CHECK_THROWS_WITH(core::crc32_of_file(path, bytes.size() + 1), Catch::Contains("shorter"));
   }
   fs::remove_all(dir);
 }
@@ -186,31 +186,31 @@ TEST_CASE("a lock file that is a hard or symbolic link is refused and never writ
           "[file_io][lock]") {
   const fs::path dir = scratch("lock_links");
   const std::string precious = (dir / "precious.txt").string();
-  nn::write_file_atomically(precious, "do not overwrite");
+  core::write_file_atomically(precious, "do not overwrite");
   const fs::path ckpt = dir / "ckpt";
   fs::create_directories(ckpt);
 
   fs::create_hard_link(precious, ckpt / ".lock");
-  CHECK_THROWS_WITH(nn::FileLock::directory(ckpt.string()),
+  CHECK_THROWS_WITH(core::FileLock::directory(ckpt.string()),
                     Catch::Contains((ckpt / ".lock").string()) && Catch::Contains("hard links"));
-  CHECK(nn::read_file(precious) == "do not overwrite");
+  CHECK(core::read_file(precious) == "do not overwrite");
   fs::remove(ckpt / ".lock");
 
   fs::create_symlink(precious, ckpt / ".lock");
-  CHECK_THROWS_WITH(nn::FileLock::directory(ckpt.string()),
+  CHECK_THROWS_WITH(core::FileLock::directory(ckpt.string()),
                     Catch::Contains((ckpt / ".lock").string()) && Catch::Contains("symbolic link"));
-  CHECK(nn::read_file(precious) == "do not overwrite");
+  CHECK(core::read_file(precious) == "do not overwrite");
   // A dangling link is not followed to create its target either.
   const std::string out = (dir / "model.json").string();
   fs::create_symlink(dir / "created_through_link", out + ".lock");
-  CHECK_THROWS_WITH(nn::FileLock::output(out), Catch::Contains("symbolic link"));
+  CHECK_THROWS_WITH(core::FileLock::output(out), Catch::Contains("symbolic link"));
   CHECK_FALSE(fs::exists(dir / "created_through_link"));
 
   // An output lock beside a hard link of another file: the same.
   fs::remove(out + ".lock");
   fs::create_hard_link(precious, out + ".lock");
-  CHECK_THROWS_WITH(nn::FileLock::output(out), Catch::Contains("hard links"));
-  CHECK(nn::read_file(precious) == "do not overwrite");
+  CHECK_THROWS_WITH(core::FileLock::output(out), Catch::Contains("hard links"));
+  CHECK(core::read_file(precious) == "do not overwrite");
   CHECK(fs::hard_link_count(precious) == 2);
   fs::remove_all(dir);
 }
@@ -219,7 +219,7 @@ TEST_CASE("remove_stale_temporaries removes exactly the temporaries of one desti
           "[file_io][stale]") {
   const fs::path dir = scratch("stale");
   const std::string path = (dir / "m.json").string();
-  nn::write_file_atomically(path, "model");
+  core::write_file_atomically(path, "model");
   const std::vector<std::string> stale = {".m.json.tmp.AbC123", ".m.json.tmp.zzzzzz"};
   const std::vector<std::string> kept = {
       ".m.json.tmp.AbC12",       // five characters: not a mkstemp name
@@ -228,22 +228,22 @@ TEST_CASE("remove_stale_temporaries removes exactly the temporaries of one desti
       "m.json.tmp.AbC123",       // no leading dot
       ".other.json.tmp.AbC123",  // another destination
       ".m.json.lock.tmp.AbC123"};
-  for (const auto& name : stale) nn::write_file_atomically((dir / name).string(), "partial");
-  for (const auto& name : kept) nn::write_file_atomically((dir / name).string(), "other");
+  for (const auto& name : stale) core::write_file_atomically((dir / name).string(), "partial");
+  for (const auto& name : kept) core::write_file_atomically((dir / name).string(), "other");
   fs::create_directories(dir / ".m.json.tmp.Dir123");  // a directory is never removed
-  const std::vector<std::string> removed = nn::remove_stale_temporaries(path);
+  const std::vector<std::string> removed = core::remove_stale_temporaries(path);
   CHECK(removed == std::vector<std::string>{(dir / stale[0]).string(), (dir / stale[1]).string()});
   for (const auto& name : stale) CHECK_FALSE(fs::exists(dir / name));
   for (const auto& name : kept) CHECK(fs::exists(dir / name));
   CHECK(fs::is_directory(dir / ".m.json.tmp.Dir123"));
-  CHECK(nn::read_file(path) == "model");
-  CHECK(nn::remove_stale_temporaries(path).empty());
+  CHECK(core::read_file(path) == "model");
+  CHECK(core::remove_stale_temporaries(path).empty());
   // A destination in the current directory, and one whose directory does not exist.
   const fs::path cwd = fs::current_path();
   fs::current_path(dir);
-  nn::write_file_atomically(".b.txt.tmp.Q1w2E3", "partial");
-  CHECK(nn::remove_stale_temporaries("b.txt") == std::vector<std::string>{"./.b.txt.tmp.Q1w2E3"});
+  core::write_file_atomically(".b.txt.tmp.Q1w2E3", "partial");
+  CHECK(core::remove_stale_temporaries("b.txt") == std::vector<std::string>{"./.b.txt.tmp.Q1w2E3"});
   fs::current_path(cwd);
-  CHECK(nn::remove_stale_temporaries((dir / "missing" / "x.json").string()).empty());
+  CHECK(core::remove_stale_temporaries((dir / "missing" / "x.json").string()).empty());
   fs::remove_all(dir);
 }

@@ -4,8 +4,8 @@
 // activation, and whole InvariantGNNs of every paper size, in double (1e-10 relative) and float
 // (1e-4). The same check must fail for the real baseline and for a complex layer with a bias.
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/loss.h"
-#include "cvgnn/nn/models.h"
+#include "cvgnn/nn/optim/loss.h"
+#include "cvgnn/nn/models/paper_models.h"
 #include "nn_test_support.h"
 #include "test_support.h"
 

@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/model_file.h"
+#include "cvgnn/nn/io/model_file.h"
 #include "nn_test_support.h"
 #include "test_support.h"
 
@@ -221,7 +221,7 @@ TEST_CASE("a changed digit of a weight fails the model file's checksum", "[model
   nn::InvariantGNN<float> model(8, 2, gen);
   const std::string path = temp_path("checksum.json");
   nn::save_model(model, path, {{"action_scale", 10.0}});
-  const std::string good = nn::read_file(path);
+  const std::string good = core::read_file(path);
   REQUIRE_NOTHROW(nn::load_model_file<float>(path));
   const auto doc = nlohmann::json::parse(good);
   CHECK(doc["version"] == nn::kModelFormatVersion);
@@ -235,7 +235,7 @@ TEST_CASE("a changed digit of a weight fails the model file's checksum", "[model
   at = text.find_first_of("123456789", at);
   REQUIRE(at != std::string::npos);
   text[at] = static_cast<char>('1' + (text[at] - '1' + 1) % 9);
-  nn::write_file_atomically(path, text);
+  core::write_file_atomically(path, text);
   // Catch's combined matchers refer to their parts, so each check builds its own.
   const std::string found = "checksum mismatch (the file records " + recorded;
   CHECK_THROWS_WITH(nn::load_model_file<float>(path), Contains(path) && Contains(found));

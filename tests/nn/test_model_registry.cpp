@@ -9,8 +9,8 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/frames.h"
-#include "cvgnn/nn/model_file.h"
-#include "cvgnn/nn/model_registry.h"
+#include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/nn/io/model_registry.h"
 #include "test_support.h"
 
 using namespace cvgnn;
@@ -202,7 +202,7 @@ TEST_CASE("values that overflow the target precision are errors", "[model-file][
   text = edit(text, [](auto& d) {
     d["parameters"][3]["data"][5] = 1e39;
     // Resealed, so that the precision check, not the checksum, decides.
-    d["checksum"] = "crc32:" + nn::crc32_hex(nn::crc32(d["parameters"].dump()));
+    d["checksum"] = "crc32:" + core::crc32_hex(core::crc32(d["parameters"].dump()));
   });
   CHECK_THROWS_WITH(nn::model_from_json<float>(text), Contains("convs.1.weight") &&
                                                           Contains("value 5") &&

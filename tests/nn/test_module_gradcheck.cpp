@@ -3,10 +3,10 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/message_passing.h"
-#include "cvgnn/nn/aggregation_order.h"
-#include "cvgnn/nn/equivariance.h"
-#include "cvgnn/nn/loss.h"
-#include "cvgnn/nn/models.h"
+#include "cvgnn/nn/framework/aggregation_order.h"
+#include "cvgnn/nn/framework/equivariance.h"
+#include "cvgnn/nn/optim/loss.h"
+#include "cvgnn/nn/models/paper_models.h"
 #include "test_support.h"
 
 using namespace cvgnn;

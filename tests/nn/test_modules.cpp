@@ -2,8 +2,8 @@
 #include <cstring>
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/aggregation_order.h"
-#include "cvgnn/nn/models.h"
+#include "cvgnn/nn/framework/aggregation_order.h"
+#include "cvgnn/nn/models/paper_models.h"
 #include "nn_test_support.h"
 #include "test_support.h"
 

@@ -3,8 +3,8 @@
 #include <Eigen/Dense>
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/nn/full_batch_optimizer.h"
-#include "cvgnn/nn/optimizer.h"
+#include "cvgnn/nn/optim/full_batch_optimizer.h"
+#include "cvgnn/nn/optim/optimizer.h"
 #include "test_support.h"
 
 using namespace cvgnn;

@@ -7,15 +7,15 @@ add_dependencies(test_training cvgnn_cli)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(test_training PRIVATE nlohmann_json::nlohmann_json)
 cvgnn_add_test(test_checkpoint test_checkpoint.cpp test_recipe.cpp)
-target_link_libraries(test_checkpoint PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(test_checkpoint PRIVATE nlohmann_json::nlohmann_json cvgnn::app)
 cvgnn_add_test(test_command_line test_command_line.cpp test_command_line_limits.cpp
-  test_experiments.cpp test_rollout_html.cpp test_seeds.cpp)
+  test_experiments.cpp test_rollout_html.cpp test_seeds.cpp test_demo.cpp)
 # The binary (run by some tests) and the source tree (docs/reliability.md, whose table of ranges
 # a test compares with the help).
 target_compile_definitions(test_command_line PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:cvgnn_cli>"
   CVGNN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(test_command_line cvgnn_cli)
-target_link_libraries(test_command_line PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(test_command_line PRIVATE nlohmann_json::nlohmann_json cvgnn::app)
 
 # The viewer page in headless Chromium (Debian's chromium, which `make deps` installs).
 find_program(CVGNN_CHROMIUM NAMES chromium chromium-browser)
@@ -32,3 +32,4 @@ else()
 endif()
 
 cvgnn_add_test(test_threads test_threads.cpp)
+target_link_libraries(test_threads PRIVATE cvgnn::app)

@@ -6,7 +6,7 @@
 #include <numbers>
 
 #include "cvgnn/core/random.h"
-#include "cvgnn/sim/swarm.h"
+#include "cvgnn/sim/env/swarm.h"
 
 namespace cvgnn::sim::testing {
 

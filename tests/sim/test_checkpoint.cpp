@@ -1,4 +1,4 @@
-// Training checkpoints (sim/checkpoint.h): every damaged or inconsistent checkpoint is refused
+// Training checkpoints (sim/train/checkpoint.h): every damaged or inconsistent checkpoint is refused
 // with an error naming the file, one trainer per directory, the replay log stays bounded, a run
 // killed at any moment resumes to the same weights, and diverging training fails loudly.
 #include <signal.h>
@@ -13,9 +13,9 @@
 #include <nlohmann/json.hpp>
 
 #include "cvgnn/core/error.h"
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/sim/checkpoint.h"
-#include "cvgnn/sim/dagger.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/train/checkpoint.h"
+#include "cvgnn/sim/train/dagger.h"
 #include "test_support.h"
 
 using namespace cvgnn;
@@ -57,10 +57,10 @@ void make_checkpoint(const fs::path& dir, const DaggerConfig& c = small_config()
 }
 
 std::string checkpoint_text(const fs::path& dir) {
-  return nn::read_file((dir / "checkpoint.json").string());
+  return core::read_file((dir / "checkpoint.json").string());
 }
 void write_checkpoint_text(const fs::path& dir, const std::string& text) {
-  nn::write_file_atomically((dir / "checkpoint.json").string(), text);
+  core::write_file_atomically((dir / "checkpoint.json").string(), text);
 }
 
 // Edits checkpoint.json's fields and recomputes its checksum, so that the range checks (not
@@ -69,7 +69,7 @@ void edit_fields(const fs::path& dir, const std::function<void(json&)>& edit) {
   json state = json::parse(checkpoint_text(dir));
   edit(state);
   state.erase("crc32");
-  state["crc32"] = nn::crc32_hex(nn::crc32(state.dump()));
+  state["crc32"] = core::crc32_hex(core::crc32(state.dump()));
   write_checkpoint_text(dir, state.dump());
 }
 
@@ -163,10 +163,10 @@ TEST_CASE("a flipped byte or a short replay log is found", "[checkpoint][integri
   for (int trial = 0; trial < 3; ++trial) {
     make_checkpoint(dir);
     const fs::path log = buffer_file(dir);
-    std::string bytes = nn::read_file(log.string());
+    std::string bytes = core::read_file(log.string());
     REQUIRE(bytes.size() == 2 * 15 * checkpoint_record_bytes(12));
     bytes[gen.below(bytes.size())] ^= static_cast<char>(1 << gen.below(8));
-    nn::write_file_atomically(log.string(), bytes);
+    core::write_file_atomically(log.string(), bytes);
     require_resume_fails(dir, log.filename().string(), "checksum mismatch");
   }
   make_checkpoint(dir);
@@ -403,9 +403,9 @@ TEST_CASE("stale logs and temporary files of a killed run are cleaned up on resu
   const fs::path dir = scratch("stale");
   make_checkpoint(dir);
   const fs::path log = buffer_file(dir);
-  nn::write_file_atomically((dir / "buffer-99.bin").string(), "stale");
-  nn::write_file_atomically((dir / ".checkpoint.json.tmp.AbCdEf").string(), "partial");
-  nn::write_file_atomically((dir / "buffer.bin").string(), "legacy");
+  core::write_file_atomically((dir / "buffer-99.bin").string(), "stale");
+  core::write_file_atomically((dir / ".checkpoint.json.tmp.AbCdEf").string(), "partial");
+  core::write_file_atomically((dir / "buffer.bin").string(), "legacy");
   DaggerTrainer resumed(small_config());
   resumed.train(dir.string(), true);
   std::vector<std::string> names;

@@ -13,13 +13,14 @@
 #include <sstream>
 
 #include "cli_runner.h"
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/nn/model_file.h"
-#include "cvgnn/sim/command_line.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/app/command_line.h"
 #include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 namespace fs = std::filesystem;
 using Catch::Contains;
 
@@ -104,7 +105,7 @@ using Result = cvgnn::sim::testing::CliRun;
 using cvgnn::sim::testing::run_cli;
 
 nlohmann::json read_json(const fs::path& path) {
-  return nlohmann::json::parse(nn::read_file(path.string()));
+  return nlohmann::json::parse(core::read_file(path.string()));
 }
 
 }  // namespace
@@ -252,7 +253,7 @@ TEST_CASE("the parser never throws on arbitrary argument vectors", "[cli][usage]
 TEST_CASE("outputs are checked before any work starts", "[cli][paths]") {
   const fs::path dir = scratch("paths");
   fs::create_directories(dir / "a_directory");
-  nn::write_file_atomically((dir / "a_file").string(), "x");
+  core::write_file_atomically((dir / "a_file").string(), "x");
 
   // A directory where a file is expected, a file where a directory is expected, a path under a
   // regular file, a directory that cannot be created, and device nodes.
@@ -354,7 +355,7 @@ TEST_CASE("runtime failures exit 1; std::bad_alloc is reported readably", "[cli]
   CHECK_THAT(err.str(), Contains("cvgnn eval"));
 
   // A model file that is not a model: exit 1 naming the file.
-  nn::write_file_atomically((dir / "bad.json").string(), "{\"format\": 3}");
+  core::write_file_atomically((dir / "bad.json").string(), "{\"format\": 3}");
   const Result r = run_cli("eval --model " + (dir / "bad.json").string() + " --steps 2 --out " +
                            (dir / "e").string());
   CHECK(r.exit_code == 1);
@@ -386,7 +387,7 @@ TEST_CASE("eval at N = 1000 uses the per-agent reset and records it", "[cli][age
   INFO(r.output);
   REQUIRE(r.exit_code == 0);
   CHECK_THAT(r.output, Contains("per-agent"));
-  const std::string csv = nn::read_file((dir / "t.csv").string());
+  const std::string csv = core::read_file((dir / "t.csv").string());
   CHECK(std::count(csv.begin(), csv.end(), '\n') == 1 + 4 * 1000);
   for (const auto& entry : fs::directory_iterator(dir))
     CHECK(entry.path().filename().string().find(".tmp") == std::string::npos);
@@ -399,8 +400,8 @@ TEST_CASE("a second cvgnn on the same output fails at once and writes nothing", 
   const std::string model = (dir / "m.json").string(), eval_dir = (dir / "eval").string();
   {
     // Another process (here: this one) holds the outputs for its whole run.
-    const nn::FileLock model_lock = nn::FileLock::output(model);
-    const nn::FileLock eval_lock = nn::FileLock::directory(eval_dir);
+    const core::FileLock model_lock = core::FileLock::output(model);
+    const core::FileLock eval_lock = core::FileLock::directory(eval_dir);
     const Result train =
         run_cli("train --arch invariant --layers 1 --width 2 --episodes 1 --out " + model);
     CHECK(train.exit_code == 1);

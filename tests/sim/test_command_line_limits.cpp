@@ -15,12 +15,13 @@
 #include <sstream>
 
 #include "cli_runner.h"
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/sim/command_line.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/app/command_line.h"
 #include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 namespace fs = std::filesystem;
 using Catch::Contains;
 
@@ -246,7 +247,7 @@ TEST_CASE("every range the help states is the parser's, probed on both sides of 
 TEST_CASE("docs/reliability.md's table of ranges states the help's ranges", "[cli][ranges]") {
   const auto ranges = help_ranges();
   // The table under "### Ranges": | `--flag` (sub, sub) | range | why |.
-  const std::string docs = nn::read_file(std::string(CVGNN_SOURCE_DIR) + "/docs/reliability.md");
+  const std::string docs = core::read_file(std::string(CVGNN_SOURCE_DIR) + "/docs/reliability.md");
   const size_t start = docs.find("\n### Ranges\n");
   REQUIRE(start != std::string::npos);
   const size_t end = docs.find("\n### ", start + 1);
@@ -334,7 +335,7 @@ TEST_CASE("write errors on standard output are failures with the reason", "[cli]
                      ">&-");
   CHECK(r.exit_code == 1);
   CHECK_THAT(r.output, Contains("cannot write to standard output: Bad file descriptor"));
-  const std::string csv = nn::read_file(closed.string());
+  const std::string csv = core::read_file(closed.string());
   CHECK(csv.rfind("step,", 0) == 0);
   CHECK_THAT(csv, !Contains("wrote"));
   // A usage error stays a usage error.

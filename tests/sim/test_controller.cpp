@@ -1,12 +1,12 @@
 // The nominal controller: equals the O(N^2) definition, is rotation equivariant, ignores body
 // frames in the global frame, clips by norm, and survives coincident agents.
-#include "cvgnn/sim/nominal_controller.h"
+#include "cvgnn/sim/env/nominal_controller.h"
 
 #include <cmath>
 #include <numbers>
 
-#include "cvgnn/sim/frames.h"
-#include "cvgnn/sim/observation.h"
+#include "cvgnn/sim/env/frames.h"
+#include "cvgnn/sim/env/observation.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
 

@@ -8,13 +8,14 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "cvgnn/nn/model_file.h"
-#include "cvgnn/sim/command_line.h"
-#include "cvgnn/sim/experiments.h"
+#include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/app/command_line.h"
+#include "cvgnn/sim/experiments/experiments.h"
 #include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 namespace fs = std::filesystem;
 using Catch::Contains;
 
@@ -52,7 +53,7 @@ void train(const DaggerConfig& config, const std::string& out) {
 }
 
 nlohmann::json read_json(const fs::path& path) {
-  return nlohmann::json::parse(nn::read_file(path.string()));
+  return nlohmann::json::parse(core::read_file(path.string()));
 }
 
 SweepOptions tiny_sweep(const fs::path& out) {
@@ -115,7 +116,7 @@ TEST_CASE("a training record holds every field, the seed exactly", "[experiments
   train(inv, (dir / "inv.json").string());
   fs::copy_file(dir / "inv.json", model, fs::copy_options::overwrite_existing);
   CHECK_THAT(training_record_mismatch(model, c), Contains("holds invariant"));
-  nn::write_file_atomically(training_record_path(model), "[1, 2]");
+  core::write_file_atomically(training_record_path(model), "[1, 2]");
   CHECK_THAT(training_record_mismatch(model, c), Contains("not a version 1 training record"));
   fs::remove_all(dir);
 }
@@ -132,7 +133,7 @@ TEST_CASE("the sweep reuses a model only when its recorded configuration matches
   CHECK(read_json(dir / "results.json")["training"]["seed"] == 5);
   // The viewer pages of the generalisation tests: nominal and the best of each architecture.
   for (const char* page : {"extended.html", "radius08.html"}) {
-    const std::string html = nn::read_file((dir / "rollouts" / page).string());
+    const std::string html = core::read_file((dir / "rollouts" / page).string());
     CHECK_THAT(html, Contains("\"name\":\"nominal\""));
     CHECK_THAT(html, Contains("\"name\":\"invariant: invariant_L1_W2\""));
     CHECK_THAT(html, Contains("\"name\":\"baseline: baseline_L1_W2\""));
@@ -197,7 +198,7 @@ TEST_CASE("the sweep drops a checkpoint of another configuration instead of fail
     DaggerTrainer interrupted(old);
     interrupted.train_episodes(1, ck.string());
   }
-  nn::write_file_atomically((ck / "training.json").string(), training_config_json(old));
+  core::write_file_atomically((ck / "training.json").string(), training_config_json(old));
   REQUIRE(fs::exists(ck / "checkpoint.json"));
   run_sweep(o);
   CHECK(read_json(training_record_path(
@@ -237,19 +238,19 @@ TEST_CASE("a training record compares typed, names its model and has no other fi
   c.seed = (uint64_t(1) << 53) + 1;  // the double nearest to it is 2^53
   train(c, model);
   REQUIRE(training_record_mismatch(model, c).empty());
-  const std::string good = nn::read_file(training_record_path(model));
+  const std::string good = core::read_file(training_record_path(model));
   auto with_text = [&](const std::string& from, const std::string& to) {
     std::string text = good;
     const std::size_t at = text.find(from);
     REQUIRE(at != std::string::npos);
     text.replace(at, from.size(), to);
-    nn::write_file_atomically(training_record_path(model), text);
+    core::write_file_atomically(training_record_path(model), text);
     return training_record_mismatch(model, c);
   };
   auto with_json = [&](const std::function<void(nlohmann::json&)>& change) {
     auto record = nlohmann::json::parse(good);
     change(record);
-    nn::write_file_atomically(training_record_path(model), record.dump(1));
+    core::write_file_atomically(training_record_path(model), record.dump(1));
     return training_record_mismatch(model, c);
   };
   // 2^53 as a float, where the integer 2^53 + 1 is wanted.
@@ -292,7 +293,7 @@ TEST_CASE("the sweep resumes a checkpoint only when its record matches, typed",
   const std::size_t at = record.find("9007199254740992");
   REQUIRE(at != std::string::npos);
   record.replace(at, 16, "9007199254740992.0");
-  nn::write_file_atomically((ck / "training.json").string(), record);
+  core::write_file_atomically((ck / "training.json").string(), record);
   REQUIRE_NOTHROW(run_sweep(o));
   CHECK(read_json(training_record_path(
             (dir / "models" / "invariant_L1_W2.json").string()))["config"]["seed"]
@@ -308,12 +309,12 @@ TEST_CASE("the sweep leaves a checkpoint directory that another trainer holds un
   o.archs = {"invariant"};
   const fs::path ck = dir / "checkpoints" / "invariant_L1_W2";
   // A cvgnn train on the sweep's checkpoint directory (here: a lock of this process).
-  const nn::FileLock held = nn::FileLock::directory(ck.string());
-  nn::write_file_atomically((ck / "checkpoint.json").string(), "the other run's checkpoint");
+  const core::FileLock held = core::FileLock::directory(ck.string());
+  core::write_file_atomically((ck / "checkpoint.json").string(), "the other run's checkpoint");
   CHECK_THROWS_WITH(run_sweep(o), Contains("directory " + ck.string()) &&
                                       Contains("in use by another cvgnn process (pid " +
                                                std::to_string(::getpid()) + ")"));
-  CHECK(nn::read_file((ck / "checkpoint.json").string()) == "the other run's checkpoint");
+  CHECK(core::read_file((ck / "checkpoint.json").string()) == "the other run's checkpoint");
   CHECK(fs::exists(ck / ".lock"));
   CHECK_FALSE(fs::exists(dir / "models" / "invariant_L1_W2.json"));
   fs::remove_all(dir);
@@ -328,7 +329,7 @@ TEST_CASE("the sweep writes no model whose output another process holds",
   const std::string model = (dir / "models" / "invariant_L1_W2.json").string();
   {
     // A cvgnn train --out on the sweep's model file.
-    const nn::FileLock held = nn::FileLock::output(model);
+    const core::FileLock held = core::FileLock::output(model);
     CHECK_THROWS_WITH(run_sweep(o), Contains(model + " is in use by another cvgnn process (pid " +
                                              std::to_string(::getpid()) + ")"));
     CHECK_FALSE(fs::exists(model));
@@ -350,8 +351,8 @@ TEST_CASE("the sweep removes the temporaries that interrupted writes of its mode
   const std::vector<std::string> stale = {".invariant_L1_W2.json.tmp.Ab12Cd",
                                           ".invariant_L1_W2.json.training.json.tmp.x9Y8z7"};
   const std::string unrelated = ".invariant_L1_W2.json.tmp.Ab12Cd.keep";
-  for (const auto& name : stale) nn::write_file_atomically((models / name).string(), "partial");
-  nn::write_file_atomically((models / unrelated).string(), "not ours");
+  for (const auto& name : stale) core::write_file_atomically((models / name).string(), "partial");
+  core::write_file_atomically((models / unrelated).string(), "not ours");
   run_sweep(o);
   for (const auto& name : stale) CHECK_FALSE(fs::exists(models / name));
   CHECK(fs::exists(models / unrelated));
@@ -363,7 +364,7 @@ TEST_CASE("a command removes the temporaries of interrupted writes of its output
   const fs::path dir = scratch("cli_stale");
   fs::create_directories(dir);
   const std::string stale = (dir / ".summary.json.tmp.Zq8Wx1").string();
-  nn::write_file_atomically(stale, "partial");
+  core::write_file_atomically(stale, "partial");
   const ParsedCommand c =
       parse_command_line({"eval", "--controller", "nominal", "--episodes", "1", "--agents", "10",
                           "--steps", "5", "--out", dir.string()});

@@ -4,7 +4,7 @@
 // giving silently wrong actions.
 #include <filesystem>
 
-#include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/sim/eval/gnn_policy.h"
 #include "test_support.h"
 
 using namespace cvgnn;

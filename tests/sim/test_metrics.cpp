@@ -1,5 +1,5 @@
 // Metrics: velocity variance, minimum pairwise distance, connected components, summaries.
-#include "cvgnn/sim/metrics.h"
+#include "cvgnn/sim/env/metrics.h"
 
 #include <cmath>
 #include <limits>

@@ -1,13 +1,13 @@
 // Observations: features computed from local measurements equal the global computation
 // expressed in each agent's frame, and transform under frame perturbations as SPEC.md section 1
 // says.
-#include "cvgnn/sim/observation.h"
+#include "cvgnn/sim/env/observation.h"
 
 #include <cmath>
 #include <numbers>
 
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/sim/frames.h"
+#include "cvgnn/sim/env/frames.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
 

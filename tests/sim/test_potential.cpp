@@ -1,11 +1,11 @@
 // The flocking potential: its AutoDiff gradient equals the closed form, and make_potential turns
 // any scalar-generic potential into one the controller can use.
-#include "cvgnn/sim/potential.h"
+#include "cvgnn/sim/env/potential.h"
 
 #include <cmath>
 
-#include "cvgnn/sim/nominal_controller.h"
-#include "cvgnn/sim/potential_autodiff.h"
+#include "cvgnn/sim/env/nominal_controller.h"
+#include "cvgnn/sim/env/potential_autodiff.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
 

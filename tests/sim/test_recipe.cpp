@@ -1,4 +1,4 @@
-// The training recipe's options (sim/training_recipe.h): gradient clipping by global norm, the
+// The training recipe's options (sim/train/training_recipe.h): gradient clipping by global norm, the
 // cosine learning-rate schedule, model selection on validation episodes, their checkpoints.
 #include <cmath>
 #include <filesystem>
@@ -6,17 +6,18 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/nn/model_file.h"
-#include "cvgnn/sim/checkpoint.h"
-#include "cvgnn/sim/command_line.h"
-#include "cvgnn/sim/experiments.h"
-#include "cvgnn/sim/gnn_policy.h"
-#include "cvgnn/sim/training_recipe.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/sim/train/checkpoint.h"
+#include "cvgnn/app/command_line.h"
+#include "cvgnn/sim/experiments/experiments.h"
+#include "cvgnn/sim/eval/gnn_policy.h"
+#include "cvgnn/sim/train/training_recipe.h"
 #include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 namespace fs = std::filesystem;
 using Catch::Contains;
 
@@ -218,7 +219,7 @@ TEST_CASE("a run with the recipe resumes exactly, its selection included", "[rec
     interrupted.train_episodes(3, dir.string());  // checkpoint after episode 2, then "killed"
   }
   const nlohmann::json cp =
-      nlohmann::json::parse(nn::read_file((dir / "checkpoint.json").string()));
+      nlohmann::json::parse(core::read_file((dir / "checkpoint.json").string()));
   const int64_t best_of_two = scores[0] <= scores[1] ? 1 : 2;
   CHECK(cp["selection"]["best_episode"] == best_of_two);
   CHECK(cp["selection"]["best_score"].get<double>() ==
@@ -229,7 +230,7 @@ TEST_CASE("a run with the recipe resumes exactly, its selection included", "[rec
   const fs::path a = dir / "a.json", b = dir / "b.json";
   straight.save_model(a.string());
   resumed.save_model(b.string());
-  CHECK(nn::read_file(a.string()) == nn::read_file(b.string()));
+  CHECK(core::read_file(a.string()) == core::read_file(b.string()));
   // A checkpoint of the run without the recipe is of another configuration.
   DaggerTrainer plain(small_config());
   CHECK_THROWS_WITH(plain.train(dir.string(), true), Contains("different training configuration"));

@@ -1,5 +1,5 @@
 // Rollouts under the expert, the decentralized controller and policy callbacks.
-#include "cvgnn/sim/rollout.h"
+#include "cvgnn/sim/eval/rollout.h"
 
 #include <sys/stat.h>
 #include <unistd.h>
@@ -7,9 +7,9 @@
 #include <cmath>
 #include <filesystem>
 
-#include "cvgnn/nn/model_file.h"
-#include "cvgnn/sim/evaluation.h"
-#include "cvgnn/sim/frames.h"
+#include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/sim/eval/evaluation.h"
+#include "cvgnn/sim/env/frames.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
 
@@ -204,8 +204,8 @@ TEST_CASE("a streamed trajectory CSV equals the in-memory one", "[sim][rollout][
   const RolloutResult light = rollout(config, 8, expert, stream);
   writer.commit();
 
-  const std::string text = cvgnn::nn::read_file(in_memory);
-  CHECK(cvgnn::nn::read_file(streamed) == text);
+  const std::string text = cvgnn::core::read_file(in_memory);
+  CHECK(cvgnn::core::read_file(streamed) == text);
   CHECK(std::count(text.begin(), text.end(), '\n') == 1 + 31 * 20);
   CHECK(text.rfind("step,time,agent,x,y,vx,vy,theta\n0,0,0,", 0) == 0);
   // Without the series the totals are the same numbers.
@@ -225,7 +225,7 @@ TEST_CASE("a trajectory writer replaces its file atomically or not at all",
   fs::remove_all(dir);
   fs::create_directories(dir);
   const std::string path = (dir / "t.csv").string();
-  cvgnn::nn::write_file_atomically(path, "old contents\n");
+  cvgnn::core::write_file_atomically(path, "old contents\n");
   SwarmConfig config;
   config.num_agents = 10;
   Swarm swarm(config);
@@ -234,9 +234,9 @@ TEST_CASE("a trajectory writer replaces its file atomically or not at all",
     // An error mid-rollout: the writer goes away without commit().
     TrajectoryCsvWriter writer(path, config.dt);
     writer.write(0, swarm.state());
-    CHECK(cvgnn::nn::read_file(path) == "old contents\n");
+    CHECK(cvgnn::core::read_file(path) == "old contents\n");
   }
-  CHECK(cvgnn::nn::read_file(path) == "old contents\n");
+  CHECK(cvgnn::core::read_file(path) == "old contents\n");
   int64_t files = 0;
   for (const auto& entry : fs::directory_iterator(dir)) files += entry.is_regular_file();
   CHECK(files == 1);  // no temporary left behind
@@ -246,7 +246,7 @@ TEST_CASE("a trajectory writer replaces its file atomically or not at all",
     writer.commit();
     CHECK_THROWS_WITH(writer.write(1, swarm.state()), Contains("committed"));
   }
-  CHECK(cvgnn::nn::read_file(path).rfind("step,time", 0) == 0);
+  CHECK(cvgnn::core::read_file(path).rfind("step,time", 0) == 0);
   // Never a special file (a FIFO here, standing for device nodes) or a directory.
   const fs::path fifo = dir / "fifo";
   REQUIRE(::mkfifo(fifo.c_str(), 0600) == 0);

@@ -1,4 +1,4 @@
-// The rollout viewer page (sim/rollout_html.h) and `cvgnn rollout --html` / `--compare`. The
+// The rollout viewer page (sim/eval/rollout_html.h) and `cvgnn rollout --html` / `--compare`. The
 // page itself is run in a headless browser by test_viewer.py (ctest label "browser").
 #include <cmath>
 #include <cstdio>
@@ -6,13 +6,14 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/sim/command_line.h"
-#include "cvgnn/sim/rollout_html.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/app/command_line.h"
+#include "cvgnn/sim/eval/rollout_html.h"
 #include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 namespace fs = std::filesystem;
 using Catch::Contains;
 
@@ -186,11 +187,11 @@ TEST_CASE("cvgnn rollout --html writes the page and the CSV of the same episode"
   REQUIRE(c.kind == CommandKind::kRollout);
   std::ostringstream out, err;
   REQUIRE(run_command(c, out, err) == kExitSuccess);
-  const nlohmann::json data = page_data(nn::read_file(page_path));
+  const nlohmann::json data = page_data(core::read_file(page_path));
   CHECK(data["seed"] == 11);
   CHECK(data["frame_steps"].size() == 6);
   // The CSV holds the same states: step 5, agent 3's x.
-  std::istringstream csv(nn::read_file(csv_path));
+  std::istringstream csv(core::read_file(csv_path));
   std::string line;
   int64_t rows = 0;
   double x53 = NAN;

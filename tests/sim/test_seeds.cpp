@@ -1,4 +1,4 @@
-// Several training seeds per sweep configuration (sim/seed_summary.h, `cvgnn sweep --seeds`).
+// Several training seeds per sweep configuration (sim/experiments/seed_summary.h, `cvgnn sweep --seeds`).
 #include <unistd.h>
 
 #include <algorithm>
@@ -8,21 +8,22 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "cvgnn/nn/file_io.h"
-#include "cvgnn/sim/command_line.h"
-#include "cvgnn/sim/experiments.h"
-#include "cvgnn/sim/seed_summary.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/app/command_line.h"
+#include "cvgnn/sim/experiments/experiments.h"
+#include "cvgnn/sim/experiments/seed_summary.h"
 #include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 namespace fs = std::filesystem;
 using Catch::Contains;
 
 namespace {
 
 nlohmann::json read_json(const fs::path& path) {
-  return nlohmann::json::parse(nn::read_file(path.string()));
+  return nlohmann::json::parse(core::read_file(path.string()));
 }
 
 std::string three_digits(double x) {
@@ -115,7 +116,7 @@ TEST_CASE("a sweep with 2 seeds trains both and its table matches the per-seed s
   const double nominal_variance =
       read_json(dir / "eval" / "nominal" / "summary.json")["final_variance_mean"];
   const double nominal_cost = read_json(dir / "eval" / "nominal" / "summary.json")["cost_mean"];
-  const std::string md = nn::read_file((dir / "results.md").string());
+  const std::string md = core::read_file((dir / "results.md").string());
   REQUIRE(results["configurations"].size() == 2);
   for (const std::string config : {"invariant_L1_W2", "baseline_L1_W2"}) {
     INFO(config);

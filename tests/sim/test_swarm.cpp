@@ -1,12 +1,12 @@
 // Swarm: reset reproducibility and rejection conditions, ZOH dynamics, frame noise, errors.
-#include "cvgnn/sim/swarm.h"
+#include "cvgnn/sim/env/swarm.h"
 
 #include <cmath>
 #include <limits>
 #include <numbers>
 
 #include "cvgnn/core/error.h"
-#include "cvgnn/sim/frames.h"
+#include "cvgnn/sim/env/frames.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
 

@@ -8,18 +8,19 @@
 #include <vector>
 
 #include "cvgnn/core/thread_pool.h"
-#include "cvgnn/sim/command_line.h"
-#include "cvgnn/sim/dagger.h"
-#include "cvgnn/sim/evaluation.h"
-#include "cvgnn/sim/gnn_policy.h"
-#include "cvgnn/sim/nominal_controller.h"
-#include "cvgnn/sim/observation.h"
-#include "cvgnn/sim/swarm.h"
+#include "cvgnn/app/command_line.h"
+#include "cvgnn/sim/train/dagger.h"
+#include "cvgnn/sim/eval/evaluation.h"
+#include "cvgnn/sim/eval/gnn_policy.h"
+#include "cvgnn/sim/env/nominal_controller.h"
+#include "cvgnn/sim/env/observation.h"
+#include "cvgnn/sim/env/swarm.h"
 #include "sim_test_helpers.h"
 #include "test_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
+using namespace cvgnn::app;
 
 namespace {
 

@@ -4,10 +4,10 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
-#include "cvgnn/nn/model_file.h"
-#include "cvgnn/sim/dagger.h"
-#include "cvgnn/sim/evaluation.h"
-#include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/sim/train/dagger.h"
+#include "cvgnn/sim/eval/evaluation.h"
+#include "cvgnn/sim/eval/gnn_policy.h"
 #include "test_support.h"
 
 using namespace cvgnn;
@@ -175,7 +175,7 @@ TEST_CASE("cvgnn eval writes the summary the docs promise", "[cli]") {
   const fs::path dir = scratch("eval");
   REQUIRE(run("eval --controller nominal --episodes 3 --steps 15 --agents 20 --out " +
               dir.string()) == 0);
-  auto summary = nlohmann::json::parse(nn::read_file((dir / "summary.json").string()));
+  auto summary = nlohmann::json::parse(core::read_file((dir / "summary.json").string()));
   for (const char* key :
        {"variance_mean", "variance_std", "final_variance_mean", "final_variance_std", "cost_mean",
         "cost_std", "episodes", "steps", "config"})

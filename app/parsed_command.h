@@ -1,0 +1,71 @@
+// What the `cvgnn` command line asks for (command_parser.h reads it, command_runner.h runs it):
+// one subcommand with its checked options, or the message to print and the exit code.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "cvgnn/app/demo.h"
+#include "cvgnn/sim/experiments/experiments.h"
+
+namespace cvgnn::app {
+
+using sim::DaggerConfig;
+using sim::RolloutOptions;
+using sim::SwarmConfig;
+using sim::SweepOptions;
+using sim::TrainJob;
+
+inline constexpr int kExitSuccess = 0;
+inline constexpr int kExitFailure = 1;  // runtime failure
+inline constexpr int kExitUsage = 2;    // bad flag, value or path
+
+struct EvalCommand {
+  std::string model;       // a model file, or empty and `controller` given
+  std::string controller;  // "nominal" or "decentralized"
+  std::string out;         // output directory
+  int64_t episodes = 50;
+  uint64_t first_seed = sim::kFirstTestSeed;
+  int threads = 2;
+  SwarmConfig env;         // with the reset for its size (SwarmConfig::choose_reset_for_size)
+  RolloutOptions options;  // steps (record_min_distance off)
+};
+
+struct RolloutCommand {
+  std::string model, controller;
+  std::string out;         // trajectory CSV, streamed (TrajectoryCsvWriter); optional with `html`
+  std::string html;        // the viewer page (rollout_html.h), optional
+  int64_t html_every = 1;  // the page keeps every html_every-th state (and the last)
+  // Side by side on the page, from the same seed: "nominal", "decentralized" or model files
+  // (`--compare nominal,inv.json,base.json`; instead of model / controller, needs html).
+  std::vector<std::string> compare;
+  uint64_t seed = sim::kFirstTestSeed;
+  SwarmConfig env;
+  RolloutOptions options;
+};
+
+enum class CommandKind {
+  kError,  // print `message` on stderr, exit with `exit_code` (2; 1 when out of memory)
+  kHelp,   // print `message` on stdout, exit 0
+  kTrain,
+  kEval,
+  kRollout,
+  kSweep,
+  kDemo,
+};
+
+struct ParsedCommand {
+  CommandKind kind = CommandKind::kError;
+  int exit_code = kExitUsage;
+  std::string message;
+  std::vector<std::string> warnings;  // printed on stderr before the work (large memory use)
+  int threads = 1;  // --threads: the library's thread count for the run (core::set_num_threads)
+  TrainJob train;
+  EvalCommand eval;
+  RolloutCommand rollout;
+  SweepOptions sweep;
+  DemoOptions demo;
+};
+
+}  // namespace cvgnn::app

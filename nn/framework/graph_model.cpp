@@ -1,0 +1,81 @@
+#include "cvgnn/nn/framework/graph_model.h"
+
+#include <cmath>
+
+namespace cvgnn::nn {
+
+namespace {
+const SpecValue& option(const SpecOptions& options, const std::string& arch,
+                        const std::string& key) {
+  auto it = options.find(key);
+  if (it == options.end())
+    throw core::Error("model spec \"" + arch + "\" has no option \"" + key + "\"");
+  return it->second;
+}
+double as_number(const SpecValue& v, const std::string& arch, const std::string& key) {
+  if (const double* x = std::get_if<double>(&v)) return *x;
+  throw core::Error("model spec \"" + arch + "\" option \"" + key + "\" is not a number");
+}
+int64_t as_integer(double x, const std::string& arch, const std::string& key) {
+  // 2^53: beyond it not every integer is a double.
+  if (!(std::abs(x) <= 9007199254740992.0) || x != std::floor(x))
+    throw core::Error("model spec \"" + arch + "\" option \"" + key + "\" = " +
+                      std::to_string(x) + " is not a whole number");
+  return static_cast<int64_t>(x);
+}
+}  // namespace
+
+std::string ModelSpec::to_string() const {
+  std::string s = arch + " " + std::to_string(in) + "->";
+  if (width > 0) s += std::to_string(width) + "->";
+  s += std::to_string(out);
+  if (layers > 0) s += ", " + std::to_string(layers) + " layers";
+  return s;
+}
+
+double ModelSpec::number(const std::string& key) const {
+  return as_number(option(options, arch, key), arch, key);
+}
+double ModelSpec::number(const std::string& key, double fallback) const {
+  return options.count(key) ? number(key) : fallback;
+}
+int64_t ModelSpec::integer(const std::string& key) const {
+  return as_integer(number(key), arch, key);
+}
+int64_t ModelSpec::integer(const std::string& key, int64_t fallback) const {
+  return options.count(key) ? integer(key) : fallback;
+}
+const std::string& ModelSpec::string(const std::string& key) const {
+  if (const auto* s = std::get_if<std::string>(&option(options, arch, key))) return *s;
+  throw core::Error("model spec \"" + arch + "\" option \"" + key + "\" is not a string");
+}
+
+template <class R, class T>
+void GraphLayer<R, T>::check_input(const core::Variable<T>& x, const graph::Graph& graph,
+                                   const char* layer) const {
+  if (x.value().rank() != 2 || x.dim(1) != in_channels())
+    throw core::Error(std::string(layer) + ": expects input [N, " +
+                      std::to_string(in_channels()) + "], got " + x.shape().to_string());
+  if (x.dim(0) != graph.num_nodes())
+    throw core::Error(std::string(layer) + ": input has " + std::to_string(x.dim(0)) +
+                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+}
+
+template <class R>
+core::Variable<std::complex<R>> GraphModel<R>::forward(const core::Variable<C>&,
+                                                       const graph::Graph&) const {
+  throw core::Error(spec().to_string() + ": this model takes real features, not complex ones");
+}
+template <class R>
+core::Variable<R> GraphModel<R>::forward(const core::Variable<R>&, const graph::Graph&) const {
+  throw core::Error(spec().to_string() + ": this model takes complex features, not real ones");
+}
+
+template class GraphLayer<float, float>;
+template class GraphLayer<double, double>;
+template class GraphLayer<float, std::complex<float>>;
+template class GraphLayer<double, std::complex<double>>;
+template class GraphModel<float>;
+template class GraphModel<double>;
+
+}  // namespace cvgnn::nn

@@ -1,0 +1,127 @@
+// The two interfaces every graph network in cvgnn implements.
+//
+//   GraphLayer<R, T>  one stage y = f(x, G) on node features of scalar type T (real R or complex
+//                     std::complex<R>), where row i of y depends only on x_i, the rows x_j of i's
+//                     in-neighbours and the data of the edges j -> i (rotations, angles, edge
+//                     attributes) and, at most, the in-degrees of those neighbours. Layers that
+//                     need no neighbour at all (activations) say so with uses_neighbours().
+//   GraphModel<R>     a whole model: a ModelSpec (what a model file records), a forward on
+//                     complex or real node features, and, for models built as a chain of
+//                     GraphLayers, that chain (stages), which lets the per-agent runtime
+//                     (agent_runtime.h) run the model one agent at a time.
+//
+// The locality contract of GraphLayer is what makes a layer distributable: an agent that knows
+// its own row, its senders' rows and degrees and its incoming edges can compute its output row.
+#pragma once
+
+#include <complex>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <type_traits>
+#include <variant>
+#include <vector>
+
+#include "cvgnn/core/variable.h"
+#include "cvgnn/graph/graph.h"
+#include "cvgnn/nn/framework/module.h"
+
+namespace cvgnn::nn {
+
+// A free-form value in a model's spec options or metadata: a number or a string. Integers are
+// stored as doubles (exact up to 2^53; store larger ones, such as 64-bit seeds, as strings).
+class SpecValue : public std::variant<double, std::string> {
+ public:
+  using Base = std::variant<double, std::string>;
+  SpecValue() : Base(0.0) {}
+  SpecValue(double x) : Base(x) {}  // NOLINT: implicit on purpose, like the variant's
+  template <class I>
+  requires(std::is_integral_v<I> && !std::is_same_v<I, bool>) SpecValue(I x)
+      : Base(static_cast<double>(x)) {}               // NOLINT
+  SpecValue(std::string s) : Base(std::move(s)) {}    // NOLINT
+  SpecValue(const char* s) : Base(std::string(s)) {}  // NOLINT
+  // Equal when of the same kind and value (so `metadata.at("episodes") == 400` works).
+  bool operator==(const SpecValue& other) const {
+    return static_cast<const Base&>(*this) == static_cast<const Base&>(other);
+  }
+};
+using SpecOptions = std::map<std::string, SpecValue>;
+
+// What a model file records about an architecture: the registered architecture name, the node
+// feature sizes every graph model has (in and out channels; complex or real as the model says),
+// and, where they apply, width and layers (0 where they do not). `options` holds whatever else
+// a user architecture needs to be rebuilt (e.g. {"heads": 4}).
+struct ModelSpec {
+  ModelSpec() = default;
+  ModelSpec(std::string arch_name, int64_t in_channels, int64_t width_, int64_t layers_,
+            int64_t out_channels, SpecOptions options_ = {})
+      : arch(std::move(arch_name)),
+        in(in_channels),
+        width(width_),
+        layers(layers_),
+        out(out_channels),
+        options(std::move(options_)) {}
+
+  std::string arch;
+  int64_t in = 0, width = 0, layers = 0, out = 0;
+  SpecOptions options;
+
+  std::string to_string() const;  // "invariant 3->16->1, 3 layers"
+  // Typed access to options; throw core::Error naming the option if absent or of another type.
+  double number(const std::string& key) const;
+  double number(const std::string& key, double fallback) const;
+  int64_t integer(const std::string& key) const;  // a number that is a whole value
+  int64_t integer(const std::string& key, int64_t fallback) const;
+  const std::string& string(const std::string& key) const;
+};
+
+template <class R, class T>
+class GraphLayer : public Module<R> {
+ public:
+  // x: [N, in_channels()] with N = graph.num_nodes(); returns [N, out_channels()].
+  virtual core::Variable<T> forward(const core::Variable<T>& x,
+                                    const graph::Graph& graph) const = 0;
+  virtual int64_t in_channels() const = 0;
+  virtual int64_t out_channels() const = 0;
+  // False for layers whose row i depends on x_i alone (no communication round needed).
+  virtual bool uses_neighbours() const { return true; }
+  // Appends the layer's stages in order (a composite appends its children's).
+  virtual void append_stages(std::vector<const GraphLayer*>& out) const { out.push_back(this); }
+  // Throws core::Error naming `layer` unless x is [graph.num_nodes(), in_channels()].
+  void check_input(const core::Variable<T>& x, const graph::Graph& graph, const char* layer) const;
+};
+
+template <class R>
+class GraphModel : public Module<R> {
+ public:
+  using C = std::complex<R>;
+
+  virtual ModelSpec spec() const = 0;
+  // True: the model takes and returns complex features (forward on Variable<C>); false: real.
+  virtual bool complex_features() const = 0;
+
+  // The forward of the model's kind; the other one throws core::Error.
+  virtual core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
+  virtual core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const;
+
+  // The per-edge frame data forward reads of a graph (graph::Graph::from_orientations builds
+  // only that when asked); the default, both, is right for any model.
+  virtual graph::Graph::FrameParts frame_parts() const { return graph::Graph::FrameParts::kBoth; }
+
+  // The model as a chain of graph layers (empty when it is not one): forward(x, G) must equal
+  // applying the stages in order.
+  virtual std::vector<const GraphLayer<R, C>*> complex_stages() const { return {}; }
+  virtual std::vector<const GraphLayer<R, R>*> real_stages() const { return {}; }
+
+  int64_t in_channels() const { return spec().in; }
+  int64_t out_channels() const { return spec().out; }
+};
+
+extern template class GraphLayer<float, float>;
+extern template class GraphLayer<double, double>;
+extern template class GraphLayer<float, std::complex<float>>;
+extern template class GraphLayer<double, std::complex<double>>;
+extern template class GraphModel<float>;
+extern template class GraphModel<double>;
+
+}  // namespace cvgnn::nn

@@ -1,0 +1,157 @@
+#include "cvgnn/sim/env/nominal_controller.h"
+
+#include <cmath>
+#include <string>
+
+#include "cvgnn/core/error.h"
+#include "cvgnn/core/thread_pool.h"
+#include "cvgnn/sim/env/frames.h"
+
+namespace cvgnn::sim {
+
+namespace {
+
+// |u| without hypot's cost; hypot only when the square overflows.
+double magnitude(cdouble u) {
+  const double n2 = std::norm(u);
+  return std::isfinite(n2) ? std::sqrt(n2) : std::abs(u);
+}
+
+// Agents per parallel block (core::parallel_for): every agent's action is written by one block.
+constexpr int64_t kAgentGrain = 2048;
+
+// graph::incoming_edges, its error naming the edge list.
+graph::IncomingEdges controller_incoming_edges(const graph::EdgeList& edges, int64_t n,
+                                               const char* what) {
+  try {
+    return graph::incoming_edges(edges, n, "agents");
+  } catch (const core::Error& e) {
+    throw core::Error(std::string("NominalController: ") + what + " " + e.what());
+  }
+}
+
+}  // namespace
+
+cdouble clip_norm(cdouble u, double u_max) {
+  const double norm = magnitude(u);
+  if (!(norm > u_max)) return u;
+  cdouble clipped = u * (u_max / norm);
+  // Rounding can leave |clipped| an ulp above u_max; shrink until the limit holds exactly.
+  while (magnitude(clipped) > u_max) clipped *= 1.0 - 0x1.0p-52;
+  return clipped;
+}
+
+NominalController::NominalController(const SwarmConfig& config, ControllerMode mode,
+                                     Potential potential)
+    : config_(config), mode_(mode), potential_(std::move(potential)) {
+  config_.validate();
+}
+
+NominalActions NominalController::compute(const SwarmState& state,
+                                          const graph::EdgeList* comm_edges) const {
+  NominalActions out;
+  compute(state, comm_edges, out);
+  return out;
+}
+
+void NominalController::compute(const SwarmState& state, const graph::EdgeList* comm_edges,
+                                NominalActions& out) const {
+  const int64_t n = state.size();
+  if (n != config_.num_agents || static_cast<int64_t>(state.velocities.size()) != n ||
+      static_cast<int64_t>(state.thetas.size()) != n)
+    throw core::Error("NominalController: state has " + std::to_string(n) + " agents, config " +
+                      std::to_string(config_.num_agents));
+  const double d = config_.interaction_distance, floor = config_.distance_floor;
+  const bool centralized = mode_ == ControllerMode::kCentralized;
+  std::vector<cdouble>& u = out.global;
+  u.assign(n, cdouble(0.0, 0.0));
+  out.saturated = 0;
+  out.near_collisions = 0;
+
+  // The communication graph, when this call needs it: always for the decentralized variant, and
+  // for the centralized one when D <= R (every pair closer than D is then a neighbour pair).
+  const bool needs_comm = !centralized || (d > 0.0 && d <= config_.comm_radius);
+  // Per-thread scratch: rebuilt every step, so reusing it saves fresh (page-faulting) memory.
+  thread_local struct { graph::EdgeList comm, near_d; } scratch;
+  if (needs_comm && !comm_edges)
+    graph::radius_graph(state.positions, config_.comm_radius, scratch.comm);
+  const graph::EdgeList& comm = comm_edges ? *comm_edges : scratch.comm;
+
+  // Alignment. Centralized: sum_{j != i} (v_i - v_j) = N*v_i - sum_j v_j, O(N) instead of O(N^2).
+  // Decentralized: the sum over i's neighbours, per node (below).
+  cdouble total = 0;
+  if (centralized)
+    for (const cdouble& v : state.velocities) total += v;
+  const graph::IncomingEdges comm_in =
+      centralized ? graph::IncomingEdges{} : controller_incoming_edges(comm, n, "communication");
+
+  // Potential over pairs closer than D: every such pair (centralized) or those among the
+  // neighbours (decentralized). With D <= R both are subsets of the communication graph.
+  const bool potential = d > 0.0 && n > 1;
+  if (potential && !needs_comm) graph::radius_graph(state.positions, d, scratch.near_d);
+  const graph::EdgeList* pairs = needs_comm ? &comm : &scratch.near_d;
+  const graph::IncomingEdges pairs_in = !potential ? graph::IncomingEdges{}
+                                        : pairs == &comm && !centralized
+                                            ? comm_in
+                                            : controller_incoming_edges(*pairs, n, "potential");
+
+  // Per block of agents: alignment, then the potential's terms, each agent's in edge order (as
+  // one serial pass over the edges would add them); returns the block's near collisions.
+  const auto block = [&](int64_t begin, int64_t end) -> int64_t {
+    for (int64_t i = begin; i < end; ++i) {
+      if (centralized) {
+        u[i] = -(static_cast<double>(n) * state.velocities[i] - total);
+        continue;
+      }
+      for (int64_t s = comm_in.ptr[size_t(i)]; s < comm_in.ptr[size_t(i) + 1]; ++s)
+        u[i] -= state.velocities[i] - state.velocities[comm.src[size_t(comm_in.edge(s))]];
+    }
+    if (!potential) return 0;
+    thread_local std::vector<cdouble> r, grad;
+    thread_local std::vector<int64_t> receiver;
+    r.clear();
+    receiver.clear();
+    int64_t near = 0;
+    for (int64_t i = begin; i < end; ++i)
+      for (int64_t s = pairs_in.ptr[size_t(i)]; s < pairs_in.ptr[size_t(i) + 1]; ++s) {
+        const int64_t j = pairs->src[size_t(pairs_in.edge(s))];
+        cdouble rij = state.positions[i] - state.positions[j];
+        const double dist2 = std::norm(rij);
+        if (!(dist2 < d * d)) continue;
+        if (dist2 < floor * floor) {
+          // Raise to the floor, keeping the direction; coincident agents are pushed apart along
+          // the x axis, in opposite directions so the pair stays antisymmetric.
+          rij =
+              dist2 > 0.0 ? rij * (floor / std::sqrt(dist2)) : cdouble(i > j ? floor : -floor, 0.0);
+          if (i < j) ++near;
+        }
+        r.push_back(rij);
+        receiver.push_back(i);
+      }
+    grad.resize(r.size());
+    potential_.gradient(r, grad);
+    for (size_t k = 0; k < r.size(); ++k) u[receiver[k]] -= grad[k];
+    return near;
+  };
+  const auto add = [](int64_t a, int64_t b) { return a + b; };
+  out.near_collisions = core::parallel_reduce(n, kAgentGrain, int64_t(0), block, add);
+
+  out.local.resize(n);
+  out.saturated = core::parallel_reduce(
+      n, kAgentGrain, int64_t(0),
+      [&](int64_t begin, int64_t end) {
+        int64_t saturated = 0;
+        for (int64_t i = begin; i < end; ++i) {
+          if (!std::isfinite(u[i].real()) || !std::isfinite(u[i].imag()))
+            throw core::Error("NominalController: the action of agent " + std::to_string(i) +
+                              " is not finite (potential '" + potential_.name() + "')");
+          if (magnitude(u[i]) > config_.u_max) ++saturated;
+          u[i] = clip_norm(u[i], config_.u_max);
+          out.local[i] = std::polar(1.0, -state.thetas[i]) * u[i];
+        }
+        return saturated;
+      },
+      add);
+}
+
+}  // namespace cvgnn::sim

@@ -1,0 +1,70 @@
+#include "cvgnn/sim/env/swarm_config.h"
+
+#include <cmath>
+#include <sstream>
+#include <string>
+
+#include "cvgnn/core/error.h"
+
+namespace cvgnn::sim {
+namespace {
+
+void require(bool ok, const char* field, double value, const char* rule) {
+  if (ok) return;
+  std::ostringstream msg;
+  msg << "SwarmConfig: " << field << " = " << value << " is invalid (" << rule << ")";
+  throw core::Error(msg.str());
+}
+
+bool positive_finite(double x) {
+  return x > 0.0 && std::isfinite(x);
+}
+
+}  // namespace
+
+void SwarmConfig::validate() const {
+  require(num_agents >= 1, "num_agents", static_cast<double>(num_agents), "need >= 1");
+  require(positive_finite(dt), "dt", dt, "need positive and finite");
+  require(positive_finite(comm_radius), "comm_radius", comm_radius, "need positive and finite");
+  require(interaction_distance >= 0.0 && std::isfinite(interaction_distance),
+          "interaction_distance", interaction_distance, "need >= 0 and finite");
+  require(vmax >= 0.0 && std::isfinite(vmax), "vmax", vmax, "need >= 0 and finite");
+  require(u_max > 0.0, "u_max", u_max, "need > 0; +inf disables the clip");
+  require(sigma_frame >= 0.0 && std::isfinite(sigma_frame), "sigma_frame", sigma_frame,
+          "need >= 0 and finite");
+  require(positive_finite(distance_floor) && distance_floor < comm_radius, "distance_floor",
+          distance_floor, "need positive and below comm_radius");
+  require(reset_disk_radius <= 0.0 || std::isfinite(reset_disk_radius), "reset_disk_radius",
+          reset_disk_radius, "need finite; <= 0 selects N^(1/4)");
+  require(positive_finite(reset_degree_radius), "reset_degree_radius", reset_degree_radius,
+          "need positive and finite");
+  require(reset_min_degree >= 0 && reset_min_degree < num_agents, "reset_min_degree",
+          static_cast<double>(reset_min_degree), "need 0 <= reset_min_degree < num_agents");
+  require(reset_min_distance >= 0.0 && std::isfinite(reset_min_distance) &&
+              (reset_min_degree == 0 || reset_min_distance < reset_degree_radius),
+          "reset_min_distance", reset_min_distance,
+          "need >= 0, and below reset_degree_radius when a minimum degree is required");
+  require(max_reset_attempts >= 1, "max_reset_attempts", static_cast<double>(max_reset_attempts),
+          "need >= 1");
+}
+
+const char* reset_rejection_name(ResetRejection rejection) {
+  return rejection == ResetRejection::kPerAgent ? "per-agent" : "whole-configuration";
+}
+
+void SwarmConfig::choose_reset_for_size() {
+  if (num_agents <= kPaperResetMaxAgents) {
+    reset_rejection = ResetRejection::kWholeConfiguration;
+    reset_disk_radius = 0.0;  // N^(1/4)
+  } else {
+    reset_rejection = ResetRejection::kPerAgent;
+    reset_disk_radius = std::sqrt(static_cast<double>(num_agents) / 10.0);
+  }
+}
+
+double SwarmConfig::disk_radius() const {
+  return reset_disk_radius > 0.0 ? reset_disk_radius
+                                 : std::pow(static_cast<double>(num_agents), 0.25);
+}
+
+}  // namespace cvgnn::sim

@@ -1,0 +1,49 @@
+#include "cvgnn/sim/train/dagger_config.h"
+
+#include <cmath>
+#include <limits>
+
+#include "cvgnn/core/error.h"
+
+namespace cvgnn::sim {
+
+void DaggerConfig::validate() const {
+  env.validate();
+  auto need = [](bool ok, const std::string& what) {
+    if (!ok) throw core::Error("DaggerConfig: " + what);
+  };
+  need(arch == "invariant" || arch == "baseline",
+       "arch must be \"invariant\" or \"baseline\", got \"" + arch + "\"");
+  need(layers >= 1 && layers <= 64, "layers must be in [1, 64]");
+  need(width >= 1 && width <= 4096, "width must be in [1, 4096]");
+  need(episodes >= 0, "episodes must be >= 0");
+  need(steps >= 1, "steps must be >= 1");
+  need(episodes <= std::numeric_limits<int64_t>::max() / steps,
+       "episodes * steps must fit a 64-bit count");
+  need(beta_start >= 0 && beta_start <= 1 && beta_min >= 0 && beta_min <= 1 && beta_decay > 0 &&
+           beta_decay <= 1,
+       "beta_start, beta_min in [0, 1] and beta_decay in (0, 1] required");
+  need(buffer_capacity >= 1, "buffer_capacity must be >= 1");
+  need(updates_per_episode >= 0, "updates_per_episode must be >= 0");
+  need(batch_size >= 1, "batch_size must be >= 1");
+  need(learning_rate > 0 && std::isfinite(learning_rate), "learning_rate must be positive");
+  need(action_scale > 0 && std::isfinite(action_scale), "action_scale must be positive");
+  need(optimizer == "adam" || optimizer.rfind("nlopt:", 0) == 0,
+       "optimizer must be \"adam\" or \"nlopt:<ALGORITHM>\", got \"" + optimizer + "\"");
+  need(checkpoint_every >= 1, "checkpoint_every must be >= 1");
+  need(lr_schedule == "constant" || lr_schedule == "cosine",
+       "lr_schedule must be \"constant\" or \"cosine\", got \"" + lr_schedule + "\"");
+  need(lr_final_factor >= 0 && lr_final_factor <= 1, "lr_final_factor must be in [0, 1]");
+  need(grad_clip_norm >= 0 && std::isfinite(grad_clip_norm),
+       "grad_clip_norm must be >= 0 (0: no clipping)");
+  need(validate_every >= 0, "validate_every must be >= 0 (0: no model selection)");
+  need(validation_episodes >= 1 && validation_episodes <= 100000,
+       "validation_episodes must be in [1, 100000]");
+  need(validation_first_seed <= kFirstTestSeed &&
+           static_cast<uint64_t>(validation_episodes) <= kFirstTestSeed - validation_first_seed,
+       "validation seeds " + std::to_string(validation_first_seed) + " .. " +
+           std::to_string(validation_first_seed) + " + " + std::to_string(validation_episodes) +
+           " - 1 must stay below the test seeds (from " + std::to_string(kFirstTestSeed) + ")");
+}
+
+}  // namespace cvgnn::sim

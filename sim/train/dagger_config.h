@@ -1,0 +1,46 @@
+// The configuration of a DAgger training run (dagger.h) and its validation: the environment,
+// the learner's architecture, the schedule of beta and updates, the optimizer and the recipe
+// (training_recipe.h). Checkpoints (checkpoint.h) and the recipe read it without the trainer.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "cvgnn/sim/env/swarm_config.h"
+
+namespace cvgnn::sim {
+
+inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
+// Validation episodes (model selection, training_recipe.h) start here, below the test seeds.
+inline constexpr uint64_t kFirstValidationSeed = 500'000;
+
+struct DaggerConfig {
+  SwarmConfig env;                 // the training environment (N = 100, dt = 0.01, R = 1, ...)
+  std::string arch = "invariant";  // or "baseline"
+  int64_t layers = 2, width = 8;
+  int64_t episodes = 400;
+  int64_t steps = 200;  // 2 s episodes
+  double beta_start = 1.0, beta_decay = 0.993, beta_min = 0.5;
+  int64_t buffer_capacity = 10000;  // transitions (one = the whole swarm at one step)
+  int64_t updates_per_episode = 200;
+  int64_t batch_size = 20;
+  double learning_rate = 3e-3;  // chosen by a small search (docs/results.md)
+  double action_scale = 10.0;   // the learner predicts u / action_scale
+  // "adam" (default), or "nlopt:<ALGORITHM>" (e.g. "nlopt:LD_LBFGS"): then each episode runs one
+  // full-batch minimisation over updates_per_episode * batch_size / 10 sampled transitions with
+  // at most updates_per_episode evaluations.
+  std::string optimizer = "adam";
+  uint64_t seed = 1;
+  int64_t checkpoint_every = 10;  // episodes between checkpoints (when a directory is given)
+  // The recipe (training_recipe.h); every default is off, reproducing runs made without it.
+  std::string lr_schedule = "constant";  // or "cosine": to lr_final_factor * lr at the last update
+  double lr_final_factor = 0.1;
+  double grad_clip_norm = 0.0;  // > 0: gradients clipped to this global norm before each update
+  int64_t validate_every = 0;   // > 0: model selection on validation episodes every K episodes
+  int64_t validation_episodes = 5;
+  uint64_t validation_first_seed = kFirstValidationSeed;  // + validation_episodes <= test seeds
+
+  void validate() const;  // throws core::Error naming the first bad field
+};
+
+}  // namespace cvgnn::sim
