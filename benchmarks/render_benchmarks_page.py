@@ -11,6 +11,7 @@ in benchmarks/results/README.md. This script
   --import ...     makes a result file from a run's output, then renders the page:
                      SUITE=FILE.json  Google Benchmark JSON (--benchmark_out_format=json)
                      SUITE=FILE.txt   text output of bench_gemm or torch_compare.py
+                   A suite given several JSON files gets the rows of all (later ones win).
                    A torch_compare.py output holds two tables: the second becomes the suite
                    SUITE_threads. Existing suites of the output file are kept unless replaced.
 
@@ -197,8 +198,8 @@ GEMM_COLUMNS = [{"label": "cvgnn GFLOP/s", "keys": ["values.cvgnn_gflops"]},
 
 
 def google_benchmark_suite(data):
-    """A suite from Google Benchmark's JSON output: one row per benchmark (aggregates kept
-    only as the median when repetitions were run)."""
+    """A suite from Google Benchmark's JSON output: one row per benchmark (with repetitions,
+    the median aggregate only)."""
     rows, counters = [], []
     skip = {"name", "run_name", "run_type", "repetitions", "repetition_index", "threads",
             "iterations", "real_time", "cpu_time", "time_unit", "family_index",
@@ -207,24 +208,40 @@ def google_benchmark_suite(data):
     benchmarks = data.get("benchmarks", [])
     has_median = any(b.get("aggregate_name") == "median" for b in benchmarks)
     for b in benchmarks:
-        if b.get("run_type") == "aggregate" and b.get("aggregate_name") != "median":
+        if has_median != (b.get("run_type") == "aggregate"):
             continue
-        if has_median and b.get("run_type") != "aggregate":
+        if has_median and b.get("aggregate_name") != "median":
             continue
         row = {"name": b.get("run_name", b["name"]), "unit": b.get("time_unit", "ns"),
-               "values": {"cpu_time": round(b["cpu_time"], 4),
-                          "real_time": round(b["real_time"], 4)}}
+               "values": {"cpu_time": float("%.4g" % b["cpu_time"]),
+                          "real_time": float("%.4g" % b["real_time"]),
+                          "iterations": b.get("iterations")}}
         for key, value in b.items():
             if key not in skip and isinstance(value, (int, float)):
-                row["values"][key] = float("%.6g" % value)
+                row["values"][key] = float("%.4g" % value)
                 if key not in counters:
                     counters.append(key)
         rows.append(row)
-    columns = [{"label": "CPU time", "keys": ["values.cpu_time"]},
-               {"label": "wall time", "keys": ["values.real_time"]},
-               {"label": "unit", "keys": ["unit"]}]
-    columns += [{"label": c, "keys": ["values." + c]} for c in counters]
-    return {"unit": "time_unit of each row", "columns": columns, "rows": rows}
+    columns = [{"label": "CPU time", "keys": ["values.cpu_time"], "format": "time"},
+               {"label": "wall time", "keys": ["values.real_time"], "format": "time"},
+               {"label": "iterations", "keys": ["values.iterations"]}]
+    columns += [{"label": c, "keys": ["values." + c], "format": "si"} for c in counters]
+    return {"name_label": "benchmark", "columns": columns, "rows": rows}
+
+
+def merge_suites(first, second):
+    """`second`'s rows replace `first`'s of the same name; new rows and columns are added."""
+    names = {row["name"]: i for i, row in enumerate(first["rows"])}
+    for row in second["rows"]:
+        if row["name"] in names:
+            first["rows"][names[row["name"]]] = row
+        else:
+            first["rows"].append(row)
+    labels = [c["label"] for c in first.get("columns", [])]
+    for column in second.get("columns", []):
+        if column["label"] not in labels:
+            first.setdefault("columns", []).append(column)
+    return first
 
 
 # ---------------------------------------------------------------------------------------------
@@ -273,11 +290,22 @@ def newest_by_suite(results):
     return newest
 
 
-def fmt_value(value, fmt=None):
+def fmt_value(value, fmt=None, unit=None):
     if value is None:
         return ""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return str(value)
+    if fmt == "time":  # three significant digits in the largest unit that keeps the value >= 1
+        units = ["ns", "us", "ms", "s"]
+        i = units.index(unit) if unit in units else len(units) - 1
+        while value >= 1000 and i + 1 < len(units):
+            value, i = value / 1000, i + 1
+        return ("%.3g" % value if value < 1000 else "%d" % round(value)) + " " + units[i]
+    if fmt == "si":
+        for factor, prefix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+            if abs(value) >= factor:
+                return "%.4g%s" % (value / factor, prefix)
+        return "%.4g" % value
     if fmt == "%":
         return "%d%%" % round(value * 100)
     text = repr(value) if isinstance(value, float) else str(value)
@@ -310,15 +338,16 @@ def render_suite(name, path, data):
     for row in suite["rows"]:
         cells = [row["name"]]
         for c in columns:
-            parts = [fmt_value(lookup(row, k), c.get("format") if k.startswith("ratio") else None)
-                     for k in c["keys"]]
+            fmt = c.get("format")
+            parts = [fmt_value(lookup(row, k), fmt if k.startswith("ratio") or fmt in
+                               ("time", "si") else None, row.get("unit")) for k in c["keys"]]
             cells.append(c.get("sep", " / ").join(parts) if any(parts) else "")
         lines.append("| " + " | ".join(cells) + " |")
     out = ["", "Source: `%s`." % os.path.relpath(path, ROOT)]
     if suite.get("command"):
         out.append("Command: `%s`." % suite["command"])
     unit = suite.get("unit")
-    if unit and unit != "time_unit of each row":
+    if unit:
         out.append("Unit: %s." % unit)
     peaks = suite.get("peaks")
     if peaks:
@@ -411,7 +440,8 @@ def import_run(specs, args):
         if path.endswith(".json"):
             data = json.loads(text)
             context = data.get("context", context)
-            suites[name] = google_benchmark_suite(data)
+            suite = google_benchmark_suite(data)
+            suites[name] = merge_suites(suites[name], suite) if name in suites else suite
             continue
         lines = text.split("\n")
         gemm = gemm_suite(lines)
@@ -448,7 +478,7 @@ def import_run(specs, args):
     })
     if context:
         result["context"] = {k: context[k] for k in ("host_name", "num_cpus", "mhz_per_cpu",
-                                                     "library_build_type") if k in context}
+                                                     "load_avg") if k in context}
     result.setdefault("notes", [])
     if args.note:
         result["notes"].extend(args.note)
