@@ -132,8 +132,8 @@ def table_suite(header, rows, unit):
                 kind, value, fmt = cell_value(part)
                 section, name = key.split(".", 1)
                 if kind == "ratio" or section == "ratio":
-                    if not isinstance(value, (int, float)):
-                        row["values"][name] = value
+                    if not isinstance(value, (int, float)):  # a remark in a ratio column
+                        row["values"]["ratio_" + name] = value
                         continue
                     row.setdefault("ratio", {})[name] = value
                     column["format"] = fmt or column.get("format", "x")
@@ -316,7 +316,10 @@ def lookup(row, key):
     if key == "unit":
         return row.get("unit")
     section, name = key.split(".", 1)
-    return row.get(section, {}).get(name)
+    value = row.get(section, {}).get(name)
+    if value is None and section == "ratio":
+        value = row.get("values", {}).get("ratio_" + name)
+    return value
 
 
 def render_suite(name, path, data):
@@ -353,6 +356,8 @@ def render_suite(name, path, data):
     if peaks:
         names = {"gemm_peak_gflops": "GEMM peak %s GFLOP/s", "memory_gbs": "memory %s GB/s",
                  "copy_bandwidth_gbs": "copy bandwidth %s GB/s"}
+        if peaks.get("copy_bandwidth_gbs") == peaks.get("memory_gbs"):
+            peaks = {k: v for k, v in peaks.items() if k != "copy_bandwidth_gbs"}
         out.append("Peaks of the run: " + ", ".join(names.get(k, k + " %s") % fmt_value(v)
                                                     for k, v in peaks.items()) + ".")
     return out + [""] + lines + [""]
