@@ -21,3 +21,11 @@ cvgnn_add_benchmark(bench_toolkit bench_toolkit.cpp)
 cvgnn_add_benchmark(bench_gemm bench_gemm.cpp bench_gemm_plain.cpp)
 set_source_files_properties(bench_gemm_plain.cpp PROPERTIES COMPILE_OPTIONS
   "-O3;-ffp-contract=fast;$<$<BOOL:${CVGNN_NATIVE}>:-march=native>;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized;-Wno-uninitialized>")
+
+# docs/benchmarks.md's generated tables are what benchmarks/results/ gives (python3 only: no
+# program is built or run). After a new result file, run benchmarks/render_benchmarks_page.py.
+find_program(CVGNN_BENCH_PYTHON3 NAMES python3)
+if(CVGNN_BENCH_PYTHON3 AND CVGNN_BUILD_TESTS)
+  add_test(NAME benchmarks_page
+    COMMAND ${CVGNN_BENCH_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/render_benchmarks_page.py --check)
+endif()
