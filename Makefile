@@ -121,8 +121,26 @@ soak-short: build
 demo: build
 	$(BUILD)/cvgnn demo --out results/demo
 
+# `make bench` and `make bench-compare` record their run: the programs' output goes to
+# $(BENCH_DIR) / $(COMPARE_DIR), and benchmarks/render_benchmarks_page.py imports it into
+# benchmarks/results/<date>-<host>.json and re-renders docs/benchmarks.md (review, then commit
+# both). BENCH_ARGS go to every Google Benchmark program (e.g. --benchmark_min_time=0.3).
+BENCH_DIR  ?= $(BUILD)/bench
+BENCH_HOST ?= $(shell hostname -s)
+BENCH_ARGS ?=
+RECORD_RUN = /usr/bin/python3 benchmarks/render_benchmarks_page.py --build $(BUILD) --host $(BENCH_HOST)
+
+# A program that fails is reported and left out of the recorded run.
 bench: build
-	@for b in bench_core bench_graph bench_nn bench_sim; do echo "== $$b"; $(BUILD)/benchmarks/$$b; done
+	@mkdir -p $(BENCH_DIR); imports=""; \
+	for s in core graph nn sim; do \
+	  echo "== bench_$$s"; rm -f $(BENCH_DIR)/bench_$$s.json; \
+	  if $(BUILD)/benchmarks/bench_$$s --benchmark_out=$(BENCH_DIR)/bench_$$s.json \
+	       --benchmark_out_format=json $(BENCH_ARGS); then \
+	    imports="$$imports $$s=$(BENCH_DIR)/bench_$$s.json"; \
+	  else echo "bench_$$s failed: not recorded"; rm -f $(BENCH_DIR)/bench_$$s.json; fi; \
+	done; \
+	if [ -n "$$imports" ]; then $(RECORD_RUN) --import $$imports; fi
 
 # cvgnn against PyTorch on the same graphs, weights and inputs (Debian's python3-torch, CPU),
 # after checking that both compute the same outputs and gradients. First bench_gemm measures
@@ -134,11 +152,17 @@ bench-compare: build
 	  SUDO=""; [ "$$(id -u)" -ne 0 ] && SUDO=sudo; \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq python3-torch; }
 	mkdir -p $(COMPARE_DIR)
-	$(BUILD)/benchmarks/bench_gemm --peaks $(COMPARE_DIR)/peaks.txt
+	$(BUILD)/benchmarks/bench_gemm --peaks $(COMPARE_DIR)/peaks.txt > $(COMPARE_DIR)/gemm.txt; \
+	  rc=$$?; cat $(COMPARE_DIR)/gemm.txt; exit $$rc
 	$(BUILD)/benchmarks/bench_compare $(COMPARE_DIR)
-	/usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2 \
-	  --cvgnn $(BUILD)/benchmarks/bench_compare --budget 0.3 $$(cat $(COMPARE_DIR)/peaks.txt)
-	/usr/bin/python3 benchmarks/numpy_sim.py $(BUILD)
+	{ /usr/bin/python3 benchmarks/torch_compare.py $(COMPARE_DIR) --threads 1 2 \
+	    --cvgnn $(BUILD)/benchmarks/bench_compare --budget 0.3 $$(cat $(COMPARE_DIR)/peaks.txt); \
+	  echo $$? > $(COMPARE_DIR)/torch_compare.rc; } | tee $(COMPARE_DIR)/torch_compare.txt; \
+	  exit $$(cat $(COMPARE_DIR)/torch_compare.rc)
+	/usr/bin/python3 benchmarks/numpy_sim.py $(BUILD) | tee $(COMPARE_DIR)/numpy_sim.txt; \
+	  grep -q '^| observe' $(COMPARE_DIR)/numpy_sim.txt
+	$(RECORD_RUN) --import gemm=$(COMPARE_DIR)/gemm.txt compare=$(COMPARE_DIR)/torch_compare.txt \
+	  numpy_sim=$(COMPARE_DIR)/numpy_sim.txt
 
 format:
 	clang-format -i $$(git ls-files '*.h' '*.cpp')

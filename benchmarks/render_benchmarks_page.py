@@ -436,7 +436,7 @@ def machine_description():
 
 def import_run(specs, args):
     now = datetime.datetime.now(datetime.timezone.utc)
-    suites, context = {}, {}
+    suites, context, notes = {}, {}, []
     for spec in specs:
         name, _, path = spec.partition("=")
         if not path:
@@ -449,6 +449,10 @@ def import_run(specs, args):
             suites[name] = merge_suites(suites[name], suite) if name in suites else suite
             continue
         lines = text.split("\n")
+        # The lines around the tables (versions, rounds, checks) become the file's notes.
+        notes.extend("%s: %s" % (name, line.strip()) for line in lines
+                     if line.strip() and not line.strip().startswith("|")
+                     and not GEMM_ROW.match(line) and not line.startswith("type "))
         gemm = gemm_suite(lines)
         if gemm:
             suites[name] = gemm
@@ -457,8 +461,18 @@ def import_run(specs, args):
         if not tables:
             raise SystemExit("%s: neither a GEMM table nor a markdown table" % path)
         for k, (header, rows) in enumerate(tables):
+            timed = "cvgnn fwd" in header or "fwd T=1" in header
+            suite = table_suite(header, rows, "us" if timed else None)
+            suite["name_label"] = header[0]
+            if suite["unit"] is None:
+                del suite["unit"]
             suites[name if k == 0 else "%s_threads" % name if k == 1 else "%s_%d" % (name, k)] = \
-                table_suite(header, rows, "us")
+                suite
+    # The floors of a comparison come from the peaks of the GEMM run imported with it.
+    peaks = [s["peaks"] for s in suites.values() if "peaks" in s]
+    for suite_name, suite in suites.items():
+        if peaks and suite_name.startswith("compare") and "peaks" not in suite:
+            suite["peaks"] = dict(peaks[0])
     if args.command:
         for suite in suites.values():
             suite["command"] = args.command
@@ -485,8 +499,7 @@ def import_run(specs, args):
         result["context"] = {k: context[k] for k in ("host_name", "num_cpus", "mhz_per_cpu",
                                                      "load_avg") if k in context}
     result.setdefault("notes", [])
-    if args.note:
-        result["notes"].extend(args.note)
+    result["notes"].extend(notes + (args.note or []))
     result.setdefault("suites", {}).update(suites)
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w", encoding="utf-8") as f:
