@@ -8,8 +8,8 @@ set(CVGNN_PUBLIC_HEADERS ${CVGNN_PUBLIC_HEADERS}
   core/variable.h core/ops.h core/gradcheck.h core/thread_pool.h core/row_chain.h core/core.h
   PARENT_SCOPE)
 # Eigen's complex GEMM kernel needs FMA contraction for its full rate: without it (the
-# library's flags, and GCC's default for ISO C++) complex<float> [3200, 64] x [64, 32] runs at
-# 60% of a plain Eigen program's rate (bench_gemm). So ops_matmul.cpp alone is compiled with
+# library's flags, and GCC's default for ISO C++) complex<float> [3200, 64] x [64, 32] runs well
+# below a plain Eigen program's rate (bench_gemm). So ops_matmul.cpp alone is compiled with
 # -ffp-contract=fast. Run-to-run bit-identity then needs aligned buffers (core/storage.cpp):
 # docs/engine.md, "Bit-identical results".
 # GCC 12 reports false -W(maybe-)uninitialized warnings inside Eigen's AVX-512 GEMM kernels

@@ -198,7 +198,7 @@ Tensor<T> sum_to(const Tensor<T>& g, const Shape& target) {
     // sum[j] += from[s * block + j] for s in [first, last), in order. In strips of at most
     // kStrip elements whose sums stay in a local array (registers) and are stored once: a
     // narrow bias's chunks share a cache line of `partial`, and a store per block from two
-    // threads into one line made the reduction 3x slower at 2 threads than at 1.
+    // threads into one line would make the reduction slower at 2 threads than at 1.
     const auto add_blocks = [block](T* sum, const T* from, int64_t first, int64_t last) {
       constexpr int64_t kStrip = 64 / sizeof(T);  // one cache line
       const auto add_strip = [&](int64_t j0, auto width) {

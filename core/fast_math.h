@@ -42,8 +42,8 @@ inline T real_tanh(T x) {
 // exp for float: Cephes' expf (Cody-Waite reduction x = n ln2 + r, |r| <= ln2 / 2, a degree-6
 // polynomial for exp(r), then 2^n as two exact powers of two from exponent bits, so that n from
 // -150 to 128 needs no special case), accurate to ~1 ulp and branch-free so the calling loop
-// vectorises (libm's expf is a call per element; in the fused activations and the attention
-// softmax it was 6% of a training step). Below -104 it gives 0, above 88.73 +inf; NaN stays NaN.
+// vectorises (libm's expf is a call per element, a visible cost in the fused activations and the
+// attention softmax). Below -104 it gives 0, above 88.73 +inf; NaN stays NaN.
 inline float fast_exp(float x) {
   // Clamped with comparisons that send NaN to the lower bound, so the integer conversion below
   // is always defined; NaN is restored at the end.

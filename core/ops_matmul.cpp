@@ -49,8 +49,8 @@ MutableMap<T> rows_of(Tensor<T>& t, int64_t begin, int64_t count) {
 
 // dst += a^H g, dst [k, n], by the row-invariant kernel where it applies. Otherwise by Eigen; for
 // a wider than g (k > n: a weight gradient with more inputs than outputs) as
-// (g^T conj(a))^T, which Eigen runs up to 2x faster and which avoids
-// a shape-and-alignment case (complex [3200, 64]^H [3200, 32]) where a^H g ran at a sixth of
+// (g^T conj(a))^T, which Eigen runs faster and which avoids
+// a shape-and-alignment case (complex [3200, 64]^H [3200, 32]) where a^H g runs far below
 // the GEMM rate.
 template <class T>
 void add_adjoint_product(MutableMap<T> dst, const ConstMap<T>& a, const ConstMap<T>& g) {

@@ -28,7 +28,7 @@ void check_indices(const Index& index, int64_t rows, const char* op, const Shape
 }
 
 // dst[index[k]] += src[k] for rows of length `row`, serially: each element summed over k in
-// order. (Two ways of splitting it were measured slower on two threads than this loop on one:
+// order. (Two ways of splitting it run slower on two threads than this loop does on one:
 // grouping the sources by destination, which makes their reads random, and splitting the
 // columns between threads, which halves the work per source row.)
 template <class T>

@@ -96,7 +96,7 @@ Variable<T> RowChain<T>::run() const {
     weights[s] = detail::row_blocks_of(m.data(), n, depths);
   }
   // Tiles of about 32 KiB of the widest stage's rows (a stage's input and output tiles stay in
-  // L1/L2; at 16 KiB the 32-channel layers of a 3200-node batch ran 4% slower than op by op),
+  // L1/L2; with much smaller tiles the 32-channel layers of a batch are slower than op by op),
   // a multiple of 24 rows: whole tiles of the product kernel's 3, 6, 12 and 24 rows.
   int64_t widest = cols_;
   for (const Stage& s : stages_) widest = std::max(widest, s.cols);

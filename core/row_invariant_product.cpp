@@ -53,7 +53,7 @@ constexpr int64_t kMaxAcrossColumns = 7;
 // c + a b on every lane: a multiply, then an add, never fused (this file is compiled without
 // contraction: -ffp-contract=off, core/CMakeLists.txt), so every build and every lane rounds the
 // same way. It is also the faster form on AMD Zen, whose adders and multipliers are separate pipes
-// (measured: explicit FMA intrinsics ran this kernel at 55-70% of the speed of multiply + add).
+// (explicit FMA intrinsics run this kernel clearly slower than separate multiplies and adds).
 template <class R, class V>
 inline V multiply_add(R a, V b, V c) {
   const V product = a * b;  // its own statement: not fused even where contraction is "on"
@@ -97,7 +97,7 @@ inline void accumulate(V (&acc)[Rows][Vecs], const Operand<R>& p) {
 
 // The first n (< lanes) lanes of v to p: fixed-size copies of a half, a quarter and an eighth of
 // the vector (plain vector and scalar stores). A copy of a run-time size compiles to `rep movs`,
-// whose start-up cost was more than half of a narrow product's time (the 2-complex-wide
+// whose start-up cost would dominate a narrow product's time (the 2-complex-wide
 // neighbour-and-self product of a narrowing layer stores 4 of 8 or 16 lanes per row).
 template <int64_t L, class R>
 inline void copy_lanes(R* dst, const R* src, int64_t n) {
@@ -152,8 +152,8 @@ inline void product_tile(const Operand<R>* ops, int count, int64_t row, R* out, 
 }
 
 // The last `left` (< a full tile) rows as one tile of that many rows: one row at a time would
-// leave the adders waiting on a single chain (a 100-row product spent ~10% of its time on its
-// last 4 rows).
+// leave the adders waiting on a single chain, which in a short product takes a visible share of
+// its time.
 template <class R, size_t Bytes, bool Complex, int64_t Vecs, int64_t Rows = 1>
 inline void product_rest(int64_t left, const Operand<R>* ops, int count, int64_t row, R* out,
                          int64_t ldo, int64_t lanes) {
@@ -237,8 +237,8 @@ inline void packed_rows_tile(const Operand<float>* ops, int count, int64_t row, 
     const float* x = p.x + row * p.ldx;
     const int64_t reals = Complex ? 2 * p.depth : p.depth;
     // The rows of a tile `ahead` rows on, a cache line at a time (from memory, the tile's
-    // column-wise walk over rows `ldx` apart defeats the hardware prefetcher: [100000, 32] x
-    // [32, 2] ran at 80% of the memory bandwidth without this, at 100% with it).
+    // column-wise walk over rows `ldx` apart defeats the hardware prefetcher, and the product
+    // then falls short of the memory bandwidth).
     for (int64_t r = 0; r < prefetch_rows; ++r)
       for (int64_t at = 0; at < reals; at += 16) __builtin_prefetch(x + (ahead + r) * p.ldx + at);
     int64_t at = 0;
@@ -292,11 +292,9 @@ inline void packed_rows_tile(const Operand<float>* ops, int count, int64_t row, 
 // Tiles of 24 rows (six accumulator chains, each two dependent adds a k), then of 4; the last
 // rows (fewer than 4) go to product_columns, whose bits are the same.
 // With `from_memory`, each tile fetches the rows of a tile about 8 KiB of operand rows ahead,
-// for complex products of at least 256 bytes a row only. Measured at 100 000 rows, against no
-// prefetch: complex [32] x [32, 2] 1017 -> 858 us, [16 | 16] x [32, 2] 1234 -> 1055 us,
-// [32 | 32] x [64, 1] 5378 -> 3236 us; but [16] x [16, 2] 414 -> 469 us, and every real shape
-// measured slower (the hardware prefetcher keeps up with those). In cache a 3200-node batch's
-// products ran 9% slower with it.
+// for complex products of at least 256 bytes a row only: such rows, walked down a tile, defeat
+// the hardware prefetcher, which keeps up with narrower complex rows and with every real shape
+// (there the extra loads only cost time, as they do in cache).
 template <bool Complex>
 inline int64_t packed_rows_product(const Operand<float>* ops, int count, int64_t rows, float* out,
                                    int64_t ldo, int64_t lanes, bool from_memory) {
@@ -470,7 +468,7 @@ void adjoint_across_tile(const R* x, int64_t ldx, const R* g, int64_t ldg, int64
       }
       for (int64_t j = 0; j < Cols; ++j) {
         // (u, w) and (w, -u) on every pair of lanes: one broadcast of the pair, one shuffle
-        // (filled lane by lane, they took 32 masked broadcasts a row and doubled the time).
+        // (filled lane by lane, they would take 32 masked broadcasts a row).
         const V gv = broadcast_pair<V>(gr + 2 * j, sequence);
         const V tv = turned_conjugate(gv, sequence);
         for (int64_t v = 0; v < Vecs; ++v) {
@@ -627,7 +625,7 @@ bool add_adjoint_row_product(T* out, int64_t ldo, const T* x, int64_t ldx, int64
   }
   // Column blocks four vectors wide (a block of rows of g is then read in whole cache lines,
   // row after row, once per tile of k: two blocks of two vectors each read every other pair of
-  // lines and ran at half the speed on a 100k-row g from memory), then two, one, and half a
+  // lines, which is slow when g comes from memory), then two, one, and half a
   // vector (a row of g is whole halves).
   for (int64_t j = 0; j < total;) {
     const int64_t left = total - j;

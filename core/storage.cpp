@@ -29,8 +29,8 @@ namespace {
 // Small blocks go straight to operator new (malloc is fast for them); larger ones, rounded up
 // to whole pages, are cached by exact size. The cache is per thread and bounded: by 1 GiB, or
 // by 16 of the largest block it has seen when that is more. A training step on a million nodes
-// frees and reallocates a dozen 256 MB tensors; with a fixed 1 GiB most went back to the system
-// and came back as first-touch page faults, and the step took 2.5x as long.
+// frees and reallocates a dozen 256 MB tensors; with a fixed 1 GiB most would go back to the
+// system and come back as first-touch page faults, which then dominate the step.
 constexpr std::size_t kCacheMinBytes = 16 * 1024;
 constexpr std::size_t kPage = 4096;
 constexpr std::size_t kCacheMaxBytes = std::size_t(1) << 30;

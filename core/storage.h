@@ -23,7 +23,7 @@ void storage_cache_clear();
 
 // Value-initialisation (vector(n), resize(n)) leaves elements uninitialised: Tensor zero-fills
 // explicitly, and Tensor::uninitialized skips the fill for outputs a kernel writes in full (a
-// memset of every op output was 5-10% of a training step). The element types are
+// memset of every op output would be a wasted pass over each of them). The element types are
 // implicit-lifetime types, so the allocation itself creates them.
 template <class T>
 struct CachingAllocator {
