@@ -188,8 +188,8 @@ struct HeadVector<R, 1> {  // one head: the scalar, so the per-head kernels belo
 // m belongs to head m G + l / (L / G).
 
 // H reals into the first lanes of a vector V (the other lanes unspecified). Through registers:
-// a narrow store and a wide reload of it stall on store forwarding, which made a permutation
-// from a narrow vector four times slower than the multiply-adds it fed.
+// a narrow store and a wide reload of it stall on store forwarding, which would make a
+// permutation from a narrow vector slower than the multiply-adds it feeds.
 template <class V, int H, class R>
 inline V load_first_lanes(const R* p) {
   constexpr std::size_t bytes = sizeof(R) * H;
@@ -755,8 +755,8 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
 #if CVGNN_PACKED_HEADS
 // weight_gradient_one_order for rows of M vectors holding G = H / M heads each (packed_head_csr's
 // layout): per slot a_re P + a_im Q over whole vectors, then the lanes of each head summed in
-// log2(L / G) shuffles within the vector, and the H sums written as one vector. The per-head
-// horizontal sums of narrow vectors had been three quarters of the pass.
+// log2(L / G) shuffles within the vector, and the H sums written as one vector. Per-head
+// horizontal sums of narrow vectors would dominate the pass.
 template <class R, class V, int M, int H, class Sink>
 void packed_head_weight_gradient(const Topology& t, const double* row_scale, const cdouble* power,
                                  bool conjugate, const R* g, const R* x, Sink sink) {
@@ -1280,8 +1280,8 @@ void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t hea
 #if CVGNN_GRAPH_VECTORS
 // additive_attention's passes with the H heads of a slot in one vector (H = 1, 2, 4 or 8): lane by
 // lane the arithmetic of the scalar passes above, except that sums over a node's slots run in two
-// halves (so equal to rounding), in a third of their time (the per-head scalar loops were a
-// third of a GAT training step).
+// halves (so equal to rounding), in much less time than the per-head scalar loops (which would be
+// a large share of a GAT training step).
 template <class V>
 inline V lane_max(V a, V b) {  // std::max(a, b) per lane
   return a < b ? b : a;
@@ -1307,7 +1307,7 @@ inline V lane_positive(V x) {
 
 // The passes below run on blocks of nodes through functions whose pointers are parameters (a
 // parallel_for lambda's captures live in memory, and every memcpy store of a vector may alias
-// them, so the captures were reloaded after each store: half the time of the softmax passes).
+// them, so the captures would be reloaded after each store, much of the softmax passes' time).
 
 // True if any lane of a comparison's result is set (a scalar's bool for one head).
 template <class M>
@@ -1712,7 +1712,7 @@ bool with_vector_heads(int64_t heads, F&& f) {
 // attention_aggregate's passes for one head of one channel of order +-1, fused: with one complex
 // value per slot the separate passes (softmax, coefficient table, weighted sum; in the backward
 // the input gradient's table and sum, the head dots, the weight gradient and the sum over
-// outgoing edges) were mostly bookkeeping, and a third of the 2 x 8 GAT model's training step.
+// outgoing edges) were mostly bookkeeping, and a large share of a 2 x 8 GAT training step.
 // Coefficients and sums are rounded as segmented_csr's one-segment path rounds them
 // (SlotCoefficient's w_e rot_e in double, then per slot a x - b swap(x) into one running pair),
 // so the values and grad_x are those of the separate kernels, bit for bit.

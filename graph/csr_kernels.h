@@ -7,7 +7,7 @@
 // range, so a caller can run a kernel on one block of channels (one rotation order, one head) at
 // a time. Complex rows are handled as interleaved real arrays; the complex multiply-add runs on
 // GCC/Clang vector extensions as wide as the target allows (16 bytes, so SSE2 or NEON, without
-// -march flags; 64 with AVX-512), which is ~2x faster than the loop GCC vectorises itself at the
+// -march flags; 64 with AVX-512), which is faster than the loop GCC vectorises itself at the
 // same width and gives bit-identical results. Every lane adds the same terms in edge order, so
 // results do not depend on the vector width, nor on whether a narrow row shares its vectors
 // with the next row (csr_two_rows, for the paper's rows of 1 and 3 channels).

@@ -29,7 +29,7 @@ double wrap_angle(double a) {
   constexpr double pi = std::numbers::pi;
   if (a > -pi && a <= pi) return a;
   // Differences of two angles in [0, 2*pi) need one shift by 2*pi. For |a| in [pi, 4*pi] the
-  // shift is exact (Sterbenz), so this agrees with the exact remainder below, which costs ~10x.
+  // shift is exact (Sterbenz), so this agrees with the exact remainder below, which costs more.
   if (a > pi && a <= 4.0 * pi) {
     const double r = a - 2.0 * pi;
     if (r <= pi) return r;

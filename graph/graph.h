@@ -111,7 +111,7 @@ class Graph {
         std::vector<double> angles = {});
 
   // Which per-edge frame data from_orientations computes. A model reads one kind (the invariant
-  // model the rotations, the real baseline the angles), so building only that saves a third of
+  // model the rotations, the real baseline the angles), so building only that saves much of
   // a graph's construction (nn::GraphModel::frame_parts says which one a model reads).
   enum class FrameParts { kRotations = 1, kAngles = 2, kBoth = 3 };
 
@@ -124,7 +124,7 @@ class Graph {
   // modulus 1 to within kUnitTolerance, else core::Error): rot_ij = u_j conj(u_i), the same bits
   // as from_orientations with u_i = std::polar(1.0, theta_i). For a caller that builds many
   // graphs over the same nodes' orientations (a training minibatch of stored swarm states) and
-  // keeps u: a node's sincos was a third of a rotations-only construction.
+  // keeps u: the per-node sincos is a large part of a rotations-only construction.
   static Graph from_unit_orientations(int64_t num_nodes, EdgeList edges,
                                       std::span<const core::cdouble> units);
 

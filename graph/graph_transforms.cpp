@@ -36,8 +36,8 @@ Graph add_self_loops(const Graph& graph, const Tensor<cdouble>& fill) {
     // The looped graph's CSRs straight from G's: node i's slots are its old ones, then its loop
     // (edge e + i, the largest id), which is the order the Graph constructor's stable counting sort
     // gives; and its frames need no second validation (G's were checked, a loop's are 1 and 0).
-    // Rebuilding and re-checking everything took 1.7 ms on a batch of 32 paper graphs, most of a
-    // GAT layer's forward.
+    // Rebuilding and re-checking everything would cost about as much as a GAT layer's forward on
+    // the same graphs.
     const Topology& t = graph.topology();
     auto topo = std::make_shared<Topology>();
     topo->num_nodes = n;

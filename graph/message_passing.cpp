@@ -142,8 +142,8 @@ Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
         [inv](int64_t r) { return R(inv[r]); }, reals(xv.data()), reals(out.data()), channels,
         2 * channels, order);
   };
-  // Large float graphs only: in the 3200-node batches the rows' exits were predicted anyway (a
-  // graph seen step after step) and the ordered rows' scattered writes cost more (8-14%).
+  // Large float graphs only: in the 3200-node batches the rows' exits are predicted anyway (a
+  // graph seen step after step) and the ordered rows' scattered writes cost more than they save.
   std::shared_ptr<const OrderedCsr> in_ordered, out_ordered;
   if (rounded && t.num_nodes >= OrderedCsr::kMinNodes) {
     in_ordered = graph.memo<OrderedCsr>("rotated_mean.in", [&] {

@@ -27,10 +27,10 @@ std::vector<int64_t> spatial_order(const core::Tensor<double>& positions, double
 // rows holds the same nodes as before, sorted by their number of incoming edges (stable). A
 // kernel's loop over a row's edges then runs the same number of times for row after row, and
 // its exit is predicted. rotated_mean and mean_aggregate already visit the rows of large
-// graphs in such an order (docs/graph.md); a numbering that has it too still makes the
-// 100k-node benchmark graph's invariant 2 x 32 forward 6-8% shorter (its output rows are then
-// written in order). Apply it after spatial_order (the windows keep most of its locality), then
-// build the graph again from the renumbered nodes. Throws core::Error for window < 1.
+// graphs in such an order (docs/graph.md); a numbering that has it too still shortens a large
+// graph's forward (its output rows are then written in order). Apply it after spatial_order
+// (the windows keep most of its locality), then build the graph again from the renumbered
+// nodes. Throws core::Error for window < 1.
 std::vector<int64_t> degree_window_order(const Graph& graph, int64_t window = 1024);
 
 // rows of `t` (any rank >= 1) taken in `order`: out[k] = t[order[k]]. Throws core::Error if an
