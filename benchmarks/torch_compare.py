@@ -290,8 +290,8 @@ def load_params(model_json):
 
 # The machine's peaks: the complex<float> [3200, 64] x [64, 32] GEMM rate of a plain Eigen
 # program and the copy bandwidth (bytes read + written), which `make bench-compare` measures
-# with build/benchmarks/bench_gemm and passes in as --gflops / --bandwidth. These defaults are
-# the development machine's figures (docs/benchmarks.md), for runs without them.
+# with build/benchmarks/bench_gemm and passes in as --gflops / --bandwidth. These defaults, for
+# runs without them, are of the order of the development machine's (benchmarks/results/).
 PEAK_FLOPS = 157e9
 PEAK_BYTES = 30e9
 
@@ -439,8 +439,8 @@ def peak_rss_kib():
 
 
 # glibc's malloc returns freed memory above 128 KiB to the OS, and on a virtual machine the page
-# faults of getting it back dominate a training step (PyTorch's 3x16 batch step: 45 ms instead of
-# 15 ms here). The cvgnn command sets the same with mallopt; both workers run with it.
+# faults of getting it back can dominate a training step and would distort the comparison.
+# The cvgnn command sets the same with mallopt; both workers run with it.
 MALLOC_TUNING = ("glibc.malloc.trim_threshold=1073741824:glibc.malloc.mmap_threshold=33554432:"
                  "glibc.malloc.top_pad=67108864")
 

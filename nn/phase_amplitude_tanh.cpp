@@ -41,9 +41,8 @@ struct ChannelPattern {
 // dependent operations (sqrt, tanh's two polynomials, two divisions: ~100 cycles of latency), and
 // in one loop over the whole computation the out-of-order core holds only about two vectors'
 // chains at a time. Split into stages over kStage elements (|c| for all, then tanh for all, ...)
-// each loop runs kStage / lanes independent short chains side by side: the forward a quarter
-// faster ([3200, 16] and [100000, 32] complex<float>) with every element's operations, and so its
-// bits, unchanged.
+// each loop runs kStage / lanes independent short chains side by side, which the core overlaps,
+// with every element's operations, and so its bits, unchanged.
 constexpr int64_t kStage = 64;
 
 // y = u t s with t = tanh(r + b), r = |c|, s = c / r (sigma(0) = 0), on n <= kStage elements
