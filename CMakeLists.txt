@@ -110,7 +110,7 @@ endfunction()
 function(cvgnn_public_headers layer)
   foreach(header ${ARGN})
     get_filename_component(dir ${header} DIRECTORY)
-    install(FILES ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/${header}
+    install(FILES ${PROJECT_SOURCE_DIR}/${layer}/${header}
             DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/cvgnn/${layer}/${dir})
   endforeach()
 endfunction()

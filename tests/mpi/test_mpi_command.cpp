@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cvgnn/core/file_io.h"
+#include "cvgnn/app/command_parser.h"
 #include "cvgnn/app/distributed_command.h"
 #include "mpi_test.h"
 
