@@ -3,7 +3,7 @@
 #include <memory>
 
 #include "cvgnn/core/ops.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn::core;
 

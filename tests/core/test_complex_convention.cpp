@@ -1,6 +1,6 @@
 // Known values of PyTorch's complex-gradient convention: grad(z) = dL/dRe + i dL/dIm.
 #include "cvgnn/core/ops.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn::core;
 

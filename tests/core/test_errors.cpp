@@ -1,6 +1,6 @@
 // Every kind of bad input to an op throws an Error naming the op and the shapes or index.
 #include "cvgnn/core/ops.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn::core;
 using Catch::Contains;

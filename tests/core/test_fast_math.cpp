@@ -8,7 +8,7 @@
 
 #include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/random.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 namespace {
 

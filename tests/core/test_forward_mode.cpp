@@ -6,7 +6,7 @@
 #include <unsupported/Eigen/AutoDiff>
 
 #include "cvgnn/core/ops.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn::core;
 

@@ -4,7 +4,7 @@
 
 #include "cvgnn/core/gradcheck.h"
 #include "cvgnn/core/ops.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn::core;
 

@@ -10,7 +10,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/row_chain.h"
 #include "cvgnn/core/thread_pool.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

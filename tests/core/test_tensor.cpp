@@ -4,7 +4,7 @@
 
 #include "cvgnn/core/storage.h"
 #include "cvgnn/core/tensor.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn::core;
 

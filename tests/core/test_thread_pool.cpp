@@ -17,7 +17,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/random.h"
 #include "cvgnn/core/thread_pool.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn;
 

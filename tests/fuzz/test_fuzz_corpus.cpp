@@ -6,7 +6,7 @@
 
 #include "cvgnn/fuzz/fuzz_targets.h"
 #include "cvgnn/nn/file_io.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
 using namespace cvgnn;
 namespace fs = std::filesystem;

@@ -11,10 +11,10 @@
 
 #include "cvgnn/core/gradcheck.h"
 #include "cvgnn/graph/graph_transforms.h"
-#include "graph_test_support.h"
+#include "support/graph_support.h"
 
 namespace core = cvgnn::core;
-using namespace cvgnn::graph_testing;
+using namespace cvgnn::testing;
 using Catch::Contains;
 using cvgnn::core::AnyTensor;
 using cvgnn::core::AnyVariable;

@@ -7,9 +7,9 @@
 #include <numbers>
 #include <thread>
 
-#include "graph_test_support.h"
+#include "support/graph_support.h"
 
-using namespace cvgnn::graph_testing;
+using namespace cvgnn::testing;
 using Catch::Contains;
 using cvgnn::core::Error;
 using cvgnn::core::Index;

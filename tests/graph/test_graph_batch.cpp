@@ -8,10 +8,10 @@
 #include <stdexcept>
 
 #include "cvgnn/graph/graph_transforms.h"
-#include "graph_test_support.h"
+#include "support/graph_support.h"
 
 namespace core = cvgnn::core;
-using namespace cvgnn::graph_testing;
+using namespace cvgnn::testing;
 using Catch::Contains;
 using cvgnn::core::Error;
 using cvgnn::core::Index;

@@ -2,9 +2,9 @@
 // multigraphs, hand-computed cases, and errors.
 #include "cvgnn/graph/graph_transforms.h"
 
-#include "graph_test_support.h"
+#include "support/graph_support.h"
 
-using namespace cvgnn::graph_testing;
+using namespace cvgnn::testing;
 using Catch::Contains;
 using cvgnn::graph::add_self_loops;
 using cvgnn::graph::EdgeList;

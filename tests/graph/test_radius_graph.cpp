@@ -8,7 +8,7 @@
 #include <set>
 #include <utility>
 
-#include "test_support.h"
+#include "support/graph_support.h"
 
 using Catch::Contains;
 using cvgnn::core::Error;

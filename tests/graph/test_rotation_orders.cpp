@@ -3,7 +3,7 @@
 #include "cvgnn/graph/rotation_orders.h"
 
 #include "cvgnn/core/error.h"
-#include "test_support.h"
+#include "support/graph_support.h"
 
 using Catch::Contains;
 using cvgnn::core::Error;

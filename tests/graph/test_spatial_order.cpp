@@ -11,7 +11,7 @@
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/radius_graph.h"
-#include "test_support.h"
+#include "support/graph_support.h"
 
 using Catch::Contains;
 using cvgnn::core::cdouble;

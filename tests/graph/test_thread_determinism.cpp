@@ -14,7 +14,7 @@
 #include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/radius_graph.h"
 #include "cvgnn/nn/phase_amplitude_tanh.h"
-#include "graph_test_support.h"
+#include "support/graph_support.h"
 
 using namespace cvgnn;
 using core::cfloat;

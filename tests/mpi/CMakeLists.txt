@@ -17,7 +17,8 @@ find_package(nlohmann_json 3 REQUIRED)
 # cvgnn_add_mpi_test(name "1;2;4" source...): the program under mpirun -n K for each K.
 function(cvgnn_add_mpi_test name ranks)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE cvgnn::cvgnn nlohmann_json::nlohmann_json)
+  # Catch2 for its header only (sim_support.h): these programs have their own main().
+  target_link_libraries(${name} PRIVATE cvgnn::cvgnn nlohmann_json::nlohmann_json Catch2::Catch2)
   target_include_directories(${name} PRIVATE ${CVGNN_TESTS_DIR})
   target_compile_options(${name} PRIVATE -Wall -Wextra)
   foreach(k ${ranks})

@@ -8,7 +8,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/models.h"
 #include "cvgnn/sim/distributed_agents.h"
-#include "mpi_test.h"
+#include "support/mpi_support.h"
 
 using namespace cvgnn;
 
@@ -59,7 +59,7 @@ double check(const nn::GraphModel<R>& model, int64_t n, int64_t in, core::Genera
 }  // namespace
 
 int main() {
-  return mpi_test::run("test_mpi_agents", [] {
+  return cvgnn::testing::run("test_mpi_agents", [] {
     const sim::MpiContext& world = sim::MpiContext::world();
     core::Generator gen(77);  // the same draws on every rank: the same graphs and inputs
     const nn::InvariantGNN<double> invariant(6, 2, gen);

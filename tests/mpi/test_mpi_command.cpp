@@ -7,13 +7,13 @@
 
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/distributed_command.h"
-#include "mpi_test.h"
+#include "support/mpi_support.h"
 
 using namespace cvgnn::sim;
 namespace fs = std::filesystem;
 
 int main(int argc, char** argv) {
-  return cvgnn::mpi_test::run("test_mpi_command", [&] {
+  return cvgnn::testing::run("test_mpi_command", [&] {
     const MpiContext& world = MpiContext::world();
     const fs::path work = argc > 1 ? fs::path(argv[1]) : fs::temp_directory_path() / "mpi_cmd";
     if (world.is_root()) fs::remove_all(work);

@@ -5,12 +5,12 @@
 #include <vector>
 
 #include "cvgnn/core/random.h"
-#include "mpi_test.h"
+#include "support/mpi_support.h"
 
 using cvgnn::sim::MpiContext;
 
 int main() {
-  return cvgnn::mpi_test::run("test_mpi_context", [] {
+  return cvgnn::testing::run("test_mpi_context", [] {
     const MpiContext& world = MpiContext::world();
     const int k = world.size(), me = world.rank();
     MPI_CHECK(cvgnn::sim::mpi_built());

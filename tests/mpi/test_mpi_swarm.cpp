@@ -11,7 +11,7 @@
 
 #include "cvgnn/nn/models.h"
 #include "cvgnn/sim/domain_decomposition.h"
-#include "mpi_test.h"
+#include "support/mpi_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -55,7 +55,7 @@ Decomposition with_empty_ranks(int k) {
 }  // namespace
 
 int main() {
-  return mpi_test::run("test_mpi_swarm", [] {
+  return cvgnn::testing::run("test_mpi_swarm", [] {
     const MpiContext& world = MpiContext::world();
     const int k = world.size();
     SwarmConfig env;

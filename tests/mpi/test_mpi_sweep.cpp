@@ -6,13 +6,13 @@
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/distributed_sweep.h"
 #include "cvgnn/sim/experiments.h"
-#include "mpi_test.h"
+#include "support/mpi_support.h"
 
 using namespace cvgnn::sim;
 namespace fs = std::filesystem;
 
 int main(int argc, char** argv) {
-  return cvgnn::mpi_test::run("test_mpi_sweep", [&] {
+  return cvgnn::testing::run("test_mpi_sweep", [&] {
     const MpiContext& world = MpiContext::world();
     const fs::path work = argc > 1 ? fs::path(argv[1]) : fs::temp_directory_path() / "mpi_sweep";
     SweepOptions o;

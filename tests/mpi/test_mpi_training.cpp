@@ -8,7 +8,7 @@
 
 #include "cvgnn/sim/dagger.h"
 #include "cvgnn/sim/distributed_training.h"
-#include "mpi_test.h"
+#include "support/mpi_support.h"
 
 using namespace cvgnn::sim;
 
@@ -29,7 +29,7 @@ DaggerConfig small_config(const std::string& arch) {
 }  // namespace
 
 int main() {
-  return cvgnn::mpi_test::run("test_mpi_training", [] {
+  return cvgnn::testing::run("test_mpi_training", [] {
     const MpiContext& world = MpiContext::world();
     for (const std::string arch : {"invariant", "baseline"}) {
       DaggerTrainer single(small_config(arch));

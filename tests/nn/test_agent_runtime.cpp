@@ -4,12 +4,12 @@
 #include "cvgnn/nn/agent_runtime.h"
 #include "cvgnn/nn/complex_gat_conv.h"
 #include "cvgnn/nn/complex_gcn_conv.h"
+#include "cvgnn/nn/equivariance.h"
 #include "cvgnn/nn/message_passing.h"
 #include "cvgnn/nn/models.h"
 #include "cvgnn/nn/norm_gate.h"
 #include "cvgnn/nn/sequential.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;
@@ -30,7 +30,7 @@ TEST_CASE("agents exchanging messages reproduce the batched model", "[agents]") 
     auto distributed = nn::run_agents(model, x, g);
     INFO("trial " << trial << ": " << g.num_nodes() << " nodes, " << g.num_edges() << " edges");
     REQUIRE(distributed.shape() == batched.shape());
-    REQUIRE(cvgnn::testing::relative_error(distributed, batched) <= 1e-12);
+    REQUIRE(nn::relative_error(distributed, batched) <= 1e-12);
   }
 }
 
@@ -114,7 +114,7 @@ TEST_CASE("agents run any chain of message-passing layers like the batched model
     auto distributed = nn::run_agents(model, x, g);
     INFO("trial " << trial << ": " << g.num_nodes() << " nodes, " << g.num_edges() << " edges");
     REQUIRE(distributed.shape() == batched.shape());
-    REQUIRE(cvgnn::testing::relative_error(distributed, batched) <= 1e-12);
+    REQUIRE(nn::relative_error(distributed, batched) <= 1e-12);
   }
 }
 
@@ -127,14 +127,15 @@ TEST_CASE("agents run the real baseline like the batched model", "[agents]") {
     NoGradGuard inference;
     auto batched = model.forward(Variable<double>(x), g).value();
     auto distributed = nn::run_agents(model, x, g);
-    REQUIRE(cvgnn::testing::relative_error(distributed, batched) <= 1e-12);
+    REQUIRE(nn::relative_error(distributed, batched) <= 1e-12);
   }
 }
 
 TEST_CASE("a second message from one sender in a round is an error", "[agents][errors]") {
   Generator gen(505);
   nn::InvariantGNN<double> model(8, 2, gen);
-  nn::InvariantAgent<double> agent(model, 0, std::vector<cdouble>(3), {{1, cdouble(1, 0), std::nullopt, {}}});
+  nn::InvariantAgent<double> agent(model, 0, std::vector<cdouble>(3),
+                                   {{1, cdouble(1, 0), std::nullopt, {}}});
   agent.receive_degree(1, 1);
   CHECK_THROWS_WITH(agent.receive_degree(1, 1), Catch::Contains("a second degree from 1"));
   agent.receive(1, std::vector<cdouble>(3));
@@ -154,6 +155,7 @@ TEST_CASE("a second message from one sender in a round is an error", "[agents][e
     nn::ModelSpec spec() const override { return {"opaque", 3, 0, 0, 1, {}}; }
     bool complex_features() const override { return true; }
   } opaque;
-  CHECK_THROWS_WITH(nn::run_agents(opaque, Tensor<cdouble>(Shape{2, 3}), graph::random_graph(2, gen)),
-                    Catch::Contains("not a chain"));
+  CHECK_THROWS_WITH(
+      nn::run_agents(opaque, Tensor<cdouble>(Shape{2, 3}), graph::random_graph(2, gen)),
+      Catch::Contains("not a chain"));
 }

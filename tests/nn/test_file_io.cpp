@@ -10,7 +10,7 @@
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/nn/file_io.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 namespace fs = std::filesystem;

@@ -10,8 +10,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/models.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

@@ -4,14 +4,14 @@
 // activation, and whole InvariantGNNs of every paper size, in double (1e-10 relative) and float
 // (1e-4). The same check must fail for the real baseline and for a complex layer with a bias.
 #include "cvgnn/core/ops.h"
+#include "cvgnn/nn/equivariance.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/models.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;
-using cvgnn::testing::relative_error;
+using cvgnn::nn::relative_error;
 
 namespace {
 

@@ -6,8 +6,7 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/model_file.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

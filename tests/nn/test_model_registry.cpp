@@ -11,7 +11,7 @@
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/nn/model_registry.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

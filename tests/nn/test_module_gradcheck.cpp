@@ -7,7 +7,7 @@
 #include "cvgnn/nn/equivariance.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/models.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

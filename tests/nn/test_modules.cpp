@@ -4,8 +4,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/models.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

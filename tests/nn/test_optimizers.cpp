@@ -5,7 +5,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/full_batch_optimizer.h"
 #include "cvgnn/nn/optimizer.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

@@ -21,8 +21,7 @@
 #include "cvgnn/nn/order_product.h"
 #include "cvgnn/nn/parameter_gradcheck.h"
 #include "cvgnn/nn/sequential.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

@@ -16,7 +16,7 @@
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/checkpoint.h"
 #include "cvgnn/sim/dagger.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;

@@ -12,11 +12,10 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "cli_runner.h"
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/command_line.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -100,8 +99,8 @@ fs::path scratch(const std::string& name) {
   return p;
 }
 
-using Result = cvgnn::sim::testing::CliRun;
-using cvgnn::sim::testing::run_cli;
+using Result = cvgnn::testing::CliRun;
+using cvgnn::testing::run_cli;
 
 nlohmann::json read_json(const fs::path& path) {
   return nlohmann::json::parse(nn::read_file(path.string()));

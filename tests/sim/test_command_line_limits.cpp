@@ -14,10 +14,9 @@
 #include <set>
 #include <sstream>
 
-#include "cli_runner.h"
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/command_line.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -45,11 +44,11 @@ void check_usage_error(const ParsedCommand& p, const std::vector<std::string>& p
   for (const auto& part : parts) CHECK_THAT(p.message, Contains(part));
 }
 
-using Run = cvgnn::sim::testing::CliRun;
+using Run = cvgnn::testing::CliRun;
 
 // The command with `redirect` applied to its stdout; stderr is collected.
 Run run_redirected(const std::string& args, const std::string& redirect) {
-  return cvgnn::sim::testing::run_cli(args, redirect);
+  return cvgnn::testing::run_cli(args, redirect);
 }
 
 fs::path scratch(const std::string& name) {

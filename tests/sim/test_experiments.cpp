@@ -11,7 +11,7 @@
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/command_line.h"
 #include "cvgnn/sim/experiments.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;

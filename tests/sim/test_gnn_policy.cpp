@@ -5,7 +5,7 @@
 #include <filesystem>
 
 #include "cvgnn/sim/gnn_policy.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using Catch::Contains;

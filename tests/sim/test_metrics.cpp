@@ -4,8 +4,7 @@
 #include <cmath>
 #include <limits>
 
-#include "sim_test_helpers.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn::sim;
 using Catch::Contains;

@@ -8,14 +8,13 @@
 
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/sim/frames.h"
-#include "sim_test_helpers.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn::sim;
 namespace graph = cvgnn::graph;
 using Catch::Contains;
-using cvgnn::sim::testing::close;
-using cvgnn::sim::testing::random_state;
+using cvgnn::testing::close;
+using cvgnn::testing::random_state;
 
 namespace {
 

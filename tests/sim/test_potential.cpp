@@ -6,12 +6,11 @@
 
 #include "cvgnn/sim/nominal_controller.h"
 #include "cvgnn/sim/potential_autodiff.h"
-#include "sim_test_helpers.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn::sim;
 using Catch::Contains;
-using cvgnn::sim::testing::close;
+using cvgnn::testing::close;
 
 TEST_CASE("AutoDiff gradient of V equals the closed form", "[sim][potential][property]") {
   CVGNN_PROPERTY_GENERATOR(gen, 101);

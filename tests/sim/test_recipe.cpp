@@ -13,7 +13,7 @@
 #include "cvgnn/sim/experiments.h"
 #include "cvgnn/sim/gnn_policy.h"
 #include "cvgnn/sim/training_recipe.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;

@@ -10,8 +10,7 @@
 #include "cvgnn/nn/model_file.h"
 #include "cvgnn/sim/evaluation.h"
 #include "cvgnn/sim/frames.h"
-#include "sim_test_helpers.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn::sim;
 using Catch::Contains;
@@ -123,8 +122,9 @@ TEST_CASE("policy actions are in agent frames and clipped at u_max", "[sim][roll
   for (size_t t = 0; t < 3; ++t) {
     CHECK(r.saturated[t] == 100);
     for (int64_t i = 0; i < 100; ++i)
-      REQUIRE(testing::close(r.trajectory.actions[t][i],
-                             std::polar(config.u_max, r.trajectory.states[t].thetas[i]), 1e-12));
+      REQUIRE(cvgnn::testing::close(r.trajectory.actions[t][i],
+                                    std::polar(config.u_max, r.trajectory.states[t].thetas[i]),
+                                    1e-12));
   }
   options.clip_policy_actions = false;
   const RolloutResult unclipped = rollout(

@@ -9,7 +9,7 @@
 #include "cvgnn/nn/file_io.h"
 #include "cvgnn/sim/command_line.h"
 #include "cvgnn/sim/rollout_html.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;

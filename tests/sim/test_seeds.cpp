@@ -12,7 +12,7 @@
 #include "cvgnn/sim/command_line.h"
 #include "cvgnn/sim/experiments.h"
 #include "cvgnn/sim/seed_summary.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;

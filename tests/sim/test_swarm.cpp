@@ -7,8 +7,7 @@
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/sim/frames.h"
-#include "sim_test_helpers.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn::sim;
 using Catch::Contains;
@@ -151,7 +150,7 @@ TEST_CASE("step is the zero-order-hold double integrator", "[sim][swarm][propert
   config.num_agents = 10;
   config.sigma_frame = 0.0;
   Swarm swarm(config);
-  SwarmState s = testing::random_state(gen, 10, 3.0);
+  SwarmState s = cvgnn::testing::random_state(gen, 10, 3.0);
   swarm.set_state(s);
   std::vector<cdouble> u(10);
   for (auto& a : u) a = {gen.uniform(-50, 50), gen.uniform(-50, 50)};
@@ -221,12 +220,13 @@ TEST_CASE("wrap_angle and frame conversions", "[sim][frames][property]") {
     REQUIRE(w <= pi);
     REQUIRE(std::abs(std::remainder(w - a, 2 * pi)) < 1e-12);
   }
-  SwarmState s = testing::random_state(gen, 20, 1.0);
+  SwarmState s = cvgnn::testing::random_state(gen, 20, 1.0);
   std::vector<cdouble> local = to_agent_frames(s.velocities, s.thetas);
   std::vector<cdouble> back = to_global_frame(local, s.thetas);
   for (int i = 0; i < 20; ++i) {
-    REQUIRE(testing::close(back[i], s.velocities[i], 1e-14));
-    REQUIRE(testing::close(local[i], std::exp(cdouble(0, -s.thetas[i])) * s.velocities[i], 1e-14));
+    REQUIRE(cvgnn::testing::close(back[i], s.velocities[i], 1e-14));
+    REQUIRE(cvgnn::testing::close(local[i], std::exp(cdouble(0, -s.thetas[i])) * s.velocities[i],
+                                  1e-14));
   }
   CHECK_THROWS_WITH(to_agent_frames(local, std::vector<double>(3)),
                     Contains("20") && Contains("3"));

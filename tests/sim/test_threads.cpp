@@ -15,8 +15,7 @@
 #include "cvgnn/sim/nominal_controller.h"
 #include "cvgnn/sim/observation.h"
 #include "cvgnn/sim/swarm.h"
-#include "sim_test_helpers.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -82,7 +81,7 @@ TEST_CASE("the controller and the features: several blocks, any thread count, an
   CVGNN_PROPERTY_GENERATOR(gen, 7101);
   // 5000 agents (three blocks of 2048) at about 10 neighbours each, some closer than the floor.
   const int64_t n = 5000;
-  const SwarmState state = cvgnn::sim::testing::random_state(gen, n, 40.0, 0.0);
+  const SwarmState state = cvgnn::testing::random_state(gen, n, 40.0, 0.0);
   SwarmConfig config;
   config.num_agents = n;
   config.distance_floor = 0.05;

@@ -8,7 +8,7 @@
 #include "cvgnn/sim/dagger.h"
 #include "cvgnn/sim/evaluation.h"
 #include "cvgnn/sim/gnn_policy.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;

@@ -1,6 +1,7 @@
-// A minimal harness for the tests that run under mpirun (tests/mpi/CMakeLists.txt): CHECK
+// A minimal harness for the tests that run under mpirun (tests/mpi/CMakeLists.txt): MPI_CHECK
 // records a failure with its rank and line, and the exit code of rank 0 says whether any rank
-// failed.
+// failed. These programs have their own main(), not Catch2's; sim_support.h comes along for
+// the shared fixtures (tiny_dagger_config).
 #pragma once
 
 #include <cstdio>
@@ -8,8 +9,9 @@
 #include <functional>
 
 #include "cvgnn/sim/mpi_context.h"
+#include "support/sim_support.h"
 
-namespace cvgnn::mpi_test {
+namespace cvgnn::testing {
 
 inline int& failures() {
   static int count = 0;
@@ -21,7 +23,7 @@ inline int& failures() {
     if (!(condition)) {                                                                       \
       std::fprintf(stderr, "rank %d: %s:%d: CHECK(%s) failed\n",                              \
                    ::cvgnn::sim::MpiContext::world().rank(), __FILE__, __LINE__, #condition); \
-      ++::cvgnn::mpi_test::failures();                                                        \
+      ++::cvgnn::testing::failures();                                                        \
     }                                                                                         \
   } while (0)
 
@@ -43,4 +45,4 @@ inline int run(const char* name, const std::function<void()>& body) {
   return total == 0 ? 0 : 1;
 }
 
-}  // namespace cvgnn::mpi_test
+}  // namespace cvgnn::testing

@@ -1,7 +1,12 @@
-// Helpers shared by the tests: a logged seed for property tests and tolerance checks.
+// Helpers shared by the tests of every layer: a logged seed for property tests, tolerance and
+// bit-identity checks, the thread-count guard and scratch directories. The headers of the
+// layers above (graph_support.h, nn_support.h, sim_support.h) include this one.
 #pragma once
 
 #include <catch2/catch.hpp>
+#include <algorithm>
+#include <cmath>
+#include <complex>
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
@@ -10,6 +15,7 @@
 #include "cvgnn/core/random.h"
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/core/thread_pool.h"
+#include "support/scratch_directory.h"
 
 namespace cvgnn::testing {
 
@@ -29,6 +35,11 @@ int64_t differing_elements(const core::Tensor<T>& a, const core::Tensor<T>& b) {
   for (int64_t i = 0; i < a.numel(); ++i)
     n += std::memcmp(a.data() + i, b.data() + i, sizeof(T)) != 0;
   return n;
+}
+
+// |a - b| <= tol * max(1, |b|).
+inline bool close(std::complex<double> a, std::complex<double> b, double tol = 1e-10) {
+  return std::abs(a - b) <= tol * std::max(1.0, std::abs(b));
 }
 
 // Restores the library's thread count when a test that sets it ends (also on a failed REQUIRE).

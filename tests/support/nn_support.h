@@ -1,4 +1,5 @@
-// Shared pieces of the nn tests: random inputs, frame perturbations and error measures.
+// Shared pieces of the nn tests: random inputs and graph sizes, and the baseline's real-pair
+// layout. Error measures are the library's (nn::relative_error in cvgnn/nn/equivariance.h).
 #pragma once
 
 #include <algorithm>
@@ -8,19 +9,9 @@
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/graph.h"
+#include "support/graph_support.h"
 
 namespace cvgnn::testing {
-
-// max_i |a_i - b_i| / max(max_i |b_i|, floor): the relative error of the invariance checks.
-template <class T>
-double relative_error(const core::Tensor<T>& a, const core::Tensor<T>& b, double floor = 1e-30) {
-  double diff = 0, scale = 0;
-  for (int64_t i = 0; i < a.numel(); ++i) {
-    diff = std::max(diff, double(std::abs(a[i] - b[i])));
-    scale = std::max(scale, double(std::abs(b[i])));
-  }
-  return diff / std::max(scale, floor);
-}
 
 // Complex features [N, C] cast to precision R.
 template <class R>

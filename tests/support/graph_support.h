@@ -12,9 +12,9 @@
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/message_passing.h"
-#include "test_support.h"
+#include "support/core_support.h"
 
-namespace cvgnn::graph_testing {
+namespace cvgnn::testing {
 
 using core::cdouble;
 using core::cfloat;
@@ -154,4 +154,4 @@ Variable<T> unfused_mean_aggregate(const Variable<T>& x, const Graph& g) {
   return graph::scatter_mean(graph::gather(x, g.src()), g.dst(), g.num_nodes());
 }
 
-}  // namespace cvgnn::graph_testing
+}  // namespace cvgnn::testing
