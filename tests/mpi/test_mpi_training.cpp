@@ -13,17 +13,19 @@
 using namespace cvgnn::sim;
 
 namespace {
+// 24 updates on a replay buffer that keeps every transition, at the library's learning rate.
 DaggerConfig small_config(const std::string& arch) {
-  DaggerConfig c;
+  const DaggerConfig defaults;
+  DaggerConfig c = cvgnn::testing::tiny_dagger_config(arch);
   c.env.num_agents = 12;
-  c.arch = arch;
-  c.layers = 2;
-  c.width = 4;
   c.episodes = 3;
   c.steps = 15;
   c.updates_per_episode = 8;
   c.batch_size = 7;  // not a multiple of the rank count: shares of different sizes
+  c.buffer_capacity = defaults.buffer_capacity;
+  c.checkpoint_every = defaults.checkpoint_every;
   c.seed = 5;
+  c.learning_rate = defaults.learning_rate;
   return c;
 }
 }  // namespace

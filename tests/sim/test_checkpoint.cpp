@@ -25,20 +25,15 @@ using json = nlohmann::json;
 
 namespace {
 
+// The tiny configuration with fewer agents, steps and updates: the kill-and-resume tests train
+// it many times.
 DaggerConfig small_config(const std::string& arch = "invariant") {
-  DaggerConfig c;
+  DaggerConfig c = testing::tiny_dagger_config(arch);
   c.env.num_agents = 12;
-  c.arch = arch;
-  c.layers = 2;
-  c.width = 4;
-  c.episodes = 4;
   c.steps = 15;
   c.updates_per_episode = 4;
-  c.batch_size = 4;
   c.buffer_capacity = 40;
-  c.checkpoint_every = 2;
   c.seed = 5;
-  c.learning_rate = 0.02;
   return c;
 }
 

@@ -20,10 +20,12 @@ using Catch::Contains;
 
 namespace {
 
+// Smaller still than the tiny configuration (one episode of one layer of width 2), with the
+// library's learning rate and checkpoint interval: the sweep tests train it over and over.
 DaggerConfig tiny_config(const std::string& arch) {
-  DaggerConfig c;
+  const DaggerConfig defaults;
+  DaggerConfig c = testing::tiny_dagger_config(arch);
   c.env.num_agents = 12;
-  c.arch = arch;
   c.layers = 1;
   c.width = 2;
   c.episodes = 1;
@@ -31,7 +33,9 @@ DaggerConfig tiny_config(const std::string& arch) {
   c.updates_per_episode = 2;
   c.batch_size = 2;
   c.buffer_capacity = 20;
+  c.checkpoint_every = defaults.checkpoint_every;
   c.seed = 5;
+  c.learning_rate = defaults.learning_rate;
   return c;
 }
 

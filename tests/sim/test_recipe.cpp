@@ -22,24 +22,10 @@ using Catch::Contains;
 
 namespace {
 
-DaggerConfig small_config() {
-  DaggerConfig c;
-  c.env.num_agents = 20;
-  c.layers = 2;
-  c.width = 4;
-  c.episodes = 4;
-  c.steps = 20;
-  c.updates_per_episode = 5;
-  c.batch_size = 4;
-  c.buffer_capacity = 50;
-  c.checkpoint_every = 2;
-  c.seed = 3;
-  c.learning_rate = 0.02;
-  return c;
-}
+using testing::tiny_dagger_config;
 
 DaggerConfig recipe_config() {
-  DaggerConfig c = small_config();
+  DaggerConfig c = tiny_dagger_config();
   c.lr_schedule = "cosine";
   c.grad_clip_norm = 0.5;
   c.validate_every = 1;
@@ -112,7 +98,7 @@ TEST_CASE("clipping by global norm bounds the gradient and keeps its direction",
 }
 
 TEST_CASE("the cosine schedule runs from the base rate to its final factor", "[recipe]") {
-  DaggerConfig c = small_config();
+  DaggerConfig c = tiny_dagger_config();
   c.episodes = 5;  // 25 updates: update 13 is half way
   const int64_t total = c.episodes * c.updates_per_episode;
   CHECK(scheduled_learning_rate(c, 7, 0.01) == 0.01);  // constant
@@ -126,7 +112,7 @@ TEST_CASE("the cosine schedule runs from the base rate to its final factor", "[r
 }
 
 TEST_CASE("validation seeds are disjoint from the test seeds", "[recipe]") {
-  DaggerConfig c = small_config();
+  DaggerConfig c = tiny_dagger_config();
   for (const uint64_t seed : validation_seeds(c)) CHECK(seed < kFirstTestSeed);
   CHECK(validation_seeds(c).size() == 5);
   c.validation_first_seed = kFirstTestSeed - 5;
@@ -231,7 +217,7 @@ TEST_CASE("a run with the recipe resumes exactly, its selection included", "[rec
   resumed.save_model(b.string());
   CHECK(nn::read_file(a.string()) == nn::read_file(b.string()));
   // A checkpoint of the run without the recipe is of another configuration.
-  DaggerTrainer plain(small_config());
+  DaggerTrainer plain(tiny_dagger_config());
   CHECK_THROWS_WITH(plain.train(dir.string(), true), Contains("different training configuration"));
   fs::remove_all(dir);
 }

@@ -25,16 +25,15 @@ namespace {
 // Minibatches of 32 graphs of 100 agents (3200 nodes, width 16): every GEMM, aggregation and
 // activation of the forward and backward pass runs in several blocks.
 DaggerConfig split_config(const std::string& arch) {
-  DaggerConfig c;
+  DaggerConfig c = testing::tiny_dagger_config(arch);
   c.env.num_agents = 100;
-  c.arch = arch;
-  c.layers = 2;
   c.width = 16;
   c.episodes = 2;
   c.steps = 16;
   c.updates_per_episode = 3;
   c.batch_size = 32;
   c.buffer_capacity = 64;
+  c.checkpoint_every = DaggerConfig{}.checkpoint_every;
   c.seed = 5;
   c.learning_rate = 0.01;
   return c;

@@ -16,22 +16,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-DaggerConfig small_config(const std::string& arch) {
-  DaggerConfig c;
-  c.env.num_agents = 20;
-  c.arch = arch;
-  c.layers = 2;
-  c.width = 4;
-  c.episodes = 4;
-  c.steps = 20;
-  c.updates_per_episode = 5;
-  c.batch_size = 4;
-  c.buffer_capacity = 50;  // smaller than the transitions of the run: the FIFO drops old ones
-  c.checkpoint_every = 2;
-  c.seed = 3;
-  c.learning_rate = 0.02;  // large enough that Adam's moments visibly shape each step
-  return c;
-}
+using testing::tiny_dagger_config;
 
 fs::path scratch(const std::string& name) {
   fs::path p = fs::temp_directory_path() / ("cvgnn_training_" + name);
@@ -43,11 +28,11 @@ fs::path scratch(const std::string& name) {
 
 TEST_CASE("training is deterministic for a seed and differs across seeds", "[training]") {
   for (const std::string arch : {"invariant", "baseline"}) {
-    DaggerTrainer a(small_config(arch)), b(small_config(arch));
+    DaggerTrainer a(tiny_dagger_config(arch)), b(tiny_dagger_config(arch));
     a.train();
     b.train();
     CHECK(a.flat_parameters() == b.flat_parameters());
-    auto other = small_config(arch);
+    auto other = tiny_dagger_config(arch);
     other.seed = 4;
     DaggerTrainer c(other);
     c.train();
@@ -59,15 +44,15 @@ TEST_CASE("an interrupted and resumed run ends with the same weights as an unint
           "[training]") {
   for (const std::string arch : {"invariant", "baseline"}) {
     const fs::path dir = scratch("resume_" + arch);
-    DaggerTrainer straight(small_config(arch));
+    DaggerTrainer straight(tiny_dagger_config(arch));
     straight.train();
     {
-      DaggerTrainer interrupted(small_config(arch));
+      DaggerTrainer interrupted(tiny_dagger_config(arch));
       interrupted.train_episodes(3, dir.string());  // checkpoint after episode 2, then "killed"
       REQUIRE(interrupted.episodes_done() == 3);
     }
     REQUIRE(fs::exists(dir / "checkpoint.json"));
-    DaggerTrainer resumed(small_config(arch));
+    DaggerTrainer resumed(tiny_dagger_config(arch));
     int64_t first_episode = -1;
     resumed.train(dir.string(), /*resume=*/true, [&](const EpisodeReport& r) {
       if (first_episode < 0) first_episode = r.episode;
@@ -76,7 +61,7 @@ TEST_CASE("an interrupted and resumed run ends with the same weights as an unint
     CHECK(resumed.flat_parameters() == straight.flat_parameters());
 
     // A checkpoint of another configuration is refused.
-    auto other = small_config(arch);
+    auto other = tiny_dagger_config(arch);
     other.learning_rate = 0.5;
     DaggerTrainer mismatched(other);
     CHECK_THROWS_WITH(mismatched.train(dir.string(), true),
@@ -86,7 +71,7 @@ TEST_CASE("an interrupted and resumed run ends with the same weights as an unint
 }
 
 TEST_CASE("the learner improves on the expert's labels", "[training]") {
-  auto c = small_config("invariant");
+  auto c = tiny_dagger_config("invariant");
   c.episodes = 6;
   c.updates_per_episode = 40;
   c.learning_rate = 3e-3;
@@ -100,7 +85,7 @@ TEST_CASE("the learner improves on the expert's labels", "[training]") {
 TEST_CASE("saved models carry their action scale and drive rollouts", "[training]") {
   const fs::path dir = scratch("model");
   fs::create_directories(dir);
-  auto c = small_config("baseline");
+  auto c = tiny_dagger_config("baseline");
   c.action_scale = 7.5;
   DaggerTrainer trainer(c);
   trainer.train();
@@ -123,22 +108,22 @@ TEST_CASE("saved models carry their action scale and drive rollouts", "[training
 }
 
 TEST_CASE("bad training configurations name the field", "[training][errors]") {
-  auto c = small_config("invariant");
+  auto c = tiny_dagger_config("invariant");
   c.arch = "gcn";
   CHECK_THROWS_WITH(DaggerTrainer(c), Catch::Contains("arch"));
-  c = small_config("invariant");
+  c = tiny_dagger_config("invariant");
   c.batch_size = 0;
   CHECK_THROWS_WITH(DaggerTrainer(c), Catch::Contains("batch_size"));
-  c = small_config("invariant");
+  c = tiny_dagger_config("invariant");
   c.optimizer = "rmsprop";
   CHECK_THROWS_WITH(DaggerTrainer(c), Catch::Contains("optimizer"));
-  c = small_config("invariant");
+  c = tiny_dagger_config("invariant");
   c.env.dt = -1;
   CHECK_THROWS(DaggerTrainer(c));
 }
 
 TEST_CASE("the NLopt optimizer option trains too", "[training][nlopt]") {
-  auto c = small_config("invariant");
+  auto c = tiny_dagger_config("invariant");
   c.optimizer = "nlopt:LD_LBFGS";
   c.episodes = 2;
   DaggerTrainer a(c), b(c);
