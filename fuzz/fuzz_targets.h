@@ -5,8 +5,6 @@
 // (tests/fuzz/test_fuzz_corpus.cpp).
 #pragma once
 
-#include <unistd.h>
-
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -28,6 +26,7 @@
 #include "cvgnn/sim/dagger.h"
 #include "cvgnn/sim/experiments.h"
 #include "cvgnn/sim/gnn_policy.h"
+#include "cvgnn/tests/support/scratch_directory.h"
 
 namespace cvgnn::fuzz {
 
@@ -104,7 +103,8 @@ inline sim::DaggerConfig training_record_config() {
 }
 
 // The files a finished sweep model leaves (sim::train_model: <model> and <model>.training.json)
-// for training_record_config(), made once per process in a scratch directory removed at exit.
+// for training_record_config(), made once per process in a scratch directory removed at exit
+// (testing::ScratchDirectory, which needs neither Catch2 nor the tests' include path).
 // The targets below replace one of the two with the input on every call.
 class SweepModelFiles {
  public:
@@ -123,11 +123,7 @@ class SweepModelFiles {
   }
 
  private:
-  SweepModelFiles() {
-    dir_ =
-        std::filesystem::temp_directory_path() / ("cvgnn_fuzz_sweep_" + std::to_string(::getpid()));
-    std::filesystem::remove_all(dir_);
-    std::filesystem::create_directories(dir_);
+  SweepModelFiles() : dir_("fuzz_sweep") {
     sim::TrainJob job;
     job.dagger = training_record_config();
     job.out = (dir_ / "model.json").string();
@@ -138,11 +134,7 @@ class SweepModelFiles {
     model_text = nn::read_file(model_path);
     record_text = nn::read_file(record_path);
   }
-  ~SweepModelFiles() {
-    std::error_code ec;
-    std::filesystem::remove_all(dir_, ec);
-  }
-  std::filesystem::path dir_;
+  testing::ScratchDirectory dir_;
 };
 
 // The training record as the sweep reads it: the input as <model>.training.json beside the

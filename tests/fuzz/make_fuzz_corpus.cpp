@@ -38,8 +38,8 @@ int main(int argc, char** argv) {
   }
   const fs::path root = argv[1];
   const fs::path models = root / "model_file", checkpoints = root / "checkpoint";
-  const fs::path work = fs::temp_directory_path() / "cvgnn_make_fuzz_corpus";
-  fs::remove_all(work);
+  const testing::ScratchDirectory scratch("make_fuzz_corpus");
+  const fs::path work = scratch / "checkpoint";
 
   core::Generator gen(11);
   put(models, "valid_invariant_L1_W2.json",

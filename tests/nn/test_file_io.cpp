@@ -17,8 +17,10 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// An empty directory in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cvgnn_file_io_" + name);
+  static const testing::ScratchDirectory root("file_io");
+  fs::path p = root / name;
   fs::remove_all(p);
   fs::create_directories(p);
   return p;

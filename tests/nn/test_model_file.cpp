@@ -14,8 +14,10 @@ using Catch::Contains;
 
 namespace {
 
+// In this process's scratch directory, removed at exit.
 std::string temp_path(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("cvgnn_test_" + name)).string();
+  static const testing::ScratchDirectory dir("model_file");
+  return (dir / name).string();
 }
 
 template <class R>

@@ -19,8 +19,10 @@ using Catch::Contains;
 
 namespace {
 
+// In this process's scratch directory, removed at exit.
 std::string temp_path(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("cvgnn_registry_" + name)).string();
+  static const testing::ScratchDirectory dir("registry");
+  return (dir / name).string();
 }
 
 std::string edit(const std::string& text, const std::function<void(nlohmann::json&)>& f) {
@@ -235,6 +237,6 @@ TEST_CASE("model files that are not regular files are refused at once", "[model-
   REQUIRE(mkfifo(fifo.c_str(), 0600) == 0);
   CHECK_THROWS_WITH(nn::load_model<float>(fifo), Contains("not a regular file"));
   std::remove(fifo.c_str());
-  CHECK_THROWS_WITH(nn::load_model<float>(std::filesystem::temp_directory_path().string()),
-                    Contains("not a regular file"));
+  const testing::ScratchDirectory dir;
+  CHECK_THROWS_WITH(nn::load_model<float>(dir.path().string()), Contains("not a regular file"));
 }

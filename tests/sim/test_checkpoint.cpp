@@ -37,8 +37,10 @@ DaggerConfig small_config(const std::string& arch = "invariant") {
   return c;
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cvgnn_checkpoint_" + name);
+  static const testing::ScratchDirectory root("checkpoint");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

@@ -2,7 +2,6 @@
 // through the parser (parse_command_line), the runner (run_command) and the built binary.
 #include <sys/stat.h>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -92,9 +91,10 @@ void check_refused(const std::string& line, const std::vector<std::string>& part
   CHECK(p.message.size() < 400);  // readable: no 309-digit bounds
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  // Per process, so concurrent test runs never share a directory.
-  fs::path p = fs::temp_directory_path() / ("cvgnn_cli_" + name + "_" + std::to_string(::getpid()));
+  static const testing::ScratchDirectory root("cli");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

@@ -3,7 +3,6 @@
 // table states; write errors on the outputs are failures; path lengths, optimizer names and
 // seeds are refused at parse time with the flag named.
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <climits>
 #include <cmath>
@@ -51,9 +50,10 @@ Run run_redirected(const std::string& args, const std::string& redirect) {
   return cvgnn::testing::run_cli(args, redirect);
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  fs::path p =
-      fs::temp_directory_path() / ("cvgnn_limits_" + name + "_" + std::to_string(::getpid()));
+  static const testing::ScratchDirectory root("limits");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

@@ -39,10 +39,10 @@ DaggerConfig tiny_config(const std::string& arch) {
   return c;
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  // Per process, so concurrent test runs never share a directory.
-  fs::path p =
-      fs::temp_directory_path() / ("cvgnn_experiments_" + name + "_" + std::to_string(::getpid()));
+  static const testing::ScratchDirectory root("experiments");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

@@ -12,8 +12,8 @@ using Catch::Contains;
 
 TEST_CASE("a policy refuses models whose sizes do not fit the swarm", "[policy][errors]") {
   core::Generator gen(61);
-  const std::string dir = (std::filesystem::temp_directory_path() / "cvgnn_policy").string();
-  std::filesystem::create_directories(dir);
+  const testing::ScratchDirectory scratch;
+  const std::string dir = scratch.path().string();
   struct Case {
     std::unique_ptr<nn::GraphModel<float>> model;
     const char* message;
@@ -37,14 +37,12 @@ TEST_CASE("a policy refuses models whose sizes do not fit the swarm", "[policy][
   nn::save_model(nn::InvariantGNN<float>(8, 2, gen), dir + "/ok.json", {{"action_scale", 10.0}});
   CHECK_NOTHROW(sim::GnnPolicy::load(dir + "/ok.json"));
   CHECK_THROWS_WITH(sim::GnnPolicy(nullptr, 1.0), Contains("no model"));
-  std::filesystem::remove_all(dir);
 }
 
 TEST_CASE("a model file without its action scale is refused as a policy", "[policy][errors]") {
   core::Generator gen(62);
-  const std::string dir =
-      (std::filesystem::temp_directory_path() / "cvgnn_policy_metadata").string();
-  std::filesystem::create_directories(dir);
+  const testing::ScratchDirectory scratch;
+  const std::string dir = scratch.path().string();
   const std::string bare = dir + "/bare.json";
   nn::save_model(nn::InvariantGNN<float>(8, 2, gen), bare);  // no metadata at all
   CHECK_THROWS_WITH(sim::GnnPolicy::load(bare), Contains(bare) && Contains("action_scale") &&
@@ -52,13 +50,12 @@ TEST_CASE("a model file without its action scale is refused as a policy", "[poli
   const std::string other = dir + "/other.json";
   nn::save_model(nn::InvariantGNN<float>(8, 2, gen), other, {{"episodes", 400.0}});
   CHECK_THROWS_WITH(sim::GnnPolicy::load(other), Contains(other) && Contains("action_scale"));
-  std::filesystem::remove_all(dir);
 }
 
 TEST_CASE("an explicit action scale is used as given, the file's otherwise", "[policy]") {
   core::Generator gen(63);
-  const std::string dir = (std::filesystem::temp_directory_path() / "cvgnn_policy_scale").string();
-  std::filesystem::create_directories(dir);
+  const testing::ScratchDirectory scratch;
+  const std::string dir = scratch.path().string();
   const std::string bare = dir + "/bare.json";
   nn::save_model(nn::InvariantGNN<float>(8, 2, gen), bare);
   CHECK(sim::GnnPolicy::load(bare, 10.0).action_scale() == 10.0);
@@ -67,5 +64,4 @@ TEST_CASE("an explicit action scale is used as given, the file's otherwise", "[p
   CHECK(sim::GnnPolicy::load(scaled).action_scale() == 7.0);
   CHECK(sim::GnnPolicy::load(scaled, 3.0).action_scale() == 3.0);
   CHECK_THROWS_WITH(sim::GnnPolicy::load(bare, -1.0), Contains(bare) && Contains("positive"));
-  std::filesystem::remove_all(dir);
 }

@@ -158,7 +158,8 @@ TEST_CASE("model selection saves the weights with the best validation score", "[
   const auto best = std::min_element(scores.begin(), scores.end()) - scores.begin() + 1;
   CHECK(best_reported == best);
   REQUIRE(best < 4);
-  const fs::path path = fs::temp_directory_path() / "cvgnn_recipe_selected.json";
+  const testing::ScratchDirectory scratch;
+  const fs::path path = scratch / "selected.json";
   trainer.save_model(path.string());
   const nn::ModelFile<float> file = nn::load_model_file<float>(path.string());
   CHECK(nn::metadata_number(file.metadata, "selected_episode", -1) == double(best));
@@ -197,8 +198,8 @@ TEST_CASE("a run with the recipe resumes exactly, its selection included", "[rec
   INFO("seed " << c.seed);
   REQUIRE(std::min(scores[0], scores[1]) < std::min(scores[2], scores[3]));
   DaggerTrainer& straight = *straight_run;
-  const fs::path dir = fs::temp_directory_path() / "cvgnn_recipe_resume";
-  fs::remove_all(dir);
+  const testing::ScratchDirectory scratch;
+  const fs::path dir = scratch / "resume";
   {
     DaggerTrainer interrupted(c);
     interrupted.train_episodes(3, dir.string());  // checkpoint after episode 2, then "killed"
@@ -219,5 +220,4 @@ TEST_CASE("a run with the recipe resumes exactly, its selection included", "[rec
   // A checkpoint of the run without the recipe is of another configuration.
   DaggerTrainer plain(tiny_dagger_config());
   CHECK_THROWS_WITH(plain.train(dir.string(), true), Contains("different training configuration"));
-  fs::remove_all(dir);
 }

@@ -2,7 +2,6 @@
 #include "cvgnn/sim/rollout.h"
 
 #include <sys/stat.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
@@ -183,10 +182,8 @@ TEST_CASE("a streamed trajectory CSV equals the in-memory one", "[sim][rollout][
   SwarmConfig config;
   config.num_agents = 20;
   const NominalController expert(config);
-  const fs::path dir =
-      fs::temp_directory_path() / ("cvgnn_rollout_stream_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const cvgnn::testing::ScratchDirectory scratch;
+  const fs::path& dir = scratch.path();
   const std::string in_memory = (dir / "memory.csv").string();
   const std::string streamed = (dir / "streamed.csv").string();
 
@@ -215,15 +212,12 @@ TEST_CASE("a streamed trajectory CSV equals the in-memory one", "[sim][rollout][
   CHECK(light.final_variance == kept.velocity_variance.back());
   CHECK(light.total_near_collisions == kept.total_near_collisions);
   CHECK(kept.final_variance == kept.velocity_variance.back());
-  fs::remove_all(dir);
 }
 
 TEST_CASE("a trajectory writer replaces its file atomically or not at all",
           "[sim][rollout][stream]") {
-  const fs::path dir =
-      fs::temp_directory_path() / ("cvgnn_rollout_atomic_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const cvgnn::testing::ScratchDirectory scratch;
+  const fs::path& dir = scratch.path();
   const std::string path = (dir / "t.csv").string();
   cvgnn::nn::write_file_atomically(path, "old contents\n");
   SwarmConfig config;
@@ -254,7 +248,6 @@ TEST_CASE("a trajectory writer replaces its file atomically or not at all",
   CHECK_THROWS_WITH(TrajectoryCsvWriter(dir.string(), 0.01), Contains("not a regular file"));
   CHECK_THROWS_WITH(TrajectoryCsvWriter((dir / "missing" / "t.csv").string(), 0.01),
                     Contains("cannot create"));
-  fs::remove_all(dir);
 }
 
 TEST_CASE("overflowing velocities are an error naming the step and agent, never an inf",
@@ -281,10 +274,8 @@ TEST_CASE("overflowing velocities are an error naming the step and agent, never 
   a.cost = b.cost = 1e308;
   run.results = {a, b};
   run.summary = summarize(run.results);
-  const fs::path dir =
-      fs::temp_directory_path() / ("cvgnn_rollout_nonfinite_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const cvgnn::testing::ScratchDirectory scratch;
+  const fs::path dir = scratch / "evaluation";
   CHECK_THROWS_WITH(write_evaluation(run, dir.string()), Contains("not finite"));
   CHECK(!fs::exists(dir / "summary.json"));
-  fs::remove_all(dir);
 }

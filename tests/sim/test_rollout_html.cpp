@@ -166,8 +166,9 @@ TEST_CASE("rollout --html and --compare: flags and their checks", "[viewer][cli]
     CHECK_THAT(p.message, Contains(part));
   }
   // A model in the list that does not exist is found before any work.
+  const testing::ScratchDirectory scratch;
   CHECK_THAT(check_paths(parse("rollout --compare nominal,/nonexistent/m.json --html " +
-                               (fs::temp_directory_path() / "cvgnn_unused.html").string())),
+                               (scratch / "unused.html").string())),
              Contains("/nonexistent/m.json"));
   CHECK_THAT(check_paths(parse("rollout --controller nominal --out /tmp/cvgnn_same.x --html "
                                "/tmp/cvgnn_same.x")),
@@ -175,9 +176,8 @@ TEST_CASE("rollout --html and --compare: flags and their checks", "[viewer][cli]
 }
 
 TEST_CASE("cvgnn rollout --html writes the page and the CSV of the same episode", "[viewer][cli]") {
-  const fs::path dir = fs::temp_directory_path() / ("cvgnn_viewer_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const testing::ScratchDirectory scratch;
+  const fs::path& dir = scratch.path();
   const std::string page_path = (dir / "p.html").string(), csv_path = (dir / "t.csv").string();
   const ParsedCommand c = parse(
       "rollout --controller nominal --agents 10 --steps 5 --seed 11 "
@@ -204,5 +204,4 @@ TEST_CASE("cvgnn rollout --html writes the page and the CSV of the same episode"
   }
   CHECK(rows == 6 * 10);
   CHECK(data["runs"][0]["frames"][5][5 * 3].get<double>() == four_digits(x53));
-  fs::remove_all(dir);
 }

@@ -1,6 +1,4 @@
 // Several training seeds per sweep configuration (sim/seed_summary.h, `cvgnn sweep --seeds`).
-#include <unistd.h>
-
 #include <algorithm>
 #include <filesystem>
 #include <iomanip>
@@ -91,8 +89,8 @@ TEST_CASE("seed names: index 0 keeps the single-seed name, seeds count up from t
 
 TEST_CASE("a sweep with 2 seeds trains both and its table matches the per-seed summaries",
           "[seeds][experiments]") {
-  const fs::path dir = fs::temp_directory_path() / ("cvgnn_seeds_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const testing::ScratchDirectory scratch;
+  const fs::path dir = scratch / "sweep";
   SweepOptions o;
   o.out = dir.string();
   o.episodes = 1;
@@ -174,5 +172,4 @@ TEST_CASE("a sweep with 2 seeds trains both and its table matches the per-seed s
   CHECK(single["models"].size() == 2);
   CHECK(single["models"][0]["name"] == "invariant_L1_W2");
   CHECK(single["models"][0]["seed"] == 5);
-  fs::remove_all(dir);
 }

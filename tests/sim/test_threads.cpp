@@ -193,8 +193,8 @@ TEST_CASE("evaluation summaries are bit-identical at 1 and 2 threads", "[threads
   c.episodes = 1;
   DaggerTrainer trainer(c);
   trainer.train();
-  const std::string path =
-      (std::filesystem::temp_directory_path() / "cvgnn_threads_model.json").string();
+  const cvgnn::testing::ScratchDirectory scratch;
+  const std::string path = (scratch / "model.json").string();
   trainer.save_model(path);
   const GnnPolicy policy = GnnPolicy::load(path);
   RolloutOptions options;
@@ -218,7 +218,6 @@ TEST_CASE("evaluation summaries are bit-identical at 1 and 2 threads", "[threads
   const auto nominal_two =
       evaluate_controller("n", c.env, ControllerMode::kCentralized, seeds, options, 2);
   require_same_runs(nominal_one, nominal_two);
-  std::filesystem::remove(path);
 }
 
 TEST_CASE("every subcommand takes a validated --threads", "[threads][cli]") {

@@ -18,8 +18,10 @@ namespace {
 
 using testing::tiny_dagger_config;
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cvgnn_training_" + name);
+  static const testing::ScratchDirectory root("training");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

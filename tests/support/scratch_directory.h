@@ -23,14 +23,16 @@ class ScratchDirectory {
     static std::atomic<unsigned> counter{0};
     char suffix[9];
     std::snprintf(suffix, sizeof suffix, "%08x", static_cast<unsigned>(std::random_device{}()));
-    path_ = std::filesystem::temp_directory_path() /
-            ("cvgnn_" + label + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) +
-             "_" + suffix);
+    path_ =
+        std::filesystem::temp_directory_path() / ("cvgnn_" + label + "_" + std::to_string(owner_) +
+                                                  "_" + std::to_string(counter++) + "_" + suffix);
     // Never take over (and later remove) a directory this object did not create.
     if (!std::filesystem::create_directory(path_))
       throw std::runtime_error("ScratchDirectory: " + path_.string() + " already exists");
   }
   ~ScratchDirectory() {
+    // A forked child that exits normally leaves its parent's directory alone.
+    if (::getpid() != owner_) return;
     std::error_code ec;  // a destructor must not throw; a leftover directory is harmless
     std::filesystem::remove_all(path_, ec);
   }
@@ -42,6 +44,7 @@ class ScratchDirectory {
   std::filesystem::path operator/(const std::filesystem::path& name) const { return path_ / name; }
 
  private:
+  pid_t owner_ = ::getpid();
   std::filesystem::path path_;
 };
 
