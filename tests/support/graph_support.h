@@ -1,6 +1,6 @@
-// Shared by the graph/ tests: random features, naive per-edge reference loops (independent of
-// the CSR), the unfused gather -> multiply -> scatter_mean path built from core ops, and
-// tensor comparison.
+// Shared by the graph tests (and, through nn_support.h, the layers above): random features,
+// naive per-edge reference loops (independent of the CSR), the unfused gather -> multiply ->
+// scatter_mean path built from core ops, and tensor comparison.
 #pragma once
 
 #include <algorithm>
