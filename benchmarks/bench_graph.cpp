@@ -176,8 +176,15 @@ void BM_WeightedRotatedAggregate(benchmark::State& state) {
   }
   state.counters["edges"] = double(e);
 }
+// Heads split the channels, so only the counts that divide them are run.
 BENCHMARK(BM_WeightedRotatedAggregate)
-    ->ArgsProduct({{1, 8, 32}, {0, 1, 4}, {0, 1}, {1, 0}})
+    ->Apply([](benchmark::internal::Benchmark* b) {
+      for (int64_t c : {1, 8, 32})
+        for (int64_t heads : {0, 1, 4})
+          if (heads == 0 || c % heads == 0)
+            for (int64_t bwd : {0, 1})
+              for (int64_t fused : {1, 0}) b->Args({c, heads, bwd, fused});
+    })
     ->ArgNames({"ch", "heads", "bwd", "fused"})
     ->Unit(benchmark::kMicrosecond);
 

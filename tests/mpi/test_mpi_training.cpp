@@ -8,28 +8,30 @@
 
 #include "cvgnn/sim/train/dagger.h"
 #include "cvgnn/sim/distributed/distributed_training.h"
-#include "mpi_test.h"
+#include "support/mpi_support.h"
 
 using namespace cvgnn::sim;
 
 namespace {
+// 24 updates on a replay buffer that keeps every transition, at the library's learning rate.
 DaggerConfig small_config(const std::string& arch) {
-  DaggerConfig c;
+  const DaggerConfig defaults;
+  DaggerConfig c = cvgnn::testing::tiny_dagger_config(arch);
   c.env.num_agents = 12;
-  c.arch = arch;
-  c.layers = 2;
-  c.width = 4;
   c.episodes = 3;
   c.steps = 15;
   c.updates_per_episode = 8;
   c.batch_size = 7;  // not a multiple of the rank count: shares of different sizes
+  c.buffer_capacity = defaults.buffer_capacity;
+  c.checkpoint_every = defaults.checkpoint_every;
   c.seed = 5;
+  c.learning_rate = defaults.learning_rate;
   return c;
 }
 }  // namespace
 
 int main() {
-  return cvgnn::mpi_test::run("test_mpi_training", [] {
+  return cvgnn::testing::run("test_mpi_training", [] {
     const MpiContext& world = MpiContext::world();
     for (const std::string arch : {"invariant", "baseline"}) {
       DaggerTrainer single(small_config(arch));

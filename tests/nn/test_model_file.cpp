@@ -6,8 +6,7 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/io/model_file.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;
@@ -15,8 +14,10 @@ using Catch::Contains;
 
 namespace {
 
+// In this process's scratch directory, removed at exit.
 std::string temp_path(const std::string& name) {
-  return (std::filesystem::temp_directory_path() / ("cvgnn_test_" + name)).string();
+  static const testing::ScratchDirectory dir("model_file");
+  return (dir / name).string();
 }
 
 template <class R>

@@ -7,7 +7,7 @@
 #include "cvgnn/nn/framework/equivariance.h"
 #include "cvgnn/nn/optim/loss.h"
 #include "cvgnn/nn/models/paper_models.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

@@ -21,8 +21,7 @@
 #include "cvgnn/nn/layers/order_product.h"
 #include "cvgnn/nn/framework/parameter_gradcheck.h"
 #include "cvgnn/nn/framework/sequential.h"
-#include "nn_test_support.h"
-#include "test_support.h"
+#include "support/nn_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::core;

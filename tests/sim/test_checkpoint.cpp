@@ -16,7 +16,7 @@
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/sim/train/checkpoint.h"
 #include "cvgnn/sim/train/dagger.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -25,25 +25,22 @@ using json = nlohmann::json;
 
 namespace {
 
+// The tiny configuration with fewer agents, steps and updates: the kill-and-resume tests train
+// it many times.
 DaggerConfig small_config(const std::string& arch = "invariant") {
-  DaggerConfig c;
+  DaggerConfig c = testing::tiny_dagger_config(arch);
   c.env.num_agents = 12;
-  c.arch = arch;
-  c.layers = 2;
-  c.width = 4;
-  c.episodes = 4;
   c.steps = 15;
   c.updates_per_episode = 4;
-  c.batch_size = 4;
   c.buffer_capacity = 40;
-  c.checkpoint_every = 2;
   c.seed = 5;
-  c.learning_rate = 0.02;
   return c;
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  fs::path p = fs::temp_directory_path() / ("cvgnn_checkpoint_" + name);
+  static const testing::ScratchDirectory root("checkpoint");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

@@ -2,7 +2,6 @@
 // through the parser (parse_command_line), the runner (run_command) and the built binary.
 #include <sys/stat.h>
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -12,11 +11,10 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "cli_runner.h"
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/nn/io/model_file.h"
 #include "cvgnn/app/command_line.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -94,15 +92,16 @@ void check_refused(const std::string& line, const std::vector<std::string>& part
   CHECK(p.message.size() < 400);  // readable: no 309-digit bounds
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  // Per process, so concurrent test runs never share a directory.
-  fs::path p = fs::temp_directory_path() / ("cvgnn_cli_" + name + "_" + std::to_string(::getpid()));
+  static const testing::ScratchDirectory root("cli");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }
 
-using Result = cvgnn::sim::testing::CliRun;
-using cvgnn::sim::testing::run_cli;
+using Result = cvgnn::testing::CliRun;
+using cvgnn::testing::run_cli;
 
 nlohmann::json read_json(const fs::path& path) {
   return nlohmann::json::parse(core::read_file(path.string()));

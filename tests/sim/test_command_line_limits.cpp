@@ -3,7 +3,6 @@
 // table states; write errors on the outputs are failures; path lengths, optimizer names and
 // seeds are refused at parse time with the flag named.
 #include <sys/wait.h>
-#include <unistd.h>
 
 #include <climits>
 #include <cmath>
@@ -14,10 +13,9 @@
 #include <set>
 #include <sstream>
 
-#include "cli_runner.h"
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/app/command_line.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -46,16 +44,17 @@ void check_usage_error(const ParsedCommand& p, const std::vector<std::string>& p
   for (const auto& part : parts) CHECK_THAT(p.message, Contains(part));
 }
 
-using Run = cvgnn::sim::testing::CliRun;
+using Run = cvgnn::testing::CliRun;
 
 // The command with `redirect` applied to its stdout; stderr is collected.
 Run run_redirected(const std::string& args, const std::string& redirect) {
-  return cvgnn::sim::testing::run_cli(args, redirect);
+  return cvgnn::testing::run_cli(args, redirect);
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  fs::path p =
-      fs::temp_directory_path() / ("cvgnn_limits_" + name + "_" + std::to_string(::getpid()));
+  static const testing::ScratchDirectory root("limits");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

@@ -1,7 +1,5 @@
 // The application finds its plotting script relative to the program, not through a source path:
 // <bin>/../share/cvgnn/plots.py once installed, <bin>/share/cvgnn/plots.py in the build tree.
-#include <unistd.h>
-
 #include <catch2/catch.hpp>
 #include <cstdlib>
 #include <filesystem>
@@ -10,6 +8,7 @@
 #include <string>
 
 #include "cvgnn/app/demo.h"
+#include "support/scratch_directory.h"
 
 namespace fs = std::filesystem;
 using cvgnn::app::find_plot_script;
@@ -67,5 +66,4 @@ TEST_CASE("an installed cvgnn finds share/cvgnn/plots.py next to bin/", "[app]")
     PlotScriptVariable set("/somewhere/else/plots.py");
     CHECK(find_plot_script(prefix / "bin" / "cvgnn") == "/somewhere/else/plots.py");
   }
-  fs::remove_all(prefix);
 }

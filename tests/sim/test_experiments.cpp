@@ -11,7 +11,7 @@
 #include "cvgnn/nn/io/model_file.h"
 #include "cvgnn/app/command_line.h"
 #include "cvgnn/sim/experiments/experiments.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -21,10 +21,12 @@ using Catch::Contains;
 
 namespace {
 
+// Smaller still than the tiny configuration (one episode of one layer of width 2), with the
+// library's learning rate and checkpoint interval: the sweep tests train it over and over.
 DaggerConfig tiny_config(const std::string& arch) {
-  DaggerConfig c;
+  const DaggerConfig defaults;
+  DaggerConfig c = testing::tiny_dagger_config(arch);
   c.env.num_agents = 12;
-  c.arch = arch;
   c.layers = 1;
   c.width = 2;
   c.episodes = 1;
@@ -32,14 +34,16 @@ DaggerConfig tiny_config(const std::string& arch) {
   c.updates_per_episode = 2;
   c.batch_size = 2;
   c.buffer_capacity = 20;
+  c.checkpoint_every = defaults.checkpoint_every;
   c.seed = 5;
+  c.learning_rate = defaults.learning_rate;
   return c;
 }
 
+// A fresh path in this process's scratch directory (removed at exit).
 fs::path scratch(const std::string& name) {
-  // Per process, so concurrent test runs never share a directory.
-  fs::path p =
-      fs::temp_directory_path() / ("cvgnn_experiments_" + name + "_" + std::to_string(::getpid()));
+  static const testing::ScratchDirectory root("experiments");
+  fs::path p = root / name;
   fs::remove_all(p);
   return p;
 }

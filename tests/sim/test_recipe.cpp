@@ -13,7 +13,7 @@
 #include "cvgnn/sim/experiments/experiments.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/train/training_recipe.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -23,24 +23,10 @@ using Catch::Contains;
 
 namespace {
 
-DaggerConfig small_config() {
-  DaggerConfig c;
-  c.env.num_agents = 20;
-  c.layers = 2;
-  c.width = 4;
-  c.episodes = 4;
-  c.steps = 20;
-  c.updates_per_episode = 5;
-  c.batch_size = 4;
-  c.buffer_capacity = 50;
-  c.checkpoint_every = 2;
-  c.seed = 3;
-  c.learning_rate = 0.02;
-  return c;
-}
+using testing::tiny_dagger_config;
 
 DaggerConfig recipe_config() {
-  DaggerConfig c = small_config();
+  DaggerConfig c = tiny_dagger_config();
   c.lr_schedule = "cosine";
   c.grad_clip_norm = 0.5;
   c.validate_every = 1;
@@ -113,7 +99,7 @@ TEST_CASE("clipping by global norm bounds the gradient and keeps its direction",
 }
 
 TEST_CASE("the cosine schedule runs from the base rate to its final factor", "[recipe]") {
-  DaggerConfig c = small_config();
+  DaggerConfig c = tiny_dagger_config();
   c.episodes = 5;  // 25 updates: update 13 is half way
   const int64_t total = c.episodes * c.updates_per_episode;
   CHECK(scheduled_learning_rate(c, 7, 0.01) == 0.01);  // constant
@@ -127,7 +113,7 @@ TEST_CASE("the cosine schedule runs from the base rate to its final factor", "[r
 }
 
 TEST_CASE("validation seeds are disjoint from the test seeds", "[recipe]") {
-  DaggerConfig c = small_config();
+  DaggerConfig c = tiny_dagger_config();
   for (const uint64_t seed : validation_seeds(c)) CHECK(seed < kFirstTestSeed);
   CHECK(validation_seeds(c).size() == 5);
   c.validation_first_seed = kFirstTestSeed - 5;
@@ -173,7 +159,8 @@ TEST_CASE("model selection saves the weights with the best validation score", "[
   const auto best = std::min_element(scores.begin(), scores.end()) - scores.begin() + 1;
   CHECK(best_reported == best);
   REQUIRE(best < 4);
-  const fs::path path = fs::temp_directory_path() / "cvgnn_recipe_selected.json";
+  const testing::ScratchDirectory scratch;
+  const fs::path path = scratch / "selected.json";
   trainer.save_model(path.string());
   const nn::ModelFile<float> file = nn::load_model_file<float>(path.string());
   CHECK(nn::metadata_number(file.metadata, "selected_episode", -1) == double(best));
@@ -212,8 +199,8 @@ TEST_CASE("a run with the recipe resumes exactly, its selection included", "[rec
   INFO("seed " << c.seed);
   REQUIRE(std::min(scores[0], scores[1]) < std::min(scores[2], scores[3]));
   DaggerTrainer& straight = *straight_run;
-  const fs::path dir = fs::temp_directory_path() / "cvgnn_recipe_resume";
-  fs::remove_all(dir);
+  const testing::ScratchDirectory scratch;
+  const fs::path dir = scratch / "resume";
   {
     DaggerTrainer interrupted(c);
     interrupted.train_episodes(3, dir.string());  // checkpoint after episode 2, then "killed"
@@ -232,7 +219,6 @@ TEST_CASE("a run with the recipe resumes exactly, its selection included", "[rec
   resumed.save_model(b.string());
   CHECK(core::read_file(a.string()) == core::read_file(b.string()));
   // A checkpoint of the run without the recipe is of another configuration.
-  DaggerTrainer plain(small_config());
+  DaggerTrainer plain(tiny_dagger_config());
   CHECK_THROWS_WITH(plain.train(dir.string(), true), Contains("different training configuration"));
-  fs::remove_all(dir);
 }

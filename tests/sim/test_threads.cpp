@@ -15,8 +15,7 @@
 #include "cvgnn/sim/env/nominal_controller.h"
 #include "cvgnn/sim/env/observation.h"
 #include "cvgnn/sim/env/swarm.h"
-#include "sim_test_helpers.h"
-#include "test_support.h"
+#include "support/sim_support.h"
 
 using namespace cvgnn;
 using namespace cvgnn::sim;
@@ -27,16 +26,15 @@ namespace {
 // Minibatches of 32 graphs of 100 agents (3200 nodes, width 16): every GEMM, aggregation and
 // activation of the forward and backward pass runs in several blocks.
 DaggerConfig split_config(const std::string& arch) {
-  DaggerConfig c;
+  DaggerConfig c = testing::tiny_dagger_config(arch);
   c.env.num_agents = 100;
-  c.arch = arch;
-  c.layers = 2;
   c.width = 16;
   c.episodes = 2;
   c.steps = 16;
   c.updates_per_episode = 3;
   c.batch_size = 32;
   c.buffer_capacity = 64;
+  c.checkpoint_every = DaggerConfig{}.checkpoint_every;
   c.seed = 5;
   c.learning_rate = 0.01;
   return c;
@@ -83,7 +81,7 @@ TEST_CASE("the controller and the features: several blocks, any thread count, an
   CVGNN_PROPERTY_GENERATOR(gen, 7101);
   // 5000 agents (three blocks of 2048) at about 10 neighbours each, some closer than the floor.
   const int64_t n = 5000;
-  const SwarmState state = cvgnn::sim::testing::random_state(gen, n, 40.0, 0.0);
+  const SwarmState state = cvgnn::testing::random_state(gen, n, 40.0, 0.0);
   SwarmConfig config;
   config.num_agents = n;
   config.distance_floor = 0.05;
@@ -196,8 +194,8 @@ TEST_CASE("evaluation summaries are bit-identical at 1 and 2 threads", "[threads
   c.episodes = 1;
   DaggerTrainer trainer(c);
   trainer.train();
-  const std::string path =
-      (std::filesystem::temp_directory_path() / "cvgnn_threads_model.json").string();
+  const cvgnn::testing::ScratchDirectory scratch;
+  const std::string path = (scratch / "model.json").string();
   trainer.save_model(path);
   const GnnPolicy policy = GnnPolicy::load(path);
   RolloutOptions options;
@@ -221,7 +219,6 @@ TEST_CASE("evaluation summaries are bit-identical at 1 and 2 threads", "[threads
   const auto nominal_two =
       evaluate_controller("n", c.env, ControllerMode::kCentralized, seeds, options, 2);
   require_same_runs(nominal_one, nominal_two);
-  std::filesystem::remove(path);
 }
 
 TEST_CASE("every subcommand takes a validated --threads", "[threads][cli]") {
