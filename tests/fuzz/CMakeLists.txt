@@ -6,5 +6,5 @@ target_link_libraries(test_fuzz_corpus PRIVATE nlohmann_json::nlohmann_json cvgn
 target_include_directories(test_fuzz_corpus PRIVATE ${PROJECT_SOURCE_DIR}/fuzz)
 add_executable(make_fuzz_corpus make_fuzz_corpus.cpp)
 target_link_libraries(make_fuzz_corpus PRIVATE cvgnn::app nlohmann_json::nlohmann_json)
-target_include_directories(make_fuzz_corpus PRIVATE ${PROJECT_SOURCE_DIR}/fuzz)
+target_include_directories(make_fuzz_corpus PRIVATE ${PROJECT_SOURCE_DIR}/fuzz ${PROJECT_SOURCE_DIR}/tests)
 target_compile_options(make_fuzz_corpus PRIVATE -Wall -Wextra)
