@@ -13,14 +13,11 @@
 
 #include "cvgnn/core/random.h"
 #include "cvgnn/core/tensor.h"
+#include "cvgnn/graph/angle.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/rotation_orders.h"
 
 namespace cvgnn::graph {
-
-// The angle congruent to `a` modulo 2*pi in (-pi, pi] (pi being std::numbers::pi); NaN for
-// non-finite input.
-double wrap_angle(double a);
 
 // g'_i = exp(-i delta_i) * g_i for every row i of a complex tensor [N, ...]; delta has N entries.
 template <class T>

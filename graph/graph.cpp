@@ -8,7 +8,7 @@
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/graph/csr_kernels.h"
-#include "cvgnn/graph/frames.h"
+#include "cvgnn/graph/angle.h"
 
 namespace cvgnn::graph {
 

@@ -7,7 +7,7 @@
 #   distributed/  MPI: the context, distributed sweeps, training, evaluation, agents and the
 #                 domain-decomposed swarm
 target_sources(cvgnn_sim PRIVATE
-  env/swarm_config.cpp env/frames.cpp env/swarm.cpp env/potential.cpp env/nominal_controller.cpp
+  env/swarm_config.cpp env/frames.cpp env/swarm.cpp env/potential.cpp env/potential_autodiff.cpp env/nominal_controller.cpp
   env/observation.cpp env/metrics.cpp
   eval/rollout.cpp eval/evaluation.cpp eval/gnn_policy.cpp eval/rollout_html.cpp
   train/dagger_config.cpp train/dagger.cpp train/checkpoint.cpp train/training_recipe.cpp
@@ -21,7 +21,7 @@ cvgnn_public_headers(sim
   env/nominal_controller.h env/observation.h env/metrics.h
   eval/rollout.h eval/evaluation.h eval/gnn_policy.h eval/rollout_html.h
   train/dagger_config.h train/dagger.h train/checkpoint.h train/training_recipe.h
-  experiments/experiments.h experiments/seed_summary.h
+  experiments/experiments.h experiments/seed_summary.h experiments/sweep_job_source.h
   distributed/mpi_context.h distributed/distributed_sweep.h distributed/distributed_training.h
   distributed/distributed_evaluation.h distributed/distributed_agents.h
   distributed/domain_decomposition.h)

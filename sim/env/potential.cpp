@@ -4,7 +4,6 @@
 #include <utility>
 
 #include "cvgnn/core/error.h"
-#include "cvgnn/sim/env/potential_autodiff.h"
 
 namespace cvgnn::sim {
 
@@ -30,10 +29,6 @@ void Potential::gradient(std::span<const cdouble> r, std::span<cdouble> out) con
     throw core::Error("Potential::gradient: " + std::to_string(r.size()) + " inputs but " +
                       std::to_string(out.size()) + " outputs");
   gradient_(r, out);
-}
-
-Potential flocking_potential() {
-  return make_potential("flocking", FlockingPotential{});
 }
 
 }  // namespace cvgnn::sim

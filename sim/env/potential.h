@@ -49,7 +49,7 @@ class Potential {
   Gradient gradient_;
 };
 
-// FlockingPotential with its AutoDiff gradient: the controller's default.
+// FlockingPotential with its AutoDiff gradient (potential_autodiff.cpp): the controller's default.
 Potential flocking_potential();
 
 }  // namespace cvgnn::sim

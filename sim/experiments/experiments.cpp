@@ -16,7 +16,7 @@
 
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/io/model_file.h"
-#include "cvgnn/sim/distributed/distributed_sweep.h"
+#include "cvgnn/sim/experiments/sweep_job_source.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/experiments/seed_summary.h"

@@ -14,7 +14,7 @@
 
 namespace cvgnn::sim {
 
-class SweepJobSource;  // distributed_sweep.h
+class SweepJobSource;  // sweep_job_source.h
 
 // kFirstTestSeed (test episodes: seeds 1000000, 1000001, ...) is in dagger.h.
 
@@ -87,7 +87,8 @@ struct SweepOptions {
   // not the invariant model's: docs/results.md); 0 means base.learning_rate for both.
   double baseline_learning_rate = 0.0;
   int threads = 2;  // evaluation threads (episodes side by side)
-  // Where the training jobs come from (distributed_sweep.h: over MPI ranks); empty: all here.
+  // Where the training jobs come from (sweep_job_source.h; distributed_sweep.h: over MPI
+  // ranks); empty: all here.
   std::shared_ptr<SweepJobSource> job_source;
 };
 // Trains (or reuses) every model (every configuration with `seeds` seeds), evaluates all of them

@@ -27,3 +27,11 @@ add_test(NAME layering
     -P ${CMAKE_CURRENT_SOURCE_DIR}/check_layering.cmake)
 # It runs the build system on this tree; nothing else may at the same time.
 set_tests_properties(layering PROPERTIES RESOURCE_LOCK build_tree TIMEOUT 600)
+
+# What include roots cannot enforce: the order of sim/'s subsystems, and no two files of the
+# library including each other (check_includes.py).
+find_program(CVGNN_LAYERING_PYTHON python3 HINTS /usr/bin)
+if(CVGNN_LAYERING_PYTHON)
+  add_test(NAME include_order
+    COMMAND ${CVGNN_LAYERING_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/check_includes.py ${PROJECT_SOURCE_DIR})
+endif()
