@@ -16,7 +16,7 @@
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/fast_math.h"
-#include "cvgnn/graph/csr_kernels.h"
+#include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/message_passing.h"
 
 #if defined(__AVX__)

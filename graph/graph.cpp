@@ -7,7 +7,7 @@
 #include <string>
 
 #include "cvgnn/core/error.h"
-#include "cvgnn/graph/csr_kernels.h"
+#include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/frames.h"
 
 namespace cvgnn::graph {

@@ -10,7 +10,7 @@
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/csr_kernels.h"
+#include "cvgnn/graph/detail/csr_kernels.h"
 
 namespace cvgnn::graph {
 
