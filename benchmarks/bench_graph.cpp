@@ -8,11 +8,13 @@
 
 #include "benchmark_graphs.h"
 #include "cvgnn/core/core.h"
-#include "cvgnn/graph/aggregations.h"
+#include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/extremes.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/graph_batch.h"
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 
 using namespace cvgnn::core;
 using cvgnn::graph::EdgeList;

@@ -11,7 +11,7 @@
 
 #include "benchmark_graphs.h"
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/loss.h"
 #include "cvgnn/nn/models.h"

@@ -9,8 +9,8 @@
 // this); a geometric attribute measured in j's frame is brought into i's by rot_ij^k first.
 //
 // Everything is validated once, at construction, and then immutable: copies of a Graph share
-// their data, and the aggregation kernels (message_passing.h) keep it alive from their backward
-// closures through the same shared pointers, so a graph costs nothing per op.
+// their data, and the graph ops (scatter.h, rotated_aggregation.h, ...) keep it alive from their
+// backward closures through the same shared pointers, so a graph costs nothing per op.
 #pragma once
 
 #include <complex>

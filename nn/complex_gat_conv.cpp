@@ -6,9 +6,7 @@
 
 #include "cvgnn/core/fast_math.h"
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/aggregations.h"
 #include "cvgnn/graph/graph_transforms.h"
-#include "cvgnn/graph/message_passing.h"
 
 namespace cvgnn::nn {
 

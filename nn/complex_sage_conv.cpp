@@ -1,7 +1,6 @@
 #include "cvgnn/nn/complex_sage_conv.h"
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/message_passing.h"
 #include "cvgnn/nn/aggregation_order.h"
 
 namespace cvgnn::nn {

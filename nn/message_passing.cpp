@@ -3,8 +3,10 @@
 #include <cmath>
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/aggregations.h"
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/extremes.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 
 namespace cvgnn::nn {
 

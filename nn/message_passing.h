@@ -29,8 +29,8 @@
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/rotation_orders.h"
+#include "cvgnn/graph/scatter.h"
 #include "cvgnn/nn/graph_model.h"
 
 namespace cvgnn::nn {

@@ -1,7 +1,7 @@
 #include "cvgnn/nn/sage_conv.h"
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/init.h"
 

@@ -11,8 +11,8 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/graph_batch.h"
-#include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/radius_graph.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/nn.h"
 
 using namespace cvgnn;

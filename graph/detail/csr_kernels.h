@@ -1,5 +1,5 @@
-// Internal (not installed): the CSR streaming kernels behind the fused aggregations of
-// message_passing.cpp and aggregations.cpp.
+// Internal (not installed): the CSR streaming kernels behind the fused graph ops of graph/
+// (scatter.cpp, rotated_aggregation.cpp, attention.cpp, ...), and their row checks.
 //
 // A kernel computes, for one output row and a column range of `len` reals,
 //   out[c] = s * sum_{k in [begin, end)} term(k, in_row(other[k])[c]),
@@ -70,7 +70,7 @@ void for_row_blocks(int64_t rows, int64_t len, F&& f) {
 }
 
 // The output row of CSR position i: rows[i] for a CSR stored in another order than its rows'
-// (OrderedCsr, graph/message_passing.cpp), i itself otherwise.
+// (OrderedCsr, graph/rotated_aggregation.cpp), i itself otherwise.
 struct RowOrder {
   const int64_t* rows = nullptr;
   int64_t operator()(int64_t i) const { return rows ? rows[i] : i; }

@@ -11,7 +11,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/scatter.h"
 #include "test_support.h"
 
 namespace cvgnn::graph_testing {

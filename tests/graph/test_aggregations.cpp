@@ -3,7 +3,10 @@
 // edges (values and gradients) on many random multigraphs (empty graphs, isolated nodes,
 // multi-edges, self loops), gradcheck of each, the fast paths against the paper's kernels, and
 // every error path.
-#include "cvgnn/graph/aggregations.h"
+#include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/extremes.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 
 #include <array>
 #include <limits>

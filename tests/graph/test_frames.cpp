@@ -10,6 +10,8 @@
 #include <utility>
 
 #include "cvgnn/core/gradcheck.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 #include "graph_test_support.h"
 
 namespace core = cvgnn::core;

@@ -8,6 +8,8 @@
 #include <stdexcept>
 
 #include "cvgnn/graph/graph_transforms.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 #include "graph_test_support.h"
 
 namespace core = cvgnn::core;

@@ -1,7 +1,8 @@
 // Message-passing primitives: values and gradients against naive per-edge loops on many random
 // multigraphs (0..200 nodes, multi-edges, self loops, isolated nodes), gradcheck of every op,
 // the fused aggregations against the unfused core-op path, and every error path.
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 
 #include <cstring>
 #include <functional>

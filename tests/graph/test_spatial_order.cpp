@@ -9,8 +9,8 @@
 #include <numeric>
 
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/radius_graph.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "test_support.h"
 
 using Catch::Contains;

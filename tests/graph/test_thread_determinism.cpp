@@ -9,10 +9,12 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/thread_pool.h"
-#include "cvgnn/graph/aggregations.h"
+#include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/extremes.h"
 #include "cvgnn/graph/frames.h"
-#include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/radius_graph.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 #include "cvgnn/nn/phase_amplitude_tanh.h"
 #include "graph_test_support.h"
 

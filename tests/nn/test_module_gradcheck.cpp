@@ -2,7 +2,7 @@
 #include "cvgnn/core/gradcheck.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/frames.h"
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/equivariance.h"
 #include "cvgnn/nn/loss.h"

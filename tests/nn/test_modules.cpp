@@ -2,6 +2,7 @@
 #include <cstring>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/aggregation_order.h"
 #include "cvgnn/nn/models.h"
 #include "nn_test_support.h"

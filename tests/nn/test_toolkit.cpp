@@ -9,6 +9,8 @@
 #include "cvgnn/core/gradcheck.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/frames.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 #include "cvgnn/nn/agent_runtime.h"
 #include "cvgnn/nn/complex_gat_conv.h"
 #include "cvgnn/nn/complex_gcn_conv.h"

@@ -12,6 +12,7 @@
 // 4. Training with Adam until the loss is below a stated bound; save, load_model, per-agent run.
 #include <cvgnn/core/core.h>
 #include <cvgnn/graph/frames.h>
+#include <cvgnn/graph/rotated_aggregation.h>
 #include <cvgnn/nn/nn.h>
 
 #include <cstdio>

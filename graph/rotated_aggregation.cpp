@@ -1,34 +1,53 @@
-// Kernels of the message-passing primitives. The fused aggregations stream a CSR: for each
-// output row, a short list of (input row, weight) pairs (csr_kernels.h).
-#include "cvgnn/graph/message_passing.h"
+// Kernels of the rotated aggregations (rotated_aggregation.h). rotated_mean and mean_aggregate
+// stream a CSR: for each output row, a short list of (input row, weight) pairs (csr_kernels.h).
+// rotated_aggregate's general case runs the segment kernels of rotated_kernels.h and, for its
+// weights, rotated_weight_gradient.h.
+#include "cvgnn/graph/rotated_aggregation.h"
 
 #include <algorithm>
-#include <cstring>
+#include <complex>
+#include <cstdint>
+#include <memory>
 #include <string>
+#include <string_view>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 #include "cvgnn/core/error.h"
-#include "cvgnn/core/ops.h"
 #include "cvgnn/graph/detail/csr_kernels.h"
+#include "cvgnn/graph/detail/edge_slots.h"
+#include "cvgnn/graph/detail/rotated_kernels.h"
+#include "cvgnn/graph/detail/rotated_weight_gradient.h"
 
 namespace cvgnn::graph {
 
 namespace {
 
+using core::cdouble;
 using core::Error;
 using core::Node;
 using core::Shape;
 using core::Tensor;
 using core::Variable;
-
-using detail::check_index;
+using detail::aggregate_input_gradient;
+using detail::aggregate_rows;
+using detail::check_node_features;
+using detail::check_orders_dtype;
+using detail::check_orders_fit;
 using detail::check_rows;
+using detail::coefficient_table;
 using detail::csr_complex_weighted;
 using detail::csr_real_weighted;
 using detail::kLanes;
+using detail::make_plan;
+using detail::Plan;
 using detail::reals;
 using detail::row_size;
+using detail::Segment;
+using detail::UnitScale;
+using detail::uses_coefficient_table;
+using detail::weight_gradient;
 
 // A CSR with its rows stored in the order the kernels visit them: windows of kWindow rows, each
 // window's rows by their number of slots (a counting sort, so stable). Consecutive rows then
@@ -70,50 +89,83 @@ struct OrderedCsr {
   }
 };
 
-}  // namespace
+// The coefficient tables (segmented_csr's one-segment path) of weights that are a constant of
+// the graph, from Graph::memo under `key`: built on first use exactly as segmented_csr builds
+// them per call, so the same bits. Both null when there is no key or the plan has no table.
+template <class R>
+struct CachedTables {
+  std::shared_ptr<const core::Storage<R>> in, out;
+};
 
 template <class T>
-Variable<T> gather(const Variable<T>& x, const core::Index& index) {
-  return core::index_select(x, index);
-}
-
-template <class T>
-Variable<T> scatter_sum(const Variable<T>& src, const core::Index& index, int64_t num_nodes) {
-  const Tensor<T>& s = src.value();
-  check_rows(s.shape(), index.size(), "scatter_sum", "src");
-  check_index(index, num_nodes, "scatter_sum");
-  // index_add into zeros: the same sums (each node's rows in index order), and its backward, a
-  // gather, is scatter_sum's.
-  return core::index_add(Variable<T>(Tensor<T>(s.shape().with_dim(0, num_nodes))), index, src);
-}
-
-template <class T>
-Variable<T> scatter_mean(const Variable<T>& src, const core::Index& index, int64_t num_nodes) {
+CachedTables<core::real_t<T>> cached_tables(const Graph& graph, const Plan& plan, bool mean,
+                                            const core::real_t<T>* w, std::string_view key) {
   using R = core::real_t<T>;
-  const Tensor<T>& s = src.value();
-  check_rows(s.shape(), index.size(), "scatter_mean", "src");
-  check_index(index, num_nodes, "scatter_mean");
-  auto count = std::make_shared<std::vector<R>>(num_nodes, R(0));
-  for (int64_t k = 0, e = index.size(); k < e; ++k) (*count)[index.data()[k]] += R(1);
-  for (R& c : *count) c = std::max(c, R(1));  // now the divisor
-  const Variable<T> sum =
-      core::index_add(Variable<T>(Tensor<T>(s.shape().with_dim(0, num_nodes))), index, src);
-  // Each node's row divided by its divisor; the backward divides the incoming rows the same way
-  // (the sum's backward then gathers them to the sources).
-  const int64_t row = row_size(s.shape());
-  const auto divide_rows = [row, count](const Tensor<T>& in) {
-    auto out = Tensor<T>::uninitialized(in.shape());
-    detail::for_row_blocks(int64_t(count->size()), row, [&](int64_t first, int64_t last) {
-      for (int64_t i = first; i < last; ++i)
-        for (int64_t c = 0; c < row; ++c) out[i * row + c] = in[i * row + c] / (*count)[i];
-    });
-    return out;
-  };
-  Node<T>* ps = sum.node();
-  return core::make_result<T>(
-      divide_rows(sum.value()),
-      [ps, divide_rows](Node<T>& self) { core::send_grad(ps, divide_rows(self.grad)); }, sum);
+  using Table = core::Storage<R>;
+  CachedTables<R> tables;
+  if (key.empty() || !uses_coefficient_table<T>(plan)) return tables;
+  const Topology& t = graph.topology();
+  const Segment& seg = plan.segments[0];
+  const std::string base = std::string(key) + ".cvgnn.coefficients.order" +
+                           std::to_string(seg.order) + (sizeof(R) == 4 ? ".f32" : ".f64");
+  tables.in = graph.memo<Table>(base + ".in", [&] {
+    return coefficient_table<R>(seg, false, t.num_edges(), t.in_edge.data(), w, UnitScale{});
+  });
+  tables.out = graph.memo<Table>(base + (mean ? ".out.mean" : ".out.sum"), [&] {
+    const double* inv = t.inv_in_count.data();
+    const int64_t* out_dst = t.out_dst.data();
+    if (mean)
+      return coefficient_table<R>(seg, true, t.num_edges(), t.out_edge.data(), w,
+                                  [inv, out_dst](int64_t k) { return inv[out_dst[k]]; });
+    return coefficient_table<R>(seg, true, t.num_edges(), t.out_edge.data(), w, UnitScale{});
+  });
+  return tables;
 }
+
+template <class T, bool kWeighted>
+Variable<T> rotated_aggregate_general(const Variable<T>& x, const Graph& graph,
+                                      std::shared_ptr<Plan> plan, Reduction reduction,
+                                      const Variable<core::real_t<T>>& weights,
+                                      std::string_view constant_weights_key = {}) {
+  using R = core::real_t<T>;
+  const Tensor<T>& xv = x.value();
+  const int64_t channels = row_size(xv.shape());
+  const bool mean = reduction == Reduction::kMean;
+  const R* wv = kWeighted ? weights.value().data() : nullptr;
+  CachedTables<R> tables;
+  if constexpr (kWeighted) tables = cached_tables<T>(graph, *plan, mean, wv, constant_weights_key);
+  auto out = Tensor<T>::uninitialized(xv.shape());
+  aggregate_rows<T, kWeighted>(*plan, graph.topology(), mean, wv, xv.data(), out.data(), channels,
+                               tables.in ? tables.in->data() : nullptr);
+  Node<T>* px = x.node();
+  Node<R>* pw = kWeighted ? weights.node() : nullptr;
+  auto backward = [px, pw, plan = std::move(plan), topo = graph.topology_ptr(),
+                   frames = graph.edge_frames_ptr(), mean, channels,
+                   out_table = std::move(tables.out)](Node<T>& self) {
+    const Topology& t = *topo;
+    const R* w = kWeighted ? pw->value.data() : nullptr;
+    if (px->requires_grad) {
+      auto g = Tensor<T>::uninitialized(px->value.shape());
+      aggregate_input_gradient<T, kWeighted>(*plan, t, mean, w, self.grad.data(), g.data(),
+                                             channels, out_table ? out_table->data() : nullptr);
+      core::send_grad(px, std::move(g));
+    }
+    if constexpr (kWeighted) {
+      if (pw->requires_grad) {
+        auto gw = Tensor<R>::uninitialized(pw->value.shape());
+        weight_gradient<T>(*plan, t, mean ? t.inv_in_count.data() : nullptr, self.grad.data(),
+                           px->value.data(), gw.data(), channels);
+        core::send_grad(pw, std::move(gw));
+      }
+    }
+  };
+  if constexpr (kWeighted)
+    return core::make_result<T>(std::move(out), std::move(backward), x, weights);
+  else
+    return core::make_result<T>(std::move(out), std::move(backward), x);
+}
+
+}  // namespace
 
 template <class T>
 Variable<T> rotated_mean(const Variable<T>& x, const Graph& graph) {
@@ -230,44 +282,83 @@ Variable<T> mean_aggregate(const Variable<T>& x, const Graph& graph) {
 }
 
 template <class T>
-Variable<T> edge_mean(const Variable<T>& edge_values, const Graph& graph) {
-  using R = core::real_t<T>;
+Variable<T> rotated_aggregate(const Variable<T>& x, const Graph& graph,
+                              const RotationOrders& orders, Reduction reduction,
+                              const Variable<core::real_t<T>>& edge_weights,
+                              std::string_view constant_weights_key) {
+  const char* op = "rotated_aggregate";
+  const Tensor<T>& xv = x.value();
+  const int64_t channels = check_node_features(xv, graph, orders, op);
+  const bool mean = reduction == Reduction::kMean;
+  if (!constant_weights_key.empty() && (!edge_weights.defined() || edge_weights.requires_grad()))
+    throw Error(std::string(op) + ": constant_weights_key \"" + std::string(constant_weights_key) +
+                "\" names weights that are a constant of the graph, but the edge_weights " +
+                (edge_weights.defined() ? "require grad" : "are undefined"));
+  if (!edge_weights.defined()) {
+    if constexpr (core::is_complex_v<T>)
+      if (mean && orders.is_uniform(1)) return rotated_mean(x, graph);
+    if (mean && orders.is_invariant()) return mean_aggregate(x, graph);
+    return rotated_aggregate_general<T, false>(x, graph, make_plan(orders, 1, graph), reduction,
+                                               edge_weights);
+  }
+  const Shape& ws = edge_weights.shape();
+  if ((ws.rank() != 1 && ws.rank() != 2) || ws[0] != graph.num_edges())
+    throw Error(std::string(op) + ": edge_weights of shape " + ws.to_string() + " must be [" +
+                std::to_string(graph.num_edges()) + ", H] (one row per edge)");
+  const int64_t heads = ws.rank() == 2 ? ws[1] : 1;
+  if (heads < 1 || channels % heads != 0)
+    throw Error(std::string(op) + ": edge_weights has " + std::to_string(heads) +
+                " heads, which must divide the " + std::to_string(channels) + " channels of x");
+  return rotated_aggregate_general<T, true>(x, graph, make_plan(orders, heads, graph), reduction,
+                                            edge_weights, constant_weights_key);
+}
+
+template <class T>
+Variable<T> rotate_edges(const Variable<T>& edge_values, const Graph& graph,
+                         const RotationOrders& orders) {
+  const char* op = "rotate_edges";
   const Tensor<T>& ev = edge_values.value();
-  check_rows(ev.shape(), graph.num_edges(), "edge_mean", "edge_values");
-  const int64_t len = kLanes<T> * row_size(ev.shape());
-  const Topology& t = graph.topology();
-  auto out = Tensor<T>::uninitialized(ev.shape().with_dim(0, t.num_nodes));
-  const double* inv = t.inv_in_count.data();
-  csr_real_weighted<R>(
-      t.num_nodes, t.in_ptr.data(), t.in_edge.data(), [](int64_t) { return R(1); },
-      [inv](int64_t r) { return R(inv[r]); }, reals(ev.data()), reals(out.data()), len);
+  check_rows(ev.shape(), graph.num_edges(), op, "edge_values");
+  const int64_t channels = row_size(ev.shape());
+  check_orders_fit(orders, channels, op, "edge_values");
+  check_orders_dtype<T>(orders, graph, op);
+  // y[e, c] = a_e * v[e, c] per block, a_e = rot_e^k (conj'd for the gradient).
+  auto rotate = [orders, channels](const Tensor<T>& v, const std::vector<cdouble>& rot,
+                                   bool conjugate) {
+    static_cast<void>(channels);  // unused for real T (orders are then all 0)
+    Tensor<T> out = v;
+    if constexpr (core::is_complex_v<T>) {
+      detail::for_row_blocks(out.dim(0), 2 * channels, [&](int64_t first, int64_t last) {
+        for (int64_t e = first; e < last; ++e) {
+          T* row = out.data() + e * channels;
+          for (const OrderBlock& b : orders.blocks()) {
+            if (b.order != 0) {
+              const cdouble a = detail::unit_power(rot[e], conjugate ? -b.order : b.order);
+              const T ac(a);
+              for (int64_t c = 0; c < b.multiplicity; ++c) row[c] *= ac;
+            }
+            row += b.multiplicity;
+          }
+        }
+      });
+    }
+    return out;
+  };
   Node<T>* pe = edge_values.node();
   return core::make_result<T>(
-      std::move(out),
-      [pe, topo = graph.topology_ptr(), len](Node<T>& self) {
-        // Each edge row is the gradient of its destination's row, scaled: one write per edge.
-        auto g = Tensor<T>::uninitialized(pe->value.shape());
-        const R* gi = reals(self.grad.data());
-        R* ge = reals(g.data());
-        const int64_t* dst = topo->dst.data();
-        detail::for_row_blocks(topo->num_edges(), len, [&](int64_t first, int64_t last) {
-          for (int64_t k = first; k < last; ++k) {
-            const R s = R(topo->inv_in_count[dst[k]]);
-            const R* row = gi + dst[k] * len;
-            for (int64_t c = 0; c < len; ++c) ge[k * len + c] = s * row[c];
-          }
-        });
-        core::send_grad(pe, std::move(g));
+      rotate(ev, graph.rotations(), false),
+      [pe, rotate, frames = graph.edge_frames_ptr()](Node<T>& self) {
+        core::send_grad(pe, rotate(self.grad, frames->rotations, true));
       },
       edge_values);
 }
 
-#define CVGNN_INSTANTIATE(T)                                                          \
-  template Variable<T> gather(const Variable<T>&, const core::Index&);                \
-  template Variable<T> scatter_sum(const Variable<T>&, const core::Index&, int64_t);  \
-  template Variable<T> scatter_mean(const Variable<T>&, const core::Index&, int64_t); \
-  template Variable<T> mean_aggregate(const Variable<T>&, const Graph&);              \
-  template Variable<T> edge_mean(const Variable<T>&, const Graph&);
+#define CVGNN_INSTANTIATE(T)                                                                      \
+  template Variable<T> mean_aggregate(const Variable<T>&, const Graph&);                          \
+  template Variable<T> rotated_aggregate(const Variable<T>&, const Graph&, const RotationOrders&, \
+                                         Reduction, const Variable<core::real_t<T>>&,             \
+                                         std::string_view);                                       \
+  template Variable<T> rotate_edges(const Variable<T>&, const Graph&, const RotationOrders&);
 CVGNN_INSTANTIATE(float)
 CVGNN_INSTANTIATE(double)
 CVGNN_INSTANTIATE(core::cfloat)
