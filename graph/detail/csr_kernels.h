@@ -27,6 +27,12 @@
 #include "cvgnn/core/shape.h"
 #include "cvgnn/core/thread_pool.h"
 
+// The vectors of these kernels and of the graph ops' kernels built on them (up to 64 bytes) are
+// passed to and returned from internal helpers by value. Without AVX enabled (a build without
+// CVGNN_NATIVE) the compiler notes that this ABI differs from an AVX build's; they never cross a
+// library boundary, so the note does not apply. (Only graph/ sources include this header.)
+#pragma GCC diagnostic ignored "-Wpsabi"
+
 namespace cvgnn::graph::detail {
 
 // Elements per row along the first axis (1 for a rank-1 tensor).

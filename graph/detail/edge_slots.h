@@ -17,12 +17,6 @@
 #include <immintrin.h>
 #endif
 
-// The per-head vectors of these kernels (up to 8 floats or doubles) are passed to and returned
-// from internal helpers by value. Without AVX enabled (a build without CVGNN_NATIVE) the compiler
-// notes that this ABI differs from an AVX build's; they never cross a library boundary, so the
-// note does not apply. (Only the graph/ sources that run these kernels include this header.)
-#pragma GCC diagnostic ignored "-Wpsabi"
-
 namespace cvgnn::graph::detail {
 
 using core::cdouble;
