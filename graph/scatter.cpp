@@ -24,6 +24,13 @@ using detail::kLanes;
 using detail::reals;
 using detail::row_size;
 
+}  // namespace
+
+// External linkage, as the two ops' own bodies had: the instances of the CSR row kernel it runs
+// are then not merged across the ops and element types (as instances of file-local functions
+// would be), and each is inlined into its one caller.
+namespace detail {
+
 // edge_sum and edge_mean: out_i = s_i sum over incoming edges k of e_k, in CSR order, with
 // s_i = 1 (kMean false) or 1 / max(count_i, 1). Backward: each edge row is its destination's
 // gradient row times s_i (a copy for the sum), one write per edge.
@@ -70,7 +77,7 @@ Variable<T> edge_reduce(const Variable<T>& edge_values, const Graph& graph, cons
       edge_values);
 }
 
-}  // namespace
+}  // namespace detail
 
 template <class T>
 Variable<T> gather(const Variable<T>& x, const core::Index& index) {
@@ -117,12 +124,12 @@ Variable<T> scatter_mean(const Variable<T>& src, const core::Index& index, int64
 
 template <class T>
 Variable<T> edge_sum(const Variable<T>& edge_values, const Graph& graph) {
-  return edge_reduce<T, false>(edge_values, graph, "edge_sum");
+  return detail::edge_reduce<T, false>(edge_values, graph, "edge_sum");
 }
 
 template <class T>
 Variable<T> edge_mean(const Variable<T>& edge_values, const Graph& graph) {
-  return edge_reduce<T, true>(edge_values, graph, "edge_mean");
+  return detail::edge_reduce<T, true>(edge_values, graph, "edge_mean");
 }
 
 #define CVGNN_INSTANTIATE(T)                                                          \

@@ -19,6 +19,12 @@
 
 namespace cvgnn::graph::detail {
 
+// Internal linkage, as the kernels had in the one source file they came from: each graph/ source
+// that runs them compiles its own instances, which the compiler inlines and merges within that
+// file as it did there (as inline functions with external linkage some were inlined otherwise,
+// and a few ops' times moved by up to 13%).
+namespace {
+
 using core::cdouble;
 
 // A CSR's arrays as plain pointers, for kernels that take them as parameters (in-CSR: in_ptr,
@@ -129,4 +135,5 @@ inline V load_first_lanes(const R* p) {
 #endif
 #endif
 
+}  // namespace
 }  // namespace cvgnn::graph::detail

@@ -26,6 +26,9 @@
 
 namespace cvgnn::graph::detail {
 
+// Internal linkage: see edge_slots.h.
+namespace {
+
 using core::cdouble;
 using core::Error;
 using core::Tensor;
@@ -507,4 +510,5 @@ void aggregate_input_gradient(const Plan& plan, const Topology& t, bool mean,
     run(UnitScale{});
 }
 
+}  // namespace
 }  // namespace cvgnn::graph::detail

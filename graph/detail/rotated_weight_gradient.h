@@ -17,6 +17,9 @@
 
 namespace cvgnn::graph::detail {
 
+// Internal linkage: see edge_slots.h.
+namespace {
+
 using core::cdouble;
 
 // Re(sum_c g_c conj(a x_c)) over `len` interleaved reals of complex rows (a = a_re + i a_im), or
@@ -394,4 +397,5 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
                      channels);
 }
 
+}  // namespace
 }  // namespace cvgnn::graph::detail

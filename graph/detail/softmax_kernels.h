@@ -25,6 +25,9 @@
 
 namespace cvgnn::graph::detail {
 
+// Internal linkage: see edge_slots.h.
+namespace {
+
 using core::Error;
 using core::Shape;
 using core::Tensor;
@@ -494,4 +497,5 @@ inline auto target_columns(int64_t heads) {
   return [heads](auto* p) { return p ? p + heads : p; };
 }
 
+}  // namespace
 }  // namespace cvgnn::graph::detail
