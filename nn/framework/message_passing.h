@@ -29,9 +29,9 @@
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/rotation_orders.h"
 #include "cvgnn/nn/framework/graph_model.h"
+#include "cvgnn/graph/scatter.h"
 
 namespace cvgnn::nn {
 

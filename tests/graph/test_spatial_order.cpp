@@ -9,7 +9,7 @@
 #include <numeric>
 
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/graph/message_passing.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/graph/radius_graph.h"
 #include "support/graph_support.h"
 

@@ -4,6 +4,7 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/nn/framework/aggregation_order.h"
 #include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "support/nn_support.h"
 
 using namespace cvgnn;

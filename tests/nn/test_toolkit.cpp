@@ -21,6 +21,8 @@
 #include "cvgnn/nn/layers/order_product.h"
 #include "cvgnn/nn/framework/parameter_gradcheck.h"
 #include "cvgnn/nn/framework/sequential.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 #include "support/nn_support.h"
 
 using namespace cvgnn;
