@@ -19,8 +19,8 @@ double as_number(const SpecValue& v, const std::string& arch, const std::string&
 int64_t as_integer(double x, const std::string& arch, const std::string& key) {
   // 2^53: beyond it not every integer is a double.
   if (!(std::abs(x) <= 9007199254740992.0) || x != std::floor(x))
-    throw core::Error("model spec \"" + arch + "\" option \"" + key + "\" = " +
-                      std::to_string(x) + " is not a whole number");
+    throw core::Error("model spec \"" + arch + "\" option \"" + key + "\" = " + std::to_string(x) +
+                      " is not a whole number");
   return static_cast<int64_t>(x);
 }
 }  // namespace
@@ -54,21 +54,63 @@ template <class R, class T>
 void GraphLayer<R, T>::check_input(const core::Variable<T>& x, const graph::Graph& graph,
                                    const char* layer) const {
   if (x.value().rank() != 2 || x.dim(1) != in_channels())
-    throw core::Error(std::string(layer) + ": expects input [N, " +
-                      std::to_string(in_channels()) + "], got " + x.shape().to_string());
+    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in_channels()) +
+                      "], got " + x.shape().to_string());
   if (x.dim(0) != graph.num_nodes())
     throw core::Error(std::string(layer) + ": input has " + std::to_string(x.dim(0)) +
                       " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
 }
 
+template <class R, class T>
+void GraphLayer<R, T>::check_input(const core::RowChain<T>& chain, const graph::Graph& graph,
+                                   const char* layer) const {
+  if (chain.cols() != in_channels())
+    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in_channels()) +
+                      "], got " + core::Shape{chain.rows(), chain.cols()}.to_string());
+  if (chain.rows() != graph.num_nodes())
+    throw core::Error(std::string(layer) + ": input has " + std::to_string(chain.rows()) +
+                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+}
+
+template <class R, class T>
+core::Variable<T> run_stages(const std::vector<const GraphLayer<R, T>*>& stages,
+                             const core::Variable<T>& x, const graph::Graph& graph) {
+  if (stages.empty()) throw core::Error("run_stages: no stages");
+  // A fused chain holds rank-2 rows; any other input goes op by op, so that the first layer
+  // names what is wrong with it.
+  if (!core::grad_enabled() && x.defined() && x.value().rank() == 2) {
+    core::RowChain<T> chain({x});
+    for (const GraphLayer<R, T>* stage : stages) stage->fuse(chain, graph);
+    return chain.run();
+  }
+  core::Variable<T> h = x;
+  for (const GraphLayer<R, T>* stage : stages) h = stage->forward(h, graph);
+  return h;
+}
+
 template <class R>
-core::Variable<std::complex<R>> GraphModel<R>::forward(const core::Variable<C>&,
-                                                       const graph::Graph&) const {
-  throw core::Error(spec().to_string() + ": this model takes real features, not complex ones");
+core::Variable<std::complex<R>> GraphModel<R>::forward(const core::Variable<C>& x,
+                                                       const graph::Graph& graph) const {
+  if (!complex_features())
+    throw core::Error(spec().to_string() + ": this model takes real features, not complex ones");
+  const std::vector<const GraphLayer<R, C>*> stages = complex_stages();
+  if (stages.empty())
+    throw core::Error(spec().to_string() +
+                      ": the model is not a chain of layers and has no "
+                      "forward on complex features");
+  return run_stages<R, C>(stages, x, graph);
 }
 template <class R>
-core::Variable<R> GraphModel<R>::forward(const core::Variable<R>&, const graph::Graph&) const {
-  throw core::Error(spec().to_string() + ": this model takes complex features, not real ones");
+core::Variable<R> GraphModel<R>::forward(const core::Variable<R>& x,
+                                         const graph::Graph& graph) const {
+  if (complex_features())
+    throw core::Error(spec().to_string() + ": this model takes complex features, not real ones");
+  const std::vector<const GraphLayer<R, R>*> stages = real_stages();
+  if (stages.empty())
+    throw core::Error(spec().to_string() +
+                      ": the model is not a chain of layers and has no "
+                      "forward on real features");
+  return run_stages<R, R>(stages, x, graph);
 }
 
 template class GraphLayer<float, float>;
@@ -76,6 +118,16 @@ template class GraphLayer<double, double>;
 template class GraphLayer<float, std::complex<float>>;
 template class GraphLayer<double, std::complex<double>>;
 template class GraphModel<float>;
+template core::Variable<float> run_stages(const std::vector<const GraphLayer<float, float>*>&,
+                                          const core::Variable<float>&, const graph::Graph&);
+template core::Variable<double> run_stages(const std::vector<const GraphLayer<double, double>*>&,
+                                           const core::Variable<double>&, const graph::Graph&);
+template core::Variable<std::complex<float>> run_stages(
+    const std::vector<const GraphLayer<float, std::complex<float>>*>&,
+    const core::Variable<std::complex<float>>&, const graph::Graph&);
+template core::Variable<std::complex<double>> run_stages(
+    const std::vector<const GraphLayer<double, std::complex<double>>*>&,
+    const core::Variable<std::complex<double>>&, const graph::Graph&);
 template class GraphModel<double>;
 
 }  // namespace cvgnn::nn

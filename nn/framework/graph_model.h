@@ -8,7 +8,15 @@
 //   GraphModel<R>     a whole model: a ModelSpec (what a model file records), a forward on
 //                     complex or real node features, and, for models built as a chain of
 //                     GraphLayers, that chain (stages), which lets the per-agent runtime
-//                     (agent_runtime.h) run the model one agent at a time.
+//                     (agent_runtime.h) run the model one agent at a time, and which is the
+//                     model's forward unless it says otherwise.
+//
+// Inference fusion is part of the protocol: under a NoGradGuard a chain of layers (a model's
+// stages, a Sequential) runs through GraphLayer::fuse, which lets row-local work (products by a
+// weight, elementwise activations) of neighbouring layers run in one pass over tiles of rows
+// (core::RowChain) instead of writing an [N, C] tensor between every two of them. Any layer
+// takes part: the default fuse runs its forward. The result has the bits of the forwards run one
+// after another.
 //
 // The locality contract of GraphLayer is what makes a layer distributable: an agent that knows
 // its own row, its senders' rows and degrees and its incoming edges can compute its output row.
@@ -22,6 +30,7 @@
 #include <variant>
 #include <vector>
 
+#include "cvgnn/core/row_chain.h"
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/nn/framework/module.h"
@@ -89,7 +98,25 @@ class GraphLayer : public Module<R> {
   virtual void append_stages(std::vector<const GraphLayer*>& out) const { out.push_back(this); }
   // Throws core::Error naming `layer` unless x is [graph.num_nodes(), in_channels()].
   void check_input(const core::Variable<T>& x, const graph::Graph& graph, const char* layer) const;
+  // The same for the rows a fused chain holds ([chain.rows(), chain.cols()]).
+  void check_input(const core::RowChain<T>& chain, const graph::Graph& graph,
+                   const char* layer) const;
+
+  // Inference: appends this layer to `chain`, the row-local stages pending on the rows of the
+  // layer's input. The default runs what is pending, then forward. A layer whose forward is a
+  // product by a weight or a row-local map, or ends or starts with one, appends that part
+  // instead (ComplexSAGEConv, SAGEConv, PhaseAmplitudeTanh, Activation). An override must give
+  // forward's bits and check its input as forward does. Called only without autodiff recording.
+  virtual void fuse(core::RowChain<T>& chain, const graph::Graph& graph) const {
+    chain = core::RowChain<T>({forward(chain.run(), graph)});
+  }
 };
+
+// y = stages[n-1]( ... stages[0](x, G) ..., G): op by op when autodiff records, else fused
+// through GraphLayer::fuse (the same bits). Throws core::Error when `stages` is empty.
+template <class R, class T>
+core::Variable<T> run_stages(const std::vector<const GraphLayer<R, T>*>& stages,
+                             const core::Variable<T>& x, const graph::Graph& graph);
 
 template <class R>
 class GraphModel : public Module<R> {
@@ -100,7 +127,9 @@ class GraphModel : public Module<R> {
   // True: the model takes and returns complex features (forward on Variable<C>); false: real.
   virtual bool complex_features() const = 0;
 
-  // The forward of the model's kind; the other one throws core::Error.
+  // The forward of the model's kind; the other one throws core::Error. By default a model
+  // built as a chain runs its stages (run_stages: fused for inference); a model that is not a
+  // chain overrides the forward of its kind.
   virtual core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
   virtual core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const;
 
@@ -123,5 +152,17 @@ extern template class GraphLayer<float, std::complex<float>>;
 extern template class GraphLayer<double, std::complex<double>>;
 extern template class GraphModel<float>;
 extern template class GraphModel<double>;
+extern template core::Variable<float> run_stages(
+    const std::vector<const GraphLayer<float, float>*>&, const core::Variable<float>&,
+    const graph::Graph&);
+extern template core::Variable<double> run_stages(
+    const std::vector<const GraphLayer<double, double>*>&, const core::Variable<double>&,
+    const graph::Graph&);
+extern template core::Variable<std::complex<float>> run_stages(
+    const std::vector<const GraphLayer<float, std::complex<float>>*>&,
+    const core::Variable<std::complex<float>>&, const graph::Graph&);
+extern template core::Variable<std::complex<double>> run_stages(
+    const std::vector<const GraphLayer<double, std::complex<double>>*>&,
+    const core::Variable<std::complex<double>>&, const graph::Graph&);
 
 }  // namespace cvgnn::nn

@@ -3,7 +3,8 @@
 //                      parameter names are "layers.0.weight" and so on.
 //   Sequential<R, T>   a chain of GraphLayers, itself a GraphLayer: y = f_n(... f_1(x, G) ..., G).
 //                      Widths are checked as layers are added; its stages (for the per-agent
-//                      runtime) are its layers' stages in order.
+//                      runtime) are its layers' stages in order; its inference is fused
+//                      (GraphLayer::fuse), nested Sequentials included.
 #pragma once
 
 #include <memory>
@@ -45,7 +46,8 @@ class Sequential : public GraphLayer<R, T> {
   L& push_back(std::unique_ptr<L> layer) {
     if (!layers_.empty() && layer->in_channels() != layers_.back()->out_channels())
       throw core::Error("Sequential: layer " + std::to_string(layers_.size()) + " takes " +
-                        std::to_string(layer->in_channels()) + " channels, the previous one returns " +
+                        std::to_string(layer->in_channels()) +
+                        " channels, the previous one returns " +
                         std::to_string(layers_.back()->out_channels()));
     L& ref = *layer;
     this->register_module(std::to_string(layers_.size()), ref);
@@ -57,14 +59,23 @@ class Sequential : public GraphLayer<R, T> {
     return push_back(std::make_unique<L>(std::forward<Args>(args)...));
   }
 
+  // The layers one after another; for inference fused (run_stages, GraphLayer::fuse).
   core::Variable<T> forward(const core::Variable<T>& x, const graph::Graph& graph) const override {
     if (layers_.empty()) throw core::Error("Sequential: no layers");
-    core::Variable<T> h = x;
-    for (const auto& layer : layers_) h = layer->forward(h, graph);
-    return h;
+    std::vector<const GraphLayer<R, T>*> layers;
+    for (const auto& layer : layers_) layers.push_back(layer.get());
+    return run_stages<R, T>(layers, x, graph);
   }
-  int64_t in_channels() const override { return layers_.empty() ? 0 : layers_.front()->in_channels(); }
-  int64_t out_channels() const override { return layers_.empty() ? 0 : layers_.back()->out_channels(); }
+  void fuse(core::RowChain<T>& chain, const graph::Graph& graph) const override {
+    if (layers_.empty()) throw core::Error("Sequential: no layers");
+    for (const auto& layer : layers_) layer->fuse(chain, graph);
+  }
+  int64_t in_channels() const override {
+    return layers_.empty() ? 0 : layers_.front()->in_channels();
+  }
+  int64_t out_channels() const override {
+    return layers_.empty() ? 0 : layers_.back()->out_channels();
+  }
   bool uses_neighbours() const override {
     for (const auto& layer : layers_)
       if (layer->uses_neighbours()) return true;

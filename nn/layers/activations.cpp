@@ -1,6 +1,7 @@
 #include "cvgnn/nn/layers/activations.h"
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/core/row_chain.h"
 
 namespace cvgnn::nn {
 
@@ -30,6 +31,13 @@ core::Variable<R> Activation<R>::forward(const core::Variable<R>& x,
                                          const graph::Graph& graph) const {
   this->check_input(x, graph, "Activation");
   return forward(x);
+}
+
+template <class R>
+void Activation<R>::fuse(core::RowChain<R>& chain, const graph::Graph& graph) const {
+  if (kind_ != ActivationKind::kTanh) return GraphLayer<R, R>::fuse(chain, graph);
+  this->check_input(chain, graph, "Activation");
+  chain.then_map(core::tanh_map<R>(channels_));
 }
 
 template class Activation<float>;

@@ -23,6 +23,9 @@ class Activation : public GraphLayer<R, R> {
   int64_t in_channels() const override { return channels_; }
   int64_t out_channels() const override { return channels_; }
   bool uses_neighbours() const override { return false; }
+  // Inference (GraphLayer::fuse): tanh joins the pending stages as a row-local map
+  // (core::tanh_map); the other kinds run their forward.
+  void fuse(core::RowChain<R>& chain, const graph::Graph& graph) const override;
   ActivationKind kind() const { return kind_; }
 
  private:

@@ -77,6 +77,20 @@ core::Variable<std::complex<R>> ComplexSAGEConv<R>::forward(const core::Variable
 }
 
 template <class R>
+void ComplexSAGEConv<R>::fuse(core::RowChain<C>& chain, const graph::Graph& graph) const {
+  this->check_input(chain, graph, "ComplexSAGEConv");
+  if (transforms_first(graph)) {
+    // x W is the last stage of the pending chain; only [z_self | z_n] is written.
+    chain.then_product(transform_weight());
+    chain = core::RowChain<C>({propagate_transformed(chain.run(), graph)});
+  } else {
+    // [x, a] W is the first stage of the next chain, which the layers after it extend.
+    chain = core::RowChain<C>(product_inputs(chain.run(), graph));
+    chain.then_product(weight);
+  }
+}
+
+template <class R>
 core::Variable<std::complex<R>> ComplexSAGEConv<R>::update(const core::Variable<C>& aggregated,
                                                            const core::Variable<C>& x,
                                                            const graph::Graph&) const {

@@ -43,9 +43,11 @@ class ComplexSAGEConv : public MessagePassing<R, std::complex<R>> {
   // rotations.
   core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
 
-  // The layer as a product with what comes before and after it, for inference that chains the
-  // product with the row-local stages around it (core::RowChain; InvariantGNN under a
-  // NoGradGuard). forward(x, graph) is, with the same ops and bits,
+  // Inference (GraphLayer::fuse): the product joins the row-local stages around it.
+  void fuse(core::RowChain<C>& chain, const graph::Graph& graph) const override;
+
+  // The layer as a product with what comes before and after it (what fuse appends).
+  // forward(x, graph) is, with the same ops and bits,
   //   transforms_first(graph):  propagate_transformed(x transform_weight(), graph)
   //   otherwise:                [product_inputs(x, graph)] weight  (= [x, a] W).
   bool transforms_first(const graph::Graph& graph) const;

@@ -40,6 +40,11 @@ class PhaseAmplitudeTanh : public GraphLayer<R, std::complex<R>> {
   }
   // For core::RowChain (inference): this activation as a row-local map.
   core::RowMap<std::complex<R>> row_map() const { return phase_amplitude_tanh_map(bias, phase); }
+  // Inference (GraphLayer::fuse): the map joins the pending stages.
+  void fuse(core::RowChain<std::complex<R>>& chain, const graph::Graph& graph) const override {
+    this->check_input(chain, graph, "PhaseAmplitudeTanh");
+    chain.then_map(row_map());
+  }
   int64_t channels() const { return bias.numel(); }
   int64_t in_channels() const override { return channels(); }
   int64_t out_channels() const override { return channels(); }

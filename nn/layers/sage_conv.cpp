@@ -97,6 +97,21 @@ core::Variable<R> SAGEConv<R>::forward(const core::Variable<R>& x,
 }
 
 template <class R>
+void SAGEConv<R>::fuse(core::RowChain<R>& chain, const graph::Graph& graph) const {
+  const core::Variable<R> angle_mean = edge_angle_mean<R>(graph);
+  // Checked as forward checks it, on the input itself (a chain without stages holds just that).
+  if (chain.empty() || chain.rows() != graph.num_nodes() || chain.cols() != in_channels())
+    check_inputs(chain.run(), graph, angle_mean);
+  if (transforms_first(graph)) {
+    chain.then_product(transform_weight());
+    chain = core::RowChain<R>({propagate_transformed(chain.run(), graph, angle_mean)});
+  } else {
+    chain = core::RowChain<R>(product_inputs(chain.run(), graph, angle_mean));
+    chain.then_product(product_weight());
+  }
+}
+
+template <class R>
 core::Variable<R> edge_angle_mean(const graph::Graph& graph) {
   // The graph computes the mean once with its frames; this only casts it.
   const std::vector<double>& mean = graph.in_angle_mean();

@@ -32,9 +32,11 @@ class SAGEConv : public GraphLayer<R, R> {
   int64_t in_channels() const override { return (weight.dim(0) - 1) / 2; }
   int64_t out_channels() const override { return weight.dim(1); }
 
-  // The layer as a product with what comes before and after it, for inference that chains the
-  // product with the row-local stages around it (core::RowChain; BaselineGNN under a
-  // NoGradGuard). forward(x, graph, angle_mean) is, with the same ops and bits,
+  // Inference (GraphLayer::fuse): the product joins the row-local stages around it.
+  void fuse(core::RowChain<R>& chain, const graph::Graph& graph) const override;
+
+  // The layer as a product with what comes before and after it (what fuse appends).
+  // forward(x, graph, angle_mean) is, with the same ops and bits,
   //   transforms_first(graph):  propagate_transformed(x transform_weight(), graph, angle_mean)
   //   otherwise:                [product_inputs(x, graph, angle_mean)] product_weight()
   //                             (= [x, a, phi, 1] [W ; b]).

@@ -1,7 +1,6 @@
 #include "cvgnn/nn/models/paper_models.h"
 
 #include "cvgnn/core/ops.h"
-#include "cvgnn/core/row_chain.h"
 
 namespace cvgnn::nn {
 
@@ -82,36 +81,6 @@ std::vector<const GraphLayer<R, std::complex<R>>*> InvariantGNN<R>::complex_stag
 }
 
 template <class R>
-core::Variable<std::complex<R>> InvariantGNN<R>::forward(const core::Variable<C>& x,
-                                                         const graph::Graph& graph) const {
-  if (!core::grad_enabled()) {
-    // Inference: a layer's product, its activation and the next layer's product when that layer
-    // transforms first run as one core::RowChain over tiles of rows, so the [N, width] tensors
-    // between them are never written. The same ops as below, so the same bits (tested).
-    convs[0]->check_input(x, graph, "ComplexSAGEConv");
-    core::RowChain<C> chain({x});  // stages pending on the rows of the layer's input
-    for (std::size_t l = 0; l < convs.size(); ++l) {
-      const ComplexSAGEConv<R>& conv = *convs[l];
-      if (conv.transforms_first(graph)) {
-        chain.then_product(conv.transform_weight());
-        chain = core::RowChain<C>({conv.propagate_transformed(chain.run(), graph)});
-      } else {
-        chain = core::RowChain<C>(conv.product_inputs(chain.run(), graph));
-        chain.then_product(conv.weight);
-      }
-      if (l < activations.size()) chain.then_map(activations[l]->row_map());
-    }
-    return chain.run();
-  }
-  core::Variable<C> h = x;
-  for (std::size_t l = 0; l < convs.size(); ++l) {
-    h = convs[l]->forward(h, graph);
-    if (l < activations.size()) h = activations[l]->forward(h);
-  }
-  return h;
-}
-
-template <class R>
 BaselineGNN<R>::BaselineGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in,
                             int64_t out)
     : spec_("baseline", in, width, layers, out) {
@@ -146,35 +115,6 @@ std::vector<const GraphLayer<R, R>*> BaselineGNN<R>::real_stages() const {
     if (l < activations.size()) stages.push_back(activations[l].get());
   }
   return stages;
-}
-
-template <class R>
-core::Variable<R> BaselineGNN<R>::forward(const core::Variable<R>& x,
-                                          const graph::Graph& graph) const {
-  const core::Variable<R> angle_mean = edge_angle_mean<R>(graph);
-  if (!core::grad_enabled()) {
-    // Inference as one core::RowChain per aggregation (InvariantGNN::forward): the same bits.
-    convs[0]->check_inputs(x, graph, angle_mean);
-    core::RowChain<R> chain({x});
-    for (std::size_t l = 0; l < convs.size(); ++l) {
-      const SAGEConv<R>& conv = *convs[l];
-      if (conv.transforms_first(graph)) {
-        chain.then_product(conv.transform_weight());
-        chain = core::RowChain<R>({conv.propagate_transformed(chain.run(), graph, angle_mean)});
-      } else {
-        chain = core::RowChain<R>(conv.product_inputs(chain.run(), graph, angle_mean));
-        chain.then_product(conv.product_weight());
-      }
-      if (l + 1 < convs.size()) chain.then_map(core::tanh_map<R>(chain.cols()));
-    }
-    return chain.run();
-  }
-  core::Variable<R> h = x;
-  for (std::size_t l = 0; l < convs.size(); ++l) {
-    h = convs[l]->forward(h, graph, angle_mean);
-    if (l + 1 < convs.size()) h = core::tanh(h);
-  }
-  return h;
 }
 
 template class InvariantGNN<float>;

@@ -5,15 +5,17 @@
 //     (acceleration) in the node's own frame. Frame-invariant by construction.
 //   BaselineGNN(in = 6, width W, layers L, out = 2): L SAGEConv layers with the edge angle in
 //     every message and tanh between layers. Input: the same features as 6 reals.
+// Both are chains of graph layers: their forward is GraphModel's, the stages one after another,
+// fused for inference (GraphLayer::fuse).
 #pragma once
 
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "cvgnn/nn/framework/graph_model.h"
 #include "cvgnn/nn/layers/activations.h"
 #include "cvgnn/nn/layers/complex_sage_conv.h"
-#include "cvgnn/nn/framework/graph_model.h"
 #include "cvgnn/nn/layers/phase_amplitude_tanh.h"
 #include "cvgnn/nn/layers/sage_conv.h"
 
@@ -27,8 +29,6 @@ class InvariantGNN : public GraphModel<R> {
                ComplexInit init = ComplexInit::He);
   // Built from a model file's spec (arch "invariant"); weights random until loaded.
   explicit InvariantGNN(const ModelSpec& spec);
-  using GraphModel<R>::forward;
-  core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
   ModelSpec spec() const override { return spec_; }
   bool complex_features() const override { return true; }
   // ComplexSAGEConv rotates messages by rot_ij and never reads the angles.
@@ -52,8 +52,6 @@ class BaselineGNN : public GraphModel<R> {
  public:
   BaselineGNN(int64_t width, int64_t layers, core::Generator& gen, int64_t in = 6, int64_t out = 2);
   explicit BaselineGNN(const ModelSpec& spec);
-  using GraphModel<R>::forward;
-  core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const override;
   ModelSpec spec() const override { return spec_; }
   bool complex_features() const override { return false; }
   // SAGEConv reads the mean incoming angle per node and no rotations.

@@ -1,5 +1,5 @@
 // Under a NoGradGuard, InvariantGNN and BaselineGNN run each layer's product with the row-local
-// stages after it as one core::RowChain (nn/models/paper_models.cpp). That inference path must give the bits
+// stages after it as one core::RowChain (GraphLayer::fuse). That inference path must give the bits
 // of the op-by-op forward that training records, on random graphs (empty, one node, isolated
 // nodes, multi-edges, and graphs large enough for a narrowing layer to transform first), for
 // 1 to 4 layers, float and double, at 1 and 2 threads. And the activation's row map must be the

@@ -52,10 +52,6 @@ class PickLargest : public nn::GraphModel<R> {
     if (spec.in != spec.out) throw core::Error("PickLargest: in and out must be equal");
     this->register_module("attention", attention);
   }
-  using nn::GraphModel<R>::forward;
-  Variable<C> forward(const Variable<C>& x, const graph::Graph& g) const override {
-    return attention.forward(x, g);
-  }
   nn::ModelSpec spec() const override { return spec_; }
   bool complex_features() const override { return true; }
   std::vector<const nn::GraphLayer<R, C>*> complex_stages() const override { return {&attention}; }
