@@ -7,7 +7,8 @@
 #   optim/      losses and optimizers
 #   agents/     one model per agent, exchanging messages (the per-agent runtime)
 target_sources(cvgnn_nn PRIVATE
-  framework/module.cpp framework/init.cpp framework/graph_model.cpp framework/message_passing.cpp
+  framework/module.cpp framework/init.cpp framework/graph_model.cpp framework/message.cpp
+  framework/aggregator.cpp framework/message_passing.cpp
   framework/equivariance.cpp framework/parameter_gradcheck.cpp
   layers/activations.cpp layers/phase_amplitude_tanh.cpp layers/norm_gate.cpp
   layers/equivariant_linear.cpp layers/order_product.cpp layers/complex_sage_conv.cpp
@@ -19,7 +20,8 @@ target_sources(cvgnn_nn PRIVATE
 cvgnn_public_headers(nn
   nn.h
   framework/module.h framework/init.h framework/graph_model.h framework/sequential.h
-  framework/message_passing.h framework/aggregation_order.h framework/equivariance.h
+  framework/message.h framework/aggregator.h framework/message_passing.h
+  framework/aggregation_order.h framework/equivariance.h
   framework/parameter_gradcheck.h
   layers/activations.h layers/phase_amplitude_tanh.h layers/norm_gate.h
   layers/equivariant_linear.h layers/order_product.h layers/complex_sage_conv.h

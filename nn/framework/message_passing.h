@@ -16,7 +16,9 @@
 // additive logits from per-node terms (Message::scored_additive, one fused kernel):
 //      a_i[c] = sum_{e -> i} softmax_{e -> i}(s[., head(c)])_e * m_e[c].
 // Max and min aggregation are for real features (order 0); sum and mean of an empty set are 0,
-// as are max and min (PyG's convention).
+// as are max and min (PyG's convention). Both ends are open: a user aggregation is an Aggregator
+// (aggregator.h) passed to the constructor, a user message form a MessageForm (message.h)
+// returned as Message::of_form; each works with every one of the other kind.
 //
 // Equivariance: a message of order k must be expressed in the receiver's frame; x_j of order k
 // is brought there by rot_ij^k (rotated_source, x_j_rotated). Scores, gates and weights must be
@@ -25,72 +27,18 @@
 
 #include <complex>
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/message_passing.h"
 #include "cvgnn/graph/rotation_orders.h"
+#include "cvgnn/nn/framework/aggregator.h"
 #include "cvgnn/nn/framework/graph_model.h"
+#include "cvgnn/nn/framework/message.h"
 
 namespace cvgnn::nn {
-
-enum class Aggregation { kSum, kMean, kMax, kMin, kSoftmax };
-const char* aggregation_name(Aggregation a);
-
-template <class T>
-class Message {
- public:
-  using R = core::real_t<T>;
-
-  // m_e = rot_ij^k * node_values_j (node_values: [N, C], orders: dim C).
-  static Message rotated_source(core::Variable<T> node_values, graph::RotationOrders orders);
-  // m_e = edge_values[e] ([E, C], already in the receiver's frame).
-  static Message edges(core::Variable<T> edge_values, graph::RotationOrders orders);
-
-  // Scales the channels of head h of edge e by weights[e, h] ([E, H], H divides C; order 0).
-  Message weighted(core::Variable<R> weights) const;
-  // The same for weights that are a constant of the graph under `constant_key` (no gradient; the
-  // same values whenever the key is used with a graph, such as a GCN's normalisation kept in
-  // Graph::memo under that key): the aggregation keeps what it builds from them in Graph::memo
-  // too (graph::rotated_aggregate's constant_weights_key), rather than rebuilding it per call.
-  Message weighted(core::Variable<R> weights, std::string constant_key) const;
-  // Attention logits [E, H] for Aggregation::kSoftmax (order 0).
-  Message scored(core::Variable<R> scores) const;
-  // GAT's additive logits for Aggregation::kSoftmax, from per-node terms [N, H] (order 0):
-  //   s[e, h] = leaky_relu(source_logits[j, h] + target_logits[i, h], negative_slope),
-  // scored and normalised in one kernel (graph::additive_attention) without an [E, H] tensor.
-  Message scored_additive(core::Variable<R> source_logits, core::Variable<R> target_logits,
-                          double negative_slope = 0.2) const;
-  // The same with both terms in one [N, 2H] tensor: columns [0, H) are source_logits, [H, 2H)
-  // target_logits (one op's output used whole, without slicing it).
-  Message scored_additive(core::Variable<R> logits, double negative_slope = 0.2) const;
-
-  bool is_lazy() const { return lazy_; }
-  const core::Variable<T>& values() const { return values_; }  // [N, C] if lazy, else [E, C]
-  const graph::RotationOrders& orders() const { return orders_; }
-  const core::Variable<R>& weights() const { return weights_; }
-  const core::Variable<R>& scores() const { return scores_; }  // undefined if additive
-  const core::Variable<R>& source_logits() const { return source_logits_; }
-  const core::Variable<R>& target_logits() const { return target_logits_; }
-  const core::Variable<R>& paired_logits() const { return paired_logits_; }  // [N, 2H] or none
-  double negative_slope() const { return negative_slope_; }
-  const std::string& constant_weights_key() const { return constant_weights_key_; }  // or ""
-  bool is_scored() const {
-    return scores_.defined() || source_logits_.defined() || paired_logits_.defined();
-  }
-  int64_t channels() const { return orders_.dim(); }
-
- private:
-  Message(core::Variable<T> values, graph::RotationOrders orders, bool lazy);
-  core::Variable<T> values_;
-  graph::RotationOrders orders_;
-  bool lazy_ = false;
-  core::Variable<R> weights_, scores_;
-  core::Variable<R> source_logits_, target_logits_, paired_logits_;
-  double negative_slope_ = 0.2;
-  std::string constant_weights_key_;
-};
 
 // What message() sees: the graph, the propagated features and per-edge gathers of them.
 template <class T>
@@ -140,7 +88,12 @@ class EdgeInputs {
 template <class R, class T = std::complex<R>>
 class MessagePassing : public GraphLayer<R, T> {
  public:
+  // A built-in aggregation.
   MessagePassing(Aggregation aggregation, graph::RotationOrders in_orders,
+                 graph::RotationOrders out_orders);
+  // Any aggregation (aggregator.h), owned by the layer and registered as its child module
+  // "aggregation" (its parameters are the layer's "aggregation.<name>").
+  MessagePassing(std::unique_ptr<Aggregator<R, T>> aggregator, graph::RotationOrders in_orders,
                  graph::RotationOrders out_orders);
 
   // Default: check the input, propagate(graph, x) and check the output's width.
@@ -149,7 +102,9 @@ class MessagePassing : public GraphLayer<R, T> {
   int64_t out_channels() const override { return out_orders_.dim(); }
   const graph::RotationOrders& in_orders() const { return in_orders_; }
   const graph::RotationOrders& out_orders() const { return out_orders_; }
-  Aggregation aggregation() const { return aggregation_; }
+  const Aggregator<R, T>& aggregator() const { return *aggregator_; }
+  // The built-in's name; throws core::Error for a user aggregator (use aggregator()).
+  Aggregation aggregation() const;
 
  protected:
   // message -> aggregate -> update, for x with the layer's in_orders, or with `x_orders` (a
@@ -164,19 +119,11 @@ class MessagePassing : public GraphLayer<R, T> {
                                    const graph::Graph& graph) const;
 
  private:
-  Aggregation aggregation_;
+  std::unique_ptr<Aggregator<R, T>> aggregator_;
+  int builtin_ = -1;  // the Aggregation it was built from, or -1 for a user aggregator
   graph::RotationOrders in_orders_, out_orders_;
 };
 
-// The reduction of propagate on its own: aggregates a message over each node's incoming edges.
-template <class T>
-core::Variable<T> aggregate(const Message<T>& message, const graph::Graph& graph,
-                            Aggregation aggregation);
-
-extern template class Message<float>;
-extern template class Message<double>;
-extern template class Message<std::complex<float>>;
-extern template class Message<std::complex<double>>;
 extern template class EdgeInputs<float>;
 extern template class EdgeInputs<double>;
 extern template class EdgeInputs<std::complex<float>>;
