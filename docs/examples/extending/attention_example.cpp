@@ -4,8 +4,10 @@
 // brought into its own frame: y_i = rot_ij* x_j* with j* = argmax_{j -> i} |x_j|. Mean or sum
 // aggregation cannot pick one neighbour; attention whose scores see the (invariant) moduli can.
 //
-// 1. The layer: MessagePassing with softmax aggregation; the message is the lazy rotated
-//    source rot_ij x_j (fused kernel), the score beta * |x_j| (order 0, so invariant).
+// 1. The aggregation and the layer: a softmax over the incoming edges with a learnable
+//    temperature, written as a user Aggregator (a Module, so its parameter is the layer's);
+//    MessagePassing with it; the message is the lazy rotated source rot_ij x_j (fused kernel),
+//    the score |x_j| (order 0, so invariant).
 // 2. The model: a GraphModel holding the layer, with a ModelSpec so model files can rebuild it,
 //    registered under a name so load_model finds it.
 // 3. Checks: assert_equivariant (frames and permutations), gradcheck of the parameters.
@@ -14,35 +16,61 @@
 #include <cvgnn/graph/frames.h>
 #include <cvgnn/nn/nn.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
 
 using namespace cvgnn;
 using core::Variable;
 using graph::RotationOrders;
 
-// ---- 1. the layer ------------------------------------------------------------------------------
+// ---- 1. the aggregation and the layer ----------------------------------------------------------
+// a_i = sum_{e -> i} softmax_{e -> i}(s / tau)_e m_e with tau = exp(log_temperature) (kept
+// positive): the smaller tau, the more sharply attention picks the largest score.
+template <class R>
+class TemperedSoftmax : public nn::Aggregator<R> {
+ public:
+  using C = std::complex<R>;
+  TemperedSoftmax() {
+    log_temperature = this->register_parameter("log_temperature", core::Tensor<R>::zeros({1}));
+  }
+  std::string name() const override { return "tempered_softmax"; }
+  core::Variable<R> log_temperature;
+
+ protected:
+  Variable<C> forward(const nn::Message<C>& m, const graph::Graph& g) const override {
+    // The message's logits [E, H], whatever form they were given in, over the temperature.
+    const Variable<R> alpha =
+        graph::edge_softmax(m.edge_scores(g) * core::exp(-log_temperature), g);
+    return m.reduce(g, graph::Reduction::kSum, alpha);  // fused for rotated_x_j: no [E, C] tensor
+  }
+};
+
 template <class R>
 class ModulusAttention : public nn::MessagePassing<R> {
  public:
   using C = std::complex<R>;
   explicit ModulusAttention(int64_t channels)
-      : nn::MessagePassing<R>(nn::Aggregation::kSoftmax, RotationOrders::uniform(channels, 1),
-                              RotationOrders::uniform(channels, 1)) {
-    sharpness = this->register_parameter("sharpness", core::Tensor<R>::full({1}, R(1)));
+      : nn::MessagePassing<R>(std::make_unique<TemperedSoftmax<R>>(),
+                              RotationOrders::uniform(channels, 1),
+                              RotationOrders::uniform(channels, 1)) {}
+  // The learned temperature (the layer's parameter "aggregation.log_temperature").
+  R temperature() const {
+    const auto& softmax = static_cast<const TemperedSoftmax<R>&>(this->aggregator());
+    return std::exp(softmax.log_temperature.value()[0]);
   }
-  core::Variable<R> sharpness;  // beta: how sharply attention picks the largest modulus
 
  protected:
   nn::Message<C> message(const nn::EdgeInputs<C>& edges) const override {
-    // score_e = beta * |x_j| (summed over channels): order 0. Per node first, then gathered.
+    // score_e = |x_j| (summed over channels): order 0. Per node first, then gathered.
     const Variable<R> modulus = core::sum(core::abs(edges.x()), 1, /*keepdim=*/true);  // [N, 1]
-    const Variable<R> score = edges.gather_source(modulus * sharpness);               // [E, 1]
-    return edges.rotated_x_j().scored(score);
+    return edges.rotated_x_j().scored(edges.gather_source(modulus));
   }
 };
 
-// ---- 2. the model --------------------------------------------------------------------------------
+// ---- 2. the model
+// --------------------------------------------------------------------------------
 template <class R>
 class PickLargest : public nn::GraphModel<R> {
  public:
@@ -101,9 +129,9 @@ int main() {
   // ---- 3. equivariance and gradients ----
   graph::Graph probe = graph::random_graph(30, gen, options);
   const auto x_probe = core::Tensor<core::cdouble>::randn({30, 1}, gen);
-  const auto report = nn::assert_equivariant(model.attention, x_probe, probe,
-                                             RotationOrders::uniform(1, 1),
-                                             RotationOrders::uniform(1, 1));
+  const auto report =
+      nn::assert_equivariant(model.attention, x_probe, probe, RotationOrders::uniform(1, 1),
+                             RotationOrders::uniform(1, 1));
   std::printf("equivariance: frame error %.2e, permutation error %.2e\n", report.frame_error,
               report.permutation_error);
   const auto target_probe = largest_neighbour(x_probe, probe);
@@ -134,11 +162,13 @@ int main() {
     const auto x = core::Tensor<core::cdouble>::randn({40, 1}, gen);
     const auto mean = graph::rotated_mean(Variable<core::cdouble>(x), g);
     mean_loss += nn::mean_squared_modulus(mean, Variable<core::cdouble>(largest_neighbour(x, g)))
-                     .value()[0] / 20;
+                     .value()[0] /
+                 20;
   }
   const double bound = 0.15;
-  std::printf("training: smoothed loss %.4f (bound %.2f; mean aggregation %.4f), sharpness %.2f\n",
-              loss, bound, mean_loss, model.attention.sharpness.value()[0]);
+  std::printf(
+      "training: smoothed loss %.4f (bound %.2f; mean aggregation %.4f), temperature %.3g\n", loss,
+      bound, mean_loss, model.attention.temperature());
   if (!(loss < bound)) return fail("the loss did not fall below the bound", loss);
   if (!(loss < mean_loss / 4)) return fail("attention is not far better than the mean", loss);
 
