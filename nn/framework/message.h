@@ -37,7 +37,10 @@ class MessageForm {
   // For error messages ("rotated_source", "edges", ...).
   virtual std::string name() const = 0;
   // Throws core::Error unless the form's tensors fit `graph` and C = orders.dim() channels.
-  virtual void check(const graph::Graph& graph, const graph::RotationOrders& orders) const = 0;
+  // Optional: the shape of materialize() is checked where it is used, and the kernels of a fused
+  // path check their own inputs; an early check gives a clearer error.
+  virtual void check(const graph::Graph& /*graph*/, const graph::RotationOrders& /*orders*/) const {
+  }
   // The messages as an [E, C] tensor in the receiver's frame, in the graph's edge order.
   virtual core::Variable<T> materialize(const graph::Graph& graph,
                                         const graph::RotationOrders& orders) const = 0;

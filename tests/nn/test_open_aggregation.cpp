@@ -202,7 +202,8 @@ int64_t graph_size(Generator& gen) {
 TEST_CASE("a user power mean equals the direct computation and gradchecks", "[open_aggregation]") {
   CVGNN_PROPERTY_GENERATOR(gen, 5101);
   for (int trial = 0; trial < 30; ++trial) {
-    auto g = graph::random_graph(graph_size(gen), gen);
+    // The first trial is the empty graph; random ones have isolated nodes and multi-edges.
+    auto g = graph::random_graph(trial == 0 ? 0 : graph_size(gen), gen);
     const int64_t n = g.num_nodes(), c = 1 + gen.below(3);
     const double p = gen.uniform(0.5, 4);
     INFO("trial " << trial << ", " << n << " nodes, " << g.num_edges() << " edges, p = " << p);
@@ -241,7 +242,7 @@ TEST_CASE("a user power mean equals the direct computation and gradchecks", "[op
 TEST_CASE("a learnable-temperature softmax equals the direct computation", "[open_aggregation]") {
   CVGNN_PROPERTY_GENERATOR(gen, 5102);
   for (int trial = 0; trial < 30; ++trial) {
-    auto g = graph::random_graph(graph_size(gen), gen);
+    auto g = graph::random_graph(trial == 0 ? 0 : graph_size(gen), gen);
     const int64_t n = g.num_nodes(), heads = 1 + gen.below(2), c = heads * (1 + gen.below(2));
     const double log_tau = gen.uniform(-1, 1);
     INFO("trial " << trial << ", " << n << " nodes, " << g.num_edges() << " edges, log tau "
@@ -291,7 +292,7 @@ TEST_CASE("a layer registers a user aggregator's parameters; gradcheck of the te
   CHECK(layer.aggregator().name() == "tempered_softmax");
   CHECK_THROWS_WITH(layer.aggregation(), Contains("\"tempered_softmax\" is not a built-in"));
   for (int trial = 0; trial < 8; ++trial) {
-    auto g = graph::random_graph(graph_size(gen), gen);
+    auto g = graph::random_graph(trial == 0 ? 0 : graph_size(gen), gen);
     const auto x = Tensor<cdouble>::randn({g.num_nodes(), 4}, gen, 1.5);
     const auto target = Tensor<cdouble>::randn({g.num_nodes(), 4}, gen);
     const auto check = nn::gradcheck_parameters(layer, [&] {
@@ -313,7 +314,7 @@ TEST_CASE("a user message form through every built-in aggregation equals Message
   CVGNN_PROPERTY_GENERATOR(gen, 5104);
   const RotationOrders orders = RotationOrders::parse("2x1+2x0");  // two heads of two channels
   for (int trial = 0; trial < 30; ++trial) {
-    auto g = graph::random_graph(graph_size(gen), gen);
+    auto g = graph::random_graph(trial == 0 ? 0 : graph_size(gen), gen);
     const int64_t n = g.num_nodes(), e = g.num_edges();
     INFO("trial " << trial << ", " << n << " nodes, " << e << " edges");
     const Variable<cdouble> v(Tensor<cdouble>::randn({n, 4}, gen)),
@@ -368,7 +369,7 @@ TEST_CASE("the built-in aggregators run the graph kernels they name, to the bit"
   CVGNN_PROPERTY_GENERATOR(gen, 5105);
   const RotationOrders orders = RotationOrders::parse("2x1+2x-1+2x0");  // three heads of two
   for (int trial = 0; trial < 20; ++trial) {
-    auto g = graph::random_graph(graph_size(gen), gen);
+    auto g = graph::random_graph(trial == 0 ? 0 : graph_size(gen), gen);
     const int64_t n = g.num_nodes(), e = g.num_edges();
     INFO("trial " << trial << ", " << n << " nodes, " << e << " edges");
     const Variable<cdouble> x(Tensor<cdouble>::randn({n, 6}, gen));
