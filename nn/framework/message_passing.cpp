@@ -64,7 +64,7 @@ MessagePassing<R, T>::MessagePassing(Aggregation aggregation, graph::RotationOrd
                                      graph::RotationOrders out_orders)
     : MessagePassing(make_aggregator<R, T>(aggregation), std::move(in_orders),
                      std::move(out_orders)) {
-  builtin_ = static_cast<int>(aggregation);
+  builtin_ = aggregation;
 }
 
 template <class R, class T>
@@ -85,10 +85,10 @@ MessagePassing<R, T>::MessagePassing(std::unique_ptr<Aggregator<R, T>> aggregato
 
 template <class R, class T>
 Aggregation MessagePassing<R, T>::aggregation() const {
-  if (builtin_ < 0)
+  if (!builtin_)
     throw core::Error("MessagePassing: the aggregation \"" + aggregator_->name() +
                       "\" is not a built-in one; use aggregator()");
-  return static_cast<Aggregation>(builtin_);
+  return *builtin_;
 }
 
 template <class R, class T>

@@ -28,6 +28,7 @@
 #include <complex>
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "cvgnn/core/variable.h"
@@ -103,7 +104,7 @@ class MessagePassing : public GraphLayer<R, T> {
   const graph::RotationOrders& in_orders() const { return in_orders_; }
   const graph::RotationOrders& out_orders() const { return out_orders_; }
   const Aggregator<R, T>& aggregator() const { return *aggregator_; }
-  // The built-in's name; throws core::Error for a user aggregator (use aggregator()).
+  // The built-in the layer was made with; throws core::Error for a user aggregator.
   Aggregation aggregation() const;
 
  protected:
@@ -120,7 +121,7 @@ class MessagePassing : public GraphLayer<R, T> {
 
  private:
   std::unique_ptr<Aggregator<R, T>> aggregator_;
-  int builtin_ = -1;  // the Aggregation it was built from, or -1 for a user aggregator
+  std::optional<Aggregation> builtin_;  // none for a user aggregator
   graph::RotationOrders in_orders_, out_orders_;
 };
 

@@ -355,6 +355,8 @@ TEST_CASE("a user message form through every built-in aggregation equals Message
                                       power.aggregate(real_explicit, g).value()) == 0);
     // A layer built on the form is equivariant (both terms are in the receiver's frame).
     ResidualMean<double> layer(4);
+    CHECK(layer.aggregation() == nn::Aggregation::kMean);  // the enum names the built-in
+    CHECK(layer.aggregator().name() == "mean");
     const auto x = Tensor<cdouble>::randn({n, 4}, gen);
     nn::EquivarianceOptions options;
     options.seed = gen.next_u64();
