@@ -9,7 +9,11 @@
 
 #include "cvgnn/core/gradcheck.h"
 #include "cvgnn/core/ops.h"
+#include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/extremes.h"
 #include "cvgnn/graph/frames.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 #include "cvgnn/nn/framework/equivariance.h"
 #include "cvgnn/nn/framework/message_passing.h"
 #include "cvgnn/nn/framework/parameter_gradcheck.h"

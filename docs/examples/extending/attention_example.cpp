@@ -13,6 +13,7 @@
 // 3. Checks: assert_equivariant (frames and permutations), gradcheck of the parameters.
 // 4. Training with Adam until the loss is below a stated bound; save, load_model, per-agent run.
 #include <cvgnn/core/core.h>
+#include <cvgnn/graph/attention.h>
 #include <cvgnn/graph/frames.h>
 #include <cvgnn/graph/rotated_aggregation.h>
 #include <cvgnn/nn/nn.h>
