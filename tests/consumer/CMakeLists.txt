@@ -4,6 +4,9 @@ project(cvgnn_consumer LANGUAGES CXX)
 find_package(cvgnn CONFIG REQUIRED)
 add_executable(consumer main.cpp)
 target_link_libraries(consumer PRIVATE cvgnn::cvgnn)
+# The same program on the engine's layer alone: each layer is a target of its own.
+add_executable(consumer_core main.cpp)
+target_link_libraries(consumer_core PRIVATE cvgnn::core)
 
 # Every installed header on its own (HEADER_LIST names them; run_consumer_test.cmake writes it).
 if(HEADER_LIST)

@@ -45,5 +45,5 @@ function(build_and_run name source_dir)
   endforeach()
 endfunction()
 
-build_and_run(consumer ${SOURCE_DIR}/tests/consumer consumer)
+build_and_run(consumer ${SOURCE_DIR}/tests/consumer consumer consumer_core)
 build_and_run(extending ${SOURCE_DIR}/docs/examples/extending attention_example)
