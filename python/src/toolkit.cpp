@@ -262,12 +262,7 @@ class SequentialModel : public nn::GraphModel<R> {
     return SequentialModel<float>(spec).parameter_count();
   }
 
-  using nn::GraphModel<R>::forward;
-  core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override {
-    core::Variable<C> h = x;
-    for (const auto& layer : layers_) h = layer->forward(h, graph);
-    return h;
-  }
+  // No forward of its own: GraphModel's runs the stages, fused for inference (GraphLayer::fuse).
   nn::ModelSpec spec() const override { return spec_; }
   bool complex_features() const override { return true; }
   std::vector<const Layer*> complex_stages() const override {
