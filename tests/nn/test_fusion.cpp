@@ -27,14 +27,6 @@ using graph::RotationOrders;
 
 namespace {
 
-graph::Graph case_graph(Generator& gen, int trial) {
-  graph::RandomGraphOptions options;
-  const bool large = trial % 4 == 3;
-  options.mean_in_degree = large ? 8.0 : 4.0;
-  const int64_t n = large ? 200 + int64_t(gen.below(1300)) : testing::random_graph_size(gen, 60);
-  return graph::random_graph(n, gen, options);
-}
-
 // Random activation parameters, so that a map applied twice or skipped would show.
 template <class R>
 void randomise(nn::PhaseAmplitudeTanh<R>& act, Generator& gen) {
@@ -138,7 +130,7 @@ void check_chains(Generator& gen) {
   using C = std::complex<R>;
   for (int trial = 0; trial < 24; ++trial) {
     const int64_t width = int64_t(1) << (1 + gen.below(5));
-    const graph::Graph g = case_graph(gen, trial);
+    const graph::Graph g = testing::inference_case_graph(gen, trial);
     INFO("width " << width << ", nodes " << g.num_nodes() << ", edges " << g.num_edges());
     const auto toolkit = toolkit_chain<R>(width, gen);
     const Variable<C> x(testing::random_features<R>(g.num_nodes(), 3, gen));

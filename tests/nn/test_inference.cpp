@@ -17,16 +17,6 @@ using namespace cvgnn::core;
 
 namespace {
 
-// A random graph: mostly small, every fourth up to 1500 nodes at a mean in-degree of 8 (so the
-// last layer of a width-16 or -32 model transforms first).
-graph::Graph case_graph(Generator& gen, int trial) {
-  graph::RandomGraphOptions options;
-  const bool large = trial % 4 == 3;
-  options.mean_in_degree = large ? 8.0 : 4.0;
-  const int64_t n = large ? 200 + int64_t(gen.below(1300)) : testing::random_graph_size(gen, 60);
-  return graph::random_graph(n, gen, options);
-}
-
 template <class R>
 void check_invariant_inference(Generator& gen, int& transformed_first) {
   using C = std::complex<R>;
@@ -37,7 +27,7 @@ void check_invariant_inference(Generator& gen, int& transformed_first) {
       act->bias.mutable_value() = Tensor<R>::uniform({width}, gen, -1.5, 1.5);
       act->phase.mutable_value() = Tensor<R>::uniform({width}, gen, -3.1, 3.1);
     }
-    const graph::Graph g = case_graph(gen, trial);
+    const graph::Graph g = testing::inference_case_graph(gen, trial);
     for (const auto& conv : model.convs) transformed_first += conv->transforms_first(g);
     const Variable<C> x(testing::random_features<R>(g.num_nodes(), 3, gen));
     INFO("layers " << layers << ", width " << width << ", nodes " << g.num_nodes() << ", edges "
@@ -56,7 +46,7 @@ void check_baseline_inference(Generator& gen, int& transformed_first) {
   for (int trial = 0; trial < 40; ++trial) {
     const int64_t layers = 1 + int64_t(gen.below(4)), width = int64_t(1) << (1 + gen.below(5));
     nn::BaselineGNN<R> model(width, layers, gen);
-    const graph::Graph g = case_graph(gen, trial);
+    const graph::Graph g = testing::inference_case_graph(gen, trial);
     for (const auto& conv : model.convs) transformed_first += conv->transforms_first(g);
     const Variable<R> x(Tensor<R>::randn({g.num_nodes(), 6}, gen));
     INFO("layers " << layers << ", width " << width << ", nodes " << g.num_nodes() << ", edges "

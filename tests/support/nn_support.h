@@ -1,5 +1,6 @@
 // Shared pieces of the nn tests: random inputs and graph sizes, and the baseline's real-pair
-// layout. Error measures are the library's (nn::relative_error in cvgnn/nn/framework/equivariance.h).
+// layout. Error measures are the library's (nn::relative_error in
+// cvgnn/nn/framework/equivariance.h).
 #pragma once
 
 #include <algorithm>
@@ -43,6 +44,17 @@ inline int64_t random_graph_size(core::Generator& gen, int64_t max_nodes) {
   if (pick == 0) return 0;
   if (pick == 1) return 1;
   return 2 + static_cast<int64_t>(gen.below(static_cast<uint64_t>(max_nodes - 1)));
+}
+
+// A graph for inference tests (fused against op by op): mostly small (random_graph_size, so
+// empty and one-node graphs too), every fourth of `trial` up to 1500 nodes at a mean in-degree
+// of 8, so that the last layer of a width-16 or -32 model transforms first.
+inline graph::Graph inference_case_graph(core::Generator& gen, int trial) {
+  graph::RandomGraphOptions options;
+  const bool large = trial % 4 == 3;
+  options.mean_in_degree = large ? 8.0 : 4.0;
+  const int64_t n = large ? 200 + int64_t(gen.below(1300)) : random_graph_size(gen, 60);
+  return graph::random_graph(n, gen, options);
 }
 
 }  // namespace cvgnn::testing
