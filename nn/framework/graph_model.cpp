@@ -50,26 +50,29 @@ const std::string& ModelSpec::string(const std::string& key) const {
   throw core::Error("model spec \"" + arch + "\" option \"" + key + "\" is not a string");
 }
 
+namespace {
+// GraphLayer::check_input on the shape of a layer's input rows, a tensor's or a fused chain's.
+void check_layer_input(const core::Shape& shape, int64_t in_channels, const graph::Graph& graph,
+                       const char* layer) {
+  if (shape.rank() != 2 || shape[1] != in_channels)
+    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in_channels) +
+                      "], got " + shape.to_string());
+  if (shape[0] != graph.num_nodes())
+    throw core::Error(std::string(layer) + ": input has " + std::to_string(shape[0]) +
+                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+}
+}  // namespace
+
 template <class R, class T>
 void GraphLayer<R, T>::check_input(const core::Variable<T>& x, const graph::Graph& graph,
                                    const char* layer) const {
-  if (x.value().rank() != 2 || x.dim(1) != in_channels())
-    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in_channels()) +
-                      "], got " + x.shape().to_string());
-  if (x.dim(0) != graph.num_nodes())
-    throw core::Error(std::string(layer) + ": input has " + std::to_string(x.dim(0)) +
-                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+  check_layer_input(x.shape(), in_channels(), graph, layer);
 }
 
 template <class R, class T>
 void GraphLayer<R, T>::check_input(const core::RowChain<T>& chain, const graph::Graph& graph,
                                    const char* layer) const {
-  if (chain.cols() != in_channels())
-    throw core::Error(std::string(layer) + ": expects input [N, " + std::to_string(in_channels()) +
-                      "], got " + core::Shape{chain.rows(), chain.cols()}.to_string());
-  if (chain.rows() != graph.num_nodes())
-    throw core::Error(std::string(layer) + ": input has " + std::to_string(chain.rows()) +
-                      " rows but the graph has " + std::to_string(graph.num_nodes()) + " nodes");
+  check_layer_input(core::Shape{chain.rows(), chain.cols()}, in_channels(), graph, layer);
 }
 
 template <class R, class T>
