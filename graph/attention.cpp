@@ -29,12 +29,10 @@ using detail::row_size;
 using detail::SlotArrays;
 using detail::softmax_rows;
 using detail::target_columns;
-#if CVGNN_GRAPH_VECTORS
 using detail::HeadVector;
 using detail::lane_positive;
 using detail::sum_outgoing_heads;
 using detail::with_vector_heads;
-#endif
 
 // Backward of a softmax over incoming edges, per node i and head (g, alpha in edge order):
 //   grad_s_e = alpha_e (g_e - sum_{e' -> i} alpha_e' g_e'),
@@ -79,7 +77,6 @@ void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t hea
   }
 }
 
-#if CVGNN_GRAPH_VECTORS
 // additive_softmax_block's backward by destination: grad_s = alpha (g - sum alpha g), then through
 // the leaky_relu: graw (edge order) and grad_b_i = sum_{e -> i} graw_e.
 template <class R, int H>
@@ -132,7 +129,6 @@ void additive_softmax_heads_backward(const Topology& t, const R* alpha, const R*
     additive_softmax_backward_block<R, H>(in, alpha, g, av, bv, ld, slope, graw, gb, first, last);
   });
 }
-#endif
 
 // additive_softmax's backward: grad_raw_e = leaky_relu'(a_j + b_i) grad_s_e (slope at 0, as
 // PyTorch), then
@@ -147,11 +143,9 @@ void additive_softmax_backward(const Topology& t, const R* alpha, const R* g, co
   auto raw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});  // grad_raw, edge order
   R* graw = raw.data();
   bool vectorised = false;
-#if CVGNN_GRAPH_VECTORS
   vectorised = with_vector_heads(heads, [&]<int H>() {
     additive_softmax_heads_backward<R, H>(t, alpha, g, av, bv, ld, slope, graw, gb);
   });
-#endif
   if (!vectorised)
     softmax_backward<R>(t, alpha, g, heads, [=](int64_t k, int64_t i, int64_t h, R grad) {
       const R x = av[in_src[k] * ld + h] + bv[i * ld + h];
@@ -161,9 +155,7 @@ void additive_softmax_backward(const Topology& t, const R* alpha, const R* g, co
     });
   if (!ga) return;
   bool summed = false;
-#if CVGNN_GRAPH_VECTORS
   summed = with_vector_heads(heads, [&]<int H>() { sum_outgoing_heads<R, H>(t, graw, ga, ld); });
-#endif
   if (!summed)
     detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
       for (int64_t j = first; j < last; ++j) {

@@ -47,7 +47,6 @@ using detail::SlotCoefficient;
 using detail::target_columns;
 using detail::UnitScale;
 using detail::weight_gradient;
-#if CVGNN_GRAPH_VECTORS
 using detail::additive_softmax_block;
 using detail::HeadVector;
 using detail::lane_positive;
@@ -214,7 +213,6 @@ void one_channel_attention_source_block(SlotArrays out, const cdouble* power, co
     gl[2 * j] = row0 + row1;
   }
 }
-#endif
 
 // d[q] = sum_{r < len} g[q len + r] o[q len + r] for the heads q in [first, last) (all rows'
 // heads in a row); Len > 0 fixes len at compile time.
@@ -231,7 +229,6 @@ void head_dots(const R* __restrict g, const R* __restrict o, R* __restrict d, in
 
 }  // namespace
 
-#if CVGNN_GRAPH_VECTORS
 namespace {
 // attention_aggregate for one head of one channel of order +-1 (checked by the caller): the
 // fused passes above.
@@ -312,7 +309,6 @@ Variable<T> one_channel_attention(const Variable<T>& x, const Variable<core::rea
   return core::make_result<T>(std::move(out), std::move(backward), x, logits);
 }
 }  // namespace
-#endif
 
 template <class T>
 Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_t<T>>& logits,
@@ -328,7 +324,6 @@ Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_
     throw Error(std::string(op) + ": logits have " + std::to_string(heads) +
                 " heads, which must divide the " + std::to_string(channels) + " channels of x");
   const R slope = negative_slope;
-#if CVGNN_GRAPH_VECTORS
   if constexpr (core::is_complex_v<T>)
     if (heads == 1 && channels == 1 && std::abs(orders.order(0)) == 1)
       return one_channel_attention(x, logits, graph, orders.order(0) < 0, slope);
@@ -408,7 +403,6 @@ Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_
     };
     return core::make_result<T>(std::move(out), std::move(backward), x, logits);
   }
-#endif
   return rotated_aggregate(x, graph, orders, Reduction::kSum,
                            additive_attention(logits, graph, slope));
 }

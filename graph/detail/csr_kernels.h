@@ -27,13 +27,18 @@
 #include "cvgnn/core/shape.h"
 #include "cvgnn/core/thread_pool.h"
 
-// The vectors of these kernels and of the graph ops' kernels built on them (up to 64 bytes) are
-// passed to and returned from internal helpers by value. Without AVX enabled (a build without
-// CVGNN_NATIVE) the compiler notes that this ABI differs from an AVX build's; they never cross a
-// library boundary, so the note does not apply. (Only graph/ sources include this header.)
-#pragma GCC diagnostic ignored "-Wpsabi"
+#include "cvgnn/core/kernels/dispatch.h"
+#include "cvgnn/core/kernels/simd.h"
 
 namespace cvgnn::graph::detail {
+
+// The kernels' vocabulary (core/kernels/simd.h) and dispatcher (core/kernels/dispatch.h).
+using namespace core::kernels;
+using Float2 = Vector<float, 8>;   // one complex<float>
+using Float4 = Vector<float, 16>;  // 16 bytes
+using Float8 = Vector<float, 32>;  // two rows of 16 bytes side by side
+
+CVGNN_KERNELS_BEGIN
 
 // Elements per row along the first axis (1 for a rank-1 tensor).
 inline int64_t row_size(const core::Shape& s) {
@@ -94,194 +99,13 @@ const core::real_t<T>* reals(const T* p) {
   return reinterpret_cast<const core::real_t<T>*>(p);
 }
 
-#if defined(__GNUC__) || defined(__clang__)
-#define CVGNN_GRAPH_VECTORS 1
-// Vectors as wide as the target's registers (-march=native: 64 bytes with AVX-512), and 16-byte
-// vectors (SSE2/NEON) for the columns left over. The attribute cannot take a template parameter,
-// hence one typedef per precision and width.
-#if defined(__AVX512F__)
-#define CVGNN_WIDE_BYTES 64
-#elif defined(__AVX__)
-#define CVGNN_WIDE_BYTES 32
-#else
-#define CVGNN_WIDE_BYTES 16
-#endif
-typedef float FloatWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
-typedef double DoubleWide __attribute__((vector_size(CVGNN_WIDE_BYTES)));
-typedef float Float4 __attribute__((vector_size(16)));
-typedef double Double2 __attribute__((vector_size(16)));
-typedef float Float2 __attribute__((vector_size(8)));   // one complex<float>
-typedef float Float8 __attribute__((vector_size(32)));  // two rows of 16 bytes side by side
-
-template <class V>
-constexpr int kVecLanes = int(sizeof(V) / sizeof(decltype(V{}[0])));
-
-// The vector types the kernels use for rows of R: full width, 16 bytes, and one complex pair.
-template <class R>
-struct VectorTypes {
-  static constexpr bool single = std::is_same_v<R, float>;
-  using Wide = std::conditional_t<single, FloatWide, DoubleWide>;
-  using Narrow = std::conditional_t<single, Float4, Double2>;
-  using Pair = std::conditional_t<single, Float2, Double2>;
-};
-
-// (re, im) pairs -> (im, re) pairs.
-template <class V, std::size_t... I>
-inline V swap_pairs(V v, std::index_sequence<I...>) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, (I ^ 1)...);
-#else
-  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
-  typedef Int IntV __attribute__((vector_size(sizeof(V))));
-  return __builtin_shuffle(v, IntV{Int(I ^ 1)...});
-#endif
-}
-template <class V>
-inline V swap_pairs(V v) {
-  return swap_pairs(v, std::make_index_sequence<kVecLanes<V>>{});
-}
-
-// Lanes I... of a followed by b, as a vector Out of sizeof...(I) lanes: the one shuffle the
-// two-row kernels below build their vectors with, in registers (assembling them through memory
-// makes every load wait for stores it cannot forward from).
-template <int I, class In>
-inline auto lane_of(In a, In b) {
-  if constexpr (I < kVecLanes<In>)
-    return a[I];
-  else
-    return b[I - kVecLanes<In>];
-}
-template <class Out, int... I, class In>
-inline Out lanes_of(In a, In b) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(a, b, I...);
-#else
-  return Out{lane_of<I>(a, b)...};
-#endif
-}
-
-// Lanes (I0, I1, I2, I3) of a four-lane vector.
-template <int I0, int I1, int I2, int I3, class V>
-inline V permute4(V v) {
-  return lanes_of<V, I0, I1, I2, I3>(v, v);
-}
-// Two vectors of two lanes as one of four, and its halves.
-template <class V4, class V2>
-inline V4 join_pairs(V2 a, V2 b) {
-  return lanes_of<V4, 0, 1, 2, 3>(a, b);
-}
-template <class V2, int Half, class V4>
-inline V2 half_of(V4 v) {
-  return lanes_of<V2, 2 * Half, 2 * Half + 1>(v, v);
-}
-// Two four-lane vectors as one of eight, its halves, and a two-row coefficient of four lanes
-// (row r on lanes 0-1, row r + 1 on lanes 2-3) spread over eight (row r on lanes 0-3).
-template <class V8, class V4>
-inline V8 join_quads(V4 a, V4 b) {
-  return lanes_of<V8, 0, 1, 2, 3, 4, 5, 6, 7>(a, b);
-}
-template <class V4, int Half, class V8>
-inline V4 quad_of(V8 v) {
-  return lanes_of<V4, 4 * Half, 4 * Half + 1, 4 * Half + 2, 4 * Half + 3>(v, v);
-}
-template <class V8, class V4>
-inline V8 spread_pairs(V4 v) {
-  return lanes_of<V8, 0, 1, 0, 1, 2, 3, 2, 3>(v, v);
-}
-template <class V8, class V4>
-inline std::pair<V8, V8> spread_pairs(const std::pair<V4, V4>& ab) {
-  return {spread_pairs<V8>(ab.first), spread_pairs<V8>(ab.second)};
-}
-
-// The sum of a vector's lanes, by halving (log2(lanes) shuffles and adds, not lanes - 1 adds).
-template <int Step, class V, std::size_t... I>
-inline V rotate_lanes(V v, std::index_sequence<I...>) {
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, ((I + Step) % sizeof...(I))...);
-#else
-  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
-  typedef Int IntV __attribute__((vector_size(sizeof(V))));
-  return __builtin_shuffle(v, IntV{Int((I + Step) % sizeof...(I))...});
-#endif
-}
-template <class V>
-inline auto horizontal_sum(V v) {
-  constexpr int L = kVecLanes<V>;
-  constexpr auto lanes = std::make_index_sequence<L>{};
-  static_assert(L <= 16, "vectors of up to 16 lanes");
-  if constexpr (L >= 16) v += rotate_lanes<8>(v, lanes);
-  if constexpr (L >= 8) v += rotate_lanes<4>(v, lanes);
-  if constexpr (L >= 4) v += rotate_lanes<2>(v, lanes);
-  if constexpr (L >= 2) v += rotate_lanes<1>(v, lanes);
-  return v[0];
-}
-
-// The lane sums of two vectors at once: their halves interleaved into one vector (a's partial
-// sums in the low half, b's in the high half), then halved within each half.
-template <class V, std::size_t... I>
-inline V fold_two(V a, V b, std::index_sequence<I...>) {
-  constexpr std::size_t L = sizeof...(I), H = L / 2;
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(a, b, (I < H ? I : I - H + L)...) +
-         __builtin_shufflevector(a, b, (I < H ? I + H : I + L)...);
-#else
-  using Int = std::conditional_t<sizeof(a[0]) == 4, int, long long>;
-  typedef Int IntV __attribute__((vector_size(sizeof(V))));
-  return __builtin_shuffle(a, b, IntV{Int(I < H ? I : I - H + L)...}) +
-         __builtin_shuffle(a, b, IntV{Int(I < H ? I + H : I + L)...});
-#endif
-}
-template <int Step, class V, std::size_t... I>
-inline V rotate_within_halves(V v, std::index_sequence<I...>) {
-  constexpr std::size_t H = sizeof...(I) / 2;
-#if defined(__clang__) || __GNUC__ >= 12
-  return __builtin_shufflevector(v, v, ((I / H) * H + (I % H + Step) % H)...);
-#else
-  using Int = std::conditional_t<sizeof(v[0]) == 4, int, long long>;
-  typedef Int IntV __attribute__((vector_size(sizeof(V))));
-  return __builtin_shuffle(v, IntV{Int((I / H) * H + (I % H + Step) % H)...});
-#endif
-}
-template <class V>
-inline auto horizontal_sum_two(V a, V b) {
-  constexpr int L = kVecLanes<V>;
-  constexpr auto lanes = std::make_index_sequence<L>{};
-  static_assert(L >= 2 && L <= 16, "vectors of 2 to 16 lanes");
-  V v = fold_two(a, b, lanes);
-  if constexpr (L >= 16) v += rotate_within_halves<4>(v, lanes);
-  if constexpr (L >= 8) v += rotate_within_halves<2>(v, lanes);
-  if constexpr (L >= 4) v += rotate_within_halves<1>(v, lanes);
-  // Copies first: clang does not bind a vector element to the pair's reference parameters.
-  const auto first = v[0], second = v[L / 2];
-  return std::pair{first, second};
-}
-
-template <class V, class R>
-inline V load(const R* p) {
-  V v;
-  std::memcpy(&v, p, sizeof(V));
-  return v;
-}
-template <class V, class R>
-inline void store(R* p, V v) {
-  std::memcpy(p, &v, sizeof(V));
-}
-
-// -1 on real lanes, +1 on imaginary lanes.
-template <class V>
-inline V imaginary_sign() {
-  V sign;
-  for (int i = 0; i < kVecLanes<V>; ++i) sign[i] = i % 2 ? 1 : -1;
-  return sign;
-}
-
 // Columns [c, c + K lanes) of one output row: the sum over the row's edges k of term(k, x_k)
 // (x_k: the same columns of input row other[k]), built in K registers and stored once, scaled.
 // Accumulating in memory instead makes every edge wait for the previous edge's store.
 template <int K, class V, class R, class Term>
 inline void row_tile(int64_t begin, int64_t end, const int64_t* other, const R* __restrict in,
                      int64_t stride, int64_t c, R s, R* __restrict o, const Term& term) {
-  constexpr int L = kVecLanes<V>;
+  constexpr int L = kLanesOf<V>;
   V acc[K] = {};
   for (int64_t k = begin; k < end; ++k) {
     const R* x = in + other[k] * stride + c;
@@ -298,7 +122,7 @@ inline void row_tile(int64_t begin, int64_t end, const int64_t* other, const R* 
 template <int K1, int K2, class V1, class V2, class R, class Term1, class Term2>
 inline void row_tile_mixed(int64_t begin, int64_t end, const int64_t* other, const R* __restrict in,
                            int64_t stride, R s, R* __restrict o, const Term1& t1, const Term2& t2) {
-  constexpr int L1 = kVecLanes<V1>, L2 = kVecLanes<V2>;
+  constexpr int L1 = kLanesOf<V1>, L2 = kLanesOf<V2>;
   V1 a[K1 > 0 ? K1 : 1] = {};
   V2 b[K2 > 0 ? K2 : 1] = {};
   for (int64_t k = begin; k < end; ++k) {
@@ -320,6 +144,10 @@ inline void row_tile_mixed(int64_t begin, int64_t end, const int64_t* other, con
   for (int j = 0; j < K2; ++j) store(o + K1 * L1 + j * L2, b[j] * s);
 }
 
+// The layouts of a row narrower than one wide vector: K1 narrow vectors and K2 (0 or 1) pairs.
+using NarrowRowLayouts = LayoutList<Layout<0, 1>, Layout<1, 0>, Layout<1, 1>, Layout<2, 0>,
+                                    Layout<2, 1>, Layout<3, 0>, Layout<3, 1>>;
+
 // One output row over `len` columns: tiles of four, two and one wide vectors, then 16-byte
 // vectors, then (float) one 8-byte pair, then scalars for what is left. The narrower tiers matter
 // for the paper's odd widths: 3 input features and 1 output are complex rows of 6 and 2 floats.
@@ -330,37 +158,17 @@ inline void csr_row(int64_t begin, int64_t end, const int64_t* other, const R* _
   using Wide = typename VectorTypes<R>::Wide;
   using Narrow = typename VectorTypes<R>::Narrow;
   using Pair = typename VectorTypes<R>::Pair;
-  constexpr int64_t L = kVecLanes<Wide>, N = kVecLanes<Narrow>, P = kVecLanes<Pair>;
+  constexpr int64_t L = kLanesOf<Wide>, N = kLanesOf<Narrow>, P = kLanesOf<Pair>;
   if constexpr (N < L && P < N && 4 * N >= L) {
     if (len < L) {  // up to three narrow vectors and a pair, in one pass
       const int64_t narrow_count = len / N;
       const bool with_pair = len % N >= P;
       const int64_t done = narrow_count * N + (with_pair ? P : 0);
-      switch (narrow_count * 2 + (with_pair ? 1 : 0)) {
-        case 1:
-          row_tile_mixed<0, 1, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
-          break;
-        case 2:
-          row_tile_mixed<1, 0, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
-          break;
-        case 3:
-          row_tile_mixed<1, 1, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
-          break;
-        case 4:
-          row_tile_mixed<2, 0, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
-          break;
-        case 5:
-          row_tile_mixed<2, 1, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
-          break;
-        case 6:
-          row_tile_mixed<3, 0, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
-          break;
-        case 7:
-          row_tile_mixed<3, 1, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
-          break;
-        default:
-          break;
-      }
+      dispatch(NarrowRowLayouts{}, [&]<int K1, int K2>() {
+        if (narrow_count != K1 || int(with_pair) != K2) return false;
+        row_tile_mixed<K1, K2, Narrow, Pair>(begin, end, other, in, stride, s, o, narrow, pair);
+        return true;
+      });
       for (int64_t c = done; c < len; c += WideTerm::scalar_step)
         wide.scalar(begin, end, other, in, stride, c, s, o);
       return;
@@ -395,16 +203,6 @@ inline void csr_row(int64_t begin, int64_t end, const int64_t* other, const R* _
   }
   for (; c < len; c += WideTerm::scalar_step) wide.scalar(begin, end, other, in, stride, c, s, o);
 }
-#else
-#define CVGNN_GRAPH_VECTORS 0
-// Without vector extensions every term runs its scalar form; the vector types are placeholders.
-template <class R>
-struct VectorTypes {
-  using Wide = R;
-  using Narrow = R;
-  using Pair = R;
-};
-#endif
 
 // ---- terms: what one slot k contributes ------------------------------------------------------
 
@@ -418,7 +216,6 @@ struct RealTerm {
   V apply(R w, V x) const {
     return w * x;
   }
-#if CVGNN_GRAPH_VECTORS
   // Two narrow rows side by side (csr_two_rows): slot k0's weight on lanes 0-1, k1's on
   // lanes 2-3.
   typename VectorTypes<R>::Narrow coefficients_two(int64_t k0, int64_t k1) const {
@@ -429,7 +226,6 @@ struct RealTerm {
   V apply(V w, V x) const {
     return w * x;
   }
-#endif
   void scalar(int64_t begin, int64_t end, const int64_t* other, const R* in, int64_t stride,
               int64_t c, R s, R* o) const {
     R a = 0;
@@ -460,7 +256,6 @@ inline void complex_pair(const Coefficient& coefficient, int64_t begin, int64_t 
 template <class R, class V, class Coefficient>
 struct ComplexTerm {
   Coefficient coefficient;
-#if CVGNN_GRAPH_VECTORS
   V sign = imaginary_sign<V>();
   std::pair<V, V> coefficients(int64_t k) const {
     const auto w = coefficient(k);
@@ -474,13 +269,12 @@ struct ComplexTerm {
   // Two narrow rows side by side (csr_two_rows, V of four lanes): slot k0's coefficient on
   // lanes 0-1, k1's on lanes 2-3, each lane the value coefficients() gives it.
   std::pair<V, V> coefficients_two(int64_t k0, int64_t k1) const {
-    static_assert(kVecLanes<V> == 4, "two pairs of lanes");
+    static_assert(kLanesOf<V> == 4, "two pairs of lanes");
     using Pair = typename VectorTypes<R>::Pair;
     const auto w0 = coefficient(k0), w1 = coefficient(k1);
     const V w = join_pairs<V>(Pair{R(w0.real()), R(w0.imag())}, Pair{R(w1.real()), R(w1.imag())});
     return {permute4<0, 0, 2, 2>(w), permute4<1, 1, 3, 3>(w) * sign};
   }
-#endif
   static constexpr int64_t scalar_step = 2;
   void scalar(int64_t begin, int64_t end, const int64_t* other, const R* in, int64_t stride,
               int64_t c, R s, R* o) const {
@@ -494,12 +288,7 @@ inline void csr_row_any(int64_t begin, int64_t end, const int64_t* other, const 
                         int64_t stride, int64_t len, R s, R* __restrict o, const WideTerm& wide,
                         [[maybe_unused]] const NarrowTerm& narrow,
                         [[maybe_unused]] const PairTerm& pair) {
-#if CVGNN_GRAPH_VECTORS
   csr_row<R>(begin, end, other, in, stride, len, s, o, wide, narrow, pair);
-#else
-  for (int64_t c = 0; c < len; c += WideTerm::scalar_step)
-    wide.scalar(begin, end, other, in, stride, c, s, o);
-#endif
 }
 
 // One row with a real term (RealTerm) or a complex coefficient (ComplexTerm at every width).
@@ -521,7 +310,6 @@ inline void csr_row_complex(int64_t begin, int64_t end, const int64_t* other,
 
 // ---- narrow rows: two at a time ---------------------------------------------------------------
 
-#if CVGNN_GRAPH_VECTORS
 // Rows r and r + 1 of float rows of 2 or 6 reals (1 or 3 complex channels; 2 or 6 real lanes),
 // side by side: the pairs of both rows in one four-lane vector (row r on lanes 0-1), and with
 // kSix their first four reals in one eight-lane vector (row r on lanes 0-3), over their common
@@ -576,7 +364,7 @@ inline void csr_two_rows(const int64_t* ptr, int64_t r, const int64_t* other,
 // Rows of 6 reals go two at a time only where 32-byte vectors are native: elsewhere an
 // eight-lane vector is two registers, and passing one by value changes the ABI (-Wpsabi). The
 // eight-lane term is then a placeholder that nothing calls.
-constexpr bool kTwoRowsOfSix = CVGNN_WIDE_BYTES >= 32;
+constexpr bool kTwoRowsOfSix = kWideBytes >= 32;
 using TwoRowQuads = std::conditional_t<kTwoRowsOfSix, Float8, Float4>;
 
 // Pairs of rows from `first` on, for float rows of 2 or 6 reals (6 only where 32-byte vectors
@@ -602,9 +390,7 @@ inline int64_t csr_two_rows_from(int64_t first, int64_t last, const int64_t* ptr
   }
   return r;
 }
-#endif
 
-#if CVGNN_GRAPH_VECTORS
 // Rows r and r + 1 of rows of exactly K wide vectors (K = 1 or 2: 8 or 16 complex float
 // channels at AVX-512), side by side over their common number of slots, then each row's
 // remaining slots on its own. Such a row adds into K accumulators per slot, chains whose add
@@ -614,7 +400,7 @@ template <int K, class V, class R, class Term>
 inline void row_tile_two(const int64_t* ptr, int64_t r, const int64_t* other,
                          const R* __restrict in, int64_t stride, R s0, R s1, R* __restrict o0,
                          R* __restrict o1, const Term& term) {
-  constexpr int L = kVecLanes<V>;
+  constexpr int L = kLanesOf<V>;
   const int64_t b0 = ptr[r], e0 = ptr[r + 1], b1 = e0, e1 = ptr[r + 2];
   const int64_t common = std::min(e0 - b0, e1 - b1);
   V acc0[K] = {}, acc1[K] = {};
@@ -654,7 +440,7 @@ inline int64_t csr_two_wide_rows_from(int64_t first, int64_t last, const int64_t
                                       const R* __restrict in, R* __restrict out, int64_t len,
                                       int64_t stride, const Term& term, const RowOrder& row) {
   using Wide = typename VectorTypes<R>::Wide;
-  constexpr int64_t L = kVecLanes<Wide>;
+  constexpr int64_t L = kLanesOf<Wide>;
   int64_t r = first;
   const auto two = [&]<int K>() {
     for (; r + 1 < last; r += 2) {
@@ -663,11 +449,9 @@ inline int64_t csr_two_wide_rows_from(int64_t first, int64_t last, const int64_t
                             out + o0 * stride, out + o1 * stride, term);
     }
   };
-  if (len == L) two.template operator()<1>();
-  if (len == 2 * L) two.template operator()<2>();
+  if (len % L == 0) dispatch_value<1, 2>(len / L, two);  // rows of one or two wide vectors
   return r;
 }
-#endif
 
 // Rows [first, last) of csr_real_weighted / csr_complex_weighted (out rows `stride` reals
 // apart, like the input's); float rows of 2 or 6 reals go two at a time (csr_two_rows).
@@ -676,14 +460,12 @@ inline void csr_rows_real(int64_t first, int64_t last, const int64_t* ptr, const
                           const Weight& weight, const Scale& scale, const R* __restrict in,
                           R* __restrict out, int64_t len, int64_t stride,
                           const RowOrder& row = {}) {
-#if CVGNN_GRAPH_VECTORS
   const RealTerm<R, Weight> term{weight};
   if constexpr (std::is_same_v<R, float>)
     first = csr_two_rows_from(first, last, ptr, other, scale, in, out, len, stride, term, term,
                               term, row);
   first =
       csr_two_wide_rows_from<R>(first, last, ptr, other, scale, in, out, len, stride, term, row);
-#endif
   for (int64_t r = first; r < last; ++r)
     csr_row_real<R>(ptr[r], ptr[r + 1], other, in, stride, len, R(scale(row(r))),
                     out + row(r) * stride, weight);
@@ -693,7 +475,6 @@ inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, co
                              const Coefficient& coefficient, const Scale& scale,
                              const R* __restrict in, R* __restrict out, int64_t channels,
                              int64_t stride, const RowOrder& row = {}) {
-#if CVGNN_GRAPH_VECTORS
   if constexpr (std::is_same_v<R, float>) {
     if (channels == 1 || channels == 3) {
       const ComplexTerm<R, Float2, Coefficient> pair{coefficient};
@@ -706,7 +487,6 @@ inline void csr_rows_complex(int64_t first, int64_t last, const int64_t* ptr, co
   const ComplexTerm<R, typename VectorTypes<R>::Wide, Coefficient> wide{coefficient};
   first = csr_two_wide_rows_from<R>(first, last, ptr, other, scale, in, out, 2 * channels, stride,
                                     wide, row);
-#endif
   for (int64_t r = first; r < last; ++r)
     csr_row_complex<R>(ptr[r], ptr[r + 1], other, in, stride, channels, R(scale(row(r))),
                        out + row(r) * stride, coefficient);
@@ -754,4 +534,5 @@ inline core::cdouble unit_power(core::cdouble rot, int k) {
   return result;
 }
 
+CVGNN_KERNELS_END
 }  // namespace cvgnn::graph::detail

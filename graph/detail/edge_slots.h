@@ -13,9 +13,6 @@
 #include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/graph.h"
 
-#if defined(__AVX__)
-#include <immintrin.h>
-#endif
 
 namespace cvgnn::graph::detail {
 
@@ -87,53 +84,6 @@ inline void prefetch_edge(const int64_t* edge, int64_t slots, int64_t k, const c
   prefetch_slot_row(edge, slots, k, power, 1);
   prefetch_slot_row(edge, slots, k, weight, heads);
 }
-
-#if CVGNN_GRAPH_VECTORS
-// The H heads of one slot (or one node) side by side in one vector.
-template <class R, int H>
-struct HeadVector {
-  typedef R type __attribute__((vector_size(sizeof(R) * H)));
-};
-template <class R>
-struct HeadVector<R, 1> {  // one head: the scalar, so the per-head kernels serve H = 1 too
-  using type = R;
-};
-
-#if defined(__clang__) || __GNUC__ >= 12
-#define CVGNN_PACKED_HEADS 1
-
-// H reals into the first lanes of a vector V (the other lanes unspecified). Through registers:
-// a narrow store and a wide reload of it stall on store forwarding, which would make a
-// permutation from a narrow vector slower than the multiply-adds it feeds.
-template <class V, int H, class R>
-inline V load_first_lanes(const R* p) {
-  constexpr std::size_t bytes = sizeof(R) * H;
-  if constexpr (bytes == sizeof(V)) {
-    return detail::load<V>(p);
-#if defined(__AVX__)
-  } else if constexpr (sizeof(V) == 32 && bytes == 16) {
-    return V(_mm256_castps128_ps256(_mm_loadu_ps(reinterpret_cast<const float*>(p))));
-  } else if constexpr (sizeof(V) == 32 && bytes == 8) {
-    return V(
-        _mm256_castps128_ps256(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(p)))));
-#endif
-#if defined(__AVX512F__)
-  } else if constexpr (sizeof(V) == 64 && bytes == 32) {
-    return V(_mm512_castps256_ps512(_mm256_loadu_ps(reinterpret_cast<const float*>(p))));
-  } else if constexpr (sizeof(V) == 64 && bytes == 16) {
-    return V(_mm512_castps128_ps512(_mm_loadu_ps(reinterpret_cast<const float*>(p))));
-  } else if constexpr (sizeof(V) == 64 && bytes == 8) {
-    return V(
-        _mm512_castps128_ps512(_mm_castpd_ps(_mm_load_sd(reinterpret_cast<const double*>(p)))));
-#endif
-  } else {
-    V v{};
-    std::memcpy(&v, p, bytes);
-    return v;
-  }
-}
-#endif
-#endif
 
 }  // namespace
 }  // namespace cvgnn::graph::detail

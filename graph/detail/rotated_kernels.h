@@ -125,8 +125,6 @@ struct SlotWeight {
   }
 };
 
-#if CVGNN_GRAPH_VECTORS
-#if CVGNN_PACKED_HEADS
 // Rows whose heads are narrower than one vector (the 2 x 8 model's 4 heads of 2 complex
 // channels: one 16-lane vector) hold G = H / M heads in each of their M vectors. Lane l of vector
 // m belongs to head m G + l / (L / G).
@@ -134,31 +132,17 @@ struct SlotWeight {
 template <class V, int G, int M, std::size_t... I>
 inline V spread_heads(V w, std::index_sequence<I...>) {
   constexpr int n = int(sizeof...(I)) / G;
-  return __builtin_shufflevector(w, w, (M * G + int(I) / n)...);
+  return detail::shuffle<V, (M * G + int(I) / n)...>(w, w);
 }
 // Lane l of the result: head M G + l / (L / G) of w's first lanes.
 template <class V, int G, int M>
 inline V spread_heads(V w) {
-  return spread_heads<V, G, M>(w, std::make_index_sequence<detail::kVecLanes<V>>{});
-}
-// Every lane of a group of n lanes (n a power of two) gets the group's sum.
-template <int Step, class V, std::size_t... I>
-inline V flip_lanes(V v, std::index_sequence<I...>) {
-  return __builtin_shufflevector(v, v, int(I ^ Step)...);
-}
-template <int N, class V>
-inline V group_sums(V v) {
-  constexpr auto lanes = std::make_index_sequence<detail::kVecLanes<V>>{};
-  if constexpr (N >= 2) v += flip_lanes<1>(v, lanes);
-  if constexpr (N >= 4) v += flip_lanes<2>(v, lanes);
-  if constexpr (N >= 8) v += flip_lanes<4>(v, lanes);
-  if constexpr (N >= 16) v += flip_lanes<8>(v, lanes);
-  return v;
+  return spread_heads<V, G, M>(w, std::make_index_sequence<detail::kLanesOf<V>>{});
 }
 // The first lane of each group of n, from one or two vectors: the H = M G head sums in order.
 template <class HV, int n, class V, std::size_t... J>
 inline HV first_of_groups(V a, V b, std::index_sequence<J...>) {
-  return __builtin_shufflevector(a, b, int(J * n)...);
+  return detail::shuffle<HV, int(J * n)...>(a, b);
 }
 // The lane sums of four vectors a, b, c, d as one vector of four, in a reduction tree over all
 // four at once: fold_two pairs them up (a | b, c | d), quarters() brings the four halves' halves
@@ -167,12 +151,12 @@ inline HV first_of_groups(V a, V b, std::index_sequence<J...>) {
 template <int Second, class V, std::size_t... I>
 inline V quarters(V ab, V cd, std::index_sequence<I...>) {
   constexpr int L = int(sizeof...(I)), Q = L / 4;
-  return __builtin_shufflevector(
-      ab, cd, (int(I) / Q % 2 * (L / 2) + int(I) / Q / 2 * L + int(I) % Q + Second * Q)...);
+  return detail::shuffle<V, (int(I) / Q % 2 * (L / 2) + int(I) / Q / 2 * L + int(I) % Q +
+                             Second * Q)...>(ab, cd);
 }
 template <class HV, class V>
 inline HV horizontal_sums_four(V a, V b, V c, V d) {
-  constexpr int L = detail::kVecLanes<V>, Q = L / 4;
+  constexpr int L = detail::kLanesOf<V>, Q = L / 4;
   static_assert(L >= 8, "vectors of at least 8 lanes");
   constexpr auto lanes = std::make_index_sequence<L>{};
   const V ab = detail::fold_two(a, b, lanes), cd = detail::fold_two(c, d, lanes);
@@ -192,7 +176,7 @@ inline void for_each_vector(F&& f) {
 // 2, H = 2, 4 or 8) that gives every head a whole number of complex channels within a vector.
 template <class R, class F>
 void for_each_packed_layout(F&& f) {
-  constexpr int L = detail::kVecLanes<typename detail::VectorTypes<R>::Wide>;
+  constexpr int L = detail::kLanesOf<typename detail::VectorTypes<R>::Wide>;
   const auto layout = [&]<int M, int H>() {
     if constexpr (L % (H / M) == 0 && L / (H / M) >= 2) f.template operator()<M, H>();
   };
@@ -236,7 +220,7 @@ void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, con
                      RowSum row_sum = {}) {
   using C = std::complex<R>;
   using HV = typename HeadVector<R, H>::type;
-  constexpr int L = detail::kVecLanes<V>, G = H / M;
+  constexpr int L = detail::kLanesOf<V>, G = H / M;
   const V sign = detail::imaginary_sign<V>();
   const int64_t slots = ptr[rows];
   detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
@@ -265,7 +249,6 @@ void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, con
     }
   });
 }
-#endif
 
 // The multi-head case of one rotation order (an attention layer's aggregation): S heads of K
 // vectors V each, in one pass over every row's slots with the whole row in S * K registers. Per
@@ -279,7 +262,7 @@ void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, cons
                     RowSum row_sum = {}) {
   using C = std::complex<R>;
   using HV = typename HeadVector<R, S>::type;
-  constexpr int L = detail::kVecLanes<V>;
+  constexpr int L = detail::kLanesOf<V>;
   const V sign = detail::imaginary_sign<V>();
   const int64_t slots = ptr[rows];
   detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
@@ -341,7 +324,7 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     bool done = false;
     auto run = [&]<class V, int K, int S>() {
       if constexpr (!RowSum::active || std::is_same_v<RowSum, OutgoingSum<R, S>>) {
-        if (done || heads != S || len != K * detail::kVecLanes<V>) return;
+        if (done || heads != S || len != K * detail::kLanesOf<V>) return;
         multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, scattered, power, weight,
                                           slot_scale, row_scale, in_r, out_r, stride, row_sum);
         done = true;
@@ -349,24 +332,22 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     };
     using Wide = typename detail::VectorTypes<R>::Wide;
     using Narrow = typename detail::VectorTypes<R>::Narrow;
-#if CVGNN_PACKED_HEADS
     // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
     for_each_packed_layout<R>([&]<int M, int H>() {
       if constexpr (!RowSum::active || std::is_same_v<RowSum, OutgoingSum<R, H>>) {
-        if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
+        if (done || heads != H || stride != M * detail::kLanesOf<Wide>) return;
         packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, scattered, power, weight,
                                               slot_scale, row_scale, in_r, out_r, stride, row_sum);
         done = true;
       }
     });
-#endif
     run.template operator()<Wide, 1, 2>();
     run.template operator()<Wide, 2, 2>();
     run.template operator()<Wide, 4, 2>();
     run.template operator()<Wide, 1, 4>();
     run.template operator()<Wide, 2, 4>();
     run.template operator()<Wide, 1, 8>();
-    if constexpr (detail::kVecLanes<Narrow> < detail::kVecLanes<Wide>) {
+    if constexpr (detail::kLanesOf<Narrow> < detail::kLanesOf<Wide>) {
       run.template operator()<Narrow, 1, 2>();
       run.template operator()<Narrow, 2, 2>();
       run.template operator()<Narrow, 1, 4>();
@@ -376,7 +357,6 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     return done;
   }
 }
-#endif
 
 // out_row(r)[segment] = row_scale(r) * sum_{slots k of r} coefficient_segment(k) * in_row(other[k])
 // for every segment: the forward pass (in-CSR, conjugate = false) and the input gradient
@@ -418,7 +398,6 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
                    SlotScale slot_scale, RowScale row_scale, const T* in, T* out, int64_t channels,
                    const core::real_t<T>* cached_table = nullptr) {
   using R = core::real_t<T>;
-#if CVGNN_GRAPH_VECTORS
   if constexpr (kWeighted) {
     const bool conj = conjugate != (!plan.segments.empty() && plan.segments[0].order < 0);
     // `conjugate` marks the input gradient, the pass over the out-CSR.
@@ -428,7 +407,6 @@ void segmented_csr(const Plan& plan, int64_t rows, const int64_t* ptr, const int
                                         row_scale, in, out, channels))
       return;
   }
-#endif
   constexpr int64_t lanes = kLanes<T>;
   const int64_t stride = lanes * channels, heads = plan.heads;
   const R* in_r = reals(in);

@@ -31,10 +31,9 @@ template <class R, bool kComplex>
 inline R weighted_dot(const R* __restrict g, const R* __restrict x, int64_t len, R a_re, R a_im) {
   R total = 0;
   int64_t c = 0;
-#if CVGNN_GRAPH_VECTORS
   using Wide = typename detail::VectorTypes<R>::Wide;
   using Narrow = typename detail::VectorTypes<R>::Narrow;
-  constexpr int64_t L = detail::kVecLanes<Wide>, N = detail::kVecLanes<Narrow>;
+  constexpr int64_t L = detail::kLanesOf<Wide>, N = detail::kLanesOf<Narrow>;
   auto accumulate = [&]<class V>(V p, int64_t step) {
     V q{};
     const V sign = detail::imaginary_sign<V>();
@@ -49,7 +48,6 @@ inline R weighted_dot(const R* __restrict g, const R* __restrict x, int64_t len,
   if (len >= L) accumulate(Wide{}, L);
   if constexpr (N < L)
     if (len - c >= N) accumulate(Narrow{}, N);
-#endif
   if constexpr (kComplex) {
     R p = 0, q = 0;
     for (; c + 1 < len; c += 2) {
@@ -91,14 +89,13 @@ struct StoreWeights {
   Node node(int64_t) const { return {grad_w, heads}; }
 };
 
-#if CVGNN_GRAPH_VECTORS
 // The case of one order != 0 with K vectors V per head: the rotation is loaded once per slot, and
 // the lane sums, whose latency bounds this loop, are taken two at a time (two heads of a slot, or
 // for a single head two consecutive slots of a node).
 template <class R, class V, int K, class Sink>
 void weight_gradient_one_order(const Topology& t, const double* row_scale, const cdouble* power,
                                bool conjugate, int64_t heads, const R* g, const R* x, Sink sink) {
-  constexpr int64_t L = detail::kVecLanes<V>;
+  constexpr int64_t L = detail::kLanesOf<V>;
   const int64_t stride = heads * K * L;
   const V sign = detail::imaginary_sign<V>();
   // a_re P + a_im Q of head h for slot k (see weighted_dot), still across lanes.
@@ -151,7 +148,6 @@ void weight_gradient_one_order(const Topology& t, const double* row_scale, const
     }
   });
 }
-#endif
 
 // weight_gradient_one_order with the head count H (2, 4 or 8) fixed and at most 8 vectors per
 // row: node i's row of g and sign * g stay in registers through its slots, and the block runs in
@@ -162,7 +158,7 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
                                      bool conjugate, const R* g, const R* x, Sink sink,
                                      int64_t first, int64_t last) {
   using HV = typename HeadVector<R, H>::type;
-  constexpr int64_t L = detail::kVecLanes<V>, stride = H * K * L;
+  constexpr int64_t L = detail::kLanesOf<V>, stride = H * K * L;
   const V sign = detail::imaginary_sign<V>();
   for (int64_t i = first; i < last; ++i) {
     const R s = row_scale ? R(row_scale[i]) : R(1);
@@ -189,11 +185,9 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
         return a_re * pv + a_im * qv;
       };
       HV w{};
-#if CVGNN_PACKED_HEADS
-      if constexpr (H == 4 && detail::kVecLanes<V> >= 8) {
+      if constexpr (H == 4 && detail::kLanesOf<V> >= 8) {
         w = s * horizontal_sums_four<HV>(head(0), head(1), head(2), head(3));
       } else
-#endif
       {
 #pragma GCC unroll 4
         for (int h = 0; h < H; h += 2) {
@@ -208,7 +202,6 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
   }
 }
 
-#if CVGNN_PACKED_HEADS
 // weight_gradient_one_order for rows of M vectors holding G = H / M heads each (packed_head_csr's
 // layout): per slot a_re P + a_im Q over whole vectors, then the lanes of each head summed in
 // log2(L / G) shuffles within the vector, and the H sums written as one vector. Per-head
@@ -217,7 +210,7 @@ template <class R, class V, int M, int H, class Sink>
 void packed_head_weight_gradient(const Topology& t, const double* row_scale, const cdouble* power,
                                  bool conjugate, const R* g, const R* x, Sink sink) {
   using HV = typename HeadVector<R, H>::type;
-  constexpr int L = detail::kVecLanes<V>, G = H / M, n = L / G;
+  constexpr int L = detail::kLanesOf<V>, G = H / M, n = L / G;
   constexpr int64_t stride = M * L;
   const V sign = detail::imaginary_sign<V>();
   const SlotArrays in = in_slots(t);
@@ -249,7 +242,6 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
     }
   });
 }
-#endif
 
 // grad_w[e] = s_i Re(g_i conj(rot_e x_j)) for one head of one complex channel (a GAT output
 // layer), for the destinations [first, last).
@@ -286,7 +278,6 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       complex && heads > 0 && int64_t(plan.segments.size()) == heads && plan.segments[0].order != 0;
   for (const Segment& seg : plan.segments)
     one_order = one_order && seg.order == plan.segments[0].order;
-#if CVGNN_GRAPH_VECTORS
   if constexpr (complex) {
     using Wide = typename detail::VectorTypes<R>::Wide;
     using Narrow = typename detail::VectorTypes<R>::Narrow;
@@ -294,19 +285,17 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
     if (one_order) {
       const Segment& first = plan.segments[0];
       bool done = false;
-#if CVGNN_PACKED_HEADS
       for_each_packed_layout<R>([&]<int M, int H>() {
         if constexpr (Sink::kHeads == 0 || Sink::kHeads == H) {
-          if (done || heads != H || stride != M * detail::kVecLanes<Wide>) return;
+          if (done || heads != H || stride != M * detail::kLanesOf<Wide>) return;
           packed_head_weight_gradient<R, Wide, M, H>(t, row_scale, first.power, first.order < 0,
                                                      g_r, x_r, sink);
           done = true;
         }
       });
-#endif
       auto wide = [&]<class V, int K, int H>() {
         if constexpr (Sink::kHeads == 0 || Sink::kHeads == H) {
-          if (done || heads != H || len != K * detail::kVecLanes<V>) return;
+          if (done || heads != H || len != K * detail::kLanesOf<V>) return;
           const SlotArrays in = in_slots(t);
           const cdouble* power = first.power;
           const bool conj = first.order < 0;
@@ -324,7 +313,7 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       wide.template operator()<Wide, 2, 4>();
       wide.template operator()<Wide, 1, 8>();
       auto run = [&]<class V, int K>() {
-        if (done || len != K * detail::kVecLanes<V>) return;
+        if (done || len != K * detail::kLanesOf<V>) return;
         weight_gradient_one_order<R, V, K>(t, row_scale, first.power, first.order < 0, heads, g_r,
                                            x_r, sink);
         done = true;
@@ -332,14 +321,13 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
       run.template operator()<Wide, 1>();
       run.template operator()<Wide, 2>();
       run.template operator()<Wide, 4>();
-      if constexpr (detail::kVecLanes<Narrow> < detail::kVecLanes<Wide>) {
+      if constexpr (detail::kLanesOf<Narrow> < detail::kLanesOf<Wide>) {
         run.template operator()<Narrow, 1>();
         run.template operator()<Narrow, 2>();
       }
       if (done) return;
     }
   }
-#endif
   // One complex channel per head (a GAT output layer): per slot the scalar tail of weighted_dot
   // without the per-segment bookkeeping around it, which was most of the pass.
   const bool one_channel = one_order && stride == 2 * heads;

@@ -120,7 +120,6 @@ void softmax_rows(const Topology& t, const MakeScore& make_score, R* out, int64_
   }
 }
 
-#if CVGNN_GRAPH_VECTORS
 // additive_attention's passes with the H heads of a slot in one vector (H = 1, 2, 4 or 8): lane by
 // lane the arithmetic of the scalar passes, except that sums over a node's slots run in two
 // halves (so equal to rounding), in much less time than the per-head scalar loops (which would be
@@ -170,17 +169,15 @@ inline bool any_lane(M mask) {
   }
 }
 
-#if CVGNN_PACKED_HEADS
 // Chunks of S = L / H slots in one wide vector W of L lanes, slot s in lanes [s H, s H + H): the
 // softmax passes below take a node's slots a chunk at a time (a node has about as many slots as
 // a vector has lanes), where one vector per slot held only H lanes.
 template <int Wd, class W, std::size_t... I>
 inline W join_first(W a, W b, std::index_sequence<I...>) {  // a's first Wd lanes, then b's
   constexpr int L = int(sizeof...(I));
-  return __builtin_shufflevector(a, b,
-                                 (int(I) < Wd       ? int(I)
-                                  : int(I) < 2 * Wd ? L + int(I) - Wd
-                                                    : 0)...);
+  return detail::shuffle<W, (int(I) < Wd       ? int(I)
+                             : int(I) < 2 * Wd ? L + int(I) - Wd
+                                               : 0)...>(a, b);
 }
 // N vectors whose first Wd lanes hold rows, as one vector of their N Wd lanes (rows[] clobbered).
 template <int Wd, int N, class W>
@@ -190,25 +187,24 @@ inline W join_rows(W* rows) {
   } else {
     for (int s = 0; s < N / 2; ++s)
       rows[s] = join_first<Wd>(rows[2 * s], rows[2 * s + 1],
-                               std::make_index_sequence<detail::kVecLanes<W>>{});
+                               std::make_index_sequence<detail::kLanesOf<W>>{});
     return join_rows<2 * Wd, N / 2>(rows);
   }
 }
 // Lane l of the result: lane l % H of v (the H heads repeated across the chunk's slots).
 template <int H, class W, std::size_t... I>
 inline W repeat_heads(W v, std::index_sequence<I...>) {
-  return __builtin_shufflevector(v, v, int(I % H)...);
+  return detail::shuffle<W, int(I % H)...>(v, v);
 }
 // Every lane l gets the sum of the lanes congruent to l mod H (the per-head totals of a chunk
 // sum, repeated), by halving.
 template <int H, class W>
 inline W fold_heads(W v) {
-  constexpr int L = detail::kVecLanes<W>;
-  constexpr auto lanes = std::make_index_sequence<L>{};
-  if constexpr (L / 2 >= H) v += detail::rotate_lanes<L / 2>(v, lanes);
-  if constexpr (L / 4 >= H) v += detail::rotate_lanes<L / 4>(v, lanes);
-  if constexpr (L / 8 >= H) v += detail::rotate_lanes<L / 8>(v, lanes);
-  if constexpr (L / 16 >= H) v += detail::rotate_lanes<L / 16>(v, lanes);
+  constexpr int L = detail::kLanesOf<W>;
+  if constexpr (L / 2 >= H) v += detail::rotate_lanes<L / 2>(v);
+  if constexpr (L / 4 >= H) v += detail::rotate_lanes<L / 4>(v);
+  if constexpr (L / 8 >= H) v += detail::rotate_lanes<L / 8>(v);
+  if constexpr (L / 16 >= H) v += detail::rotate_lanes<L / 16>(v);
   return v;
 }
 // v with lanes from `count` on set to zero.
@@ -218,7 +214,6 @@ inline W first_lanes_only(W v, int count, std::index_sequence<I...>) {
   const W index{R(I)...};
   return index < R(count) ? v : W{};
 }
-#endif
 
 // lo[h] = min_j a_j[h] and hi[h] = max_j a_j[h] over all N nodes, for additive_softmax_block's
 // shifts; false (no bounds) when some a_j is -inf.
@@ -255,9 +250,8 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
   // normal number, so no term that matters to the sum has lost bits.
   const V accept = zero + R(1e-20);
   const int64_t first_slot = in.ptr[first], slots = in.ptr[last] - first_slot;
-#if CVGNN_PACKED_HEADS
   using Wide = typename detail::VectorTypes<R>::Wide;
-  constexpr int L = detail::kVecLanes<Wide>, S = L / H;
+  constexpr int L = detail::kLanesOf<Wide>, S = L / H;
   constexpr bool chunked = S >= 2;
   constexpr auto lanes = std::make_index_sequence<L>{};
   // Edge ids that run on with the slots (a graph whose edges are sorted by destination): whole
@@ -267,9 +261,6 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
        k < in.ptr[last]; ++k)
     jumps += int64_t(in.edge[k] != base + k);
   const bool consecutive = chunked && slots > 0 && jumps == 0;
-#else
-  constexpr bool chunked = false;
-#endif
   // One chunk of padding: a node's last chunk is stored whole, over its successor's first slots
   // (written after it) or past the block's last slot.
   // From the storage cache (a kernel's scratch from malloc was returned to the system and
@@ -320,7 +311,6 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
       exact(i, false);
       continue;
     }
-#if CVGNN_PACKED_HEADS
     if constexpr (chunked) {
       const Wide bw = repeat_heads<H>(load_first_lanes<Wide, H>(bv + i * ld), lanes);
       const Wide sw =
@@ -335,7 +325,6 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
       }
       continue;
     }
-#endif
     for (int64_t k = in.ptr[i], end = in.ptr[i + 1]; k < end; ++k)
       detail::store(v + k * H, score(k, b) - shift);
   }
@@ -343,7 +332,6 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
   for (int64_t j = 0, n = slots * H; j < n; ++j) flat[j] = core::detail::real_exp(flat[j]);
   for (int64_t i = first; i < last; ++i) {
     const int64_t begin = in.ptr[i], end = in.ptr[i + 1];
-#if CVGNN_PACKED_HEADS
     if constexpr (chunked) {
       Wide tw{};
       for (int64_t k = begin; k < end; k += S) {
@@ -366,7 +354,6 @@ void additive_softmax_block(SlotArrays in, const R* av, const R* bv, int64_t ld,
       for (; k < end; ++k) detail::store(out + in.edge[k] * H, detail::load<V>(v + k * H) * scale);
       continue;
     }
-#endif
     V total0 = zero, total1 = zero;  // even and odd slots, as the maxima above
     int64_t k = begin;
     for (; k + 1 < end; k += 2) {
@@ -444,7 +431,6 @@ bool with_vector_heads(int64_t heads, F&& f) {
       return false;
   }
 }
-#endif
 
 // additive_attention on node logits a = av and b = bv, rows `ld` apart, H heads: alpha [E, H].
 template <class R>
@@ -453,10 +439,8 @@ Tensor<R> additive_softmax(const Topology& t, const R* av, const R* bv, int64_t 
   auto out = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});
   const int64_t* in_src = t.in_src.data();
   bool vectorised = false;
-#if CVGNN_GRAPH_VECTORS
   vectorised = with_vector_heads(
       heads, [&]<int H>() { additive_softmax_heads<R, H>(t, av, bv, ld, slope, out.data()); });
-#endif
   if (!vectorised)
     softmax_rows<R>(
         t,
