@@ -14,7 +14,7 @@ function(cvgnn_add_test name)
   catch_discover_tests(${name} TEST_PREFIX "${name}:" PROPERTIES TIMEOUT 600)
 endfunction()
 
-foreach(part core graph nn sim fuzz)
+foreach(part core graph nn sim kernels fuzz)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
     add_subdirectory(${part})
   endif()
