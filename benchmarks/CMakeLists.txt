@@ -15,6 +15,10 @@ find_package(nlohmann_json 3 REQUIRED)
 cvgnn_add_benchmark(bench_compare bench_compare.cpp)
 target_link_libraries(bench_compare PRIVATE nlohmann_json::nlohmann_json)
 cvgnn_add_benchmark(bench_toolkit bench_toolkit.cpp)
+# toolkit_models.h builds docs/extending.md's GAT of your own
+# (docs/examples/extending/outside_gat.h), timed beside the shipped one.
+target_include_directories(bench_toolkit PRIVATE ${PROJECT_SOURCE_DIR}/docs/examples)
+target_include_directories(bench_compare PRIVATE ${PROJECT_SOURCE_DIR}/docs/examples)
 # bench_gemm_plain.cpp is the plain Eigen reference: a plain program's flags (-O3, the library's
 # target CPU, GCC's default contraction for GNU C++), not the library's; GCC 12's false
 # uninitialized warnings inside Eigen's AVX-512 kernels are silenced as for core/ops_matmul.cpp.

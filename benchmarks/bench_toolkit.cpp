@@ -5,7 +5,9 @@
 //                      matmul_concat), side by side in one run: the price of the generic API;
 //   BM_GCN, BM_GAT     training steps of L-layer ComplexGCNConv and 4-head ComplexGATConv
 //                      models (3 -> W -> ... -> 1 order-1 channels, NormGate between layers;
-//                      toolkit_models.h, shared with bench_compare's PyTorch comparison).
+//                      toolkit_models.h, shared with bench_compare's PyTorch comparison);
+//   BM_GATOutside      the same GAT model with docs/extending.md's GAT written from outside
+//                      the library (docs/examples/extending/outside_gat.h), beside BM_GAT.
 // Every case is a training step: forward, backward and Adam.
 #include <benchmark/benchmark.h>
 
@@ -89,6 +91,14 @@ void BM_GAT(benchmark::State& state) {
                  [&](const auto& x, const auto& g) { return model->forward(x, g); });
 }
 
+void BM_GATOutside(benchmark::State& state) {
+  Generator gen(1);
+  const auto model = benchmarks::gat_model(state.range(0), state.range(1), gen,
+                                           benchmarks::GatLayer::kOutside);
+  training_steps(state, benchmarks::paper_graph_batch(state.range(2)), *model,
+                 [&](const auto& x, const auto& g) { return model->forward(x, g); });
+}
+
 void paper_sizes(benchmark::internal::Benchmark* b) {
   b->ArgNames({"L", "W", "graphs"});
   for (int graphs : {1, 32})
@@ -103,4 +113,5 @@ BENCHMARK(BM_SageHandFused)->Apply(paper_sizes);
 BENCHMARK(BM_SageMessagePassing)->Apply(paper_sizes);
 BENCHMARK(BM_GCN)->Apply(paper_sizes);
 BENCHMARK(BM_GAT)->Apply(paper_sizes);
+BENCHMARK(BM_GATOutside)->Apply(paper_sizes);
 BENCHMARK_MAIN();

@@ -3,7 +3,8 @@
 // with a NormGate between layers,
 //   gcn_model  ComplexGCNConv layers;
 //   gat_model  ComplexGATConv layers, the hidden ones with 4 heads of W/4 channels concatenated,
-//              the last one with 1 head of 1 channel.
+//              the last one with 1 head of 1 channel (or, with GatLayer::kOutside, the same
+//              model with docs/extending.md's GAT written from outside the library).
 #pragma once
 
 #include <memory>
@@ -13,6 +14,7 @@
 #include "cvgnn/nn/layers/complex_gcn_conv.h"
 #include "cvgnn/nn/layers/norm_gate.h"
 #include "cvgnn/nn/framework/sequential.h"
+#include "extending/outside_gat.h"
 
 namespace cvgnn::benchmarks {
 
@@ -40,8 +42,11 @@ inline std::unique_ptr<ToolkitModel> gcn_model(int64_t layers, int64_t width,
   return model;
 }
 
+enum class GatLayer { kShipped, kOutside };
+
 inline std::unique_ptr<ToolkitModel> gat_model(int64_t layers, int64_t width,
-                                               core::Generator& gen) {
+                                               core::Generator& gen,
+                                               GatLayer layer = GatLayer::kShipped) {
   using graph::RotationOrders;
   auto model = std::make_unique<ToolkitModel>(nn::ModelSpec("gat", 3, width, layers, 1));
   for (int64_t l = 0; l < layers; ++l) {
@@ -49,9 +54,13 @@ inline std::unique_ptr<ToolkitModel> gat_model(int64_t layers, int64_t width,
     const bool last = l + 1 == layers;
     nn::GATOptions options;
     options.heads = last ? 1 : 4;
-    model->emplace_back<nn::ComplexGATConv<float>>(RotationOrders::uniform(in, 1),
-                                                   RotationOrders::uniform(last ? 1 : width / 4, 1),
-                                                   gen, options);
+    const auto per_head = RotationOrders::uniform(last ? 1 : width / 4, 1);
+    if (layer == GatLayer::kOutside)
+      model->emplace_back<OutsideGATConv<float>>(RotationOrders::uniform(in, 1), per_head,
+                                                 options.heads, gen);
+    else
+      model->emplace_back<nn::ComplexGATConv<float>>(RotationOrders::uniform(in, 1), per_head,
+                                                     gen, options);
     if (!last) model->emplace_back<nn::NormGate<float>>(RotationOrders::uniform(width, 1));
   }
   return model;
