@@ -15,8 +15,8 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/framework/aggregation_order.h"
-#include "cvgnn/nn/optim/loss.h"
 #include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/nn/optim/loss.h"
 #include "cvgnn/nn/optim/optimizer.h"
 #include "toolkit_models.h"
 
@@ -93,8 +93,8 @@ void BM_GAT(benchmark::State& state) {
 
 void BM_GATOutside(benchmark::State& state) {
   Generator gen(1);
-  const auto model = benchmarks::gat_model(state.range(0), state.range(1), gen,
-                                           benchmarks::GatLayer::kOutside);
+  const auto model =
+      benchmarks::gat_model(state.range(0), state.range(1), gen, benchmarks::GatLayer::kOutside);
   training_steps(state, benchmarks::paper_graph_batch(state.range(2)), *model,
                  [&](const auto& x, const auto& g) { return model->forward(x, g); });
 }

@@ -10,10 +10,10 @@
 #include <memory>
 #include <utility>
 
+#include "cvgnn/nn/framework/sequential.h"
 #include "cvgnn/nn/layers/complex_gat_conv.h"
 #include "cvgnn/nn/layers/complex_gcn_conv.h"
 #include "cvgnn/nn/layers/norm_gate.h"
-#include "cvgnn/nn/framework/sequential.h"
 #include "extending/outside_gat.h"
 
 namespace cvgnn::benchmarks {
@@ -44,8 +44,7 @@ inline std::unique_ptr<ToolkitModel> gcn_model(int64_t layers, int64_t width,
 
 enum class GatLayer { kShipped, kOutside };
 
-inline std::unique_ptr<ToolkitModel> gat_model(int64_t layers, int64_t width,
-                                               core::Generator& gen,
+inline std::unique_ptr<ToolkitModel> gat_model(int64_t layers, int64_t width, core::Generator& gen,
                                                GatLayer layer = GatLayer::kShipped) {
   using graph::RotationOrders;
   auto model = std::make_unique<ToolkitModel>(nn::ModelSpec("gat", 3, width, layers, 1));
@@ -59,8 +58,8 @@ inline std::unique_ptr<ToolkitModel> gat_model(int64_t layers, int64_t width,
       model->emplace_back<OutsideGATConv<float>>(RotationOrders::uniform(in, 1), per_head,
                                                  options.heads, gen);
     else
-      model->emplace_back<nn::ComplexGATConv<float>>(RotationOrders::uniform(in, 1), per_head,
-                                                     gen, options);
+      model->emplace_back<nn::ComplexGATConv<float>>(RotationOrders::uniform(in, 1), per_head, gen,
+                                                     options);
     if (!last) model->emplace_back<nn::NormGate<float>>(RotationOrders::uniform(width, 1));
   }
   return model;

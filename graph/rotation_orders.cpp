@@ -1,6 +1,8 @@
 #include "cvgnn/graph/rotation_orders.h"
 
+#include <algorithm>
 #include <charconv>
+#include <cstdlib>
 #include <limits>
 
 #include "cvgnn/core/error.h"
@@ -123,6 +125,92 @@ RotationOrders RotationOrders::operator+(const RotationOrders& other) const {
   std::vector<OrderBlock> blocks = blocks_;
   blocks.insert(blocks.end(), other.blocks_.begin(), other.blocks_.end());
   return RotationOrders(std::move(blocks));
+}
+
+std::vector<OrderSlice> RotationOrders::slices() const {
+  std::vector<OrderSlice> out;
+  int64_t begin = 0;
+  for (const OrderBlock& b : blocks_) {
+    out.push_back({b.order, begin, begin + b.multiplicity});
+    begin += b.multiplicity;
+  }
+  return out;
+}
+
+int64_t RotationOrders::count(int k) const {
+  int64_t n = 0;
+  for (const OrderBlock& b : blocks_)
+    if (b.order == k) n += b.multiplicity;
+  return n;
+}
+
+std::vector<int> RotationOrders::distinct_orders() const {
+  std::vector<int> out;
+  for (const OrderBlock& b : blocks_) out.push_back(b.order);
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+int RotationOrders::max_abs_order() const {
+  int m = 0;
+  for (const OrderBlock& b : blocks_) m = std::max(m, std::abs(b.order));
+  return m;
+}
+
+RotationOrders RotationOrders::slice(int64_t begin, int64_t end) const {
+  if (begin < 0 || begin > end || end > dim_)
+    throw Error("RotationOrders::slice: channels [" + std::to_string(begin) + ", " +
+                std::to_string(end) + ") are not within the " + std::to_string(dim_) +
+                " channels of '" + to_string() + "'");
+  std::vector<OrderBlock> blocks;
+  for (const OrderSlice& s : slices()) {
+    const int64_t lo = std::max(begin, s.begin), hi = std::min(end, s.end);
+    if (lo < hi) blocks.push_back({hi - lo, s.order});
+  }
+  return RotationOrders(std::move(blocks));
+}
+
+RotationOrders RotationOrders::repeated(int64_t times) const {
+  if (times < 0)
+    throw Error("RotationOrders::repeated: times = " + std::to_string(times) + " is negative");
+  if (dim_ > 0 && times > std::numeric_limits<int64_t>::max() / dim_)
+    throw Error("RotationOrders::repeated: too many channels");
+  std::vector<OrderBlock> blocks;
+  for (int64_t t = 0; t < times; ++t) blocks.insert(blocks.end(), blocks_.begin(), blocks_.end());
+  return RotationOrders(std::move(blocks));
+}
+
+RotationOrders RotationOrders::shifted(int a) const {
+  std::vector<OrderBlock> blocks = blocks_;
+  for (OrderBlock& b : blocks) b.order += a;
+  return RotationOrders(std::move(blocks));
+}
+
+RotationOrders RotationOrders::operator*(const RotationOrders& other) const {
+  if (dim_ > 0 && other.dim_ > std::numeric_limits<int64_t>::max() / dim_)
+    throw Error("RotationOrders: the product has too many channels");
+  // Channel c of this times every channel of other, c by c: each block of this contributes
+  // its multiplicity copies of other shifted by the block's order.
+  std::vector<OrderBlock> blocks;
+  for (const OrderBlock& b : blocks_)
+    for (int64_t copy = 0; copy < b.multiplicity; ++copy)
+      for (const OrderBlock& o : other.blocks_)
+        blocks.push_back({o.multiplicity, b.order + o.order});
+  return RotationOrders(std::move(blocks));
+}
+
+RotationOrders::Sorted RotationOrders::sorted() const {
+  Sorted out;
+  std::vector<OrderBlock> blocks;
+  for (int k : distinct_orders()) {
+    for (const OrderSlice& s : slices())
+      if (s.order == k)
+        for (int64_t c = s.begin; c < s.end; ++c) out.permutation.push_back(c);
+    blocks.push_back({count(k), k});
+  }
+  out.orders = RotationOrders(std::move(blocks));
+  return out;
 }
 
 std::string RotationOrders::to_string() const {

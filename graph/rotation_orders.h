@@ -23,6 +23,15 @@ struct OrderBlock {
   bool operator==(const OrderBlock&) const = default;
 };
 
+// The channels [begin, end) of one block, all of rotation order `order` (e3nn's
+// Irreps.slices()): a layer reads its blocks' column ranges from these, never by hand.
+struct OrderSlice {
+  int order;
+  int64_t begin, end;
+  int64_t size() const { return end - begin; }
+  bool operator==(const OrderSlice&) const = default;
+};
+
 class RotationOrders {
  public:
   RotationOrders() = default;  // no channels
@@ -42,12 +51,37 @@ class RotationOrders {
   bool is_uniform(int k) const;             // every channel of order k (true for dim 0)
   RotationOrders negated() const;           // the orders of conj: k -> -k
   RotationOrders operator+(const RotationOrders& other) const;  // channels of this, then other
+
+  // ---- bookkeeping for layers ----
+  std::vector<OrderSlice> slices() const;    // one per block, in channel order
+  int64_t count(int k) const;                // channels of order k
+  std::vector<int> distinct_orders() const;  // the orders present, ascending
+  int max_abs_order() const;                 // max |k| (0 for no channels)
+  // The orders of channels [begin, end); throws unless 0 <= begin <= end <= dim().
+  RotationOrders slice(int64_t begin, int64_t end) const;
+  // This, `times` times over (the heads of an attention layer); throws for times < 0.
+  RotationOrders repeated(int64_t times) const;
+  // The orders of the channels times an edge attribute of order a (r_ij^a: k -> k + a).
+  RotationOrders shifted(int a) const;
+  // The orders of the full planar product: channel (c, d) = c * other.dim() + d of
+  // x[c] y[d] has order k(c) + k(d) (the SO(2) Clebsch-Gordan product; conj(y) gives
+  // k(c) - k(d): times other.negated()).
+  RotationOrders operator*(const RotationOrders& other) const;
+  // The same channels grouped by order, ascending (e3nn's Irreps.sort()), and the permutation:
+  // channel i of the sorted orders is channel permutation[i] of this (stable within an order).
+  struct Sorted;
+  Sorted sorted() const;
   std::string to_string() const;  // "3x1+2x0"; "" for no channels; parse(to_string()) == *this
   bool operator==(const RotationOrders&) const = default;
 
  private:
   std::vector<OrderBlock> blocks_;
   int64_t dim_ = 0;
+};
+
+struct RotationOrders::Sorted {
+  RotationOrders orders;
+  std::vector<int64_t> permutation;
 };
 
 }  // namespace cvgnn::graph

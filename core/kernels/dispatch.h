@@ -62,7 +62,8 @@ template <int N, class F>
 inline void for_each_index(F&& f) {
   [&]<int... i>(std::integer_sequence<int, i...>) {
     (f.template operator()<i>(), ...);
-  }(std::make_integer_sequence<int, N>{});
+  }
+  (std::make_integer_sequence<int, N>{});
 }
 
 }  // namespace cvgnn::core::kernels

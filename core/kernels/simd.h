@@ -166,7 +166,9 @@ inline V group_sums(V v) {
 // Within each half: lane i <- lane (i + Step) mod (lanes / 2) of the same half.
 template <int Step, int L>
 struct RotateWithinHalves {
-  static constexpr int at(int i) { return (i / (L / 2)) * (L / 2) + (i % (L / 2) + Step) % (L / 2); }
+  static constexpr int at(int i) {
+    return (i / (L / 2)) * (L / 2) + (i % (L / 2) + Step) % (L / 2);
+  }
 };
 template <int Step, class V>
 inline V rotate_within_halves(V v) {
@@ -233,8 +235,7 @@ struct FoldHigh {
 template <class V, std::size_t... I>
 inline V fold_two(V a, V b, std::index_sequence<I...>) {
   constexpr int L = int(sizeof...(I));
-  return shuffle<V, FoldLow<L>::at(int(I))...>(a, b) +
-         shuffle<V, FoldHigh<L>::at(int(I))...>(a, b);
+  return shuffle<V, FoldLow<L>::at(int(I))...>(a, b) + shuffle<V, FoldHigh<L>::at(int(I))...>(a, b);
 }
 template <class V>
 inline V fold_two(V a, V b) {

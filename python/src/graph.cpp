@@ -163,6 +163,34 @@ a RotationOrders is expected.)doc")
       .def("__add__", &RotationOrders::operator+)
       .def("__add__", [](const RotationOrders& a,
                          const std::string& b) { return a + RotationOrders::parse(b); })
+      .def(
+          "slices",
+          [](const RotationOrders& o) {
+            py::list out;
+            for (const graph::OrderSlice& s : o.slices())
+              out.append(py::make_tuple(s.order, py::slice(s.begin, s.end, 1)));
+            return out;
+          },
+          "One (order, slice of channels) per block, in channel order")
+      .def("count", &RotationOrders::count, py::arg("order"), "Channels of this order")
+      .def_property_readonly("distinct_orders", &RotationOrders::distinct_orders,
+                             "The orders present, ascending")
+      .def_property_readonly("max_abs_order", &RotationOrders::max_abs_order)
+      .def("slice", &RotationOrders::slice, py::arg("begin"), py::arg("end"),
+           "The orders of channels [begin, end)")
+      .def("repeated", &RotationOrders::repeated, py::arg("times"))
+      .def("shifted", &RotationOrders::shifted, py::arg("order"),
+           "The orders times an edge attribute of this order (k -> k + a)")
+      .def("__mul__", &RotationOrders::operator*,
+           "The orders of the full planar product: channel c * len(other) + d has k(c) + k(d)")
+      .def(
+          "sorted",
+          [](const RotationOrders& o) {
+            auto s = o.sorted();
+            return py::make_tuple(s.orders, vector_to_numpy(std::move(s.permutation)));
+          },
+          "(orders grouped by ascending order, permutation): sorted channel i is channel "
+          "permutation[i]")
       .def("__len__", &RotationOrders::dim)
       .def("__eq__", [](const RotationOrders& a, const RotationOrders& b) { return a == b; })
       .def("__eq__", [](const RotationOrders& a,

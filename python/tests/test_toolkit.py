@@ -88,6 +88,23 @@ def test_graph_edge_attributes(rng):
 
 # ---- layers ------------------------------------------------------------------------------------
 
+def test_rotation_orders_bookkeeping_matches_the_channel_orders():
+    o = cvgnn.RotationOrders("2x0+4x1+1x-1")
+    k = o.channel_orders()
+    assert [(order, (s.start, s.stop)) for order, s in o.slices()] == [(0, (0, 2)), (1, (2, 6)), (-1, (6, 7))]
+    for order, s in o.slices():
+        assert (k[s] == order).all()
+    assert o.count(1) == 4 and o.distinct_orders == [-1, 0, 1] and o.max_abs_order == 1
+    assert o.slice(1, 4) == "1x0+2x1" and o.repeated(2) == o + o and o.shifted(1) == "2x1+4x2+1x0"
+    y = cvgnn.RotationOrders("1x1+1x-1")
+    product = (o * y).channel_orders()
+    assert list(product) == [int(a + b) for a in k for b in y.channel_orders()]
+    orders, permutation = o.sorted()
+    assert orders == "1x-1+2x0+4x1" and list(permutation) == [6, 0, 1, 2, 3, 4, 5]
+    with pytest.raises(ValueError, match="not within"):
+        o.slice(3, 9)
+
+
 def test_equivariant_linear_is_x_w_plus_b_and_keeps_orders_apart(rng):
     lin = cvgnn.EquivariantLinear64("2x0+3x1", "1x0+2x1", seed=5, bias=True)
     w, b = lin.weight.value, lin.bias.value

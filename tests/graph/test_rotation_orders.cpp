@@ -88,3 +88,92 @@ TEST_CASE("RotationOrders rejects bad input with a clear message", "[orders][err
   CHECK_THROWS_WITH(a.order(2), Contains("channel 2 is out of range for 2 channels (2x1)"));
   CHECK_THROWS_WITH(a.order(-1), Contains("channel -1 is out of range"));
 }
+
+namespace {
+// Random orders: up to 6 blocks of multiplicity 0-4 and order -3..3 (empty ones included).
+RotationOrders random_orders(cvgnn::core::Generator& gen) {
+  std::vector<OrderBlock> blocks;
+  for (uint64_t b = 0, n = gen.below(7); b < n; ++b)
+    blocks.push_back({int64_t(gen.below(5)), int(gen.below(7)) - 3});
+  return RotationOrders(std::move(blocks));
+}
+}  // namespace
+
+TEST_CASE("RotationOrders bookkeeping agrees with the channel orders", "[orders][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 3701);
+  for (int trial = 0; trial < 300; ++trial) {
+    const RotationOrders x = random_orders(gen), y = random_orders(gen);
+    const std::vector<int> kx = x.channel_orders(), ky = y.channel_orders();
+    INFO("x = '" << x.to_string() << "', y = '" << y.to_string() << "'");
+    // slices: contiguous, covering, each of its block's order.
+    int64_t next = 0;
+    for (const auto& s : x.slices()) {
+      REQUIRE(s.begin == next);
+      REQUIRE(s.size() > 0);
+      for (int64_t c = s.begin; c < s.end; ++c) REQUIRE(kx[size_t(c)] == s.order);
+      next = s.end;
+    }
+    REQUIRE(next == x.dim());
+    // count and distinct_orders.
+    int64_t total = 0;
+    for (int k : x.distinct_orders()) {
+      REQUIRE(x.count(k) == std::count(kx.begin(), kx.end(), k));
+      total += x.count(k);
+    }
+    REQUIRE(total == x.dim());
+    int max_abs = 0;
+    for (int k : kx) max_abs = std::max(max_abs, std::abs(k));
+    REQUIRE(x.max_abs_order() == max_abs);
+    // slice.
+    const int64_t begin = int64_t(gen.below(uint64_t(x.dim() + 1)));
+    const int64_t end = begin + int64_t(gen.below(uint64_t(x.dim() - begin + 1)));
+    REQUIRE(x.slice(begin, end).channel_orders() ==
+            std::vector<int>(kx.begin() + begin, kx.begin() + end));
+    // repeated and shifted.
+    const int64_t times = int64_t(gen.below(4));
+    std::vector<int> rep;
+    for (int64_t t = 0; t < times; ++t) rep.insert(rep.end(), kx.begin(), kx.end());
+    REQUIRE(x.repeated(times).channel_orders() == rep);
+    const int a = int(gen.below(5)) - 2;
+    const std::vector<int> shifted = x.shifted(a).channel_orders();
+    for (size_t c = 0; c < kx.size(); ++c) REQUIRE(shifted[c] == kx[c] + a);
+    // The product: channel c * dim(y) + d has order k(c) + k(d), and a product of channels of
+    // those orders does transform with it.
+    const std::vector<int> product = (x * y).channel_orders();
+    REQUIRE(int64_t(product.size()) == x.dim() * y.dim());
+    const double delta = gen.uniform(-3, 3);
+    const std::complex<double> u(gen.normal(), gen.normal()), v(gen.normal(), gen.normal());
+    const auto turn = [&](int k) { return std::polar(1.0, -k * delta); };
+    for (size_t c = 0; c < kx.size(); ++c)
+      for (size_t d = 0; d < ky.size(); ++d) {
+        const int k = product[c * ky.size() + d];
+        REQUIRE(k == kx[c] + ky[d]);
+        REQUIRE(std::abs((turn(kx[c]) * u) * (turn(ky[d]) * v) - turn(k) * (u * v)) < 1e-12);
+      }
+    // sorted: grouped by ascending order, a stable permutation of the channels.
+    const auto sorted = x.sorted();
+    const std::vector<int> ks = sorted.orders.channel_orders();
+    REQUIRE(std::is_sorted(ks.begin(), ks.end()));
+    REQUIRE(int64_t(sorted.permutation.size()) == x.dim());
+    for (size_t i = 0; i < ks.size(); ++i) {
+      REQUIRE(ks[i] == kx[size_t(sorted.permutation[i])]);
+      if (i > 0 && ks[i] == ks[i - 1]) REQUIRE(sorted.permutation[i] > sorted.permutation[i - 1]);
+    }
+    std::vector<int64_t> seen = sorted.permutation;
+    std::sort(seen.begin(), seen.end());
+    for (size_t i = 0; i < seen.size(); ++i) REQUIRE(seen[i] == int64_t(i));
+  }
+}
+
+TEST_CASE("RotationOrders bookkeeping rejects bad arguments", "[orders][errors]") {
+  const RotationOrders x = RotationOrders::parse("2x0+3x1");
+  CHECK_THROWS_WITH(x.slice(2, 6), Contains("[2, 6) are not within the 5 channels"));
+  CHECK_THROWS_WITH(x.slice(3, 2), Contains("not within"));
+  CHECK_THROWS_WITH(x.slice(-1, 2), Contains("not within"));
+  CHECK_THROWS_WITH(x.repeated(-1), Contains("times = -1 is negative"));
+  CHECK(x.slice(1, 3) == RotationOrders::parse("1x0+1x1"));
+  CHECK(x.repeated(2).to_string() == "2x0+3x1+2x0+3x1");
+  CHECK(x.shifted(-1).to_string() == "2x-1+3x0");
+  CHECK((RotationOrders::parse("1x1") * x).to_string() == "2x1+3x2");
+  CHECK(x.slices() == std::vector<cvgnn::graph::OrderSlice>{{0, 0, 2}, {1, 2, 5}});
+}

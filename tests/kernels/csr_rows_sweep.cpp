@@ -34,12 +34,11 @@ void check_real_rows(const Case& c, core::Generator& gen) {
   const auto scale = [&](int64_t r) { return scales[size_t(r)]; };
   std::vector<R> got(in.size(), R(-7)), want(in.size(), R(-7));
   graph::detail::csr_real_weighted<R>(c.rows, csr.ptr.data(), csr.other.data(), weight, scale,
-                                      in.data() + c.column, got.data() + c.column, c.len,
-                                      c.stride, graph::detail::RowOrder{order.data()});
-  graph::detail::reference::csr_real_weighted<R>(c.rows, csr.ptr.data(), csr.other.data(), weight,
-                                                 scale, in.data() + c.column,
-                                                 want.data() + c.column, c.len, c.stride,
-                                                 order.data());
+                                      in.data() + c.column, got.data() + c.column, c.len, c.stride,
+                                      graph::detail::RowOrder{order.data()});
+  graph::detail::reference::csr_real_weighted<R>(
+      c.rows, csr.ptr.data(), csr.other.data(), weight, scale, in.data() + c.column,
+      want.data() + c.column, c.len, c.stride, order.data());
   INFO("real rows: " << c.rows << " rows of " << c.len << " reals from column " << c.column
                      << " (stride " << c.stride << "), float: " << (std::is_same_v<R, float>));
   REQUIRE(differing_bits(got, want) == 0);
@@ -66,9 +65,8 @@ void check_complex_rows(const Case& c, core::Generator& gen) {
   graph::detail::reference::csr_complex_weighted<R>(
       c.rows, csr.ptr.data(), csr.other.data(), coefficient, scale, in.data() + c.column,
       want.data() + c.column, channels, c.stride, order.data());
-  INFO("complex rows: " << c.rows << " rows of " << channels << " channels from column "
-                        << c.column << " (stride " << c.stride
-                        << "), float: " << (std::is_same_v<R, float>));
+  INFO("complex rows: " << c.rows << " rows of " << channels << " channels from column " << c.column
+                        << " (stride " << c.stride << "), float: " << (std::is_same_v<R, float>));
   REQUIRE(differing_bits(got, want) == 0);
 }
 

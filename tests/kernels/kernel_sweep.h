@@ -43,8 +43,7 @@ inline SweepCsr random_csr(const std::vector<int64_t>& degree, int64_t sources,
 inline std::vector<int64_t> sweep_degrees(int64_t rows, core::Generator& gen) {
   std::vector<int64_t> degree(static_cast<size_t>(rows));
   const int64_t fixed[] = {0, 1, 3, 3, 0, 5, 2, 7, 97, 1};
-  for (int64_t r = 0; r < rows; ++r)
-    degree[size_t(r)] = r < 10 ? fixed[r] : int64_t(gen.below(9));
+  for (int64_t r = 0; r < rows; ++r) degree[size_t(r)] = r < 10 ? fixed[r] : int64_t(gen.below(9));
   return degree;
 }
 

@@ -43,8 +43,8 @@ int main() {
   std::printf("outside GAT vs ComplexGATConv: relative difference %.2e\n", difference);
   if (!(difference < 1e-12)) return fail("the outside GAT differs from ComplexGATConv", difference);
 
-  const auto report = nn::assert_equivariant(outside, x, g, RotationOrders::uniform(in, 1),
-                                             outside.out_orders());
+  const auto report =
+      nn::assert_equivariant(outside, x, g, RotationOrders::uniform(in, 1), outside.out_orders());
   std::printf("equivariance: frame error %.2e, permutation error %.2e\n", report.frame_error,
               report.permutation_error);
   const auto target = core::Tensor<cdouble>::randn({60, heads * per_head}, gen);

@@ -24,16 +24,15 @@ class OutsideGATConv : public cvgnn::nn::MessagePassing<R> {
                  const cvgnn::graph::RotationOrders& per_head, int64_t heads,
                  cvgnn::core::Generator& gen, double negative_slope = 0.2)
       : cvgnn::nn::MessagePassing<R>(cvgnn::nn::Aggregation::kSoftmax, in,
-                                     repeated(per_head, heads)),
-        linear(in, repeated(per_head, heads), gen),
+                                     per_head.repeated(heads)),
+        linear(in, per_head.repeated(heads), gen),
         heads_(heads),
         negative_slope_(negative_slope) {
     this->register_module("linear", linear);
     const int64_t per = per_head.dim(), width = per * heads;
     const double bound = 1.0 / std::sqrt(double(per));
     attention = this->register_parameter(
-        "attention",
-        cvgnn::core::Tensor<R>::uniform({width, 2 * heads}, gen, -bound, bound));
+        "attention", cvgnn::core::Tensor<R>::uniform({width, 2 * heads}, gen, -bound, bound));
     cvgnn::core::Tensor<R> mask({width, 2 * heads});
     for (int64_t c = 0; c < width; ++c) {
       mask[c * 2 * heads + c / per] = R(1);
@@ -58,12 +57,6 @@ class OutsideGATConv : public cvgnn::nn::MessagePassing<R> {
   }
 
  private:
-  static cvgnn::graph::RotationOrders repeated(const cvgnn::graph::RotationOrders& orders,
-                                               int64_t times) {
-    cvgnn::graph::RotationOrders all;
-    for (int64_t h = 0; h < times; ++h) all = all + orders;
-    return all;
-  }
   int64_t heads_;
   double negative_slope_;
   cvgnn::core::Variable<R> head_mask_;
