@@ -19,7 +19,8 @@ target_link_libraries(cvgnn_core PRIVATE ZLIB::ZLIB)
 set_source_files_properties(ops_matmul.cpp TARGET_DIRECTORY cvgnn_core
                             PROPERTIES COMPILE_OPTIONS
                             "-ffp-contract=fast;$<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized;-Wno-uninitialized>")
-# The row-invariant product promises the same roundings in every lane and every build: never
-# contracted, whatever the compiler's default (clang contracts within an expression).
+# The row-invariant product promises the same roundings in every lane and every build: its
+# kernels (kernels/row_invariant_product_kernels.h, instantiated here) are never contracted,
+# whatever the compiler's default (clang contracts within an expression).
 set_source_files_properties(row_invariant_product.cpp TARGET_DIRECTORY cvgnn_core
                             PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

@@ -5,6 +5,8 @@
 #include <vector>
 
 #include "cvgnn/core/fast_math.h"
+#include "cvgnn/core/kernels/dispatch.h"
+#include "cvgnn/core/kernels/head_logits.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/graph_transforms.h"
 
@@ -19,95 +21,6 @@ graph::RotationOrders repeated(const graph::RotationOrders& orders, int64_t time
 graph::RotationOrders layer_out(const graph::RotationOrders& head, const GATOptions& o) {
   if (o.heads < 1) throw core::Error("ComplexGATConv: heads must be >= 1");
   return o.concat ? repeated(head, o.heads) : head;
-}
-
-// head_logits' backward, first pass: per row i and channel c of head h(c), with
-// gp = g_p[i, h(c)] and gq = g_q[i, h(c)],
-//   grad a_src[c] += gp |h_i[c]|,  grad a_dst[c] += gq |h_i[c]|,  u[i, c] = gp a_src[c] + gq
-//   a_dst[c].
-// P: channels per head at compile time (0: at run time). gp and gq stay scalars broadcast over
-// their head's channels (spread into a buffer first, each vector load of the spread waited for
-// its scalar stores to retire). Rows add into kCopies copies of the sums in turn: with one copy,
-// each row's read-add-write of the sums (in memory, their length being a run-time value) waited
-// on the row before.
-template <class R, int P>
-void accumulate_head_gradients(const R* __restrict g, const R* __restrict m, const R* __restrict as,
-                               const R* __restrict ad, int64_t n, int64_t width, int64_t heads,
-                               R* __restrict ga_src, R* __restrict ga_dst, R* __restrict u) {
-  constexpr int64_t kCopies = 4;
-  const int64_t per_head = P > 0 ? P : width / heads;
-  std::vector<R> copies(static_cast<size_t>(kCopies * 2 * width), R(0));
-  for (int64_t i = 0; i < n; ++i) {
-    R* __restrict cs = copies.data() + (i % kCopies) * 2 * width;
-    R* __restrict cd = cs + width;
-    const R* gi = g + i * 2 * heads;
-    const R* mi = m + i * width;
-    R* ui = u ? u + i * width : nullptr;
-    for (int64_t hd = 0; hd < heads; ++hd) {
-      const R gp = gi[hd], gq = gi[heads + hd];
-      const int64_t c0 = hd * per_head;
-      for (int64_t c = c0; c < c0 + per_head; ++c) {
-        cs[c] += gp * mi[c];
-        cd[c] += gq * mi[c];
-      }
-      if (ui)
-        for (int64_t c = c0; c < c0 + per_head; ++c) ui[c] = gp * as[c] + gq * ad[c];
-    }
-  }
-  for (int64_t k = 0; k < kCopies; ++k)
-    for (int64_t c = 0; c < width; ++c) {
-      ga_src[c] += copies[k * 2 * width + c];
-      ga_dst[c] += copies[k * 2 * width + width + c];
-    }
-}
-
-// Runs f.template operator()<P>() with P = the channels per head for 1, 2, 4 or 8, else 0 (the
-// kernels then read it at run time).
-template <class F>
-void with_channels_per_head(int64_t per_head, F&& f) {
-  switch (per_head) {
-    case 1:
-      return f.template operator()<1>();
-    case 2:
-      return f.template operator()<2>();
-    case 4:
-      return f.template operator()<4>();
-    case 8:
-      return f.template operator()<8>();
-    default:
-      return f.template operator()<0>();
-  }
-}
-
-// The forward's logits per row (P as above).
-template <class R, int P>
-void head_dots(const R* __restrict m, const R* __restrict as, const R* __restrict ad, int64_t n,
-               int64_t width, int64_t heads, R* __restrict out) {
-  const int64_t per_head = P > 0 ? P : width / heads;
-  for (int64_t i = 0; i < n; ++i) {
-    const R* mi = m + i * width;
-    for (int64_t hd = 0; hd < heads; ++hd) {
-      R u = 0, v = 0;
-      for (int64_t c = hd * per_head; c < (hd + 1) * per_head; ++c) {
-        u += as[c] * mi[c];
-        v += ad[c] * mi[c];
-      }
-      out[i * 2 * heads + hd] = u;
-      out[i * 2 * heads + heads + hd] = v;
-    }
-  }
-}
-
-// Second pass: grad h = u sgn(h) = (u / |h|) h, 0 at h = 0 (as core::abs: there h = 0, so the
-// quotient by 1 instead of |h| gives it), one flat vector loop over the interleaved storage.
-template <class R>
-void scale_by_phase(const R* __restrict u, const R* __restrict m, const R* __restrict z,
-                    R* __restrict out, int64_t count) {
-  for (int64_t k = 0; k < count; ++k) {
-    const R t = u[k] / (m[k] > 0 ? m[k] : R(1));
-    out[2 * k] = t * z[2 * k];
-    out[2 * k + 1] = t * z[2 * k + 1];
-  }
 }
 
 // The per-node attention logits of each head for both ends of an edge, as one op: columns
@@ -134,9 +47,12 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
   const R* as = a_src.value().data();
   const R* ad = a_dst.value().data();
   auto out = core::Tensor<R>::uninitialized({n, 2 * heads});
-  with_channels_per_head(per_head, [&]<int P>() {
-    head_dots<R, P>(modulus->data(), as, ad, n, width, heads, out.data());
-  });
+  // P = the channels per head for 1, 2, 4 or 8, else 0 (the kernel then reads it at run time).
+  const auto dots = [&]<int P>() {
+    core::kernels::head_logits::head_dots<R, P>(modulus->data(), as, ad, n, width, heads,
+                                                out.data());
+  };
+  if (!core::kernels::dispatch_value<1, 2, 4, 8>(per_head, dots)) dots.template operator()<0>();
   core::Node<C>* ph = h.node();
   core::Node<R>* ps = a_src.node();
   core::Node<R>* pd = a_dst.node();
@@ -150,16 +66,19 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
     core::Tensor<R> gs({width}), gd({width});
     const bool want_h = ph->requires_grad;
     auto scale = core::Tensor<R>::uninitialized(core::Shape{want_h ? n * width : 0});
-    with_channels_per_head(width / heads, [&]<int P>() {
-      accumulate_head_gradients<R, P>(g, m, as, ad, n, width, heads, gs.data(), gd.data(),
-                                      want_h ? scale.data() : nullptr);
-    });
+    const auto sums = [&]<int P>() {
+      core::kernels::head_logits::accumulate_gradients<R, P>(
+          g, m, as, ad, n, width, heads, gs.data(), gd.data(), want_h ? scale.data() : nullptr);
+    };
+    if (!core::kernels::dispatch_value<1, 2, 4, 8>(width / heads, sums))
+      sums.template operator()<0>();
     if (ps->requires_grad) core::send_grad(ps, std::move(gs));
     if (pd->requires_grad) core::send_grad(pd, std::move(gd));
     if (want_h) {
       auto gh = core::Tensor<C>::uninitialized(ph->value.shape());
-      scale_by_phase(scale.data(), m, reinterpret_cast<const R*>(ph->value.data()),
-                     reinterpret_cast<R*>(gh.data()), n * width);
+      core::kernels::head_logits::scale_by_phase(scale.data(), m,
+                                                 reinterpret_cast<const R*>(ph->value.data()),
+                                                 reinterpret_cast<R*>(gh.data()), n * width);
       core::send_grad(ph, std::move(gh));
     }
   };
