@@ -41,7 +41,10 @@ void csr_complex_weighted(int64_t count, const int64_t* ptr, const int64_t* othe
         const auto w = coefficient(k);
         const R a = R(w.real()), b = R(w.imag());
         const R* x = in + other[k] * stride + c;
-        re += a * x[0] - b * x[1];
+        // a Re x + (-b) Im x: the same bits as a Re x - b Im x, and no subtract beside an add for
+        // GCC 12 to pair into a fused multiply-add-subtract (which it does even with
+        // -ffp-contract=off).
+        re += a * x[0] + (-b) * x[1];
         im += a * x[1] + b * x[0];
       }
       out[o * stride + c] = re * s;
