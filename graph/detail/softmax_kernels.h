@@ -1,6 +1,8 @@
 // Internal (not installed): the forward kernels of the attention ops (attention.cpp,
 // attention_aggregate.cpp): softmax over each node's incoming edges, and GAT's additive scores
-// with their softmax in one pass (additive_softmax), with the checks of their inputs.
+// with their softmax in one pass (additive_softmax), with the checks of their inputs; and the
+// head counts the attention kernels have layouts for (SoftmaxHeads, VectorHeads), which the
+// kernel-reference test (tests/kernels/attention_sweep.cpp) runs one by one.
 #pragma once
 
 #include <algorithm>
@@ -96,28 +98,36 @@ void softmax_node_range(const Topology& t, const Score& score, R* out, int64_t r
   }
 }
 
+// The head counts with a kernel of their own (the per-node maxima and totals in registers), then
+// 0: any other count, read at run time. The first layout whose H is the head count (or 0) runs.
+using SoftmaxHeads = LayoutList<Layout<1>, Layout<2>, Layout<4>, Layout<8>, Layout<0>>;
+
+// f.template operator()<N>() for the first layout N of `list` that takes `count` (N == count, or
+// N == 0 for any count); returns whether one did.
+template <class List, class F>
+bool dispatch_count(List list, int64_t count, F&& f) {
+  return dispatch(list, [&]<int N>() {
+    if (N != 0 && N != count) return false;
+    f.template operator()<N>();
+    return true;
+  });
+}
+// Whether `count` has a layout in `list`.
+template <class List>
+bool has_layout(List list, int64_t count) {
+  return dispatch_count(list, count, []<int>() {});
+}
+
 // softmax_node_range over blocks of nodes (a block writes the rows of its nodes' incoming
-// edges), with the head count fixed at compile time for the common counts.
+// edges), with the head count fixed at compile time for the common counts (SoftmaxHeads).
 template <class R, class MakeScore>
 void softmax_rows(const Topology& t, const MakeScore& make_score, R* out, int64_t heads) {
-  const auto run = [&]<int H>() {
+  dispatch_count(SoftmaxHeads{}, heads, [&]<int H>() {
     const auto score = make_score.template operator()<H>();
     detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
       softmax_node_range<R, H>(t, score, out, heads, first, last);
     });
-  };
-  switch (heads) {
-    case 1:
-      return run.template operator()<1>();
-    case 2:
-      return run.template operator()<2>();
-    case 4:
-      return run.template operator()<4>();
-    case 8:
-      return run.template operator()<8>();
-    default:
-      return run.template operator()<0>();
-  }
+  });
 }
 
 // additive_attention's passes with the H heads of a slot in one vector (H = 1, 2, 4 or 8): lane by
@@ -411,26 +421,10 @@ void sum_outgoing_heads(const Topology& t, const R* graw, R* ga, int64_t ld) {
   });
 }
 
-// Runs f.template operator()<H>() for H = 1, 2, 4 or 8 and returns true; false for other counts.
-template <class F>
-bool with_vector_heads(int64_t heads, F&& f) {
-  switch (heads) {
-    case 1:
-      f.template operator()<1>();
-      return true;
-    case 2:
-      f.template operator()<2>();
-      return true;
-    case 4:
-      f.template operator()<4>();
-      return true;
-    case 8:
-      f.template operator()<8>();
-      return true;
-    default:
-      return false;
-  }
-}
+// The head counts with vector passes (a slot's H heads in one vector): additive_softmax_heads,
+// its backward, sum_outgoing_heads and attention_aggregate's sink. Other counts take the scalar
+// passes (softmax_rows, softmax_backward).
+using VectorHeads = LayoutList<Layout<1>, Layout<2>, Layout<4>, Layout<8>>;
 
 // additive_attention on node logits a = av and b = bv, rows `ld` apart, H heads: alpha [E, H].
 template <class R>
@@ -438,9 +432,9 @@ Tensor<R> additive_softmax(const Topology& t, const R* av, const R* bv, int64_t 
                            R slope) {
   auto out = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});
   const int64_t* in_src = t.in_src.data();
-  bool vectorised = false;
-  vectorised = with_vector_heads(
-      heads, [&]<int H>() { additive_softmax_heads<R, H>(t, av, bv, ld, slope, out.data()); });
+  const bool vectorised = dispatch_count(VectorHeads{}, heads, [&]<int H>() {
+    additive_softmax_heads<R, H>(t, av, bv, ld, slope, out.data());
+  });
   if (!vectorised)
     softmax_rows<R>(
         t,

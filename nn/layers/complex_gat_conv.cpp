@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "cvgnn/core/fast_math.h"
+#include "cvgnn/core/kernels/dispatch.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/graph_transforms.h"
 
@@ -65,18 +66,7 @@ void accumulate_head_gradients(const R* __restrict g, const R* __restrict m, con
 // kernels then read it at run time).
 template <class F>
 void with_channels_per_head(int64_t per_head, F&& f) {
-  switch (per_head) {
-    case 1:
-      return f.template operator()<1>();
-    case 2:
-      return f.template operator()<2>();
-    case 4:
-      return f.template operator()<4>();
-    case 8:
-      return f.template operator()<8>();
-    default:
-      return f.template operator()<0>();
-  }
+  if (!core::kernels::dispatch_value<1, 2, 4, 8>(per_head, f)) f.template operator()<0>();
 }
 
 // The forward's logits per row (P as above).
