@@ -13,14 +13,9 @@
 namespace cvgnn::nn {
 
 namespace {
-graph::RotationOrders repeated(const graph::RotationOrders& orders, int64_t times) {
-  graph::RotationOrders all;
-  for (int64_t h = 0; h < times; ++h) all = all + orders;
-  return all;
-}
 graph::RotationOrders layer_out(const graph::RotationOrders& head, const GATOptions& o) {
   if (o.heads < 1) throw core::Error("ComplexGATConv: heads must be >= 1");
-  return o.concat ? repeated(head, o.heads) : head;
+  return o.concat ? head.repeated(o.heads) : head;
 }
 
 // The per-node attention logits of each head for both ends of an edge, as one op: columns
@@ -90,10 +85,10 @@ template <class R>
 ComplexGATConv<R>::ComplexGATConv(graph::RotationOrders in, graph::RotationOrders out_per_head,
                                   core::Generator& gen, GATOptions options)
     : MessagePassing<R, C>(Aggregation::kSoftmax, in, layer_out(out_per_head, options)),
-      linear(in, repeated(out_per_head, options.heads), gen),
+      linear(in, out_per_head.repeated(options.heads), gen),
       options_(options),
       head_orders_(std::move(out_per_head)),
-      all_heads_(repeated(head_orders_, options.heads)) {
+      all_heads_(head_orders_.repeated(options.heads)) {
   if (head_orders_.dim() < 1) throw core::Error("ComplexGATConv: a head needs >= 1 channel");
   this->register_module("linear", linear);
   const int64_t hc = all_heads_.dim();
