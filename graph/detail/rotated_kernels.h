@@ -163,29 +163,46 @@ inline HV horizontal_sums_four(V a, V b, V c, V d) {
   const V v = group_sums<Q>(quarters<0>(ab, cd, lanes) + quarters<1>(ab, cd, lanes));
   return first_of_groups<HV, Q>(v, v, std::make_index_sequence<4>{});
 }
-// f.template operator()<m>() for m = 0 .. M - 1.
-template <int M, class F>
-inline void for_each_vector(F&& f) {
-  [&]<int... m>(std::integer_sequence<int, m...>) {
-    (f.template operator()<m>(), ...);
-  }
-  (std::make_integer_sequence<int, M>{});
+
+// The layouts of the multi-head kernels, named once so that the kernel-reference sweep
+// (tests/kernels/rotated_sweep.cpp) runs the lists the library dispatches on. The first value
+// of each layout is the vector width in bytes (kWideBytes or 16), mapped to Vector<R, Bytes>.
+
+// packed_head_csr's and packed_head_weight_gradient's <Bytes, M, H>: H heads in M wide vectors
+// per row (M = 1 or 2, H = 2, 4 or 8), for the R where packed_layout_fits.
+using PackedHeadLayouts =
+    LayoutList<Layout<kWideBytes, 1, 2>, Layout<kWideBytes, 1, 4>, Layout<kWideBytes, 1, 8>,
+               Layout<kWideBytes, 2, 4>, Layout<kWideBytes, 2, 8>>;
+// Every head a whole number of complex channels within a vector.
+template <class R, int Bytes, int M, int H>
+constexpr bool packed_layout_fits() {
+  constexpr int L = kLanesOf<Vector<R, Bytes>>, G = H / M;
+  return L % G == 0 && L / G >= 2;
 }
 
-// f.template operator()<M, H>() for each layout of H heads in M wide vectors per row (M = 1 or
-// 2, H = 2, 4 or 8) that gives every head a whole number of complex channels within a vector.
-template <class R, class F>
-void for_each_packed_layout(F&& f) {
-  constexpr int L = detail::kLanesOf<typename detail::VectorTypes<R>::Wide>;
-  const auto layout = [&]<int M, int H>() {
-    if constexpr (L % (H / M) == 0 && L / (H / M) >= 2) f.template operator()<M, H>();
-  };
-  layout.template operator()<1, 2>();
-  layout.template operator()<1, 4>();
-  layout.template operator()<1, 8>();
-  layout.template operator()<2, 4>();
-  layout.template operator()<2, 8>();
-}
+template <class A, class B>
+struct JoinedLayouts;
+template <class... A, class... B>
+struct JoinedLayouts<LayoutList<A...>, LayoutList<B...>> {
+  using type = LayoutList<A..., B...>;
+};
+
+// multi_head_csr's <Bytes, K, S>: S heads of K vectors each, wide vectors first, then (where a
+// wide vector is wider) 16-byte ones. After PackedHeadLayouts: a packed layout takes the sizes
+// it shares with one of these.
+using MultiHeadLayouts = typename JoinedLayouts<
+    LayoutList<Layout<kWideBytes, 1, 2>, Layout<kWideBytes, 2, 2>, Layout<kWideBytes, 4, 2>,
+               Layout<kWideBytes, 1, 4>, Layout<kWideBytes, 2, 4>, Layout<kWideBytes, 1, 8>>,
+    std::conditional_t<(kWideBytes > 16),
+                       LayoutList<Layout<16, 1, 2>, Layout<16, 2, 2>, Layout<16, 1, 4>,
+                                  Layout<16, 2, 4>, Layout<16, 1, 8>>,
+                       LayoutList<>>>::type;
+
+// The kernel-reference sweep defines this to learn which kernel ran at which layout. The
+// kernels here have internal linkage, so its definition reaches only its own instances.
+#ifndef CVGNN_ROTATED_LAYOUT_RAN
+#define CVGNN_ROTATED_LAYOUT_RAN(kernel, ...) static_cast<void>(0)
+#endif
 
 // What the multi-head row kernels below add up beside their rows. NoRowSum: nothing.
 // OutgoingSum (attention_aggregate's input gradient, a pass over the out-CSR): each row's sum of
@@ -234,7 +251,7 @@ void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, con
         const C a = C(p * slot_scale(k));
         const R* x = in + other[k] * stride;
         const V w = load_first_lanes<V, H>(weight + e * H);
-        for_each_vector<M>([&]<int m>() {
+        for_each_index<M>([&]<int m>() {
           const V wm = spread_heads<V, G, m>(w), xv = detail::load<V>(x + m * L);
           acc[m] += (a.real() * wm) * xv + ((a.imag() * wm) * sign) * detail::swap_pairs(xv);
         });
@@ -299,9 +316,13 @@ void multi_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, cons
   });
 }
 
-// Runs multi_head_csr if the plan is one order != 0 split into 2, 4 or 8 heads whose width is a
-// whole number of vectors, at most 8 in all; false otherwise.
-// A RowSum other than NoRowSum (one of H heads) runs only with kernels of H heads.
+// A kernel of H heads takes no RowSum or one of H heads.
+template <class RowSum, class R, int H>
+constexpr bool kTakesRowSum = !RowSum::active || std::is_same_v<RowSum, OutgoingSum<R, H>>;
+
+// Runs packed_head_csr or multi_head_csr if the plan is one order != 0 split into 2, 4 or 8 heads
+// whose width is a whole number of vectors, at most 8 in all; false otherwise. A RowSum other than
+// NoRowSum (one of H heads) runs only with kernels of H heads.
 template <class T, bool kConj, class SlotScale, class RowScale, class RowSum = NoRowSum>
 bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const int64_t* other,
                     const int64_t* edge, bool scattered, const core::real_t<T>* weight,
@@ -321,40 +342,33 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     const R* in_r = reals(in);
     R* out_r = reals(out);
     const int64_t stride = 2 * channels;
-    bool done = false;
-    auto run = [&]<class V, int K, int S>() {
-      if constexpr (!RowSum::active || std::is_same_v<RowSum, OutgoingSum<R, S>>) {
-        if (done || heads != S || len != K * detail::kLanesOf<V>) return;
-        multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, scattered, power, weight,
-                                          slot_scale, row_scale, in_r, out_r, stride, row_sum);
-        done = true;
+    // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
+    const auto packed = [&]<int Bytes, int M, int H>() {
+      if constexpr (!packed_layout_fits<R, Bytes, M, H>() || !kTakesRowSum<RowSum, R, H>) {
+        return false;
+      } else {
+        using V = Vector<R, Bytes>;
+        if (heads != H || stride != M * kLanesOf<V>) return false;
+        CVGNN_ROTATED_LAYOUT_RAN(packed_head_csr, Bytes, M, H);
+        packed_head_csr<R, V, M, H, kConj>(rows, ptr, other, edge, scattered, power, weight,
+                                           slot_scale, row_scale, in_r, out_r, stride, row_sum);
+        return true;
       }
     };
-    using Wide = typename detail::VectorTypes<R>::Wide;
-    using Narrow = typename detail::VectorTypes<R>::Narrow;
-    // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
-    for_each_packed_layout<R>([&]<int M, int H>() {
-      if constexpr (!RowSum::active || std::is_same_v<RowSum, OutgoingSum<R, H>>) {
-        if (done || heads != H || stride != M * detail::kLanesOf<Wide>) return;
-        packed_head_csr<R, Wide, M, H, kConj>(rows, ptr, other, edge, scattered, power, weight,
-                                              slot_scale, row_scale, in_r, out_r, stride, row_sum);
-        done = true;
+    // Heads of K whole vectors.
+    const auto whole = [&]<int Bytes, int K, int S>() {
+      if constexpr (!kTakesRowSum<RowSum, R, S>) {
+        return false;
+      } else {
+        using V = Vector<R, Bytes>;
+        if (heads != S || len != K * kLanesOf<V>) return false;
+        CVGNN_ROTATED_LAYOUT_RAN(multi_head_csr, Bytes, K, S);
+        multi_head_csr<R, V, K, S, kConj>(rows, ptr, other, edge, scattered, power, weight,
+                                          slot_scale, row_scale, in_r, out_r, stride, row_sum);
+        return true;
       }
-    });
-    run.template operator()<Wide, 1, 2>();
-    run.template operator()<Wide, 2, 2>();
-    run.template operator()<Wide, 4, 2>();
-    run.template operator()<Wide, 1, 4>();
-    run.template operator()<Wide, 2, 4>();
-    run.template operator()<Wide, 1, 8>();
-    if constexpr (detail::kLanesOf<Narrow> < detail::kLanesOf<Wide>) {
-      run.template operator()<Narrow, 1, 2>();
-      run.template operator()<Narrow, 2, 2>();
-      run.template operator()<Narrow, 1, 4>();
-      run.template operator()<Narrow, 2, 4>();
-      run.template operator()<Narrow, 1, 8>();
-    }
-    return done;
+    };
+    return dispatch(PackedHeadLayouts{}, packed) || dispatch(MultiHeadLayouts{}, whole);
   }
 }
 

@@ -187,8 +187,7 @@ void wide_head_weight_gradient_block(SlotArrays in, const double* row_scale, con
       HV w{};
       if constexpr (H == 4 && detail::kLanesOf<V> >= 8) {
         w = s * horizontal_sums_four<HV>(head(0), head(1), head(2), head(3));
-      } else
-      {
+      } else {
 #pragma GCC unroll 4
         for (int h = 0; h < H; h += 2) {
           const auto [u, v] = detail::horizontal_sum_two(head(h), head(h + 1));
@@ -229,7 +228,7 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
         const cdouble p = conjugate ? std::conj(power[e]) : power[e];
         const R* xj = x + in.other[k] * stride;
         V v[2];
-        for_each_vector<M>([&]<int m>() {
+        for_each_index<M>([&]<int m>() {
           const V xv = detail::load<V>(xj + m * L);
           v[m] = group_sums<n>(R(p.real()) * (gv[m] * xv) +
                                R(p.imag()) * (gs[m] * detail::swap_pairs(xv)));
@@ -264,6 +263,19 @@ void one_channel_weight_gradient_block(SlotArrays in, const double* row_scale, c
   }
 }
 
+// The layouts of the one-order weight gradients, tried after PackedHeadLayouts (see
+// rotated_kernels.h), in this order.
+// wide_head_weight_gradient_block's <Bytes, K, H>: H heads of K wide vectors each.
+using FixedHeadGradientLayouts =
+    LayoutList<Layout<kWideBytes, 1, 2>, Layout<kWideBytes, 2, 2>, Layout<kWideBytes, 4, 2>,
+               Layout<kWideBytes, 1, 4>, Layout<kWideBytes, 2, 4>, Layout<kWideBytes, 1, 8>>;
+// weight_gradient_one_order's <Bytes, K>: heads of K vectors each, any number of heads; wide
+// vectors, then (where a wide vector is wider) 16-byte ones.
+using OneOrderGradientLayouts = typename JoinedLayouts<
+    LayoutList<Layout<kWideBytes, 1>, Layout<kWideBytes, 2>, Layout<kWideBytes, 4>>,
+    std::conditional_t<(kWideBytes > 16), LayoutList<Layout<16, 1>, Layout<16, 2>>,
+                       LayoutList<>>>::type;
+
 template <class T, class Sink>
 void weight_gradient(const Plan& plan, const Topology& t, const double* row_scale, const T* g,
                      const T* x, Sink sink, int64_t channels) {
@@ -279,23 +291,29 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
   for (const Segment& seg : plan.segments)
     one_order = one_order && seg.order == plan.segments[0].order;
   if constexpr (complex) {
-    using Wide = typename detail::VectorTypes<R>::Wide;
-    using Narrow = typename detail::VectorTypes<R>::Narrow;
     const int64_t len = heads > 0 ? stride / heads : 0;  // reals per head
     if (one_order) {
       const Segment& first = plan.segments[0];
-      bool done = false;
-      for_each_packed_layout<R>([&]<int M, int H>() {
-        if constexpr (Sink::kHeads == 0 || Sink::kHeads == H) {
-          if (done || heads != H || stride != M * detail::kLanesOf<Wide>) return;
-          packed_head_weight_gradient<R, Wide, M, H>(t, row_scale, first.power, first.order < 0,
-                                                     g_r, x_r, sink);
-          done = true;
+      const auto run_packed = [&]<int Bytes, int M, int H>() {
+        if constexpr (!packed_layout_fits<R, Bytes, M, H>() ||
+                      !(Sink::kHeads == 0 || Sink::kHeads == H)) {
+          return false;
+        } else {
+          using V = Vector<R, Bytes>;
+          if (heads != H || stride != M * kLanesOf<V>) return false;
+          CVGNN_ROTATED_LAYOUT_RAN(packed_head_weight_gradient, Bytes, M, H);
+          packed_head_weight_gradient<R, V, M, H>(t, row_scale, first.power, first.order < 0, g_r,
+                                                  x_r, sink);
+          return true;
         }
-      });
-      auto wide = [&]<class V, int K, int H>() {
-        if constexpr (Sink::kHeads == 0 || Sink::kHeads == H) {
-          if (done || heads != H || len != K * detail::kLanesOf<V>) return;
+      };
+      const auto run_fixed_heads = [&]<int Bytes, int K, int H>() {
+        if constexpr (!(Sink::kHeads == 0 || Sink::kHeads == H)) {
+          return false;
+        } else {
+          using V = Vector<R, Bytes>;
+          if (heads != H || len != K * kLanesOf<V>) return false;
+          CVGNN_ROTATED_LAYOUT_RAN(wide_head_weight_gradient_block, Bytes, K, H);
           const SlotArrays in = in_slots(t);
           const cdouble* power = first.power;
           const bool conj = first.order < 0;
@@ -303,29 +321,21 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
             wide_head_weight_gradient_block<R, V, K, H>(in, row_scale, power, conj, g_r, x_r, sink,
                                                         begin, end);
           });
-          done = true;
+          return true;
         }
       };
-      wide.template operator()<Wide, 1, 2>();
-      wide.template operator()<Wide, 2, 2>();
-      wide.template operator()<Wide, 4, 2>();
-      wide.template operator()<Wide, 1, 4>();
-      wide.template operator()<Wide, 2, 4>();
-      wide.template operator()<Wide, 1, 8>();
-      auto run = [&]<class V, int K>() {
-        if (done || len != K * detail::kLanesOf<V>) return;
+      const auto run_any_heads = [&]<int Bytes, int K>() {
+        using V = Vector<R, Bytes>;
+        if (len != K * kLanesOf<V>) return false;
+        CVGNN_ROTATED_LAYOUT_RAN(weight_gradient_one_order, Bytes, K);
         weight_gradient_one_order<R, V, K>(t, row_scale, first.power, first.order < 0, heads, g_r,
                                            x_r, sink);
-        done = true;
+        return true;
       };
-      run.template operator()<Wide, 1>();
-      run.template operator()<Wide, 2>();
-      run.template operator()<Wide, 4>();
-      if constexpr (detail::kLanesOf<Narrow> < detail::kLanesOf<Wide>) {
-        run.template operator()<Narrow, 1>();
-        run.template operator()<Narrow, 2>();
-      }
-      if (done) return;
+      if (dispatch(PackedHeadLayouts{}, run_packed) ||
+          dispatch(FixedHeadGradientLayouts{}, run_fixed_heads) ||
+          dispatch(OneOrderGradientLayouts{}, run_any_heads))
+        return;
     }
   }
   // One complex channel per head (a GAT output layer): per slot the scalar tail of weighted_dot
