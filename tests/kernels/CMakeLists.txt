@@ -4,7 +4,7 @@
 # with CVGNN_KERNEL_WIDE_BYTES set (a width wider than the target's registers compiles as
 # several registers), and with the library's own code-generation flags, so the native build
 # tests the native code and the portable build (the sanitized tree) the portable code.
-set(CVGNN_KERNEL_SWEEP_SOURCES csr_rows_sweep.cpp)
+set(CVGNN_KERNEL_SWEEP_SOURCES csr_rows_sweep.cpp rotated_sweep.cpp)
 
 set(sweep_objects "")
 foreach(width 16 32 64)
