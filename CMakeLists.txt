@@ -96,10 +96,11 @@ function(cvgnn_layer layer)
   # cvgnn never reads errno: without it sqrt compiles to one instruction and loops vectorise.
   target_compile_options(cvgnn_${layer} PRIVATE -fno-math-errno)
   if(CVGNN_NATIVE)
-    # No fused multiply-add contraction: the elementwise, graph and reduction kernels give the
-    # same bits as a portable build. The GEMMs (core/ops_matmul.cpp) are the exception: Eigen's
-    # complex kernel needs contraction for its full rate (core/CMakeLists.txt).
-    # What is and is not bit-identical across builds: docs/engine.md.
+    # No fused multiply-add contraction: the fused kernels, the real elementwise and the
+    # reduction kernels give the same bits as a portable build. The GEMMs (core/ops_matmul.cpp)
+    # are the exception: Eigen's complex kernel needs contraction for its full rate
+    # (core/CMakeLists.txt); and GCC 12 still fuses some std::complex products. What is and is
+    # not bit-identical across builds: docs/engine.md.
     target_compile_options(cvgnn_${layer} PRIVATE -march=native -ffp-contract=off)
   endif()
   set(CVGNN_LAYERS ${CVGNN_LAYERS} ${layer} PARENT_SCOPE)

@@ -49,7 +49,7 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
   const int64_t* in_edge = t.in_edge.data();
   softmax_rows<R>(
       t,
-      [&]<int H>() {
+      [&]<int H>() CVGNN_KERNEL_INLINE {
         return [sv, in_edge, heads](int64_t k, int64_t, int64_t h) {
           const int64_t hs = H > 0 ? H : heads;
           return sv[in_edge[k] * hs + h];

@@ -188,7 +188,7 @@ Variable<T> attention_aggregate(const Variable<T>& x, const Variable<core::real_
       auto graw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});
       auto gl = Tensor<R>::uninitialized(pl->value.shape());
       const R* ab = pl->value.data();
-      detail::dispatch_count(detail::VectorHeads{}, heads, [&]<int H>() {
+      detail::dispatch_count(detail::VectorHeads{}, heads, [&]<int H>() CVGNN_KERNEL_INLINE {
         const AttentionSink<R, H> sink{alpha->data(), dot.data(), ab,          targets(ab),
                                        2 * heads,     slope,      graw.data(), targets(gl.data())};
         weight_gradient<T>(*plan, t, nullptr, self.grad.data(), px->value.data(), sink, channels);

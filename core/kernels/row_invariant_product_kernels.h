@@ -47,8 +47,8 @@ constexpr int kMaxTerms = 4;
 
 // f.template operator()<N>() for the N in [1, Max) equal to n (none if there is none).
 template <int64_t Max, class F>
-inline void with_count(int64_t n, F&& f) {
-  [&]<int64_t... I>(std::integer_sequence<int64_t, I...>) {
+CVGNN_KERNEL_INLINE inline void with_count(int64_t n, F&& f) {
+  [&]<int64_t... I>(std::integer_sequence<int64_t, I...>) CVGNN_KERNEL_INLINE {
     dispatch_value<(I + 1)...>(n, f);
   }
   (std::make_integer_sequence<int64_t, Max - 1>{});
@@ -215,7 +215,7 @@ void product_columns(const Operand<R>* ops, int count, int64_t rows, R* out, int
   int64_t i = 0;
   for (; i + tile <= rows; i += tile)
     product_tile<R, Bytes, Complex, tile, Vecs>(ops, count, i, out + i * ldo, ldo, lanes);
-  with_count<tile>(rows - i, [&]<int64_t Rows>() {
+  with_count<tile>(rows - i, [&]<int64_t Rows>() CVGNN_KERNEL_INLINE {
     product_tile<R, Bytes, Complex, Rows, Vecs>(ops, count, i, out + i * ldo, ldo, lanes);
   });
 }
@@ -385,7 +385,7 @@ void product(const Operand<R>* operands, int count, int64_t rows, R* out, int64_
   constexpr int64_t L = kLanes<R>;
   for (int64_t j = 0; j < total;) {
     const int64_t left = total - j;
-    Operand<R> ops[kMaxTerms];
+    Operand<R> ops[kMaxTerms] = {};
     for (int i = 0; i < count; ++i) {
       ops[i] = operands[i];
       // A term with K = 0 adds nothing and has no rows of w to point into.
@@ -474,7 +474,7 @@ void adjoint_columns(const R* x, int64_t ldx, int64_t depth, const R* g, int64_t
   for (; k + tile <= depth; k += tile)
     adjoint_tile<R, Bytes, Complex, tile, Vecs>(x + scale * k, ldx, g, ldg, rows, out + k * ldo,
                                                 ldo);
-  with_count<tile>(depth - k, [&]<int64_t Rows>() {
+  with_count<tile>(depth - k, [&]<int64_t Rows>() CVGNN_KERNEL_INLINE {
     adjoint_tile<R, Bytes, Complex, Rows, Vecs>(x + scale * k, ldx, g, ldg, rows, out + k * ldo,
                                                 ldo);
   });
@@ -613,7 +613,7 @@ bool add_adjoint_product(R* out, int64_t ldo, const R* x, int64_t ldx, int64_t d
   // Nothing to add (and an empty operand may have no storage to point into).
   if (rows == 0 || depth == 0 || cols == 0) return true;
   if (total < H) {
-    dispatch_value<1, 2, 3, 4, 5, 6, 7>(cols, [&]<int Cols>() {
+    dispatch_value<1, 2, 3, 4, 5, 6, 7>(cols, [&]<int Cols>() CVGNN_KERNEL_INLINE {
       adjoint_across<R, Complex, Cols>(x, ldx, depth, g, ldg, rows, out, ldo);
     });
     return true;

@@ -55,8 +55,9 @@ void softmax_backward_rows(const Topology& t, const R* alpha, const R* g, int64_
 template <class R, class Emit>
 void softmax_backward(const Topology& t, const R* alpha, const R* g, int64_t heads,
                       const Emit& emit) {
-  dispatch_count(SoftmaxHeads{}, heads,
-                 [&]<int H>() { softmax_backward_rows<R, H>(t, alpha, g, heads, emit); });
+  dispatch_count(SoftmaxHeads{}, heads, [&]<int H>() CVGNN_KERNEL_INLINE {
+    softmax_backward_rows<R, H>(t, alpha, g, heads, emit);
+  });
 }
 
 // additive_softmax_block's backward by destination: grad_s = alpha (g - sum alpha g), then through
@@ -124,7 +125,7 @@ void additive_softmax_backward(const Topology& t, const R* alpha, const R* g, co
   const int64_t* in_edge = t.in_edge.data();
   auto raw = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});  // grad_raw, edge order
   R* graw = raw.data();
-  const bool vectorised = dispatch_count(VectorHeads{}, heads, [&]<int H>() {
+  const bool vectorised = dispatch_count(VectorHeads{}, heads, [&]<int H>() CVGNN_KERNEL_INLINE {
     additive_softmax_heads_backward<R, H>(t, alpha, g, av, bv, ld, slope, graw, gb);
   });
   if (!vectorised)
@@ -135,8 +136,9 @@ void additive_softmax_backward(const Topology& t, const R* alpha, const R* g, co
       gb[i * ld + h] += gr;
     });
   if (!ga) return;
-  const bool summed = dispatch_count(VectorHeads{}, heads,
-                                     [&]<int H>() { sum_outgoing_heads<R, H>(t, graw, ga, ld); });
+  const bool summed = dispatch_count(VectorHeads{}, heads, [&]<int H>() CVGNN_KERNEL_INLINE {
+    sum_outgoing_heads<R, H>(t, graw, ga, ld);
+  });
   if (!summed)
     detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
       for (int64_t j = first; j < last; ++j) {
@@ -325,8 +327,9 @@ void head_dots(const R* __restrict g, const R* __restrict o, R* __restrict d, in
 using HeadDotLengths = LayoutList<Layout<2>, Layout<4>, Layout<8>, Layout<16>, Layout<0>>;
 template <class R>
 void head_dot_range(const R* g, const R* o, R* d, int64_t first, int64_t last, int64_t len) {
-  dispatch_count(HeadDotLengths{}, len,
-                 [&]<int Len>() { head_dots<R, Len>(g, o, d, first, last, len); });
+  dispatch_count(HeadDotLengths{}, len, [&]<int Len>() CVGNN_KERNEL_INLINE {
+    head_dots<R, Len>(g, o, d, first, last, len);
+  });
 }
 
 }  // namespace

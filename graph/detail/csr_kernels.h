@@ -266,9 +266,7 @@ struct ComplexTerm {
     // `V{} + x` must keep an add, as 0 + -0 is +0.
     return {R(w.real()) - V{}, R(w.imag()) * sign};
   }
-  V apply(const std::pair<V, V>& ab, V x) const {
-    return ab.first * x + ab.second * swap_pairs(x);
-  }
+  V apply(const std::pair<V, V>& ab, V x) const { return ab.first * x + ab.second * swap_pairs(x); }
   // Two narrow rows side by side (csr_two_rows, V of four lanes): slot k0's coefficient on
   // lanes 0-1, k1's on lanes 2-3, each lane the value coefficients() gives it.
   std::pair<V, V> coefficients_two(int64_t k0, int64_t k1) const {
@@ -452,7 +450,10 @@ inline int64_t csr_two_wide_rows_from(int64_t first, int64_t last, const int64_t
                             out + o0 * stride, out + o1 * stride, term);
     }
   };
-  if (len % L == 0) dispatch_value<1, 2>(len / L, two);  // rows of one or two wide vectors
+  // Two plain tests rather than dispatch_value: GCC keeps this loop's state in registers only
+  // when the lambda is called from here directly.
+  if (len == L) two.template operator()<1>();
+  if (len == 2 * L) two.template operator()<2>();
   return r;
 }
 

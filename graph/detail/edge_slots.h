@@ -13,7 +13,6 @@
 #include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/graph.h"
 
-
 namespace cvgnn::graph::detail {
 
 // Internal linkage, as the kernels had in the one source file they came from: each graph/ source

@@ -251,7 +251,7 @@ void packed_head_csr(int64_t rows, const int64_t* ptr, const int64_t* other, con
         const C a = C(p * slot_scale(k));
         const R* x = in + other[k] * stride;
         const V w = load_first_lanes<V, H>(weight + e * H);
-        for_each_index<M>([&]<int m>() {
+        for_each_index<M>([&]<int m>() CVGNN_KERNEL_INLINE {
           const V wm = spread_heads<V, G, m>(w), xv = detail::load<V>(x + m * L);
           acc[m] += (a.real() * wm) * xv + ((a.imag() * wm) * sign) * detail::swap_pairs(xv);
         });
@@ -343,7 +343,7 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
     R* out_r = reals(out);
     const int64_t stride = 2 * channels;
     // Heads narrower than a wide vector, G of them to a vector, in 1 or 2 vectors per row.
-    const auto packed = [&]<int Bytes, int M, int H>() {
+    const auto packed = [&]<int Bytes, int M, int H>() CVGNN_KERNEL_INLINE {
       if constexpr (!packed_layout_fits<R, Bytes, M, H>() || !kTakesRowSum<RowSum, R, H>) {
         return false;
       } else {
@@ -356,7 +356,7 @@ bool try_multi_head(const Plan& plan, int64_t rows, const int64_t* ptr, const in
       }
     };
     // Heads of K whole vectors.
-    const auto whole = [&]<int Bytes, int K, int S>() {
+    const auto whole = [&]<int Bytes, int K, int S>() CVGNN_KERNEL_INLINE {
       if constexpr (!kTakesRowSum<RowSum, R, S>) {
         return false;
       } else {

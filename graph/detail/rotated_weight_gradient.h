@@ -228,7 +228,7 @@ void packed_head_weight_gradient(const Topology& t, const double* row_scale, con
         const cdouble p = conjugate ? std::conj(power[e]) : power[e];
         const R* xj = x + in.other[k] * stride;
         V v[2];
-        for_each_index<M>([&]<int m>() {
+        for_each_index<M>([&]<int m>() CVGNN_KERNEL_INLINE {
           const V xv = detail::load<V>(xj + m * L);
           v[m] = group_sums<n>(R(p.real()) * (gv[m] * xv) +
                                R(p.imag()) * (gs[m] * detail::swap_pairs(xv)));
@@ -294,7 +294,7 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
     const int64_t len = heads > 0 ? stride / heads : 0;  // reals per head
     if (one_order) {
       const Segment& first = plan.segments[0];
-      const auto run_packed = [&]<int Bytes, int M, int H>() {
+      const auto run_packed = [&]<int Bytes, int M, int H>() CVGNN_KERNEL_INLINE {
         if constexpr (!packed_layout_fits<R, Bytes, M, H>() ||
                       !(Sink::kHeads == 0 || Sink::kHeads == H)) {
           return false;
@@ -307,7 +307,7 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
           return true;
         }
       };
-      const auto run_fixed_heads = [&]<int Bytes, int K, int H>() {
+      const auto run_fixed_heads = [&]<int Bytes, int K, int H>() CVGNN_KERNEL_INLINE {
         if constexpr (!(Sink::kHeads == 0 || Sink::kHeads == H)) {
           return false;
         } else {
@@ -324,7 +324,7 @@ void weight_gradient(const Plan& plan, const Topology& t, const double* row_scal
           return true;
         }
       };
-      const auto run_any_heads = [&]<int Bytes, int K>() {
+      const auto run_any_heads = [&]<int Bytes, int K>() CVGNN_KERNEL_INLINE {
         using V = Vector<R, Bytes>;
         if (len != K * kLanesOf<V>) return false;
         CVGNN_ROTATED_LAYOUT_RAN(weight_gradient_one_order, Bytes, K);

@@ -105,8 +105,8 @@ using SoftmaxHeads = LayoutList<Layout<1>, Layout<2>, Layout<4>, Layout<8>, Layo
 // f.template operator()<N>() for the first layout N of `list` that takes `count` (N == count, or
 // N == 0 for any count); returns whether one did.
 template <class List, class F>
-bool dispatch_count(List list, int64_t count, F&& f) {
-  return dispatch(list, [&]<int N>() {
+CVGNN_KERNEL_INLINE inline bool dispatch_count(List list, int64_t count, F&& f) {
+  return dispatch(list, [&]<int N>() CVGNN_KERNEL_INLINE {
     if (N != 0 && N != count) return false;
     f.template operator()<N>();
     return true;
@@ -115,14 +115,14 @@ bool dispatch_count(List list, int64_t count, F&& f) {
 // Whether `count` has a layout in `list`.
 template <class List>
 bool has_layout(List list, int64_t count) {
-  return dispatch_count(list, count, []<int>() {});
+  return dispatch_count(list, count, []<int>() CVGNN_KERNEL_INLINE {});
 }
 
 // softmax_node_range over blocks of nodes (a block writes the rows of its nodes' incoming
 // edges), with the head count fixed at compile time for the common counts (SoftmaxHeads).
 template <class R, class MakeScore>
 void softmax_rows(const Topology& t, const MakeScore& make_score, R* out, int64_t heads) {
-  dispatch_count(SoftmaxHeads{}, heads, [&]<int H>() {
+  dispatch_count(SoftmaxHeads{}, heads, [&]<int H>() CVGNN_KERNEL_INLINE {
     const auto score = make_score.template operator()<H>();
     detail::for_row_blocks(t.num_nodes, 8 * heads, [&](int64_t first, int64_t last) {
       softmax_node_range<R, H>(t, score, out, heads, first, last);
@@ -432,13 +432,13 @@ Tensor<R> additive_softmax(const Topology& t, const R* av, const R* bv, int64_t 
                            R slope) {
   auto out = Tensor<R>::uninitialized(Shape{t.num_edges(), heads});
   const int64_t* in_src = t.in_src.data();
-  const bool vectorised = dispatch_count(VectorHeads{}, heads, [&]<int H>() {
+  const bool vectorised = dispatch_count(VectorHeads{}, heads, [&]<int H>() CVGNN_KERNEL_INLINE {
     additive_softmax_heads<R, H>(t, av, bv, ld, slope, out.data());
   });
   if (!vectorised)
     softmax_rows<R>(
         t,
-        [&]<int H>() {
+        [&]<int H>() CVGNN_KERNEL_INLINE {
           return [av, bv, in_src, ld, slope](int64_t k, int64_t i, int64_t h) {
             // max(x, 0) + slope min(x, 0): leaky_relu without a branch (a score's sign is
             // unpredictable, and a mispredicted branch per edge cost more than the arithmetic).

@@ -43,7 +43,7 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
   const R* ad = a_dst.value().data();
   auto out = core::Tensor<R>::uninitialized({n, 2 * heads});
   // P = the channels per head for 1, 2, 4 or 8, else 0 (the kernel then reads it at run time).
-  const auto dots = [&]<int P>() {
+  const auto dots = [&]<int P>() CVGNN_KERNEL_INLINE {
     core::kernels::head_logits::head_dots<R, P>(modulus->data(), as, ad, n, width, heads,
                                                 out.data());
   };
@@ -61,7 +61,7 @@ core::Variable<R> head_logits(const core::Variable<std::complex<R>>& h,
     core::Tensor<R> gs({width}), gd({width});
     const bool want_h = ph->requires_grad;
     auto scale = core::Tensor<R>::uninitialized(core::Shape{want_h ? n * width : 0});
-    const auto sums = [&]<int P>() {
+    const auto sums = [&]<int P>() CVGNN_KERNEL_INLINE {
       core::kernels::head_logits::accumulate_gradients<R, P>(
           g, m, as, ad, n, width, heads, gs.data(), gd.data(), want_h ? scale.data() : nullptr);
     };
