@@ -28,11 +28,16 @@ namespace cvgnn::core::kernels {
 CVGNN_KERNELS_BEGIN
 namespace row_invariant {
 
-template <class R, std::size_t Bytes = kWideBytes>
+// The row-invariant kernels' vectors: the width policy's, but at least 32 bytes. At 16 bytes
+// there is no half vector for the weight gradient's narrow columns, which would then be summed
+// in an order that depends on how many columns there are.
+inline constexpr int kRowBytes = kWideBytes < 32 ? 32 : kWideBytes;
+
+template <class R, std::size_t Bytes = kRowBytes>
 constexpr int64_t kLanes = kLanesOf<Vector<R, Bytes>>;
 // Half a wide vector: the block of a narrow last column range (a width-8 float layer fills half
 // an AVX-512 vector). Below 16 bytes (16-byte wide vectors) the product uses whole vectors.
-constexpr std::size_t kHalfBytes = std::size_t(kWideBytes) / 2;
+constexpr std::size_t kHalfBytes = std::size_t(kRowBytes) / 2;
 // Rows per tile: enough independent accumulator chains to hide the multiply-add latency, few
 // enough to stay in registers (12 accumulators for tiles two vectors wide or one).
 // (Four vectors wide, for the weight gradient: three k of 4 vectors each.)
@@ -372,7 +377,7 @@ inline int64_t rows_product(const Operand<float>* ops, int count, int64_t rows, 
 // most four reals, at 64-byte vectors (a quarter is then a 16-byte vector).
 template <class R>
 constexpr bool takes_packed(int64_t total) {
-  return kWideBytes == 64 && std::is_same_v<R, float> && total <= 4;
+  return kRowBytes == 64 && std::is_same_v<R, float> && total <= 4;
 }
 
 // Rows [0, rows) of out (reals, leading dimension ldo) = the sum over the operands (x at row 0)
@@ -383,6 +388,7 @@ template <class R, bool Complex>
 void product(const Operand<R>* operands, int count, int64_t rows, R* out, int64_t ldo,
              int64_t total, bool from_memory) {
   constexpr int64_t L = kLanes<R>;
+  if (rows == 0) return;  // nothing to write (and `out` may be null)
   for (int64_t j = 0; j < total;) {
     const int64_t left = total - j;
     Operand<R> ops[kMaxTerms] = {};
@@ -393,7 +399,7 @@ void product(const Operand<R>* operands, int count, int64_t rows, R* out, int64_
       if (ops[i].w) ops[i].w += j;
       if (ops[i].turned) ops[i].turned += j;
     }
-    if constexpr (std::is_same_v<R, float> && kWideBytes == 64) {
+    if constexpr (std::is_same_v<R, float> && kRowBytes == 64) {
       if (takes_packed<R>(total)) {
         const int64_t done =
             packed::rows_product<Complex>(ops, count, rows, out, ldo, total, from_memory);
@@ -405,7 +411,7 @@ void product(const Operand<R>* operands, int count, int64_t rows, R* out, int64_
     }
     if (left > L) {
       const int64_t lanes = std::min(2 * L, left);
-      product_columns<R, kWideBytes, Complex, 2>(ops, count, rows, out + j, ldo, lanes);
+      product_columns<R, kRowBytes, Complex, 2>(ops, count, rows, out + j, ldo, lanes);
       j += lanes;
       continue;
     }
@@ -416,7 +422,7 @@ void product(const Operand<R>* operands, int count, int64_t rows, R* out, int64_
         continue;
       }
     }
-    product_columns<R, kWideBytes, Complex, 1>(ops, count, rows, out + j, ldo, left);
+    product_columns<R, kRowBytes, Complex, 1>(ops, count, rows, out + j, ldo, left);
     j += left;
   }
 }
@@ -585,11 +591,11 @@ void adjoint_across(const R* x, int64_t ldx, int64_t depth, const R* g, int64_t 
   const int64_t total = per * depth;
   int64_t c = 0;
   for (; c + Vecs * L <= total; c += Vecs * L)
-    adjoint_across_tile<R, kWideBytes, Complex, Vecs, Cols>(x + c, ldx, g, ldg, rows, out + c * ldo,
-                                                            ldo, Vecs * L);
+    adjoint_across_tile<R, kRowBytes, Complex, Vecs, Cols>(x + c, ldx, g, ldg, rows, out + c * ldo,
+                                                           ldo, Vecs * L);
   for (; c < total; c += L)
-    adjoint_across_tile<R, kWideBytes, Complex, 1, Cols>(x + c, ldx, g, ldg, rows, out + c * ldo,
-                                                         ldo, std::min<int64_t>(L, total - c));
+    adjoint_across_tile<R, kRowBytes, Complex, 1, Cols>(x + c, ldx, g, ldg, rows, out + c * ldo,
+                                                        ldo, std::min<int64_t>(L, total - c));
 }
 
 // Whether add_adjoint_product takes rows of g of `cols` columns (`total` reals): whole half
@@ -625,16 +631,16 @@ bool add_adjoint_product(R* out, int64_t ldo, const R* x, int64_t ldx, int64_t d
   for (int64_t j = 0; j < total;) {
     const int64_t left = total - j;
     if (left >= 4 * L) {
-      adjoint_columns<R, kWideBytes, Complex, 4>(x, ldx, depth, g + j, ldg, rows, out + j,
-                                                 scale * ldo);
+      adjoint_columns<R, kRowBytes, Complex, 4>(x, ldx, depth, g + j, ldg, rows, out + j,
+                                                scale * ldo);
       j += 4 * L;
     } else if (left >= 2 * L) {
-      adjoint_columns<R, kWideBytes, Complex, 2>(x, ldx, depth, g + j, ldg, rows, out + j,
-                                                 scale * ldo);
+      adjoint_columns<R, kRowBytes, Complex, 2>(x, ldx, depth, g + j, ldg, rows, out + j,
+                                                scale * ldo);
       j += 2 * L;
     } else if (left >= L) {
-      adjoint_columns<R, kWideBytes, Complex, 1>(x, ldx, depth, g + j, ldg, rows, out + j,
-                                                 scale * ldo);
+      adjoint_columns<R, kRowBytes, Complex, 1>(x, ldx, depth, g + j, ldg, rows, out + j,
+                                                scale * ldo);
       j += L;
     } else {
       adjoint_columns<R, kHalfBytes, Complex, 1>(x, ldx, depth, g + j, ldg, rows, out + j,

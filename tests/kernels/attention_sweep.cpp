@@ -90,7 +90,10 @@ struct Logits {
   std::vector<R> a, b;  // b empty when paired
   int64_t ld;
   const R* av() const { return a.data(); }
-  const R* bv(int64_t heads) const { return b.empty() ? a.data() + heads : b.data(); }
+  const R* bv(int64_t heads) const {
+    if (!b.empty()) return b.data();
+    return a.empty() ? nullptr : a.data() + heads;
+  }
 };
 template <class R>
 Logits<R> random_logits(const Setting& s, int64_t heads, core::Generator& gen) {

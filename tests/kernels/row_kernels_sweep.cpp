@@ -140,7 +140,7 @@ void check_adjoint(int64_t rows, int64_t depth, int64_t cols, core::Generator& g
       cols, rows);
   // The shapes the kernel takes: rows of g of whole half vectors, or narrower than half a vector
   // and at most 7 columns.
-  const int64_t half = kernels::kWideBytes / 2 / int64_t(sizeof(R));
+  const int64_t half = kernels::row_invariant::kRowBytes / 2 / int64_t(sizeof(R));
   const int64_t total = scale * cols;
   INFO("weight gradient: " << rows << " rows, depth " << depth << ", " << cols
                            << (C ? " complex" : " real")
