@@ -23,6 +23,12 @@
 
 namespace {
 
+// p + n, or null for the null data() of an empty vector (no arithmetic on a null pointer).
+template <class T>
+T* at(T* p, int64_t n) {
+  return p ? p + n : p;
+}
+
 using namespace cvgnn;
 namespace kern = graph::detail;
 namespace ref = graph::detail::reference;
@@ -92,7 +98,7 @@ struct Logits {
   const R* av() const { return a.data(); }
   const R* bv(int64_t heads) const {
     if (!b.empty()) return b.data();
-    return a.empty() ? nullptr : a.data() + heads;
+    return at(a.data(), heads);
   }
 };
 template <class R>
@@ -192,11 +198,11 @@ void check_additive(const Setting& s, core::Generator& gen) {
     for (const bool source_gradient : {true, false}) {
       std::vector<R> ga(size_t(n * l.ld), R(-7)), gb(size_t(n * l.ld), R(0));
       std::vector<R> want_ga = ga, want_gb = gb, graw(static_cast<size_t>(edges * heads));
-      R* gbv = s.paired ? gb.data() + heads : gb.data();
+      R* gbv = s.paired ? at(gb.data(), heads) : gb.data();
       R* gav = s.paired ? gb.data() : ga.data();  // paired: a's gradient in the same rows
       kern::additive_softmax_backward<R>(t, want.data(), grad.data(), l.av(), l.bv(heads), l.ld,
                                          heads, slope, source_gradient ? gav : nullptr, gbv);
-      R* want_gbv = s.paired ? want_gb.data() + heads : want_gb.data();
+      R* want_gbv = s.paired ? at(want_gb.data(), heads) : want_gb.data();
       R* want_gav = s.paired ? want_gb.data() : want_ga.data();
       ref::additive_softmax_backward<R>(n, t.in_ptr.data(), t.in_src.data(), t.in_edge.data(),
                                         want.data(), grad.data(), l.av(), l.bv(heads), l.ld, heads,
@@ -226,7 +232,7 @@ void check_sink(const Setting& s, core::Generator& gen) {
     std::vector<R> graw(size_t(edges * H), R(-7)), gl(size_t(2 * n * H), R(-7));
     std::vector<R> want_graw = graw, want_gl = gl;
     const kern::AttentionSink<R, H> sink{alpha.data(), dot.data(), l.av(),      l.bv(H),
-                                         2 * H,        slope,      graw.data(), gl.data() + H};
+                                         2 * H,        slope,      graw.data(), at(gl.data(), H)};
     for (int64_t i = 0; i < n; ++i) {
       auto node = sink.node(i);
       for (int64_t k = t.in_ptr[i]; k < t.in_ptr[i + 1]; ++k) {
@@ -242,7 +248,7 @@ void check_sink(const Setting& s, core::Generator& gen) {
     }
     ref::attention_sink<R>(n, t.in_ptr.data(), t.in_src.data(), t.in_edge.data(), alpha.data(),
                            grad_w.data(), dot.data(), l.av(), l.bv(H), 2 * H, H, slope,
-                           want_graw.data(), want_gl.data() + H);
+                           want_graw.data(), at(want_gl.data(), H));
     INFO("AttentionSink, layout " << H << (by_row ? " by row" : " by put") << ": "
                                   << describe<R>(s, H));
     CHECK(differing_bits(graw, want_graw) == 0);
