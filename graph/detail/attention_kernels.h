@@ -235,6 +235,7 @@ template <class R, bool kConj>
 void one_channel_attention_block(SlotArrays in, const R* ab, R slope, const R* bound,
                                  const cdouble* power, const R* x, R* alpha, R* out, int64_t first,
                                  int64_t last) {
+  if (first >= last) return;  // no destinations (and `ab` may be null)
   additive_softmax_block<R, 1>(in, ab, ab + 1, 2, slope, bound, alpha, first, last);
   // The weighted sum's own coefficient and row kernel (segmented_csr's one-segment path).
   const SlotCoefficient<true, kConj, R, UnitScale> coefficient{in.edge, power, alpha, 1, 0, {}};
