@@ -10,11 +10,12 @@
 #include "cvgnn/core/ops.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/conditioned_aggregation.h"
 #include "cvgnn/graph/extremes.h"
-#include "cvgnn/graph/rotated_aggregation.h"
-#include "cvgnn/graph/scatter.h"
 #include "cvgnn/graph/frames.h"
 #include "cvgnn/graph/radius_graph.h"
+#include "cvgnn/graph/rotated_aggregation.h"
+#include "cvgnn/graph/scatter.h"
 #include "cvgnn/nn/layers/phase_amplitude_tanh.h"
 #include "support/graph_support.h"
 
@@ -105,6 +106,26 @@ Bits run_kernels(const Graph& g, const Tensor<cfloat>& x, const Tensor<float>& r
   {
     auto ev = leaf(edge_values);
     record(bits, "edge_sum", graph::edge_sum(ev, g), 5, ev);
+  }
+  {
+    // Edge-conditioned messages: complex per-edge weights of 4 heads times powers of an edge
+    // attribute (edge_values' first column), and the pair products of the same orders.
+    Tensor<core::cdouble> attribute({g.num_edges(), 1});
+    for (int64_t e = 0; e < g.num_edges(); ++e)
+      attribute[e] = core::cdouble(edge_values[e * channels]);
+    const Graph ga = g.with_edge_attributes(attribute, graph::RotationOrders::parse("1x1"));
+    const auto powers = graph::RotationOrders::parse("8x0+8x1+8x-1+8x2");
+    Tensor<cfloat> cw({g.num_edges(), 4});
+    for (int64_t e = 0; e < g.num_edges(); ++e)
+      for (int64_t h = 0; h < 4; ++h) cw[e * 4 + h] = edge_values[e * channels + 1 + h];
+    auto xv = leaf(x);
+    auto wv = leaf(cw);
+    record(bits, "conditioned_aggregate",
+           graph::conditioned_aggregate(xv, ga, mixed, graph::Reduction::kMean, wv, powers), 14, xv,
+           wv);
+    auto qv = leaf(x);
+    auto pv = leaf(x);
+    record(bits, "pair_products", graph::pair_products(qv, pv, ga, mixed, 4, powers), 15, qv, pv);
   }
   {
     auto ev = leaf(edge_values);

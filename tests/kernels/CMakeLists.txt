@@ -5,7 +5,7 @@
 # several registers), and with the library's own code-generation flags, so the native build
 # tests the native code and the portable build (the sanitized tree) the portable code.
 set(CVGNN_KERNEL_SWEEP_SOURCES csr_rows_sweep.cpp row_kernels_sweep.cpp attention_sweep.cpp
-    rotated_sweep.cpp)
+    rotated_sweep.cpp conditioned_sweep.cpp)
 # The row-invariant product is compiled without contraction in every build
 # (core/CMakeLists.txt), and so are its kernels here.
 set_source_files_properties(row_kernels_sweep.cpp PROPERTIES COMPILE_OPTIONS -ffp-contract=off)

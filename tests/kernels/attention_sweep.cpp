@@ -20,6 +20,7 @@
 #include "cvgnn/graph/detail/softmax_kernels.h"
 #include "cvgnn/graph/graph.h"
 #include "kernels/kernel_sweep.h"
+#include "kernels/sweep_graph.h"
 
 namespace {
 
@@ -34,6 +35,7 @@ namespace kern = graph::detail;
 namespace ref = graph::detail::reference;
 using testing::differing_bits;
 using testing::random_reals;
+using testing::sweep_graph;
 
 // Elements further from the reference than a relative 1e-5 (float) or 1e-12 (double): for sums
 // whose order the kernel chooses by the vector width.
@@ -45,25 +47,6 @@ int64_t beyond_rounding(const std::vector<R>& got, const std::vector<R>& want) {
   for (size_t i = 0; i < got.size(); ++i)
     n += !(std::abs(double(got[i]) - double(want[i])) <= tol * std::abs(double(want[i])));
   return n;
-}
-
-// A graph whose node i has sweep_degrees' in-degree, from random sources; its edges in
-// destination order or shuffled.
-graph::Graph sweep_graph(int64_t nodes, bool sorted, core::Generator& gen) {
-  const auto degree = testing::sweep_degrees(nodes, gen);
-  std::vector<int64_t> src, dst;
-  for (int64_t i = 0; i < nodes; ++i)
-    for (int64_t k = 0; k < degree[size_t(i)]; ++k) {
-      src.push_back(int64_t(gen.below(uint64_t(nodes))));
-      dst.push_back(i);
-    }
-  if (!sorted)
-    for (size_t e = src.size(); e > 1; --e) {
-      const size_t f = size_t(gen.below(e));
-      std::swap(src[e - 1], src[f]);
-      std::swap(dst[e - 1], dst[f]);
-    }
-  return graph::Graph(nodes, core::Index(src), core::Index(dst));
 }
 
 struct Setting {

@@ -1,0 +1,227 @@
+// The edge-conditioned aggregations (conditioned_aggregation.h): checks, the segment plan, and
+// the forward and backward passes of conditioned_kernels.h.
+#include "cvgnn/graph/conditioned_aggregation.h"
+
+#include <complex>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "cvgnn/core/error.h"
+#include "cvgnn/graph/detail/conditioned_kernels.h"
+#include "cvgnn/graph/detail/csr_kernels.h"
+#include "cvgnn/graph/detail/edge_slots.h"
+
+namespace cvgnn::graph {
+
+namespace {
+
+using core::cdouble;
+using core::Error;
+using core::Node;
+using core::Shape;
+using core::Tensor;
+using core::Variable;
+using detail::ConditionedPlan;
+using detail::EdgeDot;
+using detail::in_slots;
+using detail::out_slots;
+using detail::row_size;
+using detail::UnitScale;
+
+[[noreturn]] void fail(const char* op, const std::string& what) {
+  throw Error(std::string(op) + ": " + what);
+}
+
+// Checks node features [N, C] against the graph and their orders; returns C.
+template <class T>
+int64_t check_features(const Tensor<T>& v, const Graph& graph, const RotationOrders& orders,
+                       const char* op, const char* what) {
+  detail::check_rows(v.shape(), graph.num_nodes(), op, what);
+  const int64_t channels = row_size(v.shape());
+  if (orders.dim() != channels)
+    fail(op, "the rotation orders " + orders.to_string() + " describe " +
+                 std::to_string(orders.dim()) + " channels but " + what + " has " +
+                 std::to_string(channels) + " per row");
+  if (!orders.is_invariant() && !graph.has_rotations())
+    fail(op, "channels of order != 0 (" + orders.to_string() +
+                 ") need the graph's edge rotations, and it has none");
+  return channels;
+}
+
+// The heads of [E, H] (or [E]) weights, checked against the graph and the channels.
+int64_t check_weights(const Shape& ws, const Graph& graph, int64_t channels, const char* op) {
+  if ((ws.rank() != 1 && ws.rank() != 2) || ws[0] != graph.num_edges())
+    fail(op, "edge_weights of shape " + ws.to_string() + " must be [" +
+                 std::to_string(graph.num_edges()) + ", H] (one row per edge)");
+  const int64_t heads = ws.rank() == 2 ? ws[1] : 1;
+  if (heads < 1 || channels % heads != 0)
+    fail(op, "edge_weights has " + std::to_string(heads) + " heads, which must divide the " +
+                 std::to_string(channels) + " channels");
+  return heads;
+}
+
+// The attribute column's data (null for no powers), its stride, checked against the graph.
+struct AttributeColumn {
+  const cdouble* data = nullptr;
+  int64_t ld = 0;
+};
+AttributeColumn check_attribute(const Graph& graph, const RotationOrders& powers, int64_t channels,
+                                int64_t column, const char* op) {
+  if (powers.dim() != 0 && powers.dim() != channels)
+    fail(op, "attribute_powers " + powers.to_string() + " describe " +
+                 std::to_string(powers.dim()) + " channels; they must describe the " +
+                 std::to_string(channels) + " channels of the features, or none");
+  if (powers.dim() == 0 || powers.is_invariant()) return {};
+  if (!graph.has_edge_attributes())
+    fail(op, "attribute_powers " + powers.to_string() +
+                 " multiply channels by an edge attribute, and the graph has none");
+  const Tensor<cdouble>& a = graph.edge_attributes();
+  const int64_t width = a.shape().rank() == 2 ? a.shape()[1] : 1;
+  if (column < 0 || column >= width)
+    fail(op, "attribute_column " + std::to_string(column) + " is outside the graph's " +
+                 std::to_string(width) + " edge attribute columns");
+  return {a.data() + column, width};
+}
+
+std::shared_ptr<ConditionedPlan> plan_for(const Graph& graph, const RotationOrders& orders,
+                                          const RotationOrders& powers, int64_t heads,
+                                          int64_t column, const char* op) {
+  const AttributeColumn attribute = check_attribute(graph, powers, orders.dim(), column, op);
+  return detail::make_conditioned_plan(orders, attribute.data ? powers : RotationOrders{},
+                                       attribute.data, attribute.ld, heads, graph);
+}
+
+}  // namespace
+
+RotationOrders conditioned_orders(const RotationOrders& orders,
+                                  const RotationOrders& attribute_powers, int attribute_order) {
+  if (attribute_powers.dim() == 0) return orders;
+  if (attribute_powers.dim() != orders.dim())
+    throw Error("conditioned_orders: attribute_powers " + attribute_powers.to_string() +
+                " describe " + std::to_string(attribute_powers.dim()) + " channels, the orders " +
+                orders.to_string() + " " + std::to_string(orders.dim()));
+  const std::vector<int> k = orders.channel_orders(), p = attribute_powers.channel_orders();
+  std::vector<OrderBlock> blocks;
+  for (size_t c = 0; c < k.size(); ++c) blocks.push_back({1, k[c] + p[c] * attribute_order});
+  return RotationOrders(std::move(blocks));
+}
+
+template <class T, class W>
+Variable<T> conditioned_aggregate(const Variable<T>& x, const Graph& graph,
+                                  const RotationOrders& orders, Reduction reduction,
+                                  const Variable<W>& edge_weights,
+                                  const RotationOrders& attribute_powers,
+                                  int64_t attribute_column) {
+  static_assert(core::is_complex_v<T>, "conditioned_aggregate: complex node features");
+  static_assert(std::is_same_v<W, T> || std::is_same_v<W, core::real_t<T>>,
+                "conditioned_aggregate: real or complex weights of the features' precision");
+  using R = core::real_t<T>;
+  const char* op = "conditioned_aggregate";
+  const Tensor<T>& xv = x.value();
+  const int64_t channels = check_features(xv, graph, orders, op, "x");
+  const bool weighted = edge_weights.defined();
+  const int64_t heads = weighted ? check_weights(edge_weights.shape(), graph, channels, op) : 1;
+  auto plan = plan_for(graph, orders, attribute_powers, heads, attribute_column, op);
+  const bool mean = reduction == Reduction::kMean;
+  const Topology& t = graph.topology();
+  const double* inv = t.inv_in_count.data();
+  const W* wv = weighted ? edge_weights.value().data() : nullptr;
+  auto out = Tensor<T>::uninitialized(xv.shape());
+  const auto row_scale = [inv, mean](int64_t r) { return mean ? inv[r] : 1.0; };
+  detail::conditioned_rows<R, false, false>(*plan, t.num_nodes, in_slots(t), wv, UnitScale{},
+                                            row_scale, xv.data(), out.data(), channels);
+  Node<T>* px = x.node();
+  Node<W>* pw = weighted ? edge_weights.node() : nullptr;
+  auto backward = [px, pw, plan = std::move(plan), topo = graph.topology_ptr(),
+                   frames = graph.edge_frames_ptr(), mean, channels](Node<T>& self) {
+    const Topology& t = *topo;
+    const double* inv = t.inv_in_count.data();
+    const W* w = pw ? pw->value.data() : nullptr;
+    if (px->requires_grad) {
+      auto g = Tensor<T>::uninitialized(px->value.shape());
+      const int64_t* out_dst = t.out_dst.data();
+      const auto run = [&](auto slot_scale) {
+        detail::conditioned_rows<R, true, true>(*plan, t.num_nodes, out_slots(t), w, slot_scale,
+                                                UnitScale{}, self.grad.data(), g.data(), channels);
+      };
+      if (mean)
+        run([inv, out_dst](int64_t k) { return inv[out_dst[k]]; });
+      else
+        run(UnitScale{});
+      core::send_grad(px, std::move(g));
+    }
+    if (pw && pw->requires_grad) {
+      auto gw = Tensor<W>::uninitialized(pw->value.shape());
+      const auto row_scale = [inv, mean](int64_t r) { return mean ? inv[r] : 1.0; };
+      detail::edge_dots<R, EdgeDot::kWeightGradient>(*plan, t.num_nodes, in_slots(t), row_scale,
+                                                     self.grad.data(), px->value.data(), gw.data(),
+                                                     channels);
+      core::send_grad(pw, std::move(gw));
+    }
+  };
+  if (weighted) return core::make_result<T>(std::move(out), std::move(backward), x, edge_weights);
+  return core::make_result<T>(std::move(out), std::move(backward), x);
+}
+
+template <class T>
+Variable<T> pair_products(const Variable<T>& q, const Variable<T>& p, const Graph& graph,
+                          const RotationOrders& orders, int64_t heads,
+                          const RotationOrders& attribute_powers, int64_t attribute_column) {
+  static_assert(core::is_complex_v<T>, "pair_products: complex node features");
+  using R = core::real_t<T>;
+  const char* op = "pair_products";
+  const Tensor<T>& pv = p.value();
+  const int64_t channels = check_features(pv, graph, orders, op, "p");
+  if (q.shape() != p.shape())
+    fail(op, "q of shape " + q.shape().to_string() + " and p of shape " + p.shape().to_string() +
+                 " must have the same shape");
+  if (heads < 1 || channels % heads != 0)
+    fail(op, std::to_string(heads) + " heads must be at least 1 and divide the " +
+                 std::to_string(channels) + " channels");
+  auto plan = plan_for(graph, orders, attribute_powers, heads, attribute_column, op);
+  const Topology& t = graph.topology();
+  auto z = Tensor<T>::uninitialized(Shape{graph.num_edges(), heads});
+  detail::edge_dots<R, EdgeDot::kPairProduct>(*plan, t.num_nodes, in_slots(t), UnitScale{},
+                                              q.value().data(), pv.data(), z.data(), channels);
+  Node<T>* pq = q.node();
+  Node<T>* pp = p.node();
+  auto backward = [pq, pp, plan = std::move(plan), topo = graph.topology_ptr(),
+                   frames = graph.edge_frames_ptr(), channels](Node<T>& self) {
+    const Topology& t = *topo;
+    const T* gz = self.grad.data();
+    // z = sum conj(q_i) t p_j: grad q_i = sum_{e -> i} conj(gz_e) t_e p_j (by destination),
+    // grad p_j = sum_{e: j ->} gz_e conj(t_e) q_i (by source).
+    if (pq->requires_grad) {
+      auto g = Tensor<T>::uninitialized(pq->value.shape());
+      detail::conditioned_rows<R, false, true>(*plan, t.num_nodes, in_slots(t), gz, UnitScale{},
+                                               UnitScale{}, pp->value.data(), g.data(), channels);
+      core::send_grad(pq, std::move(g));
+    }
+    if (pp->requires_grad) {
+      auto g = Tensor<T>::uninitialized(pp->value.shape());
+      detail::conditioned_rows<R, true, false>(*plan, t.num_nodes, out_slots(t), gz, UnitScale{},
+                                               UnitScale{}, pq->value.data(), g.data(), channels);
+      core::send_grad(pp, std::move(g));
+    }
+  };
+  return core::make_result<T>(std::move(z), std::move(backward), q, p);
+}
+
+#define CVGNN_INSTANTIATE(T)                                                                       \
+  template Variable<T> conditioned_aggregate(const Variable<T>&, const Graph&,                     \
+                                             const RotationOrders&, Reduction, const Variable<T>&, \
+                                             const RotationOrders&, int64_t);                      \
+  template Variable<T> conditioned_aggregate(                                                      \
+      const Variable<T>&, const Graph&, const RotationOrders&, Reduction,                          \
+      const Variable<core::real_t<T>>&, const RotationOrders&, int64_t);                           \
+  template Variable<T> pair_products(const Variable<T>&, const Variable<T>&, const Graph&,         \
+                                     const RotationOrders&, int64_t, const RotationOrders&,        \
+                                     int64_t);
+CVGNN_INSTANTIATE(core::cfloat)
+CVGNN_INSTANTIATE(core::cdouble)
+#undef CVGNN_INSTANTIATE
+
+}  // namespace cvgnn::graph

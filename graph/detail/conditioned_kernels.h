@@ -1,0 +1,230 @@
+// Internal (not installed): the kernels of the edge-conditioned aggregations
+// (conditioned_aggregation.cpp). A row splits into segments, runs of channels of one head whose
+// per-edge factor t_e = rot_e^k Y_p(r_e) is one table, so that each slot contributes one complex
+// coefficient per segment,
+//   a = t_e w[e, head] s_k      (either factor conjugated as the pass needs),
+// and each segment streams through the CSR row kernels of csr_kernels.h (ComplexTerm). The edge
+// dots (weight gradients, pair products) take per slot and segment one complex dot product of
+// a destination row and a source row, summed in vector registers and across lanes once.
+#pragma once
+
+#include <algorithm>
+#include <complex>
+#include <cstdint>
+#include <memory>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "cvgnn/core/dtype.h"
+#include "cvgnn/graph/detail/csr_kernels.h"
+#include "cvgnn/graph/detail/edge_slots.h"
+#include "cvgnn/graph/graph.h"
+#include "cvgnn/graph/rotation_orders.h"
+
+namespace cvgnn::graph::detail {
+
+// Internal linkage: see edge_slots.h.
+namespace {
+
+using core::cdouble;
+
+// Channels [begin, begin + channels) of one head, all multiplied per edge by factor[e]
+// (null: by 1).
+struct ConditionedSegment {
+  int64_t begin, channels, head;
+  const cdouble* factor;
+};
+
+// The segments of a row and the factor tables they read, shared by a forward pass and its
+// backward closure.
+struct ConditionedPlan {
+  std::vector<ConditionedSegment> segments;
+  std::vector<std::vector<cdouble>> tables;
+  int64_t heads = 1;
+};
+
+// a * b written out as products and sums: std::complex's product may be contracted into fused
+// multiply-add-subtracts by GCC 12 even with -ffp-contract=off, and then the kernels and the
+// reference would round differently.
+inline cdouble times(cdouble a, cdouble b) {
+  return {a.real() * b.real() + (-a.imag()) * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
+}
+
+// The plan for channels of rotation orders `orders` times Y_{p_c}(r_e) (p_c: the channel orders of
+// `powers`, dim 0 for no attribute; r_e = attribute[e * ld]), in `heads` equal heads.
+// Y_p(r) = r^p for p >= 0, conj(r)^{-p} for p < 0 (unit_power).
+inline std::shared_ptr<ConditionedPlan> make_conditioned_plan(const RotationOrders& orders,
+                                                              const RotationOrders& powers,
+                                                              const cdouble* attribute, int64_t ld,
+                                                              int64_t heads, const Graph& graph) {
+  auto plan = std::make_shared<ConditionedPlan>();
+  plan->heads = heads;
+  const int64_t channels = orders.dim(), per_head = heads > 0 ? channels / heads : 0;
+  const std::vector<int> k = orders.channel_orders();
+  const std::vector<int> p =
+      powers.dim() == 0 ? std::vector<int>(size_t(channels), 0) : powers.channel_orders();
+  const int64_t edges = graph.num_edges();
+  std::vector<std::pair<int, int>> keys;  // (k, p) of each table
+  std::vector<const cdouble*> table_of_key;
+  const auto factor = [&](int order, int power) -> const cdouble* {
+    if (order == 0 && power == 0) return nullptr;
+    if (order == 1 && power == 0) return graph.rotations().data();
+    for (size_t t = 0; t < keys.size(); ++t)
+      if (keys[t] == std::pair{order, power}) return table_of_key[t];
+    std::vector<cdouble> table(size_t(edges), cdouble(1.0, 0.0));
+    for (int64_t e = 0; e < edges; ++e) {
+      cdouble v(1.0, 0.0);
+      if (order != 0) v = unit_power(graph.rotations()[size_t(e)], order);
+      if (power != 0) v = times(v, unit_power(attribute[e * ld], power));
+      table[size_t(e)] = v;
+    }
+    plan->tables.push_back(std::move(table));
+    keys.emplace_back(order, power);
+    table_of_key.push_back(plan->tables.back().data());
+    return table_of_key.back();
+  };
+  for (int64_t c = 0; c < channels;) {
+    const int64_t head = c / per_head, head_end = (head + 1) * per_head;
+    int64_t end = c + 1;
+    while (end < head_end && k[size_t(end)] == k[size_t(c)] && p[size_t(end)] == p[size_t(c)])
+      ++end;
+    plan->segments.push_back({c, end - c, head, factor(k[size_t(c)], p[size_t(c)])});
+    c = end;
+  }
+  return plan;
+}
+
+// The coefficient of slot k in one segment: factor[e] w[e, head] slot_scale(k), each factor
+// conjugated if asked; W is real (a gate) or complex, and either may be absent (null).
+template <bool kConjFactor, bool kConjWeight, class W, class SlotScale>
+struct ConditionedCoefficient {
+  const int64_t* edge;
+  const cdouble* factor;
+  const W* weight;
+  int64_t heads, head;
+  SlotScale slot_scale;
+  cdouble operator()(int64_t k) const {
+    const int64_t e = edge[k];
+    cdouble a(slot_scale(k), 0.0);
+    if (factor) a = times(a, kConjFactor ? std::conj(factor[e]) : factor[e]);
+    if (weight) {
+      const W w = weight[e * heads + head];
+      if constexpr (core::is_complex_v<W>) {
+        const cdouble wc(w);
+        a = times(a, kConjWeight ? std::conj(wc) : wc);
+      } else {
+        a *= double(w);
+      }
+    }
+    return a;
+  }
+};
+
+// out_row(r)[seg] = row_scale(r) sum_{slots k of r} coefficient_seg(k) in_row(other[k])[seg]
+// for every segment, on complex rows of `channels`: the conditioned aggregation (in-CSR) and its
+// input gradient (out-CSR, both factors conjugated), and the pair products' input gradients.
+template <class R, bool kConjFactor, bool kConjWeight, class W, class SlotScale, class RowScale>
+void conditioned_rows(const ConditionedPlan& plan, int64_t rows, SlotArrays slots, const W* weight,
+                      SlotScale slot_scale, RowScale row_scale, const std::complex<R>* in,
+                      std::complex<R>* out, int64_t channels) {
+  const int64_t stride = 2 * channels, heads = plan.heads;
+  const R* in_r = reals(in);
+  R* out_r = reals(out);
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    for (int64_t r = first; r < last; ++r) {
+      const int64_t begin = slots.ptr[r], end = slots.ptr[r + 1];
+      const R s = R(row_scale(r));
+      R* o = out_r + r * stride;
+      for (const ConditionedSegment& seg : plan.segments) {
+        const ConditionedCoefficient<kConjFactor, kConjWeight, W, SlotScale> coefficient{
+            slots.edge, seg.factor, weight, heads, seg.head, slot_scale};
+        detail::csr_row_complex<R>(begin, end, slots.other, in_r + 2 * seg.begin, stride,
+                                   seg.channels, s, o + 2 * seg.begin, coefficient);
+      }
+    }
+  });
+}
+
+// sum_c a_c conj(b_c) over `len` interleaved reals of complex rows. With P = sum a * b over the
+// lanes and Q = sum sign * a * swap(b) (sign -1 on real lanes, +1 on imaginary lanes), the sum is
+// P + i Q: accumulated in vector registers, then summed across lanes once.
+template <class R>
+inline std::complex<R> conj_dot(const R* __restrict a, const R* __restrict b, int64_t len) {
+  R p = 0, q = 0;
+  int64_t c = 0;
+  using Wide = typename detail::VectorTypes<R>::Wide;
+  using Narrow = typename detail::VectorTypes<R>::Narrow;
+  constexpr int64_t L = detail::kLanesOf<Wide>, N = detail::kLanesOf<Narrow>;
+  const auto accumulate = [&]<class V>(V, int64_t step) {
+    V pv{}, qv{};
+    const V sign = detail::imaginary_sign<V>();
+    for (; c + step <= len; c += step) {
+      const V av = detail::load<V>(a + c), bv = detail::load<V>(b + c);
+      pv += av * bv;
+      qv += sign * av * detail::swap_pairs(bv);
+    }
+    const auto [ps, qs] = detail::horizontal_sum_two(pv, qv);
+    p += ps;
+    q += qs;
+  };
+  if (len >= L) accumulate(Wide{}, L);
+  if constexpr (N < L)
+    if (len - c >= N) accumulate(Narrow{}, N);
+  for (; c + 1 < len; c += 2) {
+    p += a[c] * b[c] + a[c + 1] * b[c + 1];
+    q += a[c + 1] * b[c] + (-a[c]) * b[c + 1];
+  }
+  return {p, q};
+}
+
+// What edge_dots computes per slot and head from the segments' dots D_seg = sum a_i conj(b_j):
+//   kWeightGradient:  out[e, h] = s_i sum_seg conj(t_e) D_seg    (Re of it for a real W)
+//   kPairProduct:     out[e, h] = sum_seg t_e conj(D_seg) = sum_c conj(a_i[c]) t_e b_j[c]
+enum class EdgeDot { kWeightGradient, kPairProduct };
+
+// For every slot k of the rows of a CSR (edge e = edge[k], i = the row, j = other[k]) one row of
+// `heads` values, written once, in edge order: the weight gradient of the conditioned
+// aggregation (a = g, b = x) and the pair products (a = q, b = p), on the in-CSR.
+template <class R, EdgeDot kDot, class W, class RowScale>
+void edge_dots(const ConditionedPlan& plan, int64_t rows, SlotArrays slots, RowScale row_scale,
+               const std::complex<R>* a, const std::complex<R>* b, W* out, int64_t channels) {
+  const int64_t stride = 2 * channels, heads = plan.heads;
+  const R* a_r = reals(a);
+  const R* b_r = reals(b);
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    std::vector<cdouble> acc(static_cast<size_t>(heads));
+    for (int64_t r = first; r < last; ++r) {
+      const double s = row_scale(r);
+      const R* ar = a_r + r * stride;
+      for (int64_t k = slots.ptr[r]; k < slots.ptr[r + 1]; ++k) {
+        const int64_t e = slots.edge[k];
+        const R* br = b_r + slots.other[k] * stride;
+        std::fill(acc.begin(), acc.end(), cdouble(0.0, 0.0));
+        for (const ConditionedSegment& seg : plan.segments) {
+          const std::complex<R> d =
+              conj_dot<R>(ar + 2 * seg.begin, br + 2 * seg.begin, 2 * seg.channels);
+          cdouble v(d);
+          if constexpr (kDot == EdgeDot::kWeightGradient) {
+            if (seg.factor) v = times(std::conj(seg.factor[e]), v);
+          } else {
+            v = std::conj(v);
+            if (seg.factor) v = times(seg.factor[e], v);
+          }
+          acc[size_t(seg.head)] += v;
+        }
+        W* o = out + e * heads;
+        for (int64_t h = 0; h < heads; ++h) {
+          const cdouble v = acc[size_t(h)] * s;
+          if constexpr (core::is_complex_v<W>)
+            o[h] = W(v);
+          else
+            o[h] = W(v.real());
+        }
+      }
+    }
+  });
+}
+
+}  // namespace
+}  // namespace cvgnn::graph::detail
