@@ -2,6 +2,8 @@
 // the forward and backward passes of conditioned_kernels.h.
 #include "cvgnn/graph/conditioned_aggregation.h"
 
+#include <algorithm>
+#include <cmath>
 #include <complex>
 #include <cstdint>
 #include <memory>
@@ -63,35 +65,50 @@ int64_t check_weights(const Shape& ws, const Graph& graph, int64_t channels, con
   return heads;
 }
 
-// The attribute column's data (null for no powers), its stride, checked against the graph.
-struct AttributeColumn {
-  const cdouble* data = nullptr;
-  int64_t ld = 0;
-};
-AttributeColumn check_attribute(const Graph& graph, const RotationOrders& powers, int64_t channels,
-                                int64_t column, const char* op) {
+// The plan of `orders` in `heads` heads times the attribute's powers, checked against the graph;
+// its factor tables kept in Graph::memo under the attribute's constant key, if it has one.
+std::shared_ptr<ConditionedPlan> plan_for(const Graph& graph, const RotationOrders& orders,
+                                          const EdgeAttributePowers& attribute, int64_t heads,
+                                          const char* op) {
+  const RotationOrders& powers = attribute.powers;
+  const int64_t channels = orders.dim();
   if (powers.dim() != 0 && powers.dim() != channels)
-    fail(op, "attribute_powers " + powers.to_string() + " describe " +
+    fail(op, "the attribute powers " + powers.to_string() + " describe " +
                  std::to_string(powers.dim()) + " channels; they must describe the " +
                  std::to_string(channels) + " channels of the features, or none");
-  if (powers.dim() == 0 || powers.is_invariant()) return {};
-  if (!graph.has_edge_attributes())
-    fail(op, "attribute_powers " + powers.to_string() +
-                 " multiply channels by an edge attribute, and the graph has none");
-  const Tensor<cdouble>& a = graph.edge_attributes();
-  const int64_t width = a.shape().rank() == 2 ? a.shape()[1] : 1;
-  if (column < 0 || column >= width)
-    fail(op, "attribute_column " + std::to_string(column) + " is outside the graph's " +
-                 std::to_string(width) + " edge attribute columns");
-  return {a.data() + column, width};
+  const bool powered = powers.dim() != 0 && !powers.is_invariant();
+  const cdouble* r = nullptr;
+  if (powered) {
+    if (!attribute.attribute)
+      fail(op, "the attribute powers " + powers.to_string() +
+                   " multiply channels by an edge attribute, and none is given");
+    const Shape& as = attribute.attribute->shape();
+    if ((as.rank() != 1 && !(as.rank() == 2 && as[1] == 1)) || as[0] != graph.num_edges())
+      fail(op, "the edge attribute of shape " + as.to_string() + " must be [" +
+                   std::to_string(graph.num_edges()) + "] or [" +
+                   std::to_string(graph.num_edges()) + ", 1] (one value per edge)");
+    r = attribute.attribute->data();
+  }
+  const auto table = [&](int order, int power) -> std::shared_ptr<const std::vector<cdouble>> {
+    const auto make = [&] { return detail::factor_table(graph, r, order, power); };
+    if (attribute.constant_key.empty() || power == 0)
+      return std::make_shared<const std::vector<cdouble>>(make());
+    return graph.memo<std::vector<cdouble>>(attribute.constant_key + ".cvgnn.factors.order" +
+                                                std::to_string(order) + ".power" +
+                                                std::to_string(power),
+                                            make);
+  };
+  return detail::make_conditioned_plan(orders, powered ? powers : RotationOrders{}, heads, graph,
+                                       table);
 }
 
-std::shared_ptr<ConditionedPlan> plan_for(const Graph& graph, const RotationOrders& orders,
-                                          const RotationOrders& powers, int64_t heads,
-                                          int64_t column, const char* op) {
-  const AttributeColumn attribute = check_attribute(graph, powers, orders.dim(), column, op);
-  return detail::make_conditioned_plan(orders, attribute.data ? powers : RotationOrders{},
-                                       attribute.data, attribute.ld, heads, graph);
+// Column `column` of the graph's edge attributes as [E], or its unit vectors, or its lengths.
+void check_column(const Graph& graph, int64_t column, const char* op) {
+  const Tensor<cdouble>& a = graph.edge_attributes();  // throws if absent
+  const int64_t width = a.shape().rank() == 2 ? a.shape()[1] : 1;
+  if (column < 0 || column >= width)
+    fail(op, "column " + std::to_string(column) + " is outside the graph's " +
+                 std::to_string(width) + " edge attribute columns");
 }
 
 }  // namespace
@@ -109,12 +126,50 @@ RotationOrders conditioned_orders(const RotationOrders& orders,
   return RotationOrders(std::move(blocks));
 }
 
+std::shared_ptr<const Tensor<cdouble>> edge_attribute_column(const Graph& graph, int64_t column) {
+  check_column(graph, column, "edge_attribute_column");
+  return graph.memo<Tensor<cdouble>>("cvgnn.edge_attribute." + std::to_string(column), [&] {
+    const Tensor<cdouble>& a = graph.edge_attributes();
+    const int64_t e = graph.num_edges(), width = a.numel() / std::max<int64_t>(e, 1);
+    Tensor<cdouble> out(Shape{e});
+    for (int64_t k = 0; k < e; ++k) out[k] = a[k * width + column];
+    return out;
+  });
+}
+
+std::shared_ptr<const Tensor<cdouble>> unit_edge_attribute(const Graph& graph, int64_t column) {
+  check_column(graph, column, "unit_edge_attribute");
+  return graph.memo<Tensor<cdouble>>("cvgnn.unit_edge_attribute." + std::to_string(column), [&] {
+    Tensor<cdouble> out = *edge_attribute_column(graph, column);
+    for (int64_t k = 0; k < out.numel(); ++k) {
+      const double length = std::abs(out[k]);
+      out[k] = length > 0 ? out[k] / length : cdouble(0.0, 0.0);
+    }
+    return out;
+  });
+}
+
+std::shared_ptr<const Tensor<double>> edge_attribute_length(const Graph& graph, int64_t column) {
+  check_column(graph, column, "edge_attribute_length");
+  return graph.memo<Tensor<double>>("cvgnn.edge_attribute_length." + std::to_string(column), [&] {
+    const Tensor<cdouble>& r = *edge_attribute_column(graph, column);
+    Tensor<double> out(Shape{r.numel(), 1});
+    for (int64_t k = 0; k < r.numel(); ++k) out[k] = std::abs(r[k]);
+    return out;
+  });
+}
+
+EdgeAttributePowers unit_attribute_powers(const Graph& graph, int64_t column,
+                                          RotationOrders powers) {
+  return {unit_edge_attribute(graph, column), std::move(powers),
+          "cvgnn.unit_edge_attribute." + std::to_string(column)};
+}
+
 template <class T, class W>
 Variable<T> conditioned_aggregate(const Variable<T>& x, const Graph& graph,
                                   const RotationOrders& orders, Reduction reduction,
                                   const Variable<W>& edge_weights,
-                                  const RotationOrders& attribute_powers,
-                                  int64_t attribute_column) {
+                                  const EdgeAttributePowers& attribute) {
   static_assert(core::is_complex_v<T>, "conditioned_aggregate: complex node features");
   static_assert(std::is_same_v<W, T> || std::is_same_v<W, core::real_t<T>>,
                 "conditioned_aggregate: real or complex weights of the features' precision");
@@ -124,7 +179,7 @@ Variable<T> conditioned_aggregate(const Variable<T>& x, const Graph& graph,
   const int64_t channels = check_features(xv, graph, orders, op, "x");
   const bool weighted = edge_weights.defined();
   const int64_t heads = weighted ? check_weights(edge_weights.shape(), graph, channels, op) : 1;
-  auto plan = plan_for(graph, orders, attribute_powers, heads, attribute_column, op);
+  auto plan = plan_for(graph, orders, attribute, heads, op);
   const bool mean = reduction == Reduction::kMean;
   const Topology& t = graph.topology();
   const double* inv = t.inv_in_count.data();
@@ -169,7 +224,7 @@ Variable<T> conditioned_aggregate(const Variable<T>& x, const Graph& graph,
 template <class T>
 Variable<T> pair_products(const Variable<T>& q, const Variable<T>& p, const Graph& graph,
                           const RotationOrders& orders, int64_t heads,
-                          const RotationOrders& attribute_powers, int64_t attribute_column) {
+                          const EdgeAttributePowers& attribute) {
   static_assert(core::is_complex_v<T>, "pair_products: complex node features");
   using R = core::real_t<T>;
   const char* op = "pair_products";
@@ -181,7 +236,7 @@ Variable<T> pair_products(const Variable<T>& q, const Variable<T>& p, const Grap
   if (heads < 1 || channels % heads != 0)
     fail(op, std::to_string(heads) + " heads must be at least 1 and divide the " +
                  std::to_string(channels) + " channels");
-  auto plan = plan_for(graph, orders, attribute_powers, heads, attribute_column, op);
+  auto plan = plan_for(graph, orders, attribute, heads, op);
   const Topology& t = graph.topology();
   auto z = Tensor<T>::uninitialized(Shape{graph.num_edges(), heads});
   detail::edge_dots<R, EdgeDot::kPairProduct>(*plan, t.num_nodes, in_slots(t), UnitScale{},
@@ -213,13 +268,12 @@ Variable<T> pair_products(const Variable<T>& q, const Variable<T>& p, const Grap
 #define CVGNN_INSTANTIATE(T)                                                                       \
   template Variable<T> conditioned_aggregate(const Variable<T>&, const Graph&,                     \
                                              const RotationOrders&, Reduction, const Variable<T>&, \
-                                             const RotationOrders&, int64_t);                      \
+                                             const EdgeAttributePowers&);                          \
   template Variable<T> conditioned_aggregate(                                                      \
       const Variable<T>&, const Graph&, const RotationOrders&, Reduction,                          \
-      const Variable<core::real_t<T>>&, const RotationOrders&, int64_t);                           \
+      const Variable<core::real_t<T>>&, const EdgeAttributePowers&);                               \
   template Variable<T> pair_products(const Variable<T>&, const Variable<T>&, const Graph&,         \
-                                     const RotationOrders&, int64_t, const RotationOrders&,        \
-                                     int64_t);
+                                     const RotationOrders&, int64_t, const EdgeAttributePowers&);
 CVGNN_INSTANTIATE(core::cfloat)
 CVGNN_INSTANTIATE(core::cdouble)
 #undef CVGNN_INSTANTIATE

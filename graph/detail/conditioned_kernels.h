@@ -36,11 +36,11 @@ struct ConditionedSegment {
   const cdouble* factor;
 };
 
-// The segments of a row and the factor tables they read, shared by a forward pass and its
-// backward closure.
+// The segments of a row and the factor tables they read (kept alive here; a table may also be
+// held in Graph::memo), shared by a forward pass and its backward closure.
 struct ConditionedPlan {
   std::vector<ConditionedSegment> segments;
-  std::vector<std::vector<cdouble>> tables;
+  std::vector<std::shared_ptr<const std::vector<cdouble>>> tables;
   int64_t heads = 1;
 };
 
@@ -51,38 +51,44 @@ inline cdouble times(cdouble a, cdouble b) {
   return {a.real() * b.real() + (-a.imag()) * b.imag(), a.real() * b.imag() + a.imag() * b.real()};
 }
 
+// The factor table of rotation order k and attribute power p: t_e = rot_e^k Y_p(r_e) by edge id,
+// with Y_p(r) = r^p for p >= 0 and conj(r)^{-p} for p < 0 (unit_power); r_e = attribute[e].
+inline std::vector<cdouble> factor_table(const Graph& graph, const cdouble* attribute, int order,
+                                         int power) {
+  const int64_t edges = graph.num_edges();
+  std::vector<cdouble> table(static_cast<size_t>(edges));
+  for (int64_t e = 0; e < edges; ++e) {
+    cdouble v(1.0, 0.0);
+    if (order != 0) v = unit_power(graph.rotations()[size_t(e)], order);
+    if (power != 0) v = times(v, unit_power(attribute[e], power));
+    table[size_t(e)] = v;
+  }
+  return table;
+}
+
 // The plan for channels of rotation orders `orders` times Y_{p_c}(r_e) (p_c: the channel orders of
-// `powers`, dim 0 for no attribute; r_e = attribute[e * ld]), in `heads` equal heads.
-// Y_p(r) = r^p for p >= 0, conj(r)^{-p} for p < 0 (unit_power).
-inline std::shared_ptr<ConditionedPlan> make_conditioned_plan(const RotationOrders& orders,
-                                                              const RotationOrders& powers,
-                                                              const cdouble* attribute, int64_t ld,
-                                                              int64_t heads, const Graph& graph) {
+// `powers`, dim 0 for none), in `heads` equal heads. table(k, p) gives the factor table of order
+// k != 0 or power p != 0 as a shared vector (factor_table's values); order 1 without a power reads
+// the graph's rotations.
+template <class TableOf>
+std::shared_ptr<ConditionedPlan> make_conditioned_plan(const RotationOrders& orders,
+                                                       const RotationOrders& powers, int64_t heads,
+                                                       const Graph& graph, TableOf&& table) {
   auto plan = std::make_shared<ConditionedPlan>();
   plan->heads = heads;
   const int64_t channels = orders.dim(), per_head = heads > 0 ? channels / heads : 0;
   const std::vector<int> k = orders.channel_orders();
   const std::vector<int> p =
       powers.dim() == 0 ? std::vector<int>(size_t(channels), 0) : powers.channel_orders();
-  const int64_t edges = graph.num_edges();
-  std::vector<std::pair<int, int>> keys;  // (k, p) of each table
-  std::vector<const cdouble*> table_of_key;
+  std::vector<std::pair<int, int>> keys;  // (k, p) of each of plan->tables
   const auto factor = [&](int order, int power) -> const cdouble* {
     if (order == 0 && power == 0) return nullptr;
     if (order == 1 && power == 0) return graph.rotations().data();
     for (size_t t = 0; t < keys.size(); ++t)
-      if (keys[t] == std::pair{order, power}) return table_of_key[t];
-    std::vector<cdouble> table(size_t(edges), cdouble(1.0, 0.0));
-    for (int64_t e = 0; e < edges; ++e) {
-      cdouble v(1.0, 0.0);
-      if (order != 0) v = unit_power(graph.rotations()[size_t(e)], order);
-      if (power != 0) v = times(v, unit_power(attribute[e * ld], power));
-      table[size_t(e)] = v;
-    }
-    plan->tables.push_back(std::move(table));
+      if (keys[t] == std::pair{order, power}) return plan->tables[t]->data();
+    plan->tables.push_back(table(order, power));
     keys.emplace_back(order, power);
-    table_of_key.push_back(plan->tables.back().data());
-    return table_of_key.back();
+    return plan->tables.back()->data();
   };
   for (int64_t c = 0; c < channels;) {
     const int64_t head = c / per_head, head_end = (head + 1) * per_head;

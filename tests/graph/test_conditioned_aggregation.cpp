@@ -25,6 +25,7 @@ using cvgnn::core::Error;
 using cvgnn::core::real_t;
 using cvgnn::graph::conditioned_aggregate;
 using cvgnn::graph::conditioned_orders;
+using cvgnn::graph::EdgeAttributePowers;
 using cvgnn::graph::OrderBlock;
 using cvgnn::graph::pair_products;
 using cvgnn::graph::random_graph;
@@ -84,6 +85,11 @@ cdouble naive_factor(const Graph& g, int64_t e, int k, int p, int64_t column) {
   return f;
 }
 
+// Column `column`'s values to the powers `powers`.
+EdgeAttributePowers column_powers(const Graph& g, int64_t column, const RotationOrders& powers) {
+  return {cvgnn::graph::edge_attribute_column(g, column), powers, ""};
+}
+
 template <class T, class W>
 struct NaiveConditioned {
   Tensor<T> y, grad_x;
@@ -136,8 +142,8 @@ void check_conditioned(const Graph& g, Generator& gen) {
   Variable<W> w(random_tensor<W>(Shape{e, heads}, gen), true);
   const Tensor<T> gy = random_tensor<T>(Shape{n, c}, gen);
   const auto reduction = mean ? Reduction::kMean : Reduction::kSum;
-  auto y =
-      conditioned_aggregate(x, g, orders, reduction, weighted ? w : Variable<W>(), powers, column);
+  auto y = conditioned_aggregate(x, g, orders, reduction, weighted ? w : Variable<W>(),
+                                 column_powers(g, column, powers));
   const auto want = naive_conditioned<T, W>(g, x.value(), orders, powers, column, mean,
                                             weighted ? &w.value() : nullptr, heads, gy);
   const double tol = tolerance<T>();
@@ -197,7 +203,7 @@ TEST_CASE("conditioned_aggregate at widths past four wide vectors, one head per 
       Variable<cdouble> x(random_tensor<cdouble>(Shape{g.num_nodes(), c}, gen), true);
       Variable<cdouble> w(random_tensor<cdouble>(Shape{g.num_edges(), heads}, gen), true);
       const Tensor<cdouble> gy = random_tensor<cdouble>(Shape{g.num_nodes(), c}, gen);
-      auto y = conditioned_aggregate(x, g, orders, Reduction::kSum, w, powers, 0);
+      auto y = conditioned_aggregate(x, g, orders, Reduction::kSum, w, column_powers(g, 0, powers));
       const auto want = naive_conditioned<cdouble, cdouble>(g, x.value(), orders, powers, 0, false,
                                                             &w.value(), heads, gy);
       CHECK(max_abs_diff(y.value(), want.y) <= 1e-12 * (1 + max_abs(want.y)));
@@ -219,13 +225,13 @@ TEST_CASE("pair_products equal a naive loop over the edges", "[conditioned][prop
                   << " heads " << heads);
     const auto q = random_tensor<cdouble>(Shape{g.num_nodes(), c}, gen);
     const auto p = random_tensor<cdouble>(Shape{g.num_nodes(), c}, gen);
-    const auto z =
-        pair_products(Variable<cdouble>(q), Variable<cdouble>(p), g, orders, heads, powers, column);
+    const auto z = pair_products(Variable<cdouble>(q), Variable<cdouble>(p), g, orders, heads,
+                                 column_powers(g, column, powers));
     const auto want = naive_pair_products(g, q, p, orders, powers, column, heads);
     CHECK(max_abs_diff(z.value(), want) <= 1e-12 * (1 + max_abs(want)));
-    const auto zf =
-        pair_products(Variable<cfloat>(cast_tensor<cfloat>(q)),
-                      Variable<cfloat>(cast_tensor<cfloat>(p)), g, orders, heads, powers, column);
+    const auto zf = pair_products(Variable<cfloat>(cast_tensor<cfloat>(q)),
+                                  Variable<cfloat>(cast_tensor<cfloat>(p)), g, orders, heads,
+                                  column_powers(g, column, powers));
     CHECK(max_abs_diff(zf.value(), cast_tensor<cfloat>(want)) <= 3e-5 * (1 + max_abs(want)));
   }
 }
@@ -244,14 +250,15 @@ TEST_CASE("gradcheck of conditioned_aggregate and pair_products", "[conditioned]
     const auto reduction = mean ? Reduction::kMean : Reduction::kSum;
     const auto complex_weights = [&](const std::vector<AnyVariable>& in) -> AnyVariable {
       return conditioned_aggregate(as_complex(in[0]), g, orders, reduction, as_complex(in[1]),
-                                   powers, 1);
+                                   column_powers(g, 1, powers));
     };
     const auto real_weights = [&](const std::vector<AnyVariable>& in) -> AnyVariable {
-      return conditioned_aggregate(as_complex(in[0]), g, orders, reduction, as_real(in[1]), powers,
-                                   0);
+      return conditioned_aggregate(as_complex(in[0]), g, orders, reduction, as_real(in[1]),
+                                   column_powers(g, 0, powers));
     };
     const auto pairs = [&](const std::vector<AnyVariable>& in) -> AnyVariable {
-      return pair_products(as_complex(in[0]), as_complex(in[1]), g, orders, heads, powers, 0);
+      return pair_products(as_complex(in[0]), as_complex(in[1]), g, orders, heads,
+                           column_powers(g, 0, powers));
     };
     const auto x = random_tensor<cdouble>(Shape{n, c}, gen);
     auto r1 = core::gradcheck(complex_weights, {x, random_tensor<cdouble>(Shape{e, heads}, gen)});
@@ -287,10 +294,10 @@ TEST_CASE("conditioned_aggregate and pair_products are frame-equivariant with co
     // Order-0 weights: the same in every frame.
     const Variable<cdouble> w(random_tensor<cdouble>(Shape{e, heads}, gen));
     const auto xp = cvgnn::graph::perturb_node_features(x, delta, orders);
-    const auto y =
-        conditioned_aggregate(Variable<cdouble>(x), g, orders, Reduction::kMean, w, powers, column);
+    const auto y = conditioned_aggregate(Variable<cdouble>(x), g, orders, Reduction::kMean, w,
+                                         column_powers(g, column, powers));
     const auto yp = conditioned_aggregate(Variable<cdouble>(xp), gp, orders, Reduction::kMean, w,
-                                          powers, column);
+                                          column_powers(gp, column, powers));
     const auto want = cvgnn::graph::perturb_node_features(y.value(), delta, out_orders);
     CHECK(max_abs_diff(yp.value(), want) <= 1e-12 * (1 + max_abs(want)));
     // Declaring the input orders as the output's (forgetting the attribute) must fail wherever
@@ -303,15 +310,45 @@ TEST_CASE("conditioned_aggregate and pair_products are frame-equivariant with co
     // Pair products: q of the conditioned orders makes z invariant.
     const auto q = random_tensor<cdouble>(Shape{n, c}, gen);
     const auto qp = cvgnn::graph::perturb_node_features(q, delta, out_orders);
-    const auto z =
-        pair_products(Variable<cdouble>(q), Variable<cdouble>(x), g, orders, heads, powers, column);
+    const auto z = pair_products(Variable<cdouble>(q), Variable<cdouble>(x), g, orders, heads,
+                                 column_powers(g, column, powers));
     const auto zp = pair_products(Variable<cdouble>(qp), Variable<cdouble>(xp), gp, orders, heads,
-                                  powers, column);
+                                  column_powers(gp, column, powers));
     CHECK(max_abs_diff(zp.value(), z.value()) <= 1e-12 * (1 + max_abs(z.value())));
   }
   INFO("wrong output orders caught in " << broken_failures << " of " << broken_cases);
   CHECK(broken_cases > 5);
   CHECK(broken_failures == broken_cases);
+}
+
+TEST_CASE("unit attributes: r / |r|, lengths, and factor tables kept per graph with the same bits",
+          "[conditioned]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 3708);
+  Graph g = attributed_graph(30, gen);
+  // One zero relative position (a self loop at one place): its unit vector is 0.
+  Tensor<cdouble> a = g.edge_attributes();
+  if (g.num_edges() > 0) a[0] = 0;
+  g = g.with_edge_attributes(a, g.edge_attribute_orders());
+  const auto unit = cvgnn::graph::unit_edge_attribute(g, 0);
+  const auto length = cvgnn::graph::edge_attribute_length(g, 0);
+  REQUIRE(unit->numel() == g.num_edges());
+  for (int64_t k = 0; k < g.num_edges(); ++k) {
+    CHECK(std::abs((*length)[k] - std::abs(a[k * 2])) <= 1e-15);
+    const cdouble want = a[k * 2] == 0.0 ? cdouble(0) : a[k * 2] / std::abs(a[k * 2]);
+    CHECK(std::abs((*unit)[k] - want) <= 1e-15);
+  }
+  CHECK(cvgnn::graph::unit_edge_attribute(g, 0).get() == unit.get());  // computed once
+  const RotationOrders orders = RotationOrders::parse("3x1+2x0");
+  const RotationOrders powers = RotationOrders::parse("1x0+1x1+1x-2+1x2+1x-1");
+  const Variable<cdouble> x(random_tensor<cdouble>(Shape{g.num_nodes(), 5}, gen));
+  const Variable<double> w(random_tensor<double>(Shape{g.num_edges(), 5}, gen));
+  const auto kept = cvgnn::graph::unit_attribute_powers(g, 0, powers);
+  const EdgeAttributePowers fresh{unit, powers, ""};
+  for (int pass = 0; pass < 2; ++pass) {
+    const auto y = conditioned_aggregate(x, g, orders, Reduction::kSum, w, kept);
+    const auto want = conditioned_aggregate(x, g, orders, Reduction::kSum, w, fresh);
+    CHECK(differing_elements(y.value(), want.value()) == 0);
+  }
 }
 
 TEST_CASE("conditioned_orders adds the attribute's orders channel by channel", "[conditioned]") {
@@ -341,14 +378,18 @@ TEST_CASE("conditioned_aggregate and pair_products name bad input", "[conditione
                                           Variable<double>()),
                     Contains("describe 3 channels but x has 4"));
   CHECK_THROWS_WITH(conditioned_aggregate(x, g, orders, Reduction::kSum, Variable<double>(),
-                                          RotationOrders::parse("2x1")),
+                                          column_powers(g, 0, RotationOrders::parse("2x1"))),
                     Contains("must describe the 4 channels"));
+  CHECK_THROWS_WITH(cvgnn::graph::edge_attribute_column(g, 2), Contains("column 2 is outside"));
+  CHECK_THROWS_WITH(cvgnn::graph::unit_edge_attribute(g.without_edge_attributes(), 0),
+                    Contains("no edge attributes"));
   CHECK_THROWS_WITH(conditioned_aggregate(x, g, orders, Reduction::kSum, Variable<double>(),
-                                          RotationOrders::parse("4x1"), 2),
-                    Contains("attribute_column 2 is outside"));
-  CHECK_THROWS_WITH(conditioned_aggregate(x, g.without_edge_attributes(), orders, Reduction::kSum,
-                                          Variable<double>(), RotationOrders::parse("4x1")),
-                    Contains("the graph has none"));
+                                          EdgeAttributePowers{nullptr, orders, ""}),
+                    Contains("and none is given"));
+  const auto short_attribute = std::make_shared<const Tensor<cdouble>>(Shape{e + 1});
+  CHECK_THROWS_WITH(conditioned_aggregate(x, g, orders, Reduction::kSum, Variable<double>(),
+                                          EdgeAttributePowers{short_attribute, orders, ""}),
+                    Contains("one value per edge"));
   const Graph bare(n, g.src(), g.dst());
   CHECK_THROWS_WITH(conditioned_aggregate(x, bare, orders, Reduction::kSum, Variable<double>()),
                     Contains("need the graph's edge rotations"));
@@ -368,7 +409,7 @@ TEST_CASE("conditioned_aggregate and pair_products on empty graphs", "[condition
   Variable<cdouble> x(Tensor<cdouble>(Shape{0, 2}), true);
   auto y = conditioned_aggregate(x, none, orders, Reduction::kMean,
                                  Variable<cdouble>(Tensor<cdouble>(Shape{0, 2}), true),
-                                 RotationOrders::parse("2x1"));
+                                 column_powers(none, 0, RotationOrders::parse("2x1")));
   CHECK(y.shape() == Shape{0, 2});
   auto z = pair_products(x, x, none, orders, 2);
   CHECK(z.shape() == Shape{0, 2});

@@ -121,11 +121,14 @@ Bits run_kernels(const Graph& g, const Tensor<cfloat>& x, const Tensor<float>& r
     auto xv = leaf(x);
     auto wv = leaf(cw);
     record(bits, "conditioned_aggregate",
-           graph::conditioned_aggregate(xv, ga, mixed, graph::Reduction::kMean, wv, powers), 14, xv,
-           wv);
+           graph::conditioned_aggregate(xv, ga, mixed, graph::Reduction::kMean, wv,
+                                        graph::unit_attribute_powers(ga, 0, powers)),
+           14, xv, wv);
     auto qv = leaf(x);
     auto pv = leaf(x);
-    record(bits, "pair_products", graph::pair_products(qv, pv, ga, mixed, 4, powers), 15, qv, pv);
+    record(bits, "pair_products",
+           graph::pair_products(qv, pv, ga, mixed, 4, graph::unit_attribute_powers(ga, 0, powers)),
+           15, qv, pv);
   }
   {
     auto ev = leaf(edge_values);
