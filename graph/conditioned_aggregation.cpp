@@ -126,6 +126,11 @@ RotationOrders conditioned_orders(const RotationOrders& orders,
   return RotationOrders(std::move(blocks));
 }
 
+RotationOrders conditioned_orders(const RotationOrders& orders,
+                                  const EdgeAttributePowers& attribute) {
+  return conditioned_orders(orders, attribute.powers, attribute.order);
+}
+
 std::shared_ptr<const Tensor<cdouble>> edge_attribute_column(const Graph& graph, int64_t column) {
   check_column(graph, column, "edge_attribute_column");
   return graph.memo<Tensor<cdouble>>("cvgnn.edge_attribute." + std::to_string(column), [&] {
@@ -161,8 +166,9 @@ std::shared_ptr<const Tensor<double>> edge_attribute_length(const Graph& graph, 
 
 EdgeAttributePowers unit_attribute_powers(const Graph& graph, int64_t column,
                                           RotationOrders powers) {
-  return {unit_edge_attribute(graph, column), std::move(powers),
-          "cvgnn.unit_edge_attribute." + std::to_string(column)};
+  auto unit = unit_edge_attribute(graph, column);
+  return {std::move(unit), std::move(powers), "cvgnn.unit_edge_attribute." + std::to_string(column),
+          graph.edge_attribute_orders().order(column)};
 }
 
 template <class T, class W>

@@ -52,6 +52,9 @@ struct EdgeAttributePowers {
   // with the graph, as unit_attribute_powers' are): a Graph::memo key under which the per-edge
   // factors rot^k Y_p(r) are kept, instead of being rebuilt on every call (the same bits).
   std::string constant_key;
+  // The attribute's rotation order o (the unit relative position's is 1): channel c of the
+  // product has order k_c + p_c o.
+  int order = 1;
 };
 
 // Column `column` of the graph's edge attributes [E], its unit vectors r / |r| (0 where r = 0)
@@ -63,8 +66,9 @@ std::shared_ptr<const core::Tensor<core::cdouble>> unit_edge_attribute(const Gra
                                                                        int64_t column);
 std::shared_ptr<const core::Tensor<double>> edge_attribute_length(const Graph& graph,
                                                                   int64_t column);
-// The powers of a column's unit vectors (unit_edge_attribute), with a constant key: what the
-// planar tensor-product layers condition on (Y_p of the relative position's direction).
+// The powers of a column's unit vectors (unit_edge_attribute), with a constant key and the
+// column's order: what the planar tensor-product layers condition on (Y_p of the relative
+// position's direction).
 EdgeAttributePowers unit_attribute_powers(const Graph& graph, int64_t column,
                                           RotationOrders powers);
 
@@ -72,6 +76,9 @@ EdgeAttributePowers unit_attribute_powers(const Graph& graph, int64_t column,
 // dim 0: the orders themselves). Throws core::Error unless powers has dim 0 or orders.dim().
 RotationOrders conditioned_orders(const RotationOrders& orders,
                                   const RotationOrders& attribute_powers, int attribute_order);
+// The same for an attribute's powers and order.
+RotationOrders conditioned_orders(const RotationOrders& orders,
+                                  const EdgeAttributePowers& attribute);
 
 // T = complex<float> or complex<double>; W = real_t<T> or T. Throws core::Error naming the
 // problem for: x not [N, C] with C = orders.dim(), weights not [E, H] (or [E]) with H dividing

@@ -13,6 +13,8 @@ target_sources(cvgnn_nn PRIVATE
   layers/activations.cpp layers/phase_amplitude_tanh.cpp layers/norm_gate.cpp
   layers/equivariant_linear.cpp layers/order_product.cpp layers/complex_sage_conv.cpp
   layers/sage_conv.cpp layers/complex_gcn_conv.cpp layers/complex_gat_conv.cpp
+  layers/invariant_mlp.cpp layers/radial_basis.cpp layers/so2_tensor_product_conv.cpp
+  layers/so2_conv.cpp layers/invariant_gated_conv.cpp layers/pair_attention_conv.cpp
   models/paper_models.cpp
   io/model_file.cpp io/model_registry.cpp
   optim/loss.cpp optim/optimizer.cpp optim/full_batch_optimizer.cpp
@@ -26,6 +28,8 @@ cvgnn_public_headers(nn
   layers/activations.h layers/phase_amplitude_tanh.h layers/norm_gate.h
   layers/equivariant_linear.h layers/order_product.h layers/complex_sage_conv.h
   layers/sage_conv.h layers/complex_gcn_conv.h layers/complex_gat_conv.h
+  layers/invariant_mlp.h layers/radial_basis.h layers/so2_tensor_product_conv.h
+  layers/so2_conv.h layers/invariant_gated_conv.h layers/pair_attention_conv.h
   models/paper_models.h
   io/model_file.h io/model_registry.h
   optim/loss.h optim/optimizer.h optim/full_batch_optimizer.h

@@ -4,6 +4,7 @@
 
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/conditioned_aggregation.h"
 #include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/graph/scatter.h"
 
@@ -78,6 +79,84 @@ core::Variable<T> RotatedSource<T>::attend(const graph::Graph& g,
 }
 
 template <class T>
+ConditionedSource<T>::ConditionedSource(core::Variable<T> node_values,
+                                        graph::RotationOrders source_orders,
+                                        graph::EdgeAttributePowers attribute,
+                                        core::Variable<T> complex_weights)
+    : node_values_(std::move(node_values)),
+      source_orders_(std::move(source_orders)),
+      attribute_(std::move(attribute)),
+      complex_weights_(std::move(complex_weights)) {
+  check_values(node_values_, source_orders_);
+  if (attribute_.powers.dim() != 0 && attribute_.powers.dim() != source_orders_.dim())
+    throw core::Error("Message: the attribute powers " + attribute_.powers.to_string() +
+                      " must describe the " + std::to_string(source_orders_.dim()) +
+                      " channels of the values, or none");
+  if (complex_weights_.defined() &&
+      (complex_weights_.value().rank() != 2 || complex_weights_.dim(1) < 1 ||
+       source_orders_.dim() % complex_weights_.dim(1) != 0))
+    throw core::Error("Message: complex weights must be [E, H] with H dividing " +
+                      std::to_string(source_orders_.dim()) + " channels, got " +
+                      complex_weights_.shape().to_string());
+}
+
+template <class T>
+void ConditionedSource<T>::check(const graph::Graph& g, const graph::RotationOrders&) const {
+  check_rows(node_values_, g.num_nodes(), source_orders_.dim(), "conditioned_source values");
+  if (complex_weights_.defined())
+    check_rows(complex_weights_, g.num_edges(), -1, "conditioned_source complex weights");
+}
+
+template <class T>
+core::Variable<T> ConditionedSource<T>::materialize(const graph::Graph& g,
+                                                    const graph::RotationOrders&) const {
+  // rot^k x_j, times the constant [E, C] table Y_{p_c}(r_e), times u per head.
+  core::Variable<T> m =
+      graph::rotate_edges(graph::gather(node_values_, g.src()), g, source_orders_);
+  const graph::RotationOrders& powers = attribute_.powers;
+  const int64_t e = g.num_edges(), c = source_orders_.dim();
+  if (powers.dim() != 0 && !powers.is_invariant()) {
+    if (!attribute_.attribute || attribute_.attribute->numel() != e)
+      throw core::Error("Message: conditioned_source needs an edge attribute of " +
+                        std::to_string(e) + " values");
+    const std::vector<int> p = powers.channel_orders();
+    core::Tensor<T> factors(core::Shape{e, c});
+    for (int64_t k = 0; k < e; ++k)
+      for (int64_t ch = 0; ch < c; ++ch) {
+        const int q = p[size_t(ch)];
+        const core::cdouble r = (*attribute_.attribute)[k];
+        factors[k * c + ch] = T(q >= 0 ? std::pow(r, q) : std::pow(std::conj(r), -q));
+      }
+    m = m * core::Variable<T>(std::move(factors));
+  }
+  if (complex_weights_.defined()) {
+    const int64_t h = complex_weights_.dim(1);
+    m = core::reshape(core::reshape(m, {e, h, c / h}) * core::reshape(complex_weights_, {e, h, 1}),
+                      {e, c});
+  }
+  return m;
+}
+
+template <class T>
+core::Variable<T> ConditionedSource<T>::reduce(const graph::Graph& g, const graph::RotationOrders&,
+                                               graph::Reduction reduction,
+                                               const core::Variable<R>& weights,
+                                               std::string_view) const {
+  if (!complex_weights_.defined())
+    return graph::conditioned_aggregate(node_values_, g, source_orders_, reduction, weights,
+                                        attribute_);
+  if (!weights.defined())
+    return graph::conditioned_aggregate(node_values_, g, source_orders_, reduction,
+                                        complex_weights_, attribute_);
+  // Both: one complex weight per edge and head, where the head counts agree or one is 1.
+  const int64_t hc = complex_weights_.dim(1), hw = weights.dim(1);
+  if (hc != hw && hc != 1 && hw != 1) return {};
+  return graph::conditioned_aggregate(
+      node_values_, g, source_orders_, reduction,
+      core::Variable<T>(complex_weights_ * core::to_complex(weights)), attribute_);
+}
+
+template <class T>
 void EdgeValues<T>::check(const graph::Graph& g, const graph::RotationOrders& orders) const {
   check_rows(edge_values_, g.num_edges(), orders.dim(), "edge values");
 }
@@ -109,6 +188,22 @@ template <class T>
 Message<T> Message<T>::of_form(std::shared_ptr<const MessageForm<T>> form,
                                graph::RotationOrders orders) {
   return Message(std::move(form), std::move(orders));
+}
+
+template <class T>
+Message<T> Message<T>::conditioned_source(core::Variable<T> node_values,
+                                          graph::RotationOrders source_orders,
+                                          graph::EdgeAttributePowers attribute,
+                                          core::Variable<T> complex_weights) {
+  if constexpr (!core::is_complex_v<T>) {
+    throw core::Error("Message: conditioned_source is for complex features");
+  } else {
+    graph::RotationOrders orders = graph::conditioned_orders(source_orders, attribute);
+    return Message(
+        std::make_shared<ConditionedSource<T>>(std::move(node_values), std::move(source_orders),
+                                               std::move(attribute), std::move(complex_weights)),
+        std::move(orders));
+  }
 }
 
 template <class T>
@@ -277,6 +372,8 @@ template class RotatedSource<float>;
 template class RotatedSource<double>;
 template class RotatedSource<std::complex<float>>;
 template class RotatedSource<std::complex<double>>;
+template class ConditionedSource<std::complex<float>>;
+template class ConditionedSource<std::complex<double>>;
 template class EdgeValues<float>;
 template class EdgeValues<double>;
 template class EdgeValues<std::complex<float>>;

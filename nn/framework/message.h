@@ -5,7 +5,9 @@
 //   m_e[c] = w[e, head(c)] * form_e[c]                 weighted(w)        (w: [E, H], order 0)
 //   attention logits s [E, H] for a softmax            scored(s), scored_additive(a, b)
 // The library's forms are RotatedSource (form_e = rot_ij^{k_c} v_j[c], lazily: the fused CSR
-// kernels never build an [E, C] tensor) and EdgeValues (an explicit [E, C] tensor). A user form
+// kernels never build an [E, C] tensor), ConditionedSource (the same times per-edge quantities of
+// known order: powers of an edge attribute, complex per-edge weights; also fused) and EdgeValues
+// (an explicit [E, C] tensor). A user form
 // derives from MessageForm: it must say what its messages are as an [E, C] tensor
 // (materialize, the fallback every aggregation can reduce), and may offer fused weighted sums
 // (reduce, attend) that the sum, mean and softmax aggregations then use instead.
@@ -22,6 +24,7 @@
 
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/attention.h"
+#include "cvgnn/graph/conditioned_aggregation.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/graph/rotation_orders.h"
@@ -88,6 +91,37 @@ class RotatedSource final : public MessageForm<T> {
   core::Variable<T> node_values_;
 };
 
+// m_e[c] = u[e, head(c)] * Y_{p_c}(r_e) * rot_ij^{k_c} * v_j[c] for node values v [N, C] of
+// orders k (`source_orders`), an edge attribute r with powers p (graph::EdgeAttributePowers) and
+// optional complex per-edge weights u [E, H] (order 0): graph::conditioned_aggregate, fused. The
+// message's orders are graph::conditioned_orders(source_orders, attribute): k_c + p_c o. Complex
+// T only.
+template <class T>
+class ConditionedSource final : public MessageForm<T> {
+ public:
+  using R = core::real_t<T>;
+  ConditionedSource(core::Variable<T> node_values, graph::RotationOrders source_orders,
+                    graph::EdgeAttributePowers attribute, core::Variable<T> complex_weights = {});
+  const core::Variable<T>& node_values() const { return node_values_; }
+  const graph::RotationOrders& source_orders() const { return source_orders_; }
+  const graph::EdgeAttributePowers& attribute() const { return attribute_; }
+  const core::Variable<T>& complex_weights() const { return complex_weights_; }
+
+  std::string name() const override { return "conditioned_source"; }
+  void check(const graph::Graph& graph, const graph::RotationOrders& orders) const override;
+  core::Variable<T> materialize(const graph::Graph& graph,
+                                const graph::RotationOrders& orders) const override;
+  core::Variable<T> reduce(const graph::Graph& graph, const graph::RotationOrders& orders,
+                           graph::Reduction reduction, const core::Variable<R>& weights,
+                           std::string_view constant_weights_key) const override;
+
+ private:
+  core::Variable<T> node_values_;
+  graph::RotationOrders source_orders_;
+  graph::EdgeAttributePowers attribute_;
+  core::Variable<T> complex_weights_;
+};
+
 // m_e = edge_values[e] ([E, C], already in the receiver's frame).
 template <class T>
 class EdgeValues final : public MessageForm<T> {
@@ -114,6 +148,12 @@ class Message {
   static Message rotated_source(core::Variable<T> node_values, graph::RotationOrders orders);
   // m_e = edge_values[e] ([E, C], already in the receiver's frame).
   static Message edges(core::Variable<T> edge_values, graph::RotationOrders orders);
+  // m_e[c] = u[e, head(c)] Y_{p_c}(r_e) rot_ij^{k_c} node_values_j[c] (ConditionedSource; complex
+  // T): orders graph::conditioned_orders(source_orders, attribute).
+  static Message conditioned_source(core::Variable<T> node_values,
+                                    graph::RotationOrders source_orders,
+                                    graph::EdgeAttributePowers attribute,
+                                    core::Variable<T> complex_weights = {});
   // A message of a user form with channels of `orders`.
   static Message of_form(std::shared_ptr<const MessageForm<T>> form, graph::RotationOrders orders);
 
@@ -185,6 +225,8 @@ extern template class RotatedSource<float>;
 extern template class RotatedSource<double>;
 extern template class RotatedSource<std::complex<float>>;
 extern template class RotatedSource<std::complex<double>>;
+extern template class ConditionedSource<std::complex<float>>;
+extern template class ConditionedSource<std::complex<double>>;
 extern template class EdgeValues<float>;
 extern template class EdgeValues<double>;
 extern template class EdgeValues<std::complex<float>>;

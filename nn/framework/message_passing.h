@@ -34,10 +34,10 @@
 #include "cvgnn/core/variable.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/rotation_orders.h"
+#include "cvgnn/graph/scatter.h"
 #include "cvgnn/nn/framework/aggregator.h"
 #include "cvgnn/nn/framework/graph_model.h"
 #include "cvgnn/nn/framework/message.h"
-#include "cvgnn/graph/scatter.h"
 
 namespace cvgnn::nn {
 
@@ -57,6 +57,14 @@ class EdgeInputs {
 
   // Lazy rot_ij^k x_j (the fused path).
   Message<T> rotated_x_j() const { return Message<T>::rotated_source(x_, orders_); }
+  // Lazy u_e Y_p(r_e) rot_ij^k x_j (the fused conditioned path; complex T): x_j times powers of
+  // an edge attribute and optional complex per-edge weights u [E, H], of orders
+  // graph::conditioned_orders(orders(), attribute).
+  Message<T> conditioned_x_j(graph::EdgeAttributePowers attribute,
+                             core::Variable<T> complex_weights = {}) const {
+    return Message<T>::conditioned_source(x_, orders_, std::move(attribute),
+                                          std::move(complex_weights));
+  }
   // [E, C] tensors: the receiver's own row (its frame), the sender's row rotated into the
   // receiver's frame, and the same for other node tensors.
   core::Variable<T> x_i() const { return gather_target(x_); }

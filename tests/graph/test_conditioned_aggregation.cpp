@@ -87,7 +87,8 @@ cdouble naive_factor(const Graph& g, int64_t e, int k, int p, int64_t column) {
 
 // Column `column`'s values to the powers `powers`.
 EdgeAttributePowers column_powers(const Graph& g, int64_t column, const RotationOrders& powers) {
-  return {cvgnn::graph::edge_attribute_column(g, column), powers, ""};
+  return {cvgnn::graph::edge_attribute_column(g, column), powers, "",
+          g.edge_attribute_orders().order(column)};
 }
 
 template <class T, class W>

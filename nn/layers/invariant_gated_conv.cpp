@@ -1,0 +1,83 @@
+#include "cvgnn/nn/layers/invariant_gated_conv.h"
+
+#include <string>
+
+#include "cvgnn/core/error.h"
+#include "cvgnn/core/ops.h"
+#include "cvgnn/graph/conditioned_aggregation.h"
+#include "cvgnn/graph/scatter.h"
+
+namespace cvgnn::nn {
+
+namespace {
+
+std::vector<int64_t> gate_widths(const graph::RotationOrders& in, const graph::RotationOrders& out,
+                                 const GatedConvOptions& o) {
+  if (o.use_lengths) o.radial.check();
+  std::vector<int64_t> widths{3 * in.dim() + (o.use_lengths ? o.radial.count : 0)};
+  widths.insert(widths.end(), o.hidden.begin(), o.hidden.end());
+  widths.push_back(out.dim());
+  if (in.dim() < 1 || out.dim() < 1)
+    throw core::Error("InvariantGatedConv: needs at least one input and one output channel");
+  return widths;
+}
+
+Aggregation checked_aggregation(Aggregation a) {
+  if (a != Aggregation::kMean && a != Aggregation::kSum)
+    throw core::Error(std::string("InvariantGatedConv: the aggregation must be mean or sum, not ") +
+                      aggregation_name(a));
+  return a;
+}
+
+}  // namespace
+
+template <class R>
+InvariantGatedConv<R>::InvariantGatedConv(graph::RotationOrders in, graph::RotationOrders out,
+                                          core::Generator& gen, GatedConvOptions options)
+    : MessagePassing<R, C>(checked_aggregation(options.aggregation), in, out),
+      linear(in, out, gen),
+      gate(gate_widths(in, out, options), gen),
+      options_(std::move(options)) {
+  this->register_module("linear", linear);
+  this->register_module("gate", gate);
+}
+
+template <class R>
+core::Variable<R> InvariantGatedConv<R>::edge_invariants(const core::Variable<C>& x,
+                                                         const graph::Graph& graph) const {
+  const int64_t channels = this->in_channels();
+  const core::Variable<R> modulus = core::abs(x);
+  std::vector<core::Variable<R>> parts{
+      graph::gather(modulus, graph.dst()), graph::gather(modulus, graph.src()),
+      core::real(graph::pair_products(x, x, graph, this->in_orders(), channels))};
+  if (options_.use_lengths) {
+    check_relative_position(graph, options_.attribute_column, "InvariantGatedConv");
+    parts.push_back(core::Variable<R>(
+        *edge_radial_basis<R>(graph, options_.attribute_column, options_.radial)));
+  }
+  return core::concat(parts, 1);
+}
+
+template <class R>
+core::Variable<std::complex<R>> InvariantGatedConv<R>::forward(const core::Variable<C>& x,
+                                                               const graph::Graph& graph) const {
+  this->check_input(x, graph, "InvariantGatedConv");
+  // Both x (for the gates) and h = x W (the messages) reach message(), side by side.
+  return this->propagate(graph,
+                         core::concat(std::vector<core::Variable<C>>{x, linear.forward(x)}, 1),
+                         this->in_orders() + this->out_orders());
+}
+
+template <class R>
+Message<std::complex<R>> InvariantGatedConv<R>::message(const EdgeInputs<C>& edges) const {
+  const int64_t in = this->in_channels(), out = this->out_channels();
+  const core::Variable<C> x = core::slice_columns(edges.x(), 0, in);
+  const core::Variable<C> h = core::slice_columns(edges.x(), in, in + out);
+  const core::Variable<R> gates = gate.forward(edge_invariants(x, edges.graph()));
+  return Message<C>::conditioned_source(h, this->out_orders(), {}).weighted(gates);
+}
+
+template class InvariantGatedConv<float>;
+template class InvariantGatedConv<double>;
+
+}  // namespace cvgnn::nn
