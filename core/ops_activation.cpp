@@ -22,14 +22,28 @@ template <class R, class F, class DF>
 Variable<R> real_unary(const Variable<R>& a, F f, DF df) {
   const Tensor<R>& x = a.value();
   auto out = Tensor<R>::uninitialized(x.shape());
-  parallel_elementwise(x.numel(), [&](int64_t i) { out[i] = f(x[i]); });
+  // Loops over raw pointers per block, so that they vectorise (through Tensor's accessors, one
+  // call per element, they did not).
+  {
+    const R* __restrict xp = x.data();
+    R* __restrict op = out.data();
+    parallel_for(x.numel(), kElementsPerBlock, [=](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) op[i] = f(xp[i]);
+    });
+  }
   Node<R>* pa = a.node();
   return make_result<R>(
       std::move(out),
       [pa, df](Node<R>& self) {
-        const Tensor<R>&g = self.grad, &x = pa->value, &y = self.value;
+        const Tensor<R>& x = pa->value;
         auto gx = Tensor<R>::uninitialized(x.shape());
-        parallel_elementwise(x.numel(), [&](int64_t i) { gx[i] = g[i] * df(x[i], y[i]); });
+        const R* __restrict gp = self.grad.data();
+        const R* __restrict xp = x.data();
+        const R* __restrict yp = self.value.data();
+        R* __restrict op = gx.data();
+        parallel_for(x.numel(), kElementsPerBlock, [=](int64_t begin, int64_t end) {
+          for (int64_t i = begin; i < end; ++i) op[i] = gp[i] * df(xp[i], yp[i]);
+        });
         send_grad(pa, std::move(gx));
       },
       a);
@@ -118,9 +132,39 @@ Variable<R> relu(const Variable<R>& a) {
 
 template <class R>
 Variable<R> leaky_relu(const Variable<R>& a, std::type_identity_t<R> slope) {
-  return real_unary(
-      a, [slope](R x) { return x > 0 ? x : slope * x; },
-      [slope](R x, R) { return x > 0 ? R(1) : slope; });
+  // Both sides computed, then selected: a select, not a branch on the sign (which mispredicts
+  // on mixed signs and keeps the loops from vectorising). The same values as x > 0 ? x : s x
+  // and g * (x > 0 ? 1 : s).
+  const Tensor<R>& x = a.value();
+  auto out = Tensor<R>::uninitialized(x.shape());
+  {
+    const R* __restrict xp = x.data();
+    R* __restrict op = out.data();
+    parallel_for(x.numel(), kElementsPerBlock, [=](int64_t begin, int64_t end) {
+      for (int64_t i = begin; i < end; ++i) {
+        const R v = xp[i], scaled = slope * v;
+        op[i] = v > 0 ? v : scaled;
+      }
+    });
+  }
+  Node<R>* pa = a.node();
+  return make_result<R>(
+      std::move(out),
+      [pa, slope](Node<R>& self) {
+        const Tensor<R>& x = pa->value;
+        auto gx = Tensor<R>::uninitialized(x.shape());
+        const R* __restrict gp = self.grad.data();
+        const R* __restrict xp = x.data();
+        R* __restrict op = gx.data();
+        parallel_for(x.numel(), kElementsPerBlock, [=](int64_t begin, int64_t end) {
+          for (int64_t i = begin; i < end; ++i) {
+            const R g = gp[i], scaled = g * slope;
+            op[i] = xp[i] > 0 ? g : scaled;
+          }
+        });
+        send_grad(pa, std::move(gx));
+      },
+      a);
 }
 
 template <class R>

@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "cvgnn/core/dtype.h"
+#include "cvgnn/core/kernels/dispatch.h"
 #include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/detail/edge_slots.h"
 #include "cvgnn/graph/graph.h"
@@ -110,7 +111,7 @@ struct ConditionedCoefficient {
   const W* weight;
   int64_t heads, head;
   SlotScale slot_scale;
-  cdouble operator()(int64_t k) const {
+  CVGNN_KERNEL_INLINE cdouble operator()(int64_t k) const {
     const int64_t e = edge[k];
     cdouble a(slot_scale(k), 0.0);
     if (factor) a = times(a, kConjFactor ? std::conj(factor[e]) : factor[e]);
@@ -127,6 +128,249 @@ struct ConditionedCoefficient {
   }
 };
 
+// What edge_dots computes per slot and head from the segments' dots D_seg = sum a_i conj(b_j):
+//   kWeightGradient:  out[e, h] = s_i sum_seg conj(t_e) D_seg    (Re of it for a real W)
+//   kPairProduct:     out[e, h] = sum_seg t_e conj(D_seg) = sum_c conj(a_i[c]) t_e b_j[c]
+enum class EdgeDot { kWeightGradient, kPairProduct };
+
+// ---- one weight per channel ------------------------------------------------------------------
+// With one head per channel (a gate or a complex weight for every channel of every edge: the
+// radial weights of a tensor product, an edge MLP's gates) every segment is one channel, and
+// the segment passes would walk a row's slots once per channel. These passes walk them once per
+// row, over runs of channels that share a factor table: per slot the factor t_e s_k once per run,
+// rounded to R, then per channel u = t x and w u in R (either factor conjugated as above),
+// written as plain loops over channels that the compiler vectorises lane by lane (the same
+// operations in the same order on every lane, so the bits do not depend on the vector width).
+
+// Channels [begin, begin + channels) sharing one factor table (null: 1).
+struct FactorRun {
+  int64_t begin, channels;
+  const cdouble* factor;
+};
+inline std::vector<FactorRun> factor_runs(const ConditionedPlan& plan) {
+  std::vector<FactorRun> runs;
+  for (const ConditionedSegment& seg : plan.segments) {
+    if (!runs.empty() && runs.back().factor == seg.factor &&
+        runs.back().begin + runs.back().channels == seg.begin)
+      runs.back().channels += seg.channels;
+    else
+      runs.push_back({seg.begin, seg.channels, seg.factor});
+  }
+  return runs;
+}
+
+// True if a plan has one head per channel, where the passes below run (rows, with weights).
+inline bool per_channel_plan(const ConditionedPlan& plan, int64_t channels) {
+  return channels > 1 && plan.heads == channels;
+}
+
+// The factor of a run for slot k of edge e: t_e (conjugated when kConj) times the slot's scale,
+// as complex<R>.
+template <class R, bool kConj>
+CVGNN_KERNEL_INLINE inline std::complex<R> run_factor(const cdouble* factor, int64_t e,
+                                                      double scale) {
+  cdouble a(scale, 0.0);
+  if (factor) a = times(a, kConj ? std::conj(factor[e]) : factor[e]);
+  return std::complex<R>(a);
+}
+
+// Lane maps of the per-channel chunks: each pair's real part (EvenLanes) or imaginary part
+// (OddLanes) on both its lanes, lane i / 2 of a vector's first half (HalfSpread: one real weight
+// per complex channel), and every pair's real part side by side (RealParts, into half a vector).
+struct EvenLanes {
+  static constexpr int at(int i) { return i & ~1; }
+};
+struct OddLanes {
+  static constexpr int at(int i) { return i | 1; }
+};
+struct HalfSpread {
+  static constexpr int at(int i) { return i / 2; }
+};
+template <class Half, class V, std::size_t... I>
+inline Half real_parts(V v, std::index_sequence<I...>) {
+  return detail::shuffle<Half, int(2 * I)...>(v, v);
+}
+
+// The chunk of L / 2 complex channels at x (V of L lanes) times the run's factor t:
+// u = t x with tr = Re t on every lane and tis = Im t times imaginary_sign.
+template <class V>
+CVGNN_KERNEL_INLINE inline V times_factor(V x, V tr, V tis) {
+  return tr * x + tis * detail::swap_pairs(x);
+}
+
+// One output row's run of n complex channels (interleaved reals, from column 2 begin):
+//   o[c] = s sum_{slots k} w_k[c] (t_k x_k[c]),  x_k = in + other[k] stride, w_k = weight row
+// with t_k the slot's factor (factors[k - first slot]). Vector chunks of the run, each summed
+// over the slots in registers and stored once, then one channel at a time; every lane adds the
+// same terms in slot order with the scalar loop's arithmetic (so the same bits at any width).
+template <class R, bool kConjWeight, class W>
+CVGNN_KERNEL_INLINE inline void run_of_row(R* __restrict o, const R* __restrict in, int64_t stride,
+                                           const W* __restrict weight, int64_t channels,
+                                           const int64_t* other, const int64_t* edge, int64_t begin,
+                                           int64_t end, const std::complex<R>* factors,
+                                           int64_t first, int64_t n, R s) {
+  int64_t c = 0;
+  const auto chunks = [&]<class V>(V) CVGNN_KERNEL_INLINE {
+    constexpr int L = detail::kLanesOf<V>;
+    const V sign = detail::imaginary_sign<V>();
+    for (; c + L / 2 <= n; c += L / 2) {
+      V a{};
+      for (int64_t k = begin; k < end; ++k) {
+        const std::complex<R> t = factors[k - begin];
+        const V u = times_factor(detail::load<V>(in + other[k] * stride + 2 * (first + c)),
+                                 t.real() - V{}, t.imag() * sign);
+        const W* w = weight + edge[k] * channels + first + c;
+        if constexpr (core::is_complex_v<W>) {
+          const V wv = detail::load<V>(reinterpret_cast<const R*>(w));
+          const V wr = detail::permute_by(wv, EvenLanes{});
+          V wi = detail::permute_by(wv, OddLanes{});
+          if constexpr (kConjWeight) wi = -wi;
+          a += wr * u + (wi * sign) * detail::swap_pairs(u);
+        } else {
+          a += detail::permute_by(detail::load_first_lanes<V, L / 2>(w), HalfSpread{}) * u;
+        }
+      }
+      detail::store(o + 2 * (first + c), a * s);
+    }
+  };
+  // Wide vectors, then 32 and 16 bytes where narrower (a run is often a few channels).
+  using Wide = typename detail::VectorTypes<R>::Wide;
+  chunks(Wide{});
+  if constexpr (sizeof(Wide) > 32) chunks(detail::Vector<R, 32>{});
+  if constexpr (sizeof(Wide) > 16) chunks(detail::Vector<R, 16>{});
+  for (; c < n; ++c) {
+    R re = 0, im = 0;
+    for (int64_t k = begin; k < end; ++k) {
+      const std::complex<R> t = factors[k - begin];
+      const R tr = t.real(), ti = t.imag();
+      const R* x = in + other[k] * stride + 2 * (first + c);
+      const R xr = x[0], xi = x[1];
+      const R ur = tr * xr + (-ti) * xi, ui = tr * xi + ti * xr;
+      const W w = weight[edge[k] * channels + first + c];
+      if constexpr (core::is_complex_v<W>) {
+        const R wr = w.real(), wi = kConjWeight ? -w.imag() : w.imag();
+        re += wr * ur + (-wi) * ui;
+        im += wr * ui + wi * ur;
+      } else {
+        re += w * ur;
+        im += w * ui;
+      }
+    }
+    o[2 * (first + c)] = re * s;
+    o[2 * (first + c) + 1] = im * s;
+  }
+}
+
+// z[c] for n channels of x, y (interleaved reals), from d = x[c] conj(y[c]):
+//   kWeightGradient: t d (t already conjugated and scaled; its real part for a real W)
+//   kPairProduct:    t conj(d)
+// vector chunks, then one channel at a time, every lane the scalar loop's arithmetic.
+template <class R, EdgeDot kDot, class W>
+CVGNN_KERNEL_INLINE inline void channel_dots(W* __restrict z, const R* __restrict x,
+                                             const R* __restrict y, R tr, R ti, int64_t n) {
+  int64_t c = 0;
+  const auto chunks = [&]<class V>(V) CVGNN_KERNEL_INLINE {
+    constexpr int L = detail::kLanesOf<V>;
+    const V sign = detail::imaginary_sign<V>(), nsign = -sign;
+    const V trv = tr - V{}, tiv = ti - V{};
+    for (; c + L / 2 <= n; c += L / 2) {
+      const V xv = detail::load<V>(x + 2 * c), yv = detail::load<V>(y + 2 * c);
+      const V yr = detail::permute_by(yv, EvenLanes{}), yi = detail::permute_by(yv, OddLanes{});
+      const V d = yr * xv + (yi * nsign) * detail::swap_pairs(xv);  // x conj(y)
+      if constexpr (kDot == EdgeDot::kWeightGradient) {
+        const V v = trv * d + (tiv * sign) * detail::swap_pairs(d);
+        if constexpr (core::is_complex_v<W>) {
+          detail::store(reinterpret_cast<R*>(z + c), v);
+        } else if constexpr (L == 2) {
+          z[c] = v[0];
+        } else {
+          using Half = typename HeadVector<R, L / 2>::type;
+          detail::store(z + c, real_parts<Half>(v, std::make_index_sequence<L / 2>{}));
+        }
+      } else {
+        const V v = (trv * nsign) * d + tiv * detail::swap_pairs(d);
+        detail::store(reinterpret_cast<R*>(z + c), v);
+      }
+    }
+  };
+  // Wide vectors, then 32 and 16 bytes where narrower (a run is often a few channels).
+  using Wide = typename detail::VectorTypes<R>::Wide;
+  chunks(Wide{});
+  if constexpr (sizeof(Wide) > 32) chunks(detail::Vector<R, 32>{});
+  if constexpr (sizeof(Wide) > 16) chunks(detail::Vector<R, 16>{});
+  for (; c < n; ++c) {
+    const R xr = x[2 * c], xi = x[2 * c + 1], yr = y[2 * c], yi = y[2 * c + 1];
+    const R dr = xr * yr + xi * yi, di = xi * yr + (-xr) * yi;  // x conj(y)
+    if constexpr (kDot == EdgeDot::kWeightGradient) {
+      const R vr = tr * dr + (-ti) * di;
+      if constexpr (core::is_complex_v<W>)
+        z[c] = W(vr, tr * di + ti * dr);
+      else
+        z[c] = vr;
+    } else {  // t conj(d)
+      z[c] = W(tr * dr + ti * di, ti * dr + (-tr) * di);
+    }
+  }
+}
+
+template <class R, bool kConjFactor, bool kConjWeight, class W, class SlotScale, class RowScale>
+void per_channel_rows(const ConditionedPlan& plan, int64_t rows, SlotArrays slots, const W* weight,
+                      SlotScale slot_scale, RowScale row_scale, const std::complex<R>* in,
+                      std::complex<R>* out, int64_t channels) {
+  const std::vector<FactorRun> runs = factor_runs(plan);
+  const int64_t stride = 2 * channels;
+  const R* in_r = reals(in);
+  R* out_r = reals(out);
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    std::vector<std::complex<R>> factors;  // one run's factor per slot of the row
+    for (int64_t r = first; r < last; ++r) {
+      const int64_t begin = slots.ptr[r], end = slots.ptr[r + 1];
+      factors.resize(static_cast<size_t>(end - begin));
+      const R s = R(row_scale(r));
+      for (const FactorRun& run : runs) {
+        for (int64_t k = begin; k < end; ++k)
+          factors[size_t(k - begin)] =
+              run_factor<R, kConjFactor>(run.factor, slots.edge[k], slot_scale(k));
+        run_of_row<R, kConjWeight>(out_r + r * stride, in_r, stride, weight, channels, slots.other,
+                                   slots.edge, begin, end, factors.data(), run.begin, run.channels,
+                                   s);
+      }
+    }
+  });
+}
+
+// edge_dots with one head per channel: per slot and channel, from d = a_i[c] conj(b_j[c]),
+//   kWeightGradient: out[e, c] = s_i conj(t_e) d (its real part for a real W)
+//   kPairProduct:    out[e, c] = t_e conj(d)
+// in R.
+template <class R, EdgeDot kDot, class W, class RowScale>
+void per_channel_dots(const ConditionedPlan& plan, int64_t rows, SlotArrays slots,
+                      RowScale row_scale, const std::complex<R>* a, const std::complex<R>* b,
+                      W* out, int64_t channels) {
+  const std::vector<FactorRun> runs = factor_runs(plan);
+  const int64_t stride = 2 * channels;
+  const R* a_r = reals(a);
+  const R* b_r = reals(b);
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    for (int64_t r = first; r < last; ++r) {
+      const R* ar = a_r + r * stride;
+      const double s = row_scale(r);
+      for (int64_t k = slots.ptr[r]; k < slots.ptr[r + 1]; ++k) {
+        const int64_t e = slots.edge[k];
+        const R* br = b_r + slots.other[k] * stride;
+        W* o = out + e * channels;
+        for (const FactorRun& run : runs) {
+          // kWeightGradient: conj(t) s; kPairProduct: t.
+          const std::complex<R> t =
+              run_factor<R, kDot == EdgeDot::kWeightGradient>(run.factor, e, s);
+          channel_dots<R, kDot>(o + run.begin, ar + 2 * run.begin, br + 2 * run.begin, t.real(),
+                                t.imag(), run.channels);
+        }
+      }
+    }
+  });
+}
+
 // out_row(r)[seg] = row_scale(r) sum_{slots k of r} coefficient_seg(k) in_row(other[k])[seg]
 // for every segment, on complex rows of `channels`: the conditioned aggregation (in-CSR) and its
 // input gradient (out-CSR, both factors conjugated), and the pair products' input gradients.
@@ -134,6 +378,9 @@ template <class R, bool kConjFactor, bool kConjWeight, class W, class SlotScale,
 void conditioned_rows(const ConditionedPlan& plan, int64_t rows, SlotArrays slots, const W* weight,
                       SlotScale slot_scale, RowScale row_scale, const std::complex<R>* in,
                       std::complex<R>* out, int64_t channels) {
+  if (weight && per_channel_plan(plan, channels))
+    return per_channel_rows<R, kConjFactor, kConjWeight>(plan, rows, slots, weight, slot_scale,
+                                                         row_scale, in, out, channels);
   const int64_t stride = 2 * channels, heads = plan.heads;
   const R* in_r = reals(in);
   R* out_r = reals(out);
@@ -184,17 +431,14 @@ inline std::complex<R> conj_dot(const R* __restrict a, const R* __restrict b, in
   return {p, q};
 }
 
-// What edge_dots computes per slot and head from the segments' dots D_seg = sum a_i conj(b_j):
-//   kWeightGradient:  out[e, h] = s_i sum_seg conj(t_e) D_seg    (Re of it for a real W)
-//   kPairProduct:     out[e, h] = sum_seg t_e conj(D_seg) = sum_c conj(a_i[c]) t_e b_j[c]
-enum class EdgeDot { kWeightGradient, kPairProduct };
-
 // For every slot k of the rows of a CSR (edge e = edge[k], i = the row, j = other[k]) one row of
 // `heads` values, written once, in edge order: the weight gradient of the conditioned
 // aggregation (a = g, b = x) and the pair products (a = q, b = p), on the in-CSR.
 template <class R, EdgeDot kDot, class W, class RowScale>
 void edge_dots(const ConditionedPlan& plan, int64_t rows, SlotArrays slots, RowScale row_scale,
                const std::complex<R>* a, const std::complex<R>* b, W* out, int64_t channels) {
+  if (per_channel_plan(plan, channels))
+    return per_channel_dots<R, kDot>(plan, rows, slots, row_scale, a, b, out, channels);
   const int64_t stride = 2 * channels, heads = plan.heads;
   const R* a_r = reals(a);
   const R* b_r = reals(b);

@@ -5,7 +5,8 @@
 // (scattered), sum and mean scales, for float and double, at row widths past four wide vectors,
 // on CSRs with isolated nodes, a node of degree 97 and no nodes at all. The row passes are
 // compared bit for bit, the edge dots within a relative tolerance (their lane sums follow the
-// vector width).
+// vector width), except with one head per channel, where the kernels take their per-channel
+// passes and owe those references their bits too.
 #include <algorithm>
 #include <cmath>
 #include <complex>
@@ -100,28 +101,37 @@ void check_plan(const graph::Graph& g, const kern::ConditionedPlan& plan, int64_
   const auto creals_of = [](const std::vector<C>& v) {
     return reinterpret_cast<const R*>(v.data());
   };
+  // With one head per channel (and weights) the kernels run their per-channel passes.
+  const bool per_channel = kern::per_channel_plan(plan, channels);
+  const auto reference_rows = [&](const kern::SlotArrays& s, bool conj_factor, bool conj_weight,
+                                  const double* slot_scale, const double* row_scale) {
+    if (per_channel && wp)
+      ref::per_channel_rows<R>(plan.segments, n, s.ptr, s.other, s.edge, wp, conj_factor,
+                               conj_weight, slot_scale, row_scale, creals_of(x), reals_of(want),
+                               channels);
+    else
+      ref::conditioned_rows<R>(plan.segments, heads, n, s.ptr, s.other, s.edge, wp, conj_factor,
+                               conj_weight, slot_scale, row_scale, creals_of(x), reals_of(want),
+                               channels);
+  };
   // Forward (in-CSR, mean's row scale) and input gradient (out-CSR, conjugated, slot scale).
   kern::conditioned_rows<R, false, false>(plan, n, in, wp, kern::UnitScale{}, in_row_scale,
                                           x.data(), got.data(), channels);
-  ref::conditioned_rows<R>(plan.segments, heads, n, in.ptr, in.other, in.edge, wp, false, false,
-                           nullptr, inv, creals_of(x), reals_of(want), channels);
+  reference_rows(in, false, false, nullptr, inv);
   REQUIRE(differing_bits(as_reals(got), as_reals(want)) == 0);
   kern::conditioned_rows<R, true, true>(plan, n, out, wp, out_slot_scale, kern::UnitScale{},
                                         x.data(), got.data(), channels);
-  ref::conditioned_rows<R>(plan.segments, heads, n, out.ptr, out.other, out.edge, wp, true, true,
-                           os, nullptr, creals_of(x), reals_of(want), channels);
+  reference_rows(out, true, true, os, nullptr);
   REQUIRE(differing_bits(as_reals(got), as_reals(want)) == 0);
   if constexpr (core::is_complex_v<W>) {
     // The pair products' input gradients: one factor conjugated, not the other.
     kern::conditioned_rows<R, false, true>(plan, n, in, wp, kern::UnitScale{}, kern::UnitScale{},
                                            x.data(), got.data(), channels);
-    ref::conditioned_rows<R>(plan.segments, heads, n, in.ptr, in.other, in.edge, wp, false, true,
-                             nullptr, nullptr, creals_of(x), reals_of(want), channels);
+    reference_rows(in, false, true, nullptr, nullptr);
     REQUIRE(differing_bits(as_reals(got), as_reals(want)) == 0);
     kern::conditioned_rows<R, true, false>(plan, n, out, wp, kern::UnitScale{}, kern::UnitScale{},
                                            x.data(), got.data(), channels);
-    ref::conditioned_rows<R>(plan.segments, heads, n, out.ptr, out.other, out.edge, wp, true, false,
-                             nullptr, nullptr, creals_of(x), reals_of(want), channels);
+    reference_rows(out, true, false, nullptr, nullptr);
     REQUIRE(differing_bits(as_reals(got), as_reals(want)) == 0);
   }
   // The edge dots: the weight gradient (mean's row scale) in W, the pair products in complex.
@@ -129,18 +139,33 @@ void check_plan(const graph::Graph& g, const kern::ConditionedPlan& plan, int64_
   std::vector<W> gw(static_cast<size_t>(e * heads)), want_gw = gw;
   kern::edge_dots<R, kern::EdgeDot::kWeightGradient>(plan, n, in, in_row_scale, y.data(), x.data(),
                                                      gw.data(), channels);
-  ref::edge_dots<R>(plan.segments, heads, n, in.ptr, in.other, in.edge, false, inv, y.data(),
-                    x.data(), want_gw.data(), channels);
-  if constexpr (core::is_complex_v<W>)
-    CHECK(beyond_rounding(as_reals(gw), as_reals(want_gw), scale) == 0);
-  else
-    CHECK(beyond_rounding(gw, want_gw, scale) == 0);
+  if (per_channel) {
+    ref::per_channel_dots<R>(plan.segments, n, in.ptr, in.other, in.edge, false, inv, creals_of(y),
+                             creals_of(x), want_gw.data(), channels);
+    if constexpr (core::is_complex_v<W>)
+      REQUIRE(differing_bits(as_reals(gw), as_reals(want_gw)) == 0);
+    else
+      REQUIRE(differing_bits(gw, want_gw) == 0);
+  } else {
+    ref::edge_dots<R>(plan.segments, heads, n, in.ptr, in.other, in.edge, false, inv, y.data(),
+                      x.data(), want_gw.data(), channels);
+    if constexpr (core::is_complex_v<W>)
+      CHECK(beyond_rounding(as_reals(gw), as_reals(want_gw), scale) == 0);
+    else
+      CHECK(beyond_rounding(gw, want_gw, scale) == 0);
+  }
   std::vector<C> z(static_cast<size_t>(e * heads)), want_z = z;
   kern::edge_dots<R, kern::EdgeDot::kPairProduct>(plan, n, in, kern::UnitScale{}, y.data(),
                                                   x.data(), z.data(), channels);
-  ref::edge_dots<R>(plan.segments, heads, n, in.ptr, in.other, in.edge, true, nullptr, y.data(),
-                    x.data(), want_z.data(), channels);
-  CHECK(beyond_rounding(as_reals(z), as_reals(want_z), scale) == 0);
+  if (per_channel) {
+    ref::per_channel_dots<R>(plan.segments, n, in.ptr, in.other, in.edge, true, nullptr,
+                             creals_of(y), creals_of(x), want_z.data(), channels);
+    REQUIRE(differing_bits(as_reals(z), as_reals(want_z)) == 0);
+  } else {
+    ref::edge_dots<R>(plan.segments, heads, n, in.ptr, in.other, in.edge, true, nullptr, y.data(),
+                      x.data(), want_z.data(), channels);
+    CHECK(beyond_rounding(as_reals(z), as_reals(want_z), scale) == 0);
+  }
 }
 
 template <class R>
