@@ -1,7 +1,8 @@
 // Bindings of the equivariant toolkit (docs/extending.md): the shipped layers on channels typed
 // by rotation order (EquivariantLinear, ComplexGCNConv, ComplexGATConv, NormGate, OrderProduct,
-// Activation), Sequential (a GraphModel chained from layers chosen in Python, registered as the
-// architecture "sequential" so that its model files load back), and assert_equivariant.
+// Activation, and the edge-conditioned SO2TensorProductConv, SO2Conv, InvariantGatedConv and
+// PairAttentionConv), Sequential (a GraphModel chained from layers chosen in Python, registered as
+// the architecture "sequential" so that its model files load back), and assert_equivariant.
 //
 // Sequential model files: the spec's options hold one entry per stage, "stage.K", a description
 // such as "gat_conv in=3x1 head=4x1 heads=2 concat=1 negative_slope=0.2 self_loops=0 bias=0";
@@ -14,16 +15,20 @@
 #include <sstream>
 
 #include <cvgnn/core/error.h>
+#include <cvgnn/nn/framework/equivariance.h>
+#include <cvgnn/nn/io/model_registry.h>
 #include <cvgnn/nn/layers/activations.h>
 #include <cvgnn/nn/layers/complex_gat_conv.h>
 #include <cvgnn/nn/layers/complex_gcn_conv.h>
 #include <cvgnn/nn/layers/complex_sage_conv.h>
-#include <cvgnn/nn/framework/equivariance.h>
 #include <cvgnn/nn/layers/equivariant_linear.h>
-#include <cvgnn/nn/io/model_registry.h>
+#include <cvgnn/nn/layers/invariant_gated_conv.h>
 #include <cvgnn/nn/layers/norm_gate.h>
 #include <cvgnn/nn/layers/order_product.h>
+#include <cvgnn/nn/layers/pair_attention_conv.h>
 #include <cvgnn/nn/layers/phase_amplitude_tanh.h>
+#include <cvgnn/nn/layers/so2_conv.h>
+#include <cvgnn/nn/layers/so2_tensor_product_conv.h>
 
 #include "nn_bindings.h"
 
@@ -75,6 +80,39 @@ std::string describe_stage(const nn::GraphLayer<R, std::complex<R>>& layer, std:
   }
   if (auto* l = dynamic_cast<const nn::NormGate<R>*>(&layer))
     return "norm_gate orders=" + l->orders().to_string();
+  const auto widths = [](const std::vector<int64_t>& w) {
+    std::string s;
+    for (std::size_t k = 0; k < w.size(); ++k) {
+      if (k) s += ',';
+      s += std::to_string(w[k]);
+    }
+    return s.empty() ? std::string("-") : s;
+  };
+  const auto aggregation = [](nn::Aggregation a) { return std::string(nn::aggregation_name(a)); };
+  if (auto* l = dynamic_cast<const nn::SO2TensorProductConv<R>*>(&layer)) {
+    const nn::TensorProductOptions& o = l->options();
+    return "so2_tensor_product_conv in=" + l->in_orders().to_string() +
+           " out=" + l->out_orders().to_string() + " max_power=" + std::to_string(o.max_power) +
+           " column=" + std::to_string(o.attribute_column) + " radial=" + o.radial.to_string() +
+           " hidden=" + widths(o.radial_hidden) + " aggregation=" + aggregation(o.aggregation);
+  }
+  if (auto* l = dynamic_cast<const nn::SO2Conv<R>*>(&layer)) {
+    const nn::SO2ConvOptions& o = l->options();
+    return "so2_conv in=" + l->in_orders().to_string() + " out=" + l->out_orders().to_string() +
+           " max_order_change=" + std::to_string(o.max_order_change) +
+           " column=" + std::to_string(o.attribute_column) + " radial=" + o.radial.to_string() +
+           " hidden=" + widths(o.radial_hidden) + " aggregation=" + aggregation(o.aggregation);
+  }
+  if (auto* l = dynamic_cast<const nn::InvariantGatedConv<R>*>(&layer)) {
+    const nn::GatedConvOptions& o = l->options();
+    return "invariant_gated_conv in=" + l->in_orders().to_string() +
+           " out=" + l->out_orders().to_string() + " hidden=" + widths(o.hidden) +
+           " lengths=" + flag(o.use_lengths) + " column=" + std::to_string(o.attribute_column) +
+           " radial=" + o.radial.to_string() + " aggregation=" + aggregation(o.aggregation);
+  }
+  if (auto* l = dynamic_cast<const nn::PairAttentionConv<R>*>(&layer))
+    return "pair_attention_conv in=" + l->in_orders().to_string() +
+           " head=" + l->head_orders().to_string() + " heads=" + std::to_string(l->heads());
   if (auto* l = dynamic_cast<const nn::ComplexSAGEConv<R>*>(&layer))
     return "sage_conv in=" + std::to_string(l->in_channels()) +
            " out=" + std::to_string(l->out_channels());
@@ -82,8 +120,9 @@ std::string describe_stage(const nn::GraphLayer<R, std::complex<R>>& layer, std:
     return "phase_amplitude_tanh channels=" + std::to_string(l->in_channels());
   throw core::Error("Sequential: stage " + std::to_string(index) +
                     " is a layer model files cannot rebuild (use EquivariantLinear, "
-                    "ComplexGCNConv, ComplexGATConv, NormGate, ComplexSAGEConv or "
-                    "PhaseAmplitudeTanh)");
+                    "ComplexGCNConv, ComplexGATConv, NormGate, ComplexSAGEConv, "
+                    "PhaseAmplitudeTanh, SO2TensorProductConv, SO2Conv, InvariantGatedConv or "
+                    "PairAttentionConv)");
 }
 
 struct StageText {
@@ -114,6 +153,44 @@ struct StageText {
     return v;
   }
   bool flag(const std::string& key) const { return integer(key, 0, 1) == 1; }
+  // "16,16" (or "-" for none): hidden widths of 1 to kMaxWidth each.
+  std::vector<int64_t> widths(const std::string& key) const {
+    const std::string& s = get(key);
+    std::vector<int64_t> out;
+    if (s == "-") return out;
+    std::size_t at = 0;
+    while (at <= s.size()) {
+      const std::size_t comma = std::min(s.find(',', at), s.size());
+      const std::string part = s.substr(at, comma - at);
+      std::size_t used = 0;
+      int64_t v = 0;
+      try {
+        v = std::stoll(part, &used);
+      } catch (const std::exception&) {
+        used = 0;
+      }
+      if (part.empty() || used != part.size() || v < 1 || v > (int64_t(1) << 16) ||
+          out.size() >= 64)
+        throw core::Error(where + ": " + key + "=" + s +
+                          " is not a list of widths such as 16,16 (each 1 to 65536) or -");
+      out.push_back(v);
+      at = comma + 1;
+    }
+    return out;
+  }
+  nn::RadialBasis radial(const std::string& key) const {
+    try {
+      return nn::RadialBasis::parse(get(key));
+    } catch (const core::Error& e) {
+      throw core::Error(where + ": " + e.what());
+    }
+  }
+  nn::Aggregation aggregation(const std::string& key) const {
+    const std::string& s = get(key);
+    if (s == "mean") return nn::Aggregation::kMean;
+    if (s == "sum") return nn::Aggregation::kSum;
+    throw core::Error(where + ": " + key + "=" + s + " is not mean or sum");
+  }
   double number(const std::string& key) const {
     const std::string& s = get(key);
     std::size_t used = 0;
@@ -159,6 +236,34 @@ double stage_scalars_bound(const StageText& t) {
     return 2 * dim("in") * hc + 4 * hc;
   }
   if (t.kind == "norm_gate") return 2 * dim("orders");
+  // An MLP of these widths: its weights and biases.
+  const auto mlp = [](std::vector<double> w) {
+    double n = 0;
+    for (std::size_t k = 0; k + 1 < w.size(); ++k) n += w[k] * w[k + 1] + w[k + 1];
+    return n;
+  };
+  const auto with = [&](double first, const std::vector<int64_t>& hidden, double last) {
+    std::vector<double> w{first};
+    for (int64_t h : hidden) w.push_back(double(h));
+    w.push_back(last);
+    return w;
+  };
+  if (t.kind == "so2_tensor_product_conv") {
+    const double paths = double(2 * t.integer("max_power", 0, 64) + 1) * dim("in");
+    return mlp(with(double(t.radial("radial").count), t.widths("hidden"), paths)) +
+           2 * paths * dim("out");
+  }
+  if (t.kind == "so2_conv") {
+    const double paths = double(t.orders("in").distinct_orders().size()) * dim("out");
+    t.integer("max_order_change", 0, std::numeric_limits<int>::max());
+    return 2 * dim("in") * paths +
+           mlp(with(double(t.radial("radial").count), t.widths("hidden"), paths));
+  }
+  if (t.kind == "invariant_gated_conv")
+    return 2 * dim("in") * dim("out") + mlp(with(3 * dim("in") + double(t.radial("radial").count),
+                                                 t.widths("hidden"), dim("out")));
+  if (t.kind == "pair_attention_conv")
+    return 6 * dim("in") * double(t.integer("heads", 1, kMaxHeads)) * dim("head");
   if (t.kind == "sage_conv")
     return 4 * double(t.integer("in", 1, kMaxChannels)) * double(t.integer("out", 1, kMaxChannels));
   if (t.kind == "phase_amplitude_tanh") return 2 * double(t.integer("channels", 1, kMaxChannels));
@@ -184,6 +289,36 @@ std::shared_ptr<nn::GraphLayer<R, std::complex<R>>> build_stage(const StageText&
     return std::make_shared<nn::ComplexGATConv<R>>(t.orders("in"), t.orders("head"), gen, o);
   }
   if (t.kind == "norm_gate") return std::make_shared<nn::NormGate<R>>(t.orders("orders"));
+  if (t.kind == "so2_tensor_product_conv") {
+    nn::TensorProductOptions o;
+    o.max_power = int(t.integer("max_power", 0, 64));
+    o.attribute_column = t.integer("column", 0, kMaxChannels);
+    o.radial = t.radial("radial");
+    o.radial_hidden = t.widths("hidden");
+    o.aggregation = t.aggregation("aggregation");
+    return std::make_shared<nn::SO2TensorProductConv<R>>(t.orders("in"), t.orders("out"), gen, o);
+  }
+  if (t.kind == "so2_conv") {
+    nn::SO2ConvOptions o;
+    o.max_order_change = int(t.integer("max_order_change", 0, std::numeric_limits<int>::max()));
+    o.attribute_column = t.integer("column", 0, kMaxChannels);
+    o.radial = t.radial("radial");
+    o.radial_hidden = t.widths("hidden");
+    o.aggregation = t.aggregation("aggregation");
+    return std::make_shared<nn::SO2Conv<R>>(t.orders("in"), t.orders("out"), gen, o);
+  }
+  if (t.kind == "invariant_gated_conv") {
+    nn::GatedConvOptions o;
+    o.hidden = t.widths("hidden");
+    o.use_lengths = t.flag("lengths");
+    o.attribute_column = t.integer("column", 0, kMaxChannels);
+    o.radial = t.radial("radial");
+    o.aggregation = t.aggregation("aggregation");
+    return std::make_shared<nn::InvariantGatedConv<R>>(t.orders("in"), t.orders("out"), gen, o);
+  }
+  if (t.kind == "pair_attention_conv")
+    return std::make_shared<nn::PairAttentionConv<R>>(t.orders("in"), t.orders("head"),
+                                                      t.integer("heads", 1, kMaxHeads), gen);
   if (t.kind == "sage_conv")
     return std::make_shared<nn::ComplexSAGEConv<R>>(t.integer("in", 1, kMaxChannels),
                                                     t.integer("out", 1, kMaxChannels), gen);
@@ -426,6 +561,120 @@ and returns a (x) b; without `right` it returns x (x) x. kind: "outer" or "eleme
              return std::make_shared<Act>(activation_kind(kind), channels, R(slope));
            }),
            py::arg("kind"), py::arg("channels"), py::arg("slope") = 0.01);
+
+  const auto aggregation_of = [](const std::string& s) {
+    if (s == "mean") return nn::Aggregation::kMean;
+    if (s == "sum") return nn::Aggregation::kSum;
+    throw py::value_error("aggregation must be \"mean\" or \"sum\", got \"" + s + "\"");
+  };
+  using TP = nn::SO2TensorProductConv<R>;
+  py::class_<TP, CL, Holder<TP>>(m, ("SO2TensorProductConv" + suffix).c_str(), R"doc(
+The planar tensor-product convolution (NequIP / e3nn's FullyConnectedTensorProduct in SO(2)):
+each input block of order k times Y_a(u_ij), the powers |a| <= max_power of the edge's unit
+direction (edge attribute column `attribute_column` holds r_ij, order 1), weighted per channel
+by a radial MLP of |r_ij|, averaged (or summed) over incoming edges, then an EquivariantLinear.
+SO2TensorProductConv(in_orders, out_orders, seed=0, max_power=2, attribute_column=0,
+radial="bessel:8:1", radial_hidden=[16], aggregation="mean").)doc")
+      .def(py::init([aggregation_of](const RotationOrders& in, const RotationOrders& out,
+                                     py::handle seed, int max_power, int64_t column,
+                                     const std::string& radial, std::vector<int64_t> hidden,
+                                     const std::string& aggregation) {
+             nn::TensorProductOptions o;
+             o.max_power = max_power;
+             o.attribute_column = column;
+             o.radial = nn::RadialBasis::parse(radial);
+             o.radial_hidden = std::move(hidden);
+             o.aggregation = aggregation_of(aggregation);
+             return with_generator(
+                 seed, [&](core::Generator& gen) { return std::make_shared<TP>(in, out, gen, o); });
+           }),
+           py::arg("in_orders"), py::arg("out_orders"), py::arg("seed") = 0,
+           py::arg("max_power") = 2, py::arg("attribute_column") = 0,
+           py::arg("radial") = "bessel:8:1", py::arg("radial_hidden") = std::vector<int64_t>{16},
+           py::arg("aggregation") = "mean")
+      .def_property_readonly("in_orders", [](const TP& l) { return l.in_orders(); })
+      .def_property_readonly("out_orders", [](const TP& l) { return l.out_orders(); })
+      .def_property_readonly("path_orders", &TP::path_orders)
+      .def_property_readonly("linear",
+                             [](py::object self) { return member<TP, Linear>(self, &TP::linear); });
+
+  using SO2 = nn::SO2Conv<R>;
+  py::class_<SO2, CL, Holder<SO2>>(m, ("SO2Conv" + suffix).c_str(), R"doc(
+The eSCN-style SO(2) convolution in the plane: messages rotated into the edge's frame, mixed
+from each input order k to each output order k' (|k' - k| <= max_order_change) by complex linear
+maps scaled by a radial MLP of |r_ij|, rotated back, and averaged (or summed).
+SO2Conv(in_orders, out_orders, seed=0, max_order_change=None, attribute_column=0,
+radial="bessel:8:1", radial_hidden=[16], aggregation="mean").)doc")
+      .def(py::init([aggregation_of](const RotationOrders& in, const RotationOrders& out,
+                                     py::handle seed, py::object max_change, int64_t column,
+                                     const std::string& radial, std::vector<int64_t> hidden,
+                                     const std::string& aggregation) {
+             nn::SO2ConvOptions o;
+             if (!max_change.is_none()) o.max_order_change = max_change.cast<int>();
+             o.attribute_column = column;
+             o.radial = nn::RadialBasis::parse(radial);
+             o.radial_hidden = std::move(hidden);
+             o.aggregation = aggregation_of(aggregation);
+             return with_generator(seed, [&](core::Generator& gen) {
+               return std::make_shared<SO2>(in, out, gen, o);
+             });
+           }),
+           py::arg("in_orders"), py::arg("out_orders"), py::arg("seed") = 0,
+           py::arg("max_order_change") = py::none(), py::arg("attribute_column") = 0,
+           py::arg("radial") = "bessel:8:1", py::arg("radial_hidden") = std::vector<int64_t>{16},
+           py::arg("aggregation") = "mean")
+      .def_property_readonly("in_orders", [](const SO2& l) { return l.in_orders(); })
+      .def_property_readonly("out_orders", [](const SO2& l) { return l.out_orders(); })
+      .def_property_readonly(
+          "linear", [](py::object self) { return member<SO2, Linear>(self, &SO2::linear); });
+
+  using Gated = nn::InvariantGatedConv<R>;
+  py::class_<Gated, CL, Holder<Gated>>(m, ("InvariantGatedConv" + suffix).c_str(), R"doc(
+Messages rot_ij^k (x W)_j gated per channel by an MLP of the edge's invariants |x_i|, |x_j|,
+Re(conj(x_i) rot_ij^k x_j) (and, with use_lengths, a radial basis of |r_ij|), the nonlinearity
+before the aggregation (EGNN / PaiNN). InvariantGatedConv(in_orders, out_orders, seed=0,
+hidden=[32], use_lengths=False, attribute_column=0, radial="bessel:8:1", aggregation="mean").)doc")
+      .def(py::init([aggregation_of](const RotationOrders& in, const RotationOrders& out,
+                                     py::handle seed, std::vector<int64_t> hidden, bool use_lengths,
+                                     int64_t column, const std::string& radial,
+                                     const std::string& aggregation) {
+             nn::GatedConvOptions o;
+             o.hidden = std::move(hidden);
+             o.use_lengths = use_lengths;
+             o.attribute_column = column;
+             o.radial = nn::RadialBasis::parse(radial);
+             o.aggregation = aggregation_of(aggregation);
+             return with_generator(seed, [&](core::Generator& gen) {
+               return std::make_shared<Gated>(in, out, gen, o);
+             });
+           }),
+           py::arg("in_orders"), py::arg("out_orders"), py::arg("seed") = 0,
+           py::arg("hidden") = std::vector<int64_t>{32}, py::arg("use_lengths") = false,
+           py::arg("attribute_column") = 0, py::arg("radial") = "bessel:8:1",
+           py::arg("aggregation") = "mean")
+      .def_property_readonly("in_orders", [](const Gated& l) { return l.in_orders(); })
+      .def_property_readonly("out_orders", [](const Gated& l) { return l.out_orders(); })
+      .def_property_readonly(
+          "linear", [](py::object self) { return member<Gated, Linear>(self, &Gated::linear); });
+
+  using Pair = nn::PairAttentionConv<R>;
+  py::class_<Pair, CL, Holder<Pair>>(m, ("PairAttentionConv" + suffix).c_str(), R"doc(
+Multi-head attention on the invariant pair scores Re(conj(q_i) rot_ij^k k_j) / sqrt(D) of the
+two ends of an edge (SE(3)-Transformer / Equiformer style): y_i = sum_j softmax(s) rot_ij^k v_j.
+PairAttentionConv(in_orders, head_orders, heads=1, seed=0); returns `heads` copies of
+head_orders.)doc")
+      .def(py::init([](const RotationOrders& in, const RotationOrders& head, int64_t heads,
+                       py::handle seed) {
+             return with_generator(seed, [&](core::Generator& gen) {
+               return std::make_shared<Pair>(in, head, heads, gen);
+             });
+           }),
+           py::arg("in_orders"), py::arg("head_orders"), py::arg("heads") = 1, py::arg("seed") = 0)
+      .def_property_readonly("in_orders", [](const Pair& l) { return l.in_orders(); })
+      .def_property_readonly("out_orders", [](const Pair& l) { return l.out_orders(); })
+      .def_property_readonly("heads", &Pair::heads)
+      .def_property_readonly(
+          "linear", [](py::object self) { return member<Pair, Linear>(self, &Pair::linear); });
 
   using Seq = SequentialModel<R>;
   py::class_<Seq, nn::GraphModel<R>, Holder<Seq>>(m, ("Sequential" + suffix).c_str(), R"doc(

@@ -184,6 +184,69 @@ def test_every_shipped_layer_passes_assert_equivariant(rng):
         assert r.frame_error <= 1e-10
 
 
+def conditioned_layers(suffix="64", seed=0):
+    """The edge-conditioned layers, chained: 3 order-1 channels in, 1 out."""
+    ns = {name: getattr(cvgnn, name + suffix) for name in
+          ["SO2TensorProductConv", "SO2Conv", "InvariantGatedConv", "PairAttentionConv", "NormGate"]}
+    return [
+        ns["SO2TensorProductConv"]("3x1", "2x0+2x1+1x2", seed=seed, max_power=1,
+                                   radial="bessel:6:2", radial_hidden=[8]),
+        ns["PairAttentionConv"]("2x0+2x1+1x2", "1x0+1x1", heads=2, seed=seed + 1),
+        ns["NormGate"]("1x0+1x1+1x0+1x1"),
+        ns["InvariantGatedConv"]("1x0+1x1+1x0+1x1", "2x1+1x0", seed=seed + 2, hidden=[8],
+                                 use_lengths=True, radial="gaussian:4:2", aggregation="sum"),
+        ns["SO2Conv"]("2x1+1x0", "1x1", seed=seed + 3, max_order_change=1, radial="bessel:6:2",
+                      radial_hidden=[8]),
+    ]
+
+
+def with_relative_positions(g, rng):
+    """The graph with edge attribute 0 a relative position r_ij (order 1, receiver's frame)."""
+    return g.with_edge_attributes(random_complex(rng, (g.num_edges, 1)), "1x1")
+
+
+def test_edge_conditioned_layers_pass_assert_equivariant(rng):
+    for g in graphs(20):
+        ga = with_relative_positions(g, rng)
+        for layer in conditioned_layers(seed=g.num_nodes):
+            x = random_complex(rng, (g.num_nodes, layer.in_orders.dim))
+            result = cvgnn.assert_equivariant(layer, x, ga, trials=3, seed=g.num_nodes)
+            assert result.max_error <= result.tolerance == 1e-10, type(layer).__name__
+
+
+def test_edge_conditioned_layers_need_the_relative_position(rng):
+    layer = cvgnn.SO2TensorProductConv64("2x1", "2x1")
+    g = cvgnn.random_graph(6, 3)
+    with pytest.raises(cvgnn.Error, match="relative position"):
+        layer(random_complex(rng, (6, 2)), g)
+    with pytest.raises(cvgnn.Error, match="no path reaches the output order 3"):
+        cvgnn.SO2TensorProductConv64("2x1", "1x3", max_power=1)
+    with pytest.raises(ValueError, match="mean.*sum"):
+        cvgnn.SO2Conv64("2x1", "2x1", aggregation="max")
+    with pytest.raises(cvgnn.Error, match="names no basis"):
+        cvgnn.InvariantGatedConv64("2x1", "2x1", radial="cosine:4:1")
+
+
+@pytest.mark.parametrize("suffix,precision,dtype", [("", "float32", np.complex64), ("64", "float64", np.complex128)])
+def test_edge_conditioned_sequential_files_round_trip_and_run_per_agent(suffix, precision, dtype,
+                                                                        rng, tmp_path):
+    layers = conditioned_layers(suffix, seed=3)
+    model = getattr(cvgnn, "Sequential" + suffix)(layers)
+    path = str(tmp_path / "conditioned.json")
+    model.save(path)
+    loaded, _ = cvgnn.load_model_file(path, precision)
+    assert loaded.spec == model.spec
+    stages = json.load(open(path))["spec"]["options"]
+    assert stages["stage.0"].startswith("so2_tensor_product_conv in=3x1 out=2x0+2x1+1x2 max_power=1")
+    assert stages["stage.4"].startswith("so2_conv in=2x1+1x0 out=1x1 max_order_change=1")
+    g = with_relative_positions(cvgnn.random_graph(15, 2), rng)
+    x = random_complex(rng, (15, 3), dtype)
+    np.testing.assert_array_equal(loaded(x, g), model(x, g))
+    np.testing.assert_allclose(cvgnn.run_agents(model, x, g), model(x, g),
+                               rtol=1e-4 if suffix == "" else 1e-12,
+                               atol=1e-5 if suffix == "" else 1e-12)
+
+
 def test_models_pass_and_the_baseline_fails_assert_equivariant(rng):
     for g in graphs(20):
         n = g.num_nodes
