@@ -46,4 +46,5 @@ function(build_and_run name source_dir)
 endfunction()
 
 build_and_run(consumer ${SOURCE_DIR}/tests/consumer consumer consumer_core)
-build_and_run(extending ${SOURCE_DIR}/docs/examples/extending attention_example gat_example)
+build_and_run(extending ${SOURCE_DIR}/docs/examples/extending attention_example gat_example
+              conditioned_example)

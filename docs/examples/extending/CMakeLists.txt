@@ -9,3 +9,6 @@ target_link_libraries(attention_example PRIVATE cvgnn::cvgnn cvgnn::fast_complex
 # The GAT of your own (outside_gat.h), against the shipped ComplexGATConv.
 add_executable(gat_example gat_example.cpp)
 target_link_libraries(gat_example PRIVATE cvgnn::cvgnn)
+# Edge-conditioned layers of your own (outside_conditioned.h): equivariance and gradients.
+add_executable(conditioned_example conditioned_example.cpp)
+target_link_libraries(conditioned_example PRIVATE cvgnn::cvgnn)
