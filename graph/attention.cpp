@@ -33,6 +33,23 @@ using detail::target_columns;
 
 }  // namespace
 
+namespace {
+
+// edge_softmax's scores [E, H]: slot k's score of head h, and (for a compile-time H) the row of
+// its H scores, which the softmax kernel reads as one vector.
+template <class R, int H>
+struct EdgeScores {
+  const R* sv;
+  const int64_t* in_edge;
+  int64_t heads;
+  R operator()(int64_t k, int64_t, int64_t h) const {
+    return sv[in_edge[k] * (H > 0 ? H : heads) + h];
+  }
+  const R* row(int64_t k) const requires(H > 0) { return sv + in_edge[k] * H; }
+};
+
+}  // namespace
+
 template <class R>
 Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
   const char* op = "edge_softmax";
@@ -50,10 +67,7 @@ Variable<R> edge_softmax(const Variable<R>& scores, const Graph& graph) {
   softmax_rows<R>(
       t,
       [&]<int H>() CVGNN_KERNEL_INLINE {
-        return [sv, in_edge, heads](int64_t k, int64_t, int64_t h) {
-          const int64_t hs = H > 0 ? H : heads;
-          return sv[in_edge[k] * hs + h];
-        };
+        return EdgeScores<R, H>{sv, in_edge, heads};
       },
       out.data(), heads);
   Node<R>* ps = scores.node();

@@ -77,7 +77,49 @@ Variable<T> edge_reduce(const Variable<T>& edge_values, const Graph& graph, cons
       edge_values);
 }
 
+// gather_source (kSource) and gather_target: out[e] = x[end(e)]; backward, per node, the sum of
+// the gradient rows of its outgoing (incoming) edges in edge order, through the CSR.
+template <class T, bool kSource>
+Variable<T> graph_gather(const Variable<T>& x, const Graph& graph, const char* op) {
+  using R = core::real_t<T>;
+  const Tensor<T>& xv = x.value();
+  check_rows(xv.shape(), graph.num_nodes(), op, "x");
+  const int64_t len = kLanes<T> * row_size(xv.shape());
+  auto out = Tensor<T>::uninitialized(xv.shape().with_dim(0, graph.num_edges()));
+  {
+    const int64_t* end = (kSource ? graph.src() : graph.dst()).data();
+    const R* in = reals(xv.data());
+    R* o = reals(out.data());
+    detail::for_row_blocks(graph.num_edges(), len, [&](int64_t first, int64_t last) {
+      for (int64_t e = first; e < last; ++e) std::copy_n(in + end[e] * len, len, o + e * len);
+    });
+  }
+  Node<T>* px = x.node();
+  return core::make_result<T>(
+      std::move(out),
+      [px, topo = graph.topology_ptr(), len](Node<T>& self) {
+        const Topology& t = *topo;
+        auto g = Tensor<T>::uninitialized(px->value.shape());
+        detail::csr_real_weighted<R>(
+            t.num_nodes, kSource ? t.out_ptr.data() : t.in_ptr.data(),
+            kSource ? t.out_edge.data() : t.in_edge.data(), [](int64_t) { return R(1); },
+            [](int64_t) { return R(1); }, reals(self.grad.data()), reals(g.data()), len);
+        core::send_grad(px, std::move(g));
+      },
+      x);
+}
+
 }  // namespace detail
+
+template <class T>
+Variable<T> gather_source(const Variable<T>& x, const Graph& graph) {
+  return detail::graph_gather<T, true>(x, graph, "gather_source");
+}
+
+template <class T>
+Variable<T> gather_target(const Variable<T>& x, const Graph& graph) {
+  return detail::graph_gather<T, false>(x, graph, "gather_target");
+}
 
 template <class T>
 Variable<T> gather(const Variable<T>& x, const core::Index& index) {
@@ -134,6 +176,8 @@ Variable<T> edge_mean(const Variable<T>& edge_values, const Graph& graph) {
 
 #define CVGNN_INSTANTIATE(T)                                                          \
   template Variable<T> gather(const Variable<T>&, const core::Index&);                \
+  template Variable<T> gather_source(const Variable<T>&, const Graph&);               \
+  template Variable<T> gather_target(const Variable<T>&, const Graph&);               \
   template Variable<T> scatter_sum(const Variable<T>&, const core::Index&, int64_t);  \
   template Variable<T> scatter_mean(const Variable<T>&, const core::Index&, int64_t); \
   template Variable<T> edge_sum(const Variable<T>&, const Graph&);                    \

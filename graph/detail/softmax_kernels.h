@@ -67,6 +67,36 @@ void softmax_node_range(const Topology& t, const Score& score, R* out, int64_t r
   R stack[kStack];
   R* top = H > 0 ? stack : heap.data();
   R* v = buffer.data();  // slot k of the graph at (k - first_slot) * heads
+  if constexpr (H > 0 && requires(int64_t k) { score.row(k); }) {
+    // Scores that are rows of H values in memory (edge_softmax's): each slot's H heads as one
+    // vector, lane by lane the arithmetic of the per-head loops below (the same bits).
+    using V = typename HeadVector<R, H>::type;
+    const V zero{}, vminus_inf = zero + minus_inf;
+    for (int64_t i = first; i < last; ++i) {
+      const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
+      V top = vminus_inf;
+      for (int64_t k = begin; k < end; ++k) {
+        const V x = detail::load<V>(score.row(k));
+        detail::store(v + (k - first_slot) * H, x);
+        top = top < x ? x : top;  // std::max(top, x)
+      }
+      top = top == vminus_inf ? zero : top;
+      for (int64_t k = begin; k < end; ++k) {
+        R* row = v + (k - first_slot) * H;
+        detail::store(row, detail::load<V>(row) - top);
+      }
+    }
+    for (int64_t j = 0, n = slots * H; j < n; ++j) v[j] = core::detail::real_exp(v[j]);
+    for (int64_t i = first; i < last; ++i) {
+      const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
+      V total = zero;
+      for (int64_t k = begin; k < end; ++k) total += detail::load<V>(v + (k - first_slot) * H);
+      const V inv = total > zero ? (zero + R(1)) / total : zero;
+      for (int64_t k = begin; k < end; ++k)
+        detail::store(out + t.in_edge[k] * H, detail::load<V>(v + (k - first_slot) * H) * inv);
+    }
+    return;
+  }
   for (int64_t i = first; i < last; ++i) {
     const int64_t begin = t.in_ptr[i], end = t.in_ptr[i + 1];
     for (int64_t h = 0; h < heads; ++h) top[h] = minus_inf;

@@ -54,7 +54,7 @@ void RotatedSource<T>::check(const graph::Graph& g, const graph::RotationOrders&
 template <class T>
 core::Variable<T> RotatedSource<T>::materialize(const graph::Graph& g,
                                                 const graph::RotationOrders& orders) const {
-  core::Variable<T> xj = graph::gather(node_values_, g.src());
+  core::Variable<T> xj = graph::gather_source(node_values_, g);
   if constexpr (core::is_complex_v<T>)
     if (!orders.is_invariant()) return graph::rotate_edges(xj, g, orders);
   return xj;
@@ -112,7 +112,7 @@ core::Variable<T> ConditionedSource<T>::materialize(const graph::Graph& g,
                                                     const graph::RotationOrders&) const {
   // rot^k x_j, times the constant [E, C] table Y_{p_c}(r_e), times u per head.
   core::Variable<T> m =
-      graph::rotate_edges(graph::gather(node_values_, g.src()), g, source_orders_);
+      graph::rotate_edges(graph::gather_source(node_values_, g), g, source_orders_);
   const graph::RotationOrders& powers = attribute_.powers;
   const int64_t e = g.num_edges(), c = source_orders_.dim();
   if (powers.dim() != 0 && !powers.is_invariant()) {
@@ -347,12 +347,12 @@ core::Variable<core::real_t<T>> Message<T>::edge_scores(const graph::Graph& g) c
   const R slope = R(negative_slope_);
   if (source_logits_.defined())
     return core::leaky_relu(
-        graph::gather(source_logits_, g.src()) + graph::gather(target_logits_, g.dst()), slope);
+        graph::gather_source(source_logits_, g) + graph::gather_target(target_logits_, g), slope);
   if (paired_logits_.defined()) {
     const int64_t h = paired_logits_.dim(1) / 2;
     return core::leaky_relu(
-        graph::gather(core::slice_columns(paired_logits_, 0, h), g.src()) +
-            graph::gather(core::slice_columns(paired_logits_, h, 2 * h), g.dst()),
+        graph::gather_source(core::slice_columns(paired_logits_, 0, h), g) +
+            graph::gather_target(core::slice_columns(paired_logits_, h, 2 * h), g),
         slope);
   }
   throw core::Error("Message: not scored (Message::scored or Message::scored_additive)");

@@ -26,7 +26,7 @@ core::Tensor<core::real_t<T>> per_edge(const graph::Graph& g, bool source) {
 template <class T>
 core::Variable<T> EdgeInputs<T>::gather_source_rotated(const core::Variable<T>& node_values,
                                                        const graph::RotationOrders& orders) const {
-  core::Variable<T> xj = graph::gather(node_values, graph_.src());
+  core::Variable<T> xj = graph::gather_source(node_values, graph_);
   if (orders.is_invariant()) return xj;
   if constexpr (core::is_complex_v<T>)
     return graph::rotate_edges(xj, graph_, orders);

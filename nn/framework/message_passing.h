@@ -75,11 +75,11 @@ class EdgeInputs {
   // its own frame (only order-0 channels of the sender may be combined freely).
   template <class U>
   core::Variable<U> gather_target(const core::Variable<U>& node_values) const {
-    return graph::gather(node_values, graph_.dst());
+    return graph::gather_target(node_values, graph_);
   }
   template <class U>
   core::Variable<U> gather_source(const core::Variable<U>& node_values) const {
-    return graph::gather(node_values, graph_.src());
+    return graph::gather_source(node_values, graph_);
   }
   // The graph's edge attributes [E, D] in the receiver's frame (complex T), or their real
   // parts (real T; the attributes must then be order 0). Throws if the graph has none.

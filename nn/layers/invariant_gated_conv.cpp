@@ -48,7 +48,7 @@ core::Variable<R> InvariantGatedConv<R>::edge_invariants(const core::Variable<C>
   const int64_t channels = this->in_channels();
   const core::Variable<R> modulus = core::abs(x);
   std::vector<core::Variable<R>> parts{
-      graph::gather(modulus, graph.dst()), graph::gather(modulus, graph.src()),
+      graph::gather_target(modulus, graph), graph::gather_source(modulus, graph),
       core::real(graph::pair_products(x, x, graph, this->in_orders(), channels))};
   if (options_.use_lengths) {
     check_relative_position(graph, options_.attribute_column, "InvariantGatedConv");

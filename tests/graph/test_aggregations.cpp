@@ -798,3 +798,33 @@ TEST_CASE("the docs/graph.md attention and GCN aggregations are equivariant and 
     expect_gradcheck(f, {x, s, w}, "docs example, trial " + std::to_string(trial));
   }
 }
+
+TEST_CASE("gather_source and gather_target are gather by the graph's ends, bit for bit",
+          "[aggregations][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 2301);
+  for (int trial = 0; trial < 30; ++trial) {
+    const Graph g = random_graph(int64_t(gen.below(50)), gen);
+    const int64_t n = g.num_nodes(), c = 1 + int64_t(gen.below(9));
+    INFO("trial " << trial << ": " << n << " nodes, " << g.num_edges() << " edges, " << c);
+    const auto check = [&]<class T>(T) {
+      const Tensor<T> xv = random_tensor<T>(Shape{n, c}, gen);
+      const Tensor<T> seed = random_tensor<T>(Shape{g.num_edges(), c}, gen);
+      for (bool source : {true, false}) {
+        Variable<T> a(xv, true), b(xv, true);
+        auto fast = source ? cvgnn::graph::gather_source(a, g) : cvgnn::graph::gather_target(a, g);
+        auto plain = cvgnn::graph::gather(b, source ? g.src() : g.dst());
+        CHECK(differing_elements(fast.value(), plain.value()) == 0);
+        fast.backward(seed);
+        plain.backward(seed);
+        const Tensor<T> ga = a.has_grad() ? a.grad() : Tensor<T>(a.shape());
+        const Tensor<T> gb = b.has_grad() ? b.grad() : Tensor<T>(b.shape());
+        CHECK(differing_elements(ga, gb) == 0);
+      }
+    };
+    check(float{});
+    check(cdouble{});
+  }
+  const Graph g = random_graph(5, gen);
+  CHECK_THROWS_WITH(cvgnn::graph::gather_source(Variable<double>(Tensor<double>({4, 2})), g),
+                    Contains("gather_source"));
+}
