@@ -431,6 +431,77 @@ inline std::complex<R> conj_dot(const R* __restrict a, const R* __restrict b, in
   return {p, q};
 }
 
+// ---- heads packed in wide vectors ------------------------------------------------------------
+// A plan of H heads, each one segment (one factor table) of Lh = 2 C / H reals, Lh dividing the
+// wide vector's L lanes, and rows of M whole wide vectors: each slot's dots of every head come
+// from M vector products and in-vector group sums, where the per-segment path takes a chain of
+// narrow loads and two horizontal sums per head (most of a pair-score layer's time). The sums run
+// in another order than the per-segment path's, so the results equal it to rounding.
+
+// edge_dots' packed layouts <M, Lh>: M wide vectors per row, heads of Lh reals.
+using PackedDotLayouts = LayoutList<Layout<1, 4>, Layout<1, 8>, Layout<1, 16>, Layout<2, 4>,
+                                    Layout<2, 8>, Layout<2, 16>, Layout<4, 8>, Layout<4, 16>>;
+
+// True if the plan's heads are one segment each, of Lh reals, in rows of M wide vectors.
+template <class R, int M, int Lh>
+bool packed_dots_fit(const ConditionedPlan& plan, int64_t channels) {
+  constexpr int L = detail::kLanesOf<typename detail::VectorTypes<R>::Wide>;
+  if constexpr (Lh > L || L % Lh != 0) {
+    return false;
+  } else {
+    if (2 * channels != M * L || int64_t(plan.segments.size()) != plan.heads ||
+        2 * channels / plan.heads != Lh)
+      return false;
+    return true;
+  }
+}
+
+#ifndef CVGNN_CONDITIONED_LAYOUT_RAN
+#define CVGNN_CONDITIONED_LAYOUT_RAN(kernel, ...) static_cast<void>(0)
+#endif
+
+template <class R, EdgeDot kDot, int M, int Lh, class W, class RowScale>
+void packed_dots(const ConditionedPlan& plan, int64_t rows, SlotArrays slots, RowScale row_scale,
+                 const R* a_r, const R* b_r, W* out) {
+  using V = typename detail::VectorTypes<R>::Wide;
+  constexpr int L = detail::kLanesOf<V>, G = L / Lh, H = M * G;
+  constexpr int64_t stride = int64_t(M) * L;
+  const ConditionedSegment* seg = plan.segments.data();
+  detail::for_row_blocks(rows, stride, [&](int64_t first, int64_t last) {
+    const V sign = detail::imaginary_sign<V>();
+    for (int64_t r = first; r < last; ++r) {
+      const double s = row_scale(r);
+      V ar[M];
+      for (int m = 0; m < M; ++m) ar[m] = detail::load<V>(a_r + r * stride + m * L);
+      for (int64_t k = slots.ptr[r]; k < slots.ptr[r + 1]; ++k) {
+        const int64_t e = slots.edge[k];
+        const R* br = b_r + slots.other[k] * stride;
+        W* o = out + e * H;
+        for_each_index<M>([&]<int m>() CVGNN_KERNEL_INLINE {
+          const V bv = detail::load<V>(br + m * L);
+          const V p = group_sums<Lh>(ar[m] * bv);
+          const V q = group_sums<Lh>(sign * ar[m] * detail::swap_pairs(bv));
+          for (int g = 0; g < G; ++g) {
+            const int h = m * G + g;
+            cdouble v(p[g * Lh], q[g * Lh]);  // sum a conj(b) over the head
+            if constexpr (kDot == EdgeDot::kWeightGradient) {
+              if (seg[h].factor) v = times(std::conj(seg[h].factor[e]), v);
+            } else {
+              v = std::conj(v);
+              if (seg[h].factor) v = times(seg[h].factor[e], v);
+            }
+            v *= s;
+            if constexpr (core::is_complex_v<W>)
+              o[h] = W(v);
+            else
+              o[h] = W(v.real());
+          }
+        });
+      }
+    }
+  });
+}
+
 // For every slot k of the rows of a CSR (edge e = edge[k], i = the row, j = other[k]) one row of
 // `heads` values, written once, in edge order: the weight gradient of the conditioned
 // aggregation (a = g, b = x) and the pair products (a = q, b = p), on the in-CSR.
@@ -439,6 +510,18 @@ void edge_dots(const ConditionedPlan& plan, int64_t rows, SlotArrays slots, RowS
                const std::complex<R>* a, const std::complex<R>* b, W* out, int64_t channels) {
   if (per_channel_plan(plan, channels))
     return per_channel_dots<R, kDot>(plan, rows, slots, row_scale, a, b, out, channels);
+  const bool packed = dispatch(PackedDotLayouts{}, [&]<int M, int Lh>() CVGNN_KERNEL_INLINE {
+    constexpr int L = detail::kLanesOf<typename detail::VectorTypes<R>::Wide>;
+    if constexpr (Lh > L || L % Lh != 0) {
+      return false;
+    } else {
+      if (!packed_dots_fit<R, M, Lh>(plan, channels)) return false;
+      CVGNN_CONDITIONED_LAYOUT_RAN(packed_dots, M, Lh);
+      packed_dots<R, kDot, M, Lh>(plan, rows, slots, row_scale, reals(a), reals(b), out);
+      return true;
+    }
+  });
+  if (packed) return;
   const int64_t stride = 2 * channels, heads = plan.heads;
   const R* a_r = reals(a);
   const R* b_r = reals(b);

@@ -14,6 +14,21 @@
 #include <type_traits>
 #include <vector>
 
+#include <utility>
+
+namespace cvgnn::testing {
+namespace {
+// The packed layouts that ran since the last clear (CVGNN_CONDITIONED_LAYOUT_RAN).
+std::vector<std::pair<int, int>>& packed_runs() {
+  static std::vector<std::pair<int, int>> runs;
+  return runs;
+}
+}  // namespace
+}  // namespace cvgnn::testing
+
+#define CVGNN_CONDITIONED_LAYOUT_RAN(kernel, m, lh) \
+  ::cvgnn::testing::packed_runs().push_back({m, lh})
+
 #include "cvgnn/graph/detail/conditioned_kernels.h"
 #include "cvgnn/graph/detail/conditioned_reference.h"
 #include "kernels/kernel_sweep.h"
@@ -195,7 +210,51 @@ void sweep(core::Generator& gen) {
   }
 }
 
+// Every layout of PackedDotLayouts that fits this width: heads of Lh reals, one segment each, in
+// rows of M wide vectors, with and without factor tables; the layout must be the one that ran.
+template <class R>
+void sweep_packed(core::Generator& gen) {
+  constexpr int L = core::kernels::kLanesOf<typename core::kernels::VectorTypes<R>::Wide>;
+  int ran = 0, fitting = 0;
+  core::kernels::for_each_layout(kern::PackedDotLayouts{}, [&]<int M, int Lh>() {
+    if constexpr (Lh <= L && L % Lh == 0) {
+      ++fitting;
+      const int64_t channels = M * L / 2, heads = 2 * channels / Lh;
+      for (int64_t nodes : {0, 12, 40}) {
+        const graph::Graph g = sweep_graph(nodes, nodes % 2 == 0, gen);
+        std::vector<std::vector<cdouble>> tables(2);
+        for (auto& table : tables)
+          for (int64_t k = 0; k < g.num_edges(); ++k) table.push_back({gen.normal(), gen.normal()});
+        kern::ConditionedPlan plan;
+        plan.heads = heads;
+        for (int64_t h = 0; h < heads; ++h) {
+          const size_t t = gen.below(3);
+          plan.segments.push_back(
+              {h * (channels / heads), channels / heads, h, t < 2 ? tables[t].data() : nullptr});
+        }
+        INFO("packed layout <" << M << ", " << Lh << ">, " << nodes << " nodes");
+        testing::packed_runs().clear();
+        check_plan<R, R>(g, plan, channels, true, gen);
+        check_plan<R, std::complex<R>>(g, plan, channels, true, gen);
+        const std::pair<int, int> layout{M, Lh};
+        REQUIRE(!testing::packed_runs().empty());
+        for (const auto& run : testing::packed_runs()) REQUIRE(run == layout);
+        ++ran;
+      }
+    }
+  });
+  // Three graphs per layout that fits this width (for 16-byte vectors of double, none do).
+  CHECK(ran == 3 * fitting);
+  if (sizeof(R) == 4) CHECK(fitting > 0);
+}
+
 }  // namespace
+
+KERNEL_SWEEP_CASE("conditioned kernels equal their scalar reference, packed heads") {
+  CVGNN_PROPERTY_GENERATOR(gen, 3802);
+  sweep_packed<float>(gen);
+  sweep_packed<double>(gen);
+}
 
 KERNEL_SWEEP_CASE("conditioned kernels equal their scalar reference") {
   CVGNN_PROPERTY_GENERATOR(gen, 3801);
