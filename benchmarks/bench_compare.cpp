@@ -16,8 +16,12 @@
 //                                           default: CVGNN_NUM_THREADS, else 1)
 // Models: the paper's InvariantGNN ("invariant") and BaselineGNN ("baseline") at every size, and
 // at the paper sizes (100-node graphs) the toolkit's ComplexGCNConv ("gcn") and 4-head
-// ComplexGATConv ("gat") models of toolkit_models.h, the ones bench_toolkit times; their cases
-// also describe the layer stack ("stack": type, heads, slope) for the PyTorch rebuild.
+// ComplexGATConv ("gat") models of toolkit_models.h, the ones bench_toolkit times, and its
+// edge-conditioned stacks of SO2TensorProductConv ("so2_tp"), SO2Conv ("so2_conv"),
+// InvariantGatedConv ("gated") and PairAttentionConv ("pair_attention"), whose graphs carry the
+// relative positions r_ij as edge attribute 0 (exported as graph.attr_re / attr_im); their cases
+// also describe the layer stack ("stack": type, orders, heads, slope, radial basis, ...) for the
+// PyTorch rebuild.
 // Graphs: as bench_nn (100 nodes uniform in a disk of radius sqrt(10), edges closer than 1,
 // random frames); batches collate 32 of them; the scaled case has 100 000 nodes in a disk of
 // radius sqrt(10^4) = 100 (the same density, about 1M edges), numbered by graph::spatial_order
@@ -69,7 +73,16 @@ const std::vector<CaseSize>& all_sizes() {
 // The architectures timed at size k: the toolkit's only at the paper sizes.
 std::vector<std::string> case_archs(const CaseSize& k) {
   if (k.nodes > 100) return {"invariant", "baseline"};
-  return {"invariant", "baseline", "gcn", "gat"};
+  return {"invariant", "baseline", "gcn", "gat", "so2_tp", "so2_conv", "gated", "pair_attention"};
+}
+
+// The edge-conditioned architectures: their graphs carry the relative positions.
+bool is_conditioned(const std::string& arch) {
+  return arch == "so2_tp" || arch == "so2_conv" || arch == "gated" || arch == "pair_attention";
+}
+
+bool is_toolkit(const std::string& arch) {
+  return arch == "gcn" || arch == "gat" || is_conditioned(arch);
 }
 
 // The random-order row compares cvgnn with itself, and the 1M case would need a ~1 GB JSON file
@@ -78,9 +91,9 @@ bool compared_with_torch(const CaseSize& k) {
   return k.spatially_ordered && k.nodes <= 100000;
 }
 
-graph::Graph case_graph(const CaseSize& k) {
+graph::Graph case_graph(const CaseSize& k, bool relative_positions = false) {
   if (k.nodes > 100) return benchmarks::scaled_graph(k.spatially_ordered, k.nodes);
-  return benchmarks::paper_graph_batch(k.graphs);
+  return benchmarks::paper_graph_batch(k.graphs, relative_positions);
 }
 
 // Median wall time in microseconds of f() over repetitions filling about `budget` seconds.
@@ -151,8 +164,53 @@ json layer_stack(const benchmarks::ToolkitModel& model) {
       stack.push_back({{"type", "gat"}, {"heads", o.heads}, {"negative_slope", o.negative_slope}});
     } else if (dynamic_cast<const nn::ComplexGCNConv<float>*>(layer)) {
       stack.push_back({{"type", "gcn"}});
-    } else if (dynamic_cast<const nn::NormGate<float>*>(layer)) {
-      stack.push_back({{"type", "norm_gate"}});
+    } else if (const auto* gate = dynamic_cast<const nn::NormGate<float>*>(layer)) {
+      stack.push_back({{"type", "norm_gate"}, {"orders", gate->orders().to_string()}});
+    } else if (const auto* tp = dynamic_cast<const nn::SO2TensorProductConv<float>*>(layer)) {
+      const nn::TensorProductOptions& o = tp->options();
+      json paths = json::array();
+      for (const auto& p : tp->paths())
+        paths.push_back({{"order", p.order}, {"power", p.power}, {"begin", p.begin},
+                         {"end", p.end}});
+      stack.push_back({{"type", "so2_tp"},
+                       {"in_orders", tp->in_orders().to_string()},
+                       {"out_orders", tp->out_orders().to_string()},
+                       {"max_power", o.max_power},
+                       {"attribute_column", o.attribute_column},
+                       {"radial", o.radial.to_string()},
+                       {"radial_hidden", o.radial_hidden},
+                       {"aggregation", nn::aggregation_name(o.aggregation)},
+                       {"paths", paths}});
+    } else if (const auto* so2 = dynamic_cast<const nn::SO2Conv<float>*>(layer)) {
+      const nn::SO2ConvOptions& o = so2->options();
+      json paths = json::array();
+      for (const auto& p : so2->paths())
+        paths.push_back({{"in_order", p.in_order}, {"out_order", p.out_order}});
+      stack.push_back({{"type", "so2_conv"},
+                       {"in_orders", so2->in_orders().to_string()},
+                       {"out_orders", so2->out_orders().to_string()},
+                       {"max_order_change", o.max_order_change},
+                       {"attribute_column", o.attribute_column},
+                       {"radial", o.radial.to_string()},
+                       {"radial_hidden", o.radial_hidden},
+                       {"aggregation", nn::aggregation_name(o.aggregation)},
+                       {"paths", paths}});
+    } else if (const auto* gated = dynamic_cast<const nn::InvariantGatedConv<float>*>(layer)) {
+      const nn::GatedConvOptions& o = gated->options();
+      stack.push_back({{"type", "gated"},
+                       {"in_orders", gated->in_orders().to_string()},
+                       {"out_orders", gated->out_orders().to_string()},
+                       {"hidden", o.hidden},
+                       {"use_lengths", o.use_lengths},
+                       {"attribute_column", o.attribute_column},
+                       {"radial", o.radial.to_string()},
+                       {"aggregation", nn::aggregation_name(o.aggregation)}});
+    } else if (const auto* pair = dynamic_cast<const nn::PairAttentionConv<float>*>(layer)) {
+      stack.push_back({{"type", "pair_attention"},
+                       {"in_orders", pair->in_orders().to_string()},
+                       {"head_orders", pair->head_orders().to_string()},
+                       {"heads", pair->heads()},
+                       {"aggregation", "softmax"}});
     } else {
       throw Error("bench_compare: no PyTorch twin for a stage of the toolkit model");
     }
@@ -189,6 +247,16 @@ json describe_case(const std::string& name, const graph::Graph& g, Model& model,
   c["graph"]["rot_re"] = rot_re;
   c["graph"]["rot_im"] = rot_im;
   c["graph"]["phi"] = g.angles();
+  if (g.has_edge_attributes()) {  // [E, D] row-major, in the receiver's frame
+    std::vector<double> attr_re, attr_im;
+    for (const auto& a : g.edge_attributes().storage()) {
+      attr_re.push_back(a.real());
+      attr_im.push_back(a.imag());
+    }
+    c["graph"]["attr_re"] = attr_re;
+    c["graph"]["attr_im"] = attr_im;
+    c["graph"]["attr_orders"] = g.edge_attribute_orders().to_string();
+  }
   if constexpr (std::is_same_v<Model, benchmarks::ToolkitModel>) c["stack"] = layer_stack(model);
   c["x"] = flat(x);
   c["target"] = flat(target);
@@ -216,13 +284,27 @@ const auto baseline_loss = [](const auto& y, const auto& t) { return nn::mean_sq
 template <class F>
 void with_case(const std::string& arch, const CaseSize& k, const graph::Graph& g, F f) {
   const std::string name = arch + "_" + k.name();
-  if (arch == "gcn" || arch == "gat") {
-    Generator gen(arch == "gcn" ? 12 : 13);
-    const auto model = arch == "gcn" ? benchmarks::gcn_model(k.layers, k.width, gen)
-                                     : benchmarks::gat_model(k.layers, k.width, gen);
-    // NormGate starts at w = 1, b = 0: draw both, so the check covers the whole gate.
+  if (is_toolkit(arch)) {
+    Generator gen(arch == "gcn"        ? 12
+                  : arch == "gat"      ? 13
+                  : arch == "so2_tp"   ? 14
+                  : arch == "so2_conv" ? 15
+                  : arch == "gated"    ? 16
+                                       : 17);
+    std::unique_ptr<benchmarks::ToolkitModel> model;
+    if (arch == "gcn") model = benchmarks::gcn_model(k.layers, k.width, gen);
+    if (arch == "gat") model = benchmarks::gat_model(k.layers, k.width, gen);
+    if (arch == "so2_tp") model = benchmarks::so2_tp_model(k.layers, k.width, gen);
+    if (arch == "so2_conv") model = benchmarks::so2_conv_model(k.layers, k.width, gen);
+    if (arch == "gated") model = benchmarks::gated_model(k.layers, k.width, gen);
+    if (arch == "pair_attention") model = benchmarks::pair_attention_model(k.layers, k.width, gen);
+    // NormGate starts at w = 1, b = 0: draw both, so the check covers the whole gate. (Only the
+    // gates' own "<stage>.scale" / "<stage>.bias": the radial and gate networks' biases inside
+    // the conditioned layers are drawn at construction.)
     for (const auto& np : model->named_parameters()) {
-      const bool gate_scale = np.name.ends_with(".scale"), gate_bias = np.name.ends_with(".bias");
+      const bool top = np.name.find('.') == np.name.rfind('.');
+      const bool gate_scale = top && np.name.ends_with(".scale"),
+                 gate_bias = top && np.name.ends_with(".bias");
       if (!gate_scale && !gate_bias) continue;
       Variable<float> p = std::get<Variable<float>>(np.parameter);  // shares the parameter
       p.mutable_value() = gate_scale ? Tensor<float>::uniform(p.shape(), gen, 0.5, 1.5)
@@ -262,7 +344,7 @@ int time_one(const std::string& wanted, double budget) {
   for (const CaseSize& k : all_sizes())
     for (const std::string& arch : case_archs(k)) {
       if (arch + "_" + k.name() != wanted) continue;
-      const graph::Graph g = case_graph(k);
+      const graph::Graph g = case_graph(k, is_conditioned(arch));
       with_case(arch, k, g,
                 [&](const std::string&, const auto& gg, auto& model, const auto& x, const auto& t,
                     auto loss) {
@@ -336,9 +418,10 @@ int main(int argc, char** argv) {
   std::filesystem::create_directories(out);
   for (const CaseSize& k : all_sizes()) {
     if (quick && k.nodes > 100) continue;
-    const graph::Graph g = case_graph(k);
+    const graph::Graph plain = case_graph(k);
     for (const std::string& arch : case_archs(k)) {
       if (!k.spatially_ordered && arch == "baseline") continue;  // one random-order row is enough
+      const graph::Graph g = is_conditioned(arch) ? case_graph(k, true) : plain;
       with_case(arch, k, g,
                 [&](const std::string& name, const auto& gg, auto& model, const auto& x,
                     const auto& t, auto loss) {
