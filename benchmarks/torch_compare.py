@@ -3,6 +3,7 @@
 
 Usage: torch_compare.py DIR [--threads 1 2] [--budget SECONDS] [--cvgnn BENCH_COMPARE]
                           [--rounds R] [--large-rounds R] [--default-malloc]
+                          [--cases PREFIX ...]
 
 DIR holds the cases written by build/benchmarks/bench_compare: for each, the graph, features,
 targets and cvgnn model weights, cvgnn's output, loss and weight gradients, and cvgnn's times.
@@ -20,7 +21,13 @@ its own training process.
 The models: the paper's InvariantGNN ("invariant_*") and BaselineGNN ("baseline_*"), and the
 equivariant toolkit's ComplexGCNConv ("gcn_*") and multi-head ComplexGATConv ("gat_*") stacks
 with NormGate between layers (benchmarks/toolkit_models.h), written here with plain PyTorch ops
-as PyTorch Geometric would run them (gather, index_add_, a max-shifted scatter softmax).
+as PyTorch Geometric would run them (gather, index_add_, a max-shifted scatter softmax); and
+the toolkit's edge-conditioned stacks on graphs with the relative positions r_ij
+(SO2TensorProductConv "so2_tp_*", SO2Conv "so2_conv_*", InvariantGatedConv "gated_*",
+PairAttentionConv "pair_attention_*"), written as an e3nn / PyG user would: the radial basis and
+the per-edge factors Y_p(u_ij) rot_ij^k as cached constants of the graph (as PyG caches
+gcn_norm), the radial and gate networks as nn.Linear-style SiLU MLPs over the edges, the
+messages as explicit [E, C] tensors gathered by index, index_add_ for the mean.
 """
 import argparse
 import glob
@@ -67,6 +74,55 @@ class Graph:
         d = in_degree + 1
         self.gcn_self = (1.0 / d)[:, None]
         self.gcn_edge = (self.rot * torch.rsqrt(d[self.src] * d[self.dst]))[:, None]
+        # Edge-conditioned layers: r_ij (edge attribute column 0, complex128, receiver's frame),
+        # its length and unit vector (0 where r = 0); bases and factor tables made on first use
+        # and kept (constants of the graph, like PyG's cached gcn_norm).
+        self.attr = tensors.get("attr")
+        self.rot64 = tensors.get("rot64")
+        self._cache = {}
+
+    def column(self, column):
+        if self.attr is None:
+            sys.exit("torch_compare: an edge-conditioned layer needs a graph with edge attributes")
+        r = self.attr[:, column]
+        length = r.abs()
+        unit = torch.where(length > 0, r / torch.where(length > 0, length, torch.ones_like(length)),
+                           torch.zeros_like(r))
+        return length, unit
+
+    def radial_basis(self, column, radial):
+        key = ("basis", column, radial)
+        if key not in self._cache:
+            self._cache[key] = radial_basis(self.column(column)[0], radial)
+        return self._cache[key]
+
+    def factors(self, column, orders, powers):
+        """[E, C] complex64: Y_{p_c}(u_ij) rot_ij^{k_c} for channel c (orders k, powers p)."""
+        key = ("factors", column, tuple(orders), tuple(powers))
+        if key not in self._cache:
+            unit = self.column(column)[1] if any(powers) else None
+            cols = []
+            for k, p in zip(orders, powers):
+                f = int_power(self.rot64, k)
+                if p:
+                    f = f * int_power(unit, p)
+                cols.append(f)
+            self._cache[key] = torch.stack(cols, dim=1).to(torch.complex64)
+        return self._cache[key]
+
+    def rotations(self, orders):
+        """[E, C] complex64: rot_ij^{k_c} (rot_ij itself where every channel has order 1)."""
+        if all(k == 1 for k in orders):
+            return self.rot[:, None]
+        return self.factors(0, orders, [0] * len(orders))
+
+    def aggregate(self, messages, aggregation):
+        if aggregation == "mean":
+            return self.mean(messages, messages.shape[1], messages.dtype)
+        if aggregation == "sum":
+            out = torch.zeros(self.n, messages.shape[1], dtype=messages.dtype)
+            return out.index_add_(0, self.dst, messages)
+        sys.exit(f"torch_compare: no aggregation {aggregation!r}")
 
     def mean(self, messages, channels, dtype):
         out = torch.zeros(self.n, channels, dtype=dtype)
@@ -225,6 +281,252 @@ class ComplexGATConv(torch.nn.Module):
         return out.index_add_(0, g.dst, m.view(-1, hc))
 
 
+def int_power(z, p):
+    """z^p for p >= 0, conj(z)^-p for p < 0 (z unit or 0), in z's precision."""
+    out = torch.ones_like(z)
+    base = z if p >= 0 else z.conj()
+    for _ in range(abs(p)):
+        out = out * base
+    return out
+
+
+def parse_orders(text):
+    """RotationOrders::to_string's form, "2x0+4x1+2x2", as (multiplicity, order) blocks."""
+    blocks = []
+    for token in filter(None, (t.strip() for t in text.split("+"))):
+        if "x" in token:
+            m, k = token.split("x", 1)
+            blocks.append((int(m), int(k)))
+        else:
+            blocks.append((1, int(token)))
+    return blocks
+
+
+def channel_orders(blocks):
+    return [k for m, k in blocks for _ in range(m)]
+
+
+def slices(blocks):
+    """(order, begin, end) per block, in channel order."""
+    out, at = [], 0
+    for m, k in blocks:
+        out.append((k, at, at + m))
+        at += m
+    return out
+
+
+def distinct_orders(blocks):
+    return sorted({k for m, k in blocks if m > 0})
+
+
+def count(blocks, k):
+    return sum(m for m, kk in blocks if kk == k)
+
+
+def radial_basis(length, radial):
+    """radial_basis.h: "bessel:B:c" or "gaussian:B:c" of the lengths [E] (float64) times the
+    polynomial cutoff (p = 6), as [E, B] float32."""
+    kind, b, c = radial.split(":")
+    b, c = int(b), float(c)
+    d = length / c
+    p = 6.0
+    u = (1 - (p + 1) * (p + 2) / 2 * d ** p + p * (p + 2) * d ** (p + 1)
+         - p * (p + 1) / 2 * d ** (p + 2))
+    u = torch.where(d < 1, u, torch.zeros_like(u))
+    n = torch.arange(1, b + 1, dtype=torch.float64)
+    l = length[:, None]
+    if kind == "bessel":
+        w = n * math.pi / c
+        safe = torch.where(l > 0, l, torch.ones_like(l))
+        v = math.sqrt(2.0 / c) * torch.where(l > 0, torch.sin(w * l) / safe, w.expand_as(l * w))
+    elif kind == "gaussian":
+        mu = c * (n - 1) / (b - 1) if b > 1 else torch.zeros_like(n)
+        s = c / b
+        v = torch.exp(-(l - mu) ** 2 / (2 * s * s))
+    else:
+        sys.exit(f"torch_compare: no radial basis {radial!r}")
+    return (v * u[:, None]).to(torch.float32)
+
+
+class Affine(torch.nn.Module):
+    """x W + b, W [in, out] (cvgnn's layout), as one nn.Linear."""
+
+    def __init__(self, c_in, c_out):
+        super().__init__()
+        self.weight = torch.nn.Parameter(torch.zeros(c_in, c_out))
+        self.bias = torch.nn.Parameter(torch.zeros(c_out))
+
+    def forward(self, x):
+        return torch.addmm(self.bias, x, self.weight)
+
+
+class InvariantMLP(torch.nn.Module):
+    """Linear layers "layer<k>" with SiLU between them, none after the last."""
+
+    def __init__(self, widths):
+        super().__init__()
+        self.layers = []
+        for k in range(len(widths) - 1):
+            layer = Affine(widths[k], widths[k + 1])
+            self.add_module(f"layer{k}", layer)
+            self.layers.append(layer)
+
+    def forward(self, x):
+        for k, layer in enumerate(self.layers):
+            x = layer(x)
+            if k + 1 < len(self.layers):
+                x = torch.nn.functional.silu(x)
+        return x
+
+
+class MaskedLinear(torch.nn.Module):
+    """EquivariantLinear on any orders: h = x (W * M), M[c, o] = 1 where the orders of input c
+    and output o agree (no mask where they all do)."""
+
+    def __init__(self, in_blocks, out_blocks):
+        super().__init__()
+        ki, ko = channel_orders(in_blocks), channel_orders(out_blocks)
+        self.weight = torch.nn.Parameter(torch.zeros(len(ki), len(ko), dtype=torch.complex64))
+        mask = torch.tensor([[1.0 if a == b else 0.0 for b in ko] for a in ki])
+        self.mask = None if bool((mask == 1).all()) else mask.to(torch.complex64)
+
+    def forward(self, x):
+        return x @ (self.weight if self.mask is None else self.weight * self.mask)
+
+
+class SO2TensorProductConv(torch.nn.Module):
+    """m_e[p, u] = R_{p,u}(l_ij) Y_{a_p}(u_ij) rot_ij^{k_p} x_j[u]; a = mean_e m_e; y = a W."""
+
+    def __init__(self, layer):
+        super().__init__()
+        in_b, out_b = parse_orders(layer["in_orders"]), parse_orders(layer["out_orders"])
+        targets = distinct_orders(out_b)
+        a_max = layer["max_power"]
+        # Every (input block, power) whose order is among the outputs, by power, then by block.
+        self.paths = [(k, a, b, e) for a in range(-a_max, a_max + 1) for (k, b, e) in slices(in_b)
+                      if k + a in targets]
+        theirs = [(p["order"], p["power"], p["begin"], p["end"]) for p in layer["paths"]]
+        if self.paths != theirs:
+            sys.exit(f"torch_compare: so2_tp paths differ: cvgnn {theirs}, here {self.paths}")
+        self.index = torch.tensor([c for (_, _, b, e) in self.paths for c in range(b, e)])
+        self.source = [k for (k, _, b, e) in self.paths for _ in range(b, e)]
+        self.powers = [a for (_, a, b, e) in self.paths for _ in range(b, e)]
+        product = [(e - b, k + a) for (k, a, b, e) in self.paths]
+        self.column, self.basis = layer["attribute_column"], layer["radial"]
+        self.aggregation = layer["aggregation"]
+        self.radial = InvariantMLP([int(self.basis.split(":")[1])] + layer["radial_hidden"]
+                                   + [max(len(self.source), 1)])
+        self.linear = MaskedLinear(product, out_b)
+
+    def forward(self, x, g):
+        inputs = x[:, self.index]                                  # each path's channels [N, P]
+        weights = self.radial(g.radial_basis(self.column, self.basis))          # [E, P]
+        factors = g.factors(self.column, self.source, self.powers)              # [E, P]
+        messages = (weights * factors) * inputs[g.src]
+        return self.linear(g.aggregate(messages, self.aggregation))
+
+
+class SO2Conv(torch.nn.Module):
+    """h = x W onto the paths (k -> k'); m_e = R(l_ij) Y_{k'-k}(u_ij) rot_ij^k h_j; a = mean;
+    y[k'] = sum over the paths into k' of a."""
+
+    def __init__(self, layer):
+        super().__init__()
+        in_b, out_b = parse_orders(layer["in_orders"]), parse_orders(layer["out_orders"])
+        change = layer["max_order_change"]
+        self.paths = [(k, kp) for kp in distinct_orders(out_b) for k in distinct_orders(in_b)
+                      if abs(kp - k) <= change]
+        theirs = [(p["in_order"], p["out_order"]) for p in layer["paths"]]
+        if self.paths != theirs:
+            sys.exit(f"torch_compare: so2_conv paths differ: cvgnn {theirs}, here {self.paths}")
+        source = [(count(out_b, kp), k) for (k, kp) in self.paths]
+        self.source = channel_orders(source)
+        self.powers = channel_orders([(count(out_b, kp), kp - k) for (k, kp) in self.paths])
+        self.out_b = out_b
+        self.column, self.basis = layer["attribute_column"], layer["radial"]
+        self.aggregation = layer["aggregation"]
+        self.linear = MaskedLinear(in_b, source)
+        self.radial = InvariantMLP([int(self.basis.split(":")[1])] + layer["radial_hidden"]
+                                   + [max(len(self.source), 1)])
+
+    def forward(self, x, g):
+        h = self.linear(x)
+        scales = self.radial(g.radial_basis(self.column, self.basis))
+        factors = g.factors(self.column, self.source, self.powers)
+        a = g.aggregate((scales * factors) * h[g.src], self.aggregation)
+        summed, at = {}, 0
+        for (k, kp) in self.paths:
+            width = count(self.out_b, kp)
+            part = a[:, at:at + width]
+            summed[kp] = summed[kp] + part if kp in summed else part
+            at += width
+        blocks, used = [], {}
+        for (k, b, e) in slices(self.out_b):
+            u = used.get(k, 0)
+            blocks.append(summed[k] if count(self.out_b, k) == e - b else summed[k][:, u:u + e - b])
+            used[k] = u + e - b
+        return blocks[0] if len(blocks) == 1 else torch.cat(blocks, dim=1)
+
+
+class InvariantGatedConv(torch.nn.Module):
+    """h = x W; s_e = [|x_i|, |x_j|, Re(conj(x_i) rot_ij^k x_j), b(l_ij)]; g_e = MLP(s_e);
+    y_i = mean_e g_e rot_ij^k h_j."""
+
+    def __init__(self, layer):
+        super().__init__()
+        in_b, out_b = parse_orders(layer["in_orders"]), parse_orders(layer["out_orders"])
+        self.in_orders, self.out_orders = channel_orders(in_b), channel_orders(out_b)
+        self.use_lengths = layer["use_lengths"]
+        self.column, self.basis = layer["attribute_column"], layer["radial"]
+        self.aggregation = layer["aggregation"]
+        extra = int(self.basis.split(":")[1]) if self.use_lengths else 0
+        self.linear = MaskedLinear(in_b, out_b)
+        self.gate = InvariantMLP([3 * len(self.in_orders) + extra] + layer["hidden"]
+                                 + [len(self.out_orders)])
+
+    def forward(self, x, g):
+        h = self.linear(x)
+        modulus = x.abs()
+        x_i = x[g.dst]
+        x_j = g.rotations(self.in_orders) * x[g.src]
+        parts = [modulus[g.dst], modulus[g.src], (x_i.conj() * x_j).real]
+        if self.use_lengths:
+            parts.append(g.radial_basis(self.column, self.basis))
+        gates = self.gate(torch.cat(parts, dim=1))
+        messages = gates * (g.rotations(self.out_orders) * h[g.src])
+        return g.aggregate(messages, self.aggregation)
+
+
+class PairAttentionConv(torch.nn.Module):
+    """[q | k | v] = x W; s_e,h = Re(sum_{c in h} conj(q_i[c]) rot_ij^k k_j[c]) / sqrt(D);
+    alpha = softmax over the edges into i; y_i = sum_e alpha_e,h rot_ij^k v_j (heads
+    concatenated)."""
+
+    def __init__(self, layer):
+        super().__init__()
+        in_b, head_b = parse_orders(layer["in_orders"]), parse_orders(layer["head_orders"])
+        self.heads = layer["heads"]
+        self.orders = channel_orders(head_b) * self.heads
+        self.linear = MaskedLinear(in_b, head_b * (3 * self.heads))
+
+    def forward(self, x, g):
+        qkv = self.linear(x)
+        w, heads = len(self.orders), self.heads
+        d = w // heads
+        q, k, v = qkv[:, :w], qkv[:, w:2 * w], qkv[:, 2 * w:]
+        rot = g.rotations(self.orders)
+        s = (q[g.dst].conj() * (rot * k[g.src])).real.view(-1, heads, d).sum(2)
+        alpha = edge_softmax(s * (1 / math.sqrt(d)), g)
+        m = (rot * v[g.src]).view(-1, heads, d) * alpha[:, :, None]
+        out = torch.zeros(g.n, w, dtype=qkv.dtype)
+        return out.index_add_(0, g.dst, m.view(-1, w))
+
+
+CONDITIONED = {"so2_tp": SO2TensorProductConv, "so2_conv": SO2Conv,
+               "gated": InvariantGatedConv, "pair_attention": PairAttentionConv}
+TOOLKIT_ARCHS = ("gcn", "gat") + tuple(CONDITIONED)
+
+
 class NormGate(torch.nn.Module):
     """y = sigmoid(w |z| + b) z."""
 
@@ -254,6 +556,8 @@ class ToolkitModel(torch.nn.Module):
                                              layer["negative_slope"]))
             elif kind == "norm_gate":
                 layers.append(NormGate(shapes[f"{i}.scale"][0]))
+            elif kind in CONDITIONED:
+                layers.append(CONDITIONED[kind](layer))
             else:
                 sys.exit(f"torch_compare: no PyTorch layer for stack entry {i}: {kind!r}")
         for i, layer in enumerate(layers):  # named "0", "1", ... as in cvgnn's Sequential
@@ -314,7 +618,7 @@ def floor_us(spec, nodes, edges):
     flops = bytes_ = 0.0
     for l in range(spec["layers"]):
         c_in, c_out = widths[l], widths[l + 1]
-        if arch in ("gcn", "gat"):  # x W first, then the sum over edges of the C_out products
+        if arch in TOOLKIT_ARCHS:  # x W first, then the sum over edges of the C_out products
             k, w = c_in, c_out
         else:
             k = 2 * c_in + (0 if complex_model else 1)
@@ -362,18 +666,25 @@ def case_tensors(case):
     else:
         x = torch.tensor(case["x"], dtype=torch.float32).reshape(n, 6)
         target = torch.tensor(case["target"], dtype=torch.float32).reshape(n, 2)
-    return {"arch": arch, "n": n, "stack": case.get("stack"), "names": names, "params": params, "x": x, "target": target,
-            "graph": {"src": torch.tensor(g["src"], dtype=torch.int64),
-                      "dst": torch.tensor(g["dst"], dtype=torch.int64),
-                      "rot": torch.complex(torch.tensor(g["rot_re"], dtype=torch.float32),
-                                           torch.tensor(g["rot_im"], dtype=torch.float32)),
-                      "phi": torch.tensor(g["phi"], dtype=torch.float32)}}
+    tensors = {"src": torch.tensor(g["src"], dtype=torch.int64),
+               "dst": torch.tensor(g["dst"], dtype=torch.int64),
+               "rot": torch.complex(torch.tensor(g["rot_re"], dtype=torch.float32),
+                                    torch.tensor(g["rot_im"], dtype=torch.float32)),
+               "rot64": torch.complex(torch.tensor(g["rot_re"], dtype=torch.float64),
+                                      torch.tensor(g["rot_im"], dtype=torch.float64)),
+               "phi": torch.tensor(g["phi"], dtype=torch.float32)}
+    if "attr_re" in g:  # [E, D] edge attributes (r_ij in column 0), kept in double
+        tensors["attr"] = torch.complex(torch.tensor(g["attr_re"], dtype=torch.float64),
+                                        torch.tensor(g["attr_im"], dtype=torch.float64)).reshape(
+                                            case["edges"], -1)
+    return {"arch": arch, "n": n, "stack": case.get("stack"), "names": names, "params": params,
+            "x": x, "target": target, "graph": tensors}
 
 
 def build(t):
     g = Graph(t["graph"], t["n"])
     params = [p.clone() for p in t["params"]]
-    if t["arch"] in ("gcn", "gat"):
+    if t["arch"] in TOOLKIT_ARCHS:
         model = ToolkitModel(t["stack"], params, t["names"])
 
         def loss_fn(y):
@@ -533,6 +844,8 @@ def main():
     ap.add_argument("--bandwidth", type=float, default=PEAK_BYTES / 1e9, help="measured GB/s")
     ap.add_argument("--default-malloc", action="store_true",
                     help="run the workers without the malloc tuning (see MALLOC_TUNING)")
+    ap.add_argument("--cases", nargs="+", metavar="PREFIX",
+                    help="only the cases whose names start with one of these")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.budget <= 0 or min(args.rounds, args.large_rounds) < 1 or min(args.threads) < 1:
@@ -545,6 +858,8 @@ def main():
     if args.default_malloc:
         globals()["MALLOC_TUNING"] = ""
     files = sorted(glob.glob(os.path.join(args.dir, "*.json")))
+    if args.cases:
+        files = [f for f in files if os.path.basename(f).startswith(tuple(args.cases))]
     if not files:
         sys.exit(f"no cases in {args.dir}: run build/benchmarks/bench_compare {args.dir} first")
     print(f"PyTorch {torch.__version__}, CPU; cvgnn single-threaded; times are medians in microseconds",
