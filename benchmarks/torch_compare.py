@@ -600,6 +600,48 @@ PEAK_FLOPS = 157e9
 PEAK_BYTES = 30e9
 
 
+def conditioned_floor_us(case):
+    """floor_us for the edge-conditioned stacks, from their layer stack and weight shapes: per
+    layer the node GEMM (x W), the real GEMMs of the radial or gate network on every edge, and
+    one complex multiply-add per edge and message channel (plus the score dots for attention);
+    bytes as floor_us. The [E, P] network outputs are taken as never written (a lower bound)."""
+    nodes, edges = case["nodes"], case["edges"]
+    shapes = {p["name"]: p["shape"] for p in case["model"]["parameters"]}
+    flops = bytes_ = 0.0
+    for i, layer in enumerate(case["stack"]):
+        kind = layer["type"]
+        if kind == "norm_gate":
+            c = shapes[f"{i}.scale"][0]
+            flops += nodes * c * 30
+            bytes_ += nodes * c * 8
+            continue
+        ci, co = shapes[f"{i}.linear.weight"]
+        flops += nodes * ci * co * 8
+        net = "gate" if kind == "gated" else "radial"
+        flops += 2 * edges * sum(shape[0] * shape[1] for name, shape in shapes.items()
+                                 if name.startswith(f"{i}.{net}.") and name.endswith(".weight"))
+        if kind == "so2_tp":          # the P path channels go through the edges, then W
+            edge_channels = ci
+        elif kind == "so2_conv":      # x W onto the P path channels, then the edges
+            edge_channels = co
+        elif kind == "gated":         # the pair products of x, then the gated messages
+            edge_channels = ci + co
+        else:                         # pair_attention: the q k scores and the v messages
+            edge_channels = 2 * (co // 3)
+            flops += edges * layer["heads"] * 10
+        flops += edges * edge_channels * 8
+        c_in = sum(m for m, _ in parse_orders(layer["in_orders"]))
+        c_out = co // 3 if kind == "pair_attention" else co
+        bytes_ += edges * 16 + nodes * (c_in + c_out) * 8
+    return max(flops / PEAK_FLOPS, bytes_ / PEAK_BYTES) * 1e6
+
+
+def case_floor_us(case):
+    if case["spec"]["arch"] in CONDITIONED:
+        return conditioned_floor_us(case)
+    return floor_us(case["spec"], case["nodes"], case["edges"])
+
+
 def floor_us(spec, nodes, edges):
     """Lower bound of one forward pass: max(flops / GEMM rate, bytes / copy bandwidth).
 
@@ -618,7 +660,7 @@ def floor_us(spec, nodes, edges):
     flops = bytes_ = 0.0
     for l in range(spec["layers"]):
         c_in, c_out = widths[l], widths[l + 1]
-        if arch in TOOLKIT_ARCHS:  # x W first, then the sum over edges of the C_out products
+        if arch in ("gcn", "gat"):  # x W first, then the sum over edges of the C_out products
             k, w = c_in, c_out
         else:
             k = 2 * c_in + (0 if complex_model else 1)
@@ -824,7 +866,7 @@ def print_scaling(scaling, threads):
         row += " | ".join(f"{v:.1f}" for v in fwd) + f" | {fwd[0] / fwd[-1]:.2f}x | "
         row += " | ".join(f"{v:.1f}" for v in step) + f" | {step[0] / step[-1]:.2f}x | "
         if "spec" in case:
-            floor = floor_us(case["spec"], case["nodes"], case["edges"])
+            floor = case_floor_us(case)
             row += f"{fwd[0] / floor:.1f}x, {step[0] / (3 * floor):.1f}x |"
         else:
             row += " |"
@@ -924,7 +966,7 @@ def main():
         row += " | ".join(f"{timings[th][1]:.1f} | {timings[th][1] / cv_step:.1f}x" for th in args.threads)
         if args.cvgnn:
             row += f" | {cv_rss:.0f} / {timings[args.threads[0]][2]:.0f}"
-        floor = floor_us(case["spec"], case["nodes"], case["edges"])
+        floor = case_floor_us(case)
         row += f" | {floor:.1f} / {3 * floor:.1f} | {cv_fwd / floor:.1f}x / {cv_step / (3 * floor):.1f}x"
         print(row + " |", flush=True)
         results.append({"case": case["name"], "errors": errors, "floor_forward_us": floor,
