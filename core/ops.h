@@ -2,7 +2,7 @@
 // and registers its backward rule; the rules live beside the forward code, one file per family:
 //   ops_elementwise.cpp  add sub mul div neg, scalar forms, exp log sqrt tanh square pow
 //   ops_complex.cpp      conj real imag abs abs2 sgn angle polar make_complex to_complex
-//   ops_activation.cpp   relu leaky_relu sigmoid clamp maximum minimum where
+//   ops_activation.cpp   relu leaky_relu sigmoid silu clamp maximum minimum where
 //   ops_reduce.cpp       sum mean (all elements, or along one axis)
 //   ops_shape.cpp        reshape transpose slice slice_columns concat index_select index_add
 //   ops_matmul.cpp       matmul matmul_concat (row-invariant kernels)
@@ -78,6 +78,8 @@ template <class R>
 Variable<R> leaky_relu(const Variable<R>& a, std::type_identity_t<R> negative_slope = R(0.01));
 template <class R>
 Variable<R> sigmoid(const Variable<R>& a);  // 1 / (1 + e^-x), without overflow for any x
+template <class R>
+Variable<R> silu(const Variable<R>& a);  // x sigmoid(x) (SiLU, swish) as one op
 template <class R>
 Variable<R> clamp(const Variable<R>& a, std::type_identity_t<R> lo, std::type_identity_t<R> hi);
 // Elementwise max / min, broadcasting like add; on ties each operand gets half the gradient (as

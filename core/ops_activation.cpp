@@ -180,6 +180,26 @@ Variable<R> sigmoid(const Variable<R>& a) {
       [](R, R y) { return y * (R(1) - y); });
 }
 
+namespace {
+// sigmoid(x) for any x without overflow, branch-free (sigmoid's and silu's).
+template <class R>
+inline R stable_sigmoid(R x) {
+  const R e = detail::real_exp(-std::abs(x));
+  return (x >= 0 ? R(1) : e) / (R(1) + e);
+}
+}  // namespace
+
+template <class R>
+Variable<R> silu(const Variable<R>& a) {
+  // d/dx x s(x) = s + x s (1 - s), with s recomputed (one exp) rather than kept.
+  return real_unary(
+      a, [](R x) { return x * stable_sigmoid(x); },
+      [](R x, R) {
+        const R s = stable_sigmoid(x);
+        return s + x * (s * (R(1) - s));
+      });
+}
+
 template <class R>
 Variable<R> clamp(const Variable<R>& a, std::type_identity_t<R> lo, std::type_identity_t<R> hi) {
   if (!(lo <= hi))
@@ -246,6 +266,7 @@ Variable<T> where(const Tensor<real_t<T>>& condition, const Variable<T>& a, cons
   template Variable<R> relu(const Variable<R>&);                                \
   template Variable<R> leaky_relu(const Variable<R>&, std::type_identity_t<R>); \
   template Variable<R> sigmoid(const Variable<R>&);                             \
+  template Variable<R> silu(const Variable<R>&);                                \
   template Variable<R> clamp(const Variable<R>&, std::type_identity_t<R>,       \
                              std::type_identity_t<R>);                          \
   template Variable<R> maximum(const Variable<R>&, const Variable<R>&);         \

@@ -1,6 +1,7 @@
 #include "cvgnn/nn/layers/invariant_gated_conv.h"
 
 #include <string>
+#include <vector>
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/ops.h"
@@ -42,20 +43,32 @@ InvariantGatedConv<R>::InvariantGatedConv(graph::RotationOrders in, graph::Rotat
   this->register_module("gate", gate);
 }
 
+namespace {
+
+// The invariants' column blocks: |x_i|, |x_j|, Re(conj(x_i) rot x_j) and the radial basis.
 template <class R>
-core::Variable<R> InvariantGatedConv<R>::edge_invariants(const core::Variable<C>& x,
-                                                         const graph::Graph& graph) const {
-  const int64_t channels = this->in_channels();
+std::vector<core::Variable<R>> invariant_blocks(const core::Variable<std::complex<R>>& x,
+                                                const graph::Graph& graph,
+                                                const graph::RotationOrders& orders,
+                                                const GatedConvOptions& options) {
   const core::Variable<R> modulus = core::abs(x);
   std::vector<core::Variable<R>> parts{
       graph::gather_target(modulus, graph), graph::gather_source(modulus, graph),
-      core::real(graph::pair_products(x, x, graph, this->in_orders(), channels))};
-  if (options_.use_lengths) {
-    check_relative_position(graph, options_.attribute_column, "InvariantGatedConv");
-    parts.push_back(core::Variable<R>(
-        *edge_radial_basis<R>(graph, options_.attribute_column, options_.radial)));
+      core::real(graph::pair_products(x, x, graph, orders, orders.dim()))};
+  if (options.use_lengths) {
+    check_relative_position(graph, options.attribute_column, "InvariantGatedConv");
+    parts.push_back(
+        core::Variable<R>(*edge_radial_basis<R>(graph, options.attribute_column, options.radial)));
   }
-  return core::concat(parts, 1);
+  return parts;
+}
+
+}  // namespace
+
+template <class R>
+core::Variable<R> InvariantGatedConv<R>::edge_invariants(const core::Variable<C>& x,
+                                                         const graph::Graph& graph) const {
+  return core::concat(invariant_blocks<R>(x, graph, this->in_orders(), options_), 1);
 }
 
 template <class R>
@@ -73,7 +86,9 @@ Message<std::complex<R>> InvariantGatedConv<R>::message(const EdgeInputs<C>& edg
   const int64_t in = this->in_channels(), out = this->out_channels();
   const core::Variable<C> x = core::slice_columns(edges.x(), 0, in);
   const core::Variable<C> h = core::slice_columns(edges.x(), in, in + out);
-  const core::Variable<R> gates = gate.forward(edge_invariants(x, edges.graph()));
+  // The gate network's first layer reads the invariants' blocks side by side, unconcatenated.
+  const core::Variable<R> gates =
+      gate.forward(invariant_blocks<R>(x, edges.graph(), this->in_orders(), options_));
   return Message<C>::conditioned_source(h, this->out_orders(), {}).weighted(gates);
 }
 

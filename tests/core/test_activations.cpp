@@ -1,5 +1,5 @@
-// relu, leaky_relu, sigmoid, clamp, maximum / minimum and where: values, PyTorch's gradients at
-// the kinks, gradcheck on random inputs (with broadcasting), float against double, and errors.
+// relu, leaky_relu, sigmoid, silu, clamp, maximum / minimum and where: values, PyTorch's gradients
+// at the kinks, gradcheck on random inputs (with broadcasting), float against double, and errors.
 #include <cmath>
 #include <limits>
 
@@ -44,6 +44,14 @@ TEST_CASE("relu, leaky_relu, sigmoid and clamp values", "[ops][activation]") {
   CHECK(sb.value().to_vector() == std::vector<float>{0.0f, 1.0f});
   sum(sb).backward();
   CHECK(big.grad().all_finite());
+  // silu = x sigmoid(x) (torch.nn.functional.silu), finite at any x, its gradient too.
+  const auto si = silu(x).value();
+  for (int k = 0; k < 5; ++k) CHECK(si[k] == Approx(x.value()[k] * s[k]).epsilon(1e-15));
+  Variable<float> wide(Tensor<float>(Shape{3}, {-1000.0f, 0.0f, 1000.0f}), true);
+  auto sw = silu(wide);
+  CHECK(sw.value().to_vector() == std::vector<float>{-0.0f, 0.0f, 1000.0f});
+  sum(sw).backward();
+  CHECK(wide.grad().to_vector() == std::vector<float>{0.0f, 0.5f, 1.0f});
   // NaN passes through clamp (as torch.clamp).
   Variable<double> nan(Tensor<double>::full(Shape{1}, NAN));
   CHECK(std::isnan(clamp(nan, -1.0, 1.0).value()[0]));
@@ -127,6 +135,7 @@ TEST_CASE("gradcheck of the activations and selections", "[ops][activation][grad
     expect_gradcheck(unary([](const auto& v) { return relu(v); }), {x}, "relu");
     expect_gradcheck(unary([](const auto& v) { return leaky_relu(v, 0.3); }), {x}, "leaky_relu");
     expect_gradcheck(unary([](const auto& v) { return sigmoid(v); }), {x}, "sigmoid");
+    expect_gradcheck(unary([](const auto& v) { return silu(v); }), {x}, "silu");
     expect_gradcheck(unary([](const auto& v) { return clamp(v, -0.7, 1.1); }), {x}, "clamp");
   }
   const std::vector<std::pair<Shape, Shape>> pairs = {{Shape{3, 4}, Shape{3, 4}},
