@@ -91,8 +91,12 @@ std::shared_ptr<ConditionedPlan> plan_for(const Graph& graph, const RotationOrde
   }
   const auto table = [&](int order, int power) -> std::shared_ptr<const std::vector<cdouble>> {
     const auto make = [&] { return detail::factor_table(graph, r, order, power); };
-    if (attribute.constant_key.empty() || power == 0)
-      return std::make_shared<const std::vector<cdouble>>(make());
+    // rot^k alone is a constant of every graph with rotations; with a power, of the graph only
+    // under the attribute's constant key.
+    if (power == 0)
+      return graph.memo<std::vector<cdouble>>("cvgnn.rotation_powers.order" + std::to_string(order),
+                                              make);
+    if (attribute.constant_key.empty()) return std::make_shared<const std::vector<cdouble>>(make());
     return graph.memo<std::vector<cdouble>>(attribute.constant_key + ".cvgnn.factors.order" +
                                                 std::to_string(order) + ".power" +
                                                 std::to_string(power),
@@ -100,6 +104,14 @@ std::shared_ptr<ConditionedPlan> plan_for(const Graph& graph, const RotationOrde
   };
   return detail::make_conditioned_plan(orders, powered ? powers : RotationOrders{}, heads, graph,
                                        table);
+}
+
+// The Graph::memo key of a value derived from column `column` of the graph's edge attributes:
+// it names the attributes (EdgeAttributes::id), since graphs that share the memo may carry other
+// attributes.
+std::string attribute_key(const Graph& graph, const char* what, int64_t column) {
+  return std::string("cvgnn.") + what + ".attributes" +
+         std::to_string(graph.edge_attributes_ptr()->id) + ".column" + std::to_string(column);
 }
 
 // Column `column` of the graph's edge attributes as [E], or its unit vectors, or its lengths.
@@ -133,7 +145,7 @@ RotationOrders conditioned_orders(const RotationOrders& orders,
 
 std::shared_ptr<const Tensor<cdouble>> edge_attribute_column(const Graph& graph, int64_t column) {
   check_column(graph, column, "edge_attribute_column");
-  return graph.memo<Tensor<cdouble>>("cvgnn.edge_attribute." + std::to_string(column), [&] {
+  return graph.memo<Tensor<cdouble>>(attribute_key(graph, "edge_attribute", column), [&] {
     const Tensor<cdouble>& a = graph.edge_attributes();
     const int64_t e = graph.num_edges(), width = a.numel() / std::max<int64_t>(e, 1);
     Tensor<cdouble> out(Shape{e});
@@ -144,7 +156,7 @@ std::shared_ptr<const Tensor<cdouble>> edge_attribute_column(const Graph& graph,
 
 std::shared_ptr<const Tensor<cdouble>> unit_edge_attribute(const Graph& graph, int64_t column) {
   check_column(graph, column, "unit_edge_attribute");
-  return graph.memo<Tensor<cdouble>>("cvgnn.unit_edge_attribute." + std::to_string(column), [&] {
+  return graph.memo<Tensor<cdouble>>(attribute_key(graph, "unit_edge_attribute", column), [&] {
     Tensor<cdouble> out = *edge_attribute_column(graph, column);
     for (int64_t k = 0; k < out.numel(); ++k) {
       const double length = std::abs(out[k]);
@@ -156,7 +168,7 @@ std::shared_ptr<const Tensor<cdouble>> unit_edge_attribute(const Graph& graph, i
 
 std::shared_ptr<const Tensor<double>> edge_attribute_length(const Graph& graph, int64_t column) {
   check_column(graph, column, "edge_attribute_length");
-  return graph.memo<Tensor<double>>("cvgnn.edge_attribute_length." + std::to_string(column), [&] {
+  return graph.memo<Tensor<double>>(attribute_key(graph, "edge_attribute_length", column), [&] {
     const Tensor<cdouble>& r = *edge_attribute_column(graph, column);
     Tensor<double> out(Shape{r.numel(), 1});
     for (int64_t k = 0; k < r.numel(); ++k) out[k] = std::abs(r[k]);
@@ -167,7 +179,7 @@ std::shared_ptr<const Tensor<double>> edge_attribute_length(const Graph& graph, 
 EdgeAttributePowers unit_attribute_powers(const Graph& graph, int64_t column,
                                           RotationOrders powers) {
   auto unit = unit_edge_attribute(graph, column);
-  return {std::move(unit), std::move(powers), "cvgnn.unit_edge_attribute." + std::to_string(column),
+  return {std::move(unit), std::move(powers), attribute_key(graph, "unit_edge_attribute", column),
           graph.edge_attribute_orders().order(column)};
 }
 

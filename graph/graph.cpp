@@ -1,5 +1,7 @@
 #include "cvgnn/graph/graph.h"
 
+#include <atomic>
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -7,8 +9,8 @@
 #include <string>
 
 #include "cvgnn/core/error.h"
-#include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/angle.h"
+#include "cvgnn/graph/detail/csr_kernels.h"
 
 namespace cvgnn::graph {
 
@@ -287,6 +289,16 @@ void Graph::memo_type_mismatch(std::string_view key) {
        "' was stored with another type (use one key per kind of value)");
 }
 
+std::shared_ptr<const EdgeAttributes> EdgeAttributes::make(core::Tensor<cdouble> values,
+                                                           RotationOrders orders) {
+  static std::atomic<uint64_t> next_id{1};
+  auto a = std::make_shared<EdgeAttributes>();
+  a->values = std::move(values);
+  a->orders = std::move(orders);
+  a->id = next_id.fetch_add(1, std::memory_order_relaxed);
+  return a;
+}
+
 Graph Graph::with_edge_frames(std::vector<cdouble> rotations, std::vector<double> angles) const {
   Graph g(topo_, std::move(rotations), std::move(angles), true);
   g.attributes_ = attributes_;
@@ -306,9 +318,7 @@ Graph Graph::with_edge_attributes(core::Tensor<cdouble> attributes, RotationOrde
           << k / std::max<int64_t>(s[1], 1) << " is not finite: " << attributes[k];
       fail(msg.str());
     }
-  return Graph(topo_, frames_,
-               std::make_shared<const EdgeAttributes>(
-                   EdgeAttributes{std::move(attributes), std::move(orders)}));
+  return Graph(topo_, frames_, EdgeAttributes::make(std::move(attributes), std::move(orders)));
 }
 
 Graph Graph::without_edge_attributes() const {

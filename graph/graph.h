@@ -91,6 +91,13 @@ struct EdgeFrames {
 struct EdgeAttributes {
   core::Tensor<core::cdouble> values;  // [E, D]
   RotationOrders orders;               // dim D
+  // Unique to this set of attributes (never reused): values derived from attributes are kept in
+  // Graph::memo under keys that name it, since graphs that share their frames (and so their
+  // memo) may carry other attributes.
+  uint64_t id = 0;
+  // The attributes with a fresh id.
+  static std::shared_ptr<const EdgeAttributes> make(core::Tensor<core::cdouble> values,
+                                                    RotationOrders orders);
 };
 
 class Graph {
@@ -171,13 +178,13 @@ class Graph {
   const std::vector<double>& in_degree() const { return topo_->in_count; }
   core::Tensor<double> mean_divisor_tensor() const;  // [N, 1]
 
-  // A value computed from this graph's topology and frames (never its edge attributes) by
-  // make() on the first call with `key`, then shared by every copy of the graph and by the graphs
-  // that differ from it only in their edge attributes: PyG's `cached=True` for graph constants
-  // such as a GCN layer's edge weights, or the graph with self loops a layer adds on every
-  // forward. Thread-safe (two threads may both run make(), one result is kept; make() may use
-  // memo itself). Prefix keys with your project's name; the library's start with "cvgnn.".
-  // Throws core::Error if `key` was stored with another type T.
+  // A value computed from this graph's topology and frames (never its edge attributes, unless
+  // the key names them by EdgeAttributes::id) by make() on the first call with `key`, then shared
+  // by every copy of the graph and by the graphs that differ from it only in their edge attributes:
+  // PyG's `cached=True` for graph constants such as a GCN layer's edge weights, or the graph with
+  // self loops a layer adds on every forward. Thread-safe (two threads may both run make(), one
+  // result is kept; make() may use memo itself). Prefix keys with your project's name; the
+  // library's start with "cvgnn.". Throws core::Error if `key` was stored with another type T.
   template <class T, class Make>
   std::shared_ptr<const T> memo(std::string_view key, Make&& make) const;
 

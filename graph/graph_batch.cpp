@@ -122,7 +122,7 @@ GraphBatch::GraphBatch(const std::vector<Graph>& graphs) {
       const Tensor<core::cdouble>& member = graphs[b].edge_attributes();
       std::copy_n(member.data(), member.numel(), values.data() + edge_ptr_[b] * d);
     }
-    attributes = std::make_shared<const EdgeAttributes>(EdgeAttributes{std::move(values), orders});
+    attributes = EdgeAttributes::make(std::move(values), orders);
   }
   graph_ = Graph(std::move(t), std::move(f), std::move(attributes));
   batch_ = core::Index(std::move(batch));

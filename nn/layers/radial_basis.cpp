@@ -92,8 +92,10 @@ std::shared_ptr<const core::Tensor<R>> edge_radial_basis(const graph::Graph& gra
                                                          const RadialBasis& basis) {
   basis.check();
   const auto lengths = graph::edge_attribute_length(graph, column);
-  return graph.memo<core::Tensor<R>>("cvgnn.radial_basis." + basis.to_string() + ".column" +
-                                         std::to_string(column) +
+  // The key names the attributes (EdgeAttributes::id): graphs sharing the memo may carry others.
+  return graph.memo<core::Tensor<R>>("cvgnn.radial_basis." + basis.to_string() + ".attributes" +
+                                         std::to_string(graph.edge_attributes_ptr()->id) +
+                                         ".column" + std::to_string(column) +
                                          (sizeof(R) == 4 ? ".f32" : ".f64"),
                                      [&] { return radial_basis<R>(*lengths, basis); });
 }

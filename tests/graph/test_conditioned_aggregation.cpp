@@ -352,6 +352,41 @@ TEST_CASE("unit attributes: r / |r|, lengths, and factor tables kept per graph w
   }
 }
 
+TEST_CASE("values kept per graph follow its edge attributes, not only its frames",
+          "[conditioned]") {
+  // Graphs made from one graph by with_edge_attributes share its frames and their memo: what is
+  // derived from the attributes must still be each graph's own.
+  CVGNN_PROPERTY_GENERATOR(gen, 3709);
+  const Graph base = attributed_graph(25, gen);
+  const Graph a = base.with_edge_attributes(random_tensor<cdouble>(Shape{base.num_edges(), 2}, gen),
+                                            base.edge_attribute_orders());
+  const Graph b = base.with_edge_attributes(random_tensor<cdouble>(Shape{base.num_edges(), 2}, gen),
+                                            base.edge_attribute_orders());
+  REQUIRE(a.edge_frames_ptr() == b.edge_frames_ptr());
+  const RotationOrders orders = RotationOrders::parse("2x1+1x0");
+  const RotationOrders powers = RotationOrders::parse("1x1+1x-1+1x2");
+  const Variable<cdouble> x(random_tensor<cdouble>(Shape{base.num_nodes(), 3}, gen));
+  int pass = 0;
+  for (const Graph* g : {&a, &b, &a}) {
+    INFO("pass " << pass++);
+    const auto unit = cvgnn::graph::unit_edge_attribute(*g, 0);
+    for (int64_t k = 0; k < g->num_edges(); ++k) {
+      const cdouble r = g->edge_attributes()[k * 2];
+      CHECK(std::abs((*unit)[k] - r / std::abs(r)) <= 1e-15);
+    }
+    const auto kept = conditioned_aggregate(x, *g, orders, Reduction::kSum, Variable<double>(),
+                                            cvgnn::graph::unit_attribute_powers(*g, 0, powers));
+    Tensor<cdouble> fresh_unit(Shape{g->num_edges()});
+    for (int64_t k = 0; k < g->num_edges(); ++k)
+      fresh_unit[k] = g->edge_attributes()[k * 2] / std::abs(g->edge_attributes()[k * 2]);
+    const EdgeAttributePowers fresh{std::make_shared<const Tensor<cdouble>>(fresh_unit), powers, "",
+                                    1};
+    const auto want =
+        conditioned_aggregate(x, *g, orders, Reduction::kSum, Variable<double>(), fresh);
+    CHECK(max_abs_diff(kept.value(), want.value()) <= 1e-13 * (1 + max_abs(want.value())));
+  }
+}
+
 TEST_CASE("conditioned_orders adds the attribute's orders channel by channel", "[conditioned]") {
   const RotationOrders orders = RotationOrders::parse("2x0+2x1");
   CHECK(conditioned_orders(orders, RotationOrders::parse("1x0+1x1+1x-1+1x2"), 1) ==

@@ -561,3 +561,29 @@ TEST_CASE("ConditionedSource: the fused reduction equals its materialized messag
                                               RotationOrders::uniform(1, 0), {}),
       Catch::Contains("for complex features"));
 }
+
+TEST_CASE("a layer on graphs that share frames but not edge attributes reads each one's",
+          "[conditioned][layers]") {
+  // with_edge_attributes shares the frames (and Graph::memo); the radial bases and the edge
+  // directions kept there must follow the attributes.
+  CVGNN_PROPERTY_GENERATOR(gen, 3911);
+  const Graph g = geometric_graph(30, gen);
+  Tensor<cdouble> moved = Tensor<cdouble>::randn({g.num_edges(), 1}, gen);
+  for (int64_t e = 0; e < moved.numel(); ++e) moved[e] *= 0.5;  // within the cutoff
+  const Graph other = g.with_edge_attributes(moved, g.edge_attribute_orders());
+  nn::TensorProductOptions o;
+  o.radial = basis();
+  nn::SO2TensorProductConv<double> layer(RotationOrders::parse("2x1"), RotationOrders::parse("2x1"),
+                                         gen, o);
+  const auto x = Variable<cdouble>(Tensor<cdouble>::randn({g.num_nodes(), 2}, gen));
+  const auto y_g = layer.forward(x, g).value();
+  const auto y_other = layer.forward(x, other).value();
+  // The same graphs rebuilt with frames of their own (nothing shared) give the same results.
+  const auto rebuild = [](const Graph& h) {
+    return Graph(h.num_nodes(), h.src(), h.dst(), h.rotations(), h.angles())
+        .with_edge_attributes(h.edge_attributes(), h.edge_attribute_orders());
+  };
+  CHECK(nn::relative_error(y_other, layer.forward(x, rebuild(other)).value()) <= 1e-14);
+  CHECK(nn::relative_error(y_g, layer.forward(x, rebuild(g)).value()) <= 1e-14);
+  CHECK(nn::relative_error(y_g, y_other) > 1e-3);
+}
