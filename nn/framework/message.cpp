@@ -207,6 +207,20 @@ Message<T> Message<T>::conditioned_source(core::Variable<T> node_values,
 }
 
 template <class T>
+Message<T> Message<T>::rotated_product(const core::Variable<T>& a,
+                                       const graph::RotationOrders& a_orders,
+                                       const core::Variable<T>& b,
+                                       const graph::RotationOrders& b_orders) {
+  check_values(a, a_orders);
+  check_values(b, b_orders);
+  if (a.shape() != b.shape())
+    throw core::Error("Message: rotated_product of a " + a.shape().to_string() + " and b " +
+                      b.shape().to_string() + " (they must have one shape)");
+  graph::RotationOrders orders = graph::conditioned_orders(a_orders, b_orders, 1);
+  return rotated_source(a * b, std::move(orders));
+}
+
+template <class T>
 bool Message<T>::is_lazy() const {
   return dynamic_cast<const EdgeValues<T>*>(form_.get()) == nullptr;
 }

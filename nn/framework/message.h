@@ -154,6 +154,12 @@ class Message {
                                     graph::RotationOrders source_orders,
                                     graph::EdgeAttributePowers attribute,
                                     core::Variable<T> complex_weights = {});
+  // m_e[c] = (rot_ij^{k_a} a_j[c]) (rot_ij^{k_b} b_j[c]) for a, b [N, C] of orders k_a, k_b:
+  // the planar Clebsch-Gordan product of two rotated messages, of orders k_a + k_b. As
+  // rot^{k_a} rot^{k_b} = rot^{k_a + k_b}, the product is formed per node and sent as one rotated
+  // source (no [E, C] tensor). Throws core::Error for shapes or orders that differ in width.
+  static Message rotated_product(const core::Variable<T>& a, const graph::RotationOrders& a_orders,
+                                 const core::Variable<T>& b, const graph::RotationOrders& b_orders);
   // A message of a user form with channels of `orders`.
   static Message of_form(std::shared_ptr<const MessageForm<T>> form, graph::RotationOrders orders);
 

@@ -587,3 +587,29 @@ TEST_CASE("a layer on graphs that share frames but not edge attributes reads eac
   CHECK(nn::relative_error(y_g, layer.forward(x, rebuild(g)).value()) <= 1e-14);
   CHECK(nn::relative_error(y_g, y_other) > 1e-3);
 }
+
+TEST_CASE("rotated_product: the product of two rotated messages, fused", "[conditioned][message]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 3912);
+  for (int trial = 0; trial < 10; ++trial) {
+    const Graph g = geometric_graph(int64_t(gen.below(25)), gen);
+    const RotationOrders ka = RotationOrders::parse("1x0+2x1+1x-1"),
+                         kb = RotationOrders::parse("1x1+1x1+1x-2+1x2");
+    const int64_t n = g.num_nodes();
+    const Variable<cdouble> a(Tensor<cdouble>::randn({n, 4}, gen)),
+        b(Tensor<cdouble>::randn({n, 4}, gen));
+    const auto m = nn::Message<cdouble>::rotated_product(a, ka, b, kb);
+    CHECK(m.orders() == RotationOrders::parse("1x1+1x2+1x-1+1x1"));
+    // Against the two messages rotated edge by edge and multiplied.
+    const auto want = graph::rotate_edges(graph::gather_source(a, g), g, ka) *
+                      graph::rotate_edges(graph::gather_source(b, g), g, kb);
+    INFO("trial " << trial);
+    CHECK(nn::relative_error(m.edge_values(g).value(), want.value(), 1e-300) <= 1e-13);
+    const auto summed = m.reduce(g, graph::Reduction::kMean).value();
+    CHECK(nn::relative_error(summed, graph::edge_mean(want, g).value(), 1e-300) <= 1e-13);
+  }
+  const Variable<cdouble> a(Tensor<cdouble>::randn({3, 2}, gen)),
+      b(Tensor<cdouble>::randn({3, 3}, gen));
+  CHECK_THROWS_WITH(nn::Message<cdouble>::rotated_product(a, RotationOrders::parse("2x1"), b,
+                                                          RotationOrders::parse("3x1")),
+                    Catch::Contains("must have one shape"));
+}
