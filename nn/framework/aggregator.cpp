@@ -31,6 +31,13 @@ const char* aggregation_name(Aggregation a) {
   return "?";
 }
 
+Aggregation mean_or_sum(Aggregation a, const char* layer) {
+  if (a != Aggregation::kMean && a != Aggregation::kSum)
+    throw core::Error(std::string(layer) + ": the aggregation must be mean or sum, not " +
+                      aggregation_name(a));
+  return a;
+}
+
 template <class R, class T>
 core::Variable<T> Aggregator<R, T>::aggregate(const Message<T>& message,
                                               const graph::Graph& graph) const {

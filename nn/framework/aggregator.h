@@ -89,6 +89,10 @@ class SoftmaxAggregator : public Aggregator<R, T> {
   core::Variable<T> forward(const Message<T>& message, const graph::Graph& graph) const override;
 };
 
+// `a` if it is kMean or kSum, else core::Error naming `layer` (for layers whose message is
+// linear in the edges' weights).
+Aggregation mean_or_sum(Aggregation a, const char* layer);
+
 // A new built-in aggregator (what MessagePassing(Aggregation, ...) owns).
 template <class R, class T = std::complex<R>>
 std::unique_ptr<Aggregator<R, T>> make_aggregator(Aggregation aggregation);

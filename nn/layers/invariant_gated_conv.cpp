@@ -23,19 +23,12 @@ std::vector<int64_t> gate_widths(const graph::RotationOrders& in, const graph::R
   return widths;
 }
 
-Aggregation checked_aggregation(Aggregation a) {
-  if (a != Aggregation::kMean && a != Aggregation::kSum)
-    throw core::Error(std::string("InvariantGatedConv: the aggregation must be mean or sum, not ") +
-                      aggregation_name(a));
-  return a;
-}
-
 }  // namespace
 
 template <class R>
 InvariantGatedConv<R>::InvariantGatedConv(graph::RotationOrders in, graph::RotationOrders out,
                                           core::Generator& gen, GatedConvOptions options)
-    : MessagePassing<R, C>(checked_aggregation(options.aggregation), in, out),
+    : MessagePassing<R, C>(mean_or_sum(options.aggregation, "InvariantGatedConv"), in, out),
       linear(in, out, gen),
       gate(gate_widths(in, out, options), gen),
       options_(std::move(options)) {

@@ -1,5 +1,6 @@
 #include "cvgnn/nn/layers/radial_basis.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -98,6 +99,15 @@ std::shared_ptr<const core::Tensor<R>> edge_radial_basis(const graph::Graph& gra
                                          ".column" + std::to_string(column) +
                                          (sizeof(R) == 4 ? ".f32" : ".f64"),
                                      [&] { return radial_basis<R>(*lengths, basis); });
+}
+
+std::vector<int64_t> radial_network_widths(const RadialBasis& basis,
+                                           const std::vector<int64_t>& hidden, int64_t outputs) {
+  basis.check();
+  std::vector<int64_t> widths{basis.count};
+  widths.insert(widths.end(), hidden.begin(), hidden.end());
+  widths.push_back(std::max<int64_t>(outputs, 1));
+  return widths;
 }
 
 void check_relative_position(const graph::Graph& graph, int64_t column, const char* layer) {

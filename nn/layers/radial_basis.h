@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/graph/graph.h"
@@ -43,6 +44,11 @@ core::Tensor<R> radial_basis(const core::Tensor<double>& lengths, const RadialBa
 template <class R>
 std::shared_ptr<const core::Tensor<R>> edge_radial_basis(const graph::Graph& graph, int64_t column,
                                                          const RadialBasis& basis);
+
+// The widths of a radial network {B, hidden..., outputs} (outputs at least 1), after checking
+// the basis.
+std::vector<int64_t> radial_network_widths(const RadialBasis& basis,
+                                           const std::vector<int64_t>& hidden, int64_t outputs);
 
 // Throws core::Error naming `layer` unless the graph has edge attributes with a column `column`
 // of rotation order 1 (a relative position in the receiver's frame).

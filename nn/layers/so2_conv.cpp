@@ -49,20 +49,9 @@ graph::RotationOrders path_orders_of(const std::vector<Path<R>>& paths,
 template <class R>
 std::vector<int64_t> radial_widths(const std::vector<Path<R>>& paths,
                                    const graph::RotationOrders& out, const SO2ConvOptions& o) {
-  o.radial.check();
-  std::vector<int64_t> widths{o.radial.count};
-  widths.insert(widths.end(), o.radial_hidden.begin(), o.radial_hidden.end());
   int64_t channels = 0;
   for (const auto& p : paths) channels += out.count(p.out_order);
-  widths.push_back(std::max<int64_t>(channels, 1));
-  return widths;
-}
-
-Aggregation checked_aggregation(Aggregation a) {
-  if (a != Aggregation::kMean && a != Aggregation::kSum)
-    throw core::Error(std::string("SO2Conv: the aggregation must be mean or sum, not ") +
-                      aggregation_name(a));
-  return a;
+  return radial_network_widths(o.radial, o.radial_hidden, channels);
 }
 
 }  // namespace
@@ -70,7 +59,7 @@ Aggregation checked_aggregation(Aggregation a) {
 template <class R>
 SO2Conv<R>::SO2Conv(graph::RotationOrders in, graph::RotationOrders out, core::Generator& gen,
                     SO2ConvOptions options)
-    : MessagePassing<R, C>(checked_aggregation(options.aggregation), in, out),
+    : MessagePassing<R, C>(mean_or_sum(options.aggregation, "SO2Conv"), in, out),
       linear(in, path_orders_of<R>(so2_paths<R>(in, out, options.max_order_change), out, false),
              gen),
       radial(radial_widths<R>(so2_paths<R>(in, out, options.max_order_change), out, options), gen),

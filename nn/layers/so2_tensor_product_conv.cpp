@@ -53,21 +53,9 @@ graph::RotationOrders path_orders_of(const std::vector<Path<R>>& paths, PathPart
 template <class R>
 std::vector<int64_t> radial_widths(const std::vector<Path<R>>& paths,
                                    const TensorProductOptions& o) {
-  o.radial.check();
-  std::vector<int64_t> widths{o.radial.count};
-  widths.insert(widths.end(), o.radial_hidden.begin(), o.radial_hidden.end());
   int64_t channels = 0;
   for (const auto& p : paths) channels += p.end - p.begin;
-  widths.push_back(std::max<int64_t>(channels, 1));
-  return widths;
-}
-
-Aggregation checked_aggregation(Aggregation a) {
-  if (a != Aggregation::kMean && a != Aggregation::kSum)
-    throw core::Error(
-        std::string("SO2TensorProductConv: the aggregation must be mean or sum, not ") +
-        aggregation_name(a));
-  return a;
+  return radial_network_widths(o.radial, o.radial_hidden, channels);
 }
 
 }  // namespace
@@ -75,7 +63,7 @@ Aggregation checked_aggregation(Aggregation a) {
 template <class R>
 SO2TensorProductConv<R>::SO2TensorProductConv(graph::RotationOrders in, graph::RotationOrders out,
                                               core::Generator& gen, TensorProductOptions options)
-    : MessagePassing<R, C>(checked_aggregation(options.aggregation), in, out),
+    : MessagePassing<R, C>(mean_or_sum(options.aggregation, "SO2TensorProductConv"), in, out),
       radial(radial_widths<R>(tensor_product_paths<R>(in, out, options.max_power), options), gen),
       linear(path_orders_of<R>(tensor_product_paths<R>(in, out, options.max_power),
                                PathPart::kProduct),

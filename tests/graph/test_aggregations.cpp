@@ -67,14 +67,6 @@ RotationOrders random_orders(Generator& gen) {
   return RotationOrders(blocks);
 }
 
-// A random divisor of c (1 for c = 0).
-int64_t random_heads(int64_t c, Generator& gen) {
-  std::vector<int64_t> divisors;
-  for (int64_t h = 1; h <= c; ++h)
-    if (c % h == 0) divisors.push_back(h);
-  return divisors.empty() ? 1 : divisors[gen.below(divisors.size())];
-}
-
 // rot_e^k from the edge angle (independent of the kernels' repeated products).
 cdouble naive_power(const Graph& g, int64_t e, int k) {
   return std::polar(1.0, double(k) * g.angles()[size_t(e)]);

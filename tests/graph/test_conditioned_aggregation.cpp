@@ -57,13 +57,6 @@ RotationOrders random_orders(Generator& gen, int64_t channels = -1) {
   return RotationOrders(blocks);
 }
 
-int64_t random_heads(int64_t c, Generator& gen) {
-  std::vector<int64_t> divisors;
-  for (int64_t h = 1; h <= c; ++h)
-    if (c % h == 0) divisors.push_back(h);
-  return divisors.empty() ? 1 : divisors[gen.below(divisors.size())];
-}
-
 // Y_p(r) = r^p (p >= 0), conj(r)^{-p} (p < 0), by std::pow.
 cdouble attribute_power(cdouble r, int p) {
   return p >= 0 ? std::pow(r, p) : std::pow(std::conj(r), -p);

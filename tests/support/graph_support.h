@@ -50,6 +50,14 @@ inline void check_same_structure(const Graph& g, const Graph& fresh) {
   CHECK(g.edge_frames().out_weight == fresh.edge_frames().out_weight);
 }
 
+// A random divisor of c (1 for c = 0): a head count for c channels.
+inline int64_t random_heads(int64_t c, Generator& gen) {
+  std::vector<int64_t> divisors;
+  for (int64_t h = 1; h <= c; ++h)
+    if (c % h == 0) divisors.push_back(h);
+  return divisors.empty() ? 1 : divisors[gen.below(divisors.size())];
+}
+
 // A node count in 0..200, biased towards the small sizes where corner cases live.
 inline int64_t random_size(Generator& gen) {
   switch (gen.below(4)) {
