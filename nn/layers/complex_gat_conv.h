@@ -10,17 +10,17 @@
 // to itself (the graph gets one i -> i edge per node, rotation 1, at every forward).
 #pragma once
 
-#include "cvgnn/nn/layers/equivariant_linear.h"
 #include "cvgnn/nn/framework/message_passing.h"
+#include "cvgnn/nn/layers/equivariant_linear.h"
 
 namespace cvgnn::nn {
 
 struct GATOptions {
   int64_t heads = 1;
-  bool concat = true;          // concatenate heads (else average them)
+  bool concat = true;  // concatenate heads (else average them)
   double negative_slope = 0.2;
   bool self_loops = false;
-  bool bias = false;           // on order-0 outputs
+  bool bias = false;  // on order-0 outputs
 };
 
 template <class R>
@@ -29,8 +29,8 @@ class ComplexGATConv : public MessagePassing<R, std::complex<R>> {
   using C = std::complex<R>;
   // out_per_head: the orders of one head's output; the layer returns heads copies of it
   // (concat) or one (average).
-  ComplexGATConv(graph::RotationOrders in, graph::RotationOrders out_per_head,
-                 core::Generator& gen, GATOptions options = {});
+  ComplexGATConv(graph::RotationOrders in, graph::RotationOrders out_per_head, core::Generator& gen,
+                 GATOptions options = {});
   core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const override;
   const GATOptions& options() const { return options_; }
 

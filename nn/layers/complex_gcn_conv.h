@@ -9,8 +9,8 @@
 // aggregation of a lazy, weighted rotated message).
 #pragma once
 
-#include "cvgnn/nn/layers/equivariant_linear.h"
 #include "cvgnn/nn/framework/message_passing.h"
+#include "cvgnn/nn/layers/equivariant_linear.h"
 
 namespace cvgnn::nn {
 

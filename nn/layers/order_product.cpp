@@ -7,7 +7,10 @@ namespace cvgnn::nn {
 template <class R>
 OrderProduct<R>::OrderProduct(graph::RotationOrders left, graph::RotationOrders right,
                               ProductKind kind, bool conjugate_right)
-    : left_(std::move(left)), right_(std::move(right)), kind_(kind), conjugate_right_(conjugate_right) {
+    : left_(std::move(left)),
+      right_(std::move(right)),
+      kind_(kind),
+      conjugate_right_(conjugate_right) {
   const std::vector<int> ka = left_.channel_orders(), kb = right_.channel_orders();
   const int sign = conjugate_right_ ? -1 : 1;
   std::vector<graph::OrderBlock> blocks;
@@ -46,8 +49,9 @@ core::Variable<std::complex<R>> OrderProduct<R>::forward(const core::Variable<C>
   const core::Variable<C> rb = conjugate_right_ ? core::conj(b) : b;
   if (kind_ == ProductKind::kElementwise) return a * rb;
   const int64_t n = a.dim(0);
-  return core::reshape(core::reshape(a, {n, left_.dim(), 1}) * core::reshape(rb, {n, 1, right_.dim()}),
-                       {n, out_.dim()});
+  return core::reshape(
+      core::reshape(a, {n, left_.dim(), 1}) * core::reshape(rb, {n, 1, right_.dim()}),
+      {n, out_.dim()});
 }
 
 template <class R>

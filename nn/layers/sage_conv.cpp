@@ -1,9 +1,9 @@
 #include "cvgnn/nn/layers/sage_conv.h"
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/framework/aggregation_order.h"
 #include "cvgnn/nn/framework/init.h"
-#include "cvgnn/graph/rotated_aggregation.h"
 
 namespace cvgnn::nn {
 
