@@ -613,3 +613,83 @@ TEST_CASE("rotated_product: the product of two rotated messages, fused", "[condi
                                                           RotationOrders::parse("3x1")),
                     Catch::Contains("must have one shape"));
 }
+
+namespace {
+
+// The four layers in float, at the sizes of layer_cases.
+std::vector<std::unique_ptr<nn::GraphLayer<float, cfloat>>> float_layers(uint64_t seed) {
+  Generator gen(seed);
+  std::vector<std::unique_ptr<nn::GraphLayer<float, cfloat>>> layers;
+  const RotationOrders in = RotationOrders::parse("2x0+2x1+1x-1+1x2");
+  nn::TensorProductOptions tp;
+  tp.radial = basis();
+  layers.push_back(std::make_unique<nn::SO2TensorProductConv<float>>(
+      in, RotationOrders::parse("2x0+3x1+1x2+1x-2"), gen, tp));
+  nn::SO2ConvOptions so2;
+  so2.radial = basis(nn::RadialBasisKind::kGaussian);
+  layers.push_back(
+      std::make_unique<nn::SO2Conv<float>>(in, RotationOrders::parse("1x1+2x0+1x3"), gen, so2));
+  nn::GatedConvOptions gated;
+  gated.use_lengths = true;
+  gated.radial = basis();
+  layers.push_back(std::make_unique<nn::InvariantGatedConv<float>>(
+      in, RotationOrders::parse("3x1+1x0+1x2"), gen, gated));
+  layers.push_back(std::make_unique<nn::PairAttentionConv<float>>(
+      in, RotationOrders::parse("1x1+1x0+1x2"), 2, gen));
+  return layers;
+}
+
+}  // namespace
+
+TEST_CASE("the edge-conditioned layers in float are equivariant",
+          "[conditioned][layers][equivariance]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 3913);
+  for (int trial = 0; trial < 6; ++trial) {
+    const Graph g = geometric_graph(int64_t(gen.below(40)), gen);
+    for (const auto& layer : float_layers(gen.next_u64())) {
+      const auto x = Tensor<cfloat>::randn({g.num_nodes(), layer->in_channels()}, gen);
+      const auto* mp = dynamic_cast<const nn::MessagePassing<float, cfloat>*>(layer.get());
+      REQUIRE(mp);
+      nn::EquivarianceOptions options;
+      options.seed = gen.next_u64();
+      INFO("trial " << trial << ", " << g.num_edges() << " edges");
+      CHECK(nn::assert_equivariant(*layer, x, g, mp->in_orders(), mp->out_orders(), options)
+                .max_error() <= 1e-4);
+    }
+  }
+}
+
+TEST_CASE("the edge-conditioned layers give the same bits at 1 and 2 threads",
+          "[conditioned][layers][threads][determinism]") {
+  testing::ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 3914);
+  // Large enough for several blocks of every pass.
+  const Graph g = geometric_graph(3000, gen);
+  const uint64_t seed = gen.next_u64();
+  const auto x = Tensor<cfloat>::randn({g.num_nodes(), 6}, gen);
+  std::vector<std::vector<Tensor<cfloat>>> outputs;
+  std::vector<std::vector<Tensor<float>>> weight_grads;
+  for (int threads : {1, 2}) {
+    core::set_num_threads(threads);
+    auto& out = outputs.emplace_back();
+    auto& grads = weight_grads.emplace_back();
+    for (const auto& layer : float_layers(seed)) {
+      Variable<cfloat> xv(x, true);
+      auto y = layer->forward(xv, g);
+      core::real(core::sum(y * core::conj(y))).backward();
+      out.push_back(y.value());
+      out.push_back(xv.grad());
+      for (const auto& p : layer->named_parameters()) {
+        if (const auto* v = std::get_if<Variable<float>>(&p.parameter)) grads.push_back(v->grad());
+        if (const auto* v = std::get_if<Variable<cfloat>>(&p.parameter)) out.push_back(v->grad());
+      }
+    }
+  }
+  REQUIRE(outputs[0].size() == outputs[1].size());
+  for (size_t k = 0; k < outputs[0].size(); ++k)
+    CHECK(testing::differing_elements(outputs[0][k], outputs[1][k]) == 0);
+  REQUIRE(weight_grads[0].size() == weight_grads[1].size());
+  REQUIRE(!weight_grads[0].empty());
+  for (size_t k = 0; k < weight_grads[0].size(); ++k)
+    CHECK(testing::differing_elements(weight_grads[0][k], weight_grads[1][k]) == 0);
+}
