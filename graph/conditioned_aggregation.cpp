@@ -15,6 +15,7 @@
 #include "cvgnn/graph/detail/conditioned_kernels.h"
 #include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/detail/edge_slots.h"
+#include "cvgnn/graph/detail/feature_checks.h"
 
 namespace cvgnn::graph {
 
@@ -26,6 +27,8 @@ using core::Node;
 using core::Shape;
 using core::Tensor;
 using core::Variable;
+using detail::check_edge_weights;
+using detail::check_node_features;
 using detail::ConditionedPlan;
 using detail::EdgeDot;
 using detail::in_slots;
@@ -35,34 +38,6 @@ using detail::UnitScale;
 
 [[noreturn]] void fail(const char* op, const std::string& what) {
   throw Error(std::string(op) + ": " + what);
-}
-
-// Checks node features [N, C] against the graph and their orders; returns C.
-template <class T>
-int64_t check_features(const Tensor<T>& v, const Graph& graph, const RotationOrders& orders,
-                       const char* op, const char* what) {
-  detail::check_rows(v.shape(), graph.num_nodes(), op, what);
-  const int64_t channels = row_size(v.shape());
-  if (orders.dim() != channels)
-    fail(op, "the rotation orders " + orders.to_string() + " describe " +
-                 std::to_string(orders.dim()) + " channels but " + what + " has " +
-                 std::to_string(channels) + " per row");
-  if (!orders.is_invariant() && !graph.has_rotations())
-    fail(op, "channels of order != 0 (" + orders.to_string() +
-                 ") need the graph's edge rotations, and it has none");
-  return channels;
-}
-
-// The heads of [E, H] (or [E]) weights, checked against the graph and the channels.
-int64_t check_weights(const Shape& ws, const Graph& graph, int64_t channels, const char* op) {
-  if ((ws.rank() != 1 && ws.rank() != 2) || ws[0] != graph.num_edges())
-    fail(op, "edge_weights of shape " + ws.to_string() + " must be [" +
-                 std::to_string(graph.num_edges()) + ", H] (one row per edge)");
-  const int64_t heads = ws.rank() == 2 ? ws[1] : 1;
-  if (heads < 1 || channels % heads != 0)
-    fail(op, "edge_weights has " + std::to_string(heads) + " heads, which must divide the " +
-                 std::to_string(channels) + " channels");
-  return heads;
 }
 
 // The plan of `orders` in `heads` heads times the attribute's powers, checked against the graph;
@@ -194,9 +169,10 @@ Variable<T> conditioned_aggregate(const Variable<T>& x, const Graph& graph,
   using R = core::real_t<T>;
   const char* op = "conditioned_aggregate";
   const Tensor<T>& xv = x.value();
-  const int64_t channels = check_features(xv, graph, orders, op, "x");
+  const int64_t channels = check_node_features(xv, graph, orders, op, "x");
   const bool weighted = edge_weights.defined();
-  const int64_t heads = weighted ? check_weights(edge_weights.shape(), graph, channels, op) : 1;
+  const int64_t heads =
+      weighted ? check_edge_weights(edge_weights.shape(), graph, channels, op) : 1;
   auto plan = plan_for(graph, orders, attribute, heads, op);
   const bool mean = reduction == Reduction::kMean;
   const Topology& t = graph.topology();
@@ -247,7 +223,7 @@ Variable<T> pair_products(const Variable<T>& q, const Variable<T>& p, const Grap
   using R = core::real_t<T>;
   const char* op = "pair_products";
   const Tensor<T>& pv = p.value();
-  const int64_t channels = check_features(pv, graph, orders, op, "p");
+  const int64_t channels = check_node_features(pv, graph, orders, op, "p");
   if (q.shape() != p.shape())
     fail(op, "q of shape " + q.shape().to_string() + " and p of shape " + p.shape().to_string() +
                  " must have the same shape");

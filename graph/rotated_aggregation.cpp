@@ -301,14 +301,7 @@ Variable<T> rotated_aggregate(const Variable<T>& x, const Graph& graph,
     return rotated_aggregate_general<T, false>(x, graph, make_plan(orders, 1, graph), reduction,
                                                edge_weights);
   }
-  const Shape& ws = edge_weights.shape();
-  if ((ws.rank() != 1 && ws.rank() != 2) || ws[0] != graph.num_edges())
-    throw Error(std::string(op) + ": edge_weights of shape " + ws.to_string() + " must be [" +
-                std::to_string(graph.num_edges()) + ", H] (one row per edge)");
-  const int64_t heads = ws.rank() == 2 ? ws[1] : 1;
-  if (heads < 1 || channels % heads != 0)
-    throw Error(std::string(op) + ": edge_weights has " + std::to_string(heads) +
-                " heads, which must divide the " + std::to_string(channels) + " channels of x");
+  const int64_t heads = detail::check_edge_weights(edge_weights.shape(), graph, channels, op);
   return rotated_aggregate_general<T, true>(x, graph, make_plan(orders, heads, graph), reduction,
                                             edge_weights, constant_weights_key);
 }

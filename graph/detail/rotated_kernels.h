@@ -21,6 +21,7 @@
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/graph/detail/csr_kernels.h"
 #include "cvgnn/graph/detail/edge_slots.h"
+#include "cvgnn/graph/detail/feature_checks.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/rotation_orders.h"
 
@@ -80,35 +81,6 @@ inline std::shared_ptr<Plan> make_plan(const RotationOrders& orders, int64_t hea
     }
   }
   return plan;
-}
-
-inline void check_orders_fit(const RotationOrders& orders, int64_t channels, const char* op,
-                             const char* what) {
-  if (orders.dim() != channels)
-    throw Error(std::string(op) + ": the rotation orders " + orders.to_string() + " describe " +
-                std::to_string(orders.dim()) + " channels but " + what + " has " +
-                std::to_string(channels) + " per row");
-}
-
-template <class T>
-void check_orders_dtype(const RotationOrders& orders, const Graph& graph, const char* op) {
-  if (!core::is_complex_v<T> && !orders.is_invariant())
-    throw Error(std::string(op) + ": real features can only have rotation order 0, not " +
-                orders.to_string() + " (use a complex dtype)");
-  if (!orders.is_invariant() && !graph.has_rotations())
-    throw Error(std::string(op) + ": channels of order != 0 (" + orders.to_string() +
-                ") need the graph's edge rotations, and it has none");
-}
-
-// Checks node features x [N, ...] against the graph and their orders; returns the channels.
-template <class T>
-int64_t check_node_features(const Tensor<T>& xv, const Graph& graph, const RotationOrders& orders,
-                            const char* op) {
-  check_rows(xv.shape(), graph.num_nodes(), op, "x");
-  const int64_t channels = row_size(xv.shape());
-  check_orders_fit(orders, channels, op, "x");
-  check_orders_dtype<T>(orders, graph, op);
-  return channels;
 }
 
 // The real coefficient of slot k in an order-0 segment: w[e, h] times a per-slot scale.
