@@ -28,6 +28,7 @@
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/limits.h"
+#include "cvgnn/sim/train/training_recipe.h"
 
 namespace cvgnn::app {
 
@@ -304,40 +305,75 @@ void read_env_flags(const Flags& f, SwarmConfig& env) {
   env.choose_reset_for_size();
 }
 
-// The training recipe's options (training_recipe.h), for train and sweep; all off by default.
+// The training recipe and its options (training_recipe.h), for train and sweep. --recipe sets
+// every training option; each flag given then overrides one.
 void add_recipe_flags(Flags& f) {
-  const DaggerConfig defaults;
+  std::string names;
+  for (const std::string& n : recipe_names()) names += (names.empty() ? "" : " or ") + n;
+  f.add("--recipe",
+        names + ": the training options, each overridden by its own flag (docs/results.md)", "NAME",
+        kDefaultRecipe);
+  f.add_real("--beta-decay",
+             "the expert acts with probability max(decay^e, --beta-min) in episode e",
+             {0.0, 1.0, true}, "the recipe's");
+  f.add_real("--beta-min", "beta's floor", {0.0, 1.0, false}, "the recipe's");
+  f.add("--buffer",
+        "replay buffer: the last N transitions (swarm states), N >= 1, or all (DAgger's "
+        "aggregated data set)",
+        "N|all", "the recipe's");
   f.add("--lr-schedule", "constant or cosine (to --lr-final-factor x lr at the last update)",
-        "TEXT", "constant");
-  f.add_real("--lr-final-factor", "the cosine schedule's last rate / lr", {0.0, 1.0, false}, "0.1");
+        "TEXT", "the recipe's");
+  f.add_real("--lr-final-factor", "the cosine schedule's last rate / lr", {0.0, 1.0, false},
+             "the recipe's");
   f.add_real("--grad-clip", "clip gradients to this global norm (0: off)",
-             {0.0, kMaxGradClip, false}, "0");
+             {0.0, kMaxGradClip, false}, "the recipe's");
   f.add_integer("--validate-every",
-                "keep the weights with the best validation cost, scored every K episodes (0: off)",
-                0, kMaxTrainEpisodes, "0");
+                "keep the weights with the best validation score, scored every K episodes (0: off)",
+                0, kMaxTrainEpisodes, "the recipe's");
   f.add_integer("--validation-episodes", "validation episodes per score", 1, kMaxValidationEpisodes,
-                "5");
-  // The range with the default --validation-episodes: validation seeds stay below the test
-  // seeds.
+                "the recipe's");
+  f.add("--selection-metric",
+        "what selection minimises over the validation episodes: cost, final-variance or "
+        "late-log-variance (mean ln variance over the last second)",
+        "TEXT", "the recipe's");
+  // The range with the default recipe's validation episodes: validation seeds stay below the
+  // test seeds.
   f.add("--validation-seed",
         "first validation seed, in [0, " +
-            std::to_string(kFirstTestSeed - uint64_t(defaults.validation_episodes)) +
+            std::to_string(kFirstTestSeed - uint64_t(DaggerConfig{}.validation_episodes)) +
             "] (at most " + std::to_string(kFirstTestSeed) +
             " - --validation-episodes: validation seeds stay below the test seeds)",
         "UINT", std::to_string(kFirstValidationSeed));
 }
 
-void read_recipe_flags(const Flags& f, DaggerConfig& c) {
+// The recipe named by --recipe applied to `c` (whose arch is set): its learning rate, unless
+// --lr was given (`lr_given`), and every option its flag does not override.
+void read_recipe_flags(const Flags& f, DaggerConfig& c, bool lr_given) {
+  std::string recipe = kDefaultRecipe;
+  f.choice("--recipe", recipe, recipe_names());
+  const double lr = c.learning_rate;
+  apply_recipe(c, recipe);
+  if (lr_given) c.learning_rate = lr;
+  f.real("--beta-decay", c.beta_decay);
+  f.real("--beta-min", c.beta_min);
+  if (f.given("--buffer")) {
+    const std::string& text = f.text("--buffer");
+    c.buffer_capacity = text == "all" ? kAggregateAll
+                                      : to_integer("--buffer", text, 1, kMaxBufferTransitions,
+                                                   "a number of transitions, or all");
+  }
   f.choice("--lr-schedule", c.lr_schedule, {"constant", "cosine"});
   f.real("--lr-final-factor", c.lr_final_factor);
   f.real("--grad-clip", c.grad_clip_norm);
   f.integer("--validate-every", c.validate_every);
   f.integer("--validation-episodes", c.validation_episodes);
+  f.choice("--selection-metric", c.selection_metric,
+           {"cost", "final-variance", "late-log-variance"});
   f.seed("--validation-seed", c.validation_first_seed);
   const uint64_t last_first = kFirstTestSeed - uint64_t(c.validation_episodes);
   if (c.validation_first_seed > last_first)
     usage("--validation-seed: " + std::to_string(c.validation_first_seed) + " with " +
-          (f.given("--validation-episodes") ? "--validation-episodes " : "the default ") +
+          (f.given("--validation-episodes") ? "--validation-episodes " : "the recipe's ") +
           std::to_string(c.validation_episodes) +
           " validation episodes reaches the test seeds (from " + std::to_string(kFirstTestSeed) +
           "); need a seed in [0, " + std::to_string(last_first) + "]");
@@ -407,7 +443,7 @@ double train_bytes(const DaggerConfig& c, double* parameters) {
   const double n = static_cast<double>(c.env.num_agents);
   const double degree = expected_degree(c.env);
   // Per agent: state, theta and exp(i theta), features, label; per edge: two int32 indices.
-  const double buffer = static_cast<double>(c.buffer_capacity) * n * (176.0 + 8.0 * degree);
+  const double buffer = static_cast<double>(c.buffer_transitions()) * n * (176.0 + 8.0 * degree);
   const double w = static_cast<double>(c.width), layers = static_cast<double>(c.layers);
   *parameters = layers * 2.0 * (w + 6.0) * (w + 1.0);  // self and neighbour weights, bias
   const double model = *parameters * 8.0 * 4.0;
@@ -480,15 +516,15 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   train.add_integer("--width", "hidden width W", 1, kMaxWidth)->required();
   train.add_integer("--episodes", "DAgger episodes", 0, kMaxTrainEpisodes, "400");
   train.add_seed("--seed", "training seed", "1");
-  train.add_real("--lr", "Adam learning rate", {0.0, kMaxLearningRate, true}, "0.003");
+  train.add_real("--lr", "Adam learning rate", {0.0, kMaxLearningRate, true},
+                 "the recipe's: 0.003, the baseline's 0.001");
   train.add_real("--action-scale", "the model predicts u / scale",
                  {kMinActionScale, kMaxActionScale, false}, "10");
   train.add("--optimizer",
             "adam or nlopt:<ALGORITHM>, a gradient-based NLopt algorithm (e.g. nlopt:LD_LBFGS)",
             "TEXT", "adam");
   train.add_integer("--updates", "updates per episode", 0, kMaxUpdates, "200");
-  train.add_integer("--batch", "transitions per minibatch, {range} (the replay buffer's capacity)",
-                    1, DaggerConfig{}.buffer_capacity, "20");
+  train.add_integer("--batch", "transitions per minibatch, {range}", 1, kMaxBatch, "20");
   train.add("--out", "model file to write (and <out>.training.json)", "FILE")->required();
   train.add("--checkpoint", "checkpoint directory", "DIR");
   train.add_integer("--checkpoint-every", "episodes between checkpoints", 1, kMaxTrainEpisodes,
@@ -549,8 +585,11 @@ ParsedCommand parse(const std::vector<std::string>& args) {
                     "training seeds per configuration, {range}: seed, seed + 1, ... (models "
                     "<config>.json, <config>_s1.json, ...)",
                     1, kMaxSeeds, std::to_string(kDefaultSweepSeeds));
-  sweep.add_real("--lr", "Adam learning rate", {0.0, kMaxLearningRate, true}, "0.003");
-  sweep.add_real("--baseline-lr", "Adam learning rate of the baseline models (default: --lr)",
+  sweep.add_real("--lr", "Adam learning rate", {0.0, kMaxLearningRate, true},
+                 "the recipe's invariant rate, 0.003");
+  sweep.add_real("--baseline-lr",
+                 "Adam learning rate of the baseline models (default: --lr when given, else the "
+                 "recipe's, 0.001)",
                  {0.0, kMaxLearningRate, true});
   add_recipe_flags(sweep);
 
@@ -605,7 +644,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     train.path("--out", p.train.out, PathUse::kOutputFile);
     train.path("--checkpoint", p.train.checkpoint_dir, PathUse::kOutputDirectory);
     train.integer("--checkpoint-every", c.checkpoint_every);
-    read_recipe_flags(train, c);
+    read_recipe_flags(train, c, train.given("--lr"));
     if (p.train.resume && p.train.checkpoint_dir.empty())
       usage("cvgnn train: --resume needs --checkpoint DIR (the checkpoint to continue from)");
     validated("cvgnn train", [&] { c.validate(); });
@@ -613,8 +652,8 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     const double bytes = train_bytes(c, &parameters);
     check_memory(p, "train", bytes,
                  readable(parameters) + " parameters, a replay buffer of " +
-                     std::to_string(c.buffer_capacity) + " swarm states",
-                 "use a smaller --width, --layers or --batch");
+                     std::to_string(c.buffer_transitions()) + " swarm states",
+                 "use a smaller --width, --layers, --batch or --buffer");
     p.kind = CommandKind::kTrain;
   } else if (eval_cmd->parsed() || roll_cmd->parsed()) {
     const bool is_eval = eval_cmd->parsed();
@@ -715,8 +754,17 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +
             " passes the largest seed 18446744073709551615");
     sweep.real("--lr", s.base.learning_rate);
+    read_recipe_flags(sweep, s.base, sweep.given("--lr"));
+    // The baseline's rate: --baseline-lr, else --lr when given, else the recipe's.
+    s.baseline_learning_rate = 0.0;  // the invariant models' rate
+    if (!sweep.given("--lr")) {
+      DaggerConfig baseline = s.base;
+      baseline.arch = "baseline";
+      apply_recipe(baseline, sweep.given("--recipe") ? sweep.text("--recipe") : kDefaultRecipe);
+      if (baseline.learning_rate != s.base.learning_rate)
+        s.baseline_learning_rate = baseline.learning_rate;
+    }
     sweep.real("--baseline-lr", s.baseline_learning_rate);
-    read_recipe_flags(sweep, s.base);
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;
   } else if (demo_cmd->parsed()) {

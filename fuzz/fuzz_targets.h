@@ -17,15 +17,16 @@
 #include <string>
 #include <vector>
 
-#include "cvgnn/core/error.h"
-#include "cvgnn/graph/graph.h"
-#include "cvgnn/core/file_io.h"
-#include "cvgnn/nn/io/model_file.h"
-#include "cvgnn/sim/train/checkpoint.h"
 #include "cvgnn/app/command_line.h"
-#include "cvgnn/sim/train/dagger.h"
-#include "cvgnn/sim/experiments/experiments.h"
+#include "cvgnn/core/error.h"
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/graph/graph.h"
+#include "cvgnn/nn/io/model_file.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
+#include "cvgnn/sim/experiments/experiments.h"
+#include "cvgnn/sim/train/checkpoint.h"
+#include "cvgnn/sim/train/dagger.h"
+#include "cvgnn/sim/train/training_recipe.h"
 #include "support/scratch_directory.h"
 
 namespace cvgnn::fuzz {
@@ -33,7 +34,7 @@ namespace cvgnn::fuzz {
 // The training configuration the checkpoint corpus was written with (tests/fuzz/
 // make_fuzz_corpus.cpp): small, so that a checkpoint is a few kilobytes.
 inline sim::DaggerConfig checkpoint_config() {
-  sim::DaggerConfig c;
+  sim::DaggerConfig c = sim::recipe_config("paper-2026", "invariant");
   c.env.num_agents = 6;
   c.arch = "invariant";
   c.layers = 1;

@@ -30,7 +30,10 @@ constexpr int64_t kMaxSeeds = 1000;
 constexpr int64_t kMaxLayers = 64;
 constexpr int64_t kMaxWidth = 4096;
 constexpr int64_t kMaxUpdates = 1'000'000;
+constexpr int64_t kMaxBatch = 10'000;  // transitions per minibatch
 constexpr int64_t kMaxValidationEpisodes = 100'000;
 constexpr double kMaxGradClip = 1e6;
+// Replay-buffer transitions (--buffer); the memory estimate refuses what the machine cannot hold.
+constexpr int64_t kMaxBufferTransitions = 1'000'000'000;
 
 }  // namespace cvgnn::sim::limits

@@ -14,17 +14,18 @@
 #include <cvgnn/core/error.h>
 #include <cvgnn/core/thread_pool.h>
 #include <cvgnn/nn/io/model_file.h>
-#include <cvgnn/sim/train/dagger.h>
-#include <cvgnn/sim/eval/evaluation.h>
-#include <cvgnn/sim/experiments/experiments.h>
 #include <cvgnn/sim/env/frames.h>
-#include <cvgnn/sim/eval/gnn_policy.h>
-#include <cvgnn/sim/limits.h>
 #include <cvgnn/sim/env/metrics.h>
 #include <cvgnn/sim/env/nominal_controller.h>
 #include <cvgnn/sim/env/observation.h>
-#include <cvgnn/sim/eval/rollout.h>
 #include <cvgnn/sim/env/swarm.h>
+#include <cvgnn/sim/eval/evaluation.h>
+#include <cvgnn/sim/eval/gnn_policy.h>
+#include <cvgnn/sim/eval/rollout.h>
+#include <cvgnn/sim/experiments/experiments.h>
+#include <cvgnn/sim/limits.h>
+#include <cvgnn/sim/train/dagger.h>
+#include <cvgnn/sim/train/training_recipe.h>
 
 #include "bindings.h"
 #include "exclusive_use.h"
@@ -354,8 +355,25 @@ SwarmConfig.)doc")
       .def_readwrite("validate_every", &sim::DaggerConfig::validate_every)
       .def_readwrite("validation_episodes", &sim::DaggerConfig::validation_episodes)
       .def_readwrite("validation_first_seed", &sim::DaggerConfig::validation_first_seed)
+      .def_readwrite("selection_metric", &sim::DaggerConfig::selection_metric)
+      .def("buffer_transitions", &sim::DaggerConfig::buffer_transitions)
       .def("validate", &sim::DaggerConfig::validate)
       .def("copy", [](const sim::DaggerConfig& c) { return sim::DaggerConfig(c); });
+
+  m.attr("DEFAULT_RECIPE") = sim::kDefaultRecipe;
+  m.attr("AGGREGATE_ALL") = sim::kAggregateAll;
+  m.def("recipe_names", &sim::recipe_names, "The training recipes' names, the default first");
+  m.def(
+      "recipe_config",
+      [](const std::string& name, const std::string& arch, const py::kwargs& kwargs) {
+        auto c = std::make_unique<sim::DaggerConfig>(sim::recipe_config(name, arch));
+        py::object self = py::cast(c.get(), py::return_value_policy::reference);
+        apply_kwargs(self, kwargs, "recipe_config");
+        return c;
+      },
+      py::arg("name") = std::string(sim::kDefaultRecipe), py::arg("arch") = "invariant",
+      "A DaggerConfig of `arch` with every training option of the recipe `name` (\"dagger\", the "
+      "default of DaggerConfig(), or \"paper-2026\"); keyword arguments then set fields");
 
   py::class_<sim::SwarmState>(m, "SwarmState",
                               "Global positions, velocities (complex x + iy) and frame angles; "
@@ -818,9 +836,11 @@ are kept. The GIL is released while an episode runs.)doc")
       py::arg("widths") = std::vector<int64_t>{8, 16, 32},
       py::arg("archs") = std::vector<std::string>{"invariant", "baseline"},
       py::arg("base") = py::none(), py::arg("threads") = 2, py::arg("seeds") = 1,
-      py::arg("baseline_learning_rate") = 0.0,
-      "The paper's sweep (sim/experiments/experiments.h) into `out` with `seeds` training seeds per "
-      "configuration and the baseline at `baseline_learning_rate` (0: base's rate); returns "
+      py::arg("baseline_learning_rate") = sim::SweepOptions{}.baseline_learning_rate,
+      "The paper's sweep (sim/experiments/experiments.h) into `out` with `seeds` training seeds "
+      "per "
+      "configuration and the baseline at `baseline_learning_rate` (0: base's rate; the default "
+      "is recipe dagger's); returns "
       "results.json as a dict. Not "
       "interruptible from Python (it runs to the end once started).");
 }

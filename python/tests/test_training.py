@@ -169,3 +169,24 @@ def test_trainer_model_is_a_graph_model():
     np.testing.assert_array_equal(np.concatenate([p.numpy().ravel().view(np.float32) if p.numpy().dtype == np.complex64
                                                   else p.numpy().ravel() for p in model.parameters()]),
                                   trainer.flat_parameters())
+
+
+def test_recipes_from_python():
+    assert cvgnn.recipe_names()[0] == cvgnn.DEFAULT_RECIPE == "dagger"
+    default = cvgnn.DaggerConfig()
+    dagger = cvgnn.recipe_config()
+    for field in ["beta_decay", "beta_min", "buffer_capacity", "lr_schedule", "validate_every",
+                  "validation_episodes", "selection_metric", "learning_rate"]:
+        assert getattr(default, field) == getattr(dagger, field), field
+    assert dagger.beta_min == 0.0 and dagger.selection_metric == "final-variance"
+    assert cvgnn.recipe_config("dagger", "baseline").learning_rate == 1e-3
+    paper = cvgnn.recipe_config("paper-2026", width=4)
+    assert (paper.beta_decay, paper.beta_min, paper.buffer_capacity) == (0.993, 0.5, 10000)
+    assert paper.validate_every == 0 and paper.selection_metric == "cost" and paper.width == 4
+    aggregated = cvgnn.DaggerConfig(buffer_capacity=cvgnn.AGGREGATE_ALL, episodes=7, steps=9)
+    assert aggregated.buffer_transitions() == 63
+    with pytest.raises(Exception, match="unknown training recipe"):
+        cvgnn.recipe_config("adam-2019")
+    bad = cvgnn.DaggerConfig(selection_metric="mean")
+    with pytest.raises(Exception, match="selection_metric"):
+        bad.validate()

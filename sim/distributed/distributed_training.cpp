@@ -39,7 +39,7 @@ void train_model_distributed(const TrainJob& job, const MpiContext& context) {
   if (out.has_parent_path()) std::filesystem::create_directories(out.parent_path());
   std::filesystem::remove(training_record_path(job.out));
   trainer.save_model(job.out);
-  write_training_record(job.out, job.dagger);
+  write_training_record(job.out, job.dagger, trainer.validation_curve());
 }
 
 }  // namespace cvgnn::sim

@@ -16,12 +16,11 @@
 
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/io/model_file.h"
-#include "cvgnn/sim/experiments/sweep_job_source.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/experiments/seed_summary.h"
+#include "cvgnn/sim/experiments/sweep_job_source.h"
 #include "cvgnn/sim/train/training_recipe.h"
-
 
 namespace cvgnn::sim {
 
@@ -128,6 +127,8 @@ json config_json(const DaggerConfig& c) {
                    {"validate_every", c.validate_every},
                    {"validation_episodes", c.validation_episodes},
                    {"validation_first_seed", c.validation_first_seed}};
+  if (recipe_active(c) && c.selection_metric != "cost")
+    j["recipe"]["selection_metric"] = c.selection_metric;
   return j;
 }
 
@@ -189,11 +190,20 @@ std::string training_config_json(const DaggerConfig& config) {
   return config_json(config).dump();
 }
 
-void write_training_record(const std::string& model_path, const DaggerConfig& config) {
-  const json record{{"format", kRecordFormat},
-                    {"version", 1},
-                    {"model", fs::path(model_path).filename().string()},
-                    {"config", config_json(config)}};
+void write_training_record(const std::string& model_path, const DaggerConfig& config,
+                           const std::vector<ValidationPoint>& validation_curve) {
+  json record{{"format", kRecordFormat},
+              {"version", 1},
+              {"model", fs::path(model_path).filename().string()},
+              {"config", config_json(config)}};
+  if (!validation_curve.empty()) {
+    json curve = json::array();
+    for (const ValidationPoint& p : validation_curve)
+      curve.push_back({{"episode", p.episode},
+                       {"transitions", p.episode * config.steps},
+                       {"score", number(p.score)}});
+    record["validation_curve"] = std::move(curve);
+  }
   core::write_file_atomically(training_record_path(model_path), record.dump(1) + "\n");
 }
 
@@ -208,7 +218,8 @@ std::string training_record_mismatch(const std::string& model_path, const Dagger
         !record.contains("model"))
       return record_path + " is not a version 1 training record";
     for (const auto& [key, value] : record.items())
-      if (key != "format" && key != "version" && key != "model" && key != "config")
+      if (key != "format" && key != "version" && key != "model" && key != "config" &&
+          key != "validation_curve")
         return record_path + " has a field \"" + key + "\" that a training record does not";
     const std::string name = fs::path(model_path).filename().string();
     if (!same_value(record["model"], name))
@@ -266,7 +277,7 @@ void train_model(const TrainJob& job) {
   // record (retrained by a sweep), never a new model beside a record of another configuration.
   fs::remove(training_record_path(job.out));
   trainer.save_model(job.out);
-  write_training_record(job.out, job.dagger);
+  write_training_record(job.out, job.dagger, trainer.validation_curve());
 }
 
 EvaluationRun evaluate_named(const std::string& what, bool is_model, const SwarmConfig& env,
@@ -460,7 +471,10 @@ void run_sweep(const SweepOptions& o) {
   auto nominal = evaluate_named("nominal", false, env, seeds, standard, o.threads);
   write_evaluation(nominal, (root / "eval" / "nominal").string());
   results["nominal"] = summary_json(nominal);
-  std::map<std::string, std::pair<std::string, double>> best;  // arch -> (name, cost)
+  // arch -> (name, validation score): the generalisation tests' model of each architecture is
+  // the one with the best score on the validation episodes (never the test episodes).
+  std::map<std::string, std::pair<std::string, double>> best;
+  const std::vector<uint64_t> validation = validation_seeds(o.base);
   Progress eval_progress("sweep: evaluating", 30.0);
   int64_t evaluated = 0;
   std::vector<SeedRun> seed_runs;
@@ -488,16 +502,23 @@ void run_sweep(const SweepOptions& o) {
                          seed_for_index(o.base.seed, j.seed_index),
                          entry["final_variance_ratio"].get<double>(),
                          entry["cost_ratio"].get<double>()});
-    if (!best.count(spec.arch) || run.summary.cost.mean < best[spec.arch].second)
-      best[spec.arch] = {j.name, run.summary.cost.mean};
+    const EvaluationRun validated = evaluate_policy(
+        j.name, env, [policy] { return policy->as_policy(); }, validation, standard, o.threads);
+    double score = 0.0;
+    for (const RolloutResult& r : validated.results)
+      score += selection_score(o.base, r.velocity_variance);
+    score /= static_cast<double>(validated.results.size());
+    results["models"].back()["validation_score"] = number(score);
+    if (!best.count(spec.arch) || score < best[spec.arch].second) best[spec.arch] = {j.name, score};
     eval_progress.update(++evaluated, static_cast<int64_t>(jobs.size()), j.name);
   }
   eval_progress.finish();
   const std::vector<ConfigurationSummary> configurations = summarize_seeds(seed_runs);
   results["configurations"] = json::parse(seed_summaries_json(configurations));
 
-  // 3. Generalisation: the best model of each architecture (lowest mean cost) for 5 s, and at
-  //    communication radius 0.8; plus 5 s rollouts of the first test episode for snapshots.
+  // 3. Generalisation: the best model of each architecture (lowest validation score) for 5 s,
+  //    and at communication radius 0.8; plus 5 s rollouts of the first test episode for
+  //    snapshots.
   RolloutOptions extended = standard;
   extended.steps = 500;
   SwarmConfig reduced = env;

@@ -9,8 +9,8 @@
 #include <vector>
 
 #include "cvgnn/core/file_io.h"
-#include "cvgnn/sim/train/dagger.h"
 #include "cvgnn/sim/eval/evaluation.h"
+#include "cvgnn/sim/train/dagger.h"
 
 namespace cvgnn::sim {
 
@@ -54,7 +54,11 @@ void train_model(const TrainJob& job);
 std::string training_record_path(const std::string& model_path);
 // The configuration as that record's "config" object (JSON text).
 std::string training_config_json(const DaggerConfig& config);
-void write_training_record(const std::string& model_path, const DaggerConfig& config);
+// With a validation curve (DaggerTrainer::validation_curve), the record also holds
+//   "validation_curve": [{"episode": e, "transitions": e * steps, "score": s}, ...]
+// (the learning curve; a transition is one expert-labelled swarm state, N agents' labels).
+void write_training_record(const std::string& model_path, const DaggerConfig& config,
+                           const std::vector<ValidationPoint>& validation_curve = {});
 // Why the model file cannot stand for a model trained with `config`, or "" when it can: the
 // record is missing, unreadable, names another model file, has a field it should not, or is of
 // another configuration (the message names the first field that differs; values compare with
@@ -84,8 +88,9 @@ struct SweepOptions {
   int64_t seeds = 1;
   DaggerConfig base;  // everything else of the training configuration
   // The baseline's Adam learning rate when it differs from base.learning_rate (its best rate is
-  // not the invariant model's: docs/results.md); 0 means base.learning_rate for both.
-  double baseline_learning_rate = 0.0;
+  // not the invariant model's: docs/results.md); 0 means base.learning_rate for both. The
+  // default is recipe "dagger"'s.
+  double baseline_learning_rate = 1e-3;
   int threads = 2;  // evaluation threads (episodes side by side)
   // Where the training jobs come from (sweep_job_source.h; distributed_sweep.h: over MPI
   // ranks); empty: all here.
@@ -95,10 +100,11 @@ struct SweepOptions {
 // and the nominal controller on the same test episodes (2 s), summarises each configuration over
 // its seeds (median and min-max of the final variance and cost relative to the nominal), runs the
 // extended (5 s) and reduced-radius (0.8) tests on the best model of each architecture (the
-// lowest mean cost of any seed), writes results.md, results.json and the figures. A model already
-// in out/models is reused only when training_record_mismatch finds nothing; otherwise it is
-// retrained (and the reason printed). The reported architecture of every model is read from its
-// file.
+// lowest mean validation score of any seed, on validation_seeds(base) under
+// base.selection_metric, never on the test episodes), writes results.md, results.json and the
+// figures. A model already in out/models is reused only when training_record_mismatch finds
+// nothing; otherwise it is retrained (and the reason printed). The reported architecture of
+// every model is read from its file.
 void run_sweep(const SweepOptions& options);
 
 }  // namespace cvgnn::sim

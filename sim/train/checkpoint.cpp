@@ -142,8 +142,18 @@ std::string checkpoint_fingerprint(const DaggerConfig& c) {
   if (recipe_active(c))
     j["recipe"] = {c.lr_schedule,    c.lr_final_factor,     c.grad_clip_norm,
                    c.validate_every, c.validation_episodes, c.validation_first_seed};
+  // Likewise the selection metric only when it is not the first recipe's ("cost").
+  if (c.selection_metric != "cost") j["recipe"].push_back(c.selection_metric);
   return j.dump();
 }
+
+namespace {
+json curve_json(const std::vector<ValidationPoint>& curve) {
+  json out = json::array();
+  for (const ValidationPoint& p : curve) out.push_back({p.episode, p.score});
+  return out;
+}
+}  // namespace
 
 std::string checkpoint_to_json(const Checkpoint& cp, const DaggerConfig& config) {
   json state;
@@ -163,7 +173,8 @@ std::string checkpoint_to_json(const Checkpoint& cp, const DaggerConfig& config)
   if (config.validate_every > 0)
     state["selection"] = {{"best_episode", cp.best_episode},
                           {"best_score", cp.best_score},
-                          {"best_model", cp.best_model}};
+                          {"best_model", cp.best_model},
+                          {"curve", curve_json(cp.validation_curve)}};
   state["crc32"] = core::crc32_hex(core::crc32(state.dump()));
   return state.dump();
 }
@@ -215,7 +226,7 @@ ValidatedCheckpoint validate_checkpoint(const std::string& text, const DaggerCon
   if (!buffer.is_object())
     r.fail("\"buffer\" must be an object, not " + std::string(type_name(buffer)));
   // The log must hold at least the records the replay buffer keeps.
-  const int64_t kept = std::min(config.buffer_capacity, cp.records_logged);
+  const int64_t kept = std::min(config.buffer_transitions(), cp.records_logged);
   cp.buffer_first_record =
       r.integer(buffer, "first_record", 0, cp.records_logged - kept, "buffer.");
   const std::string& file = r.string(buffer, "file", "buffer.");
@@ -291,10 +302,29 @@ ValidatedCheckpoint validate_checkpoint(const std::string& text, const DaggerCon
     if (!selection.is_object()) r.fail("\"selection\" must be an object");
     cp.best_episode = r.integer(selection, "best_episode", 0, cp.episodes_done, "selection.");
     const json& score = r.field(selection, "best_score", "selection.");
-    if (!score.is_number() || !std::isfinite(score.get<double>()) || score.get<double>() < 0)
-      r.fail("\"selection.best_score\" must be a finite number >= 0");
+    // A log-variance score may be negative; the other metrics never are.
+    const bool signed_score = config.selection_metric == "late-log-variance";
+    if (!score.is_number() || !std::isfinite(score.get<double>()) ||
+        (!signed_score && score.get<double>() < 0))
+      r.fail(std::string("\"selection.best_score\" must be a finite number") +
+             (signed_score ? "" : " >= 0"));
     cp.best_score = score.get<double>();
     cp.best_model = r.string(selection, "best_model", "selection.");
+    if (selection.contains("curve")) {
+      const json& curve = selection["curve"];
+      if (!curve.is_array()) r.fail("\"selection.curve\" must be an array");
+      int64_t last = 0;
+      for (const json& point : curve) {
+        if (!point.is_array() || point.size() != 2 || !point[0].is_number_integer() ||
+            !point[1].is_number() || !std::isfinite(point[1].get<double>()))
+          r.fail("\"selection.curve\" must hold [episode, finite score] pairs");
+        const int64_t episode = point[0].get<int64_t>();
+        if (episode <= last || episode > cp.episodes_done)
+          r.fail("\"selection.curve\" episodes must increase within [1, episodes_done]");
+        last = episode;
+        cp.validation_curve.push_back({episode, point[1].get<double>()});
+      }
+    }
     if (cp.best_episode == 0 && !cp.best_model.empty())
       r.fail("\"selection.best_model\" is set but no episode was selected");
     if (cp.best_episode > 0) {

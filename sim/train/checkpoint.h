@@ -12,6 +12,8 @@
 //     "buffer": { "file": "buffer-<g>.bin", "first_record": F, "crc32": "<hex>" },
 //     "model": "<model file JSON>", "adam_steps": E * updates_per_episode,
 //     "adam_state": [[m of each parameter]..., [v of each parameter]...],
+//     "selection": { "best_episode": B, "best_score": S, "best_model": "<model file JSON>",
+//                    "curve": [[episode, score], ...] }   (with validate_every only)
 //     "crc32": "<hex>" }
 // The outer "crc32" covers the object without it (as nlohmann::json::dump writes it), the
 // buffer's covers the log's bytes of those records. Every field is range-checked against the
@@ -47,6 +49,8 @@ struct Checkpoint {
   std::string best_model;
   double best_score = 0.0;
   int64_t best_episode = 0;
+  // Every validation so far ("selection.curve"; absent in older checkpoints, then empty).
+  std::vector<ValidationPoint> validation_curve;
 };
 
 // The replay log's file name of a generation, and the bytes of one record for n agents.

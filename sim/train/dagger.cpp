@@ -15,20 +15,20 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 
+#include "cvgnn/core/file_io.h"
 #include "cvgnn/core/ops.h"
 #include "cvgnn/graph/graph.h"
-#include "cvgnn/core/file_io.h"
+#include "cvgnn/nn/models/paper_models.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
 #include "cvgnn/nn/optim/loss.h"
-#include "cvgnn/nn/models/paper_models.h"
 #include "cvgnn/nn/optim/optimizer.h"
-#include "cvgnn/sim/train/checkpoint.h"
 #include "cvgnn/sim/env/frames.h"
-#include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/env/metrics.h"
 #include "cvgnn/sim/env/nominal_controller.h"
 #include "cvgnn/sim/env/observation.h"
 #include "cvgnn/sim/env/swarm.h"
+#include "cvgnn/sim/eval/gnn_policy.h"
+#include "cvgnn/sim/train/checkpoint.h"
 #include "cvgnn/sim/train/training_recipe.h"
 
 namespace cvgnn::sim {
@@ -110,6 +110,7 @@ struct DaggerTrainer::State {
   std::string best_model;
   double best_score = 0.0;
   int64_t best_episode = 0;  // 0: none yet
+  std::vector<ValidationPoint> validation_curve;
   // The replay log this trainer last wrote (checkpoint.h): in `log_dir`, buffer-<generation>.bin
   // holds the states of records [log_first, log_end) of the run, with CRC-32 log_crc.
   std::string log_dir;
@@ -123,7 +124,7 @@ struct DaggerTrainer::State {
 
   void push(Transition t) {
     buffer.push_back(std::move(t));
-    while (static_cast<int64_t>(buffer.size()) > config.buffer_capacity) buffer.pop_front();
+    while (static_cast<int64_t>(buffer.size()) > config.buffer_transitions()) buffer.pop_front();
   }
 
   // The loss of the learner on the given buffer entries, collated into one disjoint graph.
@@ -263,6 +264,7 @@ struct DaggerTrainer::State {
     if (config.validate_every > 0 &&
         (episodes_done % config.validate_every == 0 || episodes_done == config.episodes)) {
       report.validation_score = validation_score(*learner, config);
+      validation_curve.push_back({episodes_done, report.validation_score});
       if (best_episode == 0 || report.validation_score < best_score) {
         best_score = report.validation_score;
         best_episode = episodes_done;
@@ -337,7 +339,7 @@ struct DaggerTrainer::State {
     const int64_t kept = static_cast<int64_t>(buffer.size());  // = min(capacity, end)
     const int64_t fresh_records = end - log_end;
     const bool continuable = log_dir == dir && fresh_records >= 0 && fresh_records <= kept &&
-                             end - log_first <= kLogCompactionFactor * config.buffer_capacity;
+                             end - log_first <= kLogCompactionFactor * config.buffer_transitions();
     std::string bytes;
     if (!continuable) {
       bytes.reserve(static_cast<std::size_t>(kept) *
@@ -454,6 +456,7 @@ struct DaggerTrainer::State {
     cp.best_model = best_model;
     cp.best_score = best_score;
     cp.best_episode = best_episode;
+    cp.validation_curve = validation_curve;
     if (adam) {
       cp.adam_steps = adam->steps_taken();
       cp.adam_state = adam->state();
@@ -500,8 +503,8 @@ struct DaggerTrainer::State {
     const uint32_t crc = core::crc32_of_file(log, bytes);
     if (crc != cp.buffer_crc32)
       throw core::Error(log + ": checksum mismatch (checkpoint.json records " +
-                        core::crc32_hex(cp.buffer_crc32) + ", the file has " + core::crc32_hex(crc) +
-                        "): the replay log was changed or damaged");
+                        core::crc32_hex(cp.buffer_crc32) + ", the file has " +
+                        core::crc32_hex(crc) + "): the replay log was changed or damaged");
 
     learner = std::make_unique<GnnPolicy>(std::move(valid.model), config.action_scale);
     make_optimizer();
@@ -510,11 +513,12 @@ struct DaggerTrainer::State {
     best_model = cp.best_model;
     best_score = cp.best_score;
     best_episode = cp.best_episode;
+    validation_curve = cp.validation_curve;
     // Records past the checkpoint (of episodes after it, cut short by a kill) are dropped and
     // redone. The replay buffer is rebuilt from the last min(capacity, records) of them.
     std::filesystem::resize_file(log, bytes);
     std::ifstream in(log, std::ios::binary);
-    const int64_t first = std::max<int64_t>(0, records - config.buffer_capacity);
+    const int64_t first = std::max<int64_t>(0, records - config.buffer_transitions());
     in.seekg(static_cast<std::streamoff>(first * static_cast<int64_t>(record)));
     buffer.clear();
     for (int64_t r = first; r < records; ++r) {
@@ -692,6 +696,9 @@ void DaggerTrainer::set_data_parallel(int rank, int size,
 
 int64_t DaggerTrainer::episodes_done() const {
   return state_->episodes_done;
+}
+const std::vector<ValidationPoint>& DaggerTrainer::validation_curve() const {
+  return state_->validation_curve;
 }
 const DaggerConfig& DaggerTrainer::config() const {
   return state_->config;

@@ -82,6 +82,9 @@ class DaggerTrainer {
   // Saves the learner with metadata (action_scale, episodes) to a model file; with
   // validate_every, the best validated weights (metadata selected_episode, validation_score).
   void save_model(const std::string& path) const;
+  // Every model-selection score so far, in episode order (empty without validate_every): the
+  // learning curve on the validation episodes.
+  const std::vector<ValidationPoint>& validation_curve() const;
   // The learner's flat real parameters (for comparing runs).
   std::vector<double> flat_parameters() const;
   const DaggerConfig& config() const;

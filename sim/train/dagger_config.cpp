@@ -1,5 +1,6 @@
 #include "cvgnn/sim/train/dagger_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -23,7 +24,8 @@ void DaggerConfig::validate() const {
   need(beta_start >= 0 && beta_start <= 1 && beta_min >= 0 && beta_min <= 1 && beta_decay > 0 &&
            beta_decay <= 1,
        "beta_start, beta_min in [0, 1] and beta_decay in (0, 1] required");
-  need(buffer_capacity >= 1, "buffer_capacity must be >= 1");
+  need(buffer_capacity >= 1 || buffer_capacity == kAggregateAll,
+       "buffer_capacity must be >= 1, or kAggregateAll (0: keep every transition)");
   need(updates_per_episode >= 0, "updates_per_episode must be >= 0");
   need(batch_size >= 1, "batch_size must be >= 1");
   need(learning_rate > 0 && std::isfinite(learning_rate), "learning_rate must be positive");
@@ -44,6 +46,15 @@ void DaggerConfig::validate() const {
        "validation seeds " + std::to_string(validation_first_seed) + " .. " +
            std::to_string(validation_first_seed) + " + " + std::to_string(validation_episodes) +
            " - 1 must stay below the test seeds (from " + std::to_string(kFirstTestSeed) + ")");
+  need(selection_metric == "cost" || selection_metric == "final-variance" ||
+           selection_metric == "late-log-variance",
+       "selection_metric must be \"cost\", \"final-variance\" or \"late-log-variance\", got \"" +
+           selection_metric + "\"");
+}
+
+int64_t DaggerConfig::buffer_transitions() const {
+  return buffer_capacity == kAggregateAll ? std::max<int64_t>(1, episodes * steps)
+                                          : buffer_capacity;
 }
 
 }  // namespace cvgnn::sim

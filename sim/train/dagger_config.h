@@ -13,6 +13,14 @@ namespace cvgnn::sim {
 inline constexpr uint64_t kFirstTestSeed = 1'000'000;  // test episodes: seeds 1000000, 1000001, ...
 // Validation episodes (model selection, training_recipe.h) start here, below the test seeds.
 inline constexpr uint64_t kFirstValidationSeed = 500'000;
+// DaggerConfig::buffer_capacity that keeps every transition of the run.
+inline constexpr int64_t kAggregateAll = 0;
+
+// One model-selection score: the learner's mean validation score after `episode` episodes.
+struct ValidationPoint {
+  int64_t episode = 0;
+  double score = 0.0;
+};
 
 struct DaggerConfig {
   SwarmConfig env;                 // the training environment (N = 100, dt = 0.01, R = 1, ...)
@@ -20,8 +28,12 @@ struct DaggerConfig {
   int64_t layers = 2, width = 8;
   int64_t episodes = 400;
   int64_t steps = 200;  // 2 s episodes
-  double beta_start = 1.0, beta_decay = 0.993, beta_min = 0.5;
-  int64_t buffer_capacity = 10000;  // transitions (one = the whole swarm at one step)
+  // The expert acts with probability beta = max(beta_start * beta_decay^e, beta_min) in episode
+  // e (from 0).
+  double beta_start = 1.0, beta_decay = 0.98, beta_min = 0.0;
+  // Transitions kept (one = the whole swarm at one step), first in first out; kAggregateAll
+  // keeps every transition of the run (DAgger's aggregated data set).
+  int64_t buffer_capacity = 10000;
   int64_t updates_per_episode = 200;
   int64_t batch_size = 20;
   double learning_rate = 3e-3;  // chosen by a small search (docs/results.md)
@@ -32,13 +44,22 @@ struct DaggerConfig {
   std::string optimizer = "adam";
   uint64_t seed = 1;
   int64_t checkpoint_every = 10;  // episodes between checkpoints (when a directory is given)
-  // The recipe (training_recipe.h); every default is off, reproducing runs made without it.
-  std::string lr_schedule = "constant";  // or "cosine": to lr_final_factor * lr at the last update
+  // The recipe's options (training_recipe.h): the defaults are recipe "dagger"'s, for the
+  // invariant architecture (recipe_config("dagger", "baseline") has the baseline's rate);
+  // recipe_config("paper-2026") reproduces runs made before the recipes.
+  std::string lr_schedule = "cosine";  // or "constant"; to lr_final_factor * lr at the last update
   double lr_final_factor = 0.1;
   double grad_clip_norm = 0.0;  // > 0: gradients clipped to this global norm before each update
-  int64_t validate_every = 0;   // > 0: model selection on validation episodes every K episodes
-  int64_t validation_episodes = 5;
+  int64_t validate_every = 10;  // > 0: model selection on validation episodes every K episodes
+  int64_t validation_episodes = 20;
   uint64_t validation_first_seed = kFirstValidationSeed;  // + validation_episodes <= test seeds
+  // What model selection minimises over the validation episodes (training_recipe.h):
+  // "cost", "final-variance" or "late-log-variance".
+  std::string selection_metric = "final-variance";
+
+  // The replay buffer's capacity in transitions: buffer_capacity, or episodes * steps for
+  // kAggregateAll.
+  int64_t buffer_transitions() const;
 
   void validate() const;  // throws core::Error naming the first bad field
 };

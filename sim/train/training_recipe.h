@@ -1,14 +1,25 @@
-// The training recipe's optional parts (DaggerConfig: lr_schedule, grad_clip_norm,
-// validate_every), each off by default so that runs without them reproduce exactly:
+// Training recipes: named sets of DaggerConfig's training options, and the recipe's optional
+// parts (DaggerConfig: lr_schedule, grad_clip_norm, validate_every, selection_metric):
 //   - a cosine learning-rate schedule over all the run's updates;
 //   - gradient clipping by global norm before every update;
 //   - model selection on held-out validation episodes: every validate_every episodes (and after
 //     the last) the learner flies validation_episodes episodes alone (seeds
 //     validation_first_seed, +1, ...; disjoint from the test seeds, which start at
-//     kFirstTestSeed), and the weights with the lowest mean episode cost are the ones saved.
+//     kFirstTestSeed), and the weights with the lowest validation score (selection_metric) are
+//     the ones saved.
+// The recipes (docs/results.md measures them):
+//   "dagger"      DAgger with beta decaying to 0 (0.98^e, as Ross et al.), so the learner flies
+//                 alone most of the run; a FIFO of the last 10 000 transitions (keeping all of
+//                 them, kAggregateAll, measured the same and costs 8x the memory); a cosine
+//                 schedule; selection every 10 episodes on 20 validation episodes by the test's
+//                 own metric, the final variance; lr 3e-3, the baseline's 1e-3. The default of
+//                 cvgnn train, sweep and Python.
+//   "paper-2026"  the defaults of the first reproduction: beta = max(0.993^e, 0.5), a FIFO of
+//                 the last 10 000 transitions, constant lr 3e-3, no clipping, no selection.
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "cvgnn/nn/framework/module.h"
@@ -18,8 +29,20 @@ namespace cvgnn::sim {
 
 class GnnPolicy;
 
-// Whether any recipe option differs from its default (then the training record and checkpoint
-// fingerprint carry the recipe's fields; otherwise they are what they were before the recipe).
+inline constexpr const char* kDefaultRecipe = "dagger";
+// The names apply_recipe knows, the default first.
+std::vector<std::string> recipe_names();
+// Sets config's training options (beta's schedule, the buffer, the learning rate for
+// config.arch, the schedule, clipping and selection) to the recipe's; the environment, the
+// architecture and its sizes, the episodes, steps, updates, batch and seed stay. Throws
+// core::Error for a name not in recipe_names().
+void apply_recipe(DaggerConfig& config, const std::string& name);
+// A configuration of `arch` with every training option of the recipe.
+DaggerConfig recipe_config(const std::string& name, const std::string& arch = "invariant");
+
+// Whether any optional recipe option (schedule, clipping, selection) differs from
+// "paper-2026"'s (then the training record and checkpoint fingerprint carry those fields;
+// otherwise they are what they were before the recipe existed, so older models stay reusable).
 bool recipe_active(const DaggerConfig& config);
 
 // The learning rate of update `step` (1-based) of `total`: the base rate for "constant";
@@ -34,7 +57,14 @@ double clip_gradients_by_global_norm(const std::vector<nn::Parameter<float>>& pa
 
 // The validation episodes' seeds: validation_first_seed, ..., + validation_episodes - 1.
 std::vector<uint64_t> validation_seeds(const DaggerConfig& config);
-// The learner's mean episode cost over the validation episodes (config.steps steps each, actions
+// The steps "late-log-variance" averages over: the last second of an episode (round(1 / dt)
+// steps), at least 1 and at most the episode's.
+int64_t late_steps(const DaggerConfig& config);
+// One episode's score under config.selection_metric, from its per-step velocity variances:
+// "cost" their sum, "final-variance" the last, "late-log-variance" the mean of ln(variance) over
+// the last late_steps (a variance of 0 counts as 1e-300).
+double selection_score(const DaggerConfig& config, const std::vector<double>& variance_per_step);
+// The learner's mean score over the validation episodes (config.steps steps each, actions
 // clipped at u_max as in every test).
 double validation_score(const GnnPolicy& learner, const DaggerConfig& config);
 

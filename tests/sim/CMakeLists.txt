@@ -6,7 +6,7 @@ target_compile_definitions(test_training PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:c
 add_dependencies(test_training cvgnn_cli)
 find_package(nlohmann_json 3 REQUIRED)
 target_link_libraries(test_training PRIVATE nlohmann_json::nlohmann_json)
-cvgnn_add_test(test_checkpoint test_checkpoint.cpp test_recipe.cpp)
+cvgnn_add_test(test_checkpoint test_checkpoint.cpp test_recipe.cpp test_dagger_protocol.cpp)
 target_link_libraries(test_checkpoint PRIVATE nlohmann_json::nlohmann_json cvgnn::app)
 cvgnn_add_test(test_command_line test_command_line.cpp test_command_line_limits.cpp
   test_experiments.cpp test_rollout_html.cpp test_seeds.cpp test_demo.cpp)
@@ -33,3 +33,12 @@ endif()
 
 cvgnn_add_test(test_threads test_threads.cpp)
 target_link_libraries(test_threads PRIVATE cvgnn::app)
+
+# The default recipe against paper-2026 in two real trainings (about 20 s; not under the
+# sanitizers, which skip the slow label).
+add_executable(test_recipe_quality test_recipe_quality.cpp $<TARGET_OBJECTS:cvgnn_catch_main>)
+target_link_libraries(test_recipe_quality PRIVATE cvgnn::cvgnn Catch2::Catch2)
+target_include_directories(test_recipe_quality PRIVATE ${CVGNN_TESTS_DIR})
+target_compile_options(test_recipe_quality PRIVATE -Wall -Wextra)
+catch_discover_tests(test_recipe_quality TEST_PREFIX "test_recipe_quality:"
+  PROPERTIES TIMEOUT 900 LABELS slow)

@@ -8,8 +8,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "cvgnn/nn/io/model_file.h"
 #include "cvgnn/app/command_line.h"
+#include "cvgnn/nn/io/model_file.h"
 #include "cvgnn/sim/experiments/experiments.h"
 #include "support/sim_support.h"
 
@@ -69,6 +69,7 @@ SweepOptions tiny_sweep(const fs::path& out) {
   o.layers = {1};
   o.widths = {2};
   o.base = tiny_config("invariant");
+  o.baseline_learning_rate = 0.0;  // both architectures at the base rate
   o.threads = 1;
   return o;
 }

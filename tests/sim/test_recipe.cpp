@@ -1,17 +1,17 @@
-// The training recipe's options (sim/train/training_recipe.h): gradient clipping by global norm, the
-// cosine learning-rate schedule, model selection on validation episodes, their checkpoints.
+// The training recipe's options (sim/train/training_recipe.h): gradient clipping by global norm,
+// the cosine learning-rate schedule, model selection on validation episodes, their checkpoints.
 #include <cmath>
 #include <filesystem>
 #include <limits>
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "cvgnn/app/command_line.h"
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/nn/io/model_file.h"
-#include "cvgnn/sim/train/checkpoint.h"
-#include "cvgnn/app/command_line.h"
-#include "cvgnn/sim/experiments/experiments.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
+#include "cvgnn/sim/experiments/experiments.h"
+#include "cvgnn/sim/train/checkpoint.h"
 #include "cvgnn/sim/train/training_recipe.h"
 #include "support/sim_support.h"
 
@@ -25,7 +25,7 @@ namespace {
 
 using testing::tiny_dagger_config;
 
-DaggerConfig recipe_config() {
+DaggerConfig tiny_recipe_config() {
   DaggerConfig c = tiny_dagger_config();
   c.lr_schedule = "cosine";
   c.grad_clip_norm = 0.5;
@@ -135,16 +135,18 @@ TEST_CASE("validation seeds are disjoint from the test seeds", "[recipe]") {
   CHECK(ok.train.dagger.validate_every == 10);
   CHECK(ok.train.dagger.grad_clip_norm == 1.0);
   CHECK(ok.train.dagger.lr_schedule == "cosine");
-  // Off by default: the records and checkpoints of runs without the recipe are unchanged.
-  CHECK_FALSE(recipe_active(DaggerConfig{}));
-  CHECK(training_config_json(DaggerConfig{}).find("recipe") == std::string::npos);
-  CHECK(checkpoint_fingerprint(DaggerConfig{}).find("recipe") == std::string::npos);
-  CHECK(training_config_json(recipe_config()).find("\"recipe\"") != std::string::npos);
+  // Off in recipe "paper-2026": the records and checkpoints of runs made before the recipe
+  // existed are unchanged, so their models are still reused.
+  const DaggerConfig paper = sim::recipe_config("paper-2026");
+  CHECK_FALSE(recipe_active(paper));
+  CHECK(training_config_json(paper).find("recipe") == std::string::npos);
+  CHECK(checkpoint_fingerprint(paper).find("recipe") == std::string::npos);
+  CHECK(training_config_json(tiny_recipe_config()).find("\"recipe\"") != std::string::npos);
 }
 
 TEST_CASE("model selection saves the weights with the best validation score", "[recipe]") {
   // Learning rate 0.3 and seed 4: the best weights come before the last episode's.
-  DaggerConfig c = recipe_config();
+  DaggerConfig c = tiny_recipe_config();
   c.learning_rate = 0.3;
   c.seed = 4;
   DaggerTrainer trainer(c);
@@ -184,7 +186,7 @@ TEST_CASE("model selection saves the weights with the best validation score", "[
 TEST_CASE("a run with the recipe resumes exactly, its selection included", "[recipe][checkpoint]") {
   // A seed whose best validated weights come before the checkpoint (episode 1 or 2), so that
   // the resumed run must carry the selection over to save the same model.
-  DaggerConfig c = recipe_config();
+  DaggerConfig c = tiny_recipe_config();
   std::vector<double> scores;
   std::unique_ptr<DaggerTrainer> straight_run;
   // (A large learning rate makes later episodes worse often enough.)

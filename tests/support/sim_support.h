@@ -11,8 +11,9 @@
 #include <string>
 
 #include "cvgnn/core/random.h"
-#include "cvgnn/sim/train/dagger.h"
 #include "cvgnn/sim/env/swarm.h"
+#include "cvgnn/sim/train/dagger.h"
+#include "cvgnn/sim/train/training_recipe.h"
 #include "support/nn_support.h"
 
 namespace cvgnn::testing {
@@ -41,8 +42,10 @@ inline sim::SwarmState random_state(core::Generator& gen, int64_t n, double side
 // A DAgger run small enough for a test to train in a fraction of a second (4 episodes of 20
 // steps, 20 agents, 2 layers of width 4), checkpointing every 2 episodes. Tests that need
 // another size or seed change those fields of it.
+// It starts from recipe "paper-2026" (a FIFO buffer, no selection), which tests of the recipe's
+// options switch on one at a time.
 inline sim::DaggerConfig tiny_dagger_config(const std::string& arch = "invariant") {
-  sim::DaggerConfig c;
+  sim::DaggerConfig c = sim::recipe_config("paper-2026", arch);
   c.env.num_agents = 20;
   c.arch = arch;
   c.layers = 2;
