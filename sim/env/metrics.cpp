@@ -67,28 +67,109 @@ double min_pairwise_distance(std::span<const cdouble> positions) {
   }
 }
 
-int64_t connected_components(int64_t num_nodes, const graph::EdgeList& edges) {
-  if (num_nodes < 0) throw core::Error("connected_components: negative node count");
-  std::vector<int64_t> parent(num_nodes);
-  std::iota(parent.begin(), parent.end(), 0);
-  auto root = [&](int64_t x) {
+namespace {
+
+// Union-find over the edges: parent[] such that root(x) names x's component; the component count.
+struct Components {
+  std::vector<int64_t> parent;
+  int64_t count = 0;
+  int64_t root(int64_t x) {
     while (parent[x] != x) x = parent[x] = parent[parent[x]];  // path halving
     return x;
-  };
-  int64_t components = num_nodes;
+  }
+};
+
+// core::Error naming the first edge with an end outside [0, num_nodes).
+void check_edges(const char* what, int64_t num_nodes, const graph::EdgeList& edges) {
+  if (num_nodes < 0) throw core::Error(std::string(what) + ": negative node count");
   for (int64_t k = 0; k < edges.size(); ++k) {
     const int64_t a = edges.src[k], b = edges.dst[k];
     if (a < 0 || a >= num_nodes || b < 0 || b >= num_nodes)
-      throw core::Error("connected_components: edge " + std::to_string(k) + " (" +
+      throw core::Error(std::string(what) + ": edge " + std::to_string(k) + " (" +
                         std::to_string(a) + " -> " + std::to_string(b) + ") is out of range for " +
                         std::to_string(num_nodes) + " nodes");
-    const int64_t ra = root(a), rb = root(b);
+  }
+}
+
+// The edges must be in range (check_edges).
+Components union_find(int64_t num_nodes, const graph::EdgeList& edges) {
+  Components c;
+  c.parent.resize(num_nodes);
+  std::iota(c.parent.begin(), c.parent.end(), 0);
+  c.count = num_nodes;
+  for (int64_t k = 0; k < edges.size(); ++k) {
+    const int64_t ra = c.root(edges.src[k]), rb = c.root(edges.dst[k]);
     if (ra != rb) {
-      parent[ra] = rb;
-      --components;
+      c.parent[ra] = rb;
+      --c.count;
     }
   }
-  return components;
+  return c;
+}
+
+// The nodes without an edge to another node; the edges must be in range (checked by the caller).
+int64_t count_isolated(int64_t num_nodes, const graph::EdgeList& edges) {
+  std::vector<char> linked(num_nodes, 0);
+  for (int64_t k = 0; k < edges.size(); ++k)
+    if (edges.src[k] != edges.dst[k]) linked[edges.src[k]] = linked[edges.dst[k]] = 1;
+  return num_nodes - std::count(linked.begin(), linked.end(), char(1));
+}
+
+}  // namespace
+
+int64_t connected_components(int64_t num_nodes, const graph::EdgeList& edges) {
+  check_edges("connected_components", num_nodes, edges);
+  return union_find(num_nodes, edges).count;
+}
+
+int64_t isolated_agents(int64_t num_nodes, const graph::EdgeList& edges) {
+  check_edges("isolated_agents", num_nodes, edges);
+  return count_isolated(num_nodes, edges);
+}
+
+ComponentStats component_stats(std::span<const cdouble> velocities, const graph::EdgeList& edges) {
+  const int64_t n = static_cast<int64_t>(velocities.size());
+  check_edges("component_stats", n, edges);
+  Components c = union_find(n, edges);
+  ComponentStats out;
+  out.components = c.count;
+  out.isolated = count_isolated(n, edges);
+  if (n == 0) return out;
+  // Per component (indexed by its root): the velocity sum and the agent count.
+  std::vector<cdouble> sum(n);
+  std::vector<int64_t> count(n, 0);
+  cdouble total = 0;
+  for (int64_t i = 0; i < n; ++i) {
+    const int64_t r = c.root(i);
+    sum[r] += velocities[i];
+    ++count[r];
+    total += velocities[i];
+  }
+  const double nd = static_cast<double>(n);
+  const cdouble mean = total / nd;
+  double between = 0;  // sum_c n_c |vbar_c - vbar|^2
+  for (int64_t r = 0; r < n; ++r)
+    if (count[r] > 0) {
+      const double nc = static_cast<double>(count[r]);
+      between += nc * std::norm(sum[r] / nc - mean);
+    }
+  out.floor = c.count == 1 ? 0.0 : between / nd;
+  return out;
+}
+
+ComponentStats component_stats(std::span<const cdouble> positions,
+                               std::span<const cdouble> velocities, double radius) {
+  if (positions.size() != velocities.size())
+    throw core::Error("component_stats: " + std::to_string(positions.size()) + " positions but " +
+                      std::to_string(velocities.size()) + " velocities");
+  thread_local graph::EdgeList edges;
+  graph::radius_graph(positions, radius, edges);
+  return component_stats(velocities, edges);
+}
+
+double component_floor(std::span<const cdouble> positions, std::span<const cdouble> velocities,
+                       double radius) {
+  return component_stats(positions, velocities, radius).floor;
 }
 
 MeanStd mean_std(std::span<const double> values) {

@@ -1,4 +1,5 @@
-// Metrics: velocity variance, minimum pairwise distance, connected components, summaries.
+// Metrics: velocity variance, minimum pairwise distance, connected components, the component
+// floor and isolated agents, summaries.
 #include "cvgnn/sim/env/metrics.h"
 
 #include <cmath>
@@ -106,4 +107,122 @@ TEST_CASE("mean_std and per-step summaries", "[sim][metrics]") {
   CHECK(s.mean == std::vector<double>{2, 20});
   CHECK(s.std == std::vector<double>{1, 10});
   CHECK_THROWS_WITH(summarize_series({{1, 2}, {3}}), Contains("episode 1"));
+}
+
+namespace {
+
+// The component floor by definition, from the pairwise distances alone: components by label
+// propagation over every pair closer than R, then (1/N) sum_i |vbar_c(i) - vbar|^2 per agent.
+struct ReferenceComponents {
+  int64_t components = 0, isolated = 0;
+  double floor = 0;
+};
+ReferenceComponents reference_components(const std::vector<cdouble>& p,
+                                         const std::vector<cdouble>& v, double R) {
+  const size_t n = p.size();
+  auto linked = [&](size_t a, size_t b) { return a != b && std::norm(p[a] - p[b]) < R * R; };
+  std::vector<size_t> label(n);
+  for (size_t i = 0; i < n; ++i) label[i] = i;
+  for (bool changed = true; changed;) {
+    changed = false;
+    for (size_t a = 0; a < n; ++a)
+      for (size_t b = 0; b < n; ++b)
+        if (linked(a, b) && label[a] != label[b]) {
+          label[a] = label[b] = std::min(label[a], label[b]);
+          changed = true;
+        }
+  }
+  ReferenceComponents out;
+  cdouble vbar = 0;
+  for (size_t i = 0; i < n; ++i) vbar += v[i] / static_cast<double>(n);
+  for (size_t i = 0; i < n; ++i) {
+    out.components += label[i] == i;
+    bool alone = true;
+    for (size_t j = 0; j < n; ++j) alone = alone && !linked(i, j);
+    out.isolated += alone;
+    cdouble component_mean = 0;
+    double count = 0;
+    for (size_t j = 0; j < n; ++j)
+      if (label[j] == label[i]) {
+        component_mean += v[j];
+        ++count;
+      }
+    out.floor += std::norm(component_mean / count - vbar) / static_cast<double>(n);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("the component floor and isolated agents equal their definition",
+          "[sim][metrics][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 504);
+  for (int trial = 0; trial < 200; ++trial) {
+    // Clusters of random sizes at random places, so that components of every size occur; now
+    // and then every agent alone (a huge square) or all together (a tiny one).
+    const int64_t n = static_cast<int64_t>(gen.below(60));
+    const int kind = static_cast<int>(gen.below(5));
+    const double side = kind == 0 ? 1e4 : kind == 1 ? 0.5 : std::exp(gen.uniform(0, 3));
+    std::vector<cdouble> p, v;
+    for (int64_t i = 0; i < n; ++i) {
+      const cdouble centre(std::floor(gen.uniform(0, 4)) * 5.0, 0.0);
+      p.push_back((kind >= 2 ? centre : 0.0) + cdouble(gen.uniform(0, side), gen.uniform(0, side)));
+      v.push_back({gen.uniform(-3, 3) + centre.real(), gen.uniform(-3, 3)});
+    }
+    const double R = gen.uniform(0.3, 1.5);
+    INFO("trial " << trial << " n " << n << " kind " << kind << " R " << R);
+    const ReferenceComponents ref = reference_components(p, v, R);
+    const ComponentStats got = component_stats(p, v, R);
+    CHECK(got.components == ref.components);
+    CHECK(got.isolated == ref.isolated);
+    REQUIRE(got.floor == Approx(ref.floor).epsilon(1e-12).margin(1e-14));
+    CHECK(component_floor(p, v, R) == got.floor);
+    const cvgnn::graph::EdgeList edges = cvgnn::graph::radius_graph(p, R);
+    CHECK(isolated_agents(n, edges) == ref.isolated);
+    CHECK(got.components == connected_components(n, edges));
+    // The floor is the part of the variance between components: never above the variance.
+    CHECK(got.floor <= velocity_variance(v) * (1 + 1e-12) + 1e-15);
+    if (ref.components == 1) CHECK(got.floor == 0.0);  // one component: exactly 0
+    if (ref.isolated == n) {  // every agent alone: the floor is the whole variance
+      CHECK(got.floor == Approx(velocity_variance(v)).epsilon(1e-12).margin(1e-15));
+      CHECK(got.components == n);
+    }
+  }
+}
+
+TEST_CASE("the component floor: small cases and errors", "[sim][metrics]") {
+  using cvgnn::graph::EdgeList;
+  const std::vector<cdouble> none;
+  const ComponentStats empty = component_stats(none, none, 1.0);
+  CHECK(empty.components == 0);
+  CHECK(empty.isolated == 0);
+  CHECK(empty.floor == 0.0);
+  const std::vector<cdouble> one_p{{1, 2}}, one_v{{3, 4}};
+  const ComponentStats one = component_stats(one_p, one_v, 1.0);
+  CHECK(one.components == 1);
+  CHECK(one.isolated == 1);
+  CHECK(one.floor == 0.0);
+  // Two pairs far apart moving at (1, 0) and (-1, 0) on average: floor 1; one alone, a pair:
+  // means 3 and 0, overall 1, so (|3 - 1|^2 + 2 |0 - 1|^2) / 3 = 2.
+  const std::vector<cdouble> pairs_p{{0, 0}, {0.5, 0}, {10, 0}, {10.5, 0}};
+  const std::vector<cdouble> pairs_v{{2, 0}, {0, 0}, {-1, 1}, {-1, -1}};
+  const ComponentStats pairs = component_stats(pairs_p, pairs_v, 1.0);
+  CHECK(pairs.components == 2);
+  CHECK(pairs.isolated == 0);
+  CHECK(pairs.floor == 1.0);
+  CHECK(component_floor(std::vector<cdouble>{{0, 0}, {5, 0}, {5.5, 0}},
+                        std::vector<cdouble>{{3, 0}, {1, 0}, {-1, 0}}, 1.0) == Approx(2.0));
+  // From an edge list: self loops do not make a neighbour, multi-edges count once.
+  const std::vector<cdouble> v3{{1, 0}, {2, 0}, {3, 0}};
+  const ComponentStats loops = component_stats(v3, EdgeList{{0, 1, 1, 2}, {0, 2, 2, 2}});
+  CHECK(loops.components == 2);
+  CHECK(loops.isolated == 1);
+  CHECK(isolated_agents(3, EdgeList{{0, 1, 1}, {0, 2, 2}}) == 1);  // 0 -> 0, 1 -> 2 twice
+  CHECK(isolated_agents(3, EdgeList{{0, 1, 1}, {0, 1, 1}}) == 3);  // self loops only
+  CHECK(isolated_agents(0, EdgeList{}) == 0);
+  CHECK_THROWS_WITH(component_stats(v3, EdgeList{{0, 3}, {1, 0}}),
+                    Contains("component_stats: edge 1"));
+  CHECK_THROWS_WITH(isolated_agents(3, EdgeList{{5}, {0}}), Contains("isolated_agents: edge 0"));
+  CHECK_THROWS_WITH(component_stats(v3, std::vector<cdouble>{{0, 0}}, 1.0),
+                    Contains("3 positions but 1 velocities"));
 }
