@@ -19,6 +19,8 @@ double magnitude(cdouble u) {
 
 // Agents per parallel block (core::parallel_for): every agent's action is written by one block.
 constexpr int64_t kAgentGrain = 2048;
+// The oracle's blocks are smaller: each agent costs a breadth-first search of its neighbourhood.
+constexpr int64_t kOracleAgentGrain = 256;
 
 // graph::incoming_edges, its error naming the edge list.
 graph::IncomingEdges controller_incoming_edges(const graph::EdgeList& edges, int64_t n,
@@ -30,7 +32,65 @@ graph::IncomingEdges controller_incoming_edges(const graph::EdgeList& edges, int
   }
 }
 
+// Per-thread scratch of the breadth-first searches: an agent is visited in the current search iff
+// mark[agent] == stamp; the stamp grows by one per search (64 bits: it never wraps).
+struct HopSearch {
+  std::vector<uint64_t> mark;
+  uint64_t stamp = 0;
+  std::vector<int64_t> queue;
+};
+
+// m_i^L: the mean of v over the agents at most `hops` hops from i (i included), breadth first
+// over the incoming edges in their order.
+cdouble l_hop_mean(int64_t i, int hops, std::span<const cdouble> v, const graph::EdgeList& edges,
+                   const graph::IncomingEdges& in, HopSearch& search) {
+  if (search.mark.size() != v.size()) search.mark.assign(v.size(), 0);
+  const uint64_t stamp = ++search.stamp;
+  std::vector<int64_t>& queue = search.queue;
+  queue.clear();
+  queue.push_back(i);
+  search.mark[size_t(i)] = stamp;
+  cdouble sum = v[size_t(i)];
+  size_t level_begin = 0;
+  for (int h = 0; h < hops && level_begin < queue.size(); ++h) {
+    const size_t level_end = queue.size();
+    for (size_t q = level_begin; q < level_end; ++q) {
+      const int64_t x = queue[q];
+      for (int64_t s = in.ptr[size_t(x)]; s < in.ptr[size_t(x) + 1]; ++s) {
+        const int64_t j = edges.src[size_t(in.edge(s))];
+        if (search.mark[size_t(j)] == stamp) continue;
+        search.mark[size_t(j)] = stamp;
+        queue.push_back(j);
+        sum += v[size_t(j)];
+      }
+    }
+    level_begin = level_end;
+  }
+  return sum / static_cast<double>(queue.size());
+}
+
 }  // namespace
+
+std::vector<cdouble> l_hop_mean_velocities(std::span<const cdouble> velocities,
+                                           const graph::EdgeList& edges, int hops) {
+  if (hops < 0)
+    throw core::Error("l_hop_mean_velocities: hops = " + std::to_string(hops) +
+                      " is negative (need >= 0)");
+  const int64_t n = static_cast<int64_t>(velocities.size());
+  graph::IncomingEdges in;
+  try {
+    in = graph::incoming_edges(edges, n, "agents");
+  } catch (const core::Error& e) {
+    throw core::Error(std::string("l_hop_mean_velocities: ") + e.what());
+  }
+  std::vector<cdouble> mean(static_cast<size_t>(n));
+  core::parallel_for(n, kOracleAgentGrain, [&](int64_t begin, int64_t end) {
+    thread_local HopSearch search;
+    for (int64_t i = begin; i < end; ++i)
+      mean[size_t(i)] = l_hop_mean(i, hops, velocities, edges, in, search);
+  });
+  return mean;
+}
 
 cdouble clip_norm(cdouble u, double u_max) {
   const double norm = magnitude(u);
@@ -43,8 +103,18 @@ cdouble clip_norm(cdouble u, double u_max) {
 
 NominalController::NominalController(const SwarmConfig& config, ControllerMode mode,
                                      Potential potential)
-    : config_(config), mode_(mode), potential_(std::move(potential)) {
+    : NominalController(config, mode, 0, std::move(potential)) {}
+
+NominalController::NominalController(const SwarmConfig& config, ControllerMode mode, int hops,
+                                     Potential potential)
+    : config_(config), mode_(mode), hops_(hops), potential_(std::move(potential)) {
   config_.validate();
+  if (mode_ == ControllerMode::kLHopOracle && hops_ < 1)
+    throw core::Error("NominalController: the L-hop oracle needs hops >= 1, got " +
+                      std::to_string(hops_));
+  if (mode_ != ControllerMode::kLHopOracle && hops_ != 0)
+    throw core::Error("NominalController: hops = " + std::to_string(hops_) +
+                      " is for the L-hop oracle (ControllerMode::kLHopOracle) only");
 }
 
 NominalActions NominalController::compute(const SwarmState& state,
@@ -63,14 +133,20 @@ void NominalController::compute(const SwarmState& state, const graph::EdgeList* 
                       std::to_string(config_.num_agents));
   const double d = config_.interaction_distance, floor = config_.distance_floor;
   const bool centralized = mode_ == ControllerMode::kCentralized;
+  const bool oracle = mode_ == ControllerMode::kLHopOracle;
+  // The potential acts between every pair closer than D (centralized and oracle) or between
+  // neighbours only (decentralized).
+  const bool all_pairs = mode_ != ControllerMode::kDecentralized;
   std::vector<cdouble>& u = out.global;
   u.assign(n, cdouble(0.0, 0.0));
   out.saturated = 0;
   out.near_collisions = 0;
 
-  // The communication graph, when this call needs it: always for the decentralized variant, and
-  // for the centralized one when D <= R (every pair closer than D is then a neighbour pair).
-  const bool needs_comm = !centralized || (d > 0.0 && d <= config_.comm_radius);
+  // The communication graph, when this call needs it: always for the decentralized variant and
+  // the oracle, and for the centralized one when D <= R (every pair closer than D is then a
+  // neighbour pair).
+  const bool pairs_from_comm = !all_pairs || d <= config_.comm_radius;
+  const bool needs_comm = !centralized || (d > 0.0 && pairs_from_comm);
   // Per-thread scratch: rebuilt every step, so reusing it saves fresh (page-faulting) memory.
   thread_local struct { graph::EdgeList comm, near_d; } scratch;
   if (needs_comm && !comm_edges)
@@ -78,18 +154,19 @@ void NominalController::compute(const SwarmState& state, const graph::EdgeList* 
   const graph::EdgeList& comm = comm_edges ? *comm_edges : scratch.comm;
 
   // Alignment. Centralized: sum_{j != i} (v_i - v_j) = N*v_i - sum_j v_j, O(N) instead of O(N^2).
-  // Decentralized: the sum over i's neighbours, per node (below).
+  // Decentralized: the sum over i's neighbours, per node (below). Oracle: N*(v_i - m_i^L), m_i^L
+  // from a breadth-first search per node (below).
   cdouble total = 0;
   if (centralized)
     for (const cdouble& v : state.velocities) total += v;
   const graph::IncomingEdges comm_in =
       centralized ? graph::IncomingEdges{} : controller_incoming_edges(comm, n, "communication");
 
-  // Potential over pairs closer than D: every such pair (centralized) or those among the
+  // Potential over pairs closer than D: every such pair (centralized, oracle) or those among the
   // neighbours (decentralized). With D <= R both are subsets of the communication graph.
   const bool potential = d > 0.0 && n > 1;
-  if (potential && !needs_comm) graph::radius_graph(state.positions, d, scratch.near_d);
-  const graph::EdgeList* pairs = needs_comm ? &comm : &scratch.near_d;
+  if (potential && !pairs_from_comm) graph::radius_graph(state.positions, d, scratch.near_d);
+  const graph::EdgeList* pairs = pairs_from_comm ? &comm : &scratch.near_d;
   const graph::IncomingEdges pairs_in = !potential ? graph::IncomingEdges{}
                                         : pairs == &comm && !centralized
                                             ? comm_in
@@ -98,9 +175,15 @@ void NominalController::compute(const SwarmState& state, const graph::EdgeList* 
   // Per block of agents: alignment, then the potential's terms, each agent's in edge order (as
   // one serial pass over the edges would add them); returns the block's near collisions.
   const auto block = [&](int64_t begin, int64_t end) -> int64_t {
+    thread_local HopSearch search;
     for (int64_t i = begin; i < end; ++i) {
       if (centralized) {
         u[i] = -(static_cast<double>(n) * state.velocities[i] - total);
+        continue;
+      }
+      if (oracle) {
+        const cdouble mean = l_hop_mean(i, hops_, state.velocities, comm, comm_in, search);
+        u[i] = -(static_cast<double>(n) * (state.velocities[i] - mean));
         continue;
       }
       for (int64_t s = comm_in.ptr[size_t(i)]; s < comm_in.ptr[size_t(i) + 1]; ++s)
@@ -134,7 +217,8 @@ void NominalController::compute(const SwarmState& state, const graph::EdgeList* 
     return near;
   };
   const auto add = [](int64_t a, int64_t b) { return a + b; };
-  out.near_collisions = core::parallel_reduce(n, kAgentGrain, int64_t(0), block, add);
+  out.near_collisions =
+      core::parallel_reduce(n, oracle ? kOracleAgentGrain : kAgentGrain, int64_t(0), block, add);
 
   out.local.resize(n);
   out.saturated = core::parallel_reduce(

@@ -1,11 +1,15 @@
 // The nominal controller: equals the O(N^2) definition, is rotation equivariant, ignores body
-// frames in the global frame, clips by norm, and survives coincident agents.
+// frames in the global frame, clips by norm, and survives coincident agents. The L-hop oracle:
+// its neighbourhood means against a brute-force definition, the centralized law when L reaches
+// the whole swarm, the same bits at any thread count.
 #include "cvgnn/sim/env/nominal_controller.h"
 
 #include <cmath>
+#include <cstring>
 #include <numbers>
 
 #include "cvgnn/sim/env/frames.h"
+#include "cvgnn/sim/env/metrics.h"
 #include "cvgnn/sim/env/observation.h"
 #include "support/sim_support.h"
 
@@ -37,6 +41,71 @@ SwarmConfig unclipped(int64_t n) {
   c.num_agents = n;
   c.u_max = INFINITY;
   return c;
+}
+
+// m_i^L by definition, from the pairwise distances alone: S_0 = {i}, S_k = S_{k-1} plus every
+// agent within R (strictly) of an agent of S_{k-1}; the mean of v over S_L.
+std::vector<cdouble> reference_l_hop_means(const SwarmState& s, double R, int hops) {
+  const int64_t n = s.size();
+  std::vector<cdouble> mean(n);
+  for (int64_t i = 0; i < n; ++i) {
+    std::vector<bool> in(n, false);
+    in[i] = true;
+    for (int k = 0; k < hops; ++k) {
+      std::vector<bool> next = in;
+      for (int64_t a = 0; a < n; ++a)
+        for (int64_t b = 0; b < n; ++b)
+          if (in[a] && a != b && std::norm(s.positions[a] - s.positions[b]) < R * R) next[b] = true;
+      in = next;
+    }
+    cdouble sum = 0;
+    int64_t count = 0;
+    for (int64_t j = 0; j < n; ++j)
+      if (in[j]) {
+        sum += s.velocities[j];
+        ++count;
+      }
+    mean[i] = sum / static_cast<double>(count);
+  }
+  return mean;
+}
+
+// A small swarm of hand-built pieces: a path (neighbours at spacing 0.55..0.95, so only
+// consecutive agents are within R = 1), a second component far away (a path or a random
+// cluster), and isolated agents; random velocities and frames.
+SwarmState hand_built_swarm(cvgnn::core::Generator& gen, int64_t& isolated_first) {
+  SwarmState s;
+  const auto add = [&](cdouble p) {
+    s.positions.push_back(p);
+    s.velocities.push_back({gen.uniform(-3, 3), gen.uniform(-3, 3)});
+    s.thetas.push_back(gen.uniform(-std::numbers::pi, std::numbers::pi));
+  };
+  const int64_t path = 1 + static_cast<int64_t>(gen.below(12));
+  const double spacing = gen.uniform(0.55, 0.95);
+  for (int64_t k = 0; k < path; ++k)
+    add({spacing * static_cast<double>(k), gen.uniform(-0.02, 0.02)});
+  const int64_t second = static_cast<int64_t>(gen.below(10));
+  const bool cluster = gen.uniform() < 0.5;
+  for (int64_t k = 0; k < second; ++k)
+    add(cluster
+            ? cdouble(50 + gen.uniform(0, 1.5), gen.uniform(0, 1.5))
+            : cdouble(50 + spacing * static_cast<double>(k), 0.01 * static_cast<double>(k % 2)));
+  isolated_first = s.size();
+  const int64_t isolated = static_cast<int64_t>(gen.below(4));
+  for (int64_t k = 0; k < isolated; ++k) add({-100.0 - 10.0 * static_cast<double>(k), 30.0});
+  // Shuffled, so that the pieces are not in index order.
+  for (int64_t k = s.size(); k > 1; --k) {
+    const int64_t j = static_cast<int64_t>(gen.below(static_cast<uint64_t>(k)));
+    std::swap(s.positions[k - 1], s.positions[j]);
+    std::swap(s.velocities[k - 1], s.velocities[j]);
+    std::swap(s.thetas[k - 1], s.thetas[j]);
+  }
+  return s;
+}
+
+bool same_bits(const std::vector<cdouble>& a, const std::vector<cdouble>& b) {
+  return a.size() == b.size() &&
+         (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(cdouble)) == 0);
 }
 
 }  // namespace
@@ -89,8 +158,10 @@ TEST_CASE("rotating the world rotates the actions", "[sim][controller][property]
       rotated.thetas[i] = wrap_angle(s.thetas[i] + alpha);
     }
     INFO("trial " << trial << " alpha " << alpha);
-    for (auto mode : {ControllerMode::kCentralized, ControllerMode::kDecentralized}) {
-      NominalController ctl(c, mode);
+    for (const NominalController& ctl : {NominalController(c, ControllerMode::kCentralized),
+                                         NominalController(c, ControllerMode::kDecentralized),
+                                         NominalController(c, ControllerMode::kLHopOracle, 2)}) {
+      INFO("mode " << int(ctl.mode()));
       const NominalActions a = ctl(s), b = ctl(rotated);
       for (int64_t i = 0; i < 50; ++i) {
         REQUIRE(close(b.global[i], turn * a.global[i], 1e-9));
@@ -112,8 +183,10 @@ TEST_CASE("perturbing body frames leaves global actions unchanged", "[sim][contr
       delta[i] = gen.uniform(-4, 4);
       perturbed.thetas[i] = wrap_angle(s.thetas[i] + delta[i]);
     }
-    for (auto mode : {ControllerMode::kCentralized, ControllerMode::kDecentralized}) {
-      NominalController ctl(c, mode);
+    for (const NominalController& ctl : {NominalController(c, ControllerMode::kCentralized),
+                                         NominalController(c, ControllerMode::kDecentralized),
+                                         NominalController(c, ControllerMode::kLHopOracle, 3)}) {
+      INFO("mode " << int(ctl.mode()));
       const NominalActions a = ctl(s), b = ctl(perturbed);
       REQUIRE(a.global == b.global);
       for (int64_t i = 0; i < 60; ++i)
@@ -192,4 +265,135 @@ TEST_CASE("coincident and nearly coincident agents give finite actions", "[sim][
 TEST_CASE("controller checks the state size", "[sim][controller][errors]") {
   NominalController ctl{SwarmConfig{}};
   CHECK_THROWS_WITH(ctl(SwarmState{}), Contains("0 agents"));
+}
+
+TEST_CASE("the L-hop oracle's neighbourhood means equal their definition",
+          "[sim][controller][oracle][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 311);
+  const double R = 1.0;
+  for (int trial = 0; trial < 150; ++trial) {
+    int64_t isolated_first = 0;
+    // Hand-built pieces, or (every fourth trial) a random swarm in a square.
+    const bool random = trial % 4 == 3;
+    const int64_t random_n = 2 + static_cast<int64_t>(gen.below(40));
+    const SwarmState s = random ? random_state(gen, random_n, gen.uniform(1.0, 6.0))
+                                : hand_built_swarm(gen, isolated_first);
+    const int64_t n = s.size();
+    INFO("trial " << trial << " n " << n << (random ? " random" : " hand-built"));
+    const graph::EdgeList edges = graph::radius_graph(s.positions, R);
+    CHECK(l_hop_mean_velocities(s.velocities, edges, 0) == s.velocities);
+    SwarmConfig c = unclipped(n);
+    c.reset_min_degree = 0;  // (validate() needs it below N; the swarm is not reset here)
+    SwarmConfig no_potential = c;
+    no_potential.interaction_distance = 0.0;
+    for (int hops = 1; hops <= 4; ++hops) {
+      INFO("hops " << hops);
+      const std::vector<cdouble> ref = reference_l_hop_means(s, R, hops);
+      const std::vector<cdouble> got = l_hop_mean_velocities(s.velocities, edges, hops);
+      for (int64_t i = 0; i < n; ++i) REQUIRE(close(got[i], ref[i], 1e-12));
+      // The whole law: -N (v_i - m_i^L) and the potential over every pair closer than D.
+      const double nd = static_cast<double>(n);
+      const NominalActions a = NominalController(c, ControllerMode::kLHopOracle, hops)(s);
+      const NominalActions align =
+          NominalController(no_potential, ControllerMode::kLHopOracle, hops)(s);
+      for (int64_t i = 0; i < n; ++i) {
+        INFO("agent " << i);
+        cdouble u = -nd * (s.velocities[i] - ref[i]);
+        REQUIRE(close(align.global[i], u, 1e-12));
+        for (int64_t j = 0; j < n; ++j) {
+          const cdouble r = s.positions[i] - s.positions[j];
+          if (j != i && std::norm(r) < c.interaction_distance * c.interaction_distance)
+            u -= flocking_potential_gradient(r);
+        }
+        REQUIRE(close(a.global[i], u, 1e-9));
+        REQUIRE(close(a.local[i], std::polar(1.0, -s.thetas[i]) * a.global[i], 1e-12));
+      }
+      // An isolated agent has nothing to align with: no alignment at all.
+      if (!random)
+        for (int64_t i = 0; i < n; ++i)
+          if (std::abs(s.positions[i].real()) >= 100.0) CHECK(align.global[i] == cdouble(0, 0));
+    }
+    if (!random) CHECK(isolated_agents(n, edges) >= n - isolated_first);
+  }
+}
+
+TEST_CASE("the L-hop oracle reaching the whole swarm is the centralized controller",
+          "[sim][controller][oracle][property]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 312);
+  for (int trial = 0; trial < 40; ++trial) {
+    const int64_t n = 3 + static_cast<int64_t>(gen.below(80));
+    SwarmConfig c;  // clipped at u_max = 100: the same clip
+    c.num_agents = n;
+    if (trial % 2) c.interaction_distance = gen.uniform(0.0, 2.5);  // D <= R and D > R
+    SwarmState s;
+    do {
+      s = random_state(gen, n, 0.25 * std::sqrt(static_cast<double>(n)) + 0.3);
+    } while (connected_components(n, graph::radius_graph(s.positions, c.comm_radius)) != 1);
+    INFO("trial " << trial << " n " << n << " D " << c.interaction_distance);
+    const NominalActions central = NominalController(c)(s);
+    double vmax = 0;
+    for (const cdouble& v : s.velocities) vmax = std::max(vmax, std::abs(v));
+    const double scale = static_cast<double>(n) * vmax;
+    for (int hops : {int(n), int(n) + 3, 1000}) {
+      INFO("hops " << hops);
+      const NominalActions oracle = NominalController(c, ControllerMode::kLHopOracle, hops)(s);
+      for (int64_t i = 0; i < n; ++i) {
+        INFO("agent " << i);
+        const double tol = 1e-12 * std::max(std::abs(central.global[i]), scale);
+        REQUIRE(std::abs(oracle.global[i] - central.global[i]) <= tol);
+        REQUIRE(std::abs(oracle.local[i] - central.local[i]) <= tol);
+      }
+      CHECK(oracle.saturated == central.saturated);
+      CHECK(oracle.near_collisions == central.near_collisions);
+    }
+  }
+}
+
+TEST_CASE("the L-hop oracle: same bits at 1 and 2 threads, several blocks",
+          "[sim][controller][oracle][threads]") {
+  cvgnn::testing::ThreadCountGuard guard;
+  CVGNN_PROPERTY_GENERATOR(gen, 313);
+  // 3000 agents at about 10 neighbours each: twelve blocks of 256 agents.
+  const int64_t n = 3000;
+  const SwarmState s = random_state(gen, n, 30.0, 0.0);
+  SwarmConfig c;
+  c.num_agents = n;
+  c.distance_floor = 0.05;
+  for (int hops : {1, 3}) {
+    INFO("hops " << hops);
+    const NominalController oracle(c, ControllerMode::kLHopOracle, hops);
+    cvgnn::core::set_num_threads(1);
+    const NominalActions one = oracle(s);
+    const graph::EdgeList edges = graph::radius_graph(s.positions, c.comm_radius);
+    const std::vector<cdouble> means_one = l_hop_mean_velocities(s.velocities, edges, hops);
+    cvgnn::core::set_num_threads(2);
+    const NominalActions two = oracle(s);
+    CHECK(same_bits(one.global, two.global));
+    CHECK(same_bits(one.local, two.local));
+    CHECK(one.saturated == two.saturated);
+    CHECK(one.near_collisions == two.near_collisions);
+    CHECK(same_bits(means_one, l_hop_mean_velocities(s.velocities, edges, hops)));
+    CHECK(one.saturated > 0);
+  }
+}
+
+TEST_CASE("the L-hop oracle checks its hop count", "[sim][controller][oracle][errors]") {
+  const SwarmConfig c;
+  CHECK_THROWS_WITH(NominalController(c, ControllerMode::kLHopOracle),
+                    Contains("L-hop oracle needs hops >= 1, got 0"));
+  CHECK_THROWS_WITH(NominalController(c, ControllerMode::kLHopOracle, -2),
+                    Contains("needs hops >= 1, got -2"));
+  CHECK_THROWS_WITH(NominalController(c, ControllerMode::kCentralized, 3),
+                    Contains("hops = 3 is for the L-hop oracle"));
+  CHECK_NOTHROW(NominalController(c, ControllerMode::kDecentralized, 0));
+  const NominalController oracle(c, ControllerMode::kLHopOracle, 2);
+  CHECK(oracle.hops() == 2);
+  CHECK(oracle.mode() == ControllerMode::kLHopOracle);
+  CHECK(NominalController(c).hops() == 0);
+  CHECK_THROWS_WITH(l_hop_mean_velocities(std::vector<cdouble>(3), graph::EdgeList{}, -1),
+                    Contains("hops = -1 is negative"));
+  CHECK_THROWS_WITH(
+      l_hop_mean_velocities(std::vector<cdouble>(3), graph::EdgeList{{0, 3}, {1, 0}}, 1),
+      Contains("l_hop_mean_velocities"));
+  CHECK(l_hop_mean_velocities(std::vector<cdouble>{}, graph::EdgeList{}, 2).empty());
 }
