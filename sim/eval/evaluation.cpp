@@ -107,6 +107,10 @@ void require_finite_summary(const EvaluationRun& run) {
   require_finite(s.final_variance.std, "final_variance_std");
   require_finite(s.cost.mean, "cost_mean");
   require_finite(s.cost.std, "cost_std");
+  if (s.reset_components) {
+    require_finite(s.reset_components->floor.mean, "component_floor_mean");
+    require_finite(s.reset_components->floor.std, "component_floor_std");
+  }
   for (std::size_t t = 0; t < s.variance.mean.size(); ++t) {
     require_finite(s.variance.mean[t], "variance_mean at step " + std::to_string(t + 1));
     require_finite(s.variance.std[t], "variance_std at step " + std::to_string(t + 1));
@@ -150,6 +154,7 @@ void write_evaluation(const EvaluationRun& run, const std::string& dir,
                         {"distance_floor", run.env.distance_floor},
                         {"reset", reset_rejection_name(run.env.reset_rejection)},
                         {"reset_disk_radius", run.env.disk_radius()},
+                        {"reset_degree_radius", run.env.reset_degree_radius},
                         {"steps", steps},
                         {"seeds", run.seeds}};
   for (const auto& [key, value] : extra) config[key] = value;
@@ -166,6 +171,13 @@ void write_evaluation(const EvaluationRun& run, const std::string& dir,
                          {"costs", costs},
                          {"near_collisions", s.near_collisions},
                          {"config", config}};
+  if (s.reset_components) {
+    summary["component_floor_mean"] = s.reset_components->floor.mean;
+    summary["component_floor_std"] = s.reset_components->floor.std;
+    summary["components_at_reset_mean"] = s.reset_components->components.mean;
+    summary["isolated_at_reset_mean"] = s.reset_components->isolated.mean;
+  }
+  if (s.components_final) summary["components_final_mean"] = s.components_final->mean;
   core::write_file_atomically(dir + "/summary.json", summary.dump(1));
 }
 

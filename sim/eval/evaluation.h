@@ -39,10 +39,13 @@ EvaluationRun evaluate_policy(const std::string& name, const SwarmConfig& env,
 
 // dir/variance.csv (step, time, mean, std, then one column per episode) and dir/summary.json
 // (variance_mean, variance_std, final_variance_mean/std, cost_mean/std, episodes, steps,
-// near_collisions, config). `extra` is merged into the JSON's "config". The config records the
-// environment, the reset used ("reset": "whole-configuration" or "per-agent", and
-// "reset_disk_radius") and the seeds as exact integers. A non-finite number anywhere in the
-// summary throws core::Error naming it, before anything is written.
+// near_collisions, config; and when the rollouts recorded them: component_floor_mean/std,
+// components_at_reset_mean and isolated_at_reset_mean of the communication graph at the reset,
+// components_final_mean after the last step). `extra` is merged into the JSON's "config". The
+// config records the environment (with "interaction_distance" and "reset_degree_radius"), the
+// reset used ("reset": "whole-configuration" or "per-agent", and "reset_disk_radius") and the
+// seeds as exact integers. A non-finite number anywhere in the summary throws core::Error naming
+// it, before anything is written.
 void write_evaluation(const EvaluationRun& run, const std::string& dir,
                       const std::vector<std::pair<std::string, std::string>>& extra = {});
 

@@ -67,6 +67,7 @@ RolloutResult run(const SwarmConfig& config, uint64_t seed, const Actor& act,
   result.final_variance = checked_variance(swarm.state(), 0, seed);
 
   Observation obs = observe(swarm.state(), config, 0);
+  result.reset_components = component_stats(swarm.state().velocities, obs.edges);
   std::vector<cdouble> u;
   // Summed in step order, as episode_cost(velocity_variance) does.
   double cost = 0.0;
@@ -237,16 +238,27 @@ EvaluationSummary summarize(const std::vector<RolloutResult>& results) {
   EvaluationSummary out;
   out.episodes = static_cast<int64_t>(results.size());
   std::vector<std::vector<double>> series;
-  std::vector<double> costs, finals;
+  std::vector<double> costs, finals, floors, components, isolated, components_final;
   for (const RolloutResult& r : results) {
     series.push_back(r.velocity_variance);
     costs.push_back(r.cost);
     if (!r.velocity_variance.empty()) finals.push_back(r.velocity_variance.back());
     out.near_collisions += r.total_near_collisions;
+    if (r.reset_components) {
+      floors.push_back(r.reset_components->floor);
+      components.push_back(static_cast<double>(r.reset_components->components));
+      isolated.push_back(static_cast<double>(r.reset_components->isolated));
+    }
+    if (!r.components.empty()) components_final.push_back(static_cast<double>(r.components.back()));
   }
   out.variance = summarize_series(series);
   out.cost = mean_std(costs);
   out.final_variance = mean_std(finals);
+  if (!results.empty() && floors.size() == results.size())
+    out.reset_components =
+        ResetComponentsSummary{mean_std(floors), mean_std(components), mean_std(isolated)};
+  if (!results.empty() && components_final.size() == results.size())
+    out.components_final = mean_std(components_final);
   return out;
 }
 

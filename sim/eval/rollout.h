@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <functional>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -55,6 +56,10 @@ struct RolloutResult {
   double cost = 0.0;                     // episode_cost(velocity_variance)
   double final_variance = 0.0;           // after the last step (after the reset for 0 steps)
   int64_t total_near_collisions = 0;
+  // The communication graph of the reset state: its components, isolated agents and component
+  // floor (metrics.h). Always recorded by rollout(); empty from rollouts that do not record it
+  // (the domain-decomposed rollouts of distributed/).
+  std::optional<ComponentStats> reset_components;
   Trajectory trajectory;  // empty unless record_trajectory
 };
 
@@ -94,6 +99,13 @@ class TrajectoryCsvWriter {
   bool committed_ = false;
 };
 
+// Across the episodes of a test set: the communication graph at the reset.
+struct ResetComponentsSummary {
+  MeanStd floor;       // the component floor
+  MeanStd components;  // connected components
+  MeanStd isolated;    // isolated agents
+};
+
 // Summary of a test set (one rollout per seed).
 struct EvaluationSummary {
   int64_t episodes = 0;
@@ -101,6 +113,10 @@ struct EvaluationSummary {
   MeanStd cost;            // episode cost across episodes
   MeanStd final_variance;  // variance after the last step
   int64_t near_collisions = 0;
+  // When every rollout recorded it (RolloutResult::reset_components).
+  std::optional<ResetComponentsSummary> reset_components;
+  // Components after the last step, when every rollout recorded its series of components.
+  std::optional<MeanStd> components_final;
 };
 EvaluationSummary summarize(const std::vector<RolloutResult>& results);
 
