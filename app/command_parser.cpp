@@ -228,8 +228,13 @@ class Flags {
                         const std::string& default_text) {
     return add(name, with_range(help, kSeedRange), "UINT", default_text);
   }
+  // A flag without a value: on when given (CLI11 also reads --name=true / --name=false).
+  CLI::Option* add_switch(const std::string& name, const std::string& help) {
+    return app_->add_flag(name, switches_[name], help);
+  }
 
   bool given(const std::string& name) const { return app_->count(name) > 0; }
+  bool on(const std::string& name) const { return switches_.at(name); }
   const std::string& text(const std::string& name) const { return values_.at(name); }
 
   void integer(const std::string& name, int64_t& target) const {
@@ -276,6 +281,7 @@ class Flags {
   };
   CLI::App* app_;
   std::map<std::string, std::string> values_;  // node-based: references stay valid
+  std::map<std::string, bool> switches_;
   std::map<std::string, IntegerRange> integer_ranges_;
   std::map<std::string, RealRange> real_ranges_;
 };
@@ -292,6 +298,9 @@ void add_env_flags(Flags& f) {
   f.add_real("--sigma-frame", "body-frame noise per step [rad]", {0.0, kMaxSigmaFrame, false},
              "0.1");
   f.add_real("--dt", "time step [s]", {0.0, kMaxDt, true}, "0.01");
+  f.add_switch("--tie-reset-to-radius",
+               "the reset's degree check (2 neighbours within 1) and the potential's range D "
+               "(1) follow --radius instead (SwarmConfig::tie_reset_to_radius)");
 }
 
 void read_env_flags(const Flags& f, SwarmConfig& env) {
@@ -301,6 +310,14 @@ void read_env_flags(const Flags& f, SwarmConfig& env) {
   f.real("--umax", env.u_max);
   f.real("--sigma-frame", env.sigma_frame);
   f.real("--dt", env.dt);
+  if (f.on("--tie-reset-to-radius")) {
+    env.tie_reset_to_radius();
+    if (!(env.reset_min_distance < env.reset_degree_radius))
+      usage("--tie-reset-to-radius: the reset would need 2 neighbours within --radius " +
+            readable(env.comm_radius) + " of every agent, no two closer than " +
+            readable(env.reset_min_distance) + "; give a radius above " +
+            readable(env.reset_min_distance));
+  }
   env.choose_reset_for_size();
 }
 

@@ -62,6 +62,11 @@ void SwarmConfig::choose_reset_for_size() {
   }
 }
 
+void SwarmConfig::tie_reset_to_radius() {
+  reset_degree_radius = comm_radius;
+  interaction_distance = comm_radius;
+}
+
 double SwarmConfig::disk_radius() const {
   return reset_disk_radius > 0.0 ? reset_disk_radius
                                  : std::pow(static_cast<double>(num_agents), 0.25);

@@ -49,6 +49,12 @@ struct SwarmConfig {
   // above, per-agent placement in a disk of radius sqrt(N / 10), the density of N = 100.
   void choose_reset_for_size();
 
+  // The "tied" variant of a reduced-radius test (SPEC.md section 8, as gym-flock ties them to
+  // its communication radius): the reset's degree check and the potential's range D follow R,
+  // reset_degree_radius = interaction_distance = comm_radius. Off by default (both stay 1.0 for
+  // every R: the "radius only" variant). Call it after setting comm_radius.
+  void tie_reset_to_radius();
+
   // Throws core::Error naming the first invalid field.
   void validate() const;
   // The disk radius actually used by reset().
