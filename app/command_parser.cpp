@@ -19,12 +19,14 @@
 #include <limits>
 #include <map>
 #include <new>
+#include <optional>
 #include <sstream>
 #include <thread>
 
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
+#include "cvgnn/sim/eval/controller_names.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/limits.h"
@@ -321,6 +323,18 @@ void read_env_flags(const Flags& f, SwarmConfig& env) {
   env.choose_reset_for_size();
 }
 
+// --controller: "nominal", "decentralized" or "oracle:L" (controller_names.h).
+void read_controller(const Flags& f, std::string& controller) {
+  if (!f.given("--controller")) return;
+  controller = f.text("--controller");
+  std::optional<ControllerSpec> spec;
+  try {
+    spec = parse_controller_name(controller);
+  } catch (const core::Error&) {
+  }
+  if (!spec) usage("--controller: " + as_typed(controller) + " is not " + kControllerNames);
+}
+
 // The training recipe's options (training_recipe.h), for train and sweep; all off by default.
 void add_recipe_flags(Flags& f) {
   const DaggerConfig defaults;
@@ -450,8 +464,16 @@ std::vector<std::string> read_compare_list(const Flags& f) {
     if (item.empty())
       usage("--compare: " + as_typed(text) +
             " has an empty entry (give controllers and model files separated by commas)");
-    if (item != "nominal" && item != "decentralized")
-      check_path_text("--compare", item, PathUse::kInput);
+    // Controllers, and "oracle:..." entries, which must be oracles; anything else is a model file.
+    std::optional<ControllerSpec> controller;
+    try {
+      controller = parse_controller_name(item);
+    } catch (const core::Error&) {
+      usage("--compare: " + as_typed(item) +
+            " is not an L-hop oracle: need oracle:L with L an integer from 1 to " +
+            std::to_string(kMaxOracleHops) + " (write ./" + item + " for a model file)");
+    }
+    if (!controller) check_path_text("--compare", item, PathUse::kInput);
     list.push_back(item);
     if (comma == std::string::npos) break;
     at = comma + 1;
@@ -518,7 +540,11 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
   Flags eval(eval_cmd);
   auto* model_opt = eval.add("--model", "model file", "FILE");
-  auto* ctrl_opt = eval.add("--controller", "nominal or decentralized", "TEXT");
+  const std::string controller_help =
+      "nominal, decentralized, or oracle:L (the nominal law with the mean velocity over each "
+      "agent's L-hop neighbourhood, L = 1.." +
+      std::to_string(kMaxOracleHops) + ")";
+  auto* ctrl_opt = eval.add("--controller", controller_help, "TEXT");
   model_opt->excludes(ctrl_opt);
   eval.add_integer("--episodes", "test episodes", 1, kMaxEvalEpisodes, "50");
   eval.add_integer("--steps", "steps per episode", 1, kMaxSteps, "200");
@@ -533,7 +559,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       "one episode: its trajectory (CSV, streamed to disk) and/or a viewer page (--html)");
   Flags roll(roll_cmd);
   auto* rmodel = roll.add("--model", "model file", "FILE");
-  auto* rctrl = roll.add("--controller", "nominal or decentralized", "TEXT");
+  auto* rctrl = roll.add("--controller", controller_help, "TEXT");
   rmodel->excludes(rctrl);
   roll.add_integer("--steps", "steps", 1, kMaxSteps, "200");
   roll.add_seed("--seed", "episode seed", std::to_string(kFirstTestSeed));
@@ -542,8 +568,8 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   roll.add_integer("--html-every", "the page keeps every K-th step (and the last)", 1, kMaxSteps,
                    "1");
   roll.add("--compare",
-           "comma-separated controllers (nominal, decentralized) and model files shown side by "
-           "side on the --html page, all from the same seed",
+           "comma-separated controllers (nominal, decentralized, oracle:L) and model files "
+           "shown side by side on the --html page, all from the same seed",
            "LIST")
       ->excludes(rmodel)
       ->excludes(rctrl);
@@ -640,11 +666,12 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     f.integer("--threads", p.threads);
     std::string model, controller;
     f.path("--model", model, PathUse::kInput);
-    f.choice("--controller", controller, {"nominal", "decentralized"});
+    read_controller(f, controller);
     std::vector<std::string> compare;
     if (!is_eval) compare = read_compare_list(roll);
     if (compare.empty() && model.empty() == controller.empty())
-      usage("cvgnn " + name + ": give --model MODEL or --controller nominal|decentralized" +
+      usage("cvgnn " + name +
+            ": give --model MODEL or --controller nominal|decentralized|oracle:L" +
             (is_eval ? "" : " (or --compare LIST with --html)"));
     SwarmConfig env;
     read_env_flags(f, env);

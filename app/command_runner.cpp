@@ -27,6 +27,7 @@
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
+#include "cvgnn/sim/eval/controller_names.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/limits.h"
@@ -115,13 +116,21 @@ std::string check_free_space(const std::string& flag, const std::string& path, d
   return "";
 }
 
+// Whether a --compare entry is a controller ("nominal", "decentralized", "oracle:L"; an
+// "oracle:..." entry always is, the parser checked its L) rather than a model file.
+bool names_controller(const std::string& actor) {
+  try {
+    return parse_controller_name(actor).has_value();
+  } catch (const core::Error&) {
+    return true;
+  }
+}
+
 // The page's actors in order, each with whether it is a model file: the --compare list
-// ("nominal" and "decentralized" are controllers, anything else a model file), or the one
-// --model / --controller.
+// (controllers, names_controller, and model files), or the one --model / --controller.
 std::vector<std::pair<std::string, bool>> page_actors(const RolloutCommand& r) {
   std::vector<std::pair<std::string, bool>> actors;
-  for (const std::string& a : r.compare)
-    actors.emplace_back(a, a != "nominal" && a != "decentralized");
+  for (const std::string& a : r.compare) actors.emplace_back(a, !names_controller(a));
   if (r.compare.empty())
     actors.emplace_back(r.model.empty() ? r.controller : r.model, !r.model.empty());
   return actors;
@@ -210,10 +219,8 @@ int run(const ParsedCommand& c, std::ostream& out) {
         const GnnPolicy policy = GnnPolicy::load(r.model);
         result = rollout(r.env, r.seed, policy.as_policy(), options);
       } else {
-        const NominalController controller(r.env, r.controller == "nominal"
-                                                      ? ControllerMode::kCentralized
-                                                      : ControllerMode::kDecentralized);
-        result = rollout(r.env, r.seed, controller, options);
+        result =
+            rollout(r.env, r.seed, make_controller(r.env, controller_spec(r.controller)), options);
       }
       writer.commit();
       out << "wrote " << r.out << " (final variance " << result.final_variance << ", "

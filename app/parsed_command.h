@@ -23,7 +23,7 @@ inline constexpr int kExitUsage = 2;    // bad flag, value or path
 
 struct EvalCommand {
   std::string model;       // a model file, or empty and `controller` given
-  std::string controller;  // "nominal" or "decentralized"
+  std::string controller;  // "nominal", "decentralized" or "oracle:L" (controller_names.h)
   std::string out;         // output directory
   int64_t episodes = 50;
   uint64_t first_seed = sim::kFirstTestSeed;
@@ -37,8 +37,9 @@ struct RolloutCommand {
   std::string out;         // trajectory CSV, streamed (TrajectoryCsvWriter); optional with `html`
   std::string html;        // the viewer page (rollout_html.h), optional
   int64_t html_every = 1;  // the page keeps every html_every-th state (and the last)
-  // Side by side on the page, from the same seed: "nominal", "decentralized" or model files
-  // (`--compare nominal,inv.json,base.json`; instead of model / controller, needs html).
+  // Side by side on the page, from the same seed: controllers ("nominal", "decentralized",
+  // "oracle:L") or model files (`--compare nominal,oracle:3,inv.json`; instead of model /
+  // controller, needs html).
   std::vector<std::string> compare;
   uint64_t seed = sim::kFirstTestSeed;
   SwarmConfig env;

@@ -66,13 +66,27 @@ EvaluationRun make_run(const std::string& name, const SwarmConfig& env,
 EvaluationRun evaluate_controller(const std::string& name, const SwarmConfig& env,
                                   ControllerMode mode, const std::vector<uint64_t>& seeds,
                                   const RolloutOptions& options, int threads) {
+  return evaluate_controller(name, env, NominalController(env, mode), seeds, options, threads);
+}
+
+EvaluationRun evaluate_controller(const std::string& name, const SwarmConfig& env,
+                                  const NominalController& controller,
+                                  const std::vector<uint64_t>& seeds, const RolloutOptions& options,
+                                  int threads) {
   EvaluationRun run = make_run(name, env, seeds, options);
-  const NominalController controller(env, mode);
   parallel_for(static_cast<int64_t>(seeds.size()), threads, [&](int64_t k, int) {
     run.results[k] = rollout(env, seeds[k], controller, options);
   });
   run.summary = summarize(run.results);
   return run;
+}
+
+EvaluationRun evaluate_named_controller(const std::string& name, const SwarmConfig& env,
+                                        const std::vector<uint64_t>& seeds,
+                                        const RolloutOptions& options, int threads) {
+  const ControllerSpec spec = controller_spec(name);
+  return evaluate_controller(controller_name(spec), env, make_controller(env, spec), seeds, options,
+                             threads);
 }
 
 EvaluationRun evaluate_policy(const std::string& name, const SwarmConfig& env,

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "cvgnn/sim/eval/controller_names.h"
 #include "cvgnn/sim/eval/rollout.h"
 
 namespace cvgnn::sim {
@@ -33,6 +34,17 @@ struct EvaluationRun {
 EvaluationRun evaluate_controller(const std::string& name, const SwarmConfig& env,
                                   ControllerMode mode, const std::vector<uint64_t>& seeds,
                                   const RolloutOptions& options, int threads);
+// The same with a controller built for `env` (e.g. the L-hop oracle, which needs its hop count),
+// shared by the threads.
+EvaluationRun evaluate_controller(const std::string& name, const SwarmConfig& env,
+                                  const NominalController& controller,
+                                  const std::vector<uint64_t>& seeds, const RolloutOptions& options,
+                                  int threads);
+// The controller `name` names (controller_names.h: "nominal", "decentralized" or "oracle:L"), the
+// run named by it; core::Error for any other name.
+EvaluationRun evaluate_named_controller(const std::string& name, const SwarmConfig& env,
+                                        const std::vector<uint64_t>& seeds,
+                                        const RolloutOptions& options, int threads);
 EvaluationRun evaluate_policy(const std::string& name, const SwarmConfig& env,
                               const PolicyFactory& make_policy, const std::vector<uint64_t>& seeds,
                               const RolloutOptions& options, int threads);

@@ -7,6 +7,7 @@
 
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/eval/controller_names.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "rollout_page_template.h"
 
@@ -119,12 +120,17 @@ RolloutRecording record_actor(const std::string& actor, bool is_model, const Swa
                               uint64_t seed, RolloutOptions options, int64_t every) {
   std::string name = actor;
   std::unique_ptr<GnnPolicy> policy;
+  ControllerSpec spec;
   if (is_model) {
     policy = std::make_unique<GnnPolicy>(GnnPolicy::load(actor));
     name = std::filesystem::path(actor).stem().string() + " (" + policy->spec().to_string() + ")";
-  } else if (actor != "nominal" && actor != "decentralized") {
-    throw core::Error("rollout page: controller must be \"nominal\" or \"decentralized\", got \"" +
-                      actor + "\"");
+  } else {
+    try {
+      spec = controller_spec(actor);
+    } catch (const core::Error& e) {
+      throw core::Error(std::string("rollout page: ") + e.what());
+    }
+    name = controller_name(spec);
   }
   RolloutRecorder recorder(name, options.steps, every);
   const auto also = options.on_state;
@@ -138,9 +144,7 @@ RolloutRecording record_actor(const std::string& actor, bool is_model, const Swa
   if (policy) {
     result = rollout(env, seed, policy->as_policy(), options);
   } else {
-    const NominalController controller(
-        env, actor == "nominal" ? ControllerMode::kCentralized : ControllerMode::kDecentralized);
-    result = rollout(env, seed, controller, options);
+    result = rollout(env, seed, make_controller(env, spec), options);
   }
   return recorder.finish(result);
 }

@@ -49,9 +49,10 @@ class RolloutRecorder {
   int64_t steps_, every_;
 };
 
-// One episode of `actor` from `seed`: "nominal" or "decentralized" (is_model false), or a model
-// file (is_model true, named by the file's stem and its architecture). `options.on_state`, when
-// set, still sees every state (e.g. a TrajectoryCsvWriter); the series are always recorded.
+// One episode of `actor` from `seed`: "nominal", "decentralized" or "oracle:L" (is_model false;
+// controller_names.h), or a model file (is_model true, named by the file's stem and its
+// architecture). `options.on_state`, when set, still sees every state (e.g. a
+// TrajectoryCsvWriter); the series are always recorded.
 RolloutRecording record_actor(const std::string& actor, bool is_model, const SwarmConfig& env,
                               uint64_t seed, RolloutOptions options, int64_t every);
 

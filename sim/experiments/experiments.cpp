@@ -272,15 +272,7 @@ void train_model(const TrainJob& job) {
 EvaluationRun evaluate_named(const std::string& what, bool is_model, const SwarmConfig& env,
                              const std::vector<uint64_t>& seeds, const RolloutOptions& options,
                              int threads) {
-  if (!is_model) {
-    if (what != "nominal" && what != "decentralized")
-      throw core::Error("controller must be \"nominal\" or \"decentralized\", got \"" + what +
-                        "\"");
-    return evaluate_controller(
-        what, env,
-        what == "nominal" ? ControllerMode::kCentralized : ControllerMode::kDecentralized, seeds,
-        options, threads);
-  }
+  if (!is_model) return evaluate_named_controller(what, env, seeds, options, threads);
   auto policy = std::make_shared<GnnPolicy>(GnnPolicy::load(what));
   return evaluate_policy(
       fs::path(what).stem().string(), env, [policy] { return policy->as_policy(); }, seeds, options,

@@ -63,7 +63,8 @@ void write_training_record(const std::string& model_path, const DaggerConfig& co
 // recorded episodes and action scale) disagrees.
 std::string training_record_mismatch(const std::string& model_path, const DaggerConfig& config);
 
-// "nominal" / "decentralized" controller or a model file, on `seeds`.
+// A controller ("nominal", "decentralized" or "oracle:L": evaluate_named_controller) or a model
+// file, on `seeds`.
 EvaluationRun evaluate_named(const std::string& model_or_controller, bool is_model,
                              const SwarmConfig& env, const std::vector<uint64_t>& seeds,
                              const RolloutOptions& options, int threads);
