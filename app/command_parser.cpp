@@ -551,7 +551,12 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   eval.add_seed("--seed", "first test seed, {range} (the last, seed + episodes - 1, too)",
                 std::to_string(kFirstTestSeed));
   eval.add_integer("--threads", kThreadsHelp + "; episodes run side by side", 1, core::kMaxThreads);
-  eval.add("--out", "output directory (summary.json, variance.csv)", "DIR")->required();
+  eval.add_integer("--bounds",
+                   "also evaluate the nominal controller and the oracles oracle:1..oracle:K on "
+                   "the same seeds, and write bounds.json (off by default); K {range}",
+                   1, kMaxBoundsHops);
+  eval.add("--out", "output directory (summary.json, variance.csv, bounds.json)", "DIR")
+      ->required();
   add_env_flags(eval);
 
   auto* roll_cmd = app.add_subcommand(
@@ -687,6 +692,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       e.options = options;
       e.options.record_min_distance = false;
       f.integer("--episodes", e.episodes);
+      f.integer("--bounds", e.bounds);
       f.seed("--seed", e.first_seed);
       if (e.first_seed > std::numeric_limits<uint64_t>::max() - uint64_t(e.episodes - 1))
         usage("--seed: " + std::to_string(e.first_seed) + " + " + std::to_string(e.episodes) +
@@ -694,14 +700,14 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       e.threads = p.threads;
       f.path("--out", e.out, PathUse::kOutputDirectory);
       // Per (episode, step): four recorded series (32 B), their copy in the summary, the CSV
-      // text and the JSON (about 48 B).
-      const double records =
-          static_cast<double>(e.episodes) * static_cast<double>(e.options.steps) * 88.0;
+      // text and the JSON (about 48 B); with --bounds, the records of one reference run too.
+      const double records = static_cast<double>(e.episodes) *
+                             static_cast<double>(e.options.steps) * 88.0 * (e.bounds > 0 ? 2 : 1);
       const double threads = static_cast<double>(std::min<int64_t>(e.threads, e.episodes));
       check_memory(p, "eval", records + threads * swarm_bytes(env),
                    std::to_string(e.episodes) + " episodes x " + std::to_string(e.options.steps) +
-                       " steps x 88 B of records, and " + readable(threads) + " swarms of " +
-                       readable(n) + " agents",
+                       " steps x " + (e.bounds > 0 ? "176" : "88") + " B of records, and " +
+                       readable(threads) + " swarms of " + readable(n) + " agents",
                    "use fewer --episodes, --steps or --agents");
       p.kind = CommandKind::kEval;
     } else {

@@ -19,6 +19,7 @@
 #include <limits>
 #include <map>
 #include <new>
+#include <optional>
 #include <sstream>
 #include <thread>
 
@@ -28,6 +29,7 @@
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
 #include "cvgnn/sim/eval/controller_names.h"
+#include "cvgnn/sim/eval/feasibility_bounds.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/limits.h"
@@ -179,6 +181,37 @@ void write_page(const RolloutCommand& r, std::ostream& out) {
   out << "\n";
 }
 
+// `cvgnn eval --bounds K`: each reference and the evaluated run's ratios against it.
+void print_bounds(const FeasibilityBounds& b, const EvaluationRun& run, const std::string& path,
+                  std::ostream& out) {
+  const BoundRatios r = bound_ratios(b, run.summary);
+  // A ratio over a reference of 0 is NaN (left out of bounds.json).
+  const auto ratio = [](double x) {
+    std::ostringstream text;
+    if (std::isnan(x))
+      text << "none (the reference is 0)";
+    else
+      text << x;
+    return text.str();
+  };
+  const auto line = [&](const ReferenceResult& ref, double variance_ratio, double cost_ratio) {
+    out << "  " << ref.name << ": final variance " << ref.final_variance.mean << " +- "
+        << ref.final_variance.std << ", cost " << ref.cost.mean << " +- " << ref.cost.std << "; "
+        << run.name << " / " << ref.name << ": " << ratio(variance_ratio) << " (final variance), "
+        << ratio(cost_ratio) << " (cost)\n";
+  };
+  out << "feasibility references on the same seeds:\n";
+  line(b.nominal, r.final_variance_over_nominal, r.cost_over_nominal);
+  for (size_t k = 0; k < b.oracles.size(); ++k)
+    line(b.oracles[k], r.final_variance_over_oracle[k], r.cost_over_oracle[k]);
+  const ResetComponentsSummary& c = b.reset_components;
+  out << "  component floor at the reset: " << c.floor.mean << " +- " << c.floor.std << " ("
+      << c.components.mean << " components, " << c.isolated.mean
+      << " isolated agents per episode); " << run.name
+      << " / floor: " << ratio(r.final_variance_over_floor) << " (final variance)\n";
+  out << "wrote " << path << "\n";
+}
+
 int run(const ParsedCommand& c, std::ostream& out) {
   if (c.threads >= 1) core::set_num_threads(c.threads);
   switch (c.kind) {
@@ -189,18 +222,27 @@ int run(const ParsedCommand& c, std::ostream& out) {
     case CommandKind::kEval: {
       const EvalCommand& e = c.eval;
       const bool is_model = !e.model.empty();
-      const EvaluationRun run =
-          evaluate_named(is_model ? e.model : e.controller, is_model, e.env,
-                         test_seeds(e.first_seed, e.episodes), e.options, e.threads);
+      const std::vector<uint64_t> seeds = test_seeds(e.first_seed, e.episodes);
+      const EvaluationRun run = evaluate_named(is_model ? e.model : e.controller, is_model, e.env,
+                                               seeds, e.options, e.threads);
+      std::optional<FeasibilityBounds> bounds;
+      if (e.bounds > 0)
+        bounds = feasibility_bounds(e.env, seeds, static_cast<int>(e.bounds), e.options, e.threads);
+      // A bounds.json of an earlier run in this directory does not describe this one.
+      const std::string bounds_path = (fs::path(e.out) / "bounds.json").string();
+      const fs::file_status old_bounds = fs::symlink_status(bounds_path);
+      if (fs::is_regular_file(old_bounds) || fs::is_symlink(old_bounds)) fs::remove(bounds_path);
       write_evaluation(run, e.out,
                        is_model
                            ? std::vector<std::pair<std::string, std::string>>{{"model", e.model}}
                            : std::vector<std::pair<std::string, std::string>>{});
+      if (bounds) write_feasibility_bounds(*bounds, run, bounds_path);
       out << run.name << ": final variance " << run.summary.final_variance.mean << " +- "
           << run.summary.final_variance.std << ", cost " << run.summary.cost.mean << " +- "
           << run.summary.cost.std << " over " << run.summary.episodes << " episodes ("
           << reset_rejection_name(e.env.reset_rejection) << " reset); wrote " << e.out
           << "/summary.json\n";
+      if (bounds) print_bounds(*bounds, run, bounds_path, out);
       break;
     }
     case CommandKind::kRollout: {
@@ -286,7 +328,8 @@ void remove_stale_temporaries(const ParsedCommand& c, const std::string& name, s
   const auto in = [](const std::string& dir, const char* file) { return dir + "/" + file; };
   if (c.kind == CommandKind::kTrain) files = {c.train.out, training_record_path(c.train.out)};
   if (c.kind == CommandKind::kEval)
-    files = {in(c.eval.out, "summary.json"), in(c.eval.out, "variance.csv")};
+    files = {in(c.eval.out, "summary.json"), in(c.eval.out, "variance.csv"),
+             in(c.eval.out, "bounds.json")};
   if (c.kind == CommandKind::kRollout && !c.rollout.html.empty()) files = {c.rollout.html};
   if (c.kind == CommandKind::kSweep)
     files = {in(c.sweep.out, "results.json"), in(c.sweep.out, "results.md")};
@@ -312,7 +355,9 @@ std::string check_paths(const ParsedCommand& c) {
         std::string problem = check_input_file("--model", c.eval.model);
         if (!problem.empty()) return problem;
       }
-      return check_output_directory("--out", c.eval.out, {"summary.json", "variance.csv"});
+      std::vector<std::string> files = {"summary.json", "variance.csv"};
+      if (c.eval.bounds > 0) files.push_back("bounds.json");
+      return check_output_directory("--out", c.eval.out, files);
     }
     case CommandKind::kRollout: {
       const RolloutCommand& r = c.rollout;

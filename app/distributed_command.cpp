@@ -84,6 +84,16 @@ int run_distributed_command(const ParsedCommand& c, std::ostream& out, std::ostr
   const std::string name = c.kind == CommandKind::kSweep   ? "cvgnn sweep"
                            : c.kind == CommandKind::kTrain ? "cvgnn train"
                                                            : "cvgnn eval";
+  // The domain-decomposed rollouts run the nominal and decentralized controllers and models;
+  // the oracles and the feasibility references run in one process.
+  if (c.kind == CommandKind::kEval &&
+      (c.eval.bounds > 0 || (c.eval.model.empty() && c.eval.controller != "nominal" &&
+                             c.eval.controller != "decentralized"))) {
+    if (root)
+      err << name << ": --bounds and --controller oracle:L are not available under mpirun; run "
+          << "cvgnn eval without mpirun\n";
+    return kExitUsage;
+  }
   try {
     for (const auto& w : c.warnings)
       if (root) err << w << "\n";

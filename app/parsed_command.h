@@ -25,6 +25,9 @@ struct EvalCommand {
   std::string model;       // a model file, or empty and `controller` given
   std::string controller;  // "nominal", "decentralized" or "oracle:L" (controller_names.h)
   std::string out;         // output directory
+  // --bounds K: also the nominal controller and the oracles 1..K on the same seeds, into
+  // bounds.json (feasibility_bounds.h); 0: off.
+  int64_t bounds = 0;
   int64_t episodes = 50;
   uint64_t first_seed = sim::kFirstTestSeed;
   int threads = 2;

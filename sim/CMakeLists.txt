@@ -10,7 +10,7 @@ target_sources(cvgnn_sim PRIVATE
   env/swarm_config.cpp env/frames.cpp env/swarm.cpp env/potential.cpp env/potential_autodiff.cpp env/nominal_controller.cpp
   env/observation.cpp env/metrics.cpp
   eval/rollout.cpp eval/evaluation.cpp eval/gnn_policy.cpp eval/rollout_html.cpp
-  eval/controller_names.cpp
+  eval/controller_names.cpp eval/feasibility_bounds.cpp
   train/dagger_config.cpp train/dagger.cpp train/checkpoint.cpp train/training_recipe.cpp
   experiments/experiments.cpp experiments/seed_summary.cpp
   distributed/mpi_context.cpp distributed/distributed_sweep.cpp
@@ -21,7 +21,7 @@ cvgnn_public_headers(sim
   env/swarm_config.h env/frames.h env/swarm.h env/potential.h env/potential_autodiff.h
   env/nominal_controller.h env/observation.h env/metrics.h
   eval/rollout.h eval/evaluation.h eval/gnn_policy.h eval/rollout_html.h
-  eval/controller_names.h
+  eval/controller_names.h eval/feasibility_bounds.h
   train/dagger_config.h train/dagger.h train/checkpoint.h train/training_recipe.h
   experiments/experiments.h experiments/seed_summary.h experiments/sweep_job_source.h
   distributed/mpi_context.h distributed/distributed_sweep.h distributed/distributed_training.h

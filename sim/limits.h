@@ -13,6 +13,9 @@ constexpr int64_t kMaxSteps = 10'000'000;
 constexpr int64_t kMaxEvalEpisodes = 1'000'000;
 constexpr int64_t kMaxTrainEpisodes = 10'000'000;
 constexpr int64_t kMaxSweepTestEpisodes = 100'000;
+// `cvgnn eval --bounds K`: the oracles 1..K beside the evaluated run (an L-layer GNN sees L + 1
+// hops; K = 8 covers the sweep's L = 2..4 with room).
+constexpr int64_t kMaxBoundsHops = 8;
 // Velocities, accelerations and radii up to 1e6, dt <= 1 and 10^7 steps keep every state and
 // metric below about 1e34, far from overflow, for any actor that obeys |u| <= u_max.
 constexpr double kMaxSpeed = 1e6;
