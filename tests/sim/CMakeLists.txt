@@ -9,7 +9,8 @@ target_link_libraries(test_training PRIVATE nlohmann_json::nlohmann_json)
 cvgnn_add_test(test_checkpoint test_checkpoint.cpp test_recipe.cpp)
 target_link_libraries(test_checkpoint PRIVATE nlohmann_json::nlohmann_json cvgnn::app)
 cvgnn_add_test(test_command_line test_command_line.cpp test_command_line_limits.cpp
-  test_experiments.cpp test_rollout_html.cpp test_seeds.cpp test_demo.cpp)
+  test_experiments.cpp test_rollout_html.cpp test_seeds.cpp test_demo.cpp
+  test_feasibility_bounds.cpp)
 # The binary (run by some tests) and the source tree (docs/reliability.md, whose table of ranges
 # a test compares with the help).
 target_compile_definitions(test_command_line PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:cvgnn_cli>"

@@ -11,9 +11,9 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "cvgnn/app/command_line.h"
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/nn/io/model_file.h"
-#include "cvgnn/app/command_line.h"
 #include "support/sim_support.h"
 
 using namespace cvgnn;
@@ -416,5 +416,153 @@ TEST_CASE("a second cvgnn on the same output fails at once and writes nothing", 
   CHECK(run_cli("eval --controller nominal --episodes 1 --agents 10 --out " + eval_dir).exit_code ==
         0);
   CHECK(fs::exists(eval_dir + "/summary.json"));
+  fs::remove_all(dir);
+}
+
+TEST_CASE("oracle controllers, --bounds and --tie-reset-to-radius: good and bad values",
+          "[cli][bounds]") {
+  for (const std::string sub : {"eval --out x", "rollout --out x.csv"}) {
+    for (const char* good : {"oracle:1", "oracle:4", "oracle:16"}) {
+      const ParsedCommand p = parse(sub + " --controller " + good);
+      INFO(sub << " " << good << ": " << p.message);
+      REQUIRE(p.kind != CommandKind::kError);
+      CHECK((p.kind == CommandKind::kEval ? p.eval.controller : p.rollout.controller) == good);
+    }
+    for (const char* bad : {"oracle:0", "oracle:x", "oracle:", "oracle:17", "oracle:-2"})
+      check_refused(sub + " --controller " + bad,
+                    {"--controller", bad, "nominal, decentralized or oracle:L (L = 1..16)"});
+  }
+  const ParsedCommand compare = parse("rollout --compare nominal,oracle:2,m.json --html x.html");
+  REQUIRE(compare.kind == CommandKind::kRollout);
+  CHECK(compare.rollout.compare == std::vector<std::string>{"nominal", "oracle:2", "m.json"});
+  check_refused("rollout --compare nominal,oracle:0 --html x.html",
+                {"--compare", "\"oracle:0\"", "oracle:L", "1 to 16", "./oracle:0"});
+  check_refused("rollout --compare oracle:,m.json --html x.html", {"--compare", "\"oracle:\""});
+
+  const ParsedCommand bounds = parse("eval --controller nominal --bounds 4 --out x");
+  REQUIRE(bounds.kind == CommandKind::kEval);
+  CHECK(bounds.eval.bounds == 4);
+  CHECK(parse("eval --controller nominal --out x").eval.bounds == 0);  // off by default
+  CHECK(parse("eval --model m.json --bounds 8 --out x").eval.bounds == 8);
+  for (const char* bad : {"0", "9", "x", "-1", "2.5"})
+    check_refused(std::string("eval --controller nominal --out x --bounds ") + bad,
+                  {"--bounds", "[1, 8]"});
+  check_refused("rollout --controller nominal --out x.csv --bounds 2", {"--bounds"});
+
+  // The tied reset: degree check and D at R; off by default (both 1.0 at any R).
+  for (const std::string sub :
+       {"eval --controller nominal --out x", "rollout --controller nominal --out x.csv"}) {
+    INFO(sub);
+    const ParsedCommand tied = parse(sub + " --radius 0.8 --tie-reset-to-radius");
+    REQUIRE(tied.kind != CommandKind::kError);
+    const SwarmConfig& env = tied.kind == CommandKind::kEval ? tied.eval.env : tied.rollout.env;
+    CHECK(env.comm_radius == 0.8);
+    CHECK(env.reset_degree_radius == 0.8);
+    CHECK(env.interaction_distance == 0.8);
+    const ParsedCommand plain = parse(sub + " --radius 0.8");
+    const SwarmConfig& other =
+        plain.kind == CommandKind::kEval ? plain.eval.env : plain.rollout.env;
+    CHECK(other.reset_degree_radius == 1.0);
+    CHECK(other.interaction_distance == 1.0);
+    check_refused(sub + " --radius 0.05 --tie-reset-to-radius",
+                  {"--tie-reset-to-radius", "radius above 0.1"});
+    const ParsedCommand off = parse(sub + " --radius 0.8 --tie-reset-to-radius=false");
+    REQUIRE(off.kind != CommandKind::kError);
+    CHECK((off.kind == CommandKind::kEval ? off.eval.env : off.rollout.env).reset_degree_radius ==
+          1.0);
+    check_refused(sub + " --tie-reset-to-radius=abc", {"--tie-reset-to-radius"});
+  }
+}
+
+TEST_CASE("eval --bounds writes bounds.json; its nominal is eval --controller nominal",
+          "[cli][bounds]") {
+  const fs::path dir = scratch("bounds");
+  const std::string common = "--agents 20 --episodes 4 --steps 20 --radius 0.8 --seed 40 --out ";
+  Result r = run_cli("eval --controller nominal --bounds 2 " + common + (dir / "b").string());
+  INFO(r.output);
+  REQUIRE(r.exit_code == 0);
+  CHECK_THAT(r.output, Contains("oracle:2: final variance"));
+  CHECK_THAT(r.output, Contains("component floor at the reset"));
+  CHECK_THAT(r.output, Contains("bounds.json"));
+  r = run_cli("eval --controller nominal " + common + (dir / "nominal").string());
+  REQUIRE(r.exit_code == 0);
+  r = run_cli("eval --controller oracle:2 " + common + (dir / "oracle2").string());
+  REQUIRE(r.exit_code == 0);
+  const auto bounds = read_json(dir / "b" / "bounds.json");
+  const auto nominal = read_json(dir / "nominal" / "summary.json");
+  const auto oracle2 = read_json(dir / "oracle2" / "summary.json");
+  CHECK(oracle2["config"]["controller"] == "oracle:2");
+  for (const char* key : {"final_variance_mean", "final_variance_std", "cost_mean", "cost_std"}) {
+    INFO(key);
+    CHECK(bounds["nominal"][key].get<double>() == nominal[key].get<double>());
+    CHECK(bounds["evaluated"][key].get<double>() == nominal[key].get<double>());
+    CHECK(bounds["oracles"][1][key].get<double>() == oracle2[key].get<double>());
+  }
+  CHECK(bounds["evaluated"]["name"] == "nominal");
+  REQUIRE(bounds["oracles"].size() == 2);
+  CHECK(bounds["oracles"][0]["hops"] == 1);
+  CHECK(bounds["oracles"][1]["name"] == "oracle:2");
+  CHECK(bounds["max_hops"] == 2);
+  CHECK(bounds["episodes"] == 4);
+  for (const char* key : {"mean", "std", "components_at_reset_mean", "isolated_at_reset_mean"})
+    CHECK(bounds["component_floor"].contains(key));
+  CHECK(bounds["component_floor"]["mean"].get<double>() ==
+        nominal["component_floor_mean"].get<double>());
+  CHECK(bounds["component_floor"]["components_at_reset_mean"].get<double>() ==
+        nominal["components_at_reset_mean"].get<double>());
+  const auto& ratios = bounds["ratios"];
+  CHECK(ratios["final_variance_over_nominal"].get<double>() == 1.0);
+  CHECK(ratios["cost_over_nominal"].get<double>() == 1.0);
+  for (const char* key : {"final_variance_over_oracle_1", "final_variance_over_oracle_2",
+                          "cost_over_oracle_1", "cost_over_oracle_2"}) {
+    INFO(key);
+    REQUIRE(ratios.contains(key));
+    CHECK(ratios[key].get<double>() < 1.0);  // the nominal beats every oracle
+  }
+  CHECK(ratios["cost_over_oracle_2"].get<double>() ==
+        nominal["cost_mean"].get<double>() / oracle2["cost_mean"].get<double>());
+  // summary.json reports the reset graph in every eval, with or without --bounds.
+  for (const char* key : {"component_floor_mean", "component_floor_std", "components_at_reset_mean",
+                          "isolated_at_reset_mean", "components_final_mean"}) {
+    INFO(key);
+    CHECK(nominal.contains(key));
+    CHECK(read_json(dir / "b" / "summary.json")[key] == nominal[key]);
+  }
+  CHECK(nominal["config"]["reset_degree_radius"].get<double>() == 1.0);
+  CHECK(nominal["config"]["interaction_distance"].get<double>() == 1.0);
+
+  // The tied variant is told apart by its config.
+  r = run_cli("eval --controller nominal --tie-reset-to-radius " + common +
+              (dir / "tied").string());
+  REQUIRE(r.exit_code == 0);
+  const auto tied = read_json(dir / "tied" / "summary.json");
+  CHECK(tied["config"]["reset_degree_radius"].get<double>() == 0.8);
+  CHECK(tied["config"]["interaction_distance"].get<double>() == 0.8);
+  CHECK(tied["isolated_at_reset_mean"].get<double>() == 0.0);
+
+  // A second eval without --bounds into the same directory removes the bounds.json that no
+  // longer belongs to its summary; no temporary file is left.
+  r = run_cli("eval --controller oracle:1 " + common + (dir / "b").string());
+  REQUIRE(r.exit_code == 0);
+  CHECK_FALSE(fs::exists(dir / "b" / "bounds.json"));
+  for (const auto& entry : fs::directory_iterator(dir / "b"))
+    CHECK(entry.path().filename().string().find(".tmp") == std::string::npos);
+  // bounds.json is checked before any work, like summary.json.
+  fs::create_directories(dir / "c" / "bounds.json");
+  r = run_cli("eval --controller nominal --bounds 1 " + common + (dir / "c").string());
+  CHECK(r.exit_code == 2);
+  CHECK_THAT(r.output, Contains("bounds.json"));
+  CHECK_FALSE(fs::exists(dir / "c" / "summary.json"));
+
+  // rollout: the oracle as --controller and in a --compare page.
+  r = run_cli("rollout --controller oracle:3 --agents 20 --steps 5 --out " +
+              (dir / "t.csv").string());
+  INFO(r.output);
+  CHECK(r.exit_code == 0);
+  r = run_cli("rollout --compare nominal,oracle:2 --agents 20 --steps 5 --html " +
+              (dir / "page.html").string());
+  INFO(r.output);
+  CHECK(r.exit_code == 0);
+  CHECK_THAT(r.output, Contains("oracle:2: final variance"));
   fs::remove_all(dir);
 }
