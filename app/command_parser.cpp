@@ -19,12 +19,14 @@
 #include <limits>
 #include <map>
 #include <new>
+#include <optional>
 #include <sstream>
 #include <thread>
 
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
+#include "cvgnn/sim/eval/controller_names.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/limits.h"
@@ -229,8 +231,13 @@ class Flags {
                         const std::string& default_text) {
     return add(name, with_range(help, kSeedRange), "UINT", default_text);
   }
+  // A flag without a value: on when given (CLI11 also reads --name=true / --name=false).
+  CLI::Option* add_switch(const std::string& name, const std::string& help) {
+    return app_->add_flag(name, switches_[name], help);
+  }
 
   bool given(const std::string& name) const { return app_->count(name) > 0; }
+  bool on(const std::string& name) const { return switches_.at(name); }
   const std::string& text(const std::string& name) const { return values_.at(name); }
 
   void integer(const std::string& name, int64_t& target) const {
@@ -277,6 +284,7 @@ class Flags {
   };
   CLI::App* app_;
   std::map<std::string, std::string> values_;  // node-based: references stay valid
+  std::map<std::string, bool> switches_;
   std::map<std::string, IntegerRange> integer_ranges_;
   std::map<std::string, RealRange> real_ranges_;
 };
@@ -293,6 +301,9 @@ void add_env_flags(Flags& f) {
   f.add_real("--sigma-frame", "body-frame noise per step [rad]", {0.0, kMaxSigmaFrame, false},
              "0.1");
   f.add_real("--dt", "time step [s]", {0.0, kMaxDt, true}, "0.01");
+  f.add_switch("--tie-reset-to-radius",
+               "the reset's degree check (2 neighbours within 1) and the potential's range D "
+               "(1) follow --radius instead (SwarmConfig::tie_reset_to_radius)");
 }
 
 void read_env_flags(const Flags& f, SwarmConfig& env) {
@@ -302,7 +313,27 @@ void read_env_flags(const Flags& f, SwarmConfig& env) {
   f.real("--umax", env.u_max);
   f.real("--sigma-frame", env.sigma_frame);
   f.real("--dt", env.dt);
+  if (f.on("--tie-reset-to-radius")) {
+    env.tie_reset_to_radius();
+    if (!(env.reset_min_distance < env.reset_degree_radius))
+      usage("--tie-reset-to-radius: the reset would need 2 neighbours within --radius " +
+            readable(env.comm_radius) + " of every agent, no two closer than " +
+            readable(env.reset_min_distance) + "; give a radius above " +
+            readable(env.reset_min_distance));
+  }
   env.choose_reset_for_size();
+}
+
+// --controller: "nominal", "decentralized" or "oracle:L" (controller_names.h).
+void read_controller(const Flags& f, std::string& controller) {
+  if (!f.given("--controller")) return;
+  controller = f.text("--controller");
+  std::optional<ControllerSpec> spec;
+  try {
+    spec = parse_controller_name(controller);
+  } catch (const core::Error&) {
+  }
+  if (!spec) usage("--controller: " + as_typed(controller) + " is not " + kControllerNames);
 }
 
 // The training recipe and its options (training_recipe.h), for train and sweep. --recipe sets
@@ -469,8 +500,16 @@ std::vector<std::string> read_compare_list(const Flags& f) {
     if (item.empty())
       usage("--compare: " + as_typed(text) +
             " has an empty entry (give controllers and model files separated by commas)");
-    if (item != "nominal" && item != "decentralized")
-      check_path_text("--compare", item, PathUse::kInput);
+    // Controllers, and "oracle:..." entries, which must be oracles; anything else is a model file.
+    std::optional<ControllerSpec> controller;
+    try {
+      controller = parse_controller_name(item);
+    } catch (const core::Error&) {
+      usage("--compare: " + as_typed(item) +
+            " is not an L-hop oracle: need oracle:L with L an integer from 1 to " +
+            std::to_string(kMaxOracleHops) + " (write ./" + item + " for a model file)");
+    }
+    if (!controller) check_path_text("--compare", item, PathUse::kInput);
     list.push_back(item);
     if (comma == std::string::npos) break;
     at = comma + 1;
@@ -537,14 +576,23 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
   Flags eval(eval_cmd);
   auto* model_opt = eval.add("--model", "model file", "FILE");
-  auto* ctrl_opt = eval.add("--controller", "nominal or decentralized", "TEXT");
+  const std::string controller_help =
+      "nominal, decentralized, or oracle:L (the nominal law with the mean velocity over each "
+      "agent's L-hop neighbourhood, L = 1.." +
+      std::to_string(kMaxOracleHops) + ")";
+  auto* ctrl_opt = eval.add("--controller", controller_help, "TEXT");
   model_opt->excludes(ctrl_opt);
   eval.add_integer("--episodes", "test episodes", 1, kMaxEvalEpisodes, "50");
   eval.add_integer("--steps", "steps per episode", 1, kMaxSteps, "200");
   eval.add_seed("--seed", "first test seed, {range} (the last, seed + episodes - 1, too)",
                 std::to_string(kFirstTestSeed));
   eval.add_integer("--threads", kThreadsHelp + "; episodes run side by side", 1, core::kMaxThreads);
-  eval.add("--out", "output directory (summary.json, variance.csv)", "DIR")->required();
+  eval.add_integer("--bounds",
+                   "also evaluate the nominal controller and the oracles oracle:1..oracle:K on "
+                   "the same seeds, and write bounds.json (off by default); K {range}",
+                   1, kMaxBoundsHops);
+  eval.add("--out", "output directory (summary.json, variance.csv, bounds.json)", "DIR")
+      ->required();
   add_env_flags(eval);
 
   auto* roll_cmd = app.add_subcommand(
@@ -552,7 +600,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       "one episode: its trajectory (CSV, streamed to disk) and/or a viewer page (--html)");
   Flags roll(roll_cmd);
   auto* rmodel = roll.add("--model", "model file", "FILE");
-  auto* rctrl = roll.add("--controller", "nominal or decentralized", "TEXT");
+  auto* rctrl = roll.add("--controller", controller_help, "TEXT");
   rmodel->excludes(rctrl);
   roll.add_integer("--steps", "steps", 1, kMaxSteps, "200");
   roll.add_seed("--seed", "episode seed", std::to_string(kFirstTestSeed));
@@ -561,8 +609,8 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   roll.add_integer("--html-every", "the page keeps every K-th step (and the last)", 1, kMaxSteps,
                    "1");
   roll.add("--compare",
-           "comma-separated controllers (nominal, decentralized) and model files shown side by "
-           "side on the --html page, all from the same seed",
+           "comma-separated controllers (nominal, decentralized, oracle:L) and model files "
+           "shown side by side on the --html page, all from the same seed",
            "LIST")
       ->excludes(rmodel)
       ->excludes(rctrl);
@@ -662,11 +710,12 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     f.integer("--threads", p.threads);
     std::string model, controller;
     f.path("--model", model, PathUse::kInput);
-    f.choice("--controller", controller, {"nominal", "decentralized"});
+    read_controller(f, controller);
     std::vector<std::string> compare;
     if (!is_eval) compare = read_compare_list(roll);
     if (compare.empty() && model.empty() == controller.empty())
-      usage("cvgnn " + name + ": give --model MODEL or --controller nominal|decentralized" +
+      usage("cvgnn " + name +
+            ": give --model MODEL or --controller nominal|decentralized|oracle:L" +
             (is_eval ? "" : " (or --compare LIST with --html)"));
     SwarmConfig env;
     read_env_flags(f, env);
@@ -682,6 +731,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       e.options = options;
       e.options.record_min_distance = false;
       f.integer("--episodes", e.episodes);
+      f.integer("--bounds", e.bounds);
       f.seed("--seed", e.first_seed);
       if (e.first_seed > std::numeric_limits<uint64_t>::max() - uint64_t(e.episodes - 1))
         usage("--seed: " + std::to_string(e.first_seed) + " + " + std::to_string(e.episodes) +
@@ -689,14 +739,14 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       e.threads = p.threads;
       f.path("--out", e.out, PathUse::kOutputDirectory);
       // Per (episode, step): four recorded series (32 B), their copy in the summary, the CSV
-      // text and the JSON (about 48 B).
-      const double records =
-          static_cast<double>(e.episodes) * static_cast<double>(e.options.steps) * 88.0;
+      // text and the JSON (about 48 B); with --bounds, the records of one reference run too.
+      const double records = static_cast<double>(e.episodes) *
+                             static_cast<double>(e.options.steps) * 88.0 * (e.bounds > 0 ? 2 : 1);
       const double threads = static_cast<double>(std::min<int64_t>(e.threads, e.episodes));
       check_memory(p, "eval", records + threads * swarm_bytes(env),
                    std::to_string(e.episodes) + " episodes x " + std::to_string(e.options.steps) +
-                       " steps x 88 B of records, and " + readable(threads) + " swarms of " +
-                       readable(n) + " agents",
+                       " steps x " + (e.bounds > 0 ? "176" : "88") + " B of records, and " +
+                       readable(threads) + " swarms of " + readable(n) + " agents",
                    "use fewer --episodes, --steps or --agents");
       p.kind = CommandKind::kEval;
     } else {
