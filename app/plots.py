@@ -7,7 +7,13 @@ DIR/figures:
   variance.png            velocity variance over time (log scale, mean +- std over the test
                           episodes): nominal vs every invariant model, and vs every baseline model
   extended.png            the 5 s run of the best model of each architecture
-  radius08.png            the same at communication radius 0.8
+  radius08.png            the same at communication radius 0.8 (radius only), and
+  radius08_tied.png       with the reset's degree check and D tied to the radius; each test
+                          figure also draws the final variance of the (L+1)-hop oracle of the
+                          best invariant model and the component floor (dashed lines)
+  learning.png            validation score against DAgger episodes (the training records'
+                          curves, in results.json "learning"), median over seeds per
+                          configuration, with the nominal's score; when any model has a curve
   snapshots_extended.png  swarm at the end of a 5 s rollout: positions, velocity arrows and each
                           agent's body-frame axes, for nominal, invariant and baseline
   snapshots_radius08.png  the same at radius 0.8
@@ -89,12 +95,55 @@ def test_figure(root, results, test, title, out):
         t, m, s = read_variance(path)
         label = key if key == "nominal" else f"{key} ({results[test][key]['name']})"
         band(ax, t, m, s, COLORS[key], label)
+    bounds = results[test].get("bounds")
+    best = results[test].get("invariant")
+    if bounds and best and "oracle" in best:
+        oracle = next((o for o in bounds["oracles"] if o["name"] == best["oracle"]), None)
+        if oracle:
+            ax.axhline(oracle["final_variance_mean"], color="tab:green", lw=1, ls="--",
+                       label=f"{oracle['name']} final variance")
+        if bounds["component_floor"]["mean"] > 0:
+            ax.axhline(bounds["component_floor"]["mean"], color="gray", lw=1, ls=":",
+                       label="component floor (reset)")
     ax.set_yscale("log")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("velocity variance (mean ± std)")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def learning_figure(results, out):
+    learning = results.get("learning", {})
+    curves = learning.get("curves", {})
+    if not any(curves.values()):
+        return
+    by_config = {}
+    for m in results["models"]:
+        curve = curves.get(m["name"], [])
+        if curve:
+            by_config.setdefault((m["arch"], m["layers"], m["width"]), []).append(curve)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8), sharey=True)
+    for ax, arch in zip(axes, ("invariant", "baseline")):
+        configs = sorted(k for k in by_config if k[0] == arch)
+        cmap = plt.get_cmap("viridis", max(len(configs), 1))
+        for k, key in enumerate(configs):
+            runs = by_config[key]
+            length = min(len(c) for c in runs)
+            episodes = [p["episode"] for p in runs[0][:length]]
+            scores = np.array([[p["score"] for p in c[:length]] for c in runs], dtype=float)
+            ax.plot(episodes, np.median(scores, axis=0), color=cmap(k), lw=1.5,
+                    label=f"{key[1]} x {key[2]}")
+        ax.axhline(learning["nominal_validation_score"], color="black", lw=1, ls="--", label="nominal")
+        if learning.get("selection_metric") != "late-log-variance":
+            ax.set_yscale("log")
+        ax.set_xlabel("DAgger episodes (x steps per episode: expert-labelled transitions)")
+        ax.set_title(f"{arch}: validation {learning.get('selection_metric')}, median over seeds")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(out, dpi=130)
     plt.close(fig)
@@ -206,6 +255,10 @@ def main():
     test_figure(root, results, "extended", "Extended run (5 s), best models", os.path.join(figures, "extended.png"))
     test_figure(root, results, "radius08", "Communication radius 0.8, best models",
                 os.path.join(figures, "radius08.png"))
+    test_figure(root, results, "radius08_tied",
+                "Communication radius 0.8, reset degree check and D tied to it, best models",
+                os.path.join(figures, "radius08_tied.png"))
+    learning_figure(results, os.path.join(figures, "learning.png"))
     snapshot_figure(root, "extended", "End of a 5 s rollout", os.path.join(figures, "snapshots_extended.png"))
     snapshot_figure(root, "radius08", "End of a 2 s rollout at radius 0.8", os.path.join(figures, "snapshots_radius08.png"))
     print("figures written to", figures)

@@ -192,6 +192,10 @@ void write_evaluation(const EvaluationRun& run, const std::string& dir,
     summary["isolated_at_reset_mean"] = s.reset_components->isolated.mean;
   }
   if (s.components_final) summary["components_final_mean"] = s.components_final->mean;
+  if (s.component_floor_final) {
+    summary["component_floor_final_mean"] = s.component_floor_final->mean;
+    summary["component_floor_final_std"] = s.component_floor_final->std;
+  }
   core::write_file_atomically(dir + "/summary.json", summary.dump(1));
 }
 

@@ -99,6 +99,7 @@ RolloutResult run(const SwarmConfig& config, uint64_t seed, const Actor& act,
     if (options.on_state) options.on_state(t + 1, s);
   }
   result.cost = cost;
+  result.final_components = component_stats(swarm.state().velocities, obs.edges);
   return result;
 }
 
@@ -238,7 +239,7 @@ EvaluationSummary summarize(const std::vector<RolloutResult>& results) {
   EvaluationSummary out;
   out.episodes = static_cast<int64_t>(results.size());
   std::vector<std::vector<double>> series;
-  std::vector<double> costs, finals, floors, components, isolated, components_final;
+  std::vector<double> costs, finals, floors, components, isolated, components_final, final_floors;
   for (const RolloutResult& r : results) {
     series.push_back(r.velocity_variance);
     costs.push_back(r.cost);
@@ -250,6 +251,7 @@ EvaluationSummary summarize(const std::vector<RolloutResult>& results) {
       isolated.push_back(static_cast<double>(r.reset_components->isolated));
     }
     if (!r.components.empty()) components_final.push_back(static_cast<double>(r.components.back()));
+    if (r.final_components) final_floors.push_back(r.final_components->floor);
   }
   out.variance = summarize_series(series);
   out.cost = mean_std(costs);
@@ -259,6 +261,8 @@ EvaluationSummary summarize(const std::vector<RolloutResult>& results) {
         ResetComponentsSummary{mean_std(floors), mean_std(components), mean_std(isolated)};
   if (!results.empty() && components_final.size() == results.size())
     out.components_final = mean_std(components_final);
+  if (!results.empty() && final_floors.size() == results.size())
+    out.component_floor_final = mean_std(final_floors);
   return out;
 }
 

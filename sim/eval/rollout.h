@@ -60,6 +60,9 @@ struct RolloutResult {
   // floor (metrics.h). Always recorded by rollout(); empty from rollouts that do not record it
   // (the domain-decomposed rollouts of distributed/).
   std::optional<ComponentStats> reset_components;
+  // The same of the state after the last step: its floor is what this episode would end at if
+  // each of its final components aligned perfectly (SPEC.md section 8's floor at the last step).
+  std::optional<ComponentStats> final_components;
   Trajectory trajectory;  // empty unless record_trajectory
 };
 
@@ -117,6 +120,8 @@ struct EvaluationSummary {
   std::optional<ResetComponentsSummary> reset_components;
   // Components after the last step, when every rollout recorded its series of components.
   std::optional<MeanStd> components_final;
+  // The component floor after the last step (RolloutResult::final_components).
+  std::optional<MeanStd> component_floor_final;
 };
 EvaluationSummary summarize(const std::vector<RolloutResult>& results);
 

@@ -10,15 +10,18 @@
 #include <filesystem>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <mutex>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/io/model_file.h"
+#include "cvgnn/sim/eval/feasibility_bounds.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/experiments/seed_summary.h"
+#include "cvgnn/sim/limits.h"
 #include "cvgnn/sim/experiments/sweep_job_source.h"
 #include "cvgnn/sim/train/training_recipe.h"
 
@@ -315,11 +318,66 @@ void report_removed(const std::vector<std::string>& removed) {
 }
 
 json summary_json(const EvaluationRun& run) {
-  return {{"final_variance_mean", run.summary.final_variance.mean},
-          {"final_variance_std", run.summary.final_variance.std},
-          {"cost_mean", run.summary.cost.mean},
-          {"cost_std", run.summary.cost.std},
-          {"near_collisions", run.summary.near_collisions}};
+  json j = {{"final_variance_mean", run.summary.final_variance.mean},
+            {"final_variance_std", run.summary.final_variance.std},
+            {"cost_mean", run.summary.cost.mean},
+            {"cost_std", run.summary.cost.std},
+            {"near_collisions", run.summary.near_collisions}};
+  if (run.summary.components_final) j["components_final_mean"] = run.summary.components_final->mean;
+  if (run.summary.component_floor_final)
+    j["component_floor_final_mean"] = run.summary.component_floor_final->mean;
+  return j;
+}
+
+// The references of a test (feasibility_bounds.h) as results.json holds them.
+json bounds_json(const FeasibilityBounds& b) {
+  auto reference = [](const ReferenceResult& r) {
+    return json{{"name", r.name},
+                {"hops", r.hops},
+                {"final_variance_mean", r.final_variance.mean},
+                {"final_variance_std", r.final_variance.std},
+                {"cost_mean", r.cost.mean},
+                {"cost_std", r.cost.std}};
+  };
+  json j{{"nominal", reference(b.nominal)}, {"oracles", json::array()}};
+  for (const ReferenceResult& r : b.oracles) j["oracles"].push_back(reference(r));
+  j["component_floor"] = {{"mean", b.reset_components.floor.mean},
+                          {"std", b.reset_components.floor.std},
+                          {"components_at_reset_mean", b.reset_components.components.mean},
+                          {"isolated_at_reset_mean", b.reset_components.isolated.mean}};
+  return j;
+}
+
+// The oracle an L-layer model is compared with: L + 1 hops (SPEC.md section 8), or the widest
+// measured.
+const ReferenceResult& oracle_for_layers(const FeasibilityBounds& b, int64_t layers) {
+  const size_t k = static_cast<size_t>(std::min<int64_t>(layers + 1, int64_t(b.oracles.size())));
+  return b.oracles.at(k - 1);
+}
+
+// A model's ratios to the references of its test, added to its results.json entry.
+void add_reference_ratios(json& entry, const EvaluationRun& run, const FeasibilityBounds& b,
+                          int64_t layers) {
+  const ReferenceResult& oracle = oracle_for_layers(b, layers);
+  entry["oracle"] = oracle.name;
+  entry["final_variance_over_oracle"] = run.summary.final_variance.mean / oracle.final_variance.mean;
+  entry["cost_over_oracle"] = run.summary.cost.mean / oracle.cost.mean;
+  if (b.nominal.final_variance.std > 0)
+    entry["final_variance_std_ratio"] =
+        run.summary.final_variance.std / b.nominal.final_variance.std;
+  if (b.reset_components.floor.mean > 0)
+    entry["final_variance_over_floor"] =
+        run.summary.final_variance.mean / b.reset_components.floor.mean;
+}
+
+// A model's learning curve from its training record ("validation_curve"; empty when absent).
+json learning_curve(const std::string& model_path) {
+  try {
+    const json record = json::parse(core::read_file(training_record_path(model_path)));
+    if (record.contains("validation_curve")) return record["validation_curve"];
+  } catch (const std::exception&) {
+  }
+  return json::array();
 }
 
 }  // namespace
@@ -463,6 +521,23 @@ void run_sweep(const SweepOptions& o) {
   auto nominal = evaluate_named("nominal", false, env, seeds, standard, o.threads);
   write_evaluation(nominal, (root / "eval" / "nominal").string());
   results["nominal"] = summary_json(nominal);
+  // The references (SPEC.md section 8): the oracles up to L + 1 hops of the deepest model.
+  const int max_hops =
+      int(std::min<int64_t>(*std::max_element(o.layers.begin(), o.layers.end()) + 1,
+                            limits::kMaxBoundsHops));
+  const FeasibilityBounds bounds = feasibility_bounds(env, seeds, max_hops, standard, o.threads);
+  results["bounds"] = bounds_json(bounds);
+  // The learning curves' reference: the nominal on the validation episodes, same metric.
+  const EvaluationRun nominal_validation =
+      evaluate_named("nominal", false, env, validation_seeds(o.base), standard, o.threads);
+  double nominal_validation_score = 0.0;
+  for (const RolloutResult& r : nominal_validation.results)
+    nominal_validation_score += selection_score(o.base, r.velocity_variance);
+  nominal_validation_score /= static_cast<double>(nominal_validation.results.size());
+  results["learning"] = {{"selection_metric", o.base.selection_metric},
+                         {"validation_episodes", o.base.validation_episodes},
+                         {"nominal_validation_score", number(nominal_validation_score)},
+                         {"curves", json::object()}};
   // arch -> (name, validation score): the generalisation tests' model of each architecture is
   // the one with the best score on the validation episodes (never the test episodes).
   std::map<std::string, std::pair<std::string, double>> best;
@@ -489,11 +564,19 @@ void run_sweep(const SweepOptions& o) {
                   {"configuration", j.configuration},
                   {"seed_index", j.seed_index},
                   {"seed", seed_for_index(o.base.seed, j.seed_index)}});
+    add_reference_ratios(entry, run, bounds, spec.layers);
     results["models"].push_back(entry);
-    seed_runs.push_back({j.configuration, spec.arch, spec.layers, spec.width, j.seed_index,
-                         seed_for_index(o.base.seed, j.seed_index),
-                         entry["final_variance_ratio"].get<double>(),
-                         entry["cost_ratio"].get<double>()});
+    SeedRun seed_run{j.configuration, spec.arch, spec.layers, spec.width, j.seed_index,
+                     seed_for_index(o.base.seed, j.seed_index),
+                     entry["final_variance_ratio"].get<double>(), entry["cost_ratio"].get<double>()};
+    seed_run.has_references = true;
+    seed_run.final_variance_over_oracle = entry["final_variance_over_oracle"].get<double>();
+    seed_run.cost_over_oracle = entry["cost_over_oracle"].get<double>();
+    seed_run.final_variance_std_ratio = entry.contains("final_variance_std_ratio")
+                                            ? entry["final_variance_std_ratio"].get<double>()
+                                            : std::numeric_limits<double>::quiet_NaN();
+    seed_runs.push_back(seed_run);
+    results["learning"]["curves"][j.name] = learning_curve(path);
     const EvaluationRun validated = evaluate_policy(
         j.name, env, [policy] { return policy->as_policy(); }, validation, standard, o.threads);
     double score = 0.0;
@@ -515,13 +598,20 @@ void run_sweep(const SweepOptions& o) {
   extended.steps = 500;
   SwarmConfig reduced = env;
   reduced.comm_radius = 0.8;
-  const std::vector<std::pair<std::string, SwarmConfig>> tests = {{"extended", env},
-                                                                  {"radius08", reduced}};
+  // The reduced radius twice (SPEC.md section 8): the radius alone, and with the reset's degree
+  // check and the potential's range D tied to it.
+  SwarmConfig reduced_tied = reduced;
+  reduced_tied.tie_reset_to_radius();
+  const std::vector<std::pair<std::string, SwarmConfig>> tests = {
+      {"extended", env}, {"radius08", reduced}, {"radius08_tied", reduced_tied}};
   for (const auto& [test, test_env] : tests) {
     const RolloutOptions& opts = test == "extended" ? extended : standard;
     auto nom = evaluate_named("nominal", false, test_env, seeds, opts, o.threads);
     write_evaluation(nom, (root / test / "nominal").string());
     results[test]["nominal"] = summary_json(nom);
+    const FeasibilityBounds test_bounds =
+        feasibility_bounds(test_env, seeds, max_hops, opts, o.threads);
+    results[test]["bounds"] = bounds_json(test_bounds);
     for (const auto& [arch, name_cost] : best) {
       const std::string path = (root / "models" / (name_cost.first + ".json")).string();
       auto run = evaluate_named(path, true, test_env, seeds, opts, o.threads);
@@ -530,6 +620,8 @@ void run_sweep(const SweepOptions& o) {
       entry["name"] = name_cost.first;
       entry["final_variance_ratio"] =
           run.summary.final_variance.mean / nom.summary.final_variance.mean;
+      entry["cost_ratio"] = run.summary.cost.mean / nom.summary.cost.mean;
+      add_reference_ratios(entry, run, test_bounds, GnnPolicy::load(path).spec().layers);
       results[test][arch] = entry;
     }
   }
@@ -572,31 +664,109 @@ void run_sweep(const SweepOptions& o) {
   md << "# Sweep results\n\n"
      << o.episodes << " DAgger episodes per model; " << o.test_episodes << " test episodes of "
      << standard.steps << " steps (seeds from " << kFirstTestSeed << ").\n\n";
-  md << "| model | final variance (mean +- std) | ratio to nominal | cost (mean +- std) "
-        "|\n|---|---|---|---|\n";
+  // The references of a test: nominal, the oracles and the component floor.
+  const auto references_table = [&md](const json& b) {
+    md << "| reference | final variance (mean +- std) | cost (mean +- std) |\n|---|---|---|\n";
+    const auto row = [&md](const json& r) {
+      md << "| " << r["name"].get<std::string>() << " | " << r["final_variance_mean"].get<double>()
+         << " +- " << r["final_variance_std"].get<double>() << " | "
+         << r["cost_mean"].get<double>() << " +- " << r["cost_std"].get<double>() << " |\n";
+    };
+    row(b["nominal"]);
+    for (const json& r : b["oracles"]) row(r);
+    const json& f = b["component_floor"];
+    md << "| component floor (reset graph; " << f["components_at_reset_mean"].get<double>()
+       << " components, " << f["isolated_at_reset_mean"].get<double>()
+       << " isolated agents on average) | " << f["mean"].get<double>() << " +- "
+       << f["std"].get<double>() << " | |\n";
+  };
+  md << "| model | final variance (mean +- std) | ratio to nominal | ratio to (L+1)-hop oracle | "
+        "cost (mean +- std) | cost / nominal | cost / oracle |\n|---|---|---|---|---|---|---|\n";
   md << "| nominal | " << nominal.summary.final_variance.mean << " +- "
-     << nominal.summary.final_variance.std << " | 1 | " << nominal.summary.cost.mean << " +- "
-     << nominal.summary.cost.std << " |\n";
+     << nominal.summary.final_variance.std << " | 1 | | " << nominal.summary.cost.mean << " +- "
+     << nominal.summary.cost.std << " | 1 | |\n";
   for (const auto& m : results["models"])
     md << "| " << m["name"].get<std::string>() << " | " << m["final_variance_mean"].get<double>()
        << " +- " << m["final_variance_std"].get<double>() << " | "
-       << m["final_variance_ratio"].get<double>() << " | " << m["cost_mean"].get<double>() << " +- "
-       << m["cost_std"].get<double>() << " |\n";
+       << m["final_variance_ratio"].get<double>() << " | "
+       << m["final_variance_over_oracle"].get<double>() << " (" << m["oracle"].get<std::string>()
+       << ") | " << m["cost_mean"].get<double>() << " +- " << m["cost_std"].get<double>() << " | "
+       << m["cost_ratio"].get<double>() << " | " << m["cost_over_oracle"].get<double>() << " |\n";
+  md << "\n## References on the test episodes\n\n"
+     << "The L-hop oracles (the nominal law with the mean velocity over each agent's L-hop "
+        "neighbourhood; an L-layer model sees L + 1 hops) and the component floor (docs/sim.md, "
+        "\"Feasibility bounds\").\n\n";
+  references_table(results["bounds"]);
   if (o.seeds > 1)
     md << "\n## Across " << o.seeds << " training seeds (seed " << o.base.seed << " + s)\n\n"
        << "Per configuration, over its seeds: the median and the range [min, max] of the mean "
-          "final variance and the mean cost, each relative to the nominal controller's.\n\n"
+          "final variance and the mean cost relative to the nominal controller's and to the "
+          "(L+1)-hop oracle's, and of the final variance's standard deviation over the test "
+          "episodes relative to the nominal's.\n\n"
        << seed_summaries_markdown(configurations);
-  for (const auto& test : {std::string("extended"), std::string("radius08")}) {
-    md << "\n## " << (test == "extended" ? "Extended run (5 s)" : "Reduced radius (0.8)") << "\n\n";
-    md << "| controller | final variance (mean +- std) | ratio to nominal | cost (mean +- std) "
-          "|\n|---|---|---|---|\n";
-    for (const auto& [key, value] : results[test].items())
-      md << "| " << (key == "nominal" ? key : key + " (" + value["name"].get<std::string>() + ")")
-         << " | " << value["final_variance_mean"].get<double>() << " +- "
+  // The learning curves: the first validated episode whose score is within 3x the nominal's.
+  {
+    const json& learning = results["learning"];
+    const double nominal_score = nominal_validation_score;
+    const bool ratio_metric = o.base.selection_metric != "late-log-variance";
+    md << "\n## Data efficiency\n\n"
+       << "Validation score (" << o.base.selection_metric << " over "
+       << o.base.validation_episodes << " validation episodes) after every validated episode, "
+       << "in the training records; the nominal controller scores " << nominal_score
+       << ". Episodes (and expert-labelled transitions, one a swarm state) until a model first "
+          "scores within "
+       << (ratio_metric ? "3x the nominal's" : "ln 3 of the nominal's") << ".\n\n"
+       << "| model | validated points | best score | episodes to threshold | transitions |\n"
+          "|---|---|---|---|---|\n";
+    const double threshold = ratio_metric ? 3.0 * nominal_score : nominal_score + std::log(3.0);
+    for (const auto& [name, curve] : learning["curves"].items()) {
+      double best_score = INFINITY;
+      int64_t reached = -1, transitions = -1;
+      for (const json& point : curve) {
+        if (!point["score"].is_number()) continue;
+        const double score = point["score"].get<double>();
+        best_score = std::min(best_score, score);
+        if (reached < 0 && score <= threshold) {
+          reached = point["episode"].get<int64_t>();
+          transitions = point["transitions"].get<int64_t>();
+        }
+      }
+      md << "| " << name << " | " << curve.size() << " | ";
+      if (curve.empty())
+        md << " | | |\n";
+      else
+        md << best_score << " | " << (reached < 0 ? std::string("not reached") : std::to_string(reached))
+           << " | " << (reached < 0 ? std::string("") : std::to_string(transitions)) << " |\n";
+    }
+  }
+  for (const auto& test :
+       {std::string("extended"), std::string("radius08"), std::string("radius08_tied")}) {
+    md << "\n## "
+       << (test == "extended"   ? "Extended run (5 s)"
+           : test == "radius08" ? "Reduced radius (0.8), the radius only"
+                                : "Reduced radius (0.8), the reset's degree check and D tied to it")
+       << "\n\n";
+    md << "| controller | final variance (mean +- std) | ratio to nominal | ratio to (L+1)-hop "
+          "oracle | ratio to the component floor | cost (mean +- std) | cost / nominal "
+          "|\n|---|---|---|---|---|---|---|\n";
+    for (const auto& [key, value] : results[test].items()) {
+      if (key == "bounds") continue;
+      const bool nom = key == "nominal";
+      md << "| " << (nom ? key : key + " (" + value["name"].get<std::string>() + ")") << " | "
+         << value["final_variance_mean"].get<double>() << " +- "
          << value["final_variance_std"].get<double>() << " | "
-         << (key == "nominal" ? 1.0 : value["final_variance_ratio"].get<double>()) << " | "
-         << value["cost_mean"].get<double>() << " +- " << value["cost_std"].get<double>() << " |\n";
+         << (nom ? 1.0 : value["final_variance_ratio"].get<double>()) << " | ";
+      if (!nom)
+        md << value["final_variance_over_oracle"].get<double>() << " ("
+           << value["oracle"].get<std::string>() << ")";
+      md << " | ";
+      if (!nom && value.contains("final_variance_over_floor"))
+        md << value["final_variance_over_floor"].get<double>();
+      md << " | " << value["cost_mean"].get<double>() << " +- " << value["cost_std"].get<double>()
+         << " | " << (nom ? 1.0 : value["cost_ratio"].get<double>()) << " |\n";
+    }
+    md << "\n";
+    references_table(results[test]["bounds"]);
   }
   md << "\nTraining took " << format_duration(train_seconds) << ", everything "
      << format_duration(now_seconds() - start) << ".\n";

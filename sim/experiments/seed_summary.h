@@ -32,6 +32,12 @@ struct SeedRun {
   uint64_t seed = 0;
   double final_variance_ratio = 0.0;  // mean final variance / the nominal's
   double cost_ratio = 0.0;            // mean episode cost / the nominal's
+  // Against references on the same test episodes, when measured (has_references): the
+  // (L + 1)-hop oracle's mean final variance and mean cost (SPEC.md section 8: an L-layer model
+  // sees L + 1 hops), and the nominal's standard deviation over episodes of the final variance.
+  bool has_references = false;
+  double final_variance_over_oracle = 0.0, cost_over_oracle = 0.0;
+  double final_variance_std_ratio = 0.0;  // NaN when the nominal's std is 0 (one test episode)
 };
 
 struct ConfigurationSummary {
@@ -39,15 +45,22 @@ struct ConfigurationSummary {
   int64_t layers = 0, width = 0;
   std::vector<uint64_t> seeds;  // in seed-index order
   SeedSpread final_variance_ratio, cost_ratio;
+  // When every run of the configuration has references.
+  bool has_references = false;
+  SeedSpread final_variance_over_oracle, cost_over_oracle;
+  bool has_std_ratio = false;  // every run's final_variance_std_ratio is finite
+  SeedSpread final_variance_std_ratio;
 };
 // Groups the runs by configuration (in order of first appearance) and summarises each.
 std::vector<ConfigurationSummary> summarize_seeds(const std::vector<SeedRun>& runs);
 
 // The summaries as a JSON array (text): per configuration "name", "arch", "layers", "width",
 // "seeds" (exact integers), and "final_variance_ratio" / "cost_ratio", each
-// {"median", "min", "max"}.
+// {"median", "min", "max"}; with references also "final_variance_over_oracle",
+// "cost_over_oracle" and "final_variance_std_ratio".
 std::string seed_summaries_json(const std::vector<ConfigurationSummary>& summaries);
-// A Markdown section with one row per configuration: median [min, max] of both ratios.
+// A Markdown section with one row per configuration: median [min, max] of both ratios, and of
+// the ratios to the references when every configuration has them.
 std::string seed_summaries_markdown(const std::vector<ConfigurationSummary>& summaries);
 
 }  // namespace cvgnn::sim

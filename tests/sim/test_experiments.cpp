@@ -382,3 +382,67 @@ TEST_CASE("a command removes the temporaries of interrupted writes of its output
   CHECK(fs::exists(dir / "summary.json"));
   fs::remove_all(dir);
 }
+
+TEST_CASE(
+    "the sweep reports the references, the learning curves, and picks its generalisation "
+    "models on validation episodes",
+    "[experiments][sweep]") {
+  const fs::path dir = scratch("sweep_references");
+  SweepOptions o = tiny_sweep(dir);
+  o.widths = {2, 3};
+  o.episodes = 2;
+  o.base.validate_every = 1;
+  o.base.validation_episodes = 3;
+  o.base.selection_metric = "final-variance";
+  run_sweep(o);
+  const auto results = read_json(dir / "results.json");
+  // The oracles up to L + 1 = 2 hops and the floor, on the test episodes and each test.
+  for (const char* test : {"bounds"}) {
+    REQUIRE(results[test]["oracles"].size() == 2);
+    CHECK(results[test]["oracles"][1]["name"] == "oracle:2");
+    CHECK(results[test]["nominal"]["final_variance_mean"] ==
+          results["nominal"]["final_variance_mean"]);
+    CHECK(results[test]["component_floor"]["mean"].get<double>() >= 0);
+  }
+  for (const char* test : {"extended", "radius08", "radius08_tied"}) {
+    INFO(test);
+    REQUIRE(results[test].contains("bounds"));
+    CHECK(results[test]["invariant"]["oracle"] == "oracle:2");
+    const double over = results[test]["invariant"]["final_variance_over_oracle"].get<double>();
+    const double oracle =
+        results[test]["bounds"]["oracles"][1]["final_variance_mean"].get<double>();
+    CHECK(over == Approx(results[test]["invariant"]["final_variance_mean"].get<double>() / oracle));
+  }
+  // The tied variant is another environment: its nominal differs from the radius-only one's.
+  CHECK(results["radius08_tied"]["nominal"]["cost_mean"] !=
+        results["radius08"]["nominal"]["cost_mean"]);
+  // Every model: its ratios to the 2-hop oracle, its learning curve, its validation score; the
+  // best of each architecture is the lowest validation score, whatever its test cost.
+  std::map<std::string, std::pair<double, std::string>> best;
+  for (const auto& m : results["models"]) {
+    const std::string name = m["name"];
+    INFO(name);
+    CHECK(m["oracle"] == "oracle:2");
+    CHECK(m["final_variance_over_oracle"].get<double>() ==
+          Approx(m["final_variance_mean"].get<double>() /
+                 results["bounds"]["oracles"][1]["final_variance_mean"].get<double>()));
+    const auto& curve = results["learning"]["curves"][name];
+    REQUIRE(curve.size() == 2);
+    CHECK(curve[1]["episode"] == 2);
+    CHECK(curve[1]["transitions"] == 2 * o.base.steps);
+    const double score = m["validation_score"].get<double>();
+    const std::string arch = m["arch"];
+    if (!best.count(arch) || score < best[arch].first) best[arch] = {score, name};
+  }
+  REQUIRE(best.size() == 2);
+  for (const auto& [arch, score_name] : best) CHECK(results["best"][arch] == score_name.second);
+  CHECK(results["learning"]["nominal_validation_score"].get<double>() > 0);
+  REQUIRE(results["configurations"].size() == 4);
+  CHECK(results["configurations"][0].contains("final_variance_over_oracle"));
+  const std::string md = core::read_file((dir / "results.md").string());
+  for (const char* part :
+       {"References on the test episodes", "oracle:2", "component floor", "Data efficiency",
+        "the reset's degree check and D tied to it", "ratio to (L+1)-hop oracle"})
+    CHECK_THAT(md, Contains(part));
+  fs::remove_all(dir);
+}
