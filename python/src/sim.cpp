@@ -19,6 +19,7 @@
 #include <cvgnn/sim/env/nominal_controller.h>
 #include <cvgnn/sim/env/observation.h>
 #include <cvgnn/sim/env/swarm.h>
+#include <cvgnn/sim/eval/controller_names.h>
 #include <cvgnn/sim/eval/evaluation.h>
 #include <cvgnn/sim/eval/gnn_policy.h>
 #include <cvgnn/sim/eval/rollout.h>
@@ -72,10 +73,21 @@ const sim::SwarmState& state_of(py::handle obj) {
   return obj.cast<const sim::SwarmState&>();
 }
 
-sim::ControllerMode controller_mode(const std::string& mode) {
-  if (mode == "centralized" || mode == "nominal") return sim::ControllerMode::kCentralized;
-  if (mode == "decentralized") return sim::ControllerMode::kDecentralized;
-  throw py::value_error("mode must be \"centralized\" or \"decentralized\", got \"" + mode + "\"");
+// "centralized" (= "nominal"), "decentralized" or "oracle:L" (sim/eval/controller_names.h).
+sim::ControllerSpec controller_mode(const std::string& mode) {
+  if (mode == "centralized") return {sim::ControllerMode::kCentralized, 0};
+  std::optional<sim::ControllerSpec> spec;
+  try {
+    spec = sim::parse_controller_name(mode);
+  } catch (const core::Error& e) {
+    throw py::value_error(e.what());
+  }
+  if (!spec)
+    throw py::value_error(
+        "mode must be \"centralized\", \"decentralized\" or \"oracle:L\" (L = "
+        "1..16), got \"" +
+        mode + "\"");
+  return *spec;
 }
 
 py::dict actions_dict(sim::NominalActions&& a) {
@@ -148,6 +160,14 @@ py::dict evaluation_dict(sim::EvaluationRun&& run) {
   }
   d["costs"] = vector_to_numpy(std::move(costs));
   d["final_variances"] = vector_to_numpy(std::move(finals));
+  // The communication graph at the reset and after the last step (SPEC.md section 8).
+  if (run.summary.reset_components) {
+    d["component_floor_mean"] = run.summary.reset_components->floor.mean;
+    d["components_at_reset_mean"] = run.summary.reset_components->components.mean;
+    d["isolated_at_reset_mean"] = run.summary.reset_components->isolated.mean;
+  }
+  if (run.summary.component_floor_final)
+    d["component_floor_final_mean"] = run.summary.component_floor_final->mean;
   return d;
 }
 
@@ -188,7 +208,7 @@ auto run_released(const std::shared_ptr<PythonErrorSlot>& slot, F&& work) {
 
 // What the evaluation and rollout functions accept as an actor.
 struct Actor {
-  std::optional<sim::ControllerMode> mode;
+  std::optional<sim::ControllerSpec> mode;
   std::shared_ptr<sim::GnnPolicy> gnn;
   py::function python;
   std::string name;
@@ -205,9 +225,9 @@ Actor actor_from(py::handle obj, double action_scale) {
   Actor a;
   if (py::isinstance<py::str>(obj)) {
     const std::string s = file_path(obj, "controller").value;
-    if (s == "nominal" || s == "centralized" || s == "decentralized") {
+    if (s == "centralized" || s.rfind("oracle:", 0) == 0 || sim::parse_controller_name(s)) {
       a.mode = controller_mode(s);
-      a.name = s == "decentralized" ? "decentralized" : "nominal";
+      a.name = sim::controller_name(*a.mode);
       return a;
     }
     py::gil_scoped_release release;
@@ -435,10 +455,12 @@ SwarmConfig.)doc")
 
   py::class_<sim::NominalController>(m, "NominalController", R"doc(
 The nominal flocking controller u_i = -sum_j (v_i - v_j) - sum_j grad V(r_ij), clipped to u_max.
-mode "centralized" (the expert: every other agent) or "decentralized" (communication neighbours).
+mode "centralized" (the expert: every other agent), "decentralized" (communication neighbours) or
+"oracle:L" (the L-hop oracle: the centralized law with the mean velocity over each agent's L-hop
+neighbourhood, docs/sim.md "Feasibility bounds").
 Calling it on a Swarm or SwarmState returns {"global", "local", "saturated", "near_collisions"}.)doc")
       .def(py::init([](const sim::SwarmConfig& c, const std::string& mode) {
-             return sim::NominalController(c, controller_mode(mode));
+             return sim::make_controller(c, controller_mode(mode));
            }),
            py::arg("config"), py::arg("mode") = "centralized")
       .def(
@@ -454,7 +476,9 @@ Calling it on a Swarm or SwarmState returns {"global", "local", "saturated", "ne
           },
           py::arg("state"))
       .def_property_readonly("mode", [](const sim::NominalController& c) {
-        return c.mode() == sim::ControllerMode::kCentralized ? "centralized" : "decentralized";
+        return c.mode() == sim::ControllerMode::kCentralized
+                   ? std::string("centralized")
+                   : sim::controller_name({c.mode(), c.hops()});
       });
 
   py::class_<sim::Observation>(m, "Observation", R"doc(
@@ -617,7 +641,7 @@ copies a float32 model.)doc")
             rollout_options(steps, record_trajectory, clip, record_min_distance);
         auto slot = std::make_shared<PythonErrorSlot>();
         sim::RolloutResult r = run_released(slot, [&] {
-          if (a.mode) return sim::rollout(config, seed, sim::NominalController(config, *a.mode), o);
+          if (a.mode) return sim::rollout(config, seed, sim::make_controller(config, *a.mode), o);
           if (a.gnn) return sim::rollout(config, seed, a.gnn->as_policy(), o);
           sim::Policy p;
           {
@@ -650,7 +674,9 @@ copies a float32 model.)doc")
         const sim::RolloutOptions o = rollout_options(steps, false, true, record_min_distance);
         auto slot = std::make_shared<PythonErrorSlot>();
         sim::EvaluationRun run = run_released(slot, [&] {
-          if (a.mode) return sim::evaluate_controller(a.name, env, *a.mode, s, o, threads);
+          if (a.mode)
+            return sim::evaluate_controller(a.name, env, sim::make_controller(env, *a.mode), s, o,
+                                            threads);
           if (a.gnn) {
             auto policy = a.gnn;
             return sim::evaluate_policy(
@@ -676,7 +702,7 @@ copies a float32 model.)doc")
       py::arg("steps") = 200, py::arg("threads") = 2, py::arg("out_dir") = "",
       py::arg("action_scale") = 10.0, py::arg("record_min_distance") = true,
       R"doc(Evaluates a controller on the test episodes (seeds first_seed, first_seed + 1, ...).
-controller: "nominal", "decentralized", a model file path, a GnnPolicy, a float32 model (scaled
+controller: "nominal", "decentralized", "oracle:L", a model file path, a GnnPolicy, a float32 model (scaled
 by action_scale) or a Python callable(observation) -> local actions (run on one thread). Returns
 the summary as a dict; out_dir also writes variance.csv and summary.json there.)doc");
 

@@ -134,3 +134,22 @@ def test_rollout_trajectory(small_config):
     t = r["trajectory"]
     assert t["positions"].shape == (7, 12) and t["actions"].shape == (6, 12)
     np.testing.assert_allclose(r["velocity_variance"][-1], cvgnn.velocity_variance(t["velocities"][-1]), rtol=1e-12)
+
+
+def test_oracle_controllers_and_component_floor():
+    env = cvgnn.SwarmConfig(num_agents=30)
+    nominal = cvgnn.evaluate("nominal", env=env, episodes=3, steps=30)
+    oracles = [cvgnn.evaluate(f"oracle:{hops}", env=env, episodes=3, steps=30) for hops in (1, 3)]
+    assert [o["name"] for o in oracles] == ["oracle:1", "oracle:3"]
+    # More hops see more of the swarm: closer to the centralized law.
+    assert nominal["final_variance_mean"] < oracles[1]["final_variance_mean"] < oracles[0]["final_variance_mean"]
+    assert nominal["component_floor_mean"] == oracles[0]["component_floor_mean"] >= 0
+    assert nominal["components_at_reset_mean"] >= 1
+    swarm = cvgnn.Swarm(env)
+    swarm.reset(5)
+    controller = cvgnn.NominalController(env, "oracle:2")
+    assert controller.mode == "oracle:2"
+    assert controller(swarm)["local"].shape == (30,)
+    for bad in ("oracle:0", "oracle:x", "central"):
+        with pytest.raises(ValueError, match="oracle"):
+            cvgnn.NominalController(env, bad)
