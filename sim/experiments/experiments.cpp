@@ -323,6 +323,10 @@ json summary_json(const EvaluationRun& run) {
             {"cost_mean", run.summary.cost.mean},
             {"cost_std", run.summary.cost.std},
             {"near_collisions", run.summary.near_collisions}};
+  // The median over episodes beside the mean: a few split swarms dominate the mean.
+  std::vector<double> finals;
+  for (const RolloutResult& r : run.results) finals.push_back(r.final_variance);
+  if (!finals.empty()) j["final_variance_median"] = seed_spread(finals).median;
   if (run.summary.components_final) j["components_final_mean"] = run.summary.components_final->mean;
   if (run.summary.component_floor_final)
     j["component_floor_final_mean"] = run.summary.component_floor_final->mean;
@@ -368,6 +372,11 @@ void add_reference_ratios(json& entry, const EvaluationRun& run, const Feasibili
   if (b.reset_components.floor.mean > 0)
     entry["final_variance_over_floor"] =
         run.summary.final_variance.mean / b.reset_components.floor.mean;
+  // Against the floor of its own last state: how much of its final variance lies between the
+  // components it ended in.
+  if (run.summary.component_floor_final && run.summary.component_floor_final->mean > 0)
+    entry["final_variance_over_final_floor"] =
+        run.summary.final_variance.mean / run.summary.component_floor_final->mean;
 }
 
 // A model's learning curve from its training record ("validation_curve"; empty when absent).
@@ -746,22 +755,28 @@ void run_sweep(const SweepOptions& o) {
            : test == "radius08" ? "Reduced radius (0.8), the radius only"
                                 : "Reduced radius (0.8), the reset's degree check and D tied to it")
        << "\n\n";
-    md << "| controller | final variance (mean +- std) | ratio to nominal | ratio to (L+1)-hop "
-          "oracle | ratio to the component floor | cost (mean +- std) | cost / nominal "
-          "|\n|---|---|---|---|---|---|---|\n";
+    md << "| controller | final variance (mean +- std) | ratio to nominal | median over episodes "
+          "/ nominal's | ratio to (L+1)-hop oracle | ratio to the component floor (reset) | "
+          "ratio to its own final component floor | cost (mean +- std) | cost / nominal "
+          "|\n|---|---|---|---|---|---|---|---|---|\n";
+    const double nominal_median = results[test]["nominal"]["final_variance_median"].get<double>();
     for (const auto& [key, value] : results[test].items()) {
       if (key == "bounds") continue;
       const bool nom = key == "nominal";
       md << "| " << (nom ? key : key + " (" + value["name"].get<std::string>() + ")") << " | "
          << value["final_variance_mean"].get<double>() << " +- "
          << value["final_variance_std"].get<double>() << " | "
-         << (nom ? 1.0 : value["final_variance_ratio"].get<double>()) << " | ";
+         << (nom ? 1.0 : value["final_variance_ratio"].get<double>()) << " | "
+         << value["final_variance_median"].get<double>() / nominal_median << " | ";
       if (!nom)
         md << value["final_variance_over_oracle"].get<double>() << " ("
            << value["oracle"].get<std::string>() << ")";
       md << " | ";
       if (!nom && value.contains("final_variance_over_floor"))
         md << value["final_variance_over_floor"].get<double>();
+      md << " | ";
+      if (!nom && value.contains("final_variance_over_final_floor"))
+        md << value["final_variance_over_final_floor"].get<double>();
       md << " | " << value["cost_mean"].get<double>() << " +- " << value["cost_std"].get<double>()
          << " | " << (nom ? 1.0 : value["cost_ratio"].get<double>()) << " |\n";
     }

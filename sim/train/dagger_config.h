@@ -33,7 +33,7 @@ struct DaggerConfig {
   double beta_start = 1.0, beta_decay = 0.98, beta_min = 0.0;
   // Transitions kept (one = the whole swarm at one step), first in first out; kAggregateAll
   // keeps every transition of the run (DAgger's aggregated data set).
-  int64_t buffer_capacity = 10000;
+  int64_t buffer_capacity = kAggregateAll;
   int64_t updates_per_episode = 200;
   int64_t batch_size = 20;
   double learning_rate = 3e-3;  // chosen by a small search (docs/results.md)

@@ -36,7 +36,7 @@ void apply_recipe(DaggerConfig& c, const std::string& name) {
     c.beta_start = 1.0;
     c.beta_decay = 0.98;
     c.beta_min = 0.0;
-    c.buffer_capacity = 10000;
+    c.buffer_capacity = kAggregateAll;
     c.learning_rate = c.arch == "baseline" ? 1e-3 : 3e-3;
     c.lr_schedule = "cosine";
     c.lr_final_factor = 0.1;

@@ -8,9 +8,9 @@
 //     kFirstTestSeed), and the weights with the lowest validation score (selection_metric) are
 //     the ones saved.
 // The recipes (docs/results.md measures them):
-//   "dagger"      DAgger with beta decaying to 0 (0.98^e, as Ross et al.), so the learner flies
-//                 alone most of the run; a FIFO of the last 10 000 transitions (keeping all of
-//                 them, kAggregateAll, measured the same and costs 8x the memory); a cosine
+//   "dagger"      DAgger as published (Ross et al.): beta decays to 0 (0.98^e), so the learner
+//                 flies alone most of the run, and every transition is kept (the aggregated data
+//                 set; a FIFO of 10 000 measured the same, at an eighth of the memory); a cosine
 //                 schedule; selection every 10 episodes on 20 validation episodes by the test's
 //                 own metric, the final variance; lr 3e-3, the baseline's 1e-3. The default of
 //                 cvgnn train, sweep and Python.
