@@ -378,8 +378,9 @@ void add_recipe_flags(Flags& f) {
 }
 
 // The recipe named by --recipe applied to `c` (whose arch is set): its learning rate, unless
-// --lr was given (`lr_given`), and every option its flag does not override.
-void read_recipe_flags(const Flags& f, DaggerConfig& c, bool lr_given) {
+// --lr was given (`lr_given`), and every option its flag does not override. Returns the recipe's
+// name.
+std::string read_recipe_flags(const Flags& f, DaggerConfig& c, bool lr_given) {
   std::string recipe = kDefaultRecipe;
   f.choice("--recipe", recipe, recipe_names());
   const double lr = c.learning_rate;
@@ -408,6 +409,7 @@ void read_recipe_flags(const Flags& f, DaggerConfig& c, bool lr_given) {
           std::to_string(c.validation_episodes) +
           " validation episodes reaches the test seeds (from " + std::to_string(kFirstTestSeed) +
           "); need a seed in [0, " + std::to_string(last_first) + "]");
+  return recipe;
 }
 
 // A library check (SwarmConfig::validate, DaggerConfig::validate) as a usage error.
@@ -804,13 +806,13 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       usage("--seeds: " + std::to_string(s.base.seed) + " + " + std::to_string(s.seeds - 1) +
             " passes the largest seed 18446744073709551615");
     sweep.real("--lr", s.base.learning_rate);
-    read_recipe_flags(sweep, s.base, sweep.given("--lr"));
+    const std::string recipe = read_recipe_flags(sweep, s.base, sweep.given("--lr"));
     // The baseline's rate: --baseline-lr, else --lr when given, else the recipe's.
     s.baseline_learning_rate = 0.0;  // the invariant models' rate
     if (!sweep.given("--lr")) {
       DaggerConfig baseline = s.base;
       baseline.arch = "baseline";
-      apply_recipe(baseline, sweep.given("--recipe") ? sweep.text("--recipe") : kDefaultRecipe);
+      apply_recipe(baseline, recipe);
       if (baseline.learning_rate != s.base.learning_rate)
         s.baseline_learning_rate = baseline.learning_rate;
     }
