@@ -627,6 +627,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
                     "models trained at once, each on one thread, {range} (1: one on all --threads)",
                     1, kMaxJobs, "2");
   sweep.add_integer("--episodes", "DAgger episodes per model", 0, kMaxTrainEpisodes, "400");
+  sweep.add_integer("--updates", "Adam updates per episode", 0, kMaxUpdates, "200");
   sweep.add_integer("--test-episodes", "test episodes", 1, kMaxSweepTestEpisodes, "50");
   sweep.add_integer("--threads", kThreadsHelp + "; evaluation and --jobs 1 training", 1,
                     core::kMaxThreads);
@@ -796,6 +797,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
     sweep.path("--out", s.out, PathUse::kOutputDirectory);
     sweep.integer("--jobs", s.jobs);
     sweep.integer("--episodes", s.episodes);
+    sweep.integer("--updates", s.base.updates_per_episode);
     sweep.integer("--test-episodes", s.test_episodes);
     sweep.integer("--threads", p.threads);
     s.threads = p.threads;

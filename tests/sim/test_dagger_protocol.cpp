@@ -253,4 +253,7 @@ TEST_CASE("cvgnn sweep: the recipe's baseline rate unless --lr or --baseline-lr 
   CHECK(paper.sweep.baseline_learning_rate == 0.0);
   const ParsedCommand both = parse_command_line({"sweep", "--out", "s", "--baseline-lr", "0.0005"});
   CHECK(both.sweep.baseline_learning_rate == 0.0005);
+  const ParsedCommand updates = parse_command_line({"sweep", "--out", "s", "--updates", "50"});
+  REQUIRE(updates.kind == CommandKind::kSweep);
+  CHECK(updates.sweep.base.updates_per_episode == 50);
 }
