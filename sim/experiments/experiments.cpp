@@ -353,7 +353,7 @@ json bounds_json(const FeasibilityBounds& b) {
 }
 
 // The oracle an L-layer model is compared with: L + 1 hops (SPEC.md section 8), or the widest
-// measured.
+// one evaluated.
 const ReferenceResult& oracle_for_layers(const FeasibilityBounds& b, int64_t layers) {
   const size_t k = static_cast<size_t>(std::min<int64_t>(layers + 1, int64_t(b.oracles.size())));
   return b.oracles.at(k - 1);

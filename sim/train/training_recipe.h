@@ -10,7 +10,7 @@
 // The recipes (docs/results.md measures them):
 //   "dagger"      DAgger as published (Ross et al.): beta decays to 0 (0.98^e), so the learner
 //                 flies alone most of the run, and every transition is kept (the aggregated data
-//                 set; a FIFO of 10 000 measured the same, at an eighth of the memory); a cosine
+//                 set; docs/results.md compares it with a FIFO of 10 000); a cosine
 //                 schedule; selection every 10 episodes on 20 validation episodes by the test's
 //                 own metric, the final variance; lr 3e-3, the baseline's 1e-3. The default of
 //                 cvgnn train, sweep and Python.
