@@ -21,8 +21,8 @@
 #include "cvgnn/sim/eval/gnn_policy.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/experiments/seed_summary.h"
-#include "cvgnn/sim/limits.h"
 #include "cvgnn/sim/experiments/sweep_job_source.h"
+#include "cvgnn/sim/limits.h"
 #include "cvgnn/sim/train/training_recipe.h"
 
 namespace cvgnn::sim {
@@ -364,7 +364,8 @@ void add_reference_ratios(json& entry, const EvaluationRun& run, const Feasibili
                           int64_t layers) {
   const ReferenceResult& oracle = oracle_for_layers(b, layers);
   entry["oracle"] = oracle.name;
-  entry["final_variance_over_oracle"] = run.summary.final_variance.mean / oracle.final_variance.mean;
+  entry["final_variance_over_oracle"] =
+      run.summary.final_variance.mean / oracle.final_variance.mean;
   entry["cost_over_oracle"] = run.summary.cost.mean / oracle.cost.mean;
   if (b.nominal.final_variance.std > 0)
     entry["final_variance_std_ratio"] =
@@ -531,9 +532,8 @@ void run_sweep(const SweepOptions& o) {
   write_evaluation(nominal, (root / "eval" / "nominal").string());
   results["nominal"] = summary_json(nominal);
   // The references (SPEC.md section 8): the oracles up to L + 1 hops of the deepest model.
-  const int max_hops =
-      int(std::min<int64_t>(*std::max_element(o.layers.begin(), o.layers.end()) + 1,
-                            limits::kMaxBoundsHops));
+  const int max_hops = int(std::min<int64_t>(
+      *std::max_element(o.layers.begin(), o.layers.end()) + 1, limits::kMaxBoundsHops));
   const FeasibilityBounds bounds = feasibility_bounds(env, seeds, max_hops, standard, o.threads);
   results["bounds"] = bounds_json(bounds);
   // The learning curves' reference: the nominal on the validation episodes, same metric.
@@ -575,9 +575,14 @@ void run_sweep(const SweepOptions& o) {
                   {"seed", seed_for_index(o.base.seed, j.seed_index)}});
     add_reference_ratios(entry, run, bounds, spec.layers);
     results["models"].push_back(entry);
-    SeedRun seed_run{j.configuration, spec.arch, spec.layers, spec.width, j.seed_index,
+    SeedRun seed_run{j.configuration,
+                     spec.arch,
+                     spec.layers,
+                     spec.width,
+                     j.seed_index,
                      seed_for_index(o.base.seed, j.seed_index),
-                     entry["final_variance_ratio"].get<double>(), entry["cost_ratio"].get<double>()};
+                     entry["final_variance_ratio"].get<double>(),
+                     entry["cost_ratio"].get<double>()};
     seed_run.has_references = true;
     seed_run.final_variance_over_oracle = entry["final_variance_over_oracle"].get<double>();
     seed_run.cost_over_oracle = entry["cost_over_oracle"].get<double>();
@@ -678,8 +683,8 @@ void run_sweep(const SweepOptions& o) {
     md << "| reference | final variance (mean +- std) | cost (mean +- std) |\n|---|---|---|\n";
     const auto row = [&md](const json& r) {
       md << "| " << r["name"].get<std::string>() << " | " << r["final_variance_mean"].get<double>()
-         << " +- " << r["final_variance_std"].get<double>() << " | "
-         << r["cost_mean"].get<double>() << " +- " << r["cost_std"].get<double>() << " |\n";
+         << " +- " << r["final_variance_std"].get<double>() << " | " << r["cost_mean"].get<double>()
+         << " +- " << r["cost_std"].get<double>() << " |\n";
     };
     row(b["nominal"]);
     for (const json& r : b["oracles"]) row(r);
@@ -719,8 +724,8 @@ void run_sweep(const SweepOptions& o) {
     const double nominal_score = nominal_validation_score;
     const bool ratio_metric = o.base.selection_metric != "late-log-variance";
     md << "\n## Data efficiency\n\n"
-       << "Validation score (" << o.base.selection_metric << " over "
-       << o.base.validation_episodes << " validation episodes) after every validated episode, "
+       << "Validation score (" << o.base.selection_metric << " over " << o.base.validation_episodes
+       << " validation episodes) after every validated episode, "
        << "in the training records; the nominal controller scores " << nominal_score
        << ". Episodes (and expert-labelled transitions, one a swarm state) until a model first "
           "scores within "
@@ -744,8 +749,9 @@ void run_sweep(const SweepOptions& o) {
       if (curve.empty())
         md << " | | |\n";
       else
-        md << best_score << " | " << (reached < 0 ? std::string("not reached") : std::to_string(reached))
-           << " | " << (reached < 0 ? std::string("") : std::to_string(transitions)) << " |\n";
+        md << best_score << " | "
+           << (reached < 0 ? std::string("not reached") : std::to_string(reached)) << " | "
+           << (reached < 0 ? std::string("") : std::to_string(transitions)) << " |\n";
     }
   }
   for (const auto& test :
