@@ -539,10 +539,7 @@ void run_sweep(const SweepOptions& o) {
   // The learning curves' reference: the nominal on the validation episodes, same metric.
   const EvaluationRun nominal_validation =
       evaluate_named("nominal", false, env, validation_seeds(o.base), standard, o.threads);
-  double nominal_validation_score = 0.0;
-  for (const RolloutResult& r : nominal_validation.results)
-    nominal_validation_score += selection_score(o.base, r.velocity_variance);
-  nominal_validation_score /= static_cast<double>(nominal_validation.results.size());
+  const double nominal_validation_score = mean_selection_score(o.base, nominal_validation.results);
   results["learning"] = {{"selection_metric", o.base.selection_metric},
                          {"validation_episodes", o.base.validation_episodes},
                          {"nominal_validation_score", number(nominal_validation_score)},
@@ -593,10 +590,7 @@ void run_sweep(const SweepOptions& o) {
     results["learning"]["curves"][j.name] = learning_curve(path);
     const EvaluationRun validated = evaluate_policy(
         j.name, env, [policy] { return policy->as_policy(); }, validation, standard, o.threads);
-    double score = 0.0;
-    for (const RolloutResult& r : validated.results)
-      score += selection_score(o.base, r.velocity_variance);
-    score /= static_cast<double>(validated.results.size());
+    const double score = mean_selection_score(o.base, validated.results);
     results["models"].back()["validation_score"] = number(score);
     if (!best.count(spec.arch) || score < best[spec.arch].second) best[spec.arch] = {j.name, score};
     eval_progress.update(++evaluated, static_cast<int64_t>(jobs.size()), j.name);

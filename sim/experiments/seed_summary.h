@@ -32,7 +32,7 @@ struct SeedRun {
   uint64_t seed = 0;
   double final_variance_ratio = 0.0;  // mean final variance / the nominal's
   double cost_ratio = 0.0;            // mean episode cost / the nominal's
-  // Against references on the same test episodes, when measured (has_references): the
+  // Against references on the same test episodes, when given (has_references): the
   // (L + 1)-hop oracle's mean final variance and mean cost (SPEC.md section 8: an L-layer model
   // sees L + 1 hops), and the nominal's standard deviation over episodes of the final variance.
   bool has_references = false;

@@ -129,6 +129,12 @@ double selection_score(const DaggerConfig& c, const std::vector<double>& varianc
   return sum / static_cast<double>(late);
 }
 
+double mean_selection_score(const DaggerConfig& c, const std::vector<RolloutResult>& episodes) {
+  double total = 0.0;
+  for (const RolloutResult& r : episodes) total += selection_score(c, r.velocity_variance);
+  return episodes.empty() ? 0.0 : total / static_cast<double>(episodes.size());
+}
+
 double validation_score(const GnnPolicy& learner, const DaggerConfig& c) {
   RolloutOptions options;
   options.steps = c.steps;

@@ -28,6 +28,7 @@
 namespace cvgnn::sim {
 
 class GnnPolicy;
+struct RolloutResult;  // rollout.h
 
 inline constexpr const char* kDefaultRecipe = "dagger";
 // The names apply_recipe knows, the default first.
@@ -64,6 +65,8 @@ int64_t late_steps(const DaggerConfig& config);
 // "cost" their sum, "final-variance" the last, "late-log-variance" the mean of ln(variance) over
 // the last late_steps (a variance of 0 counts as 1e-300).
 double selection_score(const DaggerConfig& config, const std::vector<double>& variance_per_step);
+// The mean of selection_score over the episodes of an evaluation (0 for none).
+double mean_selection_score(const DaggerConfig& config, const std::vector<RolloutResult>& episodes);
 // The learner's mean score over the validation episodes (config.steps steps each, actions
 // clipped at u_max as in every test).
 double validation_score(const GnnPolicy& learner, const DaggerConfig& config);
