@@ -95,6 +95,9 @@ function(cvgnn_layer layer)
   endif()
   # cvgnn never reads errno: without it sqrt compiles to one instruction and loops vectorise.
   target_compile_options(cvgnn_${layer} PRIVATE -fno-math-errno)
+  # The layers are linked into a shared library too: without this, -fPIC would forbid inlining
+  # any function with external linkage inside its own file (it could be interposed at load time).
+  target_compile_options(cvgnn_${layer} PRIVATE -fno-semantic-interposition)
   if(CVGNN_NATIVE)
     # No fused multiply-add contraction: the fused kernels, the real elementwise and the
     # reduction kernels give the same bits as a portable build. The GEMMs (core/ops_matmul.cpp)
@@ -127,9 +130,36 @@ foreach(layer core graph nn sim)
   add_subdirectory(${layer})
 endforeach()
 
-add_library(cvgnn INTERFACE)
+# cvgnn::cvgnn is the shared library libcvgnn.so: every layer in one object, so that a process
+# has one of everything global, above all one architecture registry, whether the library is
+# reached from a program, the Python extension or a user's plugin (nn/io/plugin.h). The layers'
+# static archives stay available: cvgnn::cvgnn_static (all of them) or cvgnn::core ... cvgnn::sim.
+# Never link both into one program: each would bring its own registry.
+add_library(cvgnn SHARED)
 add_library(cvgnn::cvgnn ALIAS cvgnn)
-target_link_libraries(cvgnn INTERFACE cvgnn_sim)
+set_target_properties(cvgnn PROPERTIES
+  VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+target_compile_features(cvgnn PUBLIC cxx_std_20)
+target_include_directories(cvgnn PUBLIC
+  $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}/core> $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}/graph>
+  $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}/nn> $<BUILD_INTERFACE:${CVGNN_BUILD_INCLUDE}/sim>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(cvgnn PUBLIC Eigen3::Eigen Threads::Threads)
+# Every object of every archive goes in (not only those something references: the registry's
+# entries register themselves); linking the archives normally as well brings their own
+# dependencies (NLopt, zlib, MPI). Calls inside the library bind locally (-Bsymbolic-functions).
+target_link_options(cvgnn PRIVATE -Wl,--whole-archive $<TARGET_FILE:cvgnn_core>
+  $<TARGET_FILE:cvgnn_graph> $<TARGET_FILE:cvgnn_nn> $<TARGET_FILE:cvgnn_sim>
+  -Wl,--no-whole-archive -Wl,-Bsymbolic-functions)
+target_link_libraries(cvgnn PRIVATE cvgnn_sim)
+# An empty source: the library's code is in the archives.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/cvgnn_shared.cpp "// libcvgnn.so: see CMakeLists.txt\n")
+target_sources(cvgnn PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/cvgnn_shared.cpp)
+
+add_library(cvgnn_static INTERFACE)
+add_library(cvgnn::cvgnn_static ALIAS cvgnn_static)
+set_target_properties(cvgnn_static PROPERTIES EXPORT_NAME cvgnn_static)
+target_link_libraries(cvgnn_static INTERFACE cvgnn_sim)
 
 # The same complex-arithmetic flag for user code with its own complex kernels
 # (docs/extending.md): opt in by linking cvgnn::fast_complex. It is not forced on every consumer
@@ -145,7 +175,7 @@ add_subdirectory(app)
 
 # ---- install and package config -------------------------------------------------------------
 include(CMakePackageConfigHelpers)
-install(TARGETS cvgnn_core cvgnn_graph cvgnn_nn cvgnn_sim cvgnn cvgnn_fast_complex EXPORT cvgnnTargets
+install(TARGETS cvgnn_core cvgnn_graph cvgnn_nn cvgnn_sim cvgnn cvgnn_static cvgnn_fast_complex EXPORT cvgnnTargets
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
