@@ -16,7 +16,7 @@ target_sources(cvgnn_nn PRIVATE
   layers/invariant_mlp.cpp layers/radial_basis.cpp layers/so2_tensor_product_conv.cpp
   layers/so2_conv.cpp layers/invariant_gated_conv.cpp layers/pair_attention_conv.cpp
   models/paper_models.cpp
-  io/model_file.cpp io/model_registry.cpp
+  io/model_file.cpp io/model_registry.cpp io/plugin.cpp
   optim/loss.cpp optim/optimizer.cpp optim/full_batch_optimizer.cpp
   agents/agent_runtime.cpp)
 cvgnn_public_headers(nn
@@ -31,11 +31,11 @@ cvgnn_public_headers(nn
   layers/invariant_mlp.h layers/radial_basis.h layers/so2_tensor_product_conv.h
   layers/so2_conv.h layers/invariant_gated_conv.h layers/pair_attention_conv.h
   models/paper_models.h
-  io/model_file.h io/model_registry.h
+  io/model_file.h io/model_registry.h io/plugin.h
   optim/loss.h optim/optimizer.h optim/full_batch_optimizer.h
   agents/agent_runtime.h)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(NLopt REQUIRED)
 # nlohmann_json is header-only and used only inside nn/*.cpp; the static library's users still
 # link NLopt (cvgnnConfig.cmake finds it for them).
-target_link_libraries(cvgnn_nn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> NLopt::nlopt)
+target_link_libraries(cvgnn_nn PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json> NLopt::nlopt ${CMAKE_DL_LIBS})

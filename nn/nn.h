@@ -8,6 +8,7 @@
 #include "cvgnn/nn/framework/sequential.h"
 #include "cvgnn/nn/io/model_file.h"
 #include "cvgnn/nn/io/model_registry.h"
+#include "cvgnn/nn/io/plugin.h"
 #include "cvgnn/nn/layers/activations.h"
 #include "cvgnn/nn/layers/complex_gat_conv.h"
 #include "cvgnn/nn/layers/complex_gcn_conv.h"
