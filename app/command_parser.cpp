@@ -25,6 +25,8 @@
 
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/core/thread_pool.h"
+#include "cvgnn/nn/io/model_registry.h"
+#include "cvgnn/nn/io/plugin.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
 #include "cvgnn/sim/eval/controller_names.h"
 #include "cvgnn/sim/eval/gnn_policy.h"
@@ -534,8 +536,38 @@ int default_threads() {
 }
 const std::string kThreadsHelp = "threads, {range} (default: CVGNN_NUM_THREADS, else all)";
 
-ParsedCommand parse(const std::vector<std::string>& args) {
+// --plugin PATH and --plugin=PATH, anywhere and any number of times: each shared object is
+// loaded (nn/io/plugin.h) before the rest is read, so that --arch and model files know the
+// architectures it registers. Returns the arguments without them.
+std::vector<std::string> load_plugins(const std::vector<std::string>& args) {
+  std::vector<std::string> rest;
+  for (size_t k = 0; k < args.size(); ++k) {
+    std::string path;
+    if (args[k] == "--plugin") {
+      if (k + 1 == args.size() || args[k + 1].empty())
+        usage("--plugin: give the path of a shared object of architectures (nn/io/plugin.h)");
+      path = args[++k];
+    } else if (args[k].rfind("--plugin=", 0) == 0) {
+      path = args[k].substr(9);
+      if (path.empty()) usage("--plugin: the path is empty");
+    } else {
+      rest.push_back(args[k]);
+      continue;
+    }
+    // dlopen reads a name without '/' as a library to search for; a file here is a file.
+    if (path.find('/') == std::string::npos) path = "./" + path;
+    try {
+      nn::load_plugin(path);
+    } catch (const core::Error& e) {
+      usage("--plugin: " + std::string(e.what()));
+    }
+  }
+  return rest;
+}
+
+ParsedCommand parse(const std::vector<std::string>& given_args) {
   ParsedCommand p;
+  const std::vector<std::string> args = load_plugins(given_args);
   if (!args.empty() && !args[0].empty() && args[0][0] != '-') {
     bool known = false;
     for (const auto& s : kSubcommands) known = known || args[0] == s;
@@ -548,11 +580,18 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   app.require_subcommand(1);
   app.set_help_all_flag("--help-all", "help for every subcommand");
   app.footer("Exit codes: 0 done, 1 the work failed, 2 a bad flag, value or path.");
+  // Listed for --help; load_plugins has taken every --plugin out of `args` already.
+  std::vector<std::string> plugin_paths;
+  app.add_option("--plugin", plugin_paths,
+                 "load a shared object of user architectures first (nn/io/plugin.h); may be "
+                 "given several times, before or after the subcommand")
+      ->type_name("PATH");
 
   auto* train_cmd =
       app.add_subcommand("train", "train a model by DAgger imitation of the nominal controller");
   Flags train(train_cmd);
-  train.add("--arch", "invariant or baseline", "TEXT")->required();
+  train.add("--arch", "invariant, baseline, or an architecture a --plugin registers", "TEXT")
+      ->required();
   train.add_integer("--layers", "GNN layers L", 1, kMaxLayers)->required();
   train.add_integer("--width", "hidden width W", 1, kMaxWidth)->required();
   train.add_integer("--episodes", "DAgger episodes", 0, kMaxTrainEpisodes, "400");
@@ -669,7 +708,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
   if (train_cmd->parsed()) {
     train.integer("--threads", p.threads);
     DaggerConfig& c = p.train.dagger;
-    train.choice("--arch", c.arch, {"invariant", "baseline"});
+    train.choice("--arch", c.arch, nn::registered_architectures());
     train.integer("--layers", c.layers);
     train.integer("--width", c.width);
     train.integer("--episodes", c.episodes);

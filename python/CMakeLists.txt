@@ -57,7 +57,7 @@ set(CVGNN_PYTHON_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/cvgnn)
 
 pybind11_add_module(_cvgnn MODULE NO_EXTRAS
   src/module.cpp src/exclusive_use.cpp src/core.cpp src/graph.cpp src/nn.cpp src/toolkit.cpp
-  src/sim.cpp)
+  src/sim.cpp src/plugin.cpp)
 target_link_libraries(_cvgnn PRIVATE cvgnn::cvgnn)
 target_compile_options(_cvgnn PRIVATE -Wall -Wextra)
 if(cvgnn_python_sanitized AND NOT CVGNN_TSAN)
@@ -94,16 +94,33 @@ if(CVGNN_TSAN)
   add_dependencies(cvgnn_python cvgnn_sanitized_interpreter)
 endif()
 
-# The interpreter's own site directory for platform-specific packages (on Debian
-# /usr/local/lib/python3.X/dist-packages, which is on /usr/bin/python3's sys.path).
+# Where `cmake --install` puts the package, relative to the install prefix so that
+# `cmake --install --prefix P` puts it under P: the interpreter's platlib for the default prefix
+# (on Debian, prefix /usr/local: lib/python3.X/dist-packages, which is on /usr/bin/python3's
+# path), else the standard lib/python3.X/site-packages.
 execute_process(
-  COMMAND ${Python3_EXECUTABLE} -c "import sysconfig; print(sysconfig.get_path('platlib'))"
+  COMMAND ${Python3_EXECUTABLE} -c
+    "import os, sys, sysconfig; p = sys.argv[1]; lib = sysconfig.get_path('platlib'); rel = os.path.relpath(lib, p); print(rel if not rel.startswith('..') else sysconfig.get_path('platlib', 'posix_prefix', vars={'platbase': p, 'base': p})[len(p) + 1:])"
+    ${CMAKE_INSTALL_PREFIX}
   OUTPUT_VARIABLE cvgnn_python_site OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE site_status)
 if(NOT site_status EQUAL 0 OR cvgnn_python_site STREQUAL "")
-  set(cvgnn_python_site ${Python3_SITEARCH})
+  set(cvgnn_python_site lib/python${Python3_VERSION_MAJOR}.${Python3_VERSION_MINOR}/site-packages)
 endif()
 set(CVGNN_PYTHON_INSTALL_DIR ${cvgnn_python_site} CACHE PATH
-  "Where `cmake --install` puts the cvgnn Python package (relative: under CMAKE_INSTALL_PREFIX)")
+  "Where `cmake --install` puts the cvgnn Python package (relative: under the install prefix)")
+# The extension finds libcvgnn.so next to itself (a wheel bundles it there) or in the prefix's
+# library directory.
+if(IS_ABSOLUTE ${CVGNN_PYTHON_INSTALL_DIR})
+  set(cvgnn_python_library_rpath ${CMAKE_INSTALL_FULL_LIBDIR})
+else()
+  file(RELATIVE_PATH cvgnn_python_to_lib /prefix/${CVGNN_PYTHON_INSTALL_DIR}/cvgnn
+       /prefix/${CMAKE_INSTALL_LIBDIR})
+  set(cvgnn_python_library_rpath "$ORIGIN/${cvgnn_python_to_lib}")
+endif()
+set_target_properties(_cvgnn PROPERTIES INSTALL_RPATH "$ORIGIN;${cvgnn_python_library_rpath}")
+# What a wheel bundles (setup.py): the shared library inside the package directory.
+install(TARGETS cvgnn LIBRARY DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn
+        COMPONENT python_bundle EXCLUDE_FROM_ALL NAMELINK_SKIP)
 install(TARGETS _cvgnn LIBRARY DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn COMPONENT python)
 foreach(file ${cvgnn_python_sources})
   install(FILES cvgnn/${file} DESTINATION ${CVGNN_PYTHON_INSTALL_DIR}/cvgnn COMPONENT python)

@@ -20,3 +20,10 @@ if(CVGNN_BUILD_TESTS)
   # A short version of the reference check of docs/sim.md (2 episodes of 50 steps).
   add_test(NAME example:sim_reference COMMAND sim_reference 2 50)
 endif()
+
+# docs/extending.md's plugin (extending/gat_swarm_plugin.cpp), built in the tree too: the tests of
+# plugins (tests/nn/test_plugin.cpp, python/tests/test_plugin.py) load it.
+add_library(gat_swarm_plugin MODULE extending/gat_swarm_plugin.cpp)
+target_link_libraries(gat_swarm_plugin PRIVATE cvgnn::cvgnn)
+target_compile_options(gat_swarm_plugin PRIVATE -Wall -Wextra)
+set_target_properties(gat_swarm_plugin PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/examples)

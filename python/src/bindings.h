@@ -37,6 +37,7 @@ void bind_graph(py::module_& m);
 void bind_nn(py::module_& m);
 void bind_toolkit(py::module_& m);
 void bind_sim(py::module_& m);
+void bind_plugin(py::module_& m);
 
 // ---- dtypes ------------------------------------------------------------------------------------
 

@@ -31,4 +31,5 @@ PYBIND11_MODULE(_cvgnn, m) {
   cvgnn::python::bind_nn(m);
   cvgnn::python::bind_toolkit(m);
   cvgnn::python::bind_sim(m);
+  cvgnn::python::bind_plugin(m);
 }

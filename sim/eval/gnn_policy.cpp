@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/nn/io/model_registry.h"
 
 namespace cvgnn::sim {
 
@@ -20,6 +21,14 @@ void check_output(const core::Shape& shape, int64_t n, int64_t channels) {
 
 graph::Graph observation_graph(const Observation& obs) {
   return graph::Graph(obs.num_agents, obs.edges, obs.rot, obs.phi);
+}
+
+nn::AnyModel<float> swarm_model(const std::string& arch, int64_t width, int64_t layers) {
+  nn::AnyModel<float> model =
+      nn::make_model<float>(nn::ModelSpec(arch, kComplexFeatures, width, layers, 1));
+  if (!model->complex_features())
+    model = nn::make_model<float>(nn::ModelSpec(arch, 2 * kComplexFeatures, width, layers, 2));
+  return model;
 }
 
 GnnPolicy::GnnPolicy(nn::AnyModel<float> model, double action_scale)

@@ -17,6 +17,12 @@ namespace cvgnn::sim {
 // The GNN input graph of an observation: its edges with rot_ij and phi_ij.
 graph::Graph observation_graph(const Observation& observation);
 
+// A model of any registered architecture shaped as a swarm policy: its factory is asked for
+// ModelSpec(arch, 3, width, layers, 1) (3 complex features in, 1 complex action out), and, if
+// the architecture's models take real features, for (arch, 6, width, layers, 2). Its initial
+// weights are whatever the factory draws. Throws core::Error naming the architecture.
+nn::AnyModel<float> swarm_model(const std::string& arch, int64_t width, int64_t layers);
+
 class GnnPolicy {
  public:
   // Throws core::Error unless the model takes the 3 complex (or 6 real) features per agent and

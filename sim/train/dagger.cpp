@@ -635,8 +635,10 @@ DaggerTrainer::DaggerTrainer(DaggerConfig config) {
   nn::AnyModel<float> model;
   if (c.arch == "invariant")
     model = std::make_unique<nn::InvariantGNN<float>>(c.width, c.layers, init);
-  else
+  else if (c.arch == "baseline")
     model = std::make_unique<nn::BaselineGNN<float>>(c.width, c.layers, init);
+  else
+    model = swarm_model(c.arch, c.width, c.layers);
   state_->learner = std::make_unique<GnnPolicy>(std::move(model), c.action_scale);
   state_->make_optimizer();
 }

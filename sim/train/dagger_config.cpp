@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/nn/io/model_registry.h"
 
 namespace cvgnn::sim {
 
@@ -13,8 +14,17 @@ void DaggerConfig::validate() const {
   auto need = [](bool ok, const std::string& what) {
     if (!ok) throw core::Error("DaggerConfig: " + what);
   };
-  need(arch == "invariant" || arch == "baseline",
-       "arch must be \"invariant\" or \"baseline\", got \"" + arch + "\"");
+  // Any registered architecture trains (a user's too, once registered, e.g. by a plugin).
+  need(
+      nn::is_registered_architecture(arch),
+      "arch \"" + arch + "\" is not a registered architecture (registered: " +
+          [] {
+            std::string names;
+            for (const auto& n : nn::registered_architectures())
+              names += (names.empty() ? "" : ", ") + n;
+            return names;
+          }() +
+          ")");
   need(layers >= 1 && layers <= 64, "layers must be in [1, 64]");
   need(width >= 1 && width <= 4096, "width must be in [1, 4096]");
   need(episodes >= 0, "episodes must be >= 0");

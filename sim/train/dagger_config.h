@@ -24,7 +24,7 @@ struct ValidationPoint {
 
 struct DaggerConfig {
   SwarmConfig env;                 // the training environment (N = 100, dt = 0.01, R = 1, ...)
-  std::string arch = "invariant";  // or "baseline"
+  std::string arch = "invariant";  // "baseline", or any registered architecture (swarm_model)
   int64_t layers = 2, width = 8;
   int64_t episodes = 400;
   int64_t steps = 200;  // 2 s episodes

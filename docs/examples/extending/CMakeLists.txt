@@ -12,3 +12,7 @@ target_link_libraries(gat_example PRIVATE cvgnn::cvgnn)
 # Edge-conditioned layers of your own (outside_conditioned.h): equivariance and gradients.
 add_executable(conditioned_example conditioned_example.cpp)
 target_link_libraries(conditioned_example PRIVATE cvgnn::cvgnn)
+# Your architecture as a plugin (gat_swarm_plugin.cpp): a module, loaded at run time by
+# programs, Python (cvgnn.load_plugin) and the command (cvgnn train --plugin).
+add_library(gat_swarm_plugin MODULE gat_swarm_plugin.cpp)
+target_link_libraries(gat_swarm_plugin PRIVATE cvgnn::cvgnn)
