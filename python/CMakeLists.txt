@@ -147,5 +147,8 @@ if(CVGNN_BUILD_TESTS)
          "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1"
          "UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1" "CVGNN_SANITIZED=asan")
   endif()
-  set_tests_properties(python_tests PROPERTIES ENVIRONMENT "${cvgnn_python_test_env}" TIMEOUT 1200)
+  # test_install.py builds packages from this tree (cmake --build, --install): nothing else may
+  # build it at the same time.
+  set_tests_properties(python_tests PROPERTIES ENVIRONMENT "${cvgnn_python_test_env}" TIMEOUT 1200
+                       RESOURCE_LOCK build_tree)
 endif()

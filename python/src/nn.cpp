@@ -9,10 +9,10 @@
 
 #include <cvgnn/core/error.h>
 #include <cvgnn/nn/agents/agent_runtime.h>
-#include <cvgnn/nn/optim/loss.h>
 #include <cvgnn/nn/io/model_file.h>
 #include <cvgnn/nn/io/model_registry.h>
 #include <cvgnn/nn/models/paper_models.h>
+#include <cvgnn/nn/optim/loss.h>
 #include <cvgnn/nn/optim/optimizer.h>
 
 #include "exclusive_use.h"
@@ -45,7 +45,8 @@ nn::ModelSpec spec_from(py::handle obj) {
   auto get = [&](const char* k) { return d.contains(k) ? d[k].cast<int64_t>() : int64_t(0); };
   return nn::ModelSpec(
       d["arch"].cast<std::string>(), get("in"), get("width"), get("layers"), get("out"),
-      spec_values_from(d.contains("options") ? d["options"] : py::none(), "options"));
+      spec_values_from(d.contains("options") ? py::object(d["options"]) : py::object(py::none()),
+                       "options"));
 }
 
 py::dict spec_dict(const nn::ModelSpec& s) {

@@ -30,6 +30,10 @@ def torch_importable():
 def test_docs_snippets_run_in_order(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    # The plugin section loads the example plugin and runs the command of this build tree.
+    build_dir = os.environ.get("CVGNN_BUILD_DIR", os.path.join(SOURCE_DIR, "build"))
+    monkeypatch.setenv("CVGNN_EXAMPLES_DIR", os.path.join(build_dir, "examples"))
+    monkeypatch.setenv("CVGNN_COMMAND", os.path.join(build_dir, "cvgnn"))
     namespace = {"__name__": "docs_python_md"}
     skipped = []
     for k, block in enumerate(python_blocks(DOC)):

@@ -1,13 +1,48 @@
-"""`cmake --install` puts an importable package into CVGNN_PYTHON_INSTALL_DIR (by default the
-interpreter's site-packages). Installed here under a DESTDIR staging root, then imported from there."""
+"""The package installs the ways users install packages, and imports from there (not from the
+build tree): `cmake --install --prefix P`, `pip install --no-build-isolation .` into a fresh venv
+and under `--prefix`, and `python3 -m build --wheel --no-isolation`. pip builds from a copy of the
+source; setup.py reuses this build tree (CVGNN_CMAKE_BUILD_DIR) instead of compiling it again."""
+import glob
 import os
 import re
+import shutil
 import subprocess
 import sys
+import zipfile
 
 import pytest
 
+from conftest import SOURCE_DIR
+
 BUILD_DIR = os.environ.get("CVGNN_BUILD_DIR")
+# Packaging is checked in the ordinary build; a sanitized extension loads only with its runtime.
+needs_build_tree = pytest.mark.skipif(
+    not BUILD_DIR or os.environ.get("CVGNN_SANITIZED"),
+    reason="needs CVGNN_BUILD_DIR (set by CTest), an unsanitized build")
+# The interpreter the build tree's extension is for.
+PYTHON = "/usr/bin/python3" if os.path.exists("/usr/bin/python3") else sys.executable
+
+# Imports cvgnn, runs a model, loads nothing from the build tree, and says where it came from.
+PROBE = ("import cvgnn, numpy as np; g = cvgnn.random_graph(5, 1); "
+         "y = cvgnn.InvariantGNN(4, 2)(np.ones((5, 3), np.complex64), g); "
+         "lib = [l.split()[-1] for l in open('/proc/self/maps') if 'libcvgnn.so' in l][0]; "
+         "print(cvgnn.__file__); print(lib); print(y.shape)")
+
+
+def clean_env(**extra):
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "CVGNN_BUILD_DIR", "PYTHONUSERBASE", "VIRTUAL_ENV")}
+    env.update(extra)
+    return env
+
+
+def probe(python, cwd, **env):
+    out = subprocess.run([python, "-c", PROBE], env=clean_env(**env), cwd=str(cwd), check=True,
+                         capture_output=True, text=True).stdout.split("\n")
+    assert out[2] == "(5, 1)"
+    for path in out[:2]:
+        assert not path.startswith(os.path.realpath(BUILD_DIR)), path
+    return os.path.realpath(out[0]), os.path.realpath(out[1])
 
 
 def cache_value(name):
@@ -19,34 +54,99 @@ def cache_value(name):
     raise KeyError(name)
 
 
-@pytest.mark.skipif(not BUILD_DIR, reason="CVGNN_BUILD_DIR (set by CTest) names the build tree")
-def test_installed_package_imports(tmp_path):
-    stage = str(tmp_path / "stage")
-    env = dict(os.environ, DESTDIR=stage)
-    subprocess.run(["cmake", "--install", BUILD_DIR, "--component", "python"], env=env, check=True, stdout=subprocess.DEVNULL)
-    site = cache_value("CVGNN_PYTHON_INSTALL_DIR")
-    if not os.path.isabs(site):
-        site = os.path.join(cache_value("CMAKE_INSTALL_PREFIX"), site)
-    installed = stage + site
-    assert os.path.isfile(os.path.join(installed, "cvgnn", "__init__.py"))
-    code = ("import cvgnn, numpy as np; g = cvgnn.random_graph(5, 1); "
-            "y = cvgnn.InvariantGNN(4, 2)(np.ones((5, 3), np.complex64), g); "
-            "print(cvgnn.__file__, y.shape)")
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    env["PYTHONPATH"] = installed
-    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=str(tmp_path), check=True,
-                         capture_output=True, text=True).stdout
-    assert out.startswith(installed) and out.strip().endswith("(5, 1)")
+@pytest.fixture(scope="module")
+def source_copy(tmp_path_factory):
+    """The checkout's files (what a clean clone has), without build trees."""
+    dest = tmp_path_factory.mktemp("source") / "cvgnn"
+    listed = subprocess.run(["git", "-C", SOURCE_DIR, "ls-files", "-co", "--exclude-standard"],
+                            capture_output=True, text=True)
+    if listed.returncode == 0:
+        for name in listed.stdout.splitlines():
+            source = os.path.join(SOURCE_DIR, name)
+            if os.path.isfile(source):
+                os.makedirs(os.path.dirname(os.path.join(dest, name)), exist_ok=True)
+                shutil.copy2(source, os.path.join(dest, name))
+    else:
+        shutil.copytree(SOURCE_DIR, dest, ignore=shutil.ignore_patterns("build*", ".git"))
+    return dest
 
 
-@pytest.mark.skipif(not BUILD_DIR, reason="CVGNN_BUILD_DIR (set by CTest) names the build tree")
-def test_default_install_dir_is_on_the_interpreters_path():
+def pip_env(**extra):
+    return clean_env(CVGNN_CMAKE_BUILD_DIR=BUILD_DIR, PIP_NO_INDEX="1",
+                     PIP_DISABLE_PIP_VERSION_CHECK="1", **extra)
+
+
+@needs_build_tree
+def test_cmake_install_prefix_holds_the_package(tmp_path):
+    prefix = tmp_path / "prefix"
+    subprocess.run(["cmake", "--install", BUILD_DIR, "--prefix", str(prefix)], check=True,
+                   stdout=subprocess.DEVNULL)
     site = cache_value("CVGNN_PYTHON_INSTALL_DIR")
-    default = subprocess.run([cache_value("Python3_EXECUTABLE"), "-c",
-                              "import sysconfig; print(sysconfig.get_path('platlib'))"],
-                             capture_output=True, text=True, check=True).stdout.strip()
-    if site != default:
-        pytest.skip("CVGNN_PYTHON_INSTALL_DIR was set to %s" % site)
-    on_path = subprocess.run([cache_value("Python3_EXECUTABLE"), "-c", "import sys; print('\\n'.join(sys.path))"],
-                             capture_output=True, text=True, check=True).stdout.split("\n")
-    assert site in on_path
+    assert not os.path.isabs(site)
+    installed = prefix / site
+    assert (installed / "cvgnn" / "__init__.py").is_file()
+    module, library = probe(PYTHON, tmp_path, PYTHONPATH=str(installed))
+    assert module.startswith(str(installed)) and library.startswith(str(prefix / "lib"))
+
+
+@needs_build_tree
+def test_pip_install_into_a_fresh_venv_runs_the_walk_through(tmp_path, source_copy):
+    venv = tmp_path / "venv"
+    subprocess.run([PYTHON, "-m", "venv", "--system-site-packages", str(venv)], check=True)
+    python = str(venv / "bin" / "python")
+    subprocess.run([python, "-m", "pip", "install", "-q", "--no-build-isolation", str(source_copy)],
+                   env=pip_env(), check=True, cwd=str(tmp_path))
+    module, library = probe(python, tmp_path)
+    assert module.startswith(str(venv)) and library.startswith(str(venv))
+    shown = subprocess.run([python, "-m", "pip", "show", "cvgnn"], env=clean_env(),
+                           capture_output=True, text=True, check=True).stdout
+    assert "Name: cvgnn" in shown and "Version: " in shown
+    # docs/python.md's walk-through, in the venv, from the installed package.
+    work = tmp_path / "walk"
+    work.mkdir()
+    script = ("import re, sys; text = open(sys.argv[1]).read(); ns = {'__name__': 'walk'}\n"
+              "for k, block in enumerate(re.findall(r'^```python\\n(.*?)^```', text, flags=re.S | re.M)):\n"
+              "    exec(compile(block, 'python.md block %d' % (k + 1), 'exec'), ns)\n"
+              "print('walk-through done')\n")
+    out = subprocess.run([python, "-c", script, os.path.join(SOURCE_DIR, "docs", "python.md")],
+                         env=clean_env(MPLBACKEND="Agg", CVGNN_EXAMPLES_DIR=os.path.join(BUILD_DIR, "examples"),
+                                       CVGNN_COMMAND=os.path.join(BUILD_DIR, "cvgnn")),
+                         cwd=str(work), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "walk-through done" in out.stdout
+    subprocess.run([python, "-m", "pip", "uninstall", "-q", "-y", "cvgnn"], env=clean_env(), check=True)
+    # Gone from the venv (a system-wide cvgnn may still be importable through the system site).
+    left = subprocess.run([python, "-c", "import cvgnn; print(cvgnn.__file__)"], env=clean_env(),
+                          cwd=str(tmp_path), capture_output=True, text=True)
+    assert left.returncode != 0 or not os.path.realpath(left.stdout.strip()).startswith(str(venv))
+
+
+@needs_build_tree
+def test_pip_install_under_a_prefix(tmp_path, source_copy):
+    prefix = tmp_path / "prefix"
+    subprocess.run([PYTHON, "-m", "pip", "install", "-q", "--no-build-isolation", "--no-deps",
+                    "--prefix", str(prefix), str(source_copy)],
+                   env=pip_env(PIP_BREAK_SYSTEM_PACKAGES="1"), check=True, cwd=str(tmp_path))
+    inits = glob.glob(str(prefix / "**" / "cvgnn" / "__init__.py"), recursive=True)
+    assert len(inits) == 1
+    site = os.path.dirname(os.path.dirname(inits[0]))
+    module, library = probe(PYTHON, tmp_path, PYTHONPATH=site)
+    assert module.startswith(str(prefix)) and library.startswith(str(prefix))
+
+
+@needs_build_tree
+def test_build_wheel_without_isolation(tmp_path, source_copy):
+    if subprocess.run([PYTHON, "-c", "import build"], capture_output=True).returncode != 0:
+        pytest.skip("python3-build is not installed (make deps installs it)")
+    dist = tmp_path / "dist"
+    subprocess.run([PYTHON, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(dist),
+                    str(source_copy)], env=pip_env(), check=True, cwd=str(tmp_path),
+                   stdout=subprocess.DEVNULL)
+    wheels = glob.glob(str(dist / "cvgnn-*.whl"))
+    assert len(wheels) == 1
+    names = zipfile.ZipFile(wheels[0]).namelist()
+    for expected in ["cvgnn/__init__.py", "cvgnn/torch.py", "cvgnn/env.py"]:
+        assert expected in names
+    assert any(re.match(r"cvgnn/_cvgnn\..*\.so$", n) for n in names)
+    assert any(re.match(r"cvgnn/libcvgnn\.so\.\d+\.\d+$", n) for n in names)
+    assert any(n.endswith(".dist-info/METADATA") for n in names)
