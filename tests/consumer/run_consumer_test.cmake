@@ -48,3 +48,34 @@ endfunction()
 build_and_run(consumer ${SOURCE_DIR}/tests/consumer consumer consumer_core)
 build_and_run(extending ${SOURCE_DIR}/docs/examples/extending attention_example gat_example
               conditioned_example)
+
+# The plugin built against the installed package (docs/extending.md, "A plugin"): the installed
+# command trains and evaluates its architecture, and the installed Python package loads it.
+set(plugin ${WORK_DIR}/extending/libgat_swarm_plugin.so)
+if(NOT EXISTS ${plugin})
+  message(FATAL_ERROR "the example plugin was not built: ${plugin}")
+endif()
+foreach(step "train;--arch;outside_gat;--layers;1;--width;4;--episodes;1;--out;${WORK_DIR}/gat.json"
+             "eval;--model;${WORK_DIR}/gat.json;--episodes;1;--agents;12;--out;${WORK_DIR}/gat_eval")
+  execute_process(COMMAND ${WORK_DIR}/prefix/bin/cvgnn ${step} --plugin ${plugin}
+                  WORKING_DIRECTORY ${WORK_DIR} RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "the installed cvgnn with the plugin: ${step} failed (${rc})")
+  endif()
+endforeach()
+load_cache(${BINARY_DIR} READ_WITH_PREFIX cache_ CVGNN_PYTHON CVGNN_PYTHON_INSTALL_DIR
+           Python3_EXECUTABLE CVGNN_SANITIZE CVGNN_TSAN)
+if(cache_CVGNN_PYTHON AND NOT cache_CVGNN_SANITIZE AND NOT cache_CVGNN_TSAN)
+  set(PYTHON_PACKAGE_DIR ${cache_CVGNN_PYTHON_INSTALL_DIR})
+  set(PYTHON ${cache_Python3_EXECUTABLE})
+endif()
+if(PYTHON_PACKAGE_DIR)
+  execute_process(
+    COMMAND ${CMAKE_COMMAND} -E env PYTHONPATH=${WORK_DIR}/prefix/${PYTHON_PACKAGE_DIR}
+            ${PYTHON} -c "import cvgnn, sys; assert cvgnn.__file__.startswith(sys.argv[1]); assert cvgnn.load_plugin(sys.argv[2]) == ['outside_gat']; cvgnn.load_model(sys.argv[3])"
+            ${WORK_DIR}/prefix ${plugin} ${WORK_DIR}/gat.json
+    WORKING_DIRECTORY ${WORK_DIR} RESULT_VARIABLE rc)
+  if(rc)
+    message(FATAL_ERROR "the installed Python package did not load the plugin (${rc})")
+  endif()
+endif()
