@@ -191,26 +191,7 @@ Variable's latest gradient. Complex gradients follow PyTorch: grad = dL/dRe + i 
         return std::visit([](const auto& x) { return wrap(-x); }, a.v);
       });
 
-  m.def(
-      "sum",
-      [](const PyVariable& a, py::object axis) {
-        return std::visit(
-            [&](const auto& x) {
-              return axis.is_none() ? wrap(core::sum(x)) : wrap(core::sum(x, axis.cast<int>()));
-            },
-            a.v);
-      },
-      py::arg("x"), py::arg("axis") = py::none(), "Sum of all elements, or along one axis");
-  m.def(
-      "mean",
-      [](const PyVariable& a, py::object axis) {
-        return std::visit(
-            [&](const auto& x) {
-              return axis.is_none() ? wrap(core::mean(x)) : wrap(core::mean(x, axis.cast<int>()));
-            },
-            a.v);
-      },
-      py::arg("x"), py::arg("axis") = py::none(), "Mean of all elements, or along one axis");
+  // sum, mean and the other ops: ops.cpp.
   auto complex_to_real = [&m](const char* name, auto op, const char* doc) {
     m.def(
         name,

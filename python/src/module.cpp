@@ -28,7 +28,9 @@ PYBIND11_MODULE(_cvgnn, m) {
   });
   cvgnn::python::bind_core(m);
   cvgnn::python::bind_graph(m);
+  cvgnn::python::bind_ops(m);
   cvgnn::python::bind_nn(m);
+  cvgnn::python::bind_message_passing(m);
   cvgnn::python::bind_toolkit(m);
   cvgnn::python::bind_sim(m);
   cvgnn::python::bind_plugin(m);
