@@ -2,8 +2,8 @@ cmake_minimum_required(VERSION 3.20)
 project(cvgnn VERSION 0.1.0 LANGUAGES CXX)
 
 # cvgnn: complex-valued, basis-invariant graph neural networks.
-# Four layer targets, cvgnn::core <- cvgnn::graph <- cvgnn::nn <- cvgnn::sim, the umbrella
-# cvgnn::cvgnn, and the `cvgnn` application (app/) on top; docs/architecture.md.
+# Four layer targets, cvgnn::core <- cvgnn::graph <- cvgnn::nn <- cvgnn::sim, the shared library
+# cvgnn::cvgnn holding all four, and the `cvgnn` application (app/) on top; docs/architecture.md.
 
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -55,8 +55,8 @@ if(CVGNN_MPI)
 endif()
 
 # ---- the layers: one target each, dependencies pointing one way -----------------------------
-# cvgnn::core <- cvgnn::graph <- cvgnn::nn <- cvgnn::sim, and cvgnn::cvgnn, the umbrella users
-# link. Code includes headers as <cvgnn/core/tensor.h>, exactly as installed code does. In the
+# cvgnn::core <- cvgnn::graph <- cvgnn::nn <- cvgnn::sim, and cvgnn::cvgnn (libcvgnn.so), the
+# library users link. Code includes headers as <cvgnn/core/tensor.h>, exactly as installed code does. In the
 # build tree every layer has its own include root (include/<layer>/cvgnn/<layer>, a link to the
 # layer's folder), which only that layer and the layers above it see: a header of a higher
 # layer is not found, so an include against the arrows fails to compile (tests/layering).

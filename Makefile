@@ -17,7 +17,8 @@ export CCACHE_NOHASHDIR ?= 1
 # headless test of the rollout viewer page).
 DEB_PACKAGES = cmake g++ make libeigen3-dev libnlopt-cxx-dev catch2 libbenchmark-dev \
                nlohmann-json3-dev libcli11-dev zlib1g-dev python3-matplotlib python3-numpy \
-               pybind11-dev python3-dev python3-pytest python3-torch \
+               pybind11-dev python3-dev python3-pytest python3-torch python3-setuptools \
+               python3-wheel python3-pip python3-venv python3-build \
                libopenmpi-dev openmpi-bin chromium
 # The clang build and the fuzzers (libFuzzer and the sanitizers' runtimes) need these too.
 CLANG_DEB_PACKAGES = clang libclang-rt-14-dev

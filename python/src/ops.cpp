@@ -44,10 +44,6 @@ PyVariable variable_arg(py::handle obj, const char* what) {
                        py::repr(obj).cast<std::string>());
 }
 
-std::string dtype_of(const PyVariable& v) {
-  return std::visit([](const auto& x) { return dtype_string<element_of<decltype(x)>>(); }, v.v);
-}
-
 // f(x) for the element types `Allowed` accepts; TypeError naming the op otherwise.
 template <class Allowed, class F>
 PyVariable apply(const char* name, const PyVariable& a, F&& f) {
