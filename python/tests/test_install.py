@@ -135,6 +135,19 @@ def test_pip_install_under_a_prefix(tmp_path, source_copy):
 
 
 @needs_build_tree
+def test_pip_install_user(tmp_path, source_copy):
+    # --user, with the user base in a scratch directory (Debian's pip needs to be told that a
+    # user install beside the system's packages is meant).
+    user = tmp_path / "user"
+    subprocess.run([PYTHON, "-m", "pip", "install", "-q", "--no-build-isolation", "--no-deps",
+                    "--user", str(source_copy)],
+                   env=pip_env(PYTHONUSERBASE=str(user), PIP_BREAK_SYSTEM_PACKAGES="1"), check=True,
+                   cwd=str(tmp_path))
+    module, library = probe(PYTHON, tmp_path, PYTHONUSERBASE=str(user))
+    assert module.startswith(str(user)) and library.startswith(str(user))
+
+
+@needs_build_tree
 def test_build_wheel_without_isolation(tmp_path, source_copy):
     if subprocess.run([PYTHON, "-c", "import build"], capture_output=True).returncode != 0:
         pytest.skip("python3-build is not installed (make deps installs it)")
