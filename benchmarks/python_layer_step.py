@@ -4,7 +4,7 @@ training step each (zero_grad, forward, loss, backward, Adam step, written out i
 on a batch of swarm graphs, float32, same parameters, same thread count.
 
 Usage: PYTHONPATH=build/python /usr/bin/python3 benchmarks/python_layer_step.py [--graphs 32]
-       [--rounds 15] [--steps 20] [--threads 1] [--out results.json]
+       [--rounds 15] [--steps 20] [--threads 1] [--out benchmarks/results/<date>-python-layer-step-<machine>.json]
 
 Layers: docs/examples/python_layers.py (PythonGCN, PythonGAT) against ComplexGCNConv and
 ComplexGATConv (4 heads of 2 channels), 3 order-1 input channels. Each time is the median over
