@@ -4,17 +4,16 @@ training step each (zero_grad, forward, loss, backward, Adam step, written out i
 on a batch of swarm graphs, float32, same parameters, same thread count.
 
 Usage: PYTHONPATH=build/python /usr/bin/python3 benchmarks/python_layer_step.py [--graphs 32]
-       [--rounds 15] [--steps 20] [--threads 1] [--out benchmarks/results/<date>-python-layer-step-<machine>.json]
+       [--rounds 15] [--steps 20] [--threads 1]
 
 Layers: docs/examples/python_layers.py (PythonGCN, PythonGAT) against ComplexGCNConv and
 ComplexGATConv (4 heads of 2 channels), 3 order-1 input channels. Each time is the median over
 rounds of the mean over `steps` steps, in microseconds; the runs alternate round by round in a
-shuffled order, so both see the same machine conditions. The ratio is Python / C++.
+shuffled order, so both see the same machine conditions. The ratio is Python / C++. The output is
+a markdown table, the form benchmarks/render_benchmarks_page.py --import python_layers=FILE reads.
 """
 import argparse
-import json
 import os
-import platform
 import random
 import statistics
 import sys
@@ -60,7 +59,6 @@ def main():
     parser.add_argument("--rounds", type=int, default=15)
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--out", default="")
     args = parser.parse_args()
     cvgnn.set_num_threads(args.threads)
     graph, x = swarm_batch(args.graphs)
@@ -94,24 +92,15 @@ def main():
             runs[name](args.steps)
             times[name].append((time.perf_counter() - start) / args.steps * 1e6)
     median = {name: statistics.median(t) for name, t in times.items()}
-    print("training step, %d graphs (%d nodes, %d edges), float32, %d thread(s)"
-          % (args.graphs, graph.num_nodes, graph.num_edges, args.threads))
-    print("%-12s %12s" % ("layer", "us / step"))
-    for name in runs:
-        print("%-12s %12.1f" % (name, median[name]))
-    ratios = {layer: median[layer + " python"] / median[layer + " C++"] for layer in ["GCN", "GAT"]}
-    for layer, r in ratios.items():
-        print("%s: Python-written / shipped = %.2fx" % (layer, r))
-    if args.out:
-        record = {"graphs": args.graphs, "nodes": graph.num_nodes, "edges": graph.num_edges,
-                  "threads": args.threads, "rounds": args.rounds, "steps": args.steps,
-                  "median_us": median, "ratio_python_to_cpp": ratios,
-                  "machine": platform.processor() or platform.machine(),
-                  "date": time.strftime("%Y-%m-%d")}
-        tmp = args.out + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(record, f, indent=2)
-        os.replace(tmp, args.out)
+    print("training step, %d graphs (%d nodes, %d edges), float32, %d thread(s), median of %d "
+          "rounds of %d steps" % (args.graphs, graph.num_nodes, graph.num_edges, args.threads,
+                                  args.rounds, args.steps))
+    print()
+    print("| layer | written in Python | shipped (C++) | ratio |")
+    print("| --- | ---: | ---: | ---: |")
+    for layer in ["GCN", "GAT"]:
+        python_us, cpp_us = median[layer + " python"], median[layer + " C++"]
+        print("| %s | %.1f us | %.1f us | %.2fx |" % (layer, python_us, cpp_us, python_us / cpp_us))
 
 
 if __name__ == "__main__":
