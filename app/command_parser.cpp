@@ -708,7 +708,16 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
   if (train_cmd->parsed()) {
     train.integer("--threads", p.threads);
     DaggerConfig& c = p.train.dagger;
-    train.choice("--arch", c.arch, nn::registered_architectures());
+    if (train.given("--arch")) {
+      c.arch = train.text("--arch");
+      if (!nn::is_registered_architecture(c.arch)) {
+        std::string names;
+        for (const auto& name : nn::registered_architectures())
+          names += (names.empty() ? "" : ", ") + name;
+        usage("--arch: " + as_typed(c.arch) + " is not a registered architecture (registered: " +
+              names + "; --plugin PATH loads a shared object of others)");
+      }
+    }
     train.integer("--layers", c.layers);
     train.integer("--width", c.width);
     train.integer("--episodes", c.episodes);

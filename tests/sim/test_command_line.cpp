@@ -149,8 +149,14 @@ TEST_CASE("numbers: bad values exit 2 with readable messages", "[cli][values]") 
                 {"--episodes", "out of range"});
   check_refused("train --arch invariant --layers 2 --width 8 --lr 5 --out m.json", {"--lr"});
   check_refused("train --arch invariant --layers 65 --width 8 --out m.json", {"--layers", "64"});
-  check_refused("train --arch gcn --layers 2 --width 8 --out m.json",
-                {"--arch", "invariant, baseline"});
+  check_refused(
+      "train --arch gcn --layers 2 --width 8 --out m.json",
+      {"--arch", "\"gcn\" is not a registered architecture", "baseline, invariant", "--plugin"});
+  check_refused("train --arch invariant --layers 2 --width 8 --out m.json --plugin", {"--plugin"});
+  check_refused(
+      "train --plugin=/nonexistent/libmine.so --arch mine --layers 2 --width 8 --out m.json",
+      {"--plugin", "cannot load \"/nonexistent/libmine.so\""});
+  check_refused("eval --plugin= --controller nominal --out x", {"--plugin", "empty"});
   check_refused("train --arch invariant --layers 2 --width 8 --optimizer sgd --out m.json",
                 {"--optimizer"});
   check_refused("train --arch invariant --layers 2 --width 8 --batch 0 --out m.json", {"--batch"});
