@@ -24,6 +24,7 @@
 #include <thread>
 
 #include "cvgnn/core/file_io.h"
+#include "cvgnn/core/memory.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
 #include "cvgnn/sim/eval/controller_names.h"
@@ -424,43 +425,9 @@ void validated(const std::string& what, Check check) {
 
 // ---- memory estimates ------------------------------------------------------------------------
 
-// The memory this process may use: physical memory, or a smaller cgroup limit (read once).
-double read_memory_limit() {
-  double limit = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) *
-                 static_cast<double>(::sysconf(_SC_PAGE_SIZE));
-  if (!(limit > 0)) limit = std::numeric_limits<double>::infinity();
-  for (const char* path :
-       {"/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"}) {
-    std::ifstream in(path);
-    double value = 0;
-    if (in >> value && value > 0) limit = std::min(limit, value);
-  }
-  return limit;
-}
-double usable_memory_bytes() {
-  static const double limit = read_memory_limit();
-  return limit;
-}
-
-// Expected neighbours within R of an agent at the reset density (a swarm that stays together
-// keeps about that many).
-double expected_degree(const SwarmConfig& env) {
-  const double n = static_cast<double>(env.num_agents);
-  const double a = env.disk_radius();
-  const double area_ratio = (env.comm_radius * env.comm_radius) / (a * a);
-  return std::min(n - 1.0, n * area_ratio) + 1.0;
-}
-
-// Working memory of one simulated swarm: state, observation, controller scratch and radius
-// graphs per agent, and the edge lists (indices, rotations, features) per edge.
-double swarm_bytes(const SwarmConfig& env) {
-  const double n = static_cast<double>(env.num_agents);
-  return n * 1024.0 + n * expected_degree(env) * 192.0;
-}
-
 void check_memory(ParsedCommand& p, const std::string& command, double bytes,
                   const std::string& how, const std::string& advice) {
-  const double limit = usable_memory_bytes();
+  const double limit = core::usable_memory_bytes();
   if (bytes > limit)
     usage("cvgnn " + command + ": this run needs about " + readable_bytes(bytes) + " of memory (" +
           how + "), more than the " + readable_bytes(limit) + " available; " + advice);
@@ -474,7 +441,7 @@ void check_memory(ParsedCommand& p, const std::string& command, double bytes,
 // activations of one minibatch kept for the backward pass.
 double train_bytes(const DaggerConfig& c, double* parameters) {
   const double n = static_cast<double>(c.env.num_agents);
-  const double degree = expected_degree(c.env);
+  const double degree = c.env.expected_degree();
   // Per agent: state, theta and exp(i theta), features, label; per edge: two int32 indices.
   const double buffer = static_cast<double>(c.buffer_transitions()) * n * (176.0 + 8.0 * degree);
   const double w = static_cast<double>(c.width), layers = static_cast<double>(c.layers);
@@ -746,7 +713,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
       const double records = static_cast<double>(e.episodes) *
                              static_cast<double>(e.options.steps) * 88.0 * (e.bounds > 0 ? 2 : 1);
       const double threads = static_cast<double>(std::min<int64_t>(e.threads, e.episodes));
-      check_memory(p, "eval", records + threads * swarm_bytes(env),
+      check_memory(p, "eval", records + threads * env.memory_bytes(),
                    std::to_string(e.episodes) + " episodes x " + std::to_string(e.options.steps) +
                        " steps x " + (e.bounds > 0 ? "176" : "88") + " B of records, and " +
                        readable(threads) + " swarms of " + readable(n) + " agents",
@@ -775,7 +742,7 @@ ParsedCommand parse(const std::vector<std::string>& args) {
         usage("cvgnn rollout: --html-every needs --html FILE");
       // The trajectory goes to disk as it is produced; only one swarm is in memory, plus the
       // page's frames.
-      double bytes = swarm_bytes(env);
+      double bytes = env.memory_bytes();
       if (!r.html.empty()) {
         const int64_t runs = std::max<int64_t>(1, static_cast<int64_t>(compare.size()));
         const int64_t frames = r.options.steps / r.html_every + 2;
@@ -846,15 +813,7 @@ std::string message_prefix(const std::vector<std::string>& args) {
 }  // namespace
 
 std::string readable_bytes(double bytes) {
-  const char* units[] = {"B", "KB", "MB", "GB", "TB", "PB", "EB"};
-  int u = 0;
-  while (bytes >= 1000.0 && u < 6) {
-    bytes /= 1000.0;
-    ++u;
-  }
-  std::ostringstream os;
-  os << std::setprecision(3) << bytes << " " << units[u];
-  return os.str();
+  return core::readable_bytes(bytes);
 }
 
 ParsedCommand parse_command_line(const std::vector<std::string>& args) noexcept {

@@ -2,10 +2,10 @@
 target_sources(cvgnn_core PRIVATE
   shape.cpp random.cpp storage.cpp tensor.cpp variable.cpp thread_pool.cpp
   ops_elementwise.cpp ops_activation.cpp ops_complex.cpp ops_reduce.cpp ops_shape.cpp ops_matmul.cpp
-  row_invariant_product.cpp row_chain.cpp gradcheck.cpp file_io.cpp)
+  row_invariant_product.cpp row_chain.cpp gradcheck.cpp file_io.cpp memory.cpp)
 cvgnn_public_headers(core
   dtype.h error.h shape.h random.h storage.h tensor.h index.h variable.h ops.h gradcheck.h
-  thread_pool.h row_chain.h core.h file_io.h)
+  thread_pool.h row_chain.h core.h file_io.h memory.h)
 # zlib's crc32 for file checksums (file_io.cpp).
 find_package(ZLIB REQUIRED)
 target_link_libraries(cvgnn_core PRIVATE ZLIB::ZLIB)

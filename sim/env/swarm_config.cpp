@@ -1,5 +1,6 @@
 #include "cvgnn/sim/env/swarm_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <string>
@@ -65,6 +66,18 @@ void SwarmConfig::choose_reset_for_size() {
 void SwarmConfig::tie_reset_to_radius() {
   reset_degree_radius = comm_radius;
   interaction_distance = comm_radius;
+}
+
+double SwarmConfig::expected_degree() const {
+  const double n = static_cast<double>(num_agents);
+  const double a = disk_radius();
+  const double area_ratio = (comm_radius * comm_radius) / (a * a);
+  return std::min(n - 1.0, n * area_ratio) + 1.0;
+}
+
+double SwarmConfig::memory_bytes() const {
+  const double n = static_cast<double>(num_agents);
+  return n * 1024.0 + n * expected_degree() * 192.0;
 }
 
 double SwarmConfig::disk_radius() const {

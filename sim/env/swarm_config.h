@@ -59,6 +59,12 @@ struct SwarmConfig {
   void validate() const;
   // The disk radius actually used by reset().
   double disk_radius() const;
+
+  // Expected neighbours within comm_radius of an agent at the reset density, plus one.
+  double expected_degree() const;
+  // Working memory of one simulated swarm: state, observation, controller scratch and radius
+  // graphs per agent, and the edge lists (indices, rotations, features) per expected edge.
+  double memory_bytes() const;
 };
 
 }  // namespace cvgnn::sim
