@@ -97,6 +97,8 @@ void Swarm::reset(uint64_t seed) {
   constexpr double two_pi = 2.0 * std::numbers::pi;
   const SwarmConfig& c = config_;
   const int64_t n = c.num_agents;
+  // A reset that cannot succeed fails here, not after max_reset_attempts draws.
+  c.check_reset_feasible();
   gen_ = core::Generator(seed);
   seed_ = seed;
   steps_ = 0;
@@ -213,7 +215,8 @@ void Swarm::step(std::span<const cdouble> accelerations) {
       if (!finite(u) || !finite(p) || !finite(v)) {
         std::ostringstream msg;
         msg << "Swarm::step: at step " << steps_ << " agent " << i << " has acceleration " << u
-            << (finite(u) ? " that drives its state to infinity" : " that is not finite");
+            << (finite(u) ? " that drives its state to infinity"
+                          : ", which is not finite (accelerations must be finite)");
         throw core::Error(msg.str());
       }
     }

@@ -29,9 +29,9 @@ class Swarm {
 
   // Draws a fresh episode from `seed` alone: positions, velocities and frames by rejection
   // sampling (SwarmConfig's reset_* fields), then the per-step frame noise from the same stream,
-  // so an episode seed reproduces the whole episode bit for bit. Throws core::Error after
-  // max_reset_attempts rejected configurations, or when vmax is so large that a drawn velocity
-  // is not finite.
+  // so an episode seed reproduces the whole episode bit for bit. Throws core::Error at once
+  // when SwarmConfig::check_reset_feasible refuses the configuration, after max_reset_attempts
+  // rejected configurations, or when vmax is so large that a drawn velocity is not finite.
   void reset(uint64_t seed);
 
   // One zero-order-hold step with global accelerations u (one per agent):

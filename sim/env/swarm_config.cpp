@@ -68,6 +68,45 @@ void SwarmConfig::tie_reset_to_radius() {
   interaction_distance = comm_radius;
 }
 
+void SwarmConfig::check_reset_feasible() const {
+  const double n = static_cast<double>(num_agents);
+  const double a = disk_radius(), d = reset_min_distance;
+  if (d <= 0.0 || num_agents < 2) return;
+  std::ostringstream msg;
+  msg << "SwarmConfig: the " << reset_rejection_name(reset_rejection) << " reset cannot place "
+      << num_agents << " agents in a disk of radius " << a << " with no two closer than " << d;
+  // Agents at least d apart have disjoint disks of radius d / 2, all inside the disk of radius
+  // a + d / 2. Random sequential placement jams when they cover about 0.547 of it; from half on
+  // each placement needs ever more redraws.
+  const double coverage = n * (0.5 * d) * (0.5 * d) / ((a + 0.5 * d) * (a + 0.5 * d));
+  if (coverage > 0.5) {
+    msg << ": their spacing disks would cover " << coverage
+        << " of the disk, beyond the jamming limit 0.547 of random placement (and half of it "
+           "is already slow); use a larger reset_disk_radius (SwarmConfig::choose_reset_for_size "
+           "picks sqrt(N / 10) above "
+        << kPaperResetMaxAgents << " agents) or fewer agents";
+    throw core::Error(msg.str());
+  }
+  if (reset_rejection != ResetRejection::kWholeConfiguration) return;
+  // Two uniform points in the disk are closer than d << a with probability (d / a)^2, so a
+  // configuration holds about lambda = C(N, 2) (d / a)^2 close pairs, nearly Poisson: it is
+  // accepted with probability about exp(-lambda) (the degree condition only lowers it; at
+  // N = 100, 200 the measured attempts match exp(lambda) to within 2x). Refused when even
+  // exp(-lambda / 2), a factor 2 of margin in the exponent, gives all max_reset_attempts
+  // together a chance below 1e-6.
+  const double lambda = 0.5 * n * (n - 1.0) * (d / a) * (d / a);
+  const double log_success = std::log(static_cast<double>(max_reset_attempts)) - 0.5 * lambda;
+  if (log_success < std::log(1e-6)) {
+    msg << ": a configuration has about " << lambda << " pairs closer than " << d
+        << ", so whole-configuration rejection would accept about one in exp(" << lambda
+        << ") and max_reset_attempts = " << max_reset_attempts
+        << " cannot get there; use ResetRejection::kPerAgent (per_agent in Python) in a disk of "
+           "radius sqrt(N / 10), what SwarmConfig::choose_reset_for_size picks above "
+        << kPaperResetMaxAgents << " agents";
+    throw core::Error(msg.str());
+  }
+}
+
 double SwarmConfig::expected_degree() const {
   const double n = static_cast<double>(num_agents);
   const double a = disk_radius();

@@ -60,6 +60,10 @@ struct SwarmConfig {
   // The disk radius actually used by reset().
   double disk_radius() const;
 
+  // Throws core::Error when reset() could not succeed, before it samples anything: the agents'
+  // spacing disks cannot all fit in the reset disk, or whole-configuration rejection would
+  // almost surely exhaust max_reset_attempts (docs/sim.md, "Refused resets").
+  void check_reset_feasible() const;
   // Expected neighbours within comm_radius of an agent at the reset density, plus one.
   double expected_degree() const;
   // Working memory of one simulated swarm: state, observation, controller scratch and radius

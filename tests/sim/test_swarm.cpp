@@ -123,7 +123,9 @@ TEST_CASE("per-agent rejection works at N = 1000 where whole-configuration rejec
   config.num_agents = 1000;
   config.max_reset_attempts = 2000;
   Swarm whole(config);
-  CHECK_THROWS_WITH(whole.reset(1), Contains("2000 attempts") && Contains("kPerAgent"));
+  // About 158 close pairs per configuration: refused before the first draw.
+  CHECK_THROWS_WITH(whole.reset(1), Contains("whole-configuration") && Contains("kPerAgent") &&
+                                        Contains("choose_reset_for_size"));
   config.reset_rejection = ResetRejection::kPerAgent;
   Swarm per_agent(config);
   per_agent.reset(1);
@@ -142,6 +144,48 @@ TEST_CASE("per-agent rejection works at N = 1000 where whole-configuration rejec
   auto [sparse_degree, sparse_distance] = degree_and_spacing(sparse.state(), 1.0);
   CHECK(sparse_degree >= 2);
   CHECK(sparse_distance >= 0.1);
+}
+
+TEST_CASE("a reset that cannot succeed fails at once, one that may runs its attempts",
+          "[sim][swarm][errors]") {
+  SwarmConfig config;
+  config.num_agents = 1'000'000;
+  CHECK_THROWS_WITH(config.check_reset_feasible(),
+                    Contains("whole-configuration") && Contains("1000000 agents"));
+  Swarm hopeless(config);  // a valid configuration; only its reset is refused
+  CHECK_THROWS_WITH(hopeless.reset(1), Contains("choose_reset_for_size"));
+  config.choose_reset_for_size();
+  CHECK_NOTHROW(config.check_reset_feasible());
+  // Spacing disks covering more than half of the disk jam random placement.
+  config.num_agents = 100'000;
+  config.reset_disk_radius = 5.0;
+  CHECK_THROWS_WITH(config.check_reset_feasible(),
+                    Contains("per-agent") && Contains("jamming limit"));
+  // N = 200 succeeds in about exp(14) attempts: allowed, and with 10 attempts it runs them out.
+  SwarmConfig likely;
+  likely.num_agents = 200;
+  CHECK_NOTHROW(likely.check_reset_feasible());
+  likely.max_reset_attempts = 10;
+  Swarm few(likely);
+  CHECK_THROWS_WITH(few.reset(1), Contains("after 10 attempts"));
+  // The paper's N = 100 and the spacing-free resets are never refused.
+  CHECK_NOTHROW(SwarmConfig{}.check_reset_feasible());
+  SwarmConfig unspaced;
+  unspaced.num_agents = 1'000'000;
+  unspaced.reset_min_distance = 0.0;
+  CHECK_NOTHROW(unspaced.check_reset_feasible());
+}
+
+TEST_CASE("the memory estimate of a swarm grows with agents and neighbours", "[sim][swarm]") {
+  SwarmConfig config;
+  config.num_agents = 100'000;
+  config.choose_reset_for_size();
+  // At the N = 100 density an agent has about 10 neighbours within R = 1.
+  CHECK(config.expected_degree() > 9.0);
+  CHECK(config.expected_degree() < 12.0);
+  CHECK(config.memory_bytes() == 100'000 * (1024.0 + 192.0 * config.expected_degree()));
+  config.comm_radius = 1e6;  // every pair
+  CHECK(config.expected_degree() == 100'000.0);
 }
 
 TEST_CASE("step is the zero-order-hold double integrator", "[sim][swarm][property]") {
@@ -258,8 +302,11 @@ TEST_CASE("swarm misuse throws", "[sim][swarm][errors]") {
   CHECK_THROWS_WITH(swarm.step(std::vector<cdouble>(99)), Contains("99") && Contains("100"));
   std::vector<cdouble> u(100);
   u[17] = {0.0, NAN};
-  CHECK_THROWS_WITH(swarm.step(u),
-                    Contains("agent 17") && Contains("step 0") && Contains("not finite"));
+  CHECK_THROWS_WITH(swarm.step(u), Contains("agent 17") && Contains("step 0") &&
+                                       Contains("not finite") && Contains("must be finite"));
+  u[17] = {INFINITY, 0.0};  // reported as given, not as the NaN arithmetic would make of it
+  CHECK_THROWS_WITH(swarm.step(u), Contains("(inf,0)"));
+  u[17] = {0.0, NAN};
   // A rejected step leaves the state untouched.
   SwarmState before = swarm.state();
   CHECK_THROWS_AS(swarm.step(u), Error);
