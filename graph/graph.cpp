@@ -9,6 +9,7 @@
 #include <string>
 
 #include "cvgnn/core/error.h"
+#include "cvgnn/core/memory.h"
 #include "cvgnn/graph/angle.h"
 #include "cvgnn/graph/detail/csr_kernels.h"
 
@@ -18,6 +19,9 @@ namespace {
 
 using core::cdouble;
 using core::Error;
+
+// in_ptr, out_ptr, in_count, inv_in_count and one int64 of sort scratch per node.
+constexpr double kBytesPerNode = 48.0;
 
 [[noreturn]] void fail(const std::string& message) {
   throw Error("Graph: " + message);
@@ -86,6 +90,15 @@ void check_endpoints(const core::Index& index, int64_t n, const char* name) {
 
 std::shared_ptr<const Topology> make_topology(int64_t num_nodes, core::Index src, core::Index dst) {
   if (num_nodes < 0) fail("num_nodes = " + std::to_string(num_nodes) + " is negative");
+  // The per-node arrays (two CSR offsets, the counts and their inverses, the sorts' scratch)
+  // are allocated before anything else could notice: refuse a size memory cannot hold, so a
+  // huge num_nodes is named instead of surfacing as std::length_error or bad_alloc.
+  const double node_bytes = static_cast<double>(num_nodes) * kBytesPerNode;
+  if (node_bytes > core::usable_memory_bytes())
+    fail("num_nodes " + std::to_string(num_nodes) + " needs about " +
+         core::readable_bytes(node_bytes) + " (" + std::to_string(int(kBytesPerNode)) +
+         " bytes per node), more than the " + core::readable_bytes(core::usable_memory_bytes()) +
+         " of memory this process may use; too large");
   if (src.size() != dst.size())
     fail("src has " + std::to_string(src.size()) + " entries but dst has " +
          std::to_string(dst.size()));

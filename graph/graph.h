@@ -109,8 +109,9 @@ class Graph {
 
   // Edge k is src[k] -> dst[k]. `rotations` and `angles` are either empty (absent) or one per
   // edge. Throws core::Error naming the problem for: mismatched lengths, a negative or
-  // out-of-range node index, num_nodes < 0, a non-finite or non-unit rotation, a non-finite
-  // angle or one outside (-pi, pi], and a rotation that disagrees with exp(i*angle).
+  // out-of-range node index, num_nodes < 0 or so large that the per-node arrays would not fit
+  // in core::usable_memory_bytes(), a non-finite or non-unit rotation, a non-finite angle or
+  // one outside (-pi, pi], and a rotation that disagrees with exp(i*angle).
   Graph(int64_t num_nodes, core::Index src, core::Index dst,
         std::vector<core::cdouble> rotations = {}, std::vector<double> angles = {});
   // EdgeList is taken by value: pass a temporary (e.g. radius_graph's result) to move it in.

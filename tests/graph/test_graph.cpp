@@ -394,6 +394,15 @@ TEST_CASE("Graph construction validates every index", "[graph][errors]") {
                     Contains("is negative"));
 }
 
+TEST_CASE("a node count beyond memory is refused before anything is allocated", "[graph][errors]") {
+  // 2^62 nodes once surfaced as std::length_error ("vector::_M_default_append").
+  CHECK_THROWS_WITH(Graph(int64_t(1) << 62, Index{0}, Index{1}),
+                    Contains("num_nodes 4611686018427387904 needs about") &&
+                        Contains("bytes per node") && Contains("too large"));
+  CHECK_THROWS_WITH(Graph(std::numeric_limits<int64_t>::max(), EdgeList{}), Contains("too large"));
+  CHECK(Graph(1'000'000, Index{0}, Index{1}).num_nodes() == 1'000'000);
+}
+
 TEST_CASE("Graph construction validates rotations and angles", "[graph][errors]") {
   const EdgeList e{{0, 1}, {1, 0}};
   const double nan = std::numeric_limits<double>::quiet_NaN();
