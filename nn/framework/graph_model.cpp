@@ -1,6 +1,9 @@
 #include "cvgnn/nn/framework/graph_model.h"
 
+#include <algorithm>
 #include <cmath>
+#include <sstream>
+#include <type_traits>
 
 namespace cvgnn::nn {
 
@@ -75,6 +78,38 @@ void GraphLayer<R, T>::check_input(const core::RowChain<T>& chain, const graph::
   check_layer_input(core::Shape{chain.rows(), chain.cols()}, in_channels(), graph, layer);
 }
 
+template <class T>
+void check_finite_features(const core::Tensor<T>& x, const std::string& who) {
+  const T* p = x.data();
+  const int64_t n = x.numel();
+  // x * 0 is 0 for finite x and NaN for inf and NaN: one branch-free pass that vectorises; the
+  // search for the culprit only on failure.
+  using Real = typename core::real_of<T>::type;
+  Real probe = 0;
+  for (int64_t k = 0; k < n; ++k) {
+    if constexpr (std::is_same_v<T, Real>) {
+      probe += p[k] * Real(0);
+    } else {
+      probe += p[k].real() * Real(0) + p[k].imag() * Real(0);
+    }
+  }
+  if (probe == Real(0)) return;
+  const int64_t cols = x.rank() >= 2 ? x.numel() / std::max<int64_t>(x.dim(0), 1) : 1;
+  for (int64_t k = 0; k < n; ++k) {
+    bool finite;
+    if constexpr (std::is_same_v<T, Real>)
+      finite = std::isfinite(p[k]);
+    else
+      finite = std::isfinite(p[k].real()) && std::isfinite(p[k].imag());
+    if (!finite) {
+      std::ostringstream msg;
+      msg << who << ": node feature at row " << k / cols << ", column " << k % cols << " is "
+          << p[k] << "; node features must be finite";
+      throw core::Error(msg.str());
+    }
+  }
+}
+
 template <class R, class T>
 core::Variable<T> run_stages(const std::vector<const GraphLayer<R, T>*>& stages,
                              const core::Variable<T>& x, const graph::Graph& graph) {
@@ -96,6 +131,7 @@ core::Variable<std::complex<R>> GraphModel<R>::forward(const core::Variable<C>& 
                                                        const graph::Graph& graph) const {
   if (!complex_features())
     throw core::Error(spec().to_string() + ": this model takes real features, not complex ones");
+  if (x.defined()) check_finite_features(x.value(), spec().to_string());
   const std::vector<const GraphLayer<R, C>*> stages = complex_stages();
   if (stages.empty())
     throw core::Error(spec().to_string() +
@@ -108,6 +144,7 @@ core::Variable<R> GraphModel<R>::forward(const core::Variable<R>& x,
                                          const graph::Graph& graph) const {
   if (complex_features())
     throw core::Error(spec().to_string() + ": this model takes complex features, not real ones");
+  if (x.defined()) check_finite_features(x.value(), spec().to_string());
   const std::vector<const GraphLayer<R, R>*> stages = real_stages();
   if (stages.empty())
     throw core::Error(spec().to_string() +
@@ -132,5 +169,9 @@ template core::Variable<std::complex<double>> run_stages(
     const std::vector<const GraphLayer<double, std::complex<double>>*>&,
     const core::Variable<std::complex<double>>&, const graph::Graph&);
 template class GraphModel<double>;
+template void check_finite_features(const core::Tensor<float>&, const std::string&);
+template void check_finite_features(const core::Tensor<double>&, const std::string&);
+template void check_finite_features(const core::Tensor<std::complex<float>>&, const std::string&);
+template void check_finite_features(const core::Tensor<std::complex<double>>&, const std::string&);
 
 }  // namespace cvgnn::nn

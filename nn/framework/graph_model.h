@@ -112,6 +112,13 @@ class GraphLayer : public Module<R> {
   }
 };
 
+// Throws core::Error naming `who`, the row, column and value of the first entry of x that is
+// not finite: the check at a model's input (GraphModel::forward, and the Python layers'
+// forward), since NaN or inf node features would otherwise come out as NaN rows without a
+// word. One pass over x.
+template <class T>
+void check_finite_features(const core::Tensor<T>& x, const std::string& who);
+
 // y = stages[n-1]( ... stages[0](x, G) ..., G): op by op when autodiff records, else fused
 // through GraphLayer::fuse (the same bits). Throws core::Error when `stages` is empty.
 template <class R, class T>
@@ -127,9 +134,10 @@ class GraphModel : public Module<R> {
   // True: the model takes and returns complex features (forward on Variable<C>); false: real.
   virtual bool complex_features() const = 0;
 
-  // The forward of the model's kind; the other one throws core::Error. By default a model
-  // built as a chain runs its stages (run_stages: fused for inference); a model that is not a
-  // chain overrides the forward of its kind.
+  // The forward of the model's kind; the other one throws core::Error, as does a non-finite
+  // entry of x (check_finite_features). By default a model built as a chain runs its stages
+  // (run_stages: fused for inference); a model that is not a chain overrides the forward of its
+  // kind.
   virtual core::Variable<C> forward(const core::Variable<C>& x, const graph::Graph& graph) const;
   virtual core::Variable<R> forward(const core::Variable<R>& x, const graph::Graph& graph) const;
 

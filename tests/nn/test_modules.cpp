@@ -1,10 +1,12 @@
 // Module bookkeeping, initialisation statistics, shapes and input errors of the layers.
+#include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "cvgnn/core/ops.h"
+#include "cvgnn/graph/rotated_aggregation.h"
 #include "cvgnn/nn/framework/aggregation_order.h"
 #include "cvgnn/nn/models/paper_models.h"
-#include "cvgnn/graph/rotated_aggregation.h"
 #include "support/nn_support.h"
 
 using namespace cvgnn;
@@ -85,6 +87,28 @@ TEST_CASE("layers reject inputs of the wrong shape and bad sizes", "[modules][er
   // A graph without rotations cannot feed the invariant layer.
   graph::Graph bare(2, Index{0}, Index{1});
   CHECK_THROWS(conv.forward(Variable<cdouble>(Tensor<cdouble>::zeros({2, 3})), bare));
+}
+
+TEST_CASE("a model refuses non-finite node features, naming row, column and value",
+          "[modules][errors]") {
+  Generator gen(4);
+  auto g = graph::random_graph(5, gen);
+  nn::InvariantGNN<double> inv(4, 2, gen);
+  Tensor<cdouble> x = Tensor<cdouble>::zeros({5, 3});
+  CHECK_NOTHROW(inv.forward(Variable<cdouble>(x), g));
+  x[3 * 3 + 2] = {std::numeric_limits<double>::infinity(), 0.0};
+  CHECK_THROWS_WITH(inv.forward(Variable<cdouble>(x), g),
+                    Catch::Contains("invariant 3->4->1") && Catch::Contains("row 3, column 2") &&
+                        Catch::Contains("(inf,0)") && Catch::Contains("must be finite"));
+  {
+    NoGradGuard no_grad;  // the fused inference path checks the same input
+    CHECK_THROWS_WITH(inv.forward(Variable<cdouble>(x), g), Catch::Contains("row 3, column 2"));
+  }
+  nn::BaselineGNN<float> base(4, 2, gen);
+  Tensor<float> r = Tensor<float>::zeros({5, 6});
+  r[6 * 1 + 5] = std::nanf("");
+  CHECK_THROWS_WITH(base.forward(Variable<float>(r), g),
+                    Catch::Contains("row 1, column 5") && Catch::Contains("nan"));
 }
 
 TEST_CASE("PhaseAmplitudeTanh computes the paper's formula", "[modules]") {
