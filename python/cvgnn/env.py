@@ -8,9 +8,36 @@ its own frame. The reward is minus the velocity variance after the step (the pap
 sum of variances over an episode, so an episode's return is minus its cost).
 """
 
+import operator
+
 import numpy as np
 
 from . import _cvgnn
+
+
+def _integer(value, what):
+    """value as a Python int (ints and NumPy integers; not bool, float or str): TypeError naming
+    `what` otherwise."""
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError("%s must be an integer, got bool %r" % (what, value))
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise TypeError("%s must be an integer, got %s %r" % (what, type(value).__name__, value)) from None
+
+
+def _int_in(value, what, lo, hi):
+    v = _integer(value, what)
+    if not lo <= v <= hi:
+        raise ValueError("%s must be in [%d, %d], got %d" % (what, lo, hi, v))
+    return v
+
+
+def _seed(value, what):
+    v = _integer(value, what)
+    if not 0 <= v < 2**64:
+        raise ValueError("%s must be in [0, 2**64), got %d" % (what, v))
+    return v
 
 
 class Box:
@@ -68,7 +95,10 @@ class SwarmEnv:
 
     config: a cvgnn.SwarmConfig, or keyword arguments for one (num_agents=20, comm_radius=1.0...).
     max_steps: the episode length (truncated becomes True after that many steps; default 200,
-    the paper's 2 s). Observations are dicts of NumPy arrays:
+    the paper's 2 s), an integer in [1, MAX_STEPS]. Every argument is checked here: the config
+    by SwarmConfig.validate, and a swarm whose reset cannot succeed or that would not fit in
+    memory is refused (cvgnn.Error) before anything is allocated. Observations are dicts of
+    NumPy arrays:
       features [N, 3] complex128 (F1, F2, F3 in each agent's frame), features_real [N, 6],
       edges [2, E] int64 (row 0 = senders j, row 1 = receivers i), rot [E] complex128
       (exp(i(theta_j - theta_i))), phi [E] float64.
@@ -84,12 +114,17 @@ class SwarmEnv:
             config = _cvgnn.SwarmConfig(**config_fields)
         elif config_fields:
             raise TypeError("pass either a SwarmConfig or its fields, not both")
+        if not isinstance(config, _cvgnn.SwarmConfig):
+            raise TypeError("config must be a cvgnn.SwarmConfig, got %s" % type(config).__name__)
         config.validate()
         self.config = config
-        self.max_steps = int(max_steps)
+        self.max_steps = _int_in(max_steps, "SwarmEnv: max_steps", 1, _cvgnn.MAX_STEPS)
         self.render_mode = "rgb_array"
-        self.render_size = tuple(render_size)
-        self.swarm = _cvgnn.Swarm(config)
+        size = tuple(render_size)
+        if len(size) != 2:
+            raise ValueError("SwarmEnv: render_size must be (width, height), got %r" % (render_size,))
+        self.render_size = tuple(_int_in(v, "SwarmEnv: render_size", 1, 16384) for v in size)
+        self.swarm = _cvgnn.Swarm(config)  # refuses an infeasible reset or memory, at once
         n = config.num_agents
         self.num_agents = n
         self.action_space = Box(-config.u_max, config.u_max, (n, 2), np.float64)
@@ -110,7 +145,8 @@ class SwarmEnv:
         """Starts an episode drawn from `seed` alone (random when None)."""
         if seed is None:
             seed = int(self._rng.integers(0, 2**63))
-        self.swarm.reset(int(seed))
+        seed = _seed(seed, "SwarmEnv.reset: seed")
+        self.swarm.reset(seed)
         self.observation = _cvgnn.observe(self.swarm, self.config)
         info = {"seed": int(seed), "reset_attempts": self.swarm.reset_attempts,
                 "velocity_variance": _cvgnn.velocity_variance(self.swarm.velocities)}
@@ -206,15 +242,23 @@ class SwarmEnv:
         if np.iscomplexobj(a):
             if a.shape != (n,):
                 raise ValueError("a complex action must have shape (%d,), got %s" % (n, a.shape))
-            return np.ascontiguousarray(a, dtype=np.complex128)
-        if a.shape != (n, 2):
-            raise ValueError("an action must have shape (%d, 2) (or (%d,) complex), got %s" % (n, n, a.shape))
-        if a.dtype.kind not in "fi":
-            raise TypeError("action dtype must be float, got %s" % a.dtype)
-        a = a.astype(np.float64)
-        if not np.all(np.isfinite(a)):
-            raise ValueError("action has non-finite entries")
-        return a[:, 0] + 1j * a[:, 1]
+            z = np.ascontiguousarray(a, dtype=np.complex128)
+        else:
+            if a.shape != (n, 2):
+                raise ValueError("an action must have shape (%d, 2) (or (%d,) complex), got %s" % (n, n, a.shape))
+            if a.dtype.kind not in "fi":
+                raise TypeError("action dtype must be float, got %s" % a.dtype)
+            a = a.astype(np.float64)
+            z = np.empty(n, np.complex128)  # x + 1j * y would turn y = inf into nan + inf j
+            z.real, z.imag = a[:, 0], a[:, 1]
+        # Checked before any arithmetic: rotating and clipping inf gives NaN, which would hide
+        # the value the caller passed.
+        bad = ~np.isfinite(z)
+        if bad.any():
+            i = int(np.argmax(bad))
+            value = z[i] if np.iscomplexobj(a) else a[i]
+            raise ValueError("the action of agent %d is %s; actions must be finite" % (i, value))
+        return z
 
     def _local_pairs(self, a):
         return _pairs(self._local_actions(a))
@@ -223,3 +267,4 @@ class SwarmEnv:
 def _pairs(z):
     z = np.asarray(z)
     return np.stack([z.real, z.imag], axis=1)
+

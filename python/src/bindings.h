@@ -22,6 +22,7 @@
 #include <vector>
 
 #include <cvgnn/core/dtype.h>
+#include <cvgnn/core/error.h>
 #include <cvgnn/core/random.h>
 #include <cvgnn/core/tensor.h>
 #include <cvgnn/core/variable.h>
@@ -202,6 +203,88 @@ inline void require_in(const char* fn, const char* arg, double value, double lo,
                           py::repr(py::float_(value)).cast<std::string>());
 }
 
+// ---- integers and reals -------------------------------------------------------------------------
+
+// Python's own spelling of a value for messages ("1.5", "True", "18446744073709551616").
+inline std::string repr_of(py::handle obj) {
+  return py::repr(obj).cast<std::string>();
+}
+
+// `obj` as a Python int: an int or anything with __index__ (NumPy's integers); a bool, a float
+// or anything else is a TypeError naming `what` (pybind11's own message would list every
+// overload instead, and would truncate 1.5 silently on some paths).
+inline py::int_ python_int(py::handle obj, const std::string& what) {
+  if (PyBool_Check(obj.ptr()) || !PyIndex_Check(obj.ptr()))
+    throw py::type_error(what + " must be an integer, got " +
+                         py::str(py::type::of(obj).attr("__name__")).cast<std::string>() + " " +
+                         repr_of(obj));
+  return py::reinterpret_steal<py::int_>(PyNumber_Index(obj.ptr()));
+}
+
+// `obj` as an integer in [lo, hi]: TypeError for a non-integer, core::Error (cvgnn.Error, a
+// ValueError) naming `what` and the range for any Python int outside it, 2**64 included.
+inline int64_t int_arg(py::handle obj, const std::string& what, int64_t lo, int64_t hi) {
+  py::int_ v = python_int(obj, what);
+  int overflow = 0;
+  const long long x = PyLong_AsLongLongAndOverflow(v.ptr(), &overflow);
+  if (overflow != 0 || x < lo || x > hi)
+    throw core::Error(what + " must be in [" + std::to_string(lo) + ", " + std::to_string(hi) +
+                      "], got " + repr_of(v));
+  return static_cast<int64_t>(x);
+}
+
+// A 64-bit seed: an integer in [0, 2**64).
+inline uint64_t seed_arg(py::handle obj, const std::string& what = "seed") {
+  py::int_ v = python_int(obj, what);
+  const unsigned long long x = PyLong_AsUnsignedLongLong(v.ptr());
+  if (PyErr_Occurred()) {  // negative or beyond 64 bits
+    PyErr_Clear();
+    throw core::Error(what + " must be in [0, 2**64), got " + repr_of(v));
+  }
+  return static_cast<uint64_t>(x);
+}
+
+// `obj` as a real number (an int or float, NumPy's too; not a bool or a str): TypeError naming
+// `what`. The range is the caller's (validate()).
+inline double real_arg(py::handle obj, const std::string& what) {
+  if (PyBool_Check(obj.ptr()) || PyComplex_Check(obj.ptr()) ||
+      !(PyFloat_Check(obj.ptr()) || PyIndex_Check(obj.ptr()) ||
+        (PyNumber_Check(obj.ptr()) && !py::isinstance<py::array>(obj))))
+    throw py::type_error(what + " must be a number, got " +
+                         py::str(py::type::of(obj).attr("__name__")).cast<std::string>() + " " +
+                         repr_of(obj));
+  const double x = PyFloat_AsDouble(obj.ptr());
+  if (PyErr_Occurred()) throw py::error_already_set();
+  return x;
+}
+
+// Properties of a config struct whose setters check the type (and, for integers, the range)
+// with a short message naming "<type>: <field>", instead of def_readwrite's overload dump.
+template <class C, class I>
+void int_field(py::class_<C>& cls, const char* type, const char* name, I C::*member, int64_t lo,
+               int64_t hi) {
+  const std::string what = std::string(type) + ": " + name;
+  cls.def_property(
+      name, [member](const C& c) { return c.*member; },
+      [member, what, lo, hi](C& c, py::handle v) {
+        c.*member = static_cast<I>(int_arg(v, what, lo, hi));
+      });
+}
+template <class C>
+void seed_field(py::class_<C>& cls, const char* type, const char* name, uint64_t C::*member) {
+  const std::string what = std::string(type) + ": " + name;
+  cls.def_property(
+      name, [member](const C& c) { return c.*member; },
+      [member, what](C& c, py::handle v) { c.*member = seed_arg(v, what); });
+}
+template <class C>
+void real_field(py::class_<C>& cls, const char* type, const char* name, double C::*member) {
+  const std::string what = std::string(type) + ": " + name;
+  cls.def_property(
+      name, [member](const C& c) { return c.*member; },
+      [member, what](C& c, py::handle v) { c.*member = real_arg(v, what); });
+}
+
 // ---- paths -------------------------------------------------------------------------------------
 
 // A file-system path argument: a str or an os.PathLike (pathlib.Path) whose path is a str. A NUL
@@ -259,7 +342,7 @@ template <class F>
 auto with_generator(py::handle seed_or_generator, F&& f) {
   if (py::isinstance<core::Generator>(seed_or_generator))
     return f(seed_or_generator.cast<core::Generator&>());
-  core::Generator gen(seed_or_generator.cast<uint64_t>());
+  core::Generator gen(seed_arg(seed_or_generator));
   return f(gen);
 }
 

@@ -6,6 +6,8 @@
 #include <cvgnn/graph/radius_graph.h>
 #include <cvgnn/graph/rotation_orders.h>
 
+#include <limits>
+
 #include "bindings.h"
 
 namespace cvgnn::python {
@@ -15,6 +17,11 @@ namespace {
 py::tuple edges_to_numpy(graph::EdgeList&& edges) {
   return py::make_tuple(vector_to_numpy(std::move(edges.src)),
                         vector_to_numpy(std::move(edges.dst)));
+}
+
+// A node count: an integer in [0, 2**63); graph::Graph refuses one too large for memory.
+int64_t num_nodes_arg(py::handle obj, const char* fn) {
+  return int_arg(obj, std::string(fn) + ": num_nodes", 0, std::numeric_limits<int64_t>::max());
 }
 
 graph::EdgeList edges_from(py::handle src, py::handle dst) {
@@ -210,9 +217,10 @@ void bind_graph(py::module_& m) {
 A directed multigraph: edge k carries a message from src[k] to dst[k], optionally with the unit
 rotation rot_ij = exp(i(theta_j - theta_i)) and the angle phi_ij (SPEC.md section 1).
 Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, angles=None).)doc")
-      .def(py::init([](int64_t n, py::handle src, py::handle dst, py::handle rot, py::handle ang,
-                       py::handle attributes, py::handle attribute_orders) {
-             graph::Graph g(n, edges_from(src, dst), optional_rotations(rot), optional_angles(ang));
+      .def(py::init([](py::handle num_nodes, py::handle src, py::handle dst, py::handle rot,
+                       py::handle ang, py::handle attributes, py::handle attribute_orders) {
+             graph::Graph g(num_nodes_arg(num_nodes, "Graph"), edges_from(src, dst),
+                            optional_rotations(rot), optional_angles(ang));
              if (!attributes.is_none())
                return attach_edge_attributes(g, attributes, attribute_orders);
              if (!attribute_orders.is_none())
@@ -225,7 +233,8 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
       .def(py::init<>())
       .def_static(
           "from_orientations",
-          [](int64_t n, py::handle src, py::handle dst, py::handle theta) {
+          [](py::handle num_nodes, py::handle src, py::handle dst, py::handle theta) {
+            const int64_t n = num_nodes_arg(num_nodes, "Graph.from_orientations");
             const std::vector<double> t = to_vector<double>(theta, "theta", n);
             return graph::Graph::from_orientations(n, edges_from(src, dst), t);
           },
@@ -392,7 +401,8 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
       "[D] or zeros)");
   m.def(
       "random_perturbation",
-      [](int64_t n, py::handle seed) {
+      [](py::handle num_nodes, py::handle seed) {
+        const int64_t n = num_nodes_arg(num_nodes, "random_perturbation");
         return vector_to_numpy(with_generator(
             seed, [&](core::Generator& gen) { return graph::random_perturbation(n, gen); }));
       },
@@ -400,8 +410,9 @@ Immutable; copies share the data. Graph(num_nodes, src, dst, rotations=None, ang
       "delta_i ~ U[0, 2 pi), one per node; seed: an int or a Generator (advanced)");
   m.def(
       "random_graph",
-      [](int64_t n, py::handle seed, double mean_in_degree, double isolated_fraction,
+      [](py::handle num_nodes, py::handle seed, double mean_in_degree, double isolated_fraction,
          double repeat_fraction, bool self_loops, bool rotations, bool angles) {
+        const int64_t n = num_nodes_arg(num_nodes, "random_graph");
         graph::RandomGraphOptions o;
         o.mean_in_degree = mean_in_degree;
         o.isolated_fraction = isolated_fraction;

@@ -9,10 +9,10 @@
 
 #include <cvgnn/core/error.h>
 #include <cvgnn/nn/agents/agent_runtime.h>
-#include <cvgnn/nn/optim/loss.h>
 #include <cvgnn/nn/io/model_file.h>
 #include <cvgnn/nn/io/model_registry.h>
 #include <cvgnn/nn/models/paper_models.h>
+#include <cvgnn/nn/optim/loss.h>
 #include <cvgnn/nn/optim/optimizer.h>
 
 #include "exclusive_use.h"
@@ -273,8 +273,8 @@ void bind_graph_layer(py::module_& m, const std::string& name) {
   py::class_<L, nn::Module<R>, Holder<L>>(m, name.c_str(), R"doc(
 A graph layer y = f(x, G): x [N, in_channels] -> [N, out_channels]. forward(x, graph) takes a
 NumPy array (returns one) or a Variable (returns a differentiable Variable).)doc")
-      .def("forward", &forward_any<T, L>, py::arg("x"), py::arg("graph"))
-      .def("__call__", &forward_any<T, L>, py::arg("x"), py::arg("graph"))
+      .def("forward", &layer_forward<T, L>, py::arg("x"), py::arg("graph"))
+      .def("__call__", &layer_forward<T, L>, py::arg("x"), py::arg("graph"))
       .def_property_readonly("in_channels", &L::in_channels)
       .def_property_readonly("out_channels", &L::out_channels)
       .def_property_readonly("uses_neighbours", &L::uses_neighbours)
@@ -511,6 +511,7 @@ PyVariable complex_sage_conv_as(const PyVariable& x, const PyVariable& weight,
   nn::ComplexSAGEConv<R> layer(w.dim(0) / 2, w.dim(1), gen);
   layer.weight = w;
   py::gil_scoped_release release;
+  if (v.defined()) nn::check_finite_features(v.value(), "complex_sage_conv");
   return wrap(layer.forward(v, g));
 }
 

@@ -90,13 +90,17 @@ inline py::dict spec_values_dict(const std::map<std::string, nn::SpecValue>& val
 }
 
 // forward on a NumPy array (no graph recorded, GIL released) or on a Variable (differentiable).
+// `check_as`: the name under which non-finite features are refused (nn::check_finite_features)
+// before the forward; a layer needs it, a GraphModel checks its own input.
 template <class T, class M>
-py::object forward_any(const M& m, py::handle x, const graph::Graph& g) {
+py::object forward_any(const M& m, py::handle x, const graph::Graph& g,
+                       const std::string* check_as = nullptr) {
   if (py::isinstance<PyVariable>(x)) {
     const core::Variable<T>& v = get_variable<T>(x.cast<const PyVariable&>(), "x");
     core::Variable<T> y;
     {
       py::gil_scoped_release release;
+      if (check_as && v.defined()) nn::check_finite_features(v.value(), *check_as);
       y = m.forward(v, g);
     }
     return py::cast(wrap(std::move(y)));
@@ -105,10 +109,19 @@ py::object forward_any(const M& m, py::handle x, const graph::Graph& g) {
   core::Tensor<T> y;
   {
     py::gil_scoped_release release;
+    if (check_as) nn::check_finite_features(v.value(), *check_as);
     core::NoGradGuard no_grad;
     y = m.forward(v, g).value();
   }
   return to_numpy(std::move(y));
+}
+
+// A layer's forward from Python: its input is checked for non-finite entries under the name
+// of its Python class (ComplexGCNConv, ...), as a model's forward checks its own.
+template <class T, class L>
+py::object layer_forward(py::object self, py::handle x, const graph::Graph& g) {
+  const std::string name = py::str(py::type::of(self).attr("__name__")).cast<std::string>();
+  return forward_any<T, L>(self.cast<const L&>(), x, g, &name);
 }
 
 // A C++-owned model handed to Python as its most derived bound class.

@@ -8,10 +8,12 @@
 #include <atomic>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <optional>
 #include <sstream>
 
 #include <cvgnn/core/error.h>
+#include <cvgnn/core/memory.h>
 #include <cvgnn/core/thread_pool.h>
 #include <cvgnn/nn/io/model_file.h>
 #include <cvgnn/sim/env/frames.h>
@@ -66,6 +68,27 @@ std::vector<cdouble> actions_from(py::handle obj, int64_t n, const std::string& 
     return complex_vector(as_array(a, py::dtype::of<cdouble>()), what, n);
   throw py::type_error(what + " must be complex of shape (N,) or real of shape (N, 2), got dtype " +
                        dtype_string_of(a) + " and shape " + shape_string(a));
+}
+
+// Refuses (cvgnn.Error) a swarm whose reset cannot succeed (SwarmConfig::check_reset_feasible)
+// or whose working memory, `copies` times (one swarm per thread), exceeds what this process may
+// use: at construction, at once, instead of a reset that spins through max_reset_attempts or
+// an allocation that fails (or swaps) on the way.
+void check_swarm_feasible(const sim::SwarmConfig& c, const std::string& who, double copies = 1.0) {
+  c.validate();
+  c.check_reset_feasible();
+  const double bytes = copies * c.memory_bytes(), limit = core::usable_memory_bytes();
+  if (bytes > limit) {
+    std::ostringstream msg;
+    msg << who << ": " << (copies > 1.0 ? std::to_string(int64_t(copies)) + " swarms" : "a swarm")
+        << " of " << c.num_agents << " agents needs about " << core::readable_bytes(bytes)
+        << " of memory (SwarmConfig.memory_bytes: 1024 bytes per agent and 192 per expected "
+           "neighbour, "
+        << c.expected_degree() - 1.0 << " here), more than the " << core::readable_bytes(limit)
+        << " this process may use; use fewer agents, a smaller comm_radius or a larger "
+           "reset_disk_radius";
+    throw core::Error(msg.str());
+  }
 }
 
 const sim::SwarmState& state_of(py::handle obj) {
@@ -309,31 +332,54 @@ void bind_sim(py::module_& m) {
       .value("whole_configuration", sim::ResetRejection::kWholeConfiguration)
       .value("per_agent", sim::ResetRejection::kPerAgent);
 
-  py::class_<sim::SwarmConfig>(m, "SwarmConfig", R"doc(
+  py::class_<sim::SwarmConfig> swarm_config(m, "SwarmConfig", R"doc(
 Every parameter of the planar flocking environment (SPEC.md section 5), reference defaults.
-SwarmConfig(num_agents=20, comm_radius=1.0, ...): keyword arguments set fields.)doc")
-      .def(py::init([](const py::kwargs& kwargs) {
-        auto c = std::make_unique<sim::SwarmConfig>();
-        py::object self = py::cast(c.get(), py::return_value_policy::reference);
-        apply_kwargs(self, kwargs, "SwarmConfig");
-        return c;
-      }))
-      .def_readwrite("num_agents", &sim::SwarmConfig::num_agents)
-      .def_readwrite("dt", &sim::SwarmConfig::dt)
-      .def_readwrite("comm_radius", &sim::SwarmConfig::comm_radius)
-      .def_readwrite("interaction_distance", &sim::SwarmConfig::interaction_distance)
-      .def_readwrite("vmax", &sim::SwarmConfig::vmax)
-      .def_readwrite("u_max", &sim::SwarmConfig::u_max)
-      .def_readwrite("sigma_frame", &sim::SwarmConfig::sigma_frame)
-      .def_readwrite("distance_floor", &sim::SwarmConfig::distance_floor)
-      .def_readwrite("reset_disk_radius", &sim::SwarmConfig::reset_disk_radius)
-      .def_readwrite("reset_degree_radius", &sim::SwarmConfig::reset_degree_radius)
-      .def_readwrite("reset_min_degree", &sim::SwarmConfig::reset_min_degree)
-      .def_readwrite("reset_min_distance", &sim::SwarmConfig::reset_min_distance)
-      .def_readwrite("reset_rejection", &sim::SwarmConfig::reset_rejection)
-      .def_readwrite("max_reset_attempts", &sim::SwarmConfig::max_reset_attempts)
+SwarmConfig(num_agents=20, comm_radius=1.0, ...): keyword arguments set fields, and the result is
+validated (SwarmConfig.validate) before it is returned. Integer fields refuse floats (TypeError)
+and values outside their range (cvgnn.Error); num_agents is in [1, MAX_AGENTS].)doc");
+  swarm_config.def(py::init([](const py::kwargs& kwargs) {
+    auto c = std::make_unique<sim::SwarmConfig>();
+    py::object self = py::cast(c.get(), py::return_value_policy::reference);
+    apply_kwargs(self, kwargs, "SwarmConfig");
+    // Checked here, with the fields the caller gave, rather than at the first reset.
+    if (!kwargs.empty()) c->validate();
+    return c;
+  }));
+  constexpr int64_t kInt64Max = std::numeric_limits<int64_t>::max();
+  int_field(swarm_config, "SwarmConfig", "num_agents", &sim::SwarmConfig::num_agents, 1,
+            kMaxAgents);
+  {
+    using S = sim::SwarmConfig;
+    const std::pair<const char*, double S::*> reals[] = {
+        {"dt", &S::dt},
+        {"comm_radius", &S::comm_radius},
+        {"interaction_distance", &S::interaction_distance},
+        {"vmax", &S::vmax},
+        {"u_max", &S::u_max},
+        {"sigma_frame", &S::sigma_frame},
+        {"distance_floor", &S::distance_floor},
+        {"reset_disk_radius", &S::reset_disk_radius},
+        {"reset_degree_radius", &S::reset_degree_radius},
+        {"reset_min_distance", &S::reset_min_distance}};
+    for (const auto& [name, member] : reals) real_field(swarm_config, "SwarmConfig", name, member);
+  }
+  int_field(swarm_config, "SwarmConfig", "reset_min_degree", &sim::SwarmConfig::reset_min_degree, 0,
+            kMaxAgents);
+  int_field(swarm_config, "SwarmConfig", "max_reset_attempts",
+            &sim::SwarmConfig::max_reset_attempts, 1, kInt64Max);
+  swarm_config.def_readwrite("reset_rejection", &sim::SwarmConfig::reset_rejection)
       .def("validate", &sim::SwarmConfig::validate)
       .def("disk_radius", &sim::SwarmConfig::disk_radius)
+      .def("choose_reset_for_size", &sim::SwarmConfig::choose_reset_for_size,
+           "The reset SPEC.md section 7 prescribes for num_agents: the paper's up to 100 agents, "
+           "per-agent placement in a disk of radius sqrt(N / 10) above (what `cvgnn` uses)")
+      .def("tie_reset_to_radius", &sim::SwarmConfig::tie_reset_to_radius,
+           "reset_degree_radius = interaction_distance = comm_radius (the \"tied\" variant)")
+      .def("check_reset_feasible", &sim::SwarmConfig::check_reset_feasible,
+           "Raises cvgnn.Error when reset() could not succeed (spacing disks that cannot fit, or "
+           "a hopeless whole-configuration rejection)")
+      .def("memory_bytes", &sim::SwarmConfig::memory_bytes,
+           "The estimated working memory of one swarm (the command line's estimate)")
       .def("copy", [](const sim::SwarmConfig& c) { return sim::SwarmConfig(c); })
       .def("__repr__", [](const sim::SwarmConfig& c) {
         std::ostringstream s;
@@ -343,38 +389,45 @@ SwarmConfig(num_agents=20, comm_radius=1.0, ...): keyword arguments set fields.)
         return s.str();
       });
 
-  py::class_<sim::DaggerConfig>(m, "DaggerConfig", R"doc(
+  py::class_<sim::DaggerConfig> dagger_config(m, "DaggerConfig", R"doc(
 DAgger's training configuration (sim/train/dagger.h); keyword arguments set fields, `env` is a
-SwarmConfig.)doc")
-      .def(py::init([](const py::kwargs& kwargs) {
-        auto c = std::make_unique<sim::DaggerConfig>();
-        py::object self = py::cast(c.get(), py::return_value_policy::reference);
-        apply_kwargs(self, kwargs, "DaggerConfig");
-        return c;
-      }))
-      .def_readwrite("env", &sim::DaggerConfig::env)
+SwarmConfig. Integer fields refuse floats (TypeError) and values outside the command line's
+ranges (cvgnn.Error); seeds are in [0, 2**64).)doc");
+  dagger_config.def(py::init([](const py::kwargs& kwargs) {
+    auto c = std::make_unique<sim::DaggerConfig>();
+    py::object self = py::cast(c.get(), py::return_value_policy::reference);
+    apply_kwargs(self, kwargs, "DaggerConfig");
+    return c;
+  }));
+  {
+    using D = sim::DaggerConfig;
+    const char* t = "DaggerConfig";
+    int_field(dagger_config, t, "layers", &D::layers, 1, kMaxLayers);
+    int_field(dagger_config, t, "width", &D::width, 1, kMaxWidth);
+    int_field(dagger_config, t, "episodes", &D::episodes, 0, kMaxTrainEpisodes);
+    int_field(dagger_config, t, "steps", &D::steps, 1, kMaxSteps);
+    int_field(dagger_config, t, "buffer_capacity", &D::buffer_capacity, 0, kMaxBufferTransitions);
+    int_field(dagger_config, t, "updates_per_episode", &D::updates_per_episode, 0, kMaxUpdates);
+    int_field(dagger_config, t, "batch_size", &D::batch_size, 1, kMaxBatch);
+    int_field(dagger_config, t, "checkpoint_every", &D::checkpoint_every, 1, kMaxTrainEpisodes);
+    int_field(dagger_config, t, "validate_every", &D::validate_every, 0, kMaxTrainEpisodes);
+    int_field(dagger_config, t, "validation_episodes", &D::validation_episodes, 1,
+              kMaxValidationEpisodes);
+    seed_field(dagger_config, t, "seed", &D::seed);
+    seed_field(dagger_config, t, "validation_first_seed", &D::validation_first_seed);
+    const std::pair<const char*, double D::*> reals[] = {{"beta_start", &D::beta_start},
+                                                         {"beta_decay", &D::beta_decay},
+                                                         {"beta_min", &D::beta_min},
+                                                         {"learning_rate", &D::learning_rate},
+                                                         {"action_scale", &D::action_scale},
+                                                         {"lr_final_factor", &D::lr_final_factor},
+                                                         {"grad_clip_norm", &D::grad_clip_norm}};
+    for (const auto& [name, member] : reals) real_field(dagger_config, t, name, member);
+  }
+  dagger_config.def_readwrite("env", &sim::DaggerConfig::env)
       .def_readwrite("arch", &sim::DaggerConfig::arch)
-      .def_readwrite("layers", &sim::DaggerConfig::layers)
-      .def_readwrite("width", &sim::DaggerConfig::width)
-      .def_readwrite("episodes", &sim::DaggerConfig::episodes)
-      .def_readwrite("steps", &sim::DaggerConfig::steps)
-      .def_readwrite("beta_start", &sim::DaggerConfig::beta_start)
-      .def_readwrite("beta_decay", &sim::DaggerConfig::beta_decay)
-      .def_readwrite("beta_min", &sim::DaggerConfig::beta_min)
-      .def_readwrite("buffer_capacity", &sim::DaggerConfig::buffer_capacity)
-      .def_readwrite("updates_per_episode", &sim::DaggerConfig::updates_per_episode)
-      .def_readwrite("batch_size", &sim::DaggerConfig::batch_size)
-      .def_readwrite("learning_rate", &sim::DaggerConfig::learning_rate)
-      .def_readwrite("action_scale", &sim::DaggerConfig::action_scale)
       .def_readwrite("optimizer", &sim::DaggerConfig::optimizer)
-      .def_readwrite("seed", &sim::DaggerConfig::seed)
-      .def_readwrite("checkpoint_every", &sim::DaggerConfig::checkpoint_every)
       .def_readwrite("lr_schedule", &sim::DaggerConfig::lr_schedule)
-      .def_readwrite("lr_final_factor", &sim::DaggerConfig::lr_final_factor)
-      .def_readwrite("grad_clip_norm", &sim::DaggerConfig::grad_clip_norm)
-      .def_readwrite("validate_every", &sim::DaggerConfig::validate_every)
-      .def_readwrite("validation_episodes", &sim::DaggerConfig::validation_episodes)
-      .def_readwrite("validation_first_seed", &sim::DaggerConfig::validation_first_seed)
       .def_readwrite("selection_metric", &sim::DaggerConfig::selection_metric)
       .def("buffer_transitions", &sim::DaggerConfig::buffer_transitions)
       .def("validate", &sim::DaggerConfig::validate)
@@ -421,9 +474,21 @@ SwarmConfig.)doc")
       .def("__len__", &sim::SwarmState::size);
 
   py::class_<sim::Swarm>(m, "Swarm", "N holonomic double integrators with rotating body frames")
-      .def(py::init<const sim::SwarmConfig&>(), py::arg("config") = sim::SwarmConfig())
-      .def("reset", &sim::Swarm::reset, py::arg("seed"), "A fresh episode drawn from `seed` alone",
-           py::call_guard<py::gil_scoped_release>())
+      .def(py::init([](const sim::SwarmConfig& c) {
+             check_swarm_feasible(c, "Swarm");
+             return sim::Swarm(c);
+           }),
+           py::arg("config") = sim::SwarmConfig(),
+           "Refuses (cvgnn.Error) a configuration whose reset cannot succeed or whose swarm "
+           "would not fit in memory")
+      .def(
+          "reset",
+          [](sim::Swarm& s, py::handle seed) {
+            const uint64_t value = seed_arg(seed, "Swarm.reset: seed");
+            py::gil_scoped_release release;
+            s.reset(value);
+          },
+          py::arg("seed"), "A fresh episode drawn from `seed` (an integer in [0, 2**64)) alone")
       .def(
           "step",
           [](sim::Swarm& s, py::handle u) {
@@ -523,7 +588,7 @@ The array properties are read-only views.)doc")
       [](py::handle state, const sim::SwarmConfig& config, py::object step) {
         int64_t t = 0;
         if (!step.is_none())
-          t = step.cast<int64_t>();
+          t = int_arg(step, "observe: step", 0, std::numeric_limits<int64_t>::max());
         else if (py::isinstance<sim::Swarm>(state))
           t = state.cast<const sim::Swarm&>().steps_taken();
         const sim::SwarmState& s = state_of(state);
@@ -571,7 +636,9 @@ The array properties are read-only views.)doc")
       py::arg("positions"));
   m.def(
       "connected_components",
-      [](int64_t n, py::handle src, py::handle dst) {
+      [](py::handle num_nodes, py::handle src, py::handle dst) {
+        const int64_t n = int_arg(num_nodes, "connected_components: num_nodes", 0,
+                                  std::numeric_limits<int64_t>::max());
         return sim::connected_components(
             n, graph::EdgeList{to_index(src, "src"), to_index(dst, "dst")});
       },
@@ -628,13 +695,18 @@ copies a float32 model.)doc")
       });
 
   m.attr("FIRST_TEST_SEED") = sim::kFirstTestSeed;
+  // The command line's ranges that pure-Python code (cvgnn.env) checks against.
+  m.attr("MAX_AGENTS") = kMaxAgents;
+  m.attr("MAX_STEPS") = kMaxSteps;
   m.def("test_seeds", &sim::test_seeds, py::arg("first_seed"), py::arg("episodes"));
 
   m.def(
       "rollout",
-      [](py::handle controller, const sim::SwarmConfig& config, uint64_t seed, int64_t steps,
+      [](py::handle controller, const sim::SwarmConfig& config, py::handle seed_arg_, int64_t steps,
          bool record_trajectory, bool clip, bool record_min_distance, double action_scale) {
+        const uint64_t seed = seed_arg(seed_arg_, "rollout: seed");
         require_range("rollout", "steps", steps, 1, kMaxSteps);
+        check_swarm_feasible(config, "rollout");
         require_in("rollout", "action_scale", action_scale, kMinActionScale, kMaxActionScale);
         Actor a = actor_from(controller, action_scale);
         const sim::RolloutOptions o =
@@ -661,16 +733,23 @@ copies a float32 model.)doc")
   m.def(
       "evaluate",
       [](py::handle controller, const sim::SwarmConfig& env, int64_t episodes, py::object seeds,
-         uint64_t first_seed, int64_t steps, int threads, const FilePath& out_dir,
+         py::handle first_seed_arg, int64_t steps, int threads, const FilePath& out_dir,
          double action_scale, bool record_min_distance) {
+        const uint64_t first_seed = seed_arg(first_seed_arg, "evaluate: first_seed");
         require_range("evaluate", "steps", steps, 1, kMaxSteps);
         require_range("evaluate", "threads", threads, 1, core::kMaxThreads);
         require_in("evaluate", "action_scale", action_scale, kMinActionScale, kMaxActionScale);
         if (seeds.is_none()) require_range("evaluate", "episodes", episodes, 1, kMaxEvalEpisodes);
         Actor a = actor_from(controller, action_scale);
-        const std::vector<uint64_t> s = seeds.is_none() ? sim::test_seeds(first_seed, episodes)
-                                                        : seeds.cast<std::vector<uint64_t>>();
+        std::vector<uint64_t> s;
+        if (seeds.is_none()) {
+          s = sim::test_seeds(first_seed, episodes);
+        } else {
+          for (py::handle seed : seeds) s.push_back(seed_arg(seed, "evaluate: every seed"));
+        }
         if (s.empty()) throw py::value_error("evaluate: seeds is empty (need at least one)");
+        check_swarm_feasible(env, "evaluate",
+                             static_cast<double>(std::min<int64_t>(threads, int64_t(s.size()))));
         const sim::RolloutOptions o = rollout_options(steps, false, true, record_min_distance);
         auto slot = std::make_shared<PythonErrorSlot>();
         sim::EvaluationRun run = run_released(slot, [&] {
@@ -715,7 +794,11 @@ raising StopIteration stops training after that episode (train returns normally,
 train() continues from there). Any other exception propagates. Ctrl-C (SIGINT) raises
 KeyboardInterrupt at the next episode boundary, with or without a callback; the finished episodes
 are kept. The GIL is released while an episode runs.)doc")
-      .def(py::init<sim::DaggerConfig>(), py::arg("config"))
+      .def(py::init([](sim::DaggerConfig c) {
+             check_swarm_feasible(c.env, "DaggerTrainer");
+             return std::make_unique<sim::DaggerTrainer>(std::move(c));
+           }),
+           py::arg("config"))
       .def(
           "train",
           [](sim::DaggerTrainer& t, py::object callback, const FilePath& checkpoint_dir,
