@@ -1,4 +1,5 @@
-"""SwarmEnv: the planar flocking swarm with the Gymnasium API shape, without gymnasium.
+"""SwarmEnv: the planar flocking swarm with the Gymnasium API shape, without gymnasium; and
+SwarmParallelEnv: the same swarm with PettingZoo's ParallelEnv API shape (one agent per robot).
 
 One environment is one swarm of N agents; observations and actions are arrays over the agents
 (the environment is vectorised over agents, not over swarms). Everything an agent sees is in its
@@ -268,3 +269,143 @@ def _pairs(z):
     z = np.asarray(z)
     return np.stack([z.real, z.imag], axis=1)
 
+
+class SwarmParallelEnv:
+    """The swarm as a multi-agent environment with PettingZoo's ParallelEnv API shape (no
+    pettingzoo needed): one agent per robot, named "agent_0" ... "agent_{N-1}".
+
+    reset(seed=None, options=None) -> (observations, infos) and step(actions) -> (observations,
+    rewards, terminations, truncations, infos), every one a dict keyed by agent name. The
+    arguments are SwarmEnv's (a SwarmConfig or its fields, max_steps, render_size), checked the
+    same way at construction.
+
+    Observation of an agent: its own local features in its own body frame, [Re F1, Im F1, Re F2,
+    Im F2, Re F3, Im F3] as float64 (6,) (SwarmEnv's features_real row: F1..F3 are already sums
+    over its communication neighbours, SPEC.md section 5). Action: its acceleration in its own
+    body frame, float (2,), clipped by norm to u_max (SwarmEnv's convention). Reward: the shared
+    team reward, minus the velocity variance after the step, the same for every agent (an
+    episode's return is minus the paper's cost). No agent terminates; all are truncated after
+    max_steps, and `agents` is then empty until the next reset. The communication graph (for a
+    GNN policy) is `graph()`; the global state is `state()`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, "name": "cvgnn_swarm_v0",
+                "is_parallelizable": True}
+
+    def __init__(self, config=None, max_steps=200, render_size=(480, 480), **config_fields):
+        self.swarm_env = SwarmEnv(config, max_steps=max_steps, render_size=render_size,
+                                  **config_fields)
+        self.config = self.swarm_env.config
+        self.max_steps = self.swarm_env.max_steps
+        self.render_mode = "rgb_array"
+        n = self.swarm_env.num_agents
+        self.possible_agents = ["agent_%d" % i for i in range(n)]
+        self._index = {name: i for i, name in enumerate(self.possible_agents)}
+        self.agents = []
+        self._observation_space = Box(-np.inf, np.inf, (6,), np.float64)
+        self._action_space = Box(-self.config.u_max, self.config.u_max, (2,), np.float64)
+        # Positions, velocities (x and y each) and frame angles of every agent.
+        self.state_space = Box(-np.inf, np.inf, (5 * n,), np.float64)
+
+    # ---- the ParallelEnv API -----------------------------------------------------------------
+
+    @property
+    def num_agents(self):
+        return len(self.agents)
+
+    @property
+    def max_num_agents(self):
+        return len(self.possible_agents)
+
+    @property
+    def swarm(self):
+        return self.swarm_env.swarm
+
+    def observation_space(self, agent):
+        self._agent_index(agent)
+        return self._observation_space
+
+    def action_space(self, agent):
+        self._agent_index(agent)
+        return self._action_space
+
+    def reset(self, seed=None, options=None):
+        obs, info = self.swarm_env.reset(seed=seed, options=options)
+        self.agents = list(self.possible_agents)
+        return self._per_agent(obs), {name: dict(info) for name in self.agents}
+
+    def step(self, actions):
+        if not self.agents:
+            ended = self.swarm_env.observation is not None
+            raise RuntimeError("SwarmParallelEnv.step: no live agents (%s); call reset()"
+                               % ("the episode ended after %d steps" % self.max_steps if ended
+                                  else "not reset yet"))
+        obs, reward, terminated, truncated, info = self.swarm_env.step(self._joint_action(actions))
+        names = self.agents
+        observations = self._per_agent(obs)
+        rewards = {name: reward for name in names}
+        terminations = {name: terminated for name in names}
+        truncations = {name: truncated for name in names}
+        infos = {name: dict(info) for name in names}
+        if terminated or truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def render(self):
+        return self.swarm_env.render()
+
+    def close(self):
+        self.swarm_env.close()
+
+    def state(self):
+        """The global state (what no agent sees): [Re p, Im p, Re v, Im v, theta], (5N,)."""
+        s = self.swarm_env.swarm
+        p, v = s.positions, s.velocities
+        return np.concatenate([p.real, p.imag, v.real, v.imag, s.thetas])
+
+    # ---- extras ------------------------------------------------------------------------------
+
+    def nominal_actions(self, mode="centralized"):
+        """The nominal controller's actions as {agent: (2,) local acceleration}."""
+        a = self.swarm_env.nominal_action(mode)
+        return {name: a[i] for i, name in enumerate(self.possible_agents)}
+
+    def graph(self):
+        """The current communication graph (a cvgnn.Graph with rotations and angles)."""
+        return self.swarm_env.graph()
+
+    # ---- helpers -----------------------------------------------------------------------------
+
+    def _agent_index(self, agent):
+        try:
+            return self._index[agent]
+        except (KeyError, TypeError):
+            raise KeyError("unknown agent %r (agents are agent_0 .. agent_%d)"
+                           % (agent, len(self.possible_agents) - 1)) from None
+
+    def _per_agent(self, obs):
+        rows = np.array(obs["features_real"])  # one copy, so later steps cannot change it
+        return {name: rows[i] for i, name in enumerate(self.possible_agents)}
+
+    def _joint_action(self, actions):
+        if not isinstance(actions, dict):
+            raise TypeError("actions must be a dict {agent name: (2,) action}, got %s"
+                            % type(actions).__name__)
+        unknown = [k for k in actions if k not in self._index]
+        if unknown:
+            raise ValueError("actions names unknown agents %s (agents are agent_0 .. agent_%d)"
+                             % (unknown[:5], len(self.possible_agents) - 1))
+        missing = [name for name in self.agents if name not in actions]
+        if missing:
+            raise KeyError("actions has no entry for %s (every live agent needs one)"
+                           % ", ".join(missing[:5] + (["..."] if len(missing) > 5 else [])))
+        joint = np.empty((len(self.possible_agents), 2), np.float64)
+        for name, a in actions.items():
+            a = np.asarray(a)
+            if a.shape != (2,) or a.dtype.kind not in "fi":
+                raise ValueError("the action of %s must be 2 real numbers (shape (2,)), got "
+                                 "dtype %s and shape %s" % (name, a.dtype, a.shape))
+            if not np.all(np.isfinite(a)):
+                raise ValueError("the action of %s is %s; actions must be finite" % (name, a))
+            joint[self._index[name]] = a
+        return joint
