@@ -311,6 +311,8 @@ py::array run_agents_any(const nn::GraphModel<R>& model, py::handle x, const gra
     core::Tensor<T> y;
     {
       py::gil_scoped_release release;
+      // The per-agent runtime runs the stages, not GraphModel::forward: the same input check.
+      nn::check_finite_features(xt, "run_agents: " + model.spec().to_string());
       y = nn::run_agents<R, T>(model, xt, g);
     }
     return to_numpy(std::move(y));

@@ -156,6 +156,9 @@ def test_non_finite_node_features_are_refused_at_forward(rng, name, make, dtype,
         message = str(e.value)
         assert "row 4" in message and "column %d" % (channels - 1) in message, message
         assert ("nan" if np.isnan(bad) else "inf") in message and "finite" in message, message
+    if isinstance(model, (cvgnn.GraphModel, cvgnn.GraphModel64)):  # the per-agent runtime too
+        with pytest.raises(cvgnn.Error, match="row 4"):
+            cvgnn.run_agents(model, x, graph)
 
 
 # ---- SwarmEnv's ranges, at construction ----------------------------------------------------------
