@@ -258,7 +258,7 @@ class SwarmEnv:
         if bad.any():
             i = int(np.argmax(bad))
             value = z[i] if np.iscomplexobj(a) else a[i]
-            raise ValueError("the action of agent %d is %s; actions must be finite" % (i, value))
+            raise ValueError("SwarmEnv: the action of agent %d is %s; actions must be finite" % (i, value))
         return z
 
     def _local_pairs(self, a):
