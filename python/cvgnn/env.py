@@ -1,4 +1,5 @@
-"""SwarmEnv: the planar flocking swarm with the Gymnasium API shape, without gymnasium.
+"""SwarmEnv: the planar flocking swarm with the Gymnasium API shape, without gymnasium; and
+SwarmParallelEnv: the same swarm with PettingZoo's ParallelEnv API shape (one agent per robot).
 
 One environment is one swarm of N agents; observations and actions are arrays over the agents
 (the environment is vectorised over agents, not over swarms). Everything an agent sees is in its
@@ -8,9 +9,36 @@ its own frame. The reward is minus the velocity variance after the step (the pap
 sum of variances over an episode, so an episode's return is minus its cost).
 """
 
+import operator
+
 import numpy as np
 
 from . import _cvgnn
+
+
+def _integer(value, what):
+    """value as a Python int (ints and NumPy integers; not bool, float or str): TypeError naming
+    `what` otherwise."""
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError("%s must be an integer, got bool %r" % (what, value))
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise TypeError("%s must be an integer, got %s %r" % (what, type(value).__name__, value)) from None
+
+
+def _int_in(value, what, lo, hi):
+    v = _integer(value, what)
+    if not lo <= v <= hi:
+        raise ValueError("%s must be in [%d, %d], got %d" % (what, lo, hi, v))
+    return v
+
+
+def _seed(value, what):
+    v = _integer(value, what)
+    if not 0 <= v < 2**64:
+        raise ValueError("%s must be in [0, 2**64), got %d" % (what, v))
+    return v
 
 
 class Box:
@@ -68,7 +96,10 @@ class SwarmEnv:
 
     config: a cvgnn.SwarmConfig, or keyword arguments for one (num_agents=20, comm_radius=1.0...).
     max_steps: the episode length (truncated becomes True after that many steps; default 200,
-    the paper's 2 s). Observations are dicts of NumPy arrays:
+    the paper's 2 s), an integer in [1, MAX_STEPS]. Every argument is checked here: the config
+    by SwarmConfig.validate, and a swarm whose reset cannot succeed or that would not fit in
+    memory is refused (cvgnn.Error) before anything is allocated. Observations are dicts of
+    NumPy arrays:
       features [N, 3] complex128 (F1, F2, F3 in each agent's frame), features_real [N, 6],
       edges [2, E] int64 (row 0 = senders j, row 1 = receivers i), rot [E] complex128
       (exp(i(theta_j - theta_i))), phi [E] float64.
@@ -84,12 +115,17 @@ class SwarmEnv:
             config = _cvgnn.SwarmConfig(**config_fields)
         elif config_fields:
             raise TypeError("pass either a SwarmConfig or its fields, not both")
+        if not isinstance(config, _cvgnn.SwarmConfig):
+            raise TypeError("config must be a cvgnn.SwarmConfig, got %s" % type(config).__name__)
         config.validate()
         self.config = config
-        self.max_steps = int(max_steps)
+        self.max_steps = _int_in(max_steps, "SwarmEnv: max_steps", 1, _cvgnn.MAX_STEPS)
         self.render_mode = "rgb_array"
-        self.render_size = tuple(render_size)
-        self.swarm = _cvgnn.Swarm(config)
+        size = tuple(render_size)
+        if len(size) != 2:
+            raise ValueError("SwarmEnv: render_size must be (width, height), got %r" % (render_size,))
+        self.render_size = tuple(_int_in(v, "SwarmEnv: render_size", 1, 16384) for v in size)
+        self.swarm = _cvgnn.Swarm(config)  # refuses an infeasible reset or memory, at once
         n = config.num_agents
         self.num_agents = n
         self.action_space = Box(-config.u_max, config.u_max, (n, 2), np.float64)
@@ -110,7 +146,8 @@ class SwarmEnv:
         """Starts an episode drawn from `seed` alone (random when None)."""
         if seed is None:
             seed = int(self._rng.integers(0, 2**63))
-        self.swarm.reset(int(seed))
+        seed = _seed(seed, "SwarmEnv.reset: seed")
+        self.swarm.reset(seed)
         self.observation = _cvgnn.observe(self.swarm, self.config)
         info = {"seed": int(seed), "reset_attempts": self.swarm.reset_attempts,
                 "velocity_variance": _cvgnn.velocity_variance(self.swarm.velocities)}
@@ -206,15 +243,23 @@ class SwarmEnv:
         if np.iscomplexobj(a):
             if a.shape != (n,):
                 raise ValueError("a complex action must have shape (%d,), got %s" % (n, a.shape))
-            return np.ascontiguousarray(a, dtype=np.complex128)
-        if a.shape != (n, 2):
-            raise ValueError("an action must have shape (%d, 2) (or (%d,) complex), got %s" % (n, n, a.shape))
-        if a.dtype.kind not in "fi":
-            raise TypeError("action dtype must be float, got %s" % a.dtype)
-        a = a.astype(np.float64)
-        if not np.all(np.isfinite(a)):
-            raise ValueError("action has non-finite entries")
-        return a[:, 0] + 1j * a[:, 1]
+            z = np.ascontiguousarray(a, dtype=np.complex128)
+        else:
+            if a.shape != (n, 2):
+                raise ValueError("an action must have shape (%d, 2) (or (%d,) complex), got %s" % (n, n, a.shape))
+            if a.dtype.kind not in "fi":
+                raise TypeError("action dtype must be float, got %s" % a.dtype)
+            a = a.astype(np.float64)
+            z = np.empty(n, np.complex128)  # x + 1j * y would turn y = inf into nan + inf j
+            z.real, z.imag = a[:, 0], a[:, 1]
+        # Checked before any arithmetic: rotating and clipping inf gives NaN, which would hide
+        # the value the caller passed.
+        bad = ~np.isfinite(z)
+        if bad.any():
+            i = int(np.argmax(bad))
+            value = z[i] if np.iscomplexobj(a) else a[i]
+            raise ValueError("SwarmEnv: the action of agent %d is %s; actions must be finite" % (i, value))
+        return z
 
     def _local_pairs(self, a):
         return _pairs(self._local_actions(a))
@@ -223,3 +268,144 @@ class SwarmEnv:
 def _pairs(z):
     z = np.asarray(z)
     return np.stack([z.real, z.imag], axis=1)
+
+
+class SwarmParallelEnv:
+    """The swarm as a multi-agent environment with PettingZoo's ParallelEnv API shape (no
+    pettingzoo needed): one agent per robot, named "agent_0" ... "agent_{N-1}".
+
+    reset(seed=None, options=None) -> (observations, infos) and step(actions) -> (observations,
+    rewards, terminations, truncations, infos), every one a dict keyed by agent name. The
+    arguments are SwarmEnv's (a SwarmConfig or its fields, max_steps, render_size), checked the
+    same way at construction.
+
+    Observation of an agent: its own local features in its own body frame, [Re F1, Im F1, Re F2,
+    Im F2, Re F3, Im F3] as float64 (6,) (SwarmEnv's features_real row: F1..F3 are already sums
+    over its communication neighbours, SPEC.md section 5). Action: its acceleration in its own
+    body frame, float (2,), clipped by norm to u_max (SwarmEnv's convention). Reward: the shared
+    team reward, minus the velocity variance after the step, the same for every agent (an
+    episode's return is minus the paper's cost). No agent terminates; all are truncated after
+    max_steps, and `agents` is then empty until the next reset. The communication graph (for a
+    GNN policy) is `graph()`; the global state is `state()`.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, "name": "cvgnn_swarm_v0",
+                "is_parallelizable": True}
+
+    def __init__(self, config=None, max_steps=200, render_size=(480, 480), **config_fields):
+        self.swarm_env = SwarmEnv(config, max_steps=max_steps, render_size=render_size,
+                                  **config_fields)
+        self.config = self.swarm_env.config
+        self.max_steps = self.swarm_env.max_steps
+        self.render_mode = "rgb_array"
+        n = self.swarm_env.num_agents
+        self.possible_agents = ["agent_%d" % i for i in range(n)]
+        self._index = {name: i for i, name in enumerate(self.possible_agents)}
+        self.agents = []
+        self._observation_space = Box(-np.inf, np.inf, (6,), np.float64)
+        self._action_space = Box(-self.config.u_max, self.config.u_max, (2,), np.float64)
+        # Positions, velocities (x and y each) and frame angles of every agent.
+        self.state_space = Box(-np.inf, np.inf, (5 * n,), np.float64)
+
+    # ---- the ParallelEnv API -----------------------------------------------------------------
+
+    @property
+    def num_agents(self):
+        return len(self.agents)
+
+    @property
+    def max_num_agents(self):
+        return len(self.possible_agents)
+
+    @property
+    def swarm(self):
+        return self.swarm_env.swarm
+
+    def observation_space(self, agent):
+        self._agent_index(agent)
+        return self._observation_space
+
+    def action_space(self, agent):
+        self._agent_index(agent)
+        return self._action_space
+
+    def reset(self, seed=None, options=None):
+        obs, info = self.swarm_env.reset(seed=seed, options=options)
+        self.agents = list(self.possible_agents)
+        return self._per_agent(obs), {name: dict(info) for name in self.agents}
+
+    def step(self, actions):
+        if not self.agents:
+            ended = self.swarm_env.observation is not None
+            raise RuntimeError("SwarmParallelEnv.step: no live agents (%s); call reset()"
+                               % ("the episode ended after %d steps" % self.max_steps if ended
+                                  else "not reset yet"))
+        obs, reward, terminated, truncated, info = self.swarm_env.step(self._joint_action(actions))
+        names = self.agents
+        observations = self._per_agent(obs)
+        rewards = {name: reward for name in names}
+        terminations = {name: terminated for name in names}
+        truncations = {name: truncated for name in names}
+        infos = {name: dict(info) for name in names}
+        if terminated or truncated:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def render(self):
+        return self.swarm_env.render()
+
+    def close(self):
+        self.swarm_env.close()
+
+    def state(self):
+        """The global state (what no agent sees): [Re p, Im p, Re v, Im v, theta], (5N,)."""
+        s = self.swarm_env.swarm
+        p, v = s.positions, s.velocities
+        return np.concatenate([p.real, p.imag, v.real, v.imag, s.thetas])
+
+    # ---- extras ------------------------------------------------------------------------------
+
+    def nominal_actions(self, mode="centralized"):
+        """The nominal controller's actions as {agent: (2,) local acceleration}."""
+        a = self.swarm_env.nominal_action(mode)
+        return {name: a[i] for i, name in enumerate(self.possible_agents)}
+
+    def graph(self):
+        """The current communication graph (a cvgnn.Graph with rotations and angles)."""
+        return self.swarm_env.graph()
+
+    # ---- helpers -----------------------------------------------------------------------------
+
+    def _agent_index(self, agent):
+        try:
+            return self._index[agent]
+        except (KeyError, TypeError):
+            raise KeyError("unknown agent %r (agents are agent_0 .. agent_%d)"
+                           % (agent, len(self.possible_agents) - 1)) from None
+
+    def _per_agent(self, obs):
+        rows = np.array(obs["features_real"])  # one copy, so later steps cannot change it
+        return {name: rows[i] for i, name in enumerate(self.possible_agents)}
+
+    def _joint_action(self, actions):
+        if not isinstance(actions, dict):
+            raise TypeError("actions must be a dict {agent name: (2,) action}, got %s"
+                            % type(actions).__name__)
+        unknown = [k for k in actions if k not in self._index]
+        if unknown:
+            raise ValueError("actions names unknown agents %s (agents are agent_0 .. agent_%d)"
+                             % (unknown[:5], len(self.possible_agents) - 1))
+        missing = [name for name in self.agents if name not in actions]
+        if missing:
+            raise KeyError("actions has no entry for %s (every live agent needs one)"
+                           % ", ".join(missing[:5] + (["..."] if len(missing) > 5 else [])))
+        joint = np.empty((len(self.possible_agents), 2), np.float64)
+        for name, a in actions.items():
+            a = np.asarray(a)
+            if a.shape != (2,) or a.dtype.kind not in "fi":
+                raise ValueError("the action of %s must be 2 real numbers (shape (2,)), got "
+                                 "dtype %s and shape %s" % (name, a.dtype, a.shape))
+            if not np.all(np.isfinite(a)):
+                raise ValueError("the action of %s is %s; actions must be finite" % (name, a))
+            joint[self._index[name]] = a
+        return joint
