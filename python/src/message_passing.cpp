@@ -271,18 +271,28 @@ self.propagate(graph, h, orders)). aggregation: sum, mean, max, min or softmax.)
           py::arg("aggregation") = "sum", py::arg("in_orders"), py::arg("out_orders") = py::none())
       .def(
           "propagate",
-          [](const Layer& self, const graph::Graph& g, py::handle x, py::handle orders) {
-            core::Variable<T> v = py::isinstance<PyVariable>(x)
-                                      ? get_variable<T>(x.cast<const PyVariable&>(), "x")
-                                      : core::Variable<T>(to_tensor<T>(x, "x"));
+          [](const Layer& self, const graph::Graph& g, py::handle x,
+             py::handle orders) -> py::object {
             const RotationOrders o =
                 orders.is_none() ? self.in_orders() : orders_from(orders, "orders");
-            core::Variable<T> y;
-            {
-              py::gil_scoped_release release;  // message() takes it back
-              y = self.run_propagate(g, v, o);
+            if (py::isinstance<PyVariable>(x)) {
+              const core::Variable<T>& v = get_variable<T>(x.cast<const PyVariable&>(), "x");
+              core::Variable<T> y;
+              {
+                py::gil_scoped_release release;  // message() takes it back
+                y = self.run_propagate(g, v, o);
+              }
+              return py::cast(wrap(std::move(y)));
             }
-            return wrap(std::move(y));
+            // An array in, an array out, no graph recorded: the convention of every forward.
+            core::Variable<T> v(to_tensor<T>(x, "x"));
+            core::Tensor<T> y;
+            {
+              py::gil_scoped_release release;
+              core::NoGradGuard no_grad;
+              y = self.run_propagate(g, v, o).value();
+            }
+            return to_numpy(std::move(y));
           },
           py::arg("graph"), py::arg("x"), py::arg("orders") = py::none(),
           "message -> aggregate -> update for x (of the layer's in_orders, or of `orders`)")

@@ -3,6 +3,7 @@ build/python); run it by hand with
     PYTHONPATH=build/python /usr/bin/python3 -m pytest python/tests
 """
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -19,6 +20,8 @@ if SANITIZED:
         raise RuntimeError("CVGNN_SANITIZED=%s but %s is not in this process" % (SANITIZED, symbol))
 
 SOURCE_DIR = os.environ.get("CVGNN_SOURCE_DIR", os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..")))
+# docs/examples/python_layers.py: layers written in Python, used by several tests.
+sys.path.insert(0, os.path.join(SOURCE_DIR, "docs", "examples"))
 
 
 def random_complex(rng, shape, dtype=np.complex128):

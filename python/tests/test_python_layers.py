@@ -11,8 +11,7 @@ import pytest
 import cvgnn
 from conftest import SOURCE_DIR, random_complex
 
-sys.path.insert(0, os.path.join(SOURCE_DIR, "docs", "examples"))
-import python_layers  # noqa: E402
+import python_layers  # noqa: E402  (docs/examples; conftest puts it on the path)
 
 
 def graphs(rng, count=6):

@@ -6,6 +6,8 @@ import pytest
 import cvgnn
 from conftest import random_complex, torch_or_skip
 
+import python_layers  # docs/examples (conftest puts it on the path)
+
 torch, ct = torch_or_skip()
 
 
@@ -170,7 +172,26 @@ def layer_factories(suffix):
             ns("SO2Conv")("2x1", "1x0+1x1", seed=12, **edge),
             ns("EquivariantLinear")("1x0+1x1", "1x1", seed=13),
         ]),
+        # The bases of layers written in Python: one such layer each (complex and real).
+        "MessagePassing": lambda: getattr(python_layers, "PythonGAT" + suffix)("2x1", "1x1", 2, seed=14),
+        "RealMessagePassing": lambda: real_python_layer(ns("RealMessagePassing")),
     }
+
+
+def real_python_layer(base):
+    """A real layer written in Python: y_i = sum_{j -> i} sigmoid(x_j w) * x_j."""
+    class Gated(base):
+        def __init__(self):
+            super().__init__("sum", "2x0")
+            dtype = np.float64 if base is cvgnn.RealMessagePassing64 else np.float32
+            self.w = self.register_parameter("w", np.array([[0.7], [-0.4]], dtype))
+
+        def message(self, edges):
+            x_j = edges.gather_source(edges.x)
+            return cvgnn.RealMessage64.edges(cvgnn.sigmoid(x_j @ self.w) * x_j, "2x0") \
+                if base is cvgnn.RealMessagePassing64 else \
+                cvgnn.RealMessage.edges(cvgnn.sigmoid(x_j @ self.w) * x_j, "2x0")
+    return Gated()
 
 
 def randomised(module, seed=0):
@@ -211,6 +232,10 @@ def registry_models(tmp_path):
         "baseline": lambda: cvgnn.BaselineGNN64(3, 2, seed=2, in_features=2, out_features=1),
         "sequential": lambda: layer_factories("64")["Sequential"](),
     }
+    # A plugin loaded by another test of this process (test_plugin.py) brings its architecture.
+    if "outside_gat" in cvgnn.registered_architectures():
+        made["outside_gat"] = lambda: cvgnn.make_model(
+            {"arch": "outside_gat", "in": 2, "width": 2, "layers": 1, "out": 1}, precision="float64")
     assert set(made) == set(cvgnn.registered_architectures()), "add the new architecture here"
     out = {}
     for arch, make in made.items():
