@@ -20,6 +20,11 @@
 
 namespace cvgnn::python {
 
+// Sizes a Python constructor accepts before the library's own checks (which may be tighter):
+// what keeps an int from overflowing the C++ sizes.
+constexpr int64_t kMaxChannels = int64_t(1) << 24;
+constexpr int64_t kMaxModelLayers = 4096;
+
 namespace {
 
 nn::ModelMetadata metadata_from(py::handle obj) {
@@ -410,7 +415,10 @@ void bind_models(py::module_& m, const std::string& suffix) {
       m, ("ComplexSAGEConv" + suffix).c_str(), R"doc(
 The frame-equivariant GraphSAGE layer y_i = W [x_i ; mean_{j->i} rot_ij x_j] (no bias), on
 channels of rotation order 1.)doc");
-  conv.def(py::init([](int64_t in, int64_t out, py::handle seed, const std::string& init) {
+  conv.def(py::init([](py::handle in_arg, py::handle out_arg, py::handle seed,
+                       const std::string& init) {
+             const int64_t in = int_arg(in_arg, "ComplexSAGEConv: in_channels", 1, kMaxChannels);
+             const int64_t out = int_arg(out_arg, "ComplexSAGEConv: out_channels", 1, kMaxChannels);
              return with_generator(seed, [&](core::Generator& gen) {
                return std::make_shared<nn::ComplexSAGEConv<R>>(in, out, gen, complex_init(init));
              });
@@ -427,8 +435,9 @@ channels of rotation order 1.)doc");
   py::class_<nn::PhaseAmplitudeTanh<R>, nn::GraphLayer<R, C>, Holder<nn::PhaseAmplitudeTanh<R>>>(
       m, ("PhaseAmplitudeTanh" + suffix).c_str(),
       "sigma(c) = exp(i theta) tanh(|c| + b) c / |c| per channel (any rotation order)")
-      .def(py::init([](int64_t channels) {
-             return std::make_shared<nn::PhaseAmplitudeTanh<R>>(channels);
+      .def(py::init([](py::handle channels) {
+             return std::make_shared<nn::PhaseAmplitudeTanh<R>>(
+                 int_arg(channels, "PhaseAmplitudeTanh: channels", 1, kMaxChannels));
            }),
            py::arg("channels"))
       .def_property_readonly("bias",
@@ -441,8 +450,12 @@ channels of rotation order 1.)doc");
 The paper's basis-invariant model: `layers` ComplexSAGEConv layers (in -> width -> ... -> out) with
 PhaseAmplitudeTanh between them. Input: [N, in] complex features, each in its node's frame;
 output: [N, out] in the same frames.)doc");
-  inv.def(py::init([](int64_t width, int64_t layers, py::handle seed, int64_t in, int64_t out,
-                      const std::string& init) {
+  inv.def(py::init([](py::handle width_arg, py::handle layers_arg, py::handle seed,
+                      py::handle in_arg, py::handle out_arg, const std::string& init) {
+            const int64_t width = int_arg(width_arg, "InvariantGNN: width", 1, kMaxChannels);
+            const int64_t layers = int_arg(layers_arg, "InvariantGNN: layers", 1, kMaxModelLayers);
+            const int64_t in = int_arg(in_arg, "InvariantGNN: in_features", 1, kMaxChannels);
+            const int64_t out = int_arg(out_arg, "InvariantGNN: out_features", 1, kMaxChannels);
             return with_generator(seed, [&](core::Generator& gen) {
               return std::make_shared<nn::InvariantGNN<R>>(width, layers, gen, in, out,
                                                            complex_init(init));
@@ -471,7 +484,12 @@ output: [N, out] in the same frames.)doc");
       m, ("BaselineGNN" + suffix).c_str(), R"doc(
 The real baseline: `layers` SAGEConv layers with the edge angle in every message and tanh between
 them. Input: [N, in] real features (the complex ones as re, im pairs); output: [N, out] reals.)doc");
-  base.def(py::init([](int64_t width, int64_t layers, py::handle seed, int64_t in, int64_t out) {
+  base.def(py::init([](py::handle width_arg, py::handle layers_arg, py::handle seed,
+                       py::handle in_arg, py::handle out_arg) {
+             const int64_t width = int_arg(width_arg, "BaselineGNN: width", 1, kMaxChannels);
+             const int64_t layers = int_arg(layers_arg, "BaselineGNN: layers", 1, kMaxModelLayers);
+             const int64_t in = int_arg(in_arg, "BaselineGNN: in_features", 1, kMaxChannels);
+             const int64_t out = int_arg(out_arg, "BaselineGNN: out_features", 1, kMaxChannels);
              return with_generator(seed, [&](core::Generator& gen) {
                return std::make_shared<nn::BaselineGNN<R>>(width, layers, gen, in, out);
              });

@@ -229,3 +229,17 @@ def test_the_size_rule_makes_a_large_swarm_feasible():
     start = time.time()
     obs, info = env.reset(seed=0)
     assert obs["features"].shape == (2000, 3) and time.time() - start < 5.0
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: cvgnn.InvariantGNN(1.5, 2), "InvariantGNN: width must be an integer"),
+    (lambda: cvgnn.InvariantGNN64(8, 2 ** 70), "InvariantGNN: layers must be in"),
+    (lambda: cvgnn.BaselineGNN(8, 0), "BaselineGNN: layers must be in"),
+    (lambda: cvgnn.BaselineGNN(8, 2, in_features=-3), "BaselineGNN: in_features must be in"),
+    (lambda: cvgnn.ComplexSAGEConv(True, 2), "ComplexSAGEConv: in_channels must be an integer"),
+    (lambda: cvgnn.PhaseAmplitudeTanh64(2 ** 64), "PhaseAmplitudeTanh: channels must be in"),
+    (lambda: cvgnn.InvariantGNN(8, 2, seed=-1), "seed must be in"),
+])
+def test_model_constructor_arguments_name_the_problem(make, message):
+    with pytest.raises((TypeError, ValueError), match=message):
+        make()
