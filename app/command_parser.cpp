@@ -577,6 +577,12 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
   train.add_integer("--checkpoint-every", "episodes between checkpoints", 1, kMaxTrainEpisodes,
                     "10");
   train_cmd->add_flag("--resume", p.train.resume, "continue from the checkpoint in --checkpoint");
+  std::vector<std::string> arch_options;
+  train_cmd
+      ->add_option("--option", arch_options,
+                   "a spec option of the architecture's models, KEY=VALUE (e.g. heads=4); may be "
+                   "given several times; not for invariant or baseline")
+      ->type_name("KEY=VALUE");
   add_recipe_flags(train);
   train.add_integer("--threads", kThreadsHelp, 1, core::kMaxThreads);
 
@@ -675,6 +681,15 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
   if (train_cmd->parsed()) {
     train.integer("--threads", p.threads);
     DaggerConfig& c = p.train.dagger;
+    for (const std::string& text : arch_options) {
+      try {
+        auto [key, value] = parse_spec_option(text);
+        if (!c.arch_options.emplace(key, value).second)
+          usage("--option: " + key + " is given twice");
+      } catch (const core::Error& e) {
+        usage("--option: " + std::string(e.what()));
+      }
+    }
     if (train.given("--arch")) {
       c.arch = train.text("--arch");
       if (!nn::is_registered_architecture(c.arch)) {

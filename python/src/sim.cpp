@@ -32,6 +32,7 @@
 
 #include "bindings.h"
 #include "exclusive_use.h"
+#include "nn_bindings.h"
 
 namespace cvgnn::python {
 
@@ -426,6 +427,13 @@ ranges (cvgnn.Error); seeds are in [0, 2**64).)doc");
   }
   dagger_config.def_readwrite("env", &sim::DaggerConfig::env)
       .def_readwrite("arch", &sim::DaggerConfig::arch)
+      .def_property(
+          "arch_options",
+          [](const sim::DaggerConfig& c) { return spec_values_dict(c.arch_options); },
+          [](sim::DaggerConfig& c, py::handle options) {
+            c.arch_options = spec_values_from(options, "arch_options");
+          },
+          "Spec options of the architecture's models ({str: number or str}, e.g. {\"heads\": 4})")
       .def_readwrite("optimizer", &sim::DaggerConfig::optimizer)
       .def_readwrite("lr_schedule", &sim::DaggerConfig::lr_schedule)
       .def_readwrite("selection_metric", &sim::DaggerConfig::selection_metric)

@@ -35,14 +35,20 @@ def test_plugin_architecture_trains_saves_and_reloads(tmp_path, rng):
     x = rng.standard_normal((25, 3)) + 1j * rng.standard_normal((25, 3))
     assert cvgnn.assert_equivariant(gat, x, g).max_error < 1e-10
     config = cvgnn.DaggerConfig(arch="outside_gat", layers=1, width=4, episodes=2, steps=30,
-                                updates_per_episode=3, seed=2)
+                                updates_per_episode=3, seed=2, arch_options={"heads": 2})
+    assert config.arch_options == {"heads": 2.0}
     config.env = cvgnn.SwarmConfig(num_agents=12)
     trainer = cvgnn.DaggerTrainer(config)
     assert trainer.train() == 2
     path = str(tmp_path / "gat.json")
     trainer.save_model(path)
     model = cvgnn.load_model(path)
-    assert model.spec.arch == "outside_gat"
+    assert model.spec.arch == "outside_gat" and model.spec.options == {"heads": 2.0}
+    with pytest.raises(cvgnn.Error, match="heads dividing the width"):
+        bad = cvgnn.DaggerConfig(arch="outside_gat", layers=1, width=4, arch_options={"heads": 3})
+        cvgnn.DaggerTrainer(bad)
+    with pytest.raises(cvgnn.Error, match="takes none"):
+        cvgnn.DaggerTrainer(cvgnn.DaggerConfig(arch="invariant", arch_options={"heads": 3}))
     summary = cvgnn.evaluate(path, cvgnn.SwarmConfig(num_agents=12), episodes=1, steps=20)
     assert np.isfinite(summary["final_variance_mean"])
 
@@ -51,7 +57,9 @@ def test_command_trains_and_evaluates_with_plugin(tmp_path):
     command = os.path.join(BUILD_DIR, "cvgnn")
     out = str(tmp_path / "gat.json")
     subprocess.run([command, "train", "--plugin", example_plugin(), "--arch", "outside_gat",
-                    "--layers", "1", "--width", "4", "--episodes", "2", "--out", out], check=True, capture_output=True, cwd=str(tmp_path))
+                    "--layers", "1", "--width", "4", "--episodes", "2", "--option", "heads=2",
+                    "--out", out], check=True, capture_output=True, cwd=str(tmp_path))
+    assert '"arch_options": "heads=2"' in open(out + ".training.json").read()
     subprocess.run([command, "eval", "--model", out, "--episodes", "1", "--agents", "12",
                     "--out", str(tmp_path / "eval"), "--plugin=" + example_plugin()],
                    check=True, capture_output=True, cwd=str(tmp_path))

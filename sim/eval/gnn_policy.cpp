@@ -23,11 +23,13 @@ graph::Graph observation_graph(const Observation& obs) {
   return graph::Graph(obs.num_agents, obs.edges, obs.rot, obs.phi);
 }
 
-nn::AnyModel<float> swarm_model(const std::string& arch, int64_t width, int64_t layers) {
+nn::AnyModel<float> swarm_model(const std::string& arch, int64_t width, int64_t layers,
+                                const nn::SpecOptions& options) {
   nn::AnyModel<float> model =
-      nn::make_model<float>(nn::ModelSpec(arch, kComplexFeatures, width, layers, 1));
+      nn::make_model<float>(nn::ModelSpec(arch, kComplexFeatures, width, layers, 1, options));
   if (!model->complex_features())
-    model = nn::make_model<float>(nn::ModelSpec(arch, 2 * kComplexFeatures, width, layers, 2));
+    model =
+        nn::make_model<float>(nn::ModelSpec(arch, 2 * kComplexFeatures, width, layers, 2, options));
   return model;
 }
 

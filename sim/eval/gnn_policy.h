@@ -18,10 +18,11 @@ namespace cvgnn::sim {
 graph::Graph observation_graph(const Observation& observation);
 
 // A model of any registered architecture shaped as a swarm policy: its factory is asked for
-// ModelSpec(arch, 3, width, layers, 1) (3 complex features in, 1 complex action out), and, if
-// the architecture's models take real features, for (arch, 6, width, layers, 2). Its initial
-// weights are whatever the factory draws. Throws core::Error naming the architecture.
-nn::AnyModel<float> swarm_model(const std::string& arch, int64_t width, int64_t layers);
+// ModelSpec(arch, 3, width, layers, 1, options) (3 complex features in, 1 complex action out),
+// and, if the architecture's models take real features, for (arch, 6, width, layers, 2, options).
+// Its initial weights are whatever the factory draws. Throws core::Error naming the architecture.
+nn::AnyModel<float> swarm_model(const std::string& arch, int64_t width, int64_t layers,
+                                const nn::SpecOptions& options = {});
 
 class GnnPolicy {
  public:

@@ -121,6 +121,7 @@ json config_json(const DaggerConfig& c) {
               {"reset_min_distance", number(e.reset_min_distance)},
               {"reset", reset_rejection_name(e.reset_rejection)},
               {"max_reset_attempts", e.max_reset_attempts}}}};
+  if (!c.arch_options.empty()) j["arch_options"] = spec_options_text(c.arch_options);
   // The recipe's fields only when one is on: records of runs without it stay as they were, so
   // their models are still reused.
   if (recipe_active(c))

@@ -138,6 +138,8 @@ std::string checkpoint_fingerprint(const DaggerConfig& c) {
          {"env",
           {c.env.num_agents, c.env.dt, c.env.comm_radius, c.env.interaction_distance, c.env.vmax,
            c.env.u_max, c.env.sigma_frame, c.env.distance_floor}}};
+  // Only when given, so that checkpoints of runs without them stay valid.
+  if (!c.arch_options.empty()) j["arch_options"] = spec_options_text(c.arch_options);
   // Only when a recipe option is on, so that checkpoints of runs without it stay valid.
   if (recipe_active(c))
     j["recipe"] = {c.lr_schedule,    c.lr_final_factor,     c.grad_clip_norm,

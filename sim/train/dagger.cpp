@@ -638,7 +638,7 @@ DaggerTrainer::DaggerTrainer(DaggerConfig config) {
   else if (c.arch == "baseline")
     model = std::make_unique<nn::BaselineGNN<float>>(c.width, c.layers, init);
   else
-    model = swarm_model(c.arch, c.width, c.layers);
+    model = swarm_model(c.arch, c.width, c.layers, c.arch_options);
   state_->learner = std::make_unique<GnnPolicy>(std::move(model), c.action_scale);
   state_->make_optimizer();
 }

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
 
 #include "cvgnn/core/error.h"
@@ -25,6 +27,8 @@ void DaggerConfig::validate() const {
             return names;
           }() +
           ")");
+  need(arch_options.empty() || (arch != "invariant" && arch != "baseline"),
+       "arch_options are for registered architectures; \"" + arch + "\" takes none");
   need(layers >= 1 && layers <= 64, "layers must be in [1, 64]");
   need(width >= 1 && width <= 4096, "width must be in [1, 4096]");
   need(episodes >= 0, "episodes must be >= 0");
@@ -65,6 +69,33 @@ void DaggerConfig::validate() const {
 int64_t DaggerConfig::buffer_transitions() const {
   return buffer_capacity == kAggregateAll ? std::max<int64_t>(1, episodes * steps)
                                           : buffer_capacity;
+}
+
+std::string spec_options_text(const nn::SpecOptions& options) {
+  std::string out;
+  for (const auto& [key, value] : options) {
+    out += (out.empty() ? "" : " ") + key + "=";
+    if (const double* x = std::get_if<double>(&value)) {
+      char buf[40];
+      std::snprintf(buf, sizeof buf, "%.17g", *x);
+      out += buf;
+    } else {
+      out += std::get<std::string>(value);
+    }
+  }
+  return out;
+}
+
+std::pair<std::string, nn::SpecValue> parse_spec_option(const std::string& text) {
+  const std::size_t eq = text.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw core::Error("an architecture option is key=value, got \"" + text + "\"");
+  const std::string key = text.substr(0, eq), value = text.substr(eq + 1);
+  char* end = nullptr;
+  const double x = value.empty() ? 0.0 : std::strtod(value.c_str(), &end);
+  if (!value.empty() && end == value.c_str() + value.size() && std::isfinite(x))
+    return {key, nn::SpecValue(x)};
+  return {key, nn::SpecValue(value)};
 }
 
 }  // namespace cvgnn::sim

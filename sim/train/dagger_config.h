@@ -5,7 +5,9 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 
+#include "cvgnn/nn/framework/graph_model.h"
 #include "cvgnn/sim/env/swarm_config.h"
 
 namespace cvgnn::sim {
@@ -25,6 +27,9 @@ struct ValidationPoint {
 struct DaggerConfig {
   SwarmConfig env;                 // the training environment (N = 100, dt = 0.01, R = 1, ...)
   std::string arch = "invariant";  // "baseline", or any registered architecture (swarm_model)
+  // The spec options of a registered architecture's models (ModelSpec::options, e.g. heads);
+  // empty for the paper's two, which take none.
+  nn::SpecOptions arch_options;
   int64_t layers = 2, width = 8;
   int64_t episodes = 400;
   int64_t steps = 200;  // 2 s episodes
@@ -63,5 +68,12 @@ struct DaggerConfig {
 
   void validate() const;  // throws core::Error naming the first bad field
 };
+
+// Spec options as text, "key=value key=value" in key order (numbers to 17 digits): how training
+// records and checkpoints hold DaggerConfig::arch_options, and how --option reads them.
+std::string spec_options_text(const nn::SpecOptions& options);
+// The inverse for one "key=value": a value that reads as a finite number is a number, anything
+// else a string. Throws core::Error for text without '=' or with an empty key.
+std::pair<std::string, nn::SpecValue> parse_spec_option(const std::string& text);
 
 }  // namespace cvgnn::sim

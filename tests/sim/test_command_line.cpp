@@ -157,6 +157,11 @@ TEST_CASE("numbers: bad values exit 2 with readable messages", "[cli][values]") 
       "train --plugin=/nonexistent/libmine.so --arch mine --layers 2 --width 8 --out m.json",
       {"--plugin", "cannot load \"/nonexistent/libmine.so\""});
   check_refused("eval --plugin= --controller nominal --out x", {"--plugin", "empty"});
+  check_refused("train --arch invariant --layers 2 --width 8 --option heads --out m.json",
+                {"--option", "key=value"});
+  check_refused(
+      "train --arch invariant --layers 2 --width 8 --option a=1 --option a=2 --out m.json",
+      {"--option", "a is given twice"});
   check_refused("train --arch invariant --layers 2 --width 8 --optimizer sgd --out m.json",
                 {"--optimizer"});
   check_refused("train --arch invariant --layers 2 --width 8 --batch 0 --out m.json", {"--batch"});

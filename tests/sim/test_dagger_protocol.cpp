@@ -4,6 +4,7 @@
 #include <cmath>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 #include "cvgnn/app/command_line.h"
 #include "cvgnn/core/file_io.h"
@@ -256,4 +257,33 @@ TEST_CASE("cvgnn sweep: the recipe's baseline rate unless --lr or --baseline-lr 
   const ParsedCommand updates = parse_command_line({"sweep", "--out", "s", "--updates", "50"});
   REQUIRE(updates.kind == CommandKind::kSweep);
   CHECK(updates.sweep.base.updates_per_episode == 50);
+}
+
+TEST_CASE("architecture options are read, written and checked", "[dagger][options]") {
+  CHECK(parse_spec_option("heads=4").second == nn::SpecValue(4.0));
+  CHECK(parse_spec_option("norm=gcn").second == nn::SpecValue(std::string("gcn")));
+  CHECK(parse_spec_option("scale=1e-3").second == nn::SpecValue(1e-3));
+  CHECK(parse_spec_option("name=").second == nn::SpecValue(std::string("")));
+  CHECK(parse_spec_option("x=nan").second == nn::SpecValue(std::string("nan")));  // not a number
+  CHECK_THROWS_WITH(parse_spec_option("heads"), Catch::Contains("key=value"));
+  CHECK_THROWS_WITH(parse_spec_option("=4"), Catch::Contains("key=value"));
+  nn::SpecOptions options{{"seed", 7.0}, {"heads", 2.0}, {"norm", std::string("gcn")}};
+  CHECK(spec_options_text(options) == "heads=2 norm=gcn seed=7");
+  // The text reads back as the same options.
+  nn::SpecOptions again;
+  std::istringstream in(spec_options_text(options));
+  for (std::string item; in >> item;) again.insert(parse_spec_option(item));
+  CHECK(again == options);
+
+  DaggerConfig c;
+  c.arch_options = {{"heads", 2.0}};
+  CHECK_THROWS_WITH(c.validate(), Catch::Contains("\"invariant\" takes none"));
+  c.arch = "no_such_architecture";
+  CHECK_THROWS_WITH(c.validate(), Catch::Contains("not a registered architecture") &&
+                                      Catch::Contains("invariant"));
+  // Checkpoints and records of runs without options are as before; with them, they differ.
+  DaggerConfig plain, with;
+  with.arch_options = {{"heads", 2.0}};
+  CHECK(checkpoint_fingerprint(plain).find("arch_options") == std::string::npos);
+  CHECK(checkpoint_fingerprint(with) != checkpoint_fingerprint(plain));
 }
