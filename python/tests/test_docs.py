@@ -34,6 +34,9 @@ def test_docs_snippets_run_in_order(tmp_path, monkeypatch):
     build_dir = os.environ.get("CVGNN_BUILD_DIR", os.path.join(SOURCE_DIR, "build"))
     monkeypatch.setenv("CVGNN_EXAMPLES_DIR", os.path.join(build_dir, "examples"))
     monkeypatch.setenv("CVGNN_COMMAND", os.path.join(build_dir, "cvgnn"))
+    # A sanitized `cvgnn` holds its own sanitizer runtime; the one preloaded into this interpreter
+    # (CMakeLists.txt, the sanitized Python tests) must not be preloaded into it as well.
+    monkeypatch.delenv("LD_PRELOAD", raising=False)
     namespace = {"__name__": "docs_python_md"}
     skipped = []
     for k, block in enumerate(python_blocks(DOC)):

@@ -17,7 +17,7 @@ from conftest import SOURCE_DIR
 BUILD_DIR = os.environ.get("CVGNN_BUILD_DIR")
 # Packaging is checked in the ordinary build; a sanitized extension loads only with its runtime.
 needs_build_tree = pytest.mark.skipif(
-    not BUILD_DIR or os.environ.get("CVGNN_SANITIZED"),
+    not BUILD_DIR or bool(os.environ.get("CVGNN_SANITIZED")),
     reason="needs CVGNN_BUILD_DIR (set by CTest), an unsanitized build")
 # The interpreter the build tree's extension is for.
 PYTHON = "/usr/bin/python3" if os.path.exists("/usr/bin/python3") else sys.executable

@@ -15,6 +15,12 @@ BUILD_DIR = os.environ.get("CVGNN_BUILD_DIR")
 pytestmark = pytest.mark.skipif(not BUILD_DIR, reason="CVGNN_BUILD_DIR (set by CTest) names the build tree")
 
 
+def command_env():
+    """The environment for running `cvgnn`: a sanitized build's program holds its own sanitizer
+    runtime, so the one preloaded into this interpreter is not passed on."""
+    return {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+
+
 def example_plugin():
     return os.path.join(BUILD_DIR, "examples", "libgat_swarm_plugin.so")
 
@@ -58,20 +64,21 @@ def test_command_trains_and_evaluates_with_plugin(tmp_path):
     out = str(tmp_path / "gat.json")
     subprocess.run([command, "train", "--plugin", example_plugin(), "--arch", "outside_gat",
                     "--layers", "1", "--width", "4", "--episodes", "2", "--option", "heads=2",
-                    "--out", out], check=True, capture_output=True, cwd=str(tmp_path))
+                    "--out", out], check=True, capture_output=True, cwd=str(tmp_path), env=command_env())
     assert '"arch_options": "heads=2"' in open(out + ".training.json").read()
     subprocess.run([command, "eval", "--model", out, "--episodes", "1", "--agents", "12",
                     "--out", str(tmp_path / "eval"), "--plugin=" + example_plugin()],
-                   check=True, capture_output=True, cwd=str(tmp_path))
+                   check=True, capture_output=True, cwd=str(tmp_path), env=command_env())
     assert (tmp_path / "eval" / "summary.json").stat().st_size > 0
     # Without the plugin the architecture is unknown, named in the message (exit code 1: the
     # file is read when the work starts).
     bad = subprocess.run([command, "eval", "--model", out, "--episodes", "1", "--out",
-                          str(tmp_path / "eval2")], capture_output=True, text=True, cwd=str(tmp_path))
+                          str(tmp_path / "eval2")], capture_output=True, text=True, cwd=str(tmp_path),
+                         env=command_env())
     assert bad.returncode != 0 and "outside_gat" in bad.stderr
     missing = subprocess.run([command, "train", "--plugin", str(tmp_path / "none.so"), "--arch",
                               "x", "--layers", "1", "--width", "2", "--out", out],
-                             capture_output=True, text=True)
+                             capture_output=True, text=True, env=command_env())
     assert missing.returncode == 2 and "none.so" in missing.stderr
 
 
