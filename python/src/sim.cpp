@@ -706,14 +706,21 @@ copies a float32 model.)doc")
   // The command line's ranges that pure-Python code (cvgnn.env) checks against.
   m.attr("MAX_AGENTS") = kMaxAgents;
   m.attr("MAX_STEPS") = kMaxSteps;
-  m.def("test_seeds", &sim::test_seeds, py::arg("first_seed"), py::arg("episodes"));
+  m.def(
+      "test_seeds",
+      [](py::handle first_seed, py::handle episodes) {
+        return sim::test_seeds(seed_arg(first_seed, "test_seeds: first_seed"),
+                               int_arg(episodes, "test_seeds: episodes", 0, kMaxEvalEpisodes));
+      },
+      py::arg("first_seed"), py::arg("episodes"));
 
   m.def(
       "rollout",
-      [](py::handle controller, const sim::SwarmConfig& config, py::handle seed_arg_, int64_t steps,
-         bool record_trajectory, bool clip, bool record_min_distance, double action_scale) {
+      [](py::handle controller, const sim::SwarmConfig& config, py::handle seed_arg_,
+         py::handle steps_arg, bool record_trajectory, bool clip, bool record_min_distance,
+         double action_scale) {
         const uint64_t seed = seed_arg(seed_arg_, "rollout: seed");
-        require_range("rollout", "steps", steps, 1, kMaxSteps);
+        const int64_t steps = int_arg(steps_arg, "rollout: steps", 1, kMaxSteps);
         check_swarm_feasible(config, "rollout");
         require_in("rollout", "action_scale", action_scale, kMinActionScale, kMaxActionScale);
         Actor a = actor_from(controller, action_scale);
@@ -740,14 +747,15 @@ copies a float32 model.)doc")
 
   m.def(
       "evaluate",
-      [](py::handle controller, const sim::SwarmConfig& env, int64_t episodes, py::object seeds,
-         py::handle first_seed_arg, int64_t steps, int threads, const FilePath& out_dir,
-         double action_scale, bool record_min_distance) {
+      [](py::handle controller, const sim::SwarmConfig& env, py::handle episodes_arg,
+         py::object seeds, py::handle first_seed_arg, py::handle steps_arg, py::handle threads_arg,
+         const FilePath& out_dir, double action_scale, bool record_min_distance) {
         const uint64_t first_seed = seed_arg(first_seed_arg, "evaluate: first_seed");
-        require_range("evaluate", "steps", steps, 1, kMaxSteps);
-        require_range("evaluate", "threads", threads, 1, core::kMaxThreads);
+        const int64_t steps = int_arg(steps_arg, "evaluate: steps", 1, kMaxSteps);
+        const int threads = int(int_arg(threads_arg, "evaluate: threads", 1, core::kMaxThreads));
         require_in("evaluate", "action_scale", action_scale, kMinActionScale, kMaxActionScale);
-        if (seeds.is_none()) require_range("evaluate", "episodes", episodes, 1, kMaxEvalEpisodes);
+        const int64_t episodes =
+            seeds.is_none() ? int_arg(episodes_arg, "evaluate: episodes", 1, kMaxEvalEpisodes) : 0;
         Actor a = actor_from(controller, action_scale);
         std::vector<uint64_t> s;
         if (seeds.is_none()) {
@@ -836,10 +844,9 @@ are kept. The GIL is released while an episode runs.)doc")
           "Trains until config.episodes are done or the callback stops it; returns episodes_done")
       .def(
           "train_episodes",
-          [](sim::DaggerTrainer& t, int64_t episodes, const FilePath& checkpoint_dir) {
-            if (episodes < 0)
-              throw py::value_error("train_episodes: episodes must be >= 0, got " +
-                                    std::to_string(episodes));
+          [](sim::DaggerTrainer& t, py::handle episodes_arg, const FilePath& checkpoint_dir) {
+            const int64_t episodes =
+                int_arg(episodes_arg, "train_episodes: episodes", 0, kMaxTrainEpisodes);
             ExclusiveUse use(&t, "DaggerTrainer", "train_episodes", Access::Write);
             for (int64_t k = 0; k < episodes && t.episodes_done() < t.config().episodes; ++k) {
               episode_boundary(py::none(), nullptr);
@@ -899,14 +906,16 @@ are kept. The GIL is released while an episode runs.)doc")
 
   m.def(
       "run_sweep",
-      [](const FilePath& out, int64_t episodes, int jobs, int64_t test_episodes,
-         std::vector<int64_t> layers, std::vector<int64_t> widths, std::vector<std::string> archs,
-         py::object base, int threads, int64_t seeds, double baseline_learning_rate) {
+      [](const FilePath& out, py::handle episodes_arg, py::handle jobs_arg,
+         py::handle test_episodes_arg, std::vector<int64_t> layers, std::vector<int64_t> widths,
+         std::vector<std::string> archs, py::object base, py::handle threads_arg,
+         py::handle seeds_arg, double baseline_learning_rate) {
         if (out.empty()) throw py::value_error("run_sweep: out is empty");
-        require_range("run_sweep", "episodes", episodes, 0, kMaxTrainEpisodes);
-        require_range("run_sweep", "jobs", jobs, 1, kMaxJobs);
-        require_range("run_sweep", "test_episodes", test_episodes, 1, kMaxSweepTestEpisodes);
-        require_range("run_sweep", "threads", threads, 1, core::kMaxThreads);
+        const int64_t episodes = int_arg(episodes_arg, "run_sweep: episodes", 0, kMaxTrainEpisodes);
+        const int jobs = int(int_arg(jobs_arg, "run_sweep: jobs", 1, kMaxJobs));
+        const int64_t test_episodes =
+            int_arg(test_episodes_arg, "run_sweep: test_episodes", 1, kMaxSweepTestEpisodes);
+        const int threads = int(int_arg(threads_arg, "run_sweep: threads", 1, core::kMaxThreads));
         if (layers.empty() || widths.empty() || archs.empty())
           throw py::value_error("run_sweep: layers, widths and archs must each be non-empty");
         for (int64_t l : layers)
@@ -929,8 +938,7 @@ are kept. The GIL is released while an episode runs.)doc")
         o.archs = std::move(archs);
         if (!base.is_none()) o.base = base.cast<sim::DaggerConfig>();
         o.threads = threads;
-        if (seeds < 1 || seeds > 1000)
-          throw core::Error("run_sweep: seeds is " + std::to_string(seeds) + ", need 1..1000");
+        const int64_t seeds = int_arg(seeds_arg, "run_sweep: seeds", 1, 1000);
         if (!(baseline_learning_rate >= 0.0 && baseline_learning_rate <= 1.0))
           throw core::Error("run_sweep: baseline_learning_rate is " +
                             std::to_string(baseline_learning_rate) +

@@ -243,3 +243,19 @@ def test_the_size_rule_makes_a_large_swarm_feasible():
 def test_model_constructor_arguments_name_the_problem(make, message):
     with pytest.raises((TypeError, ValueError), match=message):
         make()
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: cvgnn.evaluate("nominal", cvgnn.SwarmConfig(num_agents=12), episodes=1.5), "evaluate: episodes must be an integer"),
+    (lambda: cvgnn.evaluate("nominal", cvgnn.SwarmConfig(num_agents=12), episodes=1, steps=-1), "evaluate: steps must be in"),
+    (lambda: cvgnn.evaluate("nominal", cvgnn.SwarmConfig(num_agents=12), episodes=1, threads=2 ** 70), "evaluate: threads must be in"),
+    (lambda: cvgnn.rollout("nominal", cvgnn.SwarmConfig(num_agents=12), steps=2.0), "rollout: steps must be an integer"),
+    (lambda: cvgnn.test_seeds(-1, 3), "first_seed must be in"),
+    (lambda: cvgnn.test_seeds(0, True), "episodes must be an integer"),
+    (lambda: cvgnn.run_sweep("sweep_out", episodes=1, seeds=0), "run_sweep: seeds must be in"),
+    (lambda: cvgnn.DaggerTrainer(cvgnn.DaggerConfig(episodes=0)).train_episodes(-2), "train_episodes: episodes must be in"),
+])
+def test_evaluation_and_training_arguments_name_the_problem(call, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises((TypeError, ValueError), match=message):
+        call()
