@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -35,6 +36,27 @@
 #include "nn_bindings.h"
 
 namespace cvgnn::python {
+
+namespace {
+// `values`, after checking that each is finite (ValueError naming the first that is not): inf
+// would otherwise come back as NaN from the arithmetic, with nothing saying where it entered.
+template <class T>
+std::vector<T> finite_values(std::vector<T> values, const std::string& what) {
+  for (std::size_t k = 0; k < values.size(); ++k) {
+    const bool finite = [&] {
+      if constexpr (core::is_complex_v<T>)
+        return std::isfinite(values[k].real()) && std::isfinite(values[k].imag());
+      else
+        return std::isfinite(values[k]);
+    }();
+    if (!finite)
+      throw py::value_error(what + ": entry " + std::to_string(k) + " is " +
+                            std::string(py::str(py::repr(py::cast(values[k])))) +
+                            "; the values must be finite");
+  }
+  return values;
+}
+}  // namespace
 
 namespace {
 
@@ -610,7 +632,10 @@ The array properties are read-only views.)doc")
   m.def(
       "clip_norm",
       [](py::handle u, double u_max) {
-        std::vector<cdouble> v = to_vector<cdouble>(u, "u");
+        if (!(u_max >= 0) || !std::isfinite(u_max))
+          throw py::value_error("clip_norm: u_max must be a finite number >= 0, got " +
+                                py::repr(py::float_(u_max)).cast<std::string>());
+        std::vector<cdouble> v = finite_values(to_vector<cdouble>(u, "u"), "clip_norm: u");
         for (auto& x : v) x = sim::clip_norm(x, u_max);
         return vector_to_numpy(std::move(v));
       },
@@ -618,21 +643,28 @@ The array properties are read-only views.)doc")
   m.def(
       "to_agent_frames",
       [](py::handle w, py::handle thetas) {
-        const auto t = to_vector<double>(thetas, "thetas");
-        return vector_to_numpy(sim::to_agent_frames(complex_vector(w, "vectors", t.size()), t));
+        const auto t =
+            finite_values(to_vector<double>(thetas, "thetas"), "to_agent_frames: thetas");
+        return vector_to_numpy(sim::to_agent_frames(
+            finite_values(complex_vector(w, "vectors", t.size()), "to_agent_frames: vectors"), t));
       },
       py::arg("vectors"), py::arg("thetas"), "w^(i) = exp(-i theta_i) w_i");
   m.def(
       "to_global_frame",
       [](py::handle w, py::handle thetas) {
-        const auto t = to_vector<double>(thetas, "thetas");
-        return vector_to_numpy(sim::to_global_frame(complex_vector(w, "vectors", t.size()), t));
+        const auto t =
+            finite_values(to_vector<double>(thetas, "thetas"), "to_global_frame: thetas");
+        return vector_to_numpy(sim::to_global_frame(
+            finite_values(complex_vector(w, "vectors", t.size()), "to_global_frame: vectors"), t));
       },
       py::arg("vectors"), py::arg("thetas"), "w_i = exp(i theta_i) w^(i)");
 
   m.def(
       "velocity_variance",
-      [](py::handle v) { return sim::velocity_variance(to_vector<cdouble>(v, "velocities")); },
+      [](py::handle v) {
+        return sim::velocity_variance(
+            finite_values(to_vector<cdouble>(v, "velocities"), "velocity_variance: velocities"));
+      },
       py::arg("velocities"), "(1/N) sum_i |v_i - mean(v)|^2");
   m.def(
       "episode_cost",

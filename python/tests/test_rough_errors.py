@@ -259,3 +259,15 @@ def test_evaluation_and_training_arguments_name_the_problem(call, message, tmp_p
     monkeypatch.chdir(tmp_path)
     with pytest.raises((TypeError, ValueError), match=message):
         call()
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: cvgnn.clip_norm(np.array([np.inf + 0j, 1j]), 1.0), r"clip_norm: u: entry 0 is \(inf\+0j\)"),
+    (lambda: cvgnn.clip_norm(np.array([1j]), float("nan")), "u_max must be a finite number"),
+    (lambda: cvgnn.to_global_frame(np.array([1 + 0j, 1j]), np.array([0.0, np.nan])), "thetas: entry 1 is nan"),
+    (lambda: cvgnn.to_agent_frames(np.array([complex(0, np.inf)]), np.array([0.0])), "vectors: entry 0"),
+    (lambda: cvgnn.velocity_variance(np.array([1 + 0j, complex(np.nan, 0)])), "velocities: entry 1"),
+])
+def test_frame_and_metric_helpers_refuse_non_finite_values(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
