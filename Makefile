@@ -68,13 +68,14 @@ test-asan: deps-clang
 # ThreadSanitizer over the threaded tests: the thread pool, the bit-identity tests at several
 # thread counts (training, evaluation, kernels, radius graphs), and the whole Python suite (its
 # threaded tests among them) in python3-sanitized, the interpreter built as a TSan program
-# (python/tools/). A report fails the run.
+# (python/tools/), with the command and the example plugin its tests run. A report fails the run.
 TSAN_DIR ?= build-tsan
 TSAN_ENV = TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 history_size=4"
 test-tsan: deps-clang
 	cmake -S . -B $(TSAN_DIR) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
 	  -DCVGNN_TSAN=ON -DCVGNN_MPI=OFF -DCVGNN_BUILD_BENCHMARKS=OFF $(LAUNCHER) $(CMAKE_ARGS)
-	cmake --build $(TSAN_DIR) -j$(JOBS) --target test_tsan_threads cvgnn_python
+	cmake --build $(TSAN_DIR) -j$(JOBS) --target test_tsan_threads cvgnn_python cvgnn_cli \
+	  gat_swarm_plugin
 	$(TSAN_ENV) $(TSAN_DIR)/tests/test_tsan_threads
 	cd $(TSAN_DIR) && ctest --output-on-failure -R '^python_tests$$'
 
