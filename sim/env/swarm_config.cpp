@@ -90,10 +90,9 @@ void SwarmConfig::check_reset_feasible() const {
   if (reset_rejection != ResetRejection::kWholeConfiguration) return;
   // Two uniform points in the disk are closer than d << a with probability (d / a)^2, so a
   // configuration holds about lambda = C(N, 2) (d / a)^2 close pairs, nearly Poisson: it is
-  // accepted with probability about exp(-lambda) (the degree condition only lowers it; at
-  // N = 100, 200 the measured attempts match exp(lambda) to within 2x). Refused when even
-  // exp(-lambda / 2), a factor 2 of margin in the exponent, gives all max_reset_attempts
-  // together a chance below 1e-6.
+  // accepted with probability about exp(-lambda) (the degree condition only lowers it).
+  // Refused when even exp(-lambda / 2), a factor 2 of margin in the exponent for what the
+  // Poisson estimate misses, gives all max_reset_attempts together a chance below 1e-6.
   const double lambda = 0.5 * n * (n - 1.0) * (d / a) * (d / a);
   const double log_success = std::log(static_cast<double>(max_reset_attempts)) - 0.5 * lambda;
   if (log_success < std::log(1e-6)) {
