@@ -328,43 +328,7 @@ self.propagate(graph, h, orders)). aggregation: sum, mean, max, min or softmax.)
 
 }  // namespace
 
-// Graph.constant(key, make): a graph constant computed once per graph (Graph::memo).
-template <class T>
-py::object graph_constant(const graph::Graph& g, const std::string& key, const py::function& make) {
-  // make() runs with the GIL held; memo calls it at most once per graph and key (two threads
-  // may both run it; one result is kept).
-  std::shared_ptr<const core::Tensor<T>> t =
-      g.memo<core::Tensor<T>>("python." + key + "." + dtype_string<T>(), [&] {
-        py::object values =
-            py::module_::import("numpy").attr("ascontiguousarray")(make(), py::dtype::of<T>());
-        return to_tensor<T>(values, "Graph.constant(" + key + ")");
-      });
-  return py::cast(wrap(core::Variable<T>(core::Tensor<T>(*t))));
-}
-
 void bind_message_passing(py::module_& m) {
-  py::reinterpret_borrow<py::class_<graph::Graph>>(m.attr("Graph"))
-      .def(
-          "constant",
-          [](const graph::Graph& g, const std::string& key, const py::function& make,
-             py::handle dtype) -> py::object {
-            const std::string d =
-                py::str(py::dtype::from_args(py::reinterpret_borrow<py::object>(dtype)))
-                    .cast<std::string>();
-            if (d == "float32") return graph_constant<float>(g, key, make);
-            if (d == "float64") return graph_constant<double>(g, key, make);
-            if (d == "complex64") return graph_constant<cfloat>(g, key, make);
-            if (d == "complex128") return graph_constant<cdouble>(g, key, make);
-            throw py::type_error(
-                "Graph.constant: dtype must be float32, float64, complex64 or "
-                "complex128, got " +
-                d);
-          },
-          py::arg("key"), py::arg("make"), py::arg("dtype"),
-          "A constant of the graph's topology and frames, such as a GCN's edge weights: make() "
-          "(returning an array) runs on the first call with `key` and dtype; later calls, on this "
-          "graph or its copies, return the kept values as a Variable without a gradient. make "
-          "must not depend on anything but the graph (PyG's cached=True).");
   bind_message_passing_for<float, cfloat>(m);
   bind_message_passing_for<double, cdouble>(m);
   bind_message_passing_for<float, float>(m);
