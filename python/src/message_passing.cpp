@@ -7,6 +7,7 @@
 // with their Message and EdgeInputs classes of the same suffixes. message() is called once per
 // forward, on the calling thread, with the GIL taken back for it.
 #include <cvgnn/core/error.h>
+#include <cvgnn/graph/conditioned_aggregation.h>
 #include <cvgnn/nn/framework/message.h>
 #include <cvgnn/nn/framework/message_passing.h>
 
@@ -197,9 +198,11 @@ weighted per edge and head, or scored for a softmax aggregation. Returned by mes
       .def_property_readonly("is_lazy", &Message::is_lazy)
       .def_property_readonly("is_scored", &Message::is_scored);
 
-  py::class_<Handle, std::shared_ptr<Handle>>(m, class_name<T>("EdgeInputs").c_str(), R"doc(
+  py::class_<Handle, std::shared_ptr<Handle>> edge_inputs(m, class_name<T>("EdgeInputs").c_str(),
+                                                          R"doc(
 What message(edges) sees: the graph, the propagated features x and per-edge gathers of them.
-Valid only while message() runs.)doc")
+Valid only while message() runs.)doc");
+  edge_inputs
       .def_property_readonly(
           "graph",
           [](const Handle& h) { return py::cast(h.get().graph(), py::return_value_policy::copy); })
@@ -245,6 +248,22 @@ Valid only while message() runs.)doc")
           "The graph's edge attributes [E, D] in the receiver's frame")
       .def("source_in_degree", [](const Handle& h) { return wrap(h.get().source_in_degree()); })
       .def("target_in_degree", [](const Handle& h) { return wrap(h.get().target_in_degree()); });
+  if constexpr (core::is_complex_v<T>)
+    edge_inputs.def(
+        "conditioned_x_j",
+        [](const Handle& h, py::handle powers, int64_t column, py::object weights) {
+          const nn::EdgeInputs<T>& e = h.get();
+          core::Variable<T> u;
+          if (!weights.is_none())
+            u = get_variable<T>(weights.cast<const PyVariable&>(), "complex_weights");
+          return e.conditioned_x_j(
+              graph::unit_attribute_powers(e.graph(), column, orders_from(powers, "powers")), u);
+        },
+        py::arg("powers"), py::arg("column") = 0, py::arg("complex_weights") = py::none(),
+        "Lazy u_e Y_p(r_e) rot_ij^k x_j: x_j times powers p of the unit vector r_e of edge "
+        "attribute `column` (powers: RotationOrders of dim C, e.g. \"2x1+2x-1\"; Y_p = r^p, or "
+        "conj(r)^-p for p < 0), optionally times complex per-edge weights u [E, H]; of orders "
+        "conditioned_orders(orders, powers, attribute order)");
 
   py::class_<Layer, nn::GraphLayer<R, T>, Holder<Layer>>(m, class_name<T>("MessagePassing").c_str(),
                                                          R"doc(

@@ -6,6 +6,7 @@
 // rules; the GIL is held (one op is short).
 #include <cvgnn/core/ops.h>
 #include <cvgnn/graph/attention.h>
+#include <cvgnn/graph/conditioned_aggregation.h>
 #include <cvgnn/graph/graph.h>
 #include <cvgnn/graph/rotated_aggregation.h>
 #include <cvgnn/graph/rotation_orders.h>
@@ -485,6 +486,34 @@ void bind_ops(py::module_& m) {
       py::arg("x"), py::arg("graph"), py::arg("orders"), py::arg("reduction") = "sum",
       py::arg("weights") = py::none(),
       "sum (or mean) over incoming edges of w[e, head] rot_ij^k x_j: one fused kernel");
+  m.def(
+      "conditioned_orders",
+      [](py::handle orders, py::handle powers, int attribute_order) {
+        return graph::conditioned_orders(orders_from(orders, "orders"),
+                                         orders_from(powers, "powers"), attribute_order);
+      },
+      py::arg("orders"), py::arg("powers"), py::arg("attribute_order") = 1,
+      "The orders k_c + p_c o of channels of orders k times powers p of an order-o attribute");
+  m.def(
+      "pair_products",
+      [](py::handle q, py::handle p, const graph::Graph& g, py::handle orders, int64_t heads,
+         py::object powers, int64_t column) {
+        const graph::RotationOrders o = orders_from(orders, "orders");
+        const PyVariable pv = variable_arg(p, "pair_products");
+        return apply<ComplexType>(
+            "pair_products", variable_arg(q, "pair_products"), [&](const auto& qv) {
+              using T = element_of<decltype(qv)>;
+              graph::EdgeAttributePowers attribute;
+              if (!powers.is_none())
+                attribute = graph::unit_attribute_powers(g, column, orders_from(powers, "powers"));
+              return graph::pair_products(qv, get_variable<T>(pv, "pair_products: p"), g, o, heads,
+                                          attribute);
+            });
+      },
+      py::arg("q"), py::arg("p"), py::arg("graph"), py::arg("orders"), py::arg("heads") = 1,
+      py::arg("powers") = py::none(), py::arg("column") = 0,
+      "z[e, h] = sum_{c in head h} conj(q_i[c]) Y_p(r_e) rot_ij^k p_j[c], [E, H] complex, one "
+      "fused pass; Re z and |z| are invariant attention logits when q has the conditioned orders");
   m.def(
       "edge_softmax",
       [](py::handle scores, const graph::Graph& g) {

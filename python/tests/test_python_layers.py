@@ -266,3 +266,57 @@ def test_real_message_passing(rng):
         if len(incoming):
             want[i] = incoming.max(axis=0)
     assert np.allclose(got, want)
+
+
+def with_relative_positions(g, rng):
+    """g with an order-1 edge attribute (column 0), as a relative position would be."""
+    r = random_complex(rng, (g.num_edges, 1))
+    return g.with_edge_attributes(r, "1x1")
+
+
+def test_edge_conditioned_messages_in_python(rng):
+    class Conditioned(cvgnn.MessagePassing64):
+        """m_e = Y_p(r_e) rot_ij x_j with powers +1 and -1: orders 1 + 1 and 1 - 1."""
+        def __init__(self, broken=False):
+            super().__init__("mean", "2x1", cvgnn.conditioned_orders("2x1", "1x1+1x-1"))
+            self.broken = broken
+
+        def message(self, edges):
+            if self.broken:  # the attribute's powers, but no rotation of x_j: not equivariant
+                y = cvgnn.Message64.edges(edges.gather_source(edges.x), edges.orders)
+                return y
+            return edges.conditioned_x_j("1x1+1x-1")
+
+    layer = Conditioned()
+    assert list(layer.out_orders.channel_orders()) == [2, 0]
+    for seed, g in enumerate(graphs(rng, 4)):
+        if g.num_edges == 0:
+            continue
+        g = with_relative_positions(g, rng)
+        x = random_complex(rng, (g.num_nodes, 2))
+        y = layer(x, g)
+        # against NumPy: mean over incoming edges of Y_p(r / |r|) rot_ij x_j
+        r = g.edge_attributes[:, 0]
+        unit = r / np.abs(r)
+        msgs = np.stack([unit * g.rotations * x[g.src, 0],
+                         np.conj(unit) * g.rotations * x[g.src, 1]], axis=1)
+        want = np.zeros((g.num_nodes, 2), complex)
+        np.add.at(want, g.dst, msgs)
+        count = np.bincount(g.dst, minlength=g.num_nodes)
+        want[count > 0] /= count[count > 0, None]
+        assert np.abs(y - want).max() < 1e-12
+        assert cvgnn.assert_equivariant(layer, x, g, seed=seed).max_error < 1e-10
+        with pytest.raises(cvgnn.Error, match="not equivariant"):
+            cvgnn.assert_equivariant(Conditioned(broken=True), x, g, seed=seed)
+
+
+def test_pair_products_give_invariant_logits(rng):
+    g = with_relative_positions(cvgnn.random_graph(25, 9), rng)
+    q = random_complex(rng, (25, 2))
+    p = random_complex(rng, (25, 2))
+    z = cvgnn.pair_products(cvgnn.Variable(q), cvgnn.Variable(p), g, "2x1", heads=1).value
+    want = np.sum(np.conj(q[g.dst]) * g.rotations[:, None] * p[g.src], axis=1, keepdims=True)
+    assert np.abs(z - want).max() < 1e-12
+    # With the attribute: q of the conditioned orders makes Re z invariant; gradients flow.
+    check_grad(lambda v: cvgnn.sum(cvgnn.real(cvgnn.pair_products(
+        v, cvgnn.Variable(p), g, "2x1", heads=2, powers="2x1"))), q)
