@@ -39,7 +39,7 @@ void bind_nn(py::module_& m);
 void bind_toolkit(py::module_& m);
 void bind_sim(py::module_& m);
 void bind_plugin(py::module_& m);
-void bind_ops(py::module_& m);             // after bind_core and bind_graph
+void bind_ops(py::module_& m);              // after bind_core and bind_graph
 void bind_message_passing(py::module_& m);  // after bind_nn
 
 // ---- dtypes ------------------------------------------------------------------------------------
@@ -338,6 +338,23 @@ const core::Variable<T>& get_variable(const PyVariable& pv, const std::string& w
 template <class T>
 PyVariable wrap(core::Variable<T> v) {
   return PyVariable{std::move(v)};
+}
+
+// A new Variable holding a copy of `obj` (an array, or anything numpy.asarray converts) of any
+// of the four dtypes; `what` names it in a dtype error, `value_what` in a shape or layout error.
+inline PyVariable variable_from(py::handle obj, bool requires_grad, const std::string& what,
+                                const std::string& value_what) {
+  py::array a = as_array(obj);
+  auto make = [&](auto t) {
+    using T = decltype(t);
+    return wrap(core::Variable<T>(to_tensor<T>(a, value_what), requires_grad));
+  };
+  if (py::isinstance<py::array_t<float>>(a)) return make(float{});
+  if (py::isinstance<py::array_t<double>>(a)) return make(double{});
+  if (py::isinstance<py::array_t<cfloat>>(a)) return make(cfloat{});
+  if (py::isinstance<py::array_t<cdouble>>(a)) return make(cdouble{});
+  throw py::type_error(what + ": dtype must be float32, float64, complex64 or complex128, got " +
+                       dtype_string_of(a));
 }
 
 // A Generator argument advances the caller's generator; an int seed uses a fresh one.

@@ -13,30 +13,8 @@ namespace cvgnn::python {
 
 namespace {
 
-template <class T>
-PyVariable make_variable(const py::array& a, bool requires_grad) {
-  return wrap(core::Variable<T>(to_tensor<T>(a, "Variable value"), requires_grad));
-}
-
-PyVariable variable_from(py::handle obj, bool requires_grad) {
-  py::array a = as_array(obj);
-  if (py::isinstance<py::array_t<float>>(a)) return make_variable<float>(a, requires_grad);
-  if (py::isinstance<py::array_t<double>>(a)) return make_variable<double>(a, requires_grad);
-  if (py::isinstance<py::array_t<cfloat>>(a)) return make_variable<cfloat>(a, requires_grad);
-  if (py::isinstance<py::array_t<cdouble>>(a)) return make_variable<cdouble>(a, requires_grad);
-  throw py::type_error("Variable: dtype must be float32, float64, complex64 or complex128, got " +
-                       dtype_string_of(a));
-}
-
-// Applies a same-type binary op to two Variables of equal dtype.
-template <class Op>
-PyVariable binary(const PyVariable& a, const PyVariable& b, const char* name, Op op) {
-  return std::visit(
-      [&](const auto& x) -> PyVariable {
-        using T = typename std::decay_t<decltype(x.value())>::value_type;
-        return wrap(op(x, get_variable<T>(b, std::string(name) + ": right operand")));
-      },
-      a.v);
+PyVariable new_variable(py::handle obj, bool requires_grad) {
+  return variable_from(obj, requires_grad, "Variable", "Variable value");
 }
 
 }  // namespace
@@ -57,7 +35,7 @@ are NumPy views of the node's tensors (no copy; writing into `.value` changes th
 A `.grad` view stays valid for as long as it lives: zero_grad marks the gradient as gone (`.grad`
 is then None) but keeps its buffer, which the next backward overwrites, so an old view reads the
 Variable's latest gradient. Complex gradients follow PyTorch: grad = dL/dRe + i dL/dIm.)doc")
-      .def(py::init(&variable_from), py::arg("value"), py::arg("requires_grad") = false)
+      .def(py::init(&new_variable), py::arg("value"), py::arg("requires_grad") = false)
       .def_property_readonly(
           "value",
           [](py::object self) {
@@ -170,23 +148,7 @@ Variable's latest gradient. Complex gradients follow PyTorch: grad = dL/dRe + i 
                  },
                  pv.v);
            })
-      .def("__add__",
-           [](const PyVariable& a, const PyVariable& b) {
-             return binary(a, b, "+", [](const auto& x, const auto& y) { return x + y; });
-           })
-      .def("__sub__",
-           [](const PyVariable& a, const PyVariable& b) {
-             return binary(a, b, "-", [](const auto& x, const auto& y) { return x - y; });
-           })
-      .def("__mul__",
-           [](const PyVariable& a, const PyVariable& b) {
-             return binary(a, b, "*", [](const auto& x, const auto& y) { return x * y; });
-           })
-      .def("__matmul__",
-           [](const PyVariable& a, const PyVariable& b) {
-             return binary(a, b, "@",
-                           [](const auto& x, const auto& y) { return core::matmul(x, y); });
-           })
+      // + - * / @ with Variables, arrays and numbers: ops.cpp.
       .def("__neg__", [](const PyVariable& a) {
         return std::visit([](const auto& x) { return wrap(-x); }, a.v);
       });

@@ -292,26 +292,20 @@ self.propagate(graph, h, orders)). aggregation: sum, mean, max, min or softmax.)
           "propagate",
           [](const Layer& self, const graph::Graph& g, py::handle x,
              py::handle orders) -> py::object {
-            const RotationOrders o =
-                orders.is_none() ? self.in_orders() : orders_from(orders, "orders");
-            if (py::isinstance<PyVariable>(x)) {
-              const core::Variable<T>& v = get_variable<T>(x.cast<const PyVariable&>(), "x");
-              core::Variable<T> y;
-              {
-                py::gil_scoped_release release;  // message() takes it back
-                y = self.run_propagate(g, v, o);
+            // A Variable in, a Variable out; an array in, an array out without a recorded graph:
+            // the convention of every forward (forward_any), with message() taking the GIL back.
+            struct Propagation {
+              const Layer& layer;
+              RotationOrders orders;
+              core::Variable<T> forward(const core::Variable<T>& v,
+                                        const graph::Graph& graph) const {
+                return layer.run_propagate(graph, v, orders);
               }
-              return py::cast(wrap(std::move(y)));
-            }
-            // An array in, an array out, no graph recorded: the convention of every forward.
-            core::Variable<T> v(to_tensor<T>(x, "x"));
-            core::Tensor<T> y;
-            {
-              py::gil_scoped_release release;
-              core::NoGradGuard no_grad;
-              y = self.run_propagate(g, v, o).value();
-            }
-            return to_numpy(std::move(y));
+            };
+            return forward_any<T>(
+                Propagation{self,
+                            orders.is_none() ? self.in_orders() : orders_from(orders, "orders")},
+                x, g);
           },
           py::arg("graph"), py::arg("x"), py::arg("orders") = py::none(),
           "message -> aggregate -> update for x (of the layer's in_orders, or of `orders`)")

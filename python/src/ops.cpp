@@ -26,21 +26,8 @@ using element_of = typename std::decay_t<decltype(std::declval<T>().value())>::v
 PyVariable variable_arg(py::handle obj, const char* what) {
   if (py::isinstance<PyVariable>(obj)) return obj.cast<PyVariable>();
   if (py::isinstance<py::array>(obj) || py::isinstance<py::list>(obj) ||
-      py::isinstance<py::tuple>(obj)) {
-    py::array a = as_array(obj);
-    if (py::isinstance<py::array_t<float>>(a))
-      return wrap(core::Variable<float>(to_tensor<float>(a, what)));
-    if (py::isinstance<py::array_t<double>>(a))
-      return wrap(core::Variable<double>(to_tensor<double>(a, what)));
-    if (py::isinstance<py::array_t<cfloat>>(a))
-      return wrap(core::Variable<cfloat>(to_tensor<cfloat>(a, what)));
-    if (py::isinstance<py::array_t<cdouble>>(a))
-      return wrap(core::Variable<cdouble>(to_tensor<cdouble>(a, what)));
-    throw py::type_error(std::string(what) +
-                         ": dtype must be float32, float64, complex64 or "
-                         "complex128, got " +
-                         dtype_string_of(a));
-  }
+      py::isinstance<py::tuple>(obj))
+    return variable_from(obj, false, what, what);
   throw py::type_error(std::string(what) + " must be a cvgnn.Variable or a NumPy array, got " +
                        py::repr(obj).cast<std::string>());
 }
