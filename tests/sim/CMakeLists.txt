@@ -43,3 +43,10 @@ target_include_directories(test_recipe_quality PRIVATE ${CVGNN_TESTS_DIR})
 target_compile_options(test_recipe_quality PRIVATE -Wall -Wextra)
 catch_discover_tests(test_recipe_quality TEST_PREFIX "test_recipe_quality:"
   PROPERTIES TIMEOUT 900 LABELS slow)
+
+# Flocking's numbers, byte for byte, against files written before the task interface.
+add_test(NAME flocking_reference
+  COMMAND ${CMAKE_COMMAND} -DCVGNN=$<TARGET_FILE:cvgnn_cli>
+    -DDATA=${CMAKE_CURRENT_SOURCE_DIR}/data/flocking_reference
+    -DWORK=${CMAKE_CURRENT_BINARY_DIR}/flocking_reference_work
+    -P ${CMAKE_CURRENT_SOURCE_DIR}/flocking_reference.cmake)
