@@ -15,7 +15,7 @@ target_sources(cvgnn_nn PRIVATE
   layers/sage_conv.cpp layers/complex_gcn_conv.cpp layers/complex_gat_conv.cpp
   layers/invariant_mlp.cpp layers/radial_basis.cpp layers/so2_tensor_product_conv.cpp
   layers/so2_conv.cpp layers/invariant_gated_conv.cpp layers/pair_attention_conv.cpp
-  models/paper_models.cpp
+  models/paper_models.cpp models/tensor_product_gnn.cpp
   io/model_file.cpp io/model_registry.cpp io/plugin.cpp
   optim/loss.cpp optim/optimizer.cpp optim/full_batch_optimizer.cpp
   agents/agent_runtime.cpp)
@@ -30,7 +30,7 @@ cvgnn_public_headers(nn
   layers/sage_conv.h layers/complex_gcn_conv.h layers/complex_gat_conv.h
   layers/invariant_mlp.h layers/radial_basis.h layers/so2_tensor_product_conv.h
   layers/so2_conv.h layers/invariant_gated_conv.h layers/pair_attention_conv.h
-  models/paper_models.h
+  models/paper_models.h models/tensor_product_gnn.h
   io/model_file.h io/model_registry.h io/plugin.h
   optim/loss.h optim/optimizer.h optim/full_batch_optimizer.h
   agents/agent_runtime.h)

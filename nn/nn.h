@@ -22,6 +22,7 @@
 #include "cvgnn/nn/layers/so2_conv.h"
 #include "cvgnn/nn/layers/so2_tensor_product_conv.h"
 #include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/nn/models/tensor_product_gnn.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
 #include "cvgnn/nn/optim/loss.h"
 #include "cvgnn/nn/optim/optimizer.h"

@@ -3,6 +3,7 @@
 #                 observations, metrics
 #   eval/         rollouts, evaluation of controllers and models, the learned policy, viewer pages
 #   train/        DAgger, its configuration, checkpoints and training recipe
+#   tasks/        the Task interface and its tasks: flocking, formation, goal, nbody
 #   experiments/  sweeps over architectures and seeds, and their summaries
 #   distributed/  MPI: the context, distributed sweeps, training, evaluation, agents and the
 #                 domain-decomposed swarm
@@ -12,6 +13,8 @@ target_sources(cvgnn_sim PRIVATE
   eval/rollout.cpp eval/evaluation.cpp eval/gnn_policy.cpp eval/rollout_html.cpp
   eval/controller_names.cpp eval/feasibility_bounds.cpp
   train/dagger_config.cpp train/dagger.cpp train/checkpoint.cpp train/training_recipe.cpp
+  tasks/task.cpp tasks/flocking_task.cpp tasks/formation_task.cpp tasks/goal_task.cpp
+  tasks/nbody_task.cpp tasks/task_policy.cpp tasks/task_rollout.cpp tasks/task_trainer.cpp
   experiments/experiments.cpp experiments/seed_summary.cpp
   distributed/mpi_context.cpp distributed/distributed_sweep.cpp
   distributed/distributed_training.cpp distributed/distributed_evaluation.cpp
@@ -23,6 +26,8 @@ cvgnn_public_headers(sim
   eval/rollout.h eval/evaluation.h eval/gnn_policy.h eval/rollout_html.h
   eval/controller_names.h eval/feasibility_bounds.h
   train/dagger_config.h train/dagger.h train/checkpoint.h train/training_recipe.h
+  tasks/task.h tasks/flocking_task.h tasks/formation_task.h tasks/goal_task.h tasks/nbody_task.h
+  tasks/task_policy.h tasks/task_rollout.h tasks/task_trainer.h
   experiments/experiments.h experiments/seed_summary.h experiments/sweep_job_source.h
   distributed/mpi_context.h distributed/distributed_sweep.h distributed/distributed_training.h
   distributed/distributed_evaluation.h distributed/distributed_agents.h

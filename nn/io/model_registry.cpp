@@ -5,6 +5,7 @@
 #include <mutex>
 
 #include "cvgnn/nn/models/paper_models.h"
+#include "cvgnn/nn/models/tensor_product_gnn.h"
 
 namespace cvgnn::nn {
 
@@ -37,6 +38,14 @@ Registry& registry() {
     };
     base.parameter_count = &BaselineGNN<float>::spec_parameter_count;
     builtin("baseline", std::move(base));
+    Architecture tp;
+    tp.make_float = [](const ModelSpec& s) -> std::unique_ptr<GraphModel<float>> {
+      return std::make_unique<TensorProductGNN<float>>(s);
+    };
+    tp.make_double = [](const ModelSpec& s) -> std::unique_ptr<GraphModel<double>> {
+      return std::make_unique<TensorProductGNN<double>>(s);
+    };
+    builtin("tensor_product", std::move(tp));
     return reg;
   }();
   return *r;

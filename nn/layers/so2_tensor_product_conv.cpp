@@ -55,7 +55,9 @@ std::vector<int64_t> radial_widths(const std::vector<Path<R>>& paths,
                                    const TensorProductOptions& o) {
   int64_t channels = 0;
   for (const auto& p : paths) channels += p.end - p.begin;
-  return radial_network_widths(o.radial, o.radial_hidden, channels);
+  std::vector<int64_t> widths = radial_network_widths(o.radial, o.radial_hidden, channels);
+  widths[0] += static_cast<int64_t>(o.invariant_columns.size());
+  return widths;
 }
 
 }  // namespace
@@ -93,7 +95,27 @@ Message<std::complex<R>> SO2TensorProductConv<R>::message(const EdgeInputs<C>& e
   const graph::Graph& g = edges.graph();
   check_relative_position(g, options_.attribute_column, "SO2TensorProductConv");
   const auto basis = edge_radial_basis<R>(g, options_.attribute_column, options_.radial);
-  const core::Variable<R> weights = radial.forward(core::Variable<R>(*basis));
+  core::Variable<R> inputs(*basis);
+  if (!options_.invariant_columns.empty()) {
+    // [E, B + K]: the basis, then the real part of each chosen order-0 column.
+    const core::Tensor<core::cdouble>& attributes = g.edge_attributes();
+    const int64_t e = g.num_edges(), b = basis->shape()[1], d = attributes.shape()[1];
+    const int64_t k = static_cast<int64_t>(options_.invariant_columns.size());
+    for (int64_t c : options_.invariant_columns)
+      if (c < 0 || c >= d || g.edge_attribute_orders().order(c) != 0)
+        throw core::Error("SO2TensorProductConv: invariant column " + std::to_string(c) +
+                          " is not an order-0 column of the graph's edge attributes " +
+                          g.edge_attribute_orders().to_string());
+    core::Tensor<R> all(core::Shape{e, b + k});
+    for (int64_t r = 0; r < e; ++r) {
+      for (int64_t q = 0; q < b; ++q) all[r * (b + k) + q] = (*basis)[r * b + q];
+      for (int64_t q = 0; q < k; ++q)
+        all[r * (b + k) + b + q] =
+            static_cast<R>(attributes[r * d + options_.invariant_columns[q]].real());
+    }
+    inputs = core::Variable<R>(std::move(all));
+  }
+  const core::Variable<R> weights = radial.forward(inputs);
   return edges.conditioned_x_j(graph::unit_attribute_powers(g, options_.attribute_column, powers_))
       .weighted(weights);
 }

@@ -50,3 +50,5 @@ add_test(NAME flocking_reference
     -DDATA=${CMAKE_CURRENT_SOURCE_DIR}/data/flocking_reference
     -DWORK=${CMAKE_CURRENT_BINARY_DIR}/flocking_reference_work
     -P ${CMAKE_CURRENT_SOURCE_DIR}/flocking_reference.cmake)
+
+cvgnn_add_test(test_tasks test_tasks.cpp)
