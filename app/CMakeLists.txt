@@ -3,7 +3,8 @@
 # cvgnn_app is linked by the program and by the tests of the command line.
 cvgnn_include_root(app)
 add_library(cvgnn_app STATIC
-  command_parser.cpp command_runner.cpp command_line.cpp distributed_command.cpp demo.cpp)
+  command_parser.cpp command_runner.cpp command_line.cpp distributed_command.cpp demo.cpp
+  task_command.cpp)
 add_library(cvgnn::app ALIAS cvgnn_app)
 target_include_directories(cvgnn_app PUBLIC ${CVGNN_BUILD_INCLUDE}/app)
 target_link_libraries(cvgnn_app PUBLIC cvgnn::cvgnn)

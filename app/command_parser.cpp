@@ -240,6 +240,10 @@ class Flags {
   }
 
   bool given(const std::string& name) const { return app_->count(name) > 0; }
+  // Whether this subcommand has the flag at all.
+  bool defines(const std::string& name) const {
+    return app_->get_option_no_throw(name) != nullptr;
+  }
   bool on(const std::string& name) const { return switches_.at(name); }
   const std::string& text(const std::string& name) const { return values_.at(name); }
 
@@ -325,6 +329,61 @@ void read_env_flags(const Flags& f, SwarmConfig& env) {
             readable(env.reset_min_distance));
   }
   env.choose_reset_for_size();
+}
+
+const char* const kTaskHelp =
+    "the task: flocking (the paper's), formation (distance-only formation control), goal "
+    "(flocking to a goal a few agents know) or nbody (charged N-body prediction); docs/tasks.md";
+
+void add_task_flags(Flags& f) {
+  f.add("--task", kTaskHelp, "NAME", "flocking");
+  f.add("--observation",
+        "engineered (the task's features) or raw (relative positions and velocities as edge "
+        "attributes; for a model such as tensor_product)",
+        "MODE", "engineered");
+}
+
+// Steps of one episode when --steps is not given: 2 s of the swarm tasks, 10 s of formation
+// control, 1 s of N-body dynamics.
+int64_t default_task_steps(const std::string& task) {
+  return task == "nbody" ? 100 : 200;
+}
+
+// --task and --observation into p.task; `env` (the swarm flags) goes to the swarm tasks, and
+// the formation and N-body tasks refuse the swarm flags other than --agents.
+void read_task_flags(const Flags& f, ParsedCommand& p, const SwarmConfig& env,
+                     const std::string& command) {
+  const auto given = [&](const std::string& flag) { return f.defines(flag) && f.given(flag); };
+  p.task.name = given("--task") ? f.text("--task") : "flocking";
+  const auto& names = sim::task_names();
+  if (std::find(names.begin(), names.end(), p.task.name) == names.end())
+    usage("--task: " + as_typed(p.task.name) +
+          " is not a task (flocking, formation, goal or nbody)");
+  if (given("--observation")) {
+    try {
+      p.task.observation = sim::parse_observation_mode(f.text("--observation"));
+    } catch (const core::Error& e) {
+      usage("--observation: " + std::string(e.what()));
+    }
+  }
+  p.task_pipeline =
+      p.task.name != "flocking" || p.task.observation != sim::ObservationMode::kEngineered;
+  p.task.swarm = env;
+  if (given("--agents")) p.task.num_agents = env.num_agents;
+  const bool swarm_task = p.task.name == "flocking" || p.task.name == "goal";
+  if (!swarm_task)
+    for (const char* flag :
+         {"--radius", "--vmax", "--umax", "--sigma-frame", "--dt", "--tie-reset-to-radius"})
+      if (given(flag))
+        usage("cvgnn " + command + ": " + flag + " is a flag of the swarm tasks (flocking, goal); " +
+              "the " + p.task.name + " task has its own parameters (docs/tasks.md)");
+  if (p.task_pipeline) {
+    try {
+      sim::make_task(p.task);
+    } catch (const core::Error& e) {
+      usage("cvgnn " + command + " --task " + p.task.name + ": " + e.what());
+    }
+  }
 }
 
 // --controller: "nominal", "decentralized" or "oracle:L" (controller_names.h).
@@ -585,6 +644,11 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
       ->type_name("KEY=VALUE");
   add_recipe_flags(train);
   train.add_integer("--threads", kThreadsHelp, 1, core::kMaxThreads);
+  add_task_flags(train);
+  train.add_integer("--steps", "steps per episode", 1, kMaxSteps,
+                    "the task's: 200, nbody 100");
+  train.add_integer("--agents", "number of agents N (default: the task's)", kMinAgents,
+                    kMaxAgents);
 
   auto* eval_cmd =
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
@@ -608,6 +672,7 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
   eval.add("--out", "output directory (summary.json, variance.csv, bounds.json)", "DIR")
       ->required();
   add_env_flags(eval);
+  add_task_flags(eval);
 
   auto* roll_cmd = app.add_subcommand(
       "rollout",
@@ -630,6 +695,7 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
       ->excludes(rctrl);
   roll.add_integer("--threads", kThreadsHelp, 1, core::kMaxThreads);
   add_env_flags(roll);
+  add_task_flags(roll);
 
   auto* sweep_cmd = app.add_subcommand(
       "sweep", "the paper's experiments: 18 models, extended run, reduced radius");
@@ -655,6 +721,14 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
                  "recipe's, 0.001)",
                  {0.0, kMaxLearningRate, true});
   add_recipe_flags(sweep);
+  sweep.add("--task", std::string(kTaskHelp) +
+                          "; any but flocking runs that task's grid (invariant and baseline at 2x16 "
+                          "and 3x32, and for flocking and formation the raw-observation "
+                          "tensor_product model)",
+            "NAME", "flocking");
+  sweep.add_integer("--steps", "steps per episode of a --task grid", 1, kMaxSteps,
+                    "the task's: 200, nbody 100");
+  sweep.add_switch("--task-grid", "run the task grid for flocking too, instead of the paper's sweep");
 
   auto* demo_cmd =
       app.add_subcommand("demo", "train 2x8 invariant and baseline models briefly, compare, plot");
@@ -726,6 +800,18 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
     train.path("--checkpoint", p.train.checkpoint_dir, PathUse::kOutputDirectory);
     train.integer("--checkpoint-every", c.checkpoint_every);
     read_recipe_flags(train, c, train.given("--lr"));
+    train.integer("--agents", c.env.num_agents);
+    c.env.choose_reset_for_size();
+    read_task_flags(train, p, c.env, "train");
+    p.task_steps = default_task_steps(p.task.name);
+    train.integer("--steps", p.task_steps);
+    c.steps = p.task_steps;
+    if (p.task_pipeline) {
+      for (const char* flag : {"--checkpoint", "--resume", "--optimizer", "--action-scale"})
+        if (train.given(flag))
+          usage(std::string("cvgnn train: ") + flag + " is for the flocking task's own trainer "
+                "(engineered features); the " + p.task.name + " task's trainer has none");
+    }
     if (p.train.resume && p.train.checkpoint_dir.empty())
       usage("cvgnn train: --resume needs --checkpoint DIR (the checkpoint to continue from)");
     validated("cvgnn train", [&] { c.validate(); });
@@ -753,6 +839,16 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
     SwarmConfig env;
     read_env_flags(f, env);
     validated("cvgnn " + name, [&] { env.validate(); });
+    read_task_flags(f, p, env, name);
+    if (p.task_pipeline) {
+      if (!controller.empty() && controller != "nominal")
+        usage("cvgnn " + name + ": --controller " + as_typed(controller) + " is for the flocking "
+              "task; the " + p.task.name + " task's controller is its expert, --controller nominal");
+      if (is_eval && f.given("--bounds")) usage("cvgnn eval: --bounds is for the flocking task");
+      if (!is_eval && (f.given("--html") || f.given("--compare")))
+        usage("cvgnn rollout: the viewer page (--html, --compare) is for the flocking task; the " +
+              p.task.name + " task writes its trajectory with --out");
+    }
     RolloutOptions options;
     f.integer("--steps", options.steps);
     const double n = static_cast<double>(env.num_agents);
@@ -849,6 +945,12 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
         s.baseline_learning_rate = baseline.learning_rate;
     }
     sweep.real("--baseline-lr", s.baseline_learning_rate);
+    read_task_flags(sweep, p, s.base.env, "sweep");
+    if (sweep.on("--task-grid")) p.task_pipeline = true;
+    p.task_steps = default_task_steps(p.task.name);
+    sweep.integer("--steps", p.task_steps);
+    if (sweep.given("--steps") && !p.task_pipeline)
+      usage("cvgnn sweep: --steps is for a --task grid (the paper's sweep runs 200-step episodes)");
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;
   } else if (demo_cmd->parsed()) {

@@ -25,6 +25,7 @@
 
 #include "cvgnn/app/command_parser.h"
 #include "cvgnn/app/demo.h"
+#include "cvgnn/app/task_command.h"
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/core/thread_pool.h"
 #include "cvgnn/nn/optim/full_batch_optimizer.h"
@@ -214,6 +215,10 @@ void print_bounds(const FeasibilityBounds& b, const EvaluationRun& run, const st
 
 int run(const ParsedCommand& c, std::ostream& out) {
   if (c.threads >= 1) core::set_num_threads(c.threads);
+  if (c.task_pipeline && c.kind != CommandKind::kDemo) {
+    run_task_command(c, out);
+    return kExitSuccess;
+  }
   switch (c.kind) {
     case CommandKind::kTrain:
       train_model(c.train);
@@ -329,7 +334,8 @@ void remove_stale_temporaries(const ParsedCommand& c, const std::string& name, s
   if (c.kind == CommandKind::kTrain) files = {c.train.out, training_record_path(c.train.out)};
   if (c.kind == CommandKind::kEval)
     files = {in(c.eval.out, "summary.json"), in(c.eval.out, "variance.csv"),
-             in(c.eval.out, "bounds.json")};
+             in(c.eval.out, "bounds.json"), in(c.eval.out, "error.csv")};
+  if (c.kind == CommandKind::kRollout && c.task_pipeline) files = {c.rollout.out};
   if (c.kind == CommandKind::kRollout && !c.rollout.html.empty()) files = {c.rollout.html};
   if (c.kind == CommandKind::kSweep)
     files = {in(c.sweep.out, "results.json"), in(c.sweep.out, "results.md")};
@@ -356,6 +362,7 @@ std::string check_paths(const ParsedCommand& c) {
         if (!problem.empty()) return problem;
       }
       std::vector<std::string> files = {"summary.json", "variance.csv"};
+      if (c.task_pipeline) files = {"summary.json", "error.csv"};
       if (c.eval.bounds > 0) files.push_back("bounds.json");
       return check_output_directory("--out", c.eval.out, files);
     }

@@ -8,6 +8,7 @@
 
 #include "cvgnn/app/demo.h"
 #include "cvgnn/sim/experiments/experiments.h"
+#include "cvgnn/sim/tasks/task.h"
 
 namespace cvgnn::app {
 
@@ -65,6 +66,12 @@ struct ParsedCommand {
   std::string message;
   std::vector<std::string> warnings;  // printed on stderr before the work (large memory use)
   int threads = 1;  // --threads: the library's thread count for the run (core::set_num_threads)
+  // --task and --observation. Flocking with the engineered features runs the swarm pipeline
+  // (sim/train, sim/eval); any other task or the raw observation runs the task pipeline
+  // (sim/tasks, app/task_command.h) with the same subcommand's fields.
+  sim::TaskConfig task;
+  bool task_pipeline = false;
+  int64_t task_steps = 0;  // train/sweep --steps, or the task's default
   TrainJob train;
   EvalCommand eval;
   RolloutCommand rollout;

@@ -270,7 +270,7 @@ TaskTrainer::TaskTrainer(TaskTrainingConfig config) {
     nn::SpecOptions options = c.arch_options;
     // The built-in tensor_product model draws its weights from its "seed" option.
     if (c.arch == "tensor_product" && !options.count("seed"))
-      options["seed"] = std::to_string(c.seed);
+      options["seed"] = static_cast<int64_t>(c.seed & ((uint64_t(1) << 53) - 1));
     model = task_model(c.arch, *s.task, c.width, c.layers, options);
   }
   s.learner = std::make_unique<TaskPolicy>(std::move(model), *s.task);

@@ -1,0 +1,157 @@
+#include "cvgnn/app/task_command.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/tasks/task_experiments.h"
+#include "cvgnn/sim/tasks/task_policy.h"
+#include "cvgnn/sim/tasks/task_rollout.h"
+#include "cvgnn/sim/tasks/task_trainer.h"
+
+namespace cvgnn::app {
+
+using namespace cvgnn::sim;
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// The task trainer's configuration from the swarm trainer's flags (the same names and recipe).
+TaskTrainingConfig training_config(const ParsedCommand& c, const DaggerConfig& d) {
+  TaskTrainingConfig t;
+  t.task = c.task;
+  t.arch = d.arch;
+  t.arch_options = d.arch_options;
+  t.layers = d.layers;
+  t.width = d.width;
+  t.episodes = d.episodes;
+  t.steps = c.task_steps;
+  t.beta_decay = d.beta_decay;
+  t.beta_min = d.beta_min;
+  t.buffer_capacity = d.buffer_capacity;
+  t.updates_per_episode = d.updates_per_episode;
+  t.batch_size = d.batch_size;
+  t.learning_rate = d.learning_rate;
+  t.lr_final_factor = d.lr_schedule == "constant" ? 1.0 : d.lr_final_factor;
+  t.grad_clip_norm = d.grad_clip_norm;
+  t.validate_every = d.validate_every;
+  t.validation_episodes = d.validation_episodes;
+  t.validation_first_seed = d.validation_first_seed;
+  t.seed = d.seed;
+  return t;
+}
+
+std::string training_record(const TaskTrainer& trainer, double seconds) {
+  const TaskTrainingConfig& c = trainer.config();
+  nlohmann::ordered_json j;
+  j["task"] = c.task.name;
+  j["observation"] = observation_mode_name(c.task.observation);
+  j["agents"] = trainer.task().num_agents();
+  j["arch"] = c.arch;
+  for (const auto& [k, v] : c.arch_options) {
+    if (const double* x = std::get_if<double>(&v))
+      j["arch_options"][k] = *x;
+    else
+      j["arch_options"][k] = std::get<std::string>(v);
+  }
+  j["layers"] = c.layers;
+  j["width"] = c.width;
+  j["episodes"] = c.episodes;
+  j["steps"] = c.steps;
+  j["beta_decay"] = c.beta_decay;
+  j["beta_min"] = c.beta_min;
+  j["buffer_capacity"] = c.buffer_capacity;
+  j["updates_per_episode"] = c.updates_per_episode;
+  j["batch_size"] = c.batch_size;
+  j["learning_rate"] = c.learning_rate;
+  j["lr_final_factor"] = c.lr_final_factor;
+  j["grad_clip_norm"] = c.grad_clip_norm;
+  j["validate_every"] = c.validate_every;
+  j["validation_episodes"] = c.validation_episodes;
+  j["seed"] = c.seed;
+  j["seconds"] = seconds;
+  for (const ValidationPoint& p : trainer.validation_curve())
+    j["validation_curve"].push_back({p.episode, p.score});
+  return j.dump(1) + "\n";
+}
+
+}  // namespace
+
+void run_task_command(const ParsedCommand& c, std::ostream& out) {
+  switch (c.kind) {
+    case CommandKind::kTrain: {
+      TaskTrainer trainer(training_config(c, c.train.dagger));
+      const std::string who = c.task.name + " " + trainer.config().arch + " " +
+                              std::to_string(trainer.config().layers) + "x" +
+                              std::to_string(trainer.config().width);
+      double seconds = 0.0;
+      trainer.train([&](const TaskEpisodeReport& r) {
+        seconds = r.seconds;
+        if (r.episode == 1 || r.episode == r.episodes || r.episode % 10 == 0) {
+          char line[256];
+          std::snprintf(line, sizeof line, "train %s %lld/%lld beta %.3g loss %.3g error %.3g%s\n",
+                        who.c_str(), static_cast<long long>(r.episode),
+                        static_cast<long long>(r.episodes), r.beta, r.loss, r.episode_error,
+                        std::isnan(r.validation_score)
+                            ? ""
+                            : (" validation " + std::to_string(r.validation_score)).c_str());
+          out << line << std::flush;
+        }
+      });
+      trainer.save_model(c.train.out);
+      core::write_file_atomically(training_record_path(c.train.out),
+                                  training_record(trainer, seconds));
+      out << "wrote " << c.train.out << " and " << training_record_path(c.train.out) << "\n";
+      return;
+    }
+    case CommandKind::kEval: {
+      const EvalCommand& e = c.eval;
+      const std::unique_ptr<Task> task = make_task(c.task);
+      std::unique_ptr<TaskPolicy> policy;
+      if (!e.model.empty()) policy = std::make_unique<TaskPolicy>(TaskPolicy::load(e.model, *task));
+      const TaskEvaluation ev = evaluate_task(*task, policy ? policy->as_actor() : TaskActor{},
+                                              e.first_seed, e.episodes, e.options.steps);
+      const std::string name = e.model.empty() ? "expert" : e.model;
+      fs::create_directories(e.out);
+      core::write_file_atomically((fs::path(e.out) / "summary.json").string(),
+                                  task_evaluation_json(ev, name));
+      core::write_file_atomically((fs::path(e.out) / "error.csv").string(),
+                                  task_evaluation_csv(ev, task->dt()));
+      out << name << " on " << c.task.name << ": final " << ev.error_name << " "
+          << ev.final_error.mean << " +- " << ev.final_error.std << ", mean " << ev.mean_error.mean
+          << " over " << ev.episodes << " episodes; wrote " << e.out << "/summary.json\n";
+      return;
+    }
+    case CommandKind::kRollout: {
+      const RolloutCommand& r = c.rollout;
+      const std::unique_ptr<Task> task = make_task(c.task);
+      std::unique_ptr<TaskPolicy> policy;
+      if (!r.model.empty()) policy = std::make_unique<TaskPolicy>(TaskPolicy::load(r.model, *task));
+      const TaskRolloutResult result = task_rollout(
+          *task, r.seed, policy ? policy->as_actor() : TaskActor{}, r.options.steps, true);
+      core::write_file_atomically(r.out, task_trajectory_csv(result.states, task->dt()));
+      out << "wrote " << r.out << " (final " << task->error_name() << " " << result.final_error
+          << ")\n";
+      return;
+    }
+    case CommandKind::kSweep: {
+      const SweepOptions& s = c.sweep;
+      TaskSweepOptions options;
+      options.out = s.out;
+      ParsedCommand copy = c;
+      options.base = training_config(copy, s.base);
+      options.base.episodes = s.episodes;
+      options.seeds = s.seeds;
+      options.test_episodes = s.test_episodes;
+      run_task_sweep(options, out);
+      out << "wrote " << s.out << "/results.md\n";
+      return;
+    }
+    default:
+      throw core::Error("run_task_command: not a task subcommand");
+  }
+}
+
+}  // namespace cvgnn::app

@@ -1,0 +1,161 @@
+#include "cvgnn/sim/tasks/task_experiments.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <ostream>
+
+#include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/tasks/task_policy.h"
+#include "cvgnn/sim/tasks/task_rollout.h"
+
+namespace cvgnn::sim {
+
+namespace fs = std::filesystem;
+
+std::string TaskGridEntry::name() const {
+  return arch + (observation == ObservationMode::kRaw ? "_raw_" : "_") + std::to_string(layers) +
+         "x" + std::to_string(width);
+}
+
+std::vector<TaskGridEntry> task_grid(const std::string& task) {
+  std::vector<TaskGridEntry> grid;
+  for (const auto& [l, w] : {std::pair<int64_t, int64_t>{2, 16}, {3, 32}}) {
+    grid.push_back({"invariant", ObservationMode::kEngineered, l, w});
+    grid.push_back({"baseline", ObservationMode::kEngineered, l, w});
+    if (task == "flocking" || task == "formation")
+      grid.push_back({"tensor_product", ObservationMode::kRaw, l, w});
+  }
+  return grid;
+}
+
+namespace {
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+nlohmann::ordered_json evaluation_json(const TaskEvaluation& ev) {
+  nlohmann::ordered_json j;
+  j["final_error_mean"] = ev.final_error.mean;
+  j["final_error_std"] = ev.final_error.std;
+  j["mean_error_mean"] = ev.mean_error.mean;
+  j["error_mean_per_step"] = ev.error.mean;
+  for (const auto& [k, ms] : ev.metrics) j["metrics"][k] = ms.mean;
+  return j;
+}
+
+}  // namespace
+
+void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
+  const std::vector<TaskGridEntry> grid =
+      options.grid.empty() ? task_grid(options.base.task.name) : options.grid;
+  fs::create_directories(options.out);
+  const auto start = std::chrono::steady_clock::now();
+  const auto elapsed = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  nlohmann::ordered_json results;
+  results["task"] = options.base.task.name;
+  results["episodes"] = options.base.episodes;
+  results["steps"] = options.base.steps;
+  results["updates_per_episode"] = options.base.updates_per_episode;
+  results["test_episodes"] = options.test_episodes;
+  results["first_test_seed"] = kFirstTestSeed;
+  // The expert on the test episodes (the same for every observation mode).
+  const std::unique_ptr<Task> task = make_task(options.base.task);
+  const TaskEvaluation expert =
+      evaluate_task(*task, {}, kFirstTestSeed, options.test_episodes, options.base.steps);
+  results["error"] = task->error_name();
+  results["supervised"] = task->supervised();
+  results["expert"] = evaluation_json(expert);
+  // A prediction task's score is the mean prediction error; a control task's the final error.
+  const bool supervised = task->supervised();
+  const auto score = [&](const TaskEvaluation& ev) {
+    return supervised ? ev.mean_error.mean : ev.final_error.mean;
+  };
+  const auto write = [&] {
+    core::write_file_atomically((fs::path(options.out) / "results.json").string(),
+                                results.dump(1) + "\n");
+  };
+  // A prediction task's reference is predicting zero (its error is the mean |a_i|^2).
+  const TaskActor zero = [](const TaskObservation& o) {
+    return std::vector<cdouble>(static_cast<size_t>(o.num_agents));
+  };
+  const double reference =
+      supervised
+          ? evaluate_task(*task, zero, kFirstTestSeed, options.test_episodes, options.base.steps)
+                .mean_error.mean
+          : score(expert);
+  results["reference"] = reference;
+  results["reference_name"] = supervised ? "predicting zero" : "expert";
+  std::string table = std::string("| model | median | min | max | median / ") +
+                      (supervised ? "predicting zero" : "expert") + " |\n|---|---|---|---|---|\n";
+  for (const TaskGridEntry& entry : grid) {
+    std::vector<double> scores;
+    for (int64_t k = 0; k < options.seeds; ++k) {
+      TaskTrainingConfig c = options.base;
+      c.arch = entry.arch;
+      c.task.observation = entry.observation;
+      c.layers = entry.layers;
+      c.width = entry.width;
+      c.seed = options.base.seed + static_cast<uint64_t>(k);
+      const std::string name = entry.name() + (k == 0 ? "" : "_s" + std::to_string(k));
+      const std::string path = (fs::path(options.out) / (name + ".json")).string();
+      const double t0 = elapsed();
+      TaskTrainer trainer(c);
+      trainer.train();
+      trainer.save_model(path);
+      const double t1 = elapsed();
+      const TaskPolicy policy = TaskPolicy::load(path, trainer.task());
+      const TaskEvaluation ev =
+          evaluate_task(trainer.task(), policy.as_actor(), kFirstTestSeed, options.test_episodes,
+                        c.steps);
+      nlohmann::ordered_json j = evaluation_json(ev);
+      j["seed"] = c.seed;
+      j["train_seconds"] = t1 - t0;
+      j["score"] = score(ev);
+      results["models"][name] = j;
+      scores.push_back(score(ev));
+      write();
+      char line[256];
+      std::snprintf(line, sizeof line, "%s: %s %.4g (train %.0f s, elapsed %.0f s)\n",
+                    name.c_str(), supervised ? "mean error" : "final error", score(ev), t1 - t0,
+                    elapsed());
+      log << line << std::flush;
+    }
+    const double med = median(scores);
+    results["configurations"][entry.name()] = {
+        {"median", med},
+        {"min", *std::min_element(scores.begin(), scores.end())},
+        {"max", *std::max_element(scores.begin(), scores.end())},
+        {"scores", scores}};
+    char row[256];
+    std::snprintf(row, sizeof row, "| %s | %.4g | %.4g | %.4g | %s |\n", entry.name().c_str(), med,
+                  *std::min_element(scores.begin(), scores.end()),
+                  *std::max_element(scores.begin(), scores.end()),
+                  reference > 0 ? (std::to_string(med / reference).substr(0, 6) + "x").c_str()
+                                : "-");
+    table += row;
+    write();
+  }
+  results["wall_seconds"] = elapsed();
+  write();
+  char head[256];
+  std::snprintf(head, sizeof head,
+                "# %s: %s of the test episodes (%lld episodes from seed %llu), %lld seeds\n\n"
+                "%s: %.4g. Wall time %.0f s.\n\n",
+                options.base.task.name.c_str(),
+                supervised ? "mean prediction error" : ("final " + task->error_name()).c_str(),
+                static_cast<long long>(options.test_episodes),
+                static_cast<unsigned long long>(kFirstTestSeed),
+                static_cast<long long>(options.seeds), supervised ? "Predicting zero" : "Expert",
+                reference, elapsed());
+  core::write_file_atomically((fs::path(options.out) / "results.md").string(), head + table);
+}
+
+}  // namespace cvgnn::sim
