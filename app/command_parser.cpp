@@ -726,7 +726,7 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
                           "and 3x32, and for flocking and formation the raw-observation "
                           "tensor_product model)",
             "NAME", "flocking");
-  sweep.add_integer("--steps", "steps per episode of a --task grid", 1, kMaxSteps,
+  sweep.add_integer("--steps", "steps per training episode", 1, kMaxSteps,
                     "the task's: 200, nbody 100");
   sweep.add_switch("--task-grid", "run the task grid for flocking too, instead of the paper's sweep");
 
@@ -949,8 +949,7 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
     if (sweep.on("--task-grid")) p.task_pipeline = true;
     p.task_steps = default_task_steps(p.task.name);
     sweep.integer("--steps", p.task_steps);
-    if (sweep.given("--steps") && !p.task_pipeline)
-      usage("cvgnn sweep: --steps is for a --task grid (the paper's sweep runs 200-step episodes)");
+    s.base.steps = p.task_steps;
     validated("cvgnn sweep", [&] { s.base.validate(); });
     p.kind = CommandKind::kSweep;
   } else if (demo_cmd->parsed()) {

@@ -10,9 +10,10 @@
 //   a_i       = mean (or sum) over e = j -> i of m_e                    orders k_p + a_p
 //   y_i       = a_i W                                                  (EquivariantLinear)
 // with R = InvariantMLP(radial basis of l (radial_basis.h), and any order-0 edge attributes
-// chosen by invariant_columns -> hidden -> one weight per path channel). The edge attribute column `attribute_column` of the graph is r_ij itself (order 1,
-// any length; a zero vector has Y_a = 0 for a != 0). The message is one fused pass
-// (graph::conditioned_aggregate): no [E, C] tensor beyond the radial weights.
+// chosen by invariant_columns -> hidden -> one weight per path channel). The edge attribute column
+// `attribute_column` of the graph is r_ij itself (order 1, any length; a zero vector has Y_a = 0
+// for a != 0). The message is one fused pass (graph::conditioned_aggregate): no [E, C] tensor
+// beyond the radial weights.
 #pragma once
 
 #include <cstdint>
@@ -27,10 +28,10 @@
 namespace cvgnn::nn {
 
 struct TensorProductOptions {
-  int max_power = 2;                             // the powers a of the edge direction, |a| <= this
-  int64_t attribute_column = 0;                  // r_ij among the graph's edge attributes
-  RadialBasis radial;                            // of l_ij = |r_ij|
-  std::vector<int64_t> radial_hidden = {16};     // the radial network's hidden widths
+  int max_power = 2;                          // the powers a of the edge direction, |a| <= this
+  int64_t attribute_column = 0;               // r_ij among the graph's edge attributes
+  RadialBasis radial;                         // of l_ij = |r_ij|
+  std::vector<int64_t> radial_hidden = {16};  // the radial network's hidden widths
   // Order-0 edge attribute columns (their real parts) appended to the radial network's input,
   // e.g. a per-edge target distance or the sender's charge: the weights become a learned
   // function R(b(l_ij), s_ij) of all the edge's invariants, as e3nn's radial MLPs take any

@@ -14,10 +14,11 @@ const char* kKnownOptions[] = {"in_orders", "edge_orders", "cutoff", "basis", "m
 void check_spec(const ModelSpec& s) {
   if (s.arch != "tensor_product")
     throw core::Error("a \"tensor_product\" model cannot be built from a \"" + s.arch + "\" spec");
-  if (s.in <= 0 || s.width <= 0 || s.out <= 0 || s.layers < 1 || s.layers > 64 ||
-      s.width > 4096)
-    throw core::Error("TensorProductGNN: sizes must be positive, width <= 4096 and layers in "
-                      "[1, 64], got " + s.to_string());
+  if (s.in <= 0 || s.width <= 0 || s.out <= 0 || s.layers < 1 || s.layers > 64 || s.width > 4096)
+    throw core::Error(
+        "TensorProductGNN: sizes must be positive, width <= 4096 and layers in "
+        "[1, 64], got " +
+        s.to_string());
   for (const auto& [key, value] : s.options) {
     bool known = false;
     for (const char* k : kKnownOptions) known = known || key == k;
@@ -45,8 +46,10 @@ TensorProductGNN<R>::TensorProductGNN(const ModelSpec& spec) : spec_(spec) {
                       std::to_string(in_orders_.dim()) + " channels, the spec's in is " +
                       std::to_string(spec_.in));
   if (edge_orders_.dim() < 1 || edge_orders_.order(0) != 1)
-    throw core::Error("TensorProductGNN: edge attribute column 0 must be the relative position "
-                      "(order 1), got edge_orders " + edge_orders_.to_string());
+    throw core::Error(
+        "TensorProductGNN: edge attribute column 0 must be the relative position "
+        "(order 1), got edge_orders " +
+        edge_orders_.to_string());
   TensorProductOptions options;
   options.aggregation = Aggregation::kSum;
   options.max_power = static_cast<int>(spec_.integer("max_power", 2));
@@ -75,7 +78,7 @@ TensorProductGNN<R>::TensorProductGNN(const ModelSpec& spec) : spec_(spec) {
 
 template <class R>
 core::Variable<std::complex<R>> TensorProductGNN<R>::forward(const core::Variable<C>& x,
-                                                            const graph::Graph& graph) const {
+                                                             const graph::Graph& graph) const {
   if (x.value().shape() != core::Shape{graph.num_nodes(), spec_.in})
     throw core::Error("TensorProductGNN: features " + x.value().shape().to_string() +
                       " for a graph of " + std::to_string(graph.num_nodes()) + " nodes and in " +

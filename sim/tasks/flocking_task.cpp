@@ -43,6 +43,8 @@ void FlockingTask::step(std::span<const cdouble> local_actions) {
   swarm_.step(actions_to_global(local_actions, swarm_.state(), config_.u_max, "FlockingTask"));
 }
 
-double FlockingTask::error() const { return velocity_variance(swarm_.state().velocities); }
+double FlockingTask::error() const {
+  return velocity_variance(swarm_.state().velocities);
+}
 
 }  // namespace cvgnn::sim

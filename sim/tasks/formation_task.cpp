@@ -122,7 +122,8 @@ TaskObservation FormationTask::observe() const {
   for (int64_t i = 0; i < n; ++i) obs.features[3 * i] = v[i];
   for (int64_t k = 0; k < e; ++k) {
     const int64_t i = edges_.dst[k], j = edges_.src[k];
-    const cdouble t = std::polar(1.0, -state_.thetas[i]) * (state_.positions[i] - state_.positions[j]);
+    const cdouble t =
+        std::polar(1.0, -state_.thetas[i]) * (state_.positions[i] - state_.positions[j]);
     const double err = std::norm(t) - distances_[k] * distances_[k];
     obs.features[3 * i + 1] += err * t;
     obs.features[3 * i + 2] += t;

@@ -23,7 +23,7 @@ namespace cvgnn::sim {
 
 struct FormationConfig {
   int64_t num_agents = 12;
-  double spacing = 1.0;       // the target lattice's spacing
+  double spacing = 1.0;        // the target lattice's spacing
   double shape_jitter = 0.15;  // target points move by Uniform(-j, j) per axis each episode
   double reset_noise = 0.3;    // initial positions: target + Normal(0, this) per axis
   double reset_speed = 0.3;    // initial velocities: Normal(0, this) per axis

@@ -132,8 +132,7 @@ std::vector<cdouble> GoalTask::expert_actions() const {
 }
 
 void GoalTask::step(std::span<const cdouble> local_actions) {
-  swarm_.step(
-      actions_to_global(local_actions, swarm_.state(), config_.swarm.u_max, "GoalTask"));
+  swarm_.step(actions_to_global(local_actions, swarm_.state(), config_.swarm.u_max, "GoalTask"));
 }
 
 double GoalTask::error() const {

@@ -27,8 +27,7 @@ void NBodyConfig::validate() const {
   require(positive(softening), "softening must be finite and > 0");
   require(positive(cutoff), "cutoff must be finite and > 0");
   require(positive(dt) && dt <= 1.0, "dt must be in (0, 1]");
-  require(std::isfinite(sigma_frame) && sigma_frame >= 0.0,
-          "sigma_frame must be finite and >= 0");
+  require(std::isfinite(sigma_frame) && sigma_frame >= 0.0, "sigma_frame must be finite and >= 0");
 }
 
 NBodyTask::NBodyTask(const NBodyConfig& config, ObservationMode mode)
@@ -105,8 +104,8 @@ TaskObservation NBodyTask::observe() const {
     core::Tensor<cdouble> q(core::Shape{n, 1}), qj(core::Shape{e, 1});
     for (int64_t i = 0; i < n; ++i) q[i] = charges_[i];
     for (int64_t k = 0; k < e; ++k) qj[k] = charges_[edges.src[k]];
-    return raw_observation(state_, std::move(edges), steps_, q, graph::RotationOrders({{1, 0}}),
-                           qj, graph::RotationOrders({{1, 0}}));
+    return raw_observation(state_, std::move(edges), steps_, q, graph::RotationOrders({{1, 0}}), qj,
+                           graph::RotationOrders({{1, 0}}));
   }
   TaskObservation obs = observation_skeleton(state_, std::move(edges), steps_);
   obs.features = core::Tensor<cdouble>(core::Shape{n, 3});

@@ -28,7 +28,7 @@ struct NBodyConfig {
   double speed = 0.5;        // reset velocities Normal(0, speed) per axis
   double strength = 1.0;
   double softening = 0.25;  // eps
-  double cutoff = 2.0;     // c
+  double cutoff = 2.0;      // c
   double dt = 0.01;
   double sigma_frame = 0.1;
   void validate() const;  // throws core::Error naming the first bad field

@@ -24,8 +24,7 @@ ObservationMode parse_observation_mode(const std::string& text) {
   throw core::Error("unknown observation mode \"" + text + "\" (engineered or raw)");
 }
 
-graph::Graph observation_graph(const TaskObservation& observation,
-                               graph::Graph::FrameParts parts) {
+graph::Graph observation_graph(const TaskObservation& observation, graph::Graph::FrameParts parts) {
   graph::Graph g = graph::Graph::from_orientations(observation.num_agents, observation.edges,
                                                    observation.thetas, parts);
   if (observation.edge_attribute_orders.dim() == 0) return g;
@@ -69,7 +68,8 @@ std::unique_ptr<Task> make_task(const TaskConfig& config) {
   if (config.name == "goal") {
     GoalConfig goal;
     goal.swarm = config.swarm;
-    goal.swarm.num_agents = config.num_agents > 0 ? config.num_agents : GoalConfig{}.swarm.num_agents;
+    goal.swarm.num_agents =
+        config.num_agents > 0 ? config.num_agents : GoalConfig{}.swarm.num_agents;
     return std::make_unique<GoalTask>(goal, config.observation);
   }
   if (config.name == "formation") {
@@ -87,8 +87,7 @@ std::unique_ptr<Task> make_task(const TaskConfig& config) {
   throw core::Error("unknown task \"" + config.name + "\" (tasks: " + known + ")");
 }
 
-TaskObservation observation_skeleton(const SwarmState& state, graph::EdgeList edges,
-                                     int64_t step) {
+TaskObservation observation_skeleton(const SwarmState& state, graph::EdgeList edges, int64_t step) {
   TaskObservation obs;
   obs.step = step;
   obs.num_agents = state.size();

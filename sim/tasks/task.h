@@ -22,11 +22,11 @@
 #include <string>
 #include <vector>
 
+#include "cvgnn/core/random.h"
 #include "cvgnn/core/tensor.h"
 #include "cvgnn/graph/graph.h"
 #include "cvgnn/graph/radius_graph.h"
 #include "cvgnn/graph/rotation_orders.h"
-#include "cvgnn/core/random.h"
 #include "cvgnn/sim/env/swarm.h"
 #include "cvgnn/sim/env/swarm_config.h"
 
@@ -136,8 +136,7 @@ TaskObservation raw_observation(const SwarmState& state, graph::EdgeList edges, 
                                 const core::Tensor<cdouble>& edge_extra = {},
                                 const graph::RotationOrders& edge_extra_orders = {});
 // The engineered observation's frame: edges, frames and step, with features to be filled.
-TaskObservation observation_skeleton(const SwarmState& state, graph::EdgeList edges,
-                                     int64_t step);
+TaskObservation observation_skeleton(const SwarmState& state, graph::EdgeList edges, int64_t step);
 
 // The tasks' shared dynamics (the swarm's, SPEC.md section 5): zero-order-hold double
 // integrators, p += v dt + u dt^2 / 2, v += u dt, then every frame rotates by

@@ -86,11 +86,10 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
   const TaskActor zero = [](const TaskObservation& o) {
     return std::vector<cdouble>(static_cast<size_t>(o.num_agents));
   };
-  const double reference =
-      supervised
-          ? evaluate_task(*task, zero, kFirstTestSeed, options.test_episodes, options.base.steps)
-                .mean_error.mean
-          : score(expert);
+  const double reference = supervised ? evaluate_task(*task, zero, kFirstTestSeed,
+                                                      options.test_episodes, options.base.steps)
+                                            .mean_error.mean
+                                      : score(expert);
   results["reference"] = reference;
   results["reference_name"] = supervised ? "predicting zero" : "expert";
   std::string table = std::string("| model | median | min | max | median / ") +
@@ -112,9 +111,8 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
       trainer.save_model(path);
       const double t1 = elapsed();
       const TaskPolicy policy = TaskPolicy::load(path, trainer.task());
-      const TaskEvaluation ev =
-          evaluate_task(trainer.task(), policy.as_actor(), kFirstTestSeed, options.test_episodes,
-                        c.steps);
+      const TaskEvaluation ev = evaluate_task(trainer.task(), policy.as_actor(), kFirstTestSeed,
+                                              options.test_episodes, c.steps);
       nlohmann::ordered_json j = evaluation_json(ev);
       j["seed"] = c.seed;
       j["train_seconds"] = t1 - t0;
@@ -123,9 +121,8 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
       scores.push_back(score(ev));
       write();
       char line[256];
-      std::snprintf(line, sizeof line, "%s: %s %.4g (train %.0f s, elapsed %.0f s)\n",
-                    name.c_str(), supervised ? "mean error" : "final error", score(ev), t1 - t0,
-                    elapsed());
+      std::snprintf(line, sizeof line, "%s: %s %.4g (train %.0f s, elapsed %.0f s)\n", name.c_str(),
+                    supervised ? "mean error" : "final error", score(ev), t1 - t0, elapsed());
       log << line << std::flush;
     }
     const double med = median(scores);
@@ -135,11 +132,11 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
         {"max", *std::max_element(scores.begin(), scores.end())},
         {"scores", scores}};
     char row[256];
-    std::snprintf(row, sizeof row, "| %s | %.4g | %.4g | %.4g | %s |\n", entry.name().c_str(), med,
-                  *std::min_element(scores.begin(), scores.end()),
-                  *std::max_element(scores.begin(), scores.end()),
-                  reference > 0 ? (std::to_string(med / reference).substr(0, 6) + "x").c_str()
-                                : "-");
+    std::snprintf(
+        row, sizeof row, "| %s | %.4g | %.4g | %.4g | %s |\n", entry.name().c_str(), med,
+        *std::min_element(scores.begin(), scores.end()),
+        *std::max_element(scores.begin(), scores.end()),
+        reference > 0 ? (std::to_string(med / reference).substr(0, 6) + "x").c_str() : "-");
     table += row;
     write();
   }

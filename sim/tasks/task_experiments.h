@@ -22,9 +22,9 @@ struct TaskGridEntry {
 };
 
 struct TaskSweepOptions {
-  std::string out;            // the experiment directory
-  TaskTrainingConfig base;    // task, episodes, steps, the recipe; arch and size per entry
-  int64_t seeds = 3;          // base.seed, base.seed + 1, ...
+  std::string out;          // the experiment directory
+  TaskTrainingConfig base;  // task, episodes, steps, the recipe; arch and size per entry
+  int64_t seeds = 3;        // base.seed, base.seed + 1, ...
   int64_t test_episodes = 20;
   std::vector<TaskGridEntry> grid;  // empty: task_grid(base.task.name)
 };

@@ -8,13 +8,22 @@ namespace cvgnn::sim {
 nn::AnyModel<float> task_model(const std::string& arch, const Task& task, int64_t width,
                                int64_t layers, nn::SpecOptions options) {
   const graph::RotationOrders in = task.feature_orders();
+  if (!in.is_uniform(1) && (arch == "invariant" || arch == "baseline"))
+    throw core::Error("the \"" + arch + "\" model takes features of order 1 only (" +
+                      (arch == "invariant" ? "ComplexSAGEConv rotates every channel by rot_ij"
+                                           : "the paper's baseline reads the engineered features") +
+                      "); the " + task.name() + " task's " +
+                      observation_mode_name(task.observation_mode()) + " observation has " +
+                      in.to_string() + " and edge attributes: use an architecture for raw " +
+                      "geometry, such as tensor_product");
   if (!in.is_uniform(1)) {
     options.emplace("in_orders", in.to_string());
     options.emplace("edge_orders", task.edge_attribute_orders().to_string());
   }
   const int64_t f = in.dim();
   try {
-    nn::AnyModel<float> model = nn::make_model<float>(nn::ModelSpec(arch, f, width, layers, 1, options));
+    nn::AnyModel<float> model =
+        nn::make_model<float>(nn::ModelSpec(arch, f, width, layers, 1, options));
     if (!model->complex_features())
       model = nn::make_model<float>(nn::ModelSpec(arch, 2 * f, width, layers, 2, options));
     return model;
@@ -26,7 +35,8 @@ nn::AnyModel<float> task_model(const std::string& arch, const Task& task, int64_
 }
 
 TaskPolicy::TaskPolicy(nn::AnyModel<float> model, const Task& task)
-    : model_(std::move(model)), action_scale_(task.action_scale()),
+    : model_(std::move(model)),
+      action_scale_(task.action_scale()),
       features_(task.feature_orders().dim()) {
   if (!model_) throw core::Error("TaskPolicy: no model");
   const bool complex = model_->complex_features();
@@ -49,12 +59,12 @@ TaskPolicy TaskPolicy::load(const std::string& path, const Task& task) {
   };
   const std::string trained_task = text("task"), observation = text("observation");
   if (!trained_task.empty() && trained_task != task.name())
-    throw core::Error(path + ": the model was trained on the " + trained_task +
-                      " task, not " + task.name() + " (pass --task " + trained_task + ")");
+    throw core::Error(path + ": the model was trained on the " + trained_task + " task, not " +
+                      task.name() + " (pass --task " + trained_task + ")");
   if (!observation.empty() && observation != observation_mode_name(task.observation_mode()))
-    throw core::Error(path + ": the model takes the " + observation +
-                      " observation, not " + observation_mode_name(task.observation_mode()) +
-                      " (pass --observation " + observation + ")");
+    throw core::Error(path + ": the model takes the " + observation + " observation, not " +
+                      observation_mode_name(task.observation_mode()) + " (pass --observation " +
+                      observation + ")");
   try {
     return TaskPolicy(std::move(file.model), task);
   } catch (const core::Error& e) {

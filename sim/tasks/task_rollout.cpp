@@ -130,9 +130,9 @@ std::string task_trajectory_csv(const std::vector<SwarmState>& states, double dt
     for (int64_t i = 0; i < states[t].size(); ++i) {
       const SwarmState& s = states[t];
       std::snprintf(line, sizeof line, "%zu,%.10g,%lld,%.10g,%.10g,%.10g,%.10g,%.10g\n", t,
-                    static_cast<double>(t) * dt, static_cast<long long>(i),
-                    s.positions[i].real(), s.positions[i].imag(), s.velocities[i].real(),
-                    s.velocities[i].imag(), s.thetas[i]);
+                    static_cast<double>(t) * dt, static_cast<long long>(i), s.positions[i].real(),
+                    s.positions[i].imag(), s.velocities[i].real(), s.velocities[i].imag(),
+                    s.thetas[i]);
       out += line;
     }
   return out;

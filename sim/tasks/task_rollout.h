@@ -17,9 +17,9 @@ namespace cvgnn::sim {
 
 struct TaskRolloutResult {
   uint64_t seed = 0;
-  std::vector<double> error;  // one per step
-  double mean_error = 0.0;    // over the steps
-  double final_error = 0.0;   // of the last step (the reset's error for 0 steps)
+  std::vector<double> error;              // one per step
+  double mean_error = 0.0;                // over the steps
+  double final_error = 0.0;               // of the last step (the reset's error for 0 steps)
   std::map<std::string, double> metrics;  // Task::episode_metrics at the end
   std::vector<SwarmState> states;         // steps + 1, with record_states
 };

@@ -44,9 +44,9 @@ struct Transition {
   int64_t num_agents = 0;
   std::vector<int32_t> src, dst;
   std::vector<double> thetas;
-  std::vector<cfloat> features;        // [n, F]
+  std::vector<cfloat> features;          // [n, F]
   std::vector<cdouble> edge_attributes;  // [e, D]
-  std::vector<cfloat> label;           // [n]
+  std::vector<cfloat> label;             // [n]
 };
 
 Transition make_transition(const TaskObservation& obs, const std::vector<cdouble>& expert,
@@ -83,8 +83,7 @@ void TaskTrainingConfig::validate() const {
   need(validation_episodes >= 1, "validation_episodes must be >= 1");
   need(validation_first_seed + static_cast<uint64_t>(validation_episodes) <= kFirstTestSeed &&
            validation_first_seed < kFirstTestSeed,
-       "validation seeds must stay below the test seeds (" + std::to_string(kFirstTestSeed) +
-           ")");
+       "validation seeds must stay below the test seeds (" + std::to_string(kFirstTestSeed) + ")");
 }
 
 struct TaskTrainer::State {
@@ -100,9 +99,7 @@ struct TaskTrainer::State {
   int64_t best_episode = 0;
   std::vector<ValidationPoint> curve;
 
-  std::vector<nn::Parameter<float>> parameters() const {
-    return learner->model()->parameters();
-  }
+  std::vector<nn::Parameter<float>> parameters() const { return learner->model()->parameters(); }
 
   core::Variable<float> batch_loss(const std::vector<const Transition*>& batch) const {
     const nn::GraphModel<float>& model = *learner->model();
@@ -159,18 +156,17 @@ struct TaskTrainer::State {
 
   double score() const {
     const TaskActor actor = learner->as_actor();
-    const TaskEvaluation ev =
-        evaluate_task(*task, actor, config.validation_first_seed, config.validation_episodes,
-                      config.steps);
+    const TaskEvaluation ev = evaluate_task(*task, actor, config.validation_first_seed,
+                                            config.validation_episodes, config.steps);
     return task->supervised() ? ev.mean_error.mean : ev.final_error.mean;
   }
 
   TaskEpisodeReport run_episode() {
     const int64_t e = episodes_done;
     const double beta =
-        task->supervised() ? 1.0
-                           : std::max(std::pow(config.beta_decay, static_cast<double>(e)),
-                                      config.beta_min);
+        task->supervised()
+            ? 1.0
+            : std::max(std::pow(config.beta_decay, static_cast<double>(e)), config.beta_min);
     task->reset(stream_seed(config.seed, e, 0));
     core::Generator coin(stream_seed(config.seed, e, 1));
     double error_sum = 0.0;
@@ -279,8 +275,7 @@ TaskTrainer::TaskTrainer(TaskTrainingConfig config) {
   {
     s.task->reset(c.validation_first_seed);
     const TaskObservation obs = s.task->observe();
-    const double per = static_cast<double>(obs.num_agents) *
-                           (8.0 * static_cast<double>(f) + 16.0) +
+    const double per = static_cast<double>(obs.num_agents) * (8.0 * static_cast<double>(f) + 16.0) +
                        static_cast<double>(obs.edges.size()) *
                            (8.0 + 16.0 * static_cast<double>(obs.edge_attribute_orders.dim()));
     const double bytes = per * static_cast<double>(std::max<int64_t>(s.capacity, 1));
@@ -333,10 +328,20 @@ void TaskTrainer::save_model(const std::string& path) const {
   nn::save_model<float>(*s.learner->model(), path, metadata);
 }
 
-const std::vector<ValidationPoint>& TaskTrainer::validation_curve() const { return state_->curve; }
-int64_t TaskTrainer::episodes_done() const { return state_->episodes_done; }
-const TaskTrainingConfig& TaskTrainer::config() const { return state_->config; }
-const Task& TaskTrainer::task() const { return *state_->task; }
-double TaskTrainer::validation_score() const { return state_->score(); }
+const std::vector<ValidationPoint>& TaskTrainer::validation_curve() const {
+  return state_->curve;
+}
+int64_t TaskTrainer::episodes_done() const {
+  return state_->episodes_done;
+}
+const TaskTrainingConfig& TaskTrainer::config() const {
+  return state_->config;
+}
+const Task& TaskTrainer::task() const {
+  return *state_->task;
+}
+double TaskTrainer::validation_score() const {
+  return state_->score();
+}
 
 }  // namespace cvgnn::sim

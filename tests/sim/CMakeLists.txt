@@ -10,12 +10,14 @@ cvgnn_add_test(test_checkpoint test_checkpoint.cpp test_recipe.cpp test_dagger_p
 target_link_libraries(test_checkpoint PRIVATE nlohmann_json::nlohmann_json cvgnn::app)
 cvgnn_add_test(test_command_line test_command_line.cpp test_command_line_limits.cpp
   test_experiments.cpp test_rollout_html.cpp test_seeds.cpp test_demo.cpp
-  test_feasibility_bounds.cpp)
+  test_feasibility_bounds.cpp test_task_command.cpp)
 # The binary (run by some tests) and the source tree (docs/reliability.md, whose table of ranges
 # a test compares with the help).
 target_compile_definitions(test_command_line PRIVATE CVGNN_CLI_PATH="$<TARGET_FILE:cvgnn_cli>"
   CVGNN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-add_dependencies(test_command_line cvgnn_cli)
+add_dependencies(test_command_line cvgnn_cli gat_swarm_plugin)
+target_compile_definitions(test_command_line PRIVATE
+  CVGNN_EXAMPLE_PLUGIN="$<TARGET_FILE:gat_swarm_plugin>")
 target_link_libraries(test_command_line PRIVATE nlohmann_json::nlohmann_json cvgnn::app)
 
 # The viewer page in headless Chromium (Debian's chromium, which `make deps` installs).

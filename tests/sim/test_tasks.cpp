@@ -23,8 +23,8 @@
 #include "cvgnn/sim/tasks/task_trainer.h"
 
 using namespace cvgnn;
-using sim::cdouble;
 using Catch::Contains;
+using sim::cdouble;
 
 namespace {
 
@@ -37,7 +37,8 @@ std::unique_ptr<sim::Task> small_task(const std::string& name, sim::ObservationM
 }
 
 // Replaces a task's state; for the goal task also moves the goal by `goal_map`.
-void set_state(sim::Task& task, sim::SwarmState s, const std::function<cdouble(cdouble)>& goal_map) {
+void set_state(sim::Task& task, sim::SwarmState s,
+               const std::function<cdouble(cdouble)>& goal_map) {
   if (auto* f = dynamic_cast<sim::FlockingTask*>(&task)) {
     f->swarm().set_state(std::move(s));
   } else if (auto* g = dynamic_cast<sim::GoalTask*>(&task)) {
@@ -77,14 +78,17 @@ double expert_frame_error(sim::Task& task, const Expert& expert, uint64_t seed, 
     const sim::SwarmState s0 = task.state();
     const std::vector<cdouble> local0 = expert(task);
     std::vector<cdouble> global0(local0.size());
-    for (size_t i = 0; i < local0.size(); ++i) global0[i] = std::polar(1.0, s0.thetas[i]) * local0[i];
+    for (size_t i = 0; i < local0.size(); ++i)
+      global0[i] = std::polar(1.0, s0.thetas[i]) * local0[i];
     // (a) frames alone.
     sim::SwarmState s = s0;
-    for (double& t : s.thetas) t = sim::wrap_angle(t + gen.uniform(-std::numbers::pi, std::numbers::pi));
+    for (double& t : s.thetas)
+      t = sim::wrap_angle(t + gen.uniform(-std::numbers::pi, std::numbers::pi));
     set_state(task, s, [](cdouble g) { return g; });
     const std::vector<cdouble> local1 = expert(task);
     std::vector<cdouble> global1(local1.size());
-    for (size_t i = 0; i < local1.size(); ++i) global1[i] = std::polar(1.0, s.thetas[i]) * local1[i];
+    for (size_t i = 0; i < local1.size(); ++i)
+      global1[i] = std::polar(1.0, s.thetas[i]) * local1[i];
     worst = std::max(worst, max_gap(global1, global0));
     // (b) the world and the frames together, and a translation.
     const double alpha = gen.uniform(-std::numbers::pi, std::numbers::pi);
@@ -149,10 +153,10 @@ TEST_CASE("every observation transforms by its channels' orders", "[tasks][equiv
       double worst = 0.0;
       for (int64_t i = 0; i < a.num_agents; ++i)
         for (int64_t c = 0; c < f; ++c) {
-          const cdouble expected = std::polar(1.0, -a.feature_orders.order(c) * delta[i]) *
-                                   a.features[i * f + c];
-          worst = std::max(worst, std::abs(b.features[i * f + c] - expected) /
-                                      (1.0 + std::abs(expected)));
+          const cdouble expected =
+              std::polar(1.0, -a.feature_orders.order(c) * delta[i]) * a.features[i * f + c];
+          worst = std::max(worst,
+                           std::abs(b.features[i * f + c] - expected) / (1.0 + std::abs(expected)));
         }
       for (int64_t k = 0; k < a.edges.size(); ++k)
         for (int64_t c = 0; c < d; ++c) {
