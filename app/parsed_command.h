@@ -8,7 +8,7 @@
 
 #include "cvgnn/app/demo.h"
 #include "cvgnn/sim/experiments/experiments.h"
-#include "cvgnn/sim/tasks/task.h"
+#include "cvgnn/sim/tasks/task_factory.h"
 
 namespace cvgnn::app {
 

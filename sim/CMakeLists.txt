@@ -15,7 +15,7 @@ target_sources(cvgnn_sim PRIVATE
   train/dagger_config.cpp train/dagger.cpp train/checkpoint.cpp train/training_recipe.cpp
   tasks/task.cpp tasks/flocking_task.cpp tasks/formation_task.cpp tasks/goal_task.cpp
   tasks/nbody_task.cpp tasks/task_policy.cpp tasks/task_rollout.cpp tasks/task_trainer.cpp
-  tasks/task_experiments.cpp
+  tasks/task_experiments.cpp tasks/task_factory.cpp
   experiments/experiments.cpp experiments/seed_summary.cpp
   distributed/mpi_context.cpp distributed/distributed_sweep.cpp
   distributed/distributed_training.cpp distributed/distributed_evaluation.cpp
@@ -29,6 +29,7 @@ cvgnn_public_headers(sim
   train/dagger_config.h train/dagger.h train/checkpoint.h train/training_recipe.h
   tasks/task.h tasks/flocking_task.h tasks/formation_task.h tasks/goal_task.h tasks/nbody_task.h
   tasks/task_policy.h tasks/task_rollout.h tasks/task_trainer.h tasks/task_experiments.h
+  tasks/task_factory.h
   experiments/experiments.h experiments/seed_summary.h experiments/sweep_job_source.h
   distributed/mpi_context.h distributed/distributed_sweep.h distributed/distributed_training.h
   distributed/distributed_evaluation.h distributed/distributed_agents.h

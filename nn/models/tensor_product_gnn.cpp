@@ -1,5 +1,6 @@
 #include "cvgnn/nn/models/tensor_product_gnn.h"
 
+#include <algorithm>
 #include <string>
 
 #include "cvgnn/core/error.h"
@@ -65,9 +66,16 @@ TensorProductGNN<R>::TensorProductGNN(const ModelSpec& spec) : spec_(spec) {
   for (int64_t l = 0; l < spec_.layers; ++l) {
     const graph::RotationOrders& o = l + 1 == spec_.layers ? out : hidden;
     convs.push_back(std::make_unique<SO2TensorProductConv<R>>(in, o, gen, options));
-    self_terms.push_back(std::make_unique<EquivariantLinear<R>>(in, o, gen));
     this->register_module("conv" + std::to_string(l), *convs.back());
-    this->register_module("self" + std::to_string(l), *self_terms.back());
+    // The agent's own term, when each output order has input channels of that order (a first
+    // layer on order-1 features alone has none for the hidden order-0 channels: then the
+    // messages make them).
+    bool own_orders = true;
+    const std::vector<int> have = in.distinct_orders();
+    for (int k : o.distinct_orders())
+      own_orders = own_orders && std::find(have.begin(), have.end(), k) != have.end();
+    self_terms.push_back(own_orders ? std::make_unique<EquivariantLinear<R>>(in, o, gen) : nullptr);
+    if (own_orders) this->register_module("self" + std::to_string(l), *self_terms.back());
     if (l + 1 < spec_.layers) {
       gates.push_back(std::make_unique<NormGate<R>>(o));
       this->register_module("gate" + std::to_string(l), *gates.back());
@@ -92,7 +100,8 @@ core::Variable<std::complex<R>> TensorProductGNN<R>::forward(const core::Variabl
                            : std::string("none")));
   core::Variable<C> h = x;
   for (size_t l = 0; l < convs.size(); ++l) {
-    h = core::add(convs[l]->forward(h, graph), self_terms[l]->forward(h));
+    h = self_terms[l] ? core::add(convs[l]->forward(h, graph), self_terms[l]->forward(h))
+                      : convs[l]->forward(h, graph);
     if (l < gates.size()) h = gates[l]->forward(h);
   }
   return h;

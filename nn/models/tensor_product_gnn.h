@@ -2,7 +2,8 @@
 // nonlinear messages before the aggregation, for raw local geometry (no engineered features).
 // Layer l maps node features h (orders in_l) to
 //   h' = SO2TensorProductConv(h) + EquivariantLinear(h)      (messages summed over j -> i)
-// then NormGate between layers, none after the last. The tensor product multiplies each
+// then NormGate between layers, none after the last (the linear self term is left out of a layer
+// whose output orders its input lacks). The tensor product multiplies each
 // neighbour's rotated features by the powers u_ij^a (|a| <= max_power) of the unit relative
 // position (edge attribute column 0, order 1) with weights from a radial network of
 // |r_ij| (a Bessel basis with a smooth cutoff) and of the order-0 edge attributes; the linear
@@ -42,8 +43,8 @@ class TensorProductGNN : public GraphModel<R> {
   const graph::RotationOrders& in_orders() const { return in_orders_; }
 
   std::vector<std::unique_ptr<SO2TensorProductConv<R>>> convs;
-  std::vector<std::unique_ptr<EquivariantLinear<R>>> self_terms;
-  std::vector<std::unique_ptr<NormGate<R>>> gates;  // layers - 1 of them
+  std::vector<std::unique_ptr<EquivariantLinear<R>>> self_terms;  // null where no order matches
+  std::vector<std::unique_ptr<NormGate<R>>> gates;                // layers - 1 of them
 
  private:
   ModelSpec spec_;

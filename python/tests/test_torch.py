@@ -231,6 +231,9 @@ def registry_models(tmp_path):
         "invariant": lambda: randomised(cvgnn.InvariantGNN64(3, 2, seed=1, in_features=2, out_features=1)),
         "baseline": lambda: cvgnn.BaselineGNN64(3, 2, seed=2, in_features=2, out_features=1),
         "sequential": lambda: layer_factories("64")["Sequential"](),
+        "tensor_product": lambda: randomised(cvgnn.make_model(
+            {"arch": "tensor_product", "in": 2, "width": 2, "layers": 2, "out": 1,
+             "options": {"edge_orders": "1x1", "seed": 1}}, precision="float64")),
     }
     # A plugin loaded by another test of this process (test_plugin.py) brings its architecture.
     if "outside_gat" in cvgnn.registered_architectures():

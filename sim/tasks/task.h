@@ -10,7 +10,7 @@
 // delta multiplies an order-k channel of its observation by exp(-i k delta) and its action by
 // exp(-i delta): the expert of every task is frame-independent in this sense (tests check it).
 //
-// Tasks are made by name (make_task); flocking is the paper's swarm (sim/env/), the others are
+// Tasks are made by name (task_factory.h); flocking is the paper's swarm (sim/env/), the others are
 // formation control, flocking to a goal and charged N-body prediction (docs/tasks.md).
 #pragma once
 
@@ -110,22 +110,6 @@ class Task {
 // A prediction's error: (1/N) sum_i |a_i - e_i|^2 over agents, in the agents' frames (the norm
 // does not depend on them).
 double prediction_error(std::span<const cdouble> actions, std::span<const cdouble> expert);
-
-// What make_task builds: the task's name, its size and observation mode; every other parameter
-// has the task's documented default (docs/tasks.md).
-struct TaskConfig {
-  std::string name = "flocking";
-  int64_t num_agents = 0;  // 0: the task's default
-  ObservationMode observation = ObservationMode::kEngineered;
-  // The swarm of the flocking and goal tasks (its num_agents is replaced by num_agents when
-  // that is > 0; the goal task's default is 50).
-  SwarmConfig swarm;
-};
-
-// "flocking", "formation", "goal", "nbody".
-const std::vector<std::string>& task_names();
-// Throws core::Error naming an unknown task (and the known ones) or a bad size.
-std::unique_ptr<Task> make_task(const TaskConfig& config);
 
 // The raw observation (ObservationMode::kRaw) of `state` over `edges`: node features
 // [1, v_i^(i), node_extra...], edge attributes [T_ij, rot_ij v_j^(j), edge_extra...], with the

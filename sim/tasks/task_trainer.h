@@ -21,7 +21,7 @@
 #include <vector>
 
 #include "cvgnn/nn/framework/graph_model.h"
-#include "cvgnn/sim/tasks/task.h"
+#include "cvgnn/sim/tasks/task_factory.h"
 #include "cvgnn/sim/train/dagger_config.h"
 
 namespace cvgnn::sim {

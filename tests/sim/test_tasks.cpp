@@ -19,6 +19,7 @@
 #include "cvgnn/sim/tasks/goal_task.h"
 #include "cvgnn/sim/tasks/nbody_task.h"
 #include "cvgnn/sim/tasks/task_policy.h"
+#include "cvgnn/sim/tasks/task_factory.h"
 #include "cvgnn/sim/tasks/task_rollout.h"
 #include "cvgnn/sim/tasks/task_trainer.h"
 
