@@ -145,6 +145,7 @@ void run_task_command(const ParsedCommand& c, std::ostream& out) {
       options.base.episodes = s.episodes;
       options.seeds = s.seeds;
       options.test_episodes = s.test_episodes;
+      options.baseline_learning_rate = s.baseline_learning_rate;
       run_task_sweep(options, out);
       out << "wrote " << s.out << "/results.md\n";
       return;

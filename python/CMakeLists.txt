@@ -57,7 +57,7 @@ set(CVGNN_PYTHON_PACKAGE_DIR ${CMAKE_CURRENT_BINARY_DIR}/cvgnn)
 
 pybind11_add_module(_cvgnn MODULE NO_EXTRAS
   src/module.cpp src/exclusive_use.cpp src/core.cpp src/graph.cpp src/nn.cpp src/toolkit.cpp
-  src/sim.cpp src/plugin.cpp src/ops.cpp src/message_passing.cpp)
+  src/sim.cpp src/tasks.cpp src/plugin.cpp src/ops.cpp src/message_passing.cpp)
 target_link_libraries(_cvgnn PRIVATE cvgnn::cvgnn)
 target_compile_options(_cvgnn PRIVATE -Wall -Wextra)
 if(cvgnn_python_sanitized AND NOT CVGNN_TSAN)

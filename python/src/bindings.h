@@ -38,6 +38,7 @@ void bind_graph(py::module_& m);
 void bind_nn(py::module_& m);
 void bind_toolkit(py::module_& m);
 void bind_sim(py::module_& m);
+void bind_tasks(py::module_& m);
 void bind_plugin(py::module_& m);
 void bind_ops(py::module_& m);              // after bind_core and bind_graph
 void bind_message_passing(py::module_& m);  // after bind_nn

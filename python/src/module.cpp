@@ -33,5 +33,6 @@ PYBIND11_MODULE(_cvgnn, m) {
   cvgnn::python::bind_message_passing(m);
   cvgnn::python::bind_toolkit(m);
   cvgnn::python::bind_sim(m);
+  cvgnn::python::bind_tasks(m);
   cvgnn::python::bind_plugin(m);
 }

@@ -25,11 +25,7 @@ TaskObservation FlockingTask::observe() const {
                            graph::radius_graph(swarm_.state().positions, config_.comm_radius),
                            swarm_.steps_taken());
   Observation o = sim::observe(swarm_.state(), config_, swarm_.steps_taken());
-  TaskObservation obs;
-  obs.step = o.step;
-  obs.num_agents = o.num_agents;
-  obs.edges = std::move(o.edges);
-  obs.thetas = swarm_.state().thetas;
+  TaskObservation obs = observation_skeleton(swarm_.state(), std::move(o.edges), o.step);
   obs.features = std::move(o.features);
   obs.feature_orders = feature_orders();
   return obs;

@@ -53,6 +53,7 @@ TaskObservation observation_skeleton(const SwarmState& state, graph::EdgeList ed
   obs.num_agents = state.size();
   obs.edges = std::move(edges);
   obs.thetas = state.thetas;
+  obs.edge_attributes = core::Tensor<cdouble>(core::Shape{obs.edges.size(), 0});
   return obs;
 }
 

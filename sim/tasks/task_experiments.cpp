@@ -65,6 +65,9 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
   results["steps"] = options.base.steps;
   results["updates_per_episode"] = options.base.updates_per_episode;
   results["test_episodes"] = options.test_episodes;
+  results["learning_rate"] = options.base.learning_rate;
+  results["baseline_learning_rate"] =
+      options.baseline_learning_rate > 0 ? options.baseline_learning_rate : options.base.learning_rate;
   results["first_test_seed"] = kFirstTestSeed;
   // The expert on the test episodes (the same for every observation mode).
   const std::unique_ptr<Task> task = make_task(options.base.task);
@@ -103,6 +106,8 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
       c.layers = entry.layers;
       c.width = entry.width;
       c.seed = options.base.seed + static_cast<uint64_t>(k);
+      if (entry.arch == "baseline" && options.baseline_learning_rate > 0)
+        c.learning_rate = options.baseline_learning_rate;
       const std::string name = entry.name() + (k == 0 ? "" : "_s" + std::to_string(k));
       const std::string path = (fs::path(options.out) / (name + ".json")).string();
       const double t0 = elapsed();

@@ -26,6 +26,7 @@ struct TaskSweepOptions {
   TaskTrainingConfig base;  // task, episodes, steps, the recipe; arch and size per entry
   int64_t seeds = 3;        // base.seed, base.seed + 1, ...
   int64_t test_episodes = 20;
+  double baseline_learning_rate = 0.0;  // > 0: the baseline entries' rate (the recipe's 1e-3)
   std::vector<TaskGridEntry> grid;  // empty: task_grid(base.task.name)
 };
 
