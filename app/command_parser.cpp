@@ -241,9 +241,7 @@ class Flags {
 
   bool given(const std::string& name) const { return app_->count(name) > 0; }
   // Whether this subcommand has the flag at all.
-  bool defines(const std::string& name) const {
-    return app_->get_option_no_throw(name) != nullptr;
-  }
+  bool defines(const std::string& name) const { return app_->get_option_no_throw(name) != nullptr; }
   bool on(const std::string& name) const { return switches_.at(name); }
   const std::string& text(const std::string& name) const { return values_.at(name); }
 
@@ -375,8 +373,9 @@ void read_task_flags(const Flags& f, ParsedCommand& p, const SwarmConfig& env,
     for (const char* flag :
          {"--radius", "--vmax", "--umax", "--sigma-frame", "--dt", "--tie-reset-to-radius"})
       if (given(flag))
-        usage("cvgnn " + command + ": " + flag + " is a flag of the swarm tasks (flocking, goal); " +
-              "the " + p.task.name + " task has its own parameters (docs/tasks.md)");
+        usage("cvgnn " + command + ": " + flag +
+              " is a flag of the swarm tasks (flocking, goal); " + "the " + p.task.name +
+              " task has its own parameters (docs/tasks.md)");
   if (p.task_pipeline) {
     try {
       sim::make_task(p.task);
@@ -645,10 +644,8 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
   add_recipe_flags(train);
   train.add_integer("--threads", kThreadsHelp, 1, core::kMaxThreads);
   add_task_flags(train);
-  train.add_integer("--steps", "steps per episode", 1, kMaxSteps,
-                    "the task's: 200, nbody 100");
-  train.add_integer("--agents", "number of agents N (default: the task's)", kMinAgents,
-                    kMaxAgents);
+  train.add_integer("--steps", "steps per episode", 1, kMaxSteps, "the task's: 200, nbody 100");
+  train.add_integer("--agents", "number of agents N (default: the task's)", kMinAgents, kMaxAgents);
 
   auto* eval_cmd =
       app.add_subcommand("eval", "evaluate a model or a controller on the test episodes");
@@ -721,14 +718,16 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
                  "recipe's, 0.001)",
                  {0.0, kMaxLearningRate, true});
   add_recipe_flags(sweep);
-  sweep.add("--task", std::string(kTaskHelp) +
-                          "; any but flocking runs that task's grid (invariant and baseline at 2x16 "
-                          "and 3x32, and for flocking and formation the raw-observation "
-                          "tensor_product model)",
+  sweep.add("--task",
+            std::string(kTaskHelp) +
+                "; any but flocking runs that task's grid (invariant and baseline at 2x16 "
+                "and 3x32, and for flocking and formation the raw-observation "
+                "tensor_product model)",
             "NAME", "flocking");
   sweep.add_integer("--steps", "steps per training episode", 1, kMaxSteps,
                     "the task's: 200, nbody 100");
-  sweep.add_switch("--task-grid", "run the task grid for flocking too, instead of the paper's sweep");
+  sweep.add_switch("--task-grid",
+                   "run the task grid for flocking too, instead of the paper's sweep");
 
   auto* demo_cmd =
       app.add_subcommand("demo", "train 2x8 invariant and baseline models briefly, compare, plot");
@@ -809,8 +808,10 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
     if (p.task_pipeline) {
       for (const char* flag : {"--checkpoint", "--resume", "--optimizer", "--action-scale"})
         if (train.given(flag))
-          usage(std::string("cvgnn train: ") + flag + " is for the flocking task's own trainer "
-                "(engineered features); the " + p.task.name + " task's trainer has none");
+          usage(std::string("cvgnn train: ") + flag +
+                " is for the flocking task's own trainer "
+                "(engineered features); the " +
+                p.task.name + " task's trainer has none");
     }
     if (p.train.resume && p.train.checkpoint_dir.empty())
       usage("cvgnn train: --resume needs --checkpoint DIR (the checkpoint to continue from)");
@@ -842,12 +843,15 @@ ParsedCommand parse(const std::vector<std::string>& given_args) {
     read_task_flags(f, p, env, name);
     if (p.task_pipeline) {
       if (!controller.empty() && controller != "nominal")
-        usage("cvgnn " + name + ": --controller " + as_typed(controller) + " is for the flocking "
-              "task; the " + p.task.name + " task's controller is its expert, --controller nominal");
+        usage("cvgnn " + name + ": --controller " + as_typed(controller) +
+              " is for the flocking "
+              "task; the " +
+              p.task.name + " task's controller is its expert, --controller nominal");
       if (is_eval && f.given("--bounds")) usage("cvgnn eval: --bounds is for the flocking task");
-      if (!is_eval && (f.given("--html") || f.given("--compare")))
-        usage("cvgnn rollout: the viewer page (--html, --compare) is for the flocking task; the " +
-              p.task.name + " task writes its trajectory with --out");
+      for (const std::string& actor : compare)
+        if (actor != "nominal" && parse_controller_name(actor))
+          usage("cvgnn rollout: --compare " + as_typed(actor) + " is for the flocking task; the " +
+                p.task.name + " task's pages compare its expert (nominal) and model files");
     }
     RolloutOptions options;
     f.integer("--steps", options.steps);

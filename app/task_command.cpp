@@ -4,7 +4,10 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include <sstream>
+
 #include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/tasks/task_experiments.h"
 #include "cvgnn/sim/tasks/task_policy.h"
 #include "cvgnn/sim/tasks/task_rollout.h"
@@ -77,6 +80,68 @@ std::string training_record(const TaskTrainer& trainer, double seconds) {
   return j.dump(1) + "\n";
 }
 
+// One episode of an actor ("nominal": the expert, or a model file) as the viewer shows it:
+// every `every`-th state and the last, and the error after the reset and after every step.
+RolloutRecording task_recording(Task& task, const std::string& actor, uint64_t seed, int64_t steps,
+                                int64_t every) {
+  std::unique_ptr<TaskPolicy> policy;
+  if (actor != "nominal") policy = std::make_unique<TaskPolicy>(TaskPolicy::load(actor, task));
+  const TaskRolloutResult result =
+      task_rollout(task, seed, policy ? policy->as_actor() : TaskActor{}, steps, true);
+  RolloutRecording rec;
+  rec.name = actor == "nominal" ? "expert" : fs::path(actor).stem().string();
+  rec.every = every;
+  for (int64_t t = 0; t <= steps; ++t)
+    if (t % every == 0 || t == steps) {
+      rec.frame_steps.push_back(t);
+      rec.frames.push_back(result.states[static_cast<size_t>(t)]);
+    }
+  // A prediction's error belongs to the state it was made at (0 .. steps - 1); the page's curve
+  // has one value per state, so the last is repeated for the final state.
+  if (task.supervised()) {
+    rec.variance = result.error;
+    rec.variance.push_back(result.error.empty() ? 0.0 : result.error.back());
+  } else {
+    rec.variance.push_back(result.initial_error);
+    rec.variance.insert(rec.variance.end(), result.error.begin(), result.error.end());
+  }
+  for (double e : result.error) rec.cost += e;
+  rec.final_variance = result.final_error;
+  return rec;
+}
+
+void write_task_page(const RolloutCommand& r, Task& task, std::ostream& out) {
+  std::vector<std::string> actors = r.compare;
+  if (actors.empty()) actors.push_back(r.model.empty() ? std::string("nominal") : r.model);
+  std::vector<RolloutRecording> runs;
+  for (const std::string& actor : actors) {
+    runs.push_back(task_recording(task, actor, r.seed, r.options.steps, r.html_every));
+    out << runs.back().name << ": final " << task.error_name() << " " << runs.back().final_variance
+        << "\n";
+  }
+  // The page's frame: the task's agents, step and neighbour radius.
+  SwarmConfig view;
+  view.num_agents = task.num_agents();
+  view.dt = task.dt();
+  view.comm_radius = task.view_radius();
+  std::ostringstream title;
+  title << "cvgnn rollout: " << task.name() << ", seed " << r.seed << ", " << task.num_agents()
+        << " agents, " << r.options.steps << " steps";
+  write_rollout_page(r.html, runs, view, r.seed, title.str(), task.error_name());
+  if (!r.out.empty()) {
+    // --out with --html: the one actor's whole trajectory (the page keeps every K-th state).
+    std::unique_ptr<TaskPolicy> policy;
+    if (actors.front() != "nominal")
+      policy = std::make_unique<TaskPolicy>(TaskPolicy::load(actors.front(), task));
+    const TaskRolloutResult all = task_rollout(
+        task, r.seed, policy ? policy->as_actor() : TaskActor{}, r.options.steps, true);
+    core::write_file_atomically(r.out, task_trajectory_csv(all.states, task.dt()));
+    out << "wrote " << r.out << "\n";
+  }
+  out << "wrote " << r.html << " (" << runs.front().frames.size() << " frames x " << runs.size()
+      << (runs.size() == 1 ? " run" : " runs") << ")\n";
+}
+
 }  // namespace
 
 void run_task_command(const ParsedCommand& c, std::ostream& out) {
@@ -127,6 +192,10 @@ void run_task_command(const ParsedCommand& c, std::ostream& out) {
     case CommandKind::kRollout: {
       const RolloutCommand& r = c.rollout;
       const std::unique_ptr<Task> task = make_task(c.task);
+      if (!r.html.empty()) {
+        write_task_page(r, *task, out);
+        return;
+      }
       std::unique_ptr<TaskPolicy> policy;
       if (!r.model.empty()) policy = std::make_unique<TaskPolicy>(TaskPolicy::load(r.model, *task));
       const TaskRolloutResult result = task_rollout(

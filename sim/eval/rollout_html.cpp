@@ -167,7 +167,7 @@ double rollout_page_bytes(int64_t runs, int64_t frames, int64_t num_agents, int6
 }
 
 std::string rollout_page_html(const std::vector<RolloutRecording>& runs, const SwarmConfig& env,
-                              uint64_t seed, const std::string& title) {
+                              uint64_t seed, const std::string& title, const std::string& metric) {
   if (runs.empty()) throw core::Error("rollout page: no recording to show");
   const RolloutRecording& first = runs.front();
   if (first.frames.empty() || first.frame_steps.size() != first.frames.size())
@@ -198,6 +198,8 @@ std::string rollout_page_html(const std::vector<RolloutRecording>& runs, const S
   data += ",\"steps\":" + std::to_string(steps) + ",\"every\":" + std::to_string(every) +
           ",\"num_agents\":" + std::to_string(env.num_agents) + ",\"comm_radius\":";
   append_number(data, env.comm_radius);
+  // Written only when it is not the swarm's, so flocking pages keep their bytes.
+  if (metric != "velocity variance") data += ",\"metric\":" + script_safe_json(metric);
   data += ",\"frame_steps\":[";
   for (size_t f = 0; f < first.frame_steps.size(); ++f) {
     if (f) data += ',';
@@ -245,8 +247,9 @@ std::string rollout_page_html(const std::vector<RolloutRecording>& runs, const S
 }
 
 void write_rollout_page(const std::string& path, const std::vector<RolloutRecording>& runs,
-                        const SwarmConfig& env, uint64_t seed, const std::string& title) {
-  core::write_file_atomically(path, rollout_page_html(runs, env, seed, title));
+                        const SwarmConfig& env, uint64_t seed, const std::string& title,
+                        const std::string& metric) {
+  core::write_file_atomically(path, rollout_page_html(runs, env, seed, title, metric));
 }
 
 }  // namespace cvgnn::sim

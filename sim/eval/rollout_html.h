@@ -66,12 +66,15 @@ RolloutRecording recording_from_result(std::string name, const RolloutResult& re
 double rollout_page_bytes(int64_t runs, int64_t frames, int64_t num_agents, int64_t steps);
 
 // The page (HTML text). All recordings must come from the same environment and seed, hold the
-// same frames and at least one frame each; core::Error otherwise.
+// same frames and at least one frame each; core::Error otherwise. `metric` names the curve
+// (RolloutRecording::variance holds a task's error series for the other tasks, docs/tasks.md).
 std::string rollout_page_html(const std::vector<RolloutRecording>& runs, const SwarmConfig& env,
-                              uint64_t seed, const std::string& title = "cvgnn rollout");
+                              uint64_t seed, const std::string& title = "cvgnn rollout",
+                              const std::string& metric = "velocity variance");
 // The page written atomically to `path`.
 void write_rollout_page(const std::string& path, const std::vector<RolloutRecording>& runs,
                         const SwarmConfig& env, uint64_t seed,
-                        const std::string& title = "cvgnn rollout");
+                        const std::string& title = "cvgnn rollout",
+                        const std::string& metric = "velocity variance");
 
 }  // namespace cvgnn::sim

@@ -85,6 +85,7 @@ h1 { font-size: 18px; margin: 0 0 6px 0; }
   var data = JSON.parse(document.getElementById("cvgnn-data").textContent);
   var N = data.num_agents, steps = data.steps, dt = data.dt, R = data.comm_radius;
   var frameSteps = data.frame_steps, F = frameSteps.length, runs = data.runs;
+  var METRIC = data.metric || "velocity variance";  // the curve: a task's error for other tasks
   var COLORS = ["#000000", "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b",
                 "#e377c2"];
   // Square panels side by side, as large as the window allows (within 260..440 pixels).
@@ -201,7 +202,7 @@ h1 { font-size: 18px; margin: 0 0 6px 0; }
     ctx.fillText("R = " + R, 12, H - 16);
     drawn[k] = count;
     var step = frameSteps[f];
-    p.stats.textContent = "variance " + runs[k].variance[step].toPrecision(3) + " at t = " +
+    p.stats.textContent = METRIC + " " + runs[k].variance[step].toPrecision(3) + " at t = " +
         (step * dt).toFixed(2) + " s; final " + runs[k].final_variance.toPrecision(3) +
         ", cost " + runs[k].cost.toPrecision(4);
   }
@@ -243,7 +244,7 @@ h1 { font-size: 18px; margin: 0 0 6px 0; }
     }
     cctx.fillText("time [s]", (margin.l + W - margin.r) / 2 - 20, H - 4);
     cctx.save(); cctx.translate(14, H / 2 + 44); cctx.rotate(-Math.PI / 2);
-    cctx.fillText("velocity variance", 0, 0); cctx.restore();
+    cctx.fillText(METRIC, 0, 0); cctx.restore();
     runs.forEach(function (run, k) {
       cctx.strokeStyle = COLORS[k % COLORS.length]; cctx.lineWidth = 1.6;
       cctx.beginPath();

@@ -25,6 +25,7 @@ class FlockingTask : public Task {
   graph::RotationOrders edge_attribute_orders() const override;
   double action_scale() const override { return 10.0; }  // DaggerConfig's
   std::string error_name() const override { return "velocity variance"; }
+  double view_radius() const override { return config_.comm_radius; }
 
   void reset(uint64_t seed) override { swarm_.reset(seed); }
   const SwarmState& state() const override { return swarm_.state(); }

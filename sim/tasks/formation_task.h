@@ -49,6 +49,7 @@ class FormationTask : public Task {
   graph::RotationOrders edge_attribute_orders() const override;
   double action_scale() const override { return 2.0; }
   std::string error_name() const override { return "formation error"; }
+  double view_radius() const override { return 1.01 * config_.spacing; }
 
   void reset(uint64_t seed) override;
   const SwarmState& state() const override { return state_; }

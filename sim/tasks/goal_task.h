@@ -49,6 +49,7 @@ class GoalTask : public Task {
   graph::RotationOrders edge_attribute_orders() const override;
   double action_scale() const override { return 10.0; }
   std::string error_name() const override { return "goal velocity error"; }
+  double view_radius() const override { return config_.swarm.comm_radius; }
 
   // The swarm's reset from `seed`, then the goal and the informed agents from a stream of
   // their own (so the swarm is the flocking task's episode of the same seed).

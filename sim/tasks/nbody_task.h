@@ -48,6 +48,7 @@ class NBodyTask : public Task {
   double action_scale() const override { return 1.0; }
   bool supervised() const override { return true; }
   std::string error_name() const override { return "acceleration MSE"; }
+  double view_radius() const override { return config_.cutoff; }
 
   void reset(uint64_t seed) override;
   const SwarmState& state() const override { return state_; }

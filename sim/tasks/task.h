@@ -81,6 +81,9 @@ class Task {
   // True for a prediction task: its state follows its own dynamics, whatever the actions, and
   // the error of a step is the actions' error against the expert's (prediction_error).
   virtual bool supervised() const { return false; }
+  // The radius within which the viewer page draws neighbours: the communication radius of the
+  // radius-graph tasks, just above the target spacing for formation control.
+  virtual double view_radius() const = 0;
   // The name of error() in results ("velocity variance", "formation error", ...).
   virtual std::string error_name() const = 0;
 

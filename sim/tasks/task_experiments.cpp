@@ -66,8 +66,9 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
   results["updates_per_episode"] = options.base.updates_per_episode;
   results["test_episodes"] = options.test_episodes;
   results["learning_rate"] = options.base.learning_rate;
-  results["baseline_learning_rate"] =
-      options.baseline_learning_rate > 0 ? options.baseline_learning_rate : options.base.learning_rate;
+  results["baseline_learning_rate"] = options.baseline_learning_rate > 0
+                                          ? options.baseline_learning_rate
+                                          : options.base.learning_rate;
   results["first_test_seed"] = kFirstTestSeed;
   // The expert on the test episodes (the same for every observation mode).
   const std::unique_ptr<Task> task = make_task(options.base.task);

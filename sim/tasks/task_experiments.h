@@ -27,7 +27,7 @@ struct TaskSweepOptions {
   int64_t seeds = 3;        // base.seed, base.seed + 1, ...
   int64_t test_episodes = 20;
   double baseline_learning_rate = 0.0;  // > 0: the baseline entries' rate (the recipe's 1e-3)
-  std::vector<TaskGridEntry> grid;  // empty: task_grid(base.task.name)
+  std::vector<TaskGridEntry> grid;      // empty: task_grid(base.task.name)
 };
 
 std::vector<TaskGridEntry> task_grid(const std::string& task);

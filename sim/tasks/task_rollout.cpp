@@ -15,7 +15,8 @@ TaskRolloutResult task_rollout(Task& task, uint64_t seed, const TaskActor& actor
   result.seed = seed;
   task.reset(seed);
   if (record_states) result.states.push_back(task.state());
-  result.final_error = task.supervised() ? 0.0 : task.error();
+  result.initial_error = task.supervised() ? 0.0 : task.error();
+  result.final_error = result.initial_error;
   for (int64_t t = 0; t < steps; ++t) {
     if (!actor && !task.supervised()) {
       try {

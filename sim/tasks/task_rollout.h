@@ -20,6 +20,7 @@ struct TaskRolloutResult {
   std::vector<double> error;              // one per step
   double mean_error = 0.0;                // over the steps
   double final_error = 0.0;               // of the last step (the reset's error for 0 steps)
+  double initial_error = 0.0;             // Task::error() after the reset (0 when supervised)
   std::map<std::string, double> metrics;  // Task::episode_metrics at the end
   std::vector<SwarmState> states;         // steps + 1, with record_states
 };

@@ -81,7 +81,8 @@ TEST_CASE("task flags are refused where they do not apply", "[cli][tasks][errors
        "--radius is a flag of the swarm tasks"},
       {"eval --task nbody --bounds 2 --controller nominal --out x", "--bounds is for the flocking"},
       {"eval --task goal --controller decentralized --out x", "its expert, --controller nominal"},
-      {"rollout --task goal --controller nominal --html p.html", "the viewer page"},
+      {"rollout --task goal --compare nominal,decentralized --html p.html",
+       "\"decentralized\" is for the flocking task"},
       {"train --task formation --arch invariant --layers 2 --width 4 --out m.json --resume "
        "--checkpoint c",
        "--checkpoint is for the flocking task's own trainer"},

@@ -153,6 +153,21 @@ def main():
     check(first[0] == first[1] == first[2], "every run starts from the same state")
     check_page("compare", a.chromium, w("compare.html"), a.work, 3, frames, agents, "")
 
+    # 3. Another task: formation control's expert and a model trained on it, the curve named
+    #    after the task's error.
+    run([a.cvgnn, "train", "--task", "formation", "--arch", "invariant", "--layers", "1",
+         "--width", "4", "--episodes", "1", "--updates", "2", "--validate-every", "0",
+         "--steps", "10", "--out", w("formation.json")])
+    steps = 25
+    run([a.cvgnn, "rollout", "--task", "formation", "--compare", "nominal," + w("formation.json"),
+         "--steps", str(steps), "--html", w("formation.html")])
+    data = page_data(w("formation.html"))
+    check(data.get("metric") == "formation error", "the formation page names its error")
+    check([len(r["variance"]) for r in data["runs"]] == [steps + 1] * 2,
+          "every formation run's error curve has every step")
+    check(data["num_agents"] == 12, "the formation page holds the task's 12 agents")
+    check_page("formation", a.chromium, w("formation.html"), a.work, 2, steps + 1, 12, "#edges")
+
     if failures:
         sys.exit(f"{len(failures)} checks failed")
     print("all viewer checks passed")
