@@ -5,7 +5,9 @@
 
 #include "cvgnn/app/command_runner.h"
 #include "cvgnn/app/demo.h"
+#include "cvgnn/app/task_command.h"
 #include "cvgnn/core/file_io.h"
+#include "cvgnn/core/thread_pool.h"
 #include "cvgnn/sim/distributed/distributed_evaluation.h"
 #include "cvgnn/sim/distributed/distributed_sweep.h"
 #include "cvgnn/sim/distributed/distributed_training.h"
@@ -81,6 +83,19 @@ int run_distributed_command(const ParsedCommand& c, std::ostream& out, std::ostr
     int64_t worst = context.allreduce_max(int64_t{code});
     return static_cast<int>(worst);
   }
+  // The task pipeline (sim/tasks/): its sweep's models are handed out to the ranks; its trainer
+  // runs in one process, and its evaluation on rank 0.
+  if (c.task_pipeline && c.kind == CommandKind::kTrain) {
+    if (root)
+      err << "cvgnn train: the " << c.task.name << " task's trainer runs in one process; run "
+          << "cvgnn train --task " << c.task.name << " without mpirun (or mpirun cvgnn sweep "
+          << "--task " << c.task.name << ", which spreads the models over the ranks)\n";
+    return kExitUsage;
+  }
+  if (c.task_pipeline && c.kind == CommandKind::kEval) {
+    const int code = root ? run_command(c, out, err) : kExitSuccess;
+    return static_cast<int>(context.allreduce_max(int64_t{code}));
+  }
   const std::string name = c.kind == CommandKind::kSweep   ? "cvgnn sweep"
                            : c.kind == CommandKind::kTrain ? "cvgnn train"
                                                            : "cvgnn eval";
@@ -109,7 +124,11 @@ int run_distributed_command(const ParsedCommand& c, std::ostream& out, std::ostr
       if (root) err << name << ": " << problem << "\n";
       return kExitUsage;
     }
-    if (c.kind == CommandKind::kSweep) {
+    if (c.kind == CommandKind::kSweep && c.task_pipeline) {
+      const std::shared_ptr<SweepJobSource> jobs = make_mpi_job_source(context);
+      core::set_num_threads(1);
+      run_task_command(c, out, jobs.get());
+    } else if (c.kind == CommandKind::kSweep) {
       SweepOptions options = c.sweep;
       options.job_source = make_mpi_job_source(context);
       run_sweep(options);

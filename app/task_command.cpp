@@ -46,40 +46,6 @@ TaskTrainingConfig training_config(const ParsedCommand& c, const DaggerConfig& d
   return t;
 }
 
-std::string training_record(const TaskTrainer& trainer, double seconds) {
-  const TaskTrainingConfig& c = trainer.config();
-  nlohmann::ordered_json j;
-  j["task"] = c.task.name;
-  j["observation"] = observation_mode_name(c.task.observation);
-  j["agents"] = trainer.task().num_agents();
-  j["arch"] = c.arch;
-  for (const auto& [k, v] : c.arch_options) {
-    if (const double* x = std::get_if<double>(&v))
-      j["arch_options"][k] = *x;
-    else
-      j["arch_options"][k] = std::get<std::string>(v);
-  }
-  j["layers"] = c.layers;
-  j["width"] = c.width;
-  j["episodes"] = c.episodes;
-  j["steps"] = c.steps;
-  j["beta_decay"] = c.beta_decay;
-  j["beta_min"] = c.beta_min;
-  j["buffer_capacity"] = c.buffer_capacity;
-  j["updates_per_episode"] = c.updates_per_episode;
-  j["batch_size"] = c.batch_size;
-  j["learning_rate"] = c.learning_rate;
-  j["lr_final_factor"] = c.lr_final_factor;
-  j["grad_clip_norm"] = c.grad_clip_norm;
-  j["validate_every"] = c.validate_every;
-  j["validation_episodes"] = c.validation_episodes;
-  j["seed"] = c.seed;
-  j["seconds"] = seconds;
-  for (const ValidationPoint& p : trainer.validation_curve())
-    j["validation_curve"].push_back({p.episode, p.score});
-  return j.dump(1) + "\n";
-}
-
 // One episode of an actor ("nominal": the expert, or a model file) as the viewer shows it:
 // every `every`-th state and the last, and the error after the reset and after every step.
 RolloutRecording task_recording(Task& task, const std::string& actor, uint64_t seed, int64_t steps,
@@ -144,7 +110,7 @@ void write_task_page(const RolloutCommand& r, Task& task, std::ostream& out) {
 
 }  // namespace
 
-void run_task_command(const ParsedCommand& c, std::ostream& out) {
+void run_task_command(const ParsedCommand& c, std::ostream& out, SweepJobSource* jobs) {
   switch (c.kind) {
     case CommandKind::kTrain: {
       TaskTrainer trainer(training_config(c, c.train.dagger));
@@ -167,7 +133,7 @@ void run_task_command(const ParsedCommand& c, std::ostream& out) {
       });
       trainer.save_model(c.train.out);
       core::write_file_atomically(training_record_path(c.train.out),
-                                  training_record(trainer, seconds));
+                                  task_training_record(trainer, seconds));
       out << "wrote " << c.train.out << " and " << training_record_path(c.train.out) << "\n";
       return;
     }
@@ -215,8 +181,8 @@ void run_task_command(const ParsedCommand& c, std::ostream& out) {
       options.seeds = s.seeds;
       options.test_episodes = s.test_episodes;
       options.baseline_learning_rate = s.baseline_learning_rate;
-      run_task_sweep(options, out);
-      out << "wrote " << s.out << "/results.md\n";
+      options.job_source = jobs;
+      if (run_task_sweep(options, out)) out << "wrote " << s.out << "/results.md\n";
       return;
     }
     default:

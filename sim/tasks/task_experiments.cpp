@@ -8,6 +8,7 @@
 #include <ostream>
 
 #include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/experiments/sweep_job_source.h"
 #include "cvgnn/sim/tasks/task_policy.h"
 #include "cvgnn/sim/tasks/task_rollout.h"
 
@@ -51,7 +52,7 @@ nlohmann::ordered_json evaluation_json(const TaskEvaluation& ev) {
 
 }  // namespace
 
-void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
+bool run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
   const std::vector<TaskGridEntry> grid =
       options.grid.empty() ? task_grid(options.base.task.name) : options.grid;
   fs::create_directories(options.out);
@@ -98,10 +99,19 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
   results["reference_name"] = supervised ? "predicting zero" : "expert";
   std::string table = std::string("| model | median | min | max | median / ") +
                       (supervised ? "predicting zero" : "expert") + " |\n|---|---|---|---|---|\n";
-  for (const TaskGridEntry& entry : grid) {
-    std::vector<double> scores;
+  // The jobs, (entry, seed) in grid order; trained first (by this process, or by the ranks a
+  // job source hands them to), then evaluated in order by the process that writes the results.
+  struct Job {
+    const TaskGridEntry* entry;
+    int64_t k;
+    TaskTrainingConfig config;
+    std::string name, path;
+  };
+  std::vector<Job> jobs;
+  for (const TaskGridEntry& entry : grid)
     for (int64_t k = 0; k < options.seeds; ++k) {
-      TaskTrainingConfig c = options.base;
+      Job job{&entry, k, options.base, entry.name() + (k == 0 ? "" : "_s" + std::to_string(k)), ""};
+      TaskTrainingConfig& c = job.config;
       c.arch = entry.arch;
       c.task.observation = entry.observation;
       c.layers = entry.layers;
@@ -109,26 +119,45 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
       c.seed = options.base.seed + static_cast<uint64_t>(k);
       if (entry.arch == "baseline" && options.baseline_learning_rate > 0)
         c.learning_rate = options.baseline_learning_rate;
-      const std::string name = entry.name() + (k == 0 ? "" : "_s" + std::to_string(k));
-      const std::string path = (fs::path(options.out) / (name + ".json")).string();
-      const double t0 = elapsed();
-      TaskTrainer trainer(c);
-      trainer.train();
-      trainer.save_model(path);
-      const double t1 = elapsed();
-      const TaskPolicy policy = TaskPolicy::load(path, trainer.task());
-      const TaskEvaluation ev = evaluate_task(trainer.task(), policy.as_actor(), kFirstTestSeed,
-                                              options.test_episodes, c.steps);
+      job.path = (fs::path(options.out) / (job.name + ".json")).string();
+      jobs.push_back(std::move(job));
+    }
+  size_t next = 0;
+  for (size_t j = options.job_source ? options.job_source->next(jobs.size()) : next++;
+       j < jobs.size(); j = options.job_source ? options.job_source->next(jobs.size()) : next++) {
+    const Job& job = jobs[j];
+    const double t0 = elapsed();
+    TaskTrainer trainer(job.config);
+    trainer.train();
+    trainer.save_model(job.path);
+    core::write_file_atomically(job.path + ".training.json",
+                                task_training_record(trainer, elapsed() - t0));
+    char line[256];
+    std::snprintf(line, sizeof line, "trained %s (%.0f s, elapsed %.0f s)\n", job.name.c_str(),
+                  elapsed() - t0, elapsed());
+    log << line << std::flush;
+  }
+  if (options.job_source && !options.job_source->finish_training()) return false;
+  size_t at = 0;
+  for (const TaskGridEntry& entry : grid) {
+    std::vector<double> scores;
+    for (int64_t k = 0; k < options.seeds; ++k, ++at) {
+      const Job& job = jobs[at];
+      const std::unique_ptr<Task> job_task = make_task(job.config.task);
+      const TaskPolicy policy = TaskPolicy::load(job.path, *job_task);
+      const TaskEvaluation ev = evaluate_task(*job_task, policy.as_actor(), kFirstTestSeed,
+                                              options.test_episodes, job.config.steps);
+      const auto record = nlohmann::json::parse(core::read_file(job.path + ".training.json"));
       nlohmann::ordered_json j = evaluation_json(ev);
-      j["seed"] = c.seed;
-      j["train_seconds"] = t1 - t0;
+      j["seed"] = job.config.seed;
+      j["train_seconds"] = record.at("seconds");
       j["score"] = score(ev);
-      results["models"][name] = j;
+      results["models"][job.name] = j;
       scores.push_back(score(ev));
       write();
       char line[256];
-      std::snprintf(line, sizeof line, "%s: %s %.4g (train %.0f s, elapsed %.0f s)\n", name.c_str(),
-                    supervised ? "mean error" : "final error", score(ev), t1 - t0, elapsed());
+      std::snprintf(line, sizeof line, "%s: %s %.4g\n", job.name.c_str(),
+                    supervised ? "mean error" : "final error", score(ev));
       log << line << std::flush;
     }
     const double med = median(scores);
@@ -159,6 +188,7 @@ void run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
                 static_cast<long long>(options.seeds), supervised ? "Predicting zero" : "Expert",
                 reference, elapsed());
   core::write_file_atomically((fs::path(options.out) / "results.md").string(), head + table);
+  return true;
 }
 
 }  // namespace cvgnn::sim

@@ -7,6 +7,7 @@
 #include <limits>
 #include <numbers>
 
+#include <nlohmann/json.hpp>
 #include "cvgnn/core/error.h"
 #include "cvgnn/core/memory.h"
 #include "cvgnn/nn/io/model_file.h"
@@ -326,6 +327,40 @@ void TaskTrainer::save_model(const std::string& path) const {
     return;
   }
   nn::save_model<float>(*s.learner->model(), path, metadata);
+}
+
+std::string task_training_record(const TaskTrainer& trainer, double seconds) {
+  const TaskTrainingConfig& c = trainer.config();
+  nlohmann::ordered_json j;
+  j["task"] = c.task.name;
+  j["observation"] = observation_mode_name(c.task.observation);
+  j["agents"] = trainer.task().num_agents();
+  j["arch"] = c.arch;
+  for (const auto& [k, v] : c.arch_options) {
+    if (const double* x = std::get_if<double>(&v))
+      j["arch_options"][k] = *x;
+    else
+      j["arch_options"][k] = std::get<std::string>(v);
+  }
+  j["layers"] = c.layers;
+  j["width"] = c.width;
+  j["episodes"] = c.episodes;
+  j["steps"] = c.steps;
+  j["beta_decay"] = c.beta_decay;
+  j["beta_min"] = c.beta_min;
+  j["buffer_capacity"] = c.buffer_capacity;
+  j["updates_per_episode"] = c.updates_per_episode;
+  j["batch_size"] = c.batch_size;
+  j["learning_rate"] = c.learning_rate;
+  j["lr_final_factor"] = c.lr_final_factor;
+  j["grad_clip_norm"] = c.grad_clip_norm;
+  j["validate_every"] = c.validate_every;
+  j["validation_episodes"] = c.validation_episodes;
+  j["seed"] = c.seed;
+  j["seconds"] = seconds;
+  for (const ValidationPoint& p : trainer.validation_curve())
+    j["validation_curve"].push_back({p.episode, p.score});
+  return j.dump(1) + "\n";
 }
 
 const std::vector<ValidationPoint>& TaskTrainer::validation_curve() const {

@@ -79,4 +79,8 @@ class TaskTrainer {
   std::unique_ptr<State> state_;
 };
 
+// The training record (`cvgnn train --task`'s <out>.training.json): the task, the architecture,
+// the configuration, the validation curve and the wall time `seconds`, as JSON text.
+std::string task_training_record(const TaskTrainer& trainer, double seconds);
+
 }  // namespace cvgnn::sim
