@@ -23,6 +23,15 @@ With several training seeds per configuration (`cvgnn sweep --seeds S`, S > 1), 
   seed_bands.png          velocity variance over time per configuration: the median over seeds
                           of the per-seed mean curve, shaded between the seeds' min and max
 variance.png then shows the seed-0 models (the single-seed names) and the best model.
+
+A task's grid (`cvgnn sweep --task T`, results.json with "task"; docs/tasks.md) gets instead:
+  task_error.png          the task's error over time per configuration: the median over seeds of
+                          each seed's mean over the test episodes, shaded between the seeds' min
+                          and max, with the expert's (not for a prediction task); one panel per
+                          model size
+  task_snapshots.png      the last state of the first test episode (DIR/rollouts/*.csv) of the
+                          expert and of the best model of each architecture: positions, velocity
+                          arrows and body-frame axes
 """
 import csv
 import json
@@ -240,6 +249,69 @@ def snapshot_figure(root, test, title, out):
     plt.close(fig)
 
 
+TASK_COLORS = {"invariant": "tab:blue", "baseline": "tab:red", "tensor_product_raw": "tab:green"}
+
+
+def task_error_figure(results, out):
+    configs = list(results["configurations"])
+    sizes = sorted({c.rsplit("_", 1)[1] for c in configs}, key=lambda s: int(s.split("x")[0]))
+    fig, axes = plt.subplots(1, len(sizes), figsize=(6.5 * len(sizes), 4.5), sharey=True, squeeze=False)
+    dt_steps = len(results["expert"]["error_mean_per_step"])
+    for ax, size in zip(axes[0], sizes):
+        if not results.get("supervised"):
+            e = np.array(results["expert"]["error_mean_per_step"])
+            ax.plot(np.arange(1, len(e) + 1), e, color="black", lw=2, label="expert")
+        for config in configs:
+            if not config.endswith("_" + size):
+                continue
+            kind = config[: -len(size) - 1]
+            curves = np.array([m["error_mean_per_step"] for name, m in results["models"].items()
+                               if name == config or name.startswith(config + "_s")])
+            steps = np.arange(1, curves.shape[1] + 1)
+            color = TASK_COLORS.get(kind, None)
+            ax.plot(steps, np.median(curves, axis=0), color=color, lw=2, label=kind)
+            ax.fill_between(steps, curves.min(axis=0), curves.max(axis=0), color=color, alpha=0.2, lw=0)
+        ax.set_yscale("log")
+        ax.set_xlabel("step")
+        ax.set_title(f"{results['task']}, L x W = {size}")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+    axes[0][0].set_ylabel(results["error"] + " (median over seeds; min-max shaded)")
+    del dt_steps
+    fig.tight_layout()
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+
+
+def task_snapshot_figure(root, results, out):
+    names = ["expert"] + sorted(results.get("best", {}))
+    names = [n for n in names if os.path.exists(os.path.join(root, "rollouts", n + ".csv"))]
+    if not names:
+        return
+    fig, axes = plt.subplots(1, len(names), figsize=(5 * len(names), 5), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        s, time = read_final_state(os.path.join(root, "rollouts", name + ".csv"))
+        x, y = s["x"] - s["x"].mean(), s["y"] - s["y"].mean()
+        span = max(np.ptp(x), np.ptp(y), 1e-9)
+        axis = 0.04 * span
+        c, sn = np.cos(s["theta"]), np.sin(s["theta"])
+        ax.quiver(x, y, axis * c, axis * sn, color="red", alpha=0.4, angles="xy", scale_units="xy", scale=1,
+                  width=0.004)
+        ax.quiver(x, y, -axis * sn, axis * c, color="green", alpha=0.4, angles="xy", scale_units="xy", scale=1,
+                  width=0.004)
+        ax.quiver(x, y, s["vx"], s["vy"], color="magenta", angles="xy", scale_units="xy", width=0.004)
+        ax.scatter(x, y, s=12, color="black", zorder=3)
+        ax.set_aspect("equal")
+        label = results.get("best", {}).get(name, name)
+        ax.set_title(f"{label}, t = {time:.2f} s")
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(f"{results['task']}: the last state of the first test episode "
+                 "(magenta: velocity; red, green: body x, y axes)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
 def main():
     if len(sys.argv) != 2:
         sys.exit(__doc__)
@@ -248,6 +320,11 @@ def main():
         results = json.load(f)
     figures = os.path.join(root, "figures")
     os.makedirs(figures, exist_ok=True)
+    if "task" in results:
+        task_error_figure(results, os.path.join(figures, "task_error.png"))
+        task_snapshot_figure(root, results, os.path.join(figures, "task_snapshots.png"))
+        print("figures written to", figures)
+        return
     variance_figure(root, results, os.path.join(figures, "variance.png"))
     if results.get("seeds_per_configuration", 1) > 1 and results.get("configurations"):
         seeds_figure(results, os.path.join(figures, "seeds.png"))

@@ -6,6 +6,7 @@
 
 #include <sstream>
 
+#include "cvgnn/app/demo.h"
 #include "cvgnn/core/file_io.h"
 #include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/tasks/task_experiments.h"
@@ -182,7 +183,10 @@ void run_task_command(const ParsedCommand& c, std::ostream& out, SweepJobSource*
       options.test_episodes = s.test_episodes;
       options.baseline_learning_rate = s.baseline_learning_rate;
       options.job_source = jobs;
-      if (run_task_sweep(options, out)) out << "wrote " << s.out << "/results.md\n";
+      if (run_task_sweep(options, out)) {
+        out << "wrote " << s.out << "/results.md\n";
+        make_figures(s.out);
+      }
       return;
     }
     default:

@@ -7,7 +7,10 @@
 #include <nlohmann/json.hpp>
 #include <ostream>
 
+#include <map>
+
 #include "cvgnn/core/file_io.h"
+#include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/experiments/sweep_job_source.h"
 #include "cvgnn/sim/tasks/task_policy.h"
 #include "cvgnn/sim/tasks/task_rollout.h"
@@ -175,6 +178,58 @@ bool run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
     table += row;
     write();
   }
+  // The expert and the best model of each architecture and observation on the first test
+  // episode: trajectories (rollouts/<name>.csv) and one viewer page with them side by side.
+  std::map<std::string, std::pair<double, const Job*>> best;
+  for (const Job& job : jobs) {
+    const std::string kind =
+        job.entry->arch + (job.entry->observation == ObservationMode::kRaw ? "_raw" : "");
+    const double s = results["models"][job.name]["score"].get<double>();
+    if (!best.count(kind) || s < best[kind].first) best[kind] = {s, &job};
+  }
+  const fs::path rollouts = fs::path(options.out) / "rollouts";
+  fs::create_directories(rollouts);
+  std::vector<RolloutRecording> page;
+  const auto record = [&](const std::string& name, const TaskConfig& config,
+                          const std::string& model) {
+    const std::unique_ptr<Task> t = make_task(config);
+    std::unique_ptr<TaskPolicy> policy;
+    if (!model.empty()) policy = std::make_unique<TaskPolicy>(TaskPolicy::load(model, *t));
+    const TaskRolloutResult r = task_rollout(
+        *t, kFirstTestSeed, policy ? policy->as_actor() : TaskActor{}, options.base.steps, true);
+    core::write_file_atomically((rollouts / (name + ".csv")).string(),
+                                task_trajectory_csv(r.states, t->dt()));
+    RolloutRecording rec;
+    rec.name = name;
+    const int64_t every = std::max<int64_t>(1, options.base.steps / 100);
+    rec.every = every;
+    for (int64_t s = 0; s <= options.base.steps; ++s)
+      if (s % every == 0 || s == options.base.steps) {
+        rec.frame_steps.push_back(s);
+        rec.frames.push_back(r.states[static_cast<size_t>(s)]);
+      }
+    if (t->supervised()) {
+      rec.variance = r.error;
+      rec.variance.push_back(r.error.empty() ? 0.0 : r.error.back());
+    } else {
+      rec.variance.push_back(r.initial_error);
+      rec.variance.insert(rec.variance.end(), r.error.begin(), r.error.end());
+    }
+    for (double e : r.error) rec.cost += e;
+    rec.final_variance = r.final_error;
+    page.push_back(std::move(rec));
+  };
+  record("expert", options.base.task, "");
+  for (const auto& [kind, entry] : best)
+    record(kind, entry.second->config.task, entry.second->path);
+  SwarmConfig view;
+  view.num_agents = task->num_agents();
+  view.dt = task->dt();
+  view.comm_radius = task->view_radius();
+  write_rollout_page(
+      (rollouts / (options.base.task.name + ".html")).string(), page, view, kFirstTestSeed,
+      "cvgnn " + options.base.task.name + ": the expert and the best models", task->error_name());
+  for (const auto& [kind, entry] : best) results["best"][kind] = entry.second->name;
   results["wall_seconds"] = elapsed();
   write();
   char head[256];

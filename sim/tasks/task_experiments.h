@@ -4,7 +4,9 @@
 // reference. Configurations: invariant and baseline on the engineered features at 2x16 and
 // 3x32, and for flocking and formation also tensor_product on the raw observation. Every model
 // is trained first (model file and <model>.training.json), then evaluated in grid order;
-// results.json (after each evaluation) and results.md (at the end) are written atomically.
+// results.json (after each evaluation) and results.md (at the end) are written atomically. The
+// expert and the best model of each architecture then fly the first test episode:
+// rollouts/<name>.csv and the viewer page rollouts/<task>.html.
 #pragma once
 
 #include <cstdint>
