@@ -49,6 +49,7 @@ int main(int argc, char** argv) {
     int models = 0;
     for (const auto& entry : fs::directory_iterator(single)) {
       const std::string name = entry.path().filename().string();
+      if (!entry.is_regular_file()) continue;  // rollouts/, compared below
       if (name.find(".training.json") != std::string::npos || name.rfind("results", 0) == 0)
         continue;
       const fs::path other = shared / name;
@@ -59,6 +60,11 @@ int main(int argc, char** argv) {
       ++models;
     }
     MPI_CHECK(models == 6);
+    // The best models' trajectories of the first test episode, and the expert's.
+    for (const char* csv :
+         {"expert.csv", "invariant.csv", "baseline.csv", "tensor_product_raw.csv"})
+      MPI_CHECK(cvgnn::core::read_file((single / "rollouts" / csv).string()) ==
+                cvgnn::core::read_file((shared / "rollouts" / csv).string()));
     auto results = [](const fs::path& dir) {
       auto j = nlohmann::json::parse(cvgnn::core::read_file((dir / "results.json").string()));
       j.erase("wall_seconds");
