@@ -46,11 +46,25 @@ target_compile_options(test_recipe_quality PRIVATE -Wall -Wextra)
 catch_discover_tests(test_recipe_quality TEST_PREFIX "test_recipe_quality:"
   PROPERTIES TIMEOUT 900 LABELS slow)
 
-# Flocking's numbers, byte for byte, against files written before the task interface.
-add_test(NAME flocking_reference
-  COMMAND ${CMAKE_COMMAND} -DCVGNN=$<TARGET_FILE:cvgnn_cli>
-    -DDATA=${CMAKE_CURRENT_SOURCE_DIR}/data/flocking_reference
-    -DWORK=${CMAKE_CURRENT_BINARY_DIR}/flocking_reference_work
-    -P ${CMAKE_CURRENT_SOURCE_DIR}/flocking_reference.cmake)
+# Flocking's numbers, byte for byte, against files written before the task interface (by the
+# GCC build: other compilers compare the evaluation summary's statistics to 1e-12), through the
+# command's default task and through --task flocking.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set(flocking_reference_exact ON)
+else()
+  set(flocking_reference_exact OFF)
+endif()
+foreach(variant default task)
+  set(task_args "")
+  if(variant STREQUAL "task")
+    set(task_args -DTASK=flocking)
+  endif()
+  add_test(NAME flocking_reference_${variant}
+    COMMAND ${CMAKE_COMMAND} -DCVGNN=$<TARGET_FILE:cvgnn_cli>
+      -DDATA=${CMAKE_CURRENT_SOURCE_DIR}/data/flocking_reference
+      -DWORK=${CMAKE_CURRENT_BINARY_DIR}/flocking_reference_${variant}
+      -DEXACT=${flocking_reference_exact} -DPYTHON=${CVGNN_TEST_PYTHON} ${task_args}
+      -P ${CMAKE_CURRENT_SOURCE_DIR}/flocking_reference.cmake)
+endforeach()
 
 cvgnn_add_test(test_tasks test_tasks.cpp)
