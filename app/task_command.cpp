@@ -55,26 +55,8 @@ RolloutRecording task_recording(Task& task, const std::string& actor, uint64_t s
   if (actor != "nominal") policy = std::make_unique<TaskPolicy>(TaskPolicy::load(actor, task));
   const TaskRolloutResult result =
       task_rollout(task, seed, policy ? policy->as_actor() : TaskActor{}, steps, true);
-  RolloutRecording rec;
-  rec.name = actor == "nominal" ? "expert" : fs::path(actor).stem().string();
-  rec.every = every;
-  for (int64_t t = 0; t <= steps; ++t)
-    if (t % every == 0 || t == steps) {
-      rec.frame_steps.push_back(t);
-      rec.frames.push_back(result.states[static_cast<size_t>(t)]);
-    }
-  // A prediction's error belongs to the state it was made at (0 .. steps - 1); the page's curve
-  // has one value per state, so the last is repeated for the final state.
-  if (task.supervised()) {
-    rec.variance = result.error;
-    rec.variance.push_back(result.error.empty() ? 0.0 : result.error.back());
-  } else {
-    rec.variance.push_back(result.initial_error);
-    rec.variance.insert(rec.variance.end(), result.error.begin(), result.error.end());
-  }
-  for (double e : result.error) rec.cost += e;
-  rec.final_variance = result.final_error;
-  return rec;
+  return task_page_recording(actor == "nominal" ? "expert" : fs::path(actor).stem().string(), task,
+                             result, every);
 }
 
 void write_task_page(const RolloutCommand& r, Task& task, std::ostream& out) {
@@ -86,15 +68,10 @@ void write_task_page(const RolloutCommand& r, Task& task, std::ostream& out) {
     out << runs.back().name << ": final " << task.error_name() << " " << runs.back().final_variance
         << "\n";
   }
-  // The page's frame: the task's agents, step and neighbour radius.
-  SwarmConfig view;
-  view.num_agents = task.num_agents();
-  view.dt = task.dt();
-  view.comm_radius = task.view_radius();
   std::ostringstream title;
   title << "cvgnn rollout: " << task.name() << ", seed " << r.seed << ", " << task.num_agents()
         << " agents, " << r.options.steps << " steps";
-  write_rollout_page(r.html, runs, view, r.seed, title.str(), task.error_name());
+  write_rollout_page(r.html, runs, task_page_frame(task), r.seed, title.str(), task.error_name());
   if (!r.out.empty()) {
     // --out with --html: the one actor's whole trajectory (the page keeps every K-th state).
     std::unique_ptr<TaskPolicy> policy;

@@ -374,6 +374,27 @@ auto without_gil(F&& body) {
   return body();
 }
 
+// ---- work without the GIL ---------------------------------------------------------------
+
+// A Python exception raised inside C++ work that runs without the GIL: kept here and re-raised
+// once the GIL is back (unwinding through the library carries only this marker).
+struct PythonErrorSlot {
+  std::exception_ptr error;
+};
+struct Unwind {};
+
+// Runs `work` without the GIL; a Python error stored in `slot` is re-raised afterwards.
+template <class F>
+auto run_released(const std::shared_ptr<PythonErrorSlot>& slot, F&& work) {
+  try {
+    py::gil_scoped_release release;
+    return work();
+  } catch (const Unwind&) {
+  }
+  if (slot->error) std::rethrow_exception(slot->error);
+  throw std::runtime_error("policy stopped without an error");
+}
+
 }  // namespace cvgnn::python
 
 namespace pybind11::detail {

@@ -217,13 +217,6 @@ py::dict evaluation_dict(sim::EvaluationRun&& run) {
   return d;
 }
 
-// A Python exception raised inside C++ work that runs without the GIL: kept here and re-raised
-// once the GIL is back (unwinding through the library carries only this marker).
-struct PythonErrorSlot {
-  std::exception_ptr error;
-};
-struct Unwind {};
-
 // A rollout Policy calling a Python function(observation) -> local actions. The function is held
 // by the caller for the whole run; the Policy keeps only a non-owning handle, so copying and
 // destroying it (which the library does without the GIL) touches no reference count.
@@ -238,18 +231,6 @@ sim::Policy python_policy(py::handle fn, std::shared_ptr<PythonErrorSlot> slot) 
     }
     throw Unwind{};
   };
-}
-
-// Runs `work` without the GIL; a Python error stored in `slot` is re-raised afterwards.
-template <class F>
-auto run_released(const std::shared_ptr<PythonErrorSlot>& slot, F&& work) {
-  try {
-    py::gil_scoped_release release;
-    return work();
-  } catch (const Unwind&) {
-  }
-  if (slot->error) std::rethrow_exception(slot->error);
-  throw std::runtime_error("policy stopped without an error");
 }
 
 // What the evaluation and rollout functions accept as an actor.

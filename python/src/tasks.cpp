@@ -39,16 +39,11 @@ std::vector<cdouble> task_actions(py::handle obj, int64_t n, const std::string& 
                        dtype_string_of(a) + " and shape " + shape_string(a));
 }
 
-struct PythonError {
-  std::exception_ptr error;
-};
-struct StopWork {};
-
 // The actor of evaluate_task / task_rollout: None (the expert), a model file, or a callable.
 struct TaskActorHolder {
   std::unique_ptr<sim::TaskPolicy> model;
   py::object python;
-  std::shared_ptr<PythonError> slot = std::make_shared<PythonError>();
+  std::shared_ptr<PythonErrorSlot> slot = std::make_shared<PythonErrorSlot>();
   sim::TaskActor actor() {
     if (model) return model->as_actor();
     if (python.is_none()) return {};
@@ -61,7 +56,7 @@ struct TaskActorHolder {
       } catch (...) {
         slot_copy->error = std::current_exception();
       }
-      throw StopWork{};
+      throw Unwind{};
     };
   }
 };
@@ -81,17 +76,6 @@ TaskActorHolder actor_of(py::handle policy, const sim::Task& task) {
         "observation -> actions");
   h.python = py::reinterpret_borrow<py::object>(policy);
   return h;
-}
-
-template <class F>
-auto released(const std::shared_ptr<PythonError>& slot, F&& work) {
-  try {
-    py::gil_scoped_release release;
-    return work();
-  } catch (const StopWork&) {
-  }
-  if (slot->error) std::rethrow_exception(slot->error);
-  throw std::runtime_error("policy stopped without an error");
 }
 
 py::dict evaluation_dict(const sim::TaskEvaluation& ev) {
@@ -227,7 +211,7 @@ frames), step_with_expert(), error() (lower is better), episode_metrics(). The s
         const int64_t s = int_arg(steps, "evaluate_task: steps", 1, kMaxSteps);
         const sim::TaskActor actor = h.actor();
         return evaluation_dict(
-            released(h.slot, [&] { return sim::evaluate_task(*copy, actor, seed, n, s); }));
+            run_released(h.slot, [&] { return sim::evaluate_task(*copy, actor, seed, n, s); }));
       },
       py::arg("task"), py::arg("policy") = py::none(), py::arg("first_seed") = sim::kFirstTestSeed,
       py::arg("episodes") = 20, py::arg("steps") = 200,
@@ -243,7 +227,7 @@ frames), step_with_expert(), error() (lower is better), episode_metrics(). The s
         const uint64_t seed = seed_arg(seed_arg_, "task_rollout: seed");
         const int64_t s = int_arg(steps, "task_rollout: steps", 0, kMaxSteps);
         const sim::TaskActor actor = h.actor();
-        const sim::TaskRolloutResult r = released(
+        const sim::TaskRolloutResult r = run_released(
             h.slot, [&] { return sim::task_rollout(*copy, seed, actor, s, record_states); });
         py::dict d;
         d["seed"] = r.seed;
@@ -325,7 +309,7 @@ seed. train(callback=None) calls callback(dict) after every episode (False stops
           "train",
           [](sim::TaskTrainer& t, py::object callback) {
             ExclusiveUse use(&t, "TaskTrainer", "train", Access::Write);
-            auto slot = std::make_shared<PythonError>();
+            auto slot = std::make_shared<PythonErrorSlot>();
             auto on_episode = [&](const sim::TaskEpisodeReport& r) {
               py::gil_scoped_acquire gil;
               bool go_on = true;
@@ -347,12 +331,12 @@ seed. train(callback=None) calls callback(dict) after every episode (False stops
                 slot->error = std::current_exception();
                 go_on = false;
               }
-              if (!go_on) throw StopWork{};
+              if (!go_on) throw Unwind{};
             };
             try {
               py::gil_scoped_release release;
               t.train(on_episode);
-            } catch (const StopWork&) {
+            } catch (const Unwind&) {
             }
             if (slot->error) std::rethrow_exception(slot->error);
             return t.episodes_done();

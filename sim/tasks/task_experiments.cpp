@@ -199,25 +199,8 @@ bool run_task_sweep(const TaskSweepOptions& options, std::ostream& log) {
         *t, kFirstTestSeed, policy ? policy->as_actor() : TaskActor{}, options.base.steps, true);
     core::write_file_atomically((rollouts / (name + ".csv")).string(),
                                 task_trajectory_csv(r.states, t->dt()));
-    RolloutRecording rec;
-    rec.name = name;
-    const int64_t every = std::max<int64_t>(1, options.base.steps / 100);
-    rec.every = every;
-    for (int64_t s = 0; s <= options.base.steps; ++s)
-      if (s % every == 0 || s == options.base.steps) {
-        rec.frame_steps.push_back(s);
-        rec.frames.push_back(r.states[static_cast<size_t>(s)]);
-      }
-    if (t->supervised()) {
-      rec.variance = r.error;
-      rec.variance.push_back(r.error.empty() ? 0.0 : r.error.back());
-    } else {
-      rec.variance.push_back(r.initial_error);
-      rec.variance.insert(rec.variance.end(), r.error.begin(), r.error.end());
-    }
-    for (double e : r.error) rec.cost += e;
-    rec.final_variance = r.final_error;
-    page.push_back(std::move(rec));
+    page.push_back(
+        task_page_recording(name, *t, r, std::max<int64_t>(1, options.base.steps / 100)));
   };
   record("expert", options.base.task, "");
   for (const auto& [kind, entry] : best)

@@ -93,6 +93,39 @@ TaskEvaluation evaluate_task(const Task& task, const TaskActor& actor, uint64_t 
   return ev;
 }
 
+RolloutRecording task_page_recording(std::string name, const Task& task,
+                                     const TaskRolloutResult& result, int64_t every) {
+  const int64_t steps = static_cast<int64_t>(result.error.size());
+  if (static_cast<int64_t>(result.states.size()) != steps + 1 || every < 1)
+    throw core::Error("task_page_recording: the rollout did not record its states");
+  RolloutRecording rec;
+  rec.name = std::move(name);
+  rec.every = every;
+  for (int64_t t = 0; t <= steps; ++t)
+    if (t % every == 0 || t == steps) {
+      rec.frame_steps.push_back(t);
+      rec.frames.push_back(result.states[static_cast<size_t>(t)]);
+    }
+  if (task.supervised()) {
+    rec.variance = result.error;
+    rec.variance.push_back(result.error.empty() ? 0.0 : result.error.back());
+  } else {
+    rec.variance.push_back(result.initial_error);
+    rec.variance.insert(rec.variance.end(), result.error.begin(), result.error.end());
+  }
+  for (double e : result.error) rec.cost += e;
+  rec.final_variance = result.final_error;
+  return rec;
+}
+
+SwarmConfig task_page_frame(const Task& task) {
+  SwarmConfig view;
+  view.num_agents = task.num_agents();
+  view.dt = task.dt();
+  view.comm_radius = task.view_radius();
+  return view;
+}
+
 std::string task_evaluation_json(const TaskEvaluation& ev, const std::string& controller) {
   nlohmann::ordered_json j;
   j["task"] = ev.task;

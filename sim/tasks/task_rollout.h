@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "cvgnn/sim/env/metrics.h"
+#include "cvgnn/sim/eval/rollout_html.h"
 #include "cvgnn/sim/tasks/task.h"
 #include "cvgnn/sim/tasks/task_policy.h"
 
@@ -43,6 +44,15 @@ struct TaskEvaluation {
 // Episodes first_seed, first_seed + 1, ... on copies of `task`.
 TaskEvaluation evaluate_task(const Task& task, const TaskActor& actor, uint64_t first_seed,
                              int64_t episodes, int64_t steps);
+
+// A rollout that recorded its states as the viewer page shows it (rollout_html.h): every
+// `every`-th state and the last, and the error after the reset and after every step (a
+// prediction's error belongs to the state it was made at, so the last one is repeated for the
+// final state).
+RolloutRecording task_page_recording(std::string name, const Task& task,
+                                     const TaskRolloutResult& result, int64_t every);
+// The page's frame for a task: its agents, time step and neighbour radius (Task::view_radius).
+SwarmConfig task_page_frame(const Task& task);
 
 // The evaluation as JSON text (summary.json of `cvgnn eval --task`) and its per-step CSV.
 std::string task_evaluation_json(const TaskEvaluation& evaluation, const std::string& controller);

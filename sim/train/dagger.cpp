@@ -38,15 +38,9 @@ using core::cfloat;
 
 namespace {
 
-uint64_t splitmix64(uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
 // Independent streams for episode e: 0 = environment, 1 = actor choice, 2 = minibatches.
 uint64_t stream_seed(uint64_t seed, int64_t episode, uint64_t stream) {
-  return splitmix64(splitmix64(splitmix64(seed) + static_cast<uint64_t>(episode)) + stream);
+  return episode_stream_seed(seed, episode, stream);
 }
 
 // One replay-buffer entry: what the learner sees at one step and the expert's label, in single

@@ -71,6 +71,16 @@ int64_t DaggerConfig::buffer_transitions() const {
                                           : buffer_capacity;
 }
 
+uint64_t episode_stream_seed(uint64_t seed, int64_t episode, uint64_t stream) {
+  const auto splitmix64 = [](uint64_t x) {
+    x += 0x9E3779B97F4A7C15ULL;
+    x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+    return x ^ (x >> 31);
+  };
+  return splitmix64(splitmix64(splitmix64(seed) + static_cast<uint64_t>(episode)) + stream);
+}
+
 std::string spec_options_text(const nn::SpecOptions& options) {
   std::string out;
   for (const auto& [key, value] : options) {

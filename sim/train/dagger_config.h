@@ -69,6 +69,11 @@ struct DaggerConfig {
   void validate() const;  // throws core::Error naming the first bad field
 };
 
+// The seed of stream `stream` of episode `episode` of a run seeded `seed` (splitmix64 mixing):
+// every random draw of a training episode comes from such a stream, so a run is determined by
+// its configuration (the DAgger trainer and the task trainer use the same streams).
+uint64_t episode_stream_seed(uint64_t seed, int64_t episode, uint64_t stream);
+
 // Spec options as text, "key=value key=value" in key order (numbers to 17 digits): how training
 // records and checkpoints hold DaggerConfig::arch_options, and how --option reads them.
 std::string spec_options_text(const nn::SpecOptions& options);
