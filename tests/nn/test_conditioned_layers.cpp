@@ -226,6 +226,48 @@ TEST_CASE("SO2TensorProductConv is its tensor product, edge by edge", "[conditio
   }
 }
 
+TEST_CASE("SO2TensorProductConv feeds order-0 edge attributes to its radial network",
+          "[conditioned][layers]") {
+  CVGNN_PROPERTY_GENERATOR(gen, 3911);
+  for (int trial = 0; trial < 6; ++trial) {
+    const Graph base = geometric_graph(2 + int64_t(gen.below(25)), gen);
+    // Edge attributes [r_ij (order 1), s_ij (order 0, real)]: the layer reads s through
+    // invariant_columns = {1}.
+    const int64_t e = base.num_edges();
+    const auto with_scalar = [&](double scale) {
+      Tensor<cdouble> a(Shape{e, 2});
+      for (int64_t k = 0; k < e; ++k) {
+        a[2 * k] = base.edge_attributes()[k];
+        a[2 * k + 1] = scale * (1.0 + 0.1 * double(k % 7));
+      }
+      return base.with_edge_attributes(a, RotationOrders::parse("1x1+1x0"));
+    };
+    nn::TensorProductOptions o;
+    o.radial = basis();
+    o.invariant_columns = {1};
+    const RotationOrders in = RotationOrders::parse("1x0+2x1"),
+                         out = RotationOrders::parse("2x0+1x1");
+    nn::SO2TensorProductConv<double> layer(in, out, gen, o);
+    CHECK(layer.radial.widths().front() == o.radial.count + 1);
+    const auto x = Tensor<cdouble>::randn({base.num_nodes(), in.dim()}, gen);
+    const Graph g = with_scalar(1.0);
+    nn::EquivarianceOptions eq;
+    eq.seed = 3911 + uint64_t(trial);
+    CHECK_NOTHROW(nn::assert_equivariant(layer, x, g, in, out, eq));
+    // The scalar enters the messages: another s gives other outputs wherever a node has edges.
+    const auto y1 = layer.forward(Variable<cdouble>(x), g).value();
+    const auto y2 = layer.forward(Variable<cdouble>(x), with_scalar(-2.0)).value();
+    if (e > 0) CHECK(nn::relative_error(y1, y2) > 1e-6);
+    // A column that is not of order 0 is refused by name.
+    nn::TensorProductOptions bad = o;
+    bad.invariant_columns = {0};
+    nn::SO2TensorProductConv<double> wrong(in, out, gen, bad);
+    if (e > 0)
+      CHECK_THROWS_WITH(wrong.forward(Variable<cdouble>(x), g),
+                        Catch::Contains("invariant column 0 is not an order-0 column"));
+  }
+}
+
 TEST_CASE("SO2Conv equals rotating into the edge frame, mixing, and rotating back",
           "[conditioned][layers]") {
   CVGNN_PROPERTY_GENERATOR(gen, 3904);
