@@ -216,19 +216,22 @@ struct TaskTrainer::State {
     core::Generator gen(stream_seed(config.seed, e, 2));
     const int64_t size = static_cast<int64_t>(buffer.size());
     double total = 0.0;
-    std::vector<int64_t> positions;
+    // batch_size distinct entries by partial Fisher-Yates on the identity permutation of the
+    // buffer's positions, its swaps undone after each draw: O(batch) per update, not O(buffer).
+    std::vector<int64_t> positions(static_cast<size_t>(size)), swaps;
+    for (int64_t p = 0; p < size; ++p) positions[p] = p;
     for (int64_t k = 0; k < config.updates_per_episode; ++k) {
       adam->zero_grad();
-      // batch_size distinct entries by partial Fisher-Yates.
       const int64_t count = std::min(config.batch_size, size);
-      positions.resize(static_cast<size_t>(size));
-      for (int64_t p = 0; p < size; ++p) positions[p] = p;
       std::vector<const Transition*> batch;
+      swaps.clear();
       for (int64_t i = 0; i < count; ++i) {
         const int64_t j = i + static_cast<int64_t>(gen.below(static_cast<uint64_t>(size - i)));
         std::swap(positions[i], positions[j]);
+        swaps.push_back(j);
         batch.push_back(&buffer[positions[i]]);
       }
+      for (int64_t i = count - 1; i >= 0; --i) std::swap(positions[i], positions[swaps[i]]);
       core::Variable<float> loss = batch_loss(batch);
       loss.backward();
       const double value = loss.value().item();
