@@ -374,6 +374,21 @@ auto without_gil(F&& body) {
   return body();
 }
 
+// Local actions from a policy's output: complex [N] or real [N, 2].
+inline std::vector<cdouble> actions_from(py::handle obj, int64_t n, const std::string& what) {
+  py::array a = as_array(obj);
+  if (a.ndim() == 2 && (a.dtype().kind() == 'f')) {
+    core::Tensor<double> t = to_tensor<double>(as_array(a, py::dtype::of<double>()), what, {n, 2});
+    std::vector<cdouble> u(static_cast<size_t>(n));
+    for (int64_t i = 0; i < n; ++i) u[i] = cdouble(t[2 * i], t[2 * i + 1]);
+    return u;
+  }
+  if (a.dtype().kind() == 'c')
+    return to_vector<cdouble>(as_array(a, py::dtype::of<cdouble>()), what, n);
+  throw py::type_error(what + " must be complex of shape (N,) or real of shape (N, 2), got dtype " +
+                       dtype_string_of(a) + " and shape " + shape_string(a));
+}
+
 // ---- work without the GIL ---------------------------------------------------------------
 
 // A Python exception raised inside C++ work that runs without the GIL: kept here and re-raised

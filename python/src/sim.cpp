@@ -78,21 +78,6 @@ std::vector<cdouble> complex_vector(py::handle obj, const std::string& what, int
   return to_vector<cdouble>(obj, what, n);
 }
 
-// Local actions from a policy's output: complex [N] or real [N, 2].
-std::vector<cdouble> actions_from(py::handle obj, int64_t n, const std::string& what) {
-  py::array a = as_array(obj);
-  if (a.ndim() == 2 && (a.dtype().kind() == 'f')) {
-    core::Tensor<double> t = to_tensor<double>(as_array(a, py::dtype::of<double>()), what, {n, 2});
-    std::vector<cdouble> u(n);
-    for (int64_t i = 0; i < n; ++i) u[i] = cdouble(t[2 * i], t[2 * i + 1]);
-    return u;
-  }
-  if (a.dtype().kind() == 'c')
-    return complex_vector(as_array(a, py::dtype::of<cdouble>()), what, n);
-  throw py::type_error(what + " must be complex of shape (N,) or real of shape (N, 2), got dtype " +
-                       dtype_string_of(a) + " and shape " + shape_string(a));
-}
-
 // Refuses (cvgnn.Error) a swarm whose reset cannot succeed (SwarmConfig::check_reset_feasible)
 // or whose working memory, `copies` times (one swarm per thread), exceeds what this process may
 // use: at construction, at once, instead of a reset that spins through max_reset_attempts or

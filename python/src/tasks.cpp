@@ -24,21 +24,6 @@ namespace {
 
 using namespace sim::limits;  // the command line's ranges
 
-// Local actions from Python: complex of shape (N,) or real of shape (N, 2).
-std::vector<cdouble> task_actions(py::handle obj, int64_t n, const std::string& what) {
-  py::array a = as_array(obj);
-  if (a.ndim() == 2 && a.dtype().kind() == 'f') {
-    core::Tensor<double> t = to_tensor<double>(as_array(a, py::dtype::of<double>()), what, {n, 2});
-    std::vector<cdouble> u(static_cast<size_t>(n));
-    for (int64_t i = 0; i < n; ++i) u[i] = cdouble(t[2 * i], t[2 * i + 1]);
-    return u;
-  }
-  if (a.dtype().kind() == 'c' || a.dtype().kind() == 'f' || a.dtype().kind() == 'i')
-    return to_vector<cdouble>(as_array(a, py::dtype::of<cdouble>()), what, n);
-  throw py::type_error(what + " must be complex of shape (N,) or real of shape (N, 2), got dtype " +
-                       dtype_string_of(a) + " and shape " + shape_string(a));
-}
-
 // The actor of evaluate_task / task_rollout: None (the expert), a model file, or a callable.
 struct TaskActorHolder {
   std::unique_ptr<sim::TaskPolicy> model;
@@ -52,7 +37,7 @@ struct TaskActorHolder {
     return [fn, slot_copy](const sim::TaskObservation& obs) {
       py::gil_scoped_acquire gil;
       try {
-        return task_actions(fn(sim::TaskObservation(obs)), obs.num_agents, "policy output");
+        return actions_from(fn(sim::TaskObservation(obs)), obs.num_agents, "policy output");
       } catch (...) {
         slot_copy->error = std::current_exception();
       }
@@ -184,7 +169,7 @@ frames), step_with_expert(), error() (lower is better), episode_metrics(). The s
           "step",
           [](sim::Task& t, py::handle actions) {
             if (t.state().size() == 0) throw core::Error(t.name() + ": call reset(seed) first");
-            t.step(task_actions(actions, t.num_agents(), t.name() + ".step: actions"));
+            t.step(actions_from(actions, t.num_agents(), t.name() + ".step: actions"));
           },
           py::arg("actions"))
       .def("step_with_expert",

@@ -108,6 +108,8 @@ def test_bad_arguments_are_refused_by_name(tmp_path):
     task.reset(1)
     with pytest.raises(ValueError, match="actions must have shape"):
         task.step(np.zeros(5, complex))
+    with pytest.raises(TypeError, match=r"complex of shape \(N,\) or real of shape \(N, 2\)"):
+        task.step(np.zeros(12))
     with pytest.raises(cvgnn.Error, match="not finite"):
         task.step(np.full(12, np.nan, complex))
     with pytest.raises(TypeError, match="no keyword \"epochs\""):
